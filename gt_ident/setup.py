@@ -1,0 +1,24 @@
+"""ament_python package gt_ident (built with colcon; executables land in lib/gt_ident/)."""
+from setuptools import find_packages, setup
+
+package_name = "gt_ident"
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="gt maintainers",
+    maintainer_email="gt-maintainers@example.com",
+    description="Online closed-loop Hammerstein and COBRA identification, valve health, recording, replay and segmented subspace identification.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "ident_node = gt_ident.node:main",
+        ],
+    },
+)

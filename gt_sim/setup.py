@@ -1,0 +1,38 @@
+"""ament_python package gt_sim (built with colcon; executables land in lib/gt_sim/)."""
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = "gt_sim"
+here = os.path.dirname(os.path.realpath(__file__))
+repo = os.path.dirname(here)
+
+
+def files(pattern: str) -> list[str]:
+    """Files under the repository matching pattern, as absolute paths (the package dir may be a symlink)."""
+    return sorted(glob(os.path.join(repo, pattern)))
+
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "tests"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", files("ros2_ws/launch/*.launch.py")),
+        ("share/" + package_name + "/config", files("ros2_ws/config/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="gt maintainers",
+    maintainer_email="gt-maintainers@example.com",
+    description="Nonlinear single-shaft gas turbine simulator with fuel valve, VIGV, existing controllers, faults and identification experiments.",
+    license="Apache-2.0",
+    entry_points={
+        "console_scripts": [
+            "sim_node = gt_sim.node:main",
+        ],
+    },
+)
