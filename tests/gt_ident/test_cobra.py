@@ -1,0 +1,158 @@
+"""COBRA core on closed-loop LTI data whose generalized plant is known exactly (no simulator needed)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gt_ident.cobra import (CobraError, cobra, covariance_hankel, cross_covariance, fit_percent,
+                            validation_fit)
+from gt_ident.cobra_synthetic import default_loop, simulate_loop
+from gt_ident.generalized_plant import freq_response
+
+OMEGA = np.linspace(1e-3, np.pi, 200)
+
+
+def _rel_freq_error(sys, truth) -> float:
+    h, h0 = freq_response(sys, OMEGA), freq_response(truth, OMEGA)
+    return float(np.abs(h - h0).max() / np.abs(h0).max())
+
+
+def _eig_mags(sys) -> np.ndarray:
+    return np.sort(np.abs(np.linalg.eigvals(np.asarray(sys.A))))
+
+
+@pytest.fixture(scope="module")
+def loop():
+    return default_loop()
+
+
+@pytest.fixture(scope="module")
+def clean(loop):
+    return simulate_loop(loop, 1500, seed=3, meas_noise=0.0, proc_noise=0.0)
+
+
+@pytest.fixture(scope="module")
+def noisy(loop):
+    return simulate_loop(loop, 3000, seed=4, meas_noise=0.01, proc_noise=0.01)
+
+
+def test_cross_covariance_matches_direct_sums():
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((60, 2)), rng.standard_normal((60, 3))
+    tq, tr = -7, 11
+    got_b = cross_covariance(a, b, tq, tr, common=False)
+    got_c = cross_covariance(a, b, tq, tr, common=True)
+    t0, m = 7, 60 - 11 - 7
+    for k, tau in enumerate(range(tq, tr + 1)):
+        direct = sum(np.outer(a[t + tau], b[t]) for t in range(60) if 0 <= t + tau < 60) / 60
+        common = sum(np.outer(a[t + tau], b[t]) for t in range(t0, t0 + m)) / m
+        np.testing.assert_allclose(got_b[k], direct, atol=1e-12)
+        np.testing.assert_allclose(got_c[k], common, atol=1e-12)
+
+
+def test_covariance_hankel_layout():
+    cov = np.arange(10 * 2 * 3, dtype=float).reshape(10, 2, 3)
+    h = covariance_hankel(cov, rows=3, cols=4, first=1)
+    assert h.shape == (6, 12)
+    for r in range(3):
+        for c in range(4):
+            np.testing.assert_array_equal(h[2 * r:2 * r + 2, 3 * c:3 * c + 3], cov[1 + r + c])
+
+
+@pytest.mark.parametrize("bd", ["covariance", "time"])
+def test_noise_free_closed_loop_is_recovered_exactly(loop, clean, bd):
+    eta, nu = clean
+    truth = loop.generalized_plant()
+    res = cobra(eta, nu, order=6, lag_window=(-100, 100), block_rows=10, bd=bd)
+    np.testing.assert_allclose(_eig_mags(res.system), _eig_mags(truth), atol=1e-7)
+    assert _rel_freq_error(res.system, truth) < 1e-7
+    np.testing.assert_allclose(res.D, 0.0, atol=1e-8)
+    # the order is visible in the singular values (5.22): a gap of > 1e8 after n = 6
+    assert res.singular_values[6] < 1e-8 * res.singular_values[5]
+    assert res.stable
+
+
+def test_noisy_closed_loop_close_to_truth_and_fit_near_optimal(loop, noisy):
+    eta, nu = noisy
+    truth = loop.generalized_plant()
+    res = cobra(eta[:1500], nu[:1500], order=6, lag_window=(-100, 100), block_rows=10)
+    assert res.stable
+    assert _rel_freq_error(res.system, truth) < 0.06
+    # the two dominant slow pairs (0.920, 0.929) within 0.01 (the fast, weakly visible 0.688 pair
+    # is covered by the frequency-response bound only)
+    mags, mags0 = _eig_mags(res.system), _eig_mags(truth)
+    np.testing.assert_allclose(mags[2:], mags0[2:], atol=0.01)
+    fit, _ = validation_fit(res.system, eta[1500:], nu[1500:], eta_before=eta[:1500])
+    fit0, _ = validation_fit(truth, eta[1500:], nu[1500:], eta_before=eta[:1500])
+    assert np.all(fit > fit0 - 1.5), (fit, fit0)
+    assert np.all(fit0 > 85)
+
+
+def test_estimate_is_consistent_more_data_less_error(loop):
+    truth = loop.generalized_plant()
+    errs = []
+    for n in (1000, 16000):
+        eta, nu = simulate_loop(loop, n, seed=5, meas_noise=0.03, proc_noise=0.03)
+        errs.append(_rel_freq_error(cobra(eta, nu, 6, lag_window=(-60, 60), block_rows=8).system, truth))
+    assert errs[1] < 0.5 * errs[0], errs
+    assert errs[1] < 0.04
+
+
+def test_fit_percent_definition():
+    y = np.column_stack([np.sin(np.arange(50.0)), np.cos(np.arange(50.0))])
+    np.testing.assert_allclose(fit_percent(y, y), [100.0, 100.0])
+    np.testing.assert_allclose(fit_percent(y, np.tile(y.mean(axis=0), (50, 1))), [0.0, 0.0], atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- bad data
+def test_nan_is_rejected(clean):
+    eta, nu = clean
+    nu = nu.copy()
+    nu[100, 3] = np.nan
+    with pytest.raises(CobraError, match="NaN"):
+        cobra(eta, nu, 6)
+
+
+def test_inf_in_input_is_rejected(clean):
+    eta, nu = clean
+    eta = eta.copy()
+    eta[7, 0] = np.inf
+    with pytest.raises(CobraError, match="NaN or Inf"):
+        cobra(eta, nu, 6)
+
+
+def test_too_few_samples_for_window(clean):
+    eta, nu = clean
+    with pytest.raises(CobraError, match="too few samples"):
+        cobra(eta[:300], nu[:300], 6, lag_window=(-100, 100))
+    with pytest.raises(CobraError, match="too few samples"):
+        cobra(eta[:1000], nu[:1000], 6, lag_window=(-400, 400))   # 200 common samples < 401
+    cobra(eta, nu, 6, lag_window=(-400, 400))                     # 700 common samples: allowed
+
+
+def test_no_excitation_is_rejected(clean):
+    eta, nu = clean
+    with pytest.raises(CobraError, match="no excitation"):
+        cobra(eta, nu, 6, xi=np.zeros_like(eta))
+    dead = eta.copy()
+    dead[:, 2] = 0.0
+    with pytest.raises(CobraError, match=r"channel\(s\) \[2\]"):
+        cobra(dead, nu, 6)
+
+
+def test_outputs_uncorrelated_with_instrument_rejected(clean):
+    eta, _ = clean
+    with pytest.raises(CobraError, match="no signal"):
+        cobra(eta, np.zeros((eta.shape[0], 5)), 4)
+
+
+def test_order_beyond_rank_and_bad_settings(clean):
+    eta, nu = clean
+    with pytest.raises(CobraError, match="numerical rank"):
+        cobra(eta, nu, 9, block_rows=10)
+    with pytest.raises(CobraError, match="tau_q < tau_r"):
+        cobra(eta, nu, 4, lag_window=(10, 10))
+    with pytest.raises(CobraError, match="block_rows"):
+        cobra(eta, nu, 6, block_rows=1)
+    with pytest.raises(CobraError, match="lengths differ"):
+        cobra(eta, nu[:-1], 6)
