@@ -1,0 +1,89 @@
+"""Outer-loop design pipeline of 5.3: nominal H2 controller K_p + output scaling sigma(Omega_bar).
+
+Input is the family of identified generalized plants G_ell with their operating-point data (5.2)-(5.5)
+(from gt_ident.cobra, or synthetic ones in tests); output is the SIMO controller y1 = N_GP -> [fuel,
+VIGV] on the scaled signals and the load schedule the runtime uses.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import control
+import numpy as np
+
+from .h2 import GeneralizedPlant, H2AssumptionError, H2Design, h2syn_discrete
+from .scaling import Schedule, ScalingOptions, SigmaResult, optimal_sigma
+from .weights import DesignWeights, augment
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """One identified G_ell with the (5.5) data: y_g = (y - y_bar)/w_y, u_g = w_u (u - u_bar)."""
+
+    omega_bar: float
+    plant: GeneralizedPlant        # scaled model (5.6), all n_y measurements
+    y_bar: np.ndarray              # (n_y,)
+    w_y: np.ndarray                # (n_y,) diagonal of W_y
+    w_u: np.ndarray                # (n_u,) diagonal of W_u
+    stable: bool = True            # the identification's own verdict on the model
+
+    @classmethod
+    def unscaled(cls, omega_bar: float, plant: GeneralizedPlant) -> "OperatingPoint":
+        return cls(omega_bar, plant, np.zeros(plant.n_y), np.ones(plant.n_y), np.ones(plant.n_u))
+
+
+@dataclass(frozen=True)
+class OuterLoopDesign:
+    controller: control.StateSpace     # K_p: scaled measurements y_g[rows] -> u_g
+    h2: H2Design                       # synthesis on the augmented nominal plant
+    nominal_omega: float
+    weights: DesignWeights
+    sigmas: tuple[SigmaResult, ...]    # (5.29) per identified load
+    schedule: Schedule
+
+    @property
+    def dt(self) -> float:
+        return float(self.controller.dt)
+
+
+def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0.6,
+                      weights: DesignWeights = DesignWeights(),
+                      opts: ScalingOptions = ScalingOptions()) -> OuterLoopDesign:
+    """Design K_p on the plant nearest to ``nominal_omega`` and compute sigma_ell for every plant.
+
+    Loads whose model is flagged unstable by the identification are disabled without optimisation.
+    """
+    if not points:
+        raise H2AssumptionError("no identified plants")
+    pts = sorted(points, key=lambda p: p.omega_bar)
+    dts = {p.plant.dt for p in pts}
+    if len(dts) != 1:
+        raise H2AssumptionError(f"plants have different sample times {sorted(dts)}")
+    candidates = [p for p in pts if p.stable]
+    if not candidates:
+        raise H2AssumptionError("no stable identified plant to design on")
+    nom = min(candidates, key=lambda p: abs(p.omega_bar - nominal_omega))
+    h2 = h2syn_discrete(augment(nom.plant, weights))
+    K = h2.controller
+    nx = nom.plant.n
+    if K.nstates != nx + (nom.plant.n_w if weights.disturbance_pole is not None else 0):
+        raise H2AssumptionError("unexpected controller order")
+    rows = list(weights.rows)
+    sigmas = []
+    for p in pts:
+        if not p.stable:
+            sigmas.append(SigmaResult(p.omega_bar, np.full(p.plant.n_u, np.nan), False,
+                                      "identified model flagged unstable", np.inf, np.inf, np.inf,
+                                      np.nan))
+            continue
+        sigmas.append(optimal_sigma(p.plant.select_measurements(rows), K, p.omega_bar, opts))
+    sched = Schedule(
+        omega=np.array([p.omega_bar for p in pts]),
+        sigma=np.array([np.nan_to_num(s.sigma) for s in sigmas]),
+        enabled=np.array([s.enabled for s in sigmas]),
+        y_bar=np.array([np.asarray(p.y_bar, float)[rows] for p in pts]),
+        w_y=np.array([np.asarray(p.w_y, float)[rows] for p in pts]),
+        w_u=np.array([np.asarray(p.w_u, float) for p in pts]),
+        reasons=tuple(s.reason for s in sigmas))
+    return OuterLoopDesign(K, h2, float(nom.omega_bar), weights, tuple(sigmas), sched)

@@ -1,0 +1,222 @@
+"""Output scaling sigma(Omega_bar) of the nominal controller (5.29) and its interpolation in load.
+
+For every identified plant G_ell the nominal controller K_p (designed at Omega_bar = 0.6) is applied with
+its outputs scaled, u = diag(sigma) K_p y, and
+
+    sigma_ell = argmin_sigma || F_l(G_ell, diag(sigma) K_p) ||_inf      subject to internal stability.  (5.29)
+
+The H-inf norm is evaluated on a dense frequency grid from precomputed responses of G_ell and K_p (the
+closed loop for a new sigma then costs a few small complex products per frequency), stability by the
+eigenvalues of the closed-loop state matrix; the optimum is polished by Nelder-Mead from the best point
+of a coarse sigma grid and its norm is finally confirmed with SLICOT ab13dd (exact, not gridded).  Where
+no sigma in the search box stabilises G_ell, or (by default) no stabilising sigma beats the existing
+controllers alone (sigma = 0 in the output, i.e. ||G11||_inf), the outer loop is disabled at that load.
+
+sigma is absorbed into the output map Pi_I of (5.8): the runtime applies u = W_u^-1 diag(sigma) K y_g.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as so
+
+import control
+
+from .h2 import GeneralizedPlant, H2AssumptionError, closed_loop_matrices, hinf_norm
+
+
+@dataclass(frozen=True)
+class SigmaResult:
+    """Outcome of (5.29) at one load."""
+
+    omega_bar: float
+    sigma: np.ndarray          # (n_u,) optimal output scaling (nan if disabled)
+    enabled: bool
+    reason: str                # "" if enabled, else why the outer loop is off at this load
+    hinf_scaled: float         # ||F_l(G, diag(sigma) K)||_inf (ab13dd), inf if none stable
+    hinf_nominal: float        # ||F_l(G, K)||_inf (sigma = 1), inf if unstable
+    hinf_open: float           # ||G11||_inf: existing controllers alone
+    spectral_radius: float     # of the scaled closed loop
+
+
+@dataclass(frozen=True)
+class ScalingOptions:
+    lower: float = 0.0         # search box for each sigma_i
+    upper: float = 4.0
+    coarse: int = 9            # coarse grid points per axis
+    n_freq: int = 300          # frequency grid points on (0, pi]
+    stability_margin: float = 1e-3   # required 1 - spectral radius
+    require_improvement: bool = True  # disable the load if no sigma beats ||G11||_inf
+
+
+class _FreqLoop:
+    """Frequency responses of G_ell (for y = the controller's measurements) and K on a grid."""
+
+    def __init__(self, P: GeneralizedPlant, K: control.StateSpace, n_freq: int):
+        w = np.concatenate([[0.0], np.logspace(-4, 0, n_freq - 1) * np.pi])
+        self.zs = np.exp(1j * w)
+        self.P, self.K = P, K
+        G = self._resp(P.A, np.hstack([P.B1, P.B2]), np.vstack([P.C1, P.C2]),
+                       np.block([[P.D11, P.D12], [P.D21, P.D22]]))
+        nz, nw = P.n_z, P.n_w
+        self.G11, self.G12 = G[:, :nz, :nw], G[:, :nz, nw:]
+        self.G21, self.G22 = G[:, nz:, :nw], G[:, nz:, nw:]
+        self.Kf = self._resp(K.A, K.B, K.C, K.D)
+        self.eye = np.eye(P.n_y)
+
+    def _resp(self, A, B, C, D) -> np.ndarray:
+        n = A.shape[0]
+        if n == 0:
+            return np.broadcast_to(D, (self.zs.size,) + D.shape).astype(complex)
+        lam, V = np.linalg.eig(A)
+        Vi = np.linalg.solve(V, B)
+        CV = C @ V
+        inv = 1.0 / (self.zs[:, None] - lam[None, :])           # (N, n)
+        return np.einsum("pn,fn,nm->fpm", CV, inv, Vi) + D[None]
+
+    def hinf_grid(self, sigma: np.ndarray) -> float:
+        SK = sigma[None, :, None] * self.Kf                       # (N, n_u, n_y)
+        M = self.eye[None] - self.G22 @ SK
+        T = self.G11 + self.G12 @ SK @ np.linalg.solve(M, self.G21)
+        if T.shape[2] == 1:
+            return float(np.max(np.linalg.norm(T[:, :, 0], axis=1)))
+        return float(np.max(np.linalg.norm(T, ord=2, axis=(1, 2))))
+
+    def closed_loop(self, sigma: np.ndarray):
+        K = self.K
+        S = np.diag(sigma)
+        return closed_loop_matrices(self.P, K.A, K.B, S @ K.C, S @ K.D)
+
+    def radius(self, sigma: np.ndarray) -> float:
+        Acl = self.closed_loop(sigma)[0]
+        return float(np.max(np.abs(np.linalg.eigvals(Acl)))) if Acl.size else 0.0
+
+
+def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
+                  opts: ScalingOptions = ScalingOptions()) -> SigmaResult:
+    """Solve (5.29) for one plant.  P must already carry only the controller's measurements."""
+    if K.ninputs != P.n_y or K.noutputs != P.n_u:
+        raise H2AssumptionError(f"controller is {K.noutputs}x{K.ninputs}, plant needs "
+                                f"{P.n_u}x{P.n_y} (select the controller's measurements first)")
+    if K.dt != P.dt:
+        raise H2AssumptionError(f"controller dt {K.dt} != plant dt {P.dt}")
+    loop = _FreqLoop(P, K, opts.n_freq)
+    nu = P.n_u
+    limit = 1.0 - opts.stability_margin
+    hinf_open = hinf_norm(P.A, P.B1, P.C1, P.D11)
+
+    def cost(s: np.ndarray) -> float:
+        s = np.clip(s, opts.lower, opts.upper)
+        if loop.radius(s) >= limit:
+            return np.inf
+        return loop.hinf_grid(s)
+
+    ones = np.ones(nu)
+    nominal = closed_loop_matrices(P, K.A, K.B, K.C, K.D)
+    hinf_nominal = hinf_norm(*nominal) if loop.radius(ones) < 1.0 else float("inf")
+
+    axes = [np.linspace(opts.lower, opts.upper, opts.coarse)] * nu
+    cands = np.array(np.meshgrid(*axes, indexing="ij")).reshape(nu, -1).T
+    cands = np.vstack([ones, cands])
+    costs = np.array([cost(c) for c in cands])
+    if not np.any(np.isfinite(costs)):
+        return SigmaResult(omega_bar, np.full(nu, np.nan), False,
+                           f"no stabilising sigma in [{opts.lower}, {opts.upper}]^{nu}",
+                           float("inf"), hinf_nominal, hinf_open, float("nan"))
+    s0 = cands[int(np.argmin(costs))]
+    res = so.minimize(cost, s0, method="Nelder-Mead",
+                      options={"xatol": 1e-3, "fatol": 1e-6, "maxiter": 200,
+                               "initial_simplex": s0 + 0.1 * (opts.upper - opts.lower)
+                               * np.vstack([np.zeros(nu), np.eye(nu)]) * 0.5})
+    s = np.clip(res.x, opts.lower, opts.upper)
+    if not np.isfinite(cost(s)) or cost(s) > costs.min():
+        s = s0
+    rho = loop.radius(s)
+    hs = hinf_norm(*loop.closed_loop(s))
+    if opts.require_improvement and not hs < hinf_open:
+        return SigmaResult(omega_bar, s, False,
+                           f"no improvement over the existing controllers "
+                           f"(||T||inf {hs:.4g} >= {hinf_open:.4g})", hs, hinf_nominal, hinf_open, rho)
+    return SigmaResult(omega_bar, s, True, "", hs, hinf_nominal, hinf_open, rho)
+
+
+@dataclass(frozen=True)
+class ScheduledPoint:
+    """What the runtime needs at the current load: sigma and the (5.5) scalings of y and u."""
+
+    sigma: tuple[float, ...]
+    y_bar: tuple[float, ...]     # operating-point mean of the controller's measurements
+    w_y: tuple[float, ...]       # W_y diagonal: y_g = (y - y_bar) / w_y
+    w_u: tuple[float, ...]       # W_u diagonal: u - u_bar = u_g / w_u
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """sigma and scalings tabulated at the identified loads; piecewise-linear in Omega_bar.
+
+    ``at`` clamps to the end points within ``margin`` of the identified range and returns None outside,
+    for non-finite Omega_bar, or if a bracketing load is disabled (no interpolation towards a load where
+    no stabilising sigma exists).
+    """
+
+    omega: np.ndarray            # (L,) increasing
+    sigma: np.ndarray            # (L, n_u)
+    enabled: np.ndarray          # (L,) bool
+    y_bar: np.ndarray            # (L, n_m)
+    w_y: np.ndarray              # (L, n_m)
+    w_u: np.ndarray              # (L, n_u)
+    margin: float = 0.02
+    reasons: tuple[str, ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        om = np.asarray(self.omega, dtype=float)
+        if om.ndim != 1 or om.size < 1 or np.any(np.diff(om) <= 0) or not np.all(np.isfinite(om)):
+            raise ValueError("schedule loads must be finite and strictly increasing")
+        L = om.size
+        for name in ("sigma", "y_bar", "w_y", "w_u"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.ndim != 2 or a.shape[0] != L:
+                raise ValueError(f"schedule {name} must have {L} rows")
+        if np.any(np.asarray(self.w_y) == 0) or np.any(np.asarray(self.w_u) == 0):
+            raise ValueError("scalings W_y, W_u must be non-zero")
+
+    @property
+    def range(self) -> tuple[float, float]:
+        return float(self.omega[0]), float(self.omega[-1])
+
+    def at(self, omega_bar: float) -> ScheduledPoint | None:
+        if not np.isfinite(omega_bar):
+            return None
+        lo, hi = self.range
+        if omega_bar < lo - self.margin or omega_bar > hi + self.margin:
+            return None
+        x = min(max(omega_bar, lo), hi)
+        om = self.omega
+        j = int(np.searchsorted(om, x, side="right")) - 1
+        j = min(max(j, 0), om.size - 1)
+        if om[j] == x or j == om.size - 1:
+            i0 = i1 = j
+            f = 0.0
+        else:
+            i0, i1 = j, j + 1
+            f = (x - om[i0]) / (om[i1] - om[i0])
+        if not (self.enabled[i0] and self.enabled[i1]):
+            return None
+
+        def lerp(a: np.ndarray) -> tuple[float, ...]:
+            return tuple(float(v) for v in (1 - f) * a[i0] + f * a[i1])
+
+        return ScheduledPoint(lerp(self.sigma), lerp(self.y_bar), lerp(self.w_y), lerp(self.w_u))
+
+    def why_not(self, omega_bar: float) -> str:
+        """Human-readable reason for ``at(omega_bar) is None`` ("" if it is not None)."""
+        if self.at(omega_bar) is not None:
+            return ""
+        if not np.isfinite(omega_bar):
+            return "load fraction is not finite"
+        lo, hi = self.range
+        if omega_bar < lo - self.margin or omega_bar > hi + self.margin:
+            return f"load {omega_bar:.3f} outside identified range [{lo:.2f}, {hi:.2f}]"
+        off = [f"{o:.2f}" for o, e in zip(self.omega, self.enabled) if not e]
+        return f"outer loop disabled near load {omega_bar:.3f} (disabled loads: {', '.join(off)})"

@@ -1,0 +1,170 @@
+"""Supervisor of the scaled H2 outer loop: modes BYPASS / ACTIVE / FALLBACK with a reason.
+
+Driven by explicit time (the node passes the sim time), so every path is testable without ROS.
+
+    BYPASS    the operator disabled the outer loop (enable service); command ramps to 0.
+    ACTIVE    model, measurement and load are trustworthy; the scaled K_p runs.
+    FALLBACK  enabled, but something is not trustworthy; the command ramps to 0 at the rate limit
+              (bumpless) and the controller state is frozen.  Reasons: no model, model unstable,
+              model sample time mismatch, no measurement, stale measurement (age > timeout),
+              measurement from the future, non-finite measurement or load, load outside the
+              identified range or at a load where no stabilising sigma exists.
+Re-entry into ACTIVE needs ``recover_s`` of continuously healthy inputs; the controller state is then
+reset and the first commands are rate limited from the current (≈ 0) output, so entry is bumpless too.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+from typing import Sequence
+
+from .design import OuterLoopDesign
+from .runtime import ControllerRuntime
+
+
+class Mode(str, Enum):
+    BYPASS = "BYPASS"
+    ACTIVE = "ACTIVE"
+    FALLBACK = "FALLBACK"
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    u_max: tuple[float, ...] = (5.0, 3.0)       # |fuel| (% span), |VIGV| (deg) additive command
+    rate_max: tuple[float, ...] = (2.0, 1.0)    # per second, also used for the ramp to zero
+    timeout_s: float = 1.0                      # max age of the measurement
+    recover_s: float = 2.0                      # healthy time needed before (re)activation
+    dt: float | None = None                     # expected sample time; a model with another dt is refused
+    future_tol_s: float = 1e-6                  # stamps newer than now by more than this are refused
+
+
+@dataclass(frozen=True)
+class Measurement:
+    stamp: float                     # s (sim time) of the sample
+    y: tuple[float, ...]             # the controller's measurements, e.g. (N_GP,)
+    omega_bar: float                 # load fraction (5.1)
+
+
+@dataclass(frozen=True)
+class Command:
+    stamp: float
+    u: tuple[float, ...]             # additive [fuel, VIGV]
+    mode: Mode
+    reason: str                      # "" when ACTIVE
+    sigma: tuple[float, ...] | None  # scaling in use (None unless ACTIVE)
+
+
+class OuterLoop:
+    """Supervisor + runtime.  Call :meth:`tick` once per received sample."""
+
+    def __init__(self, config: SupervisorConfig = SupervisorConfig(), enabled: bool = False):
+        self.config = config
+        self.enabled = bool(enabled)
+        self.mode = Mode.BYPASS if not enabled else Mode.FALLBACK
+        self.reason = "disabled" if not enabled else "no model"
+        self.design: OuterLoopDesign | None = None
+        self._model_reason = "no model"
+        self._runtime: ControllerRuntime | None = None
+        self._u = tuple(0.0 for _ in config.u_max)
+        self._ok_since: float | None = None
+        self._last_stamp: float | None = None
+        self._last: Command | None = None
+
+    # ---------------------------------------------------------------- inputs
+    def set_enabled(self, flag: bool) -> None:
+        self.enabled = bool(flag)
+        self._ok_since = None
+
+    def set_model(self, design: OuterLoopDesign | None, model_stable: bool = True) -> str:
+        """Install a design (None = withdraw).  Returns "" if accepted, else the reason it is not used."""
+        self._ok_since = None
+        self._last_stamp = None
+        if design is None:
+            self.design, self._model_reason = None, "no model"
+            return self._model_reason
+        reason = ""
+        if not model_stable:
+            reason = "model unstable (identification verdict)"
+        elif not all(abs(p) < 1.0 for p in design.h2.closed_loop_poles):
+            reason = "model unstable (nominal closed loop)"
+        elif not any(design.schedule.enabled):
+            reason = "model unstable (no load with a stabilising sigma)"
+        elif self.config.dt is not None and abs(design.dt - self.config.dt) > 1e-3 * self.config.dt:
+            reason = f"model sample time {design.dt} s != measurement sample time {self.config.dt} s"
+        if reason:                             # keep the old runtime only to ramp its output down
+            self.design, self._model_reason = None, reason
+            return reason
+        rt = ControllerRuntime(design.controller, self.config.u_max, self.config.rate_max)
+        rt.u = list(self._u)                   # bumpless: continue from the current command
+        self.design, self._runtime, self._model_reason = design, rt, ""
+        return ""
+
+    # ---------------------------------------------------------------- decision
+    def _check(self, now: float, meas: Measurement | None):
+        if self.design is None:
+            return self._model_reason, None
+        if meas is None:
+            return "no measurement", None
+        age = now - meas.stamp
+        if not math.isfinite(age):
+            return "non-finite measurement stamp", None
+        if age > self.config.timeout_s:
+            return f"stale measurement (age {age:.3f} s > {self.config.timeout_s} s)", None
+        if age < -self.config.future_tol_s:
+            return f"measurement from the future ({-age:.3f} s ahead)", None
+        if len(meas.y) != self._runtime.m:
+            return f"expected {self._runtime.m} measurement(s), got {len(meas.y)}", None
+        if not all(math.isfinite(v) for v in meas.y):
+            return "non-finite measurement", None
+        if not math.isfinite(meas.omega_bar):
+            return "non-finite load fraction", None
+        point = self.design.schedule.at(meas.omega_bar)
+        if point is None:
+            return self.design.schedule.why_not(meas.omega_bar), None
+        return "", point
+
+    def _ramp(self) -> tuple[float, ...]:
+        if self._runtime is not None:          # without a runtime the command has always been 0
+            self._u = self._runtime.ramp_to_zero()
+        return self._u
+
+    def tick(self, now: float, meas: Measurement | None) -> Command:
+        """Advance the supervisor (and the controller if ACTIVE) for the sample ``meas`` at time ``now``."""
+        problem, point = self._check(now, meas)
+        if (not problem and self.enabled and self.mode == Mode.ACTIVE and self._last is not None
+                and meas.stamp == self._last_stamp):
+            # the same sample again: hold the command instead of stepping the controller twice
+            return Command(now, self._last.u, self.mode, self.reason, self._last.sigma)
+        sigma = None
+        if not self.enabled:
+            self.mode, self.reason, self._ok_since = Mode.BYPASS, "disabled", None
+            u = self._ramp()
+        elif problem:
+            self.mode, self.reason, self._ok_since = Mode.FALLBACK, problem, None
+            u = self._ramp()
+        elif self.mode == Mode.ACTIVE:
+            u, sigma = self._step(point, meas)
+        else:
+            if self._ok_since is None:
+                self._ok_since = now
+            if now - self._ok_since >= self.config.recover_s:
+                self._runtime.reset()
+                self.mode, self.reason = Mode.ACTIVE, ""
+                u, sigma = self._step(point, meas)
+            else:
+                if self.mode == Mode.BYPASS:
+                    self.mode = Mode.FALLBACK
+                self.reason = (f"arming: {now - self._ok_since:.2f} of {self.config.recover_s} s "
+                               "healthy inputs")
+                u = self._ramp()
+        if meas is not None:
+            self._last_stamp = meas.stamp
+        self._last = Command(now, tuple(u), self.mode, self.reason, sigma)
+        return self._last
+
+    def _step(self, point, meas: Measurement):
+        rt = self._runtime
+        rt.set_point(point.sigma, point.y_bar, point.w_y, point.w_u)
+        self._u = rt.step(meas.y)
+        return self._u, point.sigma
