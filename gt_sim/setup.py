@@ -21,7 +21,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/launch", files("ros2_ws/launch/*.launch.py")),
+        ("share/" + package_name + "/launch", files("ros2_ws/launch/*.launch.py") + files("ros2_ws/launch/*.graph.yaml")),
         ("share/" + package_name + "/config", files("ros2_ws/config/*.yaml")),
     ],
     install_requires=["setuptools"],

@@ -12,4 +12,11 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
         sys.path.insert(0, p)
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# Every test run gets its own DDS domain and stays on this host, so concurrent runs never see each
+# other's nodes. Set before anything initialises rclpy; child processes inherit it.
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("GT_TEST_DOMAIN_ID", str(10 + os.getpid() % 90))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+sys.path.insert(0, str(ROOT / "ros2_ws" / "tools"))
+sys.path.insert(0, str(ROOT / "tests"))
 os.environ.setdefault("MPLBACKEND", "Agg")

@@ -1,0 +1,29 @@
+# gt — the two commands users need are `make demo` and `make test`; both bootstrap first.
+SHELL := /bin/bash
+ENV := source ros2_ws/env.sh
+NAME ?=
+PYTEST_ARGS ?=
+
+.PHONY: bootstrap demo test bench lint clean
+
+bootstrap:
+	@bash ros2_ws/bootstrap.sh
+
+demo: bootstrap
+	@$(ENV) && python ros2_ws/tools/demo.py
+
+test: bootstrap
+	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)
+
+bench: bootstrap
+	@$(ENV) && if [ -n "$(NAME)" ]; then \
+	  python tests/bench/bench_$(NAME).py; \
+	else \
+	  rc=0; for b in tests/bench/bench_*.py; do echo "== $$b"; python "$$b" || rc=1; done; exit $$rc; \
+	fi
+
+lint: bootstrap
+	@$(ENV) && ruff check gt_sim gt_ident gt_control tests ros2_ws/tools ros2_ws/launch && python ros2_ws/tools/check_core_imports.py
+
+clean:
+	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/log-build.txt

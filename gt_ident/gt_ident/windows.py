@@ -1,0 +1,129 @@
+"""Sample alignment and windowing for online identification (no ROS).
+
+The identification node receives two streams keyed by ``sample_index`` (signals and excitation).
+`WindowBuffer` joins them row by row, keeps the current contiguous segment in a preallocated ring,
+and hands out full windows of ``length`` rows every ``hop`` rows. A gap in ``sample_index`` (or a
+non-finite row, or a step back in the index, e.g. a simulator restart) ends the segment: a window
+never spans a gap and nothing is interpolated.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Window:
+    """One contiguous identification window: ``data[:, j]`` is column ``columns[j]``."""
+
+    start: int          # sample index of the first row
+    columns: tuple[str, ...]
+    data: np.ndarray    # (length, n_columns), a copy
+
+    @property
+    def end(self) -> int:
+        return self.start + self.data.shape[0] - 1
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+
+@dataclass(frozen=True)
+class BufferStats:
+    """Counters of what the buffer saw (for /diagnostics)."""
+
+    rows: int
+    gaps: int
+    rejected_nonfinite: int
+    restarts: int
+    unmatched_dropped: int
+    segment_rows: int
+
+
+class WindowBuffer:
+    """Join two keyed streams and cut contiguous windows (see module docstring)."""
+
+    def __init__(self, primary: Sequence[str], secondary: Sequence[str], length: int, hop: int,
+                 max_pending: int = 256):
+        if length < 2 or hop < 1:
+            raise ValueError(f"window length must be >= 2 and hop >= 1, got {length}, {hop}")
+        self.columns = tuple(primary) + tuple(secondary)
+        if len(set(self.columns)) != len(self.columns):
+            raise ValueError("column names must be unique")
+        self._n1 = len(primary)
+        self.length = int(length)
+        self.hop = int(hop)
+        self._ring = np.empty((self.length, len(self.columns)))
+        self._count = 0            # rows in the current segment
+        self._since_window = 0     # rows since the last window was emitted
+        self._next = None          # next expected sample index
+        self._pending_a: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._pending_b: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._max_pending = int(max_pending)
+        self._rows = self._gaps = self._nonfinite = self._restarts = self._dropped = 0
+
+    # -- input ------------------------------------------------------------------------------
+    def add_primary(self, index: int, values: Sequence[float]) -> list[Window]:
+        return self._add(self._pending_a, self._pending_b, index, values, first=True)
+
+    def add_secondary(self, index: int, values: Sequence[float]) -> list[Window]:
+        return self._add(self._pending_b, self._pending_a, index, values, first=False)
+
+    def _add(self, mine: OrderedDict, other: OrderedDict, index: int, values: Sequence[float],
+             first: bool) -> list[Window]:
+        row = np.asarray(values, dtype=float)
+        if index in other:
+            partner = other.pop(index)
+            full = np.concatenate([row, partner] if first else [partner, row])
+            return self._push(int(index), full)
+        mine[int(index)] = row
+        while len(mine) > self._max_pending:
+            mine.popitem(last=False)
+            self._dropped += 1
+        return []
+
+    def _push(self, index: int, row: np.ndarray) -> list[Window]:
+        if not np.all(np.isfinite(row)):
+            self._nonfinite += 1
+            self._break()
+            return []
+        if self._next is not None and index != self._next:
+            if index < self._next:
+                self._restarts += 1
+            else:
+                self._gaps += 1
+            self._break()
+        self._ring[self._count % self.length] = row
+        self._count += 1
+        self._since_window += 1
+        self._rows += 1
+        self._next = index + 1
+        if self._count >= self.length and self._since_window >= self.hop:
+            self._since_window = 0
+            return [self._window(index)]
+        return []
+
+    def _break(self) -> None:
+        self._count = 0
+        self._since_window = 0
+        self._next = None
+
+    def _window(self, last_index: int) -> Window:
+        i = self._count % self.length
+        data = np.concatenate([self._ring[i:], self._ring[:i]]) if i else self._ring.copy()
+        return Window(start=last_index - self.length + 1, columns=self.columns, data=data)
+
+    # -- state ------------------------------------------------------------------------------
+    def reset(self) -> None:
+        self._break()
+        self._pending_a.clear()
+        self._pending_b.clear()
+
+    @property
+    def stats(self) -> BufferStats:
+        return BufferStats(self._rows, self._gaps, self._nonfinite, self._restarts, self._dropped,
+                           min(self._count, self.length))
+

@@ -1,0 +1,87 @@
+"""Headless ROS test harness: per-run DDS domain (set in conftest.py), bounded waits, graphs in
+separate processes that are always stopped by pid.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import time
+from pathlib import Path
+from typing import Callable, Iterator, Sequence
+
+from launcher import Graph, Launcher, load_graph
+
+ROOT = Path(__file__).resolve().parents[1]
+GRAPHS = ROOT / "ros2_ws" / "launch"
+
+
+def wait_until(pred: Callable[[], bool], timeout: float, step: float = 0.02) -> bool:
+    """Poll pred until it is true or timeout seconds have passed; returns its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
+
+
+def spin_until(executor, pred: Callable[[], bool], timeout: float) -> bool:
+    """Spin an rclpy executor in short slices until pred is true or timeout passes."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        executor.spin_once(timeout_sec=0.05)
+    return bool(pred())
+
+
+def process_group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class GraphRun:
+    """A started graph; `log` has every line the nodes printed."""
+
+    def __init__(self, launcher: Launcher, log: io.StringIO):
+        self.launcher = launcher
+        self._log = log
+
+    @property
+    def log(self) -> str:
+        return self._log.getvalue()
+
+    def alive(self) -> dict[str, bool]:
+        return {r.spec.name: r.proc.poll() is None for r in self.launcher.running}
+
+    def returncodes(self) -> dict[str, int | None]:
+        return {r.spec.name: r.proc.returncode for r in self.launcher.running}
+
+
+@contextlib.contextmanager
+def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready_timeout: float = 30.0) -> Iterator[GraphRun]:
+    """Start a graph headless, wait until every node is up, yield, then stop every process by pid.
+
+    On exit it asserts that no process (nor anything in its process group) survived.
+    """
+    if not isinstance(graph, Graph):
+        path = Path(graph)
+        graph = load_graph(path if path.is_absolute() else GRAPHS / path, overrides)
+    log = io.StringIO()
+    launcher = Launcher(graph, out=log)
+    run = GraphRun(launcher, log)
+    try:
+        launcher.start()
+        if not launcher.wait_ready(ready_timeout):
+            raise RuntimeError("graph did not come up:\n" + run.log[-4000:])
+        yield run
+    finally:
+        launcher.stop()
+        stray = [r.spec.name for r in launcher.running if process_group_alive(r.proc.pid)]
+        assert not stray, f"processes survived teardown: {stray}"
