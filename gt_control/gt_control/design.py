@@ -6,7 +6,7 @@ VIGV] on the scaled signals and the load schedule the runtime uses.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 import control
@@ -32,6 +32,19 @@ class OperatingPoint:
     def unscaled(cls, omega_bar: float, plant: GeneralizedPlant) -> "OperatingPoint":
         return cls(omega_bar, plant, np.zeros(plant.n_y), np.ones(plant.n_y), np.ones(plant.n_u))
 
+    @classmethod
+    def from_identified(cls, gp) -> "OperatingPoint":
+        """Adapter for gt_ident.generalized_plant.GeneralizedPlant (duck-typed: ``system``,
+        ``partition`` (n_w, n_u, n_z, n_y), ``scaling`` (omega_bar, y_bar, W_y, W_u), ``stable``).
+
+        The mean u_bar of the additive excitation is not used: the outer-loop command is additive and
+        must be 0 when the controller output is 0 (bypass is bumpless); it is ~0 by construction.
+        """
+        p, sc = gp.partition, gp.scaling
+        plant = GeneralizedPlant.from_statespace(gp.system, p.n_w, p.n_u, p.n_z, p.n_y)
+        return cls(float(sc.omega_bar), plant, np.asarray(sc.y_bar, float),
+                   np.asarray(sc.W_y, float), np.asarray(sc.W_u, float), bool(gp.stable))
+
 
 @dataclass(frozen=True)
 class OuterLoopDesign:
@@ -49,10 +62,13 @@ class OuterLoopDesign:
 
 def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0.6,
                       weights: DesignWeights = DesignWeights(),
-                      opts: ScalingOptions = ScalingOptions()) -> OuterLoopDesign:
+                      opts: ScalingOptions = ScalingOptions(),
+                      drop_feedthrough: bool = False) -> OuterLoopDesign:
     """Design K_p on the plant nearest to ``nominal_omega`` and compute sigma_ell for every plant.
 
     Loads whose model is flagged unstable by the identification are disabled without optimisation.
+    ``drop_feedthrough`` zeroes D11 and D22 of the *synthesis* plant only (an identified model with
+    estimated feed-through otherwise violates Assumption 7); scaling and checks use the full model.
     """
     if not points:
         raise H2AssumptionError("no identified plants")
@@ -64,7 +80,10 @@ def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0
     if not candidates:
         raise H2AssumptionError("no stable identified plant to design on")
     nom = min(candidates, key=lambda p: abs(p.omega_bar - nominal_omega))
-    h2 = h2syn_discrete(augment(nom.plant, weights))
+    syn = nom.plant
+    if drop_feedthrough:
+        syn = replace(syn, D11=np.zeros_like(syn.D11), D22=np.zeros_like(syn.D22))
+    h2 = h2syn_discrete(augment(syn, weights))
     K = h2.controller
     nx = nom.plant.n
     if K.nstates != nx + (nom.plant.n_w if weights.disturbance_pole is not None else 0):
