@@ -1,0 +1,265 @@
+"""Least squares for B, D and one initial state per segment, (4.12)-(4.22) and (4.33)-(4.36).
+
+Given Â, Ĉ the output of segment γ is linear in θ = [vec(B); vec(D)] (shared) and x_γ (its own initial
+state), (A.3):  y_t = Σ_{τ<t} C A^{t-τ-1} B u_τ + D u_t + C A^t x_γ  (t counted from the segment start).
+
+Map / reduce with the per-segment initial states eliminated (Schur complement of (4.34)):
+
+* map (``regression_stats``): one pass over the raw samples.  In the eigenbasis of Â (A = V Λ V^{-1},
+  distinct eigenvalues) the regressors are fixed linear maps of n*n_u first-order filtered inputs
+  g_{ik}(t) = Σ_τ λ_k^{t-τ-1} u_i(τ) and of the n free responses λ_k^t (real and imaginary parts of one
+  eigenvalue of each complex pair).  The pass keeps only the Gram of a = [g, u, y] over all samples and,
+  per segment, the cross products of the free responses h with a and with themselves: O(n (n n_u + n_u + n_y))
+  numbers per segment.
+* reduce (``merge_regression_stats``): sums / concatenation.
+* solve (``solve_regression``): normal equations of (4.34)/(4.36) with the block-diagonal x_γ part
+  eliminated: (Σ_γ G_ss,γ - G_sx,γ G_xx,γ^{-1} G_xs,γ) θ = Σ_γ b_s,γ - G_sx,γ G_xx,γ^{-1} b_x,γ, then
+  x_γ = G_xx,γ^{-1}(b_x,γ - G_xs,γ θ).  Cost linear in the number of segments.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.signal as ssig
+
+from gt_ident.identifiability import IdentifiabilityError
+
+__all__ = ["ModalBasis", "RegressionSolution", "RegressionStats", "merge_regression_stats",
+           "modal_basis", "regression_stats", "solve_regression"]
+
+_CHUNK = 1 << 15
+
+
+@dataclass(frozen=True)
+class ModalBasis:
+    """Eigen-decomposition of Â used for the filtered regressors (one eigenvalue per complex pair)."""
+
+    lam: np.ndarray          # (n_rep,) complex representative eigenvalues
+    is_real: np.ndarray      # (n_rep,) bool
+    k_maps: np.ndarray       # (n_y, n, n) real: row-coordinates (Re/Im of reps) -> state columns, per output
+    n: int
+
+
+def modal_basis(a: np.ndarray, c: np.ndarray, max_cond: float = 1e10) -> ModalBasis:
+    """Eigenbasis of Â and the maps K_o with  C x_t = Σ_coords r(t) K_o  (see module docstring)."""
+    n = a.shape[0]
+    lam, v = np.linalg.eig(a)
+    scale = max(1.0, float(np.abs(lam).max()))
+    cond = np.linalg.cond(v)
+    if not np.isfinite(cond) or cond > max_cond:
+        raise ValueError(f"Â has (nearly) repeated eigenvalues (eigenvector condition {cond:.1e}): the modal "
+                         "least squares for B, D would be inaccurate; lower the order")
+    w = np.linalg.inv(v)
+    ct = c @ v                                   # (n_y, n) complex
+    reps, real = [], []
+    used = np.zeros(n, dtype=bool)
+    for k in range(n):
+        if used[k]:
+            continue
+        used[k] = True
+        if abs(lam[k].imag) <= 1e-13 * scale:
+            reps.append(k)
+            real.append(True)
+            continue
+        # find the conjugate partner
+        cand = [i for i in range(n) if not used[i]]
+        if not cand:
+            raise ValueError("complex eigenvalue of Â without conjugate partner")
+        p = cand[int(np.argmin([abs(lam[i] - np.conj(lam[k])) for i in cand]))]
+        used[p] = True
+        reps.append(k if lam[k].imag > 0 else p)
+        real.append(False)
+    n_y = c.shape[0]
+    kmap = np.zeros((n_y, n, n))
+    row = 0
+    for k, isr in zip(reps, real):
+        cw = ct[:, k][:, None] * w[k][None, :]  # (n_y, n): C̃_{ok} W_{kj}
+        if isr:
+            kmap[:, row, :] = cw.real
+            row += 1
+        else:
+            kmap[:, row, :] = 2.0 * cw.real
+            kmap[:, row + 1, :] = -2.0 * cw.imag
+            row += 2
+    lam_r = lam[reps].copy()
+    real_a = np.array(real, dtype=bool)
+    lam_r[real_a] = lam_r[real_a].real
+    return ModalBasis(lam=lam_r, is_real=real_a, k_maps=kmap, n=n)
+
+
+@dataclass(frozen=True)
+class RegressionStats:
+    """Sufficient statistics of the B, D, x_γ least squares for a batch of segments.
+
+    ``s_aa`` (q, q): Gram over all samples of a = [g (n*n_u, input-major), u (n_u), y (n_y)];
+    ``s_ha`` (K, n, q) and ``s_hh`` (K, n, n): per segment cross products of the free responses h;
+    ``y_sum`` (K, n_y) and ``lengths`` (K,): per segment output sums and sample counts.
+    """
+
+    s_aa: np.ndarray
+    s_ha: np.ndarray
+    s_hh: np.ndarray
+    y_sum: np.ndarray
+    lengths: np.ndarray
+    n_u: int
+    n_y: int
+
+
+def _real_coords(vals: np.ndarray, is_real: np.ndarray) -> np.ndarray:
+    """Complex per-representative values (..., n_rep) -> real coordinates (..., n)."""
+    parts = []
+    for k, isr in enumerate(is_real):
+        parts.append(vals[..., k].real[..., None])
+        if not isr:
+            parts.append(vals[..., k].imag[..., None])
+    return np.concatenate(parts, axis=-1)
+
+
+def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int,
+                     basis: ModalBasis, chunk: int = _CHUNK) -> RegressionStats:
+    """Map step: one pass over the stacked samples ``z = [u, y]`` (segments given by starts/lengths)."""
+    n_tot, m = z.shape
+    n_y = m - n_u
+    n = basis.n
+    starts = np.asarray(starts, dtype=np.int64)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    if n_tot != int(lengths.sum()) or np.any(starts != np.concatenate(([0], np.cumsum(lengths)[:-1]))):
+        raise ValueError("regression_stats needs the segments stacked end to end")
+    n_seg = starts.size
+    q = n * n_u + n_u + n_y
+    lam = basis.lam
+    n_rep = lam.size
+    logl = np.log(lam.astype(complex))
+    s_aa = np.zeros((q, q))
+    s_ha = np.zeros((n_seg, n, q))
+    s_hh = np.zeros((n_seg, n, n))
+    y_sum = np.zeros((n_seg, n_y))
+    zi = np.zeros((n_rep, 1, n_u), dtype=complex)
+    carry = np.zeros((n_seg, n_rep, n_u), dtype=complex)     # unreset filter value at each segment start
+    seg_of = np.repeat(np.arange(n_seg), lengths)
+    for c0 in range(0, n_tot, chunk):
+        c1 = min(n_tot, c0 + chunk)
+        zc = z[c0:c1]
+        uc = zc[:, :n_u]
+        sid = seg_of[c0:c1]
+        tau = np.arange(c0, c1) - starts[sid]
+        g = np.empty((c1 - c0, n_rep, n_u), dtype=complex)
+        ucc = uc.astype(complex)
+        for k in range(n_rep):
+            out, zi[k] = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], ucc, axis=0, zi=zi[k])
+            g[:, k, :] = out
+        first = np.nonzero(tau == 0)[0]
+        carry[sid[first]] = g[first]
+        pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
+        pw[tau == 0] = 1.0
+        g -= pw[:, :, None] * carry[sid]
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(pw))):
+            raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
+        rg = _real_coords(np.moveaxis(g, 1, 2), basis.is_real)  # (c, n_u, n) input-major
+        rh = _real_coords(pw, basis.is_real)                    # (c, n)
+        a = np.concatenate([rg.reshape(c1 - c0, n_u * n), zc], axis=1)
+        s_aa += a.T @ a
+        segs, where = np.unique(sid, return_index=True)
+        bounds = np.append(where, c1 - c0)
+        if segs.size <= 8:
+            for s, b0, b1 in zip(segs, bounds[:-1], bounds[1:]):
+                s_ha[s] += rh[b0:b1].T @ a[b0:b1]
+                s_hh[s] += rh[b0:b1].T @ rh[b0:b1]
+                y_sum[s] += zc[b0:b1, n_u:].sum(axis=0)
+        else:
+            s_ha[segs] += np.add.reduceat(rh[:, :, None] * a[:, None, :], where, axis=0)
+            s_hh[segs] += np.add.reduceat(rh[:, :, None] * rh[:, None, :], where, axis=0)
+            y_sum[segs] += np.add.reduceat(zc[:, n_u:], where, axis=0)
+    return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
+                           n_u=n_u, n_y=n_y)
+
+
+def merge_regression_stats(parts: list[RegressionStats]) -> RegressionStats:
+    """Reduce step: Grams add up, per-segment blocks are concatenated (segment order is kept)."""
+    if not parts:
+        raise ValueError("nothing to merge")
+    return RegressionStats(s_aa=sum(p.s_aa for p in parts), s_ha=np.concatenate([p.s_ha for p in parts]),
+                           s_hh=np.concatenate([p.s_hh for p in parts]),
+                           y_sum=np.concatenate([p.y_sum for p in parts]),
+                           lengths=np.concatenate([p.lengths for p in parts]), n_u=parts[0].n_u,
+                           n_y=parts[0].n_y)
+
+
+@dataclass(frozen=True)
+class RegressionSolution:
+    """B, D, the initial state of each segment (rows of ``x0``), residual and total sums of squares."""
+
+    b: np.ndarray
+    d: np.ndarray
+    x0: np.ndarray
+    rss: np.ndarray      # per output
+    tss: np.ndarray      # per output, about each segment's mean
+    n_samples: int
+    cond: float          # condition number of the reduced (Schur) normal matrix
+
+
+def _phi_maps(basis: ModalBasis, n_u: int, n_y: int) -> np.ndarray:
+    """P_o (n_y, q_x, p_s): regressor of output o on θ = [vec B; vec D] from the coordinates [g, u]."""
+    n = basis.n
+    q_x = n * n_u + n_u
+    p_s = n * n_u + n_u * n_y
+    p = np.zeros((n_y, q_x, p_s))
+    for o in range(n_y):
+        for i in range(n_u):
+            p[o, i * n:(i + 1) * n, i * n:(i + 1) * n] = basis.k_maps[o]
+            p[o, n * n_u + i, n * n_u + i * n_y + o] = 1.0
+    return p
+
+
+def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-12) -> RegressionSolution:
+    """Solve (4.36) with the x_γ eliminated per segment (Schur complement); linear in the segments."""
+    n, n_u, n_y = basis.n, st.n_u, st.n_y
+    q_x = n * n_u + n_u
+    p_s = n * n_u + n_u * n_y
+    pm = _phi_maps(basis, n_u, n_y)                       # (n_y, q_x, p_s)
+    km = basis.k_maps                                     # (n_y, n, n)
+    sxx = st.s_aa[:q_x, :q_x]
+    sxy = st.s_aa[:q_x, q_x:]
+    g_ss = np.einsum("oai,ab,obj->ij", pm, sxx, pm)
+    b_s = np.einsum("oai,ao->i", pm, sxy)
+    sh_x = st.s_ha[:, :, :q_x]                            # (K, n, q_x)
+    sh_y = st.s_ha[:, :, q_x:]                            # (K, n, n_y)
+    g_xs = np.einsum("orj,kra,oai->kji", km, sh_x, pm)     # (K, n, p_s)
+    g_xx = np.einsum("orj,krs,osl->kjl", km, st.s_hh, km)  # (K, n, n)
+    b_x = np.einsum("orj,kro->kj", km, sh_y)               # (K, n)
+    try:
+        sol = np.linalg.solve(g_xx, np.concatenate([g_xs, b_x[:, :, None]], axis=2))
+    except np.linalg.LinAlgError as exc:
+        raise IdentifiabilityError("a segment's initial state is not determined (segment too short)") from exc
+    kx, ax = sol[:, :, :p_s], sol[:, :, p_s]
+    g_red = g_ss - np.einsum("kji,kjl->il", g_xs, kx)
+    r_red = b_s - np.einsum("kji,kj->i", g_xs, ax)
+    g_red = 0.5 * (g_red + g_red.T)
+    dsc = np.sqrt(np.clip(np.diag(g_red), 0.0, None))
+    if np.any(dsc <= 0.0):
+        raise IdentifiabilityError("B/D regressors vanish: input not exciting (4.34)")
+    gs = g_red / dsc[:, None] / dsc[None, :]
+    ev = np.linalg.eigvalsh(gs)
+    cond = float(ev[-1] / max(ev[0], 1e-300))
+    if ev[0] <= rcond * ev[-1]:
+        raise IdentifiabilityError(f"the reduced regression for B, D is rank deficient (condition {cond:.1e}); "
+                                   "the data do not determine B and D")
+    theta = sla.solve(gs, r_red / dsc, assume_a="pos") / dsc
+    x0 = ax - np.einsum("kji,i->kj", kx, theta)
+    b = theta[: n * n_u].reshape(n_u, n).T
+    d = theta[n * n_u:].reshape(n_u, n_y).T
+    # residual sums of squares per output, from the statistics only
+    yy = np.diag(st.s_aa[q_x:, q_x:])
+    g_ss_o = np.einsum("oai,ab,obj->oij", pm, sxx, pm)
+    b_s_o = np.einsum("oai,ao->oi", pm, sxy)
+    v = np.einsum("orj,kj->kor", km, x0)                       # (K, n_y, n) coordinates of C-free response
+    t1 = -2.0 * np.einsum("kor,kro->o", v, sh_y)
+    t2 = 2.0 * np.einsum("kor,kra,oai,i->o", v, sh_x, pm, theta)
+    t3 = np.einsum("kor,krs,kos->o", v, st.s_hh, v)
+    rss = yy - 2.0 * b_s_o @ theta + np.einsum("i,oij,j->o", theta, g_ss_o, theta) + t1 + t2 + t3
+    rss = np.clip(rss, 0.0, None)
+    tss = yy - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
+    return RegressionSolution(b=b, d=d, x0=x0, rss=rss, tss=np.clip(tss, 0.0, None),
+                              n_samples=int(st.lengths.sum()), cond=cond)
