@@ -70,6 +70,13 @@ class RBFBasis:
         d = w - self.centers
         return (-2.0 / self.sigma**2) * d * np.exp(-(d**2) / self.sigma**2)
 
+    def rho_drho(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(rho(w), d rho / dw) with one evaluation of the exponentials."""
+        w = np.asarray(w, dtype=float).reshape(-1, 1)
+        d = w - self.centers
+        E = np.exp(-(d**2) / self.sigma**2)
+        return E, (-2.0 / self.sigma**2) * d * E
+
     def delta(self, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """delta(w) = rho(w)^T mu, (3.8)."""
         return self.rho(w) @ np.asarray(mu, dtype=float)

@@ -1,0 +1,414 @@
+"""Closed-loop Hammerstein model and its predictor (dissertation 3.3-3.5, eqs. (3.1)-(3.21), (3.29)-(3.31)).
+
+Model M(eta, mu) (3.11), with deviation variables and the operating point u_bar:
+
+    y_hat(t) = q^{-td} B(q)/A(q) delta_w(t),  delta_w(t) = rho(w_hat(t))^T mu      (3.3), (3.8), (3.10)
+    w_hat(t) = f0(u_hat(t))                                                       (3.1)
+    u_hat(t) = u_bar + K(q) (r(t) - y_hat(t)) + u_add(t),   K = D/C known          (3.4)
+
+``r`` is the known excitation that enters the controller error (speed-reference excitation) and
+``u_add`` a known excitation added to the controller output (zero if absent).
+
+Computation. The loop contains the static nonlinearity, so it is not an LTI filter. It is solved
+over the whole record at once: with v = K(r - y) the equations C v - D (r - y) = 0 and
+A y - q^{-td} B h(v) = 0 are a causal (block lower-triangular, banded) nonlinear system in the
+interleaved unknowns [v(0), y(0), v(1), y(1), ...]. Newton's method on it needs one banded
+triangular solve (LAPACK dtbtrs) per step; residuals are FIR filters (scipy.signal.lfilter).
+The same banded Jacobian, at the solution, gives the closed-loop prediction-error gradients of
+Lemma 1 / Lemma 2 ((3.26)-(3.34)): the sensitivity d y_hat / d p solves J dz/dp = -dF/dp, i.e.
+exactly the filtering through the closed-loop relations (3.29)-(3.30) with (3.31), for all
+parameters at once (one right-hand side per parameter). ``simulate_reference`` is the plain
+per-sample recursion, kept as the reference the fast path is tested against.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy.linalg.lapack import dtbtrs
+from scipy.signal import lfilter
+
+from .rbf import RBFBasis
+
+ArrayFn = Callable[[np.ndarray], np.ndarray]
+
+
+class IdentificationError(ValueError):
+    """Raised for data or settings from which no trustworthy Hammerstein model can be built:
+    too short, non-finite, controller output outside the basis grid, not persistently exciting
+    (rank test), unstable/degenerate estimates. A model is never returned in these cases."""
+
+
+@dataclass(frozen=True)
+class KnownLoop:
+    """The known part of the loop: K(q) = D(q)/C(q) in powers of q^{-1} (C monic), f0 and f0'.
+
+    ``num`` = [d_0, d_1, ...], ``den`` = [1, c_1, ...]. Build from python-control with
+    :func:`known_loop_from_tf`.
+    """
+
+    num: np.ndarray
+    den: np.ndarray
+    f0: ArrayFn
+    df0: ArrayFn
+
+    def __post_init__(self) -> None:
+        num = np.atleast_1d(np.asarray(self.num, dtype=float))
+        den = np.atleast_1d(np.asarray(self.den, dtype=float))
+        if den.size == 0 or den[0] == 0 or not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise IdentificationError("controller denominator must be finite with nonzero leading coefficient")
+        num, den = num / den[0], den / den[0]
+        object.__setattr__(self, "num", num)
+        object.__setattr__(self, "den", den)
+
+    @property
+    def strictly_proper(self) -> bool:
+        return bool(self.num[0] == 0.0)
+
+
+def known_loop_from_tf(tf, f0: ArrayFn, df0: ArrayFn) -> KnownLoop:
+    """KnownLoop from a discrete SISO python-control TransferFunction K(z) (e.g. gt_sim c11(dt))."""
+    num = np.atleast_1d(np.squeeze(np.asarray(tf.num[0][0], dtype=float)))
+    den = np.atleast_1d(np.squeeze(np.asarray(tf.den[0][0], dtype=float)))
+    num = np.trim_zeros(num, "f")
+    if num.size == 0:
+        num = np.zeros(1)
+    if num.size > den.size:
+        raise IdentificationError("controller K(z) must be proper")
+    num_q = np.concatenate([np.zeros(den.size - num.size), num])  # divide by z^{deg den}
+    return KnownLoop(num=num_q, den=den, f0=f0, df0=df0)
+
+
+@dataclass(frozen=True)
+class ClosedLoopData:
+    """One identification record. ``y`` is the output deviation (speed minus set point, %),
+    ``u`` the measured controller output, ``r`` the excitation entering the error and ``u_add``
+    the excitation added at the controller output; ``dt`` the sample period (s)."""
+
+    r: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    dt: float
+    u_add: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        arrs = {}
+        for name in ("r", "y", "u"):
+            a = np.asarray(getattr(self, name), dtype=float)
+            if a.ndim != 1:
+                raise IdentificationError(f"{name} must be one-dimensional")
+            arrs[name] = a
+        n = arrs["y"].size
+        ua = np.zeros(n) if self.u_add is None else np.asarray(self.u_add, dtype=float)
+        arrs["u_add"] = ua
+        for name, a in arrs.items():
+            if a.size != n:
+                raise IdentificationError(f"{name} has {a.size} samples, y has {n}")
+            if not np.all(np.isfinite(a)):
+                raise IdentificationError(f"{name} contains NaN or Inf")
+            object.__setattr__(self, name, a)
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise IdentificationError("dt must be positive")
+
+    @property
+    def N(self) -> int:
+        return int(self.y.size)
+
+    def split(self, n_first: int) -> tuple["ClosedLoopData", "ClosedLoopData"]:
+        s1, s2 = slice(0, n_first), slice(n_first, None)
+        return (
+            ClosedLoopData(self.r[s1], self.y[s1], self.u[s1], self.dt, self.u_add[s1]),
+            ClosedLoopData(self.r[s2], self.y[s2], self.u[s2], self.dt, self.u_add[s2]),
+        )
+
+
+@dataclass(frozen=True)
+class HammersteinModel:
+    """Identified closed-loop Hammerstein model: A = 1 + a_1 q^-1 + ..., B = b_0 + ... (3.9),
+    delay ``td``, RBF weights ``mu`` on ``basis`` (delta(w_bar) = 0), operating point ``u_bar``,
+    and the excited range [w_lo, w_hi] of the identification data."""
+
+    a: np.ndarray
+    b: np.ndarray
+    mu: np.ndarray
+    basis: RBFBasis
+    td: int
+    u_bar: float
+    dt: float
+    w_excited: tuple[float, float]
+
+    def __post_init__(self) -> None:
+        for name in ("a", "b", "mu"):
+            object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=float)))
+
+    @property
+    def n_a(self) -> int:
+        return int(self.a.size)
+
+    @property
+    def n_b(self) -> int:
+        return int(self.b.size - 1)
+
+    @property
+    def A(self) -> np.ndarray:
+        return np.concatenate([[1.0], self.a])
+
+    @property
+    def Bd(self) -> np.ndarray:
+        """Numerator including the delay: q^{-td} B(q) as coefficients of q^0, q^-1, ..."""
+        return np.concatenate([np.zeros(self.td), self.b])
+
+    def poles(self) -> np.ndarray:
+        return np.roots(self.A) if self.n_a else np.zeros(0)
+
+    def delta(self, w: np.ndarray) -> np.ndarray:
+        return self.basis.delta(w, self.mu)
+
+    def theta(self) -> np.ndarray:
+        """Non-minimal parameter (3.13): [a, b_0 mu, ..., b_nb mu] (invariant to the gain split)."""
+        return np.concatenate([self.a, np.outer(self.b, self.mu).ravel()])
+
+    def G(self):
+        """G(q) = q^{-td} B/A as a discrete python-control TransferFunction."""
+        import control
+
+        n = max(self.A.size, self.Bd.size)
+        num = np.concatenate([self.Bd, np.zeros(n - self.Bd.size)])
+        den = np.concatenate([self.A, np.zeros(n - self.A.size)])
+        return control.tf(np.trim_zeros(num, "b") if np.any(num) else [0.0], np.trim_zeros(den, "b"), self.dt)
+
+    def with_params(self, a=None, b=None, mu=None) -> "HammersteinModel":
+        return HammersteinModel(
+            a=self.a if a is None else a,
+            b=self.b if b is None else b,
+            mu=self.mu if mu is None else mu,
+            basis=self.basis,
+            td=self.td,
+            u_bar=self.u_bar,
+            dt=self.dt,
+            w_excited=self.w_excited,
+        )
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Closed-loop simulation of (3.11): y_hat, u_hat, w_hat, delta_w = h and g = d h / d v."""
+
+    y: np.ndarray
+    v: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    h: np.ndarray
+    g: np.ndarray
+    newton_steps: int
+    ok: bool
+    band: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
+    order_vy: tuple[int, int] = (0, 1)
+
+
+def _ordering(loop: KnownLoop, td: int, b0: float) -> tuple[int, int]:
+    """Interleave offsets (v, y) that make the Jacobian lower triangular."""
+    if loop.strictly_proper:
+        return (0, 1)  # v(t) needs y up to t-1, y(t) may need v(t)
+    if td >= 1:
+        return (1, 0)  # y(t) needs v up to t-1, v(t) needs y(t)
+    raise IdentificationError("algebraic loop: K(q) has a direct feedthrough and td = 0")
+
+
+def _band(model: HammersteinModel, loop: KnownLoop, g: np.ndarray, order: tuple[int, int]) -> np.ndarray:
+    """Lower band storage ab[i - j, j] = J[i, j] of the Jacobian of the interleaved residual."""
+    n = g.size
+    ov, oy = order
+    c, d = loop.den, loop.num
+    A, Bd = model.A, model.Bd
+    entries: list[tuple[int, int, int, np.ndarray | float]] = []  # (row_off, col_off, lag, value)
+    for i in range(c.size):
+        entries.append((ov, ov, i, c[i]))
+    for k in range(d.size):
+        if d[k] != 0.0:
+            entries.append((ov, oy, k, d[k]))
+    for i in range(A.size):
+        entries.append((oy, oy, i, A[i]))
+    for j in range(Bd.size):
+        if Bd[j] != 0.0:
+            entries.append((oy, ov, j, -Bd[j] * g))
+    kd = max(2 * lag + ro - co for ro, co, lag, _ in entries)
+    ab = np.zeros((kd + 1, 2 * n), order="F")
+    for ro, co, lag, val in entries:
+        diff = 2 * lag + ro - co
+        if diff < 0:
+            raise IdentificationError("non-causal loop ordering")
+        m = n - lag
+        if m <= 0:
+            continue
+        vals = val[:m] if isinstance(val, np.ndarray) else val
+        ab[diff, co : co + 2 * m : 2] += vals
+    return ab
+
+
+def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    x, info = dtbtrs(ab, rhs, uplo="L")
+    if info != 0:
+        raise IdentificationError(f"singular closed-loop Jacobian (dtbtrs info={info})")
+    return x
+
+
+def _eval_static(model: HammersteinModel, loop: KnownLoop, v: np.ndarray, u_add: np.ndarray):
+    u = model.u_bar + v + u_add
+    w = loop.f0(u)
+    R, dR = model.basis.rho_drho(w)
+    h = R @ model.mu
+    g = (dR @ model.mu) * loop.df0(u)
+    return u, w, h, g
+
+
+def simulate(
+    model: HammersteinModel,
+    loop: KnownLoop,
+    r: np.ndarray,
+    u_add: np.ndarray | None = None,
+    warm: Trajectory | None = None,
+    guess: tuple[np.ndarray, np.ndarray] | None = None,
+    tol: float = 1e-10,
+    max_newton: int = 25,
+) -> Trajectory:
+    """Closed-loop simulation of M(eta, mu) (3.11) from zero initial conditions, by Newton's
+    method on the whole record (banded triangular solves). ``warm`` seeds Newton with a nearby
+    trajectory, or ``guess`` = (v, y) directly (e.g. warm + first-order sensitivity prediction).
+    ``ok`` is False if Newton did not converge or the loop diverged."""
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
+    order = _ordering(loop, model.td, model.b[0])
+    ov, oy = order
+    if guess is not None and guess[0].size == n:
+        v, y = np.array(guess[0], dtype=float), np.array(guess[1], dtype=float)
+    elif warm is not None and warm.y.size == n:
+        v, y = warm.v.copy(), warm.y.copy()
+    else:
+        v, y = np.zeros(n), np.zeros(n)
+    C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
+    scale = 1.0 + float(np.max(np.abs(r))) + float(np.max(np.abs(ua)))
+    ok = False
+    steps = 0
+    grow, prev_norm = 0, np.inf
+    with np.errstate(all="ignore"):
+        for steps in range(1, max_newton + 1):
+            u, w, h, g = _eval_static(model, loop, v, ua)
+            F = np.empty(2 * n)
+            F[ov::2] = lfilter(C, [1.0], v) - lfilter(D, [1.0], r - y)
+            F[oy::2] = lfilter(A, [1.0], y) - lfilter(Bd, [1.0], h)
+            if not np.all(np.isfinite(F)):
+                break
+            ab = _band(model, loop, g, order)
+            dz = _solve(ab, -F[:, None])[:, 0]
+            v += dz[ov::2]
+            y += dz[oy::2]
+            if not (np.all(np.isfinite(v)) and np.all(np.isfinite(y))) or np.max(np.abs(y)) > 1e6 * scale:
+                break
+            step_norm = float(np.max(np.abs(dz)))
+            if step_norm <= tol * (scale + np.max(np.abs(y)) + np.max(np.abs(v))):
+                ok = True
+                break
+            grow = grow + 1 if step_norm > prev_norm else 0
+            if grow >= 3:  # Newton diverging: the candidate loop is not well posed
+                break
+            prev_norm = step_norm
+    if ok:
+        u, w, h, g = _eval_static(model, loop, v, ua)
+        ab = _band(model, loop, g, order)
+    else:
+        u = w = h = g = np.full(n, np.nan)
+        ab = np.zeros((0, 0))
+    return Trajectory(y=y, v=v, u=u, w=w, h=h, g=g, newton_steps=steps, ok=ok, band=ab, order_vy=order)
+
+
+def simulate_reference(
+    model: HammersteinModel, loop: KnownLoop, r: np.ndarray, u_add: np.ndarray | None = None
+) -> np.ndarray:
+    """Plain per-sample recursion of (3.11) (slow reference for tests). Returns y_hat."""
+    r = np.asarray(r, dtype=float)
+    n = r.size
+    ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
+    C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
+    v, y, h, e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    vy_first = _ordering(loop, model.td, model.b[0]) == (0, 1)
+
+    def step_v(t: int) -> None:
+        acc = sum(D[k] * e[t - k] for k in range(D.size) if t - k >= 0)
+        acc -= sum(C[i] * v[t - i] for i in range(1, C.size) if t - i >= 0)
+        v[t] = acc
+        u = model.u_bar + v[t] + ua[t]
+        h[t] = float(model.basis.delta(loop.f0(np.array([u])), model.mu)[0])
+
+    def step_y(t: int) -> None:
+        acc = sum(Bd[j] * h[t - j] for j in range(Bd.size) if t - j >= 0)
+        acc -= sum(A[i] * y[t - i] for i in range(1, A.size) if t - i >= 0)
+        y[t] = acc
+        e[t] = r[t] - y[t]
+
+    for t in range(n):
+        if vy_first:
+            e[t] = r[t]  # provisional, D[0] == 0 so unused
+            step_v(t)
+            step_y(t)
+        else:
+            step_y(t)
+            step_v(t)
+    return y
+
+
+def sensitivities(
+    model: HammersteinModel, traj: Trajectory, r: np.ndarray, which: str, with_v: bool = False
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Closed-loop prediction gradients d y_hat / d p (N x n_p), Lemma 1 (3.29)-(3.31) for
+    ``which='mu'`` (columns mu_1..mu_M) and Lemma 2 for ``which='eta'`` (a_1..a_na, b_0..b_nb).
+    Not yet divided by sqrt(N). ``with_v`` also returns d v / d p (controller-output sensitivity)."""
+    if not traj.ok:
+        raise IdentificationError("sensitivities need a converged closed-loop trajectory")
+    n = traj.y.size
+    ov, oy = traj.order_vy
+    if which == "mu":
+        R = model.basis.rho(traj.w)
+        src = lfilter(model.Bd, [1.0], R, axis=0)
+    elif which == "eta":
+        cols = []
+        for i in range(1, model.n_a + 1):
+            cols.append(-np.concatenate([np.zeros(i), traj.y[: n - i]]))
+        for j in range(model.n_b + 1):
+            lag = model.td + j
+            cols.append(np.concatenate([np.zeros(lag), traj.h[: n - lag]]))
+        src = np.column_stack(cols)
+    else:
+        raise ValueError("which must be 'mu' or 'eta'")
+    rhs = np.zeros((2 * n, src.shape[1]), order="F")
+    rhs[oy::2] = src
+    dz = _solve(traj.band, rhs)
+    if with_v:
+        return dz[oy::2], dz[ov::2]
+    return dz[oy::2]
+
+
+def cost(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """V^N = 1/(2N) sum eps^2 (3.21); +inf for a failed simulation."""
+    e = np.asarray(y, dtype=float) - np.asarray(y_hat, dtype=float)
+    if not np.all(np.isfinite(e)):
+        return float("inf")
+    return float(0.5 * np.mean(e**2))
+
+
+def predict(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, check_grid: bool = True) -> Trajectory:
+    """Closed-loop prediction of a (validation) record; raises IdentificationError if the
+    measured u maps outside the model's basis grid (``check_grid``) or the loop diverges."""
+    if check_grid:
+        w = loop.f0(data.u)
+        if not model.basis.covers(w):
+            raise IdentificationError(
+                f"f0(u) spans [{w.min():.4g}, {w.max():.4g}], outside the model grid "
+                f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}]"
+            )
+    traj = simulate(model, loop, data.r, data.u_add)
+    if not traj.ok:
+        raise IdentificationError("closed-loop simulation of the model did not converge")
+    return traj

@@ -1,0 +1,258 @@
+"""Closed-loop Hammerstein identification: initialisation and two-step Levenberg-Marquardt
+(dissertation 3.5.3-3.5.4, eqs. (3.22)-(3.37)).
+
+    fit_hammerstein(data, loop, HammersteinConfig()) -> HammersteinFit
+
+1. Grid m (3.5) over the measured w = f0(u) with a node at w_bar = f0(u_bar), u_bar = mean(u).
+2. High-order least squares theta_0 (n_a*+n_e, n_b*+n_e), rank-one split + delta(w_bar) = 0
+   (3.22)-(3.25); V^N(theta_0) by closed-loop simulation (3.11).
+3. SPA reduction of G(q, eta_0) to (n_a*, n_b*), theta_1 with mu_0 (3.5.3).
+4. Two-step LM (3.35)-(3.36): a step in mu (eta fixed) with Psi_mu (Lemma 1), then a step in eta
+   (mu fixed) with Psi_eta (Lemma 2), both with the closed-loop gradients. The text's update
+   theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
+   with lambda = 1/gamma; lambda is adapted (Marquardt-scaled diagonal, /10 on success, x10 on
+   failure). The mu step is taken in the null space of rho(w_bar)^T so delta(w_bar) = 0 is kept.
+   Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) or after max_iter.
+5. Gain assignment: mu and b are rescaled (product unchanged) so delta has unit least-squares
+   slope in (w - w_bar) over the excited range: delta is then in flow-area units and G carries
+   the plant gain.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import null_space
+
+from .hammerstein import (
+    ClosedLoopData,
+    HammersteinModel,
+    IdentificationError,
+    KnownLoop,
+    Trajectory,
+    cost,
+    sensitivities,
+    simulate,
+)
+from .model_reduction import ReductionError, reduce_plant
+from .oe_init import decompose, excitation_rank_ok, least_squares_theta
+from .rbf import GridError, RBFBasis, make_grid
+
+
+@dataclass(frozen=True)
+class HammersteinConfig:
+    n_a: int = 3
+    n_b: int = 2
+    n_e: int = 5
+    M: int = 9
+    td: int = 1
+    sigma_rel: float = 1.0  # sigma = sigma_rel * grid spacing
+    grid_margin: float = 0.02
+    max_iter: int = 10
+    tol: float = 1e-4  # (3.37)
+    lam0: float = 1e-3
+    max_tries: int = 6
+    excited_quantiles: tuple[float, float] = (0.01, 0.99)
+    min_samples_per_param: int = 8
+    u_range: tuple[float, float] | None = (0.0, 100.0)  # valid domain of f0 (None: unchecked)
+    normalize_gain: bool = True
+
+
+@dataclass(frozen=True)
+class HammersteinFit:
+    model: HammersteinModel  # final (n_a*, n_b*) model
+    model_high: HammersteinModel  # theta_0: high-order initial estimate
+    model_reduced: HammersteinModel  # theta_1: reduced initial estimate
+    V0: float  # V^N(theta_0)
+    V1: float  # V^N(theta_1)
+    cost_history: tuple[float, ...]  # V^N after each iteration (index 0 = theta_1)
+    iterations: int
+    converged: bool
+    timing: dict = field(default_factory=dict)
+
+    @property
+    def V(self) -> float:
+        return self.cost_history[-1]
+
+
+def _check_data(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig) -> None:
+    na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
+    p = na0 + (nb0 + 1) * cfg.M
+    n_min = max(200, cfg.min_samples_per_param * p)
+    if data.N < n_min:
+        raise IdentificationError(f"record too short: {data.N} samples, need >= {n_min} for {p} parameters")
+    if cfg.u_range is not None:
+        lo, hi = cfg.u_range
+        if data.u.min() < lo or data.u.max() > hi:
+            raise IdentificationError(f"u spans [{data.u.min():.4g}, {data.u.max():.4g}], outside f0's domain [{lo}, {hi}]")
+    n_lags = na0 + nb0 + 1
+    exc = data.r + data.u_add
+    if not (excitation_rank_ok(data.r, n_lags) or excitation_rank_ok(data.u_add, n_lags) or excitation_rank_ok(exc, n_lags)):
+        raise IdentificationError(f"excitation is not persistently exciting of order {n_lags}")
+    if np.std(data.y) == 0.0 or np.std(data.u) == 0.0:
+        raise IdentificationError("constant y or u: nothing to identify")
+
+
+def _basis_for(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: RBFBasis | None, u_bar: float) -> RBFBasis:
+    w = loop.f0(data.u)
+    if not np.all(np.isfinite(w)):
+        raise IdentificationError("f0(u) is not finite")
+    if basis is None:
+        try:
+            return make_grid(float(w.min()), float(w.max()), float(loop.f0(np.array([u_bar]))[0]), cfg.M, cfg.sigma_rel, cfg.grid_margin)
+        except GridError as exc:
+            raise IdentificationError(str(exc)) from exc
+    if not basis.covers(w):
+        raise IdentificationError(
+            f"f0(u) spans [{w.min():.4g}, {w.max():.4g}], outside the given grid [{basis.lo:.4g}, {basis.hi:.4g}]"
+        )
+    return basis
+
+
+def _stable(A: np.ndarray) -> bool:
+    return A.size <= 1 or bool(np.all(np.abs(np.roots(A)) < 1.0))
+
+
+class _Timer:
+    def __init__(self) -> None:
+        self.t = {"simulate_s": 0.0, "gradient_s": 0.0, "solve_s": 0.0}
+        self.n_sim = 0
+
+    def sim(self, model, loop, data, warm=None, guess=None) -> Trajectory:
+        t0 = time.perf_counter()
+        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess)
+        self.t["simulate_s"] += time.perf_counter() - t0
+        self.n_sim += 1
+        return tr
+
+    def grad(self, model, traj, data, which):
+        t0 = time.perf_counter()
+        S, Sv = sensitivities(model, traj, data.r, which, with_v=True)
+        self.t["gradient_s"] += time.perf_counter() - t0
+        return S, Sv
+
+
+def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
+    """One LM step in the mu or eta block. Returns (model, traj, V, lam, improved)."""
+    S, Sv = timer.grad(model, traj, data, which)
+    t0 = time.perf_counter()
+    if which == "mu":
+        S, Sv = S @ Z, Sv @ Z
+    J = S
+    E = data.y - traj.y
+    JtJ = J.T @ J
+    grad = J.T @ E
+    dg = np.diag(JtJ).copy()
+    dg[dg <= 0] = 1.0
+    timer.t["solve_s"] += time.perf_counter() - t0
+    for _ in range(cfg.max_tries):
+        t0 = time.perf_counter()
+        try:
+            step = np.linalg.solve(JtJ + lam * np.diag(dg), grad)
+        except np.linalg.LinAlgError:
+            lam *= 10.0
+            continue
+        timer.t["solve_s"] += time.perf_counter() - t0
+        if which == "mu":
+            cand = model.with_params(mu=model.mu + Z @ step)
+        else:
+            na = model.n_a
+            a_new, b_new = model.a + step[:na], model.b + step[na:]
+            if not _stable(np.concatenate([[1.0], a_new])):
+                lam *= 10.0
+                continue
+            cand = model.with_params(a=a_new, b=b_new)
+        # Newton starts from the first-order prediction of the new trajectory
+        tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step))
+        Vc = cost(data.y, tr.y) if tr.ok else float("inf")
+        if Vc < V:
+            return cand, tr, Vc, max(lam / 10.0, 1e-12), True
+        lam *= 10.0
+    return model, traj, V, lam, False
+
+
+def gain_normalized(model: HammersteinModel, v: np.ndarray | None = None) -> HammersteinModel:
+    """Rescale (mu, b) -> (mu/s, b*s), s = least-squares slope of delta in (w - w_bar) over ``v``
+    (default: the model's excited range). The model output is unchanged."""
+    if v is None:
+        v = np.linspace(model.w_excited[0], model.w_excited[1], 201)
+    x = v - model.basis.w_bar
+    s = float(np.dot(model.delta(v), x) / np.dot(x, x))
+    if not np.isfinite(s) or abs(s) < 1e-12:
+        raise IdentificationError("identified nonlinearity has no slope over the excited range")
+    return model.with_params(mu=model.mu / s, b=model.b * s)
+
+
+def fit_hammerstein(
+    data: ClosedLoopData,
+    loop: KnownLoop,
+    cfg: HammersteinConfig = HammersteinConfig(),
+    basis: RBFBasis | None = None,
+    u_bar: float | None = None,
+) -> HammersteinFit:
+    """Identify the closed-loop Hammerstein model (3.11) from one record. Raises
+    IdentificationError for unusable data (see :class:`IdentificationError`)."""
+    t_all = time.perf_counter()
+    _check_data(data, loop, cfg)
+    ub = float(np.mean(data.u)) if u_bar is None else float(u_bar)
+    basis = _basis_for(data, loop, cfg, basis, ub)
+    w_meas = loop.f0(data.u)
+    q = np.quantile(w_meas, cfg.excited_quantiles)
+    w_exc = (float(min(q[0], basis.w_bar)), float(max(q[1], basis.w_bar)))
+    timer = _Timer()
+
+    # -- initialisation (3.5.3)
+    t0 = time.perf_counter()
+    na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
+    R = basis.rho(w_meas)
+    theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td)
+    a0, b0, mu0 = decompose(theta0, na0, nb0, basis)
+    m_high = HammersteinModel(a=a0, b=b0, mu=mu0, basis=basis, td=cfg.td, u_bar=ub, dt=data.dt, w_excited=w_exc)
+    try:
+        A1, B1 = reduce_plant(m_high.A, b0, cfg.n_a, cfg.n_b, R @ mu0, cfg.td)
+    except ReductionError as exc:
+        raise IdentificationError(f"initial high-order estimate cannot be reduced: {exc}") from exc
+    m1 = m_high.with_params(a=A1[1:], b=B1)
+    t_init = time.perf_counter() - t0
+    tr_high = timer.sim(m_high, loop, data)
+    V0 = cost(data.y, tr_high.y) if tr_high.ok else float("inf")
+    tr = timer.sim(m1, loop, data)
+    if not tr.ok:
+        raise IdentificationError("reduced initial model does not give a convergent closed-loop simulation")
+    V = cost(data.y, tr.y)
+    V1 = V
+
+    # -- two-step LM (3.35)-(3.37)
+    Z = null_space(basis.rho(np.array([basis.w_bar])))
+    model = m1
+    lam_mu = lam_eta = cfg.lam0
+    hist = [V]
+    converged = False
+    it = 0
+    for it in range(1, cfg.max_iter + 1):
+        th_prev = model.theta()
+        model, tr, V, lam_mu, ok_mu = _lm_step(model, tr, V, lam_mu, "mu", data, loop, cfg, timer, Z)
+        model, tr, V, lam_eta, ok_eta = _lm_step(model, tr, V, lam_eta, "eta", data, loop, cfg, timer, Z)
+        hist.append(V)
+        rel = np.linalg.norm(model.theta() - th_prev) / max(np.linalg.norm(th_prev), 1e-300)
+        if rel < cfg.tol:
+            converged = True
+            break
+    if cfg.normalize_gain:
+        model = gain_normalized(model)
+        m_high = gain_normalized(m_high)
+        m1 = gain_normalized(m1)
+    timing = dict(timer.t)
+    timing.update(init_s=t_init, total_s=time.perf_counter() - t_all, n_simulations=timer.n_sim)
+    return HammersteinFit(
+        model=model,
+        model_high=m_high,
+        model_reduced=m1,
+        V0=V0,
+        V1=V1,
+        cost_history=tuple(hist),
+        iterations=it,
+        converged=converged,
+        timing=timing,
+    )
