@@ -1,0 +1,147 @@
+"""The family of generalized plants G_l over the load range (dissertation 5.4, Figs 5.4-5.8, Table 5.1).
+
+One contiguous record per load: the first `n_ident` samples identify G_l by COBRA, the rest validate
+it (the model runs through the identification part from x = 0 and only the validation part is
+scored, so no validation output is used).  Scalings: per unit at the operating point, then (by
+default) the output-gain normalisation of generalized_plant.py; `scaling="unit"` keeps physical
+units (means removed only), the baseline that shows what the scaling buys.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .cobra import CobraError, cobra, cross_covariance, validation_fit
+from .generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
+                                ScalingSchedule, freq_response, normalise_output_gains,
+                                per_unit_scaling, unit_scaling)
+
+Array = np.ndarray
+
+
+@dataclass(frozen=True)
+class IdentSettings:
+    order: int = 6
+    lag_window: tuple[int, int] = (-100, 100)
+    block_rows: int = 10
+    n_ident: int = 1500
+    feedthrough: bool = True
+    bd: str = "covariance"
+    scaling: str = "per_unit"          # "per_unit" or "unit"
+    normalise_gains: bool = True
+
+
+def make_scaling(signals: PhysicalSignals, n_ident: int, kind: str,
+                 partition: Partition = Partition()) -> OperatingPointScaling:
+    eta, nu = signals.eta[:n_ident], signals.nu[:n_ident]
+    if kind == "per_unit":
+        return per_unit_scaling(signals.omega_bar, eta, nu, signals.u_operating, signals.z_reference,
+                                signals.omega_max, partition)
+    if kind == "unit":
+        return unit_scaling(signals.omega_bar, eta, nu, partition)
+    raise CobraError(f"scaling must be 'per_unit' or 'unit', got {kind!r}")
+
+
+def identify_generalized_plant(signals: PhysicalSignals, settings: IdentSettings = IdentSettings(),
+                               partition: Partition = Partition()) -> GeneralizedPlant:
+    """COBRA model of one operating point with its scaling and validation fit (Figs 5.4-5.6)."""
+    n_id = int(settings.n_ident)
+    n_tot = signals.eta.shape[0]
+    if n_id >= n_tot:
+        raise CobraError(f"n_ident={n_id} leaves no validation samples (record has {n_tot})")
+    sc = make_scaling(signals, n_id, settings.scaling, partition)
+    eta_g, nu_g = sc.scale_eta(signals.eta), sc.scale_nu(signals.nu)
+    res = cobra(eta_g[:n_id], nu_g[:n_id], settings.order, lag_window=settings.lag_window,
+                block_rows=settings.block_rows, dt=signals.dt, feedthrough=settings.feedthrough,
+                bd=settings.bd)
+    fit, _ = validation_fit(res.system, eta_g[n_id:], nu_g[n_id:], eta_before=eta_g[:n_id])
+    plant = GeneralizedPlant(
+        system=res.system, partition=partition, scaling=sc, order=res.order,
+        lag_window=res.lag_window, block_rows=res.block_rows,
+        fit_z=tuple(float(f) for f in fit[partition.z]), fit_y=tuple(float(f) for f in fit[partition.y]),
+        stable=res.stable, max_abs_eig=res.max_abs_eig,
+        singular_values=tuple(float(s) for s in res.singular_values[:20]))
+    if settings.normalise_gains:
+        plant = normalise_output_gains(plant)
+    return plant
+
+
+def identify_family(records: Mapping[float, PhysicalSignals], settings: IdentSettings = IdentSettings(),
+                    ) -> tuple[GeneralizedPlant, ...]:
+    """G_l for every load of `records` (key: nominal load fraction), sorted by decreasing load."""
+    return tuple(identify_generalized_plant(records[k], settings) for k in sorted(records, reverse=True))
+
+
+# ------------------------------------------------------------------------------ analysis
+def eigenvalue_table(plants: Sequence[GeneralizedPlant]) -> Array:
+    """Table 5.1: rows = plants, columns = |lambda(A)| sorted ascending."""
+    return np.array([np.sort(np.abs(np.linalg.eigvals(p.A))) for p in plants])
+
+
+def step_w_to_z(plant: GeneralizedPlant, n_steps: int = 200, physical: bool = False) -> Array:
+    """Step response from w to z (Fig. 5.7), shape (n_steps, n_z); scaled unless physical=True."""
+    sys = plant.physical_system() if physical else plant.system
+    p = plant.partition
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+    b, c, d = B[:, p.w].sum(axis=1), C[p.z], D[p.z, p.w].sum(axis=1)
+    x = np.zeros(A.shape[0])
+    out = np.empty((n_steps, p.n_z))
+    for k in range(n_steps):
+        out[k] = c @ x + d
+        x = A @ x + b
+    return out
+
+
+def sensitivity_w_to_z(plant: GeneralizedPlant, omega: Array, physical: bool = False) -> Array:
+    """|G_zw(e^{j omega})| (Fig. 5.8), shape (len(omega), n_z)."""
+    sys = plant.physical_system() if physical else plant.system
+    p = plant.partition
+    return np.abs(freq_response(sys, omega)[:, p.z, p.w][:, :, 0])
+
+
+def peak_spread(plants: Sequence[GeneralizedPlant], physical: bool = False, n_steps: int = 200) -> Array:
+    """Per z channel: max/min over the family of the step-response peak |z| (1 = identical)."""
+    peaks = np.array([np.abs(step_w_to_z(p, n_steps, physical)).max(axis=0) for p in plants])
+    return peaks.max(axis=0) / peaks.min(axis=0)
+
+
+def sensitivity_spread(plants: Sequence[GeneralizedPlant], physical: bool = False,
+                       omega: Array | None = None) -> Array:
+    """Per z channel: max over frequency of the family's std of |G_zw(e^{j omega})|, divided by the
+    peak of the family-mean curve (0 = identical curves; c for curves that differ only by gains with
+    coefficient of variation c).  Not in log scale, so notches do not dominate."""
+    om = np.logspace(-3, np.log10(np.pi), 200) if omega is None else omega
+    mags = np.array([sensitivity_w_to_z(p, om, physical) for p in plants])     # (L, F, n_z)
+    return mags.std(axis=0).max(axis=0) / mags.mean(axis=0).max(axis=0)
+
+
+def lag_window_study(signals: PhysicalSignals, windows: Sequence[tuple[int, int]],
+                     settings: IdentSettings = IdentSettings()) -> tuple[tuple[tuple[int, int], bool, float, float], ...]:
+    """For each lag window: (window, stable, max|lambda|, mean z fit %) — the 5.4.1 window choice."""
+    out = []
+    for win in windows:
+        s = IdentSettings(**{**settings.__dict__, "lag_window": tuple(win)})
+        try:
+            g = identify_generalized_plant(signals, s)
+            out.append((tuple(win), g.stable, g.max_abs_eig, float(np.mean(g.fit_z))))
+        except CobraError:
+            out.append((tuple(win), False, float("nan"), float("nan")))
+    return tuple(out)
+
+
+def covariance_envelope(signals: PhysicalSignals, max_lag: int, n_ident: int = 1500,
+                        scaling: str = "per_unit") -> tuple[Array, Array]:
+    """Fig. 5.3: lags and max_{i,k} |R_nu_xi(tau)_{ik}| (scaled signals, xi = eta) for |tau| <= max_lag."""
+    sc = make_scaling(signals, n_ident, scaling)
+    eta_g = sc.scale_eta(signals.eta[:n_ident])
+    nu_g = sc.scale_nu(signals.nu[:n_ident])
+    xi = eta_g - eta_g.mean(axis=0)
+    r = cross_covariance(nu_g, xi, -max_lag, max_lag, common=False)
+    r = r / (nu_g.std(axis=0)[None, :, None] * xi.std(axis=0)[None, None, :])
+    return np.arange(-max_lag, max_lag + 1), np.abs(r).max(axis=(1, 2))
+
+
+def schedule_from(plants: Sequence[GeneralizedPlant]) -> ScalingSchedule:
+    return ScalingSchedule.from_plants(plants)
