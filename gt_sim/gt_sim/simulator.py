@@ -222,6 +222,21 @@ class Simulator:
     def trim_point(self) -> TrimPoint:
         return self._trim
 
+    @property
+    def excitation(self) -> ExcitationConfig:
+        """The excitation now in force."""
+        return self._exc
+
+    @property
+    def contamination(self) -> Contamination | None:
+        """The valve contamination now in force (None = healthy; a pending onset is not yet in force)."""
+        return self._cont
+
+    @property
+    def load_setpoint(self) -> float:
+        """The load set point Omega-bar the simulator is moving to (step or ramp target)."""
+        return self._load_target
+
     def reset(self) -> None:
         """Start at the trimmed steady state at config.load_fraction, t = 0, k = 0, fresh seeds."""
         cfg = self.config
@@ -424,6 +439,7 @@ class Simulator:
         pos, fs, theta, wa_l, sh, tc = self._pos, self._fs, self._theta, self._wa_l, self._sh, self._tc
         ring, ri, nd = self._ring, self._ri, self._nd
         k_wf, wf_nl, k_t, d_t, k_a = tp.k_wf, tp.wf_noload, tp.k_torque, tp.d_turb, tp.k_air_torque
+        g_t = tp.torque_exp
         d_l, inv_m = tp.d_load, h / tp.m_s
         wa_min = tp.wa_min
         wa_span = (1.0 - wa_min) / (vmax - vmin)
@@ -445,7 +461,8 @@ class Simulator:
             theta += a_v * (th_c - theta)
             wa = n * (wa_min + wa_span * (theta - vmin))
             wa_l += a_cd * (wa - wa_l)
-            tau_m = k_t * (wf - wf_nl) + d_t * (1.0 - n) + k_a * (1.0 - wa_l)
+            dwf = wf - wf_nl
+            tau_m = (k_t * dwf ** g_t if dwf > 0.0 else 0.0) + d_t * (1.0 - n) + k_a * (1.0 - wa_l)
             n += inv_m * (tau_m - p_d * (1.0 + d_l * (n - 1.0)) / n)
             t5 = t5b + t5g * (wf / wa_l) ** t5x
             sh += a_sh * (t5 - sh)

@@ -7,7 +7,10 @@ turbines"; here with an island-mode generator load):
       -> fuel flow Wf [pu] = k_wf * w
     VIGV command -> actuator lag -> airflow Wa = N (wa_min + (1 - wa_min) g), g = opening 0..1
       -> compressor-discharge lag
-    torque  tau_m = k_t (Wf - wf_nl) + d_t (1 - N) + k_a (1 - Wa)           [pu]
+    torque  tau_m = k_t (Wf - wf_nl)^gamma + d_t (1 - N) + k_a (1 - Wa)     [pu]
+            (gamma > 1: part-load thermal efficiency falls, so the fuel->torque gain
+            rises with load; together with the equal-percentage valve this makes the loop
+            gains vary markedly over 0.4..0.9, the nonlinearity chapter 5's scalings absorb)
     shaft   M dN/dt = tau_m - P_e / N,   P_e = P_d (1 + d_l (N - 1))         [pu, P_d demand]
     T5      T5 = t5_base + t5_gain (Wf / Wa)^t5_exp                         [K]
             measured through radiation shield (k4 + k5/(tau_sh s + 1)) and thermocouple lag
@@ -40,9 +43,10 @@ class TurbineParams:
     m_s: float = 7.0                   # 2H, shaft + generator inertia [s]
     d_turb: float = 0.5                # Rowen's speed term in the torque [pu/pu]
     d_load: float = 1.0                # load-frequency dependence [pu/pu]
-    k_wf: float = 2.32                 # fuel flow [pu] per unit effective flow area
+    k_wf: float = 2.843                # fuel flow [pu] per unit effective flow area
     wf_noload: float = 0.23            # no-load fuel flow [pu]
-    k_torque: float = 1.3              # torque per fuel above no-load [pu/pu]
+    k_torque: float = 1.48             # torque per (fuel above no-load)^gamma [pu]
+    torque_exp: float = 1.5            # gamma
     k_air_torque: float = 0.1          # torque gain when airflow (compressor work) drops [pu/pu]
     tau_fuel_s: float = 0.4            # fuel-system lag
     combustor_delay_s: float = 0.05    # combustion + transport delay
@@ -64,7 +68,7 @@ class TurbineParams:
     sched_deg_at_04: float = 18.0      # VIGV schedule below 50 % load (linear in load fraction)
     sched_deg_per_load: float = 60.0
     t5_ref_at_05: float = 0.0          # 0 -> continuous with the schedule at 50 % (computed)
-    t5_ref_per_load: float = 150.0     # K per unit load fraction above 50 %
+    t5_ref_per_load: float = 70.0      # K per unit load fraction above 50 %
     regulate_above: float = 0.5
     regulate_hysteresis: float = 0.01
     tau_load_filter_s: float = 20.0    # filter on Ω̄ for schedule / T5 reference
@@ -78,6 +82,8 @@ class TurbineParams:
                      "tau_cd_s", "tau_tc_s", "tau_shield_s", "tau_load_filter_s", "lube_nominal_kpa"):
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"TurbineParams.{name} must be > 0")
+        if self.torque_exp < 1.0:
+            raise ValueError("TurbineParams.torque_exp must be >= 1")
         if self.combustor_delay_s < 0.0:
             raise ValueError("TurbineParams.combustor_delay_s must be >= 0")
         if not (0.0 < self.wa_min < 1.0):
@@ -91,8 +97,8 @@ class TurbineParams:
         return n * (self.wa_min + (1.0 - self.wa_min) * g)
 
     def torque(self, wf: float, n: float, wa: float) -> float:
-        return (self.k_torque * (wf - self.wf_noload) + self.d_turb * (1.0 - n)
-                + self.k_air_torque * (1.0 - wa))
+        return (self.k_torque * max(wf - self.wf_noload, 0.0) ** self.torque_exp
+                + self.d_turb * (1.0 - n) + self.k_air_torque * (1.0 - wa))
 
     def t5(self, wf: float, wa: float) -> float:
         phi = max(wf, 1e-6) / max(wa, 1e-6)
@@ -118,8 +124,11 @@ class TurbineParams:
         return self.t5(wf, wa)
 
     def _wf_for_load(self, load: float, wa: float) -> float:
-        # steady state at N = 1: k_t (Wf - wf_nl) + k_a (1 - Wa) = P_e = load
-        return self.wf_noload + (load - self.k_air_torque * (1.0 - wa)) / self.k_torque
+        # steady state at N = 1: k_t (Wf - wf_nl)^gamma + k_a (1 - Wa) = P_e = load
+        p = load - self.k_air_torque * (1.0 - wa)
+        if p <= 0.0:
+            raise ValueError(f"load {load} below the no-load torque of the engine")
+        return self.wf_noload + (p / self.k_torque) ** (1.0 / self.torque_exp)
 
 
 DEFAULT_TURBINE = TurbineParams()
