@@ -68,7 +68,11 @@ class ControllerRuntime:
 
     # ---------------------------------------------------------------- stepping
     def step(self, y: Sequence[float]) -> tuple[float, ...]:
-        """One controller update; returns the additive command u (saturated and rate limited)."""
+        """One controller update; returns the additive command u (saturated and rate limited).
+
+        Raises ValueError (state untouched) on a non-finite or wrongly sized measurement."""
+        if len(y) != self.m or not all(math.isfinite(v) for v in y):
+            raise ValueError(f"measurement must be {self.m} finite value(s), got {tuple(y)}")
         yg = [(y[j] - self._y_bar[j]) * self._inv_wy[j] for j in range(self.m)]
         x = self.x
         v = [sum(c * xi for c, xi in zip(Cr, x)) + sum(d * yj for d, yj in zip(Dr, yg))
@@ -89,7 +93,8 @@ class ControllerRuntime:
             t = min(max(t, self.u_min[i]), self.u_max[i])
             prev = self.u[i]
             d = self.du_max[i]
-            t = min(max(t, prev - d), prev + d)
+            if abs(t - prev) > d * (1.0 + 1e-9):      # (tolerance: a ramp lands exactly on t)
+                t = prev + d if t > prev else prev - d
             out.append(t)
         self.u = out
         return tuple(out)
