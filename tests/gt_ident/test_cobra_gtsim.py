@@ -1,0 +1,127 @@
+"""The 5.4 family experiment on the gt_sim turbine: Omega_bar = 0.9 ... 0.4, T_s = 0.25 s, 3000 samples
+(1500 identification, 1500 validation), ~5 % uniform excitation on both controller outputs and the load.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+try:
+    from gt_sim.excitation import ExcitationConfig
+    from gt_sim.simulator import SimConfig, simulate
+except ImportError as exc:  # pragma: no cover - only when the simulator package is missing
+    pytest.skip(f"gt_sim not importable: {exc}", allow_module_level=True)
+
+from gt_ident.cobra import CobraError
+from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals
+from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,
+                                   identify_generalized_plant, lag_window_study, peak_spread,
+                                   sensitivity_spread, step_w_to_z)
+from gt_ident.generalized_plant import GeneralizedPlantError, ScalingSchedule, signals_from_record
+
+
+@pytest.fixture(scope="module")
+def signals():
+    return family_signals(FAMILY_LOADS, seed=0)
+
+
+@pytest.fixture(scope="module")
+def family(signals):
+    fam = {n: identify_family(signals, IdentSettings(order=n)) for n in (4, 5, 6)}
+    fam["raw"] = identify_family(signals, IdentSettings(order=6, scaling="unit", normalise_gains=False))
+    fam["per_unit"] = identify_family(signals, IdentSettings(order=6, normalise_gains=False))
+    return fam
+
+
+def test_experiment_matches_section_5_4(signals):
+    assert sorted(signals, reverse=True) == list(FAMILY_LOADS)
+    for load, s in signals.items():
+        assert s.dt == 0.25 and s.eta.shape == (3000, 3) and s.nu.shape == (3000, 5)
+        assert s.omega_bar == pytest.approx(load, abs=0.02)
+        # ~5 % uniform excitation: half-width / steady value of the fuel and VIGV commands, load / Omega_max
+        half = np.abs(s.eta).max(axis=0)
+        np.testing.assert_allclose(half[1:] / np.abs(s.u_operating), 0.05, rtol=0.05)
+        assert half[0] / s.omega_max == pytest.approx(0.05, rel=0.05)
+
+
+def test_every_model_stable_and_order_6_fits_best(family):
+    for n in (4, 5, 6):
+        assert all(g.stable and g.max_abs_eig < 1.0 for g in family[n]), n
+    fit6 = np.array([g.fit_z for g in family[6]])
+    fit4 = np.array([g.fit_z for g in family[4]])
+    assert np.all(fit6[:, 0] > 75.0), fit6          # z1 speed error, Figs 5.4-5.6
+    assert np.all(fit6[:, 1] > 65.0), fit6          # z2 T5 error
+    assert fit6.mean() > fit4.mean() + 5.0, (fit6.mean(), fit4.mean())
+    table = eigenvalue_table(family[6])             # Table 5.1
+    assert table.shape == (6, 6) and np.all(table < 1.0) and np.all(table[:, -1] > 0.5)
+
+
+def test_scaling_makes_the_family_alike(family):
+    """Fig. 5.7 / 5.8 claim: after Pi_I, Pi_O the family is alike; without scaling it is not."""
+    scaled, raw = family[6], family["raw"]
+    peaks_s, peaks_r = peak_spread(scaled), peak_spread(raw, physical=True)
+    assert np.all(peaks_s < 1.25), peaks_s
+    assert peaks_r[1] > 1.8 and peaks_r[0] > 1.3, peaks_r
+    assert np.all(peaks_s - 1.0 < 0.4 * (peaks_r - 1.0)), (peaks_s, peaks_r)
+    sens_s, sens_r = sensitivity_spread(scaled), sensitivity_spread(raw, physical=True)
+    assert np.all(sens_s < sens_r) and sens_s[1] < 0.7 * sens_r[1], (sens_s, sens_r)
+
+
+def test_scaling_schedule_predicts_held_out_loads(family):
+    """W_I, W_O as static functions of Omega_bar: built from 0.9, 0.7, 0.5, 0.4, used at 0.8 and 0.6.
+
+    Held-out peaks within 20 % of the family mean (the unscaled family spans a factor > 1.8 in z2).
+    The largest miss is z2 at 0.6, interpolated across the T5-regulation switch at 50 % load.
+    """
+    fit_loads = (0.9, 0.7, 0.5, 0.4)
+    sched = ScalingSchedule.from_plants([g for g in family[6] if round(g.omega_bar, 1) in fit_loads])
+    ref = np.array([np.abs(step_w_to_z(g)).max(axis=0) for g in family[6]]).mean(axis=0)
+    for g in family["per_unit"]:
+        if round(g.omega_bar, 1) in (0.8, 0.6):
+            peak = np.abs(step_w_to_z(g.rescaled(sched.at(g.omega_bar)))).max(axis=0)
+            np.testing.assert_allclose(peak, ref, rtol=0.2, err_msg=f"load {g.omega_bar}")
+
+
+def test_partition_and_message_fields(family):
+    g = family[6][3]
+    assert round(g.omega_bar, 1) == 0.6 and g.order == 6 and g.lag_window == (-100, 100)
+    b = g.blocks()
+    assert b["B1"].shape == (6, 1) and b["B2"].shape == (6, 2) and b["C1"].shape == (2, 6) \
+        and b["C2"].shape == (3, 6)
+    assert g.dt == 0.25 and len(g.fit_z) == 2 and len(g.fit_y) == 3
+    assert g.scaling.W_I.shape == (3, 3) and g.scaling.W_O.shape == (5, 5)
+
+
+def test_lag_window_study_reported(signals):
+    rows = lag_window_study(signals[0.4], [(-100, 100), (-400, 400)])
+    (w1, st1, eig1, fit1), (w2, st2, eig2, fit2) = rows
+    assert w1 == (-100, 100) and st1 and eig1 < 1.0 and fit1 > 70.0
+    assert w2 == (-400, 400) and np.isfinite(eig2)
+
+
+def _record(fraction=0.6, **exc):
+    cfg = SimConfig(sample_rate_hz=4.0, load_fraction=fraction, seed=3, excitation=ExcitationConfig(**exc))
+    return simulate(cfg, 3000)
+
+
+def test_no_excitation_gives_error_not_model():
+    s = signals_from_record(_record())
+    with pytest.raises(CobraError, match="no excitation"):
+        identify_generalized_plant(s)
+    # load disturbance off only: w not excited -> error too
+    s = signals_from_record(_record(fuel=0.05, vigv=0.05))
+    with pytest.raises(CobraError, match="excitation|not excited"):
+        identify_generalized_plant(s)
+
+
+def test_nan_and_short_records_rejected():
+    rec = _record(fuel=0.05, vigv=0.05, load=0.05)
+    t5 = rec.t5.copy()
+    t5[1234] = np.nan
+    with pytest.raises(GeneralizedPlantError, match="NaN"):
+        signals_from_record(dataclasses.replace(rec, t5=t5))
+    s = signals_from_record(rec, stop=400)
+    with pytest.raises(CobraError, match="too few samples"):
+        identify_generalized_plant(s, IdentSettings(n_ident=200))
