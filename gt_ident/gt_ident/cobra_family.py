@@ -145,3 +145,35 @@ def covariance_envelope(signals: PhysicalSignals, max_lag: int, n_ident: int = 1
 
 def schedule_from(plants: Sequence[GeneralizedPlant]) -> ScalingSchedule:
     return ScalingSchedule.from_plants(plants)
+
+
+@dataclass(frozen=True)
+class MethodComparison:
+    """COBRA against an open-loop subspace method on the same (eta, nu) data of one load."""
+
+    omega_bar: float
+    method: str
+    order: int
+    fit_z_cobra: tuple[float, ...]
+    fit_z_open_loop: tuple[float, ...]
+    max_abs_eig_cobra: float
+    max_abs_eig_open_loop: float
+
+
+def open_loop_comparison(signals: PhysicalSignals, settings: IdentSettings = IdentSettings(),
+                         method: str = "moesp", rows: int = 10) -> MethodComparison:
+    """Identify the same scaled (eta, nu) by COBRA and by gt_ident.ssi (MOESP / N4SID, past inputs
+    and outputs as instruments) and score both on the validation half (same rule as COBRA's fit)."""
+    from .ssi import identify
+
+    g = identify_generalized_plant(signals, settings)
+    sc = make_scaling(signals, settings.n_ident, settings.scaling)
+    eta_g, nu_g = sc.scale_eta(signals.eta), sc.scale_nu(signals.nu)
+    n_id = settings.n_ident
+    res = identify(eta_g[:n_id], nu_g[:n_id], order=settings.order, rows=rows, method=method, dt=signals.dt)
+    fit, _ = validation_fit(res.sys, eta_g[n_id:], nu_g[n_id:], eta_before=eta_g[:n_id])
+    p = g.partition
+    return MethodComparison(
+        omega_bar=g.omega_bar, method=method, order=settings.order, fit_z_cobra=g.fit_z,
+        fit_z_open_loop=tuple(float(f) for f in fit[p.z]), max_abs_eig_cobra=g.max_abs_eig,
+        max_abs_eig_open_loop=float(np.max(np.abs(np.linalg.eigvals(np.asarray(res.sys.A))))))

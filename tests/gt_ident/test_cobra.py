@@ -156,3 +156,27 @@ def test_order_beyond_rank_and_bad_settings(clean):
         cobra(eta, nu, 6, block_rows=1)
     with pytest.raises(CobraError, match="lengths differ"):
         cobra(eta, nu[:-1], 6)
+
+
+# ------------------------------------------------------ against open-loop subspace (MOESP / N4SID)
+def test_bias_against_open_loop_subspace_on_same_closed_loop_data(loop):
+    """Same closed-loop data, eta = [w; u] exogenous: mean relative frequency-response error against
+    the exact G0.  Measured (N=1500, 6 seeds, noise 0.02): COBRA 0.087, MOESP 0.065, N4SID 0.064; at
+    N=30000: COBRA 0.018, MOESP 0.026, i.e. no systematic bias for either (PO-MOESP's past-output instruments are also valid
+    here because eta is not fed back); COBRA's finite-sample error is somewhat larger."""
+    from gt_ident.ssi import identify
+
+    truth = loop.generalized_plant()
+    errs = {"cobra": [], "moesp": [], "n4sid": []}
+    for seed in range(6):
+        eta, nu = simulate_loop(loop, 1500, seed=seed, meas_noise=0.02, proc_noise=0.02)
+        errs["cobra"].append(_rel_freq_error(cobra(eta, nu, 6).system, truth))
+        for m in ("moesp", "n4sid"):
+            errs[m].append(_rel_freq_error(identify(eta, nu, order=6, rows=10, method=m).sys, truth))
+    mean = {k: float(np.mean(v)) for k, v in errs.items()}
+    assert mean["cobra"] < 0.12 and mean["moesp"] < 0.12, mean
+    assert mean["cobra"] - mean["moesp"] < 0.04, mean
+    eta, nu = simulate_loop(loop, 30000, seed=99, meas_noise=0.02, proc_noise=0.02)
+    big_c = _rel_freq_error(cobra(eta, nu, 6).system, truth)
+    big_m = _rel_freq_error(identify(eta, nu, order=6, rows=10, method="moesp").sys, truth)
+    assert big_c < 0.04 and big_m < 0.04, (big_c, big_m)

@@ -125,3 +125,16 @@ def test_nan_and_short_records_rejected():
     s = signals_from_record(rec, stop=400)
     with pytest.raises(CobraError, match="too few samples"):
         identify_generalized_plant(s, IdentSettings(n_ident=200))
+
+
+def test_cobra_against_open_loop_subspace_on_gt_sim(signals):
+    """Same closed-loop turbine data: COBRA vs MOESP / N4SID (gt_ident.ssi) on (eta, nu), n = 6,
+    validation fit of z.  Measured (seed 0): COBRA mean z fit ~92/82 %, MOESP ~91/81 %."""
+    from gt_ident.cobra_family import open_loop_comparison
+
+    for method in ("moesp", "n4sid"):
+        rows = [open_loop_comparison(signals[L], IdentSettings(order=6), method) for L in (0.9, 0.6, 0.4)]
+        c = np.array([r.fit_z_cobra for r in rows])
+        o = np.array([r.fit_z_open_loop for r in rows])
+        assert np.all(np.isfinite(o)) and all(r.max_abs_eig_cobra < 1.0 for r in rows)
+        assert c.mean() > o.mean() - 3.0, (method, c, o)
