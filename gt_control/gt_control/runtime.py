@@ -15,6 +15,7 @@ No anti-windup: saturation and rate limit are safety limits, and the supervisor 
 from __future__ import annotations
 
 import math
+from operator import mul
 from typing import Sequence
 
 import control
@@ -41,10 +42,8 @@ class ControllerRuntime:
         if any(not (lo < 0.0 < hi) for lo, hi in zip(u_min, u_max)) or \
                 any(not (r > 0) for r in rate_max):
             raise ValueError("need u_min < 0 < u_max (additive command) and rate_max > 0")
-        self._A = [list(map(float, r)) for r in A]
-        self._B = [list(map(float, r)) for r in B]
-        self._C = [list(map(float, r)) for r in C]
-        self._D = [list(map(float, r)) for r in D]
+        self._AB = [list(map(float, r)) for r in np.hstack([A, B])]   # x+ = [A B] [x; y_g]
+        self._CD = [list(map(float, r)) for r in np.hstack([C, D])]   # v  = [C D] [x; y_g]
         self.u_min = tuple(u_min)
         self.u_max = tuple(float(v) for v in u_max)
         self.du_max = tuple(float(r) * self.dt for r in rate_max)
@@ -73,12 +72,9 @@ class ControllerRuntime:
         Raises ValueError (state untouched) on a non-finite or wrongly sized measurement."""
         if len(y) != self.m or not all(math.isfinite(v) for v in y):
             raise ValueError(f"measurement must be {self.m} finite value(s), got {tuple(y)}")
-        yg = [(y[j] - self._y_bar[j]) * self._inv_wy[j] for j in range(self.m)]
-        x = self.x
-        v = [sum(c * xi for c, xi in zip(Cr, x)) + sum(d * yj for d, yj in zip(Dr, yg))
-             for Cr, Dr in zip(self._C, self._D)]
-        self.x = [sum(a * xi for a, xi in zip(Ar, x)) + sum(b * yj for b, yj in zip(Br, yg))
-                  for Ar, Br in zip(self._A, self._B)]
+        xy = self.x + [(y[j] - self._y_bar[j]) * self._inv_wy[j] for j in range(self.m)]
+        v = [sum(map(mul, r, xy)) for r in self._CD]
+        self.x = [sum(map(mul, r, xy)) for r in self._AB]
         return self._limit([g * vi for g, vi in zip(self._gain, v)])
 
     def ramp_to_zero(self) -> tuple[float, ...]:

@@ -16,6 +16,8 @@ sigma is absorbed into the output map Pi_I of (5.8): the runtime applies u = W_u
 """
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -180,34 +182,37 @@ class Schedule:
                 raise ValueError(f"schedule {name} must have {L} rows")
         if np.any(np.asarray(self.w_y) == 0) or np.any(np.asarray(self.w_u) == 0):
             raise ValueError("scalings W_y, W_u must be non-zero")
+        # plain-Python copies for a fast ``at`` (called once per controller step)
+        rows = tuple(tuple(tuple(float(v) for v in np.asarray(getattr(self, n), float)[i])
+                           for n in ("sigma", "y_bar", "w_y", "w_u")) for i in range(L))
+        object.__setattr__(self, "_om", [float(v) for v in om])
+        object.__setattr__(self, "_en", [bool(v) for v in np.asarray(self.enabled)])
+        object.__setattr__(self, "_rows", rows)
 
     @property
     def range(self) -> tuple[float, float]:
         return float(self.omega[0]), float(self.omega[-1])
 
     def at(self, omega_bar: float) -> ScheduledPoint | None:
-        if not np.isfinite(omega_bar):
+        if not math.isfinite(omega_bar):
             return None
-        lo, hi = self.range
+        om, lo, hi = self._om, self._om[0], self._om[-1]
         if omega_bar < lo - self.margin or omega_bar > hi + self.margin:
             return None
         x = min(max(omega_bar, lo), hi)
-        om = self.omega
-        j = int(np.searchsorted(om, x, side="right")) - 1
-        j = min(max(j, 0), om.size - 1)
-        if om[j] == x or j == om.size - 1:
+        j = bisect.bisect_right(om, x) - 1
+        j = min(max(j, 0), len(om) - 1)
+        if om[j] == x or j == len(om) - 1:
             i0 = i1 = j
             f = 0.0
         else:
             i0, i1 = j, j + 1
             f = (x - om[i0]) / (om[i1] - om[i0])
-        if not (self.enabled[i0] and self.enabled[i1]):
+        if not (self._en[i0] and self._en[i1]):
             return None
-
-        def lerp(a: np.ndarray) -> tuple[float, ...]:
-            return tuple(float(v) for v in (1 - f) * a[i0] + f * a[i1])
-
-        return ScheduledPoint(lerp(self.sigma), lerp(self.y_bar), lerp(self.w_y), lerp(self.w_u))
+        r0, r1 = self._rows[i0], self._rows[i1]
+        g = 1.0 - f
+        return ScheduledPoint(*(tuple(g * a + f * b for a, b in zip(v0, v1)) for v0, v1 in zip(r0, r1)))
 
     def why_not(self, omega_bar: float) -> str:
         """Human-readable reason for ``at(omega_bar) is None`` ("" if it is not None)."""
