@@ -84,13 +84,17 @@ def known_loop_from_tf(tf, f0: ArrayFn, df0: ArrayFn) -> KnownLoop:
 class ClosedLoopData:
     """One identification record. ``y`` is the output deviation (speed minus set point, %),
     ``u`` the measured controller output, ``r`` the excitation entering the error and ``u_add``
-    the excitation added at the controller output; ``dt`` the sample period (s)."""
+    the excitation added at the controller output; ``dt`` the sample period (s). ``u0`` is the
+    controller output at the start of the record without excitation (the initial condition of
+    the closed-loop predictor, u_hat(0) = u0 + u_add(0) since K is strictly proper); by default
+    u(0) - u_add(0), exact when the record starts in steady state."""
 
     r: np.ndarray
     y: np.ndarray
     u: np.ndarray
     dt: float
     u_add: np.ndarray | None = None
+    u0: float | None = None
 
     def __post_init__(self) -> None:
         arrs = {}
@@ -110,6 +114,12 @@ class ClosedLoopData:
             object.__setattr__(self, name, a)
         if not (np.isfinite(self.dt) and self.dt > 0):
             raise IdentificationError("dt must be positive")
+        if n == 0:
+            raise IdentificationError("empty record")
+        u0 = float(arrs["u"][0] - ua[0]) if self.u0 is None else float(self.u0)
+        if not np.isfinite(u0):
+            raise IdentificationError("u0 must be finite")
+        object.__setattr__(self, "u0", u0)
 
     @property
     def N(self) -> int:
@@ -118,7 +128,7 @@ class ClosedLoopData:
     def split(self, n_first: int) -> tuple["ClosedLoopData", "ClosedLoopData"]:
         s1, s2 = slice(0, n_first), slice(n_first, None)
         return (
-            ClosedLoopData(self.r[s1], self.y[s1], self.u[s1], self.dt, self.u_add[s1]),
+            ClosedLoopData(self.r[s1], self.y[s1], self.u[s1], self.dt, self.u_add[s1], self.u0),
             ClosedLoopData(self.r[s2], self.y[s2], self.u[s2], self.dt, self.u_add[s2]),
         )
 
@@ -254,8 +264,8 @@ def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     return x
 
 
-def _eval_static(model: HammersteinModel, loop: KnownLoop, v: np.ndarray, u_add: np.ndarray):
-    u = model.u_bar + v + u_add
+def _eval_static(model: HammersteinModel, loop: KnownLoop, v: np.ndarray, u_add: np.ndarray, u0: float):
+    u = u0 + v + u_add
     w = loop.f0(u)
     R, dR = model.basis.rho_drho(w)
     h = R @ model.mu
@@ -270,16 +280,19 @@ def simulate(
     u_add: np.ndarray | None = None,
     warm: Trajectory | None = None,
     guess: tuple[np.ndarray, np.ndarray] | None = None,
+    u0: float | None = None,
     tol: float = 1e-10,
     max_newton: int = 25,
 ) -> Trajectory:
-    """Closed-loop simulation of M(eta, mu) (3.11) from zero initial conditions, by Newton's
+    """Closed-loop simulation of M(eta, mu) (3.11): u_hat = u0 + K(r - y_hat) + u_add with K and G
+    at rest at t = 0 (u0 defaults to the model's operating point u_bar), by Newton's
     method on the whole record (banded triangular solves). ``warm`` seeds Newton with a nearby
     trajectory, or ``guess`` = (v, y) directly (e.g. warm + first-order sensitivity prediction).
     ``ok`` is False if Newton did not converge or the loop diverged."""
     r = np.asarray(r, dtype=float)
     n = r.size
     ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
+    uoff = model.u_bar if u0 is None else float(u0)
     order = _ordering(loop, model.td, model.b[0])
     ov, oy = order
     if guess is not None and guess[0].size == n:
@@ -295,7 +308,7 @@ def simulate(
     grow, prev_norm = 0, np.inf
     with np.errstate(all="ignore"):
         for steps in range(1, max_newton + 1):
-            u, w, h, g = _eval_static(model, loop, v, ua)
+            u, w, h, g = _eval_static(model, loop, v, ua, uoff)
             F = np.empty(2 * n)
             F[ov::2] = lfilter(C, [1.0], v) - lfilter(D, [1.0], r - y)
             F[oy::2] = lfilter(A, [1.0], y) - lfilter(Bd, [1.0], h)
@@ -316,7 +329,7 @@ def simulate(
                 break
             prev_norm = step_norm
     if ok:
-        u, w, h, g = _eval_static(model, loop, v, ua)
+        u, w, h, g = _eval_static(model, loop, v, ua, uoff)
         ab = _band(model, loop, g, order)
     else:
         u = w = h = g = np.full(n, np.nan)
@@ -325,7 +338,7 @@ def simulate(
 
 
 def simulate_reference(
-    model: HammersteinModel, loop: KnownLoop, r: np.ndarray, u_add: np.ndarray | None = None
+    model: HammersteinModel, loop: KnownLoop, r: np.ndarray, u_add: np.ndarray | None = None, u0: float | None = None
 ) -> np.ndarray:
     """Plain per-sample recursion of (3.11) (slow reference for tests). Returns y_hat."""
     r = np.asarray(r, dtype=float)
@@ -334,12 +347,13 @@ def simulate_reference(
     C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
     v, y, h, e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
     vy_first = _ordering(loop, model.td, model.b[0]) == (0, 1)
+    uoff = model.u_bar if u0 is None else float(u0)
 
     def step_v(t: int) -> None:
         acc = sum(D[k] * e[t - k] for k in range(D.size) if t - k >= 0)
         acc -= sum(C[i] * v[t - i] for i in range(1, C.size) if t - i >= 0)
         v[t] = acc
-        u = model.u_bar + v[t] + ua[t]
+        u = uoff + v[t] + ua[t]
         h[t] = float(model.basis.delta(loop.f0(np.array([u])), model.mu)[0])
 
     def step_y(t: int) -> None:
@@ -408,7 +422,7 @@ def predict(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, chec
                 f"f0(u) spans [{w.min():.4g}, {w.max():.4g}], outside the model grid "
                 f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}]"
             )
-    traj = simulate(model, loop, data.r, data.u_add)
+    traj = simulate(model, loop, data.r, data.u_add, u0=data.u0)
     if not traj.ok:
         raise IdentificationError("closed-loop simulation of the model did not converge")
     return traj

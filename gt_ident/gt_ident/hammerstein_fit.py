@@ -6,7 +6,8 @@
 1. Grid m (3.5) over the measured w = f0(u) with a node at w_bar = f0(u_bar), u_bar = mean(u).
 2. High-order least squares theta_0 (n_a*+n_e, n_b*+n_e), rank-one split + delta(w_bar) = 0
    (3.22)-(3.25); V^N(theta_0) by closed-loop simulation (3.11).
-3. SPA reduction of G(q, eta_0) to (n_a*, n_b*), theta_1 with mu_0 (3.5.3).
+3. SPA reduction of G(q, eta_0) to (n_a*, n_b*), theta_1 with mu_0 (3.5.3); balancing-free SPA and
+   balanced truncation are tried too and the reduced start with the lowest V^N is kept.
 4. Two-step LM (3.35)-(3.36): a step in mu (eta fixed) with Psi_mu (Lemma 1), then a step in eta
    (mu fixed) with Psi_eta (Lemma 2), both with the closed-loop gradients. The text's update
    theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
@@ -35,7 +36,7 @@ from .hammerstein import (
     sensitivities,
     simulate,
 )
-from .model_reduction import ReductionError, reduce_plant
+from .model_reduction import reduce_candidates
 from .oe_init import decompose, excitation_rank_ok, least_squares_theta
 from .rbf import GridError, RBFBasis, make_grid
 
@@ -121,7 +122,7 @@ class _Timer:
 
     def sim(self, model, loop, data, warm=None, guess=None) -> Trajectory:
         t0 = time.perf_counter()
-        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess)
+        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess, u0=data.u0)
         self.t["simulate_s"] += time.perf_counter() - t0
         self.n_sim += 1
         return tr
@@ -209,18 +210,20 @@ def fit_hammerstein(
     theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td)
     a0, b0, mu0 = decompose(theta0, na0, nb0, basis)
     m_high = HammersteinModel(a=a0, b=b0, mu=mu0, basis=basis, td=cfg.td, u_bar=ub, dt=data.dt, w_excited=w_exc)
-    try:
-        A1, B1 = reduce_plant(m_high.A, b0, cfg.n_a, cfg.n_b, R @ mu0, cfg.td)
-    except ReductionError as exc:
-        raise IdentificationError(f"initial high-order estimate cannot be reduced: {exc}") from exc
-    m1 = m_high.with_params(a=A1[1:], b=B1)
+    cands = reduce_candidates(m_high.A, b0, cfg.n_a, cfg.n_b, R @ mu0, cfg.td)
     t_init = time.perf_counter() - t0
     tr_high = timer.sim(m_high, loop, data)
     V0 = cost(data.y, tr_high.y) if tr_high.ok else float("inf")
-    tr = timer.sim(m1, loop, data)
-    if not tr.ok:
-        raise IdentificationError("reduced initial model does not give a convergent closed-loop simulation")
-    V = cost(data.y, tr.y)
+    best = None
+    for meth, A1, B1 in cands:
+        m_c = m_high.with_params(a=A1[1:], b=B1)
+        tr_c = timer.sim(m_c, loop, data)
+        V_c = cost(data.y, tr_c.y) if tr_c.ok else float("inf")
+        if np.isfinite(V_c) and (best is None or V_c < best[0]):
+            best = (V_c, m_c, tr_c, meth)
+    if best is None:
+        raise IdentificationError("no stable reduced initial model with a convergent closed-loop simulation")
+    V, m1, tr, reduction_method = best
     V1 = V
 
     # -- two-step LM (3.35)-(3.37)
@@ -245,6 +248,7 @@ def fit_hammerstein(
         m1 = gain_normalized(m1)
     timing = dict(timer.t)
     timing.update(init_s=t_init, total_s=time.perf_counter() - t_all, n_simulations=timer.n_sim)
+    timing["reduction"] = reduction_method
     return HammersteinFit(
         model=model,
         model_high=m_high,

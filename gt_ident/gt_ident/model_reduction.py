@@ -1,7 +1,10 @@
 """Reduction of the high-order initial plant G(q, eta_0) to orders (n_a*, n_b*) (dissertation 3.5.3).
 
 The poles come from a singular-perturbation approximation of the discrete-time system (SLICOT
-AB09ND through slycot; python-control's balred is wrong for discrete systems). A reduced state
+AB09ND through slycot; python-control's balred is wrong for discrete systems), with its
+balancing-free variant and balanced truncation (AB09AD) as alternatives: the high-order
+least-squares plant carries noise dynamics, so for some records one of them gives an unstable or
+poor reduced plant; the fit keeps the candidate with the lowest closed-loop cost V^N. A reduced state
 space of order n_a* has a numerator of degree n_a*, so the reduced numerator with n_b*+1
 coefficients is then fitted by linear least squares so that q^{-td} B_1/A_1 reproduces the
 high-order model's response to the identification input delta_w(t) (an output-error fit with
@@ -17,8 +20,15 @@ class ReductionError(ValueError):
     """Model reduction impossible (e.g. more unstable poles than the target order)."""
 
 
-def spa_poles(A: np.ndarray, B: np.ndarray, n_target: int) -> np.ndarray:
-    """Denominator (monic, powers of q^{-1}) of the order-``n_target`` SPA reduction of B(q^-1)/A(q^-1)."""
+METHODS = ("spa", "spa_bf", "bt")  # SLICOT AB09ND job B / job N (balancing-free), AB09AD
+
+
+def reduced_poles(A: np.ndarray, B: np.ndarray, n_target: int, method: str = "spa") -> np.ndarray:
+    """Denominator (monic, powers of q^{-1}) of the order-``n_target`` reduction of B(q^-1)/A(q^-1).
+
+    ``spa``: square-root singular perturbation approximation (AB09ND, job B, alpha-stable part);
+    ``spa_bf``: its balancing-free variant (job N); ``bt``: balanced truncation (AB09AD).
+    """
     import slycot
 
     A = np.asarray(A, dtype=float)
@@ -26,19 +36,32 @@ def spa_poles(A: np.ndarray, B: np.ndarray, n_target: int) -> np.ndarray:
     n = A.size - 1
     if n_target >= n:
         return A.copy()
-    num = np.concatenate([B, np.zeros(A.size - B.size)]) if B.size <= A.size else None
-    if num is None:
+    if B.size > A.size:
         raise ReductionError("numerator longer than denominator (improper in q)")
+    num = np.concatenate([B, np.zeros(A.size - B.size)])
     a_ss, b_ss, c_ss, d_ss = tf2ss(num, A)
     try:
-        nr, ar, _, _, _, _, _ = slycot.ab09nd(
-            "D", "B", "N", n, 1, 1, a_ss, b_ss, c_ss, d_ss, alpha=1.0, nr=n_target
-        )
+        if method in ("spa", "spa_bf"):
+            job = "B" if method == "spa" else "N"
+            nr, ar = slycot.ab09nd("D", job, "N", n, 1, 1, a_ss, b_ss, c_ss, d_ss, alpha=1.0, nr=n_target)[:2]
+        elif method == "bt":
+            if np.any(np.abs(np.roots(A)) >= 1.0):
+                raise ReductionError("balanced truncation needs a stable high-order model")
+            nr, ar = slycot.ab09ad("D", "B", "N", n, 1, 1, a_ss, b_ss, c_ss, nr=n_target)[:2]
+        else:
+            raise ValueError(f"unknown reduction method {method!r}")
+    except ReductionError:
+        raise
     except Exception as exc:  # slycot raises its own SlycotArithmeticError / ValueError
-        raise ReductionError(f"SPA reduction failed: {exc}") from exc
+        raise ReductionError(f"{method} reduction failed: {exc}") from exc
     if nr != n_target:
-        raise ReductionError(f"SPA returned order {nr} instead of {n_target} (unstable part too large?)")
+        raise ReductionError(f"{method} returned order {nr} instead of {n_target} (unstable part too large?)")
     return np.real(np.poly(np.linalg.eigvals(ar[:nr, :nr])))
+
+
+def spa_poles(A: np.ndarray, B: np.ndarray, n_target: int) -> np.ndarray:
+    """Denominator of the SPA reduction (AB09ND), the text's singular perturbation procedure."""
+    return reduced_poles(A, B, n_target, "spa")
 
 
 def refit_numerator(
@@ -56,11 +79,25 @@ def refit_numerator(
 
 
 def reduce_plant(
-    A_hi: np.ndarray, B_hi: np.ndarray, n_a: int, n_b: int, x: np.ndarray, td: int
+    A_hi: np.ndarray, B_hi: np.ndarray, n_a: int, n_b: int, x: np.ndarray, td: int, method: str = "spa"
 ) -> tuple[np.ndarray, np.ndarray]:
     """(A_1, B_1) of orders (n_a, n_b) from the high-order (A_0, B_0), section 3.5.3."""
-    A_lo = spa_poles(A_hi, B_hi, n_a)
+    A_lo = reduced_poles(A_hi, B_hi, n_a, method)
     if np.any(np.abs(np.roots(A_lo)) >= 1.0):
-        raise ReductionError("reduced plant is unstable")
+        raise ReductionError(f"{method}-reduced plant is unstable")
     B_lo = refit_numerator(A_hi, B_hi, A_lo, n_b, x, td)
     return A_lo, B_lo
+
+
+def reduce_candidates(
+    A_hi: np.ndarray, B_hi: np.ndarray, n_a: int, n_b: int, x: np.ndarray, td: int
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """All stable reductions by the methods in METHODS (the caller keeps the best by V^N)."""
+    out = []
+    for meth in METHODS:
+        try:
+            A_lo, B_lo = reduce_plant(A_hi, B_hi, n_a, n_b, x, td, meth)
+        except ReductionError:
+            continue
+        out.append((meth, A_lo, B_lo))
+    return out
