@@ -1,0 +1,86 @@
+"""Benchmark of COBRA (dissertation 5.2.2) and the 5.4 family figures.
+
+Run from the repo root:  python tests/bench/bench_cobra.py
+Last stdout line: one JSON object.  Key figure: fit_s_median = median wall time of one COBRA fit
+(N = 1500, lag window [-100, 100], n = 6, 10 block rows, B/D by covariance least squares) on the gt_sim
+experiment at Omega_bar = 0.6 (goal < 0.1 s).  Also reported: the full per-load pipeline time,
+validation fits per load and order, stability, the lag-window study, family spreads with and without
+scaling, and COBRA vs MOESP on the same data.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[2]
+for pkg in ("gt_sim", "gt_ident", "gt_control"):
+    if str(ROOT / pkg) not in sys.path:
+        sys.path.insert(0, str(ROOT / pkg))
+
+import numpy as np  # noqa: E402
+
+from gt_ident.cobra import cobra  # noqa: E402
+from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals  # noqa: E402
+from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
+                                   identify_generalized_plant, lag_window_study, make_scaling,
+                                   open_loop_comparison, peak_spread, sensitivity_spread)
+
+
+def _median_time(fn, repeats: int) -> float:
+    fn()
+    ts = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return float(np.median(ts))
+
+
+def main() -> dict:
+    out: dict = {"N": 1500, "lag_window": [-100, 100], "order": 6, "block_rows": 10}
+    t = time.perf_counter()
+    sig = family_signals(FAMILY_LOADS, seed=0)
+    out["simulate_family_s"] = round(time.perf_counter() - t, 3)
+    s06 = sig[0.6]
+    sc = make_scaling(s06, 1500, "per_unit")
+    eta, nu = sc.scale_eta(s06.eta[:1500]), sc.scale_nu(s06.nu[:1500])
+    out["fit_s_median"] = round(_median_time(lambda: cobra(eta, nu, 6, lag_window=(-100, 100), block_rows=10,
+                                                           dt=0.25), 21), 5)
+    out["fit_s_median_window400"] = round(_median_time(
+        lambda: cobra(eta, nu, 6, lag_window=(-400, 400), block_rows=10, dt=0.25), 5), 5)
+    out["identify_plant_s_median"] = round(_median_time(lambda: identify_generalized_plant(s06), 11), 5)
+    out["fit_goal_s"] = 0.1
+    out["fit_goal_met"] = out["fit_s_median"] < 0.1
+
+    fams = {n: identify_family(sig, IdentSettings(order=n)) for n in (4, 5, 6)}
+    for n, fam in fams.items():
+        out[f"n{n}_all_stable"] = all(g.stable for g in fam)
+        out[f"n{n}_fit_z1"] = [round(g.fit_z[0], 1) for g in fam]
+        out[f"n{n}_fit_z2"] = [round(g.fit_z[1], 1) for g in fam]
+        out[f"n{n}_max_abs_eig"] = [round(g.max_abs_eig, 4) for g in fam]
+    out["loads"] = [round(g.omega_bar, 3) for g in fams[6]]
+    out["table_5_1_n6"] = np.round(eigenvalue_table(fams[6]), 4).tolist()
+    raw = identify_family(sig, IdentSettings(order=6, scaling="unit", normalise_gains=False))
+    out["step_peak_spread_scaled"] = np.round(peak_spread(fams[6]), 3).tolist()
+    out["step_peak_spread_unscaled"] = np.round(peak_spread(raw, physical=True), 3).tolist()
+    out["sensitivity_spread_scaled"] = np.round(sensitivity_spread(fams[6]), 3).tolist()
+    out["sensitivity_spread_unscaled"] = np.round(sensitivity_spread(raw, physical=True), 3).tolist()
+    windows = [(-100, 100), (-400, 400)]
+    study = {}
+    for load in FAMILY_LOADS:
+        for win, stable, eig, fit in lag_window_study(sig[load], windows):
+            study.setdefault(f"{win[0]}_{win[1]}", []).append(
+                {"load": load, "stable": bool(stable), "max_abs_eig": round(eig, 4), "fit_z_mean": round(fit, 1)})
+    out["lag_window_study"] = study
+    cmp_rows = [open_loop_comparison(sig[L], IdentSettings(order=6), "moesp") for L in FAMILY_LOADS]
+    out["cobra_fit_z_mean"] = round(float(np.mean([r.fit_z_cobra for r in cmp_rows])), 2)
+    out["moesp_fit_z_mean"] = round(float(np.mean([r.fit_z_open_loop for r in cmp_rows])), 2)
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()))
