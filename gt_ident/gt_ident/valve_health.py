@@ -33,6 +33,8 @@ def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def h2_gain(model: HammersteinModel, n_imp: int = 4000) -> float:
     """l2 norm of the impulse response of G(q) = q^{-td} B/A (the H2 norm)."""
+    if model.n_a and np.any(np.abs(np.roots(model.A)) >= 1.0):
+        raise IdentificationError("plant is unstable: no finite H2 gain")
     imp = np.zeros(n_imp)
     imp[0] = 1.0
     g = lfilter(model.Bd, model.A, imp)
@@ -83,10 +85,15 @@ class ValveBaseline:
             raise IdentificationError(f"cannot read valve baseline {path}: {exc}") from exc
         if doc.get("format") != "gt_ident.valve_baseline/1":
             raise IdentificationError(f"{path} is not a valve baseline file")
-        arr = {k: np.asarray(doc[k], dtype=float) for k in ("v", "delta", "psi")}
-        if not all(np.all(np.isfinite(a)) for a in arr.values()) or len({a.size for a in arr.values()}) != 1:
+        try:
+            arr = {k: np.asarray(doc[k], dtype=float) for k in ("v", "delta", "psi")}
+            scal = {k: float(doc[k]) for k in ("h", "g_h2", "w_bar", "tau")}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
+        ok = all(a.ndim == 1 and np.all(np.isfinite(a)) for a in arr.values()) and len({a.size for a in arr.values()}) == 1
+        if not ok or not all(np.isfinite(x) for x in scal.values()) or scal["h"] <= 0 or scal["g_h2"] <= 0:
             raise IdentificationError(f"{path}: corrupt baseline arrays")
-        return ValveBaseline(h=float(doc["h"]), g_h2=float(doc["g_h2"]), w_bar=float(doc["w_bar"]), tau=float(doc["tau"]), **arr)
+        return ValveBaseline(**scal, **arr)
 
 
 @dataclass(frozen=True)
