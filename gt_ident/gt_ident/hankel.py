@@ -152,9 +152,11 @@ def hankel_gram(x: np.ndarray, rows: int, starts: Sequence[int] | None = None,
         if a > 0:
             i_out = st + a - 1
             i_in = st + a - 1 + js
-            for d in range(rows - a):
-                cur[d] -= x[i_out].T @ x[i_out + d]
-                cur[d] += x[i_in].T @ x[i_in + d]
+            lag = np.arange(rows - a)
+            for i_b, sign in ((i_out, -1.0), (i_in, 1.0)):
+                ahead = x[i_b[:, None] + lag[None, :]].reshape(i_b.size, (rows - a) * m)
+                upd = (x[i_b].T @ ahead).reshape(m, rows - a, m).transpose(1, 0, 2)
+                cur[: rows - a] += sign * upd
         for d in range(rows - a):
             b = a + d
             g[a * m:(a + 1) * m, b * m:(b + 1) * m] = cur[d]

@@ -139,8 +139,17 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
     zi = np.zeros((n_rep, 1, n_u), dtype=complex)
     carry = np.zeros((n_seg, n_rep, n_u), dtype=complex)     # unreset filter value at each segment start
     seg_of = np.repeat(np.arange(n_seg), lengths)
-    for c0 in range(0, n_tot, chunk):
+    ends = np.cumsum(lengths)
+    cuts = [0]
+    while cuts[-1] < n_tot:   # chunk ends on a segment end when one lies in the second half of the chunk
+        c0 = cuts[-1]
         c1 = min(n_tot, c0 + chunk)
+        if c1 < n_tot:
+            k = int(np.searchsorted(ends, c1, side="right")) - 1
+            if k >= 0 and ends[k] > c0 + chunk // 2:
+                c1 = int(ends[k])
+        cuts.append(c1)
+    for c0, c1 in zip(cuts[:-1], cuts[1:]):
         zc = z[c0:c1]
         uc = zc[:, :n_u]
         sid = seg_of[c0:c1]
@@ -161,17 +170,24 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
         rh = _real_coords(pw, basis.is_real)                    # (c, n)
         a = np.concatenate([rg.reshape(c1 - c0, n_u * n), zc], axis=1)
         s_aa += a.T @ a
-        segs, where = np.unique(sid, return_index=True)
-        bounds = np.append(where, c1 - c0)
-        if segs.size <= 8:
-            for s, b0, b1 in zip(segs, bounds[:-1], bounds[1:]):
-                s_ha[s] += rh[b0:b1].T @ a[b0:b1]
-                s_hh[s] += rh[b0:b1].T @ rh[b0:b1]
-                y_sum[s] += zc[b0:b1, n_u:].sum(axis=0)
-        else:
-            s_ha[segs] += np.add.reduceat(rh[:, :, None] * a[:, None, :], where, axis=0)
-            s_hh[segs] += np.add.reduceat(rh[:, :, None] * rh[:, None, :], where, axis=0)
-            y_sum[segs] += np.add.reduceat(zc[:, n_u:], where, axis=0)
+        # per-segment pieces of this chunk (segments are contiguous runs of sid)
+        cut = np.flatnonzero(np.diff(sid)) + 1
+        bounds = np.concatenate(([0], cut, [c1 - c0]))
+        yc = zc[:, n_u:]
+        widths = np.diff(bounds)
+        if widths.size > 8 and np.all(widths == widths[0]):   # many equal pieces: one batched product
+            segs, w0 = sid[bounds[:-1]], int(widths[0])
+            hp = rh.reshape(-1, w0, n).transpose(0, 2, 1)
+            s_ha[segs] += hp @ a.reshape(-1, w0, q)
+            s_hh[segs] += hp @ hp.transpose(0, 2, 1)
+            y_sum[segs] += yc.reshape(-1, w0, n_y).sum(axis=1)
+            continue
+        for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+            s = sid[b0]
+            hp = rh[b0:b1]
+            s_ha[s] += hp.T @ a[b0:b1]
+            s_hh[s] += hp.T @ hp
+            y_sum[s] += yc[b0:b1].sum(axis=0)
     return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
                            n_u=n_u, n_y=n_y)
 
