@@ -138,3 +138,18 @@ def test_cobra_against_open_loop_subspace_on_gt_sim(signals):
         o = np.array([r.fit_z_open_loop for r in rows])
         assert np.all(np.isfinite(o)) and all(r.max_abs_eig_cobra < 1.0 for r in rows)
         assert c.mean() > o.mean() - 3.0, (method, c, o)
+
+
+def test_report_writes_figures_and_table(signals, tmp_path):
+    from gt_ident.cobra_report import write_report
+
+    paths = write_report(signals, tmp_path)
+    names = {p.name for p in paths}
+    assert {"fig5_3_cross_covariance_0.4.png", "fig5_6_prediction_error.png", "fig5_7_step_w_to_z.png",
+            "fig5_8_sensitivity.png", "table5_1_eigenvalues.csv"} <= names
+    for p in paths:
+        assert p.exists() and p.stat().st_size > (100 if p.suffix == ".csv" else 5000), p
+    rows = (tmp_path / "table5_1_eigenvalues.csv").read_text().splitlines()
+    assert len(rows) == 1 + 2 * 6
+    mags = [float(v) for v in rows[-1].split(",")[2].split()]
+    assert len(mags) == 6 and all(0.0 <= m < 1.0 for m in mags) and mags == sorted(mags)
