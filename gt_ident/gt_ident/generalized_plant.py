@@ -308,6 +308,12 @@ class GeneralizedPlant:
     stable: bool
     max_abs_eig: float
     singular_values: tuple[float, ...] = ()
+    method: str = "cobra"
+
+    @property
+    def fit_pct(self) -> tuple[float, ...]:
+        """Validation fit per output [z; y] (%), the GeneralizedPlant message's fit_pct."""
+        return tuple(self.fit_z) + tuple(self.fit_y)
 
     @property
     def omega_bar(self) -> float:

@@ -2,7 +2,7 @@
 
 Run from the repo root:  python tests/bench/bench_cobra.py
 Last stdout line: one JSON object.  Key figure: fit_s_median = median wall time of one COBRA fit
-(N = 1500, lag window [-100, 100], n = 6, 10 block rows, B/D by covariance least squares) on the gt_sim
+(N = 1500, lag window [-100, 100], n = 6, 10 block rows, B by covariance least squares, D = 0) on the gt_sim
 experiment at Omega_bar = 0.6 (goal < 0.1 s).  Also reported: the full per-load pipeline time,
 validation fits per load and order, stability, the lag-window study, family spreads with and without
 scaling, and COBRA vs MOESP on the same data.
@@ -49,9 +49,9 @@ def main() -> dict:
     sc = make_scaling(s06, 1500, "per_unit")
     eta, nu = sc.scale_eta(s06.eta[:1500]), sc.scale_nu(s06.nu[:1500])
     out["fit_s_median"] = round(_median_time(lambda: cobra(eta, nu, 6, lag_window=(-100, 100), block_rows=10,
-                                                           dt=0.25), 21), 5)
+                                                           dt=0.25, feedthrough=False), 21), 5)
     out["fit_s_median_window400"] = round(_median_time(
-        lambda: cobra(eta, nu, 6, lag_window=(-400, 400), block_rows=10, dt=0.25), 5), 5)
+        lambda: cobra(eta, nu, 6, lag_window=(-400, 400), block_rows=10, dt=0.25, feedthrough=False), 5), 5)
     out["identify_plant_s_median"] = round(_median_time(lambda: identify_generalized_plant(s06), 11), 5)
     out["fit_goal_s"] = 0.1
     out["fit_goal_met"] = out["fit_s_median"] < 0.1

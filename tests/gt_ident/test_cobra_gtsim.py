@@ -92,6 +92,9 @@ def test_partition_and_message_fields(family):
         and b["C2"].shape == (3, 6)
     assert g.dt == 0.25 and len(g.fit_z) == 2 and len(g.fit_y) == 3
     assert g.scaling.W_I.shape == (3, 3) and g.scaling.W_O.shape == (5, 5)
+    # strictly proper by default (y sampled before u, w act): Assumption 7 D11 = D22 = 0 holds exactly
+    assert np.all(b["D11"] == 0.0) and np.all(b["D22"] == 0.0)
+    assert len(g.fit_pct) == 5 and g.method == "cobra"
 
 
 def test_lag_window_study_reported(signals):
