@@ -1,17 +1,14 @@
 """ament_python package gt_sim (built with colcon; executables land in lib/gt_sim/)."""
 from glob import glob
-import os
 
 from setuptools import find_packages, setup
 
 package_name = "gt_sim"
-here = os.path.dirname(os.path.realpath(__file__))
-repo = os.path.dirname(here)
 
 
 def files(pattern: str) -> list[str]:
-    """Files under the repository matching pattern, as absolute paths (the package dir may be a symlink)."""
-    return sorted(glob(os.path.join(repo, pattern)))
+    """Package-relative files (launch/ and config/ link to ros2_ws/launch and ros2_ws/config)."""
+    return sorted(glob(pattern))
 
 
 setup(
@@ -21,8 +18,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/launch", files("ros2_ws/launch/*.launch.py") + files("ros2_ws/launch/*.graph.yaml")),
-        ("share/" + package_name + "/config", files("ros2_ws/config/*.yaml")),
+        ("share/" + package_name + "/launch", files("launch/*.launch.py") + files("launch/*.graph.yaml")),
+        ("share/" + package_name + "/config", files("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -1,0 +1,273 @@
+"""gt_control ROS 2 node: the scaled H2 outer loop (chapter 5.3) around the existing controllers.
+
+Thin shell around `gt_control.supervisor.OuterLoop`: on every ``/gt/signals`` sample it ticks the
+supervisor and answers with an ``/gt/outer_loop`` command carrying the same ``sample_index`` (the
+simulator's lockstep handshake), in every mode (BYPASS / FALLBACK answer with the ramp to zero).
+
+Plants come from ``/gt/ident/plant`` (GeneralizedPlant, transient-local) or a model file
+(``model_file``, JSON of `plant_io.save_family`); the controller is (re)designed in a worker thread
+whenever the family changes, never in a callback. ``~/enable`` (std_srvs/SetBool) switches the loop;
+``/gt/control/status`` and ``/diagnostics`` say what it does and why.
+
+A wall-clock watchdog feeds the supervisor when samples stop arriving, so a dead simulator or a
+broken link ends in FALLBACK (stale measurement) even though sim time stands still.
+"""
+from __future__ import annotations
+
+import math
+import sys
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool
+
+from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopCommand, TurbineSignals
+
+from .design import design_outer_loop
+from .plant_io import PlantRecord, PlantRecordError, load_family
+from .supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
+
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+MODE_CODE = {Mode.BYPASS: OuterLoopCommand.MODE_BYPASS, Mode.ACTIVE: OuterLoopCommand.MODE_ACTIVE,
+             Mode.FALLBACK: OuterLoopCommand.MODE_FALLBACK}
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def record_from_msg(m: GeneralizedPlant) -> PlantRecord:
+    return PlantRecord(
+        load_fraction=m.load_fraction, dt=m.dt, n_x=m.n_x, n_w=m.n_w, n_u=m.n_u, n_z=m.n_z, n_y=m.n_y,
+        a=tuple(m.a), b=tuple(m.b), c=tuple(m.c), d=tuple(m.d), input_mean=tuple(m.input_mean),
+        output_mean=tuple(m.output_mean), input_scaling=tuple(m.input_scaling),
+        output_scaling=tuple(m.output_scaling), fit_pct=tuple(m.fit_pct), stable=m.stable,
+        max_abs_eig=m.max_abs_eig, method=m.method, lag_min=m.lag_min, lag_max=m.lag_max,
+    )
+
+
+class ControlNode(Node):
+    """The outer-loop controller node (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("control")
+        self.declare_parameter("enabled", False)
+        self.declare_parameter("nominal_load_fraction", 0.6)
+        self.declare_parameter("model_file", "")
+        self.declare_parameter("u_max", [5.0, 3.0])           # |fuel| % span, |VIGV| deg
+        self.declare_parameter("rate_max", [2.0, 1.0])        # per second
+        self.declare_parameter("timeout_s", 1.0)              # max measurement age
+        self.declare_parameter("recover_s", 2.0)              # healthy time before (re)activation
+        self.declare_parameter("watchdog_wall_s", 1.0)        # wall seconds without samples = stale
+        self.declare_parameter("status_period_s", 0.5)        # sim seconds between status messages
+        gp = self.get_parameter
+        self._cfg = SupervisorConfig(
+            u_max=tuple(float(v) for v in gp("u_max").value),
+            rate_max=tuple(float(v) for v in gp("rate_max").value),
+            timeout_s=float(gp("timeout_s").value),
+            recover_s=float(gp("recover_s").value),
+        )
+        self._loop = OuterLoop(self._cfg, enabled=bool(gp("enabled").value))
+        self._lock = threading.Lock()
+        self._plants: dict[float, PlantRecord] = {}
+        self._design_note = "no model"
+        self._design_event = threading.Event()
+        self._stop = threading.Event()
+        self._last_stamp: float | None = None
+        self._last_meas: Measurement | None = None
+        self._last_index = 0
+        self._last_wall = time.monotonic()
+        self._last_status_t = -math.inf
+        self._last_mode: Mode | None = None
+        self._last_cmd = None
+        self._dt: float | None = None
+        self._bad_msgs = 0
+        self._samples = 0
+
+        self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", SIGNAL_QOS)
+        self.pub_status = self.create_publisher(ControllerStatus, "control/status", 100)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
+        self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
+        self.create_service(SetBool, "~/enable", self._srv_enable)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._watchdog = threading.Thread(target=self._watch, daemon=True)
+        self._designer = threading.Thread(target=self._design_loop, daemon=True)
+        model_file = str(gp("model_file").value)
+        if model_file:
+            try:
+                for r in load_family(model_file):
+                    self._plants[round(r.load_fraction, 3)] = r
+                self._design_event.set()
+            except PlantRecordError as exc:
+                self._design_note = f"model file refused: {exc}"
+                self.get_logger().error(self._design_note)
+        self.get_logger().info(f"gt_control ready: enabled={self._loop.enabled}, {len(self._plants)} plant(s)")
+
+    # -- measurements -------------------------------------------------------------------------
+    def _on_signals(self, msg: TurbineSignals) -> None:
+        stamp = _stamp_s(msg)
+        if self._dt is None and math.isfinite(msg.sample_period_s) and msg.sample_period_s > 0:
+            self._dt = float(msg.sample_period_s)
+        meas = Measurement(stamp=stamp, y=(float(msg.n_gp_pct),), omega_bar=float(msg.load_fraction))
+        with self._lock:
+            self._last_stamp, self._last_index, self._last_wall = stamp, int(msg.sample_index), time.monotonic()
+            self._last_meas = meas
+            self._samples += 1
+            # Sim time is carried by the sample itself: the supervisor judges age against the newest stamp.
+            cmd = self._loop.tick(stamp, meas)
+        self._send(cmd, int(msg.sample_index), stamp)
+
+    def _watch(self) -> None:
+        """Feed the supervisor a 'no new sample' tick when the stream stops (wall-clock watchdog)."""
+        while not self._stop.wait(0.2):
+            limit = float(self.get_parameter("watchdog_wall_s").value)
+            with self._lock:
+                if self._last_stamp is None or time.monotonic() - self._last_wall < limit:
+                    continue
+                now = self._last_stamp + (time.monotonic() - self._last_wall)
+                cmd = self._loop.tick(now, self._last_meas)
+                stamp, index = now, self._last_index
+            self._send(cmd, index, stamp)
+
+    def _send(self, cmd, index: int, stamp: float) -> None:
+        out = OuterLoopCommand()
+        sec, nsec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+        out.header.stamp.sec, out.header.stamp.nanosec = sec, nsec
+        out.sample_index = index
+        out.fuel_pct, out.vigv_deg = float(cmd.u[0]), float(cmd.u[1])
+        out.mode = MODE_CODE[cmd.mode]
+        self.pub_cmd.publish(out)
+        self._last_cmd = cmd
+        period = float(self.get_parameter("status_period_s").value)
+        if cmd.mode != self._last_mode or stamp - self._last_status_t >= period:
+            if cmd.mode != self._last_mode:
+                self.get_logger().info(f"mode {cmd.mode.value}" + (f": {cmd.reason}" if cmd.reason else ""))
+            self._last_mode, self._last_status_t = cmd.mode, stamp
+            self._publish_status(cmd, out.header.stamp)
+
+    def _publish_status(self, cmd, stamp) -> None:
+        st = ControllerStatus()
+        st.header.stamp = stamp
+        st.mode = MODE_CODE[cmd.mode]
+        st.reason = cmd.reason
+        st.enabled = self._loop.enabled
+        d = self._loop.design
+        st.design_load_fraction = float(d.nominal_omega) if d is not None else math.nan
+        meas = self._last_meas
+        st.load_fraction = float(meas.omega_bar) if meas is not None else math.nan
+        st.sigma = [float(s) for s in cmd.sigma] if cmd.sigma is not None else []
+        st.h2_norm = float(d.h2.h2_norm) if d is not None else math.nan
+        st.hinf_norm = math.nan
+        if d is not None and meas is not None and d.sigmas:
+            near = min(d.sigmas, key=lambda r: abs(r.omega_bar - meas.omega_bar))
+            st.hinf_norm = float(near.hinf_scaled)
+        st.command = [float(v) for v in cmd.u]
+        self.pub_status.publish(st)
+
+    # -- plants and design ----------------------------------------------------------------------
+    def _on_plant(self, msg: GeneralizedPlant) -> None:
+        try:
+            rec = record_from_msg(msg)
+            rec.to_operating_point()  # validates shapes and partition now, in the callback
+        except (PlantRecordError, ValueError) as exc:
+            self._bad_msgs += 1
+            self.get_logger().warn(f"GeneralizedPlant at load {msg.load_fraction:.3f} refused: {exc}")
+            return
+        with self._lock:
+            self._plants[round(rec.load_fraction, 3)] = rec
+        self._design_event.set()
+
+    def _design_loop(self) -> None:
+        while not self._stop.is_set():
+            if not self._design_event.wait(0.5):
+                continue
+            self._design_event.clear()
+            with self._lock:
+                recs = list(self._plants.values())
+            if self._stop.is_set() or not recs:
+                continue
+            try:
+                design = design_outer_loop([r.to_operating_point() for r in recs],
+                                           float(self.get_parameter("nominal_load_fraction").value))
+            except (ValueError, RuntimeError, ArithmeticError) as exc:
+                with self._lock:
+                    self._loop.set_model(None)
+                    self._design_note = f"design failed: {exc}"
+                self.get_logger().error(self._design_note)
+                continue
+            with self._lock:
+                reason = self._loop.set_model(design)
+                loads = ", ".join(f"{s.omega_bar:.2f}{'' if s.enabled else '(off)'}" for s in design.sigmas)
+                self._design_note = reason or f"designed on {design.nominal_omega:.2f}; loads {loads}"
+            self.get_logger().info(f"controller: {self._design_note}")
+
+    def _srv_enable(self, req, res):
+        with self._lock:
+            self._loop.set_enabled(bool(req.data))
+        res.success = True
+        res.message = f"outer loop {'enabled' if req.data else 'disabled'}; model: {self._design_note}"
+        self.get_logger().info(res.message)
+        return res
+
+    # -- diagnostics ------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = f"{self.get_name()}: outer loop"
+        with self._lock:
+            mode, reason = self._loop.mode, self._loop.reason
+            n_plants = len(self._plants)
+        if mode == Mode.FALLBACK and self._loop.enabled:
+            st.level = DiagnosticStatus.WARN
+        else:
+            st.level = DiagnosticStatus.OK
+        st.message = f"{mode.value}" + (f": {reason}" if reason else "")
+        cmd = self._last_cmd
+        vals = {"mode": mode.value, "reason": reason, "enabled": self._loop.enabled, "plants": n_plants,
+                "model": self._design_note, "samples": self._samples, "refused_plant_msgs": self._bad_msgs,
+                "command": "" if cmd is None else f"{cmd.u[0]:.3f} %, {cmd.u[1]:.3f} deg"}
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def start(self) -> None:
+        self._watchdog.start()
+        self._designer.start()
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._design_event.set()
+        self._watchdog.join(timeout=2.0)
+        self._designer.join(timeout=5.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = ControlNode()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    node.start()
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""gt_ident ROS 2 node: online closed-loop Hammerstein identification and fuel-valve health.
+
+Thin shell: it joins ``/gt/signals`` and ``/gt/excitation`` by ``sample_index`` into a
+`windows.WindowBuffer` (a gap starts a new window, non-finite rows are rejected), hands every full
+window to a worker thread (callbacks never block) that runs `online.refit`, and publishes
+
+- ``/gt/ident/hammerstein`` (HammersteinModel, transient-local) for every valid window,
+- ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not,
+- ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason), ERROR
+  (valve fault).
+
+The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
+or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
+``~/refit`` re-runs the newest window.
+"""
+from __future__ import annotations
+
+import math
+import os
+import queue
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from gt_interfaces.msg import Excitation, HammersteinModel, TurbineSignals, ValveHealth
+
+from .hammerstein import IdentificationError, known_loop_from_tf
+from .hammerstein_fit import HammersteinConfig
+from .online import EXCITATION_COLUMNS, SIGNAL_COLUMNS, Verdict, WindowVerdict, baseline_from, refit
+from .valve_health import ValveBaseline
+from .windows import Window, WindowBuffer
+
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+VERDICT_CODE = {Verdict.HEALTHY: ValveHealth.VERDICT_HEALTHY, Verdict.FAULT: ValveHealth.VERDICT_FAULT,
+                Verdict.NO_BASELINE: ValveHealth.VERDICT_NO_BASELINE, Verdict.INVALID: ValveHealth.VERDICT_INVALID}
+
+
+def _known_loop(dt: float):
+    """K(q) = C11 and the nominal valve map f0 of this unit (the sim's, as configured for the unit)."""
+    from gt_sim.controllers import c11
+    from gt_sim.valve import df0, f0
+
+    return known_loop_from_tf(c11(dt), f0, df0)
+
+
+class IdentNode(Node):
+    """The online identification node (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("ident")
+        self.declare_parameter("window_length", 8192)
+        self.declare_parameter("window_hop", 4096)
+        self.declare_parameter("validate_fraction", 0.25)
+        self.declare_parameter("tau", 0.02)
+        self.declare_parameter("baseline_file", "")
+        self.declare_parameter("auto_baseline", False)   # first valid window becomes the baseline
+        self.declare_parameter("n_a", 3)
+        self.declare_parameter("n_b", 2)
+        self.declare_parameter("n_e", 5)
+        self.declare_parameter("n_rbf", 9)
+        self.declare_parameter("input_delay", 1)
+        self.declare_parameter("max_iter", 10)
+        gp = self.get_parameter
+        self._cfg = HammersteinConfig(n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
+                                      M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
+                                      max_iter=int(gp("max_iter").value))
+        self._buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, int(gp("window_length").value),
+                                 int(gp("window_hop").value))
+        self._lock = threading.Lock()
+        self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
+        self._dt: float | None = None
+        self._last_window: Window | None = None
+        self._last_result: WindowVerdict | None = None
+        self._last_valid: WindowVerdict | None = None
+        self._skipped = 0
+        self._windows_done = 0
+        self._baseline: ValveBaseline | None = None
+        self._baseline_note = "none"
+        self._load_baseline()
+
+        self.pub_model = self.create_publisher(HammersteinModel, "ident/hammerstein", LATCHED_QOS)
+        self.pub_health = self.create_publisher(ValveHealth, "ident/valve_health", LATCHED_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
+        self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
+        self.create_service(Trigger, "~/set_baseline", self._srv_set_baseline)
+        self.create_service(Trigger, "~/refit", self._srv_refit)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._stop = threading.Event()
+        self._worker = threading.Thread(target=self._work, name="gt_ident_refit", daemon=True)
+        self.get_logger().info(
+            f"gt_ident ready: window {self._buf.length}, hop {self._buf.hop}, baseline {self._baseline_note}")
+
+    # -- baseline ---------------------------------------------------------------------------------
+    def _baseline_path(self) -> Path | None:
+        p = str(self.get_parameter("baseline_file").value)
+        return Path(os.path.expanduser(p)) if p else None
+
+    def _load_baseline(self) -> None:
+        path = self._baseline_path()
+        if path is None or not path.exists():
+            return
+        try:
+            self._baseline = ValveBaseline.load(path)
+            self._baseline_note = f"loaded from {path}"
+        except (IdentificationError, KeyError, ValueError) as exc:
+            self._baseline_note = f"file {path} refused: {exc}"
+            self.get_logger().error(self._baseline_note)
+
+    def _srv_set_baseline(self, req, res):
+        with self._lock:
+            result = self._last_valid
+        try:
+            if result is None:
+                raise IdentificationError("no valid Hammerstein model yet")
+            base = baseline_from(result, float(self.get_parameter("tau").value))
+        except IdentificationError as exc:
+            res.success, res.message = False, f"baseline not set: {exc}"
+            return res
+        self._install_baseline(base, f"window {result.start}..{result.end}")
+        res.success, res.message = True, f"baseline set from {self._baseline_note}"
+        return res
+
+    def _install_baseline(self, base: ValveBaseline, origin: str) -> None:
+        path = self._baseline_path()
+        note = origin
+        if path is not None:
+            base.save(path)
+            note += f", saved to {path}"
+        with self._lock:
+            self._baseline, self._baseline_note = base, note
+        self.get_logger().info(f"healthy baseline: {note}")
+
+    def _srv_refit(self, req, res):
+        with self._lock:
+            win, dt = self._last_window, self._dt
+        if win is None or dt is None:
+            res.success, res.message = False, "no full window yet"
+            return res
+        self._enqueue(win, dt)
+        res.success, res.message = True, f"refit queued for window {win.start}..{win.end}"
+        return res
+
+    # -- streams -----------------------------------------------------------------------------------
+    def _on_signals(self, m: TurbineSignals) -> None:
+        if self._dt is None and math.isfinite(m.sample_period_s) and m.sample_period_s > 0:
+            self._dt = float(m.sample_period_s)
+        row = (m.n_gp_pct, m.speed_ref_pct, m.fuel_demand_pct, m.load_fraction)
+        self._windows(self._buf.add_primary(int(m.sample_index), row))
+
+    def _on_excitation(self, m: Excitation) -> None:
+        self._windows(self._buf.add_secondary(int(m.sample_index), (m.r_e_pct, m.u_e1_pct)))
+
+    def _windows(self, wins: list[Window]) -> None:
+        for w in wins:
+            with self._lock:
+                self._last_window = w
+            if self._dt is not None:
+                self._enqueue(w, self._dt)
+
+    def _enqueue(self, w: Window, dt: float) -> None:
+        try:
+            self._queue.put_nowait((w, dt))
+        except queue.Full:  # the worker is still busy: keep the newest window, count the skipped one
+            try:
+                self._queue.get_nowait()
+                self._skipped += 1
+            except queue.Empty:
+                pass
+            self._queue.put_nowait((w, dt))
+
+    # -- worker ------------------------------------------------------------------------------------
+    def _work(self) -> None:
+        loops: dict[float, object] = {}
+        while not self._stop.is_set():
+            try:
+                item = self._queue.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            if item is None:
+                break
+            w, dt = item
+            try:
+                loop = loops.setdefault(dt, _known_loop(dt))
+                with self._lock:
+                    base = self._baseline
+                result = refit(w, dt, loop, self._cfg, base, float(self.get_parameter("validate_fraction").value))
+            except Exception as exc:  # never let one window kill the node; say why
+                result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
+                                       math.nan, 0.0)
+            self._publish_result(result)
+
+    def _publish_result(self, r: WindowVerdict) -> None:
+        with self._lock:
+            self._last_result = r
+            self._windows_done += 1
+            if r.fit is not None:
+                self._last_valid = r
+            auto = bool(self.get_parameter("auto_baseline").value) and self._baseline is None
+        log = self.get_logger()
+        if r.fit is not None:
+            self.pub_model.publish(self._model_msg(r))
+            if auto:
+                try:
+                    self._install_baseline(baseline_from(r, float(self.get_parameter("tau").value)),
+                                           f"auto, window {r.start}..{r.end}")
+                except IdentificationError as exc:
+                    log.warn(f"auto baseline failed: {exc}")
+        self.pub_health.publish(self._health_msg(r))
+        text = (f"window {r.start}..{r.end}: {r.verdict.value} ({r.reason}); fit {r.fit_pct:.1f} %, "
+                f"{r.seconds:.2f} s")
+        if r.verdict == Verdict.FAULT:
+            log.error(text)
+        elif r.verdict == Verdict.INVALID:
+            log.warn(text)
+        else:
+            log.info(text)
+
+    def _header(self, msg, r: WindowVerdict) -> None:
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.window_start, msg.window_end = int(r.start), int(r.end)
+
+    def _model_msg(self, r: WindowVerdict) -> HammersteinModel:
+        f = r.fit
+        m = f.model
+        msg = HammersteinModel()
+        self._header(msg, r)
+        msg.n_a, msg.n_b, msg.t_d = int(m.n_a), int(m.n_b), int(m.td)
+        msg.a = [float(v) for v in m.A]
+        msg.b = [float(v) for v in m.b]
+        msg.rbf_centers = [float(v) for v in np.asarray(m.basis.centers)]
+        msg.rbf_sigma = float(m.basis.sigma)
+        msg.mu = [float(v) for v in m.mu]
+        msg.w_bar = float(m.basis.w_bar)
+        msg.n_e = int(self._cfg.n_e)
+        msg.cost = float(f.V)
+        msg.iterations = int(f.iterations)
+        msg.converged = bool(f.converged)
+        msg.fit_pct = float(r.fit_pct)
+        return msg
+
+    def _health_msg(self, r: WindowVerdict) -> ValveHealth:
+        msg = ValveHealth()
+        self._header(msg, r)
+        msg.tau = float(self.get_parameter("tau").value)
+        if r.health is not None:
+            msg.v = [float(x) for x in r.health.v]
+            msg.delta_psi = [float(x) for x in r.health.delta_psi]
+            msg.max_abs_delta_psi = float(r.health.max_abs)
+            msg.tau = float(r.health.tau)
+        else:
+            msg.max_abs_delta_psi = math.nan
+        msg.verdict = VERDICT_CODE[r.verdict]
+        msg.reason = r.reason
+        return msg
+
+    # -- diagnostics -------------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        with self._lock:
+            r, note = self._last_result, self._baseline_note
+        s = self._buf.stats
+        st = DiagnosticStatus()
+        st.name = f"{self.get_name()}: valve health"
+        if r is None:
+            st.level = DiagnosticStatus.OK
+            st.message = f"collecting: {s.segment_rows}/{self._buf.length} samples in the current window"
+        elif r.verdict == Verdict.FAULT:
+            st.level, st.message = DiagnosticStatus.ERROR, f"fuel valve fault: {r.reason}"
+        elif r.verdict == Verdict.INVALID:
+            st.level, st.message = DiagnosticStatus.WARN, f"no model from window {r.start}..{r.end}: {r.reason}"
+        elif r.verdict == Verdict.NO_BASELINE:
+            st.level, st.message = DiagnosticStatus.OK, "model identified; no healthy baseline set"
+        else:
+            st.level, st.message = DiagnosticStatus.OK, f"valve healthy: {r.reason}"
+        vals = {
+            "windows_done": self._windows_done, "windows_skipped_busy": self._skipped,
+            "samples": s.rows, "gaps": s.gaps, "rejected_nonfinite_rows": s.rejected_nonfinite,
+            "restarts": s.restarts, "unmatched_dropped": s.unmatched_dropped, "baseline": note,
+            "last_window": "" if r is None else f"{r.start}..{r.end}",
+            "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
+            "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
+        }
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def start(self) -> None:
+        self._worker.start()
+
+    def shutdown(self) -> None:
+        self._stop.set()
+        self._worker.join(timeout=10.0)
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    node = IdentNode()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    node.start()
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

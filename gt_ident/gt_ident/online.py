@@ -1,0 +1,92 @@
+"""Online valve-health pipeline for one identification window (no ROS).
+
+window (TurbineSignals + Excitation columns) -> ClosedLoopData -> `fit_hammerstein` (chapter 3)
+-> validation fit -> ΔΨ against the healthy baseline (3.6.4) -> a `WindowVerdict`.
+
+Nothing here ever returns a model from a window that failed: the verdict is INVALID and the reason
+says why (too short, unexciting, non-finite, u outside the grid, unstable estimate, ...).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from .hammerstein import ClosedLoopData, IdentificationError, KnownLoop, predict
+from .hammerstein_fit import HammersteinConfig, HammersteinFit, fit_hammerstein
+from .valve_health import ValveBaseline, ValveHealth, compare, make_baseline
+from .windows import Window
+
+#: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation).
+SIGNAL_COLUMNS = ("n_gp", "speed_ref", "fuel_demand", "load_fraction")
+EXCITATION_COLUMNS = ("r_e", "u_e1")
+
+
+class Verdict(str, Enum):
+    HEALTHY = "healthy"
+    FAULT = "fault"
+    NO_BASELINE = "no_baseline"
+    INVALID = "invalid"
+
+
+@dataclass(frozen=True)
+class WindowVerdict:
+    """Outcome of one window."""
+
+    start: int
+    end: int
+    verdict: Verdict
+    reason: str
+    fit: HammersteinFit | None        # None when INVALID
+    health: ValveHealth | None        # None unless compared with a baseline
+    fit_pct: float                    # validation fit of the second half [%], NaN if not validated
+    seconds: float                    # wall time of the refit
+
+
+def window_data(window: Window, dt: float) -> ClosedLoopData:
+    """ClosedLoopData of a window: y = N_GP - set point, r = r_e, u = fuel command, u_add = u_e1."""
+    y = window["n_gp"] - window["speed_ref"]
+    return ClosedLoopData(r=window["r_e"], y=y, u=window["fuel_demand"], dt=dt, u_add=window["u_e1"])
+
+
+def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
+    """100 (1 - ||y - y_hat|| / ||y - mean(y)||)."""
+    den = float(np.linalg.norm(y - np.mean(y)))
+    return float("nan") if den == 0.0 else 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / den)
+
+
+def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
+          baseline: ValveBaseline | None, validate_fraction: float = 0.25) -> WindowVerdict:
+    """Identify on the first part of the window, validate on the rest, compare with the baseline."""
+    t0 = time.perf_counter()
+    try:
+        data = window_data(window, dt)
+        n_val = int(round(validate_fraction * data.N))
+        ident, val = data.split(data.N - n_val) if n_val >= 50 else (data, None)
+        fit = fit_hammerstein(ident, loop, cfg)
+        fit_pct = float("nan")
+        if val is not None:
+            traj = predict(fit.model, loop, val, check_grid=False)
+            fit_pct = fit_percent(val.y, traj.y)
+        health = compare(fit.model, baseline) if baseline is not None else None
+    except IdentificationError as exc:
+        return WindowVerdict(window.start, window.end, Verdict.INVALID, str(exc), None, None, float("nan"),
+                             time.perf_counter() - t0)
+    if health is None:
+        verdict, reason = Verdict.NO_BASELINE, "no healthy baseline set"
+    elif health.contaminated:
+        verdict = Verdict.FAULT
+        reason = f"max |dPsi| {health.max_abs:.4f} >= tau {health.tau:g} at w = {health.argmax_v:.3f}"
+    else:
+        verdict, reason = Verdict.HEALTHY, f"max |dPsi| {health.max_abs:.4f} < tau {health.tau:g}"
+    return WindowVerdict(window.start, window.end, verdict, reason, fit, health, fit_pct,
+                         time.perf_counter() - t0)
+
+
+def baseline_from(result: WindowVerdict, tau: float) -> ValveBaseline:
+    """A healthy baseline from a valid window result (raises IdentificationError otherwise)."""
+    if result.fit is None:
+        raise IdentificationError(f"window {result.start}..{result.end} has no valid model: {result.reason}")
+    return make_baseline(result.fit.model, tau=tau)
