@@ -295,6 +295,7 @@ class Simulator:
         self._speed_ref = float(cfg.speed_ref_pct)
         pl0 = tp.lube_nominal_kpa
         self._bear = BearingStepper(cfg.bearing, self._dt, (100.0, tr.theta_deg, pl0))
+        self._t5r0 = tp.t5_ref(tp.regulate_above)   # T5_ref(load) = t5r0 + slope (load - 0.5)
 
     # ------------------------------------------------------------------ commands
     def set_load(self, fraction: float, ramp_per_s: float | None = None) -> None:
@@ -396,7 +397,7 @@ class Simulator:
             self._regulating = True
             self._c22.reset()
             self._bias2 = tp.schedule(lf)
-        t5_ref = tp.t5_ref(lf)
+        t5_ref = self._t5r0 + tp.t5_ref_per_load * (lf - tp.regulate_above)
 
         # ---- C11: speed -> fuel demand
         e1 = self._speed_ref + r_e - n_meas
@@ -499,15 +500,16 @@ class Simulator:
             if not np.all(np.isfinite(o)):
                 raise ValueError("outer contains NaN/Inf")
             ol = o.tolist()
-        rows = []
+        out = np.empty((n_samples, len(SAMPLE_FIELDS)), dtype=float)
         adv = self._advance
         if outer is None:
-            for _ in range(n_samples):
-                rows.append(adv(0.0, 0.0))
+            for i in range(n_samples):
+                out[i] = adv(0.0, 0.0)
         else:
             for i in range(n_samples):
-                rows.append(adv(ol[i][0], ol[i][1]))
-        arr = np.array(rows, dtype=float).reshape(n_samples, len(SAMPLE_FIELDS))
+                oi = ol[i]
+                out[i] = adv(oi[0], oi[1])
+        arr = out
         kw = {}
         for j, name in enumerate(SAMPLE_FIELDS):
             col = arr[:, j].copy()

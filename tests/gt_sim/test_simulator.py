@@ -209,3 +209,33 @@ def test_set_fault_and_excitation_reseed():
     s3 = Simulator(SimConfig(seed=1))
     s3.set_excitation(CHAPTER3, seed=7)
     assert np.array_equal(s3.run(100).r_e, r1.r_e)
+
+
+def test_existing_controllers_leave_room_for_an_outer_loop():
+    """A plain additive outer loop on the fuel (outer_fuel = K (ref - N_GP)) cuts the dip."""
+    def dip(load, k_out):
+        sim = Simulator(SimConfig(load_fraction=load, noise=NOISE_OFF))
+        sim.run(20)
+        sim.step_load(0.05)
+        prev, n = 100.0, []
+        for _ in range(600):
+            s = sim.step(outer_fuel=k_out * (100.0 - prev))
+            prev = s.n_gp
+            n.append(s.n_gp)
+        n = np.array(n)
+        assert np.max(np.abs(n[-50:] - 100.0)) < 0.02          # still settles
+        return n.min() - 100.0
+    for load in (0.4, 0.7, 0.85):
+        base, better = dip(load, 0.0), dip(load, 1.0)
+        assert better / base < 0.8                               # >= 20 % smaller peak
+
+
+@pytest.mark.parametrize("load", [0.4, 0.9])
+def test_chapter5_excitation_stays_inside_limits(load):
+    rec = simulate(SimConfig(load_fraction=load, excitation=CHAPTER5, seed=2), 6000)
+    tp = DEFAULT_TURBINE
+    assert 98.0 < rec.n_gp.min() and rec.n_gp.max() < 102.0
+    assert 0.0 < rec.fuel_demand.min() and rec.fuel_demand.max() < 100.0
+    assert tp.vigv_min_deg < rec.vigv_cmd.min() and rec.vigv_cmd.max() < tp.vigv_max_deg
+    assert np.mean(rec.load_fraction) == pytest.approx(load, abs=0.005)
+    assert np.all(rec.t5_regulating == (1 if load > 0.5 else 0))
