@@ -223,10 +223,9 @@ def cobra(
 
     t0, m = common_range(n_s, (tq, tr))
     xi_c = xi - xi[t0:t0 + m].mean(axis=0)
-    scale = np.abs(xi_c).max(axis=0)
-    if np.any(scale <= 1e-12 * (1.0 + np.abs(xi).max(axis=0))):
-        raise CobraError(f"instrument channel(s) {np.flatnonzero(scale <= 1e-12 * (1 + np.abs(xi).max(axis=0))).tolist()} "
-                         "are constant: no excitation")
+    dead = np.flatnonzero(np.abs(xi_c).max(axis=0) <= 1e-12 * (1.0 + np.abs(xi).max(axis=0)))
+    if dead.size:
+        raise CobraError(f"instrument channel(s) {dead.tolist()} are constant: no excitation")
     r_eta = cross_covariance(eta, xi_c, tq, tr)       # (L, n_eta, n_xi)
     r_nu = cross_covariance(nu, xi_c, tq, tr)         # (L, n_nu, n_xi)
 

@@ -181,3 +181,19 @@ def open_loop_comparison(signals: PhysicalSignals, settings: IdentSettings = Ide
         omega_bar=g.omega_bar, method=method, order=settings.order, fit_z_cobra=g.fit_z,
         fit_z_open_loop=tuple(float(f) for f in fit[p.z]), max_abs_eig_cobra=g.max_abs_eig,
         max_abs_eig_open_loop=float(np.max(np.abs(np.linalg.eigvals(np.asarray(res.sys.A))))))
+
+
+def informative_lag(signals: PhysicalSignals, max_lag: int = 450, n_ident: int = 1500,
+                    smooth: int = 10, n_sigma: float = 3.0) -> int:
+    """First positive lag where the normalised envelope max|R_nu_xi(tau)| (moving average over `smooth`
+    lags) falls to the noise floor: mean + n_sigma std of the same smoothed envelope over negative lags
+    (eta is exogenous, so nu cannot correlate with future excitation: R_nu_xi(tau < 0) is estimation
+    noise).  The automated form of reading Fig. 5.3; a window [-tau, tau] somewhat above it is the
+    choice of 5.4.1."""
+    lags, env = covariance_envelope(signals, max_lag, n_ident)
+    sm = np.convolve(env, np.ones(smooth) / smooth, mode="same")
+    inner = (np.abs(lags) < max_lag - smooth)
+    neg = sm[(lags < 0) & inner]
+    floor = neg.mean() + n_sigma * neg.std()
+    pos = np.flatnonzero((lags > 0) & inner & (sm <= floor))
+    return int(lags[pos[0]]) if pos.size else int(max_lag)

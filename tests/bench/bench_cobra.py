@@ -26,7 +26,8 @@ import numpy as np  # noqa: E402
 from gt_ident.cobra import cobra  # noqa: E402
 from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals  # noqa: E402
 from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
-                                   identify_generalized_plant, lag_window_study, make_scaling,
+                                   identify_generalized_plant, informative_lag, lag_window_study,
+                                   make_scaling,
                                    open_loop_comparison, peak_spread, sensitivity_spread)
 
 
@@ -69,13 +70,14 @@ def main() -> dict:
     out["step_peak_spread_unscaled"] = np.round(peak_spread(raw, physical=True), 3).tolist()
     out["sensitivity_spread_scaled"] = np.round(sensitivity_spread(fams[6]), 3).tolist()
     out["sensitivity_spread_unscaled"] = np.round(sensitivity_spread(raw, physical=True), 3).tolist()
-    windows = [(-100, 100), (-400, 400)]
+    windows = [(-50, 50), (-100, 100), (-200, 200), (-400, 400)]
     study = {}
     for load in FAMILY_LOADS:
         for win, stable, eig, fit in lag_window_study(sig[load], windows):
             study.setdefault(f"{win[0]}_{win[1]}", []).append(
                 {"load": load, "stable": bool(stable), "max_abs_eig": round(eig, 4), "fit_z_mean": round(fit, 1)})
     out["lag_window_study"] = study
+    out["informative_lag"] = [informative_lag(sig[L]) for L in FAMILY_LOADS]
     cmp_rows = [open_loop_comparison(sig[L], IdentSettings(order=6), "moesp") for L in FAMILY_LOADS]
     out["cobra_fit_z_mean"] = round(float(np.mean([r.fit_z_cobra for r in cmp_rows])), 2)
     out["moesp_fit_z_mean"] = round(float(np.mean([r.fit_z_open_loop for r in cmp_rows])), 2)

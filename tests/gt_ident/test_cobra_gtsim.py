@@ -97,6 +97,14 @@ def test_partition_and_message_fields(family):
     assert len(g.fit_pct) == 5 and g.method == "cobra"
 
 
+def test_informative_lag_inside_the_100_window(signals):
+    """Fig. 5.3 reading: the cross-covariance reaches the noise floor well inside |tau| = 100."""
+    from gt_ident.cobra_family import informative_lag
+
+    lags = [informative_lag(s) for s in signals.values()]
+    assert all(10 <= t < 100 for t in lags), lags
+
+
 def test_lag_window_study_reported(signals):
     rows = lag_window_study(signals[0.4], [(-100, 100), (-400, 400)])
     (w1, st1, eig1, fit1), (w2, st2, eig2, fit2) = rows
