@@ -34,7 +34,7 @@ from .excitation import EXCITATION_OFF, ExcitationConfig
 from .turbine import DEFAULT_TURBINE, LOAD_MAX, LOAD_MIN, TrimPoint, TurbineParams, trim
 from .valve import Contamination, ValveParams
 
-__all__ = ["NoiseConfig", "NOISE_OFF", "SimConfig", "Sample", "Record", "Simulator", "simulate", "SAMPLE_FIELDS"]
+__all__ = ["NoiseConfig", "NOISE_OFF", "SimConfig", "config_from_dict", "Sample", "Record", "Simulator", "simulate", "SAMPLE_FIELDS"]
 
 _BLOCK = 1024  # random numbers are drawn in blocks of this many samples (deterministic)
 
@@ -520,3 +520,49 @@ class Simulator:
 def simulate(config: SimConfig, n_samples: int, outer: np.ndarray | None = None) -> Record:
     """Batch run from the trimmed steady state: Simulator(config).run(n_samples, outer)."""
     return Simulator(config).run(n_samples, outer)
+
+
+def config_from_dict(d: dict) -> SimConfig:
+    """Build a SimConfig from plain data (e.g. a scenario YAML), refusing unknown keys.
+
+    Top-level keys are SimConfig fields, plus `unit` (0..2 -> UNIT_BEARINGS[unit]).  `noise` and
+    `excitation` are dicts of their fields; `contamination` is None/False, True (defaults) or a
+    dict of Contamination fields.  Raises ValueError with the offending key.
+    """
+    if not isinstance(d, dict):
+        raise ValueError("config must be a mapping")
+    allowed = {f_.name for f_ in fields(SimConfig)} - {"valve", "turbine", "bearing"} | {"unit"}
+    unknown = set(d) - allowed
+    if unknown:
+        raise ValueError(f"unknown simulator setting(s): {sorted(unknown)}")
+    kw = dict(d)
+
+    def sub(name: str, cls, default):
+        v = kw.get(name, None)
+        if v is None:
+            return default
+        if not isinstance(v, dict):
+            raise ValueError(f"{name} must be a mapping of {cls.__name__} fields")
+        bad = set(v) - {f_.name for f_ in fields(cls)}
+        if bad:
+            raise ValueError(f"unknown {name} setting(s): {sorted(bad)}")
+        return cls(**{k: (tuple(x) if isinstance(x, list) else x) for k, x in v.items()})
+
+    kw["noise"] = sub("noise", NoiseConfig, NoiseConfig())
+    kw["excitation"] = sub("excitation", ExcitationConfig, EXCITATION_OFF)
+    c = kw.get("contamination", None)
+    if c is True:
+        kw["contamination"] = Contamination()
+    elif c is None or c is False:
+        kw["contamination"] = None
+    else:
+        kw["contamination"] = sub("contamination", Contamination, None)
+    if "unit" in kw:
+        unit = kw.pop("unit")
+        if isinstance(unit, bool) or not isinstance(unit, int) or not 0 <= unit <= 2:
+            raise ValueError(f"unit must be 0, 1 or 2, got {unit!r}")
+        kw["bearing"] = UNIT_BEARINGS[unit]
+    try:
+        return SimConfig(**kw)
+    except TypeError as exc:
+        raise ValueError(str(exc)) from exc

@@ -239,3 +239,21 @@ def test_chapter5_excitation_stays_inside_limits(load):
     assert tp.vigv_min_deg < rec.vigv_cmd.min() and rec.vigv_cmd.max() < tp.vigv_max_deg
     assert np.mean(rec.load_fraction) == pytest.approx(load, abs=0.005)
     assert np.all(rec.t5_regulating == (1 if load > 0.5 else 0))
+
+
+def test_config_from_dict():
+    from gt_sim.bearing import UNIT_BEARINGS
+    from gt_sim.simulator import config_from_dict
+    cfg = config_from_dict({"load_fraction": 0.6, "sample_rate_hz": 4.0, "seed": 3, "unit": 2,
+                            "excitation": {"speed_ref": 4.0}, "noise": {"t5_k": 0.1},
+                            "contamination": {"kappa": [0.02, 0.03], "scale": 0.5},
+                            "contamination_onset_s": 100.0})
+    assert cfg.load_fraction == 0.6 and cfg.bearing == UNIT_BEARINGS[2]
+    assert cfg.excitation.speed_ref == 4.0 and cfg.noise.t5_k == 0.1 and cfg.contamination.scale == 0.5
+    assert config_from_dict({"contamination": True}).contamination == Contamination()
+    for bad, msg in (({"load": 0.7}, "unknown"), ({"noise": {"speed": 1}}, "unknown noise"),
+                     ({"load_fraction": 1.2}, "operating range"), ({"unit": 5}, "unit"),
+                     ({"contamination": {"sigma": [20.0, -1.0]}}, "sigma"),
+                     ({"excitation": 3}, "mapping")):
+        with pytest.raises(ValueError, match=msg):
+            config_from_dict(bad)
