@@ -125,6 +125,20 @@ class ClosedLoopData:
     def N(self) -> int:
         return int(self.y.size)
 
+    @staticmethod
+    def from_record(rec, start: int = 0, stop: int | None = None) -> "ClosedLoopData":
+        """From a simulator/recorder record with fields n_gp, speed_ref, r_e, u_e1, fuel_demand
+        and dt (docs/sim_api.md): y = N_GP - speed_ref, r = r_e, u = fuel demand, u_add = u_e1.
+        Duck-typed, so this module does not depend on gt_sim."""
+        s = slice(start, stop)
+        return ClosedLoopData(
+            r=np.asarray(rec.r_e, dtype=float)[s],
+            y=(np.asarray(rec.n_gp, dtype=float) - np.asarray(rec.speed_ref, dtype=float))[s],
+            u=np.asarray(rec.fuel_demand, dtype=float)[s],
+            dt=float(rec.dt),
+            u_add=np.asarray(rec.u_e1, dtype=float)[s],
+        )
+
     def split(self, n_first: int) -> tuple["ClosedLoopData", "ClosedLoopData"]:
         s1, s2 = slice(0, n_first), slice(n_first, None)
         return (

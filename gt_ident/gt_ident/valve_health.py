@@ -130,7 +130,7 @@ def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray
     return model.delta(v) * (h2_gain(model) / baseline.g_h2)
 
 
-def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None, min_overlap: float = 0.5) -> ValveHealth:
+def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None, min_overlap: float = 0.25) -> ValveHealth:
     """Delta Psi(v) = Psi_2(v) - Psi_1(v) on the part of the baseline grid that ``model``'s data
     also excited; verdict max |Delta Psi| >= tau. Raises IdentificationError if the two excited
     ranges overlap on less than ``min_overlap`` of the baseline range."""

@@ -1,0 +1,142 @@
+"""PNG figures in the manner of dissertation Figs. 3.5-3.9 (matplotlib Agg).
+
+    write_hammerstein_report(folder, fit, data, loop, ...) -> list of written paths
+
+3.5 prediction (actual, high-order theta_0, reduced theta_s) and prediction errors
+3.6 FRF w -> y (3.39) against the frequency responses of G(theta_0) and G(theta_s)
+3.7 coherence (3.40) of w -> y in the data and of delta_w -> y_hat in the model
+3.8 identified delta(v), healthy and contaminated (if a second fit is given)
+3.9 Psi(v) and |Delta Psi(v)| with the threshold tau against the true contamination (if given)
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .frf import coherence, frf, model_response
+from .hammerstein import ClosedLoopData, KnownLoop, simulate
+from .hammerstein_fit import HammersteinFit
+from .valve_health import ValveBaseline, ValveHealth, scaled_delta
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def write_hammerstein_report(
+    folder: str | Path,
+    fit: HammersteinFit,
+    data: ClosedLoopData,
+    loop: KnownLoop,
+    w_true: np.ndarray | None = None,
+    fit_contaminated: HammersteinFit | None = None,
+    baseline: ValveBaseline | None = None,
+    health: ValveHealth | None = None,
+    true_dpsi: np.ndarray | None = None,
+    true_delta_f: np.ndarray | None = None,
+    n_show: int = 400,
+    nperseg: int = 512,
+) -> list[Path]:
+    """Write fig3_5..fig3_9 PNGs into ``folder``; figures whose inputs are missing are skipped.
+
+    ``w_true`` is the true effective flow area (simulation only; else f0(u) is used for the FRF);
+    ``true_dpsi`` / ``true_delta_f`` are reference curves on ``health.v``.
+    """
+    plt = _plt()
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    t = np.arange(data.N) * data.dt
+    tr_hi = simulate(fit.model_high, loop, data.r, data.u_add, u0=data.u0)
+    tr_lo = simulate(fit.model, loop, data.r, data.u_add, u0=data.u0)
+    n = min(n_show, data.N)
+
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    ax[0].plot(t[:n], data.y[:n], "k", lw=1, label="actual y(t)")
+    ax[0].plot(t[:n], tr_hi.y[:n], "b", lw=1, label=f"high order ({fit.model_high.n_a},{fit.model_high.n_b})")
+    ax[0].plot(t[:n], tr_lo.y[:n], "g", lw=1, label=f"reduced ({fit.model.n_a},{fit.model.n_b}), s={fit.iterations}")
+    ax[0].set_ylabel("speed error [%]")
+    ax[0].legend(loc="upper right", fontsize=8)
+    ax[1].plot(t[:n], (data.y - tr_hi.y)[:n], "b", lw=1)
+    ax[1].plot(t[:n], (data.y - tr_lo.y)[:n], "g", lw=1)
+    ax[1].set_ylabel("prediction error [%]")
+    ax[1].set_xlabel("t [s]")
+    fig.suptitle("Fig. 3.5: closed-loop Hammerstein prediction")
+    written.append(_save(fig, out / "fig3_5_prediction.png", plt))
+
+    w = loop.f0(data.u) if w_true is None else np.asarray(w_true, dtype=float)
+    est = frf(w - w.mean(), data.y - data.y.mean(), data.dt, nperseg)
+    keep = est.f_hz > 0
+    f = est.f_hz[keep]
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax[0].loglog(f, np.abs(est.G[keep]), "k", lw=1, label="FRF w -> y (data)")
+    for m, col, lab in ((fit.model_high, "b", "G(theta_0)"), (fit.model, "g", "G(theta_s)")):
+        G = model_response(m.Bd, m.A, f, data.dt)
+        ax[0].loglog(f, np.abs(G), col, lw=1, label=lab)
+        ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(G))), col, lw=1)
+    ax[1].semilogx(f, np.degrees(np.unwrap(np.angle(est.G[keep]))), "k", lw=1)
+    ax[0].set_ylabel("|G|")
+    ax[1].set_ylabel("phase [deg]")
+    ax[1].set_xlabel("f [Hz]")
+    ax[0].legend(fontsize=8)
+    fig.suptitle("Fig. 3.6: frequency response")
+    written.append(_save(fig, out / "fig3_6_frf.png", plt))
+
+    c_raw = coherence(w, data.y, data.dt, nperseg)
+    c_mod = coherence(tr_lo.h, tr_lo.y, data.dt, nperseg)
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogx(c_raw.f_hz[1:], c_raw.gamma2[1:], "k", lw=1, label="w -> y (data)")
+    ax.semilogx(c_mod.f_hz[1:], c_mod.gamma2[1:], "b", lw=1, label="delta_w -> y_hat (reduced model)")
+    ax.set_ylim(0, 1.05)
+    ax.set_xlabel("f [Hz]")
+    ax.set_ylabel("gamma^2")
+    ax.legend(fontsize=8)
+    fig.suptitle("Fig. 3.7: coherence")
+    written.append(_save(fig, out / "fig3_7_coherence.png", plt))
+
+    if baseline is not None:
+        v = baseline.v
+        fig, ax = plt.subplots(figsize=(8, 4))
+        ax.plot(v, baseline.delta, "-o", ms=3, markevery=10, label="uncontaminated (baseline)")
+        if fit_contaminated is not None:
+            lo, hi = fit_contaminated.model.w_excited
+            vk = v[(v >= lo) & (v <= hi)]
+            ax.plot(vk, scaled_delta(fit_contaminated.model, baseline, vk), "-s", ms=3, markevery=10, label="contaminated")
+        ax.set_xlabel("v (effective flow area)")
+        ax.set_ylabel("delta(v)")
+        ax.legend(fontsize=8)
+        fig.suptitle("Fig. 3.8: identified delta(v)")
+        written.append(_save(fig, out / "fig3_8_delta.png", plt))
+
+    if baseline is not None and health is not None:
+        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        keep = (baseline.v >= health.v[0]) & (baseline.v <= health.v[-1])
+        ax[0].plot(health.v, baseline.psi[keep] - baseline.psi[keep][0], label="Psi_1 (baseline)")
+        ax[0].plot(health.v, health.psi, label="Psi_2")
+        ax[0].set_ylabel("Psi(v)")
+        ax[0].legend(fontsize=8)
+        ax[1].plot(health.v, np.abs(health.delta_psi), "b", label="|Delta Psi(v)|")
+        if true_dpsi is not None:
+            ax[1].plot(health.v, np.abs(true_dpsi), "k--", label="|integral of true Delta_f|")
+        if true_delta_f is not None:
+            ax[1].plot(health.v, true_delta_f, "r", lw=1, label="true Delta_f")
+        ax[1].axhline(health.tau, color="m", ls=":", label=f"tau = {health.tau:g}")
+        ax[1].set_xlabel("v (effective flow area)")
+        ax[1].legend(fontsize=8)
+        fig.suptitle(f"Fig. 3.9: fault metric, max |Delta Psi| = {health.max_abs:.3g} -> "
+                     f"{'CONTAMINATED' if health.contaminated else 'healthy'}")
+        written.append(_save(fig, out / "fig3_9_delta_psi.png", plt))
+    return written
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path

@@ -1,0 +1,143 @@
+"""Closed-loop Hammerstein identification and valve health on gt_sim data (dissertation 3.6).
+
+70 % load, chapter-3 excitation r_e ~ U[-4, 4] % on the speed reference, 10 Hz, N = 8192 for
+identification and an independent 8192-sample record (other seed) for validation.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gt_sim import controllers, valve
+from gt_sim.excitation import CHAPTER3
+from gt_sim.simulator import SimConfig
+from gt_sim.simulator import simulate as sim_run
+
+from gt_ident.hammerstein import ClosedLoopData, cost, known_loop_from_tf, predict
+from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein
+from gt_ident.hammerstein_report import write_hammerstein_report
+from gt_ident.valve_health import compare, make_baseline, true_delta_psi
+
+N = 8192
+LOAD = 0.7
+TAU = 0.02
+U_GRID = np.linspace(0.0, 100.0, 20001)
+
+
+def record(seed: int, scale: float | None = None, n: int = N):
+    cont = None if scale is None else valve.Contamination(scale=scale)
+    cfg = SimConfig(sample_rate_hz=10.0, load_fraction=LOAD, excitation=CHAPTER3, seed=seed, contamination=cont)
+    return sim_run(cfg, n)
+
+
+def fit_record(rec, n_e: int = 5):
+    return fit_hammerstein(ClosedLoopData.from_record(rec), LOOP, HammersteinConfig(n_e=n_e, td=rec.input_delay_samples))
+
+
+LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
+
+
+def true_curve(v: np.ndarray, scale: float, h: float) -> np.ndarray:
+    u_of_v = np.interp(v, valve.f0(U_GRID), U_GRID)
+    return true_delta_psi(v, valve.delta_f(u_of_v, valve.Contamination(scale=scale)), h)
+
+
+@pytest.fixture(scope="module")
+def ident():
+    return record(seed=1)
+
+
+@pytest.fixture(scope="module")
+def valid():
+    return record(seed=101)
+
+
+@pytest.fixture(scope="module")
+def fits(ident):
+    return {ne: fit_record(ident, ne) for ne in (1, 3, 5)}
+
+
+@pytest.fixture(scope="module")
+def baseline(fits):
+    return make_baseline(fits[5].model)
+
+
+@pytest.fixture(scope="module")
+def contaminated():
+    rec = record(seed=2, scale=1.0)
+    return rec, fit_record(rec)
+
+
+def test_delay_and_excitation_seen_by_the_fit(ident, fits):
+    assert ident.input_delay_samples >= 1 and fits[5].model.td == ident.input_delay_samples
+    assert np.ptp(ident.r_e) > 7.5  # U[-4, 4]
+    lo, hi = fits[5].model.w_excited
+    assert lo < valve.f0(np.mean(ident.fuel_demand)) < hi
+
+
+def test_table_3_1_pattern(fits):
+    for ne, fit in fits.items():
+        assert fit.iterations <= 10
+        assert fit.V < fit.V0, (ne, fit.V, fit.V0)  # final V^N below the high-order initial estimate
+        assert fit.V < fit.V1
+        assert np.all(np.diff(fit.cost_history) <= 0)
+    # Table 3.1's point: the higher-order start ends at least as low within the iteration cap
+    assert fits[5].V <= 1.02 * fits[3].V and fits[5].V <= 1.02 * fits[1].V
+
+
+def test_reduced_model_predicts_validation_data(fits, valid):
+    dv = ClosedLoopData.from_record(valid)
+    fit = fits[5]
+    V_hi = cost(dv.y, predict(fit.model_high, LOOP, dv).y)
+    V_lo = cost(dv.y, predict(fit.model, LOOP, dv).y)
+    assert V_lo <= 1.1 * V_hi  # the (3, 2) model predicts as well as the (8, 7) start (or better)
+    assert V_lo < 0.01 * 0.5 * np.var(dv.y)  # and explains > 99 % of the output variance
+    assert np.all(np.abs(fit.model.poles()) < 1.0)
+
+
+def test_contamination_detected_with_the_true_shape(baseline, contaminated):
+    _, fit_c = contaminated
+    res = compare(fit_c.model, baseline)
+    assert res.contaminated and res.max_abs >= TAU
+    truth = true_curve(res.v, 1.0, baseline.h)
+    assert np.corrcoef(np.abs(res.delta_psi), np.abs(truth))[0, 1] >= 0.9
+    assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.3)
+
+
+def test_no_false_alarm_in_ten_healthy_pairs():
+    worst = 0.0
+    for i in range(10):
+        base = make_baseline(fit_record(record(seed=200 + 2 * i)).model)
+        res = compare(fit_record(record(seed=201 + 2 * i)).model, base)
+        assert not res.contaminated, (i, res.max_abs)
+        worst = max(worst, res.max_abs)
+    assert worst < TAU
+
+
+def test_smallest_detectable_scale(baseline):
+    scales = (0.05, 0.1, 0.2, 0.3, 0.5)
+    detected = {}
+    for k, sc in enumerate(scales):
+        res = compare(fit_record(record(seed=300 + k, scale=sc)).model, baseline)
+        detected[sc] = res.contaminated
+    # detection is monotone in the contamination size; 5 % of (3.38) is below tau by construction
+    # (max |integral of Delta_f| ~ 0.006), 30 % and more must be found
+    flags = [detected[s] for s in scales]
+    assert flags == sorted(flags)
+    assert not detected[0.05] and detected[0.3] and detected[0.5]
+
+
+def test_report_figures(tmp_path, ident, fits, baseline, contaminated):
+    rec_c, fit_c = contaminated
+    res = compare(fit_c.model, baseline)
+    u_of_v = np.interp(res.v, valve.f0(U_GRID), U_GRID)
+    paths = write_hammerstein_report(
+        tmp_path, fits[5], ClosedLoopData.from_record(ident), LOOP, w_true=ident.w,
+        fit_contaminated=fit_c, baseline=baseline, health=res,
+        true_dpsi=true_curve(res.v, 1.0, baseline.h),
+        true_delta_f=valve.delta_f(u_of_v, valve.Contamination()),
+    )
+    names = sorted(p.name for p in paths)
+    assert names == ["fig3_5_prediction.png", "fig3_6_frf.png", "fig3_7_coherence.png", "fig3_8_delta.png", "fig3_9_delta_psi.png"]
+    for p in paths:
+        assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
