@@ -180,3 +180,19 @@ def test_bias_against_open_loop_subspace_on_same_closed_loop_data(loop):
     big_c = _rel_freq_error(cobra(eta, nu, 6).system, truth)
     big_m = _rel_freq_error(identify(eta, nu, order=6, rows=10, method="moesp").sys, truth)
     assert big_c < 0.04 and big_m < 0.04, (big_c, big_m)
+
+
+def test_instrument_removes_bias_of_noisy_measured_inputs(loop):
+    """Where the instrument matters: eta is only available as a noisy measurement (e.g. measured load
+    power / actuator commands, noise std 50 % of the excitation) while xi is the known injected
+    excitation.  COBRA with xi is consistent; MOESP on (eta_measured, nu) is biased (errors in
+    variables).  Measured at N=30000: COBRA 0.053, MOESP 0.21 relative frequency-response error."""
+    from gt_ident.ssi import identify
+
+    truth = loop.generalized_plant()
+    eta, nu = simulate_loop(loop, 30000, seed=1, meas_noise=0.01, proc_noise=0.01)
+    eta_m = eta + 0.5 * eta.std(axis=0) * np.random.default_rng(51).standard_normal(eta.shape)
+    e_cobra = _rel_freq_error(cobra(eta_m, nu, 6, xi=eta).system, truth)
+    e_moesp = _rel_freq_error(identify(eta_m, nu, order=6, rows=10, method="moesp").sys, truth)
+    assert e_cobra < 0.08, e_cobra
+    assert e_moesp > 0.15 and e_moesp > 3 * e_cobra, (e_cobra, e_moesp)
