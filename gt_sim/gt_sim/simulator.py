@@ -220,7 +220,18 @@ class Simulator:
 
     @property
     def trim_point(self) -> TrimPoint:
+        """Steady state the last reset() started from."""
         return self._trim
+
+    @property
+    def load_now(self) -> float:
+        """Load set point in force now (moves along a ramp towards load_setpoint)."""
+        return self._load_set
+
+    @property
+    def t5_regulating(self) -> bool:
+        """True while the VIGV regulate T5 (filtered load above 50 %)."""
+        return self._regulating
 
     @property
     def excitation(self) -> ExcitationConfig:

@@ -199,8 +199,13 @@ def test_set_fault_and_excitation_reseed():
     rec = sim.run(10)
     assert np.all(rec.delta_f > 0.0)
     np.testing.assert_allclose(rec.w, rec.f0_u - rec.delta_f, atol=1e-15)
+    assert sim.contamination == Contamination(scale=0.5)
     sim.set_fault(None)
-    assert np.all(sim.run(5).delta_f == 0.0)
+    assert np.all(sim.run(5).delta_f == 0.0) and sim.contamination is None
+    sim.set_load(0.8, ramp_per_s=0.01)
+    assert sim.load_setpoint == 0.8 and sim.load_now == pytest.approx(0.7)
+    sim.run(40)
+    assert sim.load_now == pytest.approx(0.74, abs=1e-9) and sim.t5_regulating
     s1, s2 = Simulator(SimConfig(seed=1)), Simulator(SimConfig(seed=1))
     s1.set_excitation(CHAPTER3, seed=7)
     s2.set_excitation(CHAPTER3, seed=8)
@@ -230,7 +235,7 @@ def test_existing_controllers_leave_room_for_an_outer_loop():
         assert better / base < 0.8                               # >= 20 % smaller peak
 
 
-@pytest.mark.parametrize("load", [0.4, 0.9])
+@pytest.mark.parametrize("load", [0.4, 0.5, 0.6, 0.9])
 def test_chapter5_excitation_stays_inside_limits(load):
     rec = simulate(SimConfig(load_fraction=load, excitation=CHAPTER5, seed=2), 6000)
     tp = DEFAULT_TURBINE
