@@ -81,7 +81,34 @@ def main() -> dict:
     cmp_rows = [open_loop_comparison(sig[L], IdentSettings(order=6), "moesp") for L in FAMILY_LOADS]
     out["cobra_fit_z_mean"] = round(float(np.mean([r.fit_z_cobra for r in cmp_rows])), 2)
     out["moesp_fit_z_mean"] = round(float(np.mean([r.fit_z_open_loop for r in cmp_rows])), 2)
+    out.update(_synthetic_bias())
     return out
+
+
+def _synthetic_bias() -> dict:
+    """Exact-truth comparison on the synthetic closed loop: relative frequency-response error of COBRA
+    and MOESP (same data, eta exogenous; and eta measured with 50 % noise, xi = true excitation)."""
+    from gt_ident.cobra_synthetic import default_loop, simulate_loop
+    from gt_ident.generalized_plant import freq_response
+    from gt_ident.ssi import identify
+
+    loop = default_loop()
+    truth = loop.generalized_plant()
+    om = np.linspace(1e-3, np.pi, 200)
+    h0 = freq_response(truth, om)
+    err = lambda s: float(np.abs(freq_response(s, om) - h0).max() / np.abs(h0).max())  # noqa: E731
+    e_c, e_m = [], []
+    for seed in range(6):
+        eta, nu = simulate_loop(loop, 1500, seed=seed, meas_noise=0.02, proc_noise=0.02)
+        e_c.append(err(cobra(eta, nu, 6).system))
+        e_m.append(err(identify(eta, nu, order=6, rows=10, method="moesp").sys))
+    eta, nu = simulate_loop(loop, 30000, seed=1, meas_noise=0.01, proc_noise=0.01)
+    eta_m = eta + 0.5 * eta.std(axis=0) * np.random.default_rng(51).standard_normal(eta.shape)
+    return {"synthetic_err_cobra_N1500": round(float(np.mean(e_c)), 4),
+            "synthetic_err_moesp_N1500": round(float(np.mean(e_m)), 4),
+            "synthetic_noisy_input_err_cobra_N30000": round(err(cobra(eta_m, nu, 6, xi=eta).system), 4),
+            "synthetic_noisy_input_err_moesp_N30000": round(
+                err(identify(eta_m, nu, order=6, rows=10, method="moesp").sys), 4)}
 
 
 if __name__ == "__main__":
