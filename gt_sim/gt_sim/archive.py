@@ -23,7 +23,8 @@ import numpy as np
 
 from .bearing import UNIT_BEARINGS, BearingParams, discretize, continuous_ss
 
-__all__ = ["UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "generate_archive"]
+__all__ = ["UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "generate_archive",
+           "generate_fleet"]
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,8 @@ class ArchiveConfig:
     transients_per_level: float = 1.0  # a level change is a ramp of 0.5..3 h
     noise_k: float = 0.1               # temperature sensor noise (std)
     noise_kpa: float = 1.5             # lube-oil pressure sensor noise (std)
-    ambient_daily_k: float = 1.0       # daily ambient swing (unmeasured disturbance)
+    ambient_daily_k: float = 0.5       # daily ambient swing amplitude (unmeasured disturbance)
+    weather_k: float = 0.3             # std of the slow (6 h) ambient wander (unmeasured)
 
     def __post_init__(self) -> None:
         if isinstance(self.unit, bool) or not isinstance(self.unit, (int, np.integer)) or not 0 <= self.unit <= 2:
@@ -71,7 +73,7 @@ class ArchiveConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError("ArchiveConfig.seed must be a non-negative int")
         for name in ("days", "start_time_s", "missing_prob", "outages_per_day", "trips_per_day",
-                     "transients_per_level", "noise_k", "noise_kpa", "ambient_daily_k"):
+                     "transients_per_level", "noise_k", "noise_kpa", "ambient_daily_k", "weather_k"):
             v = float(getattr(self, name))
             if not math.isfinite(v):
                 raise ValueError(f"ArchiveConfig.{name} must be finite")
@@ -170,6 +172,7 @@ def generate_archive(cfg: ArchiveConfig = ArchiveConfig()) -> ArchiveRecord:
     n_prev = 0.0
     rows: list[tuple] = []
     a_ou = math.exp(-h_s / (6 * 3600.0))
+    w_gain = cfg.weather_k * math.sqrt(1.0 - a_ou * a_ou)
     for i in range(n_steps):
         z = ou[i]
         on = bool(fired[i])
@@ -197,7 +200,7 @@ def generate_archive(cfg: ArchiveConfig = ArchiveConfig()) -> ArchiveRecord:
             load, ngp, gv, pl = 0.0, 0.0, 0.0, 0.0
         n_prev = ngp
         # ambient: daily cycle + slow weather (unmeasured)
-        amb_w = a_ou * amb_w + 0.15 * z[3]
+        amb_w = a_ou * amb_w + w_gain * z[3]
         hour = i / steps_per_h
         amb = cfg.ambient_daily_k * math.sin(2.0 * math.pi * hour / 24.0) + amb_w
         if i % steps_per_h == 0:
@@ -233,3 +236,8 @@ def generate_archive(cfg: ArchiveConfig = ArchiveConfig()) -> ArchiveRecord:
         load_fraction=arr[:, 7].copy(),
         bearing=bp,
     )
+
+
+def generate_fleet(days: float = 120.0, seed: int = 0) -> tuple[ArchiveRecord, ArchiveRecord, ArchiveRecord]:
+    """Archives of the three units U1..U3 (same seed, per-unit streams and parameters)."""
+    return tuple(generate_archive(ArchiveConfig(unit=u, days=days, seed=seed)) for u in range(3))  # type: ignore[return-value]

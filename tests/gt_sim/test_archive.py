@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_sim.archive import ArchiveConfig, generate_archive
+from gt_sim.archive import ArchiveConfig, generate_archive, generate_fleet
 from gt_sim.bearing import UNIT_BEARINGS, BearingParams, BearingStepper, continuous_ss, discretize
 from gt_sim.report import plot_archive
 
@@ -44,7 +44,9 @@ def test_bearing_stepper_matches_exact_discretisation():
 
 @pytest.fixture(scope="module")
 def archives():
-    return [generate_archive(ArchiveConfig(unit=u, days=120, seed=3)) for u in range(3)]
+    fleet = generate_fleet(days=120, seed=3)
+    assert [a.unit for a in fleet] == [0, 1, 2]
+    return list(fleet)
 
 
 def test_archive_has_gaps_segments_and_hourly_timestamps(archives):
@@ -87,7 +89,8 @@ def test_units_differ_and_seed_determinism(archives):
 
 
 @pytest.mark.parametrize("kwargs", [dict(unit=3), dict(days=float("nan")), dict(days=0.1),
-                                    dict(missing_prob=-0.1), dict(seed=-2), dict(noise_k=float("inf"))])
+                                    dict(missing_prob=-0.1), dict(seed=-2), dict(noise_k=float("inf")),
+                                    dict(weather_k=-1.0)])
 def test_bad_archive_config_refused(kwargs):
     with pytest.raises(ValueError):
         ArchiveConfig(**kwargs)
