@@ -261,7 +261,8 @@ def signals_from_record(record: Any, start: int = 0, stop: int | None = None) ->
     """Generalized-plant signals from a gt_sim `Record` (or any object with the same array fields).
 
     Uses the excitation actually injected (omega_d, u_e1, u_e2) as w and u, never the commanded one.
-    Raises GeneralizedPlantError on missing fields or non-finite data (no interpolation).
+    Raises GeneralizedPlantError on missing fields, non-finite data or a gap in the sample index `k`
+    (when present); nothing is interpolated.
     """
     sl = slice(start, stop)
     try:
@@ -275,6 +276,12 @@ def signals_from_record(record: Any, start: int = 0, stop: int | None = None) ->
         dt = float(getattr(record, "dt"))
     except AttributeError as exc:
         raise GeneralizedPlantError(f"record lacks a generalized-plant field: {exc}") from exc
+    k = getattr(record, "k", None)
+    if k is not None:
+        k = np.asarray(k)[sl]
+        if k.size > 1 and np.any(np.diff(k) != 1):
+            raise GeneralizedPlantError("gap in the sample index: COBRA needs one contiguous segment "
+                                        "(split the record at the gap, never interpolate)")
     for name, a in (("eta", eta), ("nu", nu), ("fuel_demand", fuel), ("vigv_cmd", vigv),
                     ("load_power", power), ("load_fraction", frac)):
         if a.size == 0 or not np.all(np.isfinite(a)):

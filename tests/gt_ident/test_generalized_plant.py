@@ -141,3 +141,12 @@ def test_record_with_nan_or_missing_field_rejected():
     del rec.p2
     with pytest.raises(GeneralizedPlantError, match="lacks"):
         signals_from_record(rec)
+
+
+def test_record_with_sample_index_gap_rejected():
+    rec = _record()
+    rec.k = np.concatenate([np.arange(100), np.arange(105, 205)])
+    with pytest.raises(GeneralizedPlantError, match="gap"):
+        signals_from_record(rec)
+    rec.k = np.arange(200)
+    assert signals_from_record(rec).eta.shape == (200, 3)
