@@ -13,7 +13,7 @@ Computation. The loop contains the static nonlinearity, so it is not an LTI filt
 over the whole record at once: with v = K(r - y) the equations C v - D (r - y) = 0 and
 A y - q^{-td} B h(v) = 0 are a causal (block lower-triangular, banded) nonlinear system in the
 interleaved unknowns [v(0), y(0), v(1), y(1), ...]. Newton's method on it needs one banded
-triangular solve (LAPACK dtbtrs) per step; residuals are FIR filters (scipy.signal.lfilter).
+triangular solve (LAPACK dtbtrs) per step; residuals are FIR filters (vectorised shifted sums).
 The same banded Jacobian, at the solution, gives the closed-loop prediction-error gradients of
 Lemma 1 / Lemma 2 ((3.26)-(3.34)): the sensitivity d y_hat / d p solves J dz/dp = -dF/dp, i.e.
 exactly the filtering through the closed-loop relations (3.29)-(3.30) with (3.31), for all
@@ -27,7 +27,6 @@ from typing import Callable
 
 import numpy as np
 from scipy.linalg.lapack import dtbtrs
-from scipy.signal import lfilter
 
 from .rbf import RBFBasis
 
@@ -231,6 +230,19 @@ class Trajectory:
     order_vy: tuple[int, int] = (0, 1)
 
 
+def fir(b: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Causal FIR filter sum_k b_k x(t-k) along axis 0 (zero initial conditions); the same as
+    scipy.signal.lfilter(b, [1], x, axis=0) without its per-call overhead."""
+    b = np.asarray(b, dtype=float)
+    x = np.asarray(x, dtype=float)
+    n = x.shape[0]
+    out = np.zeros_like(x)
+    for k in range(b.size):
+        if b[k] != 0.0 and k < n:
+            out[k:] += b[k] * x[: n - k]
+    return out
+
+
 def _ordering(loop: KnownLoop, td: int, b0: float) -> tuple[int, int]:
     """Interleave offsets (v, y) that make the Jacobian lower triangular."""
     if loop.strictly_proper:
@@ -240,39 +252,56 @@ def _ordering(loop: KnownLoop, td: int, b0: float) -> tuple[int, int]:
     raise IdentificationError("algebraic loop: K(q) has a direct feedthrough and td = 0")
 
 
-def _band(model: HammersteinModel, loop: KnownLoop, g: np.ndarray, order: tuple[int, int]) -> np.ndarray:
-    """Lower band storage ab[i - j, j] = J[i, j] of the Jacobian of the interleaved residual."""
-    n = g.size
+def _band_static(
+    model: HammersteinModel, loop: KnownLoop, n: int, order: tuple[int, int]
+) -> tuple[np.ndarray, list[tuple[int, int, int, float]]]:
+    """Lower band storage ab[i - j, j] = J[i, j] of the Jacobian of the interleaved residual,
+    without the input-gain terms -b_j g(t - td - j); those slots (odd offsets, never shared with
+    the constant entries) are returned for :func:`_band_set_gain`."""
     ov, oy = order
     c, d = loop.den, loop.num
     A, Bd = model.A, model.Bd
-    entries: list[tuple[int, int, int, np.ndarray | float]] = []  # (row_off, col_off, lag, value)
+    const: list[tuple[int, int, int, float]] = []  # (row_off, col_off, lag, value)
     for i in range(c.size):
-        entries.append((ov, ov, i, c[i]))
+        const.append((ov, ov, i, c[i]))
     for k in range(d.size):
         if d[k] != 0.0:
-            entries.append((ov, oy, k, d[k]))
+            const.append((ov, oy, k, d[k]))
     for i in range(A.size):
-        entries.append((oy, oy, i, A[i]))
-    for j in range(Bd.size):
-        if Bd[j] != 0.0:
-            entries.append((oy, ov, j, -Bd[j] * g))
-    kd = max(2 * lag + ro - co for ro, co, lag, _ in entries)
-    ab = np.zeros((kd + 1, 2 * n), order="F")
-    for ro, co, lag, val in entries:
+        const.append((oy, oy, i, A[i]))
+    gain = [(oy, ov, j, -Bd[j]) for j in range(Bd.size) if Bd[j] != 0.0]
+    kd = 0
+    for ro, co, lag, _ in const + gain:
         diff = 2 * lag + ro - co
         if diff < 0:
             raise IdentificationError("non-causal loop ordering")
+        kd = max(kd, diff)
+    ab = np.zeros((kd + 1, 2 * n), order="F")
+    for ro, co, lag, val in const:
         m = n - lag
-        if m <= 0:
-            continue
-        vals = val[:m] if isinstance(val, np.ndarray) else val
-        ab[diff, co : co + 2 * m : 2] += vals
+        if m > 0:
+            ab[2 * lag + ro - co, co : co + 2 * m : 2] += val
+    slots = [(2 * lag + ro - co, co, lag, val) for ro, co, lag, val in gain]
+    return ab, slots
+
+
+def _band_set_gain(ab: np.ndarray, slots: list[tuple[int, int, int, float]], g: np.ndarray) -> np.ndarray:
+    n = g.size
+    for diff, co, lag, val in slots:
+        m = n - lag
+        if m > 0:
+            ab[diff, co : co + 2 * m : 2] = val * g[:m]
     return ab
 
 
+def _band(model: HammersteinModel, loop: KnownLoop, g: np.ndarray, order: tuple[int, int]) -> np.ndarray:
+    """Full banded Jacobian at input gain g (see :func:`_band_static`)."""
+    ab, slots = _band_static(model, loop, g.size, order)
+    return _band_set_gain(ab, slots, g)
+
+
 def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    x, info = dtbtrs(ab, rhs, uplo="L")
+    x, info = dtbtrs(ab, rhs, uplo="L", diag="U")  # unit diagonal: C and A are monic
     if info != 0:
         raise IdentificationError(f"singular closed-loop Jacobian (dtbtrs info={info})")
     return x
@@ -281,7 +310,7 @@ def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
 def _eval_static(model: HammersteinModel, loop: KnownLoop, v: np.ndarray, u_add: np.ndarray, u0: float):
     u = u0 + v + u_add
     w = loop.f0(u)
-    R, dR = model.basis.rho_drho(w)
+    R, dR = model.basis.rho_drho_fast(w)
     h = R @ model.mu
     g = (dR @ model.mu) * loop.df0(u)
     return u, w, h, g
@@ -317,35 +346,34 @@ def simulate(
         v, y = np.zeros(n), np.zeros(n)
     C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
     scale = 1.0 + float(np.max(np.abs(r))) + float(np.max(np.abs(ua)))
+    ab, slots = _band_static(model, loop, n, order)
     ok = False
     steps = 0
     grow, prev_norm = 0, np.inf
+    F = np.empty(2 * n)
     with np.errstate(all="ignore"):
         for steps in range(1, max_newton + 1):
             u, w, h, g = _eval_static(model, loop, v, ua, uoff)
-            F = np.empty(2 * n)
-            F[ov::2] = lfilter(C, [1.0], v) - lfilter(D, [1.0], r - y)
-            F[oy::2] = lfilter(A, [1.0], y) - lfilter(Bd, [1.0], h)
+            F[ov::2] = fir(C, v) - fir(D, r - y)
+            F[oy::2] = fir(A, y) - fir(Bd, h)
             if not np.all(np.isfinite(F)):
                 break
-            ab = _band(model, loop, g, order)
+            _band_set_gain(ab, slots, g)
+            lim = tol * (scale + np.max(np.abs(y)) + np.max(np.abs(v)))
+            if np.max(np.abs(F)) <= lim:  # converged at this iterate: band and signals are current
+                ok = True
+                break
             dz = _solve(ab, -F[:, None])[:, 0]
             v += dz[ov::2]
             y += dz[oy::2]
             if not (np.all(np.isfinite(v)) and np.all(np.isfinite(y))) or np.max(np.abs(y)) > 1e6 * scale:
                 break
             step_norm = float(np.max(np.abs(dz)))
-            if step_norm <= tol * (scale + np.max(np.abs(y)) + np.max(np.abs(v))):
-                ok = True
-                break
             grow = grow + 1 if step_norm > prev_norm else 0
             if grow >= 3:  # Newton diverging: the candidate loop is not well posed
                 break
             prev_norm = step_norm
-    if ok:
-        u, w, h, g = _eval_static(model, loop, v, ua, uoff)
-        ab = _band(model, loop, g, order)
-    else:
+    if not ok:
         u = w = h = g = np.full(n, np.nan)
         ab = np.zeros((0, 0))
     return Trajectory(y=y, v=v, u=u, w=w, h=h, g=g, newton_steps=steps, ok=ok, band=ab, order_vy=order)
@@ -399,7 +427,7 @@ def sensitivities(
     ov, oy = traj.order_vy
     if which == "mu":
         R = model.basis.rho(traj.w)
-        src = lfilter(model.Bd, [1.0], R, axis=0)
+        src = fir(model.Bd, R)
     elif which == "eta":
         cols = []
         for i in range(1, model.n_a + 1):

@@ -70,7 +70,7 @@ class HammersteinFit:
     cost_history: tuple[float, ...]  # V^N after each iteration (index 0 = theta_1)
     iterations: int
     converged: bool
-    timing: dict = field(default_factory=dict)
+    timing: dict = field(default_factory=dict)  # simulate_s, gradient_s, solve_s, init_s, lm_s, total_s, ...
 
     @property
     def V(self) -> float:
@@ -227,6 +227,7 @@ def fit_hammerstein(
     V1 = V
 
     # -- two-step LM (3.35)-(3.37)
+    t_lm = time.perf_counter()
     Z = null_space(basis.rho(np.array([basis.w_bar])))
     model = m1
     lam_mu = lam_eta = cfg.lam0
@@ -242,12 +243,13 @@ def fit_hammerstein(
         if rel < cfg.tol:
             converged = True
             break
+    t_lm = time.perf_counter() - t_lm
     if cfg.normalize_gain:
         model = gain_normalized(model)
         m_high = gain_normalized(m_high)
         m1 = gain_normalized(m1)
     timing = dict(timer.t)
-    timing.update(init_s=t_init, total_s=time.perf_counter() - t_all, n_simulations=timer.n_sim)
+    timing.update(init_s=t_init, lm_s=t_lm, total_s=time.perf_counter() - t_all, n_simulations=timer.n_sim)
     timing["reduction"] = reduction_method
     return HammersteinFit(
         model=model,

@@ -52,12 +52,11 @@ def least_squares_theta(
     if np.any(scale == 0.0):
         raise IdentificationError("regressor has an all-zero column: data do not excite the model")
     Q = Phi / scale
-    s = np.linalg.svd(Q, compute_uv=False)
+    sol, _, _, s = np.linalg.lstsq(Q, Y, rcond=None)
     if s[-1] <= s[0] / cond_max:
         raise IdentificationError(
             f"regressor rank deficient (condition {s[0] / max(s[-1], 1e-300):.3g}): data not persistently exciting"
         )
-    sol, *_ = np.linalg.lstsq(Q, Y, rcond=None)
     return sol / scale
 
 

@@ -77,6 +77,25 @@ class RBFBasis:
         E = np.exp(-(d**2) / self.sigma**2)
         return E, (-2.0 / self.sigma**2) * d * E
 
+    def rho_drho_fast(self, w: np.ndarray, clip: float = 6.0) -> tuple[np.ndarray, np.ndarray]:
+        """(rho, d rho/dw) with two exponentials per sample instead of M (uniform grid):
+        rho_j = rho_0 Q^j exp(-j^2 s^2), Q = exp(2 s x), x = (w - m_1)/sigma, s = spacing/sigma.
+        x is clipped to [-clip, (M-1)s + clip], where every basis value is below exp(-clip^2) of
+        its peak (those tiny values are then not exact); inside, it equals :meth:`rho_drho` to
+        rounding."""
+        w = np.asarray(w, dtype=float).ravel()
+        sg = self.sigma
+        s = self.spacing / sg
+        x = np.clip((w - self.centers[0]) / sg, -clip, (self.M - 1) * s + clip)
+        E = np.empty((w.size, self.M))
+        E[:, 0] = np.exp(-x * x)
+        Q = np.exp(2.0 * s * x)
+        for j in range(1, self.M):
+            np.multiply(E[:, j - 1], Q, out=E[:, j])
+            E[:, j] *= np.exp(-(2 * j - 1) * s * s)
+        d = w[:, None] - self.centers
+        return E, (-2.0 / sg**2) * d * E
+
     def delta(self, w: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """delta(w) = rho(w)^T mu, (3.8)."""
         return self.rho(w) @ np.asarray(mu, dtype=float)

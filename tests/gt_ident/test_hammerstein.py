@@ -134,6 +134,28 @@ def test_closed_loop_gradients_match_central_differences(truth, which):
 
 
 # ---------------------------------------------------------------- building blocks
+def test_fast_basis_equals_direct_formula(truth):
+    b = truth.basis
+    w = np.linspace(b.lo - 2 * b.spacing, b.hi + 2 * b.spacing, 5001)
+    E, dE = b.rho_drho(w)
+    Ef, dEf = b.rho_drho_fast(w)
+    assert np.max(np.abs(Ef - E)) < 1e-13 and np.max(np.abs(dEf - dE)) < 1e-13 / b.sigma
+    far = np.array([b.lo - 1e3, b.hi + 1e3, np.nan])
+    Ef, _ = b.rho_drho_fast(far[:2])
+    assert np.all(np.isfinite(Ef)) and np.max(Ef) < 1e-15
+
+
+def test_fir_equals_lfilter():
+    from scipy.signal import lfilter
+
+    from gt_ident.hammerstein import fir
+
+    x = np.random.default_rng(1).normal(size=(300, 4))
+    b = [0.0, 0.5, -0.2, 0.1]
+    assert np.allclose(fir(b, x), lfilter(b, [1.0], x, axis=0), atol=1e-14)
+    assert np.allclose(fir(b, x[:, 0]), lfilter(b, [1.0], x[:, 0]), atol=1e-14)
+
+
 def test_offset_correction_makes_delta_zero_at_w_bar(truth):
     mu = np.random.default_rng(0).normal(size=truth.basis.M)
     mc = truth.basis.offset_correction(mu)
