@@ -49,7 +49,8 @@ class ScalingOptions:
     coarse: int = 9            # coarse grid points per axis
     n_freq: int = 300          # frequency grid points on (0, pi]
     stability_margin: float = 1e-3   # required 1 - spectral radius
-    require_improvement: bool = True  # disable the load if no sigma beats ||G11||_inf
+    require_improvement: bool = True  # disable the load if no sigma beats ||G11||_inf ...
+    min_improvement: float = 1e-3     # ... by at least this fraction
 
 
 class _FreqLoop:
@@ -136,7 +137,7 @@ def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
         s = s0
     rho = loop.radius(s)
     hs = hinf_norm(*loop.closed_loop(s))
-    if opts.require_improvement and not hs < hinf_open:
+    if opts.require_improvement and not hs < hinf_open * (1.0 - opts.min_improvement):
         return SigmaResult(omega_bar, s, False,
                            f"no improvement over the existing controllers "
                            f"(||T||inf {hs:.4g} >= {hinf_open:.4g})", hs, hinf_nominal, hinf_open, rho)

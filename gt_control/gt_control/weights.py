@@ -15,10 +15,24 @@ disturbance shaping filter):
                                                  (a -> 1: the H2 design sees step-like loads, which is
                                                  the objective of 5.3.2); None = white w.
 
-The default values were tuned on the synthetic closed-loop family of tests/gt_control (load 0.6): they
-reduce the step peaks of both z1 and z2 without making the loop fragile at the other loads.  On the
-identified COBRA plants the same weights apply to the scaled signals (5.5), which is what makes one set
-of numbers meaningful across loads.  The controller order is n + (1 if a is not None).
+With ``relative=True`` (default) the numbers are relative to the plant's own gains, which makes the
+design invariant to the diagonal scalings W_w, W_u, W_z, W_y of (5.5) (whatever units the identification
+chose, the same controller results up to those scalings):
+
+    q_i   <- q_i / ||G11_{z_i}||_inf                          (z_i relative to its open-loop peak)
+    rho_j <- rho_j * ||diag(q) G12_{:, u_j}||_inf             (penalty relative to u_j's authority)
+    mu_k  <- mu_k * ||G21_{y_k}||_inf                          (noise relative to the w -> y_k gain)
+
+with peak gains taken on a frequency grid (L_inf, defined for unstable models too).
+
+The defaults (q = (1, 3), rho = (0.2, 0.2), mu = 0.02, a = 0.9) were chosen by a grid search over
+q2 in {1,2,3,5}, rho in {0.05,0.1,0.2}, mu in {0.02,0.05,0.1}, a in {0.8,0.9,0.95} on COBRA families
+identified from gt_sim (the 5.4 experiment, orders 4 and 6, two seeds) and on the synthetic family of
+tests/gt_control, scoring the step-peak changes of z1, z2 on the identified plants with output scaling.
+For the order-6 families (the paper's design order) they give mean peak reductions of about 56-58 %
+(speed) and 33 % (T5) with no load worse than the existing controllers; smaller rho / mu give more
+speed reduction but let single loads get worse on the order-4 models, a = 0.95 over-weights the
+slowest disturbance content and degrades T5.  The controller order is n + (1 if a is not None).
 """
 from __future__ import annotations
 
@@ -32,10 +46,11 @@ from .h2 import GeneralizedPlant, H2AssumptionError
 @dataclass(frozen=True)
 class DesignWeights:
     q: tuple[float, ...] = (1.0, 3.0)         # speed error, T5 error (T5 overshoot is the priority)
-    rho: tuple[float, ...] = (0.3, 0.3)       # fuel, VIGV
-    mu: tuple[float, ...] = (0.05,)           # noise on each used measurement
+    rho: tuple[float, ...] = (0.2, 0.2)       # fuel, VIGV
+    mu: tuple[float, ...] = (0.02,)           # noise on each used measurement
     rows: tuple[int, ...] = (0,)              # y1 = N_GP only (SIMO)
     disturbance_pole: float | None = 0.9      # low-pass shaping of the load disturbance
+    relative: bool = True                     # q, rho, mu relative to the plant's own gains
 
     def __post_init__(self) -> None:
         vals = list(self.q) + list(self.rho) + list(self.mu)
@@ -50,6 +65,39 @@ class DesignWeights:
             raise H2AssumptionError("disturbance_pole must be in [0, 1) (a stable filter)")
 
 
+def peak_gains(A, B, C, D, n_freq: int = 400) -> np.ndarray:
+    """(p, m) array of max_omega |G_ij(e^{j omega})| on a grid of (0, pi] (plus omega = 0)."""
+    A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
+    w = np.concatenate([[0.0], np.logspace(-4, 0, n_freq - 1) * np.pi])
+    zs = np.exp(1j * w)
+    n = A.shape[0]
+    M = zs[:, None, None] * np.eye(n)[None] - A[None]
+    H = C[None] @ np.linalg.solve(M, np.broadcast_to(B, (zs.size,) + B.shape)) + D[None]
+    return np.max(np.abs(H), axis=0)
+
+
+def effective_weights(P: GeneralizedPlant, W: DesignWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, rho, mu) actually used for P: W's numbers, made relative to P's gains if W.relative."""
+    q, rho, mu = (np.asarray(v, dtype=float) for v in (W.q, W.rho, W.mu))
+    if not W.relative:
+        return q, rho, mu
+    Ps = P.select_measurements(W.rows)
+    g11 = peak_gains(Ps.A, Ps.B1, Ps.C1, Ps.D11)                    # (n_z, n_w)
+    z_peak = np.sqrt(np.sum(g11 ** 2, axis=1))
+    if np.any(~np.isfinite(z_peak)) or np.any(z_peak <= 0):
+        raise H2AssumptionError(f"performance channel without disturbance gain (||G11|| = {z_peak})")
+    q = q / z_peak
+    g12 = peak_gains(Ps.A, Ps.B2, np.diag(q) @ Ps.C1, np.diag(q) @ Ps.D12)
+    authority = np.sqrt(np.sum(g12 ** 2, axis=0))                  # per input
+    if np.any(~np.isfinite(authority)) or np.any(authority <= 1e-12 * max(1.0, np.max(q))):
+        raise H2AssumptionError(f"an input has no authority on z (||G12 column|| = {authority})")
+    g21 = peak_gains(Ps.A, Ps.B1, Ps.C2, Ps.D21)
+    y_peak = np.sqrt(np.sum(g21 ** 2, axis=1))
+    if np.any(~np.isfinite(y_peak)) or np.any(y_peak <= 0):
+        raise H2AssumptionError(f"measurement without disturbance gain (||G21|| = {y_peak})")
+    return q, rho * authority, mu * y_peak
+
+
 def augment(P: GeneralizedPlant, W: DesignWeights = DesignWeights()) -> GeneralizedPlant:
     """Design plant: P with performance/control weights, measurement noise and disturbance filter."""
     if len(W.q) != P.n_z or len(W.rho) != P.n_u:
@@ -58,7 +106,8 @@ def augment(P: GeneralizedPlant, W: DesignWeights = DesignWeights()) -> Generali
     if any(r < 0 or r >= P.n_y for r in W.rows):
         raise H2AssumptionError(f"measurement rows {W.rows} outside 0..{P.n_y - 1}")
     Ps = P.select_measurements(W.rows)
-    Q, Rho, Mu = np.diag(W.q), np.diag(W.rho), np.diag(W.mu)
+    q, rho, mu = effective_weights(P, W)
+    Q, Rho, Mu = np.diag(q), np.diag(rho), np.diag(mu)
     nm = len(W.rows)
     A, B1, C1, C2, D11, D21 = Ps.A, Ps.B1, Ps.C1, Ps.C2, Ps.D11, Ps.D21
     if W.disturbance_pole is not None:

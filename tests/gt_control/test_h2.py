@@ -71,7 +71,7 @@ def test_h2_norm_equals_closed_loop_gramians(design, design_plant):
     obsv = np.sqrt(np.trace(Bcl.T @ Q @ Bcl + Dcl.T @ Dcl))
     # impulse response energy, truncated
     x, e = Bcl.copy(), float(np.sum(Dcl ** 2))
-    for _ in range(3000):
+    for _ in range(40000):
         e += float(np.sum((Ccl @ x) ** 2))
         x = Acl @ x
     assert design.h2_norm == pytest.approx(ctrb, rel=1e-9)
@@ -138,8 +138,8 @@ def test_sb10dd_with_large_gamma_converges_to_h2_optimum(design, design_plant):
         h2s.append(h2_norm_gramian(*closed_loop_matrices(P, Ak, Bk, Ck, Dk)))
         dks = np.max(np.abs(Dk - K.D)) / np.max(np.abs(K.D))
     assert dks < 1e-5                                   # direct terms agree at gamma = 1e3
-    assert errs[0] > 30 * errs[1] and errs[1] > 30 * errs[2]
-    assert errs[2] < 1e-4
+    assert errs[0] > 30 * errs[1] and errs[1] > 5 * errs[2]   # ~1/gamma^2, then conditioning
+    assert errs[2] < 1e-5
     assert all(h >= design.h2_norm * (1 - 1e-10) for h in h2s)
     assert h2s[2] == pytest.approx(design.h2_norm, rel=1e-9)
 
