@@ -35,6 +35,7 @@ class IdentSettings:
     bd: str = "covariance"
     scaling: str = "per_unit"          # "per_unit" or "unit"
     normalise_gains: bool = True
+    normalise_columns: str = "w"       # see generalized_plant.normalise_output_gains
 
 
 def make_scaling(signals: PhysicalSignals, n_ident: int, kind: str,
@@ -68,7 +69,7 @@ def identify_generalized_plant(signals: PhysicalSignals, settings: IdentSettings
         stable=res.stable, max_abs_eig=res.max_abs_eig,
         singular_values=tuple(float(s) for s in res.singular_values[:20]))
     if settings.normalise_gains:
-        plant = normalise_output_gains(plant)
+        plant = normalise_output_gains(plant, settings.normalise_columns)
     return plant
 
 

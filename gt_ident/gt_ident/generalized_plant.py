@@ -18,12 +18,13 @@ All arrays are time-major: shape (N, channels).  Weights are stored as positive 
 
 Scaling rule used here (the dissertation does not give a formula; "memoryless static functions of
 the load fraction", see (5.3)-(5.5)):
-  1. per unit at the operating point (known before identification): W_w = Omega_max (w_g is the load
-     disturbance in fraction of maximum power), W_u = steady-state controller outputs u_c_bar (u_g is
+  1. per unit at the operating point (known before identification): W_w = 1/Omega_max (w_g is the load
+     disturbance in fraction of maximum power), W_u = 1/u_c_bar, the steady controller outputs (u_g is
      the excitation relative to the operating value, as the 5 % excitation of 5.4 is defined),
      W_z = references (speed_ref, T5_ref), W_y = y_bar;
   2. an output-gain normalisation g(Omega_bar) absorbed into W_O (the analogue of (5.29) absorbing
-     sigma into Pi_O): each scaled output row of G_l gets unit peak gain.  `ScalingSchedule`
+     sigma into Pi_O): each scaled output row of G_l gets unit peak gain from the load disturbance w
+     (see normalise_output_gains).  `ScalingSchedule`
      interpolates the resulting weights and means linearly in Omega_bar, so they are static functions
      of the load fraction usable between identified points.
 """
@@ -202,7 +203,7 @@ def per_unit_scaling(
     """Operating-point scaling, step 1 of the module docstring.
 
     Means (w_bar, u_bar, z_bar, y_bar) are the sample means of the identification data (the expected
-    values of (5.2)); W_w = omega_max, W_u = |u_operating| (steady controller outputs), W_z = |z_reference|
+    values of (5.2)); W_w = 1/omega_max, W_u = 1/|u_operating| (steady controller outputs), W_z = |z_reference|
     (speed and T5 references), W_y = |y_bar|.
     """
     eta_phys, nu_phys = _check_signals(eta_phys, nu_phys, partition)
@@ -213,7 +214,7 @@ def per_unit_scaling(
         omega_bar=omega_bar,
         w_bar=eta_bar[p.w], u_bar=eta_bar[p.u], z_bar=nu_bar[p.z], y_bar=nu_bar[p.y],
         W_w=np.full(p.n_w, 1.0 / _pos_vec(omega_max, 1, "omega_max")[0]),
-        W_u=np.abs(_vec(u_operating, p.n_u, "u_operating")),
+        W_u=1.0 / _pos_vec(np.abs(_vec(u_operating, p.n_u, "u_operating")), p.n_u, "|u_operating|"),
         W_z=np.abs(_vec(z_reference, p.n_z, "z_reference")),
         W_y=np.abs(nu_bar[p.y]),
         partition=p,
@@ -356,10 +357,13 @@ class GeneralizedPlant:
         return replace(self, system=sys, scaling=scaling)
 
 
-def row_peak_gains(system: control.StateSpace, n_freq: int = 512) -> Array:
-    """Peak over a frequency grid (0..Nyquist) of the 2-norm of each output row of G(e^{jw})."""
+def row_peak_gains(system: control.StateSpace, n_freq: int = 512, columns: Any = None) -> Array:
+    """Peak over a frequency grid (0..Nyquist) of the 2-norm of each output row of G(e^{jw})
+    (restricted to the input `columns`, a slice or index list, if given)."""
     w = np.linspace(1e-4, np.pi, n_freq)
     H = freq_response(system, w)                       # (n_freq, ny, nu)
+    if columns is not None:
+        H = H[:, :, columns]
     return np.sqrt((np.abs(H) ** 2).sum(axis=2)).max(axis=0)
 
 
@@ -374,9 +378,19 @@ def freq_response(system: control.StateSpace, omega: Array) -> Array:
     return np.einsum("yn,fn,nu->fyu", Ct, inv, Bt) + D[None]
 
 
-def normalise_output_gains(plant: GeneralizedPlant) -> GeneralizedPlant:
-    """Step 2 of the scaling rule: absorb the row peak gains of G_l into W_O (unit peak gain)."""
-    g = row_peak_gains(plant.system)
+def normalise_output_gains(plant: GeneralizedPlant, columns: str = "w") -> GeneralizedPlant:
+    """Step 2 of the scaling rule: absorb the row peak gains of G_l into W_O (unit peak gain).
+
+    columns="w" (default): the peak gain of each output row from the load disturbance w, so the
+    disturbance responses that the outer loop is designed for (5.26)-(5.29) have unit peak at every
+    load; "u": over the control inputs only; "all": over [w; u].  On the 5.4 gt_sim family only "w"
+    makes the family alike (w -> z step-peak spread ~1.1 against ~1.6 / 2.0 unscaled); "u" and "all"
+    leave a spread of 1.7-2.6, because the per-unit gains from u and from w change differently with
+    load."""
+    cols = {"u": plant.partition.u, "w": plant.partition.w, "all": None}
+    if columns not in cols:
+        raise GeneralizedPlantError(f"columns must be 'u', 'w' or 'all', got {columns!r}")
+    g = row_peak_gains(plant.system, columns=cols[columns])
     if not np.all(np.isfinite(g)) or np.any(g <= 0):
         raise GeneralizedPlantError(f"cannot normalise output gains {g}")
     return plant.rescaled(plant.scaling.with_output_gain(g))

@@ -61,26 +61,35 @@ def test_every_model_stable_and_order_6_fits_best(family):
 def test_scaling_makes_the_family_alike(family):
     """Fig. 5.7 / 5.8 claim: after Pi_I, Pi_O the family is alike; without scaling it is not.
 
-    Spread = max/min over the six loads of the step-response peak of w -> z (1 = identical).
-    Measured over simulator seeds 0-6: unscaled z2 1.9-2.3, scaled z2 1.04-1.11; unscaled z1
-    1.37-1.62, scaled z1 1.06-1.25 (the z1 row is normalised on its whole row, where the fuel
-    input dominates, so z1 gains less).  Removing the scaling fails every assertion below.
+    Spread = max/min over the six loads of the step-response peak of w -> z (1 = identical).  The
+    output gains are normalised on the w -> nu peak gain, so the peak spread is close to 1 largely by
+    construction; the non-trivial checks are the unscaled spread (the gain variation that the scaling
+    must absorb), the shape (sensitivity) spread, and the held-out loads of the next test.
+    Measured over simulator seeds 0-4: unscaled peaks z1 1.37-1.62, z2 1.9-2.3; scaled 1.05-1.13;
+    sensitivity spread z2 0.27-0.36 unscaled, 0.15-0.17 scaled (z1 0.18-0.21 vs 0.15-0.18).
+    Removing the scaling fails every assertion below.
     """
     scaled, raw = family[6], family["raw"]
     peaks_s, peaks_r = peak_spread(scaled), peak_spread(raw, physical=True)
-    assert np.all(peaks_s < 1.3), peaks_s
+    assert np.all(peaks_s < 1.2), peaks_s
     assert peaks_r[1] > 1.8 and peaks_r[0] > 1.3, peaks_r
-    assert peaks_s[1] - 1.0 < 0.4 * (peaks_r[1] - 1.0), (peaks_s, peaks_r)
-    assert np.all(peaks_s < peaks_r), (peaks_s, peaks_r)
+    assert np.all(peaks_s - 1.0 < 0.4 * (peaks_r - 1.0)), (peaks_s, peaks_r)
     sens_s, sens_r = sensitivity_spread(scaled), sensitivity_spread(raw, physical=True)
-    assert np.all(sens_s < sens_r) and sens_s[1] < 0.7 * sens_r[1], (sens_s, sens_r)
+    assert sens_s[1] < 0.7 * sens_r[1] and sens_s[0] < sens_r[0] + 0.02, (sens_s, sens_r)
+
+
+def test_normalising_on_the_control_channels_does_not_make_the_family_alike(signals):
+    """Finding: per unit, the gains from u and from w change differently with load, so an output
+    scaling fitted on the control channels leaves the disturbance responses apart (spread > 1.7)."""
+    fam_u = identify_family(signals, IdentSettings(order=6, normalise_columns="u"))
+    assert np.all(peak_spread(fam_u) > 1.7), peak_spread(fam_u)
 
 
 def test_scaling_schedule_predicts_held_out_loads(family):
     """W_I, W_O as static functions of Omega_bar: built from 0.9, 0.7, 0.5, 0.4, used at 0.8 and 0.6.
 
-    Held-out peaks within 20 % of the family mean (the unscaled family spans a factor > 1.8 in z2).
-    The largest miss is z2 at 0.6, interpolated across the T5-regulation switch at 50 % load.
+    Held-out peaks within 15 % of the family mean (measured over seeds 0-4: within 10 %), while the
+    unscaled family spans a factor > 1.8 in z2.
     """
     fit_loads = (0.9, 0.7, 0.5, 0.4)
     sched = ScalingSchedule.from_plants([g for g in family[6] if round(g.omega_bar, 1) in fit_loads])
@@ -88,7 +97,7 @@ def test_scaling_schedule_predicts_held_out_loads(family):
     for g in family["per_unit"]:
         if round(g.omega_bar, 1) in (0.8, 0.6):
             peak = np.abs(step_w_to_z(g.rescaled(sched.at(g.omega_bar)))).max(axis=0)
-            np.testing.assert_allclose(peak, ref, rtol=0.2, err_msg=f"load {g.omega_bar}")
+            np.testing.assert_allclose(peak, ref, rtol=0.15, err_msg=f"load {g.omega_bar}")
 
 
 def test_partition_and_message_fields(family):

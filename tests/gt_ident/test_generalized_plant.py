@@ -74,8 +74,15 @@ def test_physical_system_is_WO_G_WI_and_rescaling_preserves_it():
 
 def test_output_gain_normalisation_gives_unit_row_peaks_same_physics():
     g = _plant()
-    gn = normalise_output_gains(g)
-    np.testing.assert_allclose(row_peak_gains(gn.system), 1.0, rtol=1e-9)
+    gn = normalise_output_gains(g)                     # default: peak gain from w
+    np.testing.assert_allclose(row_peak_gains(gn.system, columns=g.partition.w), 1.0, rtol=1e-9)
+    assert np.all(row_peak_gains(gn.system) > 1.0)     # the u columns add to the row gain
+    ga = normalise_output_gains(g, "all")
+    np.testing.assert_allclose(row_peak_gains(ga.system), 1.0, rtol=1e-9)
+    gu = normalise_output_gains(g, "u")
+    np.testing.assert_allclose(row_peak_gains(gu.system, columns=g.partition.u), 1.0, rtol=1e-9)
+    with pytest.raises(GeneralizedPlantError):
+        normalise_output_gains(g, "z")
     w = np.linspace(0.01, 3.0, 20)
     np.testing.assert_allclose(freq_response(gn.physical_system(), w), freq_response(g.physical_system(), w),
                                rtol=1e-9)
@@ -128,7 +135,8 @@ def test_signals_from_record_and_per_unit_scaling():
     assert s.omega_max == pytest.approx(5.0) and s.omega_bar == pytest.approx(0.6) and s.dt == 0.25
     sc = per_unit_scaling(s.omega_bar, s.eta, s.nu, s.u_operating, s.z_reference, s.omega_max)
     np.testing.assert_allclose(sc.W_w, [0.2])
-    np.testing.assert_allclose(sc.W_u, [45.0, 20.0])        # |VIGV| used
+    np.testing.assert_allclose(sc.W_u, [1 / 45.0, 1 / 20.0])  # 1/|steady command|, |VIGV| used
+    np.testing.assert_allclose(sc.scale_eta(s.eta)[:, 1:], (s.eta[:, 1:] - s.eta[:, 1:].mean(axis=0)) / [45.0, 20.0])
     np.testing.assert_allclose(sc.W_z, [100.0, 805.0])
     np.testing.assert_allclose(sc.W_y, np.abs(s.nu[:, 2:].mean(axis=0)))
     np.testing.assert_allclose(sc.scale_nu(s.nu).mean(axis=0), 0.0, atol=1e-12)
