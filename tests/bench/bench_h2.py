@@ -4,8 +4,11 @@
                (median of several runs), goal < 1 s
     step_us  : one OuterLoop.tick in ACTIVE mode (supervisor checks + schedule lookup + controller
                step + saturation/rate limit: the node's code path per sample), goal < 1000 us
-Plants: the synthetic (5.7)-shaped family of tests/gt_control/synthetic_plants.py (order 6, loads
-0.4..0.9) until identified COBRA plants are wired in.  Prints one JSON object as its last line.
+Plants: the COBRA family identified by gt_ident from the gt_sim 5.4 experiment (order 6, loads
+0.4..0.9, strictly proper), as the node would receive them; the synthetic (5.7)-shaped family of
+tests/gt_control/synthetic_plants.py is timed too (``design_s_synthetic``).  The peak-reduction figures
+are on the identified linear plants (Figs 5.9-5.11), not on the nonlinear simulator.
+Prints one JSON object as its last line.
 """
 from __future__ import annotations
 
@@ -31,23 +34,37 @@ from gt_control.runtime import ControllerRuntime  # noqa: E402
 from gt_control.supervisor import Measurement, Mode, OuterLoop, SupervisorConfig  # noqa: E402
 
 
-def main() -> None:
-    pts = [OperatingPoint.unscaled(L, P) for L, P in sp.family(6)]
+def timed_design(pts, n: int = 5):
     times = []
-    for _ in range(5):
+    for _ in range(n):
         t0 = time.perf_counter()
         d = design_outer_loop(pts)
         times.append(time.perf_counter() - t0)
-    design_s = float(np.median(times))
+    return d, float(np.median(times))
 
-    ol = OuterLoop(SupervisorConfig(dt=sp.TS), enabled=True)
+
+def identified_points():
+    from gt_ident.cobra_experiment import family_signals
+    from gt_ident.cobra_family import IdentSettings, identify_family
+    fam = identify_family(family_signals(seed=0), IdentSettings(order=6, feedthrough=False))
+    return [OperatingPoint.from_identified(g) for g in fam]
+
+
+def main() -> None:
+    syn = [OperatingPoint.unscaled(L, P) for L, P in sp.family(6)]
+    _, design_s_synthetic = timed_design(syn)
+    pts = identified_points()
+    d, design_s = timed_design(pts)
+
+    ol = OuterLoop(SupervisorConfig(dt=d.dt), enabled=True)
     ol.set_model(d)
     t = 0.0
     rng = np.random.default_rng(0)
-    ys = 0.05 * rng.standard_normal(20000)
+    y0 = float(pts[0].y_bar[0])
+    ys = y0 + 0.05 * rng.standard_normal(20000)
     oms = 0.45 + 0.4 * rng.random(20000)
     for _ in range(20):
-        ol.tick(t, Measurement(t, (0.0,), 0.6))
+        ol.tick(t, Measurement(t, (y0,), 0.6))
         t += sp.TS
     assert ol.mode == Mode.ACTIVE
     meas = [Measurement(t + k * sp.TS, (float(ys[k]),), float(oms[k])) for k in range(ys.size)]
@@ -58,6 +75,7 @@ def main() -> None:
     assert c.mode == Mode.ACTIVE
 
     rt = ControllerRuntime(d.controller, (5.0, 3.0), (2.0, 1.0))
+    rt.set_point((1.0, 1.0), (y0,), (float(pts[0].w_y[0]),), tuple(float(v) for v in pts[0].w_u))
     t0 = time.perf_counter()
     for y in ys:
         rt.step((float(y),))
@@ -66,20 +84,24 @@ def main() -> None:
     s = summarize(evaluate_design(pts, d))
     figures = {
         "design_s": round(design_s, 4),
+        "design_s_synthetic": round(design_s_synthetic, 4),
         "step_us": round(step_us, 2),
         "runtime_step_us": round(runtime_step_us, 2),
         "n_plants": len(pts),
         "controller_order": int(d.controller.nstates),
         "h2_norm_nominal": round(d.h2.h2_norm, 6),
-        "sigma": {f"{r.omega_bar:.1f}": [round(float(v), 4) for v in r.sigma] for r in d.sigmas},
+        "sigma": {f"{r.omega_bar:.2f}": [round(float(v), 4) for v in r.sigma] for r in d.sigmas},
+        "enabled_loads": int(sum(r.enabled for r in d.sigmas)),
         "hinf_open": [round(r.hinf_open, 4) for r in d.sigmas],
         "hinf_nominal": [round(r.hinf_nominal, 4) for r in d.sigmas],
         "hinf_scaled": [round(r.hinf_scaled, 4) for r in d.sigmas],
-        "synthetic_speed_peak_reduction_mean": round(s.speed_peak_reduction_mean, 4),
-        "synthetic_temp_peak_reduction_mean": round(s.temp_peak_reduction_mean, 4),
-        "synthetic_worst_point_change": round(s.worst_point_change, 4),
-        "synthetic_stable_all_loads": s.stable_all_loads,
-        "plants": "synthetic (tests/gt_control/synthetic_plants.py)",
+        "identified_speed_peak_reduction_mean": round(s.speed_peak_reduction_mean, 4),
+        "identified_temp_peak_reduction_mean": round(s.temp_peak_reduction_mean, 4),
+        "identified_nominal_speed_peak_reduction_mean": round(s.nominal_speed_peak_reduction_mean, 4),
+        "identified_nominal_temp_peak_reduction_mean": round(s.nominal_temp_peak_reduction_mean, 4),
+        "identified_worst_point_change": round(s.worst_point_change, 4),
+        "identified_stable_all_loads": s.stable_all_loads,
+        "plants": "COBRA order 6 from gt_sim 5.4 experiment (seed 0)",
         "design_goal_met": design_s < 1.0,
         "step_goal_met": step_us < 1000.0,
     }
