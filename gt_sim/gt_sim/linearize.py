@@ -22,8 +22,9 @@ import numpy as np
 
 from .excitation import EXCITATION_OFF
 from .simulator import NOISE_OFF, SAMPLE_FIELDS, SimConfig, Simulator
+from .valve import f as valve_f
 
-__all__ = ["LinearModel", "linearize", "INPUT_NAMES", "OUTPUT_NAMES"]
+__all__ = ["LinearModel", "linearize", "speed_plant_frf", "INPUT_NAMES", "OUTPUT_NAMES"]
 
 INPUT_NAMES = ("outer_fuel", "outer_vigv", "omega_d")
 OUTPUT_NAMES = ("n_gp", "t5", "p2", "load_power", "fuel_demand", "vigv_cmd")
@@ -41,6 +42,8 @@ class LinearModel:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...] = INPUT_NAMES
     output_names: tuple[str, ...] = OUTPUT_NAMES
+    u_trim: float = float("nan")        # valve command at the trim [% span]
+    valve_slope: float = float("nan")   # df/du at u_trim (actual valve, incl. contamination) [1/% span]
 
     def to_ss(self) -> control.StateSpace:
         return control.ss(self.a, self.b, self.c, self.d, self.dt)
@@ -136,5 +139,22 @@ def linearize(config: SimConfig, load: float | None = None, eps: float = 1e-4) -
         if not idle:
             keep.append(j)
     k = np.array(keep)
+    u0 = sim.trim_point.u
+    slope = float((valve_f(u0 + 1e-3, cfg.valve, sim.contamination)
+                   - valve_f(u0 - 1e-3, cfg.valve, sim.contamination)) / 2e-3)
     return LinearModel(a[np.ix_(k, k)], b[k], c[:, k], d, sim.dt, float(cfg.load_fraction),
-                       tuple(names[j] for j in keep))
+                       tuple(names[j] for j in keep), u_trim=float(u0), valve_slope=slope)
+
+
+def speed_plant_frf(lm: LinearModel, f_hz: np.ndarray) -> np.ndarray:
+    """Frequency response of the chapter-3 plant G(q): w -> y = N_GP - set point (C11 loop open).
+
+    With the speed loop u = C11 (r - y) + outer and y = G f'(ū) u, the closed-loop responses to the
+    outer fuel input are T_y = G f' / (1 + C11 G f') and T_u = 1 / (1 + C11 G f'), so
+    G = T_y / (T_u f'(ū)).  The C22/VIGV loop stays closed (it is part of the plant G).
+    """
+    sys = lm.to_ss()
+    ty = sys[OUTPUT_NAMES.index("n_gp"), 0]
+    tu = sys[OUTPUT_NAMES.index("fuel_demand"), 0]
+    z = np.exp(1j * 2.0 * np.pi * np.asarray(f_hz, dtype=float) * lm.dt)
+    return np.array([complex(ty(zz)) / complex(tu(zz)) for zz in z]) / lm.valve_slope

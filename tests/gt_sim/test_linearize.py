@@ -60,3 +60,26 @@ def test_disturbance_gains_vary_with_load(models):
     assert hinf[0.4][1] / hinf[0.9][1] > 1.8
     speed = [hinf[L][0] for L in sorted(hinf) if L != 0.89]
     assert np.all(np.diff(speed) < 0)                          # monotonic in load
+
+
+@pytest.mark.parametrize("contaminated", [False, True])
+def test_closed_loop_frf_matches_true_hammerstein_plant(contaminated):
+    """(3.39) on chapter-3 data equals the linear G(q) after the static map: the structure holds."""
+    from scipy import signal
+
+    from gt_sim.linearize import speed_plant_frf
+    from gt_sim.scenarios import chapter3_experiment
+    from gt_sim.valve import DEFAULT_CONTAMINATION
+
+    rec = chapter3_experiment(contaminated)
+    lm = linearize(SimConfig(contamination=DEFAULT_CONTAMINATION if contaminated else None), 0.7)
+    fr, syw = signal.csd(rec.w, rec.n_gp - rec.speed_ref, fs=10.0, nperseg=512)
+    _, sww = signal.welch(rec.w, fs=10.0, nperseg=512)
+    band = (fr >= 0.04) & (fr <= 1.0)
+    g_emp = syw[band] / sww[band]
+    g_true = speed_plant_frf(lm, fr[band])
+    rel = np.abs(g_emp - g_true) / np.abs(g_true)
+    print(f"\nFRF w->y vs linear G (contaminated={contaminated}): median rel. error {np.median(rel):.3f}, "
+          f"max {rel.max():.3f}; |G(0.05 Hz)| = {abs(speed_plant_frf(lm, [0.05])[0]):.1f} %/unit area")
+    assert np.median(rel) < 0.03
+    assert rel.max() < 0.15
