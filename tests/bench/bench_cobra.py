@@ -28,7 +28,9 @@ from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals  # noqa: E402
 from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
                                    identify_generalized_plant, informative_lag, lag_window_study,
                                    make_scaling,
-                                   open_loop_comparison, peak_spread, sensitivity_spread)
+                                   open_loop_comparison, peak_spread, sensitivity_spread,
+                                   step_w_to_z)
+from gt_ident.generalized_plant import ScalingSchedule  # noqa: E402
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -70,6 +72,15 @@ def main() -> dict:
     out["step_peak_spread_unscaled"] = np.round(peak_spread(raw, physical=True), 3).tolist()
     out["sensitivity_spread_scaled"] = np.round(sensitivity_spread(fams[6]), 3).tolist()
     out["sensitivity_spread_unscaled"] = np.round(sensitivity_spread(raw, physical=True), 3).tolist()
+    fam_u = identify_family(sig, IdentSettings(order=6, normalise_columns="u"))
+    out["step_peak_spread_scaled_on_u_channels"] = np.round(peak_spread(fam_u), 3).tolist()
+    pu = identify_family(sig, IdentSettings(order=6, normalise_gains=False))
+    sched = ScalingSchedule.from_plants([g for g in fams[6] if round(g.omega_bar, 1) in (0.9, 0.7, 0.5, 0.4)])
+    ref = np.array([np.abs(step_w_to_z(g)).max(axis=0) for g in fams[6]]).mean(axis=0)
+    out["held_out_peak_rel_error"] = {
+        f"{g.omega_bar:.2f}": np.round(np.abs(step_w_to_z(g.rescaled(sched.at(g.omega_bar)))).max(axis=0) / ref - 1,
+                                       3).tolist()
+        for g in pu if round(g.omega_bar, 1) in (0.8, 0.6)}
     windows = [(-50, 50), (-100, 100), (-200, 200), (-400, 400)]
     study = {}
     for load in FAMILY_LOADS:
