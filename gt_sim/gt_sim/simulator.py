@@ -303,6 +303,9 @@ class Simulator:
         self._c22 = PIStepper(C22_DESIGN, self._dt)
         self._bias1 = tr.u
         self._bias2 = tr.theta_deg
+        self._th_base = tr.theta_deg      # VIGV command before excitation / outer loop
+        self._sched_off = 0.0             # bumpless hand-back offset, decays on the schedule
+        self._a_sched = math.exp(-self._dt / 10.0)
         self._speed_ref = float(cfg.speed_ref_pct)
         pl0 = tp.lube_nominal_kpa
         self._bear = BearingStepper(cfg.bearing, self._dt, (100.0, tr.theta_deg, pl0))
@@ -403,11 +406,12 @@ class Simulator:
         lf = self._load_f
         if self._regulating:
             if lf < tp.regulate_above - tp.regulate_hysteresis:
-                self._regulating = False
+                self._regulating = False      # bumpless: start the schedule from the last angle
+                self._sched_off = self._th_base - tp.schedule(lf)
         elif lf > tp.regulate_above + tp.regulate_hysteresis:
-            self._regulating = True
+            self._regulating = True           # bumpless: C22 starts from the scheduled angle
             self._c22.reset()
-            self._bias2 = tp.schedule(lf)
+            self._bias2 = self._th_base
         t5_ref = self._t5r0 + tp.t5_ref_per_load * (lf - tp.regulate_above)
 
         # ---- C11: speed -> fuel demand
@@ -421,14 +425,18 @@ class Simulator:
         vmin, vmax = tp.vigv_min_deg, tp.vigv_max_deg
         if self._regulating:
             e2 = t5_ref - t5_meas
-            th_raw = self._bias2 + self._c22.output() + u_e2 + outer_vigv
+            th_base = self._bias2 + self._c22.output()
+            th_raw = th_base + u_e2 + outer_vigv
             th_c = min(max(th_raw, vmin), vmax)
             # C22 gain is negative: e2 < 0 opens the vanes
             sat2 = (th_raw > vmax and e2 < 0.0) or (th_raw < vmin and e2 > 0.0)
             self._c22.update(e2, sat2)
         else:
-            th_raw = tp.schedule(lf) + u_e2 + outer_vigv
+            self._sched_off *= self._a_sched
+            th_base = tp.schedule(lf) + self._sched_off
+            th_raw = th_base + u_e2 + outer_vigv
             th_c = min(max(th_raw, vmin), vmax)
+        self._th_base = th_base
 
         # ---- static valve map on the command (3.38)
         x = u * 0.01

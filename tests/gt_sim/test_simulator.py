@@ -262,3 +262,26 @@ def test_config_from_dict():
                      ({"excitation": 3}, "mapping")):
         with pytest.raises(ValueError, match=msg):
             config_from_dict(bad)
+
+
+def test_operating_points_reached_by_ramps_through_the_vigv_mode_change():
+    sim = Simulator(SimConfig(load_fraction=0.4, seed=4))
+    seen = []
+    for target in (0.5, 0.6, 0.7, 0.8, 0.9, 0.6, 0.4):
+        sim.set_load(target, ramp_per_s=0.005)
+        rec = sim.run(int(150 / sim.dt))                      # <= 40 s ramp + hold
+        hold = slice(-300, None)                              # last 30 s
+        assert np.max(np.abs(rec.n_gp[hold] - 100.0)) < 0.1
+        assert np.max(np.abs(rec.n_gp - 100.0)) < 0.8        # ramp-following error at 0.5 %/s
+        assert np.mean(rec.load_fraction[hold]) == pytest.approx(target, abs=2e-3)
+        reg = rec.t5_regulating[hold]
+        if target > 0.5:
+            assert np.all(reg == 1)
+            assert np.max(np.abs(rec.t5[hold] - rec.t5_ref[hold])) < 2.0
+        else:
+            assert np.all(reg == 0)
+            np.testing.assert_allclose(rec.vigv_cmd[hold], DEFAULT_TURBINE.schedule(target), atol=0.3)
+        # no bump at the mode change: VIGV command moves by < 1 deg per sample
+        assert np.max(np.abs(np.diff(rec.vigv_cmd))) < 1.0
+        seen.append(float(np.mean(rec.fuel_demand[hold])))
+    assert seen[-1] == pytest.approx(trim(0.4).u, abs=0.1)
