@@ -4,8 +4,8 @@
     fit_hammerstein(data, loop, HammersteinConfig()) -> HammersteinFit
 
 1. Grid m (3.5) over the measured w = f0(u) with a node at w_bar = f0(u_bar), u_bar = mean(u).
-2. High-order least squares theta_0 (n_a*+n_e, n_b*+n_e), rank-one split + delta(w_bar) = 0
-   (3.22)-(3.25); V^N(theta_0) by closed-loop simulation (3.11).
+2. High-order least squares theta_0 (n_a*+n_e, n_b*+n_e) with delta(w_bar) = 0 on every lag
+   (oe_init), rank-one split (3.22)-(3.25); V^N(theta_0) by closed-loop simulation (3.11).
 3. SPA reduction of G(q, eta_0) to (n_a*, n_b*), theta_1 with mu_0 (3.5.3); balancing-free SPA and
    balanced truncation are tried too and the reduced start with the lowest V^N is kept.
 4. Two-step LM (3.35)-(3.36): a step in mu (eta fixed) with Psi_mu (Lemma 1), then a step in eta
@@ -207,7 +207,8 @@ def fit_hammerstein(
     t0 = time.perf_counter()
     na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
     R = basis.rho(w_meas)
-    theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td)
+    Z = null_space(basis.rho(np.array([basis.w_bar])))  # directions with delta(w_bar) = 0
+    theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td, Z=Z)
     a0, b0, mu0 = decompose(theta0, na0, nb0, basis)
     m_high = HammersteinModel(a=a0, b=b0, mu=mu0, basis=basis, td=cfg.td, u_bar=ub, dt=data.dt, w_excited=w_exc)
     cands = reduce_candidates(m_high.A, b0, cfg.n_a, cfg.n_b, R @ mu0, cfg.td)
@@ -228,7 +229,6 @@ def fit_hammerstein(
 
     # -- two-step LM (3.35)-(3.37)
     t_lm = time.perf_counter()
-    Z = null_space(basis.rho(np.array([basis.w_bar])))
     model = m1
     lam_mu = lam_eta = cfg.lam0
     hist = [V]

@@ -4,9 +4,11 @@ theta = [a_1..a_na, b_0 mu^T, ..., b_nb mu^T]            (3.13)
 phi(t) = [-y(t-1)..-y(t-na), rho(w(t-td))^T .. rho(w(t-td-nb))^T]   (3.14)-(3.16)
 
 With measured y and w = f0(u) the regression is linear; it is solved in least squares with the
-raised orders n_a* + n_e, n_b* + n_e. The non-minimal theta_b mu is split by the optimal rank-one
-approximation of Gamma (3.22), the offset correction (3.24) enforces delta(w_bar) = 0 and b is
-re-estimated from Gamma row by row (3.25).
+raised orders n_a* + n_e, n_b* + n_e, with delta(w_bar) = 0 imposed on every lag's row of Gamma
+(see least_squares_theta: without it the rank-one split is poor; on gt_sim data V^N(theta_0)
+drops from ~7e-2 to ~3e-5 with it). The non-minimal theta_b mu is split by the optimal rank-one
+approximation of Gamma (3.22), the offset correction (3.24) enforces delta(w_bar) = 0 exactly and
+b is re-estimated from Gamma row by row (3.25).
 """
 from __future__ import annotations
 
@@ -42,10 +44,29 @@ def excitation_rank_ok(x: np.ndarray, n_lags: int, rtol: float = 1e-6) -> bool:
 
 
 def least_squares_theta(
-    y: np.ndarray, R: np.ndarray, n_a: int, n_b: int, td: int, cond_max: float = 1e10
+    y: np.ndarray,
+    R: np.ndarray,
+    n_a: int,
+    n_b: int,
+    td: int,
+    Z: np.ndarray | None = None,
+    intercept: bool = True,
+    cond_max: float = 1e10,
 ) -> np.ndarray:
-    """Least-squares theta_0 of (3.12). Raises IdentificationError if the regressor is rank deficient."""
-    Phi = regressor(y, R, n_a, n_b, td)
+    """Least-squares theta_0 of (3.12), returned as [a, Gamma rows] (3.13).
+
+    With ``Z`` (an M x (M-1) basis of the null space of rho(w_bar)^T) every row of Gamma is
+    constrained to Gamma_i rho(w_bar) = 0, i.e. delta(w_bar) = 0 (section 3.5.2) is imposed in the
+    regression itself. Without it the constant component of each lag's nonlinearity is free, and
+    since sum_j rho_j(w) is nearly constant on the grid those components are collinear across the
+    lags (only their sum is identifiable): Gamma is then far from rank one and the rank-one split
+    (3.22) loses most of the fit. ``intercept`` adds a constant regressor (discarded).
+    Raises IdentificationError if the regressor is rank deficient (not persistently exciting).
+    """
+    Rz = R if Z is None else R @ Z
+    Phi = regressor(y, Rz, n_a, n_b, td)
+    if intercept:
+        Phi = np.hstack([Phi, np.ones((Phi.shape[0], 1))])
     n0 = n_a + td + n_b
     Phi, Y = Phi[n0:], y[n0:]
     scale = np.linalg.norm(Phi, axis=0)
@@ -57,7 +78,11 @@ def least_squares_theta(
         raise IdentificationError(
             f"regressor rank deficient (condition {s[0] / max(s[-1], 1e-300):.3g}): data not persistently exciting"
         )
-    return sol / scale
+    sol = sol / scale
+    a = sol[:n_a]
+    Xi = sol[n_a : n_a + (n_b + 1) * Rz.shape[1]].reshape(n_b + 1, Rz.shape[1])
+    Gamma = Xi if Z is None else Xi @ Z.T
+    return np.concatenate([a, Gamma.ravel()])
 
 
 def decompose(theta: np.ndarray, n_a: int, n_b: int, basis: RBFBasis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

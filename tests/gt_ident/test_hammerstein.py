@@ -173,6 +173,22 @@ def test_rank_one_decomposition_recovers_product(truth):
     assert abs(truth.basis.delta(np.array([truth.basis.w_bar]), mu)[0]) < 1e-12
 
 
+def test_constrained_least_squares_is_exact_on_noise_free_data(truth):
+    from scipy.linalg import null_space
+
+    from gt_ident.oe_init import least_squares_theta
+
+    d = generate(truth, 1500, seed=8, noise=0.0)
+    R = truth.basis.rho(f0(d.u))
+    Z = null_space(truth.basis.rho(np.array([truth.basis.w_bar])))
+    th = least_squares_theta(d.y, R, truth.n_a, truth.n_b, 1, Z=Z)
+    assert np.allclose(th[: truth.n_a], truth.a, atol=1e-8)
+    Gamma = th[truth.n_a :].reshape(truth.n_b + 1, truth.basis.M)
+    assert np.allclose(Gamma, np.outer(truth.b, truth.mu), atol=1e-6 * np.max(np.abs(Gamma)))
+    sv = np.linalg.svd(Gamma, compute_uv=False)
+    assert sv[1] < 1e-8 * sv[0]  # rank one, as the Hammerstein structure requires
+
+
 def test_spa_reduction_removes_cancelling_modes():
     A3 = np.real(np.poly(TRUE_POLES))
     B3 = np.array([1.0, 0.6, 0.2])
