@@ -19,7 +19,8 @@ from .scenarios import (LoadStepMetrics, chapter3_experiment, coherence_w_y,  # 
                         load_step_experiment)
 from .simulator import Record  # noqa: E402
 
-__all__ = ["plot_load_step", "plot_histograms", "plot_coherence", "plot_archive", "write_report"]
+__all__ = ["plot_load_step", "plot_load_dependence", "plot_histograms", "plot_coherence", "plot_archive",
+           "write_report"]
 
 
 def _out(folder: str | Path, name: str) -> Path:
@@ -46,6 +47,35 @@ def plot_load_step(rec: Record, m: LoadStepMetrics, k_step: int, folder: str | P
     ax[3].plot(t, rec.vigv_cmd, "m")
     ax[3].set_ylabel("VIGV [deg]")
     ax[3].set_xlabel("time after step [s]")
+    fig.tight_layout()
+    p = _out(folder, name)
+    fig.savefig(p, dpi=90)
+    plt.close(fig)
+    return p
+
+
+def plot_load_dependence(folder: str | Path, loads: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.85),
+                         name: str = "load_dependence.png") -> Path:
+    """5 % load-step peaks and ||omega_d -> z||_inf of the linearised loop vs load fraction."""
+    import control
+
+    from .linearize import linearize
+    from .simulator import SimConfig
+
+    ms = [load_step_experiment(x, 0.05, post_s=60.0)[1] for x in loads]
+    lms = [linearize(SimConfig(), x) for x in loads]
+    h = [[control.norm(m.to_ss()[j, 2], "inf") for j in (0, 1)] for m in lms]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    ax[0].plot(loads, [-m.speed_dip_pct for m in ms], "o-k", label="speed dip [%]")
+    ax[0].plot(loads, [m.t5_excursion_k / 10.0 for m in ms], "s-r", label="T5 excursion [10 K]")
+    ax[0].set_xlabel("load fraction")
+    ax[0].set_title("5 % load step, existing C11/C22")
+    ax[0].legend()
+    ax[1].plot(loads, [x[0] for x in h], "o-k", label="omega_d -> N_GP [%/MW]")
+    ax[1].plot(loads, [x[1] / 10.0 for x in h], "s-r", label="omega_d -> T5 [10 K/MW]")
+    ax[1].set_xlabel("load fraction")
+    ax[1].set_title("H-infinity norm of the linearised loop")
+    ax[1].legend()
     fig.tight_layout()
     p = _out(folder, name)
     fig.savefig(p, dpi=90)
@@ -115,6 +145,7 @@ def write_report(folder: str | Path) -> list[Path]:
     out = []
     rec, m, k = load_step_experiment(0.7, 0.05)
     out.append(plot_load_step(rec, m, k, folder))
+    out.append(plot_load_dependence(folder))
     h = chapter3_experiment(False)
     c = chapter3_experiment(True)
     out.append(plot_histograms(h, c, folder))

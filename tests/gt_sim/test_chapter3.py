@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_sim.report import plot_coherence, plot_histograms, plot_load_step
+from gt_sim.report import plot_coherence, plot_histograms, plot_load_dependence, plot_load_step
 from gt_sim.scenarios import (chapter3_experiment, coherence_w_y, histogram_distortion,
                               load_step_experiment)
 from gt_sim.valve import DEFAULT_CONTAMINATION, df0, f
@@ -70,3 +70,5 @@ def test_load_step_plot(tmp_path):
     rec, m, k = load_step_experiment(0.7, 0.05)
     p = plot_load_step(rec, m, k, tmp_path)
     assert p.exists() and p.stat().st_size > 10_000
+    q = plot_load_dependence(tmp_path, loads=(0.4, 0.7))
+    assert q.exists() and q.stat().st_size > 10_000
