@@ -198,3 +198,17 @@ def informative_lag(signals: PhysicalSignals, max_lag: int = 450, n_ident: int =
     floor = neg.mean() + n_sigma * neg.std()
     pos = np.flatnonzero((lags > 0) & inner & (sm <= floor))
     return int(lags[pos[0]]) if pos.size else int(max_lag)
+
+
+def truth_error(plant: GeneralizedPlant, truth_y: "control.StateSpace", n_freq: int = 300) -> Array:
+    """Per measured output y_i: max_omega |G_yi(e^jw) - T_yi(e^jw)| / max_omega |T_yi| of the physical
+    model (W_O G W_I, rows y) against a known linear truth `truth_y` from physical [w; u] to y (e.g.
+    the simulator's local linearisation).  Used to measure bias on the closed-loop turbine."""
+    om = np.linspace(1e-3, np.pi, n_freq)
+    p = plant.partition
+    h = freq_response(plant.physical_system(), om)[:, p.y]
+    h0 = freq_response(truth_y, om)
+    if h0.shape[1:] != h.shape[1:]:
+        raise CobraError(f"truth has shape {h0.shape[1:]}, model y-block {h.shape[1:]}")
+    return np.abs(h - h0).max(axis=0).max(axis=1) / np.abs(h0).max(axis=0).max(axis=1)
+

@@ -180,3 +180,41 @@ def test_report_writes_figures_and_table(signals, tmp_path):
     assert len(rows) == 1 + 2 * 6
     mags = [float(v) for v in rows[-1].split(",")[2].split()]
     assert len(mags) == 6 and all(0.0 <= m < 1.0 for m in mags) and mags == sorted(mags)
+
+
+def _linear_truth(load: float):
+    """gt_sim's local linearisation, reordered to [omega_d, fuel, vigv] -> [n_gp, t5, p2]."""
+    import control
+
+    from gt_sim.linearize import linearize
+
+    t = linearize(SimConfig(sample_rate_hz=4.0, load_fraction=load)).to_ss()
+    cols = [2, 0, 1]
+    return control.ss(t.A, np.asarray(t.B)[:, cols], np.asarray(t.C)[:3], np.asarray(t.D)[:3][:, cols], t.dt)
+
+
+def test_bias_against_the_simulator_linearisation(signals):
+    """Bias on the turbine itself: relative frequency-response error of the physical y rows against
+    gt_sim's exact local linearisation (order 12-14), n = 6.  Measured, seed 0 (speed, T5, P2):
+    COBRA +-100 at 0.9: 0.05/0.26/0.42, 0.6: 0.15/0.29/0.36, 0.4: 0.12/0.09/0.22; MOESP similar
+    (0.09-0.22 on speed); the +-400 window is not better (mean 0.222 vs 0.215)."""
+    import dataclasses
+
+    from gt_ident.cobra_family import make_scaling, truth_error
+    from gt_ident.ssi import identify
+
+    e100, e400, e_mo = [], [], []
+    for load in (0.9, 0.6, 0.4):
+        truth = _linear_truth(load)
+        g = identify_generalized_plant(signals[load], IdentSettings(order=6))
+        e100.append(truth_error(g, truth))
+        g400 = identify_generalized_plant(signals[load], IdentSettings(order=6, lag_window=(-400, 400)))
+        e400.append(truth_error(g400, truth))
+        sc = make_scaling(signals[load], 1500, "per_unit")
+        eta_g, nu_g = sc.scale_eta(signals[load].eta), sc.scale_nu(signals[load].nu)
+        r = identify(eta_g[:1500], nu_g[:1500], order=6, rows=10, method="moesp", dt=0.25)
+        e_mo.append(truth_error(dataclasses.replace(g, system=r.sys, scaling=sc), truth))
+    e100, e400, e_mo = np.array(e100), np.array(e400), np.array(e_mo)
+    assert np.all(e100[:, 0] < 0.2) and np.all(e100[:, 1] < 0.35) and np.all(e100[:, 2] < 0.5), e100
+    assert e100.mean() < e_mo.mean() + 0.05, (e100.mean(), e_mo.mean())
+    assert e100.mean() < e400.mean() + 0.01, (e100.mean(), e400.mean())
