@@ -93,7 +93,37 @@ def main() -> dict:
     out["cobra_fit_z_mean"] = round(float(np.mean([r.fit_z_cobra for r in cmp_rows])), 2)
     out["moesp_fit_z_mean"] = round(float(np.mean([r.fit_z_open_loop for r in cmp_rows])), 2)
     out.update(_synthetic_bias())
+    out.update(_linearisation_bias(sig))
     return out
+
+
+def _linearisation_bias(sig) -> dict:
+    """Relative frequency-response error of the y rows (speed, T5, P2) against gt_sim's local
+    linearisation, n = 6, per load: COBRA +-100, COBRA +-400, MOESP on the same scaled data."""
+    import dataclasses
+
+    import control
+    from gt_ident.cobra_family import truth_error
+    from gt_ident.ssi import identify
+    from gt_sim.linearize import linearize
+    from gt_sim.simulator import SimConfig
+
+    rows: dict = {"cobra_100": [], "cobra_400": [], "moesp": []}
+    for load in FAMILY_LOADS:
+        t = linearize(SimConfig(sample_rate_hz=4.0, load_fraction=load)).to_ss()
+        truth = control.ss(t.A, np.asarray(t.B)[:, [2, 0, 1]], np.asarray(t.C)[:3],
+                           np.asarray(t.D)[:3][:, [2, 0, 1]], t.dt)
+        s = sig[load]
+        g = identify_generalized_plant(s, IdentSettings(order=6))
+        rows["cobra_100"].append(truth_error(g, truth))
+        rows["cobra_400"].append(truth_error(identify_generalized_plant(
+            s, IdentSettings(order=6, lag_window=(-400, 400))), truth))
+        sc = make_scaling(s, 1500, "per_unit")
+        eg, ng = sc.scale_eta(s.eta), sc.scale_nu(s.nu)
+        r = identify(eg[:1500], ng[:1500], order=6, rows=10, method="moesp", dt=0.25)
+        rows["moesp"].append(truth_error(dataclasses.replace(g, system=r.sys, scaling=sc), truth))
+    return {f"linearisation_err_{k}_speed_t5_p2": np.round(np.mean(v, axis=0), 3).tolist()
+            for k, v in rows.items()}
 
 
 def _synthetic_bias() -> dict:
