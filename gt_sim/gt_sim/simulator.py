@@ -79,6 +79,14 @@ NOISE_OFF = NoiseConfig(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class SimConfig:
+    """Everything a run depends on; validated at construction (ValueError with the reason).
+
+    sample_rate_hz in [4, 10]; substeps per sample (internal step <= 0.05 s); load_fraction Ω̄ in
+    [0.4, 0.9]; seed drives all randomness; contamination (3.38) switches on at
+    contamination_onset_s (0 = from the start, then the trim already accounts for it);
+    bearing selects the unit (UNIT_BEARINGS[0..2]).
+    """
+
     sample_rate_hz: float = 10.0
     substeps: int = 5
     load_fraction: float = 0.7
