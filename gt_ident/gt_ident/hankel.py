@@ -122,30 +122,15 @@ def hankel_gram(x: np.ndarray, rows: int, starts: Sequence[int] | None = None,
         st, ln = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
     _check_segments(n_total, rows, st, ln)
     js = ln - rows + 1
-    # weight 1 on the first sample of every Hankel column (valid column start), 0 elsewhere
+    # valid: the samples that start a Hankel column
     if st.size == 1:
-        w = None
-        s0, j0 = int(st[0]), int(js[0])
+        valid = None
+        lo, hi = int(st[0]), int(st[0] + js[0])
     else:
-        w = np.zeros(n_total)
-        idx = np.repeat(st, js) + (np.arange(int(js.sum())) - np.repeat(np.cumsum(js) - js, js))
-        w[idx] = 1.0
-    base = np.zeros((rows, m, m))  # base[d] = sum over column starts c of z_c z_{c+d}^T
-    if w is None:
-        for c0 in range(s0, s0 + j0, 8 * _CHUNK):
-            c1 = min(s0 + j0, c0 + 8 * _CHUNK)
-            zc = x[c0:c1]
-            for d in range(rows):
-                base[d] += zc.T @ x[c0 + d: c1 + d]
-    else:
-        xw = x * w[:, None]
-        for c0 in range(0, n_total, 8 * _CHUNK):
-            c1 = min(n_total, c0 + 8 * _CHUNK)
-            zc = xw[c0:c1]
-            for d in range(rows):
-                e = min(c1, n_total - d)
-                if e > c0:
-                    base[d] += zc[: e - c0].T @ x[c0 + d: e + d]
+        valid = np.zeros(n_total, dtype=bool)
+        valid[np.repeat(st, js) + (np.arange(int(js.sum())) - np.repeat(np.cumsum(js) - js, js))] = True
+        lo, hi = 0, n_total
+    base = _lag_products(x, valid, lo, hi, rows)   # base[d] = sum over column starts c of z_c z_{c+d}^T
     g = np.zeros((rows * m, rows * m))
     cur = base.copy()
     for a in range(rows):
@@ -163,6 +148,46 @@ def hankel_gram(x: np.ndarray, rows: int, starts: Sequence[int] | None = None,
             if d:
                 g[b * m:(b + 1) * m, a * m:(a + 1) * m] = cur[d].T
     return g
+
+
+def _lag_products(x: np.ndarray, valid: np.ndarray | None, lo: int, hi: int, rows: int,
+                  blocks: int = 2048) -> np.ndarray:
+    """base[d] = sum over column starts c in [lo, hi) with valid[c] of x_c x_{c+d}^T, d < rows.
+
+    Large GEMMs on blocks of ``rows`` samples (views of x, no copy of the data): in-block pairs from
+    X_b^T X_b, cross-block pairs from X_b^T X_{b+1}."""
+    n_total, m = x.shape
+    k = rows * m
+    m0 = np.zeros((k, k))
+    m1 = np.zeros((k, k))
+    b_lo, b_hi = lo // rows, -(-hi // rows)
+    for b0 in range(b_lo, b_hi, blocks):
+        b1 = min(b_hi, b0 + blocks)
+        r0, r1 = b0 * rows, b1 * rows
+        if r1 + rows <= n_total:
+            y01 = x[r0:r1 + rows]
+        else:
+            y01 = np.zeros((r1 + rows - r0, m))
+            y01[:n_total - r0] = x[r0:]
+        y0 = y01[: r1 - r0]
+        t = np.arange(r0, r1)
+        ok = (t >= lo) & (t < hi)
+        if valid is not None:
+            ok &= valid[np.minimum(t, n_total - 1)]
+        xw = y0 if ok.all() else y0 * ok[:, None]
+        xw = xw.reshape(-1, k)
+        m0 += xw.T @ y0.reshape(-1, k)
+        m1 += xw.T @ y01[rows:].reshape(-1, k)
+    m0 = m0.reshape(rows, m, rows, m)
+    m1 = m1.reshape(rows, m, rows, m)
+    base = np.zeros((rows, m, m))
+    for d in range(rows):
+        i = np.arange(rows - d)
+        base[d] = m0[i, :, i + d, :].sum(axis=0)
+        if d:
+            i = np.arange(rows - d, rows)
+            base[d] += m1[i, :, i + d - rows, :].sum(axis=0)
+    return base
 
 
 def merge_r(factors: Sequence[np.ndarray]) -> np.ndarray:

@@ -171,19 +171,21 @@ def _scaled_svs(stats: SubspaceStats) -> tuple[np.ndarray, np.ndarray]:
     return singular_values_from_gram(gs[:a2, :a2]), singular_values_from_gram(gs)
 
 
-def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAULT_RTOL) -> RankTest:
-    """Theorem 1 ((4.41)-(4.42)) on the window L = 2ℓ of the data in ``stats``."""
-    sv_u, sv_w = _scaled_svs(stats)
+def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAULT_RTOL,
+                       svs: tuple[np.ndarray, np.ndarray] | None = None) -> RankTest:
+    """Theorem 1 ((4.41)-(4.42)) on the window L = 2ℓ of the data in ``stats`` (``svs``: cached
+    ``(sv_u, sv_w)`` of the channel-scaled matrices)."""
+    sv_u, sv_w = _scaled_svs(stats) if svs is None else svs
     return rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol)
 
 
-def _lower_factor(stats: SubspaceStats) -> np.ndarray:
+def _lower_factor(stats: SubspaceStats, sv_w: np.ndarray | None = None) -> np.ndarray:
     """L with L L^T = gram (lower triangular); raises _IllConditioned when the Gram route is unsafe."""
     if stats.r is not None:
         return stats.r.T.copy()
     dsc = _scales(stats.gram)
     gs = stats.gram * dsc[:, None] * dsc[None, :]
-    sv = singular_values_from_gram(gs)
+    sv = singular_values_from_gram(gs) if sv_w is None else sv_w
     if sv[-1] < _GRAM_COND_LIMIT * sv[0]:
         raise _IllConditioned
     try:
@@ -244,10 +246,10 @@ def choose_order(sv: np.ndarray, n_max: int) -> int:
     return int(np.argmax(np.log(s[:-1] / s[1:])) + 1)
 
 
-def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "moesp"
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "moesp",
+                      sv_w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     """Solve step of the subspace stage: (Â, Ĉ, σ, n) from merged statistics, (4.8)-(4.11)."""
-    l = _lower_factor(stats)
+    l = _lower_factor(stats, sv_w)
     sv, u_, w1inv = _weighted_svd(l, stats.rows, stats.n_u, stats.n_y, method)
     n_max = max_order(stats.rows, stats.n_y)
     if order is None:
@@ -289,20 +291,22 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     _check_columns(ln, rows, n_chk, n_u)
     stats = subspace_stats(z, st, ln, rows, n_u, exact=(factor == "qr"))
     used = "qr" if factor == "qr" else "gram"
-    test0 = subspace_rank_test(stats, None, rtol)
+    svs = _scaled_svs(stats)
+    test0 = subspace_rank_test(stats, None, rtol, svs)
     if not test0.passes_u:
         raise IdentifiabilityError("data not identifiable: " + test0.reason(), test0)
     try:
-        a, c, sv, n = system_from_stats(stats, order, method)
+        a, c, sv, n = system_from_stats(stats, order, method, svs[1])
     except _IllConditioned:
         if factor == "gram":
             raise IdentifiabilityError("Gram matrix too ill-conditioned for the Cholesky route; use "
                                        "factor='qr' or 'auto'") from None
         stats = subspace_stats(z, st, ln, rows, n_u, exact=True)
         used = "qr"
+        svs = _scaled_svs(stats)
         a, c, sv, n = system_from_stats(stats, order, method)
     _check_columns(ln, rows, n, n_u)
-    test = subspace_rank_test(stats, n, rtol)
+    test = subspace_rank_test(stats, n, rtol, svs)
     if not test.passes:
         raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
     basis = modal_basis(a, c)

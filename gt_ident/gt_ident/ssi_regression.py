@@ -29,7 +29,7 @@ from gt_ident.identifiability import IdentifiabilityError
 __all__ = ["ModalBasis", "RegressionSolution", "RegressionStats", "merge_regression_stats",
            "modal_basis", "regression_stats", "solve_regression"]
 
-_CHUNK = 1 << 15
+_CHUNK = 1 << 13
 
 
 @dataclass(frozen=True)
@@ -162,10 +162,9 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
         first = np.nonzero(tau == 0)[0]
         carry[sid[first]] = g[first]
         pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
-        pw[tau == 0] = 1.0
-        g -= pw[:, :, None] * carry[sid]
-        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(pw))):
-            raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
+        pw[first] = 1.0
+        if sid[-1] > 0 and np.any(carry[sid[0]:sid[-1] + 1]):   # segment 0 starts from rest: no reset needed
+            g -= pw[:, :, None] * carry[sid]
         rg = _real_coords(np.moveaxis(g, 1, 2), basis.is_real)  # (c, n_u, n) input-major
         rh = _real_coords(pw, basis.is_real)                    # (c, n)
         a = np.concatenate([rg.reshape(c1 - c0, n_u * n), zc], axis=1)
@@ -188,6 +187,8 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
             s_ha[s] += hp.T @ a[b0:b1]
             s_hh[s] += hp.T @ hp
             y_sum[s] += yc[b0:b1].sum(axis=0)
+    if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
+        raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
     return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
                            n_u=n_u, n_y=n_y)
 
@@ -238,12 +239,12 @@ def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-1
     km = basis.k_maps                                     # (n_y, n, n)
     sxx = st.s_aa[:q_x, :q_x]
     sxy = st.s_aa[:q_x, q_x:]
-    g_ss = np.einsum("oai,ab,obj->ij", pm, sxx, pm)
+    g_ss = np.einsum("oai,ab,obj->ij", pm, sxx, pm, optimize=True)
     b_s = np.einsum("oai,ao->i", pm, sxy)
     sh_x = st.s_ha[:, :, :q_x]                            # (K, n, q_x)
     sh_y = st.s_ha[:, :, q_x:]                            # (K, n, n_y)
-    g_xs = np.einsum("orj,kra,oai->kji", km, sh_x, pm)     # (K, n, p_s)
-    g_xx = np.einsum("orj,krs,osl->kjl", km, st.s_hh, km)  # (K, n, n)
+    g_xs = np.einsum("orj,kra,oai->kji", km, sh_x, pm, optimize=True)     # (K, n, p_s)
+    g_xx = np.einsum("orj,krs,osl->kjl", km, st.s_hh, km, optimize=True)  # (K, n, n)
     b_x = np.einsum("orj,kro->kj", km, sh_y)               # (K, n)
     try:
         sol = np.linalg.solve(g_xx, np.concatenate([g_xs, b_x[:, :, None]], axis=2))
@@ -268,12 +269,12 @@ def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-1
     d = theta[n * n_u:].reshape(n_u, n_y).T
     # residual sums of squares per output, from the statistics only
     yy = np.diag(st.s_aa[q_x:, q_x:])
-    g_ss_o = np.einsum("oai,ab,obj->oij", pm, sxx, pm)
+    g_ss_o = np.einsum("oai,ab,obj->oij", pm, sxx, pm, optimize=True)
     b_s_o = np.einsum("oai,ao->oi", pm, sxy)
     v = np.einsum("orj,kj->kor", km, x0)                       # (K, n_y, n) coordinates of C-free response
     t1 = -2.0 * np.einsum("kor,kro->o", v, sh_y)
-    t2 = 2.0 * np.einsum("kor,kra,oai,i->o", v, sh_x, pm, theta)
-    t3 = np.einsum("kor,krs,kos->o", v, st.s_hh, v)
+    t2 = 2.0 * np.einsum("kor,kra,oai,i->o", v, sh_x, pm, theta, optimize=True)
+    t3 = np.einsum("kor,krs,kos->o", v, st.s_hh, v, optimize=True)
     rss = yy - 2.0 * b_s_o @ theta + np.einsum("i,oij,j->o", theta, g_ss_o, theta) + t1 + t2 + t3
     rss = np.clip(rss, 0.0, None)
     tss = yy - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
