@@ -1,16 +1,19 @@
 """Closed-loop Hammerstein model and its predictor (dissertation 3.3-3.5, eqs. (3.1)-(3.21), (3.29)-(3.31)).
 
-Model M(eta, mu) (3.11), with deviation variables and the operating point u_bar:
+Model M(eta, mu) (3.11), in deviation variables:
 
     y_hat(t) = q^{-td} B(q)/A(q) delta_w(t),  delta_w(t) = rho(w_hat(t))^T mu      (3.3), (3.8), (3.10)
     w_hat(t) = f0(u_hat(t))                                                       (3.1)
-    u_hat(t) = u_bar + K(q) (r(t) - y_hat(t)) + u_add(t),   K = D/C known          (3.4)
+    u_hat(t) = u0 + K(q) (r(t) - y_hat(t)) + u_add(t),   K = D/C known            (3.4)
 
 ``r`` is the known excitation that enters the controller error (speed-reference excitation) and
-``u_add`` a known excitation added to the controller output (zero if absent).
+``u_add`` a known excitation added to the controller output (zero if absent); K and G start at
+rest, u0 is the controller output at the start of the record (an integrating K holds it there).
+delta(w_bar) = 0 at the operating point w_bar = f0(u_bar), u_bar = mean(u) (section 3.5.2).
 
-Computation. The loop contains the static nonlinearity, so it is not an LTI filter. It is solved
-over the whole record at once: with v = K(r - y) the equations C v - D (r - y) = 0 and
+Computation. The loop contains the static nonlinearity, so it is not an LTI filter and
+scipy.signal.lfilter cannot run it (nor the gradients, whose loop gain is time varying). It is
+solved over the whole record at once: with v = K(r - y) the equations C v - D (r - y) = 0 and
 A y - q^{-td} B h(v) = 0 are a causal (block lower-triangular, banded) nonlinear system in the
 interleaved unknowns [v(0), y(0), v(1), y(1), ...]. Newton's method on it needs one banded
 triangular solve (LAPACK dtbtrs) per step; residuals are FIR filters (vectorised shifted sums).
@@ -276,6 +279,8 @@ def _band_static(
         if diff < 0:
             raise IdentificationError("non-causal loop ordering")
         kd = max(kd, diff)
+    if c[0] != 1.0 or A[0] != 1.0:
+        raise IdentificationError("C and A must be monic (unit diagonal of the closed-loop Jacobian)")
     ab = np.zeros((kd + 1, 2 * n), order="F")
     for ro, co, lag, val in const:
         m = n - lag
@@ -292,12 +297,6 @@ def _band_set_gain(ab: np.ndarray, slots: list[tuple[int, int, int, float]], g: 
         if m > 0:
             ab[diff, co : co + 2 * m : 2] = val * g[:m]
     return ab
-
-
-def _band(model: HammersteinModel, loop: KnownLoop, g: np.ndarray, order: tuple[int, int]) -> np.ndarray:
-    """Full banded Jacobian at input gain g (see :func:`_band_static`)."""
-    ab, slots = _band_static(model, loop, g.size, order)
-    return _band_set_gain(ab, slots, g)
 
 
 def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
