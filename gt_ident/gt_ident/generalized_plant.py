@@ -342,6 +342,55 @@ class GeneralizedPlant:
         return {"A": self.A, "B1": B[:, p.w], "B2": B[:, p.u], "C1": C[p.z], "C2": C[p.y],
                 "D11": D[p.z, p.w], "D12": D[p.z, p.u], "D21": D[p.y, p.w], "D22": D[p.y, p.u]}
 
+    def message_fields(self) -> dict[str, Any]:
+        """Fields of gt_interfaces/msg/GeneralizedPlant (all but the header), matrices row-major."""
+        s, p, sc = self.system, self.partition, self.scaling
+        flat = lambda m: [float(v) for v in np.asarray(m, dtype=float).ravel()]  # noqa: E731
+        return {
+            "load_fraction": float(sc.omega_bar), "dt": float(s.dt), "n_x": int(self.A.shape[0]),
+            "n_w": p.n_w, "n_u": p.n_u, "n_z": p.n_z, "n_y": p.n_y,
+            "a": flat(s.A), "b": flat(s.B), "c": flat(s.C), "d": flat(s.D),
+            "input_mean": flat(sc.eta_bar), "output_mean": flat(sc.nu_bar),
+            "input_scaling": flat(np.diag(sc.W_I)), "output_scaling": flat(np.diag(sc.W_O)),
+            "fit_pct": [float(v) for v in self.fit_pct], "stable": bool(self.stable),
+            "max_abs_eig": float(self.max_abs_eig), "method": self.method,
+            "lag_min": int(self.lag_window[0]), "lag_max": int(self.lag_window[1]),
+        }
+
+    @classmethod
+    def from_message_fields(cls, f: Any) -> "GeneralizedPlant":
+        """Inverse of `message_fields` (a dict, or a message object with those attributes).
+
+        Raises GeneralizedPlantError on inconsistent sizes or non-finite values."""
+        get = (lambda k: f[k]) if isinstance(f, dict) else (lambda k: getattr(f, k))  # noqa: E731
+        try:
+            p = Partition(int(get("n_w")), int(get("n_u")), int(get("n_z")), int(get("n_y")))
+            n = int(get("n_x"))
+            mats = [np.asarray(get(k), dtype=float) for k in ("a", "b", "c", "d")]
+            shapes = [(n, n), (n, p.n_eta), (p.n_nu, n), (p.n_nu, p.n_eta)]
+            if any(m.size != r * c for m, (r, c) in zip(mats, shapes)):
+                raise GeneralizedPlantError(f"matrix sizes {[m.size for m in mats]} do not match n_x={n}, {p}")
+            A, B, C, D = (m.reshape(sh) for m, sh in zip(mats, shapes))
+            if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
+                raise GeneralizedPlantError("non-finite model matrices")
+            im, om = np.asarray(get("input_mean"), float), np.asarray(get("output_mean"), float)
+            isc, osc = np.asarray(get("input_scaling"), float), np.asarray(get("output_scaling"), float)
+            if im.size != p.n_eta or isc.size != p.n_eta or om.size != p.n_nu or osc.size != p.n_nu:
+                raise GeneralizedPlantError("mean / scaling vectors do not match the partition")
+            sc = OperatingPointScaling(float(get("load_fraction")), im[p.w], im[p.u], om[p.z], om[p.y],
+                                       isc[p.w], isc[p.u], osc[p.z], osc[p.y], p)
+            fit = [float(v) for v in get("fit_pct")]
+            if len(fit) != p.n_nu:
+                raise GeneralizedPlantError(f"fit_pct needs {p.n_nu} values, got {len(fit)}")
+            dt = float(get("dt"))
+            if not (np.isfinite(dt) and dt > 0):
+                raise GeneralizedPlantError(f"dt must be > 0, got {dt}")
+            return cls(control.ss(A, B, C, D, dt), p, sc, n, (int(get("lag_min")), int(get("lag_max"))), 0,
+                       tuple(fit[p.z]), tuple(fit[p.y]), bool(get("stable")), float(get("max_abs_eig")),
+                       (), str(get("method")))
+        except (KeyError, AttributeError, TypeError) as exc:
+            raise GeneralizedPlantError(f"incomplete GeneralizedPlant fields: {exc}") from exc
+
     def physical_system(self) -> control.StateSpace:
         """W_O G_l W_I: deviations in physical units (5.2)."""
         s = self.system

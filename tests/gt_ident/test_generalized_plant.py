@@ -158,3 +158,26 @@ def test_record_with_sample_index_gap_rejected():
         signals_from_record(rec)
     rec.k = np.arange(200)
     assert signals_from_record(rec).eta.shape == (200, 3)
+
+
+def test_message_fields_round_trip_and_bad_message():
+    g = _plant()
+    f = g.message_fields()
+    assert (f["n_x"], f["n_w"], f["n_u"], f["n_z"], f["n_y"]) == (3, 1, 2, 2, 3)
+    assert len(f["a"]) == 9 and len(f["b"]) == 9 and len(f["c"]) == 15 and len(f["d"]) == 15
+    np.testing.assert_allclose(np.reshape(f["b"], (3, 3)), g.system.B)          # row-major
+    np.testing.assert_allclose(f["input_scaling"], [0.2, 40.0, 30.0])
+    np.testing.assert_allclose(f["output_mean"], [0.01, -0.5, 100.0, 800.0, 900.0])
+    assert f["fit_pct"] == [90.0, 80.0, 90.0, 80.0, 70.0] and f["method"] == "cobra"
+    back = GeneralizedPlant.from_message_fields(SimpleNamespace(**f))            # message-like object
+    w = np.linspace(0.01, 3.0, 20)
+    np.testing.assert_allclose(freq_response(back.physical_system(), w), freq_response(g.physical_system(), w))
+    np.testing.assert_allclose(back.scaling.W_u, g.scaling.W_u)
+    assert back.fit_z == g.fit_z and back.lag_window == g.lag_window and back.dt == 0.25
+    bad = dict(f, c=f["c"][:-1])
+    with pytest.raises(GeneralizedPlantError, match="sizes"):
+        GeneralizedPlant.from_message_fields(bad)
+    with pytest.raises(GeneralizedPlantError, match="incomplete"):
+        GeneralizedPlant.from_message_fields({k: v for k, v in f.items() if k != "dt"})
+    with pytest.raises(GeneralizedPlantError, match="> 0"):
+        GeneralizedPlant.from_message_fields(dict(f, input_scaling=[0.2, 0.0, 30.0]))
