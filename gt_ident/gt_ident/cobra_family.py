@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
+import control
 import numpy as np
 
 from .cobra import CobraError, cobra, cross_covariance, validation_fit
@@ -200,7 +201,7 @@ def informative_lag(signals: PhysicalSignals, max_lag: int = 450, n_ident: int =
     return int(lags[pos[0]]) if pos.size else int(max_lag)
 
 
-def truth_error(plant: GeneralizedPlant, truth_y: "control.StateSpace", n_freq: int = 300) -> Array:
+def truth_error(plant: GeneralizedPlant, truth_y: control.StateSpace, n_freq: int = 300) -> Array:
     """Per measured output y_i: max_omega |G_yi(e^jw) - T_yi(e^jw)| / max_omega |T_yi| of the physical
     model (W_O G W_I, rows y) against a known linear truth `truth_y` from physical [w; u] to y (e.g.
     the simulator's local linearisation).  Used to measure bias on the closed-loop turbine."""

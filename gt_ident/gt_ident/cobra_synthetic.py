@@ -28,7 +28,7 @@ class SyntheticLoop:
 
     def generalized_plant(self, dt: float = 1.0) -> control.StateSpace:
         """Exact closed loop eta=[w; u_e] -> nu=[z; y] with z = -y[:2] (noise free)."""
-        n_p, n_c = self.Ap.shape[0], self.Ac.shape[0]
+        n_c = self.Ac.shape[0]
         bu, bw = self.Bp[:, :2], self.Bp[:, 2:]
         A = np.block([[self.Ap, bu @ self.Cc], [-self.Bc @ self.Cp[:2], self.Ac]])
         B = np.block([[bw, bu], [np.zeros((n_c, 1)), np.zeros((n_c, 2))]])
