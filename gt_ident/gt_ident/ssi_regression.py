@@ -239,13 +239,17 @@ def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-1
     km = basis.k_maps                                     # (n_y, n, n)
     sxx = st.s_aa[:q_x, :q_x]
     sxy = st.s_aa[:q_x, q_x:]
-    g_ss = np.einsum("oai,ab,obj->ij", pm, sxx, pm, optimize=True)
-    b_s = np.einsum("oai,ao->i", pm, sxy)
+    pmt = pm.transpose(0, 2, 1)                           # (n_y, p_s, q_x)
+    kmt = km.transpose(0, 2, 1)                           # (n_y, n, n)
+    g_ss_o = pmt @ (sxx @ pm)                             # (n_y, p_s, p_s)
+    g_ss = g_ss_o.sum(axis=0)
+    b_s_o = np.stack([pmt[o] @ sxy[:, o] for o in range(n_y)])   # (n_y, p_s)
+    b_s = b_s_o.sum(axis=0)
     sh_x = st.s_ha[:, :, :q_x]                            # (K, n, q_x)
     sh_y = st.s_ha[:, :, q_x:]                            # (K, n, n_y)
-    g_xs = np.einsum("orj,kra,oai->kji", km, sh_x, pm, optimize=True)     # (K, n, p_s)
-    g_xx = np.einsum("orj,krs,osl->kjl", km, st.s_hh, km, optimize=True)  # (K, n, n)
-    b_x = np.einsum("orj,kro->kj", km, sh_y)               # (K, n)
+    g_xs = sum(kmt[o] @ (sh_x @ pm[o]) for o in range(n_y))        # (K, n, p_s)
+    g_xx = sum(kmt[o] @ st.s_hh @ km[o] for o in range(n_y))       # (K, n, n)
+    b_x = sum(sh_y[:, :, o] @ km[o] for o in range(n_y))           # (K, n)
     try:
         sol = np.linalg.solve(g_xx, np.concatenate([g_xs, b_x[:, :, None]], axis=2))
     except np.linalg.LinAlgError as exc:
@@ -269,13 +273,13 @@ def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-1
     d = theta[n * n_u:].reshape(n_u, n_y).T
     # residual sums of squares per output, from the statistics only
     yy = np.diag(st.s_aa[q_x:, q_x:])
-    g_ss_o = np.einsum("oai,ab,obj->oij", pm, sxx, pm, optimize=True)
-    b_s_o = np.einsum("oai,ao->oi", pm, sxy)
-    v = np.einsum("orj,kj->kor", km, x0)                       # (K, n_y, n) coordinates of C-free response
-    t1 = -2.0 * np.einsum("kor,kro->o", v, sh_y)
-    t2 = 2.0 * np.einsum("kor,kra,oai,i->o", v, sh_x, pm, theta, optimize=True)
-    t3 = np.einsum("kor,krs,kos->o", v, st.s_hh, v, optimize=True)
-    rss = yy - 2.0 * b_s_o @ theta + np.einsum("i,oij,j->o", theta, g_ss_o, theta) + t1 + t2 + t3
+    rss = np.empty(n_y)
+    for o in range(n_y):
+        v = x0 @ kmt[o]                                    # (K, n) coordinates of the free response
+        t1 = -2.0 * np.sum(v * sh_y[:, :, o])
+        t2 = 2.0 * np.sum(v * (sh_x @ (pm[o] @ theta)))
+        t3 = np.sum(v * np.einsum("krs,ks->kr", st.s_hh, v))
+        rss[o] = yy[o] - 2.0 * b_s_o[o] @ theta + theta @ g_ss_o[o] @ theta + t1 + t2 + t3
     rss = np.clip(rss, 0.0, None)
     tss = yy - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
     return RegressionSolution(b=b, d=d, x0=x0, rss=rss, tss=np.clip(tss, 0.0, None),
