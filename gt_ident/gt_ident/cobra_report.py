@@ -162,3 +162,23 @@ def write_report(signals: Mapping[float, PhysicalSignals], folder: str | Path, o
             plot_sensitivity(four, folder), plot_sensitivity(raw, folder, physical=True),
             write_eigenvalue_table(fams, folder)]
     return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """CLI: run the 5.4 experiment on gt_sim and write the report, e.g.
+    ``python -m gt_ident.cobra_report out/cobra --seed 0``."""
+    import argparse
+
+    from .cobra_experiment import FAMILY_LOADS, family_signals
+
+    ap = argparse.ArgumentParser(description="COBRA generalized-plant family report (Figs 5.3-5.8, Table 5.1)")
+    ap.add_argument("folder")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    for p in write_report(family_signals(FAMILY_LOADS, seed=args.seed), args.folder):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
