@@ -25,14 +25,16 @@ chose, the same controller results up to those scalings):
 
 with peak gains taken on a frequency grid (L_inf, defined for unstable models too).
 
-The defaults (q = (1, 3), rho = (0.2, 0.2), mu = 0.02, a = 0.9) were chosen by a grid search over
-q2 in {1,2,3,5}, rho in {0.05,0.1,0.2}, mu in {0.02,0.05,0.1}, a in {0.8,0.9,0.95} on COBRA families
-identified from gt_sim (the 5.4 experiment, orders 4 and 6, two seeds) and on the synthetic family of
-tests/gt_control, scoring the step-peak changes of z1, z2 on the identified plants with output scaling.
-For the order-6 families (the paper's design order) they give mean peak reductions of about 56-58 %
-(speed) and 33 % (T5) with no load worse than the existing controllers; smaller rho / mu give more
-speed reduction but let single loads get worse on the order-4 models, a = 0.95 over-weights the
-slowest disturbance content and degrades T5.  The controller order is n + (1 if a is not None).
+The defaults (q = (1, 3), rho = (0.2, 0.2), mu = 0.02, a = 0.9) were chosen by grid searches
+(q2 in {1,2,3,5,10}, rho in {0.05,0.1,0.2,0.5}, mu in {0.01,0.02,0.05,0.1}, a in {0.8,0.9,0.95}) on
+COBRA families identified from gt_sim (the 5.4 experiment, order 6, two seeds; order 4 in the first
+search) and on the synthetic family of tests/gt_control, scoring the step-peak changes of z1, z2 on
+the identified plants with output scaling.  With the identification and simulator of 2026-12-12 15:20
+they give mean peak reductions of about 66 % (speed) and 22-26 % (T5) with every load better than the
+existing controllers; no combination of the grid reached the paper's 31 % on T5 (the SIMO loop acts
+on T5 only through the speed measurement), smaller rho / mu buy speed but not T5, and mu = 0.01 is
+fragile (on the synthetic family every load ends up disabled), a = 0.95 degrades T5.
+The controller order is n + (1 if a is not None).
 """
 from __future__ import annotations
 

@@ -206,3 +206,10 @@ def test_lft_and_hinf_norm_against_frequency_sweep(design, design_plant):
     assert hinf_norm(np.array([[1.01]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))) == np.inf
     # replace() keeps the dataclass frozen semantics: the plant is not modified by the design
     assert replace(design_plant).A is design_plant.A
+
+
+def test_unchecked_degenerate_plant_gives_synthesis_error_not_a_crash():
+    """With the checks skipped, a plant violating Assumption 10 has no stabilising DARE solution."""
+    from gt_control.h2 import H2SynthesisError
+    with pytest.raises(H2SynthesisError):
+        h2syn_discrete(scalar_plant(a=1.0, c1=(0.0, 0.0)), check=False)
