@@ -109,11 +109,14 @@ def _linearisation_bias(sig) -> dict:
     from gt_sim.simulator import SimConfig
 
     rows: dict = {"cobra_100": [], "cobra_400": [], "moesp": []}
+    orders: dict = {n: [] for n in (4, 5, 6, 7, 8)}
     for load in FAMILY_LOADS:
         t = linearize(SimConfig(sample_rate_hz=4.0, load_fraction=load)).to_ss()
         truth = control.ss(t.A, np.asarray(t.B)[:, [2, 0, 1]], np.asarray(t.C)[:3],
                            np.asarray(t.D)[:3][:, [2, 0, 1]], t.dt)
         s = sig[load]
+        for n in orders:
+            orders[n].append(truth_error(identify_generalized_plant(s, IdentSettings(order=n)), truth))
         g = identify_generalized_plant(s, IdentSettings(order=6))
         rows["cobra_100"].append(truth_error(g, truth))
         rows["cobra_400"].append(truth_error(identify_generalized_plant(
@@ -122,8 +125,11 @@ def _linearisation_bias(sig) -> dict:
         eg, ng = sc.scale_eta(s.eta), sc.scale_nu(s.nu)
         r = identify(eg[:1500], ng[:1500], order=6, rows=10, method="moesp", dt=0.25)
         rows["moesp"].append(truth_error(dataclasses.replace(g, system=r.sys, scaling=sc), truth))
-    return {f"linearisation_err_{k}_speed_t5_p2": np.round(np.mean(v, axis=0), 3).tolist()
-            for k, v in rows.items()}
+    out = {f"linearisation_err_{k}_speed_t5_p2": np.round(np.mean(v, axis=0), 3).tolist()
+           for k, v in rows.items()}
+    out["linearisation_err_cobra_by_order_speed_t5_p2"] = {
+        str(n): np.round(np.mean(v, axis=0), 3).tolist() for n, v in orders.items()}
+    return out
 
 
 def _synthetic_bias() -> dict:
