@@ -12,6 +12,14 @@ of a coarse sigma grid and its norm is finally confirmed with SLICOT ab13dd (exa
 no sigma in the search box stabilises G_ell, or (by default) no stabilising sigma beats the existing
 controllers alone (sigma = 0 in the output, i.e. ||G11||_inf), the outer loop is disabled at that load.
 
+Robustness (beyond the paper): the identified G_ell are models.  Plain (5.29) drives sigma to the edge of
+the stability region *of the model* (sigma_fuel ~ 4 on the COBRA models of gt_sim), and on the nonlinear
+gt_sim those gains oscillate or diverge at loads 0.5-0.9 while sigma = 1 is fine.  The search is therefore
+restricted to sigma for which the model loop is also stable with every output gain multiplied by
+``gain_margin`` and by 1/``gain_margin`` (default 3, ~9.5 dB; ``gain_margin=1`` gives plain (5.29)).
+With the default the scaled loop is stable at every load on the nonlinear simulator and beats the
+existing controllers at every load (step of 5 % load, 0.4..0.9).
+
 sigma is absorbed into the output map Pi_I of (5.8): the runtime applies u = W_u^-1 diag(sigma) K y_g.
 """
 from __future__ import annotations
@@ -49,6 +57,8 @@ class ScalingOptions:
     coarse: int = 9            # coarse grid points per axis
     n_freq: int = 300          # frequency grid points on (0, pi]
     stability_margin: float = 1e-3   # required 1 - spectral radius
+    gain_margin: float = 3.0         # the loop must also be stable with diag(sigma) * g, g in
+                                     # {1/gain_margin, gain_margin} (1 = plain (5.29), no margin)
     require_improvement: bool = True  # disable the load if no sigma beats ||G11||_inf ...
     min_improvement: float = 1e-3     # ... by at least this fraction
 
@@ -109,9 +119,16 @@ def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
     limit = 1.0 - opts.stability_margin
     hinf_open = hinf_norm(P.A, P.B1, P.C1, P.D11)
 
+    gm = float(opts.gain_margin)
+
+    def robust(s: np.ndarray) -> bool:
+        if loop.radius(s) >= limit:
+            return False
+        return gm == 1.0 or (loop.radius(s * gm) < limit and loop.radius(s / gm) < limit)
+
     def cost(s: np.ndarray) -> float:
         s = np.clip(s, opts.lower, opts.upper)
-        if loop.radius(s) >= limit:
+        if not robust(s):
             return np.inf
         return loop.hinf_grid(s)
 
@@ -125,7 +142,8 @@ def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
     costs = np.array([cost(c) for c in cands])
     if not np.any(np.isfinite(costs)):
         return SigmaResult(omega_bar, np.full(nu, np.nan), False,
-                           f"no stabilising sigma in [{opts.lower}, {opts.upper}]^{nu}",
+                           f"no stabilising sigma in [{opts.lower}, {opts.upper}]^{nu} "
+                           f"(with gain margin {gm:g})",
                            float("inf"), hinf_nominal, hinf_open, float("nan"))
     s0 = cands[int(np.argmin(costs))]
     res = so.minimize(cost, s0, method="Nelder-Mead",

@@ -37,6 +37,15 @@ def test_design_uses_nominal_plant_and_enables_all_loads(design):
     assert design.schedule.range == (0.4, 0.9)
 
 
+def robust_ok(P, K, sigma, gm=ScalingOptions().gain_margin, limit=1 - 1e-3):
+    for g in (1.0, gm, 1.0 / gm):
+        Ks = scaled_controller(K, np.asarray(sigma) * g)
+        A = closed_loop_matrices(P, Ks.A, Ks.B, Ks.C, Ks.D)[0]
+        if np.max(np.abs(np.linalg.eigvals(A))) >= limit:
+            return False
+    return True
+
+
 @pytest.mark.parametrize("i", range(6))
 def test_sigma_is_a_local_minimum_of_the_exact_hinf_norm(design, i):
     L, P = sp.family(6)[i]
@@ -44,11 +53,27 @@ def test_sigma_is_a_local_minimum_of_the_exact_hinf_norm(design, i):
     r = design.sigmas[i]
     K = design.controller
     assert r.hinf_scaled == pytest.approx(exact_hinf(Pm, K, r.sigma), rel=1e-9)
-    assert r.hinf_scaled <= r.hinf_nominal * (1 + 1e-6)
     assert r.hinf_scaled < r.hinf_open                   # better than the existing controllers
     assert r.spectral_radius < 1 - 1e-3
+    assert robust_ok(Pm, K, r.sigma)                     # stable for gains x3 and /3 as well
+    if robust_ok(Pm, K, np.ones(2)):
+        assert r.hinf_scaled <= r.hinf_nominal * (1 + 1e-6)
+    n_feasible = 0
     for d in ([0.05, 0], [-0.05, 0], [0, 0.05], [0, -0.05]):
-        assert exact_hinf(Pm, K, r.sigma + np.array(d)) >= r.hinf_scaled * (1 - 2e-3)
+        s = r.sigma + np.array(d)
+        if np.all(s >= 0) and robust_ok(Pm, K, s):      # feasible neighbours are not better
+            n_feasible += 1
+            assert exact_hinf(Pm, K, s) >= r.hinf_scaled * (1 - 2e-3)
+    assert n_feasible >= 1
+
+
+def test_gain_margin_constraint_costs_performance_on_the_model(design):
+    P = sp.plant(0.4).select_measurements([0])
+    K = design.controller
+    plain = optimal_sigma(P, K, 0.4, ScalingOptions(gain_margin=1.0))
+    robust = optimal_sigma(P, K, 0.4, ScalingOptions(gain_margin=3.0))
+    assert plain.hinf_scaled <= robust.hinf_scaled * (1 + 1e-3)
+    assert robust_ok(P, K, robust.sigma, gm=3.0)
 
 
 def test_sigma_varies_with_load_and_nominal_is_not_trivially_one(design):
