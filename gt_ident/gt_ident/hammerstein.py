@@ -127,6 +127,12 @@ class ClosedLoopData:
     def N(self) -> int:
         return int(self.y.size)
 
+    def initial_samples(self, n0: int) -> tuple[np.ndarray, np.ndarray]:
+        """Measured (v, y) of the first n0 samples, v = u - u0 - u_add (controller-output part),
+        used to start the closed-loop predictor from the data (see :func:`simulate`)."""
+        n0 = int(max(0, min(n0, self.N)))
+        return (self.u - self.u0 - self.u_add)[:n0].copy(), self.y[:n0].copy()
+
     @staticmethod
     def from_record(rec, start: int = 0, stop: int | None = None) -> "ClosedLoopData":
         """From a simulator/recorder record with fields n_gp, speed_ref, r_e, u_e1, fuel_demand
@@ -231,6 +237,7 @@ class Trajectory:
     ok: bool
     band: np.ndarray = field(repr=False, default_factory=lambda: np.zeros((0, 0)))
     order_vy: tuple[int, int] = (0, 1)
+    n_init: int = 0  # leading samples pinned to measured data
 
 
 def fir(b: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -299,6 +306,18 @@ def _band_set_gain(ab: np.ndarray, slots: list[tuple[int, int, int, float]], g: 
     return ab
 
 
+def _pin_rows(ab: np.ndarray, n0: int) -> np.ndarray:
+    """Make the first 2*n0 rows identity rows (pinned unknowns)."""
+    for diff in range(1, ab.shape[0]):
+        ab[diff, : max(0, 2 * n0 - diff)] = 0.0
+    return ab
+
+
+def init_length(loop: KnownLoop, model: HammersteinModel) -> int:
+    """Samples needed so that every past value the recursions use at t = n0 is measured."""
+    return max(loop.den.size, loop.num.size, model.A.size, model.Bd.size) - 1
+
+
 def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     x, info = dtbtrs(ab, rhs, uplo="L", diag="U")  # unit diagonal: C and A are monic
     if info != 0:
@@ -323,6 +342,7 @@ def simulate(
     warm: Trajectory | None = None,
     guess: tuple[np.ndarray, np.ndarray] | None = None,
     u0: float | None = None,
+    init: tuple[np.ndarray, ...] | None = None,
     tol: float = 1e-10,
     max_newton: int = 25,
 ) -> Trajectory:
@@ -330,6 +350,12 @@ def simulate(
     at rest at t = 0 (u0 defaults to the model's operating point u_bar), by Newton's
     method on the whole record (banded triangular solves). ``warm`` seeds Newton with a nearby
     trajectory, or ``guess`` = (v, y) directly (e.g. warm + first-order sensitivity prediction).
+    ``init`` = (v_meas, y_start[, y_ctrl]) pins the first n0 = len(v_meas) samples: v to the
+    measured controller output, y_hat to ``y_start`` (the measured output, or an estimate of the
+    noise-free one, see :func:`estimate_start`), while the controller recursion sees ``y_ctrl``
+    (default y_start; the measured y, which is what the real controller saw). The predictor then
+    starts from the measured state instead of rest (records that do not start in steady state,
+    e.g. online windows); after n0 it follows (3.11) from that history.
     ``ok`` is False if Newton did not converge or the loop diverged."""
     r = np.asarray(r, dtype=float)
     n = r.size
@@ -343,9 +369,21 @@ def simulate(
         v, y = warm.v.copy(), warm.y.copy()
     else:
         v, y = np.zeros(n), np.zeros(n)
+    n0 = 0
+    if init is not None:
+        v_in, y_in = np.asarray(init[0], dtype=float), np.asarray(init[1], dtype=float)
+        y_c = np.asarray(init[2], dtype=float) if len(init) > 2 else y_in
+        n0 = int(v_in.size)
+        if y_in.size != n0 or y_c.size != n0 or n0 > n or not all(np.all(np.isfinite(a)) for a in (v_in, y_in, y_c)):
+            raise IdentificationError("init must be finite arrays of equal length <= N")
+        v[:n0], y[:n0] = v_in, y_in
     C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
     scale = 1.0 + float(np.max(np.abs(r))) + float(np.max(np.abs(ua)))
     ab, slots = _band_static(model, loop, n, order)
+    if n0:  # the controller sees y_ctrl, not the unknowns, at the pinned samples
+        for k in range(1, D.size):
+            if D[k] != 0.0:
+                ab[2 * k + ov - oy, oy : 2 * n0 : 2] = 0.0
     ok = False
     steps = 0
     grow, prev_norm = 0, np.inf
@@ -353,11 +391,21 @@ def simulate(
     with np.errstate(all="ignore"):
         for steps in range(1, max_newton + 1):
             u, w, h, g = _eval_static(model, loop, v, ua, uoff)
-            F[ov::2] = fir(C, v) - fir(D, r - y)
+            if n0:
+                yb = y.copy()
+                yb[:n0] = y_c
+                F[ov::2] = fir(C, v) - fir(D, r - yb)
+            else:
+                F[ov::2] = fir(C, v) - fir(D, r - y)
             F[oy::2] = fir(A, y) - fir(Bd, h)
+            if n0:
+                F[ov : 2 * n0 : 2] = v[:n0] - v_in
+                F[oy : 2 * n0 : 2] = y[:n0] - y_in
             if not np.all(np.isfinite(F)):
                 break
             _band_set_gain(ab, slots, g)
+            if n0:
+                _pin_rows(ab, n0)
             lim = tol * (scale + np.max(np.abs(y)) + np.max(np.abs(v)))
             if np.max(np.abs(F)) <= lim:  # converged at this iterate: band and signals are current
                 ok = True
@@ -375,11 +423,16 @@ def simulate(
     if not ok:
         u = w = h = g = np.full(n, np.nan)
         ab = np.zeros((0, 0))
-    return Trajectory(y=y, v=v, u=u, w=w, h=h, g=g, newton_steps=steps, ok=ok, band=ab, order_vy=order)
+    return Trajectory(y=y, v=v, u=u, w=w, h=h, g=g, newton_steps=steps, ok=ok, band=ab, order_vy=order, n_init=n0)
 
 
 def simulate_reference(
-    model: HammersteinModel, loop: KnownLoop, r: np.ndarray, u_add: np.ndarray | None = None, u0: float | None = None
+    model: HammersteinModel,
+    loop: KnownLoop,
+    r: np.ndarray,
+    u_add: np.ndarray | None = None,
+    u0: float | None = None,
+    init: tuple[np.ndarray, ...] | None = None,
 ) -> np.ndarray:
     """Plain per-sample recursion of (3.11) (slow reference for tests). Returns y_hat."""
     r = np.asarray(r, dtype=float)
@@ -403,7 +456,12 @@ def simulate_reference(
         y[t] = acc
         e[t] = r[t] - y[t]
 
-    for t in range(n):
+    n0 = 0 if init is None else len(init[0])
+    for t in range(n0):
+        v[t], y[t] = init[0][t], init[1][t]
+        h[t] = float(model.basis.delta(loop.f0(np.array([uoff + v[t] + ua[t]])), model.mu)[0])
+        e[t] = r[t] - (init[2][t] if len(init) > 2 else y[t])
+    for t in range(n0, n):
         if vy_first:
             e[t] = r[t]  # provisional, D[0] == 0 so unused
             step_v(t)
@@ -418,7 +476,8 @@ def sensitivities(
     model: HammersteinModel, traj: Trajectory, r: np.ndarray, which: str, with_v: bool = False
 ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Closed-loop prediction gradients d y_hat / d p (N x n_p), Lemma 1 (3.29)-(3.31) for
-    ``which='mu'`` (columns mu_1..mu_M) and Lemma 2 for ``which='eta'`` (a_1..a_na, b_0..b_nb).
+    ``which='mu'`` (columns mu_1..mu_M) and Lemma 2 for ``which='eta'`` (a_1..a_na, b_0..b_nb);
+    ``which='init'``: with respect to the pinned start values y_start (n_init columns).
     Not yet divided by sqrt(N). ``with_v`` also returns d v / d p (controller-output sensitivity)."""
     if not traj.ok:
         raise IdentificationError("sensitivities need a converged closed-loop trajectory")
@@ -435,27 +494,45 @@ def sensitivities(
             lag = model.td + j
             cols.append(np.concatenate([np.zeros(lag), traj.h[: n - lag]]))
         src = np.column_stack(cols)
+    elif which == "init":
+        src = None
     else:
-        raise ValueError("which must be 'mu' or 'eta'")
-    rhs = np.zeros((2 * n, src.shape[1]), order="F")
-    rhs[oy::2] = src
+        raise ValueError("which must be 'mu', 'eta' or 'init'")
+    if src is None:
+        n0 = traj.n_init
+        rhs = np.zeros((2 * n, n0), order="F")
+        rhs[2 * np.arange(n0) + oy, np.arange(n0)] = 1.0  # F_y(t) = y(t) - y_start(t)
+    else:
+        rhs = np.zeros((2 * n, src.shape[1]), order="F")
+        rhs[oy::2] = src
+        rhs[: 2 * traj.n_init] = 0.0  # pinned samples do not depend on the model parameters
     dz = _solve(traj.band, rhs)
     if with_v:
         return dz[oy::2], dz[ov::2]
     return dz[oy::2]
 
 
-def cost(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """V^N = 1/(2N) sum eps^2 (3.21); +inf for a failed simulation."""
-    e = np.asarray(y, dtype=float) - np.asarray(y_hat, dtype=float)
+def cost(y: np.ndarray, y_hat: np.ndarray, start: int = 0) -> float:
+    """V^N = 1/(2N) sum eps^2 (3.21) over t >= start; +inf for a failed simulation."""
+    e = (np.asarray(y, dtype=float) - np.asarray(y_hat, dtype=float))[start:]
     if not np.all(np.isfinite(e)):
         return float("inf")
     return float(0.5 * np.mean(e**2))
 
 
-def predict(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, check_grid: bool = True) -> Trajectory:
-    """Closed-loop prediction of a (validation) record; raises IdentificationError if the
-    measured u maps outside the model's basis grid (``check_grid``) or the loop diverges."""
+def predict(
+    model: HammersteinModel,
+    loop: KnownLoop,
+    data: ClosedLoopData,
+    check_grid: bool = True,
+    n_init: int | None = None,
+    estimate_init: bool = True,
+) -> Trajectory:
+    """Closed-loop prediction of a (validation) record, started from its first ``n_init``
+    measured samples (default :func:`init_length`; 0 = from rest), with the start values of
+    y_hat estimated by least squares (``estimate_init``, see :func:`estimate_start`) or taken as
+    measured. Raises IdentificationError if the measured u maps outside the model's basis grid
+    (``check_grid``) or the loop diverges. Score it with ``cost(data.y, traj.y)``."""
     if check_grid:
         w = loop.f0(data.u)
         if not model.basis.covers(w):
@@ -463,7 +540,31 @@ def predict(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, chec
                 f"f0(u) spans [{w.min():.4g}, {w.max():.4g}], outside the model grid "
                 f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}]"
             )
-    traj = simulate(model, loop, data.r, data.u_add, u0=data.u0)
+    n0 = init_length(loop, model) if n_init is None else int(n_init)
+    if n0 > 0 and estimate_init:
+        traj = estimate_start(model, loop, data, n0)
+    else:
+        init = data.initial_samples(n0) if n0 > 0 else None
+        traj = simulate(model, loop, data.r, data.u_add, u0=data.u0, init=init)
     if not traj.ok:
         raise IdentificationError("closed-loop simulation of the model did not converge")
+    return traj
+
+
+def estimate_start(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, n0: int, iters: int = 3) -> Trajectory:
+    """Closed-loop prediction pinned to the first n0 samples, with the start values of y_hat
+    estimated by Gauss-Newton on V^N (the measured ones carry the sensor noise, which the
+    closed loop would otherwise propagate as a slow transient)."""
+    v_m, y_m = data.initial_samples(n0)
+    p = y_m.copy()
+    traj = simulate(model, loop, data.r, data.u_add, u0=data.u0, init=(v_m, p, y_m))
+    for _ in range(iters):
+        if not traj.ok:
+            break
+        S = sensitivities(model, traj, data.r, "init")
+        dp, *_ = np.linalg.lstsq(S, data.y - traj.y, rcond=None)
+        cand = simulate(model, loop, data.r, data.u_add, u0=data.u0, init=(v_m, p + dp, y_m), warm=traj)
+        if not cand.ok or cost(data.y, cand.y) >= cost(data.y, traj.y):
+            break
+        p, traj = p + dp, cand
     return traj

@@ -58,6 +58,8 @@ class HammersteinConfig:
     min_samples_per_param: int = 8
     u_range: tuple[float, float] | None = (0.0, 100.0)  # valid domain of f0 (None: unchecked)
     normalize_gain: bool = True
+    init_from_data: bool = True  # start the predictor from the first measured samples, their
+    # y_hat start values estimated along with eta (see hammerstein.simulate / estimate_start)
 
 
 @dataclass(frozen=True)
@@ -116,13 +118,20 @@ def _stable(A: np.ndarray) -> bool:
 
 
 class _Timer:
-    def __init__(self) -> None:
+    """Runs and times simulations and gradients; holds the measured start (v_meas, y_meas)."""
+
+    def __init__(self, init=None) -> None:
+        self.init = init
+        self.n0 = 0 if init is None else int(init[0].size)
         self.t = {"simulate_s": 0.0, "gradient_s": 0.0, "solve_s": 0.0}
         self.n_sim = 0
 
-    def sim(self, model, loop, data, warm=None, guess=None) -> Trajectory:
+    def sim(self, model, loop, data, warm=None, guess=None, p=None) -> Trajectory:
         t0 = time.perf_counter()
-        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess, u0=data.u0)
+        init = None
+        if self.n0:
+            init = (self.init[0], self.init[1] if p is None else p, self.init[1])
+        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess, u0=data.u0, init=init)
         self.t["simulate_s"] += time.perf_counter() - t0
         self.n_sim += 1
         return tr
@@ -137,6 +146,11 @@ class _Timer:
 def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
     """One LM step in the mu or eta block. Returns (model, traj, V, lam, improved)."""
     S, Sv = timer.grad(model, traj, data, which)
+    n_eta = model.n_a + model.n_b + 1
+    if which == "eta" and timer.n0:  # the pinned start values of y_hat are estimated with eta
+        Si, Siv = timer.grad(model, traj, data, "init")
+        S, Sv = np.hstack([S, Si]), np.hstack([Sv, Siv])
+    p_now = traj.y[: timer.n0].copy()
     t0 = time.perf_counter()
     if which == "mu":
         S, Sv = S @ Z, Sv @ Z
@@ -155,17 +169,19 @@ def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
             lam *= 10.0
             continue
         timer.t["solve_s"] += time.perf_counter() - t0
+        p_new = p_now
         if which == "mu":
             cand = model.with_params(mu=model.mu + Z @ step)
         else:
+            p_new = p_now + step[n_eta:]
             na = model.n_a
-            a_new, b_new = model.a + step[:na], model.b + step[na:]
+            a_new, b_new = model.a + step[:na], model.b + step[na:n_eta]
             if not _stable(np.concatenate([[1.0], a_new])):
                 lam *= 10.0
                 continue
             cand = model.with_params(a=a_new, b=b_new)
         # Newton starts from the first-order prediction of the new trajectory
-        tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step))
+        tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step), p=p_new)
         Vc = cost(data.y, tr.y) if tr.ok else float("inf")
         if Vc < V:
             return cand, tr, Vc, max(lam / 10.0, 1e-12), True
@@ -201,11 +217,12 @@ def fit_hammerstein(
     w_meas = loop.f0(data.u)
     q = np.quantile(w_meas, cfg.excited_quantiles)
     w_exc = (float(min(q[0], basis.w_bar)), float(max(q[1], basis.w_bar)))
-    timer = _Timer()
+    na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
+    n0 = max(loop.den.size, loop.num.size, na0 + 1, cfg.td + nb0 + 1) - 1 if cfg.init_from_data else 0
+    timer = _Timer(data.initial_samples(n0) if n0 else None)
 
     # -- initialisation (3.5.3)
     t0 = time.perf_counter()
-    na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
     R = basis.rho(w_meas)
     Z = null_space(basis.rho(np.array([basis.w_bar])))  # directions with delta(w_bar) = 0
     theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td, Z=Z)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .frf import coherence, frf, model_response
-from .hammerstein import ClosedLoopData, KnownLoop, simulate
+from .hammerstein import ClosedLoopData, KnownLoop, init_length, predict
 from .hammerstein_fit import HammersteinFit
 from .valve_health import ValveBaseline, ValveHealth, scaled_delta
 
@@ -53,8 +53,9 @@ def write_hammerstein_report(
     out.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     t = np.arange(data.N) * data.dt
-    tr_hi = simulate(fit.model_high, loop, data.r, data.u_add, u0=data.u0)
-    tr_lo = simulate(fit.model, loop, data.r, data.u_add, u0=data.u0)
+    n0 = init_length(loop, fit.model_high)
+    tr_hi = predict(fit.model_high, loop, data, check_grid=False, n_init=n0)
+    tr_lo = predict(fit.model, loop, data, check_grid=False, n_init=n0)
     n = min(n_show, data.N)
 
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)

@@ -15,6 +15,7 @@ from gt_ident.hammerstein import (
     IdentificationError,
     KnownLoop,
     cost,
+    init_length,
     known_loop_from_tf,
     predict,
     sensitivities,
@@ -108,6 +109,48 @@ def test_newton_closed_loop_equals_per_sample_recursion(truth):
     y_ref = simulate_reference(truth, LOOP, r, ua)
     assert np.max(np.abs(tr.y - y_ref)) < 1e-10 * (1 + np.max(np.abs(y_ref)))
     assert np.std(y_ref) > 0.05  # the loop actually moves
+
+
+def test_predictor_started_from_measured_samples(truth):
+    """Pinning the first n0 samples to data = starting the recursions from the measured state."""
+    d = generate(truth, 1200, seed=6, noise=0.0)
+    win = ClosedLoopData(r=d.r[500:], y=d.y[500:], u=d.u[500:], dt=DT)  # starts mid-experiment
+    n0 = 4
+    init = win.initial_samples(n0)
+    tr = simulate(truth, LOOP, win.r, u0=win.u0, init=init)
+    y_ref = simulate_reference(truth, LOOP, win.r, u0=win.u0, init=init)
+    assert tr.ok and tr.n_init == n0 and np.max(np.abs(tr.y - y_ref)) < 1e-10
+    # from rest the window is mis-predicted; from its measured start it is exact (noise-free)
+    assert np.max(np.abs(tr.y - win.y)) < 1e-8
+    assert np.max(np.abs(simulate(truth, LOOP, win.r, u0=win.u0).y - win.y)) > 1e-3
+    assert cost(win.y, predict(truth, LOOP, win).y) < 1e-16
+    # gradients of pinned samples are zero
+    S = sensitivities(truth, tr, win.r, "eta")
+    assert np.all(S[:n0] == 0.0) and np.any(S[n0:] != 0.0)
+
+
+def test_estimated_start_values_with_noisy_output(truth):
+    """Noisy pinned outputs start a slow closed-loop transient; estimating the start values of
+    y_hat (controller still fed the measured y) removes it. Gradient w.r.t. them checked by FD."""
+    d = generate(truth, 3000, seed=9)
+    win = ClosedLoopData(r=d.r[800:], y=d.y[800:], u=d.u[800:], dt=DT)
+    clean = generate(truth, 3000, seed=9, noise=0.0)  # same r, no noise: the ideal prediction
+    n0 = init_length(LOOP, truth)
+    v_m, y_m = win.initial_samples(n0)
+    tr = simulate(truth, LOOP, win.r, u0=win.u0, init=(v_m, y_m, y_m))
+    y_ref = simulate_reference(truth, LOOP, win.r, u0=win.u0, init=(v_m, y_m + 0.01, y_m))
+    tr2 = simulate(truth, LOOP, win.r, u0=win.u0, init=(v_m, y_m + 0.01, y_m))
+    assert np.max(np.abs(tr2.y - y_ref)) < 1e-10
+    Si = sensitivities(truth, tr, win.r, "init")
+    k, eps = 1, 1e-6
+    p = y_m.copy()
+    p[k] += eps
+    fd = (simulate(truth, LOOP, win.r, u0=win.u0, init=(v_m, p, y_m)).y - tr.y) / eps
+    assert np.max(np.abs(fd - Si[:, k])) < 1e-5 * (1 + np.max(np.abs(fd)))
+    est = predict(truth, LOOP, win)  # estimate_init=True
+    raw = predict(truth, LOOP, win, estimate_init=False)
+    assert cost(win.y, est.y) <= cost(win.y, raw.y)
+    assert cost(win.y, est.y) < 1.1 * 0.5 * NOISE**2
 
 
 def test_generator_is_the_model_without_noise(truth):

@@ -88,11 +88,22 @@ def test_table_3_1_pattern(fits):
 def test_reduced_model_predicts_validation_data(fits, valid):
     dv = ClosedLoopData.from_record(valid)
     fit = fits[5]
-    V_hi = cost(dv.y, predict(fit.model_high, LOOP, dv).y)
-    V_lo = cost(dv.y, predict(fit.model, LOOP, dv).y)
+    n0 = 8  # same measured start for both models
+    V_hi = cost(dv.y, predict(fit.model_high, LOOP, dv, n_init=n0).y)
+    V_lo = cost(dv.y, predict(fit.model, LOOP, dv, n_init=n0).y)
     assert V_lo <= 1.1 * V_hi  # the (3, 2) model predicts as well as the (8, 7) start (or better)
     assert V_lo < 0.01 * 0.5 * np.var(dv.y)  # and explains > 99 % of the output variance
     assert np.all(np.abs(fit.model.poles()) < 1.0)
+
+
+def test_window_that_starts_mid_experiment(fits, baseline):
+    """The online node refits sliding windows: a window that does not start in steady state must
+    give the same model (the predictor starts from the window's measured samples)."""
+    rec = record(seed=1, n=N + 3000)
+    fit = fit_hammerstein(ClosedLoopData.from_record(rec, 3000, 3000 + N), LOOP, HammersteinConfig(td=rec.input_delay_samples))
+    assert fit.V < 1.3 * fits[5].V
+    res = compare(fit.model, baseline)
+    assert not res.contaminated and res.max_abs < TAU / 10
 
 
 def test_contamination_detected_with_the_true_shape(baseline, contaminated):
