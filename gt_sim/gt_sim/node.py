@@ -65,10 +65,11 @@ class SimNode(Node):
         self.declare_parameter("scenario_file", "")
 
         self._lock = threading.Lock()
-        self._cmd_cv = threading.Condition()
         self._cmd = (0.0, 0.0)
-        self._cmd_index = -1
         self._cmd_seen = False
+        self._lockstep_live = False
+        self._published_wall = time.monotonic()
+        self._duration = float(self.get_parameter("duration_s").value)
         self._timeouts = 0
         self._timeouts_reported = 0
         self._last_reason = ""
@@ -100,6 +101,10 @@ class SimNode(Node):
         self.create_service(SetExcitation, "~/set_excitation", self._srv_excitation)
         self.create_service(SetScenario, "~/set_scenario", self._srv_scenario)
         self.create_timer(1.0, self._publish_diagnostics)
+        timeout = float(self.get_parameter("lockstep_timeout_s").value)
+        if not (math.isfinite(timeout) and timeout > 0):
+            raise ValueError(f"lockstep_timeout_s must be > 0, got {timeout}")
+        self.create_timer(min(0.05, timeout / 4), self._lockstep_watchdog)
         self._thread = threading.Thread(target=self._run, name="gt_sim_step", daemon=True)
         self.get_logger().info(
             f"gt_sim ready: {config.sample_rate_hz:g} Hz, load {config.load_fraction:.2f}, seed {config.seed}, "
@@ -116,67 +121,81 @@ class SimNode(Node):
         if not (math.isfinite(fuel) and math.isfinite(vigv)):
             self._last_reason = f"non-finite outer-loop command for sample {msg.sample_index} ignored"
             self.get_logger().warn(self._last_reason, throttle_duration_sec=5.0)
-            fuel, vigv = 0.0, 0.0
-        with self._cmd_cv:
-            self._cmd = (fuel, vigv)
-            self._cmd_index = max(self._cmd_index, int(msg.sample_index))
-            self._cmd_seen = True
-            self._cmd_cv.notify_all()
+            fuel, vigv = self._cmd
+        self._cmd = (fuel, vigv)
+        self._cmd_seen = True
+        # Lockstep: the command answering the newest sample releases the next step, right here in the
+        # executor thread (no thread hand-off on the hot path).
+        if self._lockstep_live and int(msg.sample_index) == self._k - 1:
+            self._advance()
 
-    def _wait_command(self, k: int, timeout: float) -> tuple[float, float]:
-        with self._cmd_cv:
-            ok = self._cmd_cv.wait_for(lambda: self._cmd_index >= k or self._stop.is_set(), timeout)
-            if not ok:
-                self._timeouts += 1
-            return self._cmd
+    def _lockstep_watchdog(self) -> None:
+        """Wall timer: a command that does not come within lockstep_timeout_s -> step with the last one."""
+        if not self._lockstep_live:
+            return
+        if time.monotonic() - self._published_wall >= float(self.get_parameter("lockstep_timeout_s").value):
+            self._timeouts += 1
+            self.get_logger().warn(
+                f"lockstep: no outer-loop command for sample {self._k - 1}; going on with the last command",
+                throttle_duration_sec=5.0)
+            self._advance()
 
-    def _wait_peers(self) -> None:
-        """Before the first step: wait for the readers (and in lockstep the controller) to be matched."""
+    def _peers_ready(self) -> bool:
         need_subs = int(self.get_parameter("min_subscribers").value)
         need_exc = int(self.get_parameter("min_excitation_subscribers").value)
         lockstep = bool(self.get_parameter("lockstep").value)
+        subs_ok = (self.pub_signals.get_subscription_count() >= max(need_subs, 1 if lockstep else 0)
+                   and self.pub_exc.get_subscription_count() >= need_exc)
+        ctrl_ok = (not lockstep) or self.count_publishers(self.resolve_topic_name("outer_loop")) >= 1
+        return subs_ok and ctrl_ok
+
+    def _wait_peers(self) -> None:
+        """Before the first step: wait for the readers (and in lockstep the controller) to be matched."""
         deadline = time.monotonic() + float(self.get_parameter("lockstep_start_timeout_s").value)
         while not self._stop.is_set() and time.monotonic() < deadline:
-            subs_ok = (self.pub_signals.get_subscription_count() >= max(need_subs, 1 if lockstep else 0)
-                       and self.pub_exc.get_subscription_count() >= need_exc)
-            ctrl_ok = (not lockstep) or self.count_publishers(self.resolve_topic_name("outer_loop")) >= 1
-            if subs_ok and ctrl_ok:
+            if self._peers_ready():
                 return
             time.sleep(0.02)
         if not self._stop.is_set():
             self.get_logger().warn("peers not matched in time; starting anyway")
 
     # -- stepping -----------------------------------------------------------------------------
+    def _advance(self) -> float:
+        """Step the simulator once with the current command and publish the sample; returns its time."""
+        with self._lock:
+            fuel, vigv = self._cmd
+            s = self._sim.step(fuel, vigv)
+            t = self._t_offset + s.t
+            self._t_last = t
+            k = self._k + self._gap
+            self._k = k + 1
+            self._gap = 0
+        self._publish(s, k, t)
+        self._published_wall = time.monotonic()
+        if self._duration > 0.0 and t >= self._duration:
+            self._lockstep_live = False
+            self._finished.set()
+        return t
+
     def _run(self) -> None:
         try:
             self._wait_peers()
             self._wall0 = time.monotonic()
-            duration = float(self.get_parameter("duration_s").value)
-            while not self._stop.is_set():
-                lockstep = bool(self.get_parameter("lockstep").value)
+            if bool(self.get_parameter("lockstep").value):
+                # From here on the command callback and the watchdog timer drive the simulation.
+                self._lockstep_live = True
+                self._advance()
+                return
+            while not self._stop.is_set() and not self._finished.is_set():
                 rtf = float(self.get_parameter("real_time_factor").value)
-                with self._lock:
-                    fuel, vigv = self._cmd
-                    s = self._sim.step(fuel, vigv)
-                    t = self._t_offset + s.t
-                    self._t_last = t
-                    k = self._k + self._gap
-                    self._k = k + 1
-                    self._gap = 0
-                self._publish(s, k, t)
-                if duration > 0.0 and t >= duration:
-                    break
-                if lockstep:
-                    self._wait_command(k, float(self.get_parameter("lockstep_timeout_s").value))
+                t = self._advance()
                 if rtf > 0.0:
-                    due = self._wall0 + t / rtf
-                    delay = due - time.monotonic()
+                    delay = self._wall0 + t / rtf - time.monotonic()
                     if delay > 0:
                         time.sleep(delay)
         except Exception as exc:  # a crash of the stepping thread must end the node visibly
             self.get_logger().error(f"simulation stopped: {exc!r}")
             self._last_reason = f"simulation error: {exc}"
-        finally:
             self._finished.set()
 
     def _publish(self, s: Sample, k: int, t: float) -> None:
@@ -304,8 +323,7 @@ class SimNode(Node):
 
     def shutdown(self) -> None:
         self._stop.set()
-        with self._cmd_cv:
-            self._cmd_cv.notify_all()
+        self._lockstep_live = False
         self._thread.join(timeout=5.0)
 
 
