@@ -101,8 +101,23 @@ class _FreqLoop:
         S = np.diag(sigma)
         return closed_loop_matrices(self.P, K.A, K.B, S @ K.C, S @ K.D)
 
+    def _affine(self) -> None:
+        """With D22 = 0 the closed-loop state matrix is affine in sigma: A0 + sum_i sigma_i E_i."""
+        P, K = self.P, self.K
+        A0 = closed_loop_matrices(P, K.A, K.B, 0 * K.C, 0 * K.D)[0]
+        Ux = np.hstack([np.asarray(K.D) @ P.C2, np.asarray(K.C)])        # u = S Ux [x; x_k]
+        nk = K.nstates
+        self._A0 = A0
+        self._E = np.array([np.vstack([np.outer(P.B2[:, i], Ux[i]), np.zeros((nk, A0.shape[0]))])
+                            for i in range(P.n_u)])
+
     def radius(self, sigma: np.ndarray) -> float:
-        Acl = self.closed_loop(sigma)[0]
+        if not np.any(self.P.D22):
+            if not hasattr(self, "_A0"):
+                self._affine()
+            Acl = self._A0 + np.tensordot(sigma, self._E, axes=1)
+        else:
+            Acl = self.closed_loop(sigma)[0]
         return float(np.max(np.abs(np.linalg.eigvals(Acl)))) if Acl.size else 0.0
 
 

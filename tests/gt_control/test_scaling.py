@@ -226,3 +226,18 @@ def test_sigma_interpolated_between_loads_still_stabilises_neighbours(design):
             Ks = scaled_controller(K, sig)
             A = closed_loop_matrices(fam[L].select_measurements([0]), Ks.A, Ks.B, Ks.C, Ks.D)[0]
             assert is_schur(A)
+
+
+def test_affine_closed_loop_radius_equals_the_general_construction(design):
+    P = sp.plant(0.5).select_measurements([0])
+    loop = _FreqLoop(P, design.controller, 50)
+    for s in ([0.0, 0.0], [1.0, 1.0], [2.3, 0.4], [4.0, 0.1]):
+        s = np.array(s)
+        ref = np.max(np.abs(np.linalg.eigvals(loop.closed_loop(s)[0])))
+        assert loop.radius(s) == pytest.approx(ref, rel=1e-10)
+    P22 = replace(P, D22=np.full_like(P.D22, 1e-3))       # not affine: general path
+    loop22 = _FreqLoop(P22, design.controller, 50)
+    s = np.array([1.0, 1.0])
+    assert loop22.radius(s) == pytest.approx(
+        np.max(np.abs(np.linalg.eigvals(loop22.closed_loop(s)[0]))), rel=1e-12)
+    assert loop22.radius(s) != pytest.approx(loop.radius(s), rel=1e-9)
