@@ -35,7 +35,8 @@ import control
 import numpy as np
 import scipy.linalg as sla
 
-from gt_ident.hankel import as_signal, hankel_gram, hankel_r, min_samples, segment_layout, stacked_order
+from gt_ident.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
+                             stacked_order)
 from gt_ident.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                       singular_values_from_gram, singular_values_from_r)
 from gt_ident.ssi_regression import modal_basis, regression_stats, solve_regression
@@ -148,7 +149,6 @@ def merge_subspace_stats(parts: Sequence[SubspaceStats]) -> SubspaceStats:
         raise ValueError("cannot merge statistics of different rows / channel counts")
     r = None
     if all(p.r is not None for p in parts):
-        from gt_ident.hankel import merge_r
         r = merge_r([p.r for p in parts])  # type: ignore[misc]
     return SubspaceStats(rows=p0.rows, n_u=p0.n_u, n_y=p0.n_y, gram=sum(p.gram for p in parts), r=r,
                          n_columns=sum(p.n_columns for p in parts), n_samples=sum(p.n_samples for p in parts),

@@ -25,8 +25,8 @@ import numpy as np
 
 from gt_ident.hankel import segment_layout
 from gt_ident.identifiability import DEFAULT_RTOL, IdentifiabilityError
-from gt_ident.ssi import (SSIResult, SubspaceStats, _check_columns, identify_stacked, merge_subspace_stats,
-                          subspace_rank_test, subspace_stats, system_from_stats)
+from gt_ident.ssi import (SSIResult, SubspaceStats, _check_columns, _IllConditioned, identify_stacked,
+                          merge_subspace_stats, subspace_rank_test, subspace_stats, system_from_stats)
 from gt_ident.ssi_regression import (ModalBasis, RegressionStats, merge_regression_stats, modal_basis,
                                      regression_stats, solve_regression)
 
@@ -192,9 +192,7 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
         raise IdentifiabilityError("data not identifiable: " + test0.reason(), test0)
     try:
         a, c, sv, n = system_from_stats(stats, order, method)
-    except Exception as exc:  # the Gram route refused: ask for exact R factors
-        if exact or type(exc).__name__ != "_IllConditioned":
-            raise
+    except _IllConditioned:  # the Gram route refused: map again, returning exact R factors
         return identify_batches(batches, order, rows, method, dt, rtol, exact=True)
     _check_columns(lengths, rows, n, stats.n_u)
     test = subspace_rank_test(stats, n, rtol)

@@ -136,3 +136,14 @@ def test_many_short_segments_linear_statistics():
     u, y = segs[17]
     r = y - simulate(res.sys, u, res.x0[17])
     assert np.sqrt(np.mean(r ** 2)) < 0.08
+
+
+def test_map_reduce_exact_fallback_noise_free():
+    segs, _ = two_sine_segments()
+    res = identify_batches([[segs[0]], [segs[1]]], rows=3)      # noise-free: maps return exact R factors
+    assert res.factor == "qr" and res.order == 2
+    assert compare_systems(res.sys, example_451()).markov_max_abs < 1e-8
+    for (u, y), x0 in zip(segs, res.x0):
+        np.testing.assert_allclose(simulate(res.sys, u, x0), y, atol=1e-8)
+    with pytest.raises(IdentifiabilityError, match="4.41"):
+        identify_batches([[segs[0]]], rows=3, order=2)
