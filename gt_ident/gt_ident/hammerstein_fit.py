@@ -61,6 +61,20 @@ class HammersteinConfig:
     init_from_data: bool = True  # start the predictor from the first measured samples, their
     # y_hat start values estimated along with eta (see hammerstein.simulate / estimate_start)
 
+    def __post_init__(self) -> None:
+        ints = {"n_a": 1, "n_b": 0, "n_e": 0, "M": 3, "td": 0, "max_iter": 0, "max_tries": 1, "min_samples_per_param": 1}
+        for name, lo in ints.items():
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise IdentificationError(f"HammersteinConfig.{name} must be an int >= {lo}, got {v!r}")
+        for name in ("sigma_rel", "tol", "lam0"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise IdentificationError(f"HammersteinConfig.{name} must be positive, got {v!r}")
+        q0, q1 = self.excited_quantiles
+        if not 0.0 <= q0 < q1 <= 1.0:
+            raise IdentificationError("HammersteinConfig.excited_quantiles must satisfy 0 <= q0 < q1 <= 1")
+
 
 @dataclass(frozen=True)
 class HammersteinFit:

@@ -378,3 +378,9 @@ def test_algebraic_loop_rejected(truth):
     m0 = HammersteinModel(a=m0.a, b=m0.b, mu=m0.mu, basis=m0.basis, td=0, u_bar=U_BAR, dt=DT, w_excited=m0.w_excited)
     with pytest.raises(IdentificationError, match="algebraic loop"):
         simulate(m0, lp, np.zeros(10))
+
+
+@pytest.mark.parametrize("kw", [dict(n_a=0), dict(n_e=-1), dict(M=2), dict(tol=0.0), dict(max_iter=1.5), dict(excited_quantiles=(0.9, 0.1))])
+def test_bad_config_rejected(kw):
+    with pytest.raises(IdentificationError):
+        HammersteinConfig(**kw)
