@@ -31,8 +31,9 @@ class Mode(str, Enum):
 
 @dataclass(frozen=True)
 class SupervisorConfig:
-    u_max: tuple[float, ...] = (5.0, 3.0)       # |fuel| (% span), |VIGV| (deg) additive command
-    rate_max: tuple[float, ...] = (2.0, 1.0)    # per second, also used for the ramp to zero
+    u_max: tuple[float, ...] = (5.0, 5.0)       # |fuel| (% span), |VIGV| (deg) additive command
+    rate_max: tuple[float, ...] = (5.0, 4.0)    # per second, also used for the ramp to zero
+    # (a 5 % load step on gt_sim needs up to ~2.5 % span / 2.9 deg at up to ~4.7 %/s, 3 deg/s)
     timeout_s: float = 1.0                      # max age of the measurement
     recover_s: float = 2.0                      # healthy time needed before (re)activation
     dt: float | None = None                     # expected sample time; a model with another dt is refused
