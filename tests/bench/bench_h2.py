@@ -6,8 +6,11 @@
                step + saturation/rate limit: the node's code path per sample), goal < 1000 us
 Plants: the COBRA family identified by gt_ident from the gt_sim 5.4 experiment (order 6, loads
 0.4..0.9, strictly proper), as the node would receive them; the synthetic (5.7)-shaped family of
-tests/gt_control/synthetic_plants.py is timed too (``design_s_synthetic``).  The peak-reduction figures
-are on the identified linear plants (Figs 5.9-5.11), not on the nonlinear simulator.
+tests/gt_control/synthetic_plants.py is timed too (``design_s_synthetic``).  The identified_* figures
+are on the identified linear plants (Figs 5.9-5.11); the nonlinear_* figures come from 5 % load
+steps on the nonlinear gt_sim (sensor noise on; the stability verdict -- never left ACTIVE, settled
+without oscillation after 2 min -- from a noise-free repeat) with the outer loop run through OuterLoop.tick
+(tests/gt_control/nonlinear_runs.py): peak changes w.r.t. the existing controllers alone.
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
@@ -26,6 +29,7 @@ for p in (ROOT / "gt_sim", ROOT / "gt_ident", ROOT / "gt_control", ROOT / "tests
 
 import numpy as np  # noqa: E402
 
+import nonlinear_runs as nl  # noqa: E402
 import synthetic_plants as sp  # noqa: E402
 from gt_control.closed_loop import summarize  # noqa: E402
 from gt_control.control_report import evaluate_design  # noqa: E402
@@ -82,6 +86,20 @@ def main() -> None:
     runtime_step_us = (time.perf_counter() - t0) / ys.size * 1e6
 
     s = summarize(evaluate_design(pts, d))
+
+    t0 = time.perf_counter()
+    ch_sc, ch_nom, ok = [], [], []
+    nom = nl.nominal_only(d)
+    for L in nl.LOADS:
+        base = nl.run_step(L, None, noise=True)
+        r_sc = nl.run_step(L, d, noise=True)
+        r_nom = nl.run_step(L, nom, noise=True)
+        ch_sc.append(r_sc.peak / base.peak - 1.0)
+        ch_nom.append(r_nom.peak / base.peak - 1.0)
+        # stability verdict on a noise-free repeat (sensor noise would dominate the tail test)
+        ok.append(all(m == Mode.ACTIVE for m in r_sc.modes) and nl.settled_and_active(nl.run_step(L, d)))
+    ch_sc, ch_nom = np.array(ch_sc), np.array(ch_nom)
+    nonlinear_s = time.perf_counter() - t0
     figures = {
         "design_s": round(design_s, 4),
         "design_s_synthetic": round(design_s_synthetic, 4),
@@ -101,6 +119,14 @@ def main() -> None:
         "identified_nominal_temp_peak_reduction_mean": round(s.nominal_temp_peak_reduction_mean, 4),
         "identified_worst_point_change": round(s.worst_point_change, 4),
         "identified_stable_all_loads": s.stable_all_loads,
+        "nonlinear_speed_peak_reduction_mean": round(float(-ch_sc[:, 0].mean()), 4),
+        "nonlinear_temp_peak_reduction_mean": round(float(-ch_sc[:, 1].mean()), 4),
+        "nonlinear_worst_point_change": round(float(ch_sc.max()), 4),
+        "nonlinear_stable_all_loads": bool(all(ok)),
+        "nonlinear_nominal_speed_peak_reduction_mean": round(float(-ch_nom[:, 0].mean()), 4),
+        "nonlinear_nominal_temp_peak_reduction_mean": round(float(-ch_nom[:, 1].mean()), 4),
+        "nonlinear_nominal_worst_point_change": round(float(ch_nom.max()), 4),
+        "nonlinear_s": round(nonlinear_s, 2),
         "plants": "COBRA order 6 from gt_sim 5.4 experiment (seed 0)",
         "design_goal_met": design_s < 1.0,
         "step_goal_met": step_us < 1000.0,
