@@ -140,6 +140,17 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
     carry = np.zeros((n_seg, n_rep, n_u), dtype=complex)     # unreset filter value at each segment start
     seg_of = np.repeat(np.arange(n_seg), lengths)
     ends = np.cumsum(lengths)
+    # real coordinates of g: the float view of g (c, n_u, n_rep) is [Re, Im] per rep; drop Im of real reps
+    keep_rep = np.array([j for k, r in enumerate(basis.is_real) for j in ((2 * k,) if r else (2 * k, 2 * k + 1))])
+    keep = None if np.all(~basis.is_real) else (np.arange(n_u)[:, None] * 2 * n_rep + keep_rep[None, :]).ravel()
+    max_len = int(lengths.max())
+    table = max_len <= 1 << 14        # short segments: λ^τ from a table, Σ h h^T from its running sum
+    if table:
+        ptab = np.exp(np.arange(max_len)[:, None] * logl[None, :])
+        ptab[0] = 1.0
+        htab = _real_coords(ptab, basis.is_real)
+        hcum = np.cumsum(htab[:, :, None] * htab[:, None, :], axis=0)
+        s_hh = hcum[lengths - 1].copy()
     cuts = [0]
     while cuts[-1] < n_tot:   # chunk ends on a segment end when one lies in the second half of the chunk
         c0 = cuts[-1]
@@ -154,20 +165,25 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
         uc = zc[:, :n_u]
         sid = seg_of[c0:c1]
         tau = np.arange(c0, c1) - starts[sid]
-        g = np.empty((c1 - c0, n_rep, n_u), dtype=complex)
+        g = np.empty((c1 - c0, n_u, n_rep), dtype=complex)
         ucc = uc.astype(complex)
         for k in range(n_rep):
             out, zi[k] = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], ucc, axis=0, zi=zi[k])
-            g[:, k, :] = out
+            g[:, :, k] = out
         first = np.nonzero(tau == 0)[0]
-        carry[sid[first]] = g[first]
-        pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
-        pw[first] = 1.0
-        if sid[-1] > 0 and np.any(carry[sid[0]:sid[-1] + 1]):   # segment 0 starts from rest: no reset needed
-            g -= pw[:, :, None] * carry[sid]
-        rg = _real_coords(np.moveaxis(g, 1, 2), basis.is_real)  # (c, n_u, n) input-major
-        rh = _real_coords(pw, basis.is_real)                    # (c, n)
-        a = np.concatenate([rg.reshape(c1 - c0, n_u * n), zc], axis=1)
+        carry[sid[first]] = g[first].transpose(0, 2, 1)
+        if table:
+            pw, rh = ptab[tau], htab[tau]
+        else:
+            pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
+            pw[first] = 1.0
+            rh = _real_coords(pw, basis.is_real)                    # (c, n)
+        # g is not reset at segment starts here: the reset (minus λ^τ carry) is applied to the statistics
+        # after the pass, see _reset_correction
+        a = np.empty((c1 - c0, q))
+        gv = g.view(float).reshape(c1 - c0, -1)                     # (c, n_u * 2 n_rep): Re, Im per rep
+        a[:, :n * n_u] = gv[:, keep] if keep is not None else gv
+        a[:, n * n_u:] = zc
         s_aa += a.T @ a
         # per-segment pieces of this chunk (segments are contiguous runs of sid)
         cut = np.flatnonzero(np.diff(sid)) + 1
@@ -178,19 +194,57 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
             segs, w0 = sid[bounds[:-1]], int(widths[0])
             hp = rh.reshape(-1, w0, n).transpose(0, 2, 1)
             s_ha[segs] += hp @ a.reshape(-1, w0, q)
-            s_hh[segs] += hp @ hp.transpose(0, 2, 1)
+            if not table:
+                s_hh[segs] += hp @ hp.transpose(0, 2, 1)
             y_sum[segs] += yc.reshape(-1, w0, n_y).sum(axis=1)
             continue
         for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
             s = sid[b0]
             hp = rh[b0:b1]
             s_ha[s] += hp.T @ a[b0:b1]
-            s_hh[s] += hp.T @ hp
+            if not table:
+                s_hh[s] += hp.T @ hp
             y_sum[s] += yc[b0:b1].sum(axis=0)
+    s_aa, s_ha = _reset_correction(s_aa, s_ha, s_hh, carry, basis, n_u, q)
     if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
         raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
     return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
                            n_u=n_u, n_y=n_y)
+
+
+def _reset_correction(s_aa: np.ndarray, s_ha: np.ndarray, s_hh: np.ndarray, carry: np.ndarray,
+                      basis: ModalBasis, n_u: int, q: int) -> tuple[np.ndarray, np.ndarray]:
+    """Restart the filters at every segment start, on the statistics.
+
+    The pass filters the stacked inputs without resets, so in segment γ the filtered inputs carry the
+    extra free response λ_k^τ c_γ (c_γ the unreset value at the segment start).  In real coordinates that is
+    a(t) -> a(t) - M_γ h(t), hence  s_ha,γ -= s_hh,γ M_γ^T  and
+    s_aa -= Σ_γ M_γ s_ha,γ + s_ha,γ^T M_γ^T - M_γ s_hh,γ M_γ^T  (with the uncorrected s_ha,γ).
+    """
+    active = np.flatnonzero(np.any(carry != 0, axis=(1, 2)))
+    if active.size == 0:
+        return s_aa, s_ha
+    n = basis.n
+    cr = carry[active]                                   # (K', n_rep, n_u) complex
+    mm = np.zeros((active.size, q, n))
+    off = 0
+    for k, isr in enumerate(basis.is_real):
+        for i in range(n_u):
+            cb = i * n + off
+            c_k = cr[:, k, i]
+            if isr:
+                mm[:, cb, off] = c_k.real
+            else:
+                mm[:, cb, off], mm[:, cb, off + 1] = c_k.real, -c_k.imag
+                mm[:, cb + 1, off], mm[:, cb + 1, off + 1] = c_k.imag, c_k.real
+        off += 1 if isr else 2
+    sha = s_ha[active]                                   # (K', n, q) uncorrected
+    shh = s_hh[active]
+    cross = np.einsum("kqn,knr->qr", mm, sha)
+    s_aa = s_aa - cross - cross.T + np.einsum("kqn,knm,krm->qr", mm, shh, mm, optimize=True)
+    s_ha = s_ha.copy()
+    s_ha[active] = sha - shh @ mm.transpose(0, 2, 1)
+    return s_aa, s_ha
 
 
 def merge_regression_stats(parts: list[RegressionStats]) -> RegressionStats:

@@ -377,7 +377,7 @@ def main() -> None:
             del u, y
 
         # (b) many short segments
-        seg_times, seg_mem = [], []
+        seg_times, seg_mem, seg_cpu = [], [], []
         multi_ref = None
         srng = np.random.default_rng(5)
         for k in seg_counts:
@@ -386,18 +386,20 @@ def main() -> None:
             big = simulate_fast(sys_, su.reshape(-1, N_U))            # inputs continue; states differ per seg
             sy[:] = big.reshape(k, 200, N_Y) + NOISE * srng.standard_normal((k, 200, N_Y))
             segs = [(su[i], sy[i]) for i in range(k)]
-            best = np.inf
-            for _ in range(2 if k < 10000 else 1):
-                t0 = time.perf_counter()
+            best, best_cpu = np.inf, np.inf
+            for _ in range(3):
+                t0, c0 = time.perf_counter(), time.process_time()
                 res = identify_segments(segs, order=N_STATES, rows=ROWS)
                 best = min(best, time.perf_counter() - t0)
+                best_cpu = min(best_cpu, time.process_time() - c0)
+            seg_cpu.append(best_cpu)
             tracemalloc.start()
             identify_segments(segs, order=N_STATES, rows=ROWS)
             peak = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
             seg_times.append(best)
             seg_mem.append(peak)
-            log(f"segments={k}: {best:.3f} s, peak {peak / 2 ** 20:.1f} MiB, val RMS "
+            log(f"segments={k}: {best:.3f} s (CPU {best_cpu:.3f} s), peak {peak / 2 ** 20:.1f} MiB, val RMS "
                 f"{val_error((res.sys.A, res.sys.B, res.sys.C, res.sys.D), uv, yv):.4f}")
             if k == 1000 and "slicot" in peers:
                 multi_ref = run_slicot_multi(su, sy, tmp, args.peer_timeout)
@@ -426,6 +428,7 @@ def main() -> None:
         "err_ratio_vs_best_peer_max": mx(err_best),
         "floor_ratio_max": mx(floors),
         "segments_10000_s": seg_times[seg_counts.index(10000)] if 10000 in seg_counts else None,
+        "segments_10000_cpu_s": seg_cpu[seg_counts.index(10000)] if 10000 in seg_counts else None,
         "segments_times_s": dict(zip(map(str, seg_counts), seg_times)),
         "segments_peak_mib": {str(k): m / 2 ** 20 for k, m in zip(seg_counts, seg_mem)},
         "mem_growth_exponent": slope(seg_counts, seg_mem),
@@ -436,6 +439,7 @@ def main() -> None:
         "peer_status": {k: {p: e["status"][:60] for p, e in v["peers"].items()} for k, v in table.items()},
         "peer_versions": versions,
         "peer_timeout_s": args.peer_timeout,
+        "load_average_1min_at_end": os.getloadavg()[0],
     }
     print(json.dumps(out))
 
