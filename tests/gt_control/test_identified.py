@@ -62,3 +62,17 @@ def test_supervisor_runs_the_identified_design_in_physical_units(design, identif
     assert c.mode == Mode.ACTIVE
     assert c.u[0] > 0                                     # speed dropped -> more fuel
     assert all(abs(u) <= m for u, m in zip(c.u, SupervisorConfig().u_max))
+
+
+def test_identified_feedthrough_violates_assumption_7_unless_dropped():
+    """gt_ident's default COBRA settings estimate D (|D22| ~ 1e-6): refused unless dropped for synthesis."""
+    from gt_control.h2 import H2AssumptionError
+    sig = cobra_experiment.family_signals(seed=0)
+    fam = cobra_family.identify_family(sig, cobra_family.IdentSettings(order=6, feedthrough=True))
+    pts = [OperatingPoint.from_identified(g) for g in fam]
+    assert max(np.max(np.abs(p.plant.D22)) for p in pts) > 0
+    with pytest.raises(H2AssumptionError, match="Assumption 7"):
+        design_outer_loop(pts)
+    d = design_outer_loop(pts, drop_feedthrough=True)
+    assert all(s.enabled for s in d.sigmas)
+    assert summarize(evaluate_design(pts, d)).stable_all_loads
