@@ -66,7 +66,8 @@ def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0
                       drop_feedthrough: bool = False) -> OuterLoopDesign:
     """Design K_p on the plant nearest to ``nominal_omega`` and compute sigma_ell for every plant.
 
-    Loads whose model is flagged unstable by the identification are disabled without optimisation.
+    Loads whose model is flagged unstable by the identification, or is not finite, are disabled
+    without optimisation; a load whose scaling fails numerically is disabled with the reason.
     ``drop_feedthrough`` zeroes D11 and D22 of the *synthesis* plant only (an identified model with
     estimated feed-through otherwise violates Assumption 7); scaling and checks use the full model.
     """
@@ -76,7 +77,12 @@ def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0
     dts = {p.plant.dt for p in pts}
     if len(dts) != 1:
         raise H2AssumptionError(f"plants have different sample times {sorted(dts)}")
-    candidates = [p for p in pts if p.stable]
+    def finite(p: OperatingPoint) -> bool:
+        P = p.plant
+        return all(np.all(np.isfinite(M)) for M in (P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12,
+                                                    P.D21, P.D22, p.y_bar, p.w_y, p.w_u))
+
+    candidates = [p for p in pts if p.stable and finite(p)]
     if not candidates:
         raise H2AssumptionError("no stable identified plant to design on")
     nom = min(candidates, key=lambda p: abs(p.omega_bar - nominal_omega))
@@ -91,18 +97,23 @@ def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0
     rows = list(weights.rows)
     sigmas = []
     for p in pts:
-        if not p.stable:
-            sigmas.append(SigmaResult(p.omega_bar, np.full(p.plant.n_u, np.nan), False,
-                                      "identified model flagged unstable", np.inf, np.inf, np.inf,
-                                      np.nan))
-            continue
-        sigmas.append(optimal_sigma(p.plant.select_measurements(rows), K, p.omega_bar, opts))
+        reason = "" if finite(p) else "non-finite model or scalings"
+        if not reason and not p.stable:
+            reason = "identified model flagged unstable"
+        if not reason:
+            try:
+                sigmas.append(optimal_sigma(p.plant.select_measurements(rows), K, p.omega_bar, opts))
+                continue
+            except (ValueError, np.linalg.LinAlgError) as exc:   # one bad model disables one load
+                reason = f"scaling failed: {exc}"
+        sigmas.append(SigmaResult(p.omega_bar, np.full(K.noutputs, np.nan), False, reason,
+                                  np.inf, np.inf, np.inf, np.nan))
     sched = Schedule(
         omega=np.array([p.omega_bar for p in pts]),
         sigma=np.array([np.nan_to_num(s.sigma) for s in sigmas]),
         enabled=np.array([s.enabled for s in sigmas]),
-        y_bar=np.array([np.asarray(p.y_bar, float)[rows] for p in pts]),
-        w_y=np.array([np.asarray(p.w_y, float)[rows] for p in pts]),
-        w_u=np.array([np.asarray(p.w_u, float) for p in pts]),
+        y_bar=np.array([np.nan_to_num(np.asarray(p.y_bar, float)[rows]) for p in pts]),
+        w_y=np.array([np.nan_to_num(np.asarray(p.w_y, float)[rows], nan=1.0) for p in pts]),
+        w_u=np.array([np.nan_to_num(np.asarray(p.w_u, float), nan=1.0) for p in pts]),
         reasons=tuple(s.reason for s in sigmas))
     return OuterLoopDesign(K, h2, float(nom.omega_bar), weights, tuple(sigmas), sched)

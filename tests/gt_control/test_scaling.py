@@ -123,6 +123,19 @@ def test_unstable_identified_model_is_disabled_without_optimisation():
     assert d.schedule.at(0.42) is None and d.schedule.at(0.5) is not None
 
 
+def test_non_finite_model_disables_only_its_load():
+    pts = [OperatingPoint.unscaled(L, P) for L, P in sp.family(6)]
+    A = pts[5].plant.A.copy()
+    A[0, 0] = np.nan
+    pts[5] = replace(pts[5], plant=replace(pts[5].plant, A=A))
+    pts[4] = replace(pts[4], w_y=np.array([np.inf, 1.0, 1.0]))
+    d = design_outer_loop(pts)
+    assert [s.enabled for s in d.sigmas] == [True] * 4 + [False, False]
+    assert all("non-finite" in s.reason for s in d.sigmas[4:])
+    assert d.schedule.at(0.75) is None and d.schedule.at(0.65) is not None
+    assert np.all(np.isfinite(d.schedule.w_y))
+
+
 def test_design_rejects_bad_families():
     with pytest.raises(H2AssumptionError, match="no identified plants"):
         design_outer_loop([])
