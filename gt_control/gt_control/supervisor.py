@@ -134,8 +134,8 @@ class OuterLoop:
         """Advance the supervisor (and the controller if ACTIVE) for the sample ``meas`` at time ``now``."""
         problem, point = self._check(now, meas)
         if (not problem and self.enabled and self.mode == Mode.ACTIVE and self._last is not None
-                and meas.stamp == self._last_stamp):
-            # the same sample again: hold the command instead of stepping the controller twice
+                and self._last_stamp is not None and meas.stamp <= self._last_stamp):
+            # the same (or an out-of-order, older) sample: hold the command, do not step twice
             return Command(now, self._last.u, self.mode, self.reason, self._last.sigma)
         sigma = None
         if not self.enabled:

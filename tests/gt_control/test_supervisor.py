@@ -228,6 +228,8 @@ def test_same_sample_twice_holds_the_command(design):
     x = list(ol._runtime.x)
     c2 = ol.tick(t + 0.1, m)                              # timer fired, no new sample
     assert c2.u == c1.u and c2.mode == Mode.ACTIVE and ol._runtime.x == x
+    c_old = ol.tick(t + 0.2, meas(t - 0.25))              # an out-of-order older sample: ignored
+    assert c_old.u == c1.u and ol._runtime.x == x
     c3 = ol.tick(t + 1.2, m)                              # ... until it is stale
     assert c3.mode == Mode.FALLBACK and "stale" in c3.reason
 
