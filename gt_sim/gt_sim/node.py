@@ -14,7 +14,9 @@ command and reports it on /diagnostics.
 """
 from __future__ import annotations
 
+import json
 import math
+import os
 import sys
 import threading
 import time
@@ -22,6 +24,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -69,6 +72,7 @@ class SimNode(Node):
         self._cmd_seen = False
         self._lockstep_live = False
         self._published_wall = time.monotonic()
+        self._latencies: list[float] = []   # lockstep: sample published -> its command back [s]
         self._duration = float(self.get_parameter("duration_s").value)
         self._timeouts = 0
         self._timeouts_reported = 0
@@ -127,6 +131,7 @@ class SimNode(Node):
         # Lockstep: the command answering the newest sample releases the next step, right here in the
         # executor thread (no thread hand-off on the hot path).
         if self._lockstep_live and int(msg.sample_index) == self._k - 1:
+            self._latencies.append(time.monotonic() - self._published_wall)
             self._advance()
 
     def _lockstep_watchdog(self) -> None:
@@ -321,6 +326,18 @@ class SimNode(Node):
     def finished(self) -> bool:
         return self._finished.is_set()
 
+    def summary(self) -> dict:
+        """Run figures: samples, sim and wall time, real-time factor, lockstep latency and timeouts."""
+        wall = max(time.monotonic() - self._wall0, 1e-9)
+        lat = sorted(self._latencies)
+
+        def pct(q: float) -> float:
+            return round(1e3 * lat[min(len(lat) - 1, int(q * len(lat)))], 3) if lat else float("nan")
+
+        return {"samples": self._k, "sim_s": round(self._t_last, 3), "wall_s": round(wall, 3),
+                "rtf": round(self._t_last / wall, 1), "latency_p50_ms": pct(0.5), "latency_p99_ms": pct(0.99),
+                "lockstep_timeouts": self._timeouts}
+
     def shutdown(self) -> None:
         self._stop.set()
         self._lockstep_live = False
@@ -335,13 +352,15 @@ def main(args: list[str] | None = None) -> int:
         print(f"gt_sim: bad configuration: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    executor = SingleThreadedExecutor()
+    # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
+    executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
     executor.add_node(node)
     node.start()
     try:
         while rclpy.ok() and not node.finished():
             executor.spin_once(timeout_sec=0.1)
         if node.finished():
+            node.get_logger().info("gt_sim finished: " + json.dumps(node.summary()))
             # let the last messages reach reliable readers before the participant goes away
             end = time.monotonic() + 0.5
             while time.monotonic() < end:

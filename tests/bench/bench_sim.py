@@ -5,7 +5,8 @@
 Last stdout line: one JSON object.  rtf_core = simulated seconds / wall seconds of the core
 model (valve, turbine, controllers, sensors, bearings; 5 substeps per sample), chapter-5
 excitation and a contaminated valve on so every code path runs.  Goal >= 1000.
-(The node benchmark key rtf_node_lockstep is added by the node's owner.)
+rtf_node_lockstep = the same for the node graph (gt_sim + gt_control, separate processes, real DDS)
+in lockstep at 10 Hz, as fast as possible, 2 simulated hours; goal >= 200.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tests" / "bench"))
 for pkg in ("gt_sim", "gt_ident", "gt_control"):
     p = str(ROOT / pkg)
     if p not in sys.path:
@@ -60,8 +62,15 @@ def main() -> dict:
     generate_archive(ArchiveConfig(unit=0, days=120, seed=0))
     wall_arc = time.perf_counter() - t0
 
+    from graph_bench import run_graph
+
+    node = run_graph({"real_time_factor": 0.0, "lockstep": True, "duration_s": 7200.0}, timeout=600,
+                     with_ident=False)
+
     return {
         "rtf_core": round(sim_s / wall, 1),
+        "rtf_node_lockstep": node["rtf"],
+        "node_lockstep_latency_p99_ms": node["latency_p99_ms"],
         "us_per_sample": round(1e6 * wall / n, 2),
         "rtf_core_step_api": round(n_step * cfg.dt / wall_step, 1),
         "rtf_core_10_substeps": round(sim_s / wall10, 1),
