@@ -19,6 +19,9 @@ setup(
     entry_points={
         "console_scripts": [
             "ident_node = gt_ident.node:main",
+            "recorder = gt_ident.recorder:main",
+            "player = gt_ident.player:main",
+            "gt-ssi = gt_ident.ssi_cli:main",
         ],
     },
 )

@@ -1,0 +1,215 @@
+"""gt_ident recorder node: records topics to a rosbag2-compatible MCAP bag (`gt_ident.bag_format`).
+
+Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topic and ``/diagnostics``,
+or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the serialized CDR
+bytes are written as received; nothing is deserialized), with a QoS compatible with all its publishers
+(reliable when every publisher is reliable, transient-local when every publisher is, so latched
+messages of ``/gt/ident/...`` are received; depth ``queue_depth``), and writes each message with the
+node's clock time (simulated time under ``use_sim_time``) as the log time.  The publishers' offered
+QoS profiles go to the bag (channel metadata and metadata.yaml), so the player re-offers them.
+
+Parameters: ``output`` (bag folder, must not exist or be empty; default ``bags/gt_<UTC time>``),
+``topics`` (string list; empty = use ``topic_regex``), ``topic_regex``, ``exclude_regex``,
+``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split], ``max_bag_duration_s`` [0 = no split],
+``flush_period_s`` (wall seconds between forced chunk flushes: the most a kill -9 can lose),
+``discovery_period_s``, ``queue_depth``.
+
+Publishes ``/diagnostics`` (~1 Hz): messages per topic, bytes, message-lost events reported by the
+middleware.  On SIGINT / SIGTERM it closes the bag (footer, summary, metadata.yaml).
+"""
+from __future__ import annotations
+
+import importlib
+import re
+import sys
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bag_format import BagWriter, QosProfile, TopicSpec
+
+DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$"
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class (the ROS 2 type support must be installed)."""
+    pkg, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+
+
+def _policy_name(p) -> str:
+    return p.name.lower() if hasattr(p, "name") else str(p).lower()
+
+
+def _dur(d) -> dict:
+    ns = int(d.nanoseconds) if hasattr(d, "nanoseconds") else 0
+    if ns <= 0 or ns >= 9223372036854775807:
+        return {"sec": 9223372036, "nsec": 854775807}
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def offered_qos(q: QoSProfile) -> QosProfile:
+    """rclpy QoSProfile of a publisher -> the rosbag2 YAML profile."""
+    return QosProfile(history=_policy_name(q.history), depth=int(q.depth), reliability=_policy_name(q.reliability),
+                      durability=_policy_name(q.durability), liveliness=_policy_name(q.liveliness),
+                      deadline=_dur(q.deadline), lifespan=_dur(q.lifespan),
+                      liveliness_lease_duration=_dur(q.liveliness_lease_duration),
+                      avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
+    """A QoS that matches every offered one (rosbag2's adaptation): reliable / transient-local only if all are."""
+    rel = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    tl = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                      reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
+
+
+class RecorderNode(Node):
+    """The recorder (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        stamp = datetime.now(timezone.utc).strftime("%Y_%m_%d-%H_%M_%S")
+        self.declare_parameter("output", f"bags/gt_{stamp}")
+        self.declare_parameter("topics", [""])
+        self.declare_parameter("topic_regex", DEFAULT_REGEX)
+        self.declare_parameter("exclude_regex", "")
+        self.declare_parameter("chunk_size", 64 * 1024)
+        self.declare_parameter("max_bag_size", 0)
+        self.declare_parameter("max_bag_duration_s", 0.0)
+        self.declare_parameter("flush_period_s", 1.0)
+        self.declare_parameter("discovery_period_s", 0.5)
+        self.declare_parameter("queue_depth", 1000)
+        gp = self.get_parameter
+        self._explicit = [t for t in gp("topics").value if t]
+        self._regex = re.compile(str(gp("topic_regex").value))
+        ex = str(gp("exclude_regex").value)
+        self._exclude = re.compile(ex) if ex else None
+        self._depth = int(gp("queue_depth").value)
+        out = Path(str(gp("output").value)).expanduser()
+        self._writer = BagWriter(out, chunk_size=int(gp("chunk_size").value), max_bytes=int(gp("max_bag_size").value),
+                                 max_duration_s=float(gp("max_bag_duration_s").value))
+        self._writer.write_metadata()
+        self._subs: dict[str, object] = {}
+        self._lost: dict[str, int] = {}
+        self._bytes = 0
+        self._clock = self.get_clock()
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(float(gp("discovery_period_s").value), self._discover, clock=wall)
+        self.create_timer(float(gp("flush_period_s").value), self._writer.flush, clock=wall)
+        self.create_timer(1.0, self._publish_diagnostics, clock=wall)
+        self.get_logger().info(f"recording to {out} ({'topics ' + str(self._explicit) if self._explicit else 'regex ' + self._regex.pattern})")
+        self._discover()
+
+    @property
+    def bag(self) -> Path:
+        return self._writer.folder
+
+    def _wanted(self, topic: str) -> bool:
+        if self._explicit:
+            return topic in self._explicit
+        return bool(self._regex.search(topic)) and not (self._exclude and self._exclude.search(topic))
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._subs or not self._wanted(topic):
+                continue
+            if len(types) != 1:
+                self.get_logger().warn(f"{topic}: {len(types)} types {types}, not recorded", throttle_duration_sec=10.0)
+                continue
+            infos = [i for i in self.get_publishers_info_by_topic(topic) if i.node_name != self.get_name()
+                     or i.node_namespace != self.get_namespace()]
+            if not infos:
+                continue  # QoS unknown until a publisher exists
+            typ = types[0]
+            try:
+                cls = message_class(typ)
+            except (ImportError, AttributeError, ValueError) as exc:
+                self.get_logger().error(f"{topic}: type {typ} not importable ({exc}); not recorded")
+                self._subs[topic] = None
+                continue
+            offered = [i.qos_profile for i in infos]
+            type_hash = str(infos[0].topic_type_hash) if getattr(infos[0], "topic_type_hash", None) else ""
+            self._writer.add_topic(TopicSpec(topic, typ, tuple(offered_qos(q) for q in offered), type_hash))
+            self._lost[topic] = 0
+            events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
+                                                use_default_callbacks=False)
+            write = self._writer.write
+            now = self._clock.now
+
+            def cb(data: bytes, topic: str = topic) -> None:
+                write(topic, now().nanoseconds, data)
+
+            try:
+                sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth),
+                                               raw=True, event_callbacks=events)
+            except Exception:  # noqa: BLE001 - message_lost is not supported by every rmw
+                sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth), raw=True)
+            self._subs[topic] = sub
+            self.get_logger().info(f"recording {topic} [{typ}]")
+
+    def _on_lost(self, topic: str, status) -> None:
+        self._lost[topic] = int(getattr(status, "total_count", self._lost[topic] + 1))
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus()
+        st.name = f"{self.get_name()}: recorder"
+        st.hardware_id = str(self._writer.folder)
+        lost = sum(self._lost.values())
+        st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
+        st.message = f"{lost} messages lost" if lost else "recording"
+        vals = {f"count {t}": n for t, n in self._writer.counts.items()}
+        vals.update({f"lost {t}": n for t, n in self._lost.items() if n})
+        st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self._clock.now().to_msg()
+        arr.status = [st]
+        self.pub_diag.publish(arr)
+
+    def close(self) -> None:
+        self._writer.close()
+        self.get_logger().info(f"bag closed: {self._writer.folder} ({sum(self._writer.counts.values())} messages)")
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = RecorderNode()
+    except (ValueError, OSError) as exc:
+        print(f"recorder: bad configuration: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        t0 = time.monotonic()
+        # take what is still queued (bounded), then close the bag
+        try:
+            while rclpy.ok() and time.monotonic() - t0 < 0.5:
+                executor.spin_once(timeout_sec=0.02)
+        except Exception:  # noqa: BLE001 - the context may already be shut down by the signal
+            pass
+        node.close()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,13 @@
+# gt_ident player parameters (gt_ident/gt_ident/player.py).
+/**:
+  ros__parameters:
+    bag: ""                        # bag folder or .mcap file (required)
+    rate: 1.0                      # x recorded speed; 0 = as fast as possible (acknowledged)
+    start_s: 0.0                   # offsets from the first recorded log time
+    end_s: -1.0                    # < 0: to the end
+    publish_clock: true
+    clock_period_s: 0.0            # 0: a /clock message at every new recorded time
+    min_subscribers: 0             # wait for this many readers per topic before playing
+    wait_timeout_s: 10.0
+    start_delay_s: 0.5
+    ack_every: 100

@@ -1,0 +1,128 @@
+"""Recorder / player over real DDS: a live Hammerstein run and the replay of its bag give the same verdicts
+and models; kill -9 of the recorder loses at most the open chunk and the bag still reads."""
+from __future__ import annotations
+
+import os
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from gt_ident.archive_reader import read_bag
+from gt_interfaces.msg import HammersteinModel, TurbineSignals, ValveHealth
+from launcher import Graph, NodeSpec
+from rosharness import launch_graph, spin_until, wait_until
+
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+WINDOW = 2048
+SIM = {"real_time_factor": 50.0, "excitation_r_e_amp_pct": 4.0, "rate_hz": 10.0,
+       "duration_s": 2 * WINDOW / 10.0 + 1.0, "min_subscribers": 2, "min_excitation_subscribers": 2}
+IDENT = {"window_length": WINDOW, "window_hop": WINDOW, "auto_baseline": True}
+
+
+@pytest.fixture
+def probe():
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = Node("probe", context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    yield node, ex
+    ex.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _graph(*nodes: NodeSpec) -> Graph:
+    return Graph(namespace="/gt", use_sim_time=True, nodes=tuple(nodes))
+
+
+def _node(name, pkg, exe, params, **parameters) -> NodeSpec:
+    return NodeSpec(name=name, package=pkg, executable=exe, params=tuple(params),
+                    parameters=tuple(parameters.items()), exit_ok=True)
+
+
+def _collect_ident(node):
+    health: dict[int, ValveHealth] = {}
+    models: dict[int, HammersteinModel] = {}
+    node.create_subscription(ValveHealth, "/gt/ident/valve_health", lambda m: health.setdefault(m.window_end, m), LATCHED)
+    node.create_subscription(HammersteinModel, "/gt/ident/hammerstein", lambda m: models.setdefault(m.window_end, m), LATCHED)
+    return health, models
+
+
+def test_live_and_replay_give_the_same_hammerstein_verdicts(probe, tmp_path):
+    node, ex = probe
+    bag = tmp_path / "live"
+    health, models = _collect_ident(node)
+    live = _graph(_node("sim", "gt_sim", "sim_node", ["sim.yaml"], **SIM),
+                  _node("ident", "gt_ident", "ident_node", ["ident.yaml"], **IDENT),
+                  _node("recorder", "gt_ident", "recorder", ["recorder.yaml"], output=str(bag), flush_period_s=0.2))
+    with launch_graph(live) as run:
+        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=60.0)
+        assert ok, f"live: {len(health)} verdicts\n{run.log[-3000:]}"
+    live_h, live_m = dict(health), dict(models)
+    contents = read_bag(bag)
+    sig = contents.stream("/gt/signals", "unit1")
+    assert not contents.losses, contents.report()
+    assert len(sig.segments()) == 1 and sig.index[0] == 0 and len(sig) >= 2 * WINDOW       # nothing lost live
+    assert {"/gt/ident/valve_health", "/gt/ident/hammerstein", "/diagnostics"} <= set(contents.topics)
+    qos = contents.topics["/gt/ident/valve_health"].offered_qos
+    assert qos and qos[0].durability == "transient_local"                                    # latched kept
+
+    # replay the measured streams into a fresh ident node (same parameters)
+    health.clear()
+    models.clear()
+    replay = _graph(_node("ident", "gt_ident", "ident_node", ["ident.yaml"], **IDENT),
+                    _node("player", "gt_ident", "player", ["player.yaml"], bag=str(bag), rate=50.0,
+                          topics=["/gt/signals", "/gt/excitation", "/gt/truth"], min_subscribers=1))
+    with launch_graph(replay) as run:
+        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=60.0)
+        assert ok, f"replay: {len(health)} verdicts\n{run.log[-3000:]}"
+    ends = sorted(live_h)[:2]
+    assert ends == sorted(health)[:2] == [WINDOW - 1, 2 * WINDOW - 1]
+    codes = [live_h[e].verdict for e in ends]
+    assert codes == [ValveHealth.VERDICT_NO_BASELINE, ValveHealth.VERDICT_HEALTHY], [live_h[e].reason for e in ends]
+    for e in ends:
+        a, b = live_h[e], health[e]
+        assert (a.verdict, a.window_start, a.reason) == (b.verdict, b.window_start, b.reason)
+        np.testing.assert_array_equal(a.delta_psi, b.delta_psi)
+        ma, mb = live_m[e], models[e]
+        np.testing.assert_array_equal(np.r_[ma.a, ma.b, ma.mu], np.r_[mb.a, mb.b, mb.mu])
+        assert ma.cost == mb.cost and ma.iterations == mb.iterations
+
+
+def test_kill_9_loses_at_most_the_open_chunk(probe, tmp_path):
+    node, ex = probe
+    bag = tmp_path / "killed"
+    seen: list[int] = []
+    node.create_subscription(TurbineSignals, "/gt/signals", lambda m: seen.append(m.sample_index), STREAM)
+    g = _graph(_node("sim", "gt_sim", "sim_node", ["sim.yaml"], real_time_factor=20.0, duration_s=600.0,
+                     min_subscribers=2),
+               _node("recorder", "gt_ident", "recorder", ["recorder.yaml"], output=str(bag), flush_period_s=0.25,
+                     chunk_size=16384))
+    with launch_graph(g) as run:
+        assert spin_until(ex, lambda: len(seen) >= 400, timeout=40.0), run.log[-2000:]
+        rec = next(r for r in run.launcher.running if r.spec.name == "recorder")
+        os.kill(rec.proc.pid, signal.SIGKILL)
+        at_kill = seen[-1]
+        assert wait_until(lambda: rec.proc.poll() is not None, 5.0)
+        time.sleep(0.5)
+    assert rec.proc.returncode == -signal.SIGKILL
+    contents = read_bag(bag)
+    assert any("did not finish" in x.reason or "truncated" in x.reason for x in contents.losses), contents.report()
+    sig = contents.stream("/gt/signals", "unit1")
+    idx = sig.index
+    assert idx[0] == 0 and np.all(np.diff(idx) == 1)                      # nothing missing before the tail
+    # lost: at most what arrived after the last flush (0.25 s wall at 20x = 50 samples) + one chunk
+    per_chunk = 16384 // 140 + 1
+    assert at_kill - idx[-1] <= 50 + per_chunk + 20, (at_kill, idx[-1])
+    meta = (Path(bag) / "metadata.yaml").read_text()
+    assert "version: 9" in meta                                             # possibly stale, never half-written
