@@ -145,10 +145,7 @@ class RecorderNode(Node):
             self._lost[topic] = 0
             events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
                                                 use_default_callbacks=False)
-            write = self._writer.write
-            now = self._clock.now
-
-            def cb(data: bytes, topic: str = topic) -> None:
+            def cb(data: bytes, topic: str = topic, write=self._writer.write, now=self._clock.now) -> None:
                 write(topic, now().nanoseconds, data)
 
             try:
