@@ -165,6 +165,8 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
         uc = zc[:, :n_u]
         sid = seg_of[c0:c1]
         tau = np.arange(c0, c1) - starts[sid]
+        if tau[0] == 0:
+            zi[:] = 0.0        # the chunk starts a segment: restart the filters exactly
         g = np.empty((c1 - c0, n_u, n_rep), dtype=complex)
         ucc = uc.astype(complex)
         for k in range(n_rep):

@@ -331,6 +331,8 @@ def main() -> None:
     sys_ = make_system(0)
     rng = np.random.default_rng(1)
     uv, yv = make_data(sys_, 5000, rng)
+    run_ours(uv, yv, 2)          # warm-up (lazy imports, first-call costs) before anything is timed
+    run_floor(uv, yv, 2)
     table: dict[str, dict] = {}
     speed: dict[str, list[float]] = {p: [] for p in peers}
     errs: dict[str, list[float]] = {p: [] for p in peers}
@@ -341,7 +343,7 @@ def main() -> None:
         tmp = Path(td)
         for n in sizes:
             u, y = make_data(sys_, n, rng)
-            reps = 3 if n <= 100_000 else 1
+            reps = 10 if n <= 10_000 else (3 if n <= 100_000 else 1)
             t_ours, mats = run_ours(u, y, reps)
             e_ours = val_error(mats, uv, yv)
             t_floor = run_floor(u, y, reps)
