@@ -1,0 +1,404 @@
+"""``gt-ssi``: segmented subspace identification of archived bags (chapter 4).
+
+    gt-ssi BAG [BAG ...] --inputs n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa \\
+           --outputs t_brg23_k,t_gpthrust_k --order 3 --rows 4 [--rtol 0.025] [--report DIR]
+
+For each unit (``header.frame_id``; ``--unit`` picks some) it reads the signals from every bag
+(`archive_reader`: gaps = sample-index jumps, time gaps, lost chunks), cuts them into gap-free pieces
+(never interpolated, no Hankel column spans a gap), searches the pieces for a set that passes the rank
+tests of Theorem 1 ((4.41)-(4.42), `segment_search`), identifies one model with one initial state per
+segment (`ssi_segments.identify_segments`, (4.25)-(4.36)), tries each chosen segment alone, and prints
+the rank tests and fits.  With ``--report`` it writes per unit: ``model.json`` (A, B, C, D, dt,
+operating-point means, initial states, segments with their bag and time range, rank tests, fits) and
+PNGs: ``segment_timeline.png`` (like Fig. 4.2), ``ssi_rank_tests.png`` (Fig. 4.4),
+``ssi_predictions.png`` (Fig. 4.5), ``ssi_magnitudes.png`` (Fig. 4.6).
+
+Signals are ``field`` (of ``--topic``, default /gt/signals) or ``/topic:field``; several topics are joined
+on (unit, sample_index).  ``--detrend mean`` (default) subtracts each unit's mean of every signal over
+all its samples: archival data sit at large operating offsets (ambient temperature, nominal pressure),
+and the model (4.1) has no constant term; the means are saved with the model.
+
+Exit status: 0 every unit identified, 3 some unit not identifiable (the reason is printed), 2 bad
+arguments or unreadable bags.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from .archive_reader import BagError, read_bag
+from .identifiability import IdentifiabilityError, RankTest
+from .segment_search import SearchResult, search_segments
+from .ssi import SSIResult, identify
+from .ssi_segments import Segment, identify_segments
+
+__all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
+
+
+@dataclass(frozen=True)
+class Piece:
+    """A gap-free stretch of one unit in one bag: rows ``row0:row0+length`` of the unit record."""
+
+    bag: str
+    row0: int
+    length: int
+    t0: float
+    t1: float
+    index0: int
+
+
+@dataclass(frozen=True, eq=False)
+class UnitRecord:
+    """All samples of one unit, pieces stacked; ``index`` is synthetic (+1 inside a piece, +2 across)."""
+
+    unit: str
+    u: np.ndarray
+    y: np.ndarray
+    t: np.ndarray
+    index: np.ndarray
+    pieces: tuple[Piece, ...]
+    dt: float
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    losses: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, eq=False)
+class UnitResult:
+    unit: str
+    search: SearchResult
+    model: SSIResult | None
+    singles: tuple[tuple[Segment, SSIResult | None, str], ...]
+    u_mean: np.ndarray
+    y_mean: np.ndarray
+    reason: str
+    validation: tuple[int, int] | None = None            # (row0, length) of the held-out piece
+    files: list[Path] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return self.model is not None
+
+
+def _parse_signals(spec: str, topic: str) -> list[tuple[str, str]]:
+    out = []
+    for s in spec.split(","):
+        s = s.strip()
+        if not s:
+            continue
+        if ":" in s:
+            tp, f = s.split(":", 1)
+        else:
+            tp, f = topic, s
+        out.append((tp, f))
+    if not out:
+        raise ValueError("empty signal list")
+    return out
+
+
+def _join(streams: dict[str, object], sigs: list[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Columns of ``sigs`` on common sample indices (one topic: all rows). Returns (values, t, index)."""
+    topics = list(dict.fromkeys(tp for tp, _ in sigs))
+    if len(topics) == 1:
+        s = streams[topics[0]]
+        idx = s.index if s.index is not None else np.arange(len(s))
+        return np.column_stack([s.signal(f) for _, f in sigs]), s.t, idx
+    common = None
+    for tp in topics:
+        if streams[tp].index is None:
+            raise BagError(f"{tp} has no sample_index: cannot join it with other topics")
+        common = streams[tp].index if common is None else np.intersect1d(common, streams[tp].index)
+    cols = []
+    for tp, f in sigs:
+        s = streams[tp]
+        pos = np.searchsorted(s.index, common)
+        cols.append(s.signal(f)[pos])
+    s0 = streams[topics[0]]
+    return np.column_stack(cols), s0.t[np.searchsorted(s0.index, common)], common
+
+
+def load_units(bags: Sequence[str | Path], inputs: list[tuple[str, str]], outputs: list[tuple[str, str]],
+               units: Sequence[str] | None = None, progress: bool = False) -> dict[str, UnitRecord]:
+    """Read the bags and build one `UnitRecord` per unit (gap-free pieces, in time order)."""
+    from tqdm import tqdm
+
+    topics = sorted({tp for tp, _ in inputs + outputs})
+    parts: dict[str, list] = {}
+    losses: list[str] = []
+    names_in = tuple(f"{tp}:{f}" if tp != inputs[0][0] else f for tp, f in inputs)
+    names_out = tuple(f"{tp}:{f}" if tp != inputs[0][0] else f for tp, f in outputs)
+    for bag in tqdm(list(bags), desc="reading bags", unit="bag", disable=not progress, file=sys.stderr):
+        c = read_bag(bag, topics=topics)
+        losses += [x.describe() for x in c.losses]
+        found = sorted({s.unit for s in c.streams})
+        for unit in found:
+            if units and unit not in units:
+                continue
+            streams = {tp: c.stream(tp, unit) for tp in topics if any(s.topic == tp and s.unit == unit for s in c.streams)}
+            if len(streams) < len(topics):
+                continue
+            vals, t, idx = _join(streams, inputs + outputs)
+            dt = streams[topics[0]].sample_period_s
+            brk = np.nonzero((np.diff(idx) != 1) | (np.diff(t) > 1.5 * dt) | ~np.isfinite(vals[1:]).all(axis=1)
+                             | ~np.isfinite(vals[:-1]).all(axis=1))[0] + 1
+            for a, b in zip(np.r_[0, brk], np.r_[brk, len(idx)]):
+                seg = vals[a:b]
+                ok = np.isfinite(seg).all(axis=1)
+                if ok.sum() == 0:
+                    continue
+                if not ok.all():   # a single non-finite row: drop it (already a break on both sides)
+                    keep = np.nonzero(ok)[0]
+                    seg, ta, ia = seg[keep], t[a:b][keep], idx[a:b][keep]
+                else:
+                    ta, ia = t[a:b], idx[a:b]
+                parts.setdefault(unit, []).append((float(ta[0]), str(bag), seg, ta, int(ia[0]), dt))
+    if units:
+        missing = [u for u in units if u not in parts]
+        if missing:
+            raise BagError(f"no data for unit(s) {missing} in the bags")
+    out: dict[str, UnitRecord] = {}
+    n_u = len(inputs)
+    for unit, plist in parts.items():
+        plist.sort(key=lambda p: p[0])
+        pieces, us, ys, ts, idxs = [], [], [], [], []
+        row, nxt = 0, 0
+        for t0, bag, seg, ta, i0, _ in plist:
+            n = seg.shape[0]
+            pieces.append(Piece(bag, row, n, float(ta[0]), float(ta[-1]), i0))
+            us.append(seg[:, :n_u])
+            ys.append(seg[:, n_u:])
+            ts.append(ta)
+            idxs.append(np.arange(nxt, nxt + n))
+            nxt += n + 1
+            row += n
+        dts = [p[5] for p in plist if np.isfinite(p[5])]
+        out[unit] = UnitRecord(unit, np.vstack(us), np.vstack(ys), np.concatenate(ts), np.concatenate(idxs),
+                               tuple(pieces), float(np.median(dts)) if dts else 1.0, names_in, names_out,
+                               tuple(losses))
+    return out
+
+
+def identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: str = "moesp",
+                  min_length: int | None = None, max_segments: int | None = None, detrend: str = "mean") -> UnitResult:
+    """Search the unit's pieces for informative segments and identify (see module docstring)."""
+    if detrend not in ("mean", "none"):
+        raise ValueError("detrend must be 'mean' or 'none'")
+    u_mean = rec.u.mean(axis=0) if detrend == "mean" else np.zeros(rec.u.shape[1])
+    y_mean = rec.y.mean(axis=0) if detrend == "mean" else np.zeros(rec.y.shape[1])
+    u, y = rec.u - u_mean, rec.y - y_mean
+    search = search_segments(u, y, order=order, rows=rows, index=rec.index, rtol=rtol, min_length=min_length,
+                             max_segments=max_segments)
+    singles = []
+    for seg in search.segments:
+        try:
+            singles.append((seg, identify(seg.u, seg.y, order=order, rows=rows, method=method, dt=rec.dt, rtol=rtol), ""))
+        except (IdentifiabilityError, ValueError) as exc:
+            singles.append((seg, None, str(exc)))
+    if not search.passed:
+        why = search.test.reason() if search.test is not None else "no candidate segment long enough"
+        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"not identifiable: {why}")
+    try:
+        model = identify_segments(list(search.segments), order=order, rows=rows, method=method, dt=rec.dt, rtol=rtol,
+                                  per_segment_tests=True)
+    except (IdentifiabilityError, ValueError) as exc:
+        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"identification failed: {exc}")
+    used = {s.start for s in search.segments}
+    held = [p for p in rec.pieces if p.row0 not in used and p.length >= 4 * rows]
+    val = max(held, key=lambda p: p.length) if held else None
+    return UnitResult(rec.unit, search, model, tuple(singles), u_mean, y_mean,
+                      f"identified from {len(search.segments)} segment(s)",
+                      None if val is None else (val.row0, val.length))
+
+
+def _test_dict(t: RankTest) -> dict:
+    return {"window": t.window, "rank_u": t.rank_u, "need_u": t.need_u, "rank_w": t.rank_w, "need_w": t.need_w,
+            "passes": bool(t.passes), "rtol": t.rtol, "reason": t.reason()}
+
+
+def _piece_of(rec: UnitRecord, row: int) -> Piece:
+    return next(p for p in rec.pieces if p.row0 <= row < p.row0 + p.length)
+
+
+def model_dict(rec: UnitRecord, res: UnitResult) -> dict:
+    segs = []
+    for s in res.search.segments:
+        p = _piece_of(rec, s.start)
+        off = s.start - p.row0
+        segs.append({"bag": p.bag, "unit": rec.unit, "row": s.start, "length": s.length,
+                     "t_start_s": float(rec.t[s.start]), "t_end_s": float(rec.t[s.start + s.length - 1]),
+                     "sample_index_start": p.index0 + off})
+    d = {"unit": rec.unit, "inputs": list(rec.inputs), "outputs": list(rec.outputs), "dt": rec.dt,
+         "identified": res.ok, "reason": res.reason, "u_mean": res.u_mean.tolist(), "y_mean": res.y_mean.tolist(),
+         "segments": segs, "concatenated_test": None if res.search.test is None else _test_dict(res.search.test),
+         "single_segments": [{"row": s.start, "length": s.length, "identified": m is not None, "reason": why,
+                              "fit_pct": None if m is None else m.fit.tolist()} for s, m, why in res.singles],
+         "bag_losses": list(rec.losses)}
+    if res.model is not None:
+        m = res.model
+        d.update({"order": m.order, "rows": m.rows, "method": m.method,
+                  "A": np.asarray(m.sys.A).tolist(), "B": np.asarray(m.sys.B).tolist(),
+                  "C": np.asarray(m.sys.C).tolist(), "D": np.asarray(m.sys.D).tolist(),
+                  "x0": np.asarray(m.x0).tolist(), "fit_pct": m.fit.tolist(), "rms": m.rms.tolist(),
+                  "singular_values": m.singular_values.tolist(),
+                  "poles": [[float(z.real), float(z.imag)] for z in np.linalg.eigvals(np.asarray(m.sys.A))],
+                  "segment_tests": [_test_dict(t) for t in m.segment_tests]})
+    return d
+
+
+def plot_timeline(folder: Path, rec: UnitRecord, res: UnitResult, filename: str = "segment_timeline.png") -> Path:
+    """Like Fig. 4.2: each output normalised, against hours of fired operation (gaps squeezed out), with the
+    segments used for identification highlighted."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / filename
+    hours = np.arange(rec.y.shape[0]) * rec.dt / 3600.0
+    fig, axes = plt.subplots(rec.y.shape[1], 1, figsize=(9, 2.4 * rec.y.shape[1]), sharex=True, squeeze=False)
+    colors = ("tab:blue", "tab:red", "tab:green", "tab:orange", "tab:purple")
+    for o in range(rec.y.shape[1]):
+        ax = axes[o, 0]
+        yo = rec.y[:, o]
+        yn = (yo - yo.min()) / max(yo.max() - yo.min(), 1e-12)
+        for p in rec.pieces:
+            sl = slice(p.row0, p.row0 + p.length)
+            ax.plot(hours[sl], yn[sl], color="0.6", lw=0.8)
+        for k, s in enumerate(res.search.segments):
+            sl = slice(s.start, s.start + s.length)
+            ax.plot(hours[sl], yn[sl], color=colors[k % len(colors)], lw=1.4, label=f"segment {k + 1} ({s.length} samples)")
+        for p in rec.pieces[1:]:
+            ax.axvline(hours[p.row0], color="0.85", lw=0.5)
+        ax.set_ylabel(f"{rec.outputs[o]} (normalised)")
+        ax.grid(True, alpha=0.3)
+        if res.search.segments:
+            ax.legend(fontsize=7, loc="upper right")
+    axes[0, 0].set_title(f"unit {rec.unit}: {len(rec.pieces)} gap-free pieces; {res.reason}")
+    axes[-1, 0].set_xlabel("hours of recorded operation (gaps removed)")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> list[Path]:
+    """model.json and the figures (timeline always; Figs. 4.4-4.6 when a model was identified)."""
+    from .ssi_report import plot_magnitudes, plot_predictions, plot_rank_tests
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = [plot_timeline(folder, rec, res)]
+    d = model_dict(rec, res)
+    if res.model is not None:
+        m = res.model
+        if m.segment_tests:
+            files.append(plot_rank_tests(folder, m.segment_tests, m.rank_test))
+        models = {"concatenated": m.sys}
+        for k, (s, single, _) in enumerate(res.singles):
+            if single is not None:
+                models[f"segment {k + 1} alone"] = single.sys
+        if res.validation is not None:
+            r0, n = res.validation
+            uv, yv = rec.u[r0:r0 + n] - res.u_mean, rec.y[r0:r0 + n] - res.y_mean
+            d["validation"] = {"row": r0, "length": n, "held_out": True}
+        else:
+            s = max(res.search.segments, key=lambda s: s.length)
+            uv, yv = s.u, s.y
+            d["validation"] = {"row": s.start, "length": s.length, "held_out": False}
+        p, rms = plot_predictions(folder, uv, yv, models, list(rec.outputs))
+        files.append(p)
+        d["validation"]["rms"] = {k: v.tolist() for k, v in rms.items()}
+        files.append(plot_magnitudes(folder, models, input_names=list(rec.inputs), output_names=list(rec.outputs)))
+    js = folder / "model.json"
+    js.write_text(json.dumps(d, indent=1, default=lambda v: None if isinstance(v, float) and not math.isfinite(v) else v))
+    files.append(js)
+    return files
+
+
+def _print_unit(rec: UnitRecord, res: UnitResult, out) -> None:
+    print(f"== unit {rec.unit}: {rec.u.shape[0]} samples in {len(rec.pieces)} gap-free pieces, dt {rec.dt:g} s", file=out)
+    for line in rec.losses:
+        print(f"   bag loss: {line}", file=out)
+    print(res.search.summary(), file=out)
+    for k, (s, m, why) in enumerate(res.singles):
+        if m is None:
+            print(f"   segment {k + 1} alone (row {s.start}, {s.length} samples): fails: {why}", file=out)
+        else:
+            print(f"   segment {k + 1} alone (row {s.start}, {s.length} samples): identifiable, fit "
+                  f"{np.array2string(m.fit, precision=1)} %", file=out)
+    if res.model is None:
+        print(f"   {res.reason}", file=out)
+        return
+    m = res.model
+    print(f"   concatenated rank tests: {m.rank_test.reason()}", file=out)
+    print(f"   model: order {m.order}, rows {m.rows}, {m.method}; fit {np.array2string(m.fit, precision=1)} %, "
+          f"poles |z| {np.array2string(np.sort(np.abs(np.linalg.eigvals(np.asarray(m.sys.A)))), precision=4)}", file=out)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gt-ssi", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("bags", nargs="+", help="bag folders or .mcap files (units, months)")
+    ap.add_argument("--inputs", required=True, help="comma-separated input signals: field or /topic:field")
+    ap.add_argument("--outputs", required=True, help="comma-separated output signals")
+    ap.add_argument("--order", type=int, required=True, help="model order n")
+    ap.add_argument("--rows", type=int, required=True, help="block rows l of the past / future Hankel matrices")
+    ap.add_argument("--topic", default="/gt/signals", help="topic of bare field names (default /gt/signals)")
+    ap.add_argument("--unit", action="append", help="only this unit (header.frame_id); repeatable")
+    ap.add_argument("--rtol", type=float, default=1e-3, help="rank tolerance relative to the largest singular value")
+    ap.add_argument("--method", default="moesp", choices=["moesp", "n4sid", "cva", "ivm"])
+    ap.add_argument("--min-length", type=int, default=None, help="shortest usable segment [samples]")
+    ap.add_argument("--max-segments", type=int, default=None)
+    ap.add_argument("--detrend", default="mean", choices=["mean", "none"])
+    ap.add_argument("--report", default=None, help="write model.json and PNGs here (one folder per unit)")
+    ap.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = sys.stdout
+    try:
+        if args.order < 1 or args.rows < 1:
+            raise ValueError("--order and --rows must be >= 1")
+        if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
+            raise ValueError("--rtol must be in (0, 1)")
+        ins, outs = _parse_signals(args.inputs, args.topic), _parse_signals(args.outputs, args.topic)
+        recs = load_units(args.bags, ins, outs, args.unit, progress=not args.no_progress and sys.stderr.isatty())
+    except (BagError, ValueError, KeyError, OSError) as exc:
+        print(f"gt-ssi: {exc}", file=sys.stderr)
+        return 2
+    if not recs:
+        print("gt-ssi: no unit has all the signals asked for", file=sys.stderr)
+        return 2
+    failed = 0
+    from tqdm import tqdm
+
+    for unit in tqdm(sorted(recs), desc="units", disable=args.no_progress or not sys.stderr.isatty(), file=sys.stderr):
+        rec = recs[unit]
+        try:
+            res = identify_unit(rec, args.order, args.rows, args.rtol, args.method, args.min_length, args.max_segments,
+                                args.detrend)
+        except ValueError as exc:
+            print(f"== unit {unit}: {exc}", file=out)
+            failed += 1
+            continue
+        _print_unit(rec, res, out)
+        failed += 0 if res.ok else 1
+        if args.report:
+            folder = Path(args.report) / (unit or "unit")
+            files = write_unit_report(folder, rec, res)
+            print(f"   report: {', '.join(str(f) for f in files)}", file=out)
+    return 3 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
