@@ -1,0 +1,119 @@
+"""gt-ssi on bags of gt_sim's archival scenario (three units, 240 days, hourly, shutdowns, split into
+60-day files): the bags give exactly the archive's samples, the bearing model of U1 and U3 needs two
+segments (each alone fails Theorem 1), and bad requests fail clearly."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from gt_ident.bag_format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
+from gt_ident.ssi_cli import identify_unit, load_units, main
+from gt_sim.archive import generate_fleet
+
+ROOT = Path(__file__).resolve().parents[2]
+PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
+SIG = "gt_interfaces/msg/TurbineSignals"
+INPUTS = "n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa"
+OUTPUTS = "t_brg23_k,t_gpthrust_k"
+ARGS = ["--inputs", INPUTS, "--outputs", OUTPUTS, "--order", "3", "--rows", "4", "--rtol", "0.025", "--no-progress"]
+T0 = 1_700_000_000
+
+
+def write_archive_bag(folder: Path, arc, ts, nan_rows: tuple[int, ...] = ()) -> Path:
+    T, H = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"]
+    with BagWriter(folder, max_duration_s=60 * 86400.0) as w:
+        w.add_topic(TopicSpec("/gt/signals", SIG, (DEFAULT_QOS,), definition=message_definition(SIG, PREFIXES)))
+        for i in range(len(arc)):
+            t = T0 * 10**9 + int(arc.t[i] * 1e9)
+            brg = np.nan if i in nan_rows else arc.t_brg23[i]
+            m = ts.types[SIG](header=H(stamp=T(sec=t // 10**9, nanosec=t % 10**9), frame_id=f"U{arc.unit + 1}"),
+                              sample_index=int(arc.k[i]), sample_period_s=3600.0, load_fraction=arc.load_fraction[i],
+                              n_gp_pct=arc.n_gp[i], speed_ref_pct=0.0, t5_k=0.0, t5_ref_k=0.0, p2_kpa=0.0,
+                              fuel_demand_pct=0.0, vigv_cmd_deg=arc.vigv_cmd[i], load_power_mw=0.0,
+                              lube_oil_pressure_kpa=arc.lube_oil_pressure[i], t_brg23_k=brg,
+                              t_gpthrust_k=arc.t_gpthrust[i])
+            w.write("/gt/signals", t, bytes(ts.serialize_cdr(m, SIG)))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def fleet_bags(tmp_path_factory):
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts.register(get_types_from_msg((ROOT / "gt_interfaces/msg/TurbineSignals.msg").read_text(), SIG))
+    root = tmp_path_factory.mktemp("fleet")
+    fleet = generate_fleet(days=240, seed=1)
+    bags = [write_archive_bag(root / f"unit{a.unit + 1}", a, ts) for a in fleet]
+    return fleet, bags, ts, root
+
+
+def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_bags, tmp_path, capsys):
+    fleet, bags, _, _ = fleet_bags
+    assert all(len(list(b.glob("*.mcap"))) == 4 for b in bags)                # months in separate files
+    rc = main([str(b) for b in bags] + ARGS + ["--report", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    for unit in ("U1", "U3"):
+        d = json.loads((tmp_path / unit / "model.json").read_text())
+        assert d["identified"] and len(d["segments"]) == 2, d["reason"]
+        assert all(not s["identified"] and "not identifiable" in s["reason"] for s in d["single_segments"])
+        assert d["concatenated_test"]["passes"] and d["concatenated_test"]["rank_u"] == 24
+        assert all(not t["passes"] for t in d["segment_tests"])                 # Fig. 4.4: each alone fails
+        assert min(d["fit_pct"]) > 75.0
+        assert max(abs(complex(*p)) for p in d["poles"]) < 1.0                  # stable
+        assert d["validation"]["held_out"]
+        for f in ("segment_timeline.png", "ssi_rank_tests.png", "ssi_predictions.png", "ssi_magnitudes.png"):
+            assert (tmp_path / unit / f).stat().st_size > 10_000
+        assert {s["bag"] for s in d["segments"]} == {str(bags[int(unit[1]) - 1])}
+    d2 = json.loads((tmp_path / "U2" / "model.json").read_text())
+    assert d2["identified"] and len(d2["segments"]) == 1 and d2["single_segments"][0]["identified"]
+    assert "segment 1 alone" in out and "fails: data not identifiable" in out
+
+
+def test_bags_carry_the_archive_exactly(fleet_bags):
+    fleet, bags, _, _ = fleet_bags
+    from gt_ident.ssi_cli import _parse_signals
+
+    recs = load_units(bags, _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))
+    assert sorted(recs) == ["U1", "U2", "U3"]
+    for a in fleet:
+        r = recs[f"U{a.unit + 1}"]
+        np.testing.assert_array_equal(r.u, a.inputs())
+        np.testing.assert_array_equal(r.y, a.outputs())
+        np.testing.assert_allclose(r.t - T0, a.t, atol=1e-6)
+        assert len(r.pieces) == len(a.segments()) and r.dt == 3600.0
+        assert [p.length for p in r.pieces] == [s.stop - s.start for s in a.segments()]
+    # the CLI's result is the core pipeline on the archive arrays
+    res = identify_unit(recs["U1"], order=3, rows=4, rtol=0.025)
+    a = fleet[0]
+    from gt_ident.segment_search import search_segments
+
+    ref = search_segments(a.inputs() - a.inputs().mean(0), a.outputs() - a.outputs().mean(0), order=3, rows=4,
+                          index=a.k, rtol=0.025)
+    assert [(s.start, s.length) for s in res.search.segments] == [(s.start, s.length) for s in ref.segments]
+
+
+def test_nan_rows_split_segments_and_bad_requests_fail_clearly(fleet_bags, tmp_path, capsys):
+    fleet, bags, ts, root = fleet_bags
+    nan_bag = write_archive_bag(tmp_path / "nan", fleet[0], ts, nan_rows=(100, 2500))
+    from gt_ident.ssi_cli import _parse_signals
+
+    rec = load_units([nan_bag], _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))["U1"]
+    assert rec.u.shape[0] == len(fleet[0]) - 2 and np.isfinite(rec.y).all()
+    assert len(rec.pieces) == len(fleet[0].segments()) + 2
+    assert main([str(bags[0])] + ARGS[:1] + ["n_gp_pct,nope"] + ARGS[2:]) == 2
+    assert "no numeric field 'nope'" in capsys.readouterr().err
+    assert main([str(bags[0])] + ARGS + ["--unit", "U9"]) == 2
+    assert main([str(tmp_path / "missing")] + ARGS) == 2
+    bad_rtol = ARGS[:-2] + ["1.5", "--no-progress"]
+    assert main([str(bags[0])] + bad_rtol) == 2
+    # a strict tolerance: no set of segments is informative enough -> status 3, reason printed
+    strict = ARGS[:-2] + ["0.2", "--no-progress"]
+    assert main([str(bags[0])] + strict + ["--report", str(tmp_path / "r")]) == 3
+    out = capsys.readouterr().out
+    assert "not identifiable: rank(U_8)" in out
+    d = json.loads((tmp_path / "r" / "U1" / "model.json").read_text())
+    assert not d["identified"] and "A" not in d
