@@ -225,11 +225,12 @@ class _Cursor:
         return v
 
 
-def _walk(cur: _Cursor, mt: MessageType, fields: Sequence[_Field], prefix: str) -> None:
+def _walk(cur: _Cursor, mt: MessageType, fields: Sequence[_Field], prefix: str, record: bool = True) -> None:
+    """Step over ``fields``; with ``record`` note the offsets of scalars (never inside sequences / arrays)."""
     for f in fields:
         path = prefix + f.name
         if f.array is None:
-            _walk_one(cur, mt, f.base, path, record=True)
+            _walk_one(cur, mt, f.base, path, record=record)
         else:
             n = cur.u32() if f.array < 0 else f.array
             if n > len(cur.buf):
@@ -260,7 +261,7 @@ def _walk_one(cur: _Cursor, mt: MessageType, base: str, path: str, record: bool)
             cur.strings[path] = (cur.pos, n)
         cur.pos += n
     else:
-        _walk(cur, mt, mt.deps[base], path + ".")
+        _walk(cur, mt, mt.deps[base], path + ".", record)
 
 
 @dataclass(frozen=True)

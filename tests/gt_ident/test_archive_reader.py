@@ -99,6 +99,14 @@ def test_reads_a_bag_written_by_rosbags(store, tmp_path):
                                 v=np.linspace(0, 1, 5 + j), delta_psi=np.zeros(5 + j), max_abs_delta_psi=0.1 * j,
                                 tau=0.02, verdict=j, reason="r" * j)
             w.write(conn2, j, bytes(store.serialize_cdr(m, VH)))
+        conn3 = w.add_connection("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", typestore=store)
+        DS, KV = store.types["diagnostic_msgs/msg/DiagnosticStatus"], store.types["diagnostic_msgs/msg/KeyValue"]
+        for j in range(4):                                                    # nested sequences of varying length
+            st = [DS(level=1, name=f"s{i}", message="m" * i, hardware_id="h",
+                     values=[KV(key="k", value="v" * i)] * i) for i in range(j)]
+            m = store.types["diagnostic_msgs/msg/DiagnosticArray"](header=H(stamp=T(sec=10 + j, nanosec=5), frame_id=""),
+                                                                   status=st)
+            w.write(conn3, 10 + j, bytes(store.serialize_cdr(m, "diagnostic_msgs/msg/DiagnosticArray")))
     c = read_bag(path)
     s = c.stream("/gt/signals")
     assert s.unit == "U7" and len(s) == 500 and len(s.segments()) == 1
@@ -108,6 +116,9 @@ def test_reads_a_bag_written_by_rosbags(store, tmp_path):
     np.testing.assert_allclose(vh.signal("max_abs_delta_psi"), [0.0, 0.1, 0.2])
     np.testing.assert_array_equal(vh.signal("verdict"), [0, 1, 2])
     np.testing.assert_array_equal(vh.signal("window_end"), [9, 10, 11])
+    dg = c.stream("/diagnostics")
+    assert sorted(dg.fields) == ["header.stamp.nanosec", "header.stamp.sec"]     # scalars inside sequences skipped
+    np.testing.assert_allclose(dg.t, 10 + np.arange(4) + 5e-9)
 
 
 def test_units_with_different_frame_ids_and_duplicates(store, tmp_path):
