@@ -70,6 +70,7 @@ class ControlNode(Node):
         self.declare_parameter("recover_s", 2.0)              # healthy time before (re)activation
         self.declare_parameter("watchdog_wall_s", 1.0)        # wall seconds without samples = stale
         self.declare_parameter("status_period_s", 0.5)        # sim seconds between status messages
+        self.declare_parameter("load_filter_s", 10.0)         # low-pass on the measured load for scheduling
         gp = self.get_parameter
         self._cfg = SupervisorConfig(
             u_max=tuple(float(v) for v in gp("u_max").value),
@@ -91,6 +92,7 @@ class ControlNode(Node):
         self._last_mode: Mode | None = None
         self._last_cmd = None
         self._dt: float | None = None
+        self._omega_f: float | None = None
         self._bad_msgs = 0
         self._samples = 0
 
@@ -119,7 +121,17 @@ class ControlNode(Node):
         stamp = _stamp_s(msg)
         if self._dt is None and math.isfinite(msg.sample_period_s) and msg.sample_period_s > 0:
             self._dt = float(msg.sample_period_s)
-        meas = Measurement(stamp=stamp, y=(float(msg.n_gp_pct),), omega_bar=float(msg.load_fraction))
+            if self._plants:
+                self._design_event.set()   # re-check the installed design against the measured sample period
+        omega = float(msg.load_fraction)
+        if math.isfinite(omega):   # schedule on the filtered load: load excitation must not flap the schedule
+            tf = float(self.get_parameter("load_filter_s").value)
+            if self._omega_f is None or not math.isfinite(self._omega_f) or tf <= 0 or self._dt is None:
+                self._omega_f = omega
+            else:
+                self._omega_f += (1.0 - math.exp(-self._dt / tf)) * (omega - self._omega_f)
+            omega = self._omega_f
+        meas = Measurement(stamp=stamp, y=(float(msg.n_gp_pct),), omega_bar=omega)
         with self._lock:
             self._last_stamp, self._last_index, self._last_wall = stamp, int(msg.sample_index), time.monotonic()
             self._last_meas = meas
@@ -204,6 +216,13 @@ class ControlNode(Node):
                 with self._lock:
                     self._loop.set_model(None)
                     self._design_note = f"design failed: {exc}"
+                self.get_logger().error(self._design_note)
+                continue
+            if self._dt is not None and abs(design.dt - self._dt) > 1e-6 * self._dt:
+                with self._lock:
+                    self._loop.set_model(None)
+                    self._design_note = (f"model sample time {design.dt:g} s differs from the measurements' "
+                                         f"{self._dt:g} s: not used")
                 self.get_logger().error(self._design_note)
                 continue
             with self._lock:

@@ -31,11 +31,22 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from gt_interfaces.msg import Excitation, HammersteinModel, TurbineSignals, ValveHealth
+from gt_interfaces.msg import Excitation, GeneralizedPlant, HammersteinModel, TurbineSignals, ValveHealth
 
 from .hammerstein import IdentificationError, known_loop_from_tf
 from .hammerstein_fit import HammersteinConfig
-from .online import EXCITATION_COLUMNS, SIGNAL_COLUMNS, Verdict, WindowVerdict, baseline_from, refit
+from .online import (
+    COBRA_EXCITATION_COLUMNS,
+    COBRA_SIGNAL_COLUMNS,
+    EXCITATION_COLUMNS,
+    SIGNAL_COLUMNS,
+    Verdict,
+    WindowVerdict,
+    baseline_from,
+    identify_plant_window,
+    load_bin,
+    refit,
+)
 from .valve_health import ValveBaseline
 from .windows import Window, WindowBuffer
 
@@ -72,14 +83,25 @@ class IdentNode(Node):
         self.declare_parameter("n_rbf", 9)
         self.declare_parameter("input_delay", 1)
         self.declare_parameter("max_iter", 10)
+        self.declare_parameter("cobra_enabled", True)
+        self.declare_parameter("cobra_window", 3000)      # samples of one 5.4 experiment (1500 ident + 1500 val)
+        self.declare_parameter("cobra_order", 6)
+        self.declare_parameter("cobra_bin_width", 0.1)    # operating-load bins
         gp = self.get_parameter
         self._cfg = HammersteinConfig(n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
                                       M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
                                       max_iter=int(gp("max_iter").value))
         self._buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, int(gp("window_length").value),
                                  int(gp("window_hop").value))
+        n_cobra = int(gp("cobra_window").value)
+        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n_cobra, n_cobra)
+        self._plants: dict[float, str] = {}    # load bin -> what was published there
+        self._cobra_note = "no experiment seen"
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
+        self._cobra_queue: queue.Queue[tuple[Window, float]] = queue.Queue(maxsize=4)
+        self._cobra_on = bool(gp("cobra_enabled").value)
+        self._exp_active = False
         self._dt: float | None = None
         self._last_window: Window | None = None
         self._last_result: WindowVerdict | None = None
@@ -92,6 +114,9 @@ class IdentNode(Node):
 
         self.pub_model = self.create_publisher(HammersteinModel, "ident/hammerstein", LATCHED_QOS)
         self.pub_health = self.create_publisher(ValveHealth, "ident/valve_health", LATCHED_QOS)
+        plant_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.TRANSIENT_LOCAL)   # one per load bin, latched
+        self.pub_plant = self.create_publisher(GeneralizedPlant, "ident/plant", plant_qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
@@ -159,9 +184,24 @@ class IdentNode(Node):
             self._dt = float(m.sample_period_s)
         row = (m.n_gp_pct, m.speed_ref_pct, m.fuel_demand_pct, m.load_fraction)
         self._windows(self._buf.add_primary(int(m.sample_index), row))
+        if self._cobra_on:
+            crow = (m.n_gp_pct, m.speed_ref_pct, m.t5_k, m.t5_ref_k, m.p2_kpa, m.fuel_demand_pct, m.vigv_cmd_deg,
+                    m.load_power_mw, m.load_fraction)
+            self._cobra_windows(self._cobra_buf.add_primary(int(m.sample_index), crow))
 
     def _on_excitation(self, m: Excitation) -> None:
         self._windows(self._buf.add_secondary(int(m.sample_index), (m.r_e_pct, m.u_e1_pct)))
+        if self._cobra_on:
+            if bool(m.active) != self._exp_active:   # an experiment starts or stops: a COBRA window never spans it
+                self._exp_active = bool(m.active)
+                self._cobra_buf.split()
+            erow = (m.omega_d_mw, m.u_e1_pct, m.u_e2_deg, 1.0 if m.active else 0.0)
+            self._cobra_windows(self._cobra_buf.add_secondary(int(m.sample_index), erow))
+
+    def _cobra_windows(self, wins: list[Window]) -> None:
+        for w in wins:
+            if self._dt is not None and np.all(w["active"] > 0.5):   # only whole experiments go to the worker
+                self._enqueue_cobra(w, self._dt)
 
     def _windows(self, wins: list[Window]) -> None:
         for w in wins:
@@ -181,10 +221,20 @@ class IdentNode(Node):
                 pass
             self._queue.put_nowait((w, dt))
 
+    def _enqueue_cobra(self, w: Window, dt: float) -> None:
+        try:
+            self._cobra_queue.put_nowait((w, dt))
+        except queue.Full:
+            self._skipped += 1
+
     # -- worker ------------------------------------------------------------------------------------
     def _work(self) -> None:
         loops: dict[float, object] = {}
         while not self._stop.is_set():
+            try:
+                self._fit_plant(*self._cobra_queue.get_nowait())
+            except queue.Empty:
+                pass
             try:
                 item = self._queue.get(timeout=0.2)
             except queue.Empty:
@@ -201,6 +251,32 @@ class IdentNode(Node):
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
                                        math.nan, 0.0)
             self._publish_result(result)
+
+    def _fit_plant(self, w: Window, dt: float) -> None:
+        from .cobra_family import IdentSettings
+
+        log = self.get_logger()
+        bin_ = load_bin(float(np.mean(w["load_fraction"])), float(self.get_parameter("cobra_bin_width").value))
+        try:
+            plant = identify_plant_window(w, dt, IdentSettings(order=int(self.get_parameter("cobra_order").value)))
+        except ValueError as exc:
+            self._cobra_note = f"window {w.start}..{w.end} (load bin {bin_:.2f}): no model: {exc}"
+            log.warn(self._cobra_note)
+            return
+        if not plant.stable:
+            self._cobra_note = f"load bin {bin_:.2f}: identified model unstable (max |eig| {plant.max_abs_eig:.3f})"
+            log.warn(self._cobra_note + "; not published")
+            return
+        msg = GeneralizedPlant()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        for k, v in plant.message_fields().items():
+            setattr(msg, k, v)
+        self.pub_plant.publish(msg)
+        fit = ", ".join(f"{f:.1f}" for f in plant.fit_pct)
+        with self._lock:
+            self._plants[bin_] = f"fit {fit} %"
+        self._cobra_note = f"load bin {bin_:.2f}: G_l published (n={plant.order}, fit {fit} %)"
+        log.info(f"COBRA window {w.start}..{w.end}: {self._cobra_note}")
 
     def _publish_result(self, r: WindowVerdict) -> None:
         with self._lock:
@@ -291,6 +367,7 @@ class IdentNode(Node):
             "last_window": "" if r is None else f"{r.start}..{r.end}",
             "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
+            "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()

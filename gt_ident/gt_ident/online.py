@@ -90,3 +90,38 @@ def baseline_from(result: WindowVerdict, tau: float) -> ValveBaseline:
     if result.fit is None:
         raise IdentificationError(f"window {result.start}..{result.end} has no valid model: {result.reason}")
     return make_baseline(result.fit.model, tau=tau)
+
+
+# -- COBRA per operating-load bin (chapter 5.2) -------------------------------------------------------
+#: Columns of the COBRA window (TurbineSignals first, then Excitation incl. its "active" flag).
+COBRA_SIGNAL_COLUMNS = ("n_gp", "speed_ref", "t5", "t5_ref", "p2", "fuel_demand", "vigv_cmd", "load_power",
+                        "load_fraction")
+COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "active")
+
+
+def load_bin(load_fraction: float, width: float = 0.1) -> float:
+    """The operating-load bin of a window (bins centred on 0.4, 0.5, ... for width 0.1)."""
+    return round(round(load_fraction / width) * width, 6)
+
+
+def identify_plant_window(window: Window, dt: float, settings=None):
+    """COBRA generalized plant G_l from one window of a running 5.4 experiment.
+
+    Raises CobraError / GeneralizedPlantError (both ValueError) when the window is not a whole
+    identification experiment (excitation off for part of it, no load or control excitation) or the
+    data are unusable; never returns a model then.
+    """
+    from types import SimpleNamespace
+
+    from .cobra import CobraError
+    from .cobra_family import IdentSettings, identify_generalized_plant
+    from .generalized_plant import signals_from_record
+
+    if not np.all(window["active"] > 0.5):
+        raise CobraError("identification experiment not running over the whole window")
+    for name in ("omega_d", "u_e1", "u_e2"):
+        if np.ptp(window[name]) == 0.0:
+            raise CobraError(f"no excitation on {name}: COBRA needs load and both control excitations")
+    rec = SimpleNamespace(dt=dt, k=np.arange(window.start, window.end + 1),
+                          **{c: window[c] for c in window.columns})
+    return identify_generalized_plant(signals_from_record(rec), settings or IdentSettings())

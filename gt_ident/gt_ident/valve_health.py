@@ -60,6 +60,7 @@ class ValveBaseline:
     g_h2: float
     w_bar: float
     tau: float = DEFAULT_TAU
+    dt: float = float("nan")      # sample period of the baseline model [s]; models at another dt are not comparable
 
     def save(self, path: str | Path) -> Path:
         p = Path(path)
@@ -73,6 +74,7 @@ class ValveBaseline:
             "g_h2": self.g_h2,
             "w_bar": self.w_bar,
             "tau": self.tau,
+            "dt": self.dt,
         }
         p.write_text(json.dumps(doc))
         return p
@@ -122,7 +124,7 @@ def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TA
         raise IdentificationError("baseline nonlinearity has no slope")
     d = d / s
     gh2 = h2_gain(model) * s
-    return ValveBaseline(v=v, delta=d, psi=psi_curve(d, v, model.basis.spacing), h=model.basis.spacing, g_h2=gh2, w_bar=model.basis.w_bar, tau=tau)
+    return ValveBaseline(v=v, delta=d, psi=psi_curve(d, v, model.basis.spacing), h=model.basis.spacing, g_h2=gh2, w_bar=model.basis.w_bar, tau=tau, dt=float(model.dt))
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:
@@ -135,6 +137,8 @@ def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None 
     also excited; verdict max |Delta Psi| >= tau. Raises IdentificationError if the two excited
     ranges overlap on less than ``min_overlap`` of the baseline range."""
     tau = baseline.tau if tau is None else float(tau)
+    if np.isfinite(baseline.dt) and abs(baseline.dt - model.dt) > 1e-9 * baseline.dt:
+        raise IdentificationError(f"model sampled at {model.dt} s, baseline at {baseline.dt} s: not comparable")
     lo = max(baseline.v[0], model.w_excited[0])
     hi = min(baseline.v[-1], model.w_excited[1])
     keep = (baseline.v >= lo) & (baseline.v <= hi)

@@ -117,6 +117,11 @@ class WindowBuffer:
         return Window(start=last_index - self.length + 1, columns=self.columns, data=data)
 
     # -- state ------------------------------------------------------------------------------
+    def split(self) -> None:
+        """End the current segment here (e.g. an experiment switched on or off); rows waiting for
+        their partner stay pending."""
+        self._break()
+
     def reset(self) -> None:
         self._break()
         self._pending_a.clear()

@@ -66,3 +66,13 @@ def test_bad_parameters_refused():
         WindowBuffer(["y"], ["r"], length=1, hop=1)
     with pytest.raises(ValueError):
         WindowBuffer(["y"], ["y"], length=4, hop=1)
+
+
+def test_split_starts_a_new_window_without_losing_pending_rows():
+    buf = WindowBuffer(["y"], ["r"], length=4, hop=4)
+    wins = feed(buf, range(0, 6), range(6), range(6))
+    buf.add_primary(6, [6.0])          # signals of sample 6 arrive first
+    buf.split()                         # then the experiment flag changes
+    wins += buf.add_secondary(6, [6.0])
+    wins += feed(buf, range(7, 10), range(7, 10), range(7, 10))
+    assert [w.start for w in wins] == [0, 6]
