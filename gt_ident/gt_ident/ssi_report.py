@@ -73,7 +73,8 @@ def plot_predictions(folder: str | Path, u: np.ndarray, y: np.ndarray, models: M
     y = np.asarray(y, dtype=float)
     y = y[:, None] if y.ndim == 1 else y
     names = list(output_names) if output_names is not None else [f"y{i + 1}" for i in range(y.shape[1])]
-    fig, axes = plt.subplots(y.shape[1], 1, figsize=(8, 2.6 * y.shape[1]), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(y.shape[1], 2, figsize=(12, 2.6 * y.shape[1]), sharex=True, squeeze=False,
+                             gridspec_kw={"width_ratios": [3, 2]})
     rms_all: dict[str, np.ndarray] = {}
     colors = ("tab:blue", "tab:red", "tab:green", "tab:orange")
     t = np.arange(y.shape[0])
@@ -86,11 +87,15 @@ def plot_predictions(folder: str | Path, u: np.ndarray, y: np.ndarray, models: M
         for o in range(y.shape[1]):
             axes[o, 0].plot(t, yh[:, o], color=colors[k % len(colors)], lw=1.0,
                             label=f"{name} (RMS {rms[o]:.3g})")
+            axes[o, 1].plot(t, y[:, o] - yh[:, o], color=colors[k % len(colors)], lw=0.8, label=name)
     for o in range(y.shape[1]):
         axes[o, 0].set_ylabel(names[o])
         axes[o, 0].legend(fontsize=7, loc="upper right")
-        axes[o, 0].grid(True, alpha=0.3)
+        axes[o, 1].set_ylabel(f"{names[o]} - prediction")
+        for ax in axes[o]:
+            ax.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("sample")
+    axes[-1, 1].set_xlabel("sample")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
     plt.close(fig)

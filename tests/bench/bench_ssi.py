@@ -129,10 +129,11 @@ def simulate_fast(sys_, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarr
     return (xs @ (c @ v).T).real + u @ d.T
 
 
-def make_data(sys_, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def make_data(sys_, n: int, rng: np.random.Generator, clean: bool = False):
     u = rng.standard_normal((n, N_U))
-    y = simulate_fast(sys_, u, rng.standard_normal(N_STATES)) + NOISE * rng.standard_normal((n, N_Y))
-    return u, y
+    y0 = simulate_fast(sys_, u, rng.standard_normal(N_STATES))
+    y = y0 + NOISE * rng.standard_normal((n, N_Y))
+    return (u, y, y0) if clean else (u, y)
 
 
 def val_error(sys_mats, uv: np.ndarray, yv: np.ndarray) -> float:
@@ -330,13 +331,15 @@ def main() -> None:
         f"{args.peer_timeout:.0f} s per run")
     sys_ = make_system(0)
     rng = np.random.default_rng(1)
-    uv, yv = make_data(sys_, 5000, rng)
+    uv, yv, yv0 = make_data(sys_, 5000, rng, clean=True)
     run_ours(uv, yv, 2)          # warm-up (lazy imports, first-call costs) before anything is timed
     run_floor(uv, yv, 2)
     table: dict[str, dict] = {}
     speed: dict[str, list[float]] = {p: [] for p in peers}
     errs: dict[str, list[float]] = {p: [] for p in peers}
+    model_errs: dict[str, list[float]] = {p: [] for p in peers}
     err_best: list[float] = []
+    model_best: list[float] = []
     floors: list[float] = []
     dead: dict[str, str] = {}
     with tempfile.TemporaryDirectory(prefix="bench_ssi_") as td:
@@ -346,12 +349,14 @@ def main() -> None:
             reps = 10 if n <= 10_000 else (3 if n <= 100_000 else 1)
             t_ours, mats = run_ours(u, y, reps)
             e_ours = val_error(mats, uv, yv)
+            m_ours = val_error(mats, uv, yv0)          # model error: against the noise-free validation output
             t_floor = run_floor(u, y, reps)
             floors.append(t_ours / t_floor)
-            row = {"ours_s": t_ours, "ours_val_rms": e_ours, "floor_s": t_floor, "peers": {}}
+            row = {"ours_s": t_ours, "ours_val_rms": e_ours, "ours_model_rms": m_ours, "floor_s": t_floor,
+                   "peers": {}}
             log(f"N={n}: ours {t_ours:.4f} s (val RMS {e_ours:.4f}), floor {t_floor:.4f} s, "
                 f"ratio {t_ours / t_floor:.2f}")
-            peer_errs = []
+            peer_errs, peer_merrs = [], []
             for p in peers:
                 if p in dead:
                     res = {"status": f"not run: {dead[p]} at a smaller N (counts as slower)", "time": None}
@@ -360,7 +365,11 @@ def main() -> None:
                 ent = {"status": res["status"], "time_s": res["time"]}
                 if res["status"] == "ok":
                     e = val_error(res["mats"], uv, yv)
-                    ent.update(val_rms=e, speedup=res["time"] / t_ours, err_ratio=e_ours / e)
+                    me = val_error(res["mats"], uv, yv0)
+                    ent.update(val_rms=e, speedup=res["time"] / t_ours, err_ratio=e_ours / e,
+                               model_err_ratio=m_ours / me)
+                    model_errs[p].append(m_ours / me)
+                    peer_merrs.append(me)
                     speed[p].append(res["time"] / t_ours)
                     errs[p].append(e_ours / e)
                     peer_errs.append(e)
@@ -372,9 +381,10 @@ def main() -> None:
                 row["peers"][p] = ent
                 log(f"   {p:12s} {res['status']:<10.60s} "
                     + (f"{res['time']:.4f} s  speed-up {res['time'] / t_ours:6.1f}  err ratio {ent['err_ratio']:.4f}"
-                       if res["status"] == "ok" else ""))
+                       + f"  model-err ratio {ent['model_err_ratio']:.3f}" if res["status"] == "ok" else ""))
             if peer_errs:
                 err_best.append(e_ours / min(peer_errs))
+                model_best.append(m_ours / min(peer_merrs))
             table[str(n)] = row
             del u, y
 
@@ -428,7 +438,12 @@ def main() -> None:
         "err_ratio_vs_sippy_max": mx(errs.get("sippy_n4sid", []) + errs.get("sippy_moesp", [])),
         "err_ratio_vs_nfoursid_max": mx(errs.get("nfoursid", [])),
         "err_ratio_vs_best_peer_max": mx(err_best),
+        "model_err_ratio_vs_slicot_max": mx(model_errs.get("slicot", [])),
+        "model_err_ratio_vs_sippy_max": mx(model_errs.get("sippy_n4sid", []) + model_errs.get("sippy_moesp", [])),
+        "model_err_ratio_vs_nfoursid_max": mx(model_errs.get("nfoursid", [])),
+        "model_err_ratio_vs_best_peer_max": mx(model_best),
         "floor_ratio_max": mx(floors),
+        "floor_ratio_by_n": {str(n): f for n, f in zip(sizes, floors)},
         "segments_10000_s": seg_times[seg_counts.index(10000)] if 10000 in seg_counts else None,
         "segments_10000_cpu_s": seg_cpu[seg_counts.index(10000)] if 10000 in seg_counts else None,
         "segments_times_s": dict(zip(map(str, seg_counts), seg_times)),
