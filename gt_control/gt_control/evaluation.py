@@ -75,8 +75,8 @@ class StepRun:
     tail_p2p: np.ndarray    # (2,) peak-to-peak over the last 10 s (oscillation / not settled)
     modes: tuple            # supervisor modes after the step (empty without outer loop)
     commands: np.ndarray    # (N, 2) outer-loop commands [fuel % span, VIGV deg] (N = 0 without)
-    t: np.ndarray = None    # (N,) s, relative to the load step
-    z: np.ndarray = None    # (N, 2) [speed error %, T5 error K] minus their pre-step mean
+    t: np.ndarray | None = None   # (N,) s, relative to the load step
+    z: np.ndarray | None = None   # (N, 2) [speed error %, T5 error K] minus their pre-step mean
 
     @property
     def settled(self) -> bool:

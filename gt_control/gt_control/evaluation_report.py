@@ -160,8 +160,12 @@ def table_markdown(ev: Evaluation) -> str:
          "|---|---|---|---|---|---|---|---|"]
     for r in ev.rows:
         sg = ", ".join(f"{v:.3f}" for v in r.sigma) if r.enabled else f"off: {r.reason}"
-        trio = lambda i: " / ".join(_fmt(getattr(r, c).peak[i]) for c in CASES)  # noqa: E731
-        duo = lambda i: " / ".join(f"{100 * getattr(r, c).change[i]:+.1f} %" for c in CASES[1:])  # noqa: E731
+        def trio(i: int, r=r) -> str:
+            return " / ".join(_fmt(getattr(r, c).peak[i]) for c in CASES)
+
+        def duo(i: int, r=r) -> str:
+            return " / ".join(f"{100 * getattr(r, c).change[i]:+.1f} %" for c in CASES[1:])
+
         st = " / ".join("yes" if getattr(r, c).stable else "NO" for c in CASES)
         L.append(f"| {r.omega_bar:.2f} | {sg} | {trio(0)} | {duo(0)} | {trio(1)} | {duo(1)} | {st} | "
                  f"{' / '.join(_fmt(v) for v in r.hinf_total)} |")
