@@ -7,8 +7,9 @@ largest depth), so latched topics stay latched.  ``/clock`` (rosgraph_msgs/Clock
 recorded log time, before the messages of that time, so nodes under ``use_sim_time`` see the recorded
 time.  A recorded ``/clock`` topic is not replayed while ``publish_clock`` is on.
 
-Parameters: ``bag`` (folder or .mcap), ``rate`` (x recorded speed; 0 = as fast as possible, then every
-``ack_every`` messages it waits until reliable readers acknowledged, so nothing is dropped),
+Parameters: ``bag`` (folder or .mcap), ``rate`` (x recorded speed; 0 = as fast as possible: like ``ros2 bag play``, a
+reader whose callbacks are slower than the player loses what overflows its keep-last queue; choose a
+rate the readers keep up with when every message matters),
 ``start_s`` / ``end_s`` (offsets from the bag's first log time; end < 0 = to the end), ``topics``
 (only these; empty = all), ``exclude_topics``, ``publish_clock``, ``clock_period_s`` (minimum
 recorded-time spacing of /clock messages, 0 = at every new message time), ``min_subscribers`` /
@@ -65,7 +66,6 @@ class PlayerNode(Node):
         self.declare_parameter("min_subscribers", 0)
         self.declare_parameter("wait_timeout_s", 10.0)
         self.declare_parameter("start_delay_s", 0.5)
-        self.declare_parameter("ack_every", 100)
         gp = self.get_parameter
         bag = str(gp("bag").value)
         if not bag:
@@ -110,7 +110,6 @@ class PlayerNode(Node):
         self.min_subs = int(gp("min_subscribers").value)
         self.wait_timeout = float(gp("wait_timeout_s").value)
         self.start_delay = float(gp("start_delay_s").value)
-        self.ack_every = max(int(gp("ack_every").value), 1)
         self.get_logger().info(f"playing {bag}: {len(self.messages)} messages on {sorted(self.pubs)}, rate "
                                f"{'max' if self.rate == 0 else self.rate}")
 
@@ -146,14 +145,9 @@ class PlayerNode(Node):
                 clk.clock.sec, clk.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
                 self.pub_clock.publish(clk)
                 last_clock = m.log_time_ns
-            pub, reliable = self.pubs[m.topic]
-            pub.publish(m.data)
+            self.pubs[m.topic][0].publish(m.data)
             n += 1
-            if self.rate == 0 and n % self.ack_every == 0:
-                for p, rel in self.pubs.values():
-                    if rel:
-                        p.wait_for_all_acked(Duration(seconds=5.0))
-        for p, rel in self.pubs.values():
+        for p, rel in self.pubs.values():   # the last messages are in every reliable reader's queue
             if rel:
                 p.wait_for_all_acked(Duration(seconds=5.0))
         self.get_logger().info(f"played {n} messages in {time.monotonic() - wall0:.2f} s")

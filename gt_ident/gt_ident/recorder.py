@@ -89,7 +89,7 @@ class RecorderNode(Node):
         self.declare_parameter("max_bag_duration_s", 0.0)
         self.declare_parameter("flush_period_s", 1.0)
         self.declare_parameter("discovery_period_s", 0.5)
-        self.declare_parameter("queue_depth", 1000)
+        self.declare_parameter("queue_depth", 10000)
         gp = self.get_parameter
         self._explicit = [t for t in gp("topics").value if t]
         self._regex = re.compile(str(gp("topic_regex").value))

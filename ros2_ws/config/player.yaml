@@ -2,7 +2,7 @@
 /**:
   ros__parameters:
     bag: ""                        # bag folder or .mcap file (required)
-    rate: 1.0                      # x recorded speed; 0 = as fast as possible (acknowledged)
+    rate: 1.0                      # x recorded speed; 0 = as fast as possible
     start_s: 0.0                   # offsets from the first recorded log time
     end_s: -1.0                    # < 0: to the end
     publish_clock: true
@@ -10,4 +10,3 @@
     min_subscribers: 0             # wait for this many readers per topic before playing
     wait_timeout_s: 10.0
     start_delay_s: 0.5
-    ack_every: 100

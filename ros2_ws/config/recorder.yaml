@@ -9,4 +9,4 @@
     max_bag_duration_s: 0.0        # split after this much recorded time (0 = never)
     flush_period_s: 1.0            # wall seconds between forced chunk flushes (max loss on kill -9)
     discovery_period_s: 0.5
-    queue_depth: 1000
+    queue_depth: 10000              # per-topic reader queue: seconds of buffer against stalls
