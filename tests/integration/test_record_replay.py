@@ -126,3 +126,45 @@ def test_kill_9_loses_at_most_the_open_chunk(probe, tmp_path):
     assert at_kill - idx[-1] <= 50 + per_chunk + 20, (at_kill, idx[-1])
     meta = (Path(bag) / "metadata.yaml").read_text()
     assert "version: 9" in meta                                             # possibly stale, never half-written
+
+
+def test_player_filters_time_and_topics_drives_clock_and_keeps_latched_qos(probe, tmp_path):
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from gt_ident.bag_format import DEFAULT_QOS, LATCHED as LATCHED_REC, BagWriter, TopicSpec
+    from gt_interfaces.msg import Excitation
+
+    node, ex = probe
+    bag = tmp_path / "made"
+    t0 = 1_000_000_000_000  # recorded log times start at 1000 s
+    with BagWriter(bag) as w:
+        w.add_topic(TopicSpec("/gt/signals", "gt_interfaces/msg/TurbineSignals", (DEFAULT_QOS,)))
+        w.add_topic(TopicSpec("/gt/excitation", "gt_interfaces/msg/Excitation", (DEFAULT_QOS,)))
+        w.add_topic(TopicSpec("/gt/ident/valve_health", "gt_interfaces/msg/ValveHealth", (LATCHED_REC,)))
+        for k in range(1000):
+            m = TurbineSignals(sample_index=k, sample_period_s=0.1, t5_k=800.0 + k)
+            w.write("/gt/signals", t0 + k * 100_000_000, serialize_message(m))
+            w.write("/gt/excitation", t0 + k * 100_000_000, serialize_message(Excitation(sample_index=k)))
+        w.write("/gt/ident/valve_health", t0 + 50_000_000_000, serialize_message(ValveHealth(window_end=499, tau=0.02)))
+    sig, exc, clock, health = [], [], [], []
+    node.create_subscription(TurbineSignals, "/gt/signals", sig.append, QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
+    node.create_subscription(Excitation, "/gt/excitation", exc.append, STREAM)
+    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec + m.clock.nanosec * 1e-9), 10000)
+    node.create_subscription(ValveHealth, "/gt/ident/valve_health", health.append, LATCHED)
+    g = _graph(_node("player", "gt_ident", "player", ["player.yaml"], bag=str(bag), rate=0.0, start_s=20.0, end_s=60.0,
+                     topics=["/gt/signals", "/gt/ident/valve_health"], min_subscribers=1, start_delay_s=2.0))
+    with launch_graph(g) as run:
+        assert spin_until(ex, lambda: node.count_publishers("/gt/ident/valve_health") >= 1, 10.0)
+        (info,) = node.get_publishers_info_by_topic("/gt/ident/valve_health")
+        assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        (sinfo,) = node.get_publishers_info_by_topic("/gt/signals")
+        assert sinfo.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+        assert spin_until(ex, lambda: len(sig) >= 401 and health, timeout=30.0), (len(sig), run.log[-2000:])
+        spin_until(ex, lambda: False, 0.5)
+    assert [m.sample_index for m in sig] == list(range(200, 601))            # start / end filter, nothing lost
+    assert [m.t5_k for m in sig[:2]] == [1000.0, 1001.0]
+    assert not exc                                                             # topic filter
+    assert health[0].window_end == 499
+    assert clock and clock == sorted(clock) and abs(clock[0] - 1020.0) < 1e-6 and abs(clock[-1] - 1060.0) < 1e-6
+    assert len(set(clock)) == 401                                              # one /clock per recorded time
