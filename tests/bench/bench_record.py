@@ -39,7 +39,7 @@ from launcher import Graph, NodeSpec  # noqa: E402
 from rosharness import launch_graph  # noqa: E402
 
 SECONDS = 5.0
-RATES = (10, 25, 50, 100, 200, 400, 800)
+RATES = tuple(int(x) for x in os.environ.get("GT_BENCH_RATES", "10,25,50,100,200,400,800").split(","))
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 TOPICS = {"/gt/signals": TurbineSignals, "/gt/excitation": Excitation, "/gt/truth": SimTruth,
@@ -60,6 +60,37 @@ def _fill(msg, k: int, t: float, rng) -> None:
         msg.sigma = [1.0, 1.0]
         msg.command = [float(k % 7), 0.0]
         msg.reason = "active"
+
+
+def drain(node: Node, n: int, quiet_s: float = 2.5, limit_s: float = 30.0) -> None:
+    """Wait until the recorder's /diagnostics count of every topic reaches n, or stops growing for quiet_s."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    counts: dict[str, int] = {}
+
+    def on_diag(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name.endswith("recorder"):
+                for kv in st.values:
+                    if kv.key.startswith("count "):
+                        counts[kv.key[6:]] = int(kv.value)
+
+    sub = node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 10)
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    last, last_change, end = -1, time.monotonic(), time.monotonic() + limit_s
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.1)
+        total = sum(counts.get(t, 0) for t in TOPICS)
+        if all(counts.get(t, 0) >= n for t in TOPICS):
+            break
+        if total != last:
+            last, last_change = total, time.monotonic()
+        elif time.monotonic() - last_change > quiet_s:
+            break
+    ex.remove_node(node)
+    ex.shutdown()
+    node.destroy_subscription(sub)
 
 
 def run_rate(k: int, node: Node, pubs: dict, diag, folder: Path) -> dict:
@@ -90,7 +121,7 @@ def run_rate(k: int, node: Node, pubs: dict, diag, folder: Path) -> dict:
                 diag.publish(d)
                 next_diag += 1.0
         wall = time.monotonic() - t0
-        time.sleep(1.5)  # let the reliable readers drain before SIGINT
+        drain(node, n)
     c = read_bag(bag)
     lost = {}
     for t in TOPICS:
