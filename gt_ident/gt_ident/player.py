@@ -14,7 +14,8 @@ rate the readers keep up with when every message matters),
 (only these; empty = all), ``exclude_topics``, ``publish_clock``, ``clock_period_s`` (minimum
 recorded-time spacing of /clock messages, 0 = at every new message time), ``min_subscribers`` /
 ``wait_timeout_s`` (wait until each replayed topic has that many readers before starting),
-``start_delay_s``.  The node exits when the bag is played.
+``start_delay_s``, ``ack_timeout_s`` (at the end, wait at most this long until every reliable reader
+acknowledged every message).  The node exits when the bag is played.
 """
 from __future__ import annotations
 
@@ -43,8 +44,12 @@ def publisher_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
     depth = max(int(q.depth) for q in offered)
     if depth <= 0 or any(q.history not in ("keep_last", "keep_all") for q in offered):
         # DDS discovery does not carry history / depth (rosbag2 records "unknown", 0): latched topics keep
-        # their last message, streams get a deep queue
+        # their last message
         depth = 1 if tl else 1000
+    if not tl:
+        # a volatile stream's depth is only the writer's resend queue: deep, so a fast replay does not
+        # overwrite samples before reliable readers acknowledged them
+        depth = max(depth, 1000)
     return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=depth,
                       reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
@@ -66,6 +71,7 @@ class PlayerNode(Node):
         self.declare_parameter("min_subscribers", 0)
         self.declare_parameter("wait_timeout_s", 10.0)
         self.declare_parameter("start_delay_s", 0.5)
+        self.declare_parameter("ack_timeout_s", 30.0)
         gp = self.get_parameter
         bag = str(gp("bag").value)
         if not bag:
@@ -105,11 +111,12 @@ class PlayerNode(Node):
                 raise ValueError(f"{t}: type {info.type} not importable here ({exc})") from exc
             self.pubs[t] = (self.create_publisher(cls, t, publisher_qos(info.offered_qos)),
                             publisher_qos(info.offered_qos).reliability == ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10) if self.clock_on else None
+        self.pub_clock = self.create_publisher(Clock, "/clock", 1000) if self.clock_on else None
         self.clock_period_ns = int(float(gp("clock_period_s").value) * 1e9)
         self.min_subs = int(gp("min_subscribers").value)
         self.wait_timeout = float(gp("wait_timeout_s").value)
         self.start_delay = float(gp("start_delay_s").value)
+        self.ack_timeout = float(gp("ack_timeout_s").value)
         self.get_logger().info(f"playing {bag}: {len(self.messages)} messages on {sorted(self.pubs)}, rate "
                                f"{'max' if self.rate == 0 else self.rate}")
 
@@ -147,10 +154,15 @@ class PlayerNode(Node):
                 last_clock = m.log_time_ns
             self.pubs[m.topic][0].publish(m.data)
             n += 1
-        for p, rel in self.pubs.values():   # the last messages are in every reliable reader's queue
-            if rel:
-                p.wait_for_all_acked(Duration(seconds=5.0))
-        self.get_logger().info(f"played {n} messages in {time.monotonic() - wall0:.2f} s")
+        played = time.monotonic() - wall0
+        # do not leave before reliable readers have every sample: a burst a reader dropped is only
+        # repaired after the writer's next heartbeat (seconds)
+        pending = [t for t, (p, rel) in self.pubs.items() if rel and not p.wait_for_all_acked(Duration(seconds=self.ack_timeout))]
+        if self.pub_clock is not None:
+            self.pub_clock.wait_for_all_acked(Duration(seconds=self.ack_timeout))
+        if pending:
+            self.get_logger().warn(f"readers of {pending} did not acknowledge every message in {self.ack_timeout:g} s")
+        self.get_logger().info(f"played {n} messages in {played:.2f} s")
         return n
 
 

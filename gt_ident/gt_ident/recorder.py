@@ -37,6 +37,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .bag_format import BagWriter, QosProfile, TopicSpec
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$"
+DRAIN_MAX = 256          # messages taken per callback directly from the subscription
 
 
 def message_class(type_name: str):
@@ -145,14 +146,27 @@ class RecorderNode(Node):
             self._lost[topic] = 0
             events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
                                                 use_default_callbacks=False)
-            def cb(data: bytes, topic: str = topic, write=self._writer.write, now=self._clock.now) -> None:
+            holder: list = []
+
+            def cb(data: bytes, topic: str = topic, holder: list = holder, write=self._writer.write,
+                   now=self._clock.now) -> None:
                 write(topic, now().nanoseconds, data)
+                # drain what else is queued on this subscription without a round trip through the
+                # executor (its per-callback overhead is what limits a Python recorder)
+                sub = holder[0]
+                for _ in range(DRAIN_MAX):
+                    with sub.handle:
+                        got = sub.handle.take_message(sub.msg_type, True)
+                    if got is None:
+                        break
+                    write(topic, now().nanoseconds, got[0])
 
             try:
                 sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth),
                                                raw=True, event_callbacks=events)
             except Exception:  # noqa: BLE001 - message_lost is not supported by every rmw
                 sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth), raw=True)
+            holder.append(sub)
             self._subs[topic] = sub
             self.get_logger().info(f"recording {topic} [{typ}]")
 

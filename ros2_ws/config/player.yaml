@@ -10,3 +10,4 @@
     min_subscribers: 0             # wait for this many readers per topic before playing
     wait_timeout_s: 10.0
     start_delay_s: 0.5
+    ack_timeout_s: 30.0             # at the end: wait until reliable readers have every message

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 for p in (ROOT / "gt_ident", ROOT / "gt_sim", ROOT / "tests", ROOT / "ros2_ws" / "tools"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("GT_TEST_DOMAIN_ID", str(10 + os.getpid() % 90))
+os.environ["ROS_DOMAIN_ID"] = os.environ.get("GT_TEST_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import numpy as np  # noqa: E402
@@ -159,8 +159,8 @@ def main() -> int:
     out = {"max_lossless_rate_x": best["rate_x"] if best else 0,
            "max_lossless_msgs_per_s": round(best["achieved_msgs_per_s"], 1) if best else 0,
            "bytes_per_msg": round(best["bytes_per_msg"], 2) if best else None,
-           "limited_by": ("publisher" if results and not results[-1]["publisher_kept_rate"] else
-                          "recorder loss" if results and results[-1]["lost"] else "rate list"),
+           "first_failing_run": (None if best is results[-1] else
+                                 {k: results[-1][k] for k in ("rate_x", "lost", "publisher_kept_rate", "achieved_msgs_per_s")}),
            "seconds_per_rate": SECONDS, "topics": list(TOPICS), "goal_rate_x": 50,
            "runs": [{k: r[k] for k in ("rate_x", "lost", "achieved_msgs_per_s", "bytes_per_msg")} for r in results]}
     print(json.dumps(out))
