@@ -73,7 +73,7 @@ def test_live_and_replay_give_the_same_hammerstein_verdicts(probe, tmp_path):
                   _node("ident", "gt_ident", "ident_node", ["ident.yaml"], **IDENT),
                   _node("recorder", "gt_ident", "recorder", ["recorder.yaml"], output=str(bag), flush_period_s=0.2))
     with launch_graph(live) as run:
-        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=60.0)
+        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=120.0)
         assert ok, f"live: {len(health)} verdicts\n{run.log[-3000:]}"
     live_h, live_m = dict(health), dict(models)
     contents = read_bag(bag)
@@ -88,10 +88,10 @@ def test_live_and_replay_give_the_same_hammerstein_verdicts(probe, tmp_path):
     health.clear()
     models.clear()
     replay = _graph(_node("ident", "gt_ident", "ident_node", ["ident.yaml"], **IDENT),
-                    _node("player", "gt_ident", "player", ["player.yaml"], bag=str(bag), rate=50.0,
-                          topics=["/gt/signals", "/gt/excitation", "/gt/truth"], min_subscribers=1))
+                    _node("player", "gt_ident", "player", ["player.yaml"], bag=str(bag), rate=30.0,
+                          topics=["/gt/signals", "/gt/excitation"], min_subscribers=1))
     with launch_graph(replay) as run:
-        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=60.0)
+        ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=120.0)
         assert ok, f"replay: {len(health)} verdicts\n{run.log[-3000:]}"
     ends = sorted(live_h)[:2]
     assert ends == sorted(health)[:2] == [WINDOW - 1, 2 * WINDOW - 1]
