@@ -8,50 +8,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from gt_ident.bag_format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
+from gt_ident.archive_bag import EPOCH_S, write_archive_bag, write_fleet_bags
 from gt_ident.ssi_cli import identify_unit, load_units, main
 from gt_sim.archive import generate_fleet
 
 ROOT = Path(__file__).resolve().parents[2]
 PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
-SIG = "gt_interfaces/msg/TurbineSignals"
 INPUTS = "n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa"
 OUTPUTS = "t_brg23_k,t_gpthrust_k"
 ARGS = ["--inputs", INPUTS, "--outputs", OUTPUTS, "--order", "3", "--rows", "4", "--rtol", "0.025", "--no-progress"]
-T0 = 1_700_000_000
-
-
-def write_archive_bag(folder: Path, arc, ts, nan_rows: tuple[int, ...] = ()) -> Path:
-    T, H = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"]
-    with BagWriter(folder, max_duration_s=60 * 86400.0) as w:
-        w.add_topic(TopicSpec("/gt/signals", SIG, (DEFAULT_QOS,), definition=message_definition(SIG, PREFIXES)))
-        for i in range(len(arc)):
-            t = T0 * 10**9 + int(arc.t[i] * 1e9)
-            brg = np.nan if i in nan_rows else arc.t_brg23[i]
-            m = ts.types[SIG](header=H(stamp=T(sec=t // 10**9, nanosec=t % 10**9), frame_id=f"U{arc.unit + 1}"),
-                              sample_index=int(arc.k[i]), sample_period_s=3600.0, load_fraction=arc.load_fraction[i],
-                              n_gp_pct=arc.n_gp[i], speed_ref_pct=0.0, t5_k=0.0, t5_ref_k=0.0, p2_kpa=0.0,
-                              fuel_demand_pct=0.0, vigv_cmd_deg=arc.vigv_cmd[i], load_power_mw=0.0,
-                              lube_oil_pressure_kpa=arc.lube_oil_pressure[i], t_brg23_k=brg,
-                              t_gpthrust_k=arc.t_gpthrust[i])
-            w.write("/gt/signals", t, bytes(ts.serialize_cdr(m, SIG)))
-    return folder
+T0 = EPOCH_S
 
 
 @pytest.fixture(scope="module")
 def fleet_bags(tmp_path_factory):
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    ts.register(get_types_from_msg((ROOT / "gt_interfaces/msg/TurbineSignals.msg").read_text(), SIG))
     root = tmp_path_factory.mktemp("fleet")
     fleet = generate_fleet(days=240, seed=1)
-    bags = [write_archive_bag(root / f"unit{a.unit + 1}", a, ts) for a in fleet]
-    return fleet, bags, ts, root
+    bags = write_fleet_bags(root, days=240, seed=1, prefixes=PREFIXES)
+    assert [b.name for b in bags] == ["unit1", "unit2", "unit3"]
+    return fleet, bags, root
 
 
 def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_bags, tmp_path, capsys):
-    fleet, bags, _, _ = fleet_bags
+    fleet, bags, _ = fleet_bags
     assert all(len(list(b.glob("*.mcap"))) == 4 for b in bags)                # months in separate files
     rc = main([str(b) for b in bags] + ARGS + ["--report", str(tmp_path)])
     out = capsys.readouterr().out
@@ -74,7 +54,7 @@ def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_ba
 
 
 def test_bags_carry_the_archive_exactly(fleet_bags):
-    fleet, bags, _, _ = fleet_bags
+    fleet, bags, _ = fleet_bags
     from gt_ident.ssi_cli import _parse_signals
 
     recs = load_units(bags, _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))
@@ -97,8 +77,8 @@ def test_bags_carry_the_archive_exactly(fleet_bags):
 
 
 def test_nan_rows_split_segments_and_bad_requests_fail_clearly(fleet_bags, tmp_path, capsys):
-    fleet, bags, ts, root = fleet_bags
-    nan_bag = write_archive_bag(tmp_path / "nan", fleet[0], ts, nan_rows=(100, 2500))
+    fleet, bags, root = fleet_bags
+    nan_bag = write_archive_bag(tmp_path / "nan", fleet[0], nan_rows=(100, 2500), prefixes=PREFIXES)
     from gt_ident.ssi_cli import _parse_signals
 
     rec = load_units([nan_bag], _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))["U1"]
