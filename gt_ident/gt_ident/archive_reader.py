@@ -301,11 +301,14 @@ def _decode_group(rows: np.ndarray, lay: _Layout, out: dict[str, list[np.ndarray
         units.append(np.full(rows.shape[0], b"", dtype="S1"))
 
 
-def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
-    """Decode CDR messages of one type: (numeric scalar fields, frame_id per message (str), order).
+def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray,
+                                                                     list[int]]:
+    """Decode CDR messages of one type: (numeric scalar fields, frame_id per message (str), order, bad).
 
-    ``order`` gives, for each output row, the input message it came from (rows are grouped by layout)."""
+    ``order`` gives, for each output row, the input message it came from (rows are grouped by layout);
+    ``bad`` the input messages that do not parse as the type (too short, lengths beyond the buffer)."""
     n = len(datas)
+    bad: list[int] = []
     out: dict[str, list[np.ndarray]] = {}
     units: list[np.ndarray] = []
     order: list[np.ndarray] = []
@@ -315,7 +318,14 @@ def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, 
         blob = np.frombuffer(b"".join(datas[i] for i in idx), dtype=np.uint8).reshape(idx.size, int(length))
         pending = np.arange(idx.size)
         while pending.size:
-            lay = _layout(bytes(blob[pending[0]]), mt)
+            try:
+                lay = _layout(bytes(blob[pending[0]]), mt)
+            except UnknownTypeError:
+                raise
+            except (BagError, struct.error):
+                bad.append(int(idx[pending[0]]))      # this message does not parse as its type: drop it
+                pending = pending[1:]
+                continue
             ok = np.ones(pending.size, dtype=bool)
             for off, val in lay.prefixes:
                 col = np.ascontiguousarray(blob[pending, off:off + 4]).view("<u4" if lay.le else ">u4").reshape(-1)
@@ -326,12 +336,12 @@ def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, 
             order.append(idx[take])
             pending = pending[~ok]
     if not order:
-        return {}, np.zeros(0, dtype=object), np.zeros(0, dtype=np.int64)
+        return {}, np.zeros(0, dtype=object), np.zeros(0, dtype=np.int64), bad
     fields = {k: np.concatenate(v) for k, v in out.items()}
     unit = np.concatenate([u.astype(object) for u in units])
     unit = np.array([u.decode("utf-8", "replace") if isinstance(u, bytes) else str(u) for u in unit], dtype=object) \
         if unit.size < 4096 else _decode_units(unit)
-    return fields, unit, np.concatenate(order)
+    return fields, unit, np.concatenate(order), bad
 
 
 def _decode_units(unit: np.ndarray) -> np.ndarray:
@@ -375,8 +385,10 @@ class _Scan:
     complete: bool = False                 # reached DataEnd / Footer
 
 
-def _records(buf, start: int, end: int, scan: _Scan, visit, file_level: bool, chunk_times=None) -> int:
+def _records(buf, start: int, end: int, scan: _Scan, visit, file_level: bool) -> int:
     """Parse records in buf[start:end]; returns where parsing stopped."""
+    # a file that ends with the magic was finished: a record running past the end is damage, not truncation
+    finished = file_level and end >= 16 and buf[end - 8:end] == MAGIC
     pos = start
     while pos < end:
         if pos + 9 > end:
@@ -388,7 +400,7 @@ def _records(buf, start: int, end: int, scan: _Scan, visit, file_level: bool, ch
         op, length = _REC.unpack_from(buf, pos)
         body = pos + 9
         if op == 0 or op > _MAX_OP or length > end - body:
-            if file_level and 0 < op <= _MAX_OP and length > end - body:
+            if file_level and 0 < op <= _MAX_OP and length > end - body and not finished:
                 lost = Loss(scan.file, pos, end - pos, f"file ends inside a {'chunk' if op == OP_CHUNK else f'record (op {op:#x})'}"
                             f" of {length} bytes (truncated)", *_chunk_times(buf, body, end, op))
                 scan.losses.append(lost)
@@ -396,7 +408,7 @@ def _records(buf, start: int, end: int, scan: _Scan, visit, file_level: bool, ch
             if not file_level:
                 raise BagError(f"bad record (op {op:#x}, length {length}) inside a chunk")
             nxt = _resync(buf, pos + 1, end)
-            scan.losses.append(Loss(scan.file, pos, nxt - pos, f"unreadable bytes (bad record op {op:#x})"))
+            scan.losses.append(Loss(scan.file, pos, nxt - pos, f"unreadable bytes (bad record op {op:#x}, length {length})"))
             pos = nxt
             continue
         rec_end = body + length
@@ -757,7 +769,9 @@ def read_bag(bag: str | Path, topics: Iterable[str] | None = None, start_ns: int
             continue
         if not datas:
             continue
-        fields, units, order = decode_messages(datas, mt)
+        fields, units, order, bad = decode_messages(datas, mt)
+        if bad:
+            c.notes.append(f"{name}: {len(bad)} message(s) do not parse as {info.type} (dropped)")
         lt = np.asarray(lts, dtype=np.int64)[order]
         t = _stamp_seconds(fields)
         if t is None:

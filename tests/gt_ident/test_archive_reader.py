@@ -259,3 +259,26 @@ def test_writer_refuses_bad_use(tmp_path, store):
     with pytest.raises(ValueError):
         BagWriter(tmp_path / "w3", chunk_size=0)
     assert sorted(p.name for p in (tmp_path / "w2").iterdir()) == ["metadata.yaml", "w2_0.mcap"]
+
+
+def test_damaged_length_in_a_finished_file_and_undecodable_messages(store, tmp_path):
+    bag = _write(tmp_path / "L", store, range(3000), chunk_size=4096)
+    f = next(bag.glob("*.mcap"))
+    chunks = _chunk_table(f)
+    data = bytearray(f.read_bytes())
+    off = chunks[2].chunk_start_offset
+    data[off + 1:off + 9] = (2**40).to_bytes(8, "little")                 # absurd record length, file still finished
+    f.write_bytes(bytes(data))
+    c = read_bag(bag)
+    s = c.stream("/gt/signals")
+    assert any("unreadable bytes" in x.reason for x in c.losses), c.report()
+    after = [k for k in range(3000) if k * 1e8 >= chunks[3].message_start_time]
+    assert set(after) <= set(s.index.tolist())                              # everything after the damage is back
+    with BagWriter(tmp_path / "short") as w:
+        w.add_topic(_spec())
+        w.write("/gt/signals", 0, _signals(store, 0, 0.0))
+        w.write("/gt/signals", 1, _signals(store, 1, 0.1)[:40])            # cut inside the message
+        w.write("/gt/signals", 2, _signals(store, 2, 0.2))
+    c2 = read_bag(tmp_path / "short")
+    np.testing.assert_array_equal(c2.stream("/gt/signals").index, [0, 2])
+    assert any("do not parse" in n for n in c2.notes)
