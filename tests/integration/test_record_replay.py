@@ -175,3 +175,28 @@ def test_player_filters_time_and_topics_drives_clock_and_keeps_latched_qos(probe
     assert health[0].window_end == 499
     assert clock and clock == sorted(clock) and abs(clock[0] - 1020.0) < 1e-6 and abs(clock[-1] - 1060.0) < 1e-6
     assert len(set(clock)) == 401                                              # one /clock per recorded time
+
+
+def test_qos_mapping_between_recorded_and_replayed_profiles():
+    from gt_ident.bag_format import DEFAULT_QOS, LATCHED as LATCHED_REC, QosProfile
+    from gt_ident.player import publisher_qos
+    from gt_ident.recorder import offered_qos, subscription_qos
+
+    # what DDS discovery reports of a publisher: no history / depth
+    discovered = QosProfile(history="unknown", depth=0, reliability="reliable", durability="transient_local")
+    q = publisher_qos((discovered,))
+    assert (q.depth, q.durability, q.reliability) == (1, DurabilityPolicy.TRANSIENT_LOCAL, ReliabilityPolicy.RELIABLE)
+    q = publisher_qos((DEFAULT_QOS, QosProfile(reliability="best_effort")))
+    assert q.reliability == ReliabilityPolicy.RELIABLE and q.depth == 1000 and q.durability == DurabilityPolicy.VOLATILE
+    assert publisher_qos((LATCHED_REC,)).durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert publisher_qos(()).reliability == ReliabilityPolicy.RELIABLE
+    # the recorder subscribes reliable / transient-local only when every publisher offers it
+    rel_tl = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    be = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    s = subscription_qos([rel_tl], 10000)
+    assert (s.reliability, s.durability, s.depth) == (ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL, 10000)
+    s = subscription_qos([rel_tl, be], 10000)
+    assert (s.reliability, s.durability) == (ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
+    o = offered_qos(rel_tl)
+    assert (o.reliability, o.durability, o.depth, o.history) == ("reliable", "transient_local", 1, "keep_last")
+    assert o.deadline == {"sec": 9223372036, "nsec": 854775807}
