@@ -167,7 +167,9 @@ def test_player_filters_time_and_topics_drives_clock_and_keeps_latched_qos(probe
         assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
         (sinfo,) = node.get_publishers_info_by_topic("/gt/signals")
         assert sinfo.qos_profile.reliability == ReliabilityPolicy.RELIABLE
-        assert spin_until(ex, lambda: len(sig) >= 401 and health, timeout=30.0), (len(sig), run.log[-2000:])
+        # (a burst a reader dropped comes back after the writer's next heartbeat: the player waits for it)
+        assert spin_until(ex, lambda: len(sig) >= 401 and len(clock) >= 401 and health, timeout=30.0), \
+            (len(sig), len(clock), run.log[-2000:])
         spin_until(ex, lambda: False, 0.5)
     assert [m.sample_index for m in sig] == list(range(200, 601))            # start / end filter, nothing lost
     assert [m.t5_k for m in sig[:2]] == [1000.0, 1001.0]
