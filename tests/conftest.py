@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -20,3 +21,12 @@ os.environ.pop("ROS_LOCALHOST_ONLY", None)
 sys.path.insert(0, str(ROOT / "ros2_ws" / "tools"))
 sys.path.insert(0, str(ROOT / "tests"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def _sigterm_to_keyboard_interrupt(signum, frame):  # noqa: ARG001
+    """A test run stopped with SIGTERM (e.g. by `timeout`) still runs its teardowns, so every
+    process a test started is stopped by pid."""
+    raise KeyboardInterrupt("SIGTERM")
+
+
+signal.signal(signal.SIGTERM, _sigterm_to_keyboard_interrupt)

@@ -83,5 +83,7 @@ def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready
         yield run
     finally:
         launcher.stop()
+        # what a node spawned (a fit worker) may take a moment to be reaped after the group was killed
+        wait_until(lambda: not any(process_group_alive(r.proc.pid) for r in launcher.running), 10.0, 0.1)
         stray = [r.spec.name for r in launcher.running if process_group_alive(r.proc.pid)]
         assert not stray, f"processes survived teardown: {stray}"

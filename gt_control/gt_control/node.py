@@ -34,7 +34,7 @@ from .design import design_outer_loop
 from .plant_io import PlantRecord, PlantRecordError, load_family
 from .supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
 
-SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -44,6 +44,11 @@ MODE_CODE = {Mode.BYPASS: OuterLoopCommand.MODE_BYPASS, Mode.ACTIVE: OuterLoopCo
 
 def _stamp_s(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _bin(load_fraction: float) -> float:
+    """Plants are kept one per load bin of 0.05."""
+    return round(round(load_fraction / 0.05) * 0.05, 3)
 
 
 def record_from_msg(m: GeneralizedPlant) -> PlantRecord:
@@ -94,6 +99,7 @@ class ControlNode(Node):
         self._dt: float | None = None
         self._omega_f: float | None = None
         self._bad_msgs = 0
+        self._pending_update = False
         self._samples = 0
 
         self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", SIGNAL_QOS)
@@ -109,7 +115,7 @@ class ControlNode(Node):
         if model_file:
             try:
                 for r in load_family(model_file):
-                    self._plants[round(r.load_fraction, 3)] = r
+                    self._plants[_bin(r.load_fraction)] = r
                 self._design_event.set()
             except PlantRecordError as exc:
                 self._design_note = f"model file refused: {exc}"
@@ -161,6 +167,9 @@ class ControlNode(Node):
         out.mode = MODE_CODE[cmd.mode]
         self.pub_cmd.publish(out)
         self._last_cmd = cmd
+        if self._pending_update and cmd.mode != Mode.ACTIVE:
+            self._pending_update = False
+            self._design_event.set()
         period = float(self.get_parameter("status_period_s").value)
         if cmd.mode != self._last_mode or stamp - self._last_status_t >= period:
             if cmd.mode != self._last_mode:
@@ -196,9 +205,17 @@ class ControlNode(Node):
             self._bad_msgs += 1
             self.get_logger().warn(f"GeneralizedPlant at load {msg.load_fraction:.3f} refused: {exc}")
             return
+        key = _bin(rec.load_fraction)
         with self._lock:
-            self._plants[round(rec.load_fraction, 3)] = rec
-        self._design_event.set()
+            new_bin = key not in self._plants
+            self._plants[key] = rec
+            active = self._loop.mode == Mode.ACTIVE
+        # A new load bin redesigns now. A re-identification of a known bin replaces its plant but waits
+        # while the loop is ACTIVE (a new design re-arms the supervisor); it is used at the next redesign.
+        if new_bin or not active:
+            self._design_event.set()
+        else:
+            self._pending_update = True
 
     def _design_loop(self) -> None:
         while not self._stop.is_set():

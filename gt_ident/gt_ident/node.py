@@ -33,6 +33,7 @@ from std_srvs.srv import Trigger
 
 from gt_interfaces.msg import Excitation, GeneralizedPlant, HammersteinModel, TurbineSignals, ValveHealth
 
+from .fit_worker import FitWorker
 from .hammerstein import IdentificationError, known_loop_from_tf
 from .hammerstein_fit import HammersteinConfig
 from .online import (
@@ -43,14 +44,14 @@ from .online import (
     Verdict,
     WindowVerdict,
     baseline_from,
-    identify_plant_window,
+    identify_plant_fields,
     load_bin,
     refit,
 )
 from .valve_health import ValveBaseline
 from .windows import Window, WindowBuffer
 
-SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -92,9 +93,10 @@ class IdentNode(Node):
                                       M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
                                       max_iter=int(gp("max_iter").value))
         self._buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, int(gp("window_length").value),
-                                 int(gp("window_hop").value))
+                                 int(gp("window_hop").value), max_pending=20000)
         n_cobra = int(gp("cobra_window").value)
-        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n_cobra, n_cobra)
+        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n_cobra, n_cobra,
+                                       max_pending=20000)
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._cobra_note = "no experiment seen"
         self._lock = threading.Lock()
@@ -125,6 +127,9 @@ class IdentNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="gt_ident_refit", daemon=True)
+        # The fits run in a worker *process*: a refit holds the GIL for a second, which would starve this
+        # process's executor and let reliable readers fall behind at accelerated sim rates.
+        self._pool = FitWorker()
         self.get_logger().info(
             f"gt_ident ready: window {self._buf.length}, hop {self._buf.hop}, baseline {self._baseline_note}")
 
@@ -200,8 +205,12 @@ class IdentNode(Node):
 
     def _cobra_windows(self, wins: list[Window]) -> None:
         for w in wins:
-            if self._dt is not None and np.all(w["active"] > 0.5):   # only whole experiments go to the worker
-                self._enqueue_cobra(w, self._dt)
+            if self._dt is None or not np.all(w["active"] > 0.5):
+                continue                      # only whole experiments go to the worker
+            if min(np.ptp(w["omega_d"]), np.ptp(w["u_e1"]), np.ptp(w["u_e2"])) == 0.0:
+                self._cobra_note = f"window {w.start}..{w.end}: not a 5.4 experiment (no load/control excitation)"
+                continue
+            self._enqueue_cobra(w, self._dt)
 
     def _windows(self, wins: list[Window]) -> None:
         for w in wins:
@@ -235,6 +244,8 @@ class IdentNode(Node):
                 self._fit_plant(*self._cobra_queue.get_nowait())
             except queue.Empty:
                 pass
+            except Exception as exc:  # never let one window end the worker
+                self.get_logger().error(f"COBRA fit failed: {exc!r}")
             try:
                 item = self._queue.get(timeout=0.2)
             except queue.Empty:
@@ -246,7 +257,8 @@ class IdentNode(Node):
                 loop = loops.setdefault(dt, _known_loop(dt))
                 with self._lock:
                     base = self._baseline
-                result = refit(w, dt, loop, self._cfg, base, float(self.get_parameter("validate_fraction").value))
+                result = self._pool.call(refit, w, dt, loop, self._cfg, base,
+                                         float(self.get_parameter("validate_fraction").value))
             except Exception as exc:  # never let one window kill the node; say why
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
                                        math.nan, 0.0)
@@ -258,24 +270,26 @@ class IdentNode(Node):
         log = self.get_logger()
         bin_ = load_bin(float(np.mean(w["load_fraction"])), float(self.get_parameter("cobra_bin_width").value))
         try:
-            plant = identify_plant_window(w, dt, IdentSettings(order=int(self.get_parameter("cobra_order").value)))
-        except ValueError as exc:
+            settings = IdentSettings(order=int(self.get_parameter("cobra_order").value))
+            fields = self._pool.call(identify_plant_fields, w, dt, settings)
+        except Exception as exc:  # CobraError/GeneralizedPlantError (ValueError) or a dead worker: say why
             self._cobra_note = f"window {w.start}..{w.end} (load bin {bin_:.2f}): no model: {exc}"
             log.warn(self._cobra_note)
             return
-        if not plant.stable:
-            self._cobra_note = f"load bin {bin_:.2f}: identified model unstable (max |eig| {plant.max_abs_eig:.3f})"
-            log.warn(self._cobra_note + "; not published")
+        if not fields["stable"]:
+            self._cobra_note = (f"load bin {bin_:.2f}: identified model unstable "
+                                f"(max |eig| {fields['max_abs_eig']:.3f}); not published")
+            log.warn(self._cobra_note)
             return
         msg = GeneralizedPlant()
         msg.header.stamp = self.get_clock().now().to_msg()
-        for k, v in plant.message_fields().items():
+        for k, v in fields.items():
             setattr(msg, k, v)
         self.pub_plant.publish(msg)
-        fit = ", ".join(f"{f:.1f}" for f in plant.fit_pct)
+        fit = ", ".join(f"{f:.1f}" for f in fields["fit_pct"])
         with self._lock:
             self._plants[bin_] = f"fit {fit} %"
-        self._cobra_note = f"load bin {bin_:.2f}: G_l published (n={plant.order}, fit {fit} %)"
+        self._cobra_note = f"load bin {bin_:.2f}: G_l published (n={fields['n_x']}, fit {fit} %)"
         log.info(f"COBRA window {w.start}..{w.end}: {self._cobra_note}")
 
     def _publish_result(self, r: WindowVerdict) -> None:
@@ -380,7 +394,8 @@ class IdentNode(Node):
 
     def shutdown(self) -> None:
         self._stop.set()
-        self._worker.join(timeout=10.0)
+        self._worker.join(timeout=3.0)
+        self._pool.close()
 
 
 def main(args: list[str] | None = None) -> int:

@@ -125,3 +125,8 @@ def identify_plant_window(window: Window, dt: float, settings=None):
     rec = SimpleNamespace(dt=dt, k=np.arange(window.start, window.end + 1),
                           **{c: window[c] for c in window.columns})
     return identify_generalized_plant(signals_from_record(rec), settings or IdentSettings())
+
+
+def identify_plant_fields(window: Window, dt: float, settings=None) -> dict:
+    """`identify_plant_window` as the GeneralizedPlant message fields (picklable: for the fit worker)."""
+    return identify_plant_window(window, dt, settings).message_fields()

@@ -37,7 +37,7 @@ from . import scenario as sc
 from .simulator import Sample, Simulator
 
 SIGNAL_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1000,
+    history=HistoryPolicy.KEEP_LAST, depth=10000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
 

@@ -138,6 +138,16 @@ class Running:
     threads: list[threading.Thread] = field(default_factory=list)
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: get SIGTERM when the launcher dies, even by SIGKILL (Linux)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _pump(prefix: str, stream: IO[bytes], out: IO[str], lock: threading.Lock) -> None:
     for raw in iter(stream.readline, b""):
         line = raw.decode(errors="replace").rstrip("\n")
@@ -171,6 +181,7 @@ class Launcher:
                 stderr=subprocess.STDOUT,
                 env=self.env,
                 start_new_session=True,  # own process group: we stop the node and all it spawned
+                preexec_fn=_die_with_parent,
             )
             r = Running(spec, proc)
             t = threading.Thread(target=_pump, args=(spec.name, proc.stdout, self.out, self._lock), daemon=True)
@@ -233,6 +244,13 @@ class Launcher:
                     pass
             if sig != signal.SIGINT and alive:
                 self.say(f"sent {sig.name} to {', '.join(r.spec.name for r in alive)}")
+        for r in self.running:   # anything the node spawned into its process group goes too
+            for sig in (signal.SIGTERM, signal.SIGKILL):
+                try:
+                    os.killpg(r.proc.pid, sig)
+                except (ProcessLookupError, PermissionError):
+                    break
+                time.sleep(0.2)
         for r in self.running:
             for t in r.threads:
                 t.join(timeout=2.0)

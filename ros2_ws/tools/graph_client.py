@@ -1,0 +1,193 @@
+"""A client of a running gt graph: one rclpy node that listens to every /gt topic, calls the services
+and waits (always with a timeout) for conditions on what it received. Used by the demo and by the
+headless integration tests.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool, Trigger
+
+from gt_interfaces.msg import (
+    ControllerStatus,
+    Excitation,
+    GeneralizedPlant,
+    HammersteinModel,
+    OuterLoopCommand,
+    SimTruth,
+    TurbineSignals,
+    ValveHealth,
+)
+from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
+
+STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class WaitTimeout(TimeoutError):
+    """A condition on the graph did not become true in time."""
+
+
+@dataclass
+class Received:
+    """Everything the client heard, in arrival order (signals keyed by sample index)."""
+
+    signals: dict[int, TurbineSignals] = field(default_factory=dict)
+    excitation: dict[int, Excitation] = field(default_factory=dict)
+    truth: dict[int, SimTruth] = field(default_factory=dict)
+    commands: dict[int, OuterLoopCommand] = field(default_factory=dict)
+    status: list[ControllerStatus] = field(default_factory=list)
+    models: list[HammersteinModel] = field(default_factory=list)
+    health: list[ValveHealth] = field(default_factory=list)
+    plants: list[GeneralizedPlant] = field(default_factory=list)
+    diagnostics: list[DiagnosticArray] = field(default_factory=list)
+
+
+class GraphClient:
+    """Spin a probe node in a background thread; thread-safe reads of `Received` through `lock`."""
+
+    def __init__(self, name: str = "gt_client", keep_signals: bool = True):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = Node(name, context=self.ctx)
+        self.rx = Received()
+        self.lock = threading.RLock()
+        self.keep_signals = keep_signals
+        self.last_signal: TurbineSignals | None = None
+        n = self.node
+        n.create_subscription(TurbineSignals, "/gt/signals", self._on_signal, STREAM)
+        n.create_subscription(Excitation, "/gt/excitation", self._keyed(self.rx.excitation), STREAM)
+        n.create_subscription(SimTruth, "/gt/truth", self._keyed(self.rx.truth), STREAM)
+        n.create_subscription(OuterLoopCommand, "/gt/outer_loop", self._keyed(self.rx.commands), STREAM)
+        n.create_subscription(ControllerStatus, "/gt/control/status", self._listed(self.rx.status), 100)
+        n.create_subscription(HammersteinModel, "/gt/ident/hammerstein", self._listed(self.rx.models), LATCHED)
+        n.create_subscription(ValveHealth, "/gt/ident/valve_health", self._listed(self.rx.health), LATCHED)
+        n.create_subscription(GeneralizedPlant, "/gt/ident/plant", self._listed(self.rx.plants), LATCHED)
+        n.create_subscription(DiagnosticArray, "/diagnostics", self._listed(self.rx.diagnostics), 100)
+        self._ex = EventsExecutor(context=self.ctx)
+        self._ex.add_node(n)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    # -- receiving --------------------------------------------------------------------------------
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self._ex.spin_once(timeout_sec=0.05)
+            except Exception:  # shutdown races end the loop
+                if self._stop.is_set():
+                    return
+                raise
+
+    def _on_signal(self, m: TurbineSignals) -> None:
+        with self.lock:
+            self.last_signal = m
+            if self.keep_signals:
+                self.rx.signals[m.sample_index] = m
+
+    def _keyed(self, store: dict):
+        def cb(m) -> None:
+            if self.keep_signals:
+                with self.lock:
+                    store[m.sample_index] = m
+        return cb
+
+    def _listed(self, store: list):
+        def cb(m) -> None:
+            with self.lock:
+                store.append(m)
+        return cb
+
+    def wait(self, pred: Callable[[], bool], timeout: float, what: str = "condition") -> None:
+        """Wait until pred() (evaluated under the lock) is true; raise WaitTimeout after timeout s."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if pred():
+                    return
+            time.sleep(0.02)
+        raise WaitTimeout(f"timed out after {timeout:.0f} s waiting for {what}")
+
+    def sample_index(self) -> int:
+        with self.lock:
+            return -1 if self.last_signal is None else int(self.last_signal.sample_index)
+
+    def wait_samples(self, n: int, timeout: float) -> int:
+        """Wait until n more samples were published; returns the newest sample index."""
+        k0 = self.sample_index()
+        self.wait(lambda: self.last_signal is not None and self.last_signal.sample_index >= k0 + n, timeout,
+                  f"{n} samples")
+        return self.sample_index()
+
+    # -- services ---------------------------------------------------------------------------------
+    def call(self, srv_type, name: str, timeout: float = 20.0, **fields):
+        cli = self.node.create_client(srv_type, name)
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout):
+                raise WaitTimeout(f"service {name} not available")
+            req = srv_type.Request()
+            for k, v in fields.items():
+                setattr(req, k, v)
+            fut = cli.call_async(req)
+            deadline = time.monotonic() + timeout
+            while not fut.done():
+                if time.monotonic() > deadline:
+                    raise WaitTimeout(f"service {name} did not answer")
+                time.sleep(0.01)
+            return fut.result()
+        finally:
+            self.node.destroy_client(cli)
+
+    def set_load(self, fraction: float, ramp_per_s: float = 0.0):
+        return self.call(SetLoad, "/gt/sim/set_load", load_fraction=float(fraction), ramp_per_s=float(ramp_per_s))
+
+    def set_fault(self, enabled: bool, scale: float = 1.0):
+        return self.call(SetFault, "/gt/sim/set_fault", enabled=enabled, scale=float(scale))
+
+    def set_excitation(self, enabled: bool, r_e: float = 0.0, fuel: float = 0.0, vigv: float = 0.0,
+                       load: float = 0.0, seed: int = 0):
+        return self.call(SetExcitation, "/gt/sim/set_excitation", enabled=enabled, r_e_amp_pct=float(r_e),
+                         fuel_amp_fraction=float(fuel), vigv_amp_fraction=float(vigv),
+                         load_amp_fraction=float(load), seed=int(seed))
+
+    def set_scenario(self, yaml_text: str):
+        return self.call(SetScenario, "/gt/sim/set_scenario", scenario_yaml=yaml_text)
+
+    def enable_control(self, flag: bool):
+        return self.call(SetBool, "/gt/control/enable", data=bool(flag))
+
+    def set_baseline(self):
+        return self.call(Trigger, "/gt/ident/set_baseline")
+
+    # -- diagnostics --------------------------------------------------------------------------------
+    def diagnostic(self, name_part: str):
+        """The newest DiagnosticStatus whose name contains name_part (or None)."""
+        with self.lock:
+            for arr in reversed(self.rx.diagnostics):
+                for st in arr.status:
+                    if name_part in st.name:
+                        return st
+        return None
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=5.0)
+        self._ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+    def __enter__(self) -> "GraphClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
