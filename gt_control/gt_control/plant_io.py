@@ -60,6 +60,7 @@ class PlantRecord:
             if not all(math.isfinite(x) for x in v):
                 raise PlantRecordError(f"{name} contains NaN or Inf")
             object.__setattr__(self, name, v)
+        object.__setattr__(self, "fit_pct", tuple(float(x) for x in self.fit_pct))
         if any(x <= 0 for x in self.input_scaling + self.output_scaling):
             raise PlantRecordError("scalings must be > 0")
         if not (math.isfinite(self.dt) and self.dt > 0):

@@ -1,0 +1,362 @@
+#!/usr/bin/env python3
+"""`make demo`: the whole gt loop, headless, lockstep, accelerated, with a report folder.
+
+Stages (each a real graph of separate processes over DDS, started by the project launcher, every
+topic recorded to a rosbag2 MCAP bag by the recorder node):
+  1. identification experiments (5.4) at Omega-bar = 0.9 ... 0.4 -> COBRA plant family (gt_ident online)
+  2. chapter-3 experiment at 70 % load -> healthy Hammerstein baseline
+  3. sulphur contamination (3.38) switched on -> valve fault flagged, detection delay in windows
+  4. gt_control on the identified family -> 5 % load steps with and without the outer loop
+  5. the recorded bags read back (messages per topic, losses)
+  6. gt-ssi on archival bags of three units (chapter 4)
+  7. report: Markdown + PNG (figures of chapters 3-5) and a table of the measured numbers
+Run outputs go to runs/<timestamp>/ (git-ignored); the report path is printed at the end.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+for p in (ROOT / "gt_sim", ROOT / "gt_ident", ROOT / "gt_control", ROOT / "ros2_ws" / "tools"):
+    sys.path.insert(0, str(p))
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MPLBACKEND", "Agg")
+os.environ.setdefault("ROS_DOMAIN_ID", str(10 + os.getpid() % 90))
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import numpy as np  # noqa: E402
+
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
+from graph_client import GraphClient  # noqa: E402
+from gt_interfaces.msg import ControllerStatus, ValveHealth  # noqa: E402
+from launcher import Graph, Launcher, NodeSpec  # noqa: E402
+
+LOADS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
+T0 = time.monotonic()
+
+
+def say(msg: str) -> None:
+    print(f"[demo {time.monotonic() - T0:6.1f} s] {msg}", flush=True)
+
+
+@dataclass
+class Results:
+    """Everything measured, for the report table."""
+
+    figures: dict = field(default_factory=dict)
+    tables: dict = field(default_factory=dict)
+    pngs: list = field(default_factory=list)
+
+
+class Stage:
+    """A graph run: sim + ident + control + recorder, with a client; stopped by pid on exit."""
+
+    def __init__(self, run_dir: Path, name: str, sim: dict, ident: dict | None = None,
+                 control: dict | None = None):
+        self.bag = run_dir / "bags" / name
+        self.log = (run_dir / "logs" / f"{name}.log").open("w")
+        nodes = [NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(self.bag)),))]
+        subs = 2  # recorder and control
+        if ident is not None:
+            nodes.append(NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), tuple(ident.items())))
+            subs += 1
+        nodes.append(NodeSpec("control", "gt_control", "control_node", ("control.yaml",),
+                              tuple((control or {}).items())))
+        sim = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": subs + 1,
+               "min_excitation_subscribers": 3 if ident is not None else 2, **sim}
+        nodes.insert(0, NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items())))
+        self.launcher = Launcher(Graph("/gt", True, tuple(nodes)), out=self.log)
+        self.client: GraphClient | None = None
+
+    def __enter__(self) -> GraphClient:
+        self.client = GraphClient("demo_client")
+        self.launcher.start()
+        if not self.launcher.wait_ready(60.0):
+            self.__exit__(None, None, None)
+            raise RuntimeError(f"graph did not come up; see {self.log.name}")
+        return self.client
+
+    def __exit__(self, *exc) -> None:
+        self.launcher.stop()
+        if self.client is not None:
+            self.client.close()
+        self.log.close()
+
+
+# ---------------------------------------------------------------------------------------------
+def stage_family(run: Path, res: Results) -> Path:
+    say("stage 1: identification experiments (5.4) at loads 0.9 ... 0.4 -> COBRA family")
+    from gt_control.plant_io import PlantRecord, save_family
+
+    plants = {}
+    with Stage(run, "1_family", {"rate_hz": 4.0, "load_fraction": 0.9, "seed": 1}, ident={"cobra_window": 3000}) as c:
+        for load in LOADS:
+            assert c.set_load(load).success
+            c.wait_samples(240, 120)
+            assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
+            c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 180,
+                   f"the plant at load {load}")
+            assert c.set_excitation(False).success
+            p = [p for p in c.rx.plants if abs(p.load_fraction - load) < 0.03][-1]
+            plants[load] = p
+            say(f"  G at {p.load_fraction:.3f}: n = {p.n_x}, stable {p.stable}, max|eig| {p.max_abs_eig:.3f}, "
+                f"fit z = {p.fit_pct[0]:.1f} / {p.fit_pct[1]:.1f} %")
+    recs = [PlantRecord(**{k: getattr(p, k) for k in PlantRecord.__dataclass_fields__}) for p in plants.values()]
+    path = run / "plants.json"
+    save_family(path, recs)
+    res.tables["family"] = [(p.load_fraction, p.n_x, p.stable, p.max_abs_eig, p.fit_pct[0], p.fit_pct[1])
+                            for p in plants.values()]
+    return path
+
+
+def stage_valve(run: Path, res: Results) -> None:
+    say("stage 2-3: chapter-3 experiment at 70 % -> healthy baseline, then contamination onset")
+    ident = {"window_length": 8192, "window_hop": 4096, "baseline_file": str(run / "valve_baseline.json"),
+             "cobra_enabled": False}
+    sim = {"rate_hz": 10.0, "load_fraction": 0.7, "excitation_r_e_amp_pct": 4.0, "seed": 3}
+    with Stage(run, "2_valve", sim, ident=ident) as c:
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in c.rx.health), 240,
+               "the first valid Hammerstein model")
+        r = c.set_baseline()
+        say(f"  baseline: {r.message}")
+        n0 = len(c.rx.health)
+        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health[n0:]) >= 2, 240,
+               "two healthy windows")
+        onset = c.sample_index() + 1
+        assert c.set_fault(True, 1.0).success
+        say(f"  contamination on at sample {onset}")
+        after = lambda: [h for h in c.rx.health if h.window_end >= onset]  # noqa: E731
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 300, "the fault verdict")
+        hs = after()
+        i = next(i for i, h in enumerate(hs) if h.verdict == ValveHealth.VERDICT_FAULT)
+        whole = [h for h in hs if h.window_start >= onset]
+        j = next((i for i, h in enumerate(whole) if h.verdict == ValveHealth.VERDICT_FAULT), None)
+        flagged = hs[i]
+        healthy = [h for h in c.rx.health if h.verdict == ValveHealth.VERDICT_HEALTHY]
+        c.wait(lambda: (d := c.diagnostic("valve health")) is not None and d.level == DiagnosticStatus.ERROR, 20,
+               "ERROR diagnostic")
+        diag = c.diagnostic("valve health")
+        models = list(c.rx.models)
+    res.figures.update({
+        "valve_healthy_windows_false_alarms": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in c.rx.health
+                                                  if h.window_end < onset),
+        "valve_healthy_max_abs_dpsi": max((h.max_abs_delta_psi for h in healthy), default=float("nan")),
+        "valve_fault_max_abs_dpsi": flagged.max_abs_delta_psi,
+        "valve_detection_delay_windows_since_onset": i + 1,
+        "valve_detection_delay_windows_entirely_after_onset": None if j is None else j + 1,
+        "valve_detection_delay_s": round((flagged.window_end - onset + 1) * 0.1, 1),
+        "valve_diagnostic_level": {b"\x00": "OK", b"\x01": "WARN", b"\x02": "ERROR"}.get(bytes(diag.level), "?"),
+        "hammerstein_fit_pct_last": round(models[-1].fit_pct, 2) if models else None,
+        "hammerstein_iterations_last": int(models[-1].iterations) if models else None,
+    })
+    say(f"  FAULT flagged in window {flagged.window_start}..{flagged.window_end} "
+        f"(max |dPsi| {flagged.max_abs_delta_psi:.4f} >= {flagged.tau}), {i + 1} window(s) after the onset")
+    _plot_dpsi(run, healthy[-1] if healthy else None, flagged, res)
+
+
+def _plot_dpsi(run: Path, healthy, fault, res: Results) -> None:
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for h, lab in ((healthy, "healthy window"), (fault, "first window flagged")):
+        if h is not None and len(h.v):
+            ax.plot(h.v, h.delta_psi, label=f"{lab} {h.window_start}..{h.window_end}")
+    ax.axhline(-fault.tau, color="r", ls="--", lw=0.8, label="±τ")
+    ax.axhline(fault.tau, color="r", ls="--", lw=0.8)
+    ax.set_xlabel("w (normalised flow area)")
+    ax.set_ylabel("ΔΨ(v)")
+    ax.set_title("Valve health from the live graph (3.6.4)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = run / "report" / "live_delta_psi.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    res.pngs.append(out)
+
+
+def stage_control(run: Path, res: Results, family: Path) -> None:
+    say("stage 4: gt_control on the identified family: 5 % load steps without / with the outer loop")
+    rows = []
+    sim = {"rate_hz": 4.0, "load_fraction": 0.4, "seed": 4}
+    with Stage(run, "4_control", sim, control={"model_file": str(family)}) as c:
+        for load in sorted(LOADS):
+            step = 0.05 if load <= 0.85 else -0.05
+            peaks = []
+            for enabled in (False, True):
+                assert c.set_load(load).success
+                c.wait_samples(480, 120)
+                if enabled:
+                    assert c.enable_control(True).success
+                    c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60,
+                           f"ACTIVE at {load}")
+                    c.wait_samples(20, 30)
+                k0 = c.sample_index() + 1
+                base = c.last_signal.load_fraction
+                assert c.set_load(load + step).success
+                # the client may lag the simulator: find the step in the data, then take 60 s after it
+                k_step = _wait_step(c, k0, base, step)
+                c.wait(lambda k=k_step: c.sample_index() >= k + 240, 120, "the step response")
+                with c.lock:
+                    sig = [c.rx.signals[k] for k in range(k_step - 4, k_step + 240) if k in c.rx.signals]
+                if len(sig) < 230:
+                    raise RuntimeError(f"step at {load}: only {len(sig)} of 244 samples received")
+                peaks.append((max(abs(x.speed_ref_pct - x.n_gp_pct) for x in sig),
+                              max(abs(x.t5_ref_k - x.t5_k) for x in sig) if load + step > 0.5 else float("nan")))
+                mode = c.rx.status[-1].mode if c.rx.status else None
+                if enabled:
+                    assert c.enable_control(False).success
+                with c.lock:
+                    c.rx.signals.clear()
+            rows.append((load, step, *peaks[0], *peaks[1], mode == ControllerStatus.MODE_ACTIVE))
+            say(f"  load {load:.1f}: |z1| {peaks[0][0]:.3f} -> {peaks[1][0]:.3f} %, "
+                f"|z2| {peaks[0][1]:.2f} -> {peaks[1][1]:.2f} K")
+    res.tables["control_live"] = rows
+    red1 = [1 - r[4] / r[2] for r in rows]
+    red2 = [1 - r[5] / r[3] for r in rows if np.isfinite(r[3]) and r[3] > 0]
+    res.figures.update({"live_speed_peak_reduction_mean": round(float(np.mean(red1)), 3),
+                        "live_temp_peak_reduction_mean": round(float(np.mean(red2)), 3) if red2 else None,
+                        "live_active_all_loads": all(r[6] for r in rows)})
+
+
+def _wait_step(c: GraphClient, k0: int, base: float, step: float) -> int:
+    found: list[int] = []
+
+    def seen() -> bool:
+        for k in range(max(k0, found[0] if found else k0), c.sample_index() + 1):
+            m = c.rx.signals.get(k)
+            if m is not None and abs(m.load_fraction - base) > abs(step) / 2:
+                found[:] = [k]
+                return True
+        return False
+
+    c.wait(seen, 120, "the load step in the measurements")
+    return found[0]
+
+
+def stage_bags(run: Path, res: Results) -> None:
+    say("stage 5: the recorded bags, read back")
+    from gt_ident.archive_reader import read_bag
+
+    rows = []
+    for bag in sorted((run / "bags").iterdir()):
+        b = read_bag(bag, topics=["/gt/signals"])
+        s = b.stream("/gt/signals")
+        idx = s.index
+        gaps = int(np.sum(np.diff(idx) != 1)) if idx is not None and len(idx) > 1 else 0
+        size = sum(f.stat().st_size for f in bag.rglob("*") if f.is_file())
+        rows.append((bag.name, len(s), gaps, len(b.losses), round(size / 2**20, 2)))
+        say(f"  {bag.name}: {len(s)} signal samples, {gaps} index gaps, {len(b.losses)} losses, "
+            f"{size / 2**20:.1f} MiB")
+    res.tables["bags"] = rows
+
+
+def stage_ssi(run: Path, res: Results) -> None:
+    say("stage 6: gt-ssi on archival bags of three units (chapter 4)")
+    arc = run / "archive"
+    subprocess.run([sys.executable, "-m", "gt_ident.archive_bag", str(arc)], check=True, cwd=ROOT,
+                   stdout=subprocess.DEVNULL)
+    units = sorted(p for p in arc.iterdir() if p.is_dir())
+    exe = ROOT / "ros2_ws" / "install" / "gt_ident" / "lib" / "gt_ident" / "gt-ssi"
+    out = subprocess.run([str(exe), *map(str, units), "--inputs", "n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa",
+                          "--outputs", "t_brg23_k,t_gpthrust_k", "--order", "3", "--rows", "4", "--rtol", "0.025",
+                          "--report", str(run / "report" / "ssi")], capture_output=True, text=True, cwd=ROOT)
+    (run / "logs" / "gt-ssi.log").write_text(out.stdout + out.stderr)
+    res.figures["gt_ssi_status"] = out.returncode
+    res.tables["ssi_output"] = out.stdout.strip().splitlines()[-25:]
+    say(f"  gt-ssi exit status {out.returncode} (0 = every unit identified)")
+
+
+def stage_offline_figures(run: Path, res: Results) -> None:
+    say("stage 7: figures of chapters 3-5")
+    rep = run / "report"
+    from gt_sim.report import write_report as sim_report
+
+    res.pngs += [Path(p) for p in sim_report(rep / "sim")]
+    from gt_ident.cobra_experiment import family_signals
+    from gt_ident.cobra_report import write_report as cobra_report
+
+    res.pngs += [Path(p) for p in cobra_report(family_signals(seed=0), rep / "cobra", orders=(6,))]
+    from gt_control.evaluation import evaluate
+    from gt_control.evaluation_report import write_report as control_report
+
+    ev = evaluate(seed=0)
+    control_report(ev, rep / "control")
+    f = ev.figures()
+    res.figures.update({k: f[k] for k in ("speed_peak_reduction_mean", "temp_peak_reduction_mean",
+                                          "worst_point_change", "stable_all_loads") if k in f})
+    res.pngs += sorted((rep / "control").glob("*.png"))
+    res.pngs += sorted((rep / "ssi").glob("*.png")) if (rep / "ssi").exists() else []
+
+
+def write_markdown(run: Path, res: Results, wall: float) -> Path:
+    rep = run / "report"
+    md = ["# gt demo report", "", f"Wall time: {wall:.0f} s. Everything below was measured in this run.", ""]
+    md += ["## Measured numbers", "", "| figure | value |", "|---|---|"]
+    md += [f"| {k} | {v} |" for k, v in res.figures.items()]
+    if "family" in res.tables:
+        md += ["", "## COBRA family identified online (stage 1)", "",
+               "| Ω̄ | n | stable | max abs eig | fit z1 % | fit z2 % |", "|---|---|---|---|---|---|"]
+        md += [f"| {a:.3f} | {n} | {s} | {e:.3f} | {f1:.1f} | {f2:.1f} |" for a, n, s, e, f1, f2 in res.tables["family"]]
+    if "control_live" in res.tables:
+        md += ["", "## Load steps on the live graph (stage 4): peaks without / with the outer loop", "",
+               "| Ω̄ | step | peak z1 off % | peak z2 off K | peak z1 on % | peak z2 on K | ACTIVE |",
+               "|---|---|---|---|---|---|---|"]
+        md += [f"| {r[0]:.1f} | {r[1]:+.2f} | {r[2]:.3f} | {r[3]:.2f} | {r[4]:.3f} | {r[5]:.2f} | {r[6]} |"
+               for r in res.tables["control_live"]]
+    if "bags" in res.tables:
+        md += ["", "## Recorded bags (stage 5)", "", "| bag | signal samples | index gaps | losses | MiB |",
+               "|---|---|---|---|---|"]
+        md += [f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in res.tables["bags"]]
+    if "ssi_output" in res.tables:
+        md += ["", "## gt-ssi on the archive (stage 6)", "", "```", *res.tables["ssi_output"], "```"]
+    md += ["", "## Figures", ""]
+    md += [f"![{p.stem}]({p.relative_to(rep)})" for p in res.pngs if p.exists()]
+    out = rep / "README.md"
+    out.write_text("\n".join(md) + "\n")
+    (rep / "figures.json").write_text(json.dumps(res.figures, indent=1, default=str))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default=str(ROOT / "runs"), help="parent folder of the run folder")
+    ap.add_argument("--stages", default="1234567", help="which stages to run (digits)")
+    ap.add_argument("--family", default="", help="plant family JSON for stage 4 when stage 1 is skipped")
+    a = ap.parse_args(argv)
+    run = Path(a.out) / time.strftime("demo_%Y%m%d_%H%M%S")
+    for sub in ("report", "logs", "bags"):
+        (run / sub).mkdir(parents=True, exist_ok=True)
+    say(f"run folder {run}")
+    res = Results()
+    family = Path(a.family) if a.family else None
+    try:
+        if "1" in a.stages:
+            family = stage_family(run, res)
+        if "2" in a.stages or "3" in a.stages:
+            stage_valve(run, res)
+        if "4" in a.stages:
+            if family is None:
+                raise SystemExit("stage 4 needs stage 1 or --family PATH")
+            stage_control(run, res, family)
+        if "5" in a.stages:
+            stage_bags(run, res)
+        if "6" in a.stages:
+            stage_ssi(run, res)
+        if "7" in a.stages:
+            stage_offline_figures(run, res)
+    finally:
+        out = write_markdown(run, res, time.monotonic() - T0)
+        say("summary: " + json.dumps(res.figures, default=str))
+        say(f"report: {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
