@@ -63,6 +63,7 @@ class SimNode(Node):
         self.declare_parameter("lockstep_start_timeout_s", 30.0)
         self.declare_parameter("min_subscribers", 0)         # wait for this many /gt/signals readers
         self.declare_parameter("min_excitation_subscribers", 0)  # ... and /gt/excitation readers
+        self.declare_parameter("min_truth_subscribers", 0)       # ... and /gt/truth readers (a recorder)
         self.declare_parameter("duration_s", 0.0)            # simulated seconds, then exit; 0 = forever
         self.declare_parameter("unit_id", "unit1")
         self.declare_parameter("scenario_file", "")
@@ -148,9 +149,11 @@ class SimNode(Node):
     def _peers_ready(self) -> bool:
         need_subs = int(self.get_parameter("min_subscribers").value)
         need_exc = int(self.get_parameter("min_excitation_subscribers").value)
+        need_truth = int(self.get_parameter("min_truth_subscribers").value)
         lockstep = bool(self.get_parameter("lockstep").value)
         subs_ok = (self.pub_signals.get_subscription_count() >= max(need_subs, 1 if lockstep else 0)
-                   and self.pub_exc.get_subscription_count() >= need_exc)
+                   and self.pub_exc.get_subscription_count() >= need_exc
+                   and self.pub_truth.get_subscription_count() >= need_truth)
         ctrl_ok = (not lockstep) or self.count_publishers(self.resolve_topic_name("outer_loop")) >= 1
         return subs_ok and ctrl_ok
 

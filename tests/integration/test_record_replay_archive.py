@@ -21,7 +21,7 @@ from gt_sim.archive import generate_fleet
 from launcher import Graph, NodeSpec
 from rosharness import ROOT, launch_graph, wait_until
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
 GT_SSI = ROOT / "ros2_ws" / "install" / "gt_ident" / "lib" / "gt_ident" / "gt-ssi"
 
@@ -35,7 +35,8 @@ def test_an_hour_at_10_hz_is_recorded_without_loss(tmp_path):
     bag = tmp_path / "hour"
     g = Graph("/gt", True, (
         _spec("sim", "gt_sim", "sim_node", ["sim.yaml"], real_time_factor=90.0, duration_s=3600.0,
-              min_subscribers=1, min_excitation_subscribers=1, excitation_r_e_amp_pct=4.0),
+              min_subscribers=1, min_excitation_subscribers=1, min_truth_subscribers=1,
+              excitation_r_e_amp_pct=4.0),
         _spec("recorder", "gt_ident", "recorder", ["recorder.yaml"], output=str(bag))))
     with launch_graph(g) as run:
         sim = next(r for r in run.launcher.running if r.spec.name == "sim")
