@@ -135,7 +135,7 @@ def write_report(points: Sequence[OperatingPoint], design: OuterLoopDesign, fold
              "| Hinf z1 exist / K_p / scaled | Hinf z2 exist / K_p / scaled |",
              "|---|---|---|---|---|---|---|"]
     for e, s in zip(evals, design.sigmas):
-        def trio(attr, i):
+        def trio(attr, i, e=e):
             return " / ".join("-" if getattr(e, w) is None else f"{getattr(getattr(e, w), attr)[i]:.4g}"
                               for w in ("open", "nominal", "scaled"))
         sg = "-" if not s.enabled else ", ".join(f"{v:.3f}" for v in s.sigma)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
-from typing import Sequence
 
 from .design import OuterLoopDesign
 from .runtime import ControllerRuntime

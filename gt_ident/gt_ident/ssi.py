@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
-import scipy.linalg as sla
 
 from gt_ident.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
                              stacked_order)

@@ -158,12 +158,11 @@ def invert_f(w: float, p: ValveParams = DEFAULT_VALVE, cont: Contamination | Non
     if i == 0:
         return 0.0
     lo, hi = grid[i - 1], grid[i]
-    flo, fhi = fv[i - 1], fv[i]
     for _ in range(60):  # bisection on the bracketing cell
         mid = 0.5 * (lo + hi)
         fm = float(f(mid, p, cont))
         if fm >= w:
-            hi, fhi = mid, fm
+            hi = mid
         else:
-            lo, flo = mid, fm
+            lo = mid
     return float(0.5 * (lo + hi))

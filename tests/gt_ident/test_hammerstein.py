@@ -134,7 +134,6 @@ def test_estimated_start_values_with_noisy_output(truth):
     y_hat (controller still fed the measured y) removes it. Gradient w.r.t. them checked by FD."""
     d = generate(truth, 3000, seed=9)
     win = ClosedLoopData(r=d.r[800:], y=d.y[800:], u=d.u[800:], dt=DT)
-    clean = generate(truth, 3000, seed=9, noise=0.0)  # same r, no noise: the ideal prediction
     n0 = init_length(LOOP, truth)
     v_m, y_m = win.initial_samples(n0)
     tr = simulate(truth, LOOP, win.r, u0=win.u0, init=(v_m, y_m, y_m))

@@ -137,7 +137,8 @@ def test_outer_loop_lowers_the_load_step_peak(client):
             assert c.set_load(load).success
             c.wait_samples(200, 60)
             assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
-            c.wait(lambda: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 120, f"G at {load}")
+            c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 120,
+                   f"G at {load}")
             assert c.set_excitation(False).success
         assert c.set_load(0.6).success
         c.wait_samples(400, 60)
