@@ -39,7 +39,8 @@ def test_graph_exchanges_messages_and_stops_cleanly(probe):
     node.create_subscription(OuterLoopCommand, "/gt/outer_loop", lambda m: commands.setdefault(m.sample_index, m), QOS)
     node.create_subscription(ControllerStatus, "/gt/control/status", status.append, 100)
     with launch_graph("gt.graph.yaml", FAST) as run:
-        ok = spin_until(ex, lambda: len(signals) >= 200 and len(commands) >= 200 and status, timeout=60.0)
+        # the probe may lag the simulator on one stream: wait until both cover a common stretch
+        ok = spin_until(ex, lambda: len(set(signals) & set(commands)) >= 200 and status, timeout=60.0)
         assert ok, f"got {len(signals)} signals, {len(commands)} commands, {len(status)} status\n{run.log[-3000:]}"
         assert all(run.alive().values()), run.returncodes()
         pids = run.launcher.pids()
