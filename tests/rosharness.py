@@ -87,3 +87,18 @@ def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready
         wait_until(lambda: not any(process_group_alive(r.proc.pid) for r in launcher.running), 10.0, 0.1)
         stray = [r.spec.name for r in launcher.running if process_group_alive(r.proc.pid)]
         assert not stray, f"processes survived teardown: {stray}"
+
+
+def call(node, ex, srv_type, name: str, timeout: float = 20.0, **fields):
+    """Call a service from a probe node, spinning its executor; returns the response."""
+    cli = node.create_client(srv_type, name)
+    try:
+        assert spin_until(ex, cli.service_is_ready, timeout=timeout), f"{name} not available"
+        req = srv_type.Request()
+        for k, v in fields.items():
+            setattr(req, k, v)
+        fut = cli.call_async(req)
+        assert spin_until(ex, fut.done, timeout=timeout), f"{name} did not answer"
+        return fut.result()
+    finally:
+        node.destroy_client(cli)

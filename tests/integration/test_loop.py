@@ -4,44 +4,16 @@ from __future__ import annotations
 
 import math
 
-import pytest
-import rclpy
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopCommand, TurbineSignals
 from gt_interfaces.srv import SetExcitation, SetLoad
-from rosharness import launch_graph, spin_until
+from rosharness import call, launch_graph, spin_until
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-@pytest.fixture
-def probe():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = Node("probe", context=ctx)
-    ex = EventsExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
-
-
-def call(node, ex, srv_type, name, **fields):
-    cli = node.create_client(srv_type, name)
-    assert spin_until(ex, cli.service_is_ready, timeout=20.0), f"{name} not available"
-    req = srv_type.Request()
-    for k, v in fields.items():
-        setattr(req, k, v)
-    fut = cli.call_async(req)
-    assert spin_until(ex, fut.done, timeout=20.0)
-    return fut.result()
 
 
 GRAPH = ["sim.rate_hz:=4.0", "sim.load_fraction:=0.6", "sim.lockstep:=true", "sim.real_time_factor:=0.0",

@@ -4,7 +4,6 @@ from __future__ import annotations
 import math
 import struct
 
-import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -13,22 +12,9 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from gt_interfaces.msg import OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
 from launcher import Graph, NodeSpec
-from rosharness import launch_graph, spin_until
+from rosharness import call, launch_graph, spin_until
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
-
-@pytest.fixture
-def probe():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = Node("probe", context=ctx)
-    ex = EventsExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def sim_graph(**params) -> Graph:
@@ -82,18 +68,6 @@ def test_same_seed_gives_bit_identical_signals_in_lockstep():
     c = record_run(seed=8, n=600)
     assert a == b
     assert sum(x != y for x, y in zip(a, c)) > 500
-
-
-def call(node, ex, srv_type, name, **fields):
-    cli = node.create_client(srv_type, name)
-    assert spin_until(ex, cli.service_is_ready, timeout=20.0), f"{name} not available"
-    req = srv_type.Request()
-    for k, v in fields.items():
-        setattr(req, k, v)
-    fut = cli.call_async(req)
-    assert spin_until(ex, fut.done, timeout=20.0)
-    node.destroy_client(cli)
-    return fut.result()
 
 
 def test_services_refuse_bad_requests_and_apply_good_ones(probe):

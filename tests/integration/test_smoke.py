@@ -6,9 +6,6 @@ import subprocess
 import sys
 
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gt_interfaces.msg import ControllerStatus, OuterLoopCommand, TurbineSignals
@@ -17,19 +14,6 @@ from rosharness import GRAPHS, ROOT, launch_graph, process_group_alive, spin_unt
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 FAST = ["sim.real_time_factor:=0.0", "sim.lockstep:=true", "sim.min_subscribers:=3",
         "ident.window_length:=400", "ident.window_hop:=400"]
-
-
-@pytest.fixture
-def probe():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = Node("probe", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
 
 
 def test_graph_exchanges_messages_and_stops_cleanly(probe):
