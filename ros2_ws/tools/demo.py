@@ -200,13 +200,7 @@ def stage_control(run: Path, res: Results, family: Path) -> None:
                 k0 = c.sample_index() + 1
                 base = c.last_signal.load_fraction
                 assert c.set_load(load + step).success
-                # the client may lag the simulator: find the step in the data, then take 60 s after it
-                k_step = _wait_step(c, k0, base, step)
-                c.wait(lambda k=k_step: c.sample_index() >= k + 240, 120, "the step response")
-                with c.lock:
-                    sig = [c.rx.signals[k] for k in range(k_step - 4, k_step + 240) if k in c.rx.signals]
-                if len(sig) < 230:
-                    raise RuntimeError(f"step at {load}: only {len(sig)} of 244 samples received")
+                sig = c.step_response(k0, base, step, 240)   # 60 s after the step, at 4 Hz
                 peaks.append((max(abs(x.speed_ref_pct - x.n_gp_pct) for x in sig),
                               max(abs(x.t5_ref_k - x.t5_k) for x in sig) if load + step > 0.5 else float("nan")))
                 mode = c.rx.status[-1].mode if c.rx.status else None
@@ -223,21 +217,6 @@ def stage_control(run: Path, res: Results, family: Path) -> None:
     res.figures.update({"live_speed_peak_reduction_mean": round(float(np.mean(red1)), 3),
                         "live_temp_peak_reduction_mean": round(float(np.mean(red2)), 3) if red2 else None,
                         "live_active_all_loads": all(r[6] for r in rows)})
-
-
-def _wait_step(c: GraphClient, k0: int, base: float, step: float) -> int:
-    found: list[int] = []
-
-    def seen() -> bool:
-        for k in range(max(k0, found[0] if found else k0), c.sample_index() + 1):
-            m = c.rx.signals.get(k)
-            if m is not None and abs(m.load_fraction - base) > abs(step) / 2:
-                found[:] = [k]
-                return True
-        return False
-
-    c.wait(seen, 120, "the load step in the measurements")
-    return found[0]
 
 
 def stage_bags(run: Path, res: Results) -> None:

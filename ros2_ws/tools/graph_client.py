@@ -129,6 +129,29 @@ class GraphClient:
                   f"{n} samples")
         return self.sample_index()
 
+    def step_response(self, k0: int, base: float, step: float, n: int, timeout: float = 120.0) -> list:
+        """Signals from a load step on: the first sample at or after k0 whose load fraction moved by more
+        than half the step from base, 4 samples before it, and n after. The client may lag the simulator,
+        so the step is found in the data, not assumed at the sample where it was requested."""
+        found: list[int] = []
+
+        def seen() -> bool:
+            for k in range(found[0] if found else k0, self.sample_index() + 1):
+                m = self.rx.signals.get(k)
+                if m is not None and abs(m.load_fraction - base) > abs(step) / 2:
+                    found[:] = [k]
+                    return True
+            return False
+
+        self.wait(seen, timeout, "the load step in the measurements")
+        k = found[0]
+        self.wait(lambda: self.sample_index() >= k + n, timeout, "the step response")
+        with self.lock:
+            sig = [self.rx.signals[i] for i in range(k - 4, k + n) if i in self.rx.signals]
+        if len(sig) < n:
+            raise WaitTimeout(f"step response incomplete: {len(sig)} of {n + 4} samples received")
+        return sig
+
     # -- services ---------------------------------------------------------------------------------
     def call(self, srv_type, name: str, timeout: float = 20.0, **fields):
         cli = self.node.create_client(srv_type, name)

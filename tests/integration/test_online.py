@@ -121,11 +121,11 @@ def test_ident_survives_bad_input_gaps_sim_restart_and_its_own_restart(client, t
         assert wait_until(lambda: not process_group_alive(proc.pid), 10.0, 0.1)
 
 
-def _peak_after(c: GraphClient, k0: int, n: int) -> float:
-    c.wait(lambda: c.last_signal is not None and c.last_signal.sample_index >= k0 + n, 60, "the step response")
-    with c.lock:
-        sig = [c.rx.signals[k] for k in range(k0, k0 + n) if k in c.rx.signals]
-    return max(abs(s.speed_ref_pct - s.n_gp_pct) for s in sig)
+def _step_peak(c: GraphClient, step: float) -> float:
+    k0 = c.sample_index() + 1
+    base = c.last_signal.load_fraction
+    assert c.set_load(0.6 + step).success
+    return max(abs(s.speed_ref_pct - s.n_gp_pct) for s in c.step_response(k0, base, step, 240))
 
 
 def test_outer_loop_lowers_the_load_step_peak(client):
@@ -142,17 +142,13 @@ def test_outer_loop_lowers_the_load_step_peak(client):
             assert c.set_excitation(False).success
         assert c.set_load(0.6).success
         c.wait_samples(400, 60)
-        k0 = c.sample_index() + 1
-        assert c.set_load(0.65).success
-        peak_off = _peak_after(c, k0, 240)
+        peak_off = _step_peak(c, 0.05)
         assert c.set_load(0.6).success
         c.wait_samples(400, 60)
         assert c.enable_control(True).success
         c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60, "ACTIVE")
         c.wait_samples(40, 30)
-        k0 = c.sample_index() + 1
-        assert c.set_load(0.65).success
-        peak_on = _peak_after(c, k0, 240)
+        peak_on = _step_peak(c, 0.05)
         modes = {s.mode for s in c.rx.status[-20:]}
         assert ControllerStatus.MODE_ACTIVE in modes
         assert peak_on < 0.95 * peak_off, (peak_on, peak_off)
