@@ -63,14 +63,14 @@ class Stage:
         self.bag = run_dir / "bags" / name
         self.log = (run_dir / "logs" / f"{name}.log").open("w")
         nodes = [NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(self.bag)),))]
-        subs = 2  # recorder and control
+        subs = 2  # recorder and control (+1 below: this client)
         if ident is not None:
             nodes.append(NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), tuple(ident.items())))
             subs += 1
         nodes.append(NodeSpec("control", "gt_control", "control_node", ("control.yaml",),
                               tuple((control or {}).items())))
         sim = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": subs + 1,
-               "min_excitation_subscribers": 3 if ident is not None else 2, "min_truth_subscribers": 2, **sim}
+               "min_excitation_subscribers": 2 if ident is not None else 1, "min_truth_subscribers": 1, **sim}
         nodes.insert(0, NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items())))
         self.launcher = Launcher(Graph("/gt", True, tuple(nodes)), out=self.log)
         self.client: GraphClient | None = None

@@ -18,11 +18,8 @@ from std_srvs.srv import SetBool, Trigger
 
 from gt_interfaces.msg import (
     ControllerStatus,
-    Excitation,
     GeneralizedPlant,
     HammersteinModel,
-    OuterLoopCommand,
-    SimTruth,
     TurbineSignals,
     ValveHealth,
 )
@@ -39,12 +36,11 @@ class WaitTimeout(TimeoutError):
 
 @dataclass
 class Received:
-    """Everything the client heard, in arrival order (signals keyed by sample index)."""
+    """Everything the client heard, in arrival order (signals keyed by sample index). Of the per-sample
+    streams only /gt/signals is taken: a Python client that also took excitation, truth and commands
+    would lag an accelerated graph, and would count as a reader the simulator waits for."""
 
     signals: dict[int, TurbineSignals] = field(default_factory=dict)
-    excitation: dict[int, Excitation] = field(default_factory=dict)
-    truth: dict[int, SimTruth] = field(default_factory=dict)
-    commands: dict[int, OuterLoopCommand] = field(default_factory=dict)
     status: list[ControllerStatus] = field(default_factory=list)
     models: list[HammersteinModel] = field(default_factory=list)
     health: list[ValveHealth] = field(default_factory=list)
@@ -55,19 +51,15 @@ class Received:
 class GraphClient:
     """Spin a probe node in a background thread; thread-safe reads of `Received` through `lock`."""
 
-    def __init__(self, name: str = "gt_client", keep_signals: bool = True):
+    def __init__(self, name: str = "gt_client"):
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = Node(name, context=self.ctx)
         self.rx = Received()
         self.lock = threading.RLock()
-        self.keep_signals = keep_signals
         self.last_signal: TurbineSignals | None = None
         n = self.node
         n.create_subscription(TurbineSignals, "/gt/signals", self._on_signal, STREAM)
-        n.create_subscription(Excitation, "/gt/excitation", self._keyed(self.rx.excitation), STREAM)
-        n.create_subscription(SimTruth, "/gt/truth", self._keyed(self.rx.truth), STREAM)
-        n.create_subscription(OuterLoopCommand, "/gt/outer_loop", self._keyed(self.rx.commands), STREAM)
         n.create_subscription(ControllerStatus, "/gt/control/status", self._listed(self.rx.status), 100)
         n.create_subscription(HammersteinModel, "/gt/ident/hammerstein", self._listed(self.rx.models), LATCHED)
         n.create_subscription(ValveHealth, "/gt/ident/valve_health", self._listed(self.rx.health), LATCHED)
@@ -92,15 +84,7 @@ class GraphClient:
     def _on_signal(self, m: TurbineSignals) -> None:
         with self.lock:
             self.last_signal = m
-            if self.keep_signals:
-                self.rx.signals[m.sample_index] = m
-
-    def _keyed(self, store: dict):
-        def cb(m) -> None:
-            if self.keep_signals:
-                with self.lock:
-                    store[m.sample_index] = m
-        return cb
+            self.rx.signals[m.sample_index] = m
 
     def _listed(self, store: list):
         def cb(m) -> None:

@@ -1,10 +1,20 @@
 """Fixtures of the headless integration tests."""
 from __future__ import annotations
 
+import os
+import time
+
 import pytest
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+
+
+@pytest.fixture
+def own_domain(monkeypatch):
+    """A DDS domain of this test alone (100..199: outside conftest's per-pid 10..99), so graphs that other
+    test runs on this machine start can never feed this test's nodes. Request it before `probe`."""
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
 
 
 @pytest.fixture

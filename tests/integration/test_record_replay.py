@@ -9,9 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from gt_ident.archive_reader import read_bag
@@ -28,24 +25,7 @@ SIM = {"real_time_factor": 50.0, "excitation_r_e_amp_pct": 4.0, "rate_hz": 10.0,
 IDENT = {"window_length": WINDOW, "window_hop": WINDOW, "auto_baseline": True}
 
 
-@pytest.fixture(autouse=True)
-def own_domain(monkeypatch):
-    """A DDS domain of this test alone (100..199: outside conftest's per-pid 10..99), so graphs that other
-    test runs on this machine start can never feed this test's nodes."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
-
-
-@pytest.fixture
-def probe(own_domain):
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    node = Node("probe", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    yield node, ex
-    ex.shutdown()
-    node.destroy_node()
-    rclpy.shutdown(context=ctx)
+pytestmark = pytest.mark.usefixtures("own_domain")
 
 
 def _graph(*nodes: NodeSpec) -> Graph:

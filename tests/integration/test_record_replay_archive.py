@@ -4,7 +4,6 @@ node, and identified by the installed ``gt-ssi`` executable from two segments wh
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import time
 
@@ -52,11 +51,7 @@ def test_an_hour_at_10_hz_is_recorded_without_loss(tmp_path):
     assert not any("stale" in n for n in c.notes)                           # closed cleanly: metadata is current
 
 
-@pytest.fixture(autouse=True)
-def own_domain(monkeypatch):
-    """A DDS domain of this test alone (100..199: outside conftest's per-pid 10..99), so graphs that other
-    test runs on this machine start can never feed this test's nodes."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
+pytestmark = pytest.mark.usefixtures("own_domain")
 
 
 @pytest.fixture
