@@ -18,10 +18,10 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "ident_node = gt_ident.node:main",
-            "recorder = gt_ident.recorder:main",
-            "player = gt_ident.player:main",
-            "gt-ssi = gt_ident.ssi_cli:main",
+            "ident_node = gt_ident.online.node:main",
+            "recorder = gt_ident.bag.recorder:main",
+            "player = gt_ident.bag.player:main",
+            "gt-ssi = gt_ident.subspace.cli:main",
         ],
     },
 )

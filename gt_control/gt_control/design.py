@@ -1,7 +1,7 @@
 """Outer-loop design pipeline of 5.3: nominal H2 controller K_p + output scaling sigma(Omega_bar).
 
 Input is the family of identified generalized plants G_ell with their operating-point data (5.2)-(5.5)
-(from gt_ident.cobra, or synthetic ones in tests); output is the SIMO controller y1 = N_GP -> [fuel,
+(from gt_ident.cobra.estimate, or synthetic ones in tests); output is the SIMO controller y1 = N_GP -> [fuel,
 VIGV] on the scaled signals and the load schedule the runtime uses.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ class OperatingPoint:
 
     @classmethod
     def from_identified(cls, gp) -> "OperatingPoint":
-        """Adapter for gt_ident.generalized_plant.GeneralizedPlant (duck-typed: ``system``,
+        """Adapter for gt_ident.cobra.generalized_plant.GeneralizedPlant (duck-typed: ``system``,
         ``partition`` (n_w, n_u, n_z, n_y), ``scaling`` (omega_bar, y_bar, W_y, W_u), ``stable``).
 
         The mean u_bar of the additive excitation is not used: the outer-loop command is additive and

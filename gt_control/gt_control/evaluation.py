@@ -17,8 +17,8 @@ always judged on a noise-free run) and whether the supervisor stayed ACTIVE; and
 plants G_ell of the same family, ||T_{z_i w}||_inf and unit-step peaks per channel (closed_loop.py) and
 the full ||T_zw||_inf of (5.29) (scaling.SigmaResult).
 
-The plant family comes from the real COBRA identification (gt_ident.cobra_experiment /
-gt_ident.cobra_family, order 6, strictly proper) on gt_sim's 5.4 experiment, imported lazily: this module
+The plant family comes from the real COBRA identification (gt_ident.cobra.experiment /
+gt_ident.cobra.family, order 6, strictly proper) on gt_sim's 5.4 experiment, imported lazily: this module
 imports neither gt_sim nor gt_ident at import time and never rclpy.
 """
 from __future__ import annotations
@@ -48,8 +48,8 @@ CASES: tuple[str, ...] = ("existing", "nominal", "scaled")
 # ------------------------------------------------------------------------------ identification + design
 def identify_points(seed: int = 0, order: int = 6) -> list[OperatingPoint]:
     """COBRA family (order ``order``, feedthrough=False) from gt_sim's 5.4 experiment, as OperatingPoints."""
-    from gt_ident.cobra_experiment import family_signals
-    from gt_ident.cobra_family import IdentSettings, identify_family
+    from gt_ident.cobra.experiment import family_signals
+    from gt_ident.cobra.family import IdentSettings, identify_family
     fam = identify_family(family_signals(seed=seed), IdentSettings(order=order, feedthrough=False))
     return [OperatingPoint.from_identified(g) for g in fam]
 

@@ -1,4 +1,4 @@
-# gt_ident player parameters (gt_ident/gt_ident/player.py).
+# gt_ident player parameters (gt_ident/gt_ident/bag/player.py).
 /**:
   ros__parameters:
     bag: ""                        # bag folder or .mcap file (required)

@@ -1,4 +1,4 @@
-# gt_ident recorder parameters (gt_ident/gt_ident/recorder.py).
+# gt_ident recorder parameters (gt_ident/gt_ident/bag/recorder.py).
 /**:
   ros__parameters:
     output: "bags/gt_run"          # bag folder; must not exist (or be empty)

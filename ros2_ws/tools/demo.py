@@ -221,7 +221,7 @@ def stage_control(run: Path, res: Results, family: Path) -> None:
 
 def stage_bags(run: Path, res: Results) -> None:
     say("stage 5: the recorded bags, read back")
-    from gt_ident.archive_reader import read_bag
+    from gt_ident.bag.reader import read_bag
 
     rows = []
     for bag in sorted((run / "bags").iterdir()):
@@ -259,8 +259,8 @@ def stage_offline_figures(run: Path, res: Results) -> None:
 
     res.pngs += [Path(p) for p in sim_report(rep / "sim")]
     res.pngs += _hammerstein_figures(rep / "hammerstein")
-    from gt_ident.cobra_experiment import family_signals
-    from gt_ident.cobra_report import write_report as cobra_report
+    from gt_ident.cobra.experiment import family_signals
+    from gt_ident.cobra.report import write_report as cobra_report
 
     res.pngs += [Path(p) for p in cobra_report(family_signals(seed=0), rep / "cobra", orders=(6,))]
     from gt_control.evaluation import evaluate
@@ -277,10 +277,10 @@ def stage_offline_figures(run: Path, res: Results) -> None:
 
 def _hammerstein_figures(folder: Path) -> list[Path]:
     """Figs 3.5-3.9 on gt_sim records (70 %, chapter-3 excitation, 10 Hz, N = 8192): healthy and (3.38)."""
-    from gt_ident.hammerstein import ClosedLoopData, known_loop_from_tf
-    from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein
-    from gt_ident.hammerstein_report import write_hammerstein_report
-    from gt_ident.valve_health import compare, make_baseline, true_delta_psi
+    from gt_ident.hammerstein.model import ClosedLoopData, known_loop_from_tf
+    from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein
+    from gt_ident.hammerstein.report import write_hammerstein_report
+    from gt_ident.hammerstein.valve_health import compare, make_baseline, true_delta_psi
     from gt_sim import controllers, valve
     from gt_sim.excitation import CHAPTER3
     from gt_sim.simulator import SimConfig, simulate

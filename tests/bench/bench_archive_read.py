@@ -3,7 +3,7 @@
     python tests/bench/bench_archive_read.py      (from the repo root; no ROS needed)
 
 Writes a bag of ``N_MSG`` TurbineSignals messages (10 Hz, noisy values, zstd chunks of 64 KiB, split into
-files of 16 MiB; serialized with rosbags), then reads it with `gt_ident.archive_reader.read_bag` (parse,
+files of 16 MiB; serialized with rosbags), then reads it with `gt_ident.bag.reader.read_bag` (parse,
 decompress, CRC check, CDR decode of every numeric field, sort, gap split) and, for comparison, with the
 mcap library's reader + rosbags' CDR deserializer.  Last stdout line, one JSON object:
 ``samples_per_s`` (numeric values decoded per wall second: messages x numeric fields; goal >= 1e6),
@@ -28,8 +28,8 @@ for p in (ROOT / "gt_ident", ROOT / "gt_sim"):
 import numpy as np  # noqa: E402
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: E402
 
-from gt_ident.archive_reader import read_bag  # noqa: E402
-from gt_ident.bag_format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition  # noqa: E402
+from gt_ident.bag.reader import read_bag  # noqa: E402
+from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition  # noqa: E402
 
 N_MSG = 300_000
 SIG = "gt_interfaces/msg/TurbineSignals"

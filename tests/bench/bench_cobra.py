@@ -23,14 +23,14 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
 
 import numpy as np  # noqa: E402
 
-from gt_ident.cobra import cobra  # noqa: E402
-from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals  # noqa: E402
-from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
+from gt_ident.cobra.estimate import cobra  # noqa: E402
+from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals  # noqa: E402
+from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
                                    identify_generalized_plant, informative_lag, lag_window_study,
                                    make_scaling,
                                    open_loop_comparison, peak_spread, sensitivity_spread,
                                    step_w_to_z)
-from gt_ident.generalized_plant import ScalingSchedule  # noqa: E402
+from gt_ident.cobra.generalized_plant import ScalingSchedule  # noqa: E402
 
 
 def _median_time(fn, repeats: int) -> float:
@@ -103,8 +103,8 @@ def _linearisation_bias(sig) -> dict:
     import dataclasses
 
     import control
-    from gt_ident.cobra_family import truth_error
-    from gt_ident.ssi import identify
+    from gt_ident.cobra.family import truth_error
+    from gt_ident.subspace.ssi import identify
     from gt_sim.linearize import linearize
     from gt_sim.simulator import SimConfig
 
@@ -135,9 +135,9 @@ def _linearisation_bias(sig) -> dict:
 def _synthetic_bias() -> dict:
     """Exact-truth comparison on the synthetic closed loop: relative frequency-response error of COBRA
     and MOESP (same data, eta exogenous; and eta measured with 50 % noise, xi = true excitation)."""
-    from gt_ident.cobra_synthetic import default_loop, simulate_loop
-    from gt_ident.generalized_plant import freq_response
-    from gt_ident.ssi import identify
+    from gt_ident.cobra.synthetic import default_loop, simulate_loop
+    from gt_ident.cobra.generalized_plant import freq_response
+    from gt_ident.subspace.ssi import identify
 
     loop = default_loop()
     truth = loop.generalized_plant()

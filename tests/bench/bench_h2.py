@@ -48,8 +48,8 @@ def timed_design(pts, n: int = 5):
 
 
 def identified_points():
-    from gt_ident.cobra_experiment import family_signals
-    from gt_ident.cobra_family import IdentSettings, identify_family
+    from gt_ident.cobra.experiment import family_signals
+    from gt_ident.cobra.family import IdentSettings, identify_family
     fam = identify_family(family_signals(seed=0), IdentSettings(order=6, feedthrough=False))
     return [OperatingPoint.from_identified(g) for g in fam]
 

@@ -26,8 +26,8 @@ from gt_sim.excitation import CHAPTER3  # noqa: E402
 from gt_sim.simulator import SimConfig  # noqa: E402
 from gt_sim.simulator import simulate as sim_run  # noqa: E402
 
-from gt_ident.hammerstein import ClosedLoopData, known_loop_from_tf, simulate, simulate_reference  # noqa: E402
-from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein  # noqa: E402
+from gt_ident.hammerstein.model import ClosedLoopData, known_loop_from_tf, simulate, simulate_reference  # noqa: E402
+from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein  # noqa: E402
 
 N = 8192
 REPEATS = 7

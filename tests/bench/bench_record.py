@@ -5,7 +5,7 @@
 A publisher in this process sends the five per-sample /gt topics (signals, excitation, truth, outer_loop,
 control/status, the same types and QoS as the live graph, noisy values) at k x 10 Hz, plus /diagnostics
 at 1 Hz, for ``SECONDS`` wall seconds; the recorder runs as its own process (project launcher, as in the
-graph) and is stopped with SIGINT; the bag is read back with `gt_ident.archive_reader` and every
+graph) and is stopped with SIGINT; the bag is read back with `gt_ident.bag.reader` and every
 (topic, sample_index) is checked.  k goes up until a message is lost or the publisher cannot hold the
 rate.  Last stdout line, one JSON object: ``max_lossless_rate_x`` (largest k with zero loss; goal >= 50),
 ``bytes_per_msg`` (bag bytes / messages at that k, zstd chunks), per-k details.
@@ -33,7 +33,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from gt_ident.archive_reader import read_bag  # noqa: E402
+from gt_ident.bag.reader import read_bag  # noqa: E402
 from gt_interfaces.msg import ControllerStatus, Excitation, OuterLoopCommand, SimTruth, TurbineSignals  # noqa: E402
 from launcher import Graph, NodeSpec  # noqa: E402
 from rosharness import launch_graph  # noqa: E402

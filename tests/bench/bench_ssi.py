@@ -2,7 +2,7 @@
 """bench_ssi: segmented subspace identification against peers (issue 9).
 
 (a) One segment, N = 1e4, 1e5, 1e6, n_u = 3, n_y = 2, n = 4, ℓ = 10 (rows), on the same data in the same
-    run: ours (``gt_ident.ssi.identify``, MOESP), SIPPY (``sippy_unipi``, N4SID and MOESP), ``nfoursid``,
+    run: ours (``gt_ident.subspace.ssi.identify``, MOESP), SIPPY (``sippy_unipi``, N4SID and MOESP), ``nfoursid``,
     and SLICOT through octave-control's ``n4sid``.  Peers run in subprocesses with a wall-clock timeout
     (``--peer-timeout``, default 90 s per run, to keep the whole benchmark near 10 minutes on 2 cores); a
     peer that fails or times out is recorded as such and counts as slower (its speed-up is then a lower
@@ -138,7 +138,7 @@ def make_data(sys_, n: int, rng: np.random.Generator, clean: bool = False):
 
 def val_error(sys_mats, uv: np.ndarray, yv: np.ndarray) -> float:
     import control
-    from gt_ident.sysinvariants import prediction_error
+    from gt_ident.subspace.invariants import prediction_error
     a, b, c, d = sys_mats
     rms = prediction_error(control.ss(a, b, c, d, 1.0), uv, yv)[0]
     return float(np.sqrt(np.mean(rms ** 2)))
@@ -146,7 +146,7 @@ def val_error(sys_mats, uv: np.ndarray, yv: np.ndarray) -> float:
 
 # ------------------------------------------------------------------------------------------------- ours/floor
 def run_ours(u: np.ndarray, y: np.ndarray, repeats: int) -> tuple[float, tuple]:
-    from gt_ident.ssi import identify
+    from gt_ident.subspace.ssi import identify
     best, res = np.inf, None
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -310,7 +310,7 @@ def main() -> None:
         peer_child(args.peer, args.data, args.out)
         return
 
-    from gt_ident.ssi_segments import identify_segments
+    from gt_ident.subspace.segments import identify_segments
     sizes = [int(s) for s in args.sizes.split(",") if s]
     seg_counts = [int(s) for s in args.segments.split(",") if s]
     versions: dict[str, str] = {}

@@ -26,9 +26,9 @@ from gt_sim.excitation import CHAPTER3  # noqa: E402
 from gt_sim.simulator import SimConfig  # noqa: E402
 from gt_sim.simulator import simulate as sim_run  # noqa: E402
 
-from gt_ident.hammerstein import ClosedLoopData, IdentificationError, known_loop_from_tf  # noqa: E402
-from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein  # noqa: E402
-from gt_ident.valve_health import DEFAULT_TAU, compare, make_baseline, true_delta_psi  # noqa: E402
+from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, known_loop_from_tf  # noqa: E402
+from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein  # noqa: E402
+from gt_ident.hammerstein.valve_health import DEFAULT_TAU, compare, make_baseline, true_delta_psi  # noqa: E402
 
 N = 8192
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)

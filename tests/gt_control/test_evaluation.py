@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("gt_sim.simulator")
-pytest.importorskip("gt_ident.cobra_family")
+pytest.importorskip("gt_ident.cobra.family")
 
 from gt_control import evaluation as ev_mod  # noqa: E402
 from gt_control.closed_loop import summarize  # noqa: E402

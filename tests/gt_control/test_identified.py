@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-cobra_experiment = pytest.importorskip("gt_ident.cobra_experiment")
-cobra_family = pytest.importorskip("gt_ident.cobra_family")
+cobra_experiment = pytest.importorskip("gt_ident.cobra.experiment")
+cobra_family = pytest.importorskip("gt_ident.cobra.family")
 
 from gt_control.control_report import evaluate_design  # noqa: E402
 from gt_control.closed_loop import summarize  # noqa: E402

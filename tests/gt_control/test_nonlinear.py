@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("gt_sim.simulator")
-pytest.importorskip("gt_ident.cobra_family")
+pytest.importorskip("gt_ident.cobra.family")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import nonlinear_runs as nl  # noqa: E402
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 import control
 import numpy as np
 
-from gt_ident.sysinvariants import simulate
+from gt_ident.subspace.invariants import simulate
 
 A451 = np.array([[0.9, 0.2], [0.0, 0.8]])
 B451 = np.array([[1.0], [1.0]])

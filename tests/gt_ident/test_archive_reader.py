@@ -9,9 +9,9 @@ import pytest
 import yaml
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from gt_ident.archive_reader import (BagError, CorruptBagError, UnknownTypeError, parse_schema, read_bag,
+from gt_ident.bag.reader import (BagError, CorruptBagError, UnknownTypeError, parse_schema, read_bag,
                                      scan_bag)
-from gt_ident.bag_format import DEFAULT_QOS, LATCHED, BagWriter, TopicSpec, message_definition
+from gt_ident.bag.format import DEFAULT_QOS, LATCHED, BagWriter, TopicSpec, message_definition
 
 ROOT = Path(__file__).resolve().parents[2]
 MSG = ROOT / "gt_interfaces" / "msg"

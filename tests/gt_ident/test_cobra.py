@@ -4,10 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_ident.cobra import (CobraError, cobra, covariance_hankel, cross_covariance, fit_percent,
+from gt_ident.cobra.estimate import (CobraError, cobra, covariance_hankel, cross_covariance, fit_percent,
                             validation_fit)
-from gt_ident.cobra_synthetic import default_loop, simulate_loop
-from gt_ident.generalized_plant import freq_response
+from gt_ident.cobra.synthetic import default_loop, simulate_loop
+from gt_ident.cobra.generalized_plant import freq_response
 
 OMEGA = np.linspace(1e-3, np.pi, 200)
 
@@ -164,7 +164,7 @@ def test_bias_against_open_loop_subspace_on_same_closed_loop_data(loop):
     the exact G0.  Measured (N=1500, 6 seeds, noise 0.02): COBRA 0.087, MOESP 0.065, N4SID 0.064; at
     N=30000: COBRA 0.018, MOESP 0.026, i.e. no systematic bias for either (PO-MOESP's past-output instruments are also valid
     here because eta is not fed back); COBRA's finite-sample error is somewhat larger."""
-    from gt_ident.ssi import identify
+    from gt_ident.subspace.ssi import identify
 
     truth = loop.generalized_plant()
     errs = {"cobra": [], "moesp": [], "n4sid": []}
@@ -187,7 +187,7 @@ def test_instrument_removes_bias_of_noisy_measured_inputs(loop):
     power / actuator commands, noise std 50 % of the excitation) while xi is the known injected
     excitation.  COBRA with xi is consistent; MOESP on (eta_measured, nu) is biased (errors in
     variables).  Measured at N=30000: COBRA 0.053, MOESP 0.21 relative frequency-response error."""
-    from gt_ident.ssi import identify
+    from gt_ident.subspace.ssi import identify
 
     truth = loop.generalized_plant()
     eta, nu = simulate_loop(loop, 30000, seed=1, meas_noise=0.01, proc_noise=0.01)

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_ident.cobra import CobraError
-from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,
+from gt_ident.cobra.estimate import CobraError
+from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,
                                    identify_generalized_plant, peak_spread, sensitivity_spread,
                                    step_w_to_z)
-from gt_ident.cobra_synthetic import default_loop, simulate_loop
-from gt_ident.generalized_plant import PhysicalSignals, ScalingSchedule
+from gt_ident.cobra.synthetic import default_loop, simulate_loop
+from gt_ident.cobra.generalized_plant import PhysicalSignals, ScalingSchedule
 
 LOADS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
 Y_OP = np.array([100.0, 900.0, 1000.0])

@@ -14,12 +14,12 @@ try:
 except ImportError as exc:  # pragma: no cover - only when the simulator package is missing
     pytest.skip(f"gt_sim not importable: {exc}", allow_module_level=True)
 
-from gt_ident.cobra import CobraError
-from gt_ident.cobra_experiment import FAMILY_LOADS, family_signals
-from gt_ident.cobra_family import (IdentSettings, eigenvalue_table, identify_family,
+from gt_ident.cobra.estimate import CobraError
+from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals
+from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,
                                    identify_generalized_plant, lag_window_study, peak_spread,
                                    sensitivity_spread, step_w_to_z)
-from gt_ident.generalized_plant import GeneralizedPlantError, ScalingSchedule, signals_from_record
+from gt_ident.cobra.generalized_plant import GeneralizedPlantError, ScalingSchedule, signals_from_record
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +115,7 @@ def test_partition_and_message_fields(family):
 
 def test_informative_lag_inside_the_100_window(signals):
     """Fig. 5.3 reading: the cross-covariance reaches the noise floor well inside |tau| = 100."""
-    from gt_ident.cobra_family import informative_lag
+    from gt_ident.cobra.family import informative_lag
 
     lags = [informative_lag(s) for s in signals.values()]
     assert all(10 <= t < 100 for t in lags), lags
@@ -155,9 +155,9 @@ def test_nan_and_short_records_rejected():
 
 
 def test_cobra_against_open_loop_subspace_on_gt_sim(signals):
-    """Same closed-loop turbine data: COBRA vs MOESP / N4SID (gt_ident.ssi) on (eta, nu), n = 6,
+    """Same closed-loop turbine data: COBRA vs MOESP / N4SID (gt_ident.subspace.ssi) on (eta, nu), n = 6,
     validation fit of z.  Measured (seed 0): COBRA mean z fit ~92/82 %, MOESP ~91/81 %."""
-    from gt_ident.cobra_family import open_loop_comparison
+    from gt_ident.cobra.family import open_loop_comparison
 
     for method in ("moesp", "n4sid"):
         rows = [open_loop_comparison(signals[L], IdentSettings(order=6), method) for L in (0.9, 0.6, 0.4)]
@@ -168,7 +168,7 @@ def test_cobra_against_open_loop_subspace_on_gt_sim(signals):
 
 
 def test_report_writes_figures_and_table(signals, tmp_path):
-    from gt_ident.cobra_report import write_report
+    from gt_ident.cobra.report import write_report
 
     paths = write_report(signals, tmp_path)
     names = {p.name for p in paths}
@@ -200,8 +200,8 @@ def test_bias_against_the_simulator_linearisation(signals):
     (0.09-0.22 on speed); the +-400 window is not better (mean 0.222 vs 0.215)."""
     import dataclasses
 
-    from gt_ident.cobra_family import make_scaling, truth_error
-    from gt_ident.ssi import identify
+    from gt_ident.cobra.family import make_scaling, truth_error
+    from gt_ident.subspace.ssi import identify
 
     e100, e400, e_mo = [], [], []
     for load in (0.9, 0.6, 0.4):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.signal import lfilter
 
-from gt_ident.frf import SpectralError, coherence, frf, model_response
+from gt_ident.hammerstein.frf import SpectralError, coherence, frf, model_response
 
 DT = 0.1
 NUM = [0.0, 0.2, 0.1]  # q^-1 (0.2 + 0.1 q^-1)

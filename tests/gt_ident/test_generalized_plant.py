@@ -7,7 +7,7 @@ import control
 import numpy as np
 import pytest
 
-from gt_ident.generalized_plant import (GeneralizedPlant, GeneralizedPlantError, OperatingPointScaling,
+from gt_ident.cobra.generalized_plant import (GeneralizedPlant, GeneralizedPlantError, OperatingPointScaling,
                                         Partition, ScalingSchedule, freq_response,
                                         normalise_output_gains, per_unit_scaling, row_peak_gains,
                                         signals_from_record)

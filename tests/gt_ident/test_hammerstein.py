@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_ident.hammerstein import (
+from gt_ident.hammerstein.model import (
     ClosedLoopData,
     HammersteinModel,
     IdentificationError,
@@ -22,10 +22,10 @@ from gt_ident.hammerstein import (
     simulate,
     simulate_reference,
 )
-from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein, gain_normalized
-from gt_ident.model_reduction import reduce_candidates, reduce_plant, reduced_poles, spa_poles
-from gt_ident.oe_init import decompose
-from gt_ident.rbf import GridError, RBFBasis, make_grid
+from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein, gain_normalized
+from gt_ident.hammerstein.reduction import reduce_candidates, reduce_plant, reduced_poles, spa_poles
+from gt_ident.hammerstein.init import decompose
+from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 
 DT = 0.1
 U_BAR = 50.0
@@ -190,7 +190,7 @@ def test_fast_basis_equals_direct_formula(truth):
 def test_fir_equals_lfilter():
     from scipy.signal import lfilter
 
-    from gt_ident.hammerstein import fir
+    from gt_ident.hammerstein.model import fir
 
     x = np.random.default_rng(1).normal(size=(300, 4))
     b = [0.0, 0.5, -0.2, 0.1]
@@ -218,7 +218,7 @@ def test_rank_one_decomposition_recovers_product(truth):
 def test_constrained_least_squares_is_exact_on_noise_free_data(truth):
     from scipy.linalg import null_space
 
-    from gt_ident.oe_init import least_squares_theta
+    from gt_ident.hammerstein.init import least_squares_theta
 
     d = generate(truth, 1500, seed=8, noise=0.0)
     R = truth.basis.rho(f0(d.u))

@@ -13,10 +13,10 @@ from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig
 from gt_sim.simulator import simulate as sim_run
 
-from gt_ident.hammerstein import ClosedLoopData, cost, known_loop_from_tf, predict
-from gt_ident.hammerstein_fit import HammersteinConfig, fit_hammerstein
-from gt_ident.hammerstein_report import write_hammerstein_report
-from gt_ident.valve_health import compare, make_baseline, true_delta_psi
+from gt_ident.hammerstein.model import ClosedLoopData, cost, known_loop_from_tf, predict
+from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein
+from gt_ident.hammerstein.report import write_hammerstein_report
+from gt_ident.hammerstein.valve_health import compare, make_baseline, true_delta_psi
 
 N = 8192
 LOAD = 0.7

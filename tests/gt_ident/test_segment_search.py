@@ -10,10 +10,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, two_sine_segments  # noqa: E402
 
-from gt_ident.hankel import min_samples  # noqa: E402
-from gt_ident.segment_search import search_segments  # noqa: E402
-from gt_ident.ssi_segments import identify_segments  # noqa: E402
-from gt_ident.sysinvariants import compare_systems, simulate  # noqa: E402
+from gt_ident.subspace.hankel import min_samples  # noqa: E402
+from gt_ident.subspace.search import search_segments  # noqa: E402
+from gt_ident.subspace.segments import identify_segments  # noqa: E402
+from gt_ident.subspace.invariants import compare_systems, simulate  # noqa: E402
 
 
 def _archive():

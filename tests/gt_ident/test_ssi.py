@@ -11,11 +11,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, random_mimo  # noqa: E402
 
-from gt_ident.hankel import (block_hankel, hankel_gram, hankel_r, min_samples, segment_layout,  # noqa: E402
+from gt_ident.subspace.hankel import (block_hankel, hankel_gram, hankel_r, min_samples, segment_layout,  # noqa: E402
                              stacked_order)
-from gt_ident.identifiability import IdentifiabilityError  # noqa: E402
-from gt_ident.ssi import METHODS, identify  # noqa: E402
-from gt_ident.sysinvariants import compare_systems, markov_parameters, poles, simulate  # noqa: E402
+from gt_ident.subspace.identifiability import IdentifiabilityError  # noqa: E402
+from gt_ident.subspace.ssi import METHODS, identify  # noqa: E402
+from gt_ident.subspace.invariants import compare_systems, markov_parameters, poles, simulate  # noqa: E402
 
 
 def test_block_hankel_layout_and_grams():

@@ -11,10 +11,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import noisy_segments, random_mimo  # noqa: E402
 
-from gt_ident.ssi import identify  # noqa: E402
-from gt_ident.ssi_report import write_ssi_report  # noqa: E402
-from gt_ident.ssi_segments import identify_segments  # noqa: E402
-from gt_ident.sysinvariants import (compare_systems, frequency_response, markov_parameters, poles,  # noqa: E402
+from gt_ident.subspace.ssi import identify  # noqa: E402
+from gt_ident.subspace.report import write_ssi_report  # noqa: E402
+from gt_ident.subspace.segments import identify_segments  # noqa: E402
+from gt_ident.subspace.invariants import (compare_systems, frequency_response, markov_parameters, poles,  # noqa: E402
                                     similarity_transform, simulate)
 
 

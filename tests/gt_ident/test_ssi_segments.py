@@ -10,11 +10,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, noisy_segments, random_mimo, two_sine_segments  # noqa: E402
 
-from gt_ident.identifiability import IdentifiabilityError  # noqa: E402
-from gt_ident.ssi import identify  # noqa: E402
-from gt_ident.ssi_segments import (Segment, identify_batches, identify_record, identify_segments,  # noqa: E402
+from gt_ident.subspace.identifiability import IdentifiabilityError  # noqa: E402
+from gt_ident.subspace.ssi import identify  # noqa: E402
+from gt_ident.subspace.segments import (Segment, identify_batches, identify_record, identify_segments,  # noqa: E402
                                    split_record)
-from gt_ident.sysinvariants import compare_systems, prediction_error, similarity_transform, simulate  # noqa: E402
+from gt_ident.subspace.invariants import compare_systems, prediction_error, similarity_transform, simulate  # noqa: E402
 
 
 def test_451_two_segments_fail_alone_pass_together():

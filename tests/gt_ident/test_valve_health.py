@@ -6,9 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from gt_ident.hammerstein import HammersteinModel, IdentificationError
-from gt_ident.rbf import make_grid
-from gt_ident.valve_health import (
+from gt_ident.hammerstein.model import HammersteinModel, IdentificationError
+from gt_ident.hammerstein.rbf import make_grid
+from gt_ident.hammerstein.valve_health import (
     DEFAULT_TAU,
     ValveBaseline,
     compare,

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from gt_ident.archive_reader import read_bag
+from gt_ident.bag.reader import read_bag
 from gt_interfaces.msg import HammersteinModel, TurbineSignals, ValveHealth
 from launcher import Graph, NodeSpec
 from rosharness import launch_graph, spin_until, wait_until
@@ -119,7 +119,7 @@ def test_player_filters_time_and_topics_drives_clock_and_keeps_latched_qos(probe
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
 
-    from gt_ident.bag_format import DEFAULT_QOS, LATCHED as LATCHED_REC, BagWriter, TopicSpec
+    from gt_ident.bag.format import DEFAULT_QOS, LATCHED as LATCHED_REC, BagWriter, TopicSpec
     from gt_interfaces.msg import Excitation
 
     node, ex = probe
@@ -160,9 +160,9 @@ def test_player_filters_time_and_topics_drives_clock_and_keeps_latched_qos(probe
 
 
 def test_qos_mapping_between_recorded_and_replayed_profiles():
-    from gt_ident.bag_format import DEFAULT_QOS, LATCHED as LATCHED_REC, QosProfile
-    from gt_ident.player import publisher_qos
-    from gt_ident.recorder import offered_qos, subscription_qos
+    from gt_ident.bag.format import DEFAULT_QOS, LATCHED as LATCHED_REC, QosProfile
+    from gt_ident.bag.player import publisher_qos
+    from gt_ident.bag.recorder import offered_qos, subscription_qos
 
     # what DDS discovery reports of a publisher: no history / depth
     discovered = QosProfile(history="unknown", depth=0, reliability="reliable", durability="transient_local")

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from gt_ident.archive_reader import read_bag
+from gt_ident.bag.reader import read_bag
 from gt_interfaces.msg import TurbineSignals
 from gt_sim.archive import generate_fleet
 from launcher import Graph, NodeSpec

@@ -1,4 +1,4 @@
-"""gt_ident recorder node: records topics to a rosbag2-compatible MCAP bag (`gt_ident.bag_format`).
+"""gt_ident recorder node: records topics to a rosbag2-compatible MCAP bag (`gt_ident.bag.format`).
 
 Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topic and ``/diagnostics``,
 or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the serialized CDR
@@ -34,7 +34,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from .bag_format import BagWriter, QosProfile, TopicSpec
+from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$"
 DRAIN_MAX = 256          # messages taken per callback directly from the subscription

@@ -1,6 +1,6 @@
 """Archive reader (core, no rclpy): rosbag2 MCAP bags -> time-stamped arrays per signal, split at gaps.
 
-Reads bags written by `gt_ident.recorder` / `bag_format.BagWriter` and any rosbag2 MCAP bag (profile
+Reads bags written by `gt_ident.bag.recorder` / `bag_format.BagWriter` and any rosbag2 MCAP bag (profile
 ``ros2``, ``ros2msg`` schemas, ``cdr`` messages, chunks uncompressed / zstd / lz4).  It parses the MCAP
 records itself, front to back, without the summary section, so it recovers:
 
@@ -42,7 +42,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 import yaml
 
-from .bag_format import QosProfile, SPLIT_FILE_RE, parse_qos_profiles
+from gt_ident.bag.format import QosProfile, SPLIT_FILE_RE, parse_qos_profiles
 
 __all__ = ["BagError", "UnknownTypeError", "CorruptBagError", "Loss", "TopicInfo", "RawMessage", "SignalStream",
            "BagContents", "MessageType", "parse_schema", "scan_bag", "iter_messages", "read_bag", "bag_files"]

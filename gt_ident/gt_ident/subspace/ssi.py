@@ -34,11 +34,11 @@ from dataclasses import dataclass, field
 import control
 import numpy as np
 
-from gt_ident.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
+from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
                              stacked_order)
-from gt_ident.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
+from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                       singular_values_from_gram, singular_values_from_r)
-from gt_ident.ssi_regression import modal_basis, regression_stats, solve_regression
+from gt_ident.subspace.regression import modal_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
            "identify_stacked", "merge_subspace_stats", "subspace_rank_test", "subspace_stats",
@@ -110,7 +110,7 @@ def validate_signals(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
         if bad.any():
             t = int(np.argwhere(bad)[0, 0])
             raise ValueError(f"{name} contains NaN/Inf (first at sample {t}); split the record at missing "
-                             "samples (gt_ident.ssi_segments.split_record) instead of passing them")
+                             "samples (gt_ident.subspace.segments.split_record) instead of passing them")
     return u, y
 
 

@@ -33,11 +33,11 @@ from typing import Sequence
 
 import numpy as np
 
-from .archive_reader import BagError, read_bag
-from .identifiability import IdentifiabilityError, RankTest
-from .segment_search import SearchResult, search_segments
-from .ssi import SSIResult, identify
-from .ssi_segments import Segment, identify_segments
+from gt_ident.bag.reader import BagError, read_bag
+from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest
+from gt_ident.subspace.search import SearchResult, search_segments
+from gt_ident.subspace.ssi import SSIResult, identify
+from gt_ident.subspace.segments import Segment, identify_segments
 
 __all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
 
@@ -291,7 +291,7 @@ def plot_timeline(folder: Path, rec: UnitRecord, res: UnitResult, filename: str 
 
 def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> list[Path]:
     """model.json and the figures (timeline always; Figs. 4.4-4.6 when a model was identified)."""
-    from .ssi_report import plot_magnitudes, plot_predictions, plot_rank_tests
+    from gt_ident.subspace.report import plot_magnitudes, plot_predictions, plot_rank_tests
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

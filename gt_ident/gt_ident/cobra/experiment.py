@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .generalized_plant import PhysicalSignals, signals_from_record
+from gt_ident.cobra.generalized_plant import PhysicalSignals, signals_from_record
 
 FAMILY_LOADS: tuple[float, ...] = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
 

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .frf import coherence, frf, model_response
-from .hammerstein import ClosedLoopData, KnownLoop, init_length, predict
-from .hammerstein_fit import HammersteinFit
-from .valve_health import ValveBaseline, ValveHealth, scaled_delta
+from gt_ident.hammerstein.frf import coherence, frf, model_response
+from gt_ident.hammerstein.model import ClosedLoopData, KnownLoop, init_length, predict
+from gt_ident.hammerstein.fit import HammersteinFit
+from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, scaled_delta
 
 
 def _plt():

@@ -33,10 +33,10 @@ from std_srvs.srv import Trigger
 
 from gt_interfaces.msg import Excitation, GeneralizedPlant, HammersteinModel, TurbineSignals, ValveHealth
 
-from .fit_worker import FitWorker
-from .hammerstein import IdentificationError, known_loop_from_tf
-from .hammerstein_fit import HammersteinConfig
-from .online import (
+from gt_ident.online.worker import FitWorker
+from gt_ident.hammerstein.model import IdentificationError, known_loop_from_tf
+from gt_ident.hammerstein.fit import HammersteinConfig
+from gt_ident.online.pipeline import (
     COBRA_EXCITATION_COLUMNS,
     COBRA_SIGNAL_COLUMNS,
     EXCITATION_COLUMNS,
@@ -48,8 +48,8 @@ from .online import (
     load_bin,
     refit,
 )
-from .valve_health import ValveBaseline
-from .windows import Window, WindowBuffer
+from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.online.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -265,7 +265,7 @@ class IdentNode(Node):
             self._publish_result(result)
 
     def _fit_plant(self, w: Window, dt: float) -> None:
-        from .cobra_family import IdentSettings
+        from gt_ident.cobra.family import IdentSettings
 
         log = self.get_logger()
         bin_ = load_bin(float(np.mean(w["load_fraction"])), float(self.get_parameter("cobra_bin_width").value))

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as ssig
 
-from gt_ident.identifiability import IdentifiabilityError
+from gt_ident.subspace.identifiability import IdentifiabilityError
 
 __all__ = ["ModalBasis", "RegressionSolution", "RegressionStats", "merge_regression_stats",
            "modal_basis", "regression_stats", "solve_regression"]

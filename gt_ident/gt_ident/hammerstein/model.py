@@ -31,7 +31,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg.lapack import dtbtrs
 
-from .rbf import RBFBasis
+from gt_ident.hammerstein.rbf import RBFBasis
 
 ArrayFn = Callable[[np.ndarray], np.ndarray]
 

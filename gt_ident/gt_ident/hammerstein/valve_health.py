@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.signal import lfilter
 
-from .hammerstein import HammersteinModel, IdentificationError
+from gt_ident.hammerstein.model import HammersteinModel, IdentificationError
 
 DEFAULT_TAU = 0.02
 

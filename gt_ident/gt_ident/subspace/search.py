@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gt_ident.hankel import min_samples, segment_layout
-from gt_ident.identifiability import DEFAULT_RTOL, RankTest
-from gt_ident.ssi import SubspaceStats, merge_subspace_stats, subspace_rank_test, subspace_stats
-from gt_ident.ssi_segments import Segment, split_record
+from gt_ident.subspace.hankel import min_samples, segment_layout
+from gt_ident.subspace.identifiability import DEFAULT_RTOL, RankTest
+from gt_ident.subspace.ssi import SubspaceStats, merge_subspace_stats, subspace_rank_test, subspace_stats
+from gt_ident.subspace.segments import Segment, split_record
 
 __all__ = ["Candidate", "SearchResult", "search_segments"]
 

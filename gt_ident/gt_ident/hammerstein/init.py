@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .hammerstein import IdentificationError
-from .rbf import RBFBasis
+from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.rbf import RBFBasis
 
 
 def _lagged(x: np.ndarray, lag: int) -> np.ndarray:

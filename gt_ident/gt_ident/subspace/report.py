@@ -18,9 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
-from gt_ident.identifiability import RankTest  # noqa: E402
-from gt_ident.ssi import SSIResult  # noqa: E402
-from gt_ident.sysinvariants import frequency_response, prediction_error, simulate  # noqa: E402
+from gt_ident.subspace.identifiability import RankTest  # noqa: E402
+from gt_ident.subspace.ssi import SSIResult  # noqa: E402
+from gt_ident.subspace.invariants import frequency_response, prediction_error, simulate  # noqa: E402
 
 __all__ = ["plot_magnitudes", "plot_predictions", "plot_rank_tests", "write_ssi_report"]
 

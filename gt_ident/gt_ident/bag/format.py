@@ -2,7 +2,7 @@
 their dependencies, ``cdr`` messages, zstd chunks) in a bag folder with a ``metadata.yaml`` (version 9).
 
 The layout is what ``ros2 bag record -s mcap`` writes on Jazzy, so ``ros2 bag info`` / ``ros2 bag play``
-and rosbags read these bags, and `gt_ident.archive_reader` reads bags written by rosbag2:
+and rosbags read these bags, and `gt_ident.bag.reader` reads bags written by rosbag2:
 
 * ``<bag>/<bag>_<i>.mcap``: one MCAP file per split; a Schema record per type (name ``pkg/msg/Type``,
   encoding ``ros2msg``, data = the ``.msg`` text followed by every dependency as
@@ -269,7 +269,7 @@ class BagWriter:
         name = f"{self.folder.name}_{len(self._files)}.mcap"
         self._stream = _DirectStream(self.folder / name)
         self._writer = Writer(self._stream, chunk_size=self.chunk_size, compression=self._compression)
-        self._writer.start(profile="ros2", library="gt_ident.bag_format")
+        self._writer.start(profile="ros2", library="gt_ident.bag.format")
         self._channels = {}
         self._files.append(_FileStats(name))
         for spec in self._topics.values():

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import null_space
 
-from .hammerstein import (
+from gt_ident.hammerstein.model import (
     ClosedLoopData,
     HammersteinModel,
     IdentificationError,
@@ -36,9 +36,9 @@ from .hammerstein import (
     sensitivities,
     simulate,
 )
-from .model_reduction import reduce_candidates
-from .oe_init import decompose, excitation_rank_ok, least_squares_theta
-from .rbf import GridError, RBFBasis, make_grid
+from gt_ident.hammerstein.reduction import reduce_candidates
+from gt_ident.hammerstein.init import decompose, excitation_rank_ok, least_squares_theta
+from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 
 
 @dataclass(frozen=True)

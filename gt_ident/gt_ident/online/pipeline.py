@@ -14,10 +14,10 @@ from enum import Enum
 
 import numpy as np
 
-from .hammerstein import ClosedLoopData, IdentificationError, KnownLoop, predict
-from .hammerstein_fit import HammersteinConfig, HammersteinFit, fit_hammerstein
-from .valve_health import ValveBaseline, ValveHealth, compare, make_baseline
-from .windows import Window
+from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, KnownLoop, predict
+from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
+from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, compare, make_baseline
+from gt_ident.online.windows import Window
 
 #: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation).
 SIGNAL_COLUMNS = ("n_gp", "speed_ref", "fuel_demand", "load_fraction")
@@ -113,9 +113,9 @@ def identify_plant_window(window: Window, dt: float, settings=None):
     """
     from types import SimpleNamespace
 
-    from .cobra import CobraError
-    from .cobra_family import IdentSettings, identify_generalized_plant
-    from .generalized_plant import signals_from_record
+    from gt_ident.cobra.estimate import CobraError
+    from gt_ident.cobra.family import IdentSettings, identify_generalized_plant
+    from gt_ident.cobra.generalized_plant import signals_from_record
 
     if not np.all(window["active"] > 0.5):
         raise CobraError("identification experiment not running over the whole window")

@@ -1,4 +1,4 @@
-"""gt_ident player node: replays a bag (`gt_ident.archive_reader`) onto its topics.
+"""gt_ident player node: replays a bag (`gt_ident.bag.reader`) onto its topics.
 
 Thin shell: every recorded message is published as its serialized CDR bytes (never deserialized) on
 its topic, with a publisher offering the recorded QoS (the offered profiles of the bag; when several
@@ -29,9 +29,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from .archive_reader import BagError, iter_messages, scan_bag
-from .bag_format import QosProfile
-from .recorder import message_class
+from gt_ident.bag.reader import BagError, iter_messages, scan_bag
+from gt_ident.bag.format import QosProfile
+from gt_ident.bag.recorder import message_class
 
 
 def publisher_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:

@@ -14,8 +14,8 @@ from typing import Mapping, Sequence
 import control
 import numpy as np
 
-from .cobra import CobraError, cobra, cross_covariance, validation_fit
-from .generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
+from gt_ident.cobra.estimate import CobraError, cobra, cross_covariance, validation_fit
+from gt_ident.cobra.generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
                                 ScalingSchedule, freq_response, normalise_output_gains,
                                 per_unit_scaling, unit_scaling)
 
@@ -168,9 +168,9 @@ class MethodComparison:
 
 def open_loop_comparison(signals: PhysicalSignals, settings: IdentSettings = IdentSettings(),
                          method: str = "moesp", rows: int = 10) -> MethodComparison:
-    """Identify the same scaled (eta, nu) by COBRA and by gt_ident.ssi (MOESP / N4SID, past inputs
+    """Identify the same scaled (eta, nu) by COBRA and by gt_ident.subspace.ssi (MOESP / N4SID, past inputs
     and outputs as instruments) and score both on the validation half (same rule as COBRA's fit)."""
-    from .ssi import identify
+    from gt_ident.subspace.ssi import identify
 
     g = identify_generalized_plant(signals, settings)
     sc = make_scaling(signals, settings.n_ident, settings.scaling)

@@ -3,7 +3,7 @@
 Theorem 1: for a window of L > n block rows, the system is identifiable from the (concatenated,
 non-contiguous) data if  rank(Ū_L) = n_u L  (4.41)  and  rank(W̄_L) = n_u L + n  (4.42), W̄ = [Ū; Ȳ] (4.40).
 
-The subspace algorithm in ``gt_ident.ssi`` uses past and future windows of ``rows`` block rows each, so the
+The subspace algorithm in ``gt_ident.subspace.ssi`` uses past and future windows of ``rows`` block rows each, so the
 window it actually needs is L = 2*rows; the tests are applied to that window.
 
 Numerical rank: a singular value counts if it exceeds ``tol = rtol * sigma_max`` of the same matrix.

@@ -23,11 +23,11 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from gt_ident.hankel import segment_layout
-from gt_ident.identifiability import DEFAULT_RTOL, IdentifiabilityError
-from gt_ident.ssi import (SSIResult, SubspaceStats, _check_columns, _IllConditioned, identify_stacked,
+from gt_ident.subspace.hankel import segment_layout
+from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError
+from gt_ident.subspace.ssi import (SSIResult, SubspaceStats, _check_columns, _IllConditioned, identify_stacked,
                           merge_subspace_stats, subspace_rank_test, subspace_stats, system_from_stats)
-from gt_ident.ssi_regression import (ModalBasis, RegressionStats, merge_regression_stats, modal_basis,
+from gt_ident.subspace.regression import (ModalBasis, RegressionStats, merge_regression_stats, modal_basis,
                                      regression_stats, solve_regression)
 
 __all__ = ["Segment", "identify_batches", "identify_record", "identify_segments", "regression_map",
@@ -141,7 +141,7 @@ def identify_segments(segments: Sequence[object], order: int | None = None, rows
     ``segments``: list of (u, y) pairs or ``Segment``; each must be finite and have >= 2*rows samples;
     together they must satisfy Sontag's column bound and Theorem 1, else ValueError /
     IdentifiabilityError.  ``per_segment_tests`` also runs (4.41)-(4.42) on each segment alone
-    (``SSIResult.segment_tests``, as in Fig. 4.4).  Other arguments as ``gt_ident.ssi.identify``.
+    (``SSIResult.segment_tests``, as in Fig. 4.4).  Other arguments as ``gt_ident.subspace.ssi.identify``.
     """
     z, starts, lengths, n_u, _ = stack_segments(segments)
     return identify_stacked(z, starts, lengths, n_u, order=order, rows=rows, method=method, dt=dt, rtol=rtol,
