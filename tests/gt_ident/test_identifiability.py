@@ -12,7 +12,7 @@ from ssi_fixtures import example_451, two_sine_segments  # noqa: E402
 
 from gt_ident.subspace.hankel import block_hankel, segment_layout  # noqa: E402
 from gt_ident.subspace.identifiability import (numerical_rank, rank_test, singular_values_from_gram,  # noqa: E402
-                                      singular_values_from_r)
+                                               singular_values_from_r, theorem1_test, window_test)
 from gt_ident.subspace.ssi import merge_subspace_stats, subspace_rank_test, subspace_stats  # noqa: E402
 from gt_ident.subspace.invariants import simulate  # noqa: E402
 
@@ -71,3 +71,76 @@ def test_constant_and_step_inputs():
     z = np.hstack([step, simulate(true, step)])
     t = subspace_rank_test(subspace_stats(z, [0], [200], 3, 1, exact=True), 2)
     assert t.rank_u == 6 and t.passes_u           # one step excites every direction of a 6-sample window
+
+
+# ---------------------------------------------------------------- Theorem 1 as stated (l block rows, (4.42) "=")
+def _segment_451(u: np.ndarray, x0, noise: float = 0.0, rng: np.random.Generator | None = None):
+    u = u[:, None]
+    y = simulate(example_451(), u, np.asarray(x0, dtype=float))
+    if noise:
+        assert rng is not None
+        y = y + noise * rng.standard_normal(y.shape)
+    return u, y
+
+
+def _explicit_w(segs, ell: int) -> tuple[np.ndarray, np.ndarray]:
+    """Ū_l and W̄_l (4.38)-(4.40) built explicitly, column blocks per segment."""
+    us = np.hstack([block_hankel(u, ell) for u, _ in segs])
+    ys = np.hstack([block_hankel(y, ell) for _, y in segs])
+    return us, np.vstack([us, ys])
+
+
+def test_theorem1_451_at_l3_each_segment_fails_union_passes():
+    """4.5.1 (n = 2) at the smallest l the theorem allows, l = 3: one sinusoid per segment (rank U_3 = 2)."""
+    t = np.arange(300)
+    segs = [_segment_451(np.sin(0.3 * t), [1.0, -0.5]), _segment_451(np.sin(1.1 * t + 0.4), [-2.0, 0.3])]
+    for seg in segs:
+        res = theorem1_test([seg], n=2, ell=3)
+        us, ws = _explicit_w([seg], 3)
+        assert res.kind == "theorem1" and res.window == 3
+        assert res.rank_u == np.linalg.matrix_rank(us) == 2 and not res.passes_u
+        assert res.rank_w == np.linalg.matrix_rank(ws) == 4 and not res.passes
+    both = theorem1_test(segs, n=2, ell=3)
+    us, ws = _explicit_w(segs, 3)
+    assert both.rank_u == np.linalg.matrix_rank(us) == 3
+    assert both.rank_w == np.linalg.matrix_rank(ws) == 5 and both.need_w == 5 and both.passes
+    assert both.columns == us.shape[1]
+    # the algorithm's own window (2l = 6) asks more than the theorem: two sinusoids give rank U_6 = 4 < 6
+    win = window_test(segs, n=2, rows=3)
+    assert win.kind == "window" and win.rank_u == np.linalg.matrix_rank(block_hankel(segs[0][0], 6)) + 2 == 4
+    assert not win.passes_u and "4.41" in win.reason()
+
+
+def test_theorem1_442_is_an_equality_with_noise():
+    """White input, 1 % output noise: rank(W) exceeds n_u l + n when n is below the true order 2,
+    falls short when n is above it, and only n = 2 passes ((4.42) is not tested as '>=')."""
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(3000)
+    seg = _segment_451(u, [0.0, 0.0], 0.01, rng)
+    verdicts = {n: theorem1_test([seg], n=n, ell=n + 2) for n in (1, 2, 3, 4)}
+    assert [v.passes for v in verdicts.values()] == [False, True, False, False]
+    assert verdicts[1].rank_state == 2 and "more than n = 1" in verdicts[1].reason()
+    assert verdicts[3].rank_state == 2 and "not excited" in verdicts[3].reason()
+    # with the noise level given, the same verdicts (the floor is then sqrt(j) + sqrt(p) in noise units)
+    known = {n: theorem1_test([seg], n=n, ell=n + 2, noise_std=0.01).passes for n in (1, 2, 3)}
+    assert known == {1: False, 2: True, 3: False}
+    # a noise level far above the truth hides the weak second state direction: honest failure, not '>='
+    assert not theorem1_test([seg], n=2, ell=4, noise_std=1.0).passes
+
+
+def test_theorem1_bad_arguments():
+    seg = _segment_451(np.random.default_rng(0).standard_normal(100), [0.0, 0.0])
+    with pytest.raises(ValueError, match="l > n"):
+        theorem1_test([seg], n=2, ell=2)
+    with pytest.raises(TypeError, match="integer"):
+        theorem1_test([seg], n=2.5, ell=4)
+    with pytest.raises(TypeError, match="integer"):
+        theorem1_test([seg], n=2, ell=3.0)
+    with pytest.raises(ValueError, match="noise_std"):
+        theorem1_test([seg], n=2, noise_std=-1.0)
+    with pytest.raises(ValueError, match="fewer than l"):
+        theorem1_test([(seg[0][:2], seg[1][:2])], n=2, ell=3)
+    bad = seg[1].copy()
+    bad[5] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        theorem1_test([(seg[0], bad)], n=2)

@@ -29,7 +29,7 @@ Identifiability: before any model is formed the rank tests of Theorem 1 ((4.41)-
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
@@ -175,7 +175,7 @@ def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAUL
     """Theorem 1 ((4.41)-(4.42)) on the window L = 2ℓ of the data in ``stats`` (``svs``: cached
     ``(sv_u, sv_w)`` of the channel-scaled matrices)."""
     sv_u, sv_w = _scaled_svs(stats) if svs is None else svs
-    return rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol)
+    return replace(rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol), columns=stats.n_columns)
 
 
 def _lower_factor(stats: SubspaceStats, sv_w: np.ndarray | None = None) -> np.ndarray:
