@@ -1,20 +1,33 @@
 """Least squares for B, D and one initial state per segment, (4.12)-(4.22) and (4.33)-(4.36).
 
 Given Â, Ĉ the output of segment γ is linear in θ = [vec(B); vec(D)] (shared) and x_γ (its own initial
-state), (A.3):  y_t = Σ_{τ<t} C A^{t-τ-1} B u_τ + D u_t + C A^t x_γ  (t counted from the segment start).
+state), (4.12)/(4.13):  y_t = Σ_{τ<t} C A^{t-τ-1} B u_τ + D u_t + C A^t x_γ  (t counted from the segment
+start; the exponent t-τ+1 printed in (4.12)/(4.14) is a typo for t-τ-1, as (A.3) and the data equation show).
+
+Direct regressors (4.14)-(4.16), computed exactly for any Â (defective / Jordan, near-defective, repeated
+eigenvalues):
+
+* φ_B (4.14): for input i and output o the row  W_o^(i)(t) = Σ_{τ<t} u_i(τ) c_o A^{t-τ-1}  (1 x n), so that
+  the B part of output o is Σ_i W_o^(i)(t) B[:, i].  It obeys W(t+1) = W(t) A + u_i(t) C, W(s_γ) = 0.
+* φ_D (4.15): u_t;  φ_x (4.16): the free response  H(t) = C A^{t - s_γ}, H(s_γ) = C.
+
+Both recursions run in the complex Schur basis  Â = Q T Q^H  (Q unitary, T upper triangular; no
+eigenvector matrix is ever inverted): with W̃ = W Q, column k of W̃ is a first-order filter with pole T_kk
+driven by u_i c̃_k and by the columns j < k through T_jk (a triangular cascade), W = Re(W̃ Q^H).  The
+filters run over the stacked samples without restarts and are restarted at every segment start exactly,
+on the fly: a first-order filter restarted at s is the unrestarted one minus T_kk^{t-s} times its value
+at s (linear in the input, so the cascade stays exact).
 
 Map / reduce with the per-segment initial states eliminated (Schur complement of (4.34)):
 
-* map (``regression_stats``): one pass over the raw samples.  In the eigenbasis of Â (A = V Λ V^{-1},
-  distinct eigenvalues) the regressors are fixed linear maps of n*n_u first-order filtered inputs
-  g_{ik}(t) = Σ_τ λ_k^{t-τ-1} u_i(τ) and of the n free responses λ_k^t (real and imaginary parts of one
-  eigenvalue of each complex pair).  The pass keeps only the Gram of a = [g, u, y] over all samples and,
-  per segment, the cross products of the free responses h with a and with themselves: O(n (n n_u + n_u + n_y))
-  numbers per segment.
+* map (``regression_stats``): one pass over the raw samples; per output o the Gram of
+  a_o = [W_o^(1..n_u), u, y_o] over all samples and, per segment, the cross products of the free
+  response h_o = c_o A^τ with a_o and with itself: O(n_y n (n n_u + n_u + 1)) numbers per segment.
 * reduce (``merge_regression_stats``): sums / concatenation.
 * solve (``solve_regression``): normal equations of (4.34)/(4.36) with the block-diagonal x_γ part
   eliminated: (Σ_γ G_ss,γ - G_sx,γ G_xx,γ^{-1} G_xs,γ) θ = Σ_γ b_s,γ - G_sx,γ G_xx,γ^{-1} b_x,γ, then
   x_γ = G_xx,γ^{-1}(b_x,γ - G_xs,γ θ).  Cost linear in the number of segments.
+* ``regression_rank_test``: the rank of the regressor Φ̄ (4.34) from the same statistics (Fig. 4.4, bottom).
 """
 from __future__ import annotations
 
@@ -24,78 +37,71 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.signal as ssig
 
-from gt_ident.subspace.identifiability import IdentifiabilityError
+from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError, numerical_rank
+from gt_ident.subspace.regression_modal import ModalBasis, modal_basis, modal_stats, output_stats
 
-__all__ = ["ModalBasis", "RegressionSolution", "RegressionStats", "merge_regression_stats",
-           "modal_basis", "regression_stats", "solve_regression"]
+__all__ = ["MODAL_MAX_COND", "ModalBasis", "RegressionBasis", "RegressionRankTest", "RegressionSolution",
+           "RegressionStats", "SchurBasis", "merge_regression_stats", "regression_basis", "regression_rank_test",
+           "regression_stats", "schur_basis", "solve_regression"]
+
+MODAL_MAX_COND = 1e3     # eigenvector condition up to which the (faster) eigenbasis path is exact enough
 
 _CHUNK = 1 << 13
+_FULL_PHI_MAX = 1500          # columns of Φ̄ up to which its singular values are computed in full
 
 
 @dataclass(frozen=True)
-class ModalBasis:
-    """Eigen-decomposition of Â used for the filtered regressors (one eigenvalue per complex pair)."""
+class SchurBasis:
+    """Â = Q T Q^H (Schur form) and Ĉ Q: the basis of the direct regressors (4.14)-(4.16).
 
-    lam: np.ndarray          # (n_rep,) complex representative eigenvalues
-    is_real: np.ndarray      # (n_rep,) bool
-    k_maps: np.ndarray       # (n_y, n, n) real: row-coordinates (Re/Im of reps) -> state columns, per output
+    Real Schur form (real arithmetic) when every eigenvalue of Â is real, else the complex Schur form."""
+
+    a: np.ndarray            # (n, n) real Â
+    c: np.ndarray            # (n_y, n) real Ĉ
+    t: np.ndarray            # (n, n) upper triangular (float or complex)
+    q: np.ndarray            # (n, n) orthogonal / unitary
+    ct: np.ndarray           # (n_y, n) Ĉ Q
     n: int
 
 
-def modal_basis(a: np.ndarray, c: np.ndarray, max_cond: float = 1e10) -> ModalBasis:
-    """Eigenbasis of Â and the maps K_o with  C x_t = Σ_coords r(t) K_o  (see module docstring)."""
-    n = a.shape[0]
-    lam, v = np.linalg.eig(a)
-    scale = max(1.0, float(np.abs(lam).max()))
-    cond = np.linalg.cond(v)
-    if not np.isfinite(cond) or cond > max_cond:
-        raise ValueError(f"Â has (nearly) repeated eigenvalues (eigenvector condition {cond:.1e}): the modal "
-                         "least squares for B, D would be inaccurate; lower the order")
-    w = np.linalg.inv(v)
-    ct = c @ v                                   # (n_y, n) complex
-    reps, real = [], []
-    used = np.zeros(n, dtype=bool)
-    for k in range(n):
-        if used[k]:
-            continue
-        used[k] = True
-        if abs(lam[k].imag) <= 1e-13 * scale:
-            reps.append(k)
-            real.append(True)
-            continue
-        # find the conjugate partner
-        cand = [i for i in range(n) if not used[i]]
-        if not cand:
-            raise ValueError("complex eigenvalue of Â without conjugate partner")
-        p = cand[int(np.argmin([abs(lam[i] - np.conj(lam[k])) for i in cand]))]
-        used[p] = True
-        reps.append(k if lam[k].imag > 0 else p)
-        real.append(False)
-    n_y = c.shape[0]
-    kmap = np.zeros((n_y, n, n))
-    row = 0
-    for k, isr in zip(reps, real):
-        cw = ct[:, k][:, None] * w[k][None, :]  # (n_y, n): C̃_{ok} W_{kj}
-        if isr:
-            kmap[:, row, :] = cw.real
-            row += 1
-        else:
-            kmap[:, row, :] = 2.0 * cw.real
-            kmap[:, row + 1, :] = -2.0 * cw.imag
-            row += 2
-    lam_r = lam[reps].copy()
-    real_a = np.array(real, dtype=bool)
-    lam_r[real_a] = lam_r[real_a].real
-    return ModalBasis(lam=lam_r, is_real=real_a, k_maps=kmap, n=n)
+def schur_basis(a: np.ndarray, c: np.ndarray) -> SchurBasis:
+    """Schur form of Â (any Â: repeated, defective or nearly defective eigenvalues are fine)."""
+    a = np.asarray(a, dtype=float)
+    c = np.asarray(c, dtype=float)
+    if a.ndim != 2 or a.shape[0] != a.shape[1] or c.ndim != 2 or c.shape[1] != a.shape[0]:
+        raise ValueError(f"Â {a.shape} must be square and Ĉ {c.shape} must have as many columns")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(c))):
+        raise ValueError("Â or Ĉ contains NaN/Inf")
+    t, q = sla.schur(a, output="real")
+    if np.any(np.diag(t, -1) != 0.0):          # a 2x2 block: complex pair
+        t, q = sla.schur(a.astype(complex), output="complex")
+    return SchurBasis(a=a, c=c, t=t, q=q, ct=c @ q, n=a.shape[0])
+
+
+RegressionBasis = ModalBasis | SchurBasis
+
+
+def regression_basis(a: np.ndarray, c: np.ndarray, max_cond: float = MODAL_MAX_COND) -> RegressionBasis:
+    """The basis of the regressors for Â, Ĉ: the eigenbasis (one filter per eigenvalue, fastest) when its
+    eigenvector matrix has condition <= ``max_cond``, else the Schur basis (exact for any Â).
+
+    Rounding errors of the eigenbasis path grow like eps cond(V)^2 through the normal equations, so the
+    default 1e3 keeps them near 1e-10; Jordan blocks and nearly defective Â take the Schur path."""
+    sb = schur_basis(a, c)          # validates Â, Ĉ
+    try:
+        return modal_basis(sb.a, sb.c, max_cond=max_cond)
+    except ValueError:
+        return sb
 
 
 @dataclass(frozen=True)
 class RegressionStats:
     """Sufficient statistics of the B, D, x_γ least squares for a batch of segments.
 
-    ``s_aa`` (q, q): Gram over all samples of a = [g (n*n_u, input-major), u (n_u), y (n_y)];
-    ``s_ha`` (K, n, q) and ``s_hh`` (K, n, n): per segment cross products of the free responses h;
-    ``y_sum`` (K, n_y) and ``lengths`` (K,): per segment output sums and sample counts.
+    ``s_aa`` (n_y, q, q): per output o the Gram over all samples of a_o = [W_o (n*n_u, input-major), u (n_u),
+    y_o], q = n n_u + n_u + 1; ``s_ha`` (K, n_y, n, q) and ``s_hh`` (K, n_y, n, n): per segment and output
+    the cross products of the free response h_o = c_o A^τ; ``y_sum`` (K, n_y) and ``lengths`` (K,): per
+    segment output sums and sample counts.
     """
 
     s_aa: np.ndarray
@@ -107,52 +113,10 @@ class RegressionStats:
     n_y: int
 
 
-def _real_coords(vals: np.ndarray, is_real: np.ndarray) -> np.ndarray:
-    """Complex per-representative values (..., n_rep) -> real coordinates (..., n)."""
-    parts = []
-    for k, isr in enumerate(is_real):
-        parts.append(vals[..., k].real[..., None])
-        if not isr:
-            parts.append(vals[..., k].imag[..., None])
-    return np.concatenate(parts, axis=-1)
-
-
-def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int,
-                     basis: ModalBasis, chunk: int = _CHUNK) -> RegressionStats:
-    """Map step: one pass over the stacked samples ``z = [u, y]`` (segments given by starts/lengths)."""
-    n_tot, m = z.shape
-    n_y = m - n_u
-    n = basis.n
-    starts = np.asarray(starts, dtype=np.int64)
-    lengths = np.asarray(lengths, dtype=np.int64)
-    if n_tot != int(lengths.sum()) or np.any(starts != np.concatenate(([0], np.cumsum(lengths)[:-1]))):
-        raise ValueError("regression_stats needs the segments stacked end to end")
-    n_seg = starts.size
-    q = n * n_u + n_u + n_y
-    lam = basis.lam
-    n_rep = lam.size
-    logl = np.log(lam.astype(complex))
-    s_aa = np.zeros((q, q))
-    s_ha = np.zeros((n_seg, n, q))
-    s_hh = np.zeros((n_seg, n, n))
-    y_sum = np.zeros((n_seg, n_y))
-    zi = np.zeros((n_rep, 1, n_u), dtype=complex)
-    carry = np.zeros((n_seg, n_rep, n_u), dtype=complex)     # unreset filter value at each segment start
-    seg_of = np.repeat(np.arange(n_seg), lengths)
-    ends = np.cumsum(lengths)
-    # real coordinates of g: the float view of g (c, n_u, n_rep) is [Re, Im] per rep; drop Im of real reps
-    keep_rep = np.array([j for k, r in enumerate(basis.is_real) for j in ((2 * k,) if r else (2 * k, 2 * k + 1))])
-    keep = None if np.all(~basis.is_real) else (np.arange(n_u)[:, None] * 2 * n_rep + keep_rep[None, :]).ravel()
-    max_len = int(lengths.max())
-    table = max_len <= 1 << 14        # short segments: λ^τ from a table, Σ h h^T from its running sum
-    if table:
-        ptab = np.exp(np.arange(max_len)[:, None] * logl[None, :])
-        ptab[0] = 1.0
-        htab = _real_coords(ptab, basis.is_real)
-        hcum = np.cumsum(htab[:, :, None] * htab[:, None, :], axis=0)
-        s_hh = hcum[lengths - 1].copy()
+def _chunk_cuts(n_tot: int, ends: np.ndarray, chunk: int) -> list[int]:
+    """Chunk boundaries; a chunk ends on a segment end when one lies in its second half."""
     cuts = [0]
-    while cuts[-1] < n_tot:   # chunk ends on a segment end when one lies in the second half of the chunk
+    while cuts[-1] < n_tot:
         c0 = cuts[-1]
         c1 = min(n_tot, c0 + chunk)
         if c1 < n_tot:
@@ -160,93 +124,155 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
             if k >= 0 and ends[k] > c0 + chunk // 2:
                 c1 = int(ends[k])
         cuts.append(c1)
+    return cuts
+
+
+class _Filters:
+    """The triangular filter cascades of W̃ and H̃ with their state across chunks and segment restarts.
+
+    Layout: column k of W̃ is ``wt[k]`` of shape (n_u*n_y, c) (input-major), of H̃ ``ht[k]`` (n_y, c);
+    filtering runs along the last (contiguous) axis."""
+
+    _TABLE = 1 << 16
+
+    def __init__(self, basis: SchurBasis, n_u: int, lengths: np.ndarray) -> None:
+        n, n_y = basis.n, basis.c.shape[0]
+        self.b = basis
+        self.dt = basis.t.dtype
+        self.lam = np.diag(basis.t).copy()
+        p = n_u * n_y
+        self.zw = np.zeros((n, p, 1), dtype=self.dt)
+        self.zh = np.zeros((n, n_y, 1), dtype=self.dt)
+        self.carry_w = np.zeros((lengths.size, n, p), dtype=self.dt)
+        self.carry_h = np.zeros((lengths.size, n, n_y), dtype=self.dt)
+        self.h_last = np.zeros((n, n_y), dtype=self.dt)
+        self.qh = basis.q.conj().T
+        self.ctw = np.repeat(basis.ct[None], n_u, axis=0).reshape(p, n)     # row i*n_y+o: c̃_o
+        max_len = int(lengths.max())
+        self.ptab = self._powers(np.arange(max_len)) if max_len <= self._TABLE else None
+
+    def _powers(self, tau: np.ndarray) -> np.ndarray:
+        """λ_k^τ, shape (n, len(tau)), with 0^0 = 1 (nilpotent Â)."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return np.power(self.lam[:, None], tau[None, :])
+
+    def run(self, u: np.ndarray, sid: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(W (n, n_u*n_y, c), H (n, n_y, c)) real for the chunk's inputs ``u`` (c, n_u)."""
+        b, lam = self.b, self.lam
+        n, n_y = b.n, b.ct.shape[0]
+        c, n_u = u.shape
+        first = np.flatnonzero(tau == 0)
+        uw = np.repeat(u.T, n_y, axis=0)                                # (p, c): row i*n_y+o is u_i
+        wt = np.empty((n,) + uw.shape, dtype=self.dt)
+        ht = np.empty((n, n_y, c), dtype=self.dt)
+        start = np.zeros(c)
+        start[first] = 1.0
+        rows = None                                                     # rows whose segment has a carry
+        for k in range(n):
+            den = [1.0, -lam[k]]
+            xw = uw * self.ctw[:, k, None]
+            xh = b.ct[:, k, None] * start[None, :]
+            if k:
+                xw = xw + np.tensordot(b.t[:k, k], wt[:k], axes=(0, 0))
+                # H̃_k(t) = T_kk H̃_k(t-1) + Σ_{j<k} H̃_j(t-1) T_jk (no coupling into a segment's first sample)
+                hprev = np.concatenate([self.h_last[:k, :, None], ht[:k, :, :-1]], axis=2)
+                cp = np.tensordot(b.t[:k, k], hprev, axes=(0, 0))
+                cp[:, first] = 0.0
+                xh = xh + cp
+            wt[k], self.zw[k] = ssig.lfilter([0.0, 1.0], den, xw, axis=-1, zi=self.zw[k])
+            ht[k], self.zh[k] = ssig.lfilter([1.0], den, xh, axis=-1, zi=self.zh[k])
+            self.carry_w[sid[first], k] = wt[k][:, first].T
+            self.carry_h[sid[first], k] = (ht[k][:, first] - xh[:, first]).T
+            if rows is None:
+                rows = self._carried_rows(sid)
+            if rows.size:
+                pw = self.ptab[:, tau[rows]] if self.ptab is not None else self._powers(tau[rows])
+                wt[k][:, rows] -= self.carry_w[sid[rows], k].T * pw[k][None, :]
+                ht[k][:, rows] -= self.carry_h[sid[rows], k].T * pw[k][None, :]
+        self.h_last = ht[:, :, -1].copy()
+        w = np.tensordot(self.qh, wt, axes=(0, 0))
+        h = np.tensordot(self.qh, ht, axes=(0, 0))
+        return (w.real, h.real) if np.iscomplexobj(w) else (w, h)
+
+    def _carried_rows(self, sid: np.ndarray) -> np.ndarray:
+        """Rows of the chunk whose segment's unrestarted filters carry a nonzero value at its start."""
+        live = np.any(self.carry_w != 0, axis=(1, 2)) | np.any(self.carry_h != 0, axis=(1, 2))
+        return np.flatnonzero(live[sid])
+
+
+def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int,
+                     basis: RegressionBasis, chunk: int = _CHUNK) -> RegressionStats:
+    """Map step: one pass over the stacked samples ``z = [u, y]`` (segments given by starts/lengths)."""
+    n_tot, m = z.shape
+    n_y = m - n_u
+    starts = np.asarray(starts, dtype=np.int64)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    if n_tot != int(lengths.sum()) or np.any(starts != np.concatenate(([0], np.cumsum(lengths)[:-1]))):
+        raise ValueError("regression_stats needs the segments stacked end to end")
+    rows_c = basis.k_maps.shape[0] if isinstance(basis, ModalBasis) else basis.c.shape[0]
+    if rows_c != n_y:
+        raise ValueError(f"Ĉ has {rows_c} rows but the data have {n_y} outputs")
+    if isinstance(basis, ModalBasis):
+        ms = modal_stats(z, starts, lengths, n_u, basis, chunk)
+        s_aa, s_ha, s_hh = output_stats(ms, basis)
+        return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=ms.y_sum, lengths=ms.lengths, n_u=n_u,
+                               n_y=n_y)
+    return _schur_stats(z, starts, lengths, n_u, basis, chunk)
+
+
+def _schur_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int, basis: SchurBasis,
+                 chunk: int) -> RegressionStats:
+    """The Schur-basis pass (exact for any Â)."""
+    n_tot, m = z.shape
+    n_y = m - n_u
+    n = basis.n
+    n_seg = starts.size
+    q = n * n_u + n_u + 1
+    s_aa = np.zeros((n_y, q, q))
+    s_ha = np.zeros((n_seg, n_y, n, q))
+    s_hh = np.zeros((n_seg, n_y, n, n))
+    y_sum = np.zeros((n_seg, n_y))
+    seg_of = np.repeat(np.arange(n_seg), lengths)
+    filt = _Filters(basis, n_u, lengths)
+    cuts = _chunk_cuts(n_tot, np.cumsum(lengths), chunk)
     for c0, c1 in zip(cuts[:-1], cuts[1:]):
         zc = z[c0:c1]
-        uc = zc[:, :n_u]
         sid = seg_of[c0:c1]
-        tau = np.arange(c0, c1) - starts[sid]
-        if tau[0] == 0:
-            zi[:] = 0.0        # the chunk starts a segment: restart the filters exactly
-        g = np.empty((c1 - c0, n_u, n_rep), dtype=complex)
-        ucc = uc.astype(complex)
-        for k in range(n_rep):
-            out, zi[k] = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], ucc, axis=0, zi=zi[k])
-            g[:, :, k] = out
-        first = np.nonzero(tau == 0)[0]
-        carry[sid[first]] = g[first].transpose(0, 2, 1)
-        if table:
-            pw, rh = ptab[tau], htab[tau]
-        else:
-            pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
-            pw[first] = 1.0
-            rh = _real_coords(pw, basis.is_real)                    # (c, n)
-        # g is not reset at segment starts here: the reset (minus λ^τ carry) is applied to the statistics
-        # after the pass, see _reset_correction
-        a = np.empty((c1 - c0, q))
-        gv = g.view(float).reshape(c1 - c0, -1)                     # (c, n_u * 2 n_rep): Re, Im per rep
-        a[:, :n * n_u] = gv[:, keep] if keep is not None else gv
-        a[:, n * n_u:] = zc
-        s_aa += a.T @ a
-        # per-segment pieces of this chunk (segments are contiguous runs of sid)
-        cut = np.flatnonzero(np.diff(sid)) + 1
-        bounds = np.concatenate(([0], cut, [c1 - c0]))
-        yc = zc[:, n_u:]
-        widths = np.diff(bounds)
-        if widths.size > 8 and np.all(widths == widths[0]):   # many equal pieces: one batched product
-            segs, w0 = sid[bounds[:-1]], int(widths[0])
-            hp = rh.reshape(-1, w0, n).transpose(0, 2, 1)
-            s_ha[segs] += hp @ a.reshape(-1, w0, q)
-            if not table:
-                s_hh[segs] += hp @ hp.transpose(0, 2, 1)
-            y_sum[segs] += yc.reshape(-1, w0, n_y).sum(axis=1)
-            continue
-        for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-            s = sid[b0]
-            hp = rh[b0:b1]
-            s_ha[s] += hp.T @ a[b0:b1]
-            if not table:
-                s_hh[s] += hp.T @ hp
-            y_sum[s] += yc[b0:b1].sum(axis=0)
-    s_aa, s_ha = _reset_correction(s_aa, s_ha, s_hh, carry, basis, n_u, q)
+        w, h = filt.run(zc[:, :n_u], sid, np.arange(c0, c1) - starts[sid])
+        a = np.empty((n_y, c1 - c0, q))
+        # w[m, i*n_y + o, t] -> a[o, t, i*n + m]
+        a[:, :, :n * n_u] = w.reshape(n, n_u, n_y, c1 - c0).transpose(2, 3, 1, 0).reshape(n_y, c1 - c0, n * n_u)
+        a[:, :, n * n_u:n * n_u + n_u] = zc[None, :, :n_u]
+        a[:, :, -1] = zc[:, n_u:].T
+        s_aa += a.transpose(0, 2, 1) @ a
+        _segment_products(a, h.transpose(1, 0, 2), zc[:, n_u:], sid, s_ha, s_hh, y_sum)
     if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
         raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
     return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
                            n_u=n_u, n_y=n_y)
 
 
-def _reset_correction(s_aa: np.ndarray, s_ha: np.ndarray, s_hh: np.ndarray, carry: np.ndarray,
-                      basis: ModalBasis, n_u: int, q: int) -> tuple[np.ndarray, np.ndarray]:
-    """Restart the filters at every segment start, on the statistics.
-
-    The pass filters the stacked inputs without resets, so in segment γ the filtered inputs carry the
-    extra free response λ_k^τ c_γ (c_γ the unreset value at the segment start).  In real coordinates that is
-    a(t) -> a(t) - M_γ h(t), hence  s_ha,γ -= s_hh,γ M_γ^T  and
-    s_aa -= Σ_γ M_γ s_ha,γ + s_ha,γ^T M_γ^T - M_γ s_hh,γ M_γ^T  (with the uncorrected s_ha,γ).
-    """
-    active = np.flatnonzero(np.any(carry != 0, axis=(1, 2)))
-    if active.size == 0:
-        return s_aa, s_ha
-    n = basis.n
-    cr = carry[active]                                   # (K', n_rep, n_u) complex
-    mm = np.zeros((active.size, q, n))
-    off = 0
-    for k, isr in enumerate(basis.is_real):
-        for i in range(n_u):
-            cb = i * n + off
-            c_k = cr[:, k, i]
-            if isr:
-                mm[:, cb, off] = c_k.real
-            else:
-                mm[:, cb, off], mm[:, cb, off + 1] = c_k.real, -c_k.imag
-                mm[:, cb + 1, off], mm[:, cb + 1, off + 1] = c_k.imag, c_k.real
-        off += 1 if isr else 2
-    sha = s_ha[active]                                   # (K', n, q) uncorrected
-    shh = s_hh[active]
-    cross = np.einsum("kqn,knr->qr", mm, sha)
-    s_aa = s_aa - cross - cross.T + np.einsum("kqn,knm,krm->qr", mm, shh, mm, optimize=True)
-    s_ha = s_ha.copy()
-    s_ha[active] = sha - shh @ mm.transpose(0, 2, 1)
-    return s_aa, s_ha
+def _segment_products(a: np.ndarray, h: np.ndarray, yc: np.ndarray, sid: np.ndarray, s_ha: np.ndarray,
+                      s_hh: np.ndarray, y_sum: np.ndarray) -> None:
+    """Add the chunk's per-segment cross products; ``a`` (n_y, c, q), ``h`` (n_y, n, c); segments are
+    contiguous runs of ``sid``."""
+    n_y, c, q = a.shape
+    n = h.shape[1]
+    bounds = np.concatenate(([0], np.flatnonzero(np.diff(sid)) + 1, [c]))
+    widths = np.diff(bounds)
+    if widths.size > 8 and np.all(widths == widths[0]):       # many equal pieces: one batched product
+        segs, w0 = sid[bounds[:-1]], int(widths[0])
+        hp = h.reshape(n_y, n, -1, w0).transpose(2, 0, 1, 3)     # (K', n_y, n, w0)
+        s_ha[segs] += hp @ a.reshape(n_y, -1, w0, q).transpose(1, 0, 2, 3)
+        s_hh[segs] += hp @ hp.transpose(0, 1, 3, 2)
+        y_sum[segs] += yc.reshape(-1, w0, n_y).sum(axis=1)
+        return
+    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        s = sid[b0]
+        hp = h[:, :, b0:b1]
+        s_ha[s] += hp @ a[:, b0:b1]
+        s_hh[s] += hp @ hp.transpose(0, 2, 1)
+        y_sum[s] += yc[b0:b1].sum(axis=0)
 
 
 def merge_regression_stats(parts: list[RegressionStats]) -> RegressionStats:
@@ -273,50 +299,73 @@ class RegressionSolution:
     cond: float          # condition number of the reduced (Schur) normal matrix
 
 
-def _phi_maps(basis: ModalBasis, n_u: int, n_y: int) -> np.ndarray:
-    """P_o (n_y, q_x, p_s): regressor of output o on θ = [vec B; vec D] from the coordinates [g, u]."""
-    n = basis.n
+def _phi_maps(n: int, n_u: int, n_y: int) -> np.ndarray:
+    """P_o (n_y, q_x, p_s): regressor of output o on θ = [vec B; vec D] from the coordinates [W_o, u]."""
     q_x = n * n_u + n_u
     p_s = n * n_u + n_u * n_y
     p = np.zeros((n_y, q_x, p_s))
     for o in range(n_y):
+        p[o, :n * n_u, :n * n_u] = np.eye(n * n_u)
         for i in range(n_u):
-            p[o, i * n:(i + 1) * n, i * n:(i + 1) * n] = basis.k_maps[o]
             p[o, n * n_u + i, n * n_u + i * n_y + o] = 1.0
     return p
 
 
-def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-12) -> RegressionSolution:
+@dataclass(frozen=True)
+class _Normal:
+    """Blocks of the normal equations of (4.34): θ part, per-segment x part and their coupling."""
+
+    g_ss: np.ndarray        # (p_s, p_s)
+    g_ss_o: np.ndarray      # (n_y, p_s, p_s)
+    b_s: np.ndarray         # (p_s,)
+    b_s_o: np.ndarray       # (n_y, p_s)
+    g_xs: np.ndarray        # (K, n, p_s)
+    g_xx: np.ndarray        # (K, n, n)
+    b_x: np.ndarray         # (K, n)
+    pm: np.ndarray          # (n_y, q_x, p_s)
+
+
+def _normal(st: RegressionStats) -> _Normal:
+    n_y, n_u = st.n_y, st.n_u
+    q = st.s_aa.shape[1]
+    n = (q - 1 - n_u) // n_u
+    q_x = q - 1
+    pm = _phi_maps(n, n_u, n_y)
+    pmt = pm.transpose(0, 2, 1)
+    g_ss_o = pmt @ (st.s_aa[:, :q_x, :q_x] @ pm)
+    b_s_o = np.einsum("ops,op->os", pm, st.s_aa[:, :q_x, q_x])
+    g_xs = np.einsum("konq,oqs->kns", st.s_ha[:, :, :, :q_x], pm)
+    return _Normal(g_ss=g_ss_o.sum(axis=0), g_ss_o=g_ss_o, b_s=b_s_o.sum(axis=0), b_s_o=b_s_o, g_xs=g_xs,
+                   g_xx=st.s_hh.sum(axis=1), b_x=st.s_ha[:, :, :, q_x].sum(axis=1), pm=pm)
+
+
+def solve_regression(st: RegressionStats, basis: RegressionBasis, rcond: float = 1e-12) -> RegressionSolution:
     """Solve (4.36) with the x_γ eliminated per segment (Schur complement); linear in the segments."""
     n, n_u, n_y = basis.n, st.n_u, st.n_y
     q_x = n * n_u + n_u
     p_s = n * n_u + n_u * n_y
-    pm = _phi_maps(basis, n_u, n_y)                       # (n_y, q_x, p_s)
-    km = basis.k_maps                                     # (n_y, n, n)
-    sxx = st.s_aa[:q_x, :q_x]
-    sxy = st.s_aa[:q_x, q_x:]
-    pmt = pm.transpose(0, 2, 1)                           # (n_y, p_s, q_x)
-    kmt = km.transpose(0, 2, 1)                           # (n_y, n, n)
-    g_ss_o = pmt @ (sxx @ pm)                             # (n_y, p_s, p_s)
-    g_ss = g_ss_o.sum(axis=0)
-    b_s_o = np.stack([pmt[o] @ sxy[:, o] for o in range(n_y)])   # (n_y, p_s)
-    b_s = b_s_o.sum(axis=0)
-    sh_x = st.s_ha[:, :, :q_x]                            # (K, n, q_x)
-    sh_y = st.s_ha[:, :, q_x:]                            # (K, n, n_y)
-    g_xs = sum(kmt[o] @ (sh_x @ pm[o]) for o in range(n_y))        # (K, n, p_s)
-    g_xx = sum(kmt[o] @ st.s_hh @ km[o] for o in range(n_y))       # (K, n, n)
-    b_x = sum(sh_y[:, :, o] @ km[o] for o in range(n_y))           # (K, n)
-    try:
-        sol = np.linalg.solve(g_xx, np.concatenate([g_xs, b_x[:, :, None]], axis=2))
-    except np.linalg.LinAlgError as exc:
-        raise IdentifiabilityError("a segment's initial state is not determined (segment too short)") from exc
+    ne = _normal(st)
+    x_scale = np.sqrt(np.clip(np.einsum("kii->ki", ne.g_xx), 0.0, None))
+    if np.any(x_scale <= 0.0):
+        k = int(np.argwhere(x_scale <= 0.0)[0, 0])
+        raise IdentifiabilityError(f"segment {k}: the free response C A^t vanishes; its initial state is not "
+                                   "determined (4.16)")
+    gx = ne.g_xx / x_scale[:, :, None] / x_scale[:, None, :]
+    ev_x = np.linalg.eigvalsh(gx)
+    bad = np.flatnonzero(ev_x[:, 0] <= rcond * ev_x[:, -1])
+    if bad.size:
+        raise IdentifiabilityError(f"segment {int(bad[0])}: its initial state is not determined by the data "
+                                   f"(free-response Gram condition {ev_x[bad[0], -1] / max(ev_x[bad[0], 0], 1e-300):.1e});"
+                                   " the segment is too short for this order, or the order is too high")
+    sol = np.linalg.solve(ne.g_xx, np.concatenate([ne.g_xs, ne.b_x[:, :, None]], axis=2))
     kx, ax = sol[:, :, :p_s], sol[:, :, p_s]
-    g_red = g_ss - np.einsum("kji,kjl->il", g_xs, kx)
-    r_red = b_s - np.einsum("kji,kj->i", g_xs, ax)
+    g_red = ne.g_ss - np.einsum("kji,kjl->il", ne.g_xs, kx)
+    r_red = ne.b_s - np.einsum("kji,kj->i", ne.g_xs, ax)
     g_red = 0.5 * (g_red + g_red.T)
     dsc = np.sqrt(np.clip(np.diag(g_red), 0.0, None))
     if np.any(dsc <= 0.0):
-        raise IdentifiabilityError("B/D regressors vanish: input not exciting (4.34)")
+        raise IdentifiabilityError("B/D regressors vanish after the initial states are eliminated: the input "
+                                   "does not excite the model (4.34)")
     gs = g_red / dsc[:, None] / dsc[None, :]
     ev = np.linalg.eigvalsh(gs)
     cond = float(ev[-1] / max(ev[0], 1e-300))
@@ -327,16 +376,77 @@ def solve_regression(st: RegressionStats, basis: ModalBasis, rcond: float = 1e-1
     x0 = ax - np.einsum("kji,i->kj", kx, theta)
     b = theta[: n * n_u].reshape(n_u, n).T
     d = theta[n * n_u:].reshape(n_u, n_y).T
-    # residual sums of squares per output, from the statistics only
-    yy = np.diag(st.s_aa[q_x:, q_x:])
-    rss = np.empty(n_y)
-    for o in range(n_y):
-        v = x0 @ kmt[o]                                    # (K, n) coordinates of the free response
-        t1 = -2.0 * np.sum(v * sh_y[:, :, o])
-        t2 = 2.0 * np.sum(v * (sh_x @ (pm[o] @ theta)))
-        t3 = np.sum(v * np.einsum("krs,ks->kr", st.s_hh, v))
-        rss[o] = yy[o] - 2.0 * b_s_o[o] @ theta + theta @ g_ss_o[o] @ theta + t1 + t2 + t3
-    rss = np.clip(rss, 0.0, None)
-    tss = yy - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
+    rss = _rss(st, ne, theta, x0, q_x)
+    tss = st.s_aa[:, q_x, q_x] - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
     return RegressionSolution(b=b, d=d, x0=x0, rss=rss, tss=np.clip(tss, 0.0, None),
                               n_samples=int(st.lengths.sum()), cond=cond)
+
+
+def _rss(st: RegressionStats, ne: _Normal, theta: np.ndarray, x0: np.ndarray, q_x: int) -> np.ndarray:
+    """Residual sum of squares per output, from the statistics only."""
+    n_y = st.n_y
+    rss = np.empty(n_y)
+    for o in range(n_y):
+        sh_x, sh_y = st.s_ha[:, o, :, :q_x], st.s_ha[:, o, :, q_x]
+        t1 = -2.0 * np.sum(x0 * sh_y)
+        t2 = 2.0 * np.sum(x0 * (sh_x @ (ne.pm[o] @ theta)))
+        t3 = np.sum(x0 * np.einsum("krs,ks->kr", st.s_hh[:, o], x0))
+        rss[o] = st.s_aa[o, q_x, q_x] - 2.0 * ne.b_s_o[o] @ theta + theta @ ne.g_ss_o[o] @ theta + t1 + t2 + t3
+    return np.clip(rss, 0.0, None)
+
+
+@dataclass(frozen=True)
+class RegressionRankTest:
+    """Rank of the regressor Φ̄ (4.34) for [vec B; vec D; x_1 .. x_K] (columns scaled to unit norm).
+
+    ``sv``: its singular values (descending) when it has at most 1500 columns, else the union of the
+    singular values of each segment's x block and of the reduced (Schur complement) θ block, which has the
+    same rank; ``rank`` at ``rtol * sv[0]``; ``need`` = n n_u + n_u n_y + n K columns.
+    """
+
+    sv: np.ndarray
+    rank: int
+    need: int
+    rtol: float
+    full: bool
+
+    @property
+    def passes(self) -> bool:
+        return self.rank >= self.need
+
+    def reason(self) -> str:
+        rel = ">=" if self.passes else "<"
+        return (f"rank(Phi) = {self.rank} {rel} {self.need} = n*n_u + n_u*n_y + n*K (4.34): B, D and the "
+                f"initial states are {'' if self.passes else 'not '}determined")
+
+
+def regression_rank_test(st: RegressionStats, rtol: float = DEFAULT_RTOL) -> RegressionRankTest:
+    """Fig. 4.4 (bottom): singular values and rank of Φ̄ (4.34) from the regression statistics."""
+    ne = _normal(st)
+    k, n = ne.g_xx.shape[:2]
+    p_s = ne.g_ss.shape[0]
+    need = p_s + k * n
+    if need <= _FULL_PHI_MAX:
+        g = np.zeros((need, need))
+        g[:p_s, :p_s] = ne.g_ss
+        for s in range(k):
+            sl = slice(p_s + s * n, p_s + (s + 1) * n)
+            g[sl, :p_s] = ne.g_xs[s]
+            g[:p_s, sl] = ne.g_xs[s].T
+            g[sl, sl] = ne.g_xx[s]
+        sv = _gram_sv(g)
+        full = True
+    else:
+        sol = np.linalg.solve(ne.g_xx, ne.g_xs)
+        g_red = ne.g_ss - np.einsum("kji,kjl->il", ne.g_xs, sol)
+        sv = np.sort(np.concatenate([_gram_sv(g_red)] + [_gram_sv(gx) for gx in ne.g_xx]))[::-1]
+        full = False
+    return RegressionRankTest(sv=sv, rank=numerical_rank(sv, rtol), need=need, rtol=rtol, full=full)
+
+
+def _gram_sv(g: np.ndarray) -> np.ndarray:
+    """Singular values of a matrix from its Gram, columns scaled to unit norm first."""
+    d = np.sqrt(np.clip(np.diag(g), 0.0, None))
+    d = np.where(d > 0, d, 1.0)
+    ev = np.linalg.eigvalsh(0.5 * (g + g.T) / d[:, None] / d[None, :])[::-1]
+    return np.sqrt(np.clip(ev, 0.0, None))

@@ -27,7 +27,7 @@ from gt_ident.subspace.hankel import segment_layout
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError
 from gt_ident.subspace.ssi import (SSIResult, SubspaceStats, _check_columns, _IllConditioned, identify_stacked,
                           merge_subspace_stats, subspace_rank_test, subspace_stats, system_from_stats)
-from gt_ident.subspace.regression import (ModalBasis, RegressionStats, merge_regression_stats, modal_basis,
+from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
                                      regression_stats, solve_regression)
 
 __all__ = ["Segment", "identify_batches", "identify_record", "identify_segments", "regression_map",
@@ -170,7 +170,7 @@ def subspace_map(batch: Sequence[object], rows: int, exact: bool = False) -> Sub
     return subspace_stats(z, starts, lengths, rows, n_u, exact=exact)
 
 
-def regression_map(batch: Sequence[object], basis: ModalBasis) -> RegressionStats:
+def regression_map(batch: Sequence[object], basis: RegressionBasis) -> RegressionStats:
     """Map step 2 for a batch: per-segment statistics of the (4.34) least squares for given Â, Ĉ."""
     z, starts, lengths, n_u, _ = stack_segments(batch)
     return regression_stats(z, starts, lengths, n_u, basis)
@@ -198,7 +198,7 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
     test = subspace_rank_test(stats, n, rtol)
     if not test.passes:
         raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
-    basis = modal_basis(a, c)
+    basis = regression_basis(a, c)
     sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis)
     fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
     starts, _ = segment_layout(lengths)

@@ -38,7 +38,7 @@ from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                       singular_values_from_gram, singular_values_from_r)
-from gt_ident.subspace.regression import modal_basis, regression_stats, solve_regression
+from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
            "identify_stacked", "merge_subspace_stats", "subspace_rank_test", "subspace_stats",
@@ -308,7 +308,7 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     test = subspace_rank_test(stats, n, rtol, svs)
     if not test.passes:
         raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
-    basis = modal_basis(a, c)
+    basis = regression_basis(a, c)
     reg = regression_stats(z, st, ln, n_u, basis)
     sol = solve_regression(reg, basis)
     fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
