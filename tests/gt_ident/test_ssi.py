@@ -14,7 +14,7 @@ from ssi_fixtures import example_451, random_mimo  # noqa: E402
 from gt_ident.subspace.hankel import (block_hankel, hankel_gram, hankel_r, min_samples, segment_layout,  # noqa: E402
                              stacked_order)
 from gt_ident.subspace.identifiability import IdentifiabilityError  # noqa: E402
-from gt_ident.subspace.ssi import METHODS, identify  # noqa: E402
+from gt_ident.subspace.ssi import METHODS, OrderWarning, identify  # noqa: E402
 from gt_ident.subspace.invariants import compare_systems, markov_parameters, poles, simulate  # noqa: E402
 
 
@@ -78,11 +78,13 @@ def test_order_override_and_markov_shape():
     rng = np.random.default_rng(2)
     u = rng.standard_normal((2000, 1))
     y = simulate(true, u)
-    # noise-free data of a 2nd-order system cannot support n = 3: (4.42) fails, no model
-    with pytest.raises(IdentifiabilityError, match=r"rank\(W_8\) = 10 < n_u\*L \+ n = 11"):
+    # noise-free data of a 2nd-order system cannot support n = 3: refused, naming the supported order
+    with pytest.raises(IdentifiabilityError, match=r"order 3 is 1 more than the 2 .* zero to rounding.* use order <= 2"):
         identify(u, y, order=3, rows=4)
     yn = y + 0.01 * rng.standard_normal(y.shape)
-    res = identify(u, yn, order=3, rows=4)
+    with pytest.warns(OrderWarning, match="order 3 is 1 more than the 2"):
+        res = identify(u, yn, order=3, rows=4)
+    assert res.supported_order == 2 and "order 3" in res.notes[0]
     assert res.sys.nstates == 3 and res.order == 3
     mk = markov_parameters(res.sys, 10)
     assert mk.shape == (10, 1, 1)
@@ -102,8 +104,10 @@ def test_bad_input_is_rejected_clearly():
         identify(u, bad, rows=4)
     with pytest.raises(ValueError, match="samples"):
         identify(u[:150], y, rows=4)
-    with pytest.raises(ValueError, match="too little data"):
+    with pytest.raises(ValueError, match=r"rows = 4 is too many for the data: .* 16 rows but only j = 13 columns"):
         identify(u[:20], y[:20], rows=4, order=2)
+    with pytest.raises(ValueError, match=r"too little data for order 2: Sontag"):
+        identify(u[:21], y[:21], rows=3, order=2)
     const = np.ones((200, 1))
     with pytest.raises(IdentifiabilityError, match=r"rank\(U_8\) = 1 < n_u\*L = 8"):
         identify(const, simulate(true, const), rows=4)

@@ -212,12 +212,17 @@ def regression_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u
     rows_c = basis.k_maps.shape[0] if isinstance(basis, ModalBasis) else basis.c.shape[0]
     if rows_c != n_y:
         raise ValueError(f"Ĉ has {rows_c} rows but the data have {n_y} outputs")
-    if isinstance(basis, ModalBasis):
-        ms = modal_stats(z, starts, lengths, n_u, basis, chunk)
-        s_aa, s_ha, s_hh = output_stats(ms, basis)
-        return RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=ms.y_sum, lengths=ms.lengths, n_u=n_u,
-                               n_y=n_y)
-    return _schur_stats(z, starts, lengths, n_u, basis, chunk)
+    with np.errstate(over="ignore", invalid="ignore"):     # overflow (unstable Â) is checked on the result
+        if isinstance(basis, ModalBasis):
+            ms = modal_stats(z, starts, lengths, n_u, basis, chunk)
+            s_aa, s_ha, s_hh = output_stats(ms, basis)
+            st = RegressionStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=ms.y_sum, lengths=ms.lengths, n_u=n_u,
+                                 n_y=n_y)
+        else:
+            st = _schur_stats(z, starts, lengths, n_u, basis, chunk)
+    if not (np.all(np.isfinite(st.s_aa)) and np.all(np.isfinite(st.s_ha)) and np.all(np.isfinite(st.s_hh))):
+        raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
+    return st
 
 
 def _schur_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int, basis: SchurBasis,

@@ -17,16 +17,19 @@ Map / reduce (the shape a distributed engine can run; ``identify_batches``):
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import control
 import numpy as np
 
+from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, check_request, real_signal
 from gt_ident.subspace.hankel import segment_layout
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError
-from gt_ident.subspace.ssi import (SSIResult, SubspaceStats, _check_columns, _IllConditioned, identify_stacked,
-                          merge_subspace_stats, subspace_rank_test, subspace_stats, system_from_stats)
+from gt_ident.subspace.ssi import (OrderWarning, SSIResult, SubspaceStats, _check_columns, _IllConditioned,
+                                   identify_stacked, merge_subspace_stats, order_notes, subspace_rank_test,
+                                   subspace_stats, system_from_stats)
 from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
                                      regression_stats, solve_regression)
 
@@ -57,8 +60,8 @@ def _as_segment(s: object, k: int) -> Segment:
         except (TypeError, ValueError) as exc:
             raise TypeError(f"segment {k}: expected (u, y) or Segment") from exc
         start = -1
-    u = np.asarray(u, dtype=float)
-    y = np.asarray(y, dtype=float)
+    u = real_signal(u, f"segment {k}: u")
+    y = real_signal(y, f"segment {k}: y")
     u = u[:, None] if u.ndim == 1 else u
     y = y[:, None] if y.ndim == 1 else y
     if u.ndim != 2 or y.ndim != 2 or u.shape[0] != y.shape[0]:
@@ -135,17 +138,20 @@ def split_record(u: np.ndarray, y: np.ndarray, index: np.ndarray | None = None, 
 
 def identify_segments(segments: Sequence[object], order: int | None = None, rows: int = 10,
                       method: str = "moesp", dt: float = 1.0, rtol: float = DEFAULT_RTOL,
-                      factor: str = "auto", per_segment_tests: bool = False) -> SSIResult:
+                      factor: str = "auto", per_segment_tests: bool = False,
+                      max_memory: int = DEFAULT_MAX_MEMORY) -> SSIResult:
     """Identify one model (shared A, B, C, D) and one initial state per segment from several segments.
 
     ``segments``: list of (u, y) pairs or ``Segment``; each must be finite and have >= 2*rows samples;
     together they must satisfy Sontag's column bound and Theorem 1, else ValueError /
     IdentifiabilityError.  ``per_segment_tests`` also runs (4.41)-(4.42) on each segment alone
-    (``SSIResult.segment_tests``, as in Fig. 4.4).  Other arguments as ``gt_ident.subspace.ssi.identify``.
+    (``SSIResult.segment_tests``, the algorithm's 2ℓ window) and Theorem 1 as stated at ℓ = rows
+    (``SSIResult.theorem1`` / ``segment_theorem1``, as in Fig. 4.4).  Other arguments as
+    ``gt_ident.subspace.ssi.identify``.
     """
     z, starts, lengths, n_u, _ = stack_segments(segments)
     return identify_stacked(z, starts, lengths, n_u, order=order, rows=rows, method=method, dt=dt, rtol=rtol,
-                            factor=factor, per_segment_tests=per_segment_tests)
+                            factor=factor, per_segment_tests=per_segment_tests, max_memory=max_memory)
 
 
 def identify_record(u: np.ndarray, y: np.ndarray, index: np.ndarray | None = None, dt: float = 1.0,
@@ -184,25 +190,39 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
     Each batch is read twice (map 1, then map 2 with the solved Â, Ĉ); only the small statistics travel.
     With ``exact`` the map returns R factors (merged by stacked QR) instead of Grams.
     """
-    stats = merge_subspace_stats([subspace_map(b, rows, exact) for b in batches])
+    rows = check_int("rows", rows, 2)
+    order = None if order is None else check_int("order", order, 1)
+    dt = check_dt(dt)
     lengths = np.concatenate([stack_segments(b)[2] for b in batches])
-    _check_columns(lengths, rows, 1 if order is None else order, stats.n_u)
+    first = stack_segments(batches[0])[4][0]
+    n_cap = check_request(lengths, first.u.shape[1], first.y.shape[1], rows, order)
+    stats = merge_subspace_stats([subspace_map(b, rows, exact) for b in batches])
     test0 = subspace_rank_test(stats, None, rtol)
     if not test0.passes_u:
         raise IdentifiabilityError("data not identifiable: " + test0.reason(), test0)
     try:
-        a, c, sv, n = system_from_stats(stats, order, method)
+        a, c, sv, n = system_from_stats(stats, order, method, None, n_cap)
     except _IllConditioned:  # the Gram route refused: map again, returning exact R factors
         return identify_batches(batches, order, rows, method, dt, rtol, exact=True)
-    _check_columns(lengths, rows, n, stats.n_u)
-    test = subspace_rank_test(stats, n, rtol)
-    if not test.passes:
-        raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
-    basis = regression_basis(a, c)
-    sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis)
+    supported, notes = order_notes(sv, order, rows, stats.n_y)
+    try:
+        _check_columns(lengths, rows, n, stats.n_u)
+        test = subspace_rank_test(stats, n, rtol)
+        if not test.passes:
+            raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
+        basis = regression_basis(a, c)
+        sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis)
+    except ValueError as exc:
+        if notes:
+            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
+                                       f"{supported})") from exc
+        raise
+    for msg in notes:
+        warnings.warn(OrderWarning(msg), stacklevel=2)
     fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
     starts, _ = segment_layout(lengths)
     return SSIResult(sys=control.ss(a, sol.b, c, sol.d, dt), order=n, rows=rows, method=method,
                      singular_values=sv, x0=sol.x0, fit=fit, rms=np.sqrt(sol.rss / sol.n_samples),
                      rank_test=test, segments=tuple((int(s), int(l_)) for s, l_ in zip(starts, lengths)),
-                     factor="qr" if exact else "gram", regression_cond=sol.cond)
+                     factor="qr" if exact else "gram", regression_cond=sol.cond, supported_order=supported,
+                     notes=notes)

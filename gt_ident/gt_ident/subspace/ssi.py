@@ -19,29 +19,40 @@ Algorithm (one code path for one or many segments):
    Γ̂ = W1^{-1} U_1 Σ_1^{1/2} (4.9);  Ĉ = Γ̂(1:n_y, :) (4.10);  Â = (Γ̂^(1))^† Γ̂^(2) (4.11).
 4. B, D and one initial state per segment by least squares (4.12)-(4.22), (4.33)-(4.36): ``ssi_regression``.
 
-Order: ``order=None`` picks n at the largest ratio σ_k/σ_{k+1} of the weighted singular values (values
-below 1e-12 σ_1 count as zero, so exact data give their true order), 1 <= n <= min((ℓ-1) n_y, 2ℓ-1);
-an integer overrides it.
+Order (``gt_ident.subspace.order``): ``order=None`` picks n at the largest ratio σ_k/σ_{k+1} of the weighted
+singular values (values below 1e-12 σ_1 count as zero, so exact data give their true order),
+1 <= n <= min((ℓ-1) n_y, 2ℓ-1, the largest order Sontag's bound lets the data carry); an integer overrides
+it.  An order above the number of singular values standing above the noise floor (``supported_order``)
+is refused when the extra ones are zero to rounding, else returns the model with an ``OrderWarning``
+naming the excess; if such a model cannot be fitted the error names the supported order.
+
+Bounds (``gt_ident.subspace.bounds``): integer order/rows, dt > 0, real data, rows and order vs the data,
+and the memory estimate are checked before any work.  The data are scaled by powers of two (exact) per
+group (inputs, outputs) so that denormal or huge values never reach the BLAS.
 
 Identifiability: before any model is formed the rank tests of Theorem 1 ((4.41)-(4.42), window L = 2ℓ,
 ``identifiability``) are run on the concatenated data; failure raises ``IdentifiabilityError``.
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
 
+from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, check_request, real_signal
+
 from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
-                                      singular_values_from_gram, singular_values_from_r)
+                                               singular_values_from_gram, singular_values_from_r, theorem1_test)
+from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, supported_order
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
-__all__ = ["METHODS", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
-           "identify_stacked", "merge_subspace_stats", "subspace_rank_test", "subspace_stats",
+__all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
+           "identify_stacked", "merge_subspace_stats", "order_notes", "subspace_rank_test", "subspace_stats",
            "system_from_stats", "validate_signals"]
 
 METHODS = ("moesp", "n4sid", "cva", "ivm")
@@ -77,7 +88,11 @@ class SSIResult:
     simulated from each segment's x0, ȳ each segment's mean); ``rms``: per output RMS of y - ŷ;
     ``rank_test``: Theorem 1 for the concatenated data; ``segment_tests``: the same per segment (when
     requested); ``segments``: (start, length) of each segment in the stacked data; ``factor``: "gram" or
-    "qr" (how the LQ factor was obtained).
+    "qr" (how the LQ factor was obtained); ``supported_order``: how many singular values stand above the
+    noise floor (``order.supported_order``); ``notes``: warnings attached to the model (an order above the
+    supported one); ``theorem1`` / ``segment_theorem1``: Theorem 1 as stated (ℓ = rows block rows, (4.42)
+    noise-aware) for the concatenation and per segment, when per-segment tests were requested
+    (``rank_test`` / ``segment_tests`` are the algorithm's own 2ℓ window condition).
     """
 
     sys: control.StateSpace
@@ -93,6 +108,10 @@ class SSIResult:
     segments: tuple[tuple[int, int], ...] = field(default_factory=tuple)
     factor: str = "gram"
     regression_cond: float = float("nan")
+    supported_order: int | None = None
+    notes: tuple[str, ...] = ()
+    theorem1: RankTest | None = None
+    segment_theorem1: tuple[RankTest, ...] = field(default_factory=tuple)
 
 
 class _IllConditioned(Exception):
@@ -101,8 +120,8 @@ class _IllConditioned(Exception):
 
 def validate_signals(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(N, n_u), (N, n_y) float arrays with equal N and only finite values, else ValueError."""
-    u = as_signal(u, "u")
-    y = as_signal(y, "y")
+    u = as_signal(real_signal(u, "u"), "u")
+    y = as_signal(real_signal(y, "y"), "y")
     if u.shape[0] != y.shape[0]:
         raise ValueError(f"u has {u.shape[0]} samples but y has {y.shape[0]}")
     for name, a in (("u", u), ("y", y)):
@@ -233,24 +252,17 @@ def max_order(rows: int, n_y: int) -> int:
     return max(1, min((rows - 1) * n_y, 2 * rows - 1))
 
 
-def choose_order(sv: np.ndarray, n_max: int) -> int:
-    """Order at the largest gap log(σ_k / σ_{k+1}), 1 <= k <= n_max (σ below 1e-12 σ_1 taken as 1e-12 σ_1)."""
-    sv = np.asarray(sv, dtype=float)
-    if sv.size == 0 or sv[0] <= 0:
-        raise IdentifiabilityError("the projected output is zero: nothing to identify")
-    k = min(n_max, sv.size - 1)
-    if k < 1:
-        return 1
-    s = np.maximum(sv[: k + 1], 1e-12 * sv[0])
-    return int(np.argmax(np.log(s[:-1] / s[1:])) + 1)
-
-
 def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "moesp",
-                      sv_w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """Solve step of the subspace stage: (Â, Ĉ, σ, n) from merged statistics, (4.8)-(4.11)."""
+                      sv_w: np.ndarray | None = None, n_cap: int | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Solve step of the subspace stage: (Â, Ĉ, σ, n) from merged statistics, (4.8)-(4.11).
+
+    ``n_cap``: the largest order the data carry (Sontag's bound), caps the automatic choice."""
     l = _lower_factor(stats, sv_w)
     sv, u_, w1inv = _weighted_svd(l, stats.rows, stats.n_u, stats.n_y, method)
     n_max = max_order(stats.rows, stats.n_y)
+    if order is None and n_cap is not None:
+        n_max = max(1, min(n_max, n_cap))
     if order is None:
         n = choose_order(sv, n_max)
     else:
@@ -268,26 +280,94 @@ def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "mo
 
 def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int], n_u: int,
                      order: int | None = None, rows: int = 10, method: str = "moesp", dt: float = 1.0,
-                     rtol: float = DEFAULT_RTOL, factor: str = "auto",
-                     per_segment_tests: bool = False) -> SSIResult:
-    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite)."""
+                     rtol: float = DEFAULT_RTOL, factor: str = "auto", per_segment_tests: bool = False,
+                     max_memory: int = DEFAULT_MAX_MEMORY) -> SSIResult:
+    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite, real)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if factor not in ("auto", "gram", "qr"):
         raise ValueError("factor must be 'auto', 'gram' or 'qr'")
-    if rows < 2:
-        raise ValueError("rows must be >= 2")
-    z = as_signal(z, "z")
+    rows = check_int("rows", rows, 2)
+    order = None if order is None else check_int("order", order, 1)
+    dt = check_dt(dt)
+    if not 0.0 < float(rtol) < 1.0:
+        raise ValueError(f"rtol must be in (0, 1), got {rtol!r}")
+    z = as_signal(real_signal(z, "z"), "z")
     n_y = z.shape[1] - n_u
     if n_u < 1 or n_y < 1:
         raise ValueError("need at least one input and one output")
     st, ln = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
-    win = 2 * rows
-    if np.any(ln < win):
-        k = int(np.argmin(ln))
-        raise ValueError(f"segment {k} has {int(ln[k])} samples; each segment needs at least 2*rows = {win}")
-    n_chk = 1 if order is None else int(order)
-    _check_columns(ln, rows, n_chk, n_u)
+    n_cap = check_request(ln, n_u, n_y, rows, order, max_memory)
+    zs, e_u, e_y = _pow2_scaled(z, n_u)
+    stats, used, a, c, sv, n = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
+    supported, notes = order_notes(sv, order, rows, n_y)
+    try:
+        _check_columns(ln, rows, n, n_u)
+        test = subspace_rank_test(stats, n, rtol)
+        if not test.passes:
+            raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
+        basis = regression_basis(a, c)
+        sol = solve_regression(regression_stats(zs, st, ln, n_u, basis), basis)
+    except ValueError as exc:
+        if notes:
+            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
+                                       f"{supported})") from exc
+        raise
+    for msg in notes:
+        warnings.warn(OrderWarning(msg), stacklevel=3)
+    fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
+    rms = np.ldexp(np.sqrt(sol.rss / sol.n_samples), e_y)
+    seg_tests: tuple[RankTest, ...] = ()
+    th1, seg_th1 = None, ()
+    if per_segment_tests:
+        seg_tests = tuple(subspace_rank_test(subspace_stats(zs, [s], [l_], rows, n_u, exact=(used == "qr")),
+                                             n, rtol) for s, l_ in zip(st, ln))
+        th1, seg_th1 = _theorem1_tests(zs, st, ln, n_u, n, rows, rtol)
+    sys_, x0 = _unscaled_model(a, sol.b, c, sol.d, sol.x0, e_u, e_y, dt)
+    return SSIResult(sys=sys_, order=n, rows=rows, method=method, singular_values=sv, x0=x0, fit=fit,
+                     rms=rms, rank_test=test, segment_tests=seg_tests,
+                     segments=tuple((int(s), int(l_)) for s, l_ in zip(st, ln)), factor=used,
+                     regression_cond=sol.cond, supported_order=supported, notes=notes, theorem1=th1,
+                     segment_theorem1=seg_th1)
+
+
+def order_notes(sv: np.ndarray, order: int | None, rows: int, n_y: int) -> tuple[int, tuple[str, ...]]:
+    """(supported order, notes) for a requested ``order``; IdentifiabilityError naming the supported order
+    when the extra singular values are zero to rounding."""
+    supported = supported_order(sv, max_order(rows, n_y))
+    if order is None or order <= supported:
+        return supported, ()
+    msg, refuse = order_excess(sv, order, supported)
+    if refuse:
+        raise IdentifiabilityError(f"{msg}; the data support order {supported}: use order <= {supported}")
+    return supported, (msg,)
+
+
+def _pow2_scaled(z: np.ndarray, n_u: int) -> tuple[np.ndarray, int, int]:
+    """Inputs and outputs scaled by powers of two (exact) so that each group peaks in [0.5, 1): no denormal
+    or huge values reach the BLAS; (z_scaled, e_u, e_y) with u = 2^e_u u_s, y = 2^e_y y_s."""
+    e_u = int(np.frexp(np.abs(z[:, :n_u]).max())[1])
+    e_y = int(np.frexp(np.abs(z[:, n_u:]).max())[1])
+    zs = np.empty_like(z)
+    zs[:, :n_u] = np.ldexp(z[:, :n_u], -e_u)
+    zs[:, n_u:] = np.ldexp(z[:, n_u:], -e_y)
+    return zs, e_u, e_y
+
+
+def _unscaled_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, x0: np.ndarray, e_u: int,
+                    e_y: int, dt: float) -> tuple[control.StateSpace, np.ndarray]:
+    """The model of the scaled data in the units of the data, the state in input units (x = 2^e_u x_s):
+    B unchanged, C and D times 2^(e_y - e_u), x0 times 2^e_u."""
+    c, d, x0 = np.ldexp(c, e_y - e_u), np.ldexp(d, e_y - e_u), np.ldexp(x0, e_u)
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(d)) and np.all(np.isfinite(x0))):
+        raise ValueError("the ratio of output to input magnitudes is outside the floating-point range")
+    return control.ss(a, b, c, d, dt), x0
+
+
+def _subspace_step(z: np.ndarray, st: np.ndarray, ln: np.ndarray, rows: int, n_u: int, order: int | None,
+                   method: str, rtol: float, factor: str, n_cap: int
+                   ) -> tuple[SubspaceStats, str, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Statistics, (4.41) on the window, and (Â, Ĉ, σ, n); falls back to the exact QR factor when needed."""
     stats = subspace_stats(z, st, ln, rows, n_u, exact=(factor == "qr"))
     used = "qr" if factor == "qr" else "gram"
     svs = _scaled_svs(stats)
@@ -295,33 +375,25 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     if not test0.passes_u:
         raise IdentifiabilityError("data not identifiable: " + test0.reason(), test0)
     try:
-        a, c, sv, n = system_from_stats(stats, order, method, svs[1])
+        a, c, sv, n = system_from_stats(stats, order, method, svs[1], n_cap)
     except _IllConditioned:
         if factor == "gram":
             raise IdentifiabilityError("Gram matrix too ill-conditioned for the Cholesky route; use "
                                        "factor='qr' or 'auto'") from None
         stats = subspace_stats(z, st, ln, rows, n_u, exact=True)
         used = "qr"
-        svs = _scaled_svs(stats)
-        a, c, sv, n = system_from_stats(stats, order, method)
-    _check_columns(ln, rows, n, n_u)
-    test = subspace_rank_test(stats, n, rtol, svs)
-    if not test.passes:
-        raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
-    basis = regression_basis(a, c)
-    reg = regression_stats(z, st, ln, n_u, basis)
-    sol = solve_regression(reg, basis)
-    fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
-    rms = np.sqrt(sol.rss / sol.n_samples)
-    seg_tests: tuple[RankTest, ...] = ()
-    if per_segment_tests:
-        seg_tests = tuple(subspace_rank_test(subspace_stats(z, [s], [l_], rows, n_u, exact=(used == "qr")),
-                                             n, rtol) for s, l_ in zip(st, ln))
-    sys_ = control.ss(a, sol.b, c, sol.d, dt)
-    return SSIResult(sys=sys_, order=n, rows=rows, method=method, singular_values=sv, x0=sol.x0, fit=fit,
-                     rms=rms, rank_test=test, segment_tests=seg_tests,
-                     segments=tuple((int(s), int(l_)) for s, l_ in zip(st, ln)), factor=used,
-                     regression_cond=sol.cond)
+        a, c, sv, n = system_from_stats(stats, order, method, None, n_cap)
+    return stats, used, a, c, sv, n
+
+
+def _theorem1_tests(z: np.ndarray, st: np.ndarray, ln: np.ndarray, n_u: int, n: int, rows: int,
+                    rtol: float) -> tuple[RankTest | None, tuple[RankTest, ...]]:
+    """Theorem 1 as stated at l = rows (needs rows > n) for the concatenation and each segment."""
+    if rows <= n:
+        return None, ()
+    segs = [(z[s:s + l_, :n_u], z[s:s + l_, n_u:]) for s, l_ in zip(st.tolist(), ln.tolist())]
+    return (theorem1_test(segs, n, rows, rtol=rtol),
+            tuple(theorem1_test([g], n, rows, rtol=rtol) for g in segs))
 
 
 def _check_columns(ln: np.ndarray, rows: int, n: int, n_u: int) -> None:
@@ -337,16 +409,19 @@ def _check_columns(ln: np.ndarray, rows: int, n: int, n_u: int) -> None:
 
 def identify(u: np.ndarray, y: np.ndarray, order: int | None = None, rows: int = 10,
              method: str = "moesp", dt: float = 1.0, rtol: float = DEFAULT_RTOL,
-             factor: str = "auto") -> SSIResult:
+             factor: str = "auto", max_memory: int = DEFAULT_MAX_MEMORY) -> SSIResult:
     """Identify (A, B, C, D, x0) from one contiguous record.
 
     u: (N, n_u) inputs, y: (N, n_y) outputs (1-D arrays are one channel), finite.  ``rows`` = ℓ block rows
     of the past and of the future Hankel matrices; ``order`` None chooses n from the singular values (see
     module docstring); ``method`` one of "moesp", "n4sid", "cva", "ivm"; ``dt`` the sample time of ``sys``.
-    Raises ValueError for NaN/Inf, mismatched or too short data, IdentifiabilityError (a ValueError) when
-    the rank tests (4.41)/(4.42) fail (constant or otherwise unexciting input).
+    Raises ValueError for NaN/Inf, mismatched or too short data, a request the data or ``max_memory``
+    cannot carry (``bounds``), dt <= 0; TypeError for non-integer order/rows and complex data;
+    IdentifiabilityError (a ValueError) when the rank tests (4.41)/(4.42) fail (constant or otherwise
+    unexciting input) or an order above the supported one cannot be fitted.  An order above what the
+    singular values support but fittable returns the model with an ``OrderWarning`` (and ``notes``).
     """
     u, y = validate_signals(u, y)
     starts, lengths = segment_layout([u.shape[0]])
     return identify_stacked(np.hstack([u, y]), starts, lengths, u.shape[1], order=order, rows=rows,
-                            method=method, dt=dt, rtol=rtol, factor=factor)
+                            method=method, dt=dt, rtol=rtol, factor=factor, max_memory=max_memory)
