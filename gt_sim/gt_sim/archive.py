@@ -9,6 +9,11 @@ Signals: inputs N_GP [% rated], GV_C (VIGV command) [deg], P_L (lube-oil pressur
 outputs T_BRG23, T_GPTHRUST [K] from the bearing thermal model (`bearing.py`), plus the load
 fraction.  The gas-producer speed of these (gas-compression) units follows load.
 
+`generate_joint_archive` is the 4.5.2 example with a truth: two long training stretches that are each
+uninformative for one input (VIGV command held in manual; lube-oil pressure regulated, so the archive
+repeats one value) but informative together, plus held-out validation stretches, the measured ambient
+(oil-inlet) temperature and the bearing model's true gains and modes (`BearingTruth`).
+
 The operating profile is integrated on a 5-minute grid (piecewise-constant inputs, exact ZOH
 discretisation of the bearing model); a snapshot is stored on every full hour while the unit is
 fired and the sample was not lost.  `k` counts hours from the start, so a jump in `k` marks a
@@ -23,8 +28,9 @@ import numpy as np
 
 from .bearing import UNIT_BEARINGS, BearingParams, discretize, continuous_ss
 
-__all__ = ["UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "generate_archive",
-           "generate_fleet"]
+__all__ = ["UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "BearingTruth",
+           "JointArchive", "JointArchiveConfig", "bearing_truth", "generate_archive", "generate_fleet",
+           "generate_joint_archive"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,7 @@ class ArchiveRecord:
     load_fraction: np.ndarray
     bearing: BearingParams
     sample_period_s: float = 3600.0
+    t_ambient: np.ndarray | None = None   # K, measured ambient / oil-inlet temperature (joint scenario only)
 
     def __len__(self) -> int:
         return int(self.k.shape[0])
@@ -118,6 +125,12 @@ class ArchiveRecord:
     def outputs(self) -> np.ndarray:
         """(N, 2) array [T_BRG23, T_GPTHRUST]."""
         return np.column_stack([self.t_brg23, self.t_gpthrust])
+
+    def temperature_rise(self) -> np.ndarray:
+        """(N, 2) bearing temperatures over the measured ambient, [K] (needs ``t_ambient``)."""
+        if self.t_ambient is None:
+            raise ValueError("this archive has no measured ambient temperature (t_ambient)")
+        return self.outputs() - self.t_ambient[:, None]
 
 
 def _schedule_runs(rng: np.random.Generator, op: UnitOperation, cfg: ArchiveConfig, n_steps: int,
@@ -241,3 +254,185 @@ def generate_archive(cfg: ArchiveConfig = ArchiveConfig()) -> ArchiveRecord:
 def generate_fleet(days: float = 120.0, seed: int = 0) -> tuple[ArchiveRecord, ArchiveRecord, ArchiveRecord]:
     """Archives of the three units U1..U3 (same seed, per-unit streams and parameters)."""
     return tuple(generate_archive(ArchiveConfig(unit=u, days=days, seed=seed)) for u in range(3))  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------------------------------
+# The 4.5.2 example with a truth: inputs identifiable only jointly
+# --------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BearingTruth:
+    """What identification should recover from the bearing model (`bearing.py`).
+
+    ``gain``: (2, 3) steady-state gain C(-A)^-1 B from [N_GP %, GV_C deg, P_L kPa] to [T_BRG23, T_GPTHRUST]
+    in K per input unit; ``tau_heating_h``: the frictional-heating time constant; ``omega_rad_s`` /
+    ``zeta``: the underdamped oil-cooler / thrust-load mode; ``poles``: the three discrete poles at the
+    sample period (exact ZOH).
+    """
+
+    gain: np.ndarray
+    tau_heating_h: float
+    omega_rad_s: float
+    zeta: float
+    poles: np.ndarray
+    sample_period_s: float
+
+
+def bearing_truth(p: BearingParams, sample_period_s: float = 3600.0) -> BearingTruth:
+    """Gains and modes of the bearing model `p` (continuous model, discrete poles at the sample period)."""
+    a, b, c, _ = continuous_ss(p)
+    ad, _ = discretize(p, sample_period_s)
+    return BearingTruth(gain=c @ np.linalg.solve(-a, b), tau_heating_h=p.tau_s_h, omega_rad_s=p.omega_rad_s,
+                        zeta=p.zeta, poles=np.linalg.eigvals(ad), sample_period_s=sample_period_s)
+
+
+@dataclass(frozen=True)
+class JointArchiveConfig:
+    """The joint-identifiability scenario: stretch lengths [h], noise and how the unit is run.
+
+    Stretches in time order: train A (VIGV in manual: GV_C held at ``vigv_manual_deg``), validation,
+    train B (lube-oil pressure regulated at ``lube_regulated_kpa``; the historian's deadband stores that one
+    value), validation, ...  Between stretches the unit is shut down for ``gap_h`` hours (uniform), so each
+    stretch starts from its own partly cooled state.
+    """
+
+    unit: int = 0
+    seed: int = 0
+    train_h: tuple[int, int] = (300, 280)
+    validation_h: tuple[int, ...] = (200, 180)
+    gap_h: tuple[int, int] = (12, 72)
+    load_range: tuple[float, float] = (0.4, 1.0)
+    hold_h: tuple[int, int] = (6, 30)        # how long a load / setpoint level is held
+    ngp_idle_pct: float = 80.0               # speed-load line of the compressor: N_GP = idle + per_load * load
+    ngp_per_load_pct: float = 20.0
+    vigv_manual_deg: float = 55.0
+    vigv_trim_deg: float = 6.0               # T5-trim of the VIGV about its schedule (independent of load)
+    lube_range_kpa: tuple[float, float] = (200.0, 280.0)
+    lube_regulated_kpa: float = 245.0
+    ambient_daily_k: float = 3.0             # measured (oil-inlet) ambient swing
+    noise_k: float = 0.1                     # temperature sensor noise (std), also on the ambient sensor
+    noise_kpa: float = 0.5                   # lube-oil pressure sensor noise (std) where it is not held
+
+    def __post_init__(self) -> None:
+        if isinstance(self.unit, bool) or not isinstance(self.unit, (int, np.integer)) or not 0 <= self.unit <= 2:
+            raise ValueError(f"JointArchiveConfig.unit must be 0, 1 or 2, got {self.unit!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError("JointArchiveConfig.seed must be a non-negative int")
+        if len(self.train_h) != 2 or len(self.validation_h) < 1:
+            raise ValueError("JointArchiveConfig needs two training stretches and at least one validation stretch")
+        if any(int(h) != h or not 48 <= h <= 20000 for h in (*self.train_h, *self.validation_h)):
+            raise ValueError("JointArchiveConfig: stretch lengths must be whole hours in [48, 20000]")
+        lo, hi = self.gap_h
+        if not 1 <= lo <= hi <= 2000 or not 1 <= self.hold_h[0] <= self.hold_h[1] <= 1000:
+            raise ValueError("JointArchiveConfig: gap_h and hold_h must be ordered ranges of hours >= 1")
+        for name in ("ngp_idle_pct", "ngp_per_load_pct", "vigv_manual_deg", "vigv_trim_deg", "lube_regulated_kpa",
+                     "ambient_daily_k", "noise_k", "noise_kpa"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v < 0.0:
+                raise ValueError(f"JointArchiveConfig.{name} must be finite and >= 0")
+        if not 0.0 <= self.load_range[0] < self.load_range[1] <= 1.0:
+            raise ValueError("JointArchiveConfig.load_range must satisfy 0 <= low < high <= 1")
+        if not 0.0 < self.lube_range_kpa[0] < self.lube_range_kpa[1]:
+            raise ValueError("JointArchiveConfig.lube_range_kpa must be an increasing positive range")
+
+
+@dataclass(frozen=True, eq=False)
+class JointArchive:
+    """An archive whose training stretches are identifiable only together, with its truth.
+
+    ``record.segments()`` are the stretches in time order; ``train`` / ``validation`` index them;
+    ``held_constant`` names, per stretch, the input column (0 N_GP, 1 GV_C, 2 P_L) the archive holds
+    constant there (None if all move).
+    """
+
+    record: ArchiveRecord
+    train: tuple[int, int]
+    validation: tuple[int, ...]
+    held_constant: tuple[int | None, ...]
+    truth: BearingTruth
+
+
+def _levels(rng: np.random.Generator, n: int, lo: float, hi: float, hold: tuple[int, int]) -> np.ndarray:
+    """Piecewise-constant levels, each held for a uniform number of hours in ``hold``, with 1-3 h ramps."""
+    out = np.empty(n)
+    i, prev = 0, rng.uniform(lo, hi)
+    while i < n:
+        h = int(rng.integers(hold[0], hold[1] + 1))
+        new = rng.uniform(lo, hi)
+        ramp = int(rng.integers(1, 4))
+        seg = np.full(h, new)
+        k = min(ramp, h)
+        seg[:k] = prev + (new - prev) * np.arange(1, k + 1) / (k + 1)
+        out[i:i + h] = seg[: n - i]
+        i += h
+        prev = new
+    return out
+
+
+def _stretch_inputs(rng: np.random.Generator, cfg: JointArchiveConfig, n: int, held: int | None) -> np.ndarray:
+    """(n, 3) hourly [N_GP, GV_C, P_L] of one fired stretch; column ``held`` is held constant."""
+    load = _levels(rng, n, cfg.load_range[0], cfg.load_range[1], cfg.hold_h)
+    ngp = cfg.ngp_idle_pct + cfg.ngp_per_load_pct * load
+    trim = _levels(rng, n, -cfg.vigv_trim_deg, cfg.vigv_trim_deg, (max(1, cfg.hold_h[0] // 2), cfg.hold_h[1]))
+    gv = np.clip(18.0 + 60.0 * (load - 0.4) + trim, 0.0, 60.0)
+    pl = _levels(rng, n, cfg.lube_range_kpa[0], cfg.lube_range_kpa[1], cfg.hold_h)
+    if held == 1:
+        gv = np.full(n, cfg.vigv_manual_deg)
+    elif held == 2:
+        pl = np.full(n, cfg.lube_regulated_kpa)
+    return np.column_stack([ngp, gv, pl])
+
+
+def generate_joint_archive(cfg: JointArchiveConfig = JointArchiveConfig()) -> JointArchive:
+    """Hourly archive of the joint-identifiability scenario (deterministic for cfg.seed and cfg.unit).
+
+    Inputs are held over each hour and the bearing model is discretised exactly (ZOH), so the hourly data
+    come from a known third-order discrete system; temperatures carry sensor noise and the ambient swing,
+    which is also measured (``t_ambient``, with the same sensor noise).
+    """
+    if not isinstance(cfg, JointArchiveConfig):
+        raise ValueError("generate_joint_archive needs a JointArchiveConfig")
+    unit = int(cfg.unit)
+    bp = UNIT_BEARINGS[unit]
+    rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(cfg.seed), unit, 45])))
+    ad, bd = discretize(bp, 3600.0)
+    _, _, c, _ = continuous_ss(bp)
+    lengths, held, role = [], [], []
+    vals = list(cfg.validation_h)
+    order = [("train", 0, 1), ("val", None, None), ("train", 1, 2)]
+    order += [("val", None, None)] * (len(vals) - 1)
+    for kind, ti, h in order:
+        lengths.append(int(cfg.train_h[ti]) if kind == "train" else int(vals.pop(0)))
+        held.append(h)
+        role.append(kind)
+    x = np.zeros(3)
+    k0, rows_u, rows_x, ks = int(rng.integers(0, 24)), [], [], []
+    for n, h in zip(lengths, held):
+        gap = int(rng.integers(cfg.gap_h[0], cfg.gap_h[1] + 1))
+        for _ in range(gap):                                 # shut down: inputs 0, the bearings cool
+            x = ad @ x
+        k0 += gap
+        u = _stretch_inputs(rng, cfg, n, h)
+        for t in range(n):
+            rows_x.append(c @ x)
+            x = ad @ x + bd @ u[t]
+        rows_u.append(u)
+        ks.append(np.arange(k0, k0 + n, dtype=np.int64))
+        k0 += n
+    u = np.vstack(rows_u)
+    cx = np.array(rows_x)
+    k = np.concatenate(ks)
+    amb = bp.t_amb_k + cfg.ambient_daily_k * np.sin(2.0 * np.pi * k / 24.0)
+    noise = rng.standard_normal((k.size, 4))
+    pl = u[:, 2] + np.where(np.repeat(np.array(held, dtype=object), lengths) == 2, 0.0,
+                            cfg.noise_kpa * noise[:, 3])
+    t_brg = amb + cx[:, 0] + cfg.noise_k * noise[:, 0]
+    t_thr = amb + cx[:, 1] + cfg.noise_k * noise[:, 1]
+    rec = ArchiveRecord(unit=unit, t=3600.0 * k.astype(float), k=k, n_gp=u[:, 0].copy(), vigv_cmd=u[:, 1].copy(),
+                        lube_oil_pressure=pl, t_brg23=t_brg, t_gpthrust=t_thr,
+                        load_fraction=(u[:, 0] - cfg.ngp_idle_pct) / max(cfg.ngp_per_load_pct, 1e-12),
+                        bearing=bp, t_ambient=amb + cfg.noise_k * noise[:, 2])
+    train = tuple(i for i, r in enumerate(role) if r == "train")
+    val = tuple(i for i, r in enumerate(role) if r == "val")
+    return JointArchive(record=rec, train=(train[0], train[1]), validation=val, held_constant=tuple(held),
+                        truth=bearing_truth(bp, 3600.0))
