@@ -1,6 +1,7 @@
 """COBRA core on closed-loop LTI data whose generalized plant is known exactly (no simulator needed)."""
 from __future__ import annotations
 
+import control
 import numpy as np
 import pytest
 
@@ -196,3 +197,50 @@ def test_instrument_removes_bias_of_noisy_measured_inputs(loop):
     e_moesp = _rel_freq_error(identify(eta_m, nu, order=6, rows=10, method="moesp").sys, truth)
     assert e_cobra < 0.08, e_cobra
     assert e_moesp > 0.15 and e_moesp > 3 * e_cobra, (e_cobra, e_moesp)
+
+
+def test_channels_by_samples_input_is_called_transposed(clean):
+    eta, nu = clean
+    with pytest.raises(CobraError, match="transposed"):
+        cobra(eta.T, nu, 6)
+    with pytest.raises(CobraError, match="transposed"):
+        cobra(eta, nu.T, 6)
+
+
+def test_order_from_singular_values_recovers_the_minimal_order_on_exact_data(loop, clean):
+    eta, nu = clean
+    truth = loop.generalized_plant()
+    n_true = control.minreal(truth, verbose=False).nstates          # independent of COBRA
+    res = cobra(eta, nu, None)
+    assert res.order == n_true == 6
+    assert _rel_freq_error(res.system, truth) < 1e-6
+    # the chosen order sits at the largest drop of the singular values (5.22), computed here directly
+    sv = res.singular_values
+    assert sv[n_true] < 1e-9 * sv[0] and sv[n_true - 1] > 1e-3 * sv[0]
+    with pytest.raises(CobraError, match="order"):
+        cobra(eta, nu, 2.5)
+
+
+def test_window_starting_at_lag_0_refused_in_covariance_domain_and_consistent_in_time_domain(loop):
+    truth = loop.generalized_plant()
+    errs = []
+    for n in (6000, 48000):
+        eta, nu = simulate_loop(loop, n, seed=5, meas_noise=0.03, proc_noise=0.03)
+        with pytest.raises(CobraError, match="cannot be separated"):
+            cobra(eta, nu, 6, lag_window=(0, 100), bd="covariance")
+        res = cobra(eta, nu, 6, lag_window=(0, 100))                   # bd="auto"
+        assert res.bd_used == "time"
+        errs.append(_rel_freq_error(res.system, truth))
+        assert cobra(eta, nu, 6, lag_window=(-100, 100)).bd_used == "covariance"
+    assert errs[1] < 0.5 * errs[0] and errs[1] < 0.02, errs         # converges with N (~1/sqrt(N))
+
+
+def test_bd_window_rule_matches_the_lag_where_the_input_covariance_peaks():
+    from gt_ident.cobra.estimate import bd_window_ok
+    r = np.zeros((201, 3, 3))
+    r[100] = np.eye(3)                                  # white instrument = eta: peak at lag 0 (index 100)
+    assert bd_window_ok(r, -100, 6)[0]
+    r0 = r[100:]                                        # window (0, 100)
+    ok, why = bd_window_ok(r0, 0, 6)
+    assert not ok and "peaks at lag 0" in why
+    assert bd_window_ok(r[94:], -6, 6)[0] and not bd_window_ok(r[95:], -5, 6)[0]

@@ -181,3 +181,39 @@ def test_message_fields_round_trip_and_bad_message():
         GeneralizedPlant.from_message_fields({k: v for k, v in f.items() if k != "dt"})
     with pytest.raises(GeneralizedPlantError, match="> 0"):
         GeneralizedPlant.from_message_fields(dict(f, input_scaling=[0.2, 0.0, 30.0]))
+
+
+def _cobra_plant(feedthrough: bool) -> GeneralizedPlant:
+    from gt_ident.cobra.estimate import cobra
+    from gt_ident.cobra.synthetic import default_loop, simulate_loop
+
+    eta, nu = simulate_loop(default_loop(), 3000, seed=4, meas_noise=0.01, proc_noise=0.01)
+    res = cobra(eta, nu, 6, feedthrough=feedthrough, dt=0.25)
+    return GeneralizedPlant(res.system, Partition(), _scaling(), 6, (-100, 100), 10, (90.0, 80.0),
+                            (90.0, 80.0, 70.0), res.stable, res.max_abs_eig)
+
+
+def test_strictly_proper_plant_reports_assumption_9_and_regularisation_fixes_it():
+    from gt_control.h2 import GeneralizedPlant as H2Plant, H2AssumptionError, check_assumptions
+    from gt_ident.cobra.assumptions import h2_assumptions, regularised_blocks
+
+    plant = _cobra_plant(feedthrough=False)
+    raw = h2_assumptions(plant)
+    assert [c.number for c in raw.failed()] == [9, 10]          # 10 needs 9; 7, 8, 11 hold
+    assert "control penalty" in raw.failed()[0].reason
+    reg = h2_assumptions(plant, control_penalty=0.2, measurement_noise=0.02)
+    assert reg.ok, reg.failed()
+    # gt_control's own (independent) check agrees on both plants
+    for rho, mu, ok in ((0.0, 0.0, False), (0.2, 0.02, True)):
+        b = regularised_blocks(plant, rho, mu)
+        p2 = H2Plant(dt=0.25, **b)
+        if ok:
+            check_assumptions(p2)
+        else:
+            with pytest.raises(H2AssumptionError, match="Assumption 9"):
+                check_assumptions(p2)
+    # estimated feed-through violates Assumption 7, and it is said
+    full = h2_assumptions(_cobra_plant(feedthrough=True), 0.2, 0.02)
+    assert [c.number for c in full.failed()] == [7] and "D11" in full.failed()[0].reason
+    with pytest.raises(ValueError):
+        h2_assumptions(plant, control_penalty=-1.0)

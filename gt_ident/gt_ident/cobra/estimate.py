@@ -21,8 +21,24 @@ excitation are both exogenous):
        R_nu_xi(tau) = C A^(tau-tau_q) R_x_xi(tau_q)[:, c]
                       + sum_{k=tau_q}^{tau-1} C A^(tau-1-k) B R_eta_xi(k)[:, c] + D R_eta_xi(tau)[:, c],
    which is linear in (R_x_xi(tau_q), vec B, vec D); it is solved over all lags of the window and all
-   instrument columns in one `lstsq` (bd="covariance", default).  bd="time" solves the same
-   regression on the time-domain identification data (one experiment, unknown x(0)) instead.
+   instrument columns in one `lstsq` (bd="covariance").  bd="time" solves the same regression on the
+   time-domain identification data (one experiment, unknown x(0)) instead.
+   **When the covariance domain cannot separate B from R_x_xi(tau_q):** the free response C A^k x(tau_q)
+   and the response to an input covariance at the first lag, C A^(k-1) B R_eta_xi(tau_q), span the same
+   directions, so B is determined only if the free response is seen on its own over at least n lags
+   (the observability index is <= n) before the input covariance concentrates.  `bd_window_ok` tests
+   tau_q <= tau_peak - n, tau_peak the lag where |R_eta_xi(tau)| peaks (0 for the instrument xi = eta,
+   whose autocovariance peaks at lag 0: a window starting at 0 fails).  bd="covariance" refuses such a window with that
+   reason; bd="auto" (default) then uses the time-domain regression, which is consistent in N for
+   exogenous eta (tested); ``CobraResult.bd_used`` says which one ran.
+6. Order: ``order=None`` picks n at the largest gap log(s_k / s_{k+1}) of the singular values (5.22), the
+   rule of `gt_ident.subspace` (``choose_order``), for k up to the numerical rank r (1e-10 s_1); when r is
+   the structural rank i * rank(nu) (linearly dependent outputs, e.g. z = ref - y) the drop at r is not an
+   order gap and k < r.
+   It picks the dominant gap, so a weakly excited mode can be left out; ``singular_values`` are kept for the
+   plot.
+
+Arrays are (N, channels); an input with fewer rows than columns is refused as "transposed?".
 
 All arrays are time-major (N, channels).  Bad data raise `CobraError` (a ValueError), never a model.
 """
@@ -54,6 +70,7 @@ class CobraResult:
     lag_window: tuple[int, int]
     block_rows: int
     singular_values: Array
+    bd_used: str = "covariance"
 
     @property
     def system(self) -> control.StateSpace:
@@ -75,6 +92,9 @@ def _as_2d(x: Array, name: str) -> Array:
         a = a[:, None]
     if a.ndim != 2 or a.shape[0] == 0 or a.shape[1] == 0:
         raise CobraError(f"{name} must be a non-empty (N, channels) array, got shape {np.shape(x)}")
+    if a.shape[0] < a.shape[1]:
+        raise CobraError(f"{name} has shape {a.shape}: fewer samples than channels - transposed? "
+                         "pass (N, channels), time along the first axis")
     if not np.all(np.isfinite(a)):
         raise CobraError(f"{name} contains NaN or Inf; split the record at the gap instead")
     return a
@@ -182,23 +202,63 @@ def _bd_regression(A: Array, C: Array, u: Array, y: Array, feedthrough: bool) ->
     return B, D
 
 
+def choose_order(sv: Array, n_max: int) -> int:
+    """Order at the largest gap log(s_k / s_{k+1}), 1 <= k <= n_max (s below 1e-12 s_1 taken as
+    1e-12 s_1): the rule `gt_ident.subspace` uses for the SSI singular values, applied to (5.22)."""
+    sv = np.asarray(sv, dtype=float)
+    k = min(int(n_max), sv.size - 1)
+    if sv.size == 0 or sv[0] <= 0 or k < 1:
+        return 1
+    s = np.maximum(sv[: k + 1], 1e-12 * sv[0])
+    return int(np.argmax(np.log(s[:-1] / s[1:])) + 1)
+
+
+def _auto_order(s: Array, nu: Array, i: int) -> int:
+    """`choose_order` on (5.22), not counting the structural drop of dependent outputs as an order gap."""
+    nu_c = nu - nu.mean(axis=0)
+    sv_nu = np.linalg.svd(nu_c, compute_uv=False)
+    n_struct = i * int(np.sum(sv_nu > 1e-10 * max(sv_nu[0], 1e-300)))
+    r = int(np.sum(s > 1e-10 * s[0]))
+    return choose_order(s, r if r < n_struct else n_struct - 1)
+
+
+def peak_input_lag(r_eta: Array, tau_q: int) -> int:
+    """Lag of the window at which |R_eta_xi(tau)| (Frobenius norm over channels) is largest."""
+    return int(tau_q + np.argmax((r_eta ** 2).sum(axis=(1, 2))))
+
+
+def bd_window_ok(r_eta: Array, tau_q: int, order: int) -> tuple[bool, str]:
+    """Can the covariance-domain regression separate B from R_x_xi(tau_q)?  (see the module docstring)"""
+    tp = peak_input_lag(r_eta, tau_q)
+    if tau_q <= tp - order:
+        return True, ""
+    return False, (f"lag window starts at tau_q = {tau_q} but R_eta_xi peaks at lag {tp}: B cannot be separated "
+                   f"from the state covariance R_x_xi(tau_q) in the covariance domain (needs tau_q <= {tp - order}"
+                   " = peak lag - n); use bd='time' or 'auto', or a window starting earlier")
+
+
 # ------------------------------------------------------------------------------------- core
 def cobra(
     eta: Array,
     nu: Array,
-    order: int,
+    order: int | None,
     xi: Array | None = None,
     lag_window: tuple[int, int] = (-100, 100),
     block_rows: int = 10,
     dt: float = 1.0,
     feedthrough: bool = True,
-    bd: str = "covariance",
+    bd: str = "auto",
 ) -> CobraResult:
     """COBRA identification of nu = G eta (5.10) by (5.11)-(5.24); see the module docstring.
 
-    Raises CobraError for NaN/Inf, too few samples for the window, an unexcited input channel or an
-    instrument not correlated with eta, outputs not correlated with the instrument, and an order larger
-    than the rank of the projected covariance Hankel.
+    ``order`` None: chosen from the singular values (5.22) (`choose_order`).  ``feedthrough=False`` fixes
+    D = 0 (strictly proper G: right when y(k) is sampled before u(k), w(k) act); this satisfies
+    Assumption 7 but makes D12 = 0 and D21 = 0, so Assumption 9 holds only for a design plant with a
+    control penalty and measurement noise added (`GeneralizedPlant.h2_assumptions`, gt_control's weights).
+    Raises CobraError for NaN/Inf, (channels, N) input, too few samples for the window, an unexcited input
+    channel or an instrument not correlated with eta, outputs not correlated with the instrument, an order
+    larger than the rank of the projected covariance Hankel, and bd="covariance" on a window where the
+    covariance domain cannot determine B (`bd_window_ok`).
     """
     eta = _as_2d(eta, "eta")
     nu = _as_2d(nu, "nu")
@@ -206,19 +266,19 @@ def cobra(
     n_s = eta.shape[0]
     if nu.shape[0] != n_s or xi.shape[0] != n_s:
         raise CobraError(f"eta, nu, xi lengths differ: {eta.shape[0]}, {nu.shape[0]}, {xi.shape[0]}")
-    if bd not in ("covariance", "time"):
-        raise CobraError(f"bd must be 'covariance' or 'time', got {bd!r}")
-    order = int(order)
-    if order < 1:
-        raise CobraError("order must be >= 1")
+    if bd not in ("covariance", "time", "auto"):
+        raise CobraError(f"bd must be 'covariance', 'time' or 'auto', got {bd!r}")
+    if order is not None and (isinstance(order, bool) or not float(order).is_integer() or order < 1):
+        raise CobraError(f"order must be a positive integer or None, got {order!r}")
     tq, tr = check_window(n_s, lag_window)
     n_eta, n_nu, n_xi = eta.shape[1], nu.shape[1], xi.shape[1]
     i = int(block_rows)
     n_lags = tr - tq + 1
     j = n_lags - i
-    if i * n_nu <= order or i < 2:
+    n_chk = 1 if order is None else int(order)
+    if i * n_nu <= n_chk or i < 2:
         raise CobraError(f"block_rows={i} too small for order {order} with {n_nu} outputs")
-    if j * n_xi < n_eta * (i + 1) + order:
+    if j * n_xi < n_eta * (i + 1) + n_chk:
         raise CobraError(f"lag window [{tq}, {tr}] too short for block_rows={i}, order={order}")
 
     t0, m = common_range(n_s, (tq, tr))
@@ -248,6 +308,9 @@ def cobra(
     u, s, vt = np.linalg.svd(p_nu, full_matrices=False)        # (5.22)
     if s[0] <= 1e-12 * max(np.abs(h_nu).max(), 1e-300) or s[0] == 0.0:
         raise CobraError("outputs carry no signal correlated with the instrument")
+    if order is None:
+        order = _auto_order(s, nu, i)
+    order = int(order)
     if order > s.size or s[order - 1] <= 1e-10 * s[0]:
         raise CobraError(f"order {order} exceeds the numerical rank of the projected covariance Hankel")
     u1, s1, v1 = u[:, :order], s[:order], vt[:order].T
@@ -256,12 +319,18 @@ def cobra(
     A = (u1.T @ p_nu_bar @ v1) / s_half[:, None] / s_half[None, :]  # (5.24)
     C = gamma[:n_nu]
 
-    if bd == "covariance":
+    used = bd
+    if bd != "time":
+        ok, why = bd_window_ok(r_eta, tq, order)
+        if not ok and bd == "covariance":
+            raise CobraError(why)
+        used = "covariance" if ok else "time"
+    if used == "covariance":
         B, D = _bd_regression(A, C, r_eta.transpose(2, 0, 1), r_nu.transpose(2, 0, 1), feedthrough)
     else:
         B, D = _bd_regression(A, C, eta[None], nu[None], feedthrough)
     return CobraResult(A=A, B=B, C=C, D=D, dt=float(dt), order=order, lag_window=(tq, tr),
-                       block_rows=i, singular_values=s.copy())
+                       block_rows=i, singular_values=s.copy(), bd_used=used)
 
 
 # ------------------------------------------------------------------------------ validation

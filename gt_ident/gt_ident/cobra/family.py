@@ -28,12 +28,12 @@ class IdentSettings:
     before u(k) and w(k) act, so G_l is strictly proper; this also gives D11 = D22 = 0 (Assumption 7).
     On the 5.4 experiment the validation fits are equal to those with D estimated (within 0.2 %)."""
 
-    order: int = 6
+    order: int | None = 6             # None: chosen from the singular values (5.22)
     lag_window: tuple[int, int] = (-100, 100)
     block_rows: int = 10
     n_ident: int = 1500
     feedthrough: bool = False          # y(k) is measured before u(k), w(k) act: G_l strictly proper
-    bd: str = "covariance"
+    bd: str = "auto"                 # covariance-domain B/D where the window allows it, else time domain
     scaling: str = "per_unit"          # "per_unit" or "unit"
     normalise_gains: bool = True
     normalise_columns: str = "w"       # see generalized_plant.normalise_output_gains
