@@ -173,7 +173,7 @@ def test_report_writes_figures_and_table(signals, tmp_path):
     paths = write_report(signals, tmp_path)
     names = {p.name for p in paths}
     assert {"fig5_3_cross_covariance_0.4.png", "fig5_6_prediction_error.png", "fig5_7_step_w_to_z.png",
-            "fig5_8_sensitivity.png", "table5_1_eigenvalues.csv"} <= names
+            "fig5_8_sensitivity.png", "table5_1_eigenvalues.csv", "fig5_7_step_shape_physical.png"} <= names
     for p in paths:
         assert p.exists() and p.stat().st_size > (100 if p.suffix == ".csv" else 5000), p
     rows = (tmp_path / "table5_1_eigenvalues.csv").read_text().splitlines()
@@ -218,3 +218,59 @@ def test_bias_against_the_simulator_linearisation(signals):
     assert np.all(e100[:, 0] < 0.2) and np.all(e100[:, 1] < 0.35) and np.all(e100[:, 2] < 0.5), e100
     assert e100.mean() < e_mo.mean() + 0.05, (e100.mean(), e_mo.mean())
     assert e100.mean() < e400.mean() + 0.01, (e100.mean(), e400.mean())
+
+
+def test_family_compared_on_physical_outputs_alike_in_shape_not_in_time_scale(family):
+    """Fig. 5.7 without the output normalisation (physical W_O G W_I, per-unit identification): the claim
+    "similar in time scale and shape" tested with a gain-free metric on models that were not normalised.
+
+    Finding (seeds 0, 2): the shapes are alike (shape spread z1 0.17-0.19, z2 0.13-0.14) and a plant with
+    twice slower dynamics added to the family is detected (spread > 0.25 / 0.2); but the time to peak grows
+    from 0.9 to 0.4 load by 35-75 % (z1 2.0 -> 2.75 s, z2 ~5 -> 7.8 s), so "same time scale" holds only
+    roughly; the physical peak gains differ by 1.2-1.9x (what the scaling absorbs).
+    """
+    import control
+    import scipy.linalg as sla
+
+    from gt_ident.cobra.family import family_shape
+
+    pu = family["per_unit"]
+    assert [round(g.omega_bar, 1) for g in pu] == [0.9, 0.8, 0.7, 0.6, 0.5, 0.4]
+    fs = family_shape(pu)
+    assert np.all(fs.shape_spread < [0.21, 0.16]), fs.shape_spread
+    assert np.all(fs.peak_gain_spread > 1.15), fs.peak_gain_spread
+    t = fs.t_peak_s
+    assert np.all(np.diff(t, axis=0) >= 0.0) and np.all(t[-1] / t[0] > 1.2), t
+    g = pu[3]
+    a_half = np.real(sla.fractional_matrix_power(np.asarray(g.system.A), 0.5))
+    slow = dataclasses.replace(g, system=control.ss(a_half, g.system.B, g.system.C, g.system.D, g.dt))
+    assert np.all(family_shape(list(pu) + [slow]).shape_spread > [0.25, 0.2])
+    with pytest.raises(CobraError, match="two plants"):
+        family_shape(pu[:1])
+
+
+def test_lag_window_400_claim_of_5_4_1(signals):
+    """5.4.1: with tau in [-400, 400] "the estimated models often displayed significant bias as well as
+    produced unstable plant realizations while [-100, 100] consistently yielded stable" ones.
+
+    Tested on all six loads (n = 6, 1500 identification samples) against gt_sim's linearisation.
+    Finding (seeds 0-5): not reproduced as stated.  Every +-400 model is stable (36 of 36 over the seeds);
+    +-400 is not better: mean error (speed, T5, P2) 0.10/0.23/0.42 vs 0.09/0.23/0.38 at seed 0, the P2 error
+    larger in 6 of 6 seeds, the validation fit lower by 0.2-1 % - a small bias, not a significant one.
+    """
+    from gt_ident.cobra.family import truth_error
+
+    e = {100: [], 400: []}
+    fit = {100: [], 400: []}
+    for load in FAMILY_LOADS:
+        truth = _linear_truth(load)
+        for w in e:
+            g = identify_generalized_plant(signals[load], IdentSettings(order=6, lag_window=(-w, w)))
+            assert g.stable and g.max_abs_eig < 0.99, (w, load, g.max_abs_eig)
+            e[w].append(truth_error(g, truth))
+            fit[w].append(np.mean(g.fit_z))
+    m100, m400 = np.mean(e[100], axis=0), np.mean(e[400], axis=0)
+    assert m400.mean() > m100.mean() - 0.005, (m100, m400)           # +-400 is not the better window
+    assert m400[2] > m100[2], (m100, m400)                           # P2 bias larger with +-400
+    assert np.all(m400 - m100 < 0.06), (m100, m400)                  # ... but not "significant"
+    assert np.mean(fit[400]) <= np.mean(fit[100]) + 0.5, (fit[100], fit[400])

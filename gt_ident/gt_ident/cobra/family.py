@@ -123,6 +123,36 @@ def sensitivity_spread(plants: Sequence[GeneralizedPlant], physical: bool = Fals
     return mags.std(axis=0).max(axis=0) / mags.mean(axis=0).max(axis=0)
 
 
+@dataclass(frozen=True)
+class FamilyShape:
+    """Fig. 5.7 compared on the *physical* step responses w -> z (W_O G W_I, no output normalisation).
+
+    Per z channel: ``peak_gain_spread`` = max/min over the family of the physical peak |z| (the gain
+    variation the scaling has to absorb); ``shape_spread`` = max over time of the family's std of the
+    responses each divided by its own signed peak (0 = the same shape and time scale; gain-free by
+    construction of the metric, not of the models); ``t_peak_s`` = time of the peak per plant [s].
+    """
+
+    peak_gain_spread: Array
+    shape_spread: Array
+    t_peak_s: Array
+
+
+def family_shape(plants: Sequence[GeneralizedPlant], n_steps: int = 200) -> FamilyShape:
+    """Compare the family's physical w -> z step responses (the 5.4.1 claim: alike up to gains)."""
+    if len(plants) < 2:
+        raise CobraError("family_shape needs at least two plants")
+    resp = np.array([step_w_to_z(p, n_steps, physical=True) for p in plants])     # (L, T, n_z)
+    idx = np.abs(resp).argmax(axis=1)                                             # (L, n_z)
+    peak = np.take_along_axis(resp, idx[:, None, :], axis=1)[:, 0, :]             # signed peaks
+    if np.any(np.abs(peak) <= 0) or not np.all(np.isfinite(peak)):
+        raise CobraError("a plant has a zero or non-finite step response from w to z")
+    shapes = resp / peak[:, None, :]
+    dts = np.array([p.dt for p in plants])
+    return FamilyShape(peak_gain_spread=np.abs(peak).max(axis=0) / np.abs(peak).min(axis=0),
+                       shape_spread=shapes.std(axis=0).max(axis=0), t_peak_s=idx * dts[:, None])
+
+
 def lag_window_study(signals: PhysicalSignals, windows: Sequence[tuple[int, int]],
                      settings: IdentSettings = IdentSettings()) -> tuple[tuple[tuple[int, int], bool, float, float], ...]:
     """For each lag window: (window, stable, max|lambda|, mean z fit %) — the 5.4.1 window choice."""

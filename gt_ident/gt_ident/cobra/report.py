@@ -16,7 +16,7 @@ import numpy as np  # noqa: E402
 
 from gt_ident.cobra.estimate import validation_fit  # noqa: E402
 from gt_ident.cobra.family import (IdentSettings, covariance_envelope, eigenvalue_table,  # noqa: E402
-                           identify_family, sensitivity_w_to_z, step_w_to_z)
+                           family_shape, identify_family, sensitivity_w_to_z, step_w_to_z)
 from gt_ident.cobra.generalized_plant import GeneralizedPlant, PhysicalSignals  # noqa: E402
 
 Z_LABELS = ("z1 speed error", "z2 T5 error")
@@ -118,6 +118,25 @@ def plot_step_responses(plants: Sequence[GeneralizedPlant], folder: str | Path, 
     return _save(fig, _folder(folder) / f"fig5_7_step_w_to_z{'_physical' if physical else ''}.png")
 
 
+def plot_step_shapes(plants: Sequence[GeneralizedPlant], folder: str | Path, n_steps: int = 160) -> Path:
+    """Fig. 5.7 on physical outputs without normalisation: each w -> z step divided by its own signed peak
+    (`family_shape`), so only shape and time scale are compared; the spreads are in the titles."""
+    fs = family_shape(plants, n_steps)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for k, g in enumerate(plants):
+        y = step_w_to_z(g, n_steps, physical=True)
+        t = np.arange(n_steps) * g.dt
+        for ch in range(2):
+            pk = y[np.abs(y[:, ch]).argmax(), ch]
+            axes[ch].plot(t, y[:, ch] / pk, MARKERS[k % 6], ms=3, markevery=10, label=f"Omega_bar={g.omega_bar:.1f}")
+    for ch in range(2):
+        axes[ch].set_title(f"w -> {Z_LABELS[ch]} / own peak (physical): shape spread {fs.shape_spread[ch]:.2f}, "
+                           f"gain spread {fs.peak_gain_spread[ch]:.2f}x", fontsize=8)
+        axes[ch].set_xlabel("t [s]")
+        axes[ch].legend(fontsize=8)
+    return _save(fig, _folder(folder) / "fig5_7_step_shape_physical.png")
+
+
 def plot_sensitivity(plants: Sequence[GeneralizedPlant], folder: str | Path, physical: bool = False) -> Path:
     """Fig. 5.8: |G_zw(e^{j omega T_s})| of each load."""
     om = np.logspace(-3, np.log10(np.pi), 300)
@@ -157,8 +176,10 @@ def write_report(signals: Mapping[float, PhysicalSignals], folder: str | Path, o
     for n in orders:
         pick = [g for g in fams[n] if round(g.omega_bar, 1) in (0.9, 0.4)]
         out.append(plot_validation(pick, signals, folder, settings.n_ident))
+    per_unit = identify_family(signals, IdentSettings(**{**settings.__dict__, "normalise_gains": False}))
     out += [plot_fit_summary(fams, signals, folder, settings.n_ident),
             plot_step_responses(four, folder), plot_step_responses(raw, folder, physical=True),
+            plot_step_shapes(per_unit, folder),
             plot_sensitivity(four, folder), plot_sensitivity(raw, folder, physical=True),
             write_eigenvalue_table(fams, folder)]
     return out
