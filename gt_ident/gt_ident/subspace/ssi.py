@@ -29,7 +29,7 @@ Identifiability: before any model is formed the rank tests of Theorem 1 ((4.41)-
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import numpy as np
@@ -38,7 +38,7 @@ from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                       singular_values_from_gram, singular_values_from_r)
-from gt_ident.subspace.regression import modal_basis, regression_stats, solve_regression
+from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
            "identify_stacked", "merge_subspace_stats", "subspace_rank_test", "subspace_stats",
@@ -175,7 +175,7 @@ def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAUL
     """Theorem 1 ((4.41)-(4.42)) on the window L = 2ℓ of the data in ``stats`` (``svs``: cached
     ``(sv_u, sv_w)`` of the channel-scaled matrices)."""
     sv_u, sv_w = _scaled_svs(stats) if svs is None else svs
-    return rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol)
+    return replace(rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol), columns=stats.n_columns)
 
 
 def _lower_factor(stats: SubspaceStats, sv_w: np.ndarray | None = None) -> np.ndarray:
@@ -308,7 +308,7 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     test = subspace_rank_test(stats, n, rtol, svs)
     if not test.passes:
         raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
-    basis = modal_basis(a, c)
+    basis = regression_basis(a, c)
     reg = regression_stats(z, st, ln, n_u, basis)
     sol = solve_regression(reg, basis)
     fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
