@@ -2,7 +2,9 @@
 
 Given training segments that are each uninformative (Theorem 1, (4.41)-(4.42), fails on each) but
 informative together, and held-out validation segments, this compares three models of the bearing
-temperatures, all of order n and ℓ block rows (the paper's n = 3, ℓ = 4):
+temperatures, all of order n and ℓ block rows (the paper's n = 3, ℓ = 4).  Identifiability is reported
+twice: Theorem 1 as stated on ℓ block rows (``gt_ident.subspace.theorem1_test``, with the sensor noise level
+of the archive) and the algorithm's own window condition on 2ℓ block rows (what ``identify`` checks).
 
 (a) **concatenated**: one model from the training segments with one initial state each, (4.25)-(4.36)
     (``gt_ident.subspace.identify_segments``);
@@ -30,7 +32,7 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from gt_ident.subspace import RankTest, SSIResult, identify, identify_segments
+from gt_ident.subspace import RankTest, SSIResult, identify, identify_segments, theorem1_test
 
 __all__ = ["ArchiveStudy", "ContinuousModes", "PAPER_IMPROVEMENT", "continuous_modes", "held_out_rms",
            "run_archive_study", "single_segment_model", "steady_state_gain"]
@@ -55,7 +57,9 @@ class ArchiveStudy:
     order: int
     rows: int
     concatenated: SSIResult
-    union_test: RankTest
+    theorem1_union: RankTest          # Theorem 1 as stated, ℓ = rows block rows
+    theorem1_segments: tuple[RankTest, ...]
+    union_test: RankTest              # the algorithm's window (2ℓ block rows)
     segment_tests: tuple[RankTest, ...]
     gain: np.ndarray
     gain_truth: np.ndarray
@@ -150,6 +154,9 @@ def run_archive_study(joint, order: int = 3, rows: int = 4) -> ArchiveStudy:
     val = [_segment_data(joint, i) for i in joint.validation]
     dt = float(joint.record.sample_period_s)
     concat = identify_segments(train, order=order, rows=rows, dt=dt, per_segment_tests=True)
+    noise = float(getattr(joint, "rise_noise_k", 0.0)) or None
+    t1_union = theorem1_test(train, order, rows, noise_std=noise)
+    t1_segs = tuple(theorem1_test([seg], order, rows, noise_std=noise) for seg in train)
     singles, rms_single = [], []
     for u, y in train:
         res, cols = single_segment_model(u, y, order, rows)
@@ -163,7 +170,8 @@ def run_archive_study(joint, order: int = 3, rows: int = 4) -> ArchiveStudy:
     gain = steady_state_gain(concat.sys)
     truth = joint.truth
     return ArchiveStudy(
-        order=concat.order, rows=rows, concatenated=concat, union_test=concat.rank_test,
+        order=concat.order, rows=rows, concatenated=concat, theorem1_union=t1_union,
+        theorem1_segments=t1_segs, union_test=concat.rank_test,
         segment_tests=concat.segment_tests, gain=gain, gain_truth=truth.gain,
         gain_rel_err=np.abs(gain - truth.gain) / np.abs(truth.gain),
         modes=continuous_modes(np.linalg.eigvals(np.asarray(concat.sys.A)), dt),

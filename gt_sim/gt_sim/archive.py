@@ -342,7 +342,8 @@ class JointArchive:
 
     ``record.segments()`` are the stretches in time order; ``train`` / ``validation`` index them;
     ``held_constant`` names, per stretch, the input column (0 N_GP, 1 GV_C, 2 P_L) the archive holds
-    constant there (None if all move).
+    constant there (None if all move); ``rise_noise_k``: standard deviation of the sensor noise on the
+    temperature rise over ambient (bearing and ambient sensors), as a sensor data sheet would give it.
     """
 
     record: ArchiveRecord
@@ -350,6 +351,7 @@ class JointArchive:
     validation: tuple[int, ...]
     held_constant: tuple[int | None, ...]
     truth: BearingTruth
+    rise_noise_k: float = 0.0
 
 
 def _levels(rng: np.random.Generator, n: int, lo: float, hi: float, hold: tuple[int, int]) -> np.ndarray:
@@ -435,4 +437,4 @@ def generate_joint_archive(cfg: JointArchiveConfig = JointArchiveConfig()) -> Jo
     train = tuple(i for i, r in enumerate(role) if r == "train")
     val = tuple(i for i, r in enumerate(role) if r == "val")
     return JointArchive(record=rec, train=(train[0], train[1]), validation=val, held_constant=tuple(held),
-                        truth=bearing_truth(bp, 3600.0))
+                        truth=bearing_truth(bp, 3600.0), rise_noise_k=math.sqrt(2.0) * cfg.noise_k)

@@ -92,6 +92,15 @@ def main() -> dict:
     cmp_rows = [open_loop_comparison(sig[L], IdentSettings(order=6), "moesp") for L in FAMILY_LOADS]
     out["cobra_fit_z_mean"] = round(float(np.mean([r.fit_z_cobra for r in cmp_rows])), 2)
     out["moesp_fit_z_mean"] = round(float(np.mean([r.fit_z_open_loop for r in cmp_rows])), 2)
+    from gt_ident.cobra.family import family_shape
+    fs = family_shape(pu)
+    out["physical_shape_spread_z1_z2"] = np.round(fs.shape_spread, 3).tolist()
+    out["physical_peak_gain_spread_z1_z2"] = np.round(fs.peak_gain_spread, 3).tolist()
+    out["physical_t_peak_s_0.9_vs_0.4"] = [fs.t_peak_s[0].tolist(), fs.t_peak_s[-1].tolist()]
+    out["order_auto_per_load"] = [identify_generalized_plant(sig[L], IdentSettings(order=None)).order
+                                  for L in FAMILY_LOADS]
+    out["bd_used_window_0_100"] = cobra(eta, nu, 6, lag_window=(0, 100), block_rows=10, dt=0.25,
+                                        feedthrough=False).bd_used
     out.update(_synthetic_bias())
     out.update(_linearisation_bias(sig))
     return out

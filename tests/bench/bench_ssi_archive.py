@@ -10,7 +10,8 @@ validated on held-out stretches (`gt_ident.archive_study`).  Keys (worst case ov
 * ``rms_improvement_vs_best_single``: min over seeds and outputs of 1 - RMS(concatenated) / RMS(best single)
   (goal >= 0.09, the paper's smaller figure); ``..._median_per_output`` beside the paper's [0.26, 0.09];
 * ``rms_improvement_vs_glued``: the same against the glued record (goal > 0);
-* ``single_segments_identifiable``: training stretches that pass Theorem 1 alone, summed (goal 0);
+* ``single_segments_identifiable``: training stretches that pass Theorem 1 as stated (ℓ = 4 block rows,
+  ``gt_ident.subspace.theorem1_test``) alone, summed (goal 0); ``union_identifiable``: seeds whose union passes;
 * ``tau_heating_rel_err_max``, ``omega_rel_err_max``, ``zeta_abs_err_max``: the recovered modes;
 * ``study_s_median``: warm wall time of one study (3 identifications + validation), median of ``k`` runs.
 ``--plot DIR`` writes archive_study.png (Fig. 4.5 analogue: held-out T_BRG23 / T_GPTHRUST, the three models).
@@ -66,8 +67,12 @@ def main(plot_dir: Path | None = None) -> dict:
         "gain_rel_err_max": round(float(max(s.gain_rel_err.max() for s in studies)), 4),
         "rms_improvement_vs_best_single": round(float(imp_s.min()), 4),
         "rms_improvement_vs_glued": round(float(imp_g.min()), 4),
-        "single_segments_identifiable": int(sum(t.passes for s in studies for t in s.segment_tests)),
-        "union_identifiable": int(sum(s.union_test.passes for s in studies)),
+        "single_segments_identifiable": int(sum(t.passes for s in studies for t in s.theorem1_segments)),
+        "union_identifiable": int(sum(s.theorem1_union.passes for s in studies)),
+        "single_segments_pass_algorithm_window": int(sum(t.passes for s in studies for t in s.segment_tests)),
+        "union_passes_algorithm_window": int(sum(s.union_test.passes for s in studies)),
+        "identifiability": "Theorem 1 as stated (l = 4 block rows, sensor noise level given) for the keys above; "
+                           "the algorithm's window (2l block rows) in *_algorithm_window",
         "rms_improvement_vs_best_single_median_per_output": np.round(np.median(imp_s, axis=0), 3).tolist(),
         "rms_improvement_vs_glued_median_per_output": np.round(np.median(imp_g, axis=0), 3).tolist(),
         "paper_improvement_per_output": list(PAPER_IMPROVEMENT),

@@ -67,7 +67,9 @@ def test_noisy_archive_recovers_truth_and_concatenation_beats_single_and_glued(s
     joint = generate_joint_archive(JointArchiveConfig(seed=seed, unit=seed % 3))
     p = UNIT_BEARINGS[seed % 3]
     st = run_archive_study(joint)
-    assert [t.passes for t in st.segment_tests] == [False, False] and st.union_test.passes
+    assert [t.passes for t in st.segment_tests] == [False, False] and st.union_test.passes      # window 2ℓ
+    assert [t.passes for t in st.theorem1_segments] == [False, False] and st.theorem1_union.passes  # as stated
+    assert st.theorem1_union.window == 4 and "4.41" in st.theorem1_segments[0].reason()
     k = _truth_gain(p)
     np.testing.assert_allclose(st.gain_truth, k, rtol=1e-9)
     assert np.max(np.abs(st.gain - k) / np.abs(k)) <= 0.10

@@ -274,3 +274,16 @@ def test_lag_window_400_claim_of_5_4_1(signals):
     assert m400[2] > m100[2], (m100, m400)                           # P2 bias larger with +-400
     assert np.all(m400 - m100 < 0.06), (m100, m400)                  # ... but not "significant"
     assert np.mean(fit[400]) <= np.mean(fit[100]) + 0.5, (fit[100], fit[400])
+
+
+def test_automatic_order_on_gt_sim_is_the_dominant_gap_and_validation_prefers_more(signals):
+    """order=None takes the largest singular-value gap (the SSI rule).  On the 5.4 experiment that gap is
+    at n = 2 at every load (seed 0), while the validation fit of z improves up to n = 6 (Fig. 5.6): the
+    automatic order is a floor, the paper's choice by validation stays the default."""
+    for load in (0.9, 0.4):
+        auto = identify_generalized_plant(signals[load], IdentSettings(order=None))
+        sv = np.asarray(auto.singular_values)
+        gaps = np.log(sv[:-1] / sv[1:])
+        assert auto.order == int(np.argmax(gaps[:19]) + 1) == 2
+        six = identify_generalized_plant(signals[load], IdentSettings(order=6))
+        assert np.mean(six.fit_z) > np.mean(auto.fit_z) + 5.0, (six.fit_z, auto.fit_z)

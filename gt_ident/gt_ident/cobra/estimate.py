@@ -32,9 +32,11 @@ excitation are both exogenous):
    reason; bd="auto" (default) then uses the time-domain regression, which is consistent in N for
    exogenous eta (tested); ``CobraResult.bd_used`` says which one ran.
 6. Order: ``order=None`` picks n at the largest gap log(s_k / s_{k+1}) of the singular values (5.22), the
-   rule of `gt_ident.subspace` (``choose_order``), for k up to the numerical rank r (1e-10 s_1); when r is
-   the structural rank i * rank(nu) (linearly dependent outputs, e.g. z = ref - y) the drop at r is not an
-   order gap and k < r.
+   rule of `gt_ident.subspace` (``choose_order``), for k <= 2i - 1 (as SSI's 2ℓ - 1) and up to the numerical
+   rank r (1e-10 s_1); when r reaches the structural rank i * rank(nu) (linearly dependent outputs, e.g.
+   z = ref - y) the drop at r is not an order gap and k < r.  On exact data this is the minimal order; on
+   gt_sim's 5.4 experiment the dominant gap is at n = 2 (the speed / T5 pair), below the n = 4..6 that the
+   validation fits of Fig. 5.6 favour, so the family keeps ``IdentSettings(order=6)`` by default.
    It picks the dominant gap, so a weakly excited mode can be left out; ``singular_values`` are kept for the
    plot.
 
@@ -219,7 +221,7 @@ def _auto_order(s: Array, nu: Array, i: int) -> int:
     sv_nu = np.linalg.svd(nu_c, compute_uv=False)
     n_struct = i * int(np.sum(sv_nu > 1e-10 * max(sv_nu[0], 1e-300)))
     r = int(np.sum(s > 1e-10 * s[0]))
-    return choose_order(s, r if r < n_struct else n_struct - 1)
+    return choose_order(s, min(2 * i - 1, r if r < n_struct else n_struct - 1))
 
 
 def peak_input_lag(r_eta: Array, tau_q: int) -> int:
