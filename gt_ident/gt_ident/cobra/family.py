@@ -28,12 +28,12 @@ class IdentSettings:
     before u(k) and w(k) act, so G_l is strictly proper; this also gives D11 = D22 = 0 (Assumption 7).
     On the 5.4 experiment the validation fits are equal to those with D estimated (within 0.2 %)."""
 
-    order: int = 6
+    order: int | None = 6             # None: chosen from the singular values (5.22)
     lag_window: tuple[int, int] = (-100, 100)
     block_rows: int = 10
     n_ident: int = 1500
     feedthrough: bool = False          # y(k) is measured before u(k), w(k) act: G_l strictly proper
-    bd: str = "covariance"
+    bd: str = "auto"                 # covariance-domain B/D where the window allows it, else time domain
     scaling: str = "per_unit"          # "per_unit" or "unit"
     normalise_gains: bool = True
     normalise_columns: str = "w"       # see generalized_plant.normalise_output_gains
@@ -121,6 +121,36 @@ def sensitivity_spread(plants: Sequence[GeneralizedPlant], physical: bool = Fals
     om = np.logspace(-3, np.log10(np.pi), 200) if omega is None else omega
     mags = np.array([sensitivity_w_to_z(p, om, physical) for p in plants])     # (L, F, n_z)
     return mags.std(axis=0).max(axis=0) / mags.mean(axis=0).max(axis=0)
+
+
+@dataclass(frozen=True)
+class FamilyShape:
+    """Fig. 5.7 compared on the *physical* step responses w -> z (W_O G W_I, no output normalisation).
+
+    Per z channel: ``peak_gain_spread`` = max/min over the family of the physical peak |z| (the gain
+    variation the scaling has to absorb); ``shape_spread`` = max over time of the family's std of the
+    responses each divided by its own signed peak (0 = the same shape and time scale; gain-free by
+    construction of the metric, not of the models); ``t_peak_s`` = time of the peak per plant [s].
+    """
+
+    peak_gain_spread: Array
+    shape_spread: Array
+    t_peak_s: Array
+
+
+def family_shape(plants: Sequence[GeneralizedPlant], n_steps: int = 200) -> FamilyShape:
+    """Compare the family's physical w -> z step responses (the 5.4.1 claim: alike up to gains)."""
+    if len(plants) < 2:
+        raise CobraError("family_shape needs at least two plants")
+    resp = np.array([step_w_to_z(p, n_steps, physical=True) for p in plants])     # (L, T, n_z)
+    idx = np.abs(resp).argmax(axis=1)                                             # (L, n_z)
+    peak = np.take_along_axis(resp, idx[:, None, :], axis=1)[:, 0, :]             # signed peaks
+    if np.any(np.abs(peak) <= 0) or not np.all(np.isfinite(peak)):
+        raise CobraError("a plant has a zero or non-finite step response from w to z")
+    shapes = resp / peak[:, None, :]
+    dts = np.array([p.dt for p in plants])
+    return FamilyShape(peak_gain_spread=np.abs(peak).max(axis=0) / np.abs(peak).min(axis=0),
+                       shape_spread=shapes.std(axis=0).max(axis=0), t_peak_s=idx * dts[:, None])
 
 
 def lag_window_study(signals: PhysicalSignals, windows: Sequence[tuple[int, int]],
