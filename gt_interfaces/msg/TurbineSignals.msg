@@ -9,7 +9,8 @@ float64 sample_period_s
 float64 load_fraction
 # N_GP: gas-producer (single) shaft speed [% of rated].
 float64 n_gp_pct
-# Speed reference actually applied, including the excitation r_e [% of rated].
+# Speed reference actually applied, including the excitation r_e [% of rated]: the set point is
+# speed_ref_pct - Excitation.r_e_pct (a unit logging only the set point declares so in its profile).
 float64 speed_ref_pct
 # T5: exhaust (power-turbine inlet) temperature, thermocouple reading [K].
 float64 t5_k

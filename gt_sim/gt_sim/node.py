@@ -215,7 +215,7 @@ class SimNode(Node):
         m.sample_period_s = self._dt
         m.load_fraction = s.load_fraction
         m.n_gp_pct = s.n_gp
-        m.speed_ref_pct = s.speed_ref
+        m.speed_ref_pct = s.speed_ref + s.r_e   # the reference C11 sees: set point + r_e (TurbineSignals.msg)
         m.t5_k = s.t5
         m.t5_ref_k = s.t5_ref
         m.p2_kpa = s.p2

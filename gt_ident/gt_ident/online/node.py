@@ -27,12 +27,15 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from gt_interfaces.msg import Excitation, GeneralizedPlant, HammersteinModel, TurbineSignals, ValveHealth
+from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterLoopCommand, TurbineSignals,
+                               ValveHealth)
 
+from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError, known_loop_from_tf
 from gt_ident.hammerstein.fit import HammersteinConfig
@@ -85,7 +88,13 @@ class IdentNode(Node):
         self.declare_parameter("input_delay", 1)
         self.declare_parameter("max_iter", 10)
         self.declare_parameter("cobra_enabled", True)
-        self.declare_parameter("cobra_window", 3000)      # samples of one 5.4 experiment (1500 ident + 1500 val)
+        self.declare_parameter("cobra_window", 3000, ParameterDescriptor(
+            description="COBRA window in samples at cobra_sample_period_s (one 5.4 experiment: 1500 ident + "
+                        "1500 validation)", read_only=True))
+        self.declare_parameter("cobra_sample_period_s", 0.0, ParameterDescriptor(
+            description="sample period [s] of the COBRA models; the window is low-passed and resampled to it "
+                        "(0 = the signal period). Must be >= the signal period, a ratio p/q of it (q <= 100); "
+                        "the outer loop needs an integer multiple", read_only=True))
         self.declare_parameter("cobra_order", 6)
         self.declare_parameter("cobra_bin_width", 0.1)    # operating-load bins
         gp = self.get_parameter
@@ -94,9 +103,13 @@ class IdentNode(Node):
                                       max_iter=int(gp("max_iter").value))
         self._buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, int(gp("window_length").value),
                                  int(gp("window_hop").value), max_pending=20000)
-        n_cobra = int(gp("cobra_window").value)
-        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n_cobra, n_cobra,
-                                       max_pending=20000)
+        self._n_cobra = int(gp("cobra_window").value)
+        self._cobra_dt_param = float(gp("cobra_sample_period_s").value)
+        self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
+        self._cobra_ratio: RateRatio | None = None
+        self._outer: dict[int, float] = {}             # sample index -> outer-loop fuel command answering it
+        self._outer_held = 0.0
+        self._outer_missing = 0
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._cobra_note = "no experiment seen"
         self._lock = threading.Lock()
@@ -122,6 +135,7 @@ class IdentNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
+        self.create_subscription(OuterLoopCommand, "outer_loop", self._on_outer, SIGNAL_QOS)
         self.create_service(Trigger, "~/set_baseline", self._srv_set_baseline)
         self.create_service(Trigger, "~/refit", self._srv_refit)
         self.create_timer(1.0, self._publish_diagnostics)
@@ -187,30 +201,73 @@ class IdentNode(Node):
     def _on_signals(self, m: TurbineSignals) -> None:
         if self._dt is None and math.isfinite(m.sample_period_s) and m.sample_period_s > 0:
             self._dt = float(m.sample_period_s)
+            self._setup_cobra(self._dt)
         row = (m.n_gp_pct, m.speed_ref_pct, m.fuel_demand_pct, m.load_fraction)
         self._windows(self._buf.add_primary(int(m.sample_index), row))
-        if self._cobra_on:
+        if self._cobra_buf is not None:
             crow = (m.n_gp_pct, m.speed_ref_pct, m.t5_k, m.t5_ref_k, m.p2_kpa, m.fuel_demand_pct, m.vigv_cmd_deg,
                     m.load_power_mw, m.load_fraction)
             self._cobra_windows(self._cobra_buf.add_primary(int(m.sample_index), crow))
 
+    def _setup_cobra(self, dt: float) -> None:
+        """COBRA window at the signal rate long enough for ``cobra_window`` samples at the model period."""
+        if not self._cobra_on:
+            return
+        model_dt = self._cobra_dt_param if self._cobra_dt_param > 0 else dt
+        try:
+            self._cobra_ratio = rate_ratio(dt, model_dt)
+        except RateError as exc:
+            self._cobra_note = f"COBRA off: {exc}"
+            self.get_logger().error(self._cobra_note)
+            return
+        n = self._cobra_ratio.input_length(self._n_cobra)
+        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n, n, max_pending=20000)
+        self._cobra_dt = model_dt
+        self.get_logger().info(f"COBRA at {model_dt:g} s on the {dt:g} s stream: windows of {n} samples -> "
+                               f"{self._n_cobra} (anti-alias low-pass, ratio {self._cobra_ratio.down}/"
+                               f"{self._cobra_ratio.up})")
+
+    def _on_outer(self, m: OuterLoopCommand) -> None:
+        """The command answering sample k is the one applied at sample k + 1 (lockstep handshake)."""
+        fuel = float(m.fuel_pct)
+        if math.isfinite(fuel):
+            self._outer[int(m.sample_index) + 1] = fuel
+            while len(self._outer) > 2000:
+                self._outer.pop(next(iter(self._outer)))
+
+    def _outer_fuel(self, k: int) -> float:
+        """Outer-loop fuel applied at sample k; a command not (yet) seen holds the previous one."""
+        fuel = self._outer.pop(k, None)
+        if fuel is None:
+            if self._outer:
+                self._outer_missing += 1
+            return self._outer_held
+        self._outer_held = fuel
+        return fuel
+
     def _on_excitation(self, m: Excitation) -> None:
-        self._windows(self._buf.add_secondary(int(m.sample_index), (m.r_e_pct, m.u_e1_pct)))
-        if self._cobra_on:
+        k = int(m.sample_index)
+        self._windows(self._buf.add_secondary(k, (m.r_e_pct, m.u_e1_pct, self._outer_fuel(k))))
+        if self._cobra_buf is not None:
             if bool(m.active) != self._exp_active:   # an experiment starts or stops: a COBRA window never spans it
                 self._exp_active = bool(m.active)
                 self._cobra_buf.split()
-            erow = (m.omega_d_mw, m.u_e1_pct, m.u_e2_deg, 1.0 if m.active else 0.0)
-            self._cobra_windows(self._cobra_buf.add_secondary(int(m.sample_index), erow))
+            erow = (m.omega_d_mw, m.u_e1_pct, m.u_e2_deg, m.r_e_pct, 1.0 if m.active else 0.0)
+            self._cobra_windows(self._cobra_buf.add_secondary(k, erow))
 
     def _cobra_windows(self, wins: list[Window]) -> None:
         for w in wins:
-            if self._dt is None or not np.all(w["active"] > 0.5):
+            if self._cobra_ratio is None or not np.all(w["active"] > 0.5):
                 continue                      # only whole experiments go to the worker
             if min(np.ptp(w["omega_d"]), np.ptp(w["u_e1"]), np.ptp(w["u_e2"])) == 0.0:
                 self._cobra_note = f"window {w.start}..{w.end}: not a 5.4 experiment (no load/control excitation)"
                 continue
-            self._enqueue_cobra(w, self._dt)
+            try:   # anti-alias low-pass and resample to the COBRA period (a copy: cheap next to the fit)
+                wd = resample_window(w, self._cobra_ratio, self._n_cobra, hold=("active",))
+            except RateError as exc:
+                self._cobra_note = f"window {w.start}..{w.end}: {exc}"
+                continue
+            self._enqueue_cobra(wd, self._cobra_dt)
 
     def _windows(self, wins: list[Window]) -> None:
         for w in wins:
@@ -273,7 +330,7 @@ class IdentNode(Node):
             settings = IdentSettings(order=int(self.get_parameter("cobra_order").value))
             fields = self._pool.call(identify_plant_fields, w, dt, settings)
         except Exception as exc:  # CobraError/GeneralizedPlantError (ValueError) or a dead worker: say why
-            self._cobra_note = f"window {w.start}..{w.end} (load bin {bin_:.2f}): no model: {exc}"
+            self._cobra_note = f"window from sample {w.start} (load bin {bin_:.2f}): no model: {exc}"
             log.warn(self._cobra_note)
             return
         if not fields["stable"]:
@@ -290,7 +347,7 @@ class IdentNode(Node):
         with self._lock:
             self._plants[bin_] = f"fit {fit} %"
         self._cobra_note = f"load bin {bin_:.2f}: G_l published (n={fields['n_x']}, fit {fit} %)"
-        log.info(f"COBRA window {w.start}..{w.end}: {self._cobra_note}")
+        log.info(f"COBRA window from sample {w.start}: {self._cobra_note}")
 
     def _publish_result(self, r: WindowVerdict) -> None:
         with self._lock:
@@ -382,6 +439,7 @@ class IdentNode(Node):
             "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
+            "outer_loop_commands_missing": self._outer_missing,
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()

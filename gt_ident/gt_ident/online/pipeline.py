@@ -19,9 +19,10 @@ from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hamm
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, compare, make_baseline
 from gt_ident.online.windows import Window
 
-#: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation).
+#: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation and the
+#: outer-loop fuel command applied at that sample, 0 without an outer loop).
 SIGNAL_COLUMNS = ("n_gp", "speed_ref", "fuel_demand", "load_fraction")
-EXCITATION_COLUMNS = ("r_e", "u_e1")
+EXCITATION_COLUMNS = ("r_e", "u_e1", "outer_fuel")
 
 
 class Verdict(str, Enum):
@@ -46,9 +47,15 @@ class WindowVerdict:
 
 
 def window_data(window: Window, dt: float) -> ClosedLoopData:
-    """ClosedLoopData of a window: y = N_GP - set point, r = r_e, u = fuel command, u_add = u_e1."""
-    y = window["n_gp"] - window["speed_ref"]
-    return ClosedLoopData(r=window["r_e"], y=y, u=window["fuel_demand"], dt=dt, u_add=window["u_e1"])
+    """ClosedLoopData (3.4) of a window: y = N_GP - set point, r = r_e, u = fuel command,
+    u_add = u_e1 + outer-loop fuel (everything added to the C11 output that K(q) does not produce).
+
+    ``speed_ref`` is TurbineSignals.speed_ref_pct, the reference C11 sees *including* r_e, so the
+    set point is speed_ref - r_e and r - y = speed_ref - N_GP is the controller's error."""
+    r_e = window["r_e"]
+    y = window["n_gp"] - (window["speed_ref"] - r_e)
+    u_add = window["u_e1"] + (window["outer_fuel"] if "outer_fuel" in window.columns else 0.0)
+    return ClosedLoopData(r=r_e, y=y, u=window["fuel_demand"], dt=dt, u_add=u_add)
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
@@ -96,7 +103,7 @@ def baseline_from(result: WindowVerdict, tau: float) -> ValveBaseline:
 #: Columns of the COBRA window (TurbineSignals first, then Excitation incl. its "active" flag).
 COBRA_SIGNAL_COLUMNS = ("n_gp", "speed_ref", "t5", "t5_ref", "p2", "fuel_demand", "vigv_cmd", "load_power",
                         "load_fraction")
-COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "active")
+COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "r_e", "active")
 
 
 def load_bin(load_fraction: float, width: float = 0.1) -> float:
@@ -122,8 +129,10 @@ def identify_plant_window(window: Window, dt: float, settings=None):
     for name in ("omega_d", "u_e1", "u_e2"):
         if np.ptp(window[name]) == 0.0:
             raise CobraError(f"no excitation on {name}: COBRA needs load and both control excitations")
-    rec = SimpleNamespace(dt=dt, k=np.arange(window.start, window.end + 1),
-                          **{c: window[c] for c in window.columns})
+    cols = {c: window[c] for c in window.columns}
+    if "r_e" in cols:   # z1 is the error from the set point: speed_ref (TurbineSignals) includes r_e
+        cols["speed_ref"] = cols["speed_ref"] - cols["r_e"]
+    rec = SimpleNamespace(dt=dt, k=np.arange(window.start, window.end + 1), **cols)
     return identify_generalized_plant(signals_from_record(rec), settings or IdentSettings())
 
 
