@@ -20,6 +20,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", files("launch/*.launch.py") + files("launch/*.graph.yaml")),
         ("share/" + package_name + "/config", files("config/*.yaml")),
+        ("share/" + package_name + "/profiles", files("profiles/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
