@@ -22,6 +22,8 @@ setup(
             "recorder = gt_ident.bag.recorder:main",
             "player = gt_ident.bag.player:main",
             "gt-ssi = gt_ident.subspace.cli:main",
+            "gt-valve-health = gt_ident.hammerstein.cli:main",
+            "gt-import = gt_ident.bag.importer:main",
         ],
     },
 )

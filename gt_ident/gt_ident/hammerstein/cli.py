@@ -1,0 +1,278 @@
+"""``gt-valve-health``: the offline chapter-3 tool -- fuel-valve health of any unit from its data.
+
+    gt-valve-health --profile P.yaml --baseline HEALTHY DATA [DATA ...] [--window N --hop N]
+                    [--tau X] [--report DIR] [--json] [--no-progress]
+
+HEALTHY and DATA are bags (folder or .mcap), CSV or Parquet files, read as the unit profile says
+(`gt_ident.data`: gaps, NaN, out-of-range rows are segment breaks, never interpolated). The first valid
+window of HEALTHY is the baseline model; then every window of every DATA goes through the same one-window
+pipeline as the live node (`gt_ident.online.pipeline.refit`: closed-loop Hammerstein fit (3.35)-(3.36),
+validation, ΔΨ against the baseline (3.6.4)). It prints a table (source, window, verdict, max |ΔΨ|,
+location on the valve stroke, band, fit %, converged) and, with ``--json``, one JSON object as the last line:
+``{"results": [{"source", "start", "end", "verdict": "HEALTHY"|"FAULT"|"INVALID", "max_abs_dpsi", "reason",
+...}]}`` (start / end in seconds of the data's time). ``--report DIR`` writes ``trend.png`` (max |ΔΨ| per
+window with τ), ``dpsi.png`` (ΔΨ(v) of every compared window) and ``results.json``.
+
+Exit status: 0 when it ran (whatever the verdicts), 2 on bad input (profile, files, options) with the reason.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windows, load_data
+from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, refit
+from gt_ident.profile import ProfileError, UnitProfile, load_profile
+
+__all__ = ["WindowResult", "run", "main"]
+
+
+@dataclass(frozen=True)
+class WindowResult:
+    """One row of the table / one entry of the JSON results."""
+
+    source: str
+    window: int
+    start: float
+    end: float
+    start_index: int
+    verdict: str
+    max_abs_dpsi: float
+    reason: str
+    w_at_max: float
+    location_u_pct: float
+    band: float
+    fit_pct: float
+    converged: bool | None
+    v: np.ndarray | None = None
+    delta_psi: np.ndarray | None = None
+
+    def as_json(self) -> dict:
+        def num(x: float) -> float | None:
+            return None if x is None or not math.isfinite(x) else float(x)
+
+        return {"source": self.source, "window": self.window, "start": self.start, "end": self.end,
+                "start_index": self.start_index, "verdict": self.verdict, "max_abs_dpsi": num(self.max_abs_dpsi),
+                "reason": self.reason, "w_at_max": num(self.w_at_max), "location_u_pct": num(self.location_u_pct),
+                "band": num(self.band), "fit_pct": num(self.fit_pct), "converged": self.converged}
+
+
+def _band(health) -> float:
+    """Half-width of the ΔΨ confidence band at the maximum, when the ValveHealth carries one."""
+    for name in ("band_at_max", "band_half_width", "band"):
+        v = getattr(health, name, None)
+        if v is not None:
+            try:
+                return float(np.max(np.asarray(v, dtype=float))) if np.ndim(v) else float(v)
+            except (TypeError, ValueError):
+                return float("nan")
+    return float("nan")
+
+
+_VERDICT = {Verdict.HEALTHY: "HEALTHY", Verdict.FAULT: "FAULT", Verdict.INVALID: "INVALID",
+            Verdict.NO_BASELINE: "INVALID"}
+
+
+def _result(source: str, k: int, t0: float, t1: float, res: WindowVerdict, profile: UnitProfile) -> WindowResult:
+    h = res.health
+    w_max = float(h.argmax_v) if h is not None else float("nan")
+    loc = float(profile.stroke_location(w_max)) if h is not None else float("nan")
+    return WindowResult(source, k, t0, t1, int(res.start), _VERDICT[res.verdict],
+                        float(h.max_abs) if h is not None else float("nan"), res.reason, w_max, loc,
+                        _band(h) if h is not None else float("nan"), float(res.fit_pct),
+                        None if res.fit is None else bool(res.fit.converged),
+                        None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi))
+
+
+def _no_window(data: UnitData, length: int) -> WindowResult:
+    why = (f"no gap-free stretch of {length} samples (longest {data.longest_segment}, "
+           f"{len(data.segments)} segment(s))")
+    t0 = float(data.t[0]) if len(data) else float("nan")
+    t1 = float(data.t[-1]) if len(data) else float("nan")
+    nan = float("nan")
+    return WindowResult(data.source, -1, t0, t1, -1, "INVALID", nan, why, nan, nan, nan, nan, None)
+
+
+def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, tau: float, vf: float):
+    """The first valid window of the healthy data -> (ValveBaseline, its WindowVerdict, its DataWindow)."""
+    loop, cfg = profile.known_loop(), profile.hammerstein_config()
+    reasons = []
+    for dw in hammerstein_windows(data, profile, length, hop):
+        res = refit(dw.window, profile.sample_period_s, loop, cfg, None, vf)
+        if res.fit is not None:
+            return baseline_from(res, tau), res, dw
+        reasons.append(f"t {dw.t_start:.6g}..{dw.t_end:.6g} s: {res.reason}")
+    if not reasons:
+        reasons.append(f"no gap-free stretch of {length} samples (longest {data.longest_segment})")
+    raise IdentificationError(f"{data.source}: no valid baseline window: " + "; ".join(reasons[:5]))
+
+
+def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], length: int, hop: int, tau: float,
+        progress: bool = False) -> tuple[list[WindowResult], WindowVerdict]:
+    """Fit the baseline, then every window of every data set (see module docstring)."""
+    from tqdm import tqdm
+
+    vf = profile.identification.validate_fraction
+    base, base_res, _ = fit_baseline(baseline, profile, length, hop, tau, vf)
+    loop, cfg = profile.known_loop(), profile.hammerstein_config()
+    jobs = [(d, hammerstein_windows(d, profile, length, hop)) for d in datas]
+    results: list[WindowResult] = []
+    bar = tqdm(total=sum(len(w) for _, w in jobs), desc="windows", unit="window", disable=not progress,
+               file=sys.stderr)
+    for d, windows in jobs:
+        if not windows:
+            results.append(_no_window(d, length))
+        for k, dw in enumerate(windows):
+            res = refit(dw.window, profile.sample_period_s, loop, cfg, base, vf)
+            results.append(_result(d.source, k, dw.t_start, dw.t_end, res, profile))
+            bar.update(1)
+    bar.close()
+    return results, base_res
+
+
+def _fmt(x: float, spec: str) -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, spec)
+
+
+def print_table(results: Sequence[WindowResult], out) -> None:
+    head = f"{'source':<28} {'window':>6} {'verdict':<8} {'max|dPsi|':>9} {'location':>16} {'band':>7} " \
+           f"{'fit %':>6} {'conv':>5}"
+    print(head, file=out)
+    print("-" * len(head), file=out)
+    for r in results:
+        src = r.source if len(r.source) <= 28 else "..." + r.source[-25:]
+        loc = "-" if not math.isfinite(r.location_u_pct) else f"u {r.location_u_pct:5.1f} % (w {r.w_at_max:.3f})"
+        conv = "-" if r.converged is None else ("yes" if r.converged else "no")
+        win = "-" if r.window < 0 else str(r.window)
+        print(f"{src:<28} {win:>6} {r.verdict:<8} {_fmt(r.max_abs_dpsi, '9.4f'):>9} {loc:>16} "
+              f"{_fmt(r.band, '7.4f'):>7} {_fmt(r.fit_pct, '6.1f'):>6} {conv:>5}", file=out)
+        if r.verdict == "INVALID":
+            print(f"{'':<28} {'':>6} reason: {r.reason}", file=out)
+
+
+def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float, unit: str) -> list[Path]:
+    """trend.png, dpsi.png and results.json in ``folder``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    files = []
+    fig, ax = plt.subplots(figsize=(9, 4))
+    sources = list(dict.fromkeys(r.source for r in results))
+    x0 = 0
+    colors = {"HEALTHY": "tab:green", "FAULT": "tab:red", "INVALID": "0.6"}
+    for s in sources:
+        rs = [r for r in results if r.source == s and r.window >= 0]
+        xs = np.arange(x0, x0 + len(rs))
+        ys = [r.max_abs_dpsi if math.isfinite(r.max_abs_dpsi) else 0.0 for r in rs]
+        ax.plot(xs, ys, color="0.7", lw=0.8)
+        for x, y, r in zip(xs, ys, rs):
+            ax.scatter([x], [y], color=colors[r.verdict], marker="o" if r.verdict != "INVALID" else "x", zorder=3)
+        if rs:
+            ax.annotate(Path(s).name, (xs[0], max(ys) if ys else 0), fontsize=7, rotation=20)
+        x0 += len(rs) + 1
+    ax.axhline(tau, color="k", ls="--", lw=1, label=f"tau = {tau:g}")
+    ax.set_xlabel("window (per source, in time order)")
+    ax.set_ylabel("max |dPsi|  [flow area]")
+    ax.set_title(f"{unit}: valve health per window (green healthy, red fault, x invalid)")
+    ax.legend(loc="upper left")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    files.append(folder / "trend.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for r in results:
+        if r.v is not None:
+            ax.plot(r.v, r.delta_psi, color=colors[r.verdict], lw=1, alpha=0.8)
+    ax.axhline(tau, color="k", ls="--", lw=0.8)
+    ax.axhline(-tau, color="k", ls="--", lw=0.8)
+    ax.set_xlabel("normalised flow area v")
+    ax.set_ylabel("dPsi(v)")
+    ax.set_title("dPsi(v) of every compared window (3.6.4): where on the stroke the valve lost area")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    files.append(folder / "dpsi.png")
+    fig.savefig(files[-1], dpi=110)
+    plt.close(fig)
+    files.append(folder / "results.json")
+    files[-1].write_text(json.dumps({"unit": unit, "tau": tau, "results": [r.as_json() for r in results]}, indent=1))
+    return files
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gt-valve-health", description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    ap.add_argument("data", nargs="+", help="bags, CSV or Parquet files to assess")
+    ap.add_argument("--profile", required=True, help="unit profile YAML")
+    ap.add_argument("--baseline", required=True, help="healthy data (bag, CSV or Parquet)")
+    ap.add_argument("--window", type=int, default=None, help="window length [samples] (profile default)")
+    ap.add_argument("--hop", type=int, default=None, help="hop between windows [samples] (profile default)")
+    ap.add_argument("--tau", type=float, default=None, help="threshold on max |dPsi| (profile default)")
+    ap.add_argument("--report", default=None, help="write trend.png, dpsi.png, results.json here")
+    ap.add_argument("--json", action="store_true", help="print one JSON object of the results as the last line")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def _inputs(args) -> tuple[UnitProfile, UnitData, list[UnitData], int, int, float]:
+    profile = load_profile(args.profile)
+    profile.require_chapter3()
+    ident = profile.identification
+    length = ident.window if args.window is None else args.window
+    hop = ident.hop if args.hop is None else args.hop
+    tau = ident.tau if args.tau is None else args.tau
+    if length < 100 or hop < 1:
+        raise ValueError(f"--window must be >= 100 and --hop >= 1, got {length}, {hop}")
+    if not (math.isfinite(tau) and tau > 0):
+        raise ValueError(f"--tau must be a positive number, got {tau}")
+    roles = chapter3_roles(profile)
+    baseline = load_data(args.baseline, profile, roles)
+    datas = [load_data(p, profile, roles) for p in args.data]
+    return profile, baseline, datas, length, hop, tau
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    out = sys.stdout
+    try:
+        profile, baseline, datas, length, hop, tau = _inputs(args)
+    except (ProfileError, DataError, ValueError, OSError) as exc:
+        print(f"gt-valve-health: {exc}", file=sys.stderr)
+        return 2
+    for d in [baseline, *datas]:
+        print(d.report(), file=out)
+    try:
+        results, base = run(profile, baseline, datas, length, hop, tau,
+                            progress=not args.no_progress and sys.stderr.isatty())
+    except IdentificationError as exc:
+        print(f"gt-valve-health: baseline: {exc}", file=sys.stderr)
+        return 2
+    print(f"baseline: {baseline.source} window at sample {base.start}: fit {base.fit_pct:.1f} %, "
+          f"tau {tau:g}, window {length}, hop {hop}", file=out)
+    print_table(results, out)
+    if args.report:
+        try:
+            files = write_report(args.report, results, tau, profile.unit)
+        except OSError as exc:
+            print(f"gt-valve-health: --report: {exc}", file=sys.stderr)
+            return 2
+        print(f"report: {', '.join(str(f) for f in files)}", file=out)
+    if args.json:
+        print(json.dumps({"results": [r.as_json() for r in results]}), file=out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
