@@ -200,7 +200,7 @@ def assemble(source: str, profile: UnitProfile, t: np.ndarray, raw: Mapping[str,
     ok, vissues = _value_checks(values, profile, t, pres)
     ok &= pres
     if index is None:
-        idx = np.round((t - t[0]) / dt).astype(np.int64) if t.size else np.zeros(0, dtype=np.int64)
+        idx = np.r_[0, np.cumsum(np.round(np.diff(t) / dt))].astype(np.int64) if t.size else np.zeros(0, np.int64)
     else:
         idx = index[sel]
     return UnitData(source, profile.unit, dt, t, idx, MappingProxyType(values), ok, _segments(ok, brk),

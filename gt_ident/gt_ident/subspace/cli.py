@@ -13,8 +13,10 @@ operating-point means, initial states, segments with their bag and time range, r
 PNGs: ``segment_timeline.png`` (like Fig. 4.2), ``ssi_rank_tests.png`` (Fig. 4.4),
 ``ssi_predictions.png`` (Fig. 4.5), ``ssi_magnitudes.png`` (Fig. 4.6).
 
-Signals are ``field`` (of ``--topic``, default /gt/signals) or ``/topic:field``; several topics are joined
-on (unit, sample_index).  ``--detrend mean`` (default) subtracts each unit's mean of every signal over
+Signals are ``field`` (of ``--topic``, default /gt/signals), ``/topic:field``, or with ``--profile P.yaml`` a
+signal role of the unit profile (its topic field, converted to gt's units). Several topics are joined on
+(unit, sample_index) where they all have one, else by header stamp / log time within the profile's
+``join_tolerance_s`` (``--join-tolerance``; default half a sample period): a sample one signal lacks is a gap.  ``--detrend mean`` (default) subtracts each unit's mean of every signal over
 all its samples: archival data sit at large operating offsets (ambient temperature, nominal pressure),
 and the model (4.1) has no constant term; the means are saved with the model.
 
@@ -87,7 +89,8 @@ class UnitResult:
         return self.model is not None
 
 
-def _parse_signals(spec: str, topic: str) -> list[tuple[str, str]]:
+def _parse_signals(spec: str, topic: str, profile=None) -> list[tuple[str, str]]:
+    """``field``, ``/topic:field`` or (with a profile) a signal role such as ``bearing_temperature_23``."""
     out = []
     for s in spec.split(","):
         s = s.strip()
@@ -95,6 +98,8 @@ def _parse_signals(spec: str, topic: str) -> list[tuple[str, str]]:
             continue
         if ":" in s:
             tp, f = s.split(":", 1)
+        elif profile is not None and profile.has(s):
+            tp, f = profile.topic_fields((s,))[s]
         else:
             tp, f = topic, s
         out.append((tp, f))
@@ -103,30 +108,71 @@ def _parse_signals(spec: str, topic: str) -> list[tuple[str, str]]:
     return out
 
 
-def _join(streams: dict[str, object], sigs: list[tuple[str, str]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Columns of ``sigs`` on common sample indices (one topic: all rows). Returns (values, t, index)."""
+def _conversions(spec: str, profile) -> list:
+    """The profile's unit conversion of each role in ``spec`` (None: not a role, used as logged)."""
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    return [profile.signal(n).conversion if profile is not None and ":" not in n and profile.has(n) else None
+            for n in names]
+
+
+def _join(streams: dict[str, object], sigs: list[tuple[str, str]], tolerance: float | None = None,
+          period: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Columns of ``sigs`` on common rows. Returns (values, t, index).
+
+    One topic: all its rows. Every topic with gt's sample_index: exact join on it. Otherwise (e.g. one
+    std_msgs/Float64 topic per signal) by time -- header stamp, else log time -- on the first topic's rows,
+    each sample within ``tolerance`` (default half its sample period) of a row; a row some signal lacks
+    is NaN (a gap: the caller breaks the segment there), never interpolated."""
+    from gt_ident.bag.join import join_by_time
+
     topics = list(dict.fromkeys(tp for tp, _ in sigs))
     if len(topics) == 1:
         s = streams[topics[0]]
-        idx = s.index if s.index is not None else np.arange(len(s))
+        idx = s.index if s.index is not None else _time_index(s.t, period or s.sample_period_s)
         return np.column_stack([s.signal(f) for _, f in sigs]), s.t, idx
-    common = None
-    for tp in topics:
-        if streams[tp].index is None:
-            raise BagError(f"{tp} has no sample_index: cannot join it with other topics")
-        common = streams[tp].index if common is None else np.intersect1d(common, streams[tp].index)
+    if all(streams[tp].index is not None for tp in topics):
+        common = None
+        for tp in topics:
+            common = streams[tp].index if common is None else np.intersect1d(common, streams[tp].index)
+        cols = []
+        for tp, f in sigs:
+            s = streams[tp]
+            pos = np.searchsorted(s.index, common)
+            cols.append(s.signal(f)[pos])
+        s0 = streams[topics[0]]
+        return np.column_stack(cols), s0.t[np.searchsorted(s0.index, common)], common
+    s0 = streams[topics[0]]
+    dt = period or s0.sample_period_s
+    if not (np.isfinite(dt) and dt > 0):
+        raise BagError(f"{topics[0]}: fewer than two samples: cannot join other topics to it by time")
+    tol = 0.5 * dt if tolerance is None else float(tolerance)
     cols = []
     for tp, f in sigs:
         s = streams[tp]
-        pos = np.searchsorted(s.index, common)
-        cols.append(s.signal(f)[pos])
-    s0 = streams[topics[0]]
-    return np.column_stack(cols), s0.t[np.searchsorted(s0.index, common)], common
+        if s is s0:
+            cols.append(np.asarray(s.signal(f), dtype=float))
+            continue
+        pos = join_by_time(s0.t, s.t, tol)
+        cols.append(np.where(pos < 0, np.nan, np.asarray(s.signal(f), dtype=float)[np.maximum(pos, 0)]))
+    return np.column_stack(cols), s0.t, _time_index(s0.t, dt)
+
+
+def _time_index(t: np.ndarray, dt: float) -> np.ndarray:
+    """Synthetic sample index from time stamps on a grid of ``dt``: each step rounded to whole periods
+    (robust to stamp jitter and to a slightly wrong dt), so a gap is an index jump."""
+    if t.size == 0 or not (np.isfinite(dt) and dt > 0):
+        return np.arange(t.size)
+    return np.r_[0, np.cumsum(np.round(np.diff(t) / dt))].astype(np.int64)
 
 
 def load_units(bags: Sequence[str | Path], inputs: list[tuple[str, str]], outputs: list[tuple[str, str]],
-               units: Sequence[str] | None = None, progress: bool = False) -> dict[str, UnitRecord]:
-    """Read the bags and build one `UnitRecord` per unit (gap-free pieces, in time order)."""
+               units: Sequence[str] | None = None, progress: bool = False, tolerance: float | None = None,
+               conversions: Sequence | None = None, sample_period_s: float | None = None) -> dict[str, UnitRecord]:
+    """Read the bags and build one `UnitRecord` per unit (gap-free pieces, in time order).
+
+    ``tolerance``: the time join of topics without sample_index (`_join`); ``conversions``: per signal
+    (inputs then outputs) a unit conversion to apply (a profile's), or None; ``sample_period_s``: the unit's
+    period (a profile's) instead of the one estimated from the stream."""
     from tqdm import tqdm
 
     topics = sorted({tp for tp, _ in inputs + outputs})
@@ -144,8 +190,11 @@ def load_units(bags: Sequence[str | Path], inputs: list[tuple[str, str]], output
             streams = {tp: c.stream(tp, unit) for tp in topics if any(s.topic == tp and s.unit == unit for s in c.streams)}
             if len(streams) < len(topics):
                 continue
-            vals, t, idx = _join(streams, inputs + outputs)
-            dt = streams[topics[0]].sample_period_s
+            vals, t, idx = _join(streams, inputs + outputs, tolerance, sample_period_s)
+            for j, conv in enumerate(conversions or ()):
+                if conv is not None:
+                    vals[:, j] = conv(vals[:, j])
+            dt = sample_period_s or streams[topics[0]].sample_period_s
             brk = np.nonzero((np.diff(idx) != 1) | (np.diff(t) > 1.5 * dt) | ~np.isfinite(vals[1:]).all(axis=1)
                              | ~np.isfinite(vals[:-1]).all(axis=1))[0] + 1
             for a, b in zip(np.r_[0, brk], np.r_[brk, len(idx)]):
@@ -352,6 +401,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--order", type=int, required=True, help="model order n")
     ap.add_argument("--rows", type=int, required=True, help="block rows l of the past / future Hankel matrices")
     ap.add_argument("--topic", default="/gt/signals", help="topic of bare field names (default /gt/signals)")
+    ap.add_argument("--profile", default=None, help="unit profile: signals may be its roles (e.g. bearing_temperature_23), "
+                    "converted to gt's units; its join_tolerance_s joins topics without sample_index")
+    ap.add_argument("--join-tolerance", type=float, default=None,
+                    help="join topics without sample_index by stamp within this many s (default: the profile's, "
+                         "else half a sample period)")
     ap.add_argument("--unit", action="append", help="only this unit (header.frame_id); repeatable")
     ap.add_argument("--rtol", type=float, default=1e-3, help="rank tolerance relative to the largest singular value")
     ap.add_argument("--method", default="moesp", choices=["moesp", "n4sid", "cva", "ivm"])
@@ -371,8 +425,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError("--order and --rows must be >= 1")
         if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
             raise ValueError("--rtol must be in (0, 1)")
-        ins, outs = _parse_signals(args.inputs, args.topic), _parse_signals(args.outputs, args.topic)
-        recs = load_units(args.bags, ins, outs, args.unit, progress=not args.no_progress and sys.stderr.isatty())
+        profile = None
+        if args.profile:
+            from gt_ident.profile import load_profile
+
+            profile = load_profile(args.profile)
+        tol = args.join_tolerance if args.join_tolerance is not None else (
+            profile.join_tolerance_s if profile is not None else None)
+        if tol is not None and not (math.isfinite(tol) and tol > 0):
+            raise ValueError("--join-tolerance must be a positive number of seconds")
+        ins, outs = _parse_signals(args.inputs, args.topic, profile), _parse_signals(args.outputs, args.topic, profile)
+        convs = _conversions(args.inputs, profile) + _conversions(args.outputs, profile)
+        recs = load_units(args.bags, ins, outs, args.unit, progress=not args.no_progress and sys.stderr.isatty(),
+                          tolerance=tol, conversions=convs,
+                          sample_period_s=None if profile is None else profile.sample_period_s)
     except (BagError, ValueError, KeyError, OSError) as exc:
         print(f"gt-ssi: {exc}", file=sys.stderr)
         return 2
