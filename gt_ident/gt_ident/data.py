@@ -31,7 +31,8 @@ import numpy as np
 from gt_ident.online.windows import Window
 from gt_ident.profile import ROLES, UnitProfile
 
-__all__ = ["DataError", "DataIssue", "UnitData", "assemble", "hammerstein_windows", "load_data",
+__all__ = ["DataError", "DataIssue", "UnitData", "assemble", "chapter3_columns", "chapter3_roles",
+           "hammerstein_windows", "load_data",
            "PLAUSIBLE", "TABLE_SUFFIXES"]
 
 TABLE_SUFFIXES = (".csv", ".txt", ".parquet", ".pq")
@@ -251,21 +252,25 @@ def chapter3_roles(profile: UnitProfile) -> tuple[str, ...]:
     return CHAPTER3_ROLES + tuple(r for r in OPTIONAL_CHAPTER3_ROLES if profile.has(r))
 
 
-def _window_columns(data: UnitData, profile: UnitProfile, a: int, b: int) -> dict[str, np.ndarray]:
-    v = {r: x[a:b] for r, x in data.values.items()}
-    ref = v["speed_ref"]
-    if "speed_excitation" in v:
-        r_e = v["speed_excitation"]
+def chapter3_columns(values: Mapping[str, np.ndarray], profile: UnitProfile) -> dict[str, np.ndarray]:
+    """Role arrays of one window (canonical units) -> the columns `pipeline.window_data` reads
+    (n_gp, speed_ref incl. r_e, fuel_demand, r_e, u_e1[, load_fraction]); see the module docstring.
+    For the live node as well: buffer the profile's roles, then call this on each window."""
+    ref = np.asarray(values["speed_ref"], dtype=float)
+    n = ref.size
+    if "speed_excitation" in values:
+        r_e = np.asarray(values["speed_excitation"], dtype=float)
         ref_incl = ref if profile.speed_ref_includes_excitation else ref + r_e
     elif profile.speed_ref_includes_excitation:
         r_e = ref - np.median(ref)
         ref_incl = ref
     else:
-        r_e, ref_incl = np.zeros(b - a), ref
-    cols = {"n_gp": v["speed"], "speed_ref": ref_incl, "fuel_demand": v["fuel_command"], "r_e": r_e,
-            "u_e1": v.get("fuel_excitation", np.zeros(b - a))}
-    if "load_fraction" in v:
-        cols["load_fraction"] = v["load_fraction"]
+        r_e, ref_incl = np.zeros(n), ref
+    cols = {"n_gp": np.asarray(values["speed"], dtype=float), "speed_ref": ref_incl,
+            "fuel_demand": np.asarray(values["fuel_command"], dtype=float), "r_e": r_e,
+            "u_e1": np.asarray(values["fuel_excitation"], dtype=float) if "fuel_excitation" in values else np.zeros(n)}
+    if "load_fraction" in values:
+        cols["load_fraction"] = np.asarray(values["load_fraction"], dtype=float)
     return cols
 
 
@@ -288,7 +293,7 @@ def hammerstein_windows(data: UnitData, profile: UnitProfile, length: int, hop: 
     out = []
     for a, b in data.segments:
         for s in range(a, b - length + 1, hop):
-            cols = _window_columns(data, profile, s, s + length)
+            cols = chapter3_columns({r: x[s:s + length] for r, x in data.values.items()}, profile)
             names = tuple(cols)
             w = Window(start=int(data.index[s]), columns=names, data=np.column_stack([cols[c] for c in names]))
             out.append(DataWindow(w, float(data.t[s]), float(data.t[s + length - 1])))

@@ -68,7 +68,8 @@ def _header_units_agree(profile: UnitProfile, found: dict[str, tuple[str, str | 
                             f"{want!r} for {role}: wrong unit")
 
 
-def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), names_only: bool = False):
+def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), names_only: bool = False,
+                header: Sequence[str] = ()):
     import pyarrow as pa
     import pyarrow.csv as pcsv
     import pyarrow.parquet as pq
@@ -87,6 +88,10 @@ def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), nam
                                    column_types={c: pa.float64() for c in numeric})
         return pcsv.read_csv(path, read_options=read, convert_options=conv)
     except (pa.ArrowInvalid, pa.ArrowException, OSError, ValueError) as exc:
+        m = re.search(r"In CSV column #(\d+): CSV conversion error to \w+: invalid value '(.*)'", str(exc))
+        if m and header and int(m.group(1)) < len(header):
+            raise DataError(f"{path}: column {header[int(m.group(1))]!r} is not numeric: "
+                            f"invalid value {m.group(2)[:50]!r}") from None
         raise DataError(f"{path}: cannot read as {'Parquet' if path.suffix.lower() in ('.parquet', '.pq') else 'CSV'}: "
                         f"{str(exc).splitlines()[0][:300]}") from None
 
@@ -132,10 +137,11 @@ def read_table(path: str | Path, profile: UnitProfile, roles: tuple[str, ...] | 
     wanted = {r: profile.signal(r).column for r in roles}
     if profile.time_column is not None:
         wanted["time"] = profile.time_column
-    found = _match_columns(_read_arrow(p, [], names_only=True), wanted, str(p))
+    names = list(_read_arrow(p, [], names_only=True))
+    found = _match_columns(names, wanted, str(p))
     _header_units_agree(profile, found, str(p))
     headers = sorted({h for h, _ in found.values()})
-    table = _read_arrow(p, headers, [found[r][0] for r in roles])
+    table = _read_arrow(p, headers, [found[r][0] for r in roles], header=names)
     n = table.num_rows
     raw = {}
     for r in roles:
@@ -185,7 +191,8 @@ def write_turbine_bag(data: UnitData, profile: UnitProfile, folder: str | Path) 
     T, H, S, E = (ts.types[k] for k in ("builtin_interfaces/msg/Time", "std_msgs/msg/Header", SIG, EXC))
     vals = _gt_values(data, profile)
     with_exc = any(r in data.values for r in EXCITATION_ROLES)
-    sig_fields = [f for f in S.__dataclass_fields__ if f not in ("header", "sample_index", "sample_period_s")]
+    sig_fields = [f for f in S.__dataclass_fields__
+                  if not f.startswith("__") and f not in ("header", "sample_index", "sample_period_s")]
     exc_fields = ("r_e_pct", "u_e1_pct", "u_e2_deg", "omega_d_mw")
     rows = np.nonzero(data.valid)[0]
     index = data.index - int(data.index.min()) if len(data) else data.index
