@@ -7,7 +7,7 @@ unit among others and ships ``profiles/gt_sim.yaml`` in its share folder. That f
 
 and tests/gt_sim/test_unit_profile.py regenerates it and compares, so it cannot drift from the
 simulator: K(q) is C11's PI design (ZOH, `gt_sim.controllers`), f0 is the valve polynomial (3.38)
-(`gt_sim.valve`), the sample period, operating range and signal fields are the simulator's.
+(`gt_sim.valve`), the sample period, operating range, input delay and signal fields are the simulator's.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import sys
 import yaml
 
 from gt_sim.controllers import C11_DESIGN
-from gt_sim.simulator import SimConfig
+from gt_sim.simulator import SimConfig, Simulator
 
 __all__ = ["LOAD_RANGE", "profile_dict", "profile_yaml"]
 
@@ -67,7 +67,8 @@ def profile_dict(config: SimConfig | None = None) -> dict:
         "operating_range": {"load_fraction": list(LOAD_RANGE)},
         "load_bins": {"width": 0.1},
         "identification": {"window": 8192, "hop": 4096, "tau": 0.02, "confidence": 0.95,
-                           "validate_fraction": 0.25, "model": {"n_a": 3, "n_b": 2, "n_e": 5, "M": 9, "td": 1}},
+                           "validate_fraction": 0.25,
+                           "model": {"n_a": 3, "n_b": 2, "n_e": 5, "M": 9, "td": Simulator(cfg).input_delay_samples}},
         "models": {"cobra_period_s": 0.25, "outer_loop_period_s": 0.25},
     }
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gt_sim.controllers import c11
-from gt_sim.simulator import SimConfig
+from gt_sim.simulator import SimConfig, Simulator
 from gt_sim.unit_profile import profile_yaml
 from gt_sim.valve import df0, f0
 
@@ -47,6 +47,10 @@ def test_valve_map_is_the_simulators(prof):
     np.testing.assert_allclose(prof.valve_map.f0(u), f0(u), atol=1e-13)
     np.testing.assert_allclose(prof.valve_map.df0(u), df0(u), atol=1e-13)
     assert prof.hammerstein_config().u_range == (0.0, 100.0)
+
+
+def test_input_delay_is_the_simulators(prof):
+    assert prof.hammerstein_config().td == Simulator(SimConfig()).input_delay_samples
 
 
 def test_operating_range_is_what_the_simulator_accepts(prof):
