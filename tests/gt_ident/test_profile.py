@@ -198,3 +198,18 @@ def test_chapter3_needs_an_excitation(doc):
         prof.require_chapter3()
     doc["signals"]["fuel_excitation"] = {"column": "ue", "unit": "pct"}
     parse_profile(doc).require_chapter3()
+
+
+def test_readme_example_profile_loads(tmp_path):
+    """The complete example of the README's profile section is a valid profile (docs cannot drift)."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = text.split("## Your own unit", 1)[1]
+    block = section.split("```yaml\n", 1)[1].split("```", 1)[0]
+    p = tmp_path / "readme.yaml"
+    p.write_text(block)
+    prof = load_profile(p)
+    assert prof.signal("speed").to_canonical([9500.0])[0] == pytest.approx(100.0)
+    assert prof.signal("t5").to_canonical([0.0])[0] == pytest.approx(273.15)
+    assert prof.resampling(prof.cobra_period_s) == (1, 2)
