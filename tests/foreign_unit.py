@@ -26,7 +26,7 @@ RATED_RPM = 9500.0
 SET_POINT_PCT = 100.0
 U_BAR = 55.0                # % span: operating point of the valve
 KP, TI, TF = 1.0, 2.5, 0.3  # PI with filter, C(s) = KP (1 + 1/(TI s)) / (TF s + 1)
-EXCITATION_PCT = 2.0        # r_e ~ U(-a, a) on the speed reference, i.i.d. per sample
+EXCITATION_PCT = 4.0        # r_e ~ U(-a, a) on the speed reference, i.i.d. per sample
 NOISE_PCT = 0.01            # speed sensor noise (std)
 DF_CENTER, DF_SIGMA = 57.0, 20.0    # contamination bump (3.38): kappa exp(-(u - c)^2 / sigma)
 TABLE_U = np.linspace(0.0, 100.0, 11)
@@ -119,3 +119,21 @@ def write_csv(path: str | Path, rec: ForeignRecord, rows: slice | np.ndarray | N
     arr = np.column_stack([rec.t[sel], rec.speed_rpm[sel], rec.ref_rpm[sel], rec.u[sel]])
     np.savetxt(path, arr, delimiter=",", header="t,N,N_ref,u", comments="", fmt=["%.3f", "%.9g", "%.9g", "%.9g"])
     return Path(path)
+
+
+def imported_bag(folder: str | Path, n: int = 5000, seed: int = 1, kappa: float = 0.0) -> tuple[Path, Path]:
+    """The unit's CSV converted by ``gt-import``: (bag folder, profile that reads it) for the replay tests.
+
+    The bag holds only /gt/signals (TurbineSignals, frame_id foreign-1, speed_ref_pct includes the
+    excitation, no /gt/excitation: the unit does not log one); the profile maps speed / speed_ref /
+    fuel_command to n_gp_pct / speed_ref_pct / fuel_demand_pct with includes_excitation: true."""
+    from gt_ident.bag.importer import main as gt_import
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    csv = write_csv(folder / f"foreign_{seed}.csv", simulate(n, seed, kappa))
+    prof = write_profile(folder / "foreign.yaml")
+    bag, bag_prof = folder / f"foreign_{seed}_bag", folder / f"foreign_{seed}_bag.yaml"
+    if gt_import(["--profile", str(prof), str(csv), str(bag), "--profile-out", str(bag_prof)]) != 0:
+        raise RuntimeError("gt-import failed on the foreign unit's CSV")
+    return bag, bag_prof

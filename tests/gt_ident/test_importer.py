@@ -201,3 +201,21 @@ def test_gt_import_bad_inputs(tmp_path, rec, capsys):
     assert import_main(["--profile", str(good), str(tmp_path / "missing.csv"), str(tmp_path / "o2")]) == 2
     assert "no such file" in capsys.readouterr().err
     assert not (tmp_path / "o1").exists() and not (tmp_path / "o2").exists()
+
+
+def test_foreign_imported_bag_gives_the_csv_verdicts(tmp_path, capsys):
+    """Converted by gt-import, the foreign unit's data give the same verdicts and ΔΨ as the CSV offline."""
+    import json
+
+    from gt_ident.hammerstein.cli import main as valve_main
+
+    hb, hp = fu.imported_bag(tmp_path, 5000, seed=31)
+    db, _ = fu.imported_bag(tmp_path, 5000, seed=32, kappa=0.04)
+    capsys.readouterr()
+    runs = []
+    for prof, base, data in ((hp, hb, db), (tmp_path / "foreign.yaml", tmp_path / "foreign_31.csv",
+                                              tmp_path / "foreign_32.csv")):
+        assert valve_main(["--profile", str(prof), "--baseline", str(base), str(data), "--json", "--no-progress"]) == 0
+        runs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["results"])
+    assert [r["verdict"] for r in runs[0]] == [r["verdict"] for r in runs[1]] == ["FAULT", "FAULT"]
+    np.testing.assert_allclose([r["max_abs_dpsi"] for r in runs[0]], [r["max_abs_dpsi"] for r in runs[1]], rtol=1e-6)

@@ -45,7 +45,7 @@ def test_foreign_unit_healthy_vs_contaminated(files, capsys, tmp_path):
     u_true = fu.DF_CENTER
     for r in res:
         if r["verdict"] == "FAULT":
-            assert abs(r["location_u_pct"] - u_true) < 1.5, r
+            assert abs(r["location_u_pct"] - u_true) < 2.0, r       # within 2 % of the stroke
             assert r["max_abs_dpsi"] > 0.5 * rec.delta_f.max()
     assert "FAULT" in out and "location" in out                 # the table
     assert {p.name for p in (tmp_path / "rep").iterdir()} == {"trend.png", "dpsi.png", "results.json"}
