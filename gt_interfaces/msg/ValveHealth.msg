@@ -6,13 +6,33 @@ uint8 VERDICT_INVALID=3
 std_msgs/Header header
 uint64 window_start
 uint64 window_end
-# Evaluation grid v (R points, R > M) on the valve command [% of valve span].
+# Cell midpoints of the evaluation grid (R - 1 cells of R points, R > M) on the effective flow
+# area w = f0(u) [normalised flow area, 0..1], and the valve position u = f0^-1(v) of each
+# [% of valve span] (NaN where the nominal valve map was not available).
 float64[] v
-# Delta-Psi(v) = Psi_2(v) - Psi_1(v) on the grid [normalised flow area x % span].
+float64[] u
+# Delta-Psi(v) = Psi_2(v) - Psi_1(v) per cell, the local trapezoid of delta_2 - delta_1 over a
+# normalised spacing [normalised flow area]; ~ -Delta_f(f0^-1(v)) for a fouled valve.
 float64[] delta_psi
-# max |Delta-Psi| over the excited range, and the threshold tau [same unit].
+# Half-width of the pointwise confidence band of Delta-Psi at `confidence` (0..1), from both
+# fits' parameter covariances [normalised flow area].
+float64[] band
+float64 confidence
+# max |Delta-Psi| over the excited range, where it is (flow area and valve position [%]), and
+# the threshold tau [normalised flow area].
 float64 max_abs_delta_psi
+float64 argmax_v
+float64 argmax_u
 float64 tau
+# Smallest |Delta-Psi| this window could flag: min over v of max(tau, band) [normalised flow area].
+float64 min_detectable
+# max |Delta-Psi| >= tau; Delta-Psi outside the band somewhere. FAULT iff both at the same v.
+bool exceeds_tau
+bool significant
+# The window's LM: converged by (3.37), iterations, validation fit [%] (NaN if not validated).
+bool converged
+uint32 iterations
+float64 fit_pct
 # Verdict (VERDICT_*) and the reason in words.
 uint8 verdict
 string reason

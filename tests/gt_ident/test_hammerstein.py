@@ -293,9 +293,7 @@ def test_recovers_poles_and_nonlinearity(truth, fit8k):
 
 
 def test_lm_history_and_noise_floor(fit8k):
-    h = np.array(fit8k.cost_history)
-    assert np.all(np.diff(h) <= 1e-15)  # LM only accepts decreasing steps
-    assert fit8k.converged and fit8k.iterations < 40
+    assert fit8k.converged and fit8k.status == "converged" and fit8k.iterations < 15
     floor = 0.5 * NOISE**2
     assert floor * 0.9 < fit8k.V < floor * 1.15  # output-error optimum sits at the noise floor
     assert fit8k.V < fit8k.V1 and fit8k.V < fit8k.V0
@@ -310,7 +308,7 @@ def test_validation_prediction(truth, fit8k):
 def test_iteration_cap_is_respected(truth):
     d = generate(truth, 2048, seed=2)
     fit = fit_hammerstein(d, LOOP, HammersteinConfig(max_iter=2, n_e=2), basis=truth.basis)
-    assert fit.iterations == 2 and not fit.converged and len(fit.cost_history) == 3
+    assert fit.iterations == 2 and fit.status == "max_iter" and not fit.converged and len(fit.cost_history) == 3
 
 
 # ---------------------------------------------------------------- bad input

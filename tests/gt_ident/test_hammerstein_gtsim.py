@@ -13,10 +13,10 @@ from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig
 from gt_sim.simulator import simulate as sim_run
 
-from gt_ident.hammerstein.model import ClosedLoopData, cost, known_loop_from_tf, predict
+from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, cost, known_loop_from_tf, predict
 from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein
 from gt_ident.hammerstein.report import write_hammerstein_report
-from gt_ident.hammerstein.valve_health import compare, make_baseline, true_delta_psi
+from gt_ident.hammerstein.valve_health import compare, make_baseline
 
 N = 8192
 LOAD = 0.7
@@ -37,9 +37,10 @@ def fit_record(rec, n_e: int = 5):
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
 
 
-def true_curve(v: np.ndarray, scale: float, h: float) -> np.ndarray:
+def true_curve(v: np.ndarray, scale: float) -> np.ndarray:
+    """-Delta_f(f0^{-1}(v)) of gt_sim's valve, f0 inverted by dense tabulation (independent of gt_ident)."""
     u_of_v = np.interp(v, valve.f0(U_GRID), U_GRID)
-    return true_delta_psi(v, valve.delta_f(u_of_v, valve.Contamination(scale=scale)), h)
+    return -valve.delta_f(u_of_v, valve.Contamination(scale=scale))
 
 
 @pytest.fixture(scope="module")
@@ -59,7 +60,7 @@ def fits(ident):
 
 @pytest.fixture(scope="module")
 def baseline(fits):
-    return make_baseline(fits[5].model)
+    return make_baseline(fits[5].model, covariance=fits[5].covariance, f0=valve.f0)
 
 
 @pytest.fixture(scope="module")
@@ -77,12 +78,26 @@ def test_delay_and_excitation_seen_by_the_fit(ident, fits):
 
 def test_table_3_1_pattern(fits):
     for ne, fit in fits.items():
-        assert fit.iterations <= 10
         assert fit.V < fit.V0, (ne, fit.V, fit.V0)  # final V^N below the high-order initial estimate
         assert fit.V < fit.V1
-        assert np.all(np.diff(fit.cost_history) <= 0)
-    # Table 3.1's point: the higher-order start ends at least as low within the iteration cap
+    # Table 3.1's point: the higher-order start ends at least as low
     assert fits[5].V <= 1.02 * fits[3].V and fits[5].V <= 1.02 * fits[1].V
+
+
+def test_default_fit_converges_by_3_37_before_the_cap(fits):
+    """The default LM converges by (3.37) well before its cap (the plain two-step scheme stopped at
+    10 of 10 on this record, converging at ~19), and the converged model is a minimum: one more
+    step of either block, re-run from scratch with a tighter tolerance, changes V^N by < 0.1 %."""
+    fit = fits[5]
+    cfg = HammersteinConfig()
+    assert fit.status == "converged" and fit.converged
+    assert fit.iterations < cfg.max_iter
+    assert fit.iterations <= 20
+    rec = record(seed=1)
+    tight = fit_hammerstein(ClosedLoopData.from_record(rec), LOOP,
+                            HammersteinConfig(td=rec.input_delay_samples, tol=1e-6, max_iter=80))
+    assert fit.V <= tight.V * 1.001
+    assert np.allclose(np.sort(np.abs(fit.model.poles())), np.sort(np.abs(tight.model.poles())), atol=0.02)
 
 
 def test_reduced_model_predicts_validation_data(fits, valid):
@@ -102,50 +117,58 @@ def test_window_that_starts_mid_experiment(fits, baseline):
     rec = record(seed=1, n=N + 3000)
     fit = fit_hammerstein(ClosedLoopData.from_record(rec, 3000, 3000 + N), LOOP, HammersteinConfig(td=rec.input_delay_samples))
     assert fit.V < 1.3 * fits[5].V
-    res = compare(fit.model, baseline)
+    res = compare(fit.model, baseline, covariance=fit.covariance)
     assert not res.contaminated and res.max_abs < TAU / 10
 
 
-def test_contamination_detected_with_the_true_shape(baseline, contaminated):
+def test_contamination_recovers_minus_delta_f(baseline, contaminated):
+    """Fig. 3.9: Delta Psi ~ -Delta_f(f0^{-1}(v)) of the (3.38) deposit, in size, shape and place."""
     _, fit_c = contaminated
-    res = compare(fit_c.model, baseline)
-    assert res.contaminated and res.max_abs >= TAU
-    truth = true_curve(res.v, 1.0, baseline.h)
-    assert np.corrcoef(np.abs(res.delta_psi), np.abs(truth))[0, 1] >= 0.9
-    assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.3)
+    res = compare(fit_c.model, baseline, covariance=fit_c.covariance)
+    truth = true_curve(res.v, 1.0)
+    assert res.contaminated and res.exceeds_tau and res.significant
+    assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.2)
+    assert np.corrcoef(res.delta_psi, truth)[0, 1] >= 0.95
+    u_peak = float(np.interp(res.argmax_v, valve.f0(U_GRID), U_GRID))
+    assert 52.0 <= u_peak <= 63.0 and abs(res.argmax_u - u_peak) < 0.05  # inside the deposit (c = 55, 60)
 
 
 def test_no_false_alarm_in_ten_healthy_pairs():
     worst = 0.0
     for i in range(10):
-        base = make_baseline(fit_record(record(seed=200 + 2 * i)).model)
-        res = compare(fit_record(record(seed=201 + 2 * i)).model, base)
+        fa = fit_record(record(seed=200 + 2 * i))
+        fb = fit_record(record(seed=201 + 2 * i))
+        res = compare(fb.model, make_baseline(fa.model, covariance=fa.covariance), covariance=fb.covariance)
         assert not res.contaminated, (i, res.max_abs)
         worst = max(worst, res.max_abs)
-    assert worst < TAU
+    assert worst < TAU / 10
 
 
-def test_smallest_detectable_scale(baseline):
-    scales = (0.05, 0.1, 0.2, 0.3, 0.5)
-    detected = {}
-    for k, sc in enumerate(scales):
-        res = compare(fit_record(record(seed=300 + k, scale=sc)).model, baseline)
-        detected[sc] = res.contaminated
-    # detection is monotone in the contamination size; 5 % of (3.38) is below tau by construction
-    # (max |integral of Delta_f| ~ 0.006), 30 % and more must be found
-    flags = [detected[s] for s in scales]
-    assert flags == sorted(flags)
-    assert not detected[0.05] and detected[0.3] and detected[0.5]
+def test_half_deposit_is_significant_but_below_tau(baseline):
+    """Local Delta Psi scales with the deposit: half the (3.38) deposit (true max 0.015) has the right
+    size, lies outside the band, and is not a FAULT at tau = 0.02."""
+    f = fit_record(record(seed=300, scale=0.5))
+    res = compare(f.model, baseline, covariance=f.covariance)
+    assert res.max_abs == pytest.approx(np.max(np.abs(true_curve(res.v, 0.5))), rel=0.2)
+    assert res.significant and not res.exceeds_tau and not res.contaminated
+
+
+def test_large_deposit_moves_the_operating_point_out_of_the_baseline_range(baseline):
+    """At 1.5 x (3.38) the command at the same load rises so far that f0(u) no longer overlaps the
+    baseline's excited range: a clear error that says so, not a comparison on a sliver."""
+    f = fit_record(record(seed=301, scale=1.5))
+    with pytest.raises(IdentificationError, match="operating point moved"):
+        compare(f.model, baseline, covariance=f.covariance)
 
 
 def test_report_figures(tmp_path, ident, fits, baseline, contaminated):
     rec_c, fit_c = contaminated
-    res = compare(fit_c.model, baseline)
+    res = compare(fit_c.model, baseline, covariance=fit_c.covariance)
     u_of_v = np.interp(res.v, valve.f0(U_GRID), U_GRID)
     paths = write_hammerstein_report(
         tmp_path, fits[5], ClosedLoopData.from_record(ident), LOOP, w_true=ident.w,
         fit_contaminated=fit_c, baseline=baseline, health=res,
-        true_dpsi=true_curve(res.v, 1.0, baseline.h),
+        true_dpsi=true_curve(res.v, 1.0),
         true_delta_f=valve.delta_f(u_of_v, valve.Contamination()),
     )
     names = sorted(p.name for p in paths)

@@ -1,4 +1,12 @@
-"""Valve-health metric Delta Psi (3.6.4) on models with known nonlinearities; baseline file I/O."""
+"""Valve-health metric Delta Psi (3.6.4) and its confidence band.
+
+Two kinds of truth, both computed here independently of gt_ident's formulas:
+- models with known nonlinearities (exact delta on a known grid): Delta Psi must be the cell
+  average of delta_2 - delta_1, computed here by Simpson's rule on the exact functions;
+- synthetic closed-loop records of a Hammerstein plant whose valve is fouled by a known Delta_f
+  (the (3.38) form) and identified with the nominal f0: Delta Psi must be -Delta_f(f0^{-1}(v)),
+  with f0^{-1} by dense tabulation, in size, shape and location.
+"""
 from __future__ import annotations
 
 import json
@@ -6,17 +14,11 @@ import json
 import numpy as np
 import pytest
 
-from gt_ident.hammerstein.model import HammersteinModel, IdentificationError
+from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, IdentificationError, KnownLoop, ValveBaseline,
+                                  compare, fit_hammerstein, make_baseline)
+from gt_ident.hammerstein.model import HammersteinModel
 from gt_ident.hammerstein.rbf import make_grid
-from gt_ident.hammerstein.valve_health import (
-    DEFAULT_TAU,
-    ValveBaseline,
-    compare,
-    h2_gain,
-    make_baseline,
-    psi_curve,
-    true_delta_psi,
-)
+from gt_ident.hammerstein.valve_health import DEFAULT_TAU, h2_gain
 
 W_BAR = 0.33
 A = np.real(np.poly([0.9, 0.75 + 0.2j, 0.75 - 0.2j]))
@@ -36,97 +38,231 @@ def healthy(w):
 
 
 def bump(w, k=0.03):
-    return -k * np.exp(-(((w - 0.34) / 0.015) ** 2))
+    return -k * np.exp(-(((w - 0.355) / 0.015) ** 2))
 
 
-def test_psi_is_the_trapezoidal_integral():
-    v = np.linspace(0.3, 0.36, 301)
-    h = 0.015
-    psi = psi_curve(v - W_BAR, v, h)
-    exact = (0.5 * (v - W_BAR) ** 2 - 0.5 * (v[0] - W_BAR) ** 2) / h
-    assert np.max(np.abs(psi - exact)) < 1e-12  # trapezoid is exact for a linear integrand
-    assert psi[0] == 0.0
+def cell_means(fn, v):
+    """Mean of fn over each cell [v_r, v_{r+1}] by Simpson's rule (independent of the trapezoid)."""
+    a, b = v[:-1], v[1:]
+    return (fn(a) + 4 * fn(0.5 * (a + b)) + fn(b)) / 6.0
 
 
 def test_identical_model_no_alarm():
     m = model_with(healthy)
-    base = make_baseline(m)
-    res = compare(m, base)
+    res = compare(m, make_baseline(m))
     assert res.max_abs < 1e-12 and not res.contaminated and res.tau == DEFAULT_TAU
 
 
 def test_gain_split_does_not_matter():
     base = make_baseline(model_with(healthy))
-    # same input-output model, gain moved between G and delta
-    res = compare(model_with(healthy, gain=3.7), base)
+    res = compare(model_with(healthy, gain=3.7), base)  # same input-output model, gain moved into G
     assert res.max_abs < 1e-9
 
 
-def test_local_distortion_detected_with_the_right_shape_and_size():
+def test_delta_psi_is_the_local_cell_mean_of_the_difference():
     m1 = model_with(healthy)
-    base = make_baseline(m1)
+    base = make_baseline(m1, R=200)
     m2 = model_with(lambda w: healthy(w) + bump(w))
     res = compare(m2, base)
-    assert res.contaminated and res.max_abs >= 0.02
-    # Delta Psi is the integral of the difference of the (zero-at-w_bar) nonlinearities
-    d = (bump(res.v) - bump(np.array([W_BAR]))[0])
-    ref = psi_curve(d, res.v, base.h)
-    # the RBF expansion (M = 9) approximates the narrow bump: shape and size, not exactly
-    assert np.corrcoef(res.delta_psi, ref)[0, 1] > 0.98
-    assert res.max_abs == pytest.approx(np.max(np.abs(ref)), rel=0.15)
-    assert 0.33 < res.argmax_v <= 0.37  # accumulates across the bump at 0.34
+    assert res.v.size == 199 and np.all(np.diff(res.v) > 0)
+    # reference: the RBF-represented difference, delta_2 - delta_1 (exact on the grid nodes), averaged per cell
+    # in the baseline's gain (delta_1 has unit slope there, the new model is put on the same H2 gain)
+    s1 = np.polyfit(base.v - W_BAR, m1.delta(base.v), 1)[0]
+    k2 = h2_gain(m2) / (h2_gain(m1) * s1)
+    ref = cell_means(lambda w: k2 * m2.delta(w) - m1.delta(w) / s1, base.v)
+    assert np.max(np.abs(res.delta_psi - ref)) < 1e-5  # of values ~0.02
+    # and it is the local size of the bump (not an integral that grows with the span)
+    want = cell_means(lambda w: bump(w) - bump(np.array([W_BAR]))[0], base.v)
+    assert np.corrcoef(res.delta_psi, want)[0, 1] > 0.98
+    assert res.max_abs == pytest.approx(np.max(np.abs(want)), rel=0.15)
+    assert abs(res.argmax_v - 0.355) < 0.005
 
 
-def test_true_delta_psi_sign_and_units():
-    v = np.linspace(0.3, 0.36, 101)
-    t = true_delta_psi(v, np.full(v.size, 0.01), h=0.01)
-    assert t[-1] == pytest.approx(-0.06)  # -integral of 0.01 over 0.06 in units of 0.01
+def test_delta_psi_does_not_depend_on_the_grid_size():
+    base_a, base_b = make_baseline(model_with(healthy), R=60), make_baseline(model_with(healthy), R=600)
+    m2 = model_with(lambda w: healthy(w) + bump(w))
+    ra, rb = compare(m2, base_a), compare(m2, base_b)
+    assert ra.max_abs == pytest.approx(rb.max_abs, rel=0.02)
+    assert np.max(np.abs(np.interp(ra.v, rb.v, rb.delta_psi) - ra.delta_psi)) < 1e-3
 
 
 def test_baseline_roundtrip(tmp_path):
-    base = make_baseline(model_with(healthy), tau=0.03)
+    m = model_with(healthy)
+    base = make_baseline(m, tau=0.03, f0=lambda u: 0.3 + (np.asarray(u, dtype=float) - 57.0) / 300.0)
     p = base.save(tmp_path / "sub" / "baseline.json")
     back = ValveBaseline.load(p)
     assert np.array_equal(back.v, base.v) and np.array_equal(back.psi, base.psi)
+    assert np.allclose(back.u, 57.0 + 300.0 * (back.v - 0.3))  # the valve-position axis, f0 inverted
     assert back.tau == 0.03 and back.h == base.h and back.g_h2 == base.g_h2
     m2 = model_with(lambda w: healthy(w) + bump(w))
     assert compare(m2, back).max_abs == pytest.approx(compare(m2, base).max_abs)
 
 
-def test_corrupt_baseline_files(tmp_path):
+def _saved(tmp_path):
+    return make_baseline(model_with(healthy)).save(tmp_path / "b.json")
+
+
+@pytest.mark.parametrize("mutate", [
+    lambda d: d.__setitem__("psi", d["psi"][:-3]),                 # wrong length
+    lambda d: d["psi"].__setitem__(3, None),                       # null
+    lambda d: d.__setitem__("v", d["v"][::-1]),                    # not increasing
+    lambda d: d.__setitem__("h", -1.0),
+    lambda d: d.__setitem__("tau", 0.0),
+    lambda d: d.__setitem__("confidence", 1.5),
+    lambda d: d.__setitem__("psi_factor", [[1.0, 2.0]]),           # wrong shape
+    lambda d: d.__setitem__("psi_factor", "x"),
+    lambda d: d.__setitem__("v", {"a": 1}),
+    lambda d: d.pop("u"),
+])
+def test_corrupt_baseline_fields(tmp_path, mutate):
+    p = _saved(tmp_path)
+    doc = json.loads(p.read_text())
+    mutate(doc)
+    p.write_text(json.dumps(doc))
+    with pytest.raises(IdentificationError):
+        ValveBaseline.load(p)
+
+
+def test_hostile_baseline_files(tmp_path):
     bad = tmp_path / "bad.json"
-    bad.write_text("{not json")
+    for text in ("{not json", "[1, 2]", "null", "[" * 100000 + "]" * 100000, json.dumps({"format": "other"})):
+        bad.write_text(text)
+        with pytest.raises(IdentificationError):
+            ValveBaseline.load(bad)
+    bad.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(IdentificationError):
         ValveBaseline.load(bad)
-    bad.write_text(json.dumps({"format": "something else"}))
-    with pytest.raises(IdentificationError, match="not a valve baseline"):
-        ValveBaseline.load(bad)
-    base = make_baseline(model_with(healthy))
-    p = base.save(tmp_path / "b.json")
-    doc = json.loads(p.read_text())
-    doc["psi"][3] = None
-    p.write_text(json.dumps(doc))
-    with pytest.raises(IdentificationError, match="corrupt"):
-        ValveBaseline.load(p)
     with pytest.raises(IdentificationError):
         ValveBaseline.load(tmp_path / "missing.json")
+    with pytest.raises(IdentificationError):
+        ValveBaseline.load(tmp_path)  # a directory
+    big = tmp_path / "big.json"
+    with big.open("wb") as fh:
+        fh.truncate(17 * 1024 * 1024)  # sparse: refused by size, never read
+    with pytest.raises(IdentificationError, match="limit"):
+        ValveBaseline.load(big)
+
+
+def test_old_cumulative_baseline_format_is_refused_with_the_reason(tmp_path):
+    p = tmp_path / "old.json"
+    p.write_text(json.dumps({"format": "gt_ident.valve_baseline/1", "v": [0, 1], "delta": [0, 1], "psi": [0, 1],
+                             "h": 1, "g_h2": 1, "w_bar": 0, "tau": 0.02}))
+    with pytest.raises(IdentificationError, match="rebuild"):
+        ValveBaseline.load(p)
 
 
 def test_non_overlapping_ranges_rejected():
     base = make_baseline(model_with(healthy, w_exc=(0.29, 0.37)))
-    other = model_with(healthy, w_exc=(0.36, 0.38))
     with pytest.raises(IdentificationError, match="overlap"):
-        compare(other, base)
+        compare(model_with(healthy, w_exc=(0.36, 0.38)), base)
 
 
 def test_grid_must_be_finer_than_basis():
-    with pytest.raises(IdentificationError, match="R > M"):
+    with pytest.raises(IdentificationError, match="R <="):
         make_baseline(model_with(healthy), R=5)
 
 
 def test_h2_gain_of_unstable_plant_rejected():
     m = model_with(healthy)
-    bad = m.with_params(a=np.array([-2.5, 1.0]))
     with pytest.raises(IdentificationError):
-        h2_gain(bad)
+        h2_gain(m.with_params(a=np.array([-2.5, 1.0])))
     assert h2_gain(m) > 0
+
+
+# ---------------------------------------------------------------- closed-loop records of a fouled valve
+DT = 0.1
+U0 = 55.0
+KP, KI = 1.0, 0.8
+LOOP = KnownLoop(num=[0.0, KP + KI * DT, -KP], den=[1.0, -1.0],
+                 f0=lambda u: 0.003 * np.asarray(u, dtype=float) + 4e-5 * np.asarray(u, dtype=float) ** 2,
+                 df0=lambda u: 0.003 + 8e-5 * np.asarray(u, dtype=float))
+W0 = float(LOOP.f0(np.array([U0]))[0])
+PLANT_A = np.real(np.poly([0.9, 0.7]))
+PLANT_B = np.array([0.5, 0.3]) * PLANT_A.sum() / 0.8 * 40.0  # 40 % speed per unit flow area at DC
+SITE, WIDTH = 57.0, 6.0  # deposit centre and exp(-(u - c)^2 / sigma) width of (3.38), % span, % span^2
+
+
+def delta_f(u, kappa):
+    return kappa * np.exp(-((np.asarray(u, dtype=float) - SITE) ** 2) / WIDTH)
+
+
+def record(seed: int, kappa: float = 0.0, n: int = 6000, noise: float = 0.01) -> ClosedLoopData:
+    """PI loop around turbine(f(u)), f = f0 - Delta_f, turbine = (w - W0) + 3 (w - W0)^2 then G;
+    r ~ U[-4, 4], white measurement noise fed back (per-sample, independent of gt_ident)."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(-4.0, 4.0, n)
+    e = noise * rng.standard_normal(n)
+    y, ym, u, x = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    xi, err = 0.0, 0.0
+    for t in range(n):
+        u[t] = U0 + KP * err + xi
+        w = float(LOOP.f0(np.array([u[t]]))[0]) - float(delta_f(u[t], kappa))
+        x[t] = (w - W0) + 3.0 * (w - W0) ** 2
+        y[t] = (-PLANT_A[1] * y[t - 1] - PLANT_A[2] * y[t - 2] if t >= 2 else 0.0) + (
+            PLANT_B[0] * x[t - 1] + PLANT_B[1] * x[t - 2] if t >= 2 else 0.0)
+        ym[t] = y[t] + e[t]
+        err = r[t] - ym[t]
+        xi += KI * DT * err
+    s = slice(500, None)  # start in (statistical) steady state
+    return ClosedLoopData(r=r[s], y=ym[s], u=u[s], dt=DT)
+
+
+CFG = HammersteinConfig(n_a=2, n_b=1, td=1)
+
+
+def fitted(seed: int, kappa: float = 0.0):
+    return fit_hammerstein(record(seed, kappa), LOOP, CFG)
+
+
+@pytest.fixture(scope="module")
+def base_fit():
+    return fitted(1)
+
+
+@pytest.fixture(scope="module")
+def baseline(base_fit):
+    return make_baseline(base_fit.model, covariance=base_fit.covariance, f0=LOOP.f0)
+
+
+def truth_on(v: np.ndarray, kappa: float) -> np.ndarray:
+    u_tab = np.linspace(0.0, 100.0, 200001)
+    return -delta_f(np.interp(v, LOOP.f0(u_tab), u_tab), kappa)
+
+
+def test_fouled_valve_recovers_minus_delta_f(baseline):
+    f2 = fitted(2, kappa=0.01)
+    assert f2.converged
+    res = compare(f2.model, baseline, covariance=f2.covariance, tau=0.005)
+    truth = truth_on(res.v, 0.01)
+    assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.2)
+    assert np.corrcoef(res.delta_psi, truth)[0, 1] >= 0.95
+    assert abs(res.argmax_u - SITE) < np.sqrt(WIDTH)  # inside the deposit
+    assert res.contaminated and res.exceeds_tau
+    assert res.significant and res.band_complete
+
+
+def test_verdict_needs_tau_and_significance(baseline):
+    small = compare((f := fitted(3, kappa=0.006)).model, baseline, covariance=f.covariance)
+    assert small.significant and not small.exceeds_tau and not small.contaminated  # real but below tau
+    same = compare((g := fitted(4)).model, baseline, covariance=g.covariance, tau=1e-6)
+    assert same.exceeds_tau  # any difference exceeds a tiny tau ...
+    assert not same.contaminated  # ... but a healthy pair lies inside the 99 % band
+    assert same.min_detectable == pytest.approx(np.min(same.band), rel=1e-12)
+
+
+def test_band_coverage_over_healthy_pairs():
+    """Pointwise 99 % band: over independent healthy pairs the fraction of cells inside is near 0.99
+    and the standardised differences have unit spread (an honest, not just a wide, band)."""
+    inside, z = [], []
+    for i in range(6):
+        fa, fb = fitted(100 + 2 * i), fitted(101 + 2 * i)
+        base = make_baseline(fa.model, covariance=fa.covariance)
+        res = compare(fb.model, base, covariance=fb.covariance)
+        inside.append(np.mean(np.abs(res.delta_psi) <= res.band))
+        z.append(res.delta_psi / res.std)
+    z = np.concatenate(z)
+    assert np.mean(inside) >= 0.94  # nominal 0.99 - 5 %
+    # not vacuously wide either: the standardised differences keep a sizeable spread (the band is
+    # conservative here: the operating-point term uses the long-run variance of mean(u), which the
+    # fit partly absorbs), and test_verdict_needs_tau_and_significance finds a 0.006 deposit with it
+    assert 0.3 < np.std(z) < 1.5

@@ -13,7 +13,13 @@
    theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
    with lambda = 1/gamma; lambda is adapted (Marquardt-scaled diagonal, /10 on success, x10 on
    failure). The mu step is taken in the null space of rho(w_bar)^T so delta(w_bar) = 0 is kept.
-   Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) or after max_iter.
+   An accepted step is extended (2x, 4x, ... while V^N falls): a nearly cancelling pole/zero pair
+   otherwise drifts along a flat valley in many tiny damped steps (on gt_sim's chapter-3 data the
+   plain scheme needs ~19 iterations, with the extension ~11-15).
+   Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) after an accepted step
+   ("converged"), when neither block lowers V^N ("stalled": theta unchanged is not convergence),
+   or after max_iter ("max_iter").
+6. Parameter covariance of the final model from the stacked closed-loop gradients (uncertainty.py).
 5. Gain assignment: mu and b are rescaled (product unchanged) so delta has unit least-squares
    slope in (w - w_bar) over the excited range: delta is then in flow-area units and G carries
    the plant gain.
@@ -21,7 +27,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.linalg import null_space
@@ -39,6 +45,7 @@ from gt_ident.hammerstein.model import (
 from gt_ident.hammerstein.reduction import reduce_candidates
 from gt_ident.hammerstein.init import decompose, excitation_rank_ok, least_squares_theta
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
+from gt_ident.hammerstein.uncertainty import ParameterCovariance, operating_point_std, parameter_covariance
 
 
 @dataclass(frozen=True)
@@ -50,8 +57,10 @@ class HammersteinConfig:
     td: int = 1
     sigma_rel: float = 1.0  # sigma = sigma_rel * grid spacing
     grid_margin: float = 0.02
-    max_iter: int = 10
+    max_iter: int = 25  # reached only on hard data: gt_sim's chapter-3 record converges in ~11-15
     tol: float = 1e-4  # (3.37)
+    noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
+    max_extend: int = 3  # line extensions (2x, 4x, ...) tried after an accepted LM step
     lam0: float = 1e-3
     max_tries: int = 6
     excited_quantiles: tuple[float, float] = (0.01, 0.99)
@@ -62,7 +71,7 @@ class HammersteinConfig:
     # y_hat start values estimated along with eta (see hammerstein.simulate / estimate_start)
 
     def __post_init__(self) -> None:
-        ints = {"n_a": 1, "n_b": 0, "n_e": 0, "M": 3, "td": 0, "max_iter": 0, "max_tries": 1, "min_samples_per_param": 1}
+        ints = {"n_a": 1, "n_b": 0, "n_e": 0, "M": 3, "td": 0, "max_iter": 0, "max_extend": 0, "noise_lags": 0, "max_tries": 1, "min_samples_per_param": 1}
         for name, lo in ints.items():
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
@@ -87,6 +96,9 @@ class HammersteinFit:
     iterations: int
     converged: bool
     timing: dict = field(default_factory=dict)  # simulate_s, gradient_s, solve_s, init_s, lm_s, total_s, ...
+    status: str = "converged"  # "converged" by (3.37), "stalled" (no step lowers V^N) or "max_iter"
+    covariance: ParameterCovariance | None = None  # of the final model's [z, a, b] (uncertainty.py)
+    warnings: tuple[str, ...] = ()  # data issues that did not stop the fit (also logged)
 
     @property
     def V(self) -> float:
@@ -157,21 +169,48 @@ class _Timer:
         return S, Sv
 
 
+def _jacobian(model: HammersteinModel, traj: Trajectory, data: ClosedLoopData, timer: _Timer, Z: np.ndarray,
+              which: str) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-loop gradients d y_hat / d p and d v / d p for the block ``which``: 'mu' (coordinates z
+    of mu = mu_s + Z z, Lemma 1), 'eta' (a, b, Lemma 2, plus the pinned start values of y_hat) or
+    'joint' (all of them: [z, a, b, start values], for the covariance)."""
+    parts = []
+    if which in ("mu", "joint"):
+        S, Sv = timer.grad(model, traj, data, "mu")
+        parts.append((S @ Z, Sv @ Z))
+    if which in ("eta", "joint"):
+        parts.append(timer.grad(model, traj, data, "eta"))
+        if timer.n0:  # the pinned start values of y_hat are estimated with eta
+            parts.append(timer.grad(model, traj, data, "init"))
+    return np.hstack([q[0] for q in parts]), np.hstack([q[1] for q in parts])
+
+
+def _candidate(model: HammersteinModel, step: np.ndarray, which: str, Z: np.ndarray,
+               p_now: np.ndarray) -> tuple[HammersteinModel | None, np.ndarray]:
+    """Model and start values after ``step`` in block ``which``; None if A would be unstable."""
+    k = 0
+    mu, a, b, p = model.mu, model.a, model.b, p_now
+    if which in ("mu", "joint"):
+        mu = model.mu + Z @ step[: Z.shape[1]]
+        k = Z.shape[1]
+    if which in ("eta", "joint"):
+        n_eta = model.n_a + model.n_b + 1
+        a, b = model.a + step[k: k + model.n_a], model.b + step[k + model.n_a: k + n_eta]
+        p = p_now + step[k + n_eta:]
+        if not _stable(np.concatenate([[1.0], a])):
+            return None, p
+    return model.with_params(a=a, b=b, mu=mu), p
+
+
 def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
-    """One LM step in the mu or eta block. Returns (model, traj, V, lam, improved)."""
-    S, Sv = timer.grad(model, traj, data, which)
-    n_eta = model.n_a + model.n_b + 1
-    if which == "eta" and timer.n0:  # the pinned start values of y_hat are estimated with eta
-        Si, Siv = timer.grad(model, traj, data, "init")
-        S, Sv = np.hstack([S, Si]), np.hstack([Sv, Siv])
+    """One LM step (3.35)/(3.36) in the block ``which`` ('mu' or 'eta').
+    Returns (model, traj, V, lam, improved)."""
+    S, Sv = _jacobian(model, traj, data, timer, Z, which)
     p_now = traj.y[: timer.n0].copy()
     t0 = time.perf_counter()
-    if which == "mu":
-        S, Sv = S @ Z, Sv @ Z
-    J = S
     E = data.y - traj.y
-    JtJ = J.T @ J
-    grad = J.T @ E
+    JtJ = S.T @ S
+    grad = S.T @ E
     dg = np.diag(JtJ).copy()
     dg[dg <= 0] = 1.0
     timer.t["solve_s"] += time.perf_counter() - t0
@@ -183,24 +222,78 @@ def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
             lam *= 10.0
             continue
         timer.t["solve_s"] += time.perf_counter() - t0
-        p_new = p_now
-        if which == "mu":
-            cand = model.with_params(mu=model.mu + Z @ step)
-        else:
-            p_new = p_now + step[n_eta:]
-            na = model.n_a
-            a_new, b_new = model.a + step[:na], model.b + step[na:n_eta]
-            if not _stable(np.concatenate([[1.0], a_new])):
-                lam *= 10.0
-                continue
-            cand = model.with_params(a=a_new, b=b_new)
+        cand, p_new = _candidate(model, step, which, Z, p_now)
+        if cand is None:
+            lam *= 10.0
+            continue
         # Newton starts from the first-order prediction of the new trajectory
         tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step), p=p_new)
         Vc = cost(data.y, tr.y) if tr.ok else float("inf")
         if Vc < V:
+            cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer)
             return cand, tr, Vc, max(lam / 10.0, 1e-12), True
         lam *= 10.0
     return model, traj, V, lam, False
+
+
+def _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer):
+    """Line extension of an accepted step: try 2, 4, ... times the step while V^N keeps falling
+    (at most ``cfg.max_extend`` extra simulations). Moves along a flat, nearly straight valley
+    (a nearly cancelling pole/zero pair) in a few simulations instead of many damped steps."""
+    k = 1.0
+    for _ in range(cfg.max_extend):
+        k *= 2.0
+        c2, p2 = _candidate(model, k * step, which, Z, p_now)
+        if c2 is None:
+            break
+        t2 = timer.sim(c2, loop, data, guess=(traj.v + k * (Sv @ step), traj.y + k * (S @ step)), p=p2)
+        V2 = cost(data.y, t2.y) if t2.ok else float("inf")
+        if not V2 < Vc:
+            break
+        cand, tr, Vc = c2, t2, V2
+    return cand, tr, Vc
+
+
+def _iterate(model: HammersteinModel, tr: Trajectory, V: float, data: ClosedLoopData, loop: KnownLoop,
+             cfg: HammersteinConfig, timer: _Timer, Z: np.ndarray):
+    """Two-step LM iterations (3.35)-(3.36) from theta_1 (a mu step, then an eta step, each with
+    its line extension, see :func:`_extend`) until (3.37)
+    ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol after an accepted step ("converged"), no
+    step in any block lowers V^N ("stalled"), or ``max_iter`` ("max_iter").
+    Returns (model, trajectory, cost history, iterations, status)."""
+    lam = {"mu": cfg.lam0, "eta": cfg.lam0}
+    hist = [V]
+    it, status = 0, "max_iter"
+    for it in range(1, cfg.max_iter + 1):
+        th_prev = model.theta()
+        improved = False
+        for which in ("mu", "eta"):
+            model, tr, V, lam[which], ok = _lm_step(model, tr, V, lam[which], which, data, loop, cfg, timer, Z)
+            improved = improved or ok
+        hist.append(V)
+        if not improved:
+            status = "stalled"
+            break
+        rel = np.linalg.norm(model.theta() - th_prev) / max(np.linalg.norm(th_prev), 1e-300)
+        if rel < cfg.tol:
+            status = "converged"
+            break
+    return model, tr, hist, it, status
+
+
+def _final_covariance(model: HammersteinModel, tr: Trajectory, data: ClosedLoopData, loop: KnownLoop,
+                      cfg: HammersteinConfig, timer: _Timer, Z: np.ndarray) -> tuple[ParameterCovariance | None, float]:
+    """Covariance of the final (gain-normalised) model's [z, a, b] from its closed-loop gradients
+    (see :mod:`gt_ident.hammerstein.uncertainty`); None if the gradients cannot be formed."""
+    tr_n = timer.sim(model, loop, data, guess=(tr.v, tr.y), p=tr.y[: timer.n0].copy())
+    if not tr_n.ok:
+        return None, float("inf")
+    S, _ = _jacobian(model, tr_n, data, timer, Z, "joint")
+    n_keep = Z.shape[1] + model.n_a + model.n_b + 1
+    try:
+        return parameter_covariance(S, data.y - tr_n.y, n_keep, Z, cfg.noise_lags), cost(data.y, tr_n.y)
+    except (IdentificationError, np.linalg.LinAlgError):
+        return None, cost(data.y, tr_n.y)
 
 
 def gain_normalized(model: HammersteinModel, v: np.ndarray | None = None) -> HammersteinModel:
@@ -225,6 +318,7 @@ def fit_hammerstein(
     """Identify the closed-loop Hammerstein model (3.11) from one record. Raises
     IdentificationError for unusable data (see :class:`IdentificationError`)."""
     t_all = time.perf_counter()
+    warns: list[str] = []
     _check_data(data, loop, cfg)
     ub = float(np.mean(data.u)) if u_bar is None else float(u_bar)
     basis = _basis_for(data, loop, cfg, basis, ub)
@@ -260,27 +354,19 @@ def fit_hammerstein(
 
     # -- two-step LM (3.35)-(3.37)
     t_lm = time.perf_counter()
-    model = m1
-    lam_mu = lam_eta = cfg.lam0
-    hist = [V]
-    converged = False
-    it = 0
-    for it in range(1, cfg.max_iter + 1):
-        th_prev = model.theta()
-        model, tr, V, lam_mu, ok_mu = _lm_step(model, tr, V, lam_mu, "mu", data, loop, cfg, timer, Z)
-        model, tr, V, lam_eta, ok_eta = _lm_step(model, tr, V, lam_eta, "eta", data, loop, cfg, timer, Z)
-        hist.append(V)
-        rel = np.linalg.norm(model.theta() - th_prev) / max(np.linalg.norm(th_prev), 1e-300)
-        if rel < cfg.tol:
-            converged = True
-            break
+    model, tr, hist, it, status = _iterate(m1, tr, V, data, loop, cfg, timer, Z)
     t_lm = time.perf_counter() - t_lm
     if cfg.normalize_gain:
         model = gain_normalized(model)
         m_high = gain_normalized(m_high)
         m1 = gain_normalized(m1)
+    t0 = time.perf_counter()
+    cov, _ = _final_covariance(model, tr, data, loop, cfg, timer, Z)
+    if cov is not None:
+        cov = replace(cov, w_bar_std=operating_point_std(data.u, loop.df0, data.N // 4))
     timing = dict(timer.t)
-    timing.update(init_s=t_init, lm_s=t_lm, total_s=time.perf_counter() - t_all, n_simulations=timer.n_sim)
+    timing.update(init_s=t_init, lm_s=t_lm, cov_s=time.perf_counter() - t0, total_s=time.perf_counter() - t_all,
+                  n_simulations=timer.n_sim)
     timing["reduction"] = reduction_method
     return HammersteinFit(
         model=model,
@@ -290,6 +376,9 @@ def fit_hammerstein(
         V1=V1,
         cost_history=tuple(hist),
         iterations=it,
-        converged=converged,
+        converged=status == "converged",
         timing=timing,
+        status=status,
+        covariance=cov,
+        warnings=tuple(warns),
     )

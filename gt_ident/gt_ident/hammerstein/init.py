@@ -88,16 +88,16 @@ def least_squares_theta(
 def decompose(theta: np.ndarray, n_a: int, n_b: int, basis: RBFBasis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split theta into (a, b, mu) with delta(w_bar) = 0, (3.22)-(3.25).
 
-    mu_0 is the right singular vector of the optimal rank-one approximation of Gamma (3.22),
-    signed and scaled so that b_0 mu_0 matches the first row of Gamma (the b_0 = 1 start of the
-    text, without relying on the first row alone, which is noise dominated when b_0 is small).
+    mu_0 = s_1 v_1 and b_hat = u_1 from the optimal rank-one approximation s_1 u_1 v_1^T of Gamma
+    (3.22): the split is normalised to ||b_hat|| = 1 (not the text's b_0 = 1, since the first row
+    of Gamma is noise dominated when b_0 is small), signed so that the largest |b_hat_i| is positive.
     Then (3.24) shifts mu_0 so that delta(w_bar) = 0 and (3.25) gives b_i = mu^T Gamma_i / mu^T mu.
     """
     M = basis.M
     a = np.asarray(theta[:n_a], dtype=float)
     Gamma = np.asarray(theta[n_a:], dtype=float).reshape(n_b + 1, M)  # blockvec
     U, S, Vt = np.linalg.svd(Gamma, full_matrices=False)
-    mu0 = S[0] * Vt[0] * np.linalg.norm(U[:, 0])
+    mu0 = S[0] * Vt[0]  # ||U[:, 0]|| = 1: the gain sits in mu0, ||b_hat|| = 1
     if float(U[np.argmax(np.abs(U[:, 0])), 0]) < 0:
         mu0 = -mu0
     mu = basis.offset_correction(mu0)

@@ -527,18 +527,25 @@ def predict(
     check_grid: bool = True,
     n_init: int | None = None,
     estimate_init: bool = True,
+    grid_tolerance: float = 0.5,
 ) -> Trajectory:
     """Closed-loop prediction of a (validation) record, started from its first ``n_init``
     measured samples (default :func:`init_length`; 0 = from rest), with the start values of
     y_hat estimated by least squares (``estimate_init``, see :func:`estimate_start`) or taken as
     measured. Raises IdentificationError if the measured u maps outside the model's basis grid
-    (``check_grid``) or the loop diverges. Score it with ``cost(data.y, traj.y)``."""
+    extended by ``grid_tolerance`` grid spacings on each side (``check_grid``; with sigma = h the
+    Gaussian basis is still well determined half a spacing past its end nodes, so the validation
+    half of an experiment is not refused for a few samples just past the grid) or the loop
+    diverges. Score it with ``cost(data.y, traj.y)``."""
     if check_grid:
         w = loop.f0(data.u)
-        if not model.basis.covers(w):
+        pad = float(grid_tolerance) * model.basis.spacing
+        lo, hi = model.basis.lo - pad, model.basis.hi + pad
+        if not (np.all(np.isfinite(w)) and w.min() >= lo and w.max() <= hi):
+            n_out = int(np.sum(~((w >= lo) & (w <= hi))))
             raise IdentificationError(
-                f"f0(u) spans [{w.min():.4g}, {w.max():.4g}], outside the model grid "
-                f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}]"
+                f"f0(u) spans [{np.nanmin(w):.4g}, {np.nanmax(w):.4g}] ({n_out} samples outside), outside the model grid "
+                f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}] +- {grid_tolerance:g} spacing"
             )
     n0 = init_length(loop, model) if n_init is None else int(n_init)
     if n0 > 0 and estimate_init:

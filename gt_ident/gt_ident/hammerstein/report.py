@@ -116,24 +116,36 @@ def write_hammerstein_report(
         written.append(_save(fig, out / "fig3_8_delta.png", plt))
 
     if baseline is not None and health is not None:
-        fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-        keep = (baseline.v >= health.v[0]) & (baseline.v <= health.v[-1])
-        ax[0].plot(health.v, baseline.psi[keep] - baseline.psi[keep][0], label="Psi_1 (baseline)")
-        ax[0].plot(health.v, health.psi, label="Psi_2")
-        ax[0].set_ylabel("Psi(v)")
-        ax[0].legend(fontsize=8)
-        ax[1].plot(health.v, np.abs(health.delta_psi), "b", label="|Delta Psi(v)|")
-        if true_dpsi is not None:
-            ax[1].plot(health.v, np.abs(true_dpsi), "k--", label="|integral of true Delta_f|")
-        if true_delta_f is not None:
-            ax[1].plot(health.v, true_delta_f, "r", lw=1, label="true Delta_f")
-        ax[1].axhline(health.tau, color="m", ls=":", label=f"tau = {health.tau:g}")
-        ax[1].set_xlabel("v (effective flow area)")
-        ax[1].legend(fontsize=8)
-        fig.suptitle(f"Fig. 3.9: fault metric, max |Delta Psi| = {health.max_abs:.3g} -> "
-                     f"{'CONTAMINATED' if health.contaminated else 'healthy'}")
-        written.append(_save(fig, out / "fig3_9_delta_psi.png", plt))
+        written.append(_fig3_9(out, plt, baseline, health, true_dpsi, true_delta_f))
     return written
+
+
+def _fig3_9(out: Path, plt, baseline: ValveBaseline, health: ValveHealth, true_dpsi, true_delta_f) -> Path:
+    """Fig. 3.9: [top] Psi_1, Psi_2 per cell; [bottom] Delta Psi with its band, the true -Delta_f
+    (``true_dpsi``, if known) and +-tau, against the valve position u (flow area v if f0 is unknown)."""
+    x = health.u if np.all(np.isfinite(health.u)) else health.v
+    xlabel = "valve position u = f0^-1(v) [% span]" if x is health.u else "v (effective flow area)"
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    ax[0].plot(x, health.psi - health.delta_psi, label="Psi_1 (baseline)")
+    ax[0].plot(x, health.psi, label="Psi_2")
+    ax[0].set_ylabel("Psi (local, flow area)")
+    ax[0].legend(fontsize=8)
+    ax[1].fill_between(x, health.delta_psi - health.band, health.delta_psi + health.band, color="b", alpha=0.2,
+                       label=f"{100 * health.confidence:g} % band")
+    ax[1].plot(x, health.delta_psi, "b", label="Delta Psi(v)")
+    if true_dpsi is not None:
+        ax[1].plot(x, true_dpsi, "k--", label="true -Delta_f(f0^-1(v))")
+    elif true_delta_f is not None:
+        ax[1].plot(x, -np.asarray(true_delta_f), "k--", label="true -Delta_f")
+    for sgn in (1, -1):
+        ax[1].axhline(sgn * health.tau, color="m", ls=":", label="+-tau" if sgn > 0 else None)
+    ax[1].axvline(health.argmax_u if x is health.u else health.argmax_v, color="r", lw=0.8, label="max |Delta Psi|")
+    ax[1].set_xlabel(xlabel)
+    ax[1].set_ylabel("Delta Psi (flow area)")
+    ax[1].legend(fontsize=8)
+    verdict = "FAULT" if health.contaminated else ("not significant" if health.exceeds_tau else "healthy")
+    fig.suptitle(f"Fig. 3.9: max |Delta Psi| = {health.max_abs:.3g} at u = {health.argmax_u:.1f} % -> {verdict}")
+    return _save(fig, out / "fig3_9_delta_psi.png", plt)
 
 
 def _save(fig, path: Path, plt) -> Path:

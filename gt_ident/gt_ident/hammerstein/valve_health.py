@@ -1,34 +1,50 @@
-"""Fuel-valve health metric Delta Psi (dissertation 3.6.4, Fig. 3.9).
+"""Fuel-valve health metric Delta Psi (dissertation 3.6.4, Fig. 3.9) with a confidence band.
 
-Psi_p(v) = trapezoidal integral of delta_p over a fine grid v (R > M points) spanning the excited
-range of the healthy baseline, from its lower end, with the RBF grid spacing h as unit length
-("normalised grid spacing"):   Psi_p(v_r) = sum_{i<r} (delta_p(v_i) + delta_p(v_{i+1}))/2 (v_{i+1}-v_i)/h.
-Delta Psi(v) = Psi_2(v) - Psi_1(v) against a stored healthy baseline (p = 1); contamination is
-flagged when max |Delta Psi| >= tau (default 0.02).
+Psi_p on a fine grid v_0 < ... < v_{R-1} (R > M) spanning the excited range of the healthy baseline
+is the trapezoidal approximation of the *local* integral of delta_p over each cell, for a
+normalised grid spacing (3.6.4):
+
+    Psi_p(v_r+1/2) = (delta_p(v_r) + delta_p(v_{r+1})) / 2 * (v_{r+1} - v_r) / dv,   dv = mean spacing,
+
+one value per cell, reported at the cell midpoint v_r+1/2. It is in the units of delta (flow area),
+independent of R, M and the excited span. Delta Psi = Psi_2 - Psi_1 against a stored healthy baseline
+(p = 1). For the contamination (3.38), Delta Psi(v) ~ -Delta_f(f0^{-1}(v)) in magnitude and shape
+(Fig. 3.9); the location is reported as v and as the valve position u = f0^{-1}(v).
 
 Gain convention. delta and G share an arbitrary gain. The baseline fixes it by giving delta unit
-slope over the excited range (delta in flow-area units, see hammerstein_fit.gain_normalized).
+least-squares slope over the excited range (delta in flow-area units, see fit.gain_normalized).
 A later model is brought to the same scale by equating the H2 norm of its plant G with the
-baseline's (the turbine dynamics do not change when the valve fouls, and the H2 gain is what the
-white excitation identifies best); only then is delta_2 compared. A fouled valve then shows
-delta_2 - delta_1 ~ -Delta_f(f0^{-1}(v)) (the operating flow is set by the load, not by the valve).
+baseline's (the turbine dynamics do not change when the valve fouls); only then is delta_2
+compared. A fouled valve then shows delta_2 - delta_1 ~ -Delta_f(f0^{-1}(v)) (the operating flow
+is set by the load, not by the valve).
+
+Verdict (beyond the paper). tau is a user threshold and says nothing about noise. Both models carry
+the parameter covariance of their fit (uncertainty.py); propagated to first order it gives the
+pointwise standard deviation s(v) of Delta Psi (baseline and new model both uncertain, independent
+experiments; plus the operating-point anchor delta(w_bar) = 0, which moves with the sample mean of
+u) and the band +-z s(v) at the chosen confidence (default 99 %, z = 2.576). The window is
+a FAULT iff at some v |Delta Psi(v)| >= tau and |Delta Psi(v)| lies outside the band;
+``min_detectable`` = min_v max(tau, z s(v)) is the smallest |Delta Psi| this comparison could flag.
 """
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 from scipy.signal import lfilter
+from scipy.stats import norm
 
 from gt_ident.hammerstein.model import HammersteinModel, IdentificationError
+from gt_ident.hammerstein.uncertainty import ParameterCovariance, curve_factor
 
 DEFAULT_TAU = 0.02
-
-
-def _cumtrapz(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(x))])
+DEFAULT_CONFIDENCE = 0.99
+FORMAT = "gt_ident.valve_baseline/2"
+MAX_BASELINE_BYTES = 16 * 1024 * 1024
+MAX_GRID = 20000
 
 
 def h2_gain(model: HammersteinModel, n_imp: int = 4000) -> float:
@@ -37,21 +53,75 @@ def h2_gain(model: HammersteinModel, n_imp: int = 4000) -> float:
         raise IdentificationError("plant is unstable: no finite H2 gain")
     imp = np.zeros(n_imp)
     imp[0] = 1.0
-    g = lfilter(model.Bd, model.A, imp)
-    val = float(np.sqrt(np.sum(g**2)))
+    with np.errstate(all="ignore"):
+        g = lfilter(model.Bd, model.A, imp)
+        val = float(np.sqrt(np.sum(g**2)))
     if not np.isfinite(val) or val == 0.0:
         raise IdentificationError("plant has no finite H2 gain (unstable or zero)")
     return val
 
 
-def psi_curve(delta_v: np.ndarray, v: np.ndarray, h: float) -> np.ndarray:
-    """Psi(v): trapezoidal integral of delta over v from v[0], in units of the grid spacing h."""
-    return _cumtrapz(np.asarray(delta_v, dtype=float), np.asarray(v, dtype=float)) / h
+def local_psi(delta_v: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Psi per cell of the grid v (3.6.4): the trapezoid (delta_r + delta_{r+1})/2 (v_{r+1} - v_r)
+    over the normalised spacing dv = mean(diff(v)); R grid values give R - 1 cell values."""
+    d = np.asarray(delta_v, dtype=float)
+    v = np.asarray(v, dtype=float)
+    dv = np.diff(v)
+    return 0.5 * (d[1:] + d[:-1]) * dv / float(np.mean(dv))
+
+
+def cell_midpoints(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    return 0.5 * (v[1:] + v[:-1])
+
+
+def invert_monotone(f: Callable[[np.ndarray], np.ndarray], w: np.ndarray, lo: float, hi: float,
+                    iters: int = 60) -> np.ndarray:
+    """u with f(u) = w for an increasing f on [lo, hi] (vectorised bisection); NaN where w is
+    outside [f(lo), f(hi)] or f is not increasing there."""
+    w = np.asarray(w, dtype=float)
+    a, b = np.full(w.shape, float(lo)), np.full(w.shape, float(hi))
+    with np.errstate(all="ignore"):
+        f_lo, f_hi = float(np.asarray(f(np.array([lo])))[0]), float(np.asarray(f(np.array([hi])))[0])
+        if not (np.isfinite(f_lo) and np.isfinite(f_hi) and f_lo < f_hi):
+            return np.full(w.shape, np.nan)
+        for _ in range(iters):
+            m = 0.5 * (a + b)
+            below = np.asarray(f(m), dtype=float) < w
+            a, b = np.where(below, m, a), np.where(below, b, m)
+    u = 0.5 * (a + b)
+    u[(w < f_lo) | (w > f_hi) | ~np.isfinite(w)] = np.nan
+    return u
+
+
+def _slope(model: HammersteinModel, v: np.ndarray) -> float:
+    x = v - model.basis.w_bar
+    s = float(np.dot(model.delta(v), x) / np.dot(x, x))
+    if not np.isfinite(s) or abs(s) < 1e-12:
+        raise IdentificationError("baseline nonlinearity has no slope")
+    return s
+
+
+def _anchor_slope(model: HammersteinModel) -> float:
+    """delta'(w_bar): moving the anchor delta(w_bar) = 0 by dw shifts delta by -delta'(w_bar) dw."""
+    return float(model.basis.drho(np.array([model.basis.w_bar]))[0] @ model.mu)
+
+
+def _baseline_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
+    """[Psi_1 per cell (unit-slope delta), log H2 gain in that convention] of a model."""
+    def curve(m: HammersteinModel) -> np.ndarray:
+        s = _slope(m, v)
+        return np.concatenate([local_psi(m.delta(v) / s, v), [np.log(abs(h2_gain(m) * s))]])
+    return curve
 
 
 @dataclass(frozen=True)
 class ValveBaseline:
-    """Healthy reference: grid v, delta_1(v), Psi_1(v), spacing h, H2 gain of G_1, w_bar, tau."""
+    """Healthy reference: grid v (R points, flow area) and u = f0^{-1}(v) (valve %, NaN if f0 was
+    not given), unit-slope delta_1(v), Psi_1 per cell (R - 1), RBF spacing h, H2 gain of G_1, w_bar,
+    tau, sample period dt, and ``psi_factor`` (R x k): rows 0..R-2 and R-1 are the first-order
+    sensitivity of [Psi_1, log g_h2] to the baseline fit's parameters times the square root of their
+    covariance, so Cov = F F^T (k = 0: the baseline's uncertainty is unknown)."""
 
     v: np.ndarray
     delta: np.ndarray
@@ -61,46 +131,92 @@ class ValveBaseline:
     w_bar: float
     tau: float = DEFAULT_TAU
     dt: float = float("nan")      # sample period of the baseline model [s]; models at another dt are not comparable
+    u: np.ndarray | None = None
+    psi_factor: np.ndarray | None = None
+    confidence: float = DEFAULT_CONFIDENCE
+
+    def __post_init__(self) -> None:
+        R = np.asarray(self.v).size
+        if self.u is None:
+            object.__setattr__(self, "u", np.full(R, np.nan))
+        if self.psi_factor is None:
+            object.__setattr__(self, "psi_factor", np.zeros((R, 0)))
+
+    @property
+    def has_uncertainty(self) -> bool:
+        return bool(self.psi_factor.shape[1] > 0)
 
     def save(self, path: str | Path) -> Path:
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
         doc = {
-            "format": "gt_ident.valve_baseline/1",
-            "v": self.v.tolist(),
-            "delta": self.delta.tolist(),
-            "psi": self.psi.tolist(),
-            "h": self.h,
-            "g_h2": self.g_h2,
-            "w_bar": self.w_bar,
-            "tau": self.tau,
-            "dt": self.dt,
+            "format": FORMAT,
+            "v": self.v.tolist(), "u": [None if not np.isfinite(x) else float(x) for x in self.u],
+            "delta": self.delta.tolist(), "psi": self.psi.tolist(), "psi_factor": self.psi_factor.tolist(),
+            "h": self.h, "g_h2": self.g_h2, "w_bar": self.w_bar, "tau": self.tau, "dt": self.dt,
+            "confidence": self.confidence,
         }
         p.write_text(json.dumps(doc))
         return p
 
     @staticmethod
     def load(path: str | Path) -> "ValveBaseline":
-        try:
-            doc = json.loads(Path(path).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise IdentificationError(f"cannot read valve baseline {path}: {exc}") from exc
-        if doc.get("format") != "gt_ident.valve_baseline/1":
-            raise IdentificationError(f"{path} is not a valve baseline file")
+        """Read a baseline file; anything malformed raises IdentificationError (never a partial or
+        silently different baseline). Files above 16 MiB are refused unread."""
+        doc = _read_doc(Path(path))
         try:
             arr = {k: np.asarray(doc[k], dtype=float) for k in ("v", "delta", "psi")}
-            scal = {k: float(doc[k]) for k in ("h", "g_h2", "w_bar", "tau")}
+            u = np.asarray([np.nan if x is None else x for x in doc["u"]], dtype=float)
+            fac = np.asarray(doc["psi_factor"], dtype=float)
+            scal = {k: float(doc[k]) for k in ("h", "g_h2", "w_bar", "tau", "dt", "confidence")}
         except (KeyError, TypeError, ValueError) as exc:
             raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
-        ok = all(a.ndim == 1 and np.all(np.isfinite(a)) for a in arr.values()) and len({a.size for a in arr.values()}) == 1
-        if not ok or not all(np.isfinite(x) for x in scal.values()) or scal["h"] <= 0 or scal["g_h2"] <= 0:
-            raise IdentificationError(f"{path}: corrupt baseline arrays")
-        return ValveBaseline(**scal, **arr)
+        _check_loaded(path, arr, u, fac, scal)
+        if fac.ndim == 1:
+            fac = fac.reshape(arr["v"].size, 0)
+        return ValveBaseline(u=u, psi_factor=fac, **scal, **arr)
+
+
+def _read_doc(p: Path) -> dict:
+    try:
+        if p.stat().st_size > MAX_BASELINE_BYTES:
+            raise IdentificationError(f"{p}: {p.stat().st_size} bytes is not a valve baseline (limit {MAX_BASELINE_BYTES})")
+        doc = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise IdentificationError(f"cannot read valve baseline {p}: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise IdentificationError(f"{p} is not a valve baseline file")
+    if doc.get("format") == "gt_ident.valve_baseline/1":
+        raise IdentificationError(f"{p}: format 1 (cumulative Psi, no uncertainty) is no longer comparable; "
+                                  "rebuild the baseline from a healthy record (make_baseline / set_baseline)")
+    if doc.get("format") != FORMAT:
+        raise IdentificationError(f"{p} is not a valve baseline file")
+    return doc
+
+
+def _check_loaded(path, arr: dict, u: np.ndarray, fac: np.ndarray, scal: dict) -> None:
+    v = arr["v"]
+    R = v.size
+    ok = (all(a.ndim == 1 for a in arr.values()) and 3 <= R <= MAX_GRID and arr["delta"].size == R
+          and arr["psi"].size == R - 1 and u.shape == (R,) and all(np.all(np.isfinite(a)) for a in arr.values())
+          and bool(np.all(np.diff(v) > 0)))
+    ok = ok and (fac.size == 0 or (fac.ndim == 2 and fac.shape[0] == R and fac.shape[1] <= 1000
+                                   and bool(np.all(np.isfinite(fac)))))
+    fin = all(np.isfinite(scal[k]) for k in ("h", "g_h2", "w_bar", "tau", "confidence"))
+    ok = ok and fin and scal["h"] > 0 and scal["g_h2"] > 0 and scal["tau"] > 0 and 0 < scal["confidence"] < 1
+    if not ok:
+        raise IdentificationError(f"{path}: corrupt baseline arrays or values")
 
 
 @dataclass(frozen=True)
 class ValveHealth:
-    """Result of a comparison: Delta Psi on the grid v, its max |.|, the threshold and the verdict."""
+    """Result of a comparison, per cell of the baseline grid that both records excited:
+    ``v`` cell midpoints (flow area) and ``u`` = f0^{-1}(v) (valve %, NaN if unknown), Delta Psi,
+    Psi_2, the band half-width ``band`` (= z s(v) at ``confidence``) and its standard deviation
+    ``std``; ``max_abs`` = max |Delta Psi| at ``argmax_v`` / ``argmax_u``; ``exceeds_tau``
+    (max_abs >= tau), ``significant`` (Delta Psi outside the band somewhere), ``contaminated`` =
+    the FAULT verdict (some v with both), ``min_detectable`` = min_v max(tau, band(v)), and
+    ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow)."""
 
     v: np.ndarray
     delta_psi: np.ndarray
@@ -109,22 +225,39 @@ class ValveHealth:
     argmax_v: float
     tau: float
     contaminated: bool
+    u: np.ndarray
+    band: np.ndarray
+    std: np.ndarray
+    confidence: float
+    argmax_u: float
+    exceeds_tau: bool
+    significant: bool
+    min_detectable: float
+    band_complete: bool
 
 
-def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU) -> ValveBaseline:
-    """Baseline from a healthy model (delta normalised to unit slope on its excited range)."""
-    if R <= model.basis.M:
-        raise IdentificationError("the evaluation grid needs R > M points")
+def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
+                  covariance: ParameterCovariance | None = None, f0: Callable | None = None,
+                  u_range: tuple[float, float] = (0.0, 100.0), confidence: float = DEFAULT_CONFIDENCE) -> ValveBaseline:
+    """Baseline from a healthy model (delta normalised to unit slope on its excited range), with
+    the fit's parameter ``covariance`` (HammersteinFit.covariance; needed for the band) and the
+    nominal valve map ``f0`` (KnownLoop.f0; for the valve-position axis u, inverted on ``u_range``)."""
+    if not isinstance(R, (int, np.integer)) or R <= model.basis.M or R > MAX_GRID:
+        raise IdentificationError(f"the evaluation grid needs M < R <= {MAX_GRID} points, got {R!r}")
+    if not (np.isfinite(tau) and tau > 0 and 0 < confidence < 1):
+        raise IdentificationError("tau must be positive and confidence in (0, 1)")
     lo, hi = model.w_excited
-    v = np.linspace(lo, hi, R)
-    x = v - model.basis.w_bar
-    d = model.delta(v)
-    s = float(np.dot(d, x) / np.dot(x, x))
-    if not np.isfinite(s) or abs(s) < 1e-12:
-        raise IdentificationError("baseline nonlinearity has no slope")
-    d = d / s
-    gh2 = h2_gain(model) * s
-    return ValveBaseline(v=v, delta=d, psi=psi_curve(d, v, model.basis.spacing), h=model.basis.spacing, g_h2=gh2, w_bar=model.basis.w_bar, tau=tau, dt=float(model.dt))
+    v = np.linspace(lo, hi, int(R))
+    s = _slope(model, v)
+    d = model.delta(v) / s
+    fac = None
+    if covariance is not None:
+        anchor = np.concatenate([np.full(v.size - 1, -_anchor_slope(model) / s), [0.0]]) * covariance.w_bar_std
+        fac = np.column_stack([curve_factor(_baseline_curve(v), model, covariance), anchor])
+    u = invert_monotone(f0, v, *u_range) if f0 is not None else None
+    return ValveBaseline(v=v, delta=d, psi=local_psi(d, v), h=model.basis.spacing, g_h2=h2_gain(model) * s,
+                         w_bar=model.basis.w_bar, tau=float(tau), dt=float(model.dt), u=u, psi_factor=fac,
+                         confidence=float(confidence))
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:
@@ -132,28 +265,64 @@ def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray
     return model.delta(v) * (h2_gain(model) / baseline.g_h2)
 
 
-def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None, min_overlap: float = 0.25) -> ValveHealth:
-    """Delta Psi(v) = Psi_2(v) - Psi_1(v) on the part of the baseline grid that ``model``'s data
-    also excited; verdict max |Delta Psi| >= tau. Raises IdentificationError if the two excited
-    ranges overlap on less than ``min_overlap`` of the baseline range."""
-    tau = baseline.tau if tau is None else float(tau)
+def _overlap(model: HammersteinModel, baseline: ValveBaseline, min_overlap: float) -> np.ndarray:
     if np.isfinite(baseline.dt) and abs(baseline.dt - model.dt) > 1e-9 * baseline.dt:
         raise IdentificationError(f"model sampled at {model.dt} s, baseline at {baseline.dt} s: not comparable")
     lo = max(baseline.v[0], model.w_excited[0])
     hi = min(baseline.v[-1], model.w_excited[1])
     keep = (baseline.v >= lo) & (baseline.v <= hi)
-    if hi <= lo or np.ptp(baseline.v[keep]) < min_overlap * np.ptp(baseline.v):
-        raise IdentificationError("excited range of the new data does not overlap the baseline range enough")
-    v = baseline.v[keep]
-    d2 = scaled_delta(model, baseline, v)
-    psi2 = psi_curve(d2, v, baseline.h)
-    psi1 = psi_curve(baseline.delta[keep], v, baseline.h)
-    dpsi = psi2 - psi1
-    i = int(np.argmax(np.abs(dpsi)))
-    mx = float(np.abs(dpsi[i]))
-    return ValveHealth(v=v, delta_psi=dpsi, psi=psi2, max_abs=mx, argmax_v=float(v[i]), tau=tau, contaminated=bool(mx >= tau))
+    if hi <= lo or keep.sum() < 2 or np.ptp(baseline.v[keep]) < min_overlap * np.ptp(baseline.v):
+        shift = model.basis.w_bar - baseline.w_bar
+        raise IdentificationError(
+            f"excited range of the new data w = [{model.w_excited[0]:.4f}, {model.w_excited[1]:.4f}] overlaps the "
+            f"baseline's [{baseline.v[0]:.4f}, {baseline.v[-1]:.4f}] on less than {100 * min_overlap:g} %: the "
+            f"operating point moved by {shift:+.4f} in f0(u) (at the same load a fouled valve needs more command; "
+            f"otherwise the load differs: use a baseline of this load)")
+    return np.flatnonzero(keep)
 
 
-def true_delta_psi(v: np.ndarray, delta_f_of_v: np.ndarray, h: float) -> np.ndarray:
-    """Reference curve for validation: -integral of the true Delta_f(f0^{-1}(v)) over v, same units."""
-    return -psi_curve(np.asarray(delta_f_of_v, dtype=float), v, h)
+def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None, min_overlap: float = 0.25,
+            *, covariance: ParameterCovariance | None = None, confidence: float | None = None) -> ValveHealth:
+    """Delta Psi = Psi_2 - Psi_1 per cell on the part of the baseline grid that ``model``'s data also
+    excited, its band from both covariances (``covariance`` = HammersteinFit.covariance of
+    ``model``) and the verdict (module docstring). Raises IdentificationError if the sample
+    periods differ or the excited ranges overlap on less than ``min_overlap`` of the baseline range."""
+    tau = baseline.tau if tau is None else float(tau)
+    conf = baseline.confidence if confidence is None else float(confidence)
+    if not (np.isfinite(tau) and tau > 0 and 0 < conf < 1):
+        raise IdentificationError("tau must be positive and confidence in (0, 1)")
+    idx = _overlap(model, baseline, min_overlap)
+    v = baseline.v[idx]
+    cells = idx[:-1]  # cell r spans v_r..v_{r+1}, both inside the overlap
+    unscaled = _new_curve(v)
+    psi2 = unscaled(model) / baseline.g_h2
+    dpsi = psi2 - baseline.psi[cells]
+    var = np.zeros(cells.size)
+    if covariance is not None:
+        f2 = curve_factor(unscaled, model, covariance) / baseline.g_h2
+        anchor = -_anchor_slope(model) * h2_gain(model) / baseline.g_h2 * covariance.w_bar_std
+        var += np.sum(f2**2, axis=1) + anchor**2
+    if baseline.has_uncertainty:
+        f1 = baseline.psi_factor
+        var += np.sum((-psi2[:, None] * f1[-1][None, :] - f1[cells]) ** 2, axis=1)
+    std = np.sqrt(var)
+    band = float(norm.ppf(0.5 + 0.5 * conf)) * std
+    return _verdict(v, baseline, cells, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty)
+
+
+def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
+    """Psi per cell of a model's delta, scaled by its H2 gain (divide by the baseline's g_h2)."""
+    return lambda m: local_psi(m.delta(v) * h2_gain(m), v)
+
+
+def _verdict(v, baseline, cells, dpsi, psi2, band, std, tau, conf, complete) -> ValveHealth:
+    a = np.abs(dpsi)
+    i = int(np.argmax(a))
+    u_mid = cell_midpoints(baseline.u[cells[0]: cells[-1] + 2])
+    outside = a > band
+    hit = (a >= tau) & outside
+    return ValveHealth(v=cell_midpoints(v), delta_psi=dpsi, psi=psi2, max_abs=float(a[i]),
+                       argmax_v=float(cell_midpoints(v)[i]), tau=tau, contaminated=bool(np.any(hit)),
+                       u=u_mid, band=band, std=std, confidence=conf, argmax_u=float(u_mid[i]),
+                       exceeds_tau=bool(a[i] >= tau), significant=bool(np.any(outside)),
+                       min_detectable=float(np.min(np.maximum(tau, band))), band_complete=bool(complete))

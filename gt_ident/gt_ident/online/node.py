@@ -106,6 +106,7 @@ class IdentNode(Node):
         self._exp_active = False
         self._dt: float | None = None
         self._last_window: Window | None = None
+        self._last_loop = None
         self._last_result: WindowVerdict | None = None
         self._last_valid: WindowVerdict | None = None
         self._skipped = 0
@@ -155,7 +156,7 @@ class IdentNode(Node):
         try:
             if result is None:
                 raise IdentificationError("no valid Hammerstein model yet")
-            base = baseline_from(result, float(self.get_parameter("tau").value))
+            base = baseline_from(result, float(self.get_parameter("tau").value), self._last_loop)
         except IdentificationError as exc:
             res.success, res.message = False, f"baseline not set: {exc}"
             return res
@@ -255,6 +256,7 @@ class IdentNode(Node):
             w, dt = item
             try:
                 loop = loops.setdefault(dt, _known_loop(dt))
+                self._last_loop = loop  # its f0 gives baselines their valve-position axis
                 with self._lock:
                     base = self._baseline
                 result = self._pool.call(refit, w, dt, loop, self._cfg, base,
@@ -304,7 +306,7 @@ class IdentNode(Node):
             self.pub_model.publish(self._model_msg(r))
             if auto:
                 try:
-                    self._install_baseline(baseline_from(r, float(self.get_parameter("tau").value)),
+                    self._install_baseline(baseline_from(r, float(self.get_parameter("tau").value), self._last_loop),
                                            f"auto, window {r.start}..{r.end}")
                 except IdentificationError as exc:
                     log.warn(f"auto baseline failed: {exc}")
@@ -345,16 +347,32 @@ class IdentNode(Node):
         msg = ValveHealth()
         self._header(msg, r)
         msg.tau = float(self.get_parameter("tau").value)
-        if r.health is not None:
-            msg.v = [float(x) for x in r.health.v]
-            msg.delta_psi = [float(x) for x in r.health.delta_psi]
-            msg.max_abs_delta_psi = float(r.health.max_abs)
-            msg.tau = float(r.health.tau)
-        else:
-            msg.max_abs_delta_psi = math.nan
+        nan = math.nan
+        msg.max_abs_delta_psi = msg.argmax_v = msg.argmax_u = msg.min_detectable = msg.confidence = nan
+        h = r.health
+        if h is not None:
+            msg.v, msg.u = [float(x) for x in h.v], [float(x) for x in h.u]
+            msg.delta_psi, msg.band = [float(x) for x in h.delta_psi], [float(x) for x in h.band]
+            msg.confidence, msg.tau = float(h.confidence), float(h.tau)
+            msg.max_abs_delta_psi, msg.argmax_v, msg.argmax_u = float(h.max_abs), float(h.argmax_v), float(h.argmax_u)
+            msg.min_detectable = float(h.min_detectable)
+            msg.exceeds_tau, msg.significant = bool(h.exceeds_tau), bool(h.significant)
+        msg.converged, msg.iterations, msg.fit_pct = bool(r.converged), int(r.iterations), float(r.fit_pct)
         msg.verdict = VERDICT_CODE[r.verdict]
         msg.reason = r.reason
         return msg
+
+    @staticmethod
+    def _health_values(r: WindowVerdict | None) -> dict:
+        """/diagnostics key-values of the last window's valve health: location and band."""
+        h = None if r is None else r.health
+        if h is None:
+            return {"max_abs_delta_psi": "", "argmax_v": "", "argmax_u_pct": "", "band_at_argmax": "",
+                    "min_detectable": "", "fit_status": "" if r is None else f"{r.status} ({r.iterations} it)"}
+        i = int(np.argmax(np.abs(h.delta_psi)))
+        return {"max_abs_delta_psi": f"{h.max_abs:.4f}", "argmax_v": f"{h.argmax_v:.4f}",
+                "argmax_u_pct": f"{h.argmax_u:.2f}", "band_at_argmax": f"{h.band[i]:.4f} ({100 * h.confidence:g} %)",
+                "min_detectable": f"{h.min_detectable:.4f}", "fit_status": f"{r.status} ({r.iterations} it)"}
 
     # -- diagnostics -------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -379,7 +397,7 @@ class IdentNode(Node):
             "samples": s.rows, "gaps": s.gaps, "rejected_nonfinite_rows": s.rejected_nonfinite,
             "restarts": s.restarts, "unmatched_dropped": s.unmatched_dropped, "baseline": note,
             "last_window": "" if r is None else f"{r.start}..{r.end}",
-            "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
+            **self._health_values(r),
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
         }

@@ -4,13 +4,15 @@ window (TurbineSignals + Excitation columns) -> ClosedLoopData -> `fit_hammerste
 -> validation fit -> ΔΨ against the healthy baseline (3.6.4) -> a `WindowVerdict`.
 
 Nothing here ever returns a model from a window that failed: the verdict is INVALID and the reason
-says why (too short, unexciting, non-finite, u outside the grid, unstable estimate, ...).
+says why (too short, unexciting, non-finite, u outside the grid, unstable estimate, LM not
+converged, validation fit poor, ...).
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass
 from enum import Enum
+from typing import Sequence
 
 import numpy as np
 
@@ -33,7 +35,8 @@ class Verdict(str, Enum):
 
 @dataclass(frozen=True)
 class WindowVerdict:
-    """Outcome of one window."""
+    """Outcome of one window. ``status``/``iterations`` describe the LM ("converged" by (3.37),
+    "stalled", "max_iter"; "" if no fit was attempted), ``warnings`` what the data checks noticed."""
 
     start: int
     end: int
@@ -43,6 +46,17 @@ class WindowVerdict:
     health: ValveHealth | None        # None unless compared with a baseline
     fit_pct: float                    # validation fit of the second half [%], NaN if not validated
     seconds: float                    # wall time of the refit
+    status: str = ""
+    iterations: int = 0
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def converged(self) -> bool:
+        return self.status == "converged"
+
+
+#: Validation fit below which a window's model is not trusted (INVALID) [%].
+DEFAULT_MIN_FIT_PCT = 50.0
 
 
 def window_data(window: Window, dt: float) -> ClosedLoopData:
@@ -57,9 +71,40 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
     return float("nan") if den == 0.0 else 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / den)
 
 
+def _invalid(window: Window, reason: str, t0: float, **kw) -> WindowVerdict:
+    return WindowVerdict(window.start, window.end, Verdict.INVALID, reason, None, None,
+                         kw.pop("fit_pct", float("nan")), time.perf_counter() - t0, **kw)
+
+
+def _trust(fit: HammersteinFit, fit_pct: float, cfg: HammersteinConfig, min_fit_pct: float) -> str:
+    """Why the window's model cannot be trusted ("" if it can)."""
+    if fit.status != "converged":
+        what = "stalled (no step lowers V^N)" if fit.status == "stalled" else f"reached the cap of {cfg.max_iter}"
+        return f"LM did not converge by (3.37): {what} after {fit.iterations} iterations"
+    if np.isfinite(fit_pct) and fit_pct < min_fit_pct:
+        return f"validation fit {fit_pct:.1f} % < {min_fit_pct:g} %"
+    return ""
+
+
+def _health_reason(h: ValveHealth) -> tuple[Verdict, str]:
+    where = f"at w = {h.argmax_v:.4f} (u = {h.argmax_u:.2f} %)"
+    band = f"band +-{h.band[int(np.argmax(np.abs(h.delta_psi)))]:.4f} ({100 * h.confidence:g} %)"
+    if h.contaminated:
+        return Verdict.FAULT, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where}, outside the {band}"
+    if h.exceeds_tau:
+        return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where} but inside the {band}: "
+                                 f"not significant")
+    return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} < tau {h.tau:g} {where}; smallest detectable "
+                             f"{h.min_detectable:.4f}")
+
+
 def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
-          baseline: ValveBaseline | None, validate_fraction: float = 0.25) -> WindowVerdict:
-    """Identify on the first part of the window, validate on the rest, compare with the baseline."""
+          baseline: ValveBaseline | None, validate_fraction: float = 0.25, *,
+          min_fit_pct: float = DEFAULT_MIN_FIT_PCT) -> WindowVerdict:
+    """Identify on the first part of the window, validate on the rest, compare with the baseline.
+    INVALID (with the reason) when the data are unusable, the LM did not converge by (3.37), or the
+    validation fit is below ``min_fit_pct``; otherwise FAULT / HEALTHY per
+    :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE."""
     t0 = time.perf_counter()
     try:
         data = window_data(window, dt)
@@ -68,28 +113,40 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         fit = fit_hammerstein(ident, loop, cfg)
         fit_pct = float("nan")
         if val is not None:
-            traj = predict(fit.model, loop, val, check_grid=False)
+            traj = predict(fit.model, loop, val)
             fit_pct = fit_percent(val.y, traj.y)
-        health = compare(fit.model, baseline) if baseline is not None else None
+        info = dict(status=fit.status, iterations=fit.iterations, warnings=fit.warnings)
+        why = _trust(fit, fit_pct, cfg, min_fit_pct)
+        if why:
+            return _invalid(window, why, t0, fit_pct=fit_pct, **info)
+        health = compare(fit.model, baseline, covariance=fit.covariance) if baseline is not None else None
     except IdentificationError as exc:
-        return WindowVerdict(window.start, window.end, Verdict.INVALID, str(exc), None, None, float("nan"),
-                             time.perf_counter() - t0)
+        return _invalid(window, str(exc), t0)
     if health is None:
         verdict, reason = Verdict.NO_BASELINE, "no healthy baseline set"
-    elif health.contaminated:
-        verdict = Verdict.FAULT
-        reason = f"max |dPsi| {health.max_abs:.4f} >= tau {health.tau:g} at w = {health.argmax_v:.3f}"
     else:
-        verdict, reason = Verdict.HEALTHY, f"max |dPsi| {health.max_abs:.4f} < tau {health.tau:g}"
+        verdict, reason = _health_reason(health)
     return WindowVerdict(window.start, window.end, verdict, reason, fit, health, fit_pct,
-                         time.perf_counter() - t0)
+                         time.perf_counter() - t0, **info)
 
 
-def baseline_from(result: WindowVerdict, tau: float) -> ValveBaseline:
-    """A healthy baseline from a valid window result (raises IdentificationError otherwise)."""
+def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = None) -> ValveBaseline:
+    """A healthy baseline from a valid window result, with its fit's covariance (for the band) and
+    the valve-position axis if ``loop`` is given (raises IdentificationError otherwise)."""
     if result.fit is None:
         raise IdentificationError(f"window {result.start}..{result.end} has no valid model: {result.reason}")
-    return make_baseline(result.fit.model, tau=tau)
+    return make_baseline(result.fit.model, tau=tau, covariance=result.fit.covariance,
+                         f0=None if loop is None else loop.f0)
+
+
+def health_trend(history: Sequence[ValveHealth]) -> float:
+    """Least-squares slope of max |Delta Psi| per window over successive windows (3.6.4: "successive
+    batch estimates may be evaluated and trended over time"); NaN for fewer than two windows."""
+    y = np.array([h.max_abs for h in history], dtype=float)
+    if y.size < 2:
+        return float("nan")
+    x = np.arange(y.size, dtype=float)
+    return float(np.polyfit(x, y, 1)[0])
 
 
 # -- COBRA per operating-load bin (chapter 5.2) -------------------------------------------------------
