@@ -1,8 +1,11 @@
 """gt_control ROS 2 node: the scaled H2 outer loop (chapter 5.3) around the existing controllers.
 
-Thin shell around `gt_control.supervisor.OuterLoop`: on every ``/gt/signals`` sample it ticks the
-supervisor and answers with an ``/gt/outer_loop`` command carrying the same ``sample_index`` (the
-simulator's lockstep handshake), in every mode (BYPASS / FALLBACK answer with the ramp to zero).
+Thin shell around `gt_control.supervisor.OuterLoop`: it answers every ``/gt/signals`` sample with an
+``/gt/outer_loop`` command carrying the same ``sample_index`` (the simulator's lockstep handshake), in
+every mode (BYPASS / FALLBACK answer with the ramp to zero). The supervisor and controller step at the
+design rate of the plant family (`rate.hold_factor`: e.g. every 2nd sample of a 10 Hz stream for a
+0.2 s design) and the command is held in between; a design period that is not an integer multiple of
+the signal period is refused with the reason.
 
 Plants come from ``/gt/ident/plant`` (GeneralizedPlant, transient-local) or a model file
 (``model_file``, JSON of `plant_io.save_family`); the controller is (re)designed in a worker thread
@@ -32,6 +35,7 @@ from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopComma
 
 from .design import design_outer_loop
 from .plant_io import PlantRecord, PlantRecordError, load_family
+from .rate import RateError, StepClock, hold_factor
 from .supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -97,6 +101,8 @@ class ControlNode(Node):
         self._last_mode: Mode | None = None
         self._last_cmd = None
         self._dt: float | None = None
+        self._clock: StepClock | None = None      # which samples step the controller (None: every one)
+        self._held = None                         # the command held between controller steps
         self._omega_f: float | None = None
         self._bad_msgs = 0
         self._pending_update = False
@@ -138,13 +144,17 @@ class ControlNode(Node):
                 self._omega_f += (1.0 - math.exp(-self._dt / tf)) * (omega - self._omega_f)
             omega = self._omega_f
         meas = Measurement(stamp=stamp, y=(float(msg.n_gp_pct),), omega_bar=omega)
+        index = int(msg.sample_index)
         with self._lock:
-            self._last_stamp, self._last_index, self._last_wall = stamp, int(msg.sample_index), time.monotonic()
+            self._last_stamp, self._last_index, self._last_wall = stamp, index, time.monotonic()
             self._last_meas = meas
             self._samples += 1
-            # Sim time is carried by the sample itself: the supervisor judges age against the newest stamp.
-            cmd = self._loop.tick(stamp, meas)
-        self._send(cmd, int(msg.sample_index), stamp)
+            if self._held is None or self._clock is None or self._clock.due(index):
+                # Sim time is carried by the sample itself: the supervisor judges age against the newest stamp.
+                cmd = self._held = self._loop.tick(stamp, meas)
+            else:
+                cmd = self._held                  # between controller steps: hold (zero-order hold)
+        self._send(cmd, index, stamp)
 
     def _watch(self) -> None:
         """Feed the supervisor a 'no new sample' tick when the stream stops (wall-clock watchdog)."""
@@ -154,7 +164,7 @@ class ControlNode(Node):
                 if self._last_stamp is None or time.monotonic() - self._last_wall < limit:
                     continue
                 now = self._last_stamp + (time.monotonic() - self._last_wall)
-                cmd = self._loop.tick(now, self._last_meas)
+                cmd = self._held = self._loop.tick(now, self._last_meas)
                 stamp, index = now, self._last_index
             self._send(cmd, index, stamp)
 
@@ -235,17 +245,24 @@ class ControlNode(Node):
                     self._design_note = f"design failed: {exc}"
                 self.get_logger().error(self._design_note)
                 continue
-            if self._dt is not None and abs(design.dt - self._dt) > 1e-6 * self._dt:
-                with self._lock:
-                    self._loop.set_model(None)
-                    self._design_note = (f"model sample time {design.dt:g} s differs from the measurements' "
-                                         f"{self._dt:g} s: not used")
-                self.get_logger().error(self._design_note)
-                continue
+            clock = None
+            if self._dt is not None:
+                try:
+                    clock = StepClock(hold_factor(self._dt, design.dt))
+                except RateError as exc:
+                    with self._lock:
+                        self._loop.set_model(None)
+                        self._design_note = f"model not used: {exc}"
+                    self.get_logger().error(self._design_note)
+                    continue
             with self._lock:
                 reason = self._loop.set_model(design)
+                if clock is not None:
+                    self._clock = clock
                 loads = ", ".join(f"{s.omega_bar:.2f}{'' if s.enabled else '(off)'}" for s in design.sigmas)
-                self._design_note = reason or f"designed on {design.nominal_omega:.2f}; loads {loads}"
+                self._design_note = reason or (f"designed on {design.nominal_omega:.2f} at {design.dt:g} s"
+                                               + (f" (every {clock.factor} samples, held)" if clock else "")
+                                               + f"; loads {loads}")
             self.get_logger().info(f"controller: {self._design_note}")
 
     def _srv_enable(self, req, res):
