@@ -12,6 +12,11 @@ Plants come from ``/gt/ident/plant`` (GeneralizedPlant, transient-local) or a mo
 whenever the family changes, never in a callback. ``~/enable`` (std_srvs/SetBool) switches the loop;
 ``/gt/control/status`` and ``/diagnostics`` say what it does and why.
 
+The unit profile (read-only ``unit_profile``: a YAML path, or ``gt_sim`` for the simulator's shipped
+profile; without one the node says so and exits 2) says which TurbineSignals fields hold the speed
+and the load fraction (with their units), the load bins plants are kept in, and the outer loop's
+design period (``models.outer_loop_period_s``; a family identified at another period is refused).
+
 A wall-clock watchdog feeds the supervisor when samples stop arriving, so a dead simulator or a
 broken link ends in FALLBACK (stale measurement) even though sim time stands still.
 """
@@ -27,11 +32,15 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopCommand, TurbineSignals
+
+from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
+from gt_ident.profile import ProfileError, UnitProfile
 
 from .design import design_outer_loop
 from .plant_io import PlantRecord, PlantRecordError, load_family
@@ -50,11 +59,6 @@ def _stamp_s(msg) -> float:
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
-def _bin(load_fraction: float) -> float:
-    """Plants are kept one per load bin of 0.05."""
-    return round(round(load_fraction / 0.05) * 0.05, 3)
-
-
 def record_from_msg(m: GeneralizedPlant) -> PlantRecord:
     return PlantRecord(
         load_fraction=m.load_fraction, dt=m.dt, n_x=m.n_x, n_w=m.n_w, n_u=m.n_u, n_z=m.n_z, n_y=m.n_y,
@@ -70,6 +74,20 @@ class ControlNode(Node):
 
     def __init__(self) -> None:
         super().__init__("control")
+        self.declare_parameter("unit_profile", "", ParameterDescriptor(
+            description="unit profile YAML (README 'Unit profiles'), or 'gt_sim' for the simulator's shipped "
+                        "profile: signal fields, load bins, the outer loop's design period", read_only=True))
+        self.profile: UnitProfile = resolve_profile(str(self.get_parameter("unit_profile").value))
+        self._y_reader, self._load_reader = (reader(self.profile, r) for r in ("speed", "load_fraction"))
+        for r in (self._y_reader, self._load_reader):
+            if r.topic != SIGNALS_TOPIC or not hasattr(TurbineSignals(), r.field):
+                raise ProfileError(f"signals.{r.role}: the controller reads TurbineSignals on {SIGNALS_TOPIC}, "
+                                   f"which has no {r.topic}:{r.field}")
+        self.declare_parameter("outer_loop_period_s", 0.0, ParameterDescriptor(
+            description="design period [s] of the outer loop (0 = the profile's models.outer_loop_period_s); "
+                        "plant families at another period are refused, and it must be an integer multiple of "
+                        "the signal period (the command is held between controller steps)", read_only=True))
+        self._design_dt = float(self.get_parameter("outer_loop_period_s").value) or self.profile.outer_loop_period_s
         self.declare_parameter("enabled", False)
         self.declare_parameter("nominal_load_fraction", 0.6)
         self.declare_parameter("model_file", "")
@@ -101,7 +119,7 @@ class ControlNode(Node):
         self._last_mode: Mode | None = None
         self._last_cmd = None
         self._dt: float | None = None
-        self._clock: StepClock | None = None      # which samples step the controller (None: every one)
+        self._step_clock: StepClock | None = None      # which samples step the controller (None: every one)
         self._held = None                         # the command held between controller steps
         self._omega_f: float | None = None
         self._bad_msgs = 0
@@ -121,12 +139,27 @@ class ControlNode(Node):
         if model_file:
             try:
                 for r in load_family(model_file):
-                    self._plants[_bin(r.load_fraction)] = r
+                    self._keep_plant(r)
                 self._design_event.set()
             except PlantRecordError as exc:
                 self._design_note = f"model file refused: {exc}"
                 self.get_logger().error(self._design_note)
-        self.get_logger().info(f"gt_control ready: enabled={self._loop.enabled}, {len(self._plants)} plant(s)")
+        self.get_logger().info(f"gt_control ready for unit {self.profile.unit!r}: enabled={self._loop.enabled}, "
+                               f"{len(self._plants)} plant(s), design period {self._design_dt:g} s")
+
+    def _bin(self, load_fraction: float) -> float:
+        """Plants are kept one per load bin of the profile; PlantRecordError outside its operating range."""
+        b = self.profile.load_bin(float(load_fraction))
+        if b is None:
+            lo, hi = self.profile.operating_range
+            raise PlantRecordError(f"load {load_fraction:.3f} outside the unit's operating range [{lo:g}, {hi:g}]")
+        return b
+
+    def _keep_plant(self, r: PlantRecord) -> None:
+        if abs(r.dt - self._design_dt) > 1e-6 * self._design_dt:
+            raise PlantRecordError(f"plant at load {r.load_fraction:.3f} has dt {r.dt:g} s, the outer loop is "
+                                   f"designed at {self._design_dt:g} s (outer_loop_period_s)")
+        self._plants[self._bin(r.load_fraction)] = r
 
     # -- measurements -------------------------------------------------------------------------
     def _on_signals(self, msg: TurbineSignals) -> None:
@@ -135,7 +168,7 @@ class ControlNode(Node):
             self._dt = float(msg.sample_period_s)
             if self._plants:
                 self._design_event.set()   # re-check the installed design against the measured sample period
-        omega = float(msg.load_fraction)
+        omega = self._load_reader.read(msg)
         if math.isfinite(omega):   # schedule on the filtered load: load excitation must not flap the schedule
             tf = float(self.get_parameter("load_filter_s").value)
             if self._omega_f is None or not math.isfinite(self._omega_f) or tf <= 0 or self._dt is None:
@@ -143,13 +176,13 @@ class ControlNode(Node):
             else:
                 self._omega_f += (1.0 - math.exp(-self._dt / tf)) * (omega - self._omega_f)
             omega = self._omega_f
-        meas = Measurement(stamp=stamp, y=(float(msg.n_gp_pct),), omega_bar=omega)
+        meas = Measurement(stamp=stamp, y=(self._y_reader.read(msg),), omega_bar=omega)
         index = int(msg.sample_index)
         with self._lock:
             self._last_stamp, self._last_index, self._last_wall = stamp, index, time.monotonic()
             self._last_meas = meas
             self._samples += 1
-            if self._held is None or self._clock is None or self._clock.due(index):
+            if self._held is None or self._step_clock is None or self._step_clock.due(index):
                 # Sim time is carried by the sample itself: the supervisor judges age against the newest stamp.
                 cmd = self._held = self._loop.tick(stamp, meas)
             else:
@@ -211,15 +244,14 @@ class ControlNode(Node):
         try:
             rec = record_from_msg(msg)
             rec.to_operating_point()  # validates shapes and partition now, in the callback
+            with self._lock:
+                new_bin = self._bin(rec.load_fraction) not in self._plants
+                self._keep_plant(rec)
+                active = self._loop.mode == Mode.ACTIVE
         except (PlantRecordError, ValueError) as exc:
             self._bad_msgs += 1
             self.get_logger().warn(f"GeneralizedPlant at load {msg.load_fraction:.3f} refused: {exc}")
             return
-        key = _bin(rec.load_fraction)
-        with self._lock:
-            new_bin = key not in self._plants
-            self._plants[key] = rec
-            active = self._loop.mode == Mode.ACTIVE
         # A new load bin redesigns now. A re-identification of a known bin replaces its plant but waits
         # while the loop is ACTIVE (a new design re-arms the supervisor); it is used at the next redesign.
         if new_bin or not active:
@@ -258,7 +290,7 @@ class ControlNode(Node):
             with self._lock:
                 reason = self._loop.set_model(design)
                 if clock is not None:
-                    self._clock = clock
+                    self._step_clock = clock
                 loads = ", ".join(f"{s.omega_bar:.2f}{'' if s.enabled else '(off)'}" for s in design.sigmas)
                 self._design_note = reason or (f"designed on {design.nominal_omega:.2f} at {design.dt:g} s"
                                                + (f" (every {clock.factor} samples, held)" if clock else "")
@@ -308,7 +340,12 @@ class ControlNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = ControlNode()
+    try:
+        node = ControlNode()
+    except ProfileError as exc:   # no or a bad unit profile: say which and why, no traceback
+        print(f"gt_control control_node: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
     # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
     executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
     executor.add_node(node)

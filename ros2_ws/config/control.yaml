@@ -1,6 +1,9 @@
-# gt_control parameters.
+# gt_control parameters. The unit's profile says which fields hold speed and load, the load bins and the
+# outer loop's design period (README "Unit profiles"); gt_sim = the simulator's shipped profile.
 /**:
   ros__parameters:
+    unit_profile: gt_sim
+    outer_loop_period_s: 0.2     # = ident's cobra_sample_period_s; every 2nd sample of the 10 Hz stream, held
     enabled: false
     nominal_load_fraction: 0.6
     model_file: ""

@@ -18,7 +18,8 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=Reli
 
 GRAPH = ["sim.rate_hz:=4.0", "sim.load_fraction:=0.6", "sim.lockstep:=true", "sim.real_time_factor:=0.0",
          "sim.excitation_fuel_amp:=0.05", "sim.excitation_vigv_amp:=0.05", "sim.excitation_load_amp:=0.05",
-         "sim.seed:=2", "ident.window_length:=4096", "ident.window_hop:=4096"]
+         "sim.seed:=2", "ident.window_length:=4096", "ident.window_hop:=4096",
+         "ident.cobra_sample_period_s:=0.25", "control.outer_loop_period_s:=0.25"]   # the 4 Hz stream's own rate
 
 
 def test_experiment_to_plant_to_active_outer_loop_and_fallback(probe):

@@ -131,7 +131,8 @@ def _step_peak(c: GraphClient, step: float) -> float:
 def test_outer_loop_lowers_the_load_step_peak(client):
     c = client
     over = ["sim.rate_hz:=4.0", "sim.load_fraction:=0.6", "sim.lockstep:=true", "sim.real_time_factor:=0.0",
-            "sim.seed:=5", "ident.window_length:=4096", "ident.window_hop:=4096"]
+            "sim.seed:=5", "ident.window_length:=4096", "ident.window_hop:=4096",
+            "ident.cobra_sample_period_s:=0.25", "control.outer_loop_period_s:=0.25"]   # the 4 Hz stream's own rate
     with launch_graph("gt.graph.yaml", over):
         for load in (0.6, 0.7):                      # two 5.4 experiments -> G_0.6, G_0.7
             assert c.set_load(load).success

@@ -1,13 +1,21 @@
 """gt_ident ROS 2 node: online closed-loop Hammerstein identification and fuel-valve health.
 
-Thin shell: it joins ``/gt/signals`` and ``/gt/excitation`` by ``sample_index`` into a
-`windows.WindowBuffer` (a gap starts a new window, non-finite rows are rejected), hands every full
-window to a worker thread (callbacks never block) that runs `online.refit`, and publishes
+Thin shell, configured by the unit profile (read-only parameter ``unit_profile``: a YAML path, or
+``gt_sim`` for the simulator's shipped profile; started without one it says so and exits 2): K(q) and
+f0, the fields holding each signal role, the sample periods, load bins and identification defaults
+come from the profile (`gt_ident.profile`, `gt_ident.live`). It joins ``/gt/signals``, ``/gt/excitation``
+(where the unit logs its excitation there) and ``/gt/outer_loop`` (the outer-loop fuel is a known
+additive input, (3.4)) by ``sample_index`` into a `windows.WindowBuffer` (a gap starts a new window,
+non-finite rows are rejected), hands every full window to a worker thread (callbacks never block) that
+runs `online.refit`, and publishes
 
 - ``/gt/ident/hammerstein`` (HammersteinModel, transient-local) for every valid window,
 - ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not,
 - ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason), ERROR
   (valve fault).
+
+COBRA (5.2) runs at the profile's ``cobra_period_s``: its windows are low-passed and resampled to it
+(`online.decimate`), so chapter 3 at the signal rate and chapter 5 share one stream.
 
 The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
 or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
@@ -20,6 +28,7 @@ import os
 import queue
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -36,19 +45,18 @@ from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, O
                                ValveHealth)
 
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
+from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
+from gt_ident.live import resolve_profile
+from gt_ident.profile import ProfileError, UnitProfile
 from gt_ident.online.worker import FitWorker
-from gt_ident.hammerstein.model import IdentificationError, known_loop_from_tf
-from gt_ident.hammerstein.fit import HammersteinConfig
+from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.pipeline import (
-    COBRA_EXCITATION_COLUMNS,
     COBRA_SIGNAL_COLUMNS,
-    EXCITATION_COLUMNS,
     SIGNAL_COLUMNS,
     Verdict,
     WindowVerdict,
     baseline_from,
     identify_plant_fields,
-    load_bin,
     refit,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
@@ -62,12 +70,28 @@ VERDICT_CODE = {Verdict.HEALTHY: ValveHealth.VERDICT_HEALTHY, Verdict.FAULT: Val
                 Verdict.NO_BASELINE: ValveHealth.VERDICT_NO_BASELINE, Verdict.INVALID: ValveHealth.VERDICT_INVALID}
 
 
-def _known_loop(dt: float):
-    """K(q) = C11 and the nominal valve map f0 of this unit (the sim's, as configured for the unit)."""
-    from gt_sim.controllers import c11
-    from gt_sim.valve import df0, f0
+#: Roles of the Hammerstein window (TurbineSignals) and of the COBRA window, in column order.
+SIGNAL_ROLES = ("speed", "speed_ref", "fuel_command", "load_fraction")
+COBRA_SIGNAL_ROLES = ("speed", "speed_ref", "t5", "t5_ref", "p2", "fuel_command", "vigv_command", "load_power",
+                      "load_fraction")
+COBRA_EXCITATION_ROLES = ("load_disturbance", "fuel_excitation", "vigv_excitation", "excitation_active")
+COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "active")
+_RO = dict(read_only=True)
 
-    return known_loop_from_tf(c11(dt), f0, df0)
+
+def _checked(r: FieldReader) -> FieldReader:
+    """A reader whose field exists in the message of its topic (else ProfileError naming it)."""
+    proto = Excitation() if r.topic == EXCITATION_TOPIC else TurbineSignals()
+    if not hasattr(proto, r.field) or r.field.startswith("_"):
+        raise ProfileError(f"signals.{r.role}: {type(proto).__name__} on {r.topic} has no field {r.field!r}")
+    return r
+
+
+class _Zero:
+    """Reader of a role the unit does not log and that is 0 by definition (no load excitation, ...)."""
+
+    def read(self, msg) -> float:
+        return 0.0
 
 
 class IdentNode(Node):
@@ -75,47 +99,56 @@ class IdentNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ident")
-        self.declare_parameter("window_length", 8192)
-        self.declare_parameter("window_hop", 4096)
-        self.declare_parameter("validate_fraction", 0.25)
-        self.declare_parameter("tau", 0.02)
+        self.declare_parameter("unit_profile", "", ParameterDescriptor(
+            description="unit profile YAML (README 'Unit profiles'), or 'gt_sim' for the simulator's shipped "
+                        "profile: K(q), f0, signal fields, sample periods, load bins, identification defaults",
+            **_RO))
+        self.profile: UnitProfile = resolve_profile(str(self.get_parameter("unit_profile").value))
+        prof, ident = self.profile, self.profile.identification
+        cfg0 = prof.hammerstein_config()
+        self.declare_parameter("window_length", ident.window, ParameterDescriptor(
+            description="chapter-3 window [samples] (default: the profile's identification.window)", **_RO))
+        self.declare_parameter("window_hop", ident.hop, ParameterDescriptor(
+            description="samples between chapter-3 windows (default: the profile's identification.hop)", **_RO))
+        self.declare_parameter("validate_fraction", ident.validate_fraction)
+        self.declare_parameter("tau", ident.tau)
         self.declare_parameter("baseline_file", "")
         self.declare_parameter("auto_baseline", False)   # first valid window becomes the baseline
-        self.declare_parameter("n_a", 3)
-        self.declare_parameter("n_b", 2)
-        self.declare_parameter("n_e", 5)
-        self.declare_parameter("n_rbf", 9)
-        self.declare_parameter("input_delay", 1)
-        self.declare_parameter("max_iter", 10)
+        self.declare_parameter("n_a", cfg0.n_a)
+        self.declare_parameter("n_b", cfg0.n_b)
+        self.declare_parameter("n_e", cfg0.n_e)
+        self.declare_parameter("n_rbf", cfg0.M)
+        self.declare_parameter("input_delay", cfg0.td)
+        self.declare_parameter("max_iter", cfg0.max_iter)
         self.declare_parameter("cobra_enabled", True)
         self.declare_parameter("cobra_window", 3000, ParameterDescriptor(
             description="COBRA window in samples at cobra_sample_period_s (one 5.4 experiment: 1500 ident + "
                         "1500 validation)", read_only=True))
         self.declare_parameter("cobra_sample_period_s", 0.0, ParameterDescriptor(
-            description="sample period [s] of the COBRA models; the window is low-passed and resampled to it "
-                        "(0 = the signal period). Must be >= the signal period, a ratio p/q of it (q <= 100); "
-                        "the outer loop needs an integer multiple", read_only=True))
+            description="sample period [s] of the COBRA models (0 = the profile's models.cobra_period_s); the "
+                        "window is low-passed and resampled to it. Must be >= the signal period, a ratio p/q of "
+                        "it (q <= 100); the outer loop needs an integer multiple", **_RO))
         self.declare_parameter("cobra_order", 6)
-        self.declare_parameter("cobra_bin_width", 0.1)    # operating-load bins
         gp = self.get_parameter
-        self._cfg = HammersteinConfig(n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
-                                      M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
-                                      max_iter=int(gp("max_iter").value))
-        self._buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, int(gp("window_length").value),
+        self._cfg = replace(cfg0, n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
+                            M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
+                            max_iter=int(gp("max_iter").value))
+        self._loop = prof.known_loop()
+        self._setup_readers(prof)
+        self._buf = WindowBuffer(SIGNAL_COLUMNS, self._exc_columns, int(gp("window_length").value),
                                  int(gp("window_hop").value), max_pending=20000)
         self._n_cobra = int(gp("cobra_window").value)
-        self._cobra_dt_param = float(gp("cobra_sample_period_s").value)
+        self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._cobra_ratio: RateRatio | None = None
         self._outer: dict[int, float] = {}             # sample index -> outer-loop fuel command answering it
         self._outer_held = 0.0
         self._outer_missing = 0
         self._plants: dict[float, str] = {}    # load bin -> what was published there
-        self._cobra_note = "no experiment seen"
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
         self._cobra_queue: queue.Queue[tuple[Window, float]] = queue.Queue(maxsize=4)
-        self._cobra_on = bool(gp("cobra_enabled").value)
+        self._cobra_on = bool(gp("cobra_enabled").value) and self._cobra_readers is not None
         self._exp_active = False
         self._dt: float | None = None
         self._last_window: Window | None = None
@@ -145,7 +178,46 @@ class IdentNode(Node):
         # process's executor and let reliable readers fall behind at accelerated sim rates.
         self._pool = FitWorker()
         self.get_logger().info(
-            f"gt_ident ready: window {self._buf.length}, hop {self._buf.hop}, baseline {self._baseline_note}")
+            f"gt_ident ready for unit {prof.unit!r} ({prof.source}): window {self._buf.length}, hop "
+            f"{self._buf.hop} at {prof.sample_period_s:g} s, K(q) {prof.controller.origin}, f0 "
+            f"{prof.valve_map.description}; excitation {self._exc_note}; COBRA {self._cobra_note}; "
+            f"baseline {self._baseline_note}")
+
+    # -- profile ----------------------------------------------------------------------------------
+    def _setup_readers(self, prof: UnitProfile) -> None:
+        """Which message field holds each role, and where the excitation comes from (ProfileError if the
+        profile names a field the live messages lack)."""
+        self._sig_readers = [_checked(reader(prof, r)) if r != "load_fraction" or prof.has(r) else _Zero()
+                             for r in SIGNAL_ROLES]
+        exc = []
+        if excitation_logged(prof, "speed_excitation"):
+            exc.append(("r_e", _checked(reader(prof, "speed_excitation"))))
+        elif not prof.speed_ref_includes_excitation:
+            self._chapter3_off = ("the profile has neither speed_excitation on /gt/excitation nor speed_ref "
+                                  "with includes_excitation: true: no known excitation for chapter 3")
+        if excitation_logged(prof, "fuel_excitation"):
+            exc.append(("u_e1", _checked(reader(prof, "fuel_excitation"))))
+        self._ref_has_r_e = prof.speed_ref_includes_excitation
+        self._exc_readers = exc
+        self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel",)
+        self._exc_note = (", ".join(f"{n} from {r.topic}:{r.field}" for n, r in exc) or "in speed_ref only")
+        self._cobra_readers = None
+        self._cobra_note = "no experiment seen"
+        try:
+            sig = [_checked(reader(prof, r)) for r in COBRA_SIGNAL_ROLES]
+            ex = []
+            for r in COBRA_EXCITATION_ROLES:
+                if not excitation_logged(prof, r):
+                    raise ProfileError(f"signals.{r}: not on {EXCITATION_TOPIC}")
+                ex.append(_checked(reader(prof, r)))
+        except ProfileError as exc_:
+            self._cobra_note = f"off: the profile lacks what COBRA needs ({exc_})"
+            return
+        r_e = [r for n, r in exc if n == "r_e"]
+        self._cobra_readers = (sig, ex + r_e)
+        self._cobra_columns = COBRA_EXCITATION_COLUMNS + (("r_e",) if r_e else ())
+
+    _chapter3_off = ""
 
     # -- baseline ---------------------------------------------------------------------------------
     def _baseline_path(self) -> Path | None:
@@ -202,12 +274,13 @@ class IdentNode(Node):
         if self._dt is None and math.isfinite(m.sample_period_s) and m.sample_period_s > 0:
             self._dt = float(m.sample_period_s)
             self._setup_cobra(self._dt)
-        row = (m.n_gp_pct, m.speed_ref_pct, m.fuel_demand_pct, m.load_fraction)
-        self._windows(self._buf.add_primary(int(m.sample_index), row))
+        k = int(m.sample_index)
+        self._windows(self._buf.add_primary(k, [r.read(m) for r in self._sig_readers]))
+        if not self._exc_readers:     # nothing logged on /gt/excitation: the signals carry the whole row
+            self._windows(self._buf.add_secondary(k, (self._outer_fuel(k),)))
         if self._cobra_buf is not None:
-            crow = (m.n_gp_pct, m.speed_ref_pct, m.t5_k, m.t5_ref_k, m.p2_kpa, m.fuel_demand_pct, m.vigv_cmd_deg,
-                    m.load_power_mw, m.load_fraction)
-            self._cobra_windows(self._cobra_buf.add_primary(int(m.sample_index), crow))
+            crow = [r.read(m) for r in self._cobra_readers[0]]
+            self._cobra_windows(self._cobra_buf.add_primary(k, crow))
 
     def _setup_cobra(self, dt: float) -> None:
         """COBRA window at the signal rate long enough for ``cobra_window`` samples at the model period."""
@@ -221,7 +294,7 @@ class IdentNode(Node):
             self.get_logger().error(self._cobra_note)
             return
         n = self._cobra_ratio.input_length(self._n_cobra)
-        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, COBRA_EXCITATION_COLUMNS, n, n, max_pending=20000)
+        self._cobra_buf = WindowBuffer(COBRA_SIGNAL_COLUMNS, self._cobra_columns, n, n, max_pending=20000)
         self._cobra_dt = model_dt
         self.get_logger().info(f"COBRA at {model_dt:g} s on the {dt:g} s stream: windows of {n} samples -> "
                                f"{self._n_cobra} (anti-alias low-pass, ratio {self._cobra_ratio.down}/"
@@ -247,12 +320,15 @@ class IdentNode(Node):
 
     def _on_excitation(self, m: Excitation) -> None:
         k = int(m.sample_index)
-        self._windows(self._buf.add_secondary(k, (m.r_e_pct, m.u_e1_pct, self._outer_fuel(k))))
+        if self._exc_readers:
+            row = [r.read(m) for _, r in self._exc_readers] + [self._outer_fuel(k)]
+            self._windows(self._buf.add_secondary(k, row))
         if self._cobra_buf is not None:
-            if bool(m.active) != self._exp_active:   # an experiment starts or stops: a COBRA window never spans it
-                self._exp_active = bool(m.active)
+            erow = [r.read(m) for r in self._cobra_readers[1]]
+            active = erow[3] > 0.5
+            if active != self._exp_active:   # an experiment starts or stops: a COBRA window never spans it
+                self._exp_active = active
                 self._cobra_buf.split()
-            erow = (m.omega_d_mw, m.u_e1_pct, m.u_e2_deg, m.r_e_pct, 1.0 if m.active else 0.0)
             self._cobra_windows(self._cobra_buf.add_secondary(k, erow))
 
     def _cobra_windows(self, wins: list[Window]) -> None:
@@ -271,9 +347,13 @@ class IdentNode(Node):
 
     def _windows(self, wins: list[Window]) -> None:
         for w in wins:
+            if not self._ref_has_r_e and "r_e" in w.columns:   # the unit logs the set point: add r_e
+                data = w.data.copy()
+                data[:, w.columns.index("speed_ref")] += w["r_e"]
+                w = Window(w.start, w.columns, data)
             with self._lock:
                 self._last_window = w
-            if self._dt is not None:
+            if self._dt is not None and not self._chapter3_off:
                 self._enqueue(w, self._dt)
 
     def _enqueue(self, w: Window, dt: float) -> None:
@@ -295,7 +375,7 @@ class IdentNode(Node):
 
     # -- worker ------------------------------------------------------------------------------------
     def _work(self) -> None:
-        loops: dict[float, object] = {}
+        prof_dt = self.profile.sample_period_s
         while not self._stop.is_set():
             try:
                 self._fit_plant(*self._cobra_queue.get_nowait())
@@ -311,11 +391,15 @@ class IdentNode(Node):
                 break
             w, dt = item
             try:
-                loop = loops.setdefault(dt, _known_loop(dt))
+                if abs(dt - prof_dt) > 1e-6 * prof_dt:
+                    raise IdentificationError(f"stream sample period {dt:g} s differs from the profile's "
+                                              f"sample_period_s {prof_dt:g} s (K(q) is given at it)")
                 with self._lock:
                     base = self._baseline
-                result = self._pool.call(refit, w, dt, loop, self._cfg, base,
+                result = self._pool.call(refit, w, dt, self._loop, self._cfg, base,
                                          float(self.get_parameter("validate_fraction").value))
+            except IdentificationError as exc:
+                result = WindowVerdict(w.start, w.end, Verdict.INVALID, str(exc), None, None, math.nan, 0.0)
             except Exception as exc:  # never let one window kill the node; say why
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
                                        math.nan, 0.0)
@@ -325,7 +409,14 @@ class IdentNode(Node):
         from gt_ident.cobra.family import IdentSettings
 
         log = self.get_logger()
-        bin_ = load_bin(float(np.mean(w["load_fraction"])), float(self.get_parameter("cobra_bin_width").value))
+        load = float(np.mean(w["load_fraction"]))
+        bin_ = self.profile.load_bin(load)
+        if bin_ is None:
+            lo, hi = self.profile.operating_range
+            self._cobra_note = (f"window from sample {w.start}: load {load:.3f} outside the operating range "
+                                f"[{lo:g}, {hi:g}] of the profile; no model")
+            log.warn(self._cobra_note)
+            return
         try:
             settings = IdentSettings(order=int(self.get_parameter("cobra_order").value))
             fields = self._pool.call(identify_plant_fields, w, dt, settings)
@@ -420,7 +511,9 @@ class IdentNode(Node):
         s = self._buf.stats
         st = DiagnosticStatus()
         st.name = f"{self.get_name()}: valve health"
-        if r is None:
+        if self._chapter3_off:
+            st.level, st.message = DiagnosticStatus.WARN, f"no valve monitoring: {self._chapter3_off}"
+        elif r is None:
             st.level = DiagnosticStatus.OK
             st.message = f"collecting: {s.segment_rows}/{self._buf.length} samples in the current window"
         elif r.verdict == Verdict.FAULT:
@@ -439,7 +532,8 @@ class IdentNode(Node):
             "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
-            "outer_loop_commands_missing": self._outer_missing,
+            "outer_loop_commands_missing": self._outer_missing, "unit": self.profile.unit,
+            "chapter3": self._chapter3_off or f"on at {self.profile.sample_period_s:g} s",
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()
@@ -458,7 +552,12 @@ class IdentNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
-    node = IdentNode()
+    try:
+        node = IdentNode()
+    except ProfileError as exc:   # no or a bad unit profile: say which and why, no traceback
+        print(f"gt_ident ident_node: {exc}", file=sys.stderr, flush=True)
+        rclpy.try_shutdown()
+        return 2
     # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
     executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
     executor.add_node(node)

@@ -47,15 +47,23 @@ class WindowVerdict:
 
 
 def window_data(window: Window, dt: float) -> ClosedLoopData:
-    """ClosedLoopData (3.4) of a window: y = N_GP - set point, r = r_e, u = fuel command,
-    u_add = u_e1 + outer-loop fuel (everything added to the C11 output that K(q) does not produce).
+    """ClosedLoopData (3.4) of a window: y = N_GP - set point, r = speed-reference excitation, u = fuel
+    command, u_add = u_e1 + outer-loop fuel (what is added to the C11 output that K(q) does not produce).
 
-    ``speed_ref`` is TurbineSignals.speed_ref_pct, the reference C11 sees *including* r_e, so the
-    set point is speed_ref - r_e and r - y = speed_ref - N_GP is the controller's error."""
-    r_e = window["r_e"]
-    y = window["n_gp"] - (window["speed_ref"] - r_e)
-    u_add = window["u_e1"] + (window["outer_fuel"] if "outer_fuel" in window.columns else 0.0)
-    return ClosedLoopData(r=r_e, y=y, u=window["fuel_demand"], dt=dt, u_add=u_add)
+    ``speed_ref`` is the reference C11 sees *including* r_e (TurbineSignals.speed_ref_pct), so with an
+    ``r_e`` column the set point is speed_ref - r_e. Without one (a unit that logs only the applied
+    reference) the set point is taken constant, the window mean of speed_ref, and r = speed_ref - mean:
+    r - y = speed_ref - N_GP, the controller's error, either way. Columns ``u_e1`` / ``outer_fuel`` are
+    optional (absent = 0)."""
+    ref = window["speed_ref"]
+    cols = window.columns
+    r = window["r_e"] if "r_e" in cols else ref - float(np.mean(ref))
+    y = window["n_gp"] - (ref - r)
+    u_add = np.zeros(ref.size)
+    for name in ("u_e1", "outer_fuel"):
+        if name in cols:
+            u_add = u_add + window[name]
+    return ClosedLoopData(r=r, y=y, u=window["fuel_demand"], dt=dt, u_add=u_add)
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
