@@ -15,6 +15,7 @@ gt_control never import gt_sim); empty is refused with what to set.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -72,3 +73,19 @@ def excitation_logged(profile: UnitProfile, role: str) -> bool:
     """True when ``role`` reaches the live node on the Excitation topic."""
     r = optional_reader(profile, role)
     return r is not None and r.topic == EXCITATION_TOPIC
+
+
+@lru_cache(maxsize=4)
+def _profile_at(path: str) -> UnitProfile:
+    return load_profile(path)
+
+
+def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseline: Any,
+                     validate_fraction: float) -> Any:
+    """`gt_ident.online.refit` with the KnownLoop (K(q), f0, f0') of the profile at ``profile_path``.
+
+    For the node's fit worker process: a profile's f0 / f0' are closures that do not pickle, so the
+    worker reads the profile itself (once per path) instead of receiving the loop."""
+    from gt_ident.online.pipeline import refit
+
+    return refit(window, dt, _profile_at(str(profile_path)).known_loop(), cfg, baseline, validate_fraction)

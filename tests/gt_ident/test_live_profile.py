@@ -85,3 +85,38 @@ def test_window_without_r_e_gives_the_same_valve_model_as_with_it():
     base = make_baseline(fit_hammerstein(ref, loop, cfg).model)
     h = compare(fit_hammerstein(got, loop, cfg).model, base)
     assert h.max_abs < 0.1 * base.tau and not h.contaminated
+
+
+def test_the_fit_worker_refits_by_profile_path_like_in_process(tmp_path):
+    """The node's worker process gets the profile's path, not its (unpicklable) f0 closures, and returns
+    the same verdict and fit as the in-process refit with the profile's KnownLoop."""
+    from gt_ident.live import refit_by_profile
+    from gt_ident.online.pipeline import EXCITATION_COLUMNS, SIGNAL_COLUMNS, refit
+    from gt_ident.online.worker import FitWorker
+    from gt_sim.excitation import ExcitationConfig
+    from gt_sim.simulator import SimConfig, simulate
+
+    p = tmp_path / "sim.yaml"
+    p.write_text(yaml.safe_dump({**BASE, "speed_controller": {"kp": 1.2, "ti_s": 4.0, "tf_s": 0.2},
+                                 "valve_map": {"form": "polynomial", "coefficients": [0.0, 0.3, 0.7886, -1.2747,
+                                                                                      1.1861]},
+                                 "signals": {"speed": {"field": "n_gp_pct"}, "speed_ref": {"field": "speed_ref_pct",
+                                                                                           "includes_excitation": True},
+                                             "fuel_command": {"field": "fuel_demand_pct"}}}))
+    prof = resolve_profile(str(p))
+    rec = simulate(SimConfig(sample_rate_hz=10.0, load_fraction=0.7, excitation=ExcitationConfig(speed_ref=4.0),
+                             seed=11), 2048)
+    cols = {"n_gp": rec.n_gp, "speed_ref": rec.speed_ref + rec.r_e, "fuel_demand": rec.fuel_demand,
+            "load_fraction": rec.load_fraction, "r_e": rec.r_e, "u_e1": rec.u_e1, "outer_fuel": 0 * rec.r_e}
+    names = SIGNAL_COLUMNS + EXCITATION_COLUMNS
+    w = Window(0, names, np.column_stack([cols[c] for c in names]))
+    cfg = prof.hammerstein_config()
+    here = refit(w, 0.1, prof.known_loop(), cfg, None)
+    pool = FitWorker()
+    try:
+        there = pool.call(refit_by_profile, w, 0.1, prof.source, cfg, None, 0.25)
+    finally:
+        pool.close()
+    assert here.fit is not None and there.verdict == here.verdict
+    assert there.fit_pct == pytest.approx(here.fit_pct, abs=1e-9) and there.fit_pct > 90.0
+    np.testing.assert_allclose(there.fit.model.a, here.fit.model.a, atol=1e-12)

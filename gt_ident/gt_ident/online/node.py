@@ -46,7 +46,7 @@ from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, O
 
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
-from gt_ident.live import resolve_profile
+from gt_ident.live import refit_by_profile, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
 from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError
@@ -57,7 +57,6 @@ from gt_ident.online.pipeline import (
     WindowVerdict,
     baseline_from,
     identify_plant_fields,
-    refit,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.windows import Window, WindowBuffer
@@ -133,7 +132,7 @@ class IdentNode(Node):
         self._cfg = replace(cfg0, n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
                             M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
                             max_iter=int(gp("max_iter").value))
-        self._loop = prof.known_loop()
+        prof.known_loop()   # (the fit worker builds its own from the profile file: closures do not pickle)
         self._setup_readers(prof)
         self._buf = WindowBuffer(SIGNAL_COLUMNS, self._exc_columns, int(gp("window_length").value),
                                  int(gp("window_hop").value), max_pending=20000)
@@ -396,7 +395,7 @@ class IdentNode(Node):
                                               f"sample_period_s {prof_dt:g} s (K(q) is given at it)")
                 with self._lock:
                     base = self._baseline
-                result = self._pool.call(refit, w, dt, self._loop, self._cfg, base,
+                result = self._pool.call(refit_by_profile, w, dt, self.profile.source, self._cfg, base,
                                          float(self.get_parameter("validate_fraction").value))
             except IdentificationError as exc:
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, str(exc), None, None, math.nan, 0.0)
