@@ -16,6 +16,7 @@ import numpy as np
 
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, KnownLoop, predict
 from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
+from gt_ident.hammerstein.init import excitation_rank_ok
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, compare, make_baseline
 from gt_ident.online.windows import Window
 
@@ -83,6 +84,50 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         verdict, reason = Verdict.HEALTHY, f"max |dPsi| {health.max_abs:.4f} < tau {health.tau:g}"
     return WindowVerdict(window.start, window.end, verdict, reason, fit, health, fit_pct,
                          time.perf_counter() - t0)
+
+
+def excitation_precheck(window: Window, cfg: HammersteinConfig, validate_fraction: float = 0.25) -> str | None:
+    """Why `refit` cannot identify this window, or None: a screen for a tiny fraction of a fit's cost.
+
+    Archives are mostly steady operation, which no method can identify (3.6.1 needs the i.i.d.
+    excitation r_e / u_e1). The screen applies, to the identification part of the window that
+    `refit` would fit, the same data conditions `fit_hammerstein` checks first (enough samples for
+    the parameters, u inside f0's domain, excitation persistently exciting of order
+    n_a + n_b + 2 n_e + 1), so a window it refuses is one the fit would refuse too; it never
+    builds the regressor or runs the predictor (O(N n_lags^2) against the fit's O(N p) per
+    Levenberg-Marquardt step).
+    """
+    r, u_add, u = window["r_e"], window["u_e1"], window["fuel_demand"]
+    n = r.shape[0]
+    n_val = int(round(validate_fraction * n))
+    n_id = n - n_val if n_val >= 50 else n
+    r, u_add, u = r[:n_id], u_add[:n_id], u[:n_id]
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(u_add)) and np.all(np.isfinite(u))):
+        return "non-finite samples in the window"
+    if not (np.any(r != r[0]) or np.any(u_add != u_add[0])):
+        return "no excitation: r_e and u_e1 constant over the window (steady operation)"
+    na0, nb0 = cfg.n_a + cfg.n_e, cfg.n_b + cfg.n_e
+    n_min = max(200, cfg.min_samples_per_param * (na0 + (nb0 + 1) * cfg.M))
+    if n_id < n_min:
+        return f"record too short: {n_id} samples, need >= {n_min}"
+    if cfg.u_range is not None and (u.min() < cfg.u_range[0] or u.max() > cfg.u_range[1]):
+        return f"u spans [{u.min():.4g}, {u.max():.4g}], outside f0's domain {cfg.u_range}"
+    n_lags = na0 + nb0 + 1
+    if not any(excitation_rank_ok(x, n_lags) for x in (r, u_add, r + u_add)):
+        return f"no excitation: not persistently exciting of order {n_lags}"
+    return None
+
+
+def screened_refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
+                   baseline: ValveBaseline | None, validate_fraction: float = 0.25) -> WindowVerdict:
+    """`refit` behind `excitation_precheck`: a window the screen refuses is INVALID with its reason
+    (``fit`` None, as `refit` would say), without paying for a fit."""
+    t0 = time.perf_counter()
+    why = excitation_precheck(window, cfg, validate_fraction)
+    if why is not None:
+        return WindowVerdict(window.start, window.end, Verdict.INVALID, f"skipped: {why}", None, None,
+                             float("nan"), time.perf_counter() - t0)
+    return refit(window, dt, loop, cfg, baseline, validate_fraction)
 
 
 def baseline_from(result: WindowVerdict, tau: float) -> ValveBaseline:

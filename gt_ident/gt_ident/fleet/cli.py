@@ -1,0 +1,101 @@
+"""``gt-fleet``: fleet analytics on Dask (valve-health trends, archival SSI).
+
+    gt-fleet valve-health FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--window N --hop N]
+    gt-fleet ssi FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--pooled] [--order N --rows N]
+
+Without ``--scheduler`` an embedded LocalCluster sized to the machine runs the job (loopback only).
+The last line printed is one JSON object of figures. Exit codes: 0 done (also when some files failed:
+they are rows with their reason; also on SIGINT/SIGTERM, after saying so), 2 unusable fleet file or
+arguments, 3 the cluster cannot be reached.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from functools import partial
+from pathlib import Path
+from typing import Sequence
+
+from gt_ident.fleet.engine import EngineError, open_client, run, run_serial
+from gt_ident.fleet.spec import FleetSpecError, load_fleet
+from gt_ident.fleet.valve import WindowConfig
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("fleet", help="fleet file (YAML: units with profile, baseline, archive)")
+    p.add_argument("--out", required=True, help="output folder (results per task are kept here for reruns)")
+    p.add_argument("--scheduler", default=None, help="tcp://HOST:PORT of an existing Dask scheduler")
+    p.add_argument("--workers", type=int, default=None, help="embedded cluster size (default: the cores)")
+    p.add_argument("--serial", action="store_true", help="no Dask: a plain loop in this process")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="gt-fleet", description="Fleet analytics on Dask distributed.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    vh = sub.add_parser("valve-health", help="every window of every archive file against the unit's baseline")
+    _common(vh)
+    vh.add_argument("--window", type=int, default=8192, help="window length [samples] (node: window_length)")
+    vh.add_argument("--hop", type=int, default=4096, help="window hop [samples] (node: window_hop)")
+    vh.add_argument("--validate-fraction", type=float, default=0.25)
+    ss = sub.add_parser("ssi", help="chapter-4 segmented SSI: map per file on the workers, reduce here")
+    _common(ss)
+    ss.add_argument("--order", type=int, default=None, help="model order (default: from the singular values)")
+    ss.add_argument("--rows", type=int, default=10, help="block rows of the Hankel matrices")
+    ss.add_argument("--pooled", action="store_true", help="one model over all units (they share a model)")
+    return ap
+
+
+def _valve_health(a: argparse.Namespace, execute) -> dict:
+    from gt_ident.fleet.jobs import valve_health
+    from gt_ident.fleet.report import summary, write_outputs
+
+    spec = load_fleet(a.fleet)
+    res = valve_health(spec, WindowConfig(a.window, a.hop, a.validate_fraction), a.out, execute)
+    made = write_outputs(res, a.out)
+    return {**summary(res), "table": str(made["table"])}
+
+
+def _ssi(a: argparse.Namespace, execute) -> dict:
+    from gt_ident.fleet.ssi import ssi_job
+
+    return ssi_job(load_fleet(a.fleet), a.out, execute, order=a.order, rows=a.rows, pooled=a.pooled)
+
+
+def _stop(signum, frame):
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _stop)
+    job = _valve_health if a.cmd == "valve-health" else _ssi
+    try:
+        if a.cmd == "valve-health":
+            WindowConfig(a.window, a.hop, a.validate_fraction)
+        Path(a.out).mkdir(parents=True, exist_ok=True)
+        if a.serial:
+            figures = job(a, run_serial)
+        else:
+            with open_client(a.scheduler, a.workers) as client:
+                figures = job(a, partial(run, client, progress=not a.no_progress))
+    except (FleetSpecError, ValueError, OSError) as exc:
+        print(f"gt-fleet: {exc}", file=sys.stderr)
+        print(json.dumps({"error": str(exc)}))
+        return 2
+    except EngineError as exc:
+        print(f"gt-fleet: {exc}", file=sys.stderr)
+        print(json.dumps({"error": str(exc)}))
+        return 3
+    except KeyboardInterrupt:
+        print("gt-fleet: interrupted; finished tasks are kept in --out, a rerun continues", file=sys.stderr)
+        print(json.dumps({"interrupted": True}))
+        return 0
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

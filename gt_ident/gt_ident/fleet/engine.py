@@ -1,0 +1,109 @@
+"""The distributed engine: Dask distributed, embedded or an existing cluster (no ROS).
+
+`open_client()` starts an embedded `LocalCluster` sized to the machine (one single-threaded worker
+process per core, BLAS single-threaded, listening on 127.0.0.1 only, no dashboard) unless a scheduler
+address ``tcp://HOST:PORT`` is given, in which case the same job runs on that cluster (dask scheduler /
+dask worker, dask-jobqueue, Kubernetes: anything with a shared filesystem). `run` submits plain function
+calls and gathers them with a progress bar; a worker that dies mid-task is handled by Dask (its tasks
+are rescheduled on the others), a task that still fails is returned as its exception, so one bad task
+never ends the job.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import re
+import sys
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator, Sequence
+
+ADDRESS = re.compile(r"^(tcp|tls)://[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
+
+
+class EngineError(RuntimeError):
+    """The cluster cannot be reached or started."""
+
+
+@dataclass(frozen=True)
+class Call:
+    """One task: ``fn(*args, **kwargs)``; ``name`` shows in the scheduler and the progress bar."""
+
+    name: str
+    fn: Callable[..., Any]
+    args: tuple = ()
+    kwargs: dict | None = None
+
+
+def machine_workers() -> int:
+    """Cores this process may use (the affinity mask, not the host's count)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:
+        return max(1, os.cpu_count() or 1)
+
+
+@contextmanager
+def open_client(scheduler: str | None = None, workers: int | None = None,
+                timeout_s: float = 30.0) -> Iterator[Any]:
+    """A `distributed.Client` on the given scheduler or on an embedded LocalCluster."""
+    from distributed import Client, LocalCluster
+
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")      # inherited by the worker processes
+    if scheduler:
+        if not ADDRESS.match(scheduler):
+            raise EngineError(f"scheduler address must look like tcp://HOST:PORT, got {scheduler!r}")
+        try:
+            client = Client(scheduler, timeout=f"{timeout_s}s")
+        except (OSError, TimeoutError) as exc:
+            raise EngineError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from exc
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or machine_workers()
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None, silence_logs=logging.ERROR)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()
+
+
+def run(client: Any, calls: Sequence[Call], progress: bool = True) -> dict[str, Any]:
+    """Submit every call, gather with a progress bar (stderr); ``name -> result or the exception``."""
+    from distributed import as_completed
+    from tqdm import tqdm
+
+    tag = uuid.uuid4().hex[:8]
+    futs = {}
+    for c in calls:
+        futs[client.submit(c.fn, *c.args, key=f"{c.name}-{tag}", pure=False, **(c.kwargs or {}))] = c.name
+    out: dict[str, Any] = {}
+    bar = tqdm(total=len(futs), desc="gt-fleet", unit="task", file=sys.stderr, disable=not progress)
+    for fut in as_completed(list(futs)):
+        name = futs[fut]
+        try:
+            out[name] = fut.result()
+        except Exception as exc:  # a task that raised or was lost too often: the caller reports it
+            out[name] = exc
+        bar.update(1)
+        fut.release()
+    bar.close()
+    return out
+
+
+
+def run_serial(calls: Sequence[Call]) -> dict[str, Any]:
+    """The same calls in a plain loop in this process (the no-Dask reference of the benchmark)."""
+    out: dict[str, Any] = {}
+    for c in calls:
+        try:
+            out[c.name] = c.fn(*c.args, **(c.kwargs or {}))
+        except Exception as exc:  # same contract as `run`
+            out[c.name] = exc
+    return out

@@ -1,0 +1,90 @@
+"""Fleet jobs as task lists: the client plans, the workers read and fit (no ROS).
+
+`valve_health(spec, win, out, execute)` runs two rounds of tasks -- one baseline per unit, then one
+task per archive file with its unit's baseline -- through ``execute`` (``engine.run`` on a Dask client,
+or ``engine.run_serial``), and returns the window table sorted by unit, source and window start. The
+client only reads the small profile files; the archive is read by the workers.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from gt_ident.fleet.engine import Call
+from gt_ident.fleet.spec import FleetSpec, UnitEntry
+from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
+from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
+                                  row_schema)
+
+Execute = Callable[[Sequence[Call]], dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class ValveHealthRun:
+    """The result table (pyarrow), the baselines per unit, notes (unusable profiles, empty globs), time."""
+
+    table: Any
+    baselines: dict[str, BaselineResult]
+    notes: tuple[str, ...]
+    seconds: float
+
+
+def label(spec: FleetSpec, path: Path) -> str:
+    """A file's name in the table: relative to the fleet folder when inside it (same on every host)."""
+    root = spec.path.resolve().parent
+    try:
+        return str(path.resolve().relative_to(root))
+    except ValueError:
+        return str(path)
+
+
+def _units(spec: FleetSpec) -> tuple[dict[str, FleetUnit], dict[str, str]]:
+    ok, bad = {}, {}
+    for e in spec.units:
+        try:
+            ok[e.unit] = load_unit(e.profile, e.unit)
+        except ProfileError as exc:
+            bad[e.unit] = str(exc)
+    return ok, bad
+
+
+def _failed_result(entry: UnitEntry, res: object) -> BaselineResult:
+    if isinstance(res, BaselineResult):
+        return res
+    return BaselineResult(entry.unit, None, f"baseline task failed: {res!r}", "none")
+
+
+def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: Execute) -> ValveHealthRun:
+    """See module docstring."""
+    import pyarrow as pa
+
+    t0 = time.perf_counter()
+    out = str(out)
+    units, bad = _units(spec)
+    notes = [f"{u}: profile unusable: {why}" for u, why in bad.items()]
+    notes += [n for e in spec.units for n in e.notes]
+    base_calls = [Call(f"baseline-{e.unit}", baseline_task, (str(e.baseline), units[e.unit], win, out))
+                  for e in spec.units if e.unit in units]
+    got = execute(base_calls)
+    bases = {e.unit: _failed_result(e, got.get(f"baseline-{e.unit}")) for e in spec.units if e.unit in units}
+    calls, rows = [], []
+    for e in spec.units:
+        for j, p in enumerate(e.archive):
+            name = label(spec, p)
+            if e.unit not in units:
+                rows.append(failed_row(e.unit, name, f"profile unusable: {bad[e.unit]}"))
+                continue
+            calls.append(Call(f"valve-{e.unit}-{j}", archive_task, (str(p), units[e.unit], bases[e.unit], win, out),
+                              {"label": name}))
+    done = execute(calls)
+    for c in calls:
+        res = done.get(c.name)
+        if isinstance(res, list):
+            rows += res
+        else:
+            rows.append(failed_row(c.args[1].name, c.kwargs["label"], f"task failed: {res!r}"))
+    rows.sort(key=lambda r: (r["unit"], r["source"], -1 if r["window_start"] is None else r["window_start"]))
+    table = pa.Table.from_pylist(rows, schema=row_schema())
+    return ValveHealthRun(table, bases, tuple(notes), time.perf_counter() - t0)

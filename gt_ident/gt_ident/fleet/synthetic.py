@@ -1,0 +1,147 @@
+"""Synthetic fleet for tests and benchmarks: gt_sim units, months of archive files, a fleet file.
+
+A test/bench tool, not node code: it imports gt_sim (lazily, like ``cobra.experiment``). Each unit gets a
+unit profile (gt_sim's K(q) = C11 and its valve map f0 as a table), a healthy baseline record (one
+chapter-3 experiment, i.i.d. r_e ~ U[-4, 4] %, 3.6.1) and one Parquet file per month holding a stretch of
+steady operation (no excitation: nothing to identify) and, after a gap in the sample index, one
+chapter-3 experiment. Contaminated units carry the sulphur deposits of (3.38), their scale growing
+linearly from 0 in the first month to ``max_scale`` in the last; healthy units stay clean.
+
+``python -m gt_ident.fleet.synthetic OUT [--units N --contaminated K --months M]`` writes one.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from gt_ident.fleet.unit import ROLES
+
+MONTH_S = 30.0 * 86400.0
+
+
+@dataclass(frozen=True)
+class SyntheticUnit:
+    """What was generated for one unit (the truth a test compares with)."""
+
+    name: str
+    seed: int
+    load_fraction: float
+    scales: tuple[float, ...]          # contamination scale of (3.38) per month (0 = clean)
+
+    @property
+    def contaminated(self) -> bool:
+        return max(self.scales) > 0.0
+
+
+@dataclass(frozen=True)
+class SyntheticFleet:
+    fleet_file: Path
+    units: tuple[SyntheticUnit, ...]
+    months: int
+    steady_samples: int
+    experiment_samples: int
+
+
+def _profile_doc(name: str, dt: float, td: int) -> dict:
+    from gt_sim.controllers import c11
+    from gt_sim.valve import f0
+
+    k = c11(dt)
+    u = np.linspace(0.0, 100.0, 201)
+    cols = {r: r for r in ROLES}
+    cols.update(sample_index="k", time="t")
+    return {"unit": name, "sample_period_s": dt,
+            "speed_controller": {"num": np.asarray(k.num[0][0], float).tolist(),
+                                 "den": np.asarray(k.den[0][0], float).tolist()},
+            "valve_map": {"u_pct": u.tolist(), "w": np.asarray(f0(u), float).tolist()},
+            "signals": cols, "hammerstein": {"td": td}, "tau": 0.02}
+
+
+def _record(load: float, seed: int, scale: float, n: int, excited: bool):
+    from gt_sim.excitation import CHAPTER3, EXCITATION_OFF
+    from gt_sim.simulator import SimConfig, simulate
+    from gt_sim.valve import Contamination
+
+    cont = Contamination(scale=scale) if scale > 0 else None
+    cfg = SimConfig(sample_rate_hz=10.0, load_fraction=load, seed=seed, contamination=cont,
+                    excitation=CHAPTER3 if excited else EXCITATION_OFF)
+    return simulate(cfg, n)
+
+
+def _write_parquet(path: Path, parts: Sequence[tuple[object, int]], t0: float) -> None:
+    """Records at sample-index offsets into one Parquet file (k: sample index, t: UNIX time)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    cols: dict[str, list[np.ndarray]] = {c: [] for c in ROLES + ("k", "t")}
+    for rec, k0 in parts:
+        k = np.arange(len(rec), dtype=np.int64) + k0
+        cols["k"].append(k)
+        cols["t"].append(t0 + k * rec.dt)
+        for c in ROLES:
+            cols[c].append(np.asarray(getattr(rec, c), dtype=float))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    pq.write_table(pa.table({c: np.concatenate(v) for c, v in cols.items()}), path)
+
+
+def write_synthetic_fleet(out: str | Path, units: int = 4, contaminated: int = 2, months: int = 3,
+                          steady_samples: int = 8192, experiment_samples: int = 8192, max_scale: float = 1.2,
+                          start: str = "2026-01-01", seed: int = 0) -> SyntheticFleet:
+    """Write profiles, baselines, monthly archives and ``fleet.yaml`` under ``out`` (see module docstring)."""
+    if not (1 <= units and 0 <= contaminated <= units and months >= 1):
+        raise ValueError("need units >= 1, 0 <= contaminated <= units, months >= 1")
+    root = Path(out)
+    t_start = datetime.fromisoformat(start).replace(tzinfo=timezone.utc).timestamp()
+    made, entries = [], []
+    for i in range(units):
+        name = f"unit-{chr(ord('a') + i)}" if i < 26 else f"unit-{i:03d}"
+        bad = i >= units - contaminated
+        scales = tuple((max_scale * m / max(months - 1, 1)) if bad else 0.0 for m in range(months))
+        unit = SyntheticUnit(name, seed * 1000 + 17 * i + 1, round(0.65 + 0.1 * (i % 3) / 2, 3), scales)
+        base = _record(unit.load_fraction, unit.seed, 0.0, experiment_samples, excited=True)
+        (root / "profiles").mkdir(parents=True, exist_ok=True)
+        (root / "profiles" / f"{name}.yaml").write_text(
+            yaml.safe_dump(_profile_doc(name, base.dt, int(base.input_delay_samples)), sort_keys=False))
+        _write_parquet(root / "data" / name / "healthy.parquet", [(base, 0)], t_start - 7 * 86400.0)
+        for m, sc in enumerate(scales):
+            steady = _record(unit.load_fraction, unit.seed + 100 + m, sc, steady_samples, excited=False)
+            exp = _record(unit.load_fraction, unit.seed + 200 + m, sc, experiment_samples, excited=True)
+            _write_parquet(root / "data" / name / f"{m + 1:02d}.parquet",
+                           [(steady, 0), (exp, steady_samples + 600)], t_start + m * MONTH_S)
+        made.append(unit)
+        entries.append({"unit": name, "profile": f"profiles/{name}.yaml",
+                        "baseline": f"data/{name}/healthy.parquet", "archive": [f"data/{name}/[0-9]*.parquet"]})
+    fleet_file = root / "fleet.yaml"
+    fleet_file.write_text(yaml.safe_dump({"units": entries}, sort_keys=False))
+    (root / "truth.json").write_text(json.dumps([u.__dict__ for u in made]))
+    return SyntheticFleet(fleet_file, tuple(made), months, steady_samples, experiment_samples)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m gt_ident.fleet.synthetic", description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--units", type=int, default=4)
+    ap.add_argument("--contaminated", type=int, default=2)
+    ap.add_argument("--months", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args(argv)
+    try:
+        fl = write_synthetic_fleet(a.out, a.units, a.contaminated, a.months, seed=a.seed)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"fleet_file": str(fl.fleet_file), "units": len(fl.units),
+                      "contaminated": [u.name for u in fl.units if u.contaminated]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,162 @@
+"""Fleet valve-health tasks (chapter 3 trended over time): one task per data file, on a Dask worker.
+
+Every window of a file goes through ``gt_ident.online.pipeline.screened_refit`` -- the one-window pipeline
+of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4). A
+task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window;
+its rows are also written atomically under its key (`gt_ident.fleet.store`), so a rerun (or a retry
+after a worker died) reuses them. A file that cannot be read is one ``failed`` row with the reason.
+No ROS, no Dask here: the functions are plain and the engine (`gt_ident.fleet.engine`) maps them.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gt_ident.fleet.source import SourceError, content_hash, iter_windows
+from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
+from gt_ident.fleet.unit import FleetUnit
+from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.online.pipeline import WindowVerdict, baseline_from, screened_refit
+
+FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class WindowConfig:
+    """How windows are cut and validated (the node's ``window_length`` / ``window_hop`` /
+    ``validate_fraction``)."""
+
+    length: int = 8192
+    hop: int = 4096
+    validate_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.length < 2 or self.hop < 1 or not 0.0 <= self.validate_fraction < 1.0:
+            raise ValueError(f"window length >= 2, hop >= 1, 0 <= validate_fraction < 1; got {self}")
+
+
+@dataclass(frozen=True)
+class BaselineResult:
+    """The unit's healthy baseline (None if none could be made) and where it came from / why not."""
+
+    unit: str
+    baseline: ValveBaseline | None
+    note: str
+    key: str
+
+
+def row_schema():
+    import pyarrow as pa
+
+    ts = pa.timestamp("ms", tz="UTC")
+    return pa.schema([("unit", pa.string()), ("source", pa.string()), ("content_hash", pa.string()),
+                      ("window_start", pa.int64()), ("window_end", pa.int64()), ("start_time", ts),
+                      ("end_time", ts), ("verdict", pa.string()), ("reason", pa.string()),
+                      ("max_abs_dpsi", pa.float64()), ("argmax_w", pa.float64()), ("argmax_u", pa.float64()),
+                      ("band", pa.float64()), ("tau", pa.float64()), ("fit_pct", pa.float64()),
+                      ("converged", pa.bool_()), ("skipped", pa.bool_()), ("seconds", pa.float64())])
+
+
+def _ms(t: float | None) -> int | None:
+    return None if t is None or not math.isfinite(t) else int(round(t * 1000.0))
+
+
+def _health_fields(r: WindowVerdict) -> dict:
+    h = r.health
+    if h is None:
+        return {"max_abs_dpsi": None, "argmax_w": None, "argmax_u": None, "band": None, "tau": None}
+    band = None
+    b = np.asarray(getattr(h, "band", []), dtype=float)     # confidence band (valve-health #12), per cell
+    if b.size == np.asarray(h.delta_psi).size and b.size:
+        band = float(b[int(np.argmax(np.abs(h.delta_psi)))])
+    au = getattr(h, "argmax_u", None)
+    return {"max_abs_dpsi": float(h.max_abs), "argmax_w": float(h.argmax_v),
+            "argmax_u": None if au is None else float(au), "band": band, "tau": float(h.tau)}
+
+
+def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float, t1: float) -> dict:
+    """The table row of one window verdict."""
+    return {"unit": unit, "source": source, "content_hash": digest, "window_start": int(r.start),
+            "window_end": int(r.end), "start_time": _ms(t0), "end_time": _ms(t1), "verdict": r.verdict.value,
+            "reason": r.reason, **_health_fields(r), "fit_pct": None if math.isnan(r.fit_pct) else float(r.fit_pct),
+            "converged": None if r.fit is None else bool(r.fit.converged),
+            "skipped": r.fit is None and r.reason.startswith("skipped:"), "seconds": float(r.seconds)}
+
+
+def failed_row(unit: str, source: str, reason: str, digest: str = "", seconds: float = 0.0) -> dict:
+    empty = {k: None for k in ("window_start", "window_end", "start_time", "end_time", "max_abs_dpsi", "argmax_w",
+                               "argmax_u", "band", "tau", "fit_pct", "converged")}
+    return {"unit": unit, "source": source, "content_hash": digest, **empty, "verdict": FAILED,
+            "reason": reason, "skipped": False, "seconds": float(seconds)}
+
+
+def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
+    return {"unit": unit.config_doc(), "window": win.__dict__, "baseline": baseline_key}
+
+
+def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: WindowConfig,
+              digest: str = "", label: str | None = None) -> list[dict]:
+    """Every window of one file through the live node's pipeline (no caching)."""
+    loop = unit.known_loop()
+    rows = []
+    for tw in iter_windows(path, unit, win.length, win.hop):
+        r = screened_refit(tw.window, unit.dt, loop, unit.hammerstein, baseline, win.validate_fraction)
+        rows.append(window_row(unit.name, label or str(path), digest, r, tw.t_start, tw.t_end))
+    if not rows:
+        raise SourceError(f"{Path(path).name}: no window of {win.length} gap-free finite samples")
+    return rows
+
+
+def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowConfig, out: str,
+                 label: str | None = None) -> list[dict]:
+    """Rows of one archive file; reuses the finished result with the same key. Never raises for a bad
+    file: that is a ``failed`` row with the reason."""
+    t0 = time.perf_counter()
+    label = label or str(path)
+    try:
+        digest = content_hash(path)
+        key = task_key("valve-health", digest, _task_config(unit, win, base.key))
+        where = task_path(out, key)
+        cached = load_rows(where, row_schema())
+        if cached is not None:
+            return [dict(r, source=label) for r in cached]
+        rows = file_rows(path, unit, base.baseline, win, digest, label)
+        save_rows(where, rows, row_schema())
+        return rows
+    except (SourceError, IdentificationError, OSError, ValueError, MemoryError) as exc:
+        return [failed_row(unit.name, label, f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)]
+
+
+def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> BaselineResult:
+    """The unit's healthy baseline from the first valid window of its baseline file (as the node's
+    ``auto_baseline``); saved as ``DIR/baselines/<unit>.json``. Never raises for bad data."""
+    try:
+        digest = content_hash(path)
+        key = task_key("baseline", digest, _task_config(unit, win, ""))
+        where = Path(out) / "baselines" / f"{unit.name}-{key}.json"
+        if where.is_file():
+            try:
+                return BaselineResult(unit.name, ValveBaseline.load(where), f"reused {where.name}", key)
+            except IdentificationError:
+                pass
+        loop = unit.known_loop()
+        reasons = []
+        for tw in iter_windows(path, unit, win.length, win.hop):
+            r = screened_refit(tw.window, unit.dt, loop, unit.hammerstein, None, win.validate_fraction)
+            if r.fit is not None:
+                base = baseline_from(r, unit.tau)
+                write_atomic(where, base.save)
+                return BaselineResult(unit.name, base, f"window {r.start}..{r.end} of {Path(path).name} "
+                                      f"(fit {r.fit_pct:.1f} %)", key)
+            reasons.append(f"{r.start}..{r.end}: {r.reason}")
+        why = "; ".join(reasons[:3]) or "no window"
+        return BaselineResult(unit.name, None, f"no valid window in {Path(path).name}: {why}", key)
+    except (SourceError, IdentificationError, OSError, ValueError, MemoryError) as exc:
+        return BaselineResult(unit.name, None, f"baseline {Path(path).name} unusable: {type(exc).__name__}: {exc}",
+                              "none")
+

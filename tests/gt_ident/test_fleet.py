@@ -1,0 +1,303 @@
+"""gt_ident.fleet without a cluster: windows, the excitation screen, the valve-health job (serial), reruns,
+bad input. The Dask runs (scheduler + workers as processes, kill -9) are in tests/integration/test_fleet_dask.py."""
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pcsv
+import pyarrow.parquet as pq
+import pytest
+import yaml
+
+from gt_ident.fleet.engine import run_serial
+from gt_ident.fleet.jobs import valve_health
+from gt_ident.fleet.report import summary, write_outputs
+from gt_ident.fleet.source import SourceError, _Windower, iter_windows
+from gt_ident.fleet.spec import FleetSpecError, load_fleet
+from gt_ident.fleet.synthetic import write_synthetic_fleet
+from gt_ident.fleet.unit import ProfileError, load_unit
+from gt_ident.fleet.valve import WindowConfig
+from gt_ident.hammerstein.fit import fit_hammerstein
+from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.online.pipeline import (EXCITATION_COLUMNS, SIGNAL_COLUMNS, Verdict, excitation_precheck, refit,
+                                      screened_refit, window_data)
+from gt_ident.online.windows import Window, WindowBuffer, cut_windows
+
+WIN = WindowConfig(8192, 4096)
+
+
+@pytest.fixture(scope="module")
+def fleet(tmp_path_factory):
+    """3 units (unit-c contaminated, scale 0 -> 1.2 over 2 months), 2 monthly files each."""
+    return write_synthetic_fleet(tmp_path_factory.mktemp("fleet"), units=3, contaminated=1, months=2)
+
+
+@pytest.fixture(scope="module")
+def first_run(fleet, tmp_path_factory):
+    out = tmp_path_factory.mktemp("out")
+    res = valve_health(load_fleet(fleet.fleet_file), WIN, out, run_serial)
+    return res, out
+
+
+# -- windows ---------------------------------------------------------------------------------------
+def _buffer_windows(idx, x, length, hop):
+    buf = WindowBuffer(["a"], ["b", "c"], length, hop, max_pending=10**6)
+    out = []
+    for k, r in zip(idx, x):
+        out += buf.add_primary(int(k), [r[0]]) + buf.add_secondary(int(k), [r[1], r[2]])
+    return out
+
+
+def test_cut_windows_and_streaming_windower_equal_the_live_buffer():
+    rng = np.random.default_rng(7)
+    for _ in range(150):
+        n = int(rng.integers(5, 400))
+        idx = np.cumsum(rng.choice([1] * 12 + [2, 5, -3], size=n)) + 1000
+        x = rng.normal(size=(n, 3))
+        x[:, 2] = np.arange(n) * 0.1
+        x[rng.random(n) < 0.02, int(rng.integers(0, 2))] = np.nan
+        length, hop = int(rng.integers(2, 40)), int(rng.integers(1, 20))
+        live = _buffer_windows(idx, x, length, hop)
+        batch = cut_windows(idx, x, ("a", "b", "c"), length, hop)
+        win = _Windower(3, length, hop, 0.1)
+        streamed, i = [], 0
+        while i < n:
+            b = int(rng.integers(1, 60))
+            streamed += win.feed(idx[i:i + b].astype(float), x[i:i + b])
+            i += b
+        assert [w.start for w in live] == [w.start for w in batch] == [s for s, _ in streamed]
+        for a, b, (_, c) in zip(live, batch, streamed):
+            assert np.array_equal(a.data, b.data) and np.array_equal(a.data, c)
+
+
+def test_windows_of_a_file_do_not_depend_on_the_read_batch_size(fleet):
+    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
+    path = fleet.fleet_file.parent / "data/unit-a/01.parquet"
+    whole = list(iter_windows(path, unit, 3000, 1700))
+    small = list(iter_windows(path, unit, 3000, 1700, batch_rows=777))
+    t = pq.read_table(path)
+    ref = cut_windows(t["k"].to_numpy(), np.column_stack([t[c].to_numpy() for c in SIGNAL_COLUMNS + EXCITATION_COLUMNS]),
+                      SIGNAL_COLUMNS + EXCITATION_COLUMNS, 3000, 1700)
+    assert [w.window.start for w in whole] == [w.window.start for w in small] == [w.start for w in ref]
+    assert all(np.array_equal(a.window.data, b.data) for a, b in zip(small, ref))
+    # the time stamps are those of the first and last row
+    tt = dict(zip(t["k"].to_pylist(), t["t"].to_pylist()))
+    assert all(w.t_start == tt[w.window.start] and w.t_end == tt[w.window.end] for w in small)
+
+
+# -- excitation screen -----------------------------------------------------------------------------
+def _window(fleet, excited: bool) -> Window:
+    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
+    wins = list(iter_windows(fleet.fleet_file.parent / "data/unit-a/01.parquet", unit, 8192, 4096))
+    return wins[1 if excited else 0].window
+
+
+def _with(w: Window, **cols) -> Window:
+    d = w.data.copy()
+    for name, v in cols.items():
+        d[:, w.columns.index(name)] = v
+    return Window(w.start, w.columns, d)
+
+
+def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fleet):
+    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
+    cfg, loop = unit.hammerstein, unit.known_loop()
+    good = _window(fleet, excited=True)
+    n = good.data.shape[0]
+    t = np.arange(n)
+    bad = {"steady": _window(fleet, excited=False),
+           "constant r_e": _with(good, r_e=2.0, u_e1=0.0),
+           "sinusoid": _with(good, r_e=4.0 * np.sin(0.3 * t), u_e1=0.0),      # PE of order 2 only
+           "short": Window(good.start, good.columns, good.data[:400]),
+           "u outside f0": _with(good, fuel_demand=good["fuel_demand"] + 60.0)}
+    assert excitation_precheck(good, cfg) is None
+    for name, w in bad.items():
+        why = excitation_precheck(w, cfg)
+        assert why is not None, name
+        ident = window_data(w, unit.dt).split(int(round(0.75 * w.data.shape[0])))[0]
+        with pytest.raises(IdentificationError):     # the fit refuses it too: nothing identifiable is lost
+            fit_hammerstein(ident, loop, cfg)
+        r = screened_refit(w, unit.dt, loop, cfg, None)
+        assert r.verdict is Verdict.INVALID and r.reason.startswith("skipped:") and r.fit is None
+        assert refit(w, unit.dt, loop, cfg, None).verdict is Verdict.INVALID     # same verdict as the live node
+    steady = bad["steady"]
+    t0 = time.perf_counter()
+    for _ in range(20):
+        excitation_precheck(steady, cfg)
+    t_skip = (time.perf_counter() - t0) / 20
+    t0 = time.perf_counter()
+    refit(good, unit.dt, loop, cfg, None)
+    t_fit = time.perf_counter() - t0
+    assert t_skip < 0.02 * t_fit, (t_skip, t_fit)
+
+
+# -- the valve-health job --------------------------------------------------------------------------
+def test_contaminated_unit_flagged_healthy_units_not(fleet, first_run):
+    res, out = first_run
+    rows = res.table.to_pylist()
+    truth = {u.name: u for u in fleet.units}
+    assert {r["unit"] for r in rows} == set(truth)
+    per_file = {}
+    for r in rows:
+        per_file.setdefault((r["unit"], r["source"]), []).append(r)
+    for (unit, source), rs in per_file.items():
+        month = int(Path(source).stem) - 1
+        assert [r["skipped"] for r in rs] == [True, False]          # steady stretch, then the experiment
+        exp = rs[1]
+        scale = truth[unit].scales[month]
+        assert exp["verdict"] == (Verdict.FAULT.value if scale > 0.5 else Verdict.HEALTHY.value), (unit, source, exp)
+    s = summary(res)
+    assert s["units_flagged"] == [u.name for u in fleet.units if u.contaminated]
+    assert s["failed"] == 0 and s["windows"] == len(rows) == 3 * 2 * 2
+    made = write_outputs(res, out)
+    assert pq.read_table(made["table"]).equals(res.table)
+    assert "unit-c" in made["summary"].read_text() and made["trend-unit-c"].stat().st_size > 10_000
+
+
+def test_fleet_verdicts_identical_to_the_live_node_path(fleet, first_run):
+    """The rows of one file equal WindowBuffer (fed row by row, as the node does) + refit."""
+    res, _ = first_run
+    root = fleet.fleet_file.parent
+    unit = load_unit(root / "profiles/unit-c.yaml")
+    from gt_ident.online.pipeline import baseline_from
+
+    base_win = next(iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)).window
+    base = baseline_from(refit(base_win, unit.dt, unit.known_loop(), unit.hammerstein, None), unit.tau)
+    t = pq.read_table(root / "data/unit-c/02.parquet")
+    buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, 8192, 4096)
+    live = []
+    for row in t.to_pylist():
+        live += buf.add_secondary(row["k"], [row[c] for c in EXCITATION_COLUMNS])
+        live += buf.add_primary(row["k"], [row[c] for c in SIGNAL_COLUMNS])
+    mine = [r for r in res.table.to_pylist() if r["source"] == "data/unit-c/02.parquet"]
+    assert [w.start for w in live] == [r["window_start"] for r in mine]
+    for w, r in zip(live, mine):
+        v = refit(w, unit.dt, unit.known_loop(), unit.hammerstein, base)
+        assert v.verdict.value == r["verdict"]
+        if v.health is not None:
+            assert v.health.max_abs == r["max_abs_dpsi"] and v.fit_pct == r["fit_pct"]
+
+
+def test_profile_valve_table_reproduces_gt_sims_analytic_map(fleet, first_run):
+    """Independent check of the profile path: gt_sim's own f0/f0' and C11 give the same verdicts."""
+    from gt_sim import controllers, valve
+
+    from gt_ident.hammerstein.model import known_loop_from_tf
+    from gt_ident.online.pipeline import baseline_from
+
+    res, _ = first_run
+    root = fleet.fleet_file.parent
+    unit = load_unit(root / "profiles/unit-c.yaml")
+    loop = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
+    base_win = next(iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)).window
+    base = baseline_from(refit(base_win, 0.1, loop, unit.hammerstein, None), unit.tau)
+    w = list(iter_windows(root / "data/unit-c/02.parquet", unit, 8192, 4096))[1].window
+    v = refit(w, 0.1, loop, unit.hammerstein, base)
+    row = [r for r in res.table.to_pylist() if r["source"] == "data/unit-c/02.parquet"][1]
+    assert v.verdict.value == row["verdict"] == "fault"
+    assert v.health.max_abs == pytest.approx(row["max_abs_dpsi"], rel=0.05)
+
+
+def test_rerun_skips_finished_work_and_a_changed_config_recomputes(fleet, first_run):
+    res, out = first_run
+    spec = load_fleet(fleet.fleet_file)
+    n_tasks = len(list((out / "tasks").glob("*.parquet")))
+    assert n_tasks == 6
+    t0 = time.perf_counter()
+    again = valve_health(spec, WIN, out, run_serial)
+    assert time.perf_counter() - t0 < 0.5 * res.seconds
+    assert again.table.equals(res.table)             # the cached rows, timings included
+    assert len(list((out / "tasks").glob("*.parquet"))) == n_tasks
+    other = valve_health(spec, WindowConfig(8192, 4096, validate_fraction=0.3), out, run_serial)
+    assert len(list((out / "tasks").glob("*.parquet"))) == 2 * n_tasks
+    changed = [a["fit_pct"] != b["fit_pct"] for a, b in zip(res.table.to_pylist(), other.table.to_pylist())
+               if a["fit_pct"] is not None]
+    assert any(changed)
+
+
+# -- bad input -------------------------------------------------------------------------------------
+def _bad_fleet(fleet, tmp_path) -> Path:
+    root = fleet.fleet_file.parent
+    good = pq.read_table(root / "data/unit-a/01.parquet")
+    d = tmp_path / "bad"
+    d.mkdir()
+    raw = (root / "data/unit-a/01.parquet").read_bytes()
+    (d / "truncated.parquet").write_bytes(raw[: len(raw) // 2])
+    (d / "garbage.parquet").write_bytes(b"PAR1" + bytes(range(256)) * 40)
+    pq.write_table(good.drop(["r_e"]), d / "no_column.parquet")
+    slow = good.set_column(good.schema.get_field_index("t"), "t", pa.array(good["t"].to_numpy() * 10.0))
+    pq.write_table(slow, d / "one_hz.parquet")
+    nan = good.set_column(good.schema.get_field_index("n_gp"), "n_gp", pa.array(np.full(good.num_rows, np.nan)))
+    pq.write_table(nan, d / "all_nan.parquet")
+    (d / "bad.csv").write_text("k,t,n_gp\n1,2,abc\n")
+    pcsv.write_csv(good, d / "good.csv")
+    doc = yaml.safe_load(fleet.fleet_file.read_text())
+    u = doc["units"][0]
+    u["archive"] = [str(p) for p in sorted(d.iterdir())] + [str(d / "missing.parquet"), "data/nothing-*.parquet"]
+    doc["units"] = [u]
+    f = root / "bad_fleet.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    return f
+
+
+def test_bad_files_are_failed_rows_with_their_reason(fleet, tmp_path):
+    spec = load_fleet(_bad_fleet(fleet, tmp_path))
+    assert any("matches no data file" in n for n in spec.units[0].notes)
+    res = valve_health(spec, WIN, tmp_path / "out", run_serial)
+    rows = res.table.to_pylist()
+    failed = {Path(r["source"]).name: r["reason"] for r in rows if r["verdict"] == "failed"}
+    assert set(failed) == {"truncated.parquet", "garbage.parquet", "no_column.parquet", "one_hz.parquet",
+                           "all_nan.parquet", "bad.csv", "missing.parquet"}
+    assert "r_e" in failed["no_column.parquet"]
+    assert "profile says 0.1" in failed["one_hz.parquet"]
+    assert "no window" in failed["all_nan.parquet"]
+    # the good CSV copy of a Parquet file gives the Parquet file's verdicts
+    csv_rows = [r for r in rows if r["source"].endswith("good.csv")]
+    ref = valve_health(load_fleet(fleet.fleet_file), WIN, tmp_path / "out2", run_serial).table.to_pylist()
+    ref = [r for r in ref if r["source"] == "data/unit-a/01.parquet"]
+    assert [(r["verdict"], r["max_abs_dpsi"]) for r in csv_rows] == [(r["verdict"], r["max_abs_dpsi"]) for r in ref]
+    assert json.loads(json.dumps(summary(res)))["failed"] == 7
+
+
+def test_fleet_file_and_profile_errors(fleet, tmp_path):
+    root = fleet.fleet_file.parent
+    cases = {"units: 3": "non-empty list", "units: []": "non-empty list", "[: bad": "cannot read",
+             "units: [{unit: a, profile: ../p.yaml, baseline: b.parquet}]": "climbs out",
+             "units: [{unit: a/b, profile: p.yaml, baseline: b.parquet}]": "plain name",
+             "units: [{unit: a, profile: p.yaml, baseline: b}, {unit: a, profile: p.yaml, baseline: b}]": "unique"}
+    for text, why in cases.items():
+        f = root / "case.yaml"
+        f.write_text(text)
+        with pytest.raises(FleetSpecError, match=why):
+            load_fleet(f)
+    prof = yaml.safe_load((root / "profiles/unit-a.yaml").read_text())
+    bad = [({"valve_map": {"u_pct": [0, 1, 2, 3], "w": [0, 2, 1, 3]}}, "strictly increasing"),
+           ({"sample_period_s": float("nan")}, "sample_period_s"), ({"signals": {"n_gp": "n_gp"}}, "no column"),
+           ({"hammerstein": {"n_q": 3}}, "only"), ({"speed_controller": {"num": [1, 2, 3], "den": [1]}}, "proper"),
+           ({"tau": -1}, "tau")]
+    for change, why in bad:
+        p = tmp_path / "p.yaml"
+        p.write_text(yaml.safe_dump({**prof, **change}))
+        with pytest.raises(ProfileError, match=why):
+            load_unit(p)
+    with pytest.raises(SourceError, match="unknown data format"):
+        list(iter_windows(root / "fleet.yaml", load_unit(root / "profiles/unit-a.yaml"), 100, 100))
+
+
+def test_unusable_profile_fails_that_units_files_only(fleet, tmp_path):
+    doc = yaml.safe_load(fleet.fleet_file.read_text())
+    (fleet.fleet_file.parent / "profiles/broken.yaml").write_text("sample_period_s: -1\n")
+    doc["units"][1]["profile"] = "profiles/broken.yaml"
+    doc["units"] = doc["units"][:2]
+    f = fleet.fleet_file.parent / "broken_fleet.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    res = valve_health(load_fleet(f), WIN, tmp_path / "out", run_serial)
+    by_unit = {}
+    for r in res.table.to_pylist():
+        by_unit.setdefault(r["unit"], []).append(r["verdict"])
+    assert by_unit["unit-b"] == ["failed", "failed"] and "failed" not in by_unit["unit-a"]
+    assert any("profile unusable" in n for n in res.notes)
