@@ -1,7 +1,6 @@
 """``gt-fleet``: fleet analytics on Dask (valve-health trends, archival SSI).
 
     gt-fleet valve-health FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--window N --hop N]
-    gt-fleet ssi FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--pooled] [--order N --rows N]
 
 Without ``--scheduler`` an embedded LocalCluster sized to the machine runs the job (loopback only).
 The last line printed is one JSON object of figures. Exit codes: 0 done (also when some files failed:
@@ -40,11 +39,6 @@ def parser() -> argparse.ArgumentParser:
     vh.add_argument("--window", type=int, default=8192, help="window length [samples] (node: window_length)")
     vh.add_argument("--hop", type=int, default=4096, help="window hop [samples] (node: window_hop)")
     vh.add_argument("--validate-fraction", type=float, default=0.25)
-    ss = sub.add_parser("ssi", help="chapter-4 segmented SSI: map per file on the workers, reduce here")
-    _common(ss)
-    ss.add_argument("--order", type=int, default=None, help="model order (default: from the singular values)")
-    ss.add_argument("--rows", type=int, default=10, help="block rows of the Hankel matrices")
-    ss.add_argument("--pooled", action="store_true", help="one model over all units (they share a model)")
     return ap
 
 
@@ -58,20 +52,14 @@ def _valve_health(a: argparse.Namespace, execute) -> dict:
     return {**summary(res), "table": str(made["table"])}
 
 
-def _ssi(a: argparse.Namespace, execute) -> dict:
-    from gt_ident.fleet.ssi import ssi_job
-
-    return ssi_job(load_fleet(a.fleet), a.out, execute, order=a.order, rows=a.rows, pooled=a.pooled)
-
-
 def _stop(signum, frame):
     raise KeyboardInterrupt
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    a = parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _stop)
-    job = _valve_health if a.cmd == "valve-health" else _ssi
+    a = parser().parse_args(argv)
+    job = _valve_health
     try:
         if a.cmd == "valve-health":
             WindowConfig(a.window, a.hop, a.validate_fraction)
