@@ -23,6 +23,8 @@ setup(
             "player = gt_ident.bag.player:main",
             "gt-ssi = gt_ident.subspace.cli:main",
             "gt-fleet = gt_ident.fleet.cli:main",
+            "gt-valve-health = gt_ident.hammerstein.cli:main",
+            "gt-import = gt_ident.bag.importer:main",
         ],
     },
 )
