@@ -22,6 +22,7 @@ setup(
             "recorder = gt_ident.bag.recorder:main",
             "player = gt_ident.bag.player:main",
             "gt-ssi = gt_ident.subspace.cli:main",
+            "gt-bag = gt_ident.bag.cli:main",
         ],
     },
 )

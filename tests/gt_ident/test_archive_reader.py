@@ -185,7 +185,8 @@ def test_corrupt_chunk_is_skipped_and_reported(store, tmp_path):
     assert len(s.segments()) == 2                                              # the hole is a gap
     (loss,) = c.losses
     assert "corrupt chunk" in loss.reason and (loss.start_ns, loss.end_ns) == (bad.message_start_time, bad.message_end_time)
-    assert any("stale" in n for n in c.notes)                                  # metadata counts 3000
+    # metadata counts 3000: the difference is the reported loss, not "stale metadata"
+    assert any("in the losses" in n for n in c.notes) and not any("stale" in n for n in c.notes), c.notes
     # damaged record framing (a garbage op code): re-synchronised at the next chunk
     data2 = bytearray(f.read_bytes())
     data2[chunks[5].chunk_start_offset] = 0xEE

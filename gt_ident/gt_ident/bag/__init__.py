@@ -1,10 +1,13 @@
 """Recording, reading and replaying rosbag2 MCAP bags.
 
 The public API of the subpackage (no ROS needed): ``format`` (the writer, QoS, metadata.yaml) and
-``reader`` (the crash-tolerant reader). The ROS nodes ``recorder`` and ``player`` live here too but are
+``reader`` (the crash-tolerant reader, streaming in log-time order), ``records`` (MCAP records) and ``cdr``
+(schemas, CDR), ``repair`` (`gt-bag repair`). The ROS nodes ``recorder`` and ``player`` live here too but are
 not imported by this package's ``__init__`` (they need rclpy).
 """
+from gt_ident.bag.errors import BagError, CorruptBagError, Loss, UnknownTypeError
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
-from gt_ident.bag.reader import BagContents, BagError, read_bag
+from gt_ident.bag.reader import BagContents, BagIndex, Limits, index_bag, read_bag, stream_messages
 
-__all__ = ["BagContents", "BagError", "BagWriter", "QosProfile", "TopicSpec", "read_bag"]
+__all__ = ["BagContents", "BagError", "BagIndex", "BagWriter", "CorruptBagError", "Limits", "Loss", "QosProfile",
+           "TopicSpec", "UnknownTypeError", "index_bag", "read_bag", "stream_messages"]

@@ -29,7 +29,7 @@ import yaml
 
 __all__ = ["QosProfile", "LATCHED", "DEFAULT_QOS", "qos_to_dict", "qos_from_dict", "dump_qos_profiles",
            "parse_qos_profiles", "find_msg_file", "message_definition", "BagWriter", "TopicSpec",
-           "write_metadata", "SPLIT_FILE_RE"]
+           "write_metadata", "SPLIT_FILE_RE", "safe_yaml", "FileStats"]
 
 # rosbag2 spells "infinite" durations like this in its QoS YAML
 _INF = {"sec": 9223372036, "nsec": 854775807}   # RMW_DURATION_INFINITE
@@ -96,14 +96,23 @@ def dump_qos_profiles(profiles: Sequence[QosProfile]) -> str:
     return yaml.safe_dump([qos_to_dict(q) for q in profiles], sort_keys=False).strip() if profiles else "[]"
 
 
+def safe_yaml(text: str | bytes) -> object:
+    """``yaml.safe_load`` with libyaml's C loader when there is one (bounded nesting, fast errors)."""
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))  # noqa: S506 - a safe loader
+
+
 def parse_qos_profiles(value: object) -> tuple[QosProfile, ...]:
-    """Profiles from a YAML string (channel metadata, metadata.yaml < v9) or an already parsed list (v9)."""
+    """Profiles from a YAML string (channel metadata, metadata.yaml < v9) or an already parsed list (v9).
+
+    Raises ValueError (or yaml.YAMLError) when the text is not a list of mappings."""
     if isinstance(value, str):
-        value = yaml.safe_load(value) if value.strip() else []
+        value = safe_yaml(value) if value.strip() else []
     if not value:
         return ()
     if not isinstance(value, list):
         raise ValueError(f"offered_qos_profiles must be a list, got {type(value).__name__}")
+    if not all(isinstance(d, Mapping) for d in value):
+        raise ValueError("offered_qos_profiles must be a list of mappings")
     return tuple(qos_from_dict(d) for d in value)
 
 
@@ -219,7 +228,9 @@ class _DirectStream:
 
 
 @dataclass
-class _FileStats:
+class FileStats:
+    """One file of a bag for metadata.yaml: name, first / last log time, message count."""
+
     path: str
     start_ns: int = -1
     end_ns: int = -1
@@ -253,7 +264,7 @@ class BagWriter:
         self.metadata_period_s = float(metadata_period_s)
         self._topics: dict[str, TopicSpec] = {}
         self._counts: dict[str, int] = {}
-        self._files: list[_FileStats] = []
+        self._files: list[FileStats] = []
         self._writer = None
         self._stream: _DirectStream | None = None
         self._channels: dict[str, int] = {}
@@ -271,7 +282,7 @@ class BagWriter:
         self._writer = Writer(self._stream, chunk_size=self.chunk_size, compression=self._compression)
         self._writer.start(profile="ros2", library="gt_ident.bag.format")
         self._channels = {}
-        self._files.append(_FileStats(name))
+        self._files.append(FileStats(name))
         for spec in self._topics.values():
             self._register(spec)
 
@@ -357,7 +368,7 @@ class BagWriter:
 
 
 def write_metadata(folder: Path, topics: Mapping[str, TopicSpec], counts: Mapping[str, int],
-                   files: Sequence[_FileStats]) -> Path:
+                   files: Sequence[FileStats]) -> Path:
     """metadata.yaml version 9 (written to a temporary file and renamed: never half-written)."""
     used = [f for f in files if f.count > 0] or list(files[:1])
     starts = [f.start_ns for f in used if f.count > 0]
