@@ -2,11 +2,11 @@
 /**:
   ros__parameters:
     output: "bags/gt_run"          # bag folder; must not exist (or be empty)
-    topic_regex: "^/gt/.*|^/diagnostics$"
+    topic_regex: "^/gt/.*|^/diagnostics$|^/clock$"
     exclude_regex: ""
     chunk_size: 65536              # bytes per zstd chunk
     max_bag_size: 0                # split at this many bytes (0 = never)
     max_bag_duration_s: 0.0        # split after this much recorded time (0 = never)
     flush_period_s: 1.0            # wall seconds between forced chunk flushes (max loss on kill -9)
     discovery_period_s: 0.5
-    queue_depth: 10000              # per-topic reader queue: seconds of buffer against stalls
+    queue_depth: 0                 # per-topic reader queue: 0 = KEEP_ALL (nothing overwritten in the recorder)

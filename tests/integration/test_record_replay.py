@@ -69,7 +69,7 @@ def test_live_and_replay_give_the_same_hammerstein_verdicts(probe, tmp_path):
     models.clear()
     replay = _graph(_node("ident", "gt_ident", "ident_node", ["ident.yaml"], **IDENT),
                     _node("player", "gt_ident", "player", ["player.yaml"], bag=str(bag), rate=30.0,
-                          topics=["/gt/signals", "/gt/excitation"], min_subscribers=1))
+                          topics=["/gt/signals", "/gt/excitation"], min_subscribers=1, wait_timeout_s=90.0))
     with launch_graph(replay) as run:
         ok = spin_until(ex, lambda: len(health) >= 2 and len(models) >= 2, timeout=120.0)
         assert ok, f"replay: {len(health)} verdicts\n{run.log[-3000:]}"

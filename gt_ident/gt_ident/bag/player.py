@@ -1,37 +1,80 @@
-"""gt_ident player node: replays a bag (`gt_ident.bag.reader`) onto its topics.
+"""gt_ident player node: replays a bag onto its topics, streaming.
 
-Thin shell: every recorded message is published as its serialized CDR bytes (never deserialized) on
-its topic, with a publisher offering the recorded QoS (the offered profiles of the bag; when several
-publishers offered different ones, the strongest: reliable if any was, transient-local if any was, the
-largest depth), so latched topics stay latched.  ``/clock`` (rosgraph_msgs/Clock) is driven from the
-recorded log time, before the messages of that time, so nodes under ``use_sim_time`` see the recorded
-time.  A recorded ``/clock`` topic is not replayed while ``publish_clock`` is on.
+Thin shell over `gt_ident.bag.reader`: the bag is indexed once (one pass, no data kept), then streamed
+chunk by chunk in log-time order across its split files (`stream_messages`), so memory does not grow
+with the bag's length.  Every message is published as its serialized CDR bytes (never deserialized).
 
-Parameters: ``bag`` (folder or .mcap), ``rate`` (x recorded speed; 0 = as fast as possible: like ``ros2 bag play``, a
-reader whose callbacks are slower than the player loses what overflows its keep-last queue; choose a
-rate the readers keep up with when every message matters),
-``start_s`` / ``end_s`` (offsets from the bag's first log time; end < 0 = to the end), ``topics``
-(only these; empty = all), ``exclude_topics``, ``publish_clock``, ``clock_period_s`` (minimum
-recorded-time spacing of /clock messages, 0 = at every new message time), ``min_subscribers`` /
-``wait_timeout_s`` (wait until each replayed topic has that many readers before starting),
-``start_delay_s``, ``ack_timeout_s`` (at the end, wait at most this long until every reliable reader
-acknowledged every message).  The node exits when the bag is played.
+QoS (``qos_mode``):
+
+* ``recorded`` (default): each topic is offered with the recorded publishers' QoS (the strongest when
+  they differed: reliable if any was, transient-local if any was, the largest depth; volatile streams
+  at least 1000 deep), so latched topics stay latched.  Like ``ros2 bag play``, a reader slower than
+  the player loses what overflows its queue.
+* ``reliable_ack``: every topic reliable, KEEP_ALL; after every ``ack_window`` messages the player waits
+  (at most ``ack_timeout_s``) until every reader acknowledged them, so a slow reliable reader with a
+  KEEP_ALL (or deep enough) queue gets everything: the replay goes at the slowest reader's pace.
+
+``/clock`` (rosgraph_msgs/Clock, when ``publish_clock``): from the recorded log time
+(``clock_source: log_time``) or from the messages' ``header.stamp`` (``header_stamp``: the largest stamp
+so far, from topics whose type starts with a ``std_msgs/Header header``), published before the messages
+of that time.  A recorded ``/clock`` topic is not replayed while ``publish_clock`` is on.
+
+Parameters (read-only unless marked): ``bag``, ``topics`` / ``exclude_topics``, ``start_s`` / ``end_s``
+(offsets from the bag's first log time; end < 0 = to the end), ``rate`` (dynamic; x recorded speed,
+0 = as fast as possible), ``loop`` (dynamic), ``paused`` (dynamic), ``qos_mode``, ``ack_window``,
+``ack_timeout_s``, ``publish_clock``, ``clock_source``, ``clock_period_s`` (minimum recorded-time spacing
+of /clock messages, 0 = at every new time), ``min_subscribers`` / ``wait_timeout_s`` (wait until each
+replayed topic has that many readers), ``start_delay_s``.  Services: ``~/pause``, ``~/resume``,
+``~/toggle_paused`` (std_srvs/Trigger).  The node exits when the bag is played (not with ``loop``);
+SIGINT / SIGTERM stop it cleanly (exit 0).
 """
 from __future__ import annotations
 
+import signal
+import struct
 import sys
+import threading
 import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
 
-from gt_ident.bag.reader import BagError, iter_messages, scan_bag
+from gt_ident.bag.cdr import parse_schema
+from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import QosProfile
+from gt_ident.bag.node_params import Param, declare_params, on_set
+from gt_ident.bag.reader import BagIndex, TopicInfo, index_bag, stream_messages
 from gt_ident.bag.recorder import message_class
+
+PARAMS = (
+    Param("bag", "", "bag folder or .mcap file to play (required)"),
+    Param("topics", [""], "only these topics (empty: all)"),
+    Param("exclude_topics", [""], "topics not to replay"),
+    Param("start_s", 0.0, "start at this offset from the first recorded log time [s]", lo=0.0, hi=1e12),
+    Param("end_s", -1.0, "stop at this offset from the first recorded log time [s]; < 0: to the end", lo=-1.0, hi=1e12),
+    Param("rate", 1.0, "x recorded speed; 0 = as fast as possible (or as the readers acknowledge)", False, 0.0, 1e6),
+    Param("loop", False, "start again at the end", False),
+    Param("paused", False, "hold the replay (also ~/pause, ~/resume, ~/toggle_paused)", False),
+    Param("qos_mode", "recorded", "recorded: the publishers' QoS; reliable_ack: reliable KEEP_ALL, wait for "
+          "acknowledgements every ack_window messages", choices=("recorded", "reliable_ack")),
+    Param("ack_window", 1000, "reliable_ack: messages between waits for acknowledgements (a wait lasts until the "
+          "readers answer the next heartbeat: small windows are slow)", lo=1, hi=1_000_000),
+    Param("ack_timeout_s", 30.0, "longest wait for acknowledgements (per window, and at the end) [s]", lo=0.0, hi=3600.0),
+    Param("publish_clock", True, "publish /clock from the recorded time"),
+    Param("clock_source", "log_time", "log_time: the recorded log time; header_stamp: the largest header.stamp so far",
+          choices=("log_time", "header_stamp")),
+    Param("clock_period_s", 0.0, "minimum recorded-time spacing of /clock messages; 0: at every new time", lo=0.0, hi=3600.0),
+    Param("min_subscribers", 0, "wait until each replayed topic has this many readers", lo=0, hi=1000),
+    Param("wait_timeout_s", 10.0, "longest wait for the readers [s]", lo=0.0, hi=3600.0),
+    Param("start_delay_s", 0.5, "wall seconds between the readers being there and the first message", lo=0.0, hi=3600.0),
+)
 
 
 def publisher_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
@@ -55,131 +98,240 @@ def publisher_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
 
 
+def ack_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
+    """reliable_ack mode: reliable, KEEP_ALL, the recorded durability."""
+    tl = any(q.durability == "transient_local" for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
+
+
+def has_header(info: TopicInfo) -> bool:
+    """Whether the type's first field is ``std_msgs/Header header`` (its stamp then sits at CDR bytes 4..12)."""
+    try:
+        mt = parse_schema(info.type, info.schema or "")
+    except BagError:
+        return False
+    return bool(mt.fields) and mt.fields[0].name == "header" and mt.fields[0].base == "std_msgs/Header" \
+        and mt.fields[0].array is None
+
+
+def header_stamp_ns(data: bytes) -> int | None:
+    """``header.stamp`` of a CDR message whose first field is a std_msgs/Header (None when too short)."""
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return None
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 class PlayerNode(Node):
     """The player (see module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("player")
-        self.declare_parameter("bag", "")
-        self.declare_parameter("rate", 1.0)
-        self.declare_parameter("start_s", 0.0)
-        self.declare_parameter("end_s", -1.0)
-        self.declare_parameter("topics", [""])
-        self.declare_parameter("exclude_topics", [""])
-        self.declare_parameter("publish_clock", True)
-        self.declare_parameter("clock_period_s", 0.0)
-        self.declare_parameter("min_subscribers", 0)
-        self.declare_parameter("wait_timeout_s", 10.0)
-        self.declare_parameter("start_delay_s", 0.5)
-        self.declare_parameter("ack_timeout_s", 30.0)
-        gp = self.get_parameter
-        bag = str(gp("bag").value)
+    def __init__(self, stop: threading.Event) -> None:
+        super().__init__("player", namespace="/gt")
+        declare_params(self, PARAMS)
+        gp = lambda n: self.get_parameter(n).value  # noqa: E731
+        bag = str(gp("bag"))
         if not bag:
             raise ValueError("parameter 'bag' is required")
-        self.rate = float(gp("rate").value)
-        if not (self.rate >= 0.0):
-            raise ValueError(f"rate must be >= 0, got {self.rate}")
-        topics, losses, _ = scan_bag(bag)
-        only = [t for t in gp("topics").value if t]
-        excl = {t for t in gp("exclude_topics").value if t}
-        self.clock_on = bool(gp("publish_clock").value)
+        self.stop = stop
+        self.rate, self.loop = float(gp("rate")), bool(gp("loop"))
+        self.resumed = threading.Event()
+        self.resumed.set()
+        self._retime = False
+        if bool(gp("paused")):
+            self.resumed.clear()
+        self.index: BagIndex = index_bag(bag)
+        topics = self.index.topics
+        only = [t for t in gp("topics") if t]
+        excl = {t for t in gp("exclude_topics") if t}
+        self.clock_on = bool(gp("publish_clock"))
         if self.clock_on:
             excl.add("/clock")
         unknown = [t for t in only if t not in topics]
         if unknown:
             raise ValueError(f"topics {unknown} not in the bag {bag} (it has {sorted(topics)})")
-        names = [t for t in (only or topics) if t not in excl and topics[t].message_count > 0]
-        first = None
-        _, msgs0, _ = iter_messages(bag, names)
-        if msgs0:
-            first = msgs0[0].log_time_ns
-        start = float(gp("start_s").value)
-        end = float(gp("end_s").value)
-        self.messages = msgs0
-        if first is not None and (start > 0 or end >= 0):
-            lo = first + int(start * 1e9)
-            hi = first + int(end * 1e9) if end >= 0 else None
-            self.messages = [m for m in msgs0 if m.log_time_ns >= lo and (hi is None or m.log_time_ns <= hi)]
-        for loss in losses:
+        self.names = [t for t in (only or topics) if t not in excl and topics[t].message_count > 0]
+        first = self.index.start_ns
+        start, end = float(gp("start_s")), float(gp("end_s"))
+        self.lo = None if first is None or start <= 0 else first + int(start * 1e9)
+        self.hi = None if first is None or end < 0 else first + int(end * 1e9)
+        for loss in self.index.losses:
             self.get_logger().warn(f"bag damage: {loss.describe()}")
+        self.ack = str(gp("qos_mode")) == "reliable_ack"
+        self.ack_window = int(gp("ack_window"))
+        self.ack_timeout = float(gp("ack_timeout_s"))
+        self.header_clock = str(gp("clock_source")) == "header_stamp"
         self.pubs = {}
-        for t in names:
+        self.stamped: set[str] = set()
+        for t in self.names:
             info = topics[t]
             try:
                 cls = message_class(info.type)
             except (ImportError, AttributeError, ValueError) as exc:
                 raise ValueError(f"{t}: type {info.type} not importable here ({exc})") from exc
-            self.pubs[t] = (self.create_publisher(cls, t, publisher_qos(info.offered_qos)),
-                            publisher_qos(info.offered_qos).reliability == ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 1000) if self.clock_on else None
-        self.clock_period_ns = int(float(gp("clock_period_s").value) * 1e9)
-        self.min_subs = int(gp("min_subscribers").value)
-        self.wait_timeout = float(gp("wait_timeout_s").value)
-        self.start_delay = float(gp("start_delay_s").value)
-        self.ack_timeout = float(gp("ack_timeout_s").value)
-        self.get_logger().info(f"playing {bag}: {len(self.messages)} messages on {sorted(self.pubs)}, rate "
-                               f"{'max' if self.rate == 0 else self.rate}")
+            qos = ack_qos(info.offered_qos) if self.ack else publisher_qos(info.offered_qos)
+            self.pubs[t] = (self.create_publisher(cls, t, qos), qos.reliability == ReliabilityPolicy.RELIABLE)
+            if self.header_clock and has_header(info):
+                self.stamped.add(t)
+        clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL if self.ack else HistoryPolicy.KEEP_LAST, depth=1000,
+                               reliability=ReliabilityPolicy.RELIABLE)
+        self.pub_clock = self.create_publisher(Clock, "/clock", clock_qos) if self.clock_on else None
+        self.clock_period_ns = int(float(gp("clock_period_s")) * 1e9)
+        self.min_subs = int(gp("min_subscribers"))
+        self.wait_timeout = float(gp("wait_timeout_s"))
+        self.start_delay = float(gp("start_delay_s"))
+        self.published = 0
+        self.ack_timeouts = 0
+        for name, fn in (("~/pause", self._pause), ("~/resume", self._resume), ("~/toggle_paused", self._toggle)):
+            self.create_service(Trigger, name, fn)
+        on_set(self, PARAMS, self._check, self._commit)
+        n = sum(topics[t].message_count for t in self.names)
+        self.get_logger().info(f"playing {bag}: {n} messages on {sorted(self.pubs)}, rate "
+                               f"{'max' if self.rate == 0 else self.rate}, qos {'reliable_ack' if self.ack else 'recorded'}")
 
+    # parameters and services
+    def _check(self, name: str, value: object) -> str | None:
+        return None  # rate / loop / paused: any value in range (descriptor) is applied; the rest are read-only
+
+    def _commit(self, name: str, value: object) -> None:
+        if name == "rate":
+            self.rate = float(value)
+            self._retime = True
+        elif name == "loop":
+            self.loop = bool(value)
+        elif name == "paused":
+            self._set_paused(bool(value))
+
+    def _set_paused(self, paused: bool) -> None:
+        if paused:
+            self.resumed.clear()
+        else:
+            self._retime = True
+            self.resumed.set()
+
+    def _pause(self, _req, resp):
+        was = not self.resumed.is_set()
+        self._set_paused(True)
+        resp.success, resp.message = True, "already paused" if was else "paused"
+        return resp
+
+    def _resume(self, _req, resp):
+        was = self.resumed.is_set()
+        self._set_paused(False)
+        resp.success, resp.message = True, "already playing" if was else "resumed"
+        return resp
+
+    def _toggle(self, _req, resp):
+        self._set_paused(self.resumed.is_set())
+        resp.success, resp.message = True, "playing" if self.resumed.is_set() else "paused"
+        return resp
+
+    # playing
     def _wait_readers(self) -> None:
         deadline = time.monotonic() + self.wait_timeout
-        while self.min_subs > 0 and time.monotonic() < deadline:
+        while self.min_subs > 0 and time.monotonic() < deadline and not self.stop.is_set():
             if all(p.get_subscription_count() >= self.min_subs for p, _ in self.pubs.values()):
                 return
             time.sleep(0.02)
-        if self.min_subs > 0:
+        if self.min_subs > 0 and not self.stop.is_set():
             self.get_logger().warn("not every topic has its readers; playing anyway")
 
+    def _wait_acked(self, pubs) -> None:
+        for p in pubs:
+            if not p.wait_for_all_acked(Duration(seconds=self.ack_timeout)):
+                self.ack_timeouts += 1
+                self.get_logger().warn(f"readers of {p.topic_name} did not acknowledge in {self.ack_timeout:g} s",
+                                       throttle_duration_sec=5.0)
+
     def play(self) -> int:
-        """Publish everything; returns the number of messages published."""
+        """Publish the bag (again while ``loop``); returns the number of messages published."""
         self._wait_readers()
-        time.sleep(self.start_delay)
-        if not self.messages:
+        if self.stop.wait(self.start_delay):
             return 0
-        t0 = self.messages[0].log_time_ns
-        wall0 = time.monotonic()
-        last_clock = None
-        n = 0
-        clk = Clock()
-        for m in self.messages:
-            if not rclpy.ok():
+        while not self.stop.is_set():
+            self._play_once()
+            if not self.loop:
                 break
+        reliable = [p for p, rel in self.pubs.values() if rel] + ([self.pub_clock] if self.pub_clock else [])
+        if not self.stop.is_set():
+            # do not leave before reliable readers have every sample (a dropped burst is repaired only
+            # after the writer's next heartbeat)
+            self._wait_acked(reliable)
+        self.get_logger().info(f"played {self.published} messages" + (f", {self.ack_timeouts} acknowledgement "
+                               "timeouts" if self.ack_timeouts else ""))
+        return self.published
+
+    def _play_once(self) -> None:
+        clk = Clock()
+        last_clock: int | None = None
+        t0 = wall0 = None
+        pending: set = set()
+        since_ack = 0
+        for m in stream_messages(self.index, self.names, self.lo, self.hi):
+            if not self.resumed.is_set():
+                while not self.resumed.wait(0.1):
+                    if self.stop.is_set():
+                        return
+            if self.stop.is_set():
+                return
+            if t0 is None or self._retime:
+                t0, wall0, self._retime = m.log_time_ns, time.monotonic(), False
             if self.rate > 0:
                 delay = wall0 + (m.log_time_ns - t0) * 1e-9 / self.rate - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-            if self.pub_clock is not None and (last_clock is None or m.log_time_ns - last_clock > self.clock_period_ns
-                                               or (self.clock_period_ns == 0 and m.log_time_ns != last_clock)):
-                clk.clock.sec, clk.clock.nanosec = divmod(m.log_time_ns, 1_000_000_000)
+                if delay > 0 and self.stop.wait(delay):
+                    return
+            now_ns = m.log_time_ns
+            if self.header_clock:
+                stamp = header_stamp_ns(m.data) if m.topic in self.stamped else None
+                now_ns = max(stamp, last_clock or stamp) if stamp is not None else last_clock
+            if self.pub_clock is not None and now_ns is not None and (
+                    last_clock is None or now_ns - last_clock > self.clock_period_ns
+                    or (self.clock_period_ns == 0 and now_ns > last_clock)):
+                clk.clock.sec, clk.clock.nanosec = divmod(now_ns, 1_000_000_000)
                 self.pub_clock.publish(clk)
-                last_clock = m.log_time_ns
-            self.pubs[m.topic][0].publish(m.data)
-            n += 1
-        played = time.monotonic() - wall0
-        # do not leave before reliable readers have every sample: a burst a reader dropped is only
-        # repaired after the writer's next heartbeat (seconds)
-        pending = [t for t, (p, rel) in self.pubs.items() if rel and not p.wait_for_all_acked(Duration(seconds=self.ack_timeout))]
-        if self.pub_clock is not None:
-            self.pub_clock.wait_for_all_acked(Duration(seconds=self.ack_timeout))
-        if pending:
-            self.get_logger().warn(f"readers of {pending} did not acknowledge every message in {self.ack_timeout:g} s")
-        self.get_logger().info(f"played {n} messages in {played:.2f} s")
-        return n
+                last_clock = now_ns
+                pending.add(self.pub_clock)
+            pub = self.pubs[m.topic][0]
+            pub.publish(m.data)
+            self.published += 1
+            if self.ack:
+                pending.add(pub)
+                since_ack += 1
+                if since_ack >= self.ack_window:
+                    self._wait_acked(pending)
+                    pending, since_ack = set(), 0
+
+
+def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
+    while not stop.is_set():
+        executor.spin_once(timeout_sec=0.05)
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
     try:
-        node = PlayerNode()
-    except (ValueError, BagError, OSError) as exc:
+        node = PlayerNode(stop)
+    except (ValueError, ParameterException, BagError, OSError) as exc:
         print(f"player: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spinner = threading.Thread(target=_spin, args=(executor, stop), daemon=True)
+    spinner.start()
     try:
         node.play()
-        time.sleep(0.3)  # let transient-local / reliable readers take the last messages
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        if not stop.is_set():
+            stop.wait(0.3)  # let transient-local / reliable readers take the last messages
+    except BagError as exc:
+        node.get_logger().error(f"bag unreadable while playing: {exc}")
     finally:
+        stop.set()
+        spinner.join(timeout=2.0)
+        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
     return 0

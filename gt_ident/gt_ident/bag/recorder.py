@@ -1,42 +1,54 @@
 """gt_ident recorder node: records topics to a rosbag2-compatible MCAP bag (`gt_ident.bag.format`).
 
-Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topic and ``/diagnostics``,
-or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the serialized CDR
-bytes are written as received; nothing is deserialized), with a QoS compatible with all its publishers
-(reliable when every publisher is reliable, transient-local when every publisher is, so latched
-messages of ``/gt/ident/...`` are received; depth ``queue_depth``), and writes each message with the
-node's clock time (simulated time under ``use_sim_time``) as the log time.  The publishers' offered
-QoS profiles go to the bag (channel metadata and metadata.yaml), so the player re-offers them.
+Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topic, ``/diagnostics`` and
+``/clock``, or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the
+serialized CDR bytes are written as received; nothing is deserialized), with a QoS compatible with all
+its publishers (reliable when every publisher is reliable, transient-local when every publisher is, so
+latched messages of ``/gt/ident/...`` are received) and a KEEP_ALL history (``queue_depth`` > 0: keep
+last that many instead), and writes each message with the node's clock time (simulated time under
+``use_sim_time``) as the log time.  Each callback also takes what else is queued on its subscription
+(up to 256 messages) without a round trip through the executor.  The publishers' offered QoS profiles
+go to the bag (channel metadata and metadata.yaml), so the player re-offers them.  The node lives in
+the graph's namespace (``/gt`` unless remapped with ``__ns``).
 
-Parameters: ``output`` (bag folder, must not exist or be empty; default ``bags/gt_<UTC time>``),
-``topics`` (string list; empty = use ``topic_regex``), ``topic_regex``, ``exclude_regex``,
-``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split], ``max_bag_duration_s`` [0 = no split],
-``flush_period_s`` (wall seconds between forced chunk flushes: the most a kill -9 can lose),
-``discovery_period_s``, ``queue_depth``.
+Losses it cannot prevent (a publisher overwrote samples before the recorder took them: the
+middleware's message-lost events, per topic) are counted and published on ``/diagnostics`` (~1 Hz, WARN
+when any), with the messages recorded per topic; the final counts are logged at close.
 
-Publishes ``/diagnostics`` (~1 Hz): messages per topic, bytes, message-lost events reported by the
-middleware.  On SIGINT / SIGTERM it closes the bag (footer, summary, metadata.yaml).
+Parameters (all read-only but ``flush_period_s``): ``output`` (bag folder, must not exist or be empty;
+default ``bags/gt_<UTC time>``), ``topics`` (string list; empty = use ``topic_regex``), ``topic_regex``,
+``exclude_regex``, ``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split],
+``max_bag_duration_s`` [0 = no split], ``flush_period_s`` (wall seconds between forced chunk flushes:
+the most a kill -9 can lose), ``discovery_period_s``, ``queue_depth``.
+
+On SIGINT / SIGTERM it takes what is still queued (at most 0.5 s), closes the bag (footer, summary,
+metadata.yaml) and exits 0.
 """
 from __future__ import annotations
 
 import importlib
 import re
+import signal
 import sys
+import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
+from gt_ident.bag.node_params import Param, declare_params, on_set
 
-DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$"
+DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
 DRAIN_MAX = 256          # messages taken per callback directly from the subscription
 
 
@@ -67,55 +79,79 @@ def offered_qos(q: QoSProfile) -> QosProfile:
 
 
 def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
-    """A QoS that matches every offered one (rosbag2's adaptation): reliable / transient-local only if all are."""
+    """A QoS that matches every offered one (rosbag2's adaptation): reliable / transient-local only if all
+    are; KEEP_ALL for ``depth`` <= 0, else keep last ``depth``."""
     rel = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     tl = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL if depth <= 0 else HistoryPolicy.KEEP_LAST, depth=max(depth, 1),
                       reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
+
+
+PARAMS = (
+    Param("output", "", "bag folder (must not exist or be empty); empty: bags/gt_<UTC time>"),
+    Param("topics", [""], "record exactly these topics (empty: use topic_regex)"),
+    Param("topic_regex", DEFAULT_REGEX, "record the topics this regular expression finds (when topics is empty)"),
+    Param("exclude_regex", "", "do not record the topics this regular expression finds"),
+    Param("chunk_size", 64 * 1024, "bytes of uncompressed records per zstd chunk", lo=1024, hi=1 << 30),
+    Param("max_bag_size", 0, "split into a new file at this many bytes (0: never)", lo=0, hi=1 << 50),
+    Param("max_bag_duration_s", 0.0, "split into a new file after this much recorded time [s] (0: never)", lo=0.0, hi=1e9),
+    Param("flush_period_s", 1.0, "wall seconds between forced chunk flushes: the most a kill -9 can lose", False, 0.01, 3600.0),
+    Param("discovery_period_s", 0.5, "wall seconds between looks for new topics", lo=0.01, hi=3600.0),
+    Param("queue_depth", 0, "reader queue per topic: 0 = KEEP_ALL (nothing overwritten in the recorder), "
+          "n > 0 = keep the last n", lo=0, hi=10_000_000),
+)
+
+
+def _compile(pattern: str, name: str) -> re.Pattern:
+    try:
+        return re.compile(pattern)
+    except re.error as exc:
+        raise ValueError(f"{name} {pattern!r} is not a regular expression: {exc}") from None
 
 
 class RecorderNode(Node):
     """The recorder (see module docstring)."""
 
     def __init__(self) -> None:
-        super().__init__("recorder")
+        super().__init__("recorder", namespace="/gt")
+        declare_params(self, PARAMS)
+        gp = lambda n: self.get_parameter(n).value  # noqa: E731
+        self._explicit = [t for t in gp("topics") if t]
+        self._regex = _compile(str(gp("topic_regex")), "topic_regex")
+        ex = str(gp("exclude_regex"))
+        self._exclude = _compile(ex, "exclude_regex") if ex else None
+        self._depth = int(gp("queue_depth"))
         stamp = datetime.now(timezone.utc).strftime("%Y_%m_%d-%H_%M_%S")
-        self.declare_parameter("output", f"bags/gt_{stamp}")
-        self.declare_parameter("topics", [""])
-        self.declare_parameter("topic_regex", DEFAULT_REGEX)
-        self.declare_parameter("exclude_regex", "")
-        self.declare_parameter("chunk_size", 64 * 1024)
-        self.declare_parameter("max_bag_size", 0)
-        self.declare_parameter("max_bag_duration_s", 0.0)
-        self.declare_parameter("flush_period_s", 1.0)
-        self.declare_parameter("discovery_period_s", 0.5)
-        self.declare_parameter("queue_depth", 10000)
-        gp = self.get_parameter
-        self._explicit = [t for t in gp("topics").value if t]
-        self._regex = re.compile(str(gp("topic_regex").value))
-        ex = str(gp("exclude_regex").value)
-        self._exclude = re.compile(ex) if ex else None
-        self._depth = int(gp("queue_depth").value)
-        out = Path(str(gp("output").value)).expanduser()
-        self._writer = BagWriter(out, chunk_size=int(gp("chunk_size").value), max_bytes=int(gp("max_bag_size").value),
-                                 max_duration_s=float(gp("max_bag_duration_s").value))
+        out = Path(str(gp("output")) or f"bags/gt_{stamp}").expanduser()
+        self._writer = BagWriter(out, chunk_size=int(gp("chunk_size")), max_bytes=int(gp("max_bag_size")),
+                                 max_duration_s=float(gp("max_bag_duration_s")))
         self._writer.write_metadata()
         self._subs: dict[str, object] = {}
         self._lost: dict[str, int] = {}
-        self._bytes = 0
         self._clock = self.get_clock()
-        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
-        self.create_timer(float(gp("discovery_period_s").value), self._discover, clock=wall)
-        self.create_timer(float(gp("flush_period_s").value), self._writer.flush, clock=wall)
-        self.create_timer(1.0, self._publish_diagnostics, clock=wall)
-        self.get_logger().info(f"recording to {out} ({'topics ' + str(self._explicit) if self._explicit else 'regex ' + self._regex.pattern})")
+        self.create_timer(float(gp("discovery_period_s")), self._discover, clock=self._wall)
+        self._flush_timer = self.create_timer(float(gp("flush_period_s")), self._writer.flush, clock=self._wall)
+        self.create_timer(1.0, self._publish_diagnostics, clock=self._wall)
+        on_set(self, PARAMS, lambda n, v: None, self._commit)
+        what = "topics " + str(self._explicit) if self._explicit else "regex " + self._regex.pattern
+        self.get_logger().info(f"recording to {out} ({what}) as {self.get_fully_qualified_name()}")
         self._discover()
+
+    def _commit(self, name: str, value: object) -> None:
+        if name == "flush_period_s":
+            self.destroy_timer(self._flush_timer)
+            self._flush_timer = self.create_timer(float(value), self._writer.flush, clock=self._wall)
 
     @property
     def bag(self) -> Path:
         return self._writer.folder
+
+    @property
+    def lost(self) -> dict[str, int]:
+        return dict(self._lost)
 
     def _wanted(self, topic: str) -> bool:
         if self._explicit:
@@ -133,42 +169,45 @@ class RecorderNode(Node):
                      or i.node_namespace != self.get_namespace()]
             if not infos:
                 continue  # QoS unknown until a publisher exists
-            typ = types[0]
-            try:
-                cls = message_class(typ)
-            except (ImportError, AttributeError, ValueError) as exc:
-                self.get_logger().error(f"{topic}: type {typ} not importable ({exc}); not recorded")
-                self._subs[topic] = None
-                continue
-            offered = [i.qos_profile for i in infos]
-            type_hash = str(infos[0].topic_type_hash) if getattr(infos[0], "topic_type_hash", None) else ""
-            self._writer.add_topic(TopicSpec(topic, typ, tuple(offered_qos(q) for q in offered), type_hash))
-            self._lost[topic] = 0
-            events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
-                                                use_default_callbacks=False)
-            holder: list = []
+            self._subscribe(topic, types[0], infos)
 
-            def cb(data: bytes, topic: str = topic, holder: list = holder, write=self._writer.write,
-                   now=self._clock.now) -> None:
-                write(topic, now().nanoseconds, data)
-                # drain what else is queued on this subscription without a round trip through the
-                # executor (its per-callback overhead is what limits a Python recorder)
-                sub = holder[0]
-                for _ in range(DRAIN_MAX):
-                    with sub.handle:
-                        got = sub.handle.take_message(sub.msg_type, True)
-                    if got is None:
-                        break
-                    write(topic, now().nanoseconds, got[0])
+    def _subscribe(self, topic: str, typ: str, infos: list) -> None:
+        try:
+            cls = message_class(typ)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().error(f"{topic}: type {typ} not importable ({exc}); not recorded")
+            self._subs[topic] = None
+            return
+        offered = [i.qos_profile for i in infos]
+        type_hash = str(infos[0].topic_type_hash) if getattr(infos[0], "topic_type_hash", None) else ""
+        self._writer.add_topic(TopicSpec(topic, typ, tuple(offered_qos(q) for q in offered), type_hash))
+        self._lost[topic] = 0
+        events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
+                                            use_default_callbacks=False)
+        holder: list = []
 
-            try:
-                sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth),
-                                               raw=True, event_callbacks=events)
-            except Exception:  # noqa: BLE001 - message_lost is not supported by every rmw
-                sub = self.create_subscription(cls, topic, cb, subscription_qos(offered, self._depth), raw=True)
-            holder.append(sub)
-            self._subs[topic] = sub
-            self.get_logger().info(f"recording {topic} [{typ}]")
+        def cb(data: bytes, topic: str = topic, holder: list = holder, write=self._writer.write,
+               now=self._clock.now) -> None:
+            write(topic, now().nanoseconds, data)
+            # drain what else is queued on this subscription without a round trip through the
+            # executor (its per-callback overhead is what limits a Python recorder)
+            sub = holder[0]
+            for _ in range(DRAIN_MAX):
+                with sub.handle:
+                    got = sub.handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                write(topic, now().nanoseconds, got[0])
+
+        qos = subscription_qos(offered, self._depth)
+        try:
+            sub = self.create_subscription(cls, topic, cb, qos, raw=True, event_callbacks=events)
+        except Exception:  # noqa: BLE001 - message_lost is not supported by every rmw
+            self.get_logger().warn(f"{topic}: the middleware reports no message-lost events; losses not counted")
+            sub = self.create_subscription(cls, topic, cb, qos, raw=True)
+        holder.append(sub)
+        self._subs[topic] = sub
+        self.get_logger().info(f"recording {topic} [{typ}]")
 
     def _on_lost(self, topic: str, status) -> None:
         self._lost[topic] = int(getattr(status, "total_count", self._lost[topic] + 1))
@@ -179,7 +218,7 @@ class RecorderNode(Node):
         st.hardware_id = str(self._writer.folder)
         lost = sum(self._lost.values())
         st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
-        st.message = f"{lost} messages lost" if lost else "recording"
+        st.message = f"{lost} messages lost before the recorder took them" if lost else "recording"
         vals = {f"count {t}": n for t, n in self._writer.counts.items()}
         vals.update({f"lost {t}": n for t, n in self._lost.items() if n})
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
@@ -190,31 +229,33 @@ class RecorderNode(Node):
 
     def close(self) -> None:
         self._writer.close()
-        self.get_logger().info(f"bag closed: {self._writer.folder} ({sum(self._writer.counts.values())} messages)")
+        lost = {t: n for t, n in self._lost.items() if n}
+        msg = f"bag closed: {self._writer.folder} ({sum(self._writer.counts.values())} messages"
+        msg += f"; lost before the recorder took them: {lost})" if lost else "; none lost)"
+        (self.get_logger().warn if lost else self.get_logger().info)(msg)
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    stop = threading.Event()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    for s in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(s, lambda *_: stop.set())
     try:
         node = RecorderNode()
-    except (ValueError, OSError) as exc:
+    except (ValueError, ParameterException, OSError) as exc:
         print(f"recorder: bad configuration: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        t0 = time.monotonic()
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
         # take what is still queued (bounded), then close the bag
-        try:
-            while rclpy.ok() and time.monotonic() - t0 < 0.5:
-                executor.spin_once(timeout_sec=0.02)
-        except Exception:  # noqa: BLE001 - the context may already be shut down by the signal
-            pass
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 0.5:
+            executor.spin_once(timeout_sec=0.02)
+    finally:
         node.close()
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()

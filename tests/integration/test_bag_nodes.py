@@ -1,0 +1,164 @@
+"""Player and recorder as ROS nodes: pause / resume services, dynamic rate / loop, refused parameter
+changes with their reason, /clock from header stamps, the recorder in the graph's namespace recording
+/clock, and a clean exit 0 (no traceback, no "context is invalid", no rosout failures) on SIGINT and
+SIGTERM."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+
+from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec
+from gt_ident.bag.reader import index_bag, read_bag
+from gt_interfaces.msg import TurbineSignals
+from rosharness import call, spin_until, wait_until
+
+ROOT = Path(__file__).resolve().parents[2]
+EXE = ROOT / "ros2_ws" / "install" / "gt_ident" / "lib" / "gt_ident"
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+BAD_EXIT_TEXT = ("Traceback", "context is invalid", "Failed to publish log message")
+
+pytestmark = pytest.mark.usefixtures("own_domain")
+
+
+def _bag(folder: Path, n: int, stamp_offset_s: float = 0.0) -> Path:
+    with BagWriter(folder) as w:
+        w.add_topic(TopicSpec("/gt/signals", "gt_interfaces/msg/TurbineSignals", (DEFAULT_QOS,)))
+        for k in range(n):
+            m = TurbineSignals(sample_index=k, sample_period_s=0.1)
+            sec, nsec = divmod(int((100 + k * 0.1 + stamp_offset_s) * 1e9), 1_000_000_000)
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+            w.write("/gt/signals", int((100 + k * 0.1) * 1e9), serialize_message(m))
+    return folder
+
+
+class Proc:
+    """One node executable in its own process group, stopped by its pid."""
+
+    def __init__(self, exe: str, **params):
+        args = [str(EXE / exe), "--ros-args"]
+        for k, v in params.items():
+            v = ("true" if v else "false") if isinstance(v, bool) else v
+            args += ["-p", f"{k}:={v}"]
+        self.p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+    def stop(self, sig: int = signal.SIGINT, timeout: float = 15.0) -> tuple[int, str]:
+        if self.p.poll() is None:
+            os.kill(self.p.pid, sig)
+        try:
+            out, _ = self.p.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.p.pid, signal.SIGKILL)
+            out, _ = self.p.communicate(timeout=5)
+        return self.p.returncode, out
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.p.poll() is None:
+            self.stop(signal.SIGKILL, 5.0)
+
+
+def _set(node, ex, name: str, value) -> tuple[bool, str]:
+    pv = ParameterValue()
+    if isinstance(value, bool):
+        pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, float):
+        pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
+    else:
+        pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
+    res = call(node, ex, SetParameters, "/gt/player/set_parameters", parameters=[Parameter(name=name, value=pv)])
+    return res.results[0].successful, res.results[0].reason
+
+
+def test_player_pause_resume_rate_and_refused_changes(probe, tmp_path):
+    node, ex = probe
+    bag = _bag(tmp_path / "b", 300)
+    got: list[tuple[float, int]] = []
+    node.create_subscription(TurbineSignals, "/gt/signals", lambda m: got.append((time.monotonic(), m.sample_index)), RELIABLE)
+    with Proc("player", bag=str(bag), rate=2.0, min_subscribers=1, start_delay_s=0.5, publish_clock=False) as pl:
+        assert spin_until(ex, lambda: len(got) >= 10, 30.0)
+        assert call(node, ex, Trigger, "/gt/player/pause").message == "paused"
+        spin_until(ex, lambda: False, 0.5)
+        n_paused = len(got)
+        spin_until(ex, lambda: False, 1.5)
+        assert len(got) == n_paused                                         # nothing while paused
+        ok, why = _set(node, ex, "qos_mode", "reliable_ack")
+        assert not ok and "read-only" in why                                # refused, with the reason
+        ok, why = _set(node, ex, "rate", -1.0)
+        assert not ok and why                                               # out of range, with a reason
+        ok, _ = _set(node, ex, "rate", 0.0)
+        assert ok                                                           # applied: as fast as possible
+        assert call(node, ex, Trigger, "/gt/player/resume").message == "resumed"
+        t_resume = time.monotonic()
+        assert spin_until(ex, lambda: len(got) >= 300, 30.0), len(got)
+        # at 2x the remaining ~28 s of recording would take ~14 s; at rate 0 they come at once
+        assert got[-1][0] - t_resume < 5.0
+        assert [k for _, k in got] == list(range(300))
+        assert wait_until(lambda: pl.p.poll() is not None, 40.0)           # exits when played
+        rc, out = pl.stop()
+    assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
+    assert "parameter rate := 0.0 applied" in out
+
+
+def test_player_clock_from_header_stamps_and_loop(probe, tmp_path):
+    node, ex = probe
+    bag = _bag(tmp_path / "h", 20, stamp_offset_s=5.0)
+    clock: list[float] = []
+    got: list[int] = []
+    node.create_subscription(Clock, "/clock", lambda m: clock.append(m.clock.sec + m.clock.nanosec * 1e-9), RELIABLE)
+    node.create_subscription(TurbineSignals, "/gt/signals", lambda m: got.append(m.sample_index), RELIABLE)
+    with Proc("player", bag=str(bag), rate=0.0, min_subscribers=1, start_delay_s=1.0, clock_source="header_stamp",
+              loop=True) as pl:
+        assert spin_until(ex, lambda: len(got) >= 60, 30.0), len(got)           # looped at least 3 times
+        rc, out = pl.stop(signal.SIGINT)
+    assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
+    assert got[:40] == list(range(20)) * 2
+    first = sorted(set(round(c, 6) for c in clock))[:20]
+    assert first == [round(105 + k * 0.1, 6) for k in range(20)]                # stamps, not log times (100 + k/10)
+    with Proc("player", bag=str(bag), clock_source="wall") as bad:
+        assert wait_until(lambda: bad.p.poll() is not None, 20.0)
+        rc, out = bad.stop()
+    assert rc == 2 and "clock_source must be one of" in out and "Traceback" not in out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_player_and_recorder_exit_0_on_signals(probe, tmp_path, sig):
+    node, ex = probe
+    bag = _bag(tmp_path / "p", 2000)
+    with Proc("player", bag=str(bag), rate=1.0, publish_clock=True, start_delay_s=0.0) as pl:
+        time.sleep(4.0)                                                     # well inside the replay
+        rc, out = pl.stop(sig)
+    assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
+    out_bag = tmp_path / "rec"
+    pub = node.create_publisher(TurbineSignals, "/gt/signals", RELIABLE)
+    pclk = node.create_publisher(Clock, "/clock", 10)
+    with Proc("recorder", output=str(out_bag), discovery_period_s=0.2) as rec:
+        assert spin_until(ex, lambda: pub.get_subscription_count() >= 1 and pclk.get_subscription_count() >= 1, 30.0)
+        names = node.get_node_names_and_namespaces()
+        assert ("recorder", "/gt") in names, names                          # in the graph's namespace
+        for k in range(100):
+            pub.publish(TurbineSignals(sample_index=k))
+            c = Clock()
+            c.clock.sec = k
+            pclk.publish(c)
+            spin_until(ex, lambda: False, 0.005)
+        spin_until(ex, lambda: False, 1.0)
+        rc, out = rec.stop(sig)
+    assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
+    ix = index_bag(out_bag)
+    assert all(f.complete for f in ix.files) and not ix.losses                  # footer, summary, metadata
+    assert ix.topics["/gt/signals"].message_count == 100 and ix.topics["/clock"].message_count == 100
+    assert read_bag(out_bag, topics=["/gt/signals"]).stream("/gt/signals").index.tolist() == list(range(100))
+    assert "none lost" in out
