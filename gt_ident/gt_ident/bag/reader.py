@@ -254,6 +254,9 @@ def _pass(bag: str | Path, limits: Limits, visit: Visit | None, want: set[str] |
         _merge_channels(scan, acc, limits, notes)
     if unknown_chan:
         losses.append(Loss(str(bag), 0, 0, f"{unknown_chan} messages on channels whose Channel record was lost"))
+    if not acc and not any(f.complete for f in files):
+        why = "; ".join(x.describe() for x in losses[:3])
+        raise CorruptBagError(f"{bag}: nothing readable (no schema, channel or message, no file finished): {why}")
     meta = _load_metadata(Path(bag), limits)[0] if Path(bag).is_dir() else None
     topics = _topic_infos(acc, _meta_topics(meta), limits, notes, bool(losses))
     return BagIndex(str(bag), tuple(files), topics, tuple(losses), tuple(notes), limits)

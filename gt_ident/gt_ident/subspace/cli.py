@@ -371,6 +371,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError("--order and --rows must be >= 1")
         if not (math.isfinite(args.rtol) and 0 < args.rtol < 1):
             raise ValueError("--rtol must be in (0, 1)")
+        if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
+            raise ValueError(f"--report {args.report} is a file, not a folder")
         ins, outs = _parse_signals(args.inputs, args.topic), _parse_signals(args.outputs, args.topic)
         recs = load_units(args.bags, ins, outs, args.unit, progress=not args.no_progress and sys.stderr.isatty())
     except (BagError, ValueError, KeyError, OSError) as exc:
@@ -395,7 +397,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         failed += 0 if res.ok else 1
         if args.report:
             folder = Path(args.report) / (unit or "unit")
-            files = write_unit_report(folder, rec, res)
+            try:
+                files = write_unit_report(folder, rec, res)
+            except OSError as exc:
+                print(f"gt-ssi: cannot write the report: {exc}", file=sys.stderr)
+                return 2
             print(f"   report: {', '.join(str(f) for f in files)}", file=out)
     return 3 if failed else 0
 
