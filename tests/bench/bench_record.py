@@ -2,13 +2,24 @@
 
     source ros2_ws/env.sh && python tests/bench/bench_record.py     (from the repo root)
 
-A publisher in this process sends the five per-sample /gt topics (signals, excitation, truth, outer_loop,
-control/status, the same types and QoS as the live graph, noisy values) at k x 10 Hz, plus /diagnostics
-at 1 Hz, for ``SECONDS`` wall seconds; the recorder runs as its own process (project launcher, as in the
-graph) and is stopped with SIGINT; the bag is read back with `gt_ident.bag.reader` and every
-(topic, sample_index) is checked.  k goes up until a message is lost or the publisher cannot hold the
-rate.  Last stdout line, one JSON object: ``max_lossless_rate_x`` (largest k with zero loss; goal >= 50),
+Publishers in this process stand in for the whole /gt graph running k x faster than real time, each
+with the type, QoS depth and rate of the live node: the five per-sample topics (signals, excitation,
+truth at depth 10000, outer_loop at 10000, control/status at 100) and ``/clock`` (depth 10) at
+k x 10 Hz; ``/diagnostics`` from three nodes (depth 10 each) at k x 1 Hz; the latched verdicts
+``/gt/ident/valve_health`` and ``/gt/ident/hammerstein`` (depth 1, transient-local) and
+``/gt/ident/plant`` (depth 20) at k / 20 s -- ten times the live rate of one per window, so a 5 s run
+has some.  They run for ``SECONDS`` wall seconds; the recorder runs as its own process (project
+launcher, in /gt, as in the graph) and is stopped with SIGINT; the bag is read back with
+`gt_ident.bag.reader`: every (topic, sample_index) of the per-sample topics is checked, every other
+topic is counted.  k goes up until a message of any topic is lost or the publisher cannot hold the rate.
+
+Last stdout line, one JSON object: ``max_lossless_rate_x_all_topics`` (largest k with zero loss on
+every topic; goal >= 50), ``max_lossless_rate_x`` (the same over the five per-sample topics only),
 ``bytes_per_msg`` (bag bytes / messages at that k, zstd chunks), per-k details.
+
+``GT_BENCH_DEPTHS=deep`` gives every non-latched publisher a depth of at least 1000 (what the live nodes
+would need so that a recorder stalled for a moment -- a loaded machine -- loses nothing: depth 10 is
+20 ms at 50 x 10 Hz); the default ``live`` uses the live nodes' depths.
 """
 from __future__ import annotations
 
@@ -33,20 +44,38 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from gt_ident.bag.reader import read_bag  # noqa: E402
-from gt_interfaces.msg import ControllerStatus, Excitation, OuterLoopCommand, SimTruth, TurbineSignals  # noqa: E402
+from gt_ident.bag.reader import index_bag, read_bag  # noqa: E402
+from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, HammersteinModel,  # noqa: E402
+                               OuterLoopCommand, SimTruth, TurbineSignals, ValveHealth)
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from launcher import Graph, NodeSpec  # noqa: E402
 from rosharness import launch_graph  # noqa: E402
 
 SECONDS = 5.0
 RATES = tuple(int(x) for x in os.environ.get("GT_BENCH_RATES", "10,25,50,100,200,400,800").split(","))
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.VOLATILE)
-TOPICS = {"/gt/signals": TurbineSignals, "/gt/excitation": Excitation, "/gt/truth": SimTruth,
-          "/gt/outer_loop": OuterLoopCommand, "/gt/control/status": ControllerStatus}
+
+DEPTHS = os.environ.get("GT_BENCH_DEPTHS", "live")
 
 
-_DOUBLES = {cls: [n for n, t in cls.get_fields_and_field_types().items() if t == "double"] for cls in TOPICS.values()}
+def _qos(depth: int, latched: bool = False) -> QoSProfile:
+    if DEPTHS == "deep" and not latched:
+        depth = max(depth, 1000)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+# per-sample topics: (type, publisher depth of the live node)
+TOPICS = {"/gt/signals": (TurbineSignals, 10000), "/gt/excitation": (Excitation, 10000), "/gt/truth": (SimTruth, 10000),
+          "/gt/outer_loop": (OuterLoopCommand, 10000), "/gt/control/status": (ControllerStatus, 100)}
+# the others: (type, depth, latched, messages per simulated second per publisher, publishers)
+SPARSE = {"/clock": (Clock, 10, False, 10.0, 1), "/diagnostics": (DiagnosticArray, 10, False, 1.0, 3),
+          "/gt/ident/valve_health": (ValveHealth, 1, True, 1 / 20, 1),
+          "/gt/ident/hammerstein": (HammersteinModel, 1, True, 1 / 20, 1),
+          "/gt/ident/plant": (GeneralizedPlant, 20, False, 1 / 20, 1)}
+
+
+_DOUBLES = {cls: [n for n, t in cls.get_fields_and_field_types().items() if t == "double"] for cls, _ in TOPICS.values()}
 
 
 def _fill(msg, k: int, t: float, rng) -> None:
@@ -62,8 +91,9 @@ def _fill(msg, k: int, t: float, rng) -> None:
         msg.reason = "active"
 
 
-def drain(node: Node, n: int, quiet_s: float = 2.5, limit_s: float = 30.0) -> None:
-    """Wait until the recorder's /diagnostics count of every topic reaches n, or stops growing for quiet_s."""
+def drain(node: Node, expect: dict[str, int], quiet_s: float = 2.5, limit_s: float = 30.0) -> None:
+    """Wait until the recorder's /diagnostics count of every topic reaches its expected count, or stops
+    growing for quiet_s."""
     from rclpy.executors import SingleThreadedExecutor
 
     counts: dict[str, int] = {}
@@ -81,8 +111,8 @@ def drain(node: Node, n: int, quiet_s: float = 2.5, limit_s: float = 30.0) -> No
     last, last_change, end = -1, time.monotonic(), time.monotonic() + limit_s
     while time.monotonic() < end:
         ex.spin_once(timeout_sec=0.1)
-        total = sum(counts.get(t, 0) for t in TOPICS)
-        if all(counts.get(t, 0) >= n for t in TOPICS):
+        total = sum(counts.get(t, 0) for t in expect)
+        if all(counts.get(t, 0) >= n for t, n in expect.items()):
             break
         if total != last:
             last, last_change = total, time.monotonic()
@@ -93,21 +123,47 @@ def drain(node: Node, n: int, quiet_s: float = 2.5, limit_s: float = 30.0) -> No
     node.destroy_subscription(sub)
 
 
-def run_rate(k: int, node: Node, pubs: dict, diag, folder: Path) -> dict:
+def _sparse_message(topic: str, cls, i: int, pub: int, t: float):
+    m = cls()
+    if hasattr(m, "header"):
+        m.header.stamp.sec, m.header.stamp.nanosec = int(t), int(round((t % 1.0) * 1e9)) % 1_000_000_000
+    if topic == "/clock":
+        m.clock.sec, m.clock.nanosec = int(t), int(round((t % 1.0) * 1e9)) % 1_000_000_000
+    elif topic == "/diagnostics":
+        m.status = [DiagnosticStatus(name=f"node{pub}", message=f"sample {i}")]
+    elif hasattr(m, "window_end"):
+        m.window_end = i                   # unique per run (see run_rate): a latched one of the last run is not counted
+    return m
+
+
+def _schedule(k: int, n: int) -> dict[int, list[tuple[str, int, int]]]:
+    """Step i -> the sparse messages (topic, index, publisher) due at it (k x faster than real time)."""
+    due: dict[int, list[tuple[str, int, int]]] = {}
+    for topic, (_, _, _, per_s, npub) in SPARSE.items():
+        every = 10.0 / per_s                      # samples of 10 Hz between messages
+        for j in range(int(n / every)):
+            for p in range(npub):
+                due.setdefault(int(j * every), []).append((topic, j, p))
+    return due
+
+
+def run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
     rng = np.random.default_rng(k)
-    msgs = {t: cls() for t, cls in TOPICS.items()}
+    msgs = {t: cls() for t, (cls, _) in TOPICS.items()}
     bag = folder / f"rate_{k}"
     g = Graph(namespace="/gt", use_sim_time=False, nodes=(
         NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(bag)),)),))
+    n = int(SECONDS * 10 * k)
+    due = _schedule(k, n)
+    sent = {t: 0 for t in SPARSE}
     with launch_graph(g):
         deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and not all(p.get_subscription_count() >= 1 for p in pubs.values()):
+        everyone = list(pubs.values()) + [p for ps in sparse.values() for p in ps]
+        while time.monotonic() < deadline and not all(p.get_subscription_count() >= 1 for p in everyone):
             time.sleep(0.05)
         time.sleep(0.5)
-        n = int(SECONDS * 10 * k)
         period = 1.0 / (10 * k)
         t0 = time.monotonic()
-        next_diag = t0
         for i in range(n):
             target = t0 + i * period
             now = time.monotonic()
@@ -116,13 +172,13 @@ def run_rate(k: int, node: Node, pubs: dict, diag, folder: Path) -> dict:
             for t, m in msgs.items():
                 _fill(m, i, i * 0.1, rng)
                 pubs[t].publish(m)
-            if now >= next_diag:
-                d = DiagnosticArray()
-                diag.publish(d)
-                next_diag += 1.0
+            for topic, j, p in due.get(i, ()):
+                sparse[topic][p].publish(_sparse_message(topic, SPARSE[topic][0], k * 1_000_000 + j, p, i * 0.1))
+                sent[topic] += 1
         wall = time.monotonic() - t0
-        drain(node, n)
-    c = read_bag(bag)
+        drain(node, {**{t: n for t in TOPICS}, **sent})
+    c = read_bag(bag, topics=list(TOPICS))
+    counts = {t: i.message_count for t, i in index_bag(bag).topics.items()}
     lost = {}
     for t in TOPICS:
         s = c.stream(t, "unit1")
@@ -130,39 +186,68 @@ def run_rate(k: int, node: Node, pubs: dict, diag, folder: Path) -> dict:
             lost[t] = n - len(s)
         else:
             lost[t] = n - len(set(s.index.tolist()) & set(range(n)))
+    # /clock and /diagnostics: the recorder's own /diagnostics are in the bag too
+    own_diag = sum(1 for st in _diag_names(bag) if st.endswith("recorder"))
+    lost_sparse = {t: sent[t] - (counts.get(t, 0) - (own_diag if t == "/diagnostics" else 0)) for t in SPARSE}
+    for t in SPARSE:                       # verdicts: the window_end values of this run that are missing
+        if hasattr(SPARSE[t][0](), "window_end") and counts.get(t):
+            got = set(read_bag(bag, topics=[t]).stream(t).signal("window_end").astype(np.int64).tolist())
+            lost_sparse[t] = len({k * 1_000_000 + j for j in range(sent[t])} - got)
     size = sum(f.stat().st_size for f in bag.glob("*.mcap"))
-    total = sum(len(s) for s in c.streams)
-    return {"rate_x": k, "target_msgs_per_s": 10 * k * len(TOPICS), "achieved_msgs_per_s": n * len(TOPICS) / wall,
+    total = sum(counts.values())
+    return {"rate_x": k, "target_msgs_per_s": round((n * len(TOPICS) + sum(sent.values())) / SECONDS),
+            "achieved_msgs_per_s": (n * len(TOPICS) + sum(sent.values())) / wall,
             "publisher_kept_rate": wall <= SECONDS * 1.1, "lost": sum(lost.values()), "lost_per_topic": lost,
+            "lost_all_topics": sum(lost.values()) + sum(abs(v) for v in lost_sparse.values()),
+            "lost_sparse": lost_sparse, "sent_sparse": sent,
             "bag_bytes": size, "messages": total, "bytes_per_msg": size / max(total, 1),
             "bag_losses": [x.describe() for x in c.losses]}
+
+
+def _diag_names(bag: Path) -> list[str]:
+    """Status names of the /diagnostics arrays in the bag (first status of each)."""
+    from rclpy.serialization import deserialize_message
+
+    from gt_ident.bag.reader import index_bag as _ix, stream_messages
+
+    arrays = (deserialize_message(m.data, DiagnosticArray) for m in stream_messages(_ix(bag), ["/diagnostics"]))
+    return [a.status[0].name if a.status else "" for a in arrays]
 
 
 def main() -> int:
     rclpy.init()
     node = Node("bench_record_pub")
-    pubs = {t: node.create_publisher(cls, t, QOS) for t, cls in TOPICS.items()}
-    diag = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+    pubs = {t: node.create_publisher(cls, t, _qos(depth)) for t, (cls, depth) in TOPICS.items()}
+    # one node per diagnostics publisher is not needed: three writers on one topic behave as three nodes'
+    sparse = {t: [node.create_publisher(cls, t, _qos(depth, latched)) for _ in range(npub)]
+              for t, (cls, depth, latched, _, npub) in SPARSE.items()}
     results = []
-    best = None
+    best = best_all = None
+    alive, alive_all = True, True            # every lower rate so far lossless (per-sample topics / all topics)
     with tempfile.TemporaryDirectory() as tmp:
         for k in RATES:
-            r = run_rate(k, node, pubs, diag, Path(tmp))
+            r = run_rate(k, node, pubs, sparse, Path(tmp))
             results.append(r)
             print(json.dumps(r), flush=True)
-            if r["lost"] == 0 and r["publisher_kept_rate"]:
-                best = r
-            else:
+            alive = alive and r["publisher_kept_rate"] and r["lost"] == 0
+            alive_all = alive_all and r["publisher_kept_rate"] and r["lost_all_topics"] == 0
+            best = r if alive else best
+            best_all = r if alive_all else best_all
+            if not alive and not alive_all:
                 break
     node.destroy_node()
     rclpy.shutdown()
-    out = {"max_lossless_rate_x": best["rate_x"] if best else 0,
-           "max_lossless_msgs_per_s": round(best["achieved_msgs_per_s"], 1) if best else 0,
-           "bytes_per_msg": round(best["bytes_per_msg"], 2) if best else None,
-           "first_failing_run": (None if best is results[-1] else
-                                 {k: results[-1][k] for k in ("rate_x", "lost", "publisher_kept_rate", "achieved_msgs_per_s")}),
-           "seconds_per_rate": SECONDS, "topics": list(TOPICS), "goal_rate_x": 50,
-           "runs": [{k: r[k] for k in ("rate_x", "lost", "achieved_msgs_per_s", "bytes_per_msg")} for r in results]}
+    fail = next((r for r in results if r["lost_all_topics"] or not r["publisher_kept_rate"]), None)
+    out = {"max_lossless_rate_x_all_topics": best_all["rate_x"] if best_all else 0,
+           "max_lossless_rate_x": best["rate_x"] if best else 0,
+           "max_lossless_msgs_per_s": round(best_all["achieved_msgs_per_s"], 1) if best_all else 0,
+           "bytes_per_msg": round(best_all["bytes_per_msg"], 2) if best_all else None,
+           "first_failing_run": None if fail is None else {
+               k: fail[k] for k in ("rate_x", "lost_per_topic", "lost_sparse", "publisher_kept_rate", "achieved_msgs_per_s")},
+           "seconds_per_rate": SECONDS, "topics": list(TOPICS) + list(SPARSE), "goal_rate_x": 50,
+           "publisher_depths": DEPTHS, "load_average_1min": round(os.getloadavg()[0], 1),
+           "runs": [{k: r[k] for k in ("rate_x", "lost", "lost_all_topics", "achieved_msgs_per_s", "bytes_per_msg")}
+                    for r in results]}
     print(json.dumps(out))
     return 0
 

@@ -173,3 +173,23 @@ def test_diagnostics_of_two_nodes_with_one_stamp_are_not_duplicates(tmp_path):
     s = read_bag(bag).stream("/diagnostics")
     assert len(s) == 20 and s.duplicates_dropped == 1
     np.testing.assert_array_equal(np.unique(s.t), np.arange(10.0))
+
+
+def test_many_layouts_of_one_length_decode_in_linear_time(tmp_path):
+    # float64 x, then two int32 sequences whose lengths trade off: every message has the same size but its
+    # own layout (the vectorised grouping alone would be quadratic in the number of messages)
+    n = 4000
+
+    def msg(i: int) -> bytes:
+        a, b = i % 50, 49 - i % 50
+        body = struct.pack("<d", float(i)) + struct.pack("<I", a) + bytes(4 * a) + struct.pack("<I", b) + bytes(4 * b)
+        return b"\x00\x01\x00\x00" + body + bytes(4) + struct.pack("<d", -float(i))      # y aligned to 8
+
+    text = "float64 x\nint32[] a\nint32[] b\nfloat64 y\n"
+    bag = write(tmp_path / "lay.mcap", schema(1, "p/msg/L", text), channel(1, 1, "/l"),
+                chunk(b"".join(message(1, i, msg(i)) for i in range(n)), 0, n - 1, "zstd"))
+    t0 = time.monotonic()
+    s = read_bag(bag).stream("/l")
+    assert time.monotonic() - t0 < 5.0
+    np.testing.assert_array_equal(s.signal("x"), np.arange(n, dtype=float))
+    np.testing.assert_array_equal(s.signal("y"), -np.arange(n, dtype=float))

@@ -248,6 +248,37 @@ def _decode_group(rows: np.ndarray, lay: _Layout, out: dict[str, list[np.ndarray
         units.append(np.full(rows.shape[0], b"", dtype="S1"))
 
 
+_MAX_ROUNDS = 32      # layouts of one message length tried with the vectorised test before going one by one
+
+
+def _same_layout(blob: np.ndarray, rows: np.ndarray, lay: _Layout) -> np.ndarray:
+    """Which ``rows`` of ``blob`` share ``lay`` (same encapsulation, same length prefixes)."""
+    ok = blob[rows, 0] == 0
+    ok &= blob[rows, 1] == (1 if lay.le else 0)
+    for off, val in lay.prefixes:
+        col = np.ascontiguousarray(blob[rows, off:off + 4]).view("<u4" if lay.le else ">u4").reshape(-1)
+        ok &= col == val
+    return ok
+
+
+def _decode_one_by_one(blob: np.ndarray, idx: np.ndarray, rows: np.ndarray, mt: MessageType,
+                       out: dict[str, list[np.ndarray]], units: list[np.ndarray], order: list[np.ndarray],
+                       bad: list[int]) -> None:
+    groups: dict[tuple, tuple[_Layout, list[int]]] = {}
+    for r in rows.tolist():
+        try:
+            lay = _layout(bytes(blob[r]), mt)
+        except (BagError, struct.error, RecursionError):
+            bad.append(int(idx[r]))
+            continue
+        key = (lay.le, lay.prefixes)
+        groups.setdefault(key, (lay, []))[1].append(r)
+    for lay, members in groups.values():
+        take = np.asarray(members, dtype=np.int64)
+        _decode_group(blob[take], lay, out, units)
+        order.append(idx[take])
+
+
 def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray,
                                                                      list[int]]:
     """Decode CDR messages of one type: (numeric scalar fields, frame_id per message (str), order, bad).
@@ -266,18 +297,20 @@ def decode_messages(datas: Sequence[bytes], mt: MessageType) -> tuple[dict[str, 
         idx = np.nonzero(lengths == length)[0]
         blob = np.frombuffer(b"".join(datas[i] for i in idx), dtype=np.uint8).reshape(idx.size, int(length))
         pending = np.arange(idx.size)
+        rounds = 0
         while pending.size:
+            if rounds == _MAX_ROUNDS:
+                # many layouts of one length: one walk per message and a dict (linear, never quadratic)
+                _decode_one_by_one(blob, idx, pending, mt, out, units, order, bad)
+                break
+            rounds += 1
             try:
                 lay = _layout(bytes(blob[pending[0]]), mt)
             except (BagError, struct.error, RecursionError):
                 bad.append(int(idx[pending[0]]))      # this message does not parse as its type: drop it
                 pending = pending[1:]
                 continue
-            ok = blob[pending, 0] == 0
-            ok &= blob[pending, 1] == blob[pending[0], 1]
-            for off, val in lay.prefixes:
-                col = np.ascontiguousarray(blob[pending, off:off + 4]).view("<u4" if lay.le else ">u4").reshape(-1)
-                ok &= col == val
+            ok = _same_layout(blob, pending, lay)
             take = pending[ok]
             _decode_group(blob[take], lay, out, units)
             order.append(idx[take])
