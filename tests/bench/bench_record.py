@@ -78,6 +78,15 @@ SPARSE = {"/clock": (Clock, 10, False, 10.0, 1), "/diagnostics": (DiagnosticArra
 _DOUBLES = {cls: [n for n, t in cls.get_fields_and_field_types().items() if t == "double"] for cls, _ in TOPICS.values()}
 
 
+POOL = 64
+
+
+def _stamp(msg, k: int, t: float) -> None:
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1.0) * 1e9)) % 1_000_000_000
+    if hasattr(msg, "sample_index"):
+        msg.sample_index = k
+
+
 def _fill(msg, k: int, t: float, rng) -> None:
     msg.header.stamp.sec, msg.header.stamp.nanosec = int(t), int(round((t % 1.0) * 1e9)) % 1_000_000_000
     msg.header.frame_id = "unit1"
@@ -149,7 +158,12 @@ def _schedule(k: int, n: int) -> dict[int, list[tuple[str, int, int]]]:
 
 def run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
     rng = np.random.default_rng(k)
-    msgs = {t: cls() for t, (cls, _) in TOPICS.items()}
+    # a pool of messages with noisy values per topic (filling every field of every message would make
+    # this publisher, not the recorder, the bottleneck); each publish sets its stamp and sample index
+    pool = {t: [cls() for _ in range(POOL)] for t, (cls, _) in TOPICS.items()}
+    for t, ms in pool.items():
+        for j, m in enumerate(ms):
+            _fill(m, j, 0.0, rng)
     bag = folder / f"rate_{k}"
     g = Graph(namespace="/gt", use_sim_time=False, nodes=(
         NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(bag)),)),))
@@ -169,8 +183,9 @@ def run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict
             now = time.monotonic()
             if target > now:
                 time.sleep(target - now)
-            for t, m in msgs.items():
-                _fill(m, i, i * 0.1, rng)
+            for t, ms in pool.items():
+                m = ms[i % POOL]
+                _stamp(m, i, i * 0.1)
                 pubs[t].publish(m)
             for topic, j, p in due.get(i, ()):
                 sparse[topic][p].publish(_sparse_message(topic, SPARSE[topic][0], k * 1_000_000 + j, p, i * 0.1))

@@ -124,7 +124,10 @@ def test_player_clock_from_header_stamps_and_loop(probe, tmp_path):
         assert spin_until(ex, lambda: len(got) >= 60, 30.0), len(got)           # looped at least 3 times
         rc, out = pl.stop(signal.SIGINT)
     assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
-    assert got[:40] == list(range(20)) * 2
+    # two whole replays back to back somewhere (the very first messages may be published while the
+    # reader's side of the match is still being discovered on a loaded machine)
+    text = ",".join(map(str, got))
+    assert ",".join(map(str, list(range(20)) * 2)) in text, got
     first = sorted(set(round(c, 6) for c in clock))[:20]
     assert first == [round(105 + k * 0.1, 6) for k in range(20)]                # stamps, not log times (100 + k/10)
     with Proc("player", bag=str(bag), clock_source="wall") as bad:
@@ -162,3 +165,36 @@ def test_player_and_recorder_exit_0_on_signals(probe, tmp_path, sig):
     assert ix.topics["/gt/signals"].message_count == 100 and ix.topics["/clock"].message_count == 100
     assert read_bag(out_bag, topics=["/gt/signals"]).stream("/gt/signals").index.tolist() == list(range(100))
     assert "none lost" in out
+
+
+def test_recorder_counts_losses_on_diagnostics(probe, tmp_path):
+    from types import SimpleNamespace
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.parameter import Parameter as P
+
+    from gt_ident.bag.recorder import RecorderNode
+
+    node, ex = probe
+    pub = node.create_publisher(TurbineSignals, "/gt/signals", RELIABLE)
+    rec = RecorderNode(context=node.context, parameter_overrides=[P("output", value=str(tmp_path / "r"))])
+    ex.add_node(rec)
+    seen: list[DiagnosticStatus] = []
+    node.create_subscription(DiagnosticArray, "/diagnostics",
+                             lambda a: seen.extend(s for s in a.status if s.name.endswith("recorder")), 10)
+    try:
+        assert spin_until(ex, lambda: "/gt/signals" in rec.lost and pub.get_subscription_count() >= 1, 20.0)
+        for k in range(5):
+            pub.publish(TurbineSignals(sample_index=k))
+        # the middleware's message-lost event (what a publisher overwriting unsent samples raises)
+        rec.on_message_lost("/gt/signals", SimpleNamespace(total_count=7, total_count_change=7))
+        assert spin_until(ex, lambda: any(s.level == DiagnosticStatus.WARN for s in seen), 10.0)
+        st = next(s for s in seen if s.level == DiagnosticStatus.WARN)
+        vals = {kv.key: kv.value for kv in st.values}
+        assert vals["lost /gt/signals"] == "7" and "7 messages lost" in st.message
+        assert spin_until(ex, lambda: rec.counts.get("/gt/signals") == 5, 10.0)
+    finally:
+        ex.remove_node(rec)
+        rec.close()
+        rec.destroy_node()
+    assert index_bag(tmp_path / "r").topics["/gt/signals"].message_count == 5

@@ -113,8 +113,8 @@ def _compile(pattern: str, name: str) -> re.Pattern:
 class RecorderNode(Node):
     """The recorder (see module docstring)."""
 
-    def __init__(self) -> None:
-        super().__init__("recorder", namespace="/gt")
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__("recorder", namespace="/gt", **node_kwargs)
         declare_params(self, PARAMS)
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
         self._explicit = [t for t in gp("topics") if t]
@@ -153,6 +153,10 @@ class RecorderNode(Node):
     def lost(self) -> dict[str, int]:
         return dict(self._lost)
 
+    @property
+    def counts(self) -> dict[str, int]:
+        return dict(self._writer.counts)
+
     def _wanted(self, topic: str) -> bool:
         if self._explicit:
             return topic in self._explicit
@@ -182,7 +186,7 @@ class RecorderNode(Node):
         type_hash = str(infos[0].topic_type_hash) if getattr(infos[0], "topic_type_hash", None) else ""
         self._writer.add_topic(TopicSpec(topic, typ, tuple(offered_qos(q) for q in offered), type_hash))
         self._lost[topic] = 0
-        events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self._on_lost(t, st),
+        events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self.on_message_lost(t, st),
                                             use_default_callbacks=False)
         holder: list = []
 
@@ -209,7 +213,8 @@ class RecorderNode(Node):
         self._subs[topic] = sub
         self.get_logger().info(f"recording {topic} [{typ}]")
 
-    def _on_lost(self, topic: str, status) -> None:
+    def on_message_lost(self, topic: str, status) -> None:
+        """The middleware's message-lost event of one topic (its total count goes to /diagnostics)."""
         self._lost[topic] = int(getattr(status, "total_count", self._lost[topic] + 1))
 
     def _publish_diagnostics(self) -> None:
