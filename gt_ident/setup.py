@@ -25,6 +25,7 @@ setup(
             "gt-fleet = gt_ident.fleet.cli:main",
             "gt-valve-health = gt_ident.hammerstein.cli:main",
             "gt-import = gt_ident.bag.importer:main",
+            "gt-bag = gt_ident.bag.cli:main",
         ],
     },
 )
