@@ -11,20 +11,32 @@ whenever the family changes, never in a callback. ``~/enable`` (std_srvs/SetBool
 
 A wall-clock watchdog feeds the supervisor when samples stop arriving, so a dead simulator or a
 broken link ends in FALLBACK (stale measurement) even though sim time stands still.
+
+Parameters are declared with descriptors (description, range, read-only where a change needs a
+restart); a runtime change is applied or refused with the reason, and ``~/enable`` keeps ``enabled``
+in step. ``use_sim_time`` only changes the clock of the /diagnostics stamps (the supervisor runs on the
+samples' own stamps). /diagnostics goes out at a wall-clock rate; SIGINT/SIGTERM end the node with exit 0.
 """
 from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
 import threading
 import time
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
@@ -40,6 +52,35 @@ LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MODE_CODE = {Mode.BYPASS: OuterLoopCommand.MODE_BYPASS, Mode.ACTIVE: OuterLoopCommand.MODE_ACTIVE,
              Mode.FALLBACK: OuterLoopCommand.MODE_FALLBACK}
+
+
+def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
+             integer: bool = False) -> ParameterDescriptor:
+    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if lo is not None and hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+RESTART = " (read-only: needs a restart)"
+CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    "enabled": (False, describe("outer loop switched on (like ~/enable)")),
+    "nominal_load_fraction": (0.6, describe("load the controller is designed on (a change redesigns)", 0.4, 0.9)),
+    "model_file": ("", describe("JSON plant family to start from" + RESTART, read_only=True)),
+    "u_max": ([5.0, 5.0], describe("saturation |fuel| [% span], |VIGV| [deg]" + RESTART, read_only=True)),
+    "rate_max": ([5.0, 4.0], describe("rate limits per second, fuel and VIGV" + RESTART, read_only=True)),
+    "timeout_s": (1.0, describe("max measurement age [s] before FALLBACK" + RESTART, 0.01, 60.0, True)),
+    "recover_s": (2.0, describe("healthy time before (re)activation [s]" + RESTART, 0.0, 600.0, True)),
+    "watchdog_wall_s": (1.0, describe("wall seconds without samples = stale measurement", 0.05, 60.0)),
+    "status_period_s": (0.5, describe("sim seconds between status messages", 0.0, 3600.0)),
+    "load_filter_s": (10.0, describe("low-pass time constant on the measured load for scheduling [s]", 0.0, 3600.0)),
+    "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
+                                           True)),
+}
 
 
 def _stamp_s(msg) -> float:
@@ -66,17 +107,15 @@ class ControlNode(Node):
 
     def __init__(self) -> None:
         super().__init__("control")
-        self.declare_parameter("enabled", False)
-        self.declare_parameter("nominal_load_fraction", 0.6)
-        self.declare_parameter("model_file", "")
-        self.declare_parameter("u_max", [5.0, 5.0])           # |fuel| % span, |VIGV| deg
-        self.declare_parameter("rate_max", [5.0, 4.0])        # per second
-        self.declare_parameter("timeout_s", 1.0)              # max measurement age
-        self.declare_parameter("recover_s", 2.0)              # healthy time before (re)activation
-        self.declare_parameter("watchdog_wall_s", 1.0)        # wall seconds without samples = stale
-        self.declare_parameter("status_period_s", 0.5)        # sim seconds between status messages
-        self.declare_parameter("load_filter_s", 10.0)         # low-pass on the measured load for scheduling
+        for name, (default, desc) in CONTROL_PARAMETERS.items():
+            self.declare_parameter(name, default, desc)
+        self._syncing = False
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         gp = self.get_parameter
+        for name in ("u_max", "rate_max"):
+            v = gp(name).value
+            if len(v) != 2 or not all(math.isfinite(x) and x > 0 for x in v):
+                raise ValueError(f"{name} must be two finite values > 0, got {list(v)}")
         self._cfg = SupervisorConfig(
             u_max=tuple(float(v) for v in gp("u_max").value),
             rate_max=tuple(float(v) for v in gp("rate_max").value),
@@ -108,7 +147,8 @@ class ControlNode(Node):
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
         self.create_service(SetBool, "~/enable", self._srv_enable)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(float(gp("diagnostics_period_s").value), self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))   # wall rate, whatever the sim speed
         self._watchdog = threading.Thread(target=self._watch, daemon=True)
         self._designer = threading.Thread(target=self._design_loop, daemon=True)
         model_file = str(gp("model_file").value)
@@ -121,6 +161,28 @@ class ControlNode(Node):
                 self._design_note = f"model file refused: {exc}"
                 self.get_logger().error(self._design_note)
         self.get_logger().info(f"gt_control ready: enabled={self._loop.enabled}, {len(self._plants)} plant(s)")
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply an accepted change (types, ranges and read-only were checked by rclpy against the
+        descriptors; every writable parameter takes any value in its range)."""
+        if self._syncing:
+            return
+        names = {p.name for p in params}
+        if "enabled" in names:
+            with self._lock:
+                self._loop.set_enabled(bool(self.get_parameter("enabled").value))
+        if "nominal_load_fraction" in names:
+            self._design_event.set()
+        self.get_logger().info("parameters applied: " + ", ".join(sorted(names)))
+
+    def _sync_parameter(self, name: str, value: Any) -> None:
+        """Write state a service changed back to its parameter (already applied)."""
+        self._syncing = True
+        try:
+            self.set_parameters([Parameter(name, value=value)])
+        finally:
+            self._syncing = False
 
     # -- measurements -------------------------------------------------------------------------
     def _on_signals(self, msg: TurbineSignals) -> None:
@@ -251,6 +313,7 @@ class ControlNode(Node):
     def _srv_enable(self, req, res):
         with self._lock:
             self._loop.set_enabled(bool(req.data))
+        self._sync_parameter("enabled", bool(req.data))
         res.success = True
         res.message = f"outer loop {'enabled' if req.data else 'disabled'}; model: {self._design_note}"
         self.get_logger().info(res.message)
@@ -289,17 +352,36 @@ class ControlNode(Node):
         self._designer.join(timeout=5.0)
 
 
+def stop_on_signals() -> threading.Event:
+    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
+    stop = threading.Event()
+
+    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop
+
+
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = ControlNode()
+    # Our own signal handlers: the node's threads stop before the context goes away.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_on_signals()
+    try:
+        node = ControlNode()
+    except (ValueError, TypeError, ParameterException) as exc:
+        print(f"gt_control: bad configuration: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
     executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
     executor.add_node(node)
     node.start()
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)  # (EventsExecutor.spin() does not return on shutdown)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         node.shutdown()

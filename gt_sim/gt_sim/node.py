@@ -10,23 +10,39 @@ the controller outputs). Services: ``~/set_load``, ``~/set_fault``, ``~/set_exci
 
 Lockstep: after publishing sample k the node waits (at most ``lockstep_timeout_s`` wall seconds) for
 the OuterLoopCommand answering sample k before stepping to k+1; on timeout it goes on with the last
-command and reports it on /diagnostics.
+command. After ``lockstep_max_timeouts`` timeouts in a row the partner counts as dead: the simulator
+free-runs (at ``real_time_factor``, or at the pace lockstep had when that is 0), says so on /diagnostics
+(WARN) and takes the partner back into lockstep with its first command.
+
+Parameters are declared with descriptors (description, range, read-only where a change needs a
+restart); a runtime change is applied at once or refused with the reason (``_on_set_parameters``). The
+services keep their parameters in step (``set_load`` -> ``load_fraction`` ...). The node owns /clock, so
+``use_sim_time`` True is refused. /diagnostics is published at a wall-clock rate
+(``diagnostics_period_s``), whatever the simulation speed. SIGINT and SIGTERM end it cleanly (exit 0).
 """
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
+import signal
 import sys
 import threading
 import time
+from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
@@ -42,6 +58,72 @@ SIGNAL_QOS = QoSProfile(
 )
 
 
+LATENCY_KEEP = 100_000   # lockstep latencies kept for the summary (the newest ones): bounded memory
+
+
+def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
+             integer: bool = False) -> ParameterDescriptor:
+    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if lo is not None and hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+RESTART = " (read-only: needs a restart)"
+# name -> (default, descriptor). Scenario keys take their defaults from scenario.PARAMETER_DEFAULTS.
+SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    "rate_hz": (None, describe("output sampling rate [Hz]" + RESTART, 4.0, 10.0, read_only=True)),
+    "substeps": (None, describe("integration steps per sample" + RESTART, 1, 100, True, integer=True)),
+    "load_fraction": (None, describe("load set point Omega-bar (a change is a step, like set_load)", 0.4, 0.9)),
+    "seed": (None, describe("seed of all randomness" + RESTART, 0, 2**32 - 1, True, integer=True)),
+    "noise_scale": (None, describe("factor on every sensor noise level" + RESTART, 0.0, 100.0, True)),
+    "unit": (None, describe("unit index (bearing / lube-oil parameters)" + RESTART, 0, 2, True, integer=True)),
+    "excitation_r_e_amp_pct": (None, describe("excitation half-width on the speed reference [% rated]", 0.0, 20.0)),
+    "excitation_fuel_amp": (None, describe("excitation on the fuel command, fraction of its steady value", 0.0, 1.0)),
+    "excitation_vigv_amp": (None, describe("excitation on the VIGV command, fraction of its steady value", 0.0, 1.0)),
+    "excitation_load_amp": (None, describe("excitation on the load, fraction of max power", 0.0, 1.0)),
+    "fault_enabled": (None, describe("valve sulphur contamination (3.38) on/off, like set_fault")),
+    "fault_scale": (None, describe("contamination scale factor on kappa (3.38)", 0.0, 100.0)),
+    "fault_onset_s": (None, describe("simulated time the configured fault appears [s]" + RESTART, 0.0, 1e9, True)),
+    "fault_kappa": (None, describe("contamination depths kappa_i (3.38), one per deposit")),
+    "fault_c_pct": (None, describe("contamination centres c_i [% span] (3.38)")),
+    "fault_sigma": (None, describe("contamination widths sigma_i [(% span)^2] (3.38)")),
+    "real_time_factor": (1.0, describe("simulated / wall seconds; 0 = as fast as possible", 0.0, 10000.0)),
+    "lockstep": (False, describe("wait for the outer-loop command of each sample" + RESTART, read_only=True)),
+    "lockstep_timeout_s": (1.0, describe("wall seconds to wait for a command before going on", 0.05, 60.0)),
+    "lockstep_max_timeouts": (5, describe("timeouts in a row after which the partner counts as dead and the "
+                                          "simulator free-runs until it answers again", 1, 10000, integer=True)),
+    "lockstep_start_timeout_s": (30.0, describe("wall seconds to wait for the peers at start" + RESTART,
+                                                0.0, 3600.0, True)),
+    "min_subscribers": (0, describe("wait for this many /gt/signals readers at start" + RESTART, 0, 100, True,
+                                    integer=True)),
+    "min_excitation_subscribers": (0, describe("... and /gt/excitation readers" + RESTART, 0, 100, True,
+                                               integer=True)),
+    "min_truth_subscribers": (0, describe("... and /gt/truth readers (a recorder)" + RESTART, 0, 100, True,
+                                          integer=True)),
+    "duration_s": (0.0, describe("simulated seconds, then exit; 0 = forever", 0.0, 1e9)),
+    "unit_id": ("unit1", describe("unit name written to header.frame_id")),
+    "scenario_file": ("", describe("scenario YAML applied at start" + RESTART, read_only=True)),
+    "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
+                                           True)),
+}
+EXCITATION_KEYS = ("excitation_r_e_amp_pct", "excitation_fuel_amp", "excitation_vigv_amp", "excitation_load_amp")
+FAULT_KEYS = ("fault_enabled", "fault_scale", "fault_kappa", "fault_c_pct", "fault_sigma")
+
+
+def _as_type(kind: Parameter.Type, v: Any) -> Any:
+    """A value as the declared parameter type wants it (YAML gives 1 for 1.0)."""
+    if kind == Parameter.Type.DOUBLE and not isinstance(v, bool):
+        return float(v)
+    if kind == Parameter.Type.DOUBLE_ARRAY:
+        return [float(x) for x in v]
+    return v
+
+
 def _stamp(msg, t: float) -> None:
     sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
     msg.header.stamp.sec = sec
@@ -53,27 +135,27 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim", parameter_overrides=[Parameter("use_sim_time", value=False)])
-        # The simulator is the clock source: it never runs on sim time itself.
+        # The simulator is the clock source: it never runs on sim time itself (True is refused below).
         self.set_parameters([Parameter("use_sim_time", value=False)])
-        for name, default in sc.PARAMETER_DEFAULTS.items():
-            self.declare_parameter(name, default)
-        self.declare_parameter("real_time_factor", 1.0)     # 0 = as fast as possible
-        self.declare_parameter("lockstep", False)
-        self.declare_parameter("lockstep_timeout_s", 1.0)
-        self.declare_parameter("lockstep_start_timeout_s", 30.0)
-        self.declare_parameter("min_subscribers", 0)         # wait for this many /gt/signals readers
-        self.declare_parameter("min_excitation_subscribers", 0)  # ... and /gt/excitation readers
-        self.declare_parameter("min_truth_subscribers", 0)       # ... and /gt/truth readers (a recorder)
-        self.declare_parameter("duration_s", 0.0)            # simulated seconds, then exit; 0 = forever
-        self.declare_parameter("unit_id", "unit1")
-        self.declare_parameter("scenario_file", "")
+        for name, (default, desc) in SIM_PARAMETERS.items():
+            self.declare_parameter(name, sc.PARAMETER_DEFAULTS[name] if default is None else default, desc)
+        self._syncing = False   # True while a service writes its parameters back (already applied)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
 
         self._lock = threading.Lock()
+        self._mode_lock = threading.Lock()   # lockstep <-> free-run hand-over
         self._cmd = (0.0, 0.0)
         self._cmd_seen = False
         self._lockstep_live = False
+        self._free_run = threading.Event()   # lockstep partner dead: the stepping thread drives
+        self._partner_lost = 0               # how often the partner was declared dead
+        self._partner_back = 0               # ... and came back
+        self._in_a_row = 0                   # consecutive step timeouts
         self._published_wall = time.monotonic()
-        self._latencies: list[float] = []   # lockstep: sample published -> its command back [s]
+        self._command_wall = 0.0   # last command of any sample (monotonic s)
+        self._step_wall = collections.deque(maxlen=200)   # wall seconds per lockstep step (free-run pace)
+        self._latencies: collections.deque[float] = collections.deque(maxlen=LATENCY_KEEP)
         self._duration = float(self.get_parameter("duration_s").value)
         self._timeouts = 0
         self._timeouts_reported = 0
@@ -83,6 +165,7 @@ class SimNode(Node):
         self._stop = threading.Event()
         self._finished = threading.Event()
         self._wall0 = time.monotonic()
+        self._pace = (time.monotonic(), 0.0)   # (wall, sim time) the real-time pacing counts from
         self._t_offset = 0.0   # published time = offset + simulator time (continuous across restarts)
         self._t_last = 0.0
 
@@ -94,6 +177,8 @@ class SimNode(Node):
         config = sc.config_from_parameters(self._params)
         self._sim = Simulator(config)
         self._dt = 1.0 / config.sample_rate_hz
+        if scenario_file:
+            self._sync_parameters(self._params)
 
         self.pub_signals = self.create_publisher(TurbineSignals, "signals", SIGNAL_QOS)
         self.pub_exc = self.create_publisher(Excitation, "excitation", SIGNAL_QOS)
@@ -105,11 +190,11 @@ class SimNode(Node):
         self.create_service(SetFault, "~/set_fault", self._srv_fault)
         self.create_service(SetExcitation, "~/set_excitation", self._srv_excitation)
         self.create_service(SetScenario, "~/set_scenario", self._srv_scenario)
-        self.create_timer(1.0, self._publish_diagnostics)
-        timeout = float(self.get_parameter("lockstep_timeout_s").value)
-        if not (math.isfinite(timeout) and timeout > 0):
-            raise ValueError(f"lockstep_timeout_s must be > 0, got {timeout}")
-        self.create_timer(min(0.05, timeout / 4), self._lockstep_watchdog)
+        # Wall-clock timers: their rate must not follow the simulation speed.
+        wall = RosClock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(float(self.get_parameter("diagnostics_period_s").value), self._publish_diagnostics,
+                          clock=wall)
+        self.create_timer(0.02, self._lockstep_watchdog, clock=wall)
         self._thread = threading.Thread(target=self._run, name="gt_sim_step", daemon=True)
         self.get_logger().info(
             f"gt_sim ready: {config.sample_rate_hz:g} Hz, load {config.load_fraction:.2f}, seed {config.seed}, "
@@ -120,6 +205,62 @@ class SimNode(Node):
     def _param_dict(self) -> dict:
         return {name: self.get_parameter(name).value for name in sc.PARAMETER_DEFAULTS}
 
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Refuse what cannot be applied, with the reason (ranges and read-only are checked by rclpy)."""
+        if self._syncing:
+            return SetParametersResult(successful=True)
+        new = {p.name: p.value for p in params}
+        for p in params:
+            if p.name == "use_sim_time" and p.value:
+                return SetParametersResult(successful=False,
+                                           reason="use_sim_time: the simulator publishes /clock; it runs on wall time")
+        cur = {**self._param_dict(), **new}
+        try:
+            if any(k in new for k in FAULT_KEYS):
+                # the shape must be valid whether the fault is on now or later
+                sc.contamination(True, float(cur["fault_scale"]), cur["fault_kappa"], cur["fault_c_pct"],
+                                 cur["fault_sigma"])
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=f"fault parameters refused: {exc}")
+        return SetParametersResult(successful=True)
+
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply accepted changes to the running simulator."""
+        if self._syncing:
+            return
+        names = {p.name for p in params}
+        cur = self._param_dict()
+        with self._lock:
+            if "load_fraction" in names:
+                sc.apply_load(self._sim, float(cur["load_fraction"]), 0.0)
+            if names & set(EXCITATION_KEYS):
+                amps = [float(cur[k]) for k in EXCITATION_KEYS]
+                sc.apply_excitation(self._sim, any(a > 0 for a in amps), *amps, 0)
+            if names & set(FAULT_KEYS):
+                sc.apply_fault(self._sim, bool(cur["fault_enabled"]), float(cur["fault_scale"]),
+                               cur["fault_kappa"], cur["fault_c_pct"], cur["fault_sigma"])
+            self._params.update({k: cur[k] for k in names if k in cur})
+        if "real_time_factor" in names:
+            self._pace = (time.monotonic(), self._t_last)
+        if "duration_s" in names:
+            self._duration = float(self.get_parameter("duration_s").value)
+        self.get_logger().info("parameters applied: " + ", ".join(sorted(names)))
+
+    def _sync_parameters(self, values: dict[str, Any]) -> None:
+        """Write state a service (or a scenario) changed back to the parameters, read-only ones included."""
+        params = [Parameter(k, value=_as_type(self.get_parameter(k).type_, v))
+                  for k, v in values.items() if k in SIM_PARAMETERS]
+        self._syncing = True
+        try:
+            # rclpy's internal setter with descriptors given skips the read-only check (as at declaration);
+            # the new values were validated by the simulator already.
+            res = self._set_parameters_atomically_common(
+                params, {p.name: self.describe_parameter(p.name) for p in params})
+        finally:
+            self._syncing = False
+        if not res.successful:
+            self.get_logger().warn(f"parameters not kept in step with the simulator: {res.reason}")
+
     # -- outer loop ---------------------------------------------------------------------------
     def _on_command(self, msg: OuterLoopCommand) -> None:
         fuel, vigv = float(msg.fuel_pct), float(msg.vigv_deg)
@@ -129,22 +270,60 @@ class SimNode(Node):
             fuel, vigv = self._cmd
         self._cmd = (fuel, vigv)
         self._cmd_seen = True
+        if self._free_run.is_set():
+            self._rejoin()
         # Lockstep: the command answering the newest sample releases the next step, right here in the
         # executor thread (no thread hand-off on the hot path).
+        self._command_wall = time.monotonic()   # a partner catching up on older samples is alive
         if self._lockstep_live and int(msg.sample_index) == self._k - 1:
-            self._latencies.append(time.monotonic() - self._published_wall)
+            now = time.monotonic()
+            self._latencies.append(now - self._published_wall)
+            self._in_a_row = 0
             self._advance()
+            self._step_wall.append(time.monotonic() - now + self._latencies[-1])
+
+    def _rejoin(self) -> None:
+        """A command while free-running: the partner is back; wait for its answer to the newest sample."""
+        with self._mode_lock:
+            if not self._free_run.is_set():
+                return
+            self._free_run.clear()
+            self._in_a_row = 0
+            self._partner_back += 1
+            self._published_wall = time.monotonic()
+        self._last_reason = f"lockstep partner back at sample {self._k - 1}"
+        self.get_logger().info(f"lockstep: partner back, lockstep again from sample {self._k - 1}")
 
     def _lockstep_watchdog(self) -> None:
-        """Wall timer: a command that does not come within lockstep_timeout_s -> step with the last one."""
-        if not self._lockstep_live:
+        """Wall timer: a command that does not come within lockstep_timeout_s -> step with the last one;
+        lockstep_max_timeouts of them in a row -> the partner is dead: free-run without it."""
+        if not self._lockstep_live or self._free_run.is_set() or self._finished.is_set():
             return
-        if time.monotonic() - self._published_wall >= float(self.get_parameter("lockstep_timeout_s").value):
-            self._timeouts += 1
-            self.get_logger().warn(
-                f"lockstep: no outer-loop command for sample {self._k - 1}; going on with the last command",
-                throttle_duration_sec=5.0)
-            self._advance()
+        waited = time.monotonic() - max(self._published_wall, self._command_wall)
+        if waited < float(self.get_parameter("lockstep_timeout_s").value):
+            return
+        self._timeouts += 1
+        self._in_a_row += 1
+        if self._in_a_row >= int(self.get_parameter("lockstep_max_timeouts").value):
+            self._partner_lost += 1
+            self._last_reason = (f"lockstep partner lost after {self._in_a_row} step timeouts at sample "
+                                 f"{self._k - 1}: free-running until it answers")
+            self.get_logger().warn(self._last_reason)
+            self._pace = (time.monotonic(), self._t_last)
+            self._free_run.set()
+            return
+        self.get_logger().warn(
+            f"lockstep: no outer-loop command for sample {self._k - 1}; going on with the last command",
+            throttle_duration_sec=5.0)
+        self._advance()
+
+    def _free_rtf(self) -> float:
+        """Pace while free-running: real_time_factor, or the pace lockstep had (its median step) when 0."""
+        rtf = float(self.get_parameter("real_time_factor").value)
+        if rtf > 0.0 or not self._step_wall:
+            return rtf
+        step = sorted(self._step_wall)[len(self._step_wall) // 2]
+        return self._dt / max(step, 1e-6)
 
     def _peers_ready(self) -> bool:
         need_subs = int(self.get_parameter("min_subscribers").value)
@@ -189,22 +368,39 @@ class SimNode(Node):
         try:
             self._wait_peers()
             self._wall0 = time.monotonic()
+            self._pace = (self._wall0, 0.0)
             if bool(self.get_parameter("lockstep").value):
-                # From here on the command callback and the watchdog timer drive the simulation.
-                self._lockstep_live = True
-                self._advance()
-                return
-            while not self._stop.is_set() and not self._finished.is_set():
-                rtf = float(self.get_parameter("real_time_factor").value)
-                t = self._advance()
-                if rtf > 0.0:
-                    delay = self._wall0 + t / rtf - time.monotonic()
-                    if delay > 0:
-                        time.sleep(delay)
+                self._run_lockstep()
+            else:
+                self._run_free(lambda: float(self.get_parameter("real_time_factor").value))
         except Exception as exc:  # a crash of the stepping thread must end the node visibly
+            if self._stop.is_set() or not self.context.ok():
+                return   # shutting down: publishers may already be gone
             self.get_logger().error(f"simulation stopped: {exc!r}")
             self._last_reason = f"simulation error: {exc}"
             self._finished.set()
+
+    def _run_lockstep(self) -> None:
+        """The command callback and the watchdog drive the steps; this thread steps while the partner is dead."""
+        self._lockstep_live = True
+        self._advance()
+        while not self._stop.is_set() and not self._finished.is_set():
+            if self._free_run.wait(0.1):
+                self._run_free(self._free_rtf, while_free=True)
+
+    def _run_free(self, rtf_now, while_free: bool = False) -> None:
+        """Step at real_time_factor (0: as fast as possible); while_free: only while the partner is dead."""
+        while not self._stop.is_set() and not self._finished.is_set():
+            with self._mode_lock:
+                if while_free and not self._free_run.is_set():
+                    return
+                t = self._advance()
+            rtf = rtf_now()
+            if rtf > 0.0:
+                wall0, t0 = self._pace
+                delay = wall0 + (t - t0) / rtf - time.monotonic()
+                if delay > 0:
+                    self._stop.wait(delay)
 
     def _publish(self, s: Sample, k: int, t: float) -> None:
         unit = self.get_parameter("unit_id").value
@@ -257,17 +453,28 @@ class SimNode(Node):
         return response
 
     def _srv_load(self, req, res):
-        return self._apply("set_load", lambda: sc.apply_load(self._sim, req.load_fraction, req.ramp_per_s), res)
+        res = self._apply("set_load", lambda: sc.apply_load(self._sim, req.load_fraction, req.ramp_per_s), res)
+        if res.success:
+            self._sync_parameters({"load_fraction": float(self._sim.load_setpoint)})
+        return res
 
     def _srv_fault(self, req, res):
-        return self._apply(
+        res = self._apply(
             "set_fault",
             lambda: sc.apply_fault(self._sim, req.enabled, req.scale, req.kappa, req.c_pct, req.sigma),
             res,
         )
+        if res.success:
+            cont = self._sim.contamination
+            values: dict[str, Any] = {"fault_enabled": cont is not None}
+            if cont is not None:
+                values.update(fault_scale=float(cont.scale), fault_kappa=list(cont.kappa), fault_c_pct=list(cont.c),
+                              fault_sigma=list(cont.sigma))
+            self._sync_parameters(values)
+        return res
 
     def _srv_excitation(self, req, res):
-        return self._apply(
+        res = self._apply(
             "set_excitation",
             lambda: sc.apply_excitation(
                 self._sim, req.enabled, req.r_e_amp_pct, req.fuel_amp_fraction, req.vigv_amp_fraction,
@@ -275,6 +482,10 @@ class SimNode(Node):
             ),
             res,
         )
+        if res.success:
+            exc = self._sim.excitation
+            self._sync_parameters(dict(zip(EXCITATION_KEYS, (exc.speed_ref, exc.fuel, exc.vigv, exc.load))))
+        return res
 
     def _srv_scenario(self, req, res):
         def restart() -> str:
@@ -288,7 +499,10 @@ class SimNode(Node):
             self._gap = 1  # a restart is a segment break: the sample index jumps
             return f"restarted at load {config.load_fraction:.2f}, seed {config.seed}"
 
-        return self._apply("set_scenario", restart, res)
+        res = self._apply("set_scenario", restart, res)
+        if res.success:
+            self._sync_parameters(self._params)
+        return res
 
     # -- diagnostics --------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
@@ -301,6 +515,8 @@ class SimNode(Node):
         t = self._t_last
         if self._finished.is_set() and "error" in self._last_reason:
             st.level, st.message = DiagnosticStatus.ERROR, self._last_reason
+        elif self._free_run.is_set():
+            st.level, st.message = DiagnosticStatus.WARN, self._last_reason
         elif new_timeouts:
             st.level = DiagnosticStatus.WARN
             st.message = f"lockstep: {new_timeouts} outer-loop command(s) late, went on with the last command"
@@ -315,6 +531,9 @@ class SimNode(Node):
             "fault_scale": f"{cont.scale:.3f}" if cont is not None else "off",
             "excitation": "on" if self._sim.excitation.active else "off",
             "lockstep_timeouts_total": self._timeouts,
+            "lockstep_partner": ("n/a" if not self._lockstep_live else "lost" if self._free_run.is_set() else "ok"),
+            "partner_lost_total": self._partner_lost,
+            "partner_back_total": self._partner_back,
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
@@ -339,7 +558,8 @@ class SimNode(Node):
 
         return {"samples": self._k, "sim_s": round(self._t_last, 3), "wall_s": round(wall, 3),
                 "rtf": round(self._t_last / wall, 1), "latency_p50_ms": pct(0.5), "latency_p99_ms": pct(0.99),
-                "lockstep_timeouts": self._timeouts}
+                "lockstep_timeouts": self._timeouts, "partner_lost": self._partner_lost,
+                "partner_back": self._partner_back}
 
     def shutdown(self) -> None:
         self._stop.set()
@@ -347,11 +567,25 @@ class SimNode(Node):
         self._thread.join(timeout=5.0)
 
 
+def stop_on_signals() -> threading.Event:
+    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
+    stop = threading.Event()
+
+    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop
+
+
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
+    # Our own signal handlers: rclpy's would invalidate the context under the stepping thread's feet.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_on_signals()
     try:
         node = SimNode()
-    except (ValueError, TypeError, OSError) as exc:
+    except (ValueError, TypeError, OSError, ParameterException) as exc:
         print(f"gt_sim: bad configuration: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 2
@@ -360,7 +594,7 @@ def main(args: list[str] | None = None) -> int:
     executor.add_node(node)
     node.start()
     try:
-        while rclpy.ok() and not node.finished():
+        while rclpy.ok() and not node.finished() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
         if node.finished():
             node.get_logger().info("gt_sim finished: " + json.dumps(node.summary()))
@@ -368,7 +602,7 @@ def main(args: list[str] | None = None) -> int:
             end = time.monotonic() + 0.5
             while time.monotonic() < end:
                 executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         node.shutdown()

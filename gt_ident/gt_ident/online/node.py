@@ -12,22 +12,34 @@ window to a worker thread (callbacks never block) that runs `online.refit`, and 
 The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
 or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
 ``~/refit`` re-runs the newest window.
+
+Parameters are declared with descriptors (description, range, read-only where a change needs a
+restart); a runtime change is applied or refused with the reason. ``use_sim_time`` only changes the
+clock of the message stamps (windows are cut by sample index). /diagnostics goes out at a wall-clock
+rate; SIGINT/SIGTERM end the node with exit 0.
 """
 from __future__ import annotations
 
 import math
 import os
 import queue
+import signal
 import sys
 import threading
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -59,6 +71,43 @@ VERDICT_CODE = {Verdict.HEALTHY: ValveHealth.VERDICT_HEALTHY, Verdict.FAULT: Val
                 Verdict.NO_BASELINE: ValveHealth.VERDICT_NO_BASELINE, Verdict.INVALID: ValveHealth.VERDICT_INVALID}
 
 
+def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
+             integer: bool = False) -> ParameterDescriptor:
+    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if lo is not None and hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+RESTART = " (read-only: needs a restart)"
+IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
+    "window_length": (8192, describe("samples per Hammerstein window" + RESTART, 256, 1_000_000, True, True)),
+    "window_hop": (4096, describe("samples between window starts" + RESTART, 1, 1_000_000, True, True)),
+    "validate_fraction": (0.25, describe("share of a window kept for validation", 0.05, 0.9)),
+    "tau": (0.02, describe("valve-health threshold on max |delta psi| (chapter 3)", 0.0, 10.0)),
+    "baseline_file": ("", describe("healthy baseline JSON, loaded at start, written on set" + RESTART,
+                                   read_only=True)),
+    "auto_baseline": (False, describe("the first valid window becomes the healthy baseline")),
+    "n_a": (3, describe("Hammerstein output order n_a" + RESTART, 1, 20, True, True)),
+    "n_b": (2, describe("Hammerstein input order n_b" + RESTART, 1, 20, True, True)),
+    "n_e": (5, describe("noise model order n_e" + RESTART, 0, 50, True, True)),
+    "n_rbf": (9, describe("RBF basis functions M" + RESTART, 2, 50, True, True)),
+    "input_delay": (1, describe("input delay t_d [samples]" + RESTART, 0, 50, True, True)),
+    "max_iter": (10, describe("max iterations of the fit" + RESTART, 1, 1000, True, True)),
+    "cobra_enabled": (True, describe("identify GeneralizedPlant models from 5.4 experiments")),
+    "cobra_window": (3000, describe("samples of one 5.4 experiment (ident + validation)" + RESTART, 200,
+                                    1_000_000, True, True)),
+    "cobra_order": (6, describe("COBRA model order n", 1, 30, integer=True)),
+    "cobra_bin_width": (0.1, describe("width of the operating-load bins", 0.01, 0.5)),
+    "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
+                                           True)),
+}
+
+
 def _known_loop(dt: float):
     """K(q) = C11 and the nominal valve map f0 of this unit (the sim's, as configured for the unit)."""
     from gt_sim.controllers import c11
@@ -72,22 +121,9 @@ class IdentNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ident")
-        self.declare_parameter("window_length", 8192)
-        self.declare_parameter("window_hop", 4096)
-        self.declare_parameter("validate_fraction", 0.25)
-        self.declare_parameter("tau", 0.02)
-        self.declare_parameter("baseline_file", "")
-        self.declare_parameter("auto_baseline", False)   # first valid window becomes the baseline
-        self.declare_parameter("n_a", 3)
-        self.declare_parameter("n_b", 2)
-        self.declare_parameter("n_e", 5)
-        self.declare_parameter("n_rbf", 9)
-        self.declare_parameter("input_delay", 1)
-        self.declare_parameter("max_iter", 10)
-        self.declare_parameter("cobra_enabled", True)
-        self.declare_parameter("cobra_window", 3000)      # samples of one 5.4 experiment (1500 ident + 1500 val)
-        self.declare_parameter("cobra_order", 6)
-        self.declare_parameter("cobra_bin_width", 0.1)    # operating-load bins
+        for name, (default, desc) in IDENT_PARAMETERS.items():
+            self.declare_parameter(name, default, desc)
+        self.add_post_set_parameters_callback(self._after_set_parameters)
         gp = self.get_parameter
         self._cfg = HammersteinConfig(n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
                                       M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
@@ -124,7 +160,8 @@ class IdentNode(Node):
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
         self.create_service(Trigger, "~/set_baseline", self._srv_set_baseline)
         self.create_service(Trigger, "~/refit", self._srv_refit)
-        self.create_timer(1.0, self._publish_diagnostics)
+        self.create_timer(float(gp("diagnostics_period_s").value), self._publish_diagnostics,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))   # wall rate, whatever the sim speed
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="gt_ident_refit", daemon=True)
         # The fits run in a worker *process*: a refit holds the GIL for a second, which would starve this
@@ -132,6 +169,16 @@ class IdentNode(Node):
         self._pool = FitWorker()
         self.get_logger().info(
             f"gt_ident ready: window {self._buf.length}, hop {self._buf.hop}, baseline {self._baseline_note}")
+
+    # -- parameters -------------------------------------------------------------------------------
+    def _after_set_parameters(self, params: list[Parameter]) -> None:
+        """Apply an accepted change (types, ranges and read-only were checked by rclpy against the
+        descriptors). The fit settings are read at every window, so they act on the next one."""
+        names = {p.name for p in params}
+        if "cobra_enabled" in names:
+            self._cobra_on = bool(self.get_parameter("cobra_enabled").value)
+            self._cobra_buf.split()   # a COBRA window never spans a switch
+        self.get_logger().info("parameters applied: " + ", ".join(sorted(names)))
 
     # -- baseline ---------------------------------------------------------------------------------
     def _baseline_path(self) -> Path | None:
@@ -398,17 +445,36 @@ class IdentNode(Node):
         self._pool.close()
 
 
+def stop_on_signals() -> threading.Event:
+    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
+    stop = threading.Event()
+
+    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
+        stop.set()
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+    return stop
+
+
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = IdentNode()
+    # Our own signal handlers: the worker thread stops before the context goes away.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = stop_on_signals()
+    try:
+        node = IdentNode()
+    except (ValueError, TypeError, ParameterException) as exc:
+        print(f"gt_ident: bad configuration: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
     # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
     executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
     executor.add_node(node)
     node.start()
     try:
-        while rclpy.ok():
+        while rclpy.ok() and not stop.is_set():
             executor.spin_once(timeout_sec=0.1)  # (EventsExecutor.spin() does not return on shutdown)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         node.shutdown()

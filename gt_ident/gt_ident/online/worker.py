@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import multiprocessing
 import signal
+import threading
 from typing import Any, Callable
 
 
@@ -52,7 +53,16 @@ class FitWorker:
     def _start(self) -> None:
         self._conn, child = self._ctx.Pipe()
         self._proc = self._ctx.Process(target=_serve, args=(child,), daemon=True, name="gt_ident_fit")
-        self._proc.start()
+        # Started with SIGINT ignored (a spawned Python keeps an inherited SIG_IGN), so a Ctrl-C to the process
+        # group during the child's imports cannot raise KeyboardInterrupt there; the node decides when it
+        # stops. (Only the main thread may change handlers; a restart from the fit thread goes without.)
+        main = threading.current_thread() is threading.main_thread()
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            self._proc.start()
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
         child.close()
 
     def call(self, fn: Callable[..., Any], *args: Any) -> Any:
