@@ -1,4 +1,6 @@
 """ament_python package gt_ident (built with colcon; executables land in lib/gt_ident/)."""
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "gt_ident"
@@ -9,6 +11,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

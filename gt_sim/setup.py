@@ -7,7 +7,7 @@ package_name = "gt_sim"
 
 
 def files(pattern: str) -> list[str]:
-    """Package-relative files (launch/ and config/ link to ros2_ws/launch and ros2_ws/config)."""
+    """Package-relative files (this package's own launch/ and config/)."""
     return sorted(glob(pattern))
 
 
@@ -18,7 +18,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/launch", files("launch/*.launch.py") + files("launch/*.graph.yaml")),
+        ("share/" + package_name + "/launch", files("launch/*.launch.py")),
         ("share/" + package_name + "/config", files("config/*.yaml")),
     ],
     install_requires=["setuptools"],

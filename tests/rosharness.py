@@ -13,7 +13,7 @@ from typing import Callable, Iterator, Sequence
 from launcher import Graph, Launcher, load_graph
 
 ROOT = Path(__file__).resolve().parents[1]
-GRAPHS = ROOT / "ros2_ws" / "launch"
+GRAPHS = ROOT / "gt_bringup" / "launch"   # the graph files (gt_bringup package)
 
 
 def wait_until(pred: Callable[[], bool], timeout: float, step: float = 0.02) -> bool:

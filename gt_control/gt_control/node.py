@@ -366,7 +366,11 @@ def stop_on_signals() -> threading.Event:
 
 def main(args: list[str] | None = None) -> int:
     # Our own signal handlers: the node's threads stop before the context goes away.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's own error for bad --ros-args (a missing or broken parameter file)
+        print(f"gt_control: cannot start: {exc}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     try:
         node = ControlNode()

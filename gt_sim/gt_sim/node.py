@@ -581,7 +581,11 @@ def stop_on_signals() -> threading.Event:
 
 def main(args: list[str] | None = None) -> int:
     # Our own signal handlers: rclpy's would invalidate the context under the stepping thread's feet.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # rcl's own error for bad --ros-args (a missing or broken parameter file)
+        print(f"gt_sim: cannot start: {exc}", file=sys.stderr)
+        return 2
     stop = stop_on_signals()
     try:
         node = SimNode()

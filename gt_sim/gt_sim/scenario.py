@@ -1,7 +1,7 @@
 """Scenario parameters of the simulator: flat key/value settings <-> `SimConfig` (no ROS).
 
 The same flat keys are the node's ROS parameters, the keys of a scenario YAML file (or of the
-SetScenario service's text) and the keys of ``ros2_ws/config/sim.yaml``. Every value is checked
+SetScenario service's text) and the keys of ``gt_sim/config/sim.yaml``. Every value is checked
 here, before anything is applied: a bad request raises ValueError with the reason and leaves the
 running simulation untouched.
 """

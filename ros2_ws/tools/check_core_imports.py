@@ -28,7 +28,7 @@ def imports_rclpy(path: Path) -> bool:
 def main() -> int:
     bad = [
         p.relative_to(ROOT)
-        for pkg in ("gt_sim", "gt_ident", "gt_control")
+        for pkg in ("gt_sim", "gt_ident", "gt_control", "gt_bringup")
         for p in sorted((ROOT / pkg / pkg).rglob("*.py"))
         if not SHELL.search(p.name) and imports_rclpy(p)
     ]

@@ -2,26 +2,18 @@
 """gt's own launcher: start the project's node graph as separate processes.
 
 `ros2 launch` is not installable from PyPI, so this is the launcher for our own graph; the same graph
-is also described by ``ros2_ws/launch/gt.launch.py`` for a regular ROS 2 install.
-
-A graph file (YAML) lists the nodes::
-
-    namespace: /gt
-    use_sim_time: true
-    nodes:
-      - name: sim                      # ROS node name (and log prefix)
-        package: gt_sim
-        executable: sim_node           # install/<package>/lib/<package>/<executable>
-        params: [sim.yaml]             # parameter files, relative to ros2_ws/config
-        parameters: {rate_hz: 10.0}    # inline overrides
-        args: []                       # extra command-line arguments
-        exit_ok: false                 # true: its clean exit ends the run with status 0
+file is read by ``ros2 launch gt_bringup gt.launch.py`` on a regular ROS 2 install, through the same
+reader (`gt_bringup.graph`: the file format is described there). Parameter files named in a graph are
+each node package's own (``<package>/config/``).
 
 The launcher starts every node in its own process group, waits until each has joined the ROS graph
 (it watches the graph from a node of its own), prefixes and streams their output, and stops them all
 (SIGINT, then SIGTERM, then SIGKILL) on Ctrl-C, after ``--duration``, or as soon as one exits. It
 exits non-zero when a node died (exit status != 0, or an exit that was not ``exit_ok``) or did not
 come up in time.
+
+Graph arguments, as the launch file's: ``--namespace``, ``--use-sim-time``, ``--unit-profile``,
+``--params-file``, ``--record DIR`` (starts the recorder into DIR).
 """
 from __future__ import annotations
 
@@ -36,80 +28,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Sequence
 
-import yaml
-
 WS = Path(__file__).resolve().parents[1]
-CONFIG_DIR = WS / "config"
 INSTALL_DIR = WS / "install"
+SRC_DIR = WS / "src"        # links to the packages: <package>/config holds its parameter files
+if str(WS.parent / "gt_bringup") not in sys.path:
+    sys.path.insert(0, str(WS.parent / "gt_bringup"))   # the graph reader, also without a built workspace
+
+from gt_bringup.graph import Graph, GraphError, NodeSpec, load_graph, parse_bool, ros_value  # noqa: E402
+
+__all__ = ["Graph", "GraphError", "Launcher", "NodeSpec", "command", "load_graph", "param_file"]
 
 
-@dataclass(frozen=True)
-class NodeSpec:
-    """One node of the graph file."""
-
-    name: str
-    package: str
-    executable: str
-    params: tuple[str, ...] = ()
-    parameters: tuple[tuple[str, object], ...] = ()
-    args: tuple[str, ...] = ()
-    exit_ok: bool = False
-
-
-@dataclass(frozen=True)
-class Graph:
-    """A parsed graph file."""
-
-    namespace: str
-    use_sim_time: bool
-    nodes: tuple[NodeSpec, ...]
-
-
-def _ros_value(v: object) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_ros_value(x) for x in v) + "]"
-    return str(v)
-
-
-def load_graph(path: str | Path, overrides: Sequence[str] = ()) -> Graph:
-    """Read a graph YAML; ``overrides`` are ``node.param:=value`` strings (value parsed as YAML)."""
-    raw = yaml.safe_load(Path(path).read_text()) or {}
-    if not isinstance(raw.get("nodes"), list) or not raw["nodes"]:
-        raise ValueError(f"{path}: graph file needs a non-empty 'nodes' list")
-    extra: dict[str, dict[str, object]] = {}
-    for item in overrides:
-        key, sep, value = item.partition(":=")
-        node, dot, param = key.partition(".")
-        if not sep or not dot:
-            raise ValueError(f"override {item!r} is not node.param:=value")
-        extra.setdefault(node, {})[param] = yaml.safe_load(value)
-    nodes = []
-    for n in raw["nodes"]:
-        for key in ("name", "package", "executable"):
-            if not n.get(key):
-                raise ValueError(f"{path}: node entry {n!r} lacks {key!r}")
-        params = dict(n.get("parameters") or {})
-        params.update(extra.pop(n["name"], {}))
-        nodes.append(
-            NodeSpec(
-                name=n["name"],
-                package=n["package"],
-                executable=n["executable"],
-                params=tuple(n.get("params") or ()),
-                parameters=tuple(params.items()),
-                args=tuple(str(a) for a in n.get("args") or ()),
-                exit_ok=bool(n.get("exit_ok", False)),
-            )
-        )
-    if extra:
-        raise ValueError(f"overrides name unknown nodes: {sorted(extra)}")
-    return Graph(
-        namespace=raw.get("namespace", "/gt"),
-        use_sim_time=bool(raw.get("use_sim_time", True)),
-        nodes=tuple(nodes),
-    )
+def param_file(spec: NodeSpec, name: str) -> Path:
+    """A parameter file of a node: absolute as given, else in its package's config/."""
+    pth = Path(name) if Path(name).is_absolute() else SRC_DIR / spec.package / "config" / name
+    if not pth.exists():
+        raise FileNotFoundError(f"parameter file {pth} not found")
+    return pth
 
 
 def command(spec: NodeSpec, graph: Graph, install: Path = INSTALL_DIR) -> list[str]:
@@ -119,13 +54,10 @@ def command(spec: NodeSpec, graph: Graph, install: Path = INSTALL_DIR) -> list[s
         raise FileNotFoundError(f"{exe} not found: build the workspace (make bootstrap)")
     cmd = [str(exe), *spec.args, "--ros-args", "-r", f"__node:={spec.name}", "-r", f"__ns:={graph.namespace}"]
     for p in spec.params:
-        pth = Path(p) if Path(p).is_absolute() else CONFIG_DIR / p
-        if not pth.exists():
-            raise FileNotFoundError(f"parameter file {pth} not found")
-        cmd += ["--params-file", str(pth)]
-    cmd += ["-p", f"use_sim_time:={_ros_value(graph.use_sim_time)}"]
+        cmd += ["--params-file", str(param_file(spec, p))]
+    cmd += ["-p", f"use_sim_time:={ros_value(graph.use_sim_time)}"]
     for k, v in spec.parameters:
-        cmd += ["-p", f"{k}:={_ros_value(v)}"]
+        cmd += ["-p", f"{k}:={ros_value(v)}"]
     return cmd
 
 
@@ -302,16 +234,27 @@ class Launcher:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("graph", help="graph YAML (e.g. ros2_ws/launch/gt.graph.yaml)")
+    ap.add_argument("graph", help="graph YAML (e.g. gt_bringup/launch/gt.graph.yaml)")
     ap.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     ap.add_argument("--ready-timeout", type=float, default=30.0, help="seconds for all nodes to come up")
     ap.add_argument("--set", action="append", default=[], metavar="NODE.PARAM:=VALUE", help="parameter override")
+    ap.add_argument("--namespace", default=None, help="namespace of every node (default: the graph's)")
+    ap.add_argument("--use-sim-time", default=None, type=parse_bool, help="true/false (default: the graph's)")
+    ap.add_argument("--unit-profile", default="", help="unit profile file for the nodes that take one")
+    ap.add_argument("--params-file", default="", help="extra parameter file for every node")
+    ap.add_argument("--record", default="", metavar="DIR", help="also run the recorder into this bag folder")
     ap.add_argument("--print", action="store_true", help="print the node command lines and exit")
     a = ap.parse_args(argv)
-    graph = load_graph(a.graph, a.set)
+    try:
+        graph = load_graph(a.graph, a.set, namespace=a.namespace, use_sim_time=a.use_sim_time,
+                           unit_profile=a.unit_profile, params_file=a.params_file, record=a.record)
+        cmds = [command(spec, graph) for spec in graph.nodes]
+    except (GraphError, FileNotFoundError) as exc:
+        print(f"launcher: {exc}", file=sys.stderr)
+        return 2
     if a.print:
-        for spec in graph.nodes:
-            print(" ".join(command(spec, graph)))
+        for c in cmds:
+            print(" ".join(c))
         return 0
     return Launcher(graph).run(a.duration, a.ready_timeout)
 
