@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     root = ap.parse_args(argv).root.resolve()
     msgs = [
         f"{p.relative_to(root)}: core module imports rclpy (move the ROS part into a node module)"
-        for pkg in ("gt_sim", "gt_ident", "gt_control")
+        for pkg in ("gt_sim", "gt_ident", "gt_control", "gt_bringup")
         for p in sorted((root / pkg / pkg).rglob("*.py"))
         if not SHELL.search(p.name) and imports_rclpy(p)
     ]
