@@ -22,6 +22,8 @@ setup(
             "recorder = gt_ident.bag.recorder:main",
             "player = gt_ident.bag.player:main",
             "gt-ssi = gt_ident.subspace.cli:main",
+            "dashboard = gt_ident.dashboard.node:main",
+            "gt-dashboard = gt_ident.dashboard.cli:main",
         ],
     },
 )

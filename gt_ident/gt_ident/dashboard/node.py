@@ -1,0 +1,183 @@
+"""gt dashboard node: the live unit in the browser (``ros2 run gt_ident dashboard``).
+
+Subscribes (relative to its namespace, /gt in the graph) to ``signals``, ``excitation``, ``outer_loop``,
+``control/status``, ``ident/valve_health``, ``ident/plant`` and to ``/diagnostics``; each callback only
+translates the message into a row of the bounded `DashboardState` (O(1), short lock). The Bokeh server runs
+in its own thread (`gt_ident.dashboard.server`), so the ROS side never waits for a page and a slow or
+disconnected browser costs the graph nothing. The per-sample streams are subscribed BEST_EFFORT with a
+shallow queue: the dashboard can never hold back a reliable publisher, and a sample it misses is only a
+missing pixel (counted on /diagnostics as ``dropped``).
+
+Parameters (all read-only: the page is served with them): ``port`` (5006), ``address`` (127.0.0.1),
+``window_s`` (strip-chart width in seconds of unit time), ``update_ms`` (page refresh period), ``max_samples``
+(rows kept per stream), ``unit`` (shown in the title).
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
+                               ValveHealth)
+from gt_ident.dashboard.server import DashboardServerError, serve
+from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
+
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def stamp(msg) -> float:
+    return float(msg.header.stamp.sec) + 1e-9 * float(msg.header.stamp.nanosec)
+
+
+def level_of(status: DiagnosticStatus) -> int:
+    lv = status.level
+    return lv[0] if isinstance(lv, (bytes, bytearray)) else int(lv)
+
+
+def curve_of(m: ValveHealth) -> Curve:
+    """A ValveHealth message as the page's curve (band / location fields are optional in older messages)."""
+    band = as_tuple(getattr(m, "band", ()) or ())
+    return Curve(t=stamp(m), window=(int(m.window_start), int(m.window_end)), v=as_tuple(m.v),
+                 delta_psi=as_tuple(m.delta_psi), band=band, verdict=int(m.verdict), reason=m.reason,
+                 max_abs=float(m.max_abs_delta_psi), tau=float(m.tau),
+                 argmax_v=float(getattr(m, "argmax_v", math.nan)), argmax_u=float(getattr(m, "argmax_u_pct", math.nan)))
+
+
+class DashboardNode(Node):
+    def __init__(self) -> None:
+        super().__init__("dashboard")
+        ro = dict(read_only=True)
+        self.declare_parameter("port", 5006, ParameterDescriptor(
+            description="TCP port of the page (0: any free port)", integer_range=[IntegerRange(
+                from_value=0, to_value=65535, step=1)], **ro))
+        self.declare_parameter("address", "127.0.0.1", ParameterDescriptor(
+            description="address the page is served on (loopback by default)", **ro))
+        self.declare_parameter("window_s", 300.0, ParameterDescriptor(
+            description="strip-chart width [s of unit time]", floating_point_range=[FloatingPointRange(
+                from_value=5.0, to_value=86400.0)], **ro))
+        self.declare_parameter("update_ms", 500, ParameterDescriptor(
+            description="page refresh period [ms]", integer_range=[IntegerRange(from_value=100, to_value=5000,
+                                                                                step=1)], **ro))
+        self.declare_parameter("max_samples", 6000, ParameterDescriptor(
+            description="rows kept per stream, in the node and in each page", integer_range=[IntegerRange(
+                from_value=100, to_value=200000, step=1)], **ro))
+        self.declare_parameter("unit", "", ParameterDescriptor(description="unit id shown in the title", **ro))
+        self.add_on_set_parameters_callback(self._on_set)
+        p = {n: self.get_parameter(n).value for n in ("port", "address", "window_s", "update_ms", "max_samples",
+                                                       "unit")}
+        self.state = DashboardState(max_samples=int(p["max_samples"]), unit=str(p["unit"]))
+        self.server = serve(self.state, port=int(p["port"]), address=str(p["address"]),
+                            source=f"live {self.get_namespace()}", window_s=float(p["window_s"]),
+                            update_ms=int(p["update_ms"]), max_rows=int(p["max_samples"]))
+        self._last_index = {"signals": -1}
+        self.dropped = 0
+        self.create_subscription(TurbineSignals, "signals", self._on_signals, STREAM_QOS)
+        self.create_subscription(Excitation, "excitation", self._on_excitation, STREAM_QOS)
+        self.create_subscription(OuterLoopCommand, "outer_loop", self._on_outer, STREAM_QOS)
+        self.create_subscription(ControllerStatus, "control/status", self._on_status, EVENT_QOS)
+        self.create_subscription(ValveHealth, "ident/valve_health", self._on_health, LATCHED_QOS)
+        self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, EVENT_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))  # wall, 1 Hz
+        self.get_logger().info(f"dashboard at {self.server.url}")
+
+    def _on_set(self, params) -> SetParametersResult:
+        names = ", ".join(p.name for p in params if p.name != "use_sim_time")
+        if names:
+            return SetParametersResult(successful=False, reason=f"{names}: read-only (restart the dashboard)")
+        return SetParametersResult(successful=True)
+
+    # -- callbacks: translate, append, return ------------------------------------------------------
+    def _on_signals(self, m: TurbineSignals) -> None:
+        k = int(m.sample_index)
+        last = self._last_index["signals"]
+        if last >= 0 and k > last + 1:
+            self.dropped += k - last - 1
+        self._last_index["signals"] = k
+        self.state.append("signals", stamp(m), n_gp=m.n_gp_pct, speed_ref=m.speed_ref_pct, t5=m.t5_k,
+                          t5_ref=m.t5_ref_k, fuel=m.fuel_demand_pct, vigv=m.vigv_cmd_deg,
+                          load_fraction=m.load_fraction, load_mw=m.load_power_mw)
+
+    def _on_excitation(self, m: Excitation) -> None:
+        self.state.append("excitation", stamp(m), r_e=m.r_e_pct, u_e1=m.u_e1_pct, u_e2=m.u_e2_deg,
+                          omega_d=m.omega_d_mw)
+
+    def _on_outer(self, m: OuterLoopCommand) -> None:
+        self.state.append("outer", stamp(m), fuel=m.fuel_pct, vigv=m.vigv_deg)
+
+    def _on_status(self, m: ControllerStatus) -> None:
+        t = stamp(m)
+        self.state.append("mode", t, mode=m.mode, load_fraction=m.load_fraction,
+                          design_load_fraction=m.design_load_fraction)
+        self.state.set_control(mode=int(m.mode), reason=m.reason, enabled=bool(m.enabled), sigma=as_tuple(m.sigma),
+                               design_load_fraction=m.design_load_fraction, load_fraction=m.load_fraction)
+
+    def _on_health(self, m: ValveHealth) -> None:
+        c = curve_of(m)
+        self.state.append("health", c.t, max_abs=c.max_abs, tau=c.tau, band=band_at(c),
+                          detectable=float(getattr(m, "min_detectable", math.nan)), verdict=c.verdict,
+                          argmax_v=c.argmax_v, argmax_u=c.argmax_u)
+        self.state.set_curve(c)
+
+    def _on_plant(self, m: GeneralizedPlant) -> None:
+        self.state.set_plant(Plant(float(m.load_fraction), int(m.n_x), bool(m.stable), float(m.max_abs_eig),
+                                   as_tuple(m.fit_pct)))
+
+    def _on_diagnostics(self, m: DiagnosticArray) -> None:
+        for st in m.status:
+            self.state.set_diagnostic(st.hardware_id, st.name, level_of(st), st.message)
+
+    def _publish_diagnostics(self) -> None:
+        st = DiagnosticStatus(name=f"{self.get_name()}: page", hardware_id=self.get_name(),
+                              level=DiagnosticStatus.OK, message=f"serving {self.server.url}")
+        sizes = self.state.sizes()
+        st.values = [KeyValue(key="url", value=self.server.url), KeyValue(key="pages", value=str(self.server.sessions)),
+                     KeyValue(key="dropped", value=str(self.dropped))] + [
+            KeyValue(key=f"rows_{k}", value=str(v)) for k, v in sizes.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._diag_pub.publish(arr)
+
+    def shutdown(self) -> None:
+        self.server.stop()
+
+
+def main(args: list[str] | None = None) -> int:
+    rclpy.init(args=args)
+    try:
+        node = DashboardNode()
+    except DashboardServerError as exc:
+        print(f"dashboard: {exc}", file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.shutdown()
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

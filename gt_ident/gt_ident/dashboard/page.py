@@ -1,0 +1,266 @@
+"""The dashboard page (Bokeh document; core, no rclpy): strip charts, valve health, control, diagnostics.
+
+`build(doc, state, ...)` fills a Bokeh document from a `DashboardState` and adds a periodic callback that
+streams what is new (``ColumnDataSource.stream`` with ``rollover``: the browser holds a bounded window too).
+Model names (``name=``) are stable so that tests and users' scripts can find them:
+``src_signals``, ``src_excitation``, ``src_outer``, ``src_mode``, ``src_health``, ``src_curve``,
+``src_plants``, ``src_diag``, ``verdict``, ``control``, ``status``.
+"""
+from __future__ import annotations
+
+import html
+import math
+import time
+from typing import Mapping
+
+from bokeh.layouts import column, row
+from bokeh.models import (Band, ColumnDataSource, DataRange1d, DataTable, Div, HoverTool, LinearAxis, Range1d,
+                          TableColumn)
+from bokeh.plotting import figure
+
+from gt_ident.dashboard.state import LEVELS, MODES, STREAMS, VERDICTS, DashboardState, Update, band_at
+
+COLORS = {"main": "#1f77b4", "ref": "#ff7f0e", "exc": "#2ca02c", "tau": "#d62728", "band": "#9467bd",
+          "grey": "#7f7f7f"}
+VERDICT_COLORS = ("#2ca02c", "#d62728", "#7f7f7f", "#ff7f0e")
+MODE_COLORS = ("#7f7f7f", "#2ca02c", "#ff7f0e")
+
+
+def _source(name: str, stream: str) -> ColumnDataSource:
+    return ColumnDataSource({c: [] for c in ("t",) + STREAMS[stream]}, name=name)
+
+
+def _strip(title: str, y_label: str, window_s: float, height: int = 190) -> figure:
+    p = figure(title=title, height=height, sizing_mode="stretch_width", x_axis_label="t [s]", y_axis_label=y_label,
+               x_range=DataRange1d(follow="end", follow_interval=window_s, range_padding=0),
+               tools="pan,box_zoom,wheel_zoom,reset,save")
+    p.toolbar.logo = None
+    return p
+
+
+def _twin(p: figure, name: str, label: str) -> str:
+    p.extra_y_ranges[name] = DataRange1d()
+    p.add_layout(LinearAxis(y_range_name=name, axis_label=label), "right")
+    return name
+
+
+def _split_ranges(p: figure) -> None:
+    """Each y range auto-scales on its own lines only (a twin axis must not squash the main one)."""
+    if isinstance(p.y_range, DataRange1d):
+        p.y_range.renderers = [r for r in p.renderers if r.y_range_name == "default"]
+    for name, rng in p.extra_y_ranges.items():
+        rng.renderers = [r for r in p.renderers if r.y_range_name == name]
+
+
+def _signal_charts(src: Mapping[str, ColumnDataSource], window_s: float) -> list:
+    s, e, o = src["signals"], src["excitation"], src["outer"]
+    speed = _strip("Speed N_GP and reference (excitation r_e on the right axis)", "%", window_s)
+    speed.line("t", "n_gp", source=s, color=COLORS["main"], legend_label="N_GP")
+    speed.line("t", "speed_ref", source=s, color=COLORS["ref"], legend_label="speed ref")
+    speed.line("t", "r_e", source=e, color=COLORS["exc"], alpha=0.6, legend_label="r_e",
+               y_range_name=_twin(speed, "exc", "r_e [%]"))
+    t5 = _strip("Exhaust temperature T5 and reference", "K", window_s)
+    t5.line("t", "t5", source=s, color=COLORS["main"], legend_label="T5")
+    t5.line("t", "t5_ref", source=s, color=COLORS["ref"], legend_label="T5 ref")
+    fuel = _strip("Fuel command (excitation u_e1 and outer-loop command on the right axis)", "%", window_s)
+    fuel.line("t", "fuel", source=s, color=COLORS["main"], legend_label="fuel command")
+    y2 = _twin(fuel, "exc", "u_e1 / outer [%]")
+    fuel.line("t", "u_e1", source=e, color=COLORS["exc"], alpha=0.6, legend_label="u_e1", y_range_name=y2)
+    fuel.line("t", "fuel", source=o, color=COLORS["tau"], alpha=0.8, legend_label="outer loop", y_range_name=y2)
+    vigv = _strip("VIGV command (excitation u_e2 and outer-loop command on the right axis)", "deg", window_s)
+    vigv.line("t", "vigv", source=s, color=COLORS["main"], legend_label="VIGV")
+    y2 = _twin(vigv, "exc", "u_e2 / outer [deg]")
+    vigv.line("t", "u_e2", source=e, color=COLORS["exc"], alpha=0.6, legend_label="u_e2", y_range_name=y2)
+    vigv.line("t", "vigv", source=o, color=COLORS["tau"], alpha=0.8, legend_label="outer loop", y_range_name=y2)
+    load = _strip("Load (load disturbance Ω_d on the right axis)", "MW", window_s)
+    load.line("t", "load_mw", source=s, color=COLORS["main"], legend_label="load")
+    load.line("t", "omega_d", source=e, color=COLORS["exc"], alpha=0.6, legend_label="Ω_d",
+              y_range_name=_twin(load, "exc", "Ω_d [MW]"))
+    for p in (speed, t5, fuel, vigv, load):
+        _split_ranges(p)
+        p.legend.location = "top_left"
+        p.legend.background_fill_alpha = 0.5
+        p.legend.click_policy = "hide"
+    return [speed, t5, fuel, vigv, load]
+
+
+def _valve_charts(src: Mapping[str, ColumnDataSource]) -> list:
+    h, c = src["health"], src["curve"]
+    trend = figure(title="Valve health: max |ΔΨ| per window, threshold τ, confidence band", height=240,
+                   sizing_mode="stretch_width", x_axis_label="t [s] (window end)", y_axis_label="flow-area units",
+                   tools="pan,box_zoom,wheel_zoom,reset,save")
+    trend.toolbar.logo = None
+    trend.line("t", "tau", source=h, color=COLORS["tau"], line_dash="dashed", legend_label="τ")
+    trend.line("t", "band", source=h, color=COLORS["band"], line_dash="dotted", legend_label="band at max")
+    trend.line("t", "max_abs", source=h, color=COLORS["main"], legend_label="max |ΔΨ|")
+    trend.scatter("t", "max_abs", source=h, color="color", size=8)
+    trend.add_tools(HoverTool(tooltips=[("t", "@t{0.0}"), ("max |ΔΨ|", "@max_abs{0.0000}"), ("τ", "@tau"),
+                                        ("band", "@band{0.0000}"), ("at w", "@argmax_v{0.000}"),
+                                        ("at u [%]", "@argmax_u{0.0}")]))
+    trend.legend.location = "top_left"
+    curve = figure(title="Latest ΔΨ(v) with its confidence band", height=240, sizing_mode="stretch_width",
+                   x_axis_label="v = f0(u) (flow area)", y_axis_label="ΔΨ", tools="pan,box_zoom,reset,save")
+    curve.toolbar.logo = None
+    curve.add_layout(Band(base="v", lower="lo", upper="hi", source=c, fill_alpha=0.25, fill_color=COLORS["band"]))
+    curve.line("v", "delta_psi", source=c, color=COLORS["main"], legend_label="ΔΨ")
+    curve.line("v", "tau", source=c, color=COLORS["tau"], line_dash="dashed", legend_label="±τ")
+    curve.line("v", "mtau", source=c, color=COLORS["tau"], line_dash="dashed")
+    curve.legend.location = "top_left"
+    return [trend, curve]
+
+
+def _control_charts(src: Mapping[str, ColumnDataSource], window_s: float) -> list:
+    m, o = src["mode"], src["outer"]
+    mode = _strip("Controller mode (0 BYPASS, 1 ACTIVE, 2 FALLBACK) and scheduled load", "mode", window_s, 170)
+    mode.y_range = Range1d(-0.2, 2.2)
+    mode.step("t", "mode", source=m, mode="after", color=COLORS["main"], legend_label="mode")
+    y2 = _twin(mode, "load", "load fraction")
+    mode.line("t", "load_fraction", source=m, color=COLORS["ref"], legend_label="Ω̄", y_range_name=y2)
+    mode.line("t", "design_load_fraction", source=m, color=COLORS["grey"], line_dash="dashed",
+              legend_label="design Ω̄", y_range_name=y2)
+    mode.legend.location = "top_left"
+    _split_ranges(mode)
+    cmd = _strip("Outer-loop commands", "fuel [%]", window_s, 170)
+    cmd.line("t", "fuel", source=o, color=COLORS["main"], legend_label="fuel")
+    cmd.line("t", "vigv", source=o, color=COLORS["ref"], legend_label="VIGV [deg]",
+             y_range_name=_twin(cmd, "vigv", "VIGV [deg]"))
+    cmd.legend.location = "top_left"
+    _split_ranges(cmd)
+    return [mode, cmd]
+
+
+def _tables(src: Mapping[str, ColumnDataSource]) -> tuple[DataTable, DataTable]:
+    plants = DataTable(source=src["plants"], height=170, sizing_mode="stretch_width", index_position=None,
+                       columns=[TableColumn(field="load_fraction", title="Ω̄"), TableColumn(field="n_x", title="n"),
+                                TableColumn(field="stable", title="stable"),
+                                TableColumn(field="max_abs_eig", title="max |eig|"),
+                                TableColumn(field="fit", title="fit %")])
+    diag = DataTable(source=src["diag"], height=200, sizing_mode="stretch_width", index_position=None,
+                     columns=[TableColumn(field="name", title="status"), TableColumn(field="level", title="level"),
+                              TableColumn(field="message", title="message", width=600)])
+    return plants, diag
+
+
+def _badge(text: str, color: str) -> str:
+    return (f'<span style="background:{color};color:white;padding:3px 10px;border-radius:4px;'
+            f'font-weight:bold">{html.escape(text)}</span>')
+
+
+def _fmt(x: object, spec: str = ".4f") -> str:
+    try:
+        v = float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return "–"
+    return format(v, spec) if math.isfinite(v) else "–"
+
+
+def verdict_html(u: Update) -> str:
+    c = u.curve
+    if c is None:
+        return "<h3>Valve health</h3>" + _badge("NO VERDICT YET", VERDICT_COLORS[2])
+    name = VERDICTS[c.verdict] if 0 <= c.verdict < len(VERDICTS) else f"verdict {c.verdict}"
+    color = VERDICT_COLORS[c.verdict] if 0 <= c.verdict < len(VERDICT_COLORS) else COLORS["grey"]
+    return (f'<h3>Valve health</h3><div id="gt-verdict">{_badge(name, color)}</div>'
+            f"<p>window {c.window[0]}…{c.window[1]} · max |ΔΨ| {_fmt(c.max_abs)} (τ {_fmt(c.tau, 'g')}, "
+            f"band {_fmt(band_at(c))}) at w = {_fmt(c.argmax_v, '.3f')}, valve position u = "
+            f"{_fmt(c.argmax_u, '.1f')} %</p><p><i>{html.escape(c.reason)}</i></p>")
+
+
+def control_html(u: Update) -> str:
+    ctl = u.control
+    mode = int(ctl.get("mode", -1))  # type: ignore[arg-type]
+    name = MODES[mode] if 0 <= mode < len(MODES) else "NO STATUS"
+    color = MODE_COLORS[mode] if 0 <= mode < len(MODE_COLORS) else COLORS["grey"]
+    sigma = ", ".join(_fmt(s, ".3f") for s in ctl.get("sigma", ()) or ()) or "–"  # type: ignore[union-attr]
+    return (f'<h3>Control</h3><div id="gt-mode">{_badge(name, color)}</div>'
+            f"<p>enabled: {bool(ctl.get('enabled'))} · scheduled Ω̄ {_fmt(ctl.get('load_fraction'), '.3f')} "
+            f"(design {_fmt(ctl.get('design_load_fraction'), '.2f')}) · σ(Ω̄) [{sigma}] · family of "
+            f"{len(u.plants)} plant(s)</p><p><i>{html.escape(str(ctl.get('reason', '')))}</i></p>")
+
+
+def status_html(u: Update, source: str) -> str:
+    worst = max((lvl for lvl, _, _ in u.diagnostics.values()), default=0)
+    lvl = LEVELS[worst] if 0 <= worst < len(LEVELS) else str(worst)
+    return (f"<h2>gt · unit {html.escape(u.unit or '?')}</h2><p>{html.escape(source)} · t = {_fmt(u.last_t, '.1f')} s"
+            f" · diagnostics: {lvl} · page updated {time.strftime('%H:%M:%S')}</p>")
+
+
+def _curve_data(u: Update) -> dict[str, list[float]]:
+    c = u.curve
+    if c is None:
+        return {k: [] for k in ("v", "delta_psi", "lo", "hi", "tau", "mtau")}
+    band = list(c.band) if len(c.band) == len(c.v) else [math.nan] * len(c.v)
+    return {"v": list(c.v), "delta_psi": list(c.delta_psi),
+            "lo": [d - b for d, b in zip(c.delta_psi, band)], "hi": [d + b for d, b in zip(c.delta_psi, band)],
+            "tau": [c.tau] * len(c.v), "mtau": [-c.tau] * len(c.v)}
+
+
+def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 500,
+          max_rows: int = 6000, max_per_update: int = 100) -> None:
+    """Fill ``doc`` and keep it up to date from ``state`` every ``update_ms`` (one cursor per page).
+
+    A page holds at most ``max_rows`` rows per stream and takes at most ``max_per_update`` new rows per
+    stream and refresh (evenly thinned when a graph runs faster than real time: a display needs no more).
+    """
+    src: dict[str, ColumnDataSource] = {name: _source(f"src_{name}", name) for name in STREAMS}
+    src["health"].data["color"] = []
+    src["curve"] = ColumnDataSource({k: [] for k in ("v", "delta_psi", "lo", "hi", "tau", "mtau")}, name="src_curve")
+    src["plants"] = ColumnDataSource({k: [] for k in ("load_fraction", "n_x", "stable", "max_abs_eig", "fit")},
+                                     name="src_plants")
+    src["diag"] = ColumnDataSource({"name": [], "level": [], "message": []}, name="src_diag")
+    # fixed heights: a text change then re-renders the Div alone instead of re-laying-out the page
+    status = Div(name="status", sizing_mode="stretch_width", height=70)
+    verdict = Div(name="verdict", sizing_mode="stretch_width", height=130)
+    control = Div(name="control", sizing_mode="stretch_width", height=120)
+    plants, diag = _tables(src)
+    strips = _signal_charts(src, window_s)
+    trend, curve = _valve_charts(src)
+    mode, cmd = _control_charts(src, window_s)
+    layout = column(status,
+                    row(column(*strips, sizing_mode="stretch_width"),
+                        column(verdict, trend, curve, control, mode, cmd, plants,
+                               Div(text="<h3>/diagnostics</h3>"), diag, sizing_mode="stretch_width"),
+                        sizing_mode="stretch_width"),
+                    sizing_mode="stretch_width")
+    cursor: dict[str, int] = {}
+    last: dict[str, object] = {}
+
+    def refresh() -> None:
+        u = state.since(cursor)
+        cursor.update(u.cursor)
+        for name in STREAMS:
+            new = u.rows[name]
+            if not new["t"]:
+                continue
+            n = len(new["t"])
+            if n > max_per_update and name != "health":      # a fast graph: thin evenly for display only
+                keep = sorted({round(i * (n - 1) / (max_per_update - 1)) for i in range(max_per_update)})
+                new = {k: [v[i] for i in keep] for k, v in new.items()}
+            if name == "health":
+                new = dict(new, color=[VERDICT_COLORS[int(v)] if v == v and 0 <= int(v) < 4 else COLORS["grey"]
+                                       for v in new["verdict"]])
+            src[name].stream(new, rollover=max_rows)
+        if u.curve is not last.get("curve"):
+            src["curve"].data = _curve_data(u)
+            last["curve"] = u.curve
+        plants_key = tuple(u.plants)
+        if plants_key != last.get("plants"):
+            src["plants"].data = {"load_fraction": [p.load_fraction for p in u.plants],
+                                  "n_x": [p.n_x for p in u.plants], "stable": [str(p.stable) for p in u.plants],
+                                  "max_abs_eig": [round(p.max_abs_eig, 4) for p in u.plants],
+                                  "fit": [", ".join(f"{f:.0f}" for f in p.fit_pct) for p in u.plants]}
+            last["plants"] = plants_key
+        diag_key = tuple(sorted(u.diagnostics.items()))
+        if diag_key != last.get("diag"):
+            src["diag"].data = {"name": [k for k, _ in diag_key],
+                                "level": [LEVELS[v[0]] if 0 <= v[0] < 4 else str(v[0]) for _, v in diag_key],
+                                "message": [v[1] for _, v in diag_key]}
+            last["diag"] = diag_key
+        for div, text in ((verdict, verdict_html(u)), (control, control_html(u)), (status, status_html(u, source))):
+            if div.text != text:
+                div.text = text
+
+    refresh()
+    doc.add_root(layout)
+    doc.title = f"gt dashboard · {state.unit or source}"
+    doc.add_periodic_callback(refresh, update_ms)

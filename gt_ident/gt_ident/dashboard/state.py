@@ -1,0 +1,199 @@
+"""The dashboard's data (core, no rclpy, no Bokeh): bounded rolling streams shared by a producer and pages.
+
+A producer (the ROS node's callbacks, or the offline loader) appends rows; every page keeps a cursor and
+asks for what is new since it (`DashboardState.since`). Appending is O(1) under a short lock and never
+waits for a page; a page that is slow or gone costs the producer nothing, because nothing is queued per
+page: each stream is one ring buffer (``maxlen`` rows), and a page that fell behind by more than the ring
+simply gets the newest ``maxlen`` rows (it is told how many it missed).
+
+Streams (columns in SI or stated units, ``t`` in seconds of the unit's clock):
+  signals     n_gp, speed_ref, t5, t5_ref, fuel, vigv, load_fraction, load_mw
+  excitation  r_e, u_e1, u_e2, omega_d
+  outer       fuel, vigv                       (outer-loop commands)
+  mode        mode (0 BYPASS, 1 ACTIVE, 2 FALLBACK), load_fraction, design_load_fraction
+  health      max_abs, tau, band, detectable, verdict (0 HEALTHY 1 FAULT 2 NO_BASELINE 3 INVALID), argmax_v, argmax_u
+Latest values (not streams): the last ΔΨ(v) curve with its band, the verdict and its reason, the controller
+mode and reason, σ(Ω̄), the plant family, the /diagnostics level of every node.
+"""
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+STREAMS: Mapping[str, tuple[str, ...]] = {
+    "signals": ("n_gp", "speed_ref", "t5", "t5_ref", "fuel", "vigv", "load_fraction", "load_mw"),
+    "excitation": ("r_e", "u_e1", "u_e2", "omega_d"),
+    "outer": ("fuel", "vigv"),
+    "mode": ("mode", "load_fraction", "design_load_fraction"),
+    "health": ("max_abs", "tau", "band", "detectable", "verdict", "argmax_v", "argmax_u"),
+}
+VERDICTS = ("HEALTHY", "FAULT", "NO BASELINE", "INVALID")
+MODES = ("BYPASS", "ACTIVE", "FALLBACK")
+LEVELS = ("OK", "WARN", "ERROR", "STALE")
+
+
+class DashboardError(ValueError):
+    """A row that does not fit its stream (unknown stream or columns)."""
+
+
+@dataclass(frozen=True)
+class Curve:
+    """The latest ΔΨ(v) with its pointwise band half-width (NaN where unknown) and the verdict."""
+
+    t: float
+    window: tuple[int, int]
+    v: tuple[float, ...]
+    delta_psi: tuple[float, ...]
+    band: tuple[float, ...]
+    verdict: int
+    reason: str
+    max_abs: float
+    tau: float
+    argmax_v: float
+    argmax_u: float
+
+
+@dataclass(frozen=True)
+class Plant:
+    """One identified generalized plant of the family in use."""
+
+    load_fraction: float
+    n_x: int
+    stable: bool
+    max_abs_eig: float
+    fit_pct: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Update:
+    """What a page gets from `DashboardState.since`: new rows per stream and the latest values."""
+
+    cursor: Mapping[str, int]
+    rows: Mapping[str, Mapping[str, list[float]]]
+    missed: Mapping[str, int]
+    curve: Curve | None
+    control: Mapping[str, object]
+    plants: tuple[Plant, ...]
+    diagnostics: Mapping[str, tuple[int, str, str]]   # "node: name" -> (level, message, node)
+    unit: str
+    last_t: float
+
+
+@dataclass
+class _Ring:
+    columns: tuple[str, ...]
+    maxlen: int
+    rows: deque = field(init=False)
+    count: int = 0                     # rows ever appended (the cursor space)
+
+    def __post_init__(self) -> None:
+        self.rows = deque(maxlen=self.maxlen)
+
+
+def _f(x: object) -> float:
+    try:
+        v = float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+    return v if math.isfinite(v) else math.nan
+
+
+class DashboardState:
+    """Bounded, thread-safe store of what the page shows (see module docstring)."""
+
+    def __init__(self, max_samples: int = 6000, max_events: int = 2000, unit: str = ""):
+        if max_samples < 10 or max_events < 10:
+            raise DashboardError("max_samples and max_events must be >= 10")
+        self._lock = threading.Lock()
+        self._rings = {name: _Ring(cols, max_samples if name in ("signals", "excitation", "outer") else max_events)
+                       for name, cols in STREAMS.items()}
+        self._curve: Curve | None = None
+        self._control: dict[str, object] = {"mode": -1, "reason": "no controller status yet", "enabled": False,
+                                            "sigma": (), "design_load_fraction": math.nan, "load_fraction": math.nan}
+        self._plants: dict[float, Plant] = {}
+        self._diag: dict[str, tuple[int, str, str]] = {}
+        self._last_t = math.nan
+        self.unit = unit
+
+    # -- producer side ---------------------------------------------------------------------------
+    def append(self, stream: str, t: float, **values: float) -> None:
+        """One row; columns not given are NaN, unknown columns raise `DashboardError`."""
+        ring = self._rings.get(stream)
+        if ring is None:
+            raise DashboardError(f"unknown stream {stream!r}; streams: {sorted(self._rings)}")
+        extra = set(values) - set(ring.columns)
+        if extra:
+            raise DashboardError(f"stream {stream!r} has no column(s) {sorted(extra)}")
+        row = (_f(t),) + tuple(_f(values.get(c, math.nan)) for c in ring.columns)
+        with self._lock:
+            ring.rows.append(row)
+            ring.count += 1
+            if math.isfinite(row[0]) and not (row[0] <= self._last_t):
+                self._last_t = row[0]
+
+    def set_curve(self, curve: Curve) -> None:
+        with self._lock:
+            self._curve = curve
+
+    def set_control(self, **values: object) -> None:
+        with self._lock:
+            self._control.update(values)
+
+    def set_plant(self, plant: Plant) -> None:
+        with self._lock:
+            self._plants[round(plant.load_fraction, 3)] = plant
+            if len(self._plants) > 64:                      # a family is a few loads; bound it anyway
+                self._plants.pop(next(iter(self._plants)))
+
+    def set_diagnostic(self, node: str, name: str, level: int, message: str) -> None:
+        key = f"{node}: {name}" if node and not name.startswith(node) else name
+        with self._lock:
+            self._diag[key] = (int(level), str(message)[:300], node)
+            if len(self._diag) > 200:
+                self._diag.pop(next(iter(self._diag)))
+
+    # -- page side --------------------------------------------------------------------------------
+    def since(self, cursor: Mapping[str, int] | None = None) -> Update:
+        """Rows appended after ``cursor`` (all that the rings hold for a new page) and the latest values."""
+        cursor = dict(cursor or {})
+        rows: dict[str, dict[str, list[float]]] = {}
+        missed: dict[str, int] = {}
+        new_cursor: dict[str, int] = {}
+        with self._lock:
+            for name, ring in self._rings.items():
+                seen = int(cursor.get(name, 0))
+                n_new = ring.count - seen
+                held = len(ring.rows)
+                take = min(max(n_new, 0), held)
+                missed[name] = max(n_new - held, 0)
+                got = list(ring.rows)[held - take:] if take else []
+                cols = ("t",) + ring.columns
+                rows[name] = {c: [r[i] for r in got] for i, c in enumerate(cols)}
+                new_cursor[name] = ring.count
+            return Update(new_cursor, rows, missed, self._curve, dict(self._control),
+                          tuple(sorted(self._plants.values(), key=lambda p: p.load_fraction)),
+                          dict(self._diag), self.unit, self._last_t)
+
+    def capacity(self, stream: str) -> int:
+        """Rows a stream holds at most."""
+        return self._rings[stream].maxlen
+
+    def sizes(self) -> dict[str, int]:
+        """Rows held per stream (for memory checks)."""
+        with self._lock:
+            return {name: len(r.rows) for name, r in self._rings.items()}
+
+
+def band_at(curve: Curve | None) -> float:
+    """The band half-width at the location of max |ΔΨ| (NaN without a band)."""
+    if curve is None or not curve.band or not curve.delta_psi:
+        return math.nan
+    i = max(range(len(curve.delta_psi)), key=lambda k: abs(curve.delta_psi[k]))
+    return curve.band[i] if i < len(curve.band) else math.nan
+
+
+def as_tuple(x: Sequence[float] | None) -> tuple[float, ...]:
+    return tuple(_f(v) for v in (x if x is not None else ()))

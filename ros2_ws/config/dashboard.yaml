@@ -1,0 +1,8 @@
+# gt_ident dashboard parameters (gt_ident/gt_ident/dashboard/node.py); all read-only.
+/**:
+  ros__parameters:
+    port: 5006            # http://127.0.0.1:5006/
+    address: "127.0.0.1"
+    window_s: 300.0       # strip-chart width [s of unit time]
+    update_ms: 500
+    max_samples: 6000

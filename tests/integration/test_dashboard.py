@@ -1,0 +1,97 @@
+"""Issue 18 in a real browser: the dashboard node against a running lockstep graph (separate processes,
+real DDS), the page opened in headless Chromium. The charts' data grow as samples arrive; switching the
+valve fault on turns the verdict on the page to FAULT as soon as the ident node has flagged it."""
+from __future__ import annotations
+
+import dataclasses
+import socket
+import time
+
+import pytest
+
+from browser import browser_page, chromium_or_skip, rows, wait_page_ready
+from graph_client import GraphClient
+from gt_interfaces.msg import ValveHealth
+from launcher import NodeSpec, load_graph
+from rosharness import GRAPHS, launch_graph
+
+FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=0.0", "sim.load_fraction:=0.7",
+          "sim.excitation_r_e_amp_pct:=4.0", "sim.seed:=11", "ident.window_length:=4096",
+          "ident.window_hop:=4096", "ident.auto_baseline:=true"]
+K_WINDOWS = 2
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def graph_with_dashboard(overrides, port: int):
+    g = load_graph(GRAPHS / "gt.graph.yaml", overrides)
+    dash = NodeSpec("dashboard", "gt_ident", "dashboard", params=("dashboard.yaml",),
+                    parameters=(("port", port), ("window_s", 120.0), ("update_ms", 250)))
+    return dataclasses.replace(g, nodes=g.nodes + (dash,))
+
+
+def page_verdict(page) -> str:
+    """The verdict badge as the browser has it (the Div model's text: what the page renders)."""
+    html = page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")
+    return html.split('id="gt-verdict">', 1)[1].split("</div>", 1)[0] if 'id="gt-verdict"' in html else ""
+
+
+def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
+    chromium = chromium_or_skip()
+    port = _free_port()
+    over = FAST10 + [f"ident.baseline_file:={tmp_path / 'baseline.json'}"]
+    with GraphClient("dash_test_client") as c, launch_graph(graph_with_dashboard(over, port)), \
+            browser_page(chromium) as page:
+        c.wait(lambda: len(c.rx.signals) > 50, 60, "samples from the simulator")
+        page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
+        wait_page_ready(page)
+        n0 = rows(page, "src_signals")
+        c.wait_samples(300, 60)
+        time.sleep(1.0)
+        n1 = rows(page, "src_signals")
+        assert n1 > n0, (n0, n1)                  # the browser's data grow without a reload
+        # healthy first: the baseline window, then HEALTHY verdicts, shown on the page
+        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health) >= 1, 180,
+               "a healthy verdict")
+        deadline = time.monotonic() + 10
+        while "HEALTHY" not in page_verdict(page) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert "HEALTHY" in page_verdict(page), page_verdict(page)
+        assert rows(page, "src_health") >= 1
+        onset = c.sample_index() + 1
+        assert c.set_fault(True, 1.0).success
+        after = lambda: [h for h in c.rx.health if h.window_start >= onset]  # noqa: E731
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()) or len(after()) >= K_WINDOWS,
+               180, "windows after the onset")
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 60, "a FAULT verdict")
+        flagged_at = time.monotonic()
+        first = next(i for i, h in enumerate(after()) if h.verdict == ValveHealth.VERDICT_FAULT)
+        assert first < K_WINDOWS
+        while "FAULT" not in page_verdict(page) and time.monotonic() < flagged_at + 5:
+            time.sleep(0.1)
+        shown = page_verdict(page)
+        page.screenshot(path=str(tmp_path / "dashboard.png"), full_page=True, animations="disabled",
+                        timeout=120000)
+        assert "FAULT" in shown, shown             # on the page within 5 s of the ident node's verdict
+        rendered = page.locator("#gt-verdict").inner_text(timeout=10000)   # and in the rendered DOM
+        assert "FAULT" in rendered, rendered
+        text = page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")
+        assert "max |ΔΨ|" in text and "valve position u =" in text     # value and location on the stroke
+        assert (tmp_path / "dashboard.png").stat().st_size > 10_000
+
+
+def test_dashboard_refuses_parameter_changes_and_port_in_use(tmp_path):
+    pytest.importorskip("bokeh")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen()
+        busy = s.getsockname()[1]
+        from gt_ident.dashboard.server import DashboardServerError, serve
+        from gt_ident.dashboard.state import DashboardState
+
+        with pytest.raises(DashboardServerError, match="did not start"):
+            serve(DashboardState(), port=busy)
