@@ -200,7 +200,8 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
     """Fill ``doc`` and keep it up to date from ``state`` every ``update_ms`` (one cursor per page).
 
     A page holds at most ``max_rows`` rows per stream and takes at most ``max_per_update`` new rows per
-    stream and refresh (evenly thinned when a graph runs faster than real time: a display needs no more).
+    stream and refresh after the first (evenly thinned when a graph runs faster than real time: a display
+    needs no more); the first refresh sends the whole history the state holds.
     """
     src: dict[str, ColumnDataSource] = {name: _source(f"src_{name}", name) for name in STREAMS}
     src["health"].data["color"] = []
@@ -233,7 +234,7 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
             if not new["t"]:
                 continue
             n = len(new["t"])
-            if n > max_per_update and name != "health":      # a fast graph: thin evenly for display only
+            if last.get("started") and n > max_per_update and name != "health":      # a fast graph: thin evenly for display only
                 keep = sorted({round(i * (n - 1) / (max_per_update - 1)) for i in range(max_per_update)})
                 new = {k: [v[i] for i in keep] for k, v in new.items()}
             if name == "health":
@@ -261,6 +262,7 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
                 div.text = text
 
     refresh()
+    last["started"] = True
     doc.add_root(layout)
     doc.title = f"gt dashboard · {state.unit or source}"
     doc.add_periodic_callback(refresh, update_ms)

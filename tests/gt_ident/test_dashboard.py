@@ -1,0 +1,204 @@
+"""Issue 18, core: the dashboard's bounded store, the offline bag and fleet views, the CLI's errors, and
+the pages rendered in headless Chromium (skipped with the reason where Chromium cannot be had)."""
+from __future__ import annotations
+
+import datetime as dt
+import math
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from gt_ident.bag import BagError
+from gt_ident.dashboard.state import Curve, DashboardError, DashboardState, band_at
+
+pytest.importorskip("bokeh")
+
+
+def test_rings_are_bounded_and_cursors_see_each_row_once():
+    st = DashboardState(max_samples=50, max_events=20)
+    for k in range(30):
+        st.append("signals", 0.1 * k, n_gp=100.0 + k)
+    u1 = st.since()
+    assert u1.rows["signals"]["n_gp"] == [100.0 + k for k in range(30)]
+    for k in range(30, 200):
+        st.append("signals", 0.1 * k, n_gp=100.0 + k)
+    u2 = st.since(u1.cursor)
+    assert len(u2.rows["signals"]["t"]) == 50                         # only the ring, never more
+    assert u2.missed["signals"] == 170 - 50                            # and it says how many it missed
+    assert u2.rows["signals"]["n_gp"][-1] == 299.0 and u2.rows["signals"]["n_gp"][0] == 250.0
+    assert st.since(u2.cursor).rows["signals"]["t"] == []
+    assert st.sizes()["signals"] == 50
+    assert math.isnan(u1.rows["signals"]["t5"][0])                   # a column not given is NaN
+
+
+def test_bad_rows_are_refused_and_non_finite_values_become_nan():
+    st = DashboardState()
+    with pytest.raises(DashboardError, match="unknown stream"):
+        st.append("nope", 0.0)
+    with pytest.raises(DashboardError, match="no column"):
+        st.append("signals", 0.0, speed=1.0)
+    st.append("signals", float("inf"), n_gp="garbage")  # type: ignore[arg-type]
+    st.append("signals", 1.0, n_gp=float("nan"))
+    u = st.since()
+    assert math.isnan(u.rows["signals"]["t"][0]) and math.isnan(u.rows["signals"]["n_gp"][0])
+    assert u.last_t == 1.0
+
+
+def test_concurrent_producer_and_pages_lose_nothing_within_the_ring():
+    st = DashboardState(max_samples=200_000)
+    n = 20_000
+    seen: list[float] = []
+
+    def page():
+        cur = None
+        while len(seen) < n:
+            u = st.since(cur)
+            cur = u.cursor
+            seen.extend(u.rows["signals"]["n_gp"])
+
+    th = threading.Thread(target=page)
+    th.start()
+    for k in range(n):
+        st.append("signals", k * 0.1, n_gp=float(k))
+    th.join(20)
+    assert seen == [float(k) for k in range(n)]
+
+
+def test_band_at_the_maximum():
+    c = Curve(0.0, (0, 1), (0.1, 0.2, 0.3), (0.001, -0.03, 0.01), (0.1, 0.005, 0.2), 1, "", 0.03, 0.02, 0.2, 40.0)
+    assert band_at(c) == 0.005
+    assert math.isnan(band_at(None))
+
+
+def _bag(path, n=3000, fault_after=2000):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.serialization import serialize_message
+
+    from gt_ident.bag.format import BagWriter, TopicSpec, message_definition
+    from gt_interfaces.msg import TurbineSignals, ValveHealth
+
+    w = BagWriter(path)
+    for name, typ in (("/gt/signals", "gt_interfaces/msg/TurbineSignals"),
+                      ("/gt/ident/valve_health", "gt_interfaces/msg/ValveHealth"),
+                      ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray")):
+        w.add_topic(TopicSpec(name, typ, (), definition=message_definition(typ)))
+    for k in range(n):
+        m = TurbineSignals(sample_index=k, n_gp_pct=100.0 + 0.001 * k, speed_ref_pct=100.0)
+        m.header.stamp.sec, m.header.stamp.nanosec = k // 10, (k % 10) * 100_000_000
+        w.write("/gt/signals", k * 100_000_000, serialize_message(m))
+        if k % 500 == 499:
+            bad = k > fault_after
+            h = ValveHealth(window_start=k - 499, window_end=k, v=[0.1, 0.2, 0.3], delta_psi=[0.0, 0.03 * bad, 0.0],
+                            max_abs_delta_psi=0.03 * bad, tau=0.02, verdict=int(bad), reason=f"window {k}")
+            h.header.stamp.sec = k // 10
+            w.write("/gt/ident/valve_health", k * 100_000_000, serialize_message(h))
+            d = DiagnosticArray(status=[DiagnosticStatus(name="ident: valve health", hardware_id="ident",
+                                                         level=DiagnosticStatus.ERROR if bad else DiagnosticStatus.OK,
+                                                         message=f"at {k}")])
+            w.write("/diagnostics", k * 100_000_000, serialize_message(d))
+    w.close()
+
+
+def test_a_bag_opens_as_it_was_recorded(tmp_path):
+    pytest.importorskip("rclpy")
+    from gt_ident.dashboard.offline import load_bag
+
+    _bag(tmp_path / "b")
+    st = DashboardState(max_samples=1000, max_events=100)
+    view = load_bag(tmp_path / "b", st)
+    u = st.since()
+    assert view.rows["signals"] == 1000 and view.thinned["signals"] == 2000      # thinned evenly, counted
+    t = u.rows["signals"]["t"]
+    assert t[0] == 0.0 and abs(t[-1] - 299.9) < 1e-6 and all(b > a for a, b in zip(t, t[1:]))
+    assert u.rows["health"]["verdict"] == [0, 0, 0, 0, 1, 1]                   # 6 windows, faults after 2000
+    assert u.curve is not None and u.curve.reason == "window 2999" and u.curve.verdict == 1
+    assert u.diagnostics["ident: valve health"][0] == 2
+
+
+def test_unreadable_or_foreign_bags_are_bag_errors(tmp_path):
+    from gt_ident.dashboard.offline import load_bag
+
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError):
+        load_bag(tmp_path / "empty", DashboardState())
+    (tmp_path / "junk.mcap").write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 10)
+    with pytest.raises(BagError):
+        load_bag(tmp_path / "junk.mcap", DashboardState())
+
+
+def _fleet_folder(path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path.mkdir()
+    rows = []
+    t0 = dt.datetime(2026, 1, 1, tzinfo=dt.timezone.utc)
+    for u, onset in (("unit-a", None), ("unit-b", 13), ("unit-c", 5)):
+        for k in range(20):
+            bad = onset is not None and k >= onset
+            rows.append(dict(unit=u, source=f"{u}/{k:02d}.parquet", end_time=t0 + dt.timedelta(days=7 * k),
+                             verdict="fault" if bad else ("invalid" if k == 3 else "healthy"), reason="r",
+                             max_abs_dpsi=0.03 if bad else 0.001, argmax_u=40.0, band=0.004, tau=0.02))
+    rows.append(dict(unit="unit-a", source="broken.csv", end_time=None, verdict="failed", reason="bad file",
+                     max_abs_dpsi=None, argmax_u=None, band=None, tau=None))
+    pq.write_table(pa.Table.from_pylist(rows), path / "windows.parquet")
+
+
+def test_fleet_summary_counts(tmp_path):
+    from gt_ident.dashboard.fleet_page import FleetError, read_rows, summary_rows, unit_series
+
+    _fleet_folder(tmp_path / "res")
+    rows = read_rows(tmp_path / "res").rows
+    s = summary_rows(rows)
+    assert s["unit"] == ["unit-a", "unit-b", "unit-c"]
+    assert s["faults"] == [0, 7, 15] and s["windows"] == [20, 20, 20] and s["failed"] == [1, 0, 0]
+    assert s["invalid"] == [1, 1, 1]                    # window k = 3 of every unit
+    assert "05.parquet" in s["first"][2] and s["first"][0] == "–"
+    series = unit_series(rows, "unit-b")
+    assert len(series["t"]) == 20 and series["t"] == sorted(series["t"])
+    with pytest.raises(FleetError, match="no windows.parquet"):
+        read_rows(tmp_path)
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "windows.parquet").write_bytes(b"not parquet")
+    with pytest.raises(FleetError, match="not a readable Parquet"):
+        read_rows(tmp_path / "bad")
+
+
+def test_cli_bad_input_exits_2_with_the_reason(tmp_path):
+    for args in (["--bag", str(tmp_path / "missing")], ["--fleet", str(tmp_path)]):
+        r = subprocess.run([sys.executable, "-m", "gt_ident.dashboard.cli", *args, "--port", "0"],
+                           capture_output=True, text=True, timeout=60)
+        assert r.returncode == 2, r.stderr
+        assert "gt-dashboard:" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_pages_render_in_chromium(tmp_path):
+    from browser import browser_page, chromium_or_skip, rows, wait_page_ready
+
+    chromium = chromium_or_skip()
+    from gt_ident.dashboard.fleet_page import serve_fleet
+    from gt_ident.dashboard.offline import load_bag
+    from gt_ident.dashboard.server import serve
+
+    _bag(tmp_path / "b")
+    st = DashboardState(max_samples=1000, max_events=100)
+    load_bag(tmp_path / "b", st)
+    _fleet_folder(tmp_path / "res")
+    bag_srv, fleet_srv = serve(st, port=0, source="bag"), serve_fleet(tmp_path / "res", port=0)
+    try:
+        with browser_page(chromium) as page:
+            page.goto(bag_srv.url, timeout=60000)
+            wait_page_ready(page, 90000)
+            assert rows(page, "src_signals") == 1000 and rows(page, "src_health") == 6
+            assert "FAULT" in page.locator("#gt-verdict").inner_text(timeout=30000)
+            page.goto(fleet_srv.url, timeout=60000)
+            page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
+                                   "Bokeh.documents[0].get_model_by_name('src_fleet_summary') !== null",
+                                   timeout=90000)
+            faults = page.evaluate("() => Bokeh.documents[0].get_model_by_name('src_fleet_summary').data.faults")
+            assert list(faults) == [0, 7, 15]
+    finally:
+        bag_srv.stop()
+        fleet_srv.stop()
