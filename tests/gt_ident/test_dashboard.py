@@ -202,3 +202,37 @@ def test_pages_render_in_chromium(tmp_path):
     finally:
         bag_srv.stop()
         fleet_srv.stop()
+
+
+def test_foxglove_layout_names_real_topics_and_fields():
+    """Every panel of the shipped Foxglove layout is placed, and every message path names a field that the
+    topic's message type (gt_interfaces/msg/*.msg, parsed here) really has."""
+    import json
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    layout = json.loads((root / "gt_ident" / "foxglove" / "gt_layout.json").read_text())
+    topic_types = {"/gt/signals": "TurbineSignals", "/gt/excitation": "Excitation", "/gt/outer_loop": "OuterLoopCommand",
+                   "/gt/ident/valve_health": "ValveHealth", "/gt/control/status": "ControllerStatus"}
+
+    def fields(msg: str) -> set[str]:
+        out = set()
+        for line in (root / "gt_interfaces" / "msg" / f"{msg}.msg").read_text().splitlines():
+            line = line.split("#", 1)[0].strip()
+            if line and "=" not in line.split()[1 if len(line.split()) > 1 else 0]:
+                out.add(line.split()[1])
+        return out
+
+    def leaves(node) -> list[str]:
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    placed = leaves(layout["layout"])
+    assert sorted(placed) == sorted(layout["configById"])
+    paths = [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
+    paths += [cfg["topicPath"] for cfg in layout["configById"].values() if "topicPath" in cfg]
+    assert len(paths) >= 15
+    for path in paths:
+        topic, _, field = path.partition(".")
+        assert topic in topic_types, path
+        if field:
+            assert field in fields(topic_types[topic]), path

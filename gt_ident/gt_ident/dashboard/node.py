@@ -5,17 +5,20 @@ Subscribes (relative to its namespace, /gt in the graph) to ``signals``, ``excit
 translates the message into a row of the bounded `DashboardState` (O(1), short lock). The Bokeh server runs
 in its own thread (`gt_ident.dashboard.server`), so the ROS side never waits for a page and a slow or
 disconnected browser costs the graph nothing. The per-sample streams are subscribed BEST_EFFORT with a
-shallow queue: the dashboard can never hold back a reliable publisher, and a sample it misses is only a
-missing pixel (counted on /diagnostics as ``dropped``).
+shallow queue and raw (serialized): the dashboard can never hold back a reliable publisher, and it decodes
+at most ``max_rate_hz`` samples per wall-clock second of each stream (all of them at the unit's real rate;
+a graph running 100x faster than real time is thinned for display, never the recording or identification).
+Samples it did not take are counted on /diagnostics (``thinned``, ``dropped`` for sample-index gaps).
 
 Parameters (all read-only: the page is served with them): ``port`` (5006), ``address`` (127.0.0.1),
 ``window_s`` (strip-chart width in seconds of unit time), ``update_ms`` (page refresh period), ``max_samples``
-(rows kept per stream), ``unit`` (shown in the title).
+(rows kept per stream), ``max_rate_hz`` (samples decoded per second and stream), ``unit`` (shown in the title).
 """
 from __future__ import annotations
 
 import math
 import sys
+import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,6 +28,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
@@ -73,6 +77,9 @@ class DashboardNode(Node):
         self.declare_parameter("max_samples", 6000, ParameterDescriptor(
             description="rows kept per stream, in the node and in each page", integer_range=[IntegerRange(
                 from_value=100, to_value=200000, step=1)], **ro))
+        self.declare_parameter("max_rate_hz", 50.0, ParameterDescriptor(
+            description="samples decoded per wall-clock second and stream (display thinning)",
+            floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10000.0)], **ro))
         self.declare_parameter("unit", "", ParameterDescriptor(description="unit id shown in the title", **ro))
         self.add_on_set_parameters_callback(self._on_set)
         p = {n: self.get_parameter(n).value for n in ("port", "address", "window_s", "update_ms", "max_samples",
@@ -81,11 +88,14 @@ class DashboardNode(Node):
         self.server = serve(self.state, port=int(p["port"]), address=str(p["address"]),
                             source=f"live {self.get_namespace()}", window_s=float(p["window_s"]),
                             update_ms=int(p["update_ms"]), max_rows=int(p["max_samples"]))
-        self._last_index = {"signals": -1}
         self.dropped = 0
-        self.create_subscription(TurbineSignals, "signals", self._on_signals, STREAM_QOS)
-        self.create_subscription(Excitation, "excitation", self._on_excitation, STREAM_QOS)
-        self.create_subscription(OuterLoopCommand, "outer_loop", self._on_outer, STREAM_QOS)
+        self.thinned = 0
+        self._min_gap = 1.0 / float(self.get_parameter("max_rate_hz").value)
+        self._last_take: dict[str, float] = {}
+        for typ, topic, cb in ((TurbineSignals, "signals", self._on_signals), (Excitation, "excitation",
+                                                                                self._on_excitation),
+                               (OuterLoopCommand, "outer_loop", self._on_outer)):
+            self.create_subscription(typ, topic, self._thinned(topic, typ, cb), STREAM_QOS, raw=True)
         self.create_subscription(ControllerStatus, "control/status", self._on_status, EVENT_QOS)
         self.create_subscription(ValveHealth, "ident/valve_health", self._on_health, LATCHED_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
@@ -101,12 +111,23 @@ class DashboardNode(Node):
         return SetParametersResult(successful=True)
 
     # -- callbacks: translate, append, return ------------------------------------------------------
+    def _thinned(self, topic: str, typ, cb):
+        """A raw-subscription callback that decodes at most one message per ``_min_gap`` wall seconds."""
+        def on_raw(data: bytes) -> None:
+            now = time.monotonic()
+            if now - self._last_take.get(topic, -1e9) < self._min_gap:
+                self.thinned += 1
+                return
+            self._last_take[topic] = now
+            try:
+                msg = deserialize_message(data, typ)
+            except Exception:          # noqa: BLE001 - a malformed message is dropped and counted
+                self.dropped += 1
+                return
+            cb(msg)
+        return on_raw
+
     def _on_signals(self, m: TurbineSignals) -> None:
-        k = int(m.sample_index)
-        last = self._last_index["signals"]
-        if last >= 0 and k > last + 1:
-            self.dropped += k - last - 1
-        self._last_index["signals"] = k
         self.state.append("signals", stamp(m), n_gp=m.n_gp_pct, speed_ref=m.speed_ref_pct, t5=m.t5_k,
                           t5_ref=m.t5_ref_k, fuel=m.fuel_demand_pct, vigv=m.vigv_cmd_deg,
                           load_fraction=m.load_fraction, load_mw=m.load_power_mw)
@@ -145,7 +166,8 @@ class DashboardNode(Node):
                               level=DiagnosticStatus.OK, message=f"serving {self.server.url}")
         sizes = self.state.sizes()
         st.values = [KeyValue(key="url", value=self.server.url), KeyValue(key="pages", value=str(self.server.sessions)),
-                     KeyValue(key="dropped", value=str(self.dropped))] + [
+                     KeyValue(key="thinned", value=str(self.thinned)),
+                     KeyValue(key="dropped_malformed", value=str(self.dropped))] + [
             KeyValue(key=f"rows_{k}", value=str(v)) for k, v in sizes.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
