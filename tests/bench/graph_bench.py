@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 LAUNCHER = ROOT / "ros2_ws" / "tools" / "launcher.py"
 
 
-def graph_yaml(sim_params: dict, with_ident: bool = True, with_control: bool = True) -> str:
+def graph_yaml(sim_params: dict, with_ident: bool = True, with_control: bool = True,
+               extra_nodes: tuple[dict, ...] = ()) -> str:
     nodes = [{"name": "sim", "package": "gt_sim", "executable": "sim_node", "params": ["sim.yaml"],
               "parameters": sim_params, "exit_ok": True}]
     if with_ident:
@@ -23,6 +24,7 @@ def graph_yaml(sim_params: dict, with_ident: bool = True, with_control: bool = T
     if with_control:
         nodes.append({"name": "control", "package": "gt_control", "executable": "control_node",
                       "params": ["control.yaml"]})
+    nodes += list(extra_nodes)
     return json.dumps({"namespace": "/gt", "use_sim_time": True, "nodes": nodes})  # JSON is YAML
 
 
