@@ -56,7 +56,7 @@ def curve_of(m: ValveHealth) -> Curve:
     return Curve(t=stamp(m), window=(int(m.window_start), int(m.window_end)), v=as_tuple(m.v),
                  delta_psi=as_tuple(m.delta_psi), band=band, verdict=int(m.verdict), reason=m.reason,
                  max_abs=float(m.max_abs_delta_psi), tau=float(m.tau),
-                 argmax_v=float(getattr(m, "argmax_v", math.nan)), argmax_u=float(getattr(m, "argmax_u_pct", math.nan)))
+                 argmax_v=float(getattr(m, "argmax_v", math.nan)), argmax_u=float(getattr(m, "argmax_u", math.nan)))
 
 
 class DashboardNode(Node):

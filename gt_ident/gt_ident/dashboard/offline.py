@@ -86,7 +86,7 @@ def curve_from(m) -> Curve:
                  delta_psi=as_tuple(m.delta_psi), band=as_tuple(getattr(m, "band", ()) or ()),
                  verdict=int(m.verdict), reason=str(m.reason), max_abs=float(m.max_abs_delta_psi),
                  tau=float(m.tau), argmax_v=float(getattr(m, "argmax_v", math.nan)),
-                 argmax_u=float(getattr(m, "argmax_u_pct", math.nan)))
+                 argmax_u=float(getattr(m, "argmax_u", math.nan)))
 
 
 def load_bag(bag: str | Path, state: DashboardState, progress: Callable[[int], None] | None = None) -> BagView:
