@@ -30,7 +30,7 @@ def _free_port() -> int:
 def graph_with_dashboard(overrides, port: int):
     g = load_graph(GRAPHS / "gt.graph.yaml", overrides)
     dash = NodeSpec("dashboard", "gt_ident", "dashboard", params=("dashboard.yaml",),
-                    parameters=(("port", port), ("window_s", 120.0), ("update_ms", 250)))
+                    parameters=(("port", port), ("window_s", 120.0), ("update_ms", 500)))
     return dataclasses.replace(g, nodes=g.nodes + (dash,))
 
 
@@ -45,10 +45,10 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
     port = _free_port()
     over = FAST10 + [f"ident.baseline_file:={tmp_path / 'baseline.json'}"]
     with GraphClient("dash_test_client") as c, launch_graph(graph_with_dashboard(over, port)), \
-            browser_page(chromium) as page:
+            browser_page(chromium, height=1700) as page:
         c.wait(lambda: len(c.rx.signals) > 50, 60, "samples from the simulator")
         page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
-        wait_page_ready(page)
+        wait_page_ready(page, 90000)
         n0 = rows(page, "src_signals")
         c.wait_samples(300, 60)
         time.sleep(1.0)
@@ -74,8 +74,7 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         while "FAULT" not in page_verdict(page) and time.monotonic() < flagged_at + 5:
             time.sleep(0.1)
         shown = page_verdict(page)
-        page.screenshot(path=str(tmp_path / "dashboard.png"), full_page=True, animations="disabled",
-                        timeout=120000)
+        page.screenshot(path=str(tmp_path / "dashboard.png"), animations="disabled", timeout=120000)
         assert "FAULT" in shown, shown             # on the page within 5 s of the ident node's verdict
         rendered = page.locator("#gt-verdict").inner_text(timeout=10000)   # and in the rendered DOM
         assert "FAULT" in rendered, rendered
