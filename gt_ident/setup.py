@@ -13,6 +13,7 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
         ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/foxglove", ["foxglove/gt_layout.json"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -30,6 +31,8 @@ setup(
             "gt-valve-health = gt_ident.hammerstein.cli:main",
             "gt-import = gt_ident.bag.importer:main",
             "gt-bag = gt_ident.bag.cli:main",
+            "dashboard = gt_ident.dashboard.node:main",
+            "gt-dashboard = gt_ident.dashboard.cli:main",
         ],
     },
 )
