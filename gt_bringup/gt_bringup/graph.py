@@ -14,13 +14,15 @@ nodes with the same parameters. A graph file (YAML)::
         parameters: {rate_hz: 10.0}    # inline overrides
         record_parameters: {min_truth_subscribers: 1}   # merged in when the graph is recorded
         unit_profile: true             # takes the graph's unit_profile argument as a parameter
-        when: record                   # started only when the graph is recorded (output := the folder)
+        when: record                   # started only when the graph is recorded (output := the folder);
+                                       # `when: dashboard`: only when the dashboard is asked for
         args: []                       # extra command-line arguments
         exit_ok: false                 # true: its clean exit ends a launcher run with status 0
 
 The graph arguments (`load_graph` keywords, launch arguments of the same names) are ``namespace``,
 ``use_sim_time``, ``unit_profile``, ``params_file`` (one more parameter file for every node, applied
-after the package defaults) and ``record`` (a bag folder: the recorder node runs).
+after the package defaults), ``record`` (a bag folder: the recorder node runs) and ``dashboard`` (the
+dashboard node runs and serves its page).
 """
 from __future__ import annotations
 
@@ -98,7 +100,7 @@ def _node(n: dict, path: Path, extra: dict, params_file: str, unit_profile: str,
 
 def load_graph(path: str | Path, overrides: Sequence[str] = (), *, namespace: str | None = None,
                use_sim_time: bool | None = None, unit_profile: str = "", params_file: str = "",
-               record: str = "") -> Graph:
+               record: str = "", dashboard: bool = False) -> Graph:
     """Read a graph YAML and apply the graph arguments and ``node.param:=value`` overrides."""
     path = Path(path)
     try:
@@ -113,8 +115,12 @@ def load_graph(path: str | Path, overrides: Sequence[str] = (), *, namespace: st
     if unit_profile and not Path(unit_profile).is_absolute():
         unit_profile = str(Path(unit_profile).resolve())
     extra = parse_overrides(overrides)
+    wanted = {"record": bool(record), "dashboard": bool(dashboard)}
+    for n in raw["nodes"]:
+        if n.get("when") not in (None, *wanted):
+            raise GraphError(f"{path}: node {n.get('name')!r}: when: {n.get('when')!r} is not one of {sorted(wanted)}")
     nodes = tuple(_node(n, path, extra, params_file, unit_profile, record) for n in raw["nodes"]
-                  if record or n.get("when") != "record")
+                  if wanted.get(n.get("when"), True))
     if extra:
         raise GraphError(f"overrides name unknown nodes: {sorted(extra)}")
     ns = namespace if namespace else raw.get("namespace", "/gt")

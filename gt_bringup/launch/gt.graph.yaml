@@ -1,4 +1,5 @@
-# The gt graph: simulator, online identification, outer-loop controller (+ the recorder with record).
+# The gt graph: simulator, online identification, outer-loop controller (+ the recorder with record,
+# + the dashboard page with --dashboard / dashboard:=true).
 # Run: python ros2_ws/tools/launcher.py gt_bringup/launch/gt.graph.yaml [--record bags/run1]
 #  or: ros2 launch gt_bringup gt.launch.py [record:=bags/run1]
 # Parameter files are each package's own (share/<package>/config/).
@@ -27,3 +28,8 @@ nodes:
     executable: recorder
     params: [recorder.yaml]
     when: record
+  - name: dashboard
+    package: gt_ident
+    executable: dashboard
+    params: [dashboard.yaml]
+    when: dashboard            # --dashboard / dashboard:=true: the page at http://127.0.0.1:5006/

@@ -3,7 +3,8 @@
 Arguments: ``use_sim_time`` (true), ``namespace`` (/gt), ``unit_profile`` (a unit profile file for
 ident and control; empty: their default), ``params_file`` (one more parameter file for every node,
 after the package defaults), ``record`` (a bag folder: the recorder runs too; empty: no recording),
-``graph`` (the graph file, default this package's gt.graph.yaml).
+``dashboard`` (false; true: the dashboard node serves its page), ``graph`` (the graph file, default this
+package's gt.graph.yaml).
 
 It reads the same graph file as the project's own launcher (ros2_ws/tools/launcher.py) through the
 same reader (`gt_bringup.graph`), so both start exactly the same nodes with the same parameters.
@@ -24,6 +25,7 @@ ARGUMENTS = {
     "unit_profile": ("", "unit profile file for ident and control (empty: their default)"),
     "params_file": ("", "extra parameter file for every node (applied after the package defaults)"),
     "record": ("", "bag folder to record every /gt topic into (empty: no recorder)"),
+    "dashboard": ("false", "serve the dashboard page (gt_ident dashboard node, http://127.0.0.1:5006/)"),
     "graph": ("gt.graph.yaml", "graph file (relative: in gt_bringup's share/launch)"),
 }
 
@@ -38,7 +40,8 @@ def _nodes(context):
     if not graph_file.is_absolute():
         graph_file = Path(get_package_share_directory("gt_bringup")) / "launch" / graph_file
     graph = load_graph(graph_file, namespace=arg["namespace"], use_sim_time=parse_bool(arg["use_sim_time"]),
-                       unit_profile=arg["unit_profile"], params_file=arg["params_file"], record=arg["record"])
+                       unit_profile=arg["unit_profile"], params_file=arg["params_file"], record=arg["record"],
+                       dashboard=parse_bool(arg["dashboard"]))
     return [
         Node(package=n.package, executable=n.executable, name=n.name, namespace=graph.namespace,
              parameters=[*(_param_file(n.package, p) for p in n.params),

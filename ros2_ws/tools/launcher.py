@@ -243,11 +243,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--unit-profile", default="", help="unit profile file for the nodes that take one")
     ap.add_argument("--params-file", default="", help="extra parameter file for every node")
     ap.add_argument("--record", default="", metavar="DIR", help="also run the recorder into this bag folder")
+    ap.add_argument("--dashboard", action="store_true", help="also run the dashboard node (its page's URL is logged)")
     ap.add_argument("--print", action="store_true", help="print the node command lines and exit")
     a = ap.parse_args(argv)
     try:
         graph = load_graph(a.graph, a.set, namespace=a.namespace, use_sim_time=a.use_sim_time,
-                           unit_profile=a.unit_profile, params_file=a.params_file, record=a.record)
+                           unit_profile=a.unit_profile, params_file=a.params_file, record=a.record,
+                           dashboard=a.dashboard)
         cmds = [command(spec, graph) for spec in graph.nodes]
     except (GraphError, FileNotFoundError) as exc:
         print(f"launcher: {exc}", file=sys.stderr)

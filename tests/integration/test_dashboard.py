@@ -3,7 +3,6 @@ real DDS), the page opened in headless Chromium. The charts' data grow as sample
 valve fault on turns the verdict on the page to FAULT as soon as the ident node has flagged it."""
 from __future__ import annotations
 
-import dataclasses
 import socket
 import time
 
@@ -12,7 +11,7 @@ import pytest
 from browser import browser_page, chromium_or_skip, rows, wait_page_ready
 from graph_client import GraphClient
 from gt_interfaces.msg import ValveHealth
-from launcher import NodeSpec, load_graph
+from launcher import load_graph
 from rosharness import GRAPHS, launch_graph
 
 FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=0.0", "sim.load_fraction:=0.7",
@@ -28,10 +27,9 @@ def _free_port() -> int:
 
 
 def graph_with_dashboard(overrides, port: int):
-    g = load_graph(GRAPHS / "gt.graph.yaml", overrides)
-    dash = NodeSpec("dashboard", "gt_ident", "dashboard", params=("dashboard.yaml",),
-                    parameters=(("port", port), ("window_s", 120.0), ("update_ms", 500)))
-    return dataclasses.replace(g, nodes=g.nodes + (dash,))
+    """The project's graph file with its dashboard argument on (as `launcher.py --dashboard`)."""
+    return load_graph(GRAPHS / "gt.graph.yaml", [*overrides, f"dashboard.port:={port}", "dashboard.window_s:=120.0",
+                                                 "dashboard.update_ms:=500"], dashboard=True)
 
 
 def page_verdict(page) -> str:
