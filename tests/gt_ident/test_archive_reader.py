@@ -96,8 +96,10 @@ def test_reads_a_bag_written_by_rosbags(store, tmp_path):
         H = store.types["std_msgs/msg/Header"]
         for j in range(3):
             m = store.types[VH](header=H(stamp=T(sec=j, nanosec=0), frame_id=""), window_start=j, window_end=j + 9,
-                                v=np.linspace(0, 1, 5 + j), delta_psi=np.zeros(5 + j), max_abs_delta_psi=0.1 * j,
-                                tau=0.02, verdict=j, reason="r" * j)
+                                v=np.linspace(0, 1, 5 + j), u=np.linspace(0, 100, 5 + j), delta_psi=np.zeros(5 + j),
+                                band=np.full(5 + j, 0.01), confidence=0.99, max_abs_delta_psi=0.1 * j, argmax_v=0.5,
+                                argmax_u=50.0, tau=0.02, min_detectable=0.02, exceeds_tau=bool(j), significant=bool(j),
+                                converged=True, iterations=7, fit_pct=90.0, verdict=j, reason="r" * j)
             w.write(conn2, j, bytes(store.serialize_cdr(m, VH)))
         conn3 = w.add_connection("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", typestore=store)
         DS, KV = store.types["diagnostic_msgs/msg/DiagnosticStatus"], store.types["diagnostic_msgs/msg/KeyValue"]
