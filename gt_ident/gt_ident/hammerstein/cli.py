@@ -29,7 +29,7 @@ import numpy as np
 
 from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windows, load_data
 from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, refit
+from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
 from gt_ident.profile import ProfileError, UnitProfile, load_profile
 
 __all__ = ["WindowResult", "run", "main"]
@@ -52,6 +52,8 @@ class WindowResult:
     band: float
     fit_pct: float
     converged: bool | None
+    status: str = ""
+    warnings: tuple[str, ...] = ()
     v: np.ndarray | None = None
     delta_psi: np.ndarray | None = None
 
@@ -62,19 +64,23 @@ class WindowResult:
         return {"source": self.source, "window": self.window, "start": self.start, "end": self.end,
                 "start_index": self.start_index, "verdict": self.verdict, "max_abs_dpsi": num(self.max_abs_dpsi),
                 "reason": self.reason, "w_at_max": num(self.w_at_max), "location_u_pct": num(self.location_u_pct),
-                "band": num(self.band), "fit_pct": num(self.fit_pct), "converged": self.converged}
+                "band": num(self.band), "fit_pct": num(self.fit_pct), "converged": self.converged,
+                "status": self.status, "warnings": list(self.warnings)}
 
 
-def _band(health) -> float:
-    """Half-width of the ΔΨ confidence band at the maximum, when the ValveHealth carries one."""
-    for name in ("band_at_max", "band_half_width", "band"):
-        v = getattr(health, name, None)
-        if v is not None:
-            try:
-                return float(np.max(np.asarray(v, dtype=float))) if np.ndim(v) else float(v)
-            except (TypeError, ValueError):
-                return float("nan")
-    return float("nan")
+def _band_at_max(health) -> float:
+    """Half-width of the ΔΨ confidence band at the cell of max |ΔΨ| (NaN without a band)."""
+    band = health.band
+    if np.size(band) == 0:
+        return float("nan")
+    i = int(np.argmax(np.abs(np.asarray(health.delta_psi))))
+    return float(np.asarray(band, dtype=float)[i])
+
+
+def _location(health, profile: UnitProfile) -> float:
+    """Where on the stroke [% span]: u = f0^{-1}(v) of the maximum (the health's own, else the profile's)."""
+    u = health.argmax_u
+    return float(u) if np.isfinite(u) else float(profile.stroke_location(health.argmax_v))
 
 
 _VERDICT = {Verdict.HEALTHY: "HEALTHY", Verdict.FAULT: "FAULT", Verdict.INVALID: "INVALID",
@@ -84,12 +90,16 @@ _VERDICT = {Verdict.HEALTHY: "HEALTHY", Verdict.FAULT: "FAULT", Verdict.INVALID:
 def _result(source: str, k: int, t0: float, t1: float, res: WindowVerdict, profile: UnitProfile) -> WindowResult:
     h = res.health
     w_max = float(h.argmax_v) if h is not None else float("nan")
-    loc = float(profile.stroke_location(w_max)) if h is not None else float("nan")
+    loc = _location(h, profile) if h is not None else float("nan")
     return WindowResult(source, k, t0, t1, int(res.start), _VERDICT[res.verdict],
                         float(h.max_abs) if h is not None else float("nan"), res.reason, w_max, loc,
-                        _band(h) if h is not None else float("nan"), float(res.fit_pct),
-                        None if res.fit is None else bool(res.fit.converged),
+                        _band_at_max(h) if h is not None else float("nan"), float(res.fit_pct),
+                        None if res.fit is None else _converged(res), res.status, tuple(res.warnings),
                         None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi))
+
+
+def _converged(res: WindowVerdict) -> bool:
+    return res.converged if res.status else bool(res.fit.converged)
 
 
 def _no_window(data: UnitData, length: int) -> WindowResult:
@@ -101,6 +111,14 @@ def _no_window(data: UnitData, length: int) -> WindowResult:
     return WindowResult(data.source, -1, t0, t1, -1, "INVALID", nan, why, nan, nan, nan, nan, None)
 
 
+def _baseline(res: WindowVerdict, profile: UnitProfile, loop, tau: float):
+    """The healthy baseline of a valid window (with its covariance band at the profile's confidence)."""
+    from gt_ident.hammerstein.valve_health import make_baseline
+
+    return make_baseline(res.fit.model, tau=tau, covariance=res.fit.covariance, f0=loop.f0,
+                         u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
+
+
 def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, tau: float, vf: float):
     """The first valid window of the healthy data -> (ValveBaseline, its WindowVerdict, its DataWindow)."""
     loop, cfg = profile.known_loop(), profile.hammerstein_config()
@@ -108,7 +126,7 @@ def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, ta
     for dw in hammerstein_windows(data, profile, length, hop):
         res = refit(dw.window, profile.sample_period_s, loop, cfg, None, vf)
         if res.fit is not None:
-            return baseline_from(res, tau), res, dw
+            return _baseline(res, profile, loop, tau), res, dw
         reasons.append(f"t {dw.t_start:.6g}..{dw.t_end:.6g} s: {res.reason}")
     if not reasons:
         reasons.append(f"no gap-free stretch of {length} samples (longest {data.longest_segment})")
