@@ -293,9 +293,56 @@ class ValveMap:
         return np.where((w >= w_lo - 1e-12) & (w <= w_hi + 1e-12), u, np.nan)
 
 
-def _table_map(d: Mapping, key: str) -> ValveMap:
-    from scipy.interpolate import PchipInterpolator
+@dataclass(frozen=True, eq=False)
+class _TableF0:
+    """PCHIP through the table (monotone, C1), clipped to its u range; ``derivative`` gives f0'.
+    A plain object (not a closure) so a KnownLoop pickles to worker processes."""
 
+    u: tuple[float, ...]
+    w: tuple[float, ...]
+    derivative: bool = False
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import PchipInterpolator
+
+        p = PchipInterpolator(np.asarray(self.u), np.asarray(self.w), extrapolate=False)
+        object.__setattr__(self, "_p", p.derivative() if self.derivative else p)
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return self._p(np.clip(np.asarray(x, dtype=float), self.u[0], self.u[-1]))
+
+    def __reduce__(self):
+        return (_TableF0, (self.u, self.w, self.derivative))
+
+
+@dataclass(frozen=True)
+class _PolyF0:
+    """w = sum c_p x^p with x = u/100 (``derivative``: dw/du per % span)."""
+
+    c: tuple[float, ...]
+    derivative: bool = False
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        xx = np.asarray(x, dtype=float) / 100.0
+        if not self.derivative:
+            return np.polynomial.polynomial.polyval(xx, self.c)
+        dc = np.asarray(self.c[1:]) * np.arange(1, len(self.c))
+        return np.polynomial.polynomial.polyval(xx, dc) / 100.0
+
+
+@dataclass(frozen=True)
+class _EqualPercentF0:
+    """w = R^(u/100 - 1) (``derivative``: ln(R)/100 R^(u/100 - 1))."""
+
+    R: float
+    derivative: bool = False
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        w = self.R ** (np.asarray(x, dtype=float) / 100.0 - 1.0)
+        return np.log(self.R) / 100.0 * w if self.derivative else w
+
+
+def _table_map(d: Mapping, key: str) -> ValveMap:
     u = _vector(d.get("u_pct"), f"{key}.u_pct", 2)
     w = _vector(d.get("w"), f"{key}.w", 2)
     if u.size != w.size:
@@ -306,17 +353,9 @@ def _table_map(d: Mapping, key: str) -> ValveMap:
             i = int(bad[0])
             raise _fail(f"{key}.{name}", f"must be strictly increasing: entry {i + 1} ({a[i + 1]:g}) "
                                          f"<= entry {i} ({a[i]:g})")
-    p = PchipInterpolator(u, w, extrapolate=False)
-    dp = p.derivative()
-    lo, hi = float(u[0]), float(u[-1])
-
-    def f0(x: np.ndarray) -> np.ndarray:
-        return p(np.clip(np.asarray(x, dtype=float), lo, hi))
-
-    def df0(x: np.ndarray) -> np.ndarray:
-        return dp(np.clip(np.asarray(x, dtype=float), lo, hi))
-
-    return ValveMap("table", (lo, hi), f0, df0, f"PCHIP through {u.size} points")
+    ut, wt = tuple(float(x) for x in u), tuple(float(x) for x in w)
+    return ValveMap("table", (ut[0], ut[-1]), _TableF0(ut, wt), _TableF0(ut, wt, True),
+                    f"PCHIP through {u.size} points")
 
 
 def _closed_map(d: Mapping, key: str) -> ValveMap:
@@ -324,32 +363,17 @@ def _closed_map(d: Mapping, key: str) -> ValveMap:
     rng = _vector(d.get("u_range", [0.0, 100.0]), f"{key}.u_range", 2)
     lo, hi = float(rng[0]), float(rng[-1])
     if form == "polynomial":
-        c = _vector(d.get("coefficients"), f"{key}.coefficients", 2)   # w = sum c_p x^p, x = u/100
-        dc = c[1:] * np.arange(1, c.size)
-
-        def f0(x):
-            return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float) / 100.0, c)
-
-        def df0(x):
-            return np.polynomial.polynomial.polyval(np.asarray(x, dtype=float) / 100.0, dc) / 100.0
-        desc = f"polynomial in u/100, coefficients {c.tolist()}"
+        c = tuple(float(x) for x in _vector(d.get("coefficients"), f"{key}.coefficients", 2))
+        f0, df0 = _PolyF0(c), _PolyF0(c, True)
+        desc = f"polynomial in u/100, coefficients {list(c)}"
     elif form == "linear":
-        def f0(x):
-            return np.asarray(x, dtype=float) / 100.0
-
-        def df0(x):
-            return np.full(np.shape(x), 0.01)
+        f0, df0 = _PolyF0((0.0, 1.0)), _PolyF0((0.0, 1.0), True)
         desc = "linear w = u/100"
     elif form == "equal_percentage":
         R = _number(d.get("rangeability"), f"{key}.rangeability", positive=True)
         if R <= 1:
             raise _fail(f"{key}.rangeability", f"must be > 1, got {R:g}")
-
-        def f0(x):
-            return R ** (np.asarray(x, dtype=float) / 100.0 - 1.0)
-
-        def df0(x):
-            return np.log(R) / 100.0 * R ** (np.asarray(x, dtype=float) / 100.0 - 1.0)
+        f0, df0 = _EqualPercentF0(R), _EqualPercentF0(R, True)
         desc = f"equal percentage, rangeability {R:g}"
     else:
         raise _fail(f"{key}.form", f"unknown closed form {form!r}; known: polynomial, linear, equal_percentage "

@@ -213,3 +213,23 @@ def test_readme_example_profile_loads(tmp_path):
     assert prof.signal("speed").to_canonical([9500.0])[0] == pytest.approx(100.0)
     assert prof.signal("t5").to_canonical([0.0])[0] == pytest.approx(273.15)
     assert prof.resampling(prof.cobra_period_s) == (1, 2)
+
+
+@pytest.mark.parametrize("valve_map", [
+    None,                                                              # the contract's table
+    {"form": "polynomial", "coefficients": [0.0, 0.3, 0.7886, -1.2747, 1.1861]},
+    {"form": "equal_percentage", "rangeability": 30},
+    {"form": "linear"},
+])
+def test_known_loop_pickles_for_worker_processes(doc, valve_map):
+    """Nodes and Dask workers ship the KnownLoop to other processes: f0 / f0' are not closures."""
+    import pickle
+
+    if valve_map is not None:
+        doc["valve_map"] = valve_map
+    loop = parse_profile(doc).known_loop()
+    back = pickle.loads(pickle.dumps(loop))
+    u = np.linspace(0.5, 99.5, 50)
+    np.testing.assert_array_equal(back.f0(u), loop.f0(u))
+    np.testing.assert_array_equal(back.df0(u), loop.df0(u))
+    np.testing.assert_array_equal(back.num, loop.num)
