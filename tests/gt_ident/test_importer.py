@@ -219,3 +219,20 @@ def test_foreign_imported_bag_gives_the_csv_verdicts(tmp_path, capsys):
         runs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["results"])
     assert [r["verdict"] for r in runs[0]] == [r["verdict"] for r in runs[1]] == ["FAULT", "FAULT"]
     np.testing.assert_allclose([r["max_abs_dpsi"] for r in runs[0]], [r["max_abs_dpsi"] for r in runs[1]], rtol=1e-6)
+
+
+def test_hostile_bag_inputs_are_data_errors(tmp_path):
+    """Not a bag, an empty folder, a garbage .mcap, a bag without the profile's topics: DataError, no crash."""
+    bag_prof = parse_profile({**{k: v for k, v in fu.profile_doc().items() if k not in ("time", "signals")},
+                              "signals": {"speed": {"topic": "/gt/signals", "field": "n_gp_pct"},
+                                          "speed_ref": {"topic": "/gt/signals", "field": "speed_ref_pct",
+                                                        "includes_excitation": True},
+                                          "fuel_command": {"topic": "/gt/signals", "field": "fuel_demand_pct"}}})
+    (tmp_path / "empty").mkdir()
+    garbage = tmp_path / "g.mcap"
+    garbage.write_bytes(b"\x89MCAP0\r\n" + np.random.default_rng(0).bytes(5000))
+    for path in (tmp_path / "empty", garbage, tmp_path / "none"):
+        with pytest.raises(DataError):
+            load_data(path, bag_prof)
+    with pytest.raises(DataError, match="describes bags|topic fields, not columns"):
+        load_data(_csv(tmp_path, fu.simulate(300, 1)), bag_prof)
