@@ -56,6 +56,8 @@ class WindowResult:
     warnings: tuple[str, ...] = ()
     v: np.ndarray | None = None
     delta_psi: np.ndarray | None = None
+    u: np.ndarray | None = None               # f0^-1(v): the valve stroke [% span]
+    band_curve: np.ndarray | None = None      # band half-width per cell
 
     def as_json(self) -> dict:
         def num(x: float) -> float | None:
@@ -95,7 +97,9 @@ def _result(source: str, k: int, t0: float, t1: float, res: WindowVerdict, profi
                         float(h.max_abs) if h is not None else float("nan"), res.reason, w_max, loc,
                         _band_at_max(h) if h is not None else float("nan"), float(res.fit_pct),
                         None if res.fit is None else _converged(res), res.status, tuple(res.warnings),
-                        None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi))
+                        None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi),
+                        None if h is None else np.asarray(h.u, dtype=float),
+                        None if h is None else np.asarray(h.band, dtype=float))
 
 
 def _converged(res: WindowVerdict) -> bool:
@@ -212,13 +216,21 @@ def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(9, 4))
     for r in results:
-        if r.v is not None:
-            ax.plot(r.v, r.delta_psi, color=colors[r.verdict], lw=1, alpha=0.8)
-    ax.axhline(tau, color="k", ls="--", lw=0.8)
+        if r.v is None:
+            continue
+        on_u = r.u is not None and np.all(np.isfinite(r.u))
+        x = r.u if on_u else r.v
+        ax.plot(x, r.delta_psi, color=colors[r.verdict], lw=1.2, alpha=0.9)
+        if r.band_curve is not None and np.all(np.isfinite(r.band_curve)):
+            ax.fill_between(x, r.delta_psi - r.band_curve, r.delta_psi + r.band_curve, color=colors[r.verdict],
+                            alpha=0.15, lw=0)
+    ax.axhline(tau, color="k", ls="--", lw=0.8, label=f"+-tau = {tau:g}")
     ax.axhline(-tau, color="k", ls="--", lw=0.8)
-    ax.set_xlabel("normalised flow area v")
-    ax.set_ylabel("dPsi(v)")
-    ax.set_title("dPsi(v) of every compared window (3.6.4): where on the stroke the valve lost area")
+    ax.axhline(0.0, color="0.5", lw=0.5)
+    ax.set_xlabel("valve stroke u = f0^-1(v)  [% span]")
+    ax.set_ylabel("dPsi  [flow area]")
+    ax.set_title("dPsi of every compared window with its band (3.6.4): where on the stroke the valve lost area")
+    ax.legend(loc="lower left")
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     files.append(folder / "dpsi.png")
