@@ -60,7 +60,7 @@ class DataIssue:
     detail: str
 
     def describe(self) -> str:
-        return f"{self.kind} ({self.role}): {self.count}x, first at t = {self.first_t:.6g} s; {self.detail}"
+        return f"{self.kind} ({self.role}): {self.count}x, first at t = {self.first_t:.3f} s; {self.detail}"
 
 
 @dataclass(frozen=True, eq=False)

@@ -112,3 +112,23 @@ def test_baseline_without_a_valid_window(files, capsys, tmp_path):
     rc, out, err = _run(["--profile", str(files["profile"]), "--baseline", str(short), str(files["dirty"]),
                          "--no-progress"], capsys)
     assert rc == 2 and "no valid baseline window" in err
+
+
+def test_data_problems_are_reported_in_the_output(files, capsys, tmp_path):
+    """A gap, NaN cells and a unit-annotated header: the problems are listed, windows avoid them."""
+    rec = fu.simulate(5600, seed=26, kappa=0.04)
+    p = fu.write_csv(tmp_path / "holes.csv", rec, rows=np.r_[0:2600, 2650:5600])
+    lines = p.read_text().splitlines()
+    lines[0] = "t [s],N [rpm],N_ref [rpm],u [%]"          # header units agree with the profile
+    lines[2601] = lines[2601].split(",")[0] + ",nan,,"
+    p.write_text("\n".join(lines) + "\n")
+    rc, out, err = _run(["--profile", str(files["profile"]), "--baseline", str(files["healthy"]), str(p),
+                         "--json", "--no-progress"], capsys)
+    assert rc == 0, err
+    assert "gap (time): 1x" in out and "50 missing sample(s)" in out
+    assert "non_finite (speed): 1x" in out and "non_finite (fuel_command): 1x" in out
+    res = json.loads(out.strip().splitlines()[-1])["results"]
+    t_gap = rec.t[2600]
+    assert len(res) == 2 and res[0]["verdict"] == "FAULT" and "HEALTHY" not in [r["verdict"] for r in res]
+    for r in res:                                           # no window spans the gap or the NaN row
+        assert r["end"] < t_gap or r["start"] >= rec.t[2650] + fu.DT - 1e-6     # NaN row at t[2650]
