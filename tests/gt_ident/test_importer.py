@@ -58,6 +58,19 @@ def test_parquet_same_as_csv(tmp_path, rec, prof):
     assert a.segments == b.segments
 
 
+@pytest.mark.parametrize("suffix", ["", "Z", "+00:00"])
+def test_csv_iso_time_column(tmp_path, rec, suffix):
+    doc = fu.profile_doc()
+    doc["time"] = {"column": "t", "unit": "datetime"}
+    iso = np.datetime_as_string((rec.t * 1e3).astype("int64").astype("datetime64[ms]"), unit="ms")
+    p = tmp_path / "iso.csv"
+    p.write_text("t,N,N_ref,u\n" + "".join(f"{iso[i]}{suffix},{rec.speed_rpm[i]},{rec.ref_rpm[i]},{rec.u[i]}\n"
+                                          for i in range(len(iso))))
+    d = load_data(p, parse_profile(doc))
+    np.testing.assert_allclose(d.t, rec.t, atol=1e-6)
+    assert d.segments == ((0, len(iso)),)
+
+
 def test_parquet_timestamp_column(tmp_path, rec):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -184,6 +197,16 @@ def test_gt_import_round_trip(tmp_path, rec, capsys):
     assert a.index[500] - a.index[499] == 21
     for r in ("speed", "speed_ref", "fuel_command"):
         np.testing.assert_allclose(a.values[r], b.values[r], rtol=1e-12)
+    # an independent reader (rosbags, from the schema in the bag) sees TurbineSignals in gt's units
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out]) as rd:
+        conns = [c for c in rd.connections if c.topic == "/gt/signals"]
+        assert conns and conns[0].msgtype == "gt_interfaces/msg/TurbineSignals"
+        msgs = [rd.deserialize(raw, c.msgtype) for c, _, raw in rd.messages(connections=conns)]
+    assert len(msgs) == 1180 and msgs[0].header.frame_id == "foreign-1"
+    np.testing.assert_allclose([m.n_gp_pct for m in msgs[:5]], rec.speed_rpm[:5] * 100.0 / fu.RATED_RPM, rtol=1e-8)
+    assert np.isnan(msgs[0].t5_k)                           # not logged by the unit: NaN, not a made-up 0
     # a second import into the same folder is refused, nothing overwritten
     assert import_main(["--profile", str(prof_path), str(csv), str(out)]) == 2
     assert "exists and is not empty" in capsys.readouterr().err

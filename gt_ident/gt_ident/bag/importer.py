@@ -9,7 +9,7 @@ Gaps, duplicated / non-monotone stamps, NaN and out-of-range values are found an
 (`gt_ident.data`), never interpolated. The bag holds ``/gt/signals`` (TurbineSignals, header.frame_id =
 the unit, sample_index on the profile's time grid: a gap is an index jump) and, when the profile has
 excitation roles, ``/gt/excitation``; rows that are not usable are not written (their index is skipped).
-Roles the unit does not log are NaN in the messages. ``--profile-out`` writes the profile that reads the
+Roles the unit does not log are NaN in TurbineSignals and 0 (no excitation) in Excitation. ``--profile-out`` writes the profile that reads the
 bag (same unit, controller, valve map; signals as TurbineSignals / Excitation fields).
 
 Exit status: 0 written, 2 bad profile, bad file or unwritable output (the reason is printed).
