@@ -154,6 +154,20 @@ def test_wrong_units_and_wrong_period(tmp_path, rec):
     np.testing.assert_allclose(np.diff(d.t), 0.1)
 
 
+def test_parquet_row_bomb_refused_before_reading(tmp_path, prof, monkeypatch):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from gt_ident.bag import importer
+
+    p = tmp_path / "many.parquet"
+    n = 20_000
+    pq.write_table(pa.table({"t": np.arange(n) * 0.2, "N": np.zeros(n), "N_ref": np.zeros(n), "u": np.zeros(n)}), p)
+    monkeypatch.setattr(importer, "MAX_ROWS", n - 1)
+    with pytest.raises(DataError, match="rows is more than"):
+        load_data(p, prof)
+
+
 def test_truncated_parquet_and_missing_file(tmp_path, rec, prof):
     import pyarrow as pa
     import pyarrow.parquet as pq

@@ -27,10 +27,11 @@ import numpy as np
 from gt_ident.data import DataError, UnitData, assemble
 from gt_ident.profile import ROLES, TIME_UNITS, ProfileError, UnitProfile, load_profile
 
-__all__ = ["MAX_TABLE_BYTES", "read_table", "write_turbine_bag", "imported_profile", "main"]
+__all__ = ["MAX_ROWS", "MAX_TABLE_BYTES", "read_table", "write_turbine_bag", "imported_profile", "main"]
 
-#: Largest CSV / Parquet file read (bounded memory); split bigger exports.
+#: Largest CSV / Parquet file read, and most rows (bounded memory, also for a compressed Parquet "bomb").
 MAX_TABLE_BYTES = 2 << 30
+MAX_ROWS = 50_000_000
 _HEADER_UNIT = re.compile(r"^\s*(?P<name>.+?)\s*[\[(]\s*(?P<unit>[^\])]+?)\s*[\])]\s*$")
 
 
@@ -77,6 +78,8 @@ def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), nam
     try:
         if path.suffix.lower() in (".parquet", ".pq"):
             pf = pq.ParquetFile(path)
+            if pf.metadata.num_rows > MAX_ROWS:
+                raise DataError(f"{path}: {pf.metadata.num_rows} rows is more than {MAX_ROWS} (split the export)")
             if names_only:
                 return pf.schema_arrow.names
             return pf.read(columns=columns)
@@ -87,6 +90,8 @@ def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), nam
         conv = pcsv.ConvertOptions(include_columns=columns, strings_can_be_null=True,
                                    column_types={c: pa.float64() for c in numeric})
         return pcsv.read_csv(path, read_options=read, convert_options=conv)
+    except DataError:
+        raise
     except (pa.ArrowInvalid, pa.ArrowException, OSError, ValueError) as exc:
         m = re.search(r"In CSV column #(\d+): CSV conversion error to \w+: invalid value '(.*)'", str(exc))
         if m and header and int(m.group(1)) < len(header):
