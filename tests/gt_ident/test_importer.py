@@ -58,6 +58,19 @@ def test_parquet_same_as_csv(tmp_path, rec, prof):
     assert a.segments == b.segments
 
 
+@pytest.mark.parametrize("suffix", ["", "Z", "+00:00"])
+def test_csv_iso_time_column(tmp_path, rec, suffix):
+    doc = fu.profile_doc()
+    doc["time"] = {"column": "t", "unit": "datetime"}
+    iso = np.datetime_as_string((rec.t * 1e3).astype("int64").astype("datetime64[ms]"), unit="ms")
+    p = tmp_path / "iso.csv"
+    p.write_text("t,N,N_ref,u\n" + "".join(f"{iso[i]}{suffix},{rec.speed_rpm[i]},{rec.ref_rpm[i]},{rec.u[i]}\n"
+                                          for i in range(len(iso))))
+    d = load_data(p, parse_profile(doc))
+    np.testing.assert_allclose(d.t, rec.t, atol=1e-6)
+    assert d.segments == ((0, len(iso)),)
+
+
 def test_parquet_timestamp_column(tmp_path, rec):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -141,6 +154,20 @@ def test_wrong_units_and_wrong_period(tmp_path, rec):
     np.testing.assert_allclose(np.diff(d.t), 0.1)
 
 
+def test_parquet_row_bomb_refused_before_reading(tmp_path, prof, monkeypatch):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from gt_ident.bag import importer
+
+    p = tmp_path / "many.parquet"
+    n = 20_000
+    pq.write_table(pa.table({"t": np.arange(n) * 0.2, "N": np.zeros(n), "N_ref": np.zeros(n), "u": np.zeros(n)}), p)
+    monkeypatch.setattr(importer, "MAX_ROWS", n - 1)
+    with pytest.raises(DataError, match="rows is more than"):
+        load_data(p, prof)
+
+
 def test_truncated_parquet_and_missing_file(tmp_path, rec, prof):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -184,6 +211,16 @@ def test_gt_import_round_trip(tmp_path, rec, capsys):
     assert a.index[500] - a.index[499] == 21
     for r in ("speed", "speed_ref", "fuel_command"):
         np.testing.assert_allclose(a.values[r], b.values[r], rtol=1e-12)
+    # an independent reader (rosbags, from the schema in the bag) sees TurbineSignals in gt's units
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out]) as rd:
+        conns = [c for c in rd.connections if c.topic == "/gt/signals"]
+        assert conns and conns[0].msgtype == "gt_interfaces/msg/TurbineSignals"
+        msgs = [rd.deserialize(raw, c.msgtype) for c, _, raw in rd.messages(connections=conns)]
+    assert len(msgs) == 1180 and msgs[0].header.frame_id == "foreign-1"
+    np.testing.assert_allclose([m.n_gp_pct for m in msgs[:5]], rec.speed_rpm[:5] * 100.0 / fu.RATED_RPM, rtol=1e-8)
+    assert np.isnan(msgs[0].t5_k)                           # not logged by the unit: NaN, not a made-up 0
     # a second import into the same folder is refused, nothing overwritten
     assert import_main(["--profile", str(prof_path), str(csv), str(out)]) == 2
     assert "exists and is not empty" in capsys.readouterr().err
@@ -219,3 +256,20 @@ def test_foreign_imported_bag_gives_the_csv_verdicts(tmp_path, capsys):
         runs.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["results"])
     assert [r["verdict"] for r in runs[0]] == [r["verdict"] for r in runs[1]] == ["FAULT", "FAULT"]
     np.testing.assert_allclose([r["max_abs_dpsi"] for r in runs[0]], [r["max_abs_dpsi"] for r in runs[1]], rtol=1e-6)
+
+
+def test_hostile_bag_inputs_are_data_errors(tmp_path):
+    """Not a bag, an empty folder, a garbage .mcap, a bag without the profile's topics: DataError, no crash."""
+    bag_prof = parse_profile({**{k: v for k, v in fu.profile_doc().items() if k not in ("time", "signals")},
+                              "signals": {"speed": {"topic": "/gt/signals", "field": "n_gp_pct"},
+                                          "speed_ref": {"topic": "/gt/signals", "field": "speed_ref_pct",
+                                                        "includes_excitation": True},
+                                          "fuel_command": {"topic": "/gt/signals", "field": "fuel_demand_pct"}}})
+    (tmp_path / "empty").mkdir()
+    garbage = tmp_path / "g.mcap"
+    garbage.write_bytes(b"\x89MCAP0\r\n" + np.random.default_rng(0).bytes(5000))
+    for path in (tmp_path / "empty", garbage, tmp_path / "none"):
+        with pytest.raises(DataError):
+            load_data(path, bag_prof)
+    with pytest.raises(DataError, match="describes bags|topic fields, not columns"):
+        load_data(_csv(tmp_path, fu.simulate(300, 1)), bag_prof)

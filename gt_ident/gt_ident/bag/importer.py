@@ -9,7 +9,7 @@ Gaps, duplicated / non-monotone stamps, NaN and out-of-range values are found an
 (`gt_ident.data`), never interpolated. The bag holds ``/gt/signals`` (TurbineSignals, header.frame_id =
 the unit, sample_index on the profile's time grid: a gap is an index jump) and, when the profile has
 excitation roles, ``/gt/excitation``; rows that are not usable are not written (their index is skipped).
-Roles the unit does not log are NaN in the messages. ``--profile-out`` writes the profile that reads the
+Roles the unit does not log are NaN in TurbineSignals and 0 (no excitation) in Excitation. ``--profile-out`` writes the profile that reads the
 bag (same unit, controller, valve map; signals as TurbineSignals / Excitation fields).
 
 Exit status: 0 written, 2 bad profile, bad file or unwritable output (the reason is printed).
@@ -27,10 +27,11 @@ import numpy as np
 from gt_ident.data import DataError, UnitData, assemble
 from gt_ident.profile import ROLES, TIME_UNITS, ProfileError, UnitProfile, load_profile
 
-__all__ = ["MAX_TABLE_BYTES", "read_table", "write_turbine_bag", "imported_profile", "main"]
+__all__ = ["MAX_ROWS", "MAX_TABLE_BYTES", "read_table", "write_turbine_bag", "imported_profile", "main"]
 
-#: Largest CSV / Parquet file read (bounded memory); split bigger exports.
+#: Largest CSV / Parquet file read, and most rows (bounded memory, also for a compressed Parquet "bomb").
 MAX_TABLE_BYTES = 2 << 30
+MAX_ROWS = 50_000_000
 _HEADER_UNIT = re.compile(r"^\s*(?P<name>.+?)\s*[\[(]\s*(?P<unit>[^\])]+?)\s*[\])]\s*$")
 
 
@@ -77,6 +78,8 @@ def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), nam
     try:
         if path.suffix.lower() in (".parquet", ".pq"):
             pf = pq.ParquetFile(path)
+            if pf.metadata.num_rows > MAX_ROWS:
+                raise DataError(f"{path}: {pf.metadata.num_rows} rows is more than {MAX_ROWS} (split the export)")
             if names_only:
                 return pf.schema_arrow.names
             return pf.read(columns=columns)
@@ -87,6 +90,8 @@ def _read_arrow(path: Path, columns: list[str], numeric: Sequence[str] = (), nam
         conv = pcsv.ConvertOptions(include_columns=columns, strings_can_be_null=True,
                                    column_types={c: pa.float64() for c in numeric})
         return pcsv.read_csv(path, read_options=read, convert_options=conv)
+    except DataError:
+        raise
     except (pa.ArrowInvalid, pa.ArrowException, OSError, ValueError) as exc:
         m = re.search(r"In CSV column #(\d+): CSV conversion error to \w+: invalid value '(.*)'", str(exc))
         if m and header and int(m.group(1)) < len(header):
