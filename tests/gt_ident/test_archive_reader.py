@@ -283,3 +283,26 @@ def test_damaged_length_in_a_finished_file_and_undecodable_messages(store, tmp_p
     c2 = read_bag(tmp_path / "short")
     np.testing.assert_array_equal(c2.stream("/gt/signals").index, [0, 2])
     assert any("do not parse" in n for n in c2.notes)
+
+
+def test_stream_messages_merges_split_files_in_log_time_order(tmp_path):
+    from bag_craft import channel, chunk, f64_message, message, schema, write
+
+    from gt_ident.bag.reader import index_bag, stream_messages
+
+    head = (schema(1, "p/msg/X", "float64 x\n"), channel(1, 1, "/a"), channel(2, 1, "/b"))
+    rng = np.random.default_rng(3)
+    times = {f: sorted(rng.choice(10_000, 300, replace=False).tolist()) for f in ("m_0", "m_1", "m_2")}
+    for f, ts in times.items():
+        cid = 1 if f != "m_1" else 2
+        # chunks of 20 messages in time order, as writers do; the three files overlap in time
+        parts = [chunk(b"".join(message(cid, t, f64_message(t)) for t in ts[i:i + 20]), ts[i], ts[min(i + 19, len(ts) - 1)],
+                       "zstd") for i in range(0, len(ts), 20)]
+        write(tmp_path / "m" / f"{f}.mcap", *head, *parts)
+    ix = index_bag(tmp_path / "m")
+    got = [(m.log_time_ns, m.topic) for m in stream_messages(ix)]
+    want = sorted((t, "/b" if f == "m_1" else "/a") for f, ts in times.items() for t in ts)
+    assert [t for t, _ in got] == [t for t, _ in want] and len(got) == 900
+    assert sorted(got) == want
+    only_b = [m.log_time_ns for m in stream_messages(ix, ["/b"], start_ns=2000, end_ns=8000)]
+    assert only_b == [t for t in times["m_1"] if 2000 <= t <= 8000]
