@@ -42,7 +42,7 @@ import yaml
 from gt_ident.bag.cdr import MessageType, decode_messages, parse_schema
 from gt_ident.bag.errors import BagError, CorruptBagError, Loss, UnknownTypeError
 from gt_ident.bag.format import SPLIT_FILE_RE, QosProfile, parse_qos_profiles, safe_yaml
-from gt_ident.bag.records import DEFAULT_LIMITS, FileScan, Limits, scan_file
+from gt_ident.bag.records import DEFAULT_LIMITS, MAX_LOG_TIME, FileScan, Limits, scan_file
 
 __all__ = ["BagError", "UnknownTypeError", "CorruptBagError", "Loss", "Limits", "TopicInfo", "RawMessage",
            "FileInfo", "BagIndex", "SignalStream", "BagContents", "MessageType", "parse_schema", "decode_messages",
@@ -236,19 +236,26 @@ def _pass(bag: str | Path, limits: Limits, visit: Visit | None, want: set[str] |
         scan = FileScan(path.name)
         cache: dict[int, str | None] = {}
         lo, hi, n = None, None, 0
+        counts: dict[str, int] = {}
+        lo_t, hi_t = start_ns if start_ns is not None else 0, end_ns if end_ns is not None else MAX_LOG_TIME
         for batch in scan_file(path, scan, limits):
-            for chan, lt, _pt, data, _seq in batch.messages:
-                topic = _resolve(scan, cache, acc, chan)
+            for chan, lt, pt, data, _seq in batch.messages:
+                topic = cache.get(chan, 0)
+                if topic == 0:
+                    topic = _resolve(scan, cache, acc, chan)
                 if topic is None:
                     unknown_chan += 1
                     continue
-                acc[topic].count += 1
-                n += 1
-                lo = lt if lo is None or lt < lo else lo
-                hi = lt if hi is None or lt > hi else hi
-                if visit is not None and (want is None or topic in want) and (start_ns is None or lt >= start_ns) \
-                        and (end_ns is None or lt <= end_ns):
-                    visit(topic, lt, _pt, data)
+                counts[topic] = counts.get(topic, 0) + 1
+                if visit is not None and (want is None or topic in want) and lo_t <= lt <= hi_t:
+                    visit(topic, lt, pt, data)
+            if batch.messages:
+                ts = [m[1] for m in batch.messages]
+                lo = min(ts) if lo is None else min(lo, min(ts))
+                hi = max(ts) if hi is None else max(hi, max(ts))
+        for topic, c in counts.items():
+            acc[topic].count += c
+        n = sum(counts.values())
         losses.extend(scan.losses)
         files.append(FileInfo(path, lo, hi, n, scan.complete, scan.size))
         _merge_channels(scan, acc, limits, notes)

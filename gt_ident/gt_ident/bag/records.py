@@ -40,6 +40,7 @@ MAX_LOG_TIME = (1 << 63) - 1
 _U32, _U64 = struct.Struct("<I"), struct.Struct("<Q")
 _REC = struct.Struct("<BQ")
 _MSG_HEAD = struct.Struct("<HIQQ")
+_MSG_FULL = struct.Struct("<BQHIQQ")        # record header + message header
 _CHUNK_HEAD = struct.Struct("<QQQI")
 _COMPRESSIONS = (b"", b"zstd", b"lz4")
 _RELEASE = 16 << 20          # hand mapped pages back every this many bytes
@@ -298,23 +299,33 @@ def _chunk_data(buf, body: int, rec_end: int, scan: FileScan, limits: Limits) ->
 def _chunk_records(data: bytes, scan: FileScan, got: list) -> None:
     """The records of a decompressed chunk (strict: any problem raises and loses the whole chunk)."""
     pos, end = 0, len(data)
-    schemas: dict = {}
-    channels: dict = {}
-    local = FileScan(scan.file, schemas=schemas, channels=channels)
+    local = FileScan(scan.file)
+    rec, msg, limit, late = _REC.unpack_from, _MSG_FULL.unpack_from, MAX_LOG_TIME, 0
+    append = got.append
     while pos < end:
         if pos + 9 > end:
             raise BagError("chunk records end inside a record header")
-        op, length = _REC.unpack_from(data, pos)
+        op, length = rec(data, pos)
         body = pos + 9
-        if op not in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE) or length > end - body:
+        rec_end = body + length
+        if rec_end > end:
             raise BagError(f"bad record (op {op:#x}, length {length}) inside a chunk")
-        m = _plain_record(data, op, body, body + length, local)
-        if m is not None:
-            got.append(m)
-        pos = body + length
-    scan.schemas.update(schemas)
-    scan.channels.update(channels)
-    scan.late += local.late
+        if op == OP_MESSAGE:                      # the hot path: inline
+            if length < _MSG_HEAD.size:
+                raise BagError("message record too short")
+            _, _, chan, seq, lt, pt = msg(data, pos)
+            if lt > limit:
+                late += 1
+            else:
+                append((chan, lt, pt, data[body + _MSG_HEAD.size:rec_end], seq))
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            _plain_record(data, op, body, rec_end, local)
+        else:
+            raise BagError(f"bad record (op {op:#x}, length {length}) inside a chunk")
+        pos = rec_end
+    scan.schemas.update(local.schemas)
+    scan.channels.update(local.channels)
+    scan.late += late
 
 
 def _resync(buf, pos: int, end: int) -> int:
