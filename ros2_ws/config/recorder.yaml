@@ -9,4 +9,5 @@
     max_bag_duration_s: 0.0        # split after this much recorded time (0 = never)
     flush_period_s: 1.0            # wall seconds between forced chunk flushes (max loss on kill -9)
     discovery_period_s: 0.5
+    stop_drain_s: 4.0              # on SIGINT / SIGTERM: take what is queued (until 0.2 s quiet, at most this long)
     queue_depth: 0                 # per-topic reader queue: 0 = KEEP_ALL (nothing overwritten in the recorder)

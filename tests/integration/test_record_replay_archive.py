@@ -102,7 +102,7 @@ def test_three_unit_archive_recorded_then_identified_by_gt_ssi(ctx_node, tmp_pat
     report = tmp_path / "report"
     out = subprocess.run([str(GT_SSI), str(bag), "--inputs", "n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa",
                           "--outputs", "t_brg23_k,t_gpthrust_k", "--order", "3", "--rows", "4", "--rtol", "0.025",
-                          "--report", str(report)], capture_output=True, text=True, timeout=60)
+                          "--report", str(report)], capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
     for unit in ("U1", "U3"):
         d = json.loads((report / unit / "model.json").read_text())

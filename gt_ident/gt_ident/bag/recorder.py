@@ -19,10 +19,10 @@ Parameters (all read-only but ``flush_period_s``): ``output`` (bag folder, must 
 default ``bags/gt_<UTC time>``), ``topics`` (string list; empty = use ``topic_regex``), ``topic_regex``,
 ``exclude_regex``, ``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split],
 ``max_bag_duration_s`` [0 = no split], ``flush_period_s`` (wall seconds between forced chunk flushes:
-the most a kill -9 can lose), ``discovery_period_s``, ``queue_depth``.
+the most a kill -9 can lose), ``discovery_period_s``, ``stop_drain_s``, ``queue_depth``.
 
-On SIGINT / SIGTERM it takes what is still queued (at most 0.5 s), closes the bag (footer, summary,
-metadata.yaml) and exits 0.
+On SIGINT / SIGTERM it takes what is still queued (until nothing came for 0.2 s, at most
+``stop_drain_s``), closes the bag (footer, summary, metadata.yaml) and exits 0.
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.node_params import Param, declare_params, on_set
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
-DRAIN_MAX = 256          # messages taken per callback directly from the subscription
+DRAIN_MAX = 1024         # messages taken per callback directly from the subscription
 
 
 def message_class(type_name: str):
@@ -98,6 +98,8 @@ PARAMS = (
     Param("max_bag_duration_s", 0.0, "split into a new file after this much recorded time [s] (0: never)", lo=0.0, hi=1e9),
     Param("flush_period_s", 1.0, "wall seconds between forced chunk flushes: the most a kill -9 can lose", False, 0.01, 3600.0),
     Param("discovery_period_s", 0.5, "wall seconds between looks for new topics", lo=0.01, hi=3600.0),
+    Param("stop_drain_s", 4.0, "on SIGINT / SIGTERM: take what is still queued for at most this long before "
+          "closing (stops earlier once nothing came for 0.2 s)", lo=0.0, hi=60.0),
     Param("queue_depth", 0, "reader queue per topic: 0 = KEEP_ALL (nothing overwritten in the recorder), "
           "n > 0 = keep the last n", lo=0, hi=10_000_000),
 )
@@ -129,6 +131,8 @@ class RecorderNode(Node):
         self._writer.write_metadata()
         self._subs: dict[str, object] = {}
         self._lost: dict[str, int] = {}
+        self._last_take = time.monotonic()
+        self.stop_drain_s = float(gp("stop_drain_s"))
         self._clock = self.get_clock()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -152,6 +156,14 @@ class RecorderNode(Node):
     @property
     def lost(self) -> dict[str, int]:
         return dict(self._lost)
+
+    @property
+    def last_take(self) -> float:
+        """Monotonic time of the last message taken."""
+        return self._last_take
+
+    def mark_take(self) -> None:
+        self._last_take = time.monotonic()
 
     @property
     def counts(self) -> dict[str, int]:
@@ -192,16 +204,20 @@ class RecorderNode(Node):
 
         def cb(data: bytes, topic: str = topic, holder: list = holder, write=self._writer.write,
                now=self._clock.now) -> None:
-            write(topic, now().nanoseconds, data)
+            t = now().nanoseconds
+            write(topic, t, data)
             # drain what else is queued on this subscription without a round trip through the
-            # executor (its per-callback overhead is what limits a Python recorder)
+            # executor (its per-callback overhead is what limits a Python recorder); what is taken
+            # together is logged with the time of this callback, as rosbag2 logs the callback time
             sub = holder[0]
+            handle, cls = sub.handle, sub.msg_type
             for _ in range(DRAIN_MAX):
-                with sub.handle:
-                    got = sub.handle.take_message(sub.msg_type, True)
+                with handle:
+                    got = handle.take_message(cls, True)
                 if got is None:
                     break
-                write(topic, now().nanoseconds, got[0])
+                write(topic, t, got[0])
+            self._last_take = time.monotonic()
 
         qos = subscription_qos(offered, self._depth)
         try:
@@ -257,8 +273,9 @@ def main(args: list[str] | None = None) -> int:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)
         # take what is still queued (bounded), then close the bag
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < 0.5:
+        deadline = time.monotonic() + node.stop_drain_s
+        node.mark_take()
+        while time.monotonic() < deadline and time.monotonic() - node.last_take < 0.2:
             executor.spin_once(timeout_sec=0.02)
     finally:
         node.close()
