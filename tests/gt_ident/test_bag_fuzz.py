@@ -149,7 +149,7 @@ def _run_case(bag: Path) -> str:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="uses SIGALRM and /proc")
-def test_fuzzed_bags_give_a_result_or_a_bag_error(tmp_path):
+def test_fuzzed_bags_give_a_result_or_a_bag_error(tmp_path, capsys):
     import lz4.frame  # noqa: F401 - imported now: the audit hook must only see the reader's opens
     import zstandard  # noqa: F401
 
@@ -198,7 +198,9 @@ def test_fuzzed_bags_give_a_result_or_a_bag_error(tmp_path):
         signal.signal(signal.SIGALRM, old)
         _WATCH["on"] = False
     grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0) / 1024
-    print(f"\nbag fuzz: {CASES} cases (seed {SEED}): {outcomes}; peak RSS grew {grown_mb:.0f} MB")
+    line = f"bag fuzz: {CASES} cases (seed {SEED}): {outcomes}; peak RSS grew {grown_mb:.0f} MB"
+    with capsys.disabled():                       # shown even when pytest captures output
+        print("\n" + line)
     assert not failures, "\n".join(failures[:20])
     assert not _WATCH["bad"], f"opened outside the bag: {sorted(set(_WATCH['bad']))[:5]}"
     assert outcomes.get("read", 0) > CASES // 4 and outcomes.get("BagError", 0) > 0   # both outcomes exercised
