@@ -198,3 +198,22 @@ def test_recorder_counts_losses_on_diagnostics(probe, tmp_path):
         rec.close()
         rec.destroy_node()
     assert index_bag(tmp_path / "r").topics["/gt/signals"].message_count == 5
+
+
+def test_reliable_ack_mode_delivers_everything_to_a_slow_reader(probe, tmp_path):
+    node, ex = probe
+    bag = _bag(tmp_path / "a", 600)
+    got: list[int] = []
+
+    def slow(m: TurbineSignals) -> None:
+        got.append(m.sample_index)
+        time.sleep(0.003)                                                    # ~330 messages/s at most
+
+    node.create_subscription(TurbineSignals, "/gt/signals", slow, RELIABLE)
+    with Proc("player", bag=str(bag), rate=0.0, qos_mode="reliable_ack", ack_window=200, min_subscribers=1,
+              start_delay_s=1.0, publish_clock=False) as pl:
+        assert spin_until(ex, lambda: len(got) >= 600, 60.0), len(got)
+        assert spin_until(ex, lambda: pl.p.poll() is not None, 30.0)
+        rc, out = pl.stop()
+    assert rc == 0 and "acknowledgement timeouts" not in out, out
+    assert got == list(range(600))
