@@ -14,3 +14,9 @@ python3-mcap-pip:
 python3-rosbags-pip:
   debian: {pip: {packages: [rosbags]}}
   ubuntu: {pip: {packages: [rosbags]}}
+python3-pyarrow-pip:
+  debian: {pip: {packages: [pyarrow]}}
+  ubuntu: {pip: {packages: [pyarrow]}}
+python3-bokeh-pip:
+  debian: {pip: {packages: [bokeh]}}
+  ubuntu: {pip: {packages: [bokeh]}}

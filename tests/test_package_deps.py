@@ -20,7 +20,9 @@ ROS_PACKAGES = {"rclpy", "rcl_interfaces", "diagnostic_msgs", "std_msgs", "std_s
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
                "matplotlib": "python3-matplotlib", "zstandard": "python3-zstandard", "lz4": "python3-lz4",
                "tqdm": "python3-tqdm", "control": "python3-control-pip", "slycot": "python3-slycot-pip",
-               "mcap": "python3-mcap-pip", "rosbags": "python3-rosbags-pip"}
+               "mcap": "python3-mcap-pip", "rosbags": "python3-rosbags-pip", "pyarrow": "python3-pyarrow-pip",
+               "distributed": "python3-distributed", "dask": "python3-dask", "bokeh": "python3-bokeh-pip",
+               "tornado": "python3-tornado"}
 BUILD_ONLY = {"setuptools"}   # setup.py
 
 

@@ -52,7 +52,7 @@ def level_of(status: DiagnosticStatus) -> int:
 
 def curve_of(m: ValveHealth) -> Curve:
     """A ValveHealth message as the page's curve (band / location fields are optional in older messages)."""
-    band = as_tuple(getattr(m, "band", ()) or ())
+    band = as_tuple(getattr(m, "band", None))
     return Curve(t=stamp(m), window=(int(m.window_start), int(m.window_end)), v=as_tuple(m.v),
                  delta_psi=as_tuple(m.delta_psi), band=band, verdict=int(m.verdict), reason=m.reason,
                  max_abs=float(m.max_abs_delta_psi), tau=float(m.tau),

@@ -83,7 +83,7 @@ def _rows(kind: str, m) -> tuple[str, float, dict] | None:
 
 def curve_from(m) -> Curve:
     return Curve(t=_stamp(m), window=(int(m.window_start), int(m.window_end)), v=as_tuple(m.v),
-                 delta_psi=as_tuple(m.delta_psi), band=as_tuple(getattr(m, "band", ()) or ()),
+                 delta_psi=as_tuple(m.delta_psi), band=as_tuple(getattr(m, "band", None)),
                  verdict=int(m.verdict), reason=str(m.reason), max_abs=float(m.max_abs_delta_psi),
                  tau=float(m.tau), argmax_v=float(getattr(m, "argmax_v", math.nan)),
                  argmax_u=float(getattr(m, "argmax_u", math.nan)))
