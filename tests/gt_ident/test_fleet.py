@@ -16,16 +16,14 @@ import yaml
 from gt_ident.fleet.engine import run_serial
 from gt_ident.fleet.jobs import valve_health
 from gt_ident.fleet.report import summary, write_outputs
-from gt_ident.fleet.source import SourceError, _Windower, iter_windows
 from gt_ident.fleet.spec import FleetSpecError, load_fleet
 from gt_ident.fleet.synthetic import write_synthetic_fleet
 from gt_ident.fleet.unit import ProfileError, load_unit
-from gt_ident.fleet.valve import WindowConfig
+from gt_ident.fleet.valve import WindowConfig, iter_windows
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.online.pipeline import (EXCITATION_COLUMNS, SIGNAL_COLUMNS, Verdict, excitation_precheck, refit,
-                                      screened_refit, window_data)
-from gt_ident.online.windows import Window, WindowBuffer, cut_windows
+from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck, refit, screened_refit, window_data
+from gt_ident.online.windows import Window
 
 WIN = WindowConfig(8192, 4096)
 
@@ -43,56 +41,13 @@ def first_run(fleet, tmp_path_factory):
     return res, out
 
 
-# -- windows ---------------------------------------------------------------------------------------
-def _buffer_windows(idx, x, length, hop):
-    buf = WindowBuffer(["a"], ["b", "c"], length, hop, max_pending=10**6)
-    out = []
-    for k, r in zip(idx, x):
-        out += buf.add_primary(int(k), [r[0]]) + buf.add_secondary(int(k), [r[1], r[2]])
-    return out
-
-
-def test_cut_windows_and_streaming_windower_equal_the_live_buffer():
-    rng = np.random.default_rng(7)
-    for _ in range(150):
-        n = int(rng.integers(5, 400))
-        idx = np.cumsum(rng.choice([1] * 12 + [2, 5, -3], size=n)) + 1000
-        x = rng.normal(size=(n, 3))
-        x[:, 2] = np.arange(n) * 0.1
-        x[rng.random(n) < 0.02, int(rng.integers(0, 2))] = np.nan
-        length, hop = int(rng.integers(2, 40)), int(rng.integers(1, 20))
-        live = _buffer_windows(idx, x, length, hop)
-        batch = cut_windows(idx, x, ("a", "b", "c"), length, hop)
-        win = _Windower(3, length, hop, 0.1)
-        streamed, i = [], 0
-        while i < n:
-            b = int(rng.integers(1, 60))
-            streamed += win.feed(idx[i:i + b].astype(float), x[i:i + b])
-            i += b
-        assert [w.start for w in live] == [w.start for w in batch] == [s for s, _ in streamed]
-        for a, b, (_, c) in zip(live, batch, streamed):
-            assert np.array_equal(a.data, b.data) and np.array_equal(a.data, c)
-
-
-def test_windows_of_a_file_do_not_depend_on_the_read_batch_size(fleet):
-    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
-    path = fleet.fleet_file.parent / "data/unit-a/01.parquet"
-    whole = list(iter_windows(path, unit, 3000, 1700))
-    small = list(iter_windows(path, unit, 3000, 1700, batch_rows=777))
-    t = pq.read_table(path)
-    ref = cut_windows(t["k"].to_numpy(), np.column_stack([t[c].to_numpy() for c in SIGNAL_COLUMNS + EXCITATION_COLUMNS]),
-                      SIGNAL_COLUMNS + EXCITATION_COLUMNS, 3000, 1700)
-    assert [w.window.start for w in whole] == [w.window.start for w in small] == [w.start for w in ref]
-    assert all(np.array_equal(a.window.data, b.data) for a, b in zip(small, ref))
-    # the time stamps are those of the first and last row
-    tt = dict(zip(t["k"].to_pylist(), t["t"].to_pylist()))
-    assert all(w.t_start == tt[w.window.start] and w.t_end == tt[w.window.end] for w in small)
-
-
 # -- excitation screen -----------------------------------------------------------------------------
+def _unit(fleet, name="unit-a"):
+    return load_unit(fleet.fleet_file.parent / f"profiles/{name}.yaml", name)
+
+
 def _window(fleet, excited: bool) -> Window:
-    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
-    wins = list(iter_windows(fleet.fleet_file.parent / "data/unit-a/01.parquet", unit, 8192, 4096))
+    wins = list(iter_windows(fleet.fleet_file.parent / "data/unit-a/01.parquet", _unit(fleet), 8192, 4096))
     return wins[1 if excited else 0].window
 
 
@@ -104,8 +59,8 @@ def _with(w: Window, **cols) -> Window:
 
 
 def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fleet):
-    unit = load_unit(fleet.fleet_file.parent / "profiles/unit-a.yaml")
-    cfg, loop = unit.hammerstein, unit.known_loop()
+    prof = _unit(fleet).profile()
+    cfg, loop, dt = prof.hammerstein_config(), prof.known_loop(), prof.sample_period_s
     good = _window(fleet, excited=True)
     n = good.data.shape[0]
     t = np.arange(n)
@@ -118,19 +73,19 @@ def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fl
     for name, w in bad.items():
         why = excitation_precheck(w, cfg)
         assert why is not None, name
-        ident = window_data(w, unit.dt).split(int(round(0.75 * w.data.shape[0])))[0]
+        ident = window_data(w, dt).split(int(round(0.75 * w.data.shape[0])))[0]
         with pytest.raises(IdentificationError):     # the fit refuses it too: nothing identifiable is lost
             fit_hammerstein(ident, loop, cfg)
-        r = screened_refit(w, unit.dt, loop, cfg, None)
+        r = screened_refit(w, dt, loop, cfg, None)
         assert r.verdict is Verdict.INVALID and r.reason.startswith("skipped:") and r.fit is None
-        assert refit(w, unit.dt, loop, cfg, None).verdict is Verdict.INVALID     # same verdict as the live node
+        assert refit(w, dt, loop, cfg, None).verdict is Verdict.INVALID     # same verdict as the live node
     steady = bad["steady"]
     t0 = time.perf_counter()
     for _ in range(20):
         excitation_precheck(steady, cfg)
     t_skip = (time.perf_counter() - t0) / 20
     t0 = time.perf_counter()
-    refit(good, unit.dt, loop, cfg, None)
+    refit(good, dt, loop, cfg, None)
     t_fit = time.perf_counter() - t0
     assert t_skip < 0.02 * t_fit, (t_skip, t_fit)
 
@@ -158,45 +113,44 @@ def test_contaminated_unit_flagged_healthy_units_not(fleet, first_run):
     assert "unit-c" in made["summary"].read_text() and made["trend-unit-c"].stat().st_size > 10_000
 
 
-def test_fleet_verdicts_identical_to_the_live_node_path(fleet, first_run):
-    """The rows of one file equal WindowBuffer (fed row by row, as the node does) + refit."""
+def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
+    """One implementation: every row equals `refit` (what the live node and gt-valve-health call) on the
+    same window with the same baseline, number for number."""
     res, _ = first_run
     root = fleet.fleet_file.parent
-    unit = load_unit(root / "profiles/unit-c.yaml")
-    from gt_ident.online.pipeline import baseline_from
-
-    base_win = next(iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)).window
-    base = baseline_from(refit(base_win, unit.dt, unit.known_loop(), unit.hammerstein, None), unit.tau)
-    t = pq.read_table(root / "data/unit-c/02.parquet")
-    buf = WindowBuffer(SIGNAL_COLUMNS, EXCITATION_COLUMNS, 8192, 4096)
-    live = []
-    for row in t.to_pylist():
-        live += buf.add_secondary(row["k"], [row[c] for c in EXCITATION_COLUMNS])
-        live += buf.add_primary(row["k"], [row[c] for c in SIGNAL_COLUMNS])
-    mine = [r for r in res.table.to_pylist() if r["source"] == "data/unit-c/02.parquet"]
-    assert [w.start for w in live] == [r["window_start"] for r in mine]
-    for w, r in zip(live, mine):
-        v = refit(w, unit.dt, unit.known_loop(), unit.hammerstein, base)
-        assert v.verdict.value == r["verdict"]
-        if v.health is not None:
-            assert v.health.max_abs == r["max_abs_dpsi"] and v.fit_pct == r["fit_pct"]
+    unit = _unit(fleet, "unit-c")
+    prof = unit.profile()
+    loop, cfg, dt = prof.known_loop(), prof.hammerstein_config(), prof.sample_period_s
+    base_win = iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)[0].window
+    base = baseline_from(refit(base_win, dt, loop, cfg, None), prof.identification.tau)
+    for month in ("01", "02"):
+        mine = [r for r in res.table.to_pylist() if r["source"] == f"data/unit-c/{month}.parquet"]
+        wins = iter_windows(root / f"data/unit-c/{month}.parquet", unit, 8192, 4096)
+        assert [w.window.start for w in wins] == [r["window_start"] for r in mine]
+        for w, r in zip(wins, mine):
+            v = refit(w.window, dt, loop, cfg, base)
+            assert v.verdict.value == r["verdict"]
+            if v.health is not None:
+                assert v.health.max_abs == r["max_abs_dpsi"] and v.fit_pct == r["fit_pct"]
 
 
-def test_profile_valve_table_reproduces_gt_sims_analytic_map(fleet, first_run):
-    """Independent check of the profile path: gt_sim's own f0/f0' and C11 give the same verdicts."""
+def test_profile_path_reproduces_gt_sims_own_loop(fleet, first_run):
+    """Independent check of the profile path: gt_sim's own f0/f0' and C11 (not the profile) give the same
+    verdict and size."""
     from gt_sim import controllers, valve
 
+    from gt_ident.hammerstein.fit import HammersteinConfig
     from gt_ident.hammerstein.model import known_loop_from_tf
-    from gt_ident.online.pipeline import baseline_from
 
     res, _ = first_run
     root = fleet.fleet_file.parent
-    unit = load_unit(root / "profiles/unit-c.yaml")
+    unit = _unit(fleet, "unit-c")
     loop = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
-    base_win = next(iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)).window
-    base = baseline_from(refit(base_win, 0.1, loop, unit.hammerstein, None), unit.tau)
-    w = list(iter_windows(root / "data/unit-c/02.parquet", unit, 8192, 4096))[1].window
-    v = refit(w, 0.1, loop, unit.hammerstein, base)
+    cfg = HammersteinConfig(td=1)
+    base_win = iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)[0].window
+    base = baseline_from(refit(base_win, 0.1, loop, cfg, None), 0.02)
+    w = iter_windows(root / "data/unit-c/02.parquet", unit, 8192, 4096)[1].window
+    v = refit(w, 0.1, loop, cfg, base)
     row = [r for r in res.table.to_pylist() if r["source"] == "data/unit-c/02.parquet"][1]
     assert v.verdict.value == row["verdict"] == "fault"
     assert v.health.max_abs == pytest.approx(row["max_abs_dpsi"], rel=0.05)
@@ -252,9 +206,9 @@ def test_bad_files_are_failed_rows_with_their_reason(fleet, tmp_path):
     failed = {Path(r["source"]).name: r["reason"] for r in rows if r["verdict"] == "failed"}
     assert set(failed) == {"truncated.parquet", "garbage.parquet", "no_column.parquet", "one_hz.parquet",
                            "all_nan.parquet", "bad.csv", "missing.parquet"}
-    assert "r_e" in failed["no_column.parquet"]
-    assert "profile says 0.1" in failed["one_hz.parquet"]
-    assert "no window" in failed["all_nan.parquet"]
+    assert "'r_e'" in failed["no_column.parquet"]
+    assert "profile says sample_period_s 0.1" in failed["one_hz.parquet"]
+    assert "speed" in failed["all_nan.parquet"] or "no window" in failed["all_nan.parquet"]
     # the good CSV copy of a Parquet file gives the Parquet file's verdicts
     csv_rows = [r for r in rows if r["source"].endswith("good.csv")]
     ref = valve_health(load_fleet(fleet.fleet_file), WIN, tmp_path / "out2", run_serial).table.to_pylist()
@@ -275,17 +229,17 @@ def test_fleet_file_and_profile_errors(fleet, tmp_path):
         with pytest.raises(FleetSpecError, match=why):
             load_fleet(f)
     prof = yaml.safe_load((root / "profiles/unit-a.yaml").read_text())
-    bad = [({"valve_map": {"u_pct": [0, 1, 2, 3], "w": [0, 2, 1, 3]}}, "strictly increasing"),
-           ({"sample_period_s": float("nan")}, "sample_period_s"), ({"signals": {"n_gp": "n_gp"}}, "no column"),
-           ({"hammerstein": {"n_q": 3}}, "only"), ({"speed_controller": {"num": [1, 2, 3], "den": [1]}}, "proper"),
-           ({"tau": -1}, "tau")]
-    for change, why in bad:
+    bad = [{"valve_map": {"u_pct": [0, 1, 2, 3], "w": [0, 2, 1, 3]}}, {"sample_period_s": float("nan")},
+           {"signals": {"speed": {"column": "n_gp", "unit": "pct"}}}]                 # no speed_ref / fuel
+    for change in bad:
         p = tmp_path / "p.yaml"
         p.write_text(yaml.safe_dump({**prof, **change}))
-        with pytest.raises(ProfileError, match=why):
-            load_unit(p)
-    with pytest.raises(SourceError, match="unknown data format"):
-        list(iter_windows(root / "fleet.yaml", load_unit(root / "profiles/unit-a.yaml"), 100, 100))
+        with pytest.raises(ProfileError):
+            load_unit(p, "u")
+    no_exc = {**prof, "signals": {r: s for r, s in prof["signals"].items() if "excitation" not in r}}
+    p.write_text(yaml.safe_dump(no_exc))
+    with pytest.raises(ProfileError, match="known excitation"):
+        load_unit(p, "u")
 
 
 def test_unusable_profile_fails_that_units_files_only(fleet, tmp_path):

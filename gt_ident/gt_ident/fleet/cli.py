@@ -36,9 +36,11 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     vh = sub.add_parser("valve-health", help="every window of every archive file against the unit's baseline")
     _common(vh)
-    vh.add_argument("--window", type=int, default=8192, help="window length [samples] (node: window_length)")
-    vh.add_argument("--hop", type=int, default=4096, help="window hop [samples] (node: window_hop)")
-    vh.add_argument("--validate-fraction", type=float, default=0.25)
+    vh.add_argument("--window", type=int, default=None,
+                    help="window length [samples] (default: each profile's identification.window)")
+    vh.add_argument("--hop", type=int, default=None, help="window hop [samples] (default: identification.hop)")
+    vh.add_argument("--validate-fraction", type=float, default=None,
+                    help="share of each window kept for validation (default: identification.validate_fraction)")
     return ap
 
 

@@ -8,8 +8,9 @@ units:
     archive: [data/unit-a/2026-*.parquet, data/unit-a/more/]   # files, folders or globs
 ```
 Relative paths are relative to the fleet file's folder and may not climb out of it (``..``); absolute
-paths are taken as given. A folder means the data files directly in it; a glob is matched by
-`pathlib.Path.glob` under the fleet folder. Matching files are sorted, duplicates dropped. A pattern that
+paths are taken as given. A data source is a CSV/Parquet file or a rosbag2 bag (an ``.mcap`` file or a
+folder holding ``metadata.yaml`` / ``*.mcap``); any other folder means the sources directly in it; a glob
+is matched by `pathlib.Path.glob` under the fleet folder. Matching files are sorted, duplicates dropped. A pattern that
 matches nothing is not an error of the fleet (a unit may have no new data) but is reported in
 `UnitEntry.notes`. Errors: `FleetSpecError` (ValueError) with the reason.
 """
@@ -21,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from gt_ident.fleet.source import FORMATS
+from gt_ident.data import TABLE_SUFFIXES
 
 MAX_FLEET_BYTES = 4 << 20
 MAX_FILES_PER_UNIT = 100_000
@@ -57,8 +58,13 @@ def _resolve(root: Path, text: object, what: str) -> Path:
     return root / p
 
 
+def is_bag(p: Path) -> bool:
+    return (p.is_file() and p.suffix.lower() == ".mcap") or (
+        p.is_dir() and ((p / "metadata.yaml").is_file() or any(p.glob("*.mcap"))))
+
+
 def _is_data(p: Path) -> bool:
-    return p.is_file() and p.suffix.lower() in FORMATS
+    return (p.is_file() and p.suffix.lower() in TABLE_SUFFIXES) or is_bag(p)
 
 
 def _expand(root: Path, pattern: object, what: str) -> tuple[list[Path], str | None]:
@@ -67,7 +73,7 @@ def _expand(root: Path, pattern: object, what: str) -> tuple[list[Path], str | N
         rel = Path(str(pattern))
         found = sorted(Path(p) for p in _glob.glob(str(base))) if rel.is_absolute() else sorted(root.glob(str(rel)))
         files = [p for p in found if _is_data(p)]
-    elif base.is_dir():
+    elif base.is_dir() and not is_bag(base):
         files = sorted(p for p in base.iterdir() if _is_data(p))
     else:
         files = [base]       # a named file: read (and fail with a reason) even if it is missing

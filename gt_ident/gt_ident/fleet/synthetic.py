@@ -1,7 +1,7 @@
 """Synthetic fleet for tests and benchmarks: gt_sim units, months of archive files, a fleet file.
 
 A test/bench tool, not node code: it imports gt_sim (lazily, like ``cobra.experiment``). Each unit gets a
-unit profile (gt_sim's K(q) = C11 and its valve map f0 as a table), a healthy baseline record (one
+unit profile (gt_sim's own, ``gt_sim.unit_profile``, with these files' columns), a healthy baseline record (one
 chapter-3 experiment, i.i.d. r_e ~ U[-4, 4] %, 3.6.1) and one Parquet file per month holding a stretch of
 steady operation (no excitation: nothing to identify) and, after a gap in the sample index, one
 chapter-3 experiment. Contaminated units carry the sulphur deposits of (3.38), their scale growing
@@ -21,8 +21,6 @@ from typing import Sequence
 
 import numpy as np
 import yaml
-
-from gt_ident.fleet.unit import ROLES
 
 MONTH_S = 30.0 * 86400.0
 
@@ -50,19 +48,22 @@ class SyntheticFleet:
     experiment_samples: int
 
 
-def _profile_doc(name: str, dt: float, td: int) -> dict:
-    from gt_sim.controllers import c11
-    from gt_sim.valve import f0
+#: role -> column of the generated files (gt_sim Record field names; speed_ref is the set point, r_e apart).
+COLUMNS = {"speed": "n_gp", "speed_ref": "speed_ref", "speed_excitation": "r_e", "fuel_command": "fuel_demand",
+           "fuel_excitation": "u_e1", "load_fraction": "load_fraction"}
 
-    k = c11(dt)
-    u = np.linspace(0.0, 100.0, 201)
-    cols = {r: r for r in ROLES}
-    cols.update(sample_index="k", time="t")
-    return {"unit": name, "sample_period_s": dt,
-            "speed_controller": {"num": np.asarray(k.num[0][0], float).tolist(),
-                                 "den": np.asarray(k.den[0][0], float).tolist()},
-            "valve_map": {"u_pct": u.tolist(), "w": np.asarray(f0(u), float).tolist()},
-            "signals": cols, "hammerstein": {"td": td}, "tau": 0.02}
+
+def _profile_doc(name: str) -> dict:
+    """gt_sim's own profile (``gt_sim.unit_profile``) with the signals as the columns of these files."""
+    from gt_sim.unit_profile import profile_dict
+
+    doc = profile_dict()
+    units = {r: s["unit"] for r, s in doc["signals"].items()}
+    doc["unit"] = name
+    doc["signals"] = {r: {"column": c, "unit": units[r]} for r, c in COLUMNS.items()}
+    doc["signals"]["fuel_command"]["range"] = [0.0, 100.0]
+    doc["time"] = {"column": "t", "unit": "s"}
+    return doc
 
 
 def _record(load: float, seed: int, scale: float, n: int, excited: bool):
@@ -81,12 +82,12 @@ def _write_parquet(path: Path, parts: Sequence[tuple[object, int]], t0: float) -
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    cols: dict[str, list[np.ndarray]] = {c: [] for c in ROLES + ("k", "t")}
+    cols: dict[str, list[np.ndarray]] = {c: [] for c in tuple(COLUMNS.values()) + ("k", "t")}
     for rec, k0 in parts:
         k = np.arange(len(rec), dtype=np.int64) + k0
         cols["k"].append(k)
         cols["t"].append(t0 + k * rec.dt)
-        for c in ROLES:
+        for c in COLUMNS.values():
             cols[c].append(np.asarray(getattr(rec, c), dtype=float))
     path.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(pa.table({c: np.concatenate(v) for c, v in cols.items()}), path)
@@ -109,7 +110,7 @@ def write_synthetic_fleet(out: str | Path, units: int = 4, contaminated: int = 2
         base = _record(unit.load_fraction, unit.seed, 0.0, experiment_samples, excited=True)
         (root / "profiles").mkdir(parents=True, exist_ok=True)
         (root / "profiles" / f"{name}.yaml").write_text(
-            yaml.safe_dump(_profile_doc(name, base.dt, int(base.input_delay_samples)), sort_keys=False))
+            yaml.safe_dump(_profile_doc(name), sort_keys=False))
         _write_parquet(root / "data" / name / "healthy.parquet", [(base, 0)], t_start - 7 * 86400.0)
         for m, sc in enumerate(scales):
             steady = _record(unit.load_fraction, unit.seed + 100 + m, sc, steady_samples, excited=False)

@@ -3,12 +3,16 @@
 Every window of a file goes through ``gt_ident.online.pipeline.screened_refit`` -- the one-window pipeline
 of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4). A
 task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window;
-its rows are also written atomically under its key (`gt_ident.fleet.store`), so a rerun (or a retry
-after a worker died) reuses them. A file that cannot be read is one ``failed`` row with the reason.
+The data are read as the unit profile describes them by ``gt_ident.data.load_data`` (CSV, Parquet or bag;
+checked: gaps, duplicated stamps, NaN, out of range and wrong units break segments or refuse the file) and
+cut by ``gt_ident.data.hammerstein_windows`` -- the same readers ``gt-valve-health`` uses. A task's rows are
+also written atomically under its key (`gt_ident.fleet.store`), so a rerun (or a retry after a worker
+died) reuses them. A file that cannot be read is one ``failed`` row with the reason.
 No ROS, no Dask here: the functions are plain and the engine (`gt_ident.fleet.engine`) maps them.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import time
 from dataclasses import dataclass
@@ -16,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gt_ident.fleet.source import SourceError, content_hash, iter_windows
+from gt_ident.data import chapter3_roles, hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
 from gt_ident.hammerstein.model import IdentificationError
@@ -28,16 +32,23 @@ FAILED = "failed"
 
 @dataclass(frozen=True)
 class WindowConfig:
-    """How windows are cut and validated (the node's ``window_length`` / ``window_hop`` /
-    ``validate_fraction``)."""
+    """How windows are cut and validated; None takes the unit profile's ``identification`` default (the
+    node's ``window_length`` / ``window_hop`` / ``validate_fraction``)."""
 
-    length: int = 8192
-    hop: int = 4096
-    validate_fraction: float = 0.25
+    length: int | None = None
+    hop: int | None = None
+    validate_fraction: float | None = None
 
     def __post_init__(self) -> None:
-        if self.length < 2 or self.hop < 1 or not 0.0 <= self.validate_fraction < 1.0:
+        if (self.length is not None and self.length < 2) or (self.hop is not None and self.hop < 1) or (
+                self.validate_fraction is not None and not 0.0 <= self.validate_fraction < 1.0):
             raise ValueError(f"window length >= 2, hop >= 1, 0 <= validate_fraction < 1; got {self}")
+
+    def resolve(self, unit: FleetUnit) -> "WindowConfig":
+        ident = unit.profile().identification
+        return WindowConfig(ident.window if self.length is None else self.length,
+                            ident.hop if self.hop is None else self.hop,
+                            ident.validate_fraction if self.validate_fraction is None else self.validate_fraction)
 
 
 @dataclass(frozen=True)
@@ -95,6 +106,26 @@ def failed_row(unit: str, source: str, reason: str, digest: str = "", seconds: f
             "reason": reason, "skipped": False, "seconds": float(seconds)}
 
 
+def content_hash(path: str | Path, chunk: int = 1 << 20) -> str:
+    """sha256 of a file's bytes, or of a bag folder's files (names and bytes, sorted), streamed."""
+    p = Path(path)
+    files = sorted(f for f in p.rglob("*") if f.is_file()) if p.is_dir() else [p]
+    h = hashlib.sha256()
+    for f in files:
+        h.update(str(f.relative_to(p) if p.is_dir() else f.name).encode() + b"\0")
+        with open(f, "rb") as fh:
+            while block := fh.read(chunk):
+                h.update(block)
+    return h.hexdigest()
+
+
+def iter_windows(path: str | Path, unit: FleetUnit, length: int, hop: int):
+    """The chapter-3 windows (`gt_ident.data.DataWindow`) of one data source of ``unit``."""
+    prof = unit.profile()
+    data = load_data(path, prof, chapter3_roles(prof))
+    return hammerstein_windows(data, prof, length, hop)
+
+
 def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
     return {"unit": unit.config_doc(), "window": win.__dict__, "baseline": baseline_key}
 
@@ -102,13 +133,14 @@ def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
 def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: WindowConfig,
               digest: str = "", label: str | None = None) -> list[dict]:
     """Every window of one file through the live node's pipeline (no caching)."""
-    loop = unit.known_loop()
+    prof = unit.profile()
+    loop, cfg = prof.known_loop(), prof.hammerstein_config()
     rows = []
     for tw in iter_windows(path, unit, win.length, win.hop):
-        r = screened_refit(tw.window, unit.dt, loop, unit.hammerstein, baseline, win.validate_fraction)
+        r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, baseline, win.validate_fraction)
         rows.append(window_row(unit.name, label or str(path), digest, r, tw.t_start, tw.t_end))
     if not rows:
-        raise SourceError(f"{Path(path).name}: no window of {win.length} gap-free finite samples")
+        raise ValueError(f"{Path(path).name}: no window of {win.length} gap-free valid samples")
     return rows
 
 
@@ -119,6 +151,7 @@ def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowCo
     t0 = time.perf_counter()
     label = label or str(path)
     try:
+        win = win.resolve(unit)
         digest = content_hash(path)
         key = task_key("valve-health", digest, _task_config(unit, win, base.key))
         where = task_path(out, key)
@@ -128,7 +161,7 @@ def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowCo
         rows = file_rows(path, unit, base.baseline, win, digest, label)
         save_rows(where, rows, row_schema())
         return rows
-    except (SourceError, IdentificationError, OSError, ValueError, MemoryError) as exc:
+    except (IdentificationError, OSError, ValueError, MemoryError) as exc:
         return [failed_row(unit.name, label, f"{type(exc).__name__}: {exc}", seconds=time.perf_counter() - t0)]
 
 
@@ -136,6 +169,7 @@ def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> Ba
     """The unit's healthy baseline from the first valid window of its baseline file (as the node's
     ``auto_baseline``); saved as ``DIR/baselines/<unit>.json``. Never raises for bad data."""
     try:
+        win = win.resolve(unit)
         digest = content_hash(path)
         key = task_key("baseline", digest, _task_config(unit, win, ""))
         where = Path(out) / "baselines" / f"{unit.name}-{key}.json"
@@ -144,19 +178,20 @@ def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> Ba
                 return BaselineResult(unit.name, ValveBaseline.load(where), f"reused {where.name}", key)
             except IdentificationError:
                 pass
-        loop = unit.known_loop()
+        prof = unit.profile()
+        loop, cfg = prof.known_loop(), prof.hammerstein_config()
         reasons = []
         for tw in iter_windows(path, unit, win.length, win.hop):
-            r = screened_refit(tw.window, unit.dt, loop, unit.hammerstein, None, win.validate_fraction)
+            r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, None, win.validate_fraction)
             if r.fit is not None:
-                base = baseline_from(r, unit.tau)
+                base = baseline_from(r, prof.identification.tau)
                 write_atomic(where, base.save)
                 return BaselineResult(unit.name, base, f"window {r.start}..{r.end} of {Path(path).name} "
                                       f"(fit {r.fit_pct:.1f} %)", key)
             reasons.append(f"{r.start}..{r.end}: {r.reason}")
         why = "; ".join(reasons[:3]) or "no window"
         return BaselineResult(unit.name, None, f"no valid window in {Path(path).name}: {why}", key)
-    except (SourceError, IdentificationError, OSError, ValueError, MemoryError) as exc:
+    except (IdentificationError, OSError, ValueError, MemoryError) as exc:
         return BaselineResult(unit.name, None, f"baseline {Path(path).name} unusable: {type(exc).__name__}: {exc}",
                               "none")
 

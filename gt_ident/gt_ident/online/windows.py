@@ -132,32 +132,3 @@ class WindowBuffer:
         return BufferStats(self._rows, self._gaps, self._nonfinite, self._restarts, self._dropped,
                            min(self._count, self.length))
 
-
-
-def cut_windows(index: np.ndarray, data: np.ndarray, columns: Sequence[str], length: int,
-                hop: int) -> list[Window]:
-    """The windows `WindowBuffer` would emit for a whole recorded table at once (vectorised).
-
-    ``index`` are the rows' sample indices, ``data[:, j]`` column ``columns[j]``. Same rules as the
-    live buffer: a gap or step back in ``index`` or a non-finite row ends the segment (the row is
-    dropped), a window never spans a break; the first window of a segment ends at its row
-    max(length, hop), the next ones every ``hop`` rows after it.
-    """
-    if length < 2 or hop < 1:
-        raise ValueError(f"window length must be >= 2 and hop >= 1, got {length}, {hop}")
-    idx = np.asarray(index, dtype=np.int64)
-    x = np.asarray(data, dtype=float)
-    if x.ndim != 2 or x.shape[0] != idx.shape[0] or x.shape[1] != len(columns):
-        raise ValueError("index, data and columns do not match")
-    ok = np.all(np.isfinite(x), axis=1)
-    brk = np.ones(idx.shape[0], dtype=bool)           # a segment starts at this row
-    brk[1:] = (np.diff(idx) != 1) | ~ok[:-1]
-    out: list[Window] = []
-    starts = np.flatnonzero(brk & ok)
-    for s in starts:
-        bad = np.flatnonzero(~ok[s:])
-        nxt = np.flatnonzero(brk[s + 1:])
-        end = s + min(bad[0] if bad.size else x.shape[0] - s, (nxt[0] + 1) if nxt.size else x.shape[0] - s)
-        for e in range(s + max(length, hop), end + 1, hop):       # e: one past the window's last row
-            out.append(Window(start=int(idx[e - length]), columns=tuple(columns), data=x[e - length:e].copy()))
-    return out

@@ -1,0 +1,179 @@
+"""Benchmark: fleet valve health (issue #14) serially (a plain loop, no Dask), on 1 and on 2 Dask workers.
+
+The synthetic fleet (gt_ident.fleet.synthetic: gt_sim units, monthly archive files of steady operation plus
+one chapter-3 experiment, two units with growing contamination) is run by the same job
+(gt_ident.fleet.jobs.valve_health) through three executors: `run_serial`, an embedded LocalCluster of 1
+worker and one of 2 workers. Every method is timed the same way: warm (imports done, one untimed warm-up
+job per method), median of k runs, each run into a fresh output folder (no cached task results), cluster
+start excluded. A fourth run on 2 workers kills one worker process (SIGKILL) mid-run and counts windows
+lost / duplicated against the serial table.
+
+Cost model (100 units x 1 year of 10 Hz archives on 64 cores): from the measured per-core rates -- the
+median seconds of a fitted window, of a window refused by the excitation screen (`excitation_precheck`),
+and of reading + cutting one sample -- with the excited share of a year stated as an assumption
+(GT_BENCH_EXPERIMENTS_PER_DAY chapter-3 experiments of one window length per unit and day; every window
+that overlaps one is fitted), and the measured 2-worker parallel efficiency applied to 64 cores.
+
+Sizes: GT_BENCH_UNITS (4), GT_BENCH_MONTHS (3), GT_BENCH_K (3), GT_BENCH_DIR (temp). Prints one JSON
+object (last line). On a shared, loaded machine every rate is pessimistic and scaling_2 is bounded by the
+cores other jobs leave free: `loadavg_1min` is reported with the figures; rerun idle for the real ones.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import statistics
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+ROOT = Path(__file__).resolve().parents[2]
+for pkg in ("gt_sim", "gt_ident", "gt_control"):
+    if str(ROOT / pkg) not in sys.path:
+        sys.path.insert(0, str(ROOT / pkg))
+
+YEAR_S = 365.25 * 86400.0
+
+
+def _env_int(name: str, default: int) -> int:
+    return int(os.environ.get(name, default))
+
+
+def _timed(job, k: int) -> tuple[list[float], object]:
+    times, res = [], None
+    for _ in range(k):
+        t0 = time.perf_counter()
+        res = job()
+        times.append(time.perf_counter() - t0)
+    return times, res
+
+
+def _keys(table) -> list[tuple]:
+    return [(r["unit"], r["source"], r["window_start"]) for r in table.to_pylist() if r["verdict"] != "failed"]
+
+
+def _read_rate(spec, win) -> float:
+    """Seconds per sample to read and cut one archive file (median of 3)."""
+    from gt_ident.fleet.valve import iter_windows
+    from gt_ident.fleet.unit import load_unit
+
+    e = spec.units[0]
+    unit = load_unit(e.profile, e.unit)
+    ts = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        iter_windows(e.archive[0], unit, win.length, win.hop)
+        ts.append(time.perf_counter() - t0)
+    import pyarrow.parquet as pq
+
+    return statistics.median(ts) / pq.ParquetFile(e.archive[0]).metadata.num_rows
+
+
+def _kill_one_worker_mid_run(client, job, out: Path):
+    """Run ``job`` and SIGKILL one worker process once the first archive task result exists."""
+    pids = list(client.run(os.getpid).values())
+    killed = []
+
+    def killer():
+        deadline = time.monotonic() + 600
+        while time.monotonic() < deadline and not list((out / "tasks").glob("*.parquet")):
+            time.sleep(0.02)
+        os.kill(pids[0], signal.SIGKILL)
+        killed.append(pids[0])
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    res = job()
+    th.join(timeout=5)
+    return res, bool(killed)
+
+
+def main() -> dict:
+    k = _env_int("GT_BENCH_K", 3)
+    units, months = _env_int("GT_BENCH_UNITS", 4), _env_int("GT_BENCH_MONTHS", 3)
+    keep = bool(os.environ.get("GT_BENCH_DIR"))
+    base = Path(os.environ.get("GT_BENCH_DIR") or tempfile.mkdtemp(prefix="gt-bench-fleet-"))
+    try:
+        return _bench(base, k, units, months)
+    finally:
+        if not keep:
+            shutil.rmtree(base, ignore_errors=True)
+
+
+def _bench(base: Path, k: int, units: int, months: int) -> dict:
+    from functools import partial
+
+    from gt_ident.fleet.engine import open_client, run, run_serial
+    from gt_ident.fleet.jobs import valve_health
+    from gt_ident.fleet.spec import load_fleet
+    from gt_ident.fleet.synthetic import write_synthetic_fleet
+    from gt_ident.fleet.valve import WindowConfig
+
+    load0 = os.getloadavg()[0]
+    fleet = write_synthetic_fleet(base / "fleet", units=units, contaminated=min(2, units), months=months)
+    warm_fleet = write_synthetic_fleet(base / "warm", units=1, contaminated=0, months=1)
+    spec, warm = load_fleet(fleet.fleet_file), load_fleet(warm_fleet.fleet_file)
+    win = WindowConfig(8192, 4096)
+    runs = iter(range(10**6))
+
+    def job(execute, s=spec):
+        out = base / f"out{next(runs)}"
+        res = valve_health(s, win, out, execute)
+        shutil.rmtree(out, ignore_errors=True)
+        return res
+
+    job(run_serial, warm)
+    t_serial, ref = _timed(lambda: job(run_serial), k)
+    times = {}
+    for n in (1, 2):
+        with open_client(None, n) as client:
+            ex = partial(run, client, progress=False)
+            job(ex, warm)
+            times[n], _ = _timed(partial(job, ex), k)
+            if n == 2:
+                out = base / "kill"
+                kill_res, killed = _kill_one_worker_mid_run(client, partial(valve_health, spec, win, out, ex), out)
+    want, got = _keys(ref.table), _keys(kill_res.table)
+    lost = len(set(want) - set(got))
+    dup = len(got) - len(set(got))
+    rows = ref.table.to_pylist()
+    n_win = len(rows)
+    fit_s = statistics.median(r["seconds"] for r in rows if not r["skipped"])
+    skip_s = statistics.median(r["seconds"] for r in rows if r["skipped"])
+    read_s = _read_rate(spec, win)
+    ts, t1, t2 = statistics.median(t_serial), statistics.median(times[1]), statistics.median(times[2])
+    scaling = t1 / t2
+    # cost model: 100 units x 1 year x 10 Hz on 64 cores
+    exp_per_day = float(os.environ.get("GT_BENCH_EXPERIMENTS_PER_DAY", 1.0))
+    samples = 100 * YEAR_S * 10.0
+    windows = samples / win.hop
+    excited = 100 * 365.25 * exp_per_day * (win.length / win.hop + 1.0)   # every window overlapping one
+    eff = min(1.0, scaling / 2.0)
+    core_s = excited * fit_s + (windows - excited) * skip_s + samples * read_s
+    no_screen_core_s = windows * fit_s + samples * read_s
+    return {
+        "windows_per_s_serial": n_win / ts, "windows_per_s_1": n_win / t1, "windows_per_s_2": n_win / t2,
+        "scaling_2": scaling, "overhead_1": t1 / ts, "lost": lost, "duplicates": dup, "worker_killed": killed,
+        "kill_run_failed_rows": sum(r["verdict"] == "failed" for r in kill_res.table.to_pylist()),
+        "seconds_serial": t_serial, "seconds_1": times[1], "seconds_2": times[2], "k": k,
+        "fleet": {"units": units, "months": months, "windows": n_win, "fitted": sum(not r["skipped"] for r in rows),
+                  "window": win.length, "hop": win.hop},
+        "per_core": {"fit_window_s": fit_s, "screened_window_s": skip_s, "read_per_sample_s": read_s,
+                     "screen_over_fit": skip_s / fit_s},
+        "cost_model": {"units": 100, "years": 1, "rate_hz": 10.0, "cores": 64, "windows": windows,
+                       "excited_windows": excited, "experiments_per_unit_day": exp_per_day,
+                       "parallel_efficiency": eff, "hours_64": core_s / (64 * eff) / 3600.0,
+                       "hours_64_without_screen": no_screen_core_s / (64 * eff) / 3600.0,
+                       "goal_hours": 1.0},
+        "cost_model_hours_64": core_s / (64 * eff) / 3600.0,
+        "loadavg_1min": load0, "loadavg_1min_end": os.getloadavg()[0], "cores": os.cpu_count(),
+    }
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()))
