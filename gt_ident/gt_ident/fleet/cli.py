@@ -1,6 +1,7 @@
 """``gt-fleet``: fleet analytics on Dask (valve-health trends, archival SSI).
 
     gt-fleet valve-health FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--window N --hop N]
+    gt-fleet ssi FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--pooled] [--order N --rows N]
 
 Without ``--scheduler`` an embedded LocalCluster sized to the machine runs the job (loopback only).
 The last line printed is one JSON object of figures. Exit codes: 0 done (also when some files failed:
@@ -41,7 +42,23 @@ def parser() -> argparse.ArgumentParser:
     vh.add_argument("--hop", type=int, default=None, help="window hop [samples] (default: identification.hop)")
     vh.add_argument("--validate-fraction", type=float, default=None,
                     help="share of each window kept for validation (default: identification.validate_fraction)")
+    ss = sub.add_parser("ssi", help="chapter-4 segmented SSI: map per file on the workers, reduce here")
+    _common(ss)
+    ss.add_argument("--order", type=int, default=None, help="model order (default: from the singular values)")
+    ss.add_argument("--rows", type=int, default=4, help="block rows of the Hankel matrices")
+    ss.add_argument("--pooled", action="store_true", help="one model over all units (they share a model)")
+    ss.add_argument("--inputs", default="n_gp,vigv_cmd,lube_oil_pressure", help="input columns")
+    ss.add_argument("--outputs", default="t_brg23,t_gpthrust", help="output columns")
+    ss.add_argument("--index", default="k", help="sample index column (a jump is a gap)")
+    ss.add_argument("--period", type=float, default=3600.0, help="sample period [s]")
     return ap
+
+
+def _ssi(a: argparse.Namespace, execute) -> dict:
+    from gt_ident.fleet.ssi import SsiColumns, ssi_job
+
+    cols = SsiColumns(tuple(a.inputs.split(",")), tuple(a.outputs.split(",")), a.index, a.period)
+    return ssi_job(load_fleet(a.fleet), a.out, execute, cols, order=a.order, rows=a.rows, pooled=a.pooled)
 
 
 def _valve_health(a: argparse.Namespace, execute) -> dict:
@@ -61,7 +78,7 @@ def _stop(signum, frame):
 def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _stop)
     a = parser().parse_args(argv)
-    job = _valve_health
+    job = _valve_health if a.cmd == "valve-health" else _ssi
     try:
         if a.cmd == "valve-health":
             WindowConfig(a.window, a.hop, a.validate_fraction)

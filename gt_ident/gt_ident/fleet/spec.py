@@ -39,6 +39,7 @@ class UnitEntry:
     baseline: Path
     archive: tuple[Path, ...]
     notes: tuple[str, ...] = ()
+    ssi_archive: tuple[Path, ...] = ()      # chapter-4 archive tables (``gt-fleet ssi``; default: archive)
 
 
 @dataclass(frozen=True)
@@ -86,21 +87,27 @@ def _unit(root: Path, doc: object, i: int) -> UnitEntry:
     name = doc.get("unit")
     if not isinstance(name, str) or not name.strip() or "/" in name or name.startswith("."):
         raise FleetSpecError(f"units[{i}].unit must be a plain name, got {name!r}")
-    arch = doc.get("archive", [])
+    files, notes = _files(root, doc, name, "archive")
+    ssi, ssi_notes = _files(root, doc, name, "ssi_archive")
+    return UnitEntry(name, _resolve(root, doc.get("profile"), f"{name}.profile"),
+                     _resolve(root, doc.get("baseline"), f"{name}.baseline"), files, notes + ssi_notes, ssi)
+
+
+def _files(root: Path, doc: dict, name: str, key: str) -> tuple[tuple[Path, ...], tuple[str, ...]]:
+    arch = doc.get(key, [])
     arch = [arch] if isinstance(arch, str) else arch
     if not isinstance(arch, list):
-        raise FleetSpecError(f"{name}: archive must be a path or a list of paths")
+        raise FleetSpecError(f"{name}: {key} must be a path or a list of paths")
     files: list[Path] = []
     notes = []
     for j, pat in enumerate(arch):
-        got, note = _expand(root, pat, f"{name}.archive[{j}]")
+        got, note = _expand(root, pat, f"{name}.{key}[{j}]")
         files += got
         notes += [note] if note else []
     files = list(dict.fromkeys(files))
     if len(files) > MAX_FILES_PER_UNIT:
-        raise FleetSpecError(f"{name}: {len(files)} archive files, more than {MAX_FILES_PER_UNIT}")
-    return UnitEntry(name, _resolve(root, doc.get("profile"), f"{name}.profile"),
-                     _resolve(root, doc.get("baseline"), f"{name}.baseline"), tuple(files), tuple(notes))
+        raise FleetSpecError(f"{name}: {len(files)} {key} files, more than {MAX_FILES_PER_UNIT}")
+    return tuple(files), tuple(notes)
 
 
 def load_fleet(path: str | Path) -> FleetSpec:

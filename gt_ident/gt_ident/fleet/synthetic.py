@@ -93,10 +93,35 @@ def _write_parquet(path: Path, parts: Sequence[tuple[object, int]], t0: float) -
     pq.write_table(pa.table({c: np.concatenate(v) for c, v in cols.items()}), path)
 
 
+def _write_bearing_archive(folder: Path, unit: int, days: float, seed: int, t0: float) -> list[str]:
+    """gt_sim's archival scenario (4.5.2: hourly N_GP, GV_C, P_L -> bearing temperatures, fired stretches,
+    shutdowns, lost samples) of bearing unit ``unit``, one Parquet table per 30 days."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    from gt_sim.archive import ArchiveConfig, generate_archive
+
+    arc = generate_archive(ArchiveConfig(unit=unit, days=days, seed=seed, start_time_s=t0))
+    cols = ("k", "t", "n_gp", "vigv_cmd", "lube_oil_pressure", "t_brg23", "t_gpthrust", "load_fraction")
+    month = (arc.k // (30 * 24)).astype(int)
+    folder.mkdir(parents=True, exist_ok=True)
+    names = []
+    for m in np.unique(month):
+        sel = month == m
+        name = f"bearings-{int(m) + 1:02d}.parquet"
+        pq.write_table(pa.table({c: np.asarray(getattr(arc, c))[sel] for c in cols}), folder / name)
+        names.append(name)
+    return names
+
+
 def write_synthetic_fleet(out: str | Path, units: int = 4, contaminated: int = 2, months: int = 3,
                           steady_samples: int = 8192, experiment_samples: int = 8192, max_scale: float = 1.2,
-                          start: str = "2026-01-01", seed: int = 0) -> SyntheticFleet:
-    """Write profiles, baselines, monthly archives and ``fleet.yaml`` under ``out`` (see module docstring)."""
+                          start: str = "2026-01-01", seed: int = 0, archive_days: float = 0.0,
+                          bearing_units: Sequence[int] | None = None) -> SyntheticFleet:
+    """Write profiles, baselines, monthly archives and ``fleet.yaml`` under ``out`` (see module docstring).
+
+    With ``archive_days`` > 0 each unit also gets chapter-4 bearing archives (``ssi_archive``) from
+    ``gt_sim.archive`` (bearing parameters ``bearing_units[i]``, default i mod 3; units with the same
+    bearing share a model)."""
     if not (1 <= units and 0 <= contaminated <= units and months >= 1):
         raise ValueError("need units >= 1, 0 <= contaminated <= units, months >= 1")
     root = Path(out)
@@ -120,6 +145,10 @@ def write_synthetic_fleet(out: str | Path, units: int = 4, contaminated: int = 2
         made.append(unit)
         entries.append({"unit": name, "profile": f"profiles/{name}.yaml",
                         "baseline": f"data/{name}/healthy.parquet", "archive": [f"data/{name}/[0-9]*.parquet"]})
+        if archive_days > 0:
+            b = (bearing_units[i] if bearing_units is not None else i) % 3
+            _write_bearing_archive(root / "data" / name / "ssi", b, archive_days, unit.seed, t_start)
+            entries[-1]["ssi_archive"] = [f"data/{name}/ssi/"]
     fleet_file = root / "fleet.yaml"
     fleet_file.write_text(yaml.safe_dump({"units": entries}, sort_keys=False))
     (root / "truth.json").write_text(json.dumps([u.__dict__ for u in made]))
