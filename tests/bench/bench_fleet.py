@@ -16,7 +16,8 @@ that overlaps one is fitted), and the measured 2-worker parallel efficiency appl
 
 Sizes: GT_BENCH_UNITS (4), GT_BENCH_MONTHS (3), GT_BENCH_K (3), GT_BENCH_DIR (temp). Prints one JSON
 object (last line). On a shared, loaded machine every rate is pessimistic and scaling_2 is bounded by the
-cores other jobs leave free: `loadavg_1min` is reported with the figures; rerun idle for the real ones.
+cores other jobs leave free: `loadavg_1min` is reported with the figures, and the ratios of the best
+runs (`*_best`) next to the medians; rerun idle for the real ones.
 """
 from __future__ import annotations
 
@@ -158,7 +159,8 @@ def _bench(base: Path, k: int, units: int, months: int) -> dict:
     no_screen_core_s = windows * fit_s + samples * read_s
     return {
         "windows_per_s_serial": n_win / ts, "windows_per_s_1": n_win / t1, "windows_per_s_2": n_win / t2,
-        "scaling_2": scaling, "overhead_1": t1 / ts, "lost": lost, "duplicates": dup, "worker_killed": killed,
+        "scaling_2": scaling, "overhead_1": t1 / ts,
+        "scaling_2_best": min(times[1]) / min(times[2]), "overhead_1_best": min(times[1]) / min(t_serial), "lost": lost, "duplicates": dup, "worker_killed": killed,
         "kill_run_failed_rows": sum(r["verdict"] == "failed" for r in kill_res.table.to_pylist()),
         "seconds_serial": t_serial, "seconds_1": times[1], "seconds_2": times[2], "k": k,
         "fleet": {"units": units, "months": months, "windows": n_win, "fitted": sum(not r["skipped"] for r in rows),
