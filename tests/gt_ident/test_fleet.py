@@ -121,8 +121,7 @@ def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
     unit = _unit(fleet, "unit-c")
     prof = unit.profile()
     loop, cfg, dt = prof.known_loop(), prof.hammerstein_config(), prof.sample_period_s
-    base_win = iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)[0].window
-    base = baseline_from(refit(base_win, dt, loop, cfg, None), prof.identification.tau)
+    base = res.baselines["unit-c"].baseline             # the baseline the fleet tasks used
     for month in ("01", "02"):
         mine = [r for r in res.table.to_pylist() if r["source"] == f"data/unit-c/{month}.parquet"]
         wins = iter_windows(root / f"data/unit-c/{month}.parquet", unit, 8192, 4096)
@@ -148,7 +147,7 @@ def test_profile_path_reproduces_gt_sims_own_loop(fleet, first_run):
     loop = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
     cfg = HammersteinConfig(td=1)
     base_win = iter_windows(root / "data/unit-c/healthy.parquet", unit, 8192, 4096)[0].window
-    base = baseline_from(refit(base_win, 0.1, loop, cfg, None), 0.02)
+    base = baseline_from(refit(base_win, 0.1, loop, cfg, None), 0.02, loop)
     w = iter_windows(root / "data/unit-c/02.parquet", unit, 8192, 4096)[1].window
     v = refit(w, 0.1, loop, cfg, base)
     row = [r for r in res.table.to_pylist() if r["source"] == "data/unit-c/02.parquet"][1]

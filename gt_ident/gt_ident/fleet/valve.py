@@ -25,7 +25,7 @@ from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, writ
 from gt_ident.fleet.unit import FleetUnit
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.pipeline import WindowVerdict, baseline_from, screened_refit
+from gt_ident.online.pipeline import WindowVerdict, screened_refit
 
 FAILED = "failed"
 
@@ -70,7 +70,8 @@ def row_schema():
                       ("end_time", ts), ("verdict", pa.string()), ("reason", pa.string()),
                       ("max_abs_dpsi", pa.float64()), ("argmax_w", pa.float64()), ("argmax_u", pa.float64()),
                       ("band", pa.float64()), ("tau", pa.float64()), ("fit_pct", pa.float64()),
-                      ("converged", pa.bool_()), ("skipped", pa.bool_()), ("seconds", pa.float64())])
+                      ("converged", pa.bool_()), ("status", pa.string()), ("skipped", pa.bool_()),
+                      ("seconds", pa.float64())])
 
 
 def _ms(t: float | None) -> int | None:
@@ -81,13 +82,11 @@ def _health_fields(r: WindowVerdict) -> dict:
     h = r.health
     if h is None:
         return {"max_abs_dpsi": None, "argmax_w": None, "argmax_u": None, "band": None, "tau": None}
-    band = None
-    b = np.asarray(getattr(h, "band", []), dtype=float)     # confidence band (valve-health #12), per cell
-    if b.size == np.asarray(h.delta_psi).size and b.size:
-        band = float(b[int(np.argmax(np.abs(h.delta_psi)))])
-    au = getattr(h, "argmax_u", None)
+    b = np.asarray(h.band, dtype=float)               # confidence band half-width per cell (3.6.4)
+    band = float(b[int(np.argmax(np.abs(h.delta_psi)))]) if b.size else None
+    au = float(h.argmax_u)
     return {"max_abs_dpsi": float(h.max_abs), "argmax_w": float(h.argmax_v),
-            "argmax_u": None if au is None else float(au), "band": band, "tau": float(h.tau)}
+            "argmax_u": au if np.isfinite(au) else None, "band": band, "tau": float(h.tau)}
 
 
 def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float, t1: float) -> dict:
@@ -95,13 +94,13 @@ def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float,
     return {"unit": unit, "source": source, "content_hash": digest, "window_start": int(r.start),
             "window_end": int(r.end), "start_time": _ms(t0), "end_time": _ms(t1), "verdict": r.verdict.value,
             "reason": r.reason, **_health_fields(r), "fit_pct": None if math.isnan(r.fit_pct) else float(r.fit_pct),
-            "converged": None if r.fit is None else bool(r.fit.converged),
+            "converged": None if not r.status else r.converged, "status": r.status or None,
             "skipped": r.fit is None and r.reason.startswith("skipped:"), "seconds": float(r.seconds)}
 
 
 def failed_row(unit: str, source: str, reason: str, digest: str = "", seconds: float = 0.0) -> dict:
     empty = {k: None for k in ("window_start", "window_end", "start_time", "end_time", "max_abs_dpsi", "argmax_w",
-                               "argmax_u", "band", "tau", "fit_pct", "converged")}
+                               "argmax_u", "band", "tau", "fit_pct", "converged", "status")}
     return {"unit": unit, "source": source, "content_hash": digest, **empty, "verdict": FAILED,
             "reason": reason, "skipped": False, "seconds": float(seconds)}
 
@@ -166,8 +165,11 @@ def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowCo
 
 
 def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> BaselineResult:
-    """The unit's healthy baseline from the first valid window of its baseline file (as the node's
-    ``auto_baseline``); saved as ``DIR/baselines/<unit>.json``. Never raises for bad data."""
+    """The unit's healthy baseline: the first valid window of its baseline file, with its covariance band
+    at the profile's confidence (``gt-valve-health``'s `fit_baseline`); saved as
+    ``DIR/baselines/<unit>-<key>.json``. Never raises for bad data."""
+    from gt_ident.hammerstein.cli import fit_baseline
+
     try:
         win = win.resolve(unit)
         digest = content_hash(path)
@@ -179,19 +181,11 @@ def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> Ba
             except IdentificationError:
                 pass
         prof = unit.profile()
-        loop, cfg = prof.known_loop(), prof.hammerstein_config()
-        reasons = []
-        for tw in iter_windows(path, unit, win.length, win.hop):
-            r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, None, win.validate_fraction)
-            if r.fit is not None:
-                base = baseline_from(r, prof.identification.tau)
-                write_atomic(where, base.save)
-                return BaselineResult(unit.name, base, f"window {r.start}..{r.end} of {Path(path).name} "
-                                      f"(fit {r.fit_pct:.1f} %)", key)
-            reasons.append(f"{r.start}..{r.end}: {r.reason}")
-        why = "; ".join(reasons[:3]) or "no window"
-        return BaselineResult(unit.name, None, f"no valid window in {Path(path).name}: {why}", key)
+        data = load_data(path, prof, chapter3_roles(prof))
+        base, res, _ = fit_baseline(data, prof, win.length, win.hop, prof.identification.tau, win.validate_fraction)
+        write_atomic(where, base.save)
+        return BaselineResult(unit.name, base, f"window {res.start}..{res.end} of {Path(path).name} "
+                              f"(fit {res.fit_pct:.1f} %)", key)
     except (IdentificationError, OSError, ValueError, MemoryError) as exc:
         return BaselineResult(unit.name, None, f"baseline {Path(path).name} unusable: {type(exc).__name__}: {exc}",
                               "none")
-
