@@ -76,6 +76,7 @@ def trend_plot(run: ValveHealthRun, unit: str, path: Path) -> Path | None:
     if not rows:
         return None
     fig, ax = plt.subplots(figsize=(8, 3.6))
+    band_label = "confidence band"
     for verdict, color in COLORS.items():
         sel = [r for r in rows if r["verdict"] == verdict]
         if not sel:
@@ -85,7 +86,9 @@ def trend_plot(run: ValveHealthRun, unit: str, path: Path) -> Path | None:
         band = np.array([np.nan if r["band"] is None else r["band"] for r in sel])
         ax.scatter(t, y, color=color, label=verdict, zorder=3)
         if np.any(np.isfinite(band)):
-            ax.errorbar(t, y, yerr=np.nan_to_num(band), fmt="none", ecolor=color, alpha=0.5, label=f"{verdict} band")
+            ax.errorbar(t, y, yerr=np.nan_to_num(band), fmt="none", ecolor="k", capsize=4, alpha=0.6,
+                        label=band_label)
+            band_label = None
     taus = {r["tau"] for r in rows}
     for tau in taus:
         ax.axhline(tau, color="k", ls="--", lw=1, label=f"tau = {tau:g}")
