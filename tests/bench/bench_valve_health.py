@@ -1,9 +1,21 @@
-"""Evaluation: fuel-valve contamination detection with Delta Psi (dissertation 3.6.4) on gt_sim data.
+"""Evaluation: fuel-valve contamination detection with the local Delta Psi (3.6.4) and its band, on gt_sim.
 
-70 % load, chapter-3 excitation, 10 Hz, N = 8192 per record, tau = 0.02, baseline = one healthy
-record. Prints one JSON object (last line) with at least detected, false_alarms, shape_corr and
-min_detectable_scale (smallest contamination scale of (3.38) detected in every seed, with every
-larger scale detected too, while the healthy pairs raise no alarm).
+70 % load, chapter-3 excitation, 10 Hz, N = 8192 per record, tau = 0.02, 99 % band. Prints one JSON
+object (last line):
+- detection_rate {scale: rate} at contamination scales 0.5, 1, 2 of (3.38) (30 noise seeds each,
+  against one healthy baseline); a FAULT needs |Delta Psi| >= tau and outside the band, so 0.5
+  (true max 0.015 < tau) is *not* to be flagged; invalid_rate says how many windows gave no verdict
+  and invalid_reasons why;
+- false_alarm_rate over 50 independent healthy pairs (goal 0);
+- band_coverage: fraction of cells of those pairs inside the 99 % band (goal 0.99 +- 0.05), and
+  z_std, the spread of Delta Psi / s (1 for an exact band, < 1 conservative);
+- dpsi_rel_err_median: median |max|Delta Psi| - max|Delta_f|| / max|Delta_f| against the true local
+  distortion -Delta_f(f0^{-1}(v)) over the valid contaminated runs (goal <= 0.15), and the
+  median shape correlation;
+- converged_fraction of the default fit on gt_sim's default experiment (goal 1.0) and the
+  iterations (median, max; cap 25);
+- refit_s_median: online.refit of an 8192-sample window (75 % identification, 25 % validation,
+  compare), warm, median of 9 windows (goal < 0.5 s).
 """
 from __future__ import annotations
 
@@ -11,6 +23,7 @@ import json
 import os
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -26,94 +39,111 @@ from gt_sim.excitation import CHAPTER3  # noqa: E402
 from gt_sim.simulator import SimConfig  # noqa: E402
 from gt_sim.simulator import simulate as sim_run  # noqa: E402
 
-from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, known_loop_from_tf  # noqa: E402
-from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein  # noqa: E402
-from gt_ident.hammerstein.valve_health import DEFAULT_TAU, compare, make_baseline, true_delta_psi  # noqa: E402
+from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, IdentificationError, compare,  # noqa: E402
+                                  fit_hammerstein, known_loop_from_tf, make_baseline)
+from gt_ident.online import pipeline  # noqa: E402
+from gt_ident.online.windows import Window  # noqa: E402
 
 N = 8192
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
-U_GRID = np.linspace(0.0, 100.0, 20001)
-SCALES = (0.02, 0.05, 0.08, 0.1, 0.12, 0.15, 0.2, 0.25, 0.3, 0.5, 0.75, 1.0)
-SEEDS_PER_SCALE = 3
-HEALTHY_PAIRS = 20
+U_GRID = np.linspace(0.0, 100.0, 200001)
+SCALES = (0.5, 1.0, 2.0)
+SEEDS = int(os.environ.get("BENCH_VH_SEEDS", 30))
+PAIRS = int(os.environ.get("BENCH_VH_PAIRS", 50))
 
 
-def fit(seed: int, scale: float | None = None):
+def record(seed: int, scale: float | None = None):
     cont = None if scale is None else valve.Contamination(scale=scale)
-    rec = sim_run(SimConfig(sample_rate_hz=10.0, load_fraction=0.7, excitation=CHAPTER3, seed=seed, contamination=cont), N)
-    return fit_hammerstein(ClosedLoopData.from_record(rec), LOOP, HammersteinConfig(td=rec.input_delay_samples)).model
+    return sim_run(SimConfig(sample_rate_hz=10.0, load_fraction=0.7, excitation=CHAPTER3, seed=seed, contamination=cont), N)
 
 
-def truth(v: np.ndarray, scale: float, h: float) -> np.ndarray:
-    u_of_v = np.interp(v, valve.f0(U_GRID), U_GRID)
-    return true_delta_psi(v, valve.delta_f(u_of_v, valve.Contamination(scale=scale)), h)
+def fit(rec):
+    return fit_hammerstein(ClosedLoopData.from_record(rec), LOOP, HammersteinConfig(td=rec.input_delay_samples))
+
+
+def truth(v: np.ndarray, scale: float) -> np.ndarray:
+    """-Delta_f(f0^{-1}(v)), f0 inverted by dense tabulation (independent of gt_ident)."""
+    return -valve.delta_f(np.interp(v, valve.f0(U_GRID), U_GRID), valve.Contamination(scale=scale))
+
+
+def contaminated(base, fits_status: list) -> tuple[dict, dict, list, list, Counter]:
+    rate, invalid, rel, corr, why = {}, {}, [], [], Counter()
+    for k, sc in enumerate(SCALES):
+        hits = bad = 0
+        for j in range(SEEDS):
+            try:
+                f = fit(record(5000 + 100 * k + j, sc))
+                if not f.converged:
+                    raise IdentificationError(f"LM {f.status}")
+                h = compare(f.model, base, covariance=f.covariance)
+            except IdentificationError as exc:
+                bad += 1
+                why[str(exc).split(":")[0][:60]] += 1
+                continue
+            hits += int(h.contaminated)
+            t = truth(h.v, sc)
+            rel.append(abs(h.max_abs - np.max(np.abs(t))) / np.max(np.abs(t)))
+            corr.append(float(np.corrcoef(h.delta_psi, t)[0, 1]))
+        rate[str(sc)] = hits / SEEDS
+        invalid[str(sc)] = bad / SEEDS
+    return rate, invalid, rel, corr, why
+
+
+def healthy_pairs(fits_status: list) -> dict:
+    alarms, inside, z, worst = 0, [], [], 0.0
+    for i in range(PAIRS):
+        fa, fb = fit(record(1000 + 2 * i)), fit(record(1001 + 2 * i))
+        fits_status += [fa, fb]
+        h = compare(fb.model, make_baseline(fa.model, covariance=fa.covariance), covariance=fb.covariance)
+        alarms += int(h.contaminated)
+        inside.append(float(np.mean(np.abs(h.delta_psi) <= h.band)))
+        z.append(h.delta_psi / h.std)
+        worst = max(worst, h.max_abs)
+    return {"false_alarm_rate": alarms / PAIRS, "band_coverage": float(np.mean(inside)),
+            "band_coverage_min_pair": float(np.min(inside)), "z_std": float(np.std(np.concatenate(z))),
+            "healthy_max_abs_dpsi": worst}
+
+
+def window_of(rec) -> Window:
+    cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
+    data = np.column_stack([rec.n_gp, rec.speed_ref, rec.fuel_demand, np.full(N, 0.7), rec.r_e, rec.u_e1])
+    return Window(start=0, columns=cols, data=data)
+
+
+def refit_times(base, k: int = 9) -> tuple[list, list]:
+    cfg = HammersteinConfig(td=record(1).input_delay_samples)
+    wins = [window_of(record(7000 + i)) for i in range(k + 1)]
+    pipeline.refit(wins[0], 0.1, LOOP, cfg, base)  # warm-up
+    times, verdicts = [], []
+    for w in wins[1:]:
+        t0 = time.perf_counter()
+        r = pipeline.refit(w, 0.1, LOOP, cfg, base)
+        times.append(time.perf_counter() - t0)
+        verdicts.append(r.verdict.value)
+    return times, verdicts
 
 
 def main() -> dict:
     t0 = time.perf_counter()
-    base = make_baseline(fit(1))
-    # default contamination (3.38), three independent records
-    det, mx, corr, mag = [], [], [], []
-    for seed in (2, 3, 4):
-        res = compare(fit(seed, 1.0), base)
-        tr = truth(res.v, 1.0, base.h)
-        det.append(res.contaminated)
-        mx.append(res.max_abs)
-        corr.append(float(np.corrcoef(np.abs(res.delta_psi), np.abs(tr))[0, 1]))
-        mag.append(res.max_abs / float(np.max(np.abs(tr))))
-    # healthy vs healthy, independent seeds
-    healthy = []
-    for i in range(HEALTHY_PAIRS):
-        b_i = make_baseline(fit(1000 + 2 * i))
-        healthy.append(compare(fit(1001 + 2 * i), b_i).max_abs)
-    false_alarms = int(sum(h >= DEFAULT_TAU for h in healthy))
-    # contamination scale scan against the seed-1 baseline
-    rate, scan_max, scan_min, errors = {}, {}, {}, 0
-    for k, sc in enumerate(SCALES):
-        hits, vals = 0, []
-        for j in range(SEEDS_PER_SCALE):
-            try:
-                res = compare(fit(2000 + 10 * k + j, sc), base)
-            except IdentificationError:
-                errors += 1
-                continue
-            hits += int(res.contaminated)
-            vals.append(res.max_abs)
-        rate[sc] = hits / SEEDS_PER_SCALE
-        scan_max[sc] = float(np.median(vals)) if vals else float("nan")
-        scan_min[sc] = float(np.min(vals)) if vals else float("nan")
-    min_scale = None
-    if false_alarms == 0:
-        for i, sc in enumerate(SCALES):
-            if all(rate[s] == 1.0 for s in SCALES[i:]):
-                min_scale = sc
-                break
-    # what the metric's own noise floor would allow: threshold at twice the worst healthy value
-    tau_noise = 2.0 * float(max(healthy))
-    min_scale_noise = None
-    for i, sc in enumerate(SCALES):
-        if all(scan_min[s] >= tau_noise for s in SCALES[i:]):
-            min_scale_noise = sc
-            break
+    f1 = fit(record(1))
+    base = make_baseline(f1.model, covariance=f1.covariance, f0=valve.f0)
+    fits_status = [f1]
+    times, verdicts = refit_times(base)
+    rate, invalid, rel, corr, why = contaminated(base, fits_status)
+    pairs = healthy_pairs(fits_status)
+    its = [f.iterations for f in fits_status]
     return {
-        "detected": bool(all(det)),
-        "detected_runs": [bool(d) for d in det],
-        "max_abs_dpsi_default": [float(x) for x in mx],
-        "shape_corr": float(min(corr)),
-        "shape_corr_runs": corr,
-        "magnitude_ratio_vs_truth": [float(x) for x in mag],
-        "tau": DEFAULT_TAU,
-        "healthy_pairs": HEALTHY_PAIRS,
-        "false_alarms": false_alarms,
-        "healthy_max_abs_dpsi": float(max(healthy)),
-        "healthy_median_abs_dpsi": float(np.median(healthy)),
-        "scale_detection_rate": {str(k): v for k, v in rate.items()},
-        "scale_median_max_abs_dpsi": {str(k): v for k, v in scan_max.items()},
-        "scan_identification_errors": errors,
-        "min_detectable_scale": min_scale,
-        "tau_noise_floor_x2": tau_noise,
-        "min_detectable_scale_at_tau_noise_floor_x2": min_scale_noise,
-        "elapsed_s": time.perf_counter() - t0,
+        "detection_rate": rate,
+        "invalid_rate": invalid,
+        "invalid_reasons": dict(why),
+        **pairs,
+        "dpsi_rel_err_median": float(np.median(rel)) if rel else float("nan"),
+        "shape_corr_median": float(np.median(corr)) if corr else float("nan"),
+        "converged_fraction": float(np.mean([f.converged for f in fits_status])),
+        "iterations_median": float(np.median(its)), "iterations_max": int(max(its)),
+        "refit_s_median": float(np.median(times)), "refit_verdicts": dict(Counter(verdicts)),
+        "seeds_per_scale": SEEDS, "healthy_pairs": PAIRS, "tau": base.tau, "confidence": base.confidence,
+        "machine_loaded": os.getloadavg()[0], "elapsed_s": time.perf_counter() - t0,
     }
 
 

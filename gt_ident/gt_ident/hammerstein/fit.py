@@ -48,6 +48,15 @@ from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 from gt_ident.hammerstein.uncertainty import ParameterCovariance, operating_point_std, parameter_covariance
 
 
+def _pair(x) -> bool:
+    """A finite real pair (lo, hi)."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return a.shape == (2,) and bool(np.all(np.isfinite(a)))
+
+
 @dataclass(frozen=True)
 class HammersteinConfig:
     n_a: int = 3
@@ -60,6 +69,7 @@ class HammersteinConfig:
     max_iter: int = 25  # reached only on hard data: gt_sim's chapter-3 record converges in ~11-15
     tol: float = 1e-4  # (3.37)
     noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
+    min_explained: float = 0.05  # fraction of var(y) the initial model must explain (else: no response)
     max_extend: int = 3  # line extensions (2x, 4x, ...) tried after an accepted LM step
     lam0: float = 1e-3
     max_tries: int = 6
@@ -76,13 +86,16 @@ class HammersteinConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise IdentificationError(f"HammersteinConfig.{name} must be an int >= {lo}, got {v!r}")
-        for name in ("sigma_rel", "tol", "lam0"):
+        if not (isinstance(self.min_explained, (int, float)) and 0.0 <= self.min_explained < 1.0):
+            raise IdentificationError("HammersteinConfig.min_explained must be in [0, 1)")
+        for name in ("sigma_rel", "tol", "lam0", "grid_margin"):
             v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise IdentificationError(f"HammersteinConfig.{name} must be positive, got {v!r}")
-        q0, q1 = self.excited_quantiles
-        if not 0.0 <= q0 < q1 <= 1.0:
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not (np.isfinite(v) and v > 0):
+                raise IdentificationError(f"HammersteinConfig.{name} must be a positive number, got {v!r}")
+        if not (_pair(self.excited_quantiles) and 0.0 <= self.excited_quantiles[0] < self.excited_quantiles[1] <= 1.0):
             raise IdentificationError("HammersteinConfig.excited_quantiles must satisfy 0 <= q0 < q1 <= 1")
+        if self.u_range is not None and not (_pair(self.u_range) and self.u_range[0] < self.u_range[1]):
+            raise IdentificationError("HammersteinConfig.u_range must be None or finite (lo, hi) with lo < hi")
 
 
 @dataclass(frozen=True)
@@ -121,6 +134,32 @@ def _check_data(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig) -
         raise IdentificationError(f"excitation is not persistently exciting of order {n_lags}")
     if np.std(data.y) == 0.0 or np.std(data.u) == 0.0:
         raise IdentificationError("constant y or u: nothing to identify")
+    _check_deviation("y", data.y, "the measured output minus the set point")
+    _check_deviation("r", data.r, "the excitation entering the controller error")
+    if cfg.u_range is not None:
+        lo, hi = cfg.u_range
+        if data.u.max() - lo <= 0.02 * (hi - lo):
+            raise IdentificationError(
+                f"u spans [{data.u.min():.4g}, {data.u.max():.4g}], within the bottom 2 % of f0's domain [{lo}, {hi}]: "
+                "if u is a fraction of span, give it in % (x 100) as f0 expects")
+
+
+def _check_deviation(name: str, x: np.ndarray, what: str) -> None:
+    """Deviation variables have a mean near zero; an absolute signal (set point not removed) does not."""
+    m, sd = float(np.mean(x)), float(np.std(x))
+    if abs(m) > 3.0 * sd:
+        raise IdentificationError(
+            f"{name} has mean {m:.4g} = {abs(m) / sd:.1f} standard deviations: {name} must be {what} (a deviation); "
+            "for absolute signals as recorded use ClosedLoopData.from_measured(r, y, u, dt)")
+
+
+def _check_response(data: ClosedLoopData, V1: float, min_explained: float) -> None:
+    """The reduced start must explain part of y: otherwise y is noise only (no response to the excitation)."""
+    explained = 1.0 - 2.0 * V1 / float(np.var(data.y))
+    if not explained >= min_explained:
+        raise IdentificationError(
+            f"the output does not respond to the excitation: the initial model explains {100 * max(explained, 0.0):.1f} % "
+            f"of var(y) (< {100 * min_explained:g} %); y looks like noise only")
 
 
 def _basis_for(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: RBFBasis | None, u_bar: float) -> RBFBasis:
@@ -316,7 +355,19 @@ def fit_hammerstein(
     u_bar: float | None = None,
 ) -> HammersteinFit:
     """Identify the closed-loop Hammerstein model (3.11) from one record. Raises
-    IdentificationError for unusable data (see :class:`IdentificationError`)."""
+    IdentificationError for unusable data (see :class:`IdentificationError`), also when the
+    arithmetic fails on extreme inputs (overflow, singular systems)."""
+    if not isinstance(data, ClosedLoopData) or not isinstance(loop, KnownLoop) or not isinstance(cfg, HammersteinConfig):
+        raise IdentificationError("fit_hammerstein needs ClosedLoopData, KnownLoop and HammersteinConfig")
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return _fit(data, loop, cfg, basis, u_bar)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        raise IdentificationError(f"numerical failure on this record ({type(exc).__name__}: {exc})") from exc
+
+
+def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: RBFBasis | None,
+         u_bar: float | None) -> HammersteinFit:
     t_all = time.perf_counter()
     warns: list[str] = []
     _check_data(data, loop, cfg)
@@ -351,6 +402,7 @@ def fit_hammerstein(
         raise IdentificationError("no stable reduced initial model with a convergent closed-loop simulation")
     V, m1, tr, reduction_method = best
     V1 = V
+    _check_response(data, V1, cfg.min_explained)
 
     # -- two-step LM (3.35)-(3.37)
     t_lm = time.perf_counter()

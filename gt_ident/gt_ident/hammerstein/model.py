@@ -42,6 +42,30 @@ class IdentificationError(ValueError):
     (rank test), unstable/degenerate estimates. A model is never returned in these cases."""
 
 
+#: Signal magnitudes beyond this are not physical measurements (and overflow the squared costs).
+MAX_MAGNITUDE = 1e9
+
+
+def _real_vector(name: str, x, allow_empty: bool = False) -> np.ndarray:
+    """x as a finite real 1-D float array, or IdentificationError (never TypeError/ValueError)."""
+    try:
+        a = np.asarray(x)
+        if np.iscomplexobj(a):
+            raise IdentificationError(f"{name} must be real, got complex values")
+        a = np.atleast_1d(a.astype(float))
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise IdentificationError(f"{name} must be a real numeric vector: {exc}") from exc
+    if a.ndim != 1:
+        raise IdentificationError(f"{name} must be one-dimensional, got shape {a.shape}")
+    if a.size == 0 and not allow_empty:
+        raise IdentificationError(f"{name} is empty")
+    if not np.all(np.isfinite(a)):
+        raise IdentificationError(f"{name} contains NaN or Inf")
+    if a.size and float(np.max(np.abs(a))) > MAX_MAGNITUDE:
+        raise IdentificationError(f"{name} has magnitudes up to {np.max(np.abs(a)):.3g} (> {MAX_MAGNITUDE:g}): not a physical signal")
+    return a
+
+
 @dataclass(frozen=True)
 class KnownLoop:
     """The known part of the loop: K(q) = D(q)/C(q) in powers of q^{-1} (C monic), f0 and f0'.
@@ -56,11 +80,16 @@ class KnownLoop:
     df0: ArrayFn
 
     def __post_init__(self) -> None:
-        num = np.atleast_1d(np.asarray(self.num, dtype=float))
-        den = np.atleast_1d(np.asarray(self.den, dtype=float))
-        if den.size == 0 or den[0] == 0 or not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
-            raise IdentificationError("controller denominator must be finite with nonzero leading coefficient")
-        num, den = num / den[0], den / den[0]
+        num = _real_vector("KnownLoop.num", self.num)
+        den = _real_vector("KnownLoop.den", self.den)
+        if den[0] == 0:
+            raise IdentificationError("controller denominator must have a nonzero leading coefficient")
+        if not (callable(self.f0) and callable(self.df0)):
+            raise IdentificationError("KnownLoop.f0 and df0 must be callables of the valve command")
+        with np.errstate(all="ignore"):
+            num, den = num / den[0], den / den[0]
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            raise IdentificationError("controller coefficients overflow after normalising by den[0]")
         object.__setattr__(self, "num", num)
         object.__setattr__(self, "den", den)
 
@@ -99,26 +128,26 @@ class ClosedLoopData:
     u0: float | None = None
 
     def __post_init__(self) -> None:
-        arrs = {}
-        for name in ("r", "y", "u"):
-            a = np.asarray(getattr(self, name), dtype=float)
-            if a.ndim != 1:
-                raise IdentificationError(f"{name} must be one-dimensional")
-            arrs[name] = a
+        arrs = {name: _real_vector(name, getattr(self, name), allow_empty=True) for name in ("r", "y", "u")}
         n = arrs["y"].size
-        ua = np.zeros(n) if self.u_add is None else np.asarray(self.u_add, dtype=float)
-        arrs["u_add"] = ua
+        arrs["u_add"] = np.zeros(n) if self.u_add is None else _real_vector("u_add", self.u_add, allow_empty=True)
         for name, a in arrs.items():
             if a.size != n:
                 raise IdentificationError(f"{name} has {a.size} samples, y has {n}")
-            if not np.all(np.isfinite(a)):
-                raise IdentificationError(f"{name} contains NaN or Inf")
             object.__setattr__(self, name, a)
-        if not (np.isfinite(self.dt) and self.dt > 0):
+        try:
+            dt = float(self.dt)
+        except (TypeError, ValueError) as exc:
+            raise IdentificationError(f"dt must be a positive number, got {self.dt!r}") from exc
+        if not (np.isfinite(dt) and dt > 0):
             raise IdentificationError("dt must be positive")
+        object.__setattr__(self, "dt", dt)
         if n == 0:
             raise IdentificationError("empty record")
-        u0 = float(arrs["u"][0] - ua[0]) if self.u0 is None else float(self.u0)
+        try:
+            u0 = float(arrs["u"][0] - arrs["u_add"][0]) if self.u0 is None else float(self.u0)
+        except (TypeError, ValueError) as exc:
+            raise IdentificationError(f"u0 must be a number, got {self.u0!r}") from exc
         if not np.isfinite(u0):
             raise IdentificationError("u0 must be finite")
         object.__setattr__(self, "u0", u0)
@@ -132,6 +161,26 @@ class ClosedLoopData:
         used to start the closed-loop predictor from the data (see :func:`simulate`)."""
         n0 = int(max(0, min(n0, self.N)))
         return (self.u - self.u0 - self.u_add)[:n0].copy(), self.y[:n0].copy()
+
+    @staticmethod
+    def from_measured(r, y, u, dt: float, u_add=None, r0: float | None = None) -> "ClosedLoopData":
+        """From signals as recorded (absolute): ``r`` the speed reference actually applied (set point
+        plus excitation), ``y`` the measured speed, ``u`` the controller output (valve command),
+        ``u_add`` a known excitation added at the controller output (zero-mean, or None). The model
+        sees r - r0 and y - r0 (the controller error r - y is exactly the recorded one) with the set
+        point ``r0`` if known, else the midrange (max(r) + min(r)) / 2: exact to O(1/N) for the
+        symmetric bounded excitations of an identification experiment (uniform, PRBS, multisine),
+        where the sample mean of the excitation would bias the model (the loop's operating point
+        then does not match the recorded u)."""
+        r_a = _real_vector("r", r, allow_empty=True)
+        y_a = _real_vector("y", y, allow_empty=True)
+        if r_a.size == 0:
+            raise IdentificationError("empty record")
+        if r0 is None:
+            r0 = 0.5 * (float(r_a.max()) + float(r_a.min()))
+        elif not np.isfinite(r0):
+            raise IdentificationError("r0 must be finite")
+        return ClosedLoopData(r=r_a - r0, y=y_a - r0, u=u, dt=dt, u_add=u_add)
 
     @staticmethod
     def from_record(rec, start: int = 0, stop: int | None = None) -> "ClosedLoopData":

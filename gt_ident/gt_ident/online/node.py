@@ -83,7 +83,7 @@ class IdentNode(Node):
         self.declare_parameter("n_e", 5)
         self.declare_parameter("n_rbf", 9)
         self.declare_parameter("input_delay", 1)
-        self.declare_parameter("max_iter", 10)
+        self.declare_parameter("max_iter", HammersteinConfig().max_iter)  # LM cap; (3.37) usually stops it at ~11-15
         self.declare_parameter("cobra_enabled", True)
         self.declare_parameter("cobra_window", 3000)      # samples of one 5.4 experiment (1500 ident + 1500 val)
         self.declare_parameter("cobra_order", 6)

@@ -1,0 +1,190 @@
+"""Plausible mistakes and hostile input through the public chapter-3 API: each one raises
+IdentificationError with the reason, or is flagged (status / INVALID); nothing escapes as another
+exception and no silently wrong model comes back."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_hammerstein import DT, LOOP, generate, true_model
+
+from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, IdentificationError, KnownLoop, compare,
+                                  fit_hammerstein, make_baseline, predict)
+from gt_ident.hammerstein import fit as fit_mod
+from gt_ident.online import pipeline
+from gt_ident.online.windows import Window
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return true_model()
+
+
+@pytest.fixture(scope="module")
+def rec(truth):
+    return generate(truth, 4096, seed=21)
+
+
+@pytest.fixture(scope="module")
+def good_fit(rec):
+    return fit_hammerstein(rec, LOOP, HammersteinConfig())
+
+
+def test_absolute_output_is_refused_with_the_hint(rec):
+    with pytest.raises(IdentificationError, match="from_measured"):
+        fit_hammerstein(dataclasses.replace(rec, y=rec.y + 100.0), LOOP, HammersteinConfig())
+
+
+def test_absolute_reference_is_refused(rec):
+    with pytest.raises(IdentificationError, match="r has mean"):
+        fit_hammerstein(dataclasses.replace(rec, r=rec.r + 100.0), LOOP, HammersteinConfig())
+
+
+def test_from_measured_gives_the_deviation_model(rec, good_fit):
+    """Absolute signals as recorded (set point 100 %) through from_measured: the same model."""
+    absolute = ClosedLoopData.from_measured(rec.r + 100.0, rec.y + 100.0, rec.u, DT)
+    assert abs(absolute.r.max() + absolute.r.min()) < 1e-9 and np.allclose(absolute.r - absolute.y, rec.r - rec.y)
+    fit = fit_hammerstein(absolute, LOOP, HammersteinConfig())
+    assert fit.converged
+    p_abs, p_dev = np.sort_complex(fit.model.poles()), np.sort_complex(good_fit.model.poles())
+    assert np.max(np.abs(p_abs - p_dev)) < 5e-3
+
+
+def test_noise_only_output_is_refused(rec):
+    rng = np.random.default_rng(5)
+    noise = dataclasses.replace(rec, y=0.01 * rng.standard_normal(rec.N))
+    with pytest.raises(IdentificationError, match="does not respond"):
+        fit_hammerstein(noise, LOOP, HammersteinConfig())
+
+
+def test_valve_command_as_fraction_is_refused_with_the_hint(rec):
+    frac = dataclasses.replace(rec, u=rec.u / 100.0, u0=None)
+    with pytest.raises(IdentificationError, match="fraction"):
+        fit_hammerstein(frac, LOOP, HammersteinConfig())
+
+
+def test_validation_half_of_the_same_experiment_is_predicted(truth, good_fit):
+    """predict() accepts samples up to half a grid spacing past the end nodes (the validation half
+    of an experiment has a few there), and refuses beyond that."""
+    val = generate(truth, 4096, seed=22)
+    tr = predict(good_fit.model, LOOP, val)
+    assert np.mean((val.y - tr.y) ** 2) < 1.3 * 0.01**2
+    basis = good_fit.model.basis
+    u_max = float(val.u.max())
+
+    def shifted(past: float) -> ClosedLoopData:  # u moved so that max f0(u) = hi + past * spacing
+        du = (basis.hi + past * basis.spacing - float(LOOP.f0(np.array([u_max]))[0])) / float(LOOP.df0(np.array([u_max]))[0])
+        return dataclasses.replace(val, u=val.u + du, u0=None)
+
+    just_past = shifted(0.2)
+    assert float(LOOP.f0(just_past.u).max()) > basis.hi
+    predict(good_fit.model, LOOP, just_past)
+    with pytest.raises(IdentificationError, match="outside the model grid"):
+        predict(good_fit.model, LOOP, shifted(0.8))
+    with pytest.raises(IdentificationError, match="outside the model grid"):
+        predict(good_fit.model, LOOP, dataclasses.replace(val, u=val.u + 40.0, u0=None))
+
+
+# ---------------------------------------------------------------- LM status and the online verdict
+def test_stall_is_reported_as_a_stall(rec, monkeypatch):
+    monkeypatch.setattr(fit_mod, "_lm_step", lambda model, traj, V, lam, *a, **k: (model, traj, V, lam * 10, False))
+    fit = fit_hammerstein(rec, LOOP, HammersteinConfig())
+    assert fit.status == "stalled" and not fit.converged and fit.iterations == 1
+
+
+def _window(rec: ClosedLoopData) -> Window:
+    cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
+    data = np.column_stack([rec.y + 100.0, np.full(rec.N, 100.0), rec.u, np.full(rec.N, 0.7), rec.r, rec.u_add])
+    return Window(start=0, columns=cols, data=data)
+
+
+def test_refit_invalid_when_not_converged(truth):
+    win = _window(generate(truth, 4096, seed=23))
+    res = pipeline.refit(win, DT, LOOP, HammersteinConfig(max_iter=1), None)
+    assert res.verdict == pipeline.Verdict.INVALID and res.fit is None
+    assert "did not converge" in res.reason and res.status == "max_iter" and res.iterations == 1
+
+
+def test_refit_invalid_when_validation_fit_is_poor(truth):
+    win = _window(generate(truth, 4096, seed=24))
+    ok = pipeline.refit(win, DT, LOOP, HammersteinConfig(), None)
+    assert ok.verdict == pipeline.Verdict.NO_BASELINE and ok.converged and ok.fit_pct > 50
+    bad = pipeline.refit(win, DT, LOOP, HammersteinConfig(), None, min_fit_pct=ok.fit_pct + 1.0)
+    assert bad.verdict == pipeline.Verdict.INVALID and "validation fit" in bad.reason
+
+
+def test_refit_verdicts_with_a_baseline(truth, good_fit):
+    base = make_baseline(good_fit.model, covariance=good_fit.covariance, f0=LOOP.f0)
+    res = pipeline.refit(_window(generate(truth, 4096, seed=25)), DT, LOOP, HammersteinConfig(), base)
+    assert res.verdict == pipeline.Verdict.HEALTHY and res.health is not None
+    assert res.health.band_complete and "smallest detectable" in res.reason
+    assert np.isfinite(res.health.argmax_u) and f"u = {res.health.argmax_u:.2f} %" in res.reason
+
+
+def test_health_trend_is_the_least_squares_slope():
+    h = [type("H", (), {"max_abs": v})() for v in (0.01, 0.012, 0.017, 0.019)]
+    assert pipeline.health_trend(h) == pytest.approx(np.polyfit(np.arange(4), [0.01, 0.012, 0.017, 0.019], 1)[0])
+    assert np.isnan(pipeline.health_trend(h[:1]))
+
+
+# ---------------------------------------------------------------- fuzzing the public API
+BAD_VECTORS = [[], [[1.0, 2.0]], [1 + 2j, 0.5], ["a", "b"], [np.nan, 1.0], [1e300, -1e300], None, {"x": 1},
+               np.zeros((3, 3)), [np.inf], "text", [True, False], [1e-320, 1.0]]
+
+
+@pytest.mark.parametrize("num", BAD_VECTORS)
+def test_known_loop_fuzz(num):
+    for args in ((num, [1.0, -1.0]), ([0.0, 1.0], num)):
+        try:
+            KnownLoop(num=args[0], den=args[1], f0=LOOP.f0, df0=LOOP.df0)
+        except IdentificationError:
+            pass
+
+
+def test_known_loop_rejects_non_callables():
+    with pytest.raises(IdentificationError):
+        KnownLoop(num=[0.0, 1.0], den=[1.0, -1.0], f0=3.0, df0=None)
+
+
+def test_public_api_fuzz(rec, good_fit):
+    """Random, often hostile inputs to ClosedLoopData / HammersteinConfig / fit_hammerstein /
+    predict / make_baseline / compare: only IdentificationError may come out."""
+    rng = np.random.default_rng(2024)
+    n = 600
+    base = make_baseline(good_fit.model, covariance=good_fit.covariance)
+    escaped = []
+    for case in range(250):
+        kind = case % 5
+        try:
+            if kind == 0:  # malformed signal vectors
+                bad = BAD_VECTORS[rng.integers(len(BAD_VECTORS))]
+                field = ["r", "y", "u", "u_add"][rng.integers(4)]
+                kw = dict(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT, u_add=None)
+                kw[field] = bad
+                ClosedLoopData(**kw)
+            elif kind == 1:  # extreme magnitudes with an unchecked valve domain
+                scale = 10.0 ** rng.uniform(-300, 300)
+                d = ClosedLoopData(r=rec.r[:n] * scale, y=rec.y[:n] * scale, u=rec.u[:n] * scale, dt=DT)
+                fit_hammerstein(d, LOOP, HammersteinConfig(u_range=None, M=3, n_e=0, max_iter=2))
+            elif kind == 2:  # random configs
+                kw = {k: v for k, v in dict(n_a=rng.integers(-1, 4), n_b=rng.integers(-1, 3), M=rng.integers(-1, 6),
+                                            td=rng.integers(-1, 3), tol=rng.choice([0.0, -1.0, np.nan, 1e-4, "x"]),
+                                            u_range=[None, (0, 100), (np.nan, 1.0), (5, 1), "ab"][rng.integers(5)],
+                                            excited_quantiles=[(0.01, 0.99), (0.9, 0.1), (np.nan, 1)][rng.integers(3)],
+                                            ).items()}
+                fit_hammerstein(ClosedLoopData(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT), LOOP,
+                                HammersteinConfig(**kw))
+            elif kind == 3:  # random data (noise, spikes, constant stretches)
+                x = rng.standard_normal((3, n)) * 10.0 ** rng.uniform(-6, 3)
+                x[rng.integers(3), rng.integers(n)] *= 1e6
+                fit_hammerstein(ClosedLoopData(r=x[0], y=x[1], u=50.0 + x[2], dt=DT), LOOP, HammersteinConfig(max_iter=2))
+            else:  # predict / compare on mutated models
+                m = good_fit.model.with_params(a=good_fit.model.a * rng.uniform(-3, 3, good_fit.model.a.size))
+                predict(m, LOOP, dataclasses.replace(rec, u=rec.u + rng.uniform(-5, 5), u0=None))
+                compare(m, base, covariance=good_fit.covariance, tau=[0.02, -1.0, np.nan][rng.integers(3)])
+        except IdentificationError:
+            pass
+        except Exception as exc:  # noqa: BLE001 - collecting what escapes is the point of the test
+            escaped.append((case, type(exc).__name__, str(exc)[:120]))
+    assert not escaped, escaped[:5]
