@@ -185,8 +185,7 @@ def screened_refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinC
     t0 = time.perf_counter()
     why = excitation_precheck(window, cfg, validate_fraction)
     if why is not None:
-        return WindowVerdict(window.start, window.end, Verdict.INVALID, f"skipped: {why}", None, None,
-                             float("nan"), time.perf_counter() - t0)
+        return _invalid(window, f"skipped: {why}", t0)
     return refit(window, dt, loop, cfg, baseline, validate_fraction)
 
 
