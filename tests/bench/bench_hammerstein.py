@@ -39,7 +39,7 @@ def main() -> dict:
     t_sim_data = time.perf_counter() - t0
     data = ClosedLoopData.from_record(rec)
     loop = known_loop_from_tf(controllers.c11(rec.dt), valve.f0, valve.df0)
-    cfg = HammersteinConfig(n_a=3, n_b=2, n_e=5, M=9, max_iter=10, td=rec.input_delay_samples)
+    cfg = HammersteinConfig(n_a=3, n_b=2, n_e=5, M=9, td=rec.input_delay_samples)  # default cap (25)
     fit_hammerstein(data, loop, cfg)  # warm-up (imports, caches)
     fits, wall = [], []
     for _ in range(REPEATS):
@@ -65,6 +65,9 @@ def main() -> dict:
         "refit_s_min": float(np.min(wall)),
         "iterations": int(f.iterations),
         "converged": bool(f.converged),
+        "status": f.status,
+        "max_iter": cfg.max_iter,
+        "cov_s": med("cov_s"),
         "s_per_iteration": med("lm_s") / max(f.iterations, 1),
         "init_s": med("init_s"),
         "simulate_s": med("simulate_s"),
@@ -83,6 +86,7 @@ def main() -> dict:
         "newton_vs_reference_max_abs": float(np.max(np.abs(tr.y - y_ref))),
         "gt_sim_record_s": t_sim_data,
         "goal_refit_s_median_lt_0_5": bool(total < 0.5),
+        "machine_loadavg_1min": os.getloadavg()[0],
     }
     return res
 

@@ -59,8 +59,13 @@ def test_fault_is_flagged_within_k_windows_and_healthy_stays_ok(client, tmp_path
         assert first < K_WINDOWS, [(h.window_start, h.verdict, h.reason) for h in after()]
         flagged = [h for h in after() if h.verdict == ValveHealth.VERDICT_FAULT][0]
         assert flagged.max_abs_delta_psi >= flagged.tau
+        # location and band: the deposit of (3.38) sits at 55..60 % of the valve span
+        assert len(flagged.band) == len(flagged.delta_psi) == len(flagged.u) > 0 and flagged.significant
+        assert 50.0 < flagged.argmax_u < 65.0 and flagged.converged
         c.wait(lambda: (s := c.diagnostic("valve health")) is not None and s.level == DiagnosticStatus.ERROR, 10,
                "ERROR on /diagnostics")
+        vals = {kv.key: kv.value for kv in c.diagnostic("valve health").values}
+        assert 50.0 < float(vals["argmax_u_pct"]) < 65.0 and "%" in vals["band_at_argmax"]  # the newest window's
 
 
 def _feed_bad_input(c: GraphClient) -> None:

@@ -13,9 +13,10 @@
    theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
    with lambda = 1/gamma; lambda is adapted (Marquardt-scaled diagonal, /10 on success, x10 on
    failure). The mu step is taken in the null space of rho(w_bar)^T so delta(w_bar) = 0 is kept.
-   An accepted step is extended (2x, 4x, ... while V^N falls): a nearly cancelling pole/zero pair
-   otherwise drifts along a flat valley in many tiny damped steps (on gt_sim's chapter-3 data the
-   plain scheme needs ~19 iterations, with the extension ~11-15).
+   An accepted eta step is extended (2x, ... while V^N falls, ``max_extend`` tries): a nearly
+   cancelling pole/zero pair otherwise drifts along a flat valley in many tiny damped steps (on
+   gt_sim's chapter-3 data the plain scheme needs ~19 iterations, with the extension 11-16, and
+   no more simulations).
    Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) after an accepted step
    ("converged"), when neither block lowers V^N ("stalled": theta unchanged is not convergence),
    or after max_iter ("max_iter").
@@ -70,7 +71,7 @@ class HammersteinConfig:
     tol: float = 1e-4  # (3.37)
     noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
     min_explained: float = 0.05  # fraction of var(y) the initial model must explain (else: no response)
-    max_extend: int = 3  # line extensions (2x, 4x, ...) tried after an accepted LM step
+    max_extend: int = 1  # line extensions (2x, 4x, ...) tried after an accepted eta step
     lam0: float = 1e-3
     max_tries: int = 6
     excited_quantiles: tuple[float, float] = (0.01, 0.99)
@@ -269,13 +270,14 @@ def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
         tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step), p=p_new)
         Vc = cost(data.y, tr.y) if tr.ok else float("inf")
         if Vc < V:
-            cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer)
+            if which == "eta":  # the flat valley (pole/zero pair) lies in eta; extending mu steps costs more than it gains
+                cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer)
             return cand, tr, Vc, max(lam / 10.0, 1e-12), True
         lam *= 10.0
     return model, traj, V, lam, False
 
 
-def _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer):
+def _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer):
     """Line extension of an accepted step: try 2, 4, ... times the step while V^N keeps falling
     (at most ``cfg.max_extend`` extra simulations). Moves along a flat, nearly straight valley
     (a nearly cancelling pole/zero pair) in a few simulations instead of many damped steps."""

@@ -5,9 +5,12 @@ Thin shell: it joins ``/gt/signals`` and ``/gt/excitation`` by ``sample_index`` 
 window to a worker thread (callbacks never block) that runs `online.refit`, and publishes
 
 - ``/gt/ident/hammerstein`` (HammersteinModel, transient-local) for every valid window,
-- ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not,
-- ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason), ERROR
-  (valve fault).
+- ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not: ΔΨ(v),
+  u = f0^-1(v), the confidence band, the location of max |ΔΨ| and the verdict,
+- ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason: also a fit
+  that did not converge or validates poorly), ERROR (valve fault: |ΔΨ| >= tau outside the band);
+  key-values give the location (argmax_v, argmax_u_pct), band_at_argmax, min_detectable, the fit
+  status and the trend of max |ΔΨ| over the last 20 windows.
 
 The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
 or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
@@ -15,6 +18,7 @@ or loaded from ``baseline_file`` at start, and is written to that file, so it su
 """
 from __future__ import annotations
 
+import collections
 import math
 import os
 import queue
@@ -44,6 +48,7 @@ from gt_ident.online.pipeline import (
     Verdict,
     WindowVerdict,
     baseline_from,
+    health_trend,
     identify_plant_fields,
     load_bin,
     refit,
@@ -107,6 +112,7 @@ class IdentNode(Node):
         self._dt: float | None = None
         self._last_window: Window | None = None
         self._last_loop = None
+        self._health_history: collections.deque = collections.deque(maxlen=20)  # for the ΔΨ trend (3.6.4)
         self._last_result: WindowVerdict | None = None
         self._last_valid: WindowVerdict | None = None
         self._skipped = 0
@@ -300,6 +306,8 @@ class IdentNode(Node):
             self._windows_done += 1
             if r.fit is not None:
                 self._last_valid = r
+            if r.health is not None:
+                self._health_history.append(r.health)
             auto = bool(self.get_parameter("auto_baseline").value) and self._baseline is None
         log = self.get_logger()
         if r.fit is not None:
@@ -392,7 +400,10 @@ class IdentNode(Node):
             st.level, st.message = DiagnosticStatus.OK, "model identified; no healthy baseline set"
         else:
             st.level, st.message = DiagnosticStatus.OK, f"valve healthy: {r.reason}"
+        with self._lock:
+            trend = health_trend(list(self._health_history))
         vals = {
+            "dpsi_trend_per_window": "" if not math.isfinite(trend) else f"{trend:+.5f}",
             "windows_done": self._windows_done, "windows_skipped_busy": self._skipped,
             "samples": s.rows, "gaps": s.gaps, "rejected_nonfinite_rows": s.rejected_nonfinite,
             "restarts": s.restarts, "unmatched_dropped": s.unmatched_dropped, "baseline": note,
