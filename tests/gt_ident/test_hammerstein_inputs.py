@@ -36,6 +36,22 @@ def test_absolute_output_is_refused_with_the_hint(rec):
         fit_hammerstein(dataclasses.replace(rec, y=rec.y + 100.0), LOOP, HammersteinConfig())
 
 
+def test_moderate_offset_gives_a_warning(rec, caplog):
+    d = dataclasses.replace(rec, y=rec.y + 1.5 * np.std(rec.y))
+    with caplog.at_level("WARNING"):
+        warns = fit_mod._offset_warnings(d)
+    assert len(warns) == 1 and warns[0].startswith("y has mean") and "standard deviations" in warns[0]
+    assert "y has mean" in caplog.text
+    assert not fit_hammerstein(rec, LOOP, HammersteinConfig()).warnings
+
+
+def test_known_loop_from_something_else_is_refused():
+    from gt_ident.hammerstein import known_loop_from_tf
+    for bad in (None, 3.0, "tf", [[1.0]]):
+        with pytest.raises(IdentificationError):
+            known_loop_from_tf(bad, LOOP.f0, LOOP.df0)
+
+
 def test_absolute_reference_is_refused(rec):
     with pytest.raises(IdentificationError, match="r has mean"):
         fit_hammerstein(dataclasses.replace(rec, r=rec.r + 100.0), LOOP, HammersteinConfig())

@@ -27,6 +27,7 @@
 """
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 
@@ -47,6 +48,8 @@ from gt_ident.hammerstein.reduction import reduce_candidates
 from gt_ident.hammerstein.init import decompose, excitation_rank_ok, least_squares_theta
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 from gt_ident.hammerstein.uncertainty import ParameterCovariance, operating_point_std, parameter_covariance
+
+_LOG = logging.getLogger(__name__)
 
 
 def _pair(x) -> bool:
@@ -143,6 +146,20 @@ def _check_data(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig) -
             raise IdentificationError(
                 f"u spans [{data.u.min():.4g}, {data.u.max():.4g}], within the bottom 2 % of f0's domain [{lo}, {hi}]: "
                 "if u is a fraction of span, give it in % (x 100) as f0 expects")
+
+
+def _offset_warnings(data: ClosedLoopData) -> list[str]:
+    """Means between 1 and 3 standard deviations: not refused, but suspicious (a set point that
+    moved during the record, or one not fully removed). Logged and kept in HammersteinFit.warnings."""
+    out = []
+    for name, x in (("y", data.y), ("r", data.r)):
+        m, sd = float(np.mean(x)), float(np.std(x))
+        if abs(m) > sd:
+            out.append(f"{name} has mean {m:.4g} = {abs(m) / sd:.1f} standard deviations: is the set point removed "
+                       "and constant over the record?")
+    for w in out:
+        _LOG.warning(w)
+    return out
 
 
 def _check_deviation(name: str, x: np.ndarray, what: str) -> None:
@@ -371,8 +388,8 @@ def fit_hammerstein(
 def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: RBFBasis | None,
          u_bar: float | None) -> HammersteinFit:
     t_all = time.perf_counter()
-    warns: list[str] = []
     _check_data(data, loop, cfg)
+    warns = _offset_warnings(data)
     ub = float(np.mean(data.u)) if u_bar is None else float(u_bar)
     basis = _basis_for(data, loop, cfg, basis, ub)
     w_meas = loop.f0(data.u)

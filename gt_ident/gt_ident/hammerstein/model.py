@@ -100,8 +100,11 @@ class KnownLoop:
 
 def known_loop_from_tf(tf, f0: ArrayFn, df0: ArrayFn) -> KnownLoop:
     """KnownLoop from a discrete SISO python-control TransferFunction K(z) (e.g. gt_sim c11(dt))."""
-    num = np.atleast_1d(np.squeeze(np.asarray(tf.num[0][0], dtype=float)))
-    den = np.atleast_1d(np.squeeze(np.asarray(tf.den[0][0], dtype=float)))
+    try:
+        num = np.atleast_1d(np.squeeze(np.asarray(tf.num[0][0], dtype=float)))
+        den = np.atleast_1d(np.squeeze(np.asarray(tf.den[0][0], dtype=float)))
+    except (AttributeError, IndexError, TypeError, ValueError) as exc:
+        raise IdentificationError(f"controller must be a SISO python-control TransferFunction: {exc}") from exc
     num = np.trim_zeros(num, "f")
     if num.size == 0:
         num = np.zeros(1)

@@ -319,6 +319,8 @@ class IdentNode(Node):
                 except IdentificationError as exc:
                     log.warn(f"auto baseline failed: {exc}")
         self.pub_health.publish(self._health_msg(r))
+        for w in r.warnings:
+            log.warn(f"window {r.start}..{r.end}: {w}")
         text = (f"window {r.start}..{r.end}: {r.verdict.value} ({r.reason}); fit {r.fit_pct:.1f} %, "
                 f"{r.seconds:.2f} s")
         if r.verdict == Verdict.FAULT:
