@@ -13,9 +13,10 @@
    theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
    with lambda = 1/gamma; lambda is adapted (Marquardt-scaled diagonal, /10 on success, x10 on
    failure). The mu step is taken in the null space of rho(w_bar)^T so delta(w_bar) = 0 is kept.
-   An accepted step is extended (2x, 4x, ... while V^N falls): a nearly cancelling pole/zero pair
-   otherwise drifts along a flat valley in many tiny damped steps (on gt_sim's chapter-3 data the
-   plain scheme needs ~19 iterations, with the extension ~11-15).
+   An accepted eta step is extended (2x, ... while V^N falls, ``max_extend`` tries): a nearly
+   cancelling pole/zero pair otherwise drifts along a flat valley in many tiny damped steps (on
+   gt_sim's chapter-3 data the plain scheme needs ~19 iterations, with the extension 11-16, and
+   no more simulations).
    Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) after an accepted step
    ("converged"), when neither block lowers V^N ("stalled": theta unchanged is not convergence),
    or after max_iter ("max_iter").
@@ -26,6 +27,7 @@
 """
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field, replace
 
@@ -46,6 +48,8 @@ from gt_ident.hammerstein.reduction import reduce_candidates
 from gt_ident.hammerstein.init import decompose, excitation_rank_ok, least_squares_theta
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 from gt_ident.hammerstein.uncertainty import ParameterCovariance, operating_point_std, parameter_covariance
+
+_LOG = logging.getLogger(__name__)
 
 
 def _pair(x) -> bool:
@@ -70,7 +74,7 @@ class HammersteinConfig:
     tol: float = 1e-4  # (3.37)
     noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
     min_explained: float = 0.05  # fraction of var(y) the initial model must explain (else: no response)
-    max_extend: int = 3  # line extensions (2x, 4x, ...) tried after an accepted LM step
+    max_extend: int = 1  # line extensions (2x, 4x, ...) tried after an accepted eta step
     lam0: float = 1e-3
     max_tries: int = 6
     excited_quantiles: tuple[float, float] = (0.01, 0.99)
@@ -142,6 +146,20 @@ def _check_data(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig) -
             raise IdentificationError(
                 f"u spans [{data.u.min():.4g}, {data.u.max():.4g}], within the bottom 2 % of f0's domain [{lo}, {hi}]: "
                 "if u is a fraction of span, give it in % (x 100) as f0 expects")
+
+
+def _offset_warnings(data: ClosedLoopData) -> list[str]:
+    """Means between 1 and 3 standard deviations: not refused, but suspicious (a set point that
+    moved during the record, or one not fully removed). Logged and kept in HammersteinFit.warnings."""
+    out = []
+    for name, x in (("y", data.y), ("r", data.r)):
+        m, sd = float(np.mean(x)), float(np.std(x))
+        if abs(m) > sd:
+            out.append(f"{name} has mean {m:.4g} = {abs(m) / sd:.1f} standard deviations: is the set point removed "
+                       "and constant over the record?")
+    for w in out:
+        _LOG.warning(w)
+    return out
 
 
 def _check_deviation(name: str, x: np.ndarray, what: str) -> None:
@@ -269,13 +287,14 @@ def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
         tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step), p=p_new)
         Vc = cost(data.y, tr.y) if tr.ok else float("inf")
         if Vc < V:
-            cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer)
+            if which == "eta":  # the flat valley (pole/zero pair) lies in eta; extending mu steps costs more than it gains
+                cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer)
             return cand, tr, Vc, max(lam / 10.0, 1e-12), True
         lam *= 10.0
     return model, traj, V, lam, False
 
 
-def _extend(model, cand, tr, Vc, step, which, Z, p_now, p_new, S, Sv, traj, data, loop, cfg, timer):
+def _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer):
     """Line extension of an accepted step: try 2, 4, ... times the step while V^N keeps falling
     (at most ``cfg.max_extend`` extra simulations). Moves along a flat, nearly straight valley
     (a nearly cancelling pole/zero pair) in a few simulations instead of many damped steps."""
@@ -369,8 +388,8 @@ def fit_hammerstein(
 def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: RBFBasis | None,
          u_bar: float | None) -> HammersteinFit:
     t_all = time.perf_counter()
-    warns: list[str] = []
     _check_data(data, loop, cfg)
+    warns = _offset_warnings(data)
     ub = float(np.mean(data.u)) if u_bar is None else float(u_bar)
     basis = _basis_for(data, loop, cfg, basis, ub)
     w_meas = loop.f0(data.u)
