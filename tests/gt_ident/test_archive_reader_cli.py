@@ -42,6 +42,10 @@ def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_ba
         assert all(not s["identified"] and "not identifiable" in s["reason"] for s in d["single_segments"])
         assert d["concatenated_test"]["passes"] and d["concatenated_test"]["rank_u"] == 24
         assert all(not t["passes"] for t in d["segment_tests"])                 # Fig. 4.4: each alone fails
+        th1 = d["theorem1_concatenated"]                                        # Theorem 1 as stated, l = 4
+        assert th1["kind"] == "theorem1" and th1["window"] == 4 and len(d["theorem1_segments"]) == 2
+        assert (tmp_path / unit / "ssi_theorem1.png").stat().st_size > 10_000
+        assert (tmp_path / unit / "ssi_singular_values.png").stat().st_size > 10_000
         assert min(d["fit_pct"]) > 75.0
         assert max(abs(complex(*p)) for p in d["poles"]) < 1.0                  # stable
         assert d["validation"]["held_out"]
@@ -51,6 +55,7 @@ def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_ba
     d2 = json.loads((tmp_path / "U2" / "model.json").read_text())
     assert d2["identified"] and len(d2["segments"]) == 1 and d2["single_segments"][0]["identified"]
     assert "segment 1 alone" in out and "fails: data not identifiable" in out
+    assert "Theorem 1 as stated (l = 4 block rows" in out and "algorithm's window (2l = 8 block rows)" in out
 
 
 def test_bags_carry_the_archive_exactly(fleet_bags):

@@ -28,7 +28,10 @@ def test_report_writes_three_figures(tmp_path):
     yv = simulate(true, uv, rng.standard_normal(3))
     files, rms = write_ssi_report(tmp_path / "rep", cat, single, (uv, yv), single_name="segment 2",
                                   input_names=["N_GP", "GV_C", "P_L"], output_names=["T_BRG23", "T_GPTHRUST"])
-    assert [f.name for f in files] == ["ssi_rank_tests.png", "ssi_predictions.png", "ssi_magnitudes.png"]
+    assert [f.name for f in files] == ["ssi_rank_tests.png", "ssi_theorem1.png", "ssi_singular_values.png",
+                                       "ssi_predictions.png", "ssi_magnitudes.png"]
+    assert cat.theorem1 is not None and cat.theorem1.kind == "theorem1" and cat.theorem1.window == 5
+    assert len(cat.segment_theorem1) == 3
     for f in files:
         img = mpimg.imread(f)
         assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 500

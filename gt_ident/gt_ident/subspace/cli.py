@@ -8,9 +8,11 @@ For each unit (``header.frame_id``; ``--unit`` picks some) it reads the signals 
 (never interpolated, no Hankel column spans a gap), searches the pieces for a set that passes the rank
 tests of Theorem 1 ((4.41)-(4.42), `segment_search`), identifies one model with one initial state per
 segment (`ssi_segments.identify_segments`, (4.25)-(4.36)), tries each chosen segment alone, and prints
-the rank tests and fits.  With ``--report`` it writes per unit: ``model.json`` (A, B, C, D, dt,
+the rank tests (Theorem 1 as stated at l = rows block rows, or n + 1 when rows <= n, and separately the
+algorithm's own 2l window) and fits.  With ``--report`` it writes per unit: ``model.json`` (A, B, C, D, dt,
 operating-point means, initial states, segments with their bag and time range, rank tests, fits) and
-PNGs: ``segment_timeline.png`` (like Fig. 4.2), ``ssi_rank_tests.png`` (Fig. 4.4),
+PNGs: ``segment_timeline.png`` (like Fig. 4.2), ``ssi_theorem1.png`` (Fig. 4.4: U, state directions, Phi),
+``ssi_rank_tests.png`` (the 2l window), ``ssi_singular_values.png`` (automatic / supported / used order),
 ``ssi_predictions.png`` (Fig. 4.5), ``ssi_magnitudes.png`` (Fig. 4.6).
 
 Signals are ``field`` (of ``--topic``, default /gt/signals) or ``/topic:field``; several topics are joined
@@ -27,6 +29,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -34,9 +37,9 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.bag.reader import BagError, read_bag
-from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest
+from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test
 from gt_ident.subspace.search import SearchResult, search_segments
-from gt_ident.subspace.ssi import SSIResult, identify
+from gt_ident.subspace.ssi import OrderWarning, SSIResult, identify
 from gt_ident.subspace.segments import Segment, identify_segments
 
 __all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
@@ -81,6 +84,8 @@ class UnitResult:
     reason: str
     validation: tuple[int, int] | None = None            # (row0, length) of the held-out piece
     files: list[Path] = field(default_factory=list)
+    theorem1: RankTest | None = None                    # Theorem 1 as stated on the chosen segments together
+    segment_theorem1: tuple[RankTest, ...] = ()         # ... and on each chosen segment alone
 
     @property
     def ok(self) -> bool:
@@ -187,7 +192,16 @@ def load_units(bags: Sequence[str | Path], inputs: list[tuple[str, str]], output
 
 def identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: str = "moesp",
                   min_length: int | None = None, max_segments: int | None = None, detrend: str = "mean") -> UnitResult:
-    """Search the unit's pieces for informative segments and identify (see module docstring)."""
+    """Search the unit's pieces for informative segments and identify (see module docstring).  Order
+    warnings are not raised as Python warnings here: they travel with each model (``SSIResult.notes``) and
+    are printed and saved."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OrderWarning)
+        return _identify_unit(rec, order, rows, rtol, method, min_length, max_segments, detrend)
+
+
+def _identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: str, min_length: int | None,
+                   max_segments: int | None, detrend: str) -> UnitResult:
     if detrend not in ("mean", "none"):
         raise ValueError("detrend must be 'mean' or 'none'")
     u_mean = rec.u.mean(axis=0) if detrend == "mean" else np.zeros(rec.u.shape[1])
@@ -195,6 +209,7 @@ def identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: s
     u, y = rec.u - u_mean, rec.y - y_mean
     search = search_segments(u, y, order=order, rows=rows, index=rec.index, rtol=rtol, min_length=min_length,
                              max_segments=max_segments)
+    th1 = _theorem1_of(search.segments, order, rows, rtol)
     singles = []
     for seg in search.segments:
         try:
@@ -203,23 +218,41 @@ def identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: s
             singles.append((seg, None, str(exc)))
     if not search.passed:
         why = search.test.reason() if search.test is not None else "no candidate segment long enough"
-        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"not identifiable: {why}")
+        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"not identifiable: {why}",
+                          theorem1=th1[0], segment_theorem1=th1[1])
     try:
         model = identify_segments(list(search.segments), order=order, rows=rows, method=method, dt=rec.dt, rtol=rtol,
                                   per_segment_tests=True)
     except (IdentifiabilityError, ValueError) as exc:
-        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"identification failed: {exc}")
+        return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"identification failed: {exc}",
+                          theorem1=th1[0], segment_theorem1=th1[1])
     used = {s.start for s in search.segments}
     held = [p for p in rec.pieces if p.row0 not in used and p.length >= 4 * rows]
     val = max(held, key=lambda p: p.length) if held else None
     return UnitResult(rec.unit, search, model, tuple(singles), u_mean, y_mean,
                       f"identified from {len(search.segments)} segment(s)",
-                      None if val is None else (val.row0, val.length))
+                      None if val is None else (val.row0, val.length), theorem1=th1[0], segment_theorem1=th1[1])
+
+
+def theorem1_rows(order: int, rows: int) -> int:
+    """Block rows for Theorem 1 as stated: ``rows`` when it exceeds the order (as in 4.5.2: n = 3, l = 4),
+    else the smallest l the theorem allows, n + 1."""
+    return rows if rows > order else order + 1
+
+
+def _theorem1_of(segments: Sequence[Segment], order: int, rows: int,
+                 rtol: float) -> tuple[RankTest | None, tuple[RankTest, ...]]:
+    """Theorem 1 as stated ((4.41)-(4.42), l block rows, (4.42) noise-aware) together and per segment."""
+    ell = theorem1_rows(order, rows)
+    segs = [s for s in segments if s.length >= ell]
+    if not segs:
+        return None, ()
+    return (theorem1_test(segs, order, ell, rtol=rtol),
+            tuple(theorem1_test([s], order, ell, rtol=rtol) for s in segs))
 
 
 def _test_dict(t: RankTest) -> dict:
-    return {"window": t.window, "rank_u": t.rank_u, "need_u": t.need_u, "rank_w": t.rank_w, "need_w": t.need_w,
-            "passes": bool(t.passes), "rtol": t.rtol, "reason": t.reason()}
+    return t.as_dict()
 
 
 def _piece_of(rec: UnitRecord, row: int) -> Piece:
@@ -237,6 +270,8 @@ def model_dict(rec: UnitRecord, res: UnitResult) -> dict:
     d = {"unit": rec.unit, "inputs": list(rec.inputs), "outputs": list(rec.outputs), "dt": rec.dt,
          "identified": res.ok, "reason": res.reason, "u_mean": res.u_mean.tolist(), "y_mean": res.y_mean.tolist(),
          "segments": segs, "concatenated_test": None if res.search.test is None else _test_dict(res.search.test),
+         "theorem1_concatenated": None if res.theorem1 is None else _test_dict(res.theorem1),
+         "theorem1_segments": [_test_dict(t) for t in res.segment_theorem1],
          "single_segments": [{"row": s.start, "length": s.length, "identified": m is not None, "reason": why,
                               "fit_pct": None if m is None else m.fit.tolist()} for s, m, why in res.singles],
          "bag_losses": list(rec.losses)}
@@ -246,6 +281,7 @@ def model_dict(rec: UnitRecord, res: UnitResult) -> dict:
                   "A": np.asarray(m.sys.A).tolist(), "B": np.asarray(m.sys.B).tolist(),
                   "C": np.asarray(m.sys.C).tolist(), "D": np.asarray(m.sys.D).tolist(),
                   "x0": np.asarray(m.x0).tolist(), "fit_pct": m.fit.tolist(), "rms": m.rms.tolist(),
+                  "supported_order": m.supported_order, "notes": list(m.notes),
                   "singular_values": m.singular_values.tolist(),
                   "poles": [[float(z.real), float(z.imag)] for z in np.linalg.eigvals(np.asarray(m.sys.A))],
                   "segment_tests": [_test_dict(t) for t in m.segment_tests]})
@@ -291,16 +327,20 @@ def plot_timeline(folder: Path, rec: UnitRecord, res: UnitResult, filename: str 
 
 def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> list[Path]:
     """model.json and the figures (timeline always; Figs. 4.4-4.6 when a model was identified)."""
-    from gt_ident.subspace.report import plot_magnitudes, plot_predictions, plot_rank_tests
+    from gt_ident.subspace.report import (plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values,
+                                          plot_theorem1)
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     files = [plot_timeline(folder, rec, res)]
     d = model_dict(rec, res)
+    if res.theorem1 is not None:
+        files.append(plot_theorem1(folder, res.segment_theorem1, res.theorem1, _phi_tests(rec, res)))
     if res.model is not None:
         m = res.model
         if m.segment_tests:
             files.append(plot_rank_tests(folder, m.segment_tests, m.rank_test))
+        files.append(plot_singular_values(folder, m))
         models = {"concatenated": m.sys}
         for k, (s, single, _) in enumerate(res.singles):
             if single is not None:
@@ -323,11 +363,32 @@ def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> l
     return files
 
 
+def _phi_tests(rec: UnitRecord, res: UnitResult) -> list | None:
+    """Rank of the regressor Φ̄ (4.34) per chosen segment and concatenated, for the model's Â, Ĉ."""
+    from gt_ident.subspace.regression import merge_regression_stats, regression_basis, regression_rank_test
+    from gt_ident.subspace.segments import regression_map
+
+    if res.model is None:
+        return None
+    basis = regression_basis(np.asarray(res.model.sys.A), np.asarray(res.model.sys.C))
+    parts = [regression_map([s], basis) for s in res.search.segments]
+    return ([regression_rank_test(p, res.search.test.rtol if res.search.test else 1e-7) for p in parts]
+            + [regression_rank_test(merge_regression_stats(parts))])
+
+
 def _print_unit(rec: UnitRecord, res: UnitResult, out) -> None:
     print(f"== unit {rec.unit}: {rec.u.shape[0]} samples in {len(rec.pieces)} gap-free pieces, dt {rec.dt:g} s", file=out)
     for line in rec.losses:
         print(f"   bag loss: {line}", file=out)
     print(res.search.summary(), file=out)
+    if res.theorem1 is not None:
+        print(f"   Theorem 1 as stated (l = {res.theorem1.window} block rows, (4.41)-(4.42)): "
+              f"{'PASS' if res.theorem1.passes else 'FAIL'}: {res.theorem1.reason()}", file=out)
+        for k, t in enumerate(res.segment_theorem1):
+            print(f"     segment {k + 1} alone: {'PASS' if t.passes else 'FAIL'}: {t.reason()}", file=out)
+    if res.search.test is not None:
+        print(f"   algorithm's window (2l = {res.search.test.window} block rows): "
+              f"{'PASS' if res.search.test.passes else 'FAIL'}: {res.search.test.reason()}", file=out)
     for k, (s, m, why) in enumerate(res.singles):
         if m is None:
             print(f"   segment {k + 1} alone (row {s.start}, {s.length} samples): fails: {why}", file=out)
@@ -338,7 +399,9 @@ def _print_unit(rec: UnitRecord, res: UnitResult, out) -> None:
         print(f"   {res.reason}", file=out)
         return
     m = res.model
-    print(f"   concatenated rank tests: {m.rank_test.reason()}", file=out)
+    print(f"   concatenated rank tests (algorithm's window): {m.rank_test.reason()}", file=out)
+    for note in m.notes:
+        print(f"   WARNING: {note}", file=out)
     print(f"   model: order {m.order}, rows {m.rows}, {m.method}; fit {np.array2string(m.fit, precision=1)} %, "
           f"poles |z| {np.array2string(np.sort(np.abs(np.linalg.eigvals(np.asarray(m.sys.A)))), precision=4)}", file=out)
 

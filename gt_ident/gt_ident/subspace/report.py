@@ -4,7 +4,12 @@
   (bottom), normalised by the largest, with the tolerance and the ranks (4.41)/(4.42) asks for (Fig. 4.4).
 * ``plot_predictions``: measured outputs against the simulated outputs of several models (Fig. 4.5).
 * ``plot_magnitudes``: |G_ij(e^{jω})| per input (columns) and output (rows) for several models (Fig. 4.6).
-* ``write_ssi_report``: the three for a concatenated model against a single-segment one.
+* ``plot_theorem1``: Theorem 1 as stated (ℓ block rows): singular values of Ū_ℓ (4.41), of Ȳ_ℓ Π⊥_Ū (the
+  state directions of (4.42), with the noise floor) and of the regressor Φ̄ (4.34), per segment and
+  concatenated (Fig. 4.4 plots U and Φ).
+* ``plot_singular_values``: the weighted singular values (4.8) with the automatic order (largest gap), the
+  order the data support and the order used.
+* ``write_ssi_report``: the figures for a concatenated model against a single-segment one.
 """
 from __future__ import annotations
 
@@ -19,10 +24,13 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 
 from gt_ident.subspace.identifiability import RankTest  # noqa: E402
-from gt_ident.subspace.ssi import SSIResult  # noqa: E402
+from gt_ident.subspace.order import choose_order, supported_order  # noqa: E402
+from gt_ident.subspace.regression import RegressionRankTest  # noqa: E402
+from gt_ident.subspace.ssi import SSIResult, max_order  # noqa: E402
 from gt_ident.subspace.invariants import frequency_response, prediction_error, simulate  # noqa: E402
 
-__all__ = ["plot_magnitudes", "plot_predictions", "plot_rank_tests", "write_ssi_report"]
+__all__ = ["plot_magnitudes", "plot_predictions", "plot_rank_tests", "plot_singular_values", "plot_theorem1",
+           "write_ssi_report"]
 
 _MARKERS = ("s", "D", "^", "v", "<", ">", "p", "h")
 
@@ -137,6 +145,89 @@ def plot_magnitudes(folder: str | Path, models: Mapping[str, control.StateSpace]
     return out
 
 
+def _sv_series(ax, sv: np.ndarray, marker: str, label: str, **kw) -> None:
+    sv = np.asarray(sv, dtype=float)
+    if sv.size and sv[0] > 0:
+        ax.semilogy(np.arange(1, sv.size + 1), np.maximum(sv / sv[0], 1e-18), marker, label=label, **kw)
+
+
+def plot_theorem1(folder: str | Path, segment_tests: Sequence[RankTest], concat_test: RankTest,
+                  phi_tests: Sequence[RegressionRankTest] | None = None, labels: Sequence[str] | None = None,
+                  filename: str = "ssi_theorem1.png") -> Path:
+    """Theorem 1 as stated: U_l (4.41), the state directions of W_l (4.42) and Φ̄ (4.34); ``phi_tests`` are the
+    regressor tests per segment followed by the concatenated one."""
+    out = _folder(folder) / filename
+    labels = list(labels) if labels is not None else [f"segment {k + 1}" for k in range(len(segment_tests))]
+    panels = 3 if phi_tests else 2
+    fig, axes = plt.subplots(panels, 1, figsize=(7.5, 3.1 * panels))
+    ax = axes[0]
+    for k, (t, lab) in enumerate(zip(segment_tests, labels)):
+        _sv_series(ax, t.sv_u, _MARKERS[k % len(_MARKERS)], f"{lab} (rank {t.rank_u})", mfc="none")
+    _sv_series(ax, concat_test.sv_u, "o", f"concatenated (rank {concat_test.rank_u})", color="k", mfc="none", ms=8)
+    ax.axhline(concat_test.rtol, color="r", ls="--", lw=1, label=f"tolerance {concat_test.rtol:g}")
+    ax.axvline(concat_test.need_u + 0.5, color="gray", ls=":", lw=1, label=f"n_u l = {concat_test.need_u}")
+    ax.set_title(f"(4.41): singular values of U$_{{{concat_test.window}}}$")
+    ax = axes[1]
+    for k, (t, lab) in enumerate(zip(segment_tests, labels)):
+        if t.sv_state is not None:
+            _sv_series(ax, t.sv_state, _MARKERS[k % len(_MARKERS)], f"{lab} ({t.rank_state} above floor)", mfc="none")
+    if concat_test.sv_state is not None and concat_test.sv_state.size:
+        top = concat_test.sv_state[0]
+        _sv_series(ax, concat_test.sv_state, "o", f"concatenated ({concat_test.rank_state} above floor)", color="k",
+                   mfc="none", ms=8)
+        if top > 0:
+            ax.axhline(concat_test.noise_floor / top, color="r", ls="--", lw=1, label="noise floor (concatenated)")
+    if concat_test.n is not None:
+        ax.axvline(concat_test.n + 0.5, color="gray", ls=":", lw=1, label=f"n = {concat_test.n}")
+    ax.set_title(f"(4.42): state directions, singular values of Y$_{{{concat_test.window}}}$ $\\Pi^\\perp_U$ "
+                 f"(rank W = n_u l + n = {concat_test.need_w}?)")
+    if phi_tests:
+        ax = axes[2]
+        plab = labels[:len(phi_tests) - 1] + ["concatenated"]
+        for k, (t, lab) in enumerate(zip(phi_tests, plab)):
+            last = k == len(phi_tests) - 1
+            _sv_series(ax, t.sv, "o" if last else _MARKERS[k % len(_MARKERS)],
+                       f"{lab} (rank {t.rank} / {t.need})", mfc="none", **({"color": "k", "ms": 8} if last else {}))
+        ax.axhline(phi_tests[-1].rtol, color="r", ls="--", lw=1, label=f"tolerance {phi_tests[-1].rtol:g}")
+        ax.set_title(r"(4.34): singular values of the regressor $\bar\Phi$ (B, D, initial states)")
+    for ax in axes:
+        ax.set_ylabel(r"$\sigma_i / \sigma_1$")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7, loc="lower left")
+    axes[-1].set_xlabel("index i")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_singular_values(folder: str | Path, result: SSIResult, filename: str = "ssi_singular_values.png") -> Path:
+    """The weighted singular values (4.8) with the automatic order, the supported order and the order used."""
+    out = _folder(folder) / filename
+    sv = np.asarray(result.singular_values, dtype=float)
+    n_y = np.asarray(result.sys.C).shape[0]
+    n_max = max_order(result.rows, n_y)
+    auto = choose_order(sv, n_max)
+    sup = supported_order(sv, n_max)
+    fig, ax = plt.subplots(figsize=(7.5, 3.8))
+    k = np.arange(1, sv.size + 1)
+    ax.semilogy(k, np.maximum(sv / sv[0], 1e-18), "o-", color="k", mfc="none", lw=0.8, label="singular values")
+    for n, style, lab in ((auto, ("tab:blue", "--"), f"automatic order {auto} (largest gap)"),
+                          (sup, ("tab:green", ":"), f"supported order {sup} (last clear drop)"),
+                          (result.order, ("tab:red", "-"), f"order used {result.order}")):
+        ax.axvline(n + 0.5, color=style[0], ls=style[1], lw=1.2, label=lab)
+    ax.semilogy([result.order], [max(sv[result.order - 1] / sv[0], 1e-18)], "o", color="tab:red", ms=9)
+    ax.set_xlabel("index k")
+    ax.set_ylabel(r"$\sigma_k / \sigma_1$")
+    ax.set_title(f"weighted singular values (4.8), {result.method}, l = {result.rows}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def write_ssi_report(folder: str | Path, concatenated: SSIResult, single: SSIResult,
                      validation: tuple[np.ndarray, np.ndarray], single_name: str = "single segment",
                      input_names: Sequence[str] | None = None, output_names: Sequence[str] | None = None
@@ -147,6 +238,9 @@ def write_ssi_report(folder: str | Path, concatenated: SSIResult, single: SSIRes
     files = []
     if concatenated.segment_tests:
         files.append(plot_rank_tests(folder, concatenated.segment_tests, concatenated.rank_test))
+    if concatenated.theorem1 is not None:
+        files.append(plot_theorem1(folder, concatenated.segment_theorem1, concatenated.theorem1))
+    files.append(plot_singular_values(folder, concatenated))
     p, rms = plot_predictions(folder, validation[0], validation[1], models, output_names)
     files.append(p)
     files.append(plot_magnitudes(folder, models, input_names=input_names, output_names=output_names))
