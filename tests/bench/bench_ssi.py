@@ -1,27 +1,35 @@
 #!/usr/bin/env python
-"""bench_ssi: segmented subspace identification against peers (issue 9).
+"""bench_ssi: segmented subspace identification against peers, timed fairly (issue #17).
 
-(a) One segment, N = 1e4, 1e5, 1e6, n_u = 3, n_y = 2, n = 4, ℓ = 10 (rows), on the same data in the same
-    run: ours (``gt_ident.subspace.ssi.identify``, MOESP), SIPPY (``sippy_unipi``, N4SID and MOESP), ``nfoursid``,
-    and SLICOT through octave-control's ``n4sid``.  Peers run in subprocesses with a wall-clock timeout
-    (``--peer-timeout``, default 90 s per run, to keep the whole benchmark near 10 minutes on 2 cores); a
-    peer that fails or times out is recorded as such and counts as slower (its speed-up is then a lower
-    bound: timeout / our time).  Errors: RMS prediction error on a separate noisy validation record (each
-    model's initial state fitted by least squares), ratio ours / peer's.
-    ``floor_ratio_max``: our time / the time of one pass that forms the Gram matrix of the 2ℓ(n_u+n_y)-row
-    block-Hankel data (chunked, BLAS) and its Cholesky factor.
-(b) 10 ... 10,000 segments of 200 samples: time and tracemalloc peak memory of ``identify_segments``;
-    ``mem_growth_exponent`` and ``time_growth_exponent`` are log-log slopes against the segment count;
-    SLICOT's multi-experiment n4sid at 1,000 segments for reference.
+(a) One segment, N = 1e4, 1e5, 1e6, n_u = 3, n_y = 2, n = 4, ℓ = 10 block rows (past and future), white
+    inputs, 10 % white output noise, on the same data for every method: ours (``gt_ident.subspace.identify``,
+    MOESP), SIPPY (``sippy_unipi``, N4SID and MOESP), ``nfoursid`` and SLICOT through octave-control's
+    ``n4sid`` (IB01AD + IB01BD, which also computes the Kalman gain); SLICOT's subspace step alone
+    (``__sl_ib01ad__``: R factor, SVD, order) is timed beside it.
+(b) K = 10 ... 10,000 truly separate segments of 200 samples (each simulated from its own random initial
+    state, as separate experiments with gaps between them): time and tracemalloc peak memory of
+    ``identify_segments``; ``mem_growth_exponent`` / ``time_growth_exponent`` are log-log slopes in K;
+    SLICOT's multi-experiment n4sid at K = 100 and 1000 for reference.
 
-Peers are benchmark-only: missing Python peers are pip-installed into the running interpreter's
-environment at pinned versions, octave / octave-control via apt-get; failures are reported, not fatal.
-The last stdout line is one JSON object.
+Timing, the same for every method (stated in the JSON under ``timing``): each method runs in its own
+process with its libraries already imported and the data loaded (imports and process start are not timed),
+makes one untimed warm-up call on the same data, then k timed calls (``time.perf_counter`` / octave
+``tic``/``toc`` around the identification call only); the figure is the median.  k = 5 / 3 / 2 at
+N = 1e4 / 1e5 / 1e6, and 3 in (b).  A peer that fails (exception, MemoryError, non-finite model) counts
+as slower (its speed-up is reported as ``inf`` and listed under ``failures``); one that times out
+(``--peer-timeout`` per job) counts with the lower bound timeout / our time, and is not run at larger N.
+
+Errors: the model (Markov) error |M̂_k - M_k| / max |M_k| over 50 Markov parameters against the true
+system, on the noisy data; ``err_ratio_vs_slicot_max`` is ours / SLICOT's (goal <= 1.05).
+
+Peers are benchmark-only and live in their own virtual environment, created by this bench outside the
+project venv (``--peer-venv``, default ~/.cache/gt_bench_ssi_venv, with pip from PyPI at pinned versions).
+SLICOT needs octave and octave-control, which the bench does not install: when missing it prints how to
+install them and counts SLICOT as failed.  The last stdout line is one JSON object.
 """
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import shutil
@@ -30,77 +38,76 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from functools import partial
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
-for _pkg in ("gt_sim", "gt_ident", "gt_control"):
-    if str(ROOT / _pkg) not in sys.path:
-        sys.path.insert(0, str(ROOT / _pkg))
 
 import numpy as np  # noqa: E402
 
 PINS = {"sippy_unipi": "1.0.1", "nfoursid": "1.0.2"}
 N_STATES, N_U, N_Y, ROWS = 4, 3, 2, 10
 NOISE = 0.1
+N_MARKOV = 50
+K_RUNS = {10_000: 5, 100_000: 3, 1_000_000: 2}
+K_SEG_RUNS = 3
+SEG_LEN = 200
+OCTAVE_HINT = ("install octave and octave-control (Debian/Ubuntu: sudo apt-get install octave octave-control; "
+               "bookworm has octave 7.3.0 and octave-control 3.4.0), then rerun")
+DEFAULT_VENV = Path.home() / ".cache" / "gt_bench_ssi_venv"
 
 
 def log(msg: str) -> None:
     print(msg, flush=True)
 
 
-# ----------------------------------------------------------------------------------------------- peers setup
-def ensure_python_peers() -> dict[str, str]:
-    status = {}
-    missing = [p for p in PINS if importlib.util.find_spec(p) is None]
-    if missing:
-        spec = [f"{p}=={PINS[p]}" for p in missing]
-        log(f"installing benchmark-only peers: {' '.join(spec)}")
-        r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", *spec], capture_output=True, text=True)
-        if r.returncode != 0:
-            log(f"pip install failed: {r.stderr.strip()[-400:]}")
-    for p in PINS:
-        if importlib.util.find_spec(p) is None:
-            status[p] = "unavailable (pip install failed)"
-        else:
-            try:
-                from importlib.metadata import version
-                status[p] = f"{p}=={version(p.replace('_', '-'))}"
-            except Exception:  # pragma: no cover
-                status[p] = p
-    return status
-
-
-def _octave_ok() -> bool:
-    if shutil.which("octave-cli") is None:
-        return False
-    r = subprocess.run(["octave-cli", "--no-gui", "--eval", "pkg load control; disp(exist('n4sid'))"],
-                       capture_output=True, text=True, timeout=120)
-    return r.returncode == 0 and r.stdout.strip().endswith("2")
-
-
-def ensure_octave() -> str:
+# --------------------------------------------------------------------------------------------- peer setup
+def ensure_peer_venv(venv: Path, timeout: float = 900.0) -> tuple[Path | None, dict[str, str]]:
+    """The peers' own virtual environment (created once, outside the project venv); (python, versions)."""
+    py = venv / "bin" / "python"
+    status: dict[str, str] = {}
     try:
-        if not _octave_ok():
-            log("installing octave + octave-control with apt-get (benchmark-only peer)")
-            subprocess.run(["apt-get", "update"], capture_output=True, timeout=600)
-            r = subprocess.run(["apt-get", "install", "-y", "octave", "octave-control"], capture_output=True,
-                               text=True, timeout=1200, env={**os.environ, "DEBIAN_FRONTEND": "noninteractive"})
+        if not py.exists():
+            log(f"creating the benchmark-only peer venv {venv} (not the project venv)")
+            base = getattr(sys, "_base_executable", None) or shutil.which("python3") or sys.executable
+            subprocess.run([base, "-m", "venv", str(venv)], check=True, capture_output=True, timeout=300)
+        spec = [f"{p}=={v}" for p, v in PINS.items()]
+        probe = ("import importlib.metadata as m, json; print(json.dumps({p: m.version(p.replace('_', '-')) "
+                 f"for p in {list(PINS)!r}}}))")
+        r = subprocess.run([str(py), "-c", probe], capture_output=True, text=True, timeout=120)
+        have = json.loads(r.stdout) if r.returncode == 0 else {}
+        if any(have.get(p) != v for p, v in PINS.items()):
+            log(f"installing peers into {venv}: {' '.join(spec)}")
+            r = subprocess.run([str(py), "-m", "pip", "install", "-q", *spec], capture_output=True, text=True,
+                               timeout=timeout)
             if r.returncode != 0:
-                return f"unavailable (apt-get install failed: {r.stderr.strip()[-200:]})"
-            if not _octave_ok():
-                return "unavailable (octave-control's n4sid not loadable)"
-        v = subprocess.run(["octave-cli", "--no-gui", "--eval",
-                            "pkg load control; v=ver('control'); printf('%s', v.Version)"],
-                           capture_output=True, text=True, timeout=120).stdout.strip()
-        return f"octave-control {v} (SLICOT IB01AD/IB01BD via n4sid)"
+                return None, {p: f"unavailable (pip install failed: {r.stderr.strip()[-200:]})" for p in PINS}
+        for p, v in PINS.items():
+            status[p] = f"{p}=={v} (in {venv})"
+        return py, status
+    except (OSError, subprocess.SubprocessError, ValueError) as exc:
+        return None, {p: f"unavailable ({exc})" for p in PINS}
+
+
+def octave_status() -> str:
+    if shutil.which("octave-cli") is None:
+        return f"unavailable: octave-cli not found; {OCTAVE_HINT}"
+    try:
+        r = subprocess.run(["octave-cli", "--no-gui", "--norc", "--eval",
+                            "pkg load control; v = ver('control'); printf('%s %d\\n', v.Version, "
+                            "exist('__sl_ib01ad__'))"], capture_output=True, text=True, timeout=120)
     except (OSError, subprocess.TimeoutExpired) as exc:
-        return f"unavailable ({exc})"
+        return f"unavailable: {exc}; {OCTAVE_HINT}"
+    parts = r.stdout.strip().split()
+    if len(parts) < 2 or parts[1] == "0":
+        return f"unavailable: octave-control not loadable; {OCTAVE_HINT}"
+    return f"octave-control {parts[0]} (SLICOT IB01AD/IB01BD via n4sid)"
 
 
-# ----------------------------------------------------------------------------------------------------- data
+# ------------------------------------------------------------------------------------------------------ data
 def make_system(seed: int = 0):
     import control
     rng = np.random.default_rng(seed)
@@ -113,352 +120,375 @@ def make_system(seed: int = 0):
 
 
 def simulate_fast(sys_, u: np.ndarray, x0: np.ndarray | None = None) -> np.ndarray:
-    """Exact simulation through the eigenbasis (first-order filters), fast for long records."""
+    """Exact simulation through the eigenbasis (first-order filters; this A is well conditioned)."""
     import scipy.signal as ssig
     a, b, c, d = (np.asarray(m, float) for m in (sys_.A, sys_.B, sys_.C, sys_.D))
     lam, v = np.linalg.eig(a)
     w = np.linalg.inv(v)
-    bt = w @ b
     xt0 = np.zeros(a.shape[0], complex) if x0 is None else w @ x0
+    drive = u @ (w @ b).T
     xs = np.empty((u.shape[0], a.shape[0]), complex)
-    drive = u @ bt.T                                   # (N, n) complex
     for k in range(a.shape[0]):
-        # x_{t+1} = λ x_t + drive_t, x_0 given
-        out, _ = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], drive[:, k], zi=[xt0[k]])
-        xs[:, k] = out
+        xs[:, k] = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], drive[:, k], zi=[xt0[k]])[0]
     return (xs @ (c @ v).T).real + u @ d.T
 
 
-def make_data(sys_, n: int, rng: np.random.Generator, clean: bool = False):
+def make_data(sys_, n: int, rng: np.random.Generator, x0_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
     u = rng.standard_normal((n, N_U))
-    y0 = simulate_fast(sys_, u, rng.standard_normal(N_STATES))
-    y = y0 + NOISE * rng.standard_normal((n, N_Y))
-    return (u, y, y0) if clean else (u, y)
+    y = simulate_fast(sys_, u, x0_scale * rng.standard_normal(N_STATES)) + NOISE * rng.standard_normal((n, N_Y))
+    return u, y
 
 
-def val_error(sys_mats, uv: np.ndarray, yv: np.ndarray) -> float:
-    import control
-    from gt_ident.subspace.invariants import prediction_error
-    a, b, c, d = sys_mats
-    rms = prediction_error(control.ss(a, b, c, d, 1.0), uv, yv)[0]
-    return float(np.sqrt(np.mean(rms ** 2)))
+def markov_error(mats: tuple, true) -> float:
+    """max_k |M̂_k - M_k| / max_k |M_k| over N_MARKOV Markov parameters (D, CB, CAB, ...)."""
+    def mk(a, b, c, d):
+        a, b, c, d = (np.asarray(m, float) for m in (a, b, c, d))
+        out, x = [d], b
+        for _ in range(N_MARKOV - 1):
+            out.append(c @ x)
+            x = a @ x
+        return np.stack(out)
+    ref = mk(true.A, true.B, true.C, true.D)
+    return float(np.abs(mk(*mats) - ref).max() / np.abs(ref).max())
 
 
-# ------------------------------------------------------------------------------------------------- ours/floor
-def run_ours(u: np.ndarray, y: np.ndarray, repeats: int) -> tuple[float, tuple]:
-    from gt_ident.subspace.ssi import identify
-    best, res = np.inf, None
-    for _ in range(repeats):
+# --------------------------------------------------------------------------------------------------- ours
+def time_ours(fn, k: int) -> tuple[list[float], object]:
+    fn()                                             # warm-up, untimed
+    times, res = [], None
+    for _ in range(k):
         t0 = time.perf_counter()
-        res = identify(u, y, order=N_STATES, rows=ROWS)
-        best = min(best, time.perf_counter() - t0)
-    s = res.sys
-    return best, (s.A, s.B, s.C, s.D)
-
-
-def run_floor(u: np.ndarray, y: np.ndarray, repeats: int) -> float:
-    """One chunked pass: Gram of the 2ℓ(n_u+n_y)-row block-Hankel matrix, then its Cholesky factor."""
-    z = np.hstack([u, y])
-    rows, m = 2 * ROWS, z.shape[1]
-    j = z.shape[0] - rows + 1
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        g = np.zeros((rows * m, rows * m))
-        for c0 in range(0, j, 4096):
-            c1 = min(j, c0 + 4096)
-            win = np.lib.stride_tricks.sliding_window_view(z[c0:c1 + rows - 1], rows, axis=0)
-            h = win.reshape(c1 - c0, m * rows)          # column layout irrelevant for the cost
-            g += h.T @ h
-        np.linalg.cholesky(g + 1e-12 * np.trace(g) * np.eye(g.shape[0]))
-        best = min(best, time.perf_counter() - t0)
-    return best
+        res = fn()
+        times.append(time.perf_counter() - t0)
+    return times, res
 
 
 # ------------------------------------------------------------------------------------------ peers (children)
-def peer_child(name: str, data: str, out: str) -> None:
-    """Runs inside a subprocess: identify with one Python peer, write time and matrices."""
+def peer_child(name: str, data: str, out: str, k: int) -> None:
+    """Runs inside the peer venv: import (untimed), load, warm up, k timed calls, save times and model."""
     d = np.load(data)
     u, y = d["u"], d["y"]
     if name.startswith("sippy"):
         from sippy_unipi import system_identification
         meth = "N4SID" if name == "sippy_n4sid" else "MOESP"
-        t0 = time.perf_counter()
-        mdl = system_identification(y.T.copy(), u.T.copy(), meth, SS_fixed_order=N_STATES, SS_f=ROWS,
-                                    SS_D_required=True)
-        el = time.perf_counter() - t0
-        mats = (mdl.A, mdl.B, mdl.C, mdl.D)
+
+        def call():
+            m = system_identification(y.T.copy(), u.T.copy(), meth, SS_fixed_order=N_STATES, SS_f=ROWS,
+                                      SS_D_required=True)
+            return m.A, m.B, m.C, m.D
     elif name == "nfoursid":
         import pandas as pd
         from nfoursid.nfoursid import NFourSID
         cols_u = [f"u{i}" for i in range(N_U)]
         cols_y = [f"y{i}" for i in range(N_Y)]
         df = pd.DataFrame(np.hstack([u, y]), columns=cols_u + cols_y)
-        t0 = time.perf_counter()
-        nf = NFourSID(df, output_columns=cols_y, input_columns=cols_u, num_block_rows=ROWS)
-        nf.subspace_identification()
-        ss_, _ = nf.system_identification(rank=N_STATES)
-        el = time.perf_counter() - t0
-        mats = (ss_.a, ss_.b, ss_.c, ss_.d)
+
+        def call():
+            nf = NFourSID(df, output_columns=cols_y, input_columns=cols_u, num_block_rows=ROWS)
+            nf.subspace_identification()
+            ss_, _ = nf.system_identification(rank=N_STATES)
+            return ss_.a, ss_.b, ss_.c, ss_.d
     else:
         raise ValueError(name)
-    np.savez(out, time=el, a=mats[0], b=mats[1], c=mats[2], d=mats[3])
+    call()
+    times = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        mats = call()
+        times.append(time.perf_counter() - t0)
+    np.savez(out, times=np.array(times), a=mats[0], b=mats[1], c=mats[2], d=mats[3])
 
 
-_OCT_SINGLE = r"""
-pkg load control;
-fid = fopen('{data}', 'r'); hdr = fread(fid, 3, 'int64'); N = hdr(1); nu = hdr(2); ny = hdr(3);
-U = fread(fid, [nu, N], 'double')'; Y = fread(fid, [ny, N], 'double')'; fclose(fid);
-dat = iddata(Y, U, 1);
-tic; sys = n4sid(dat, {n}, 's', {rows}); t = toc;
-[A, B, C, D] = ssdata(sys);
-fid = fopen('{out}', 'w'); fwrite(fid, [t; size(A, 1); A(:); B(:); C(:); D(:)], 'double'); fclose(fid);
-"""
-
-_OCT_MULTI = r"""
+_OCT_LOAD = r"""
 pkg load control;
 fid = fopen('{data}', 'r'); hdr = fread(fid, 4, 'int64'); K = hdr(1); L = hdr(2); nu = hdr(3); ny = hdr(4);
 U = fread(fid, [nu, K * L], 'double')'; Y = fread(fid, [ny, K * L], 'double')'; fclose(fid);
-Uc = mat2cell(U, L * ones(1, K), nu); Yc = mat2cell(Y, L * ones(1, K), ny);
-dat = iddata(Yc, Uc, 1);
-tic; sys = n4sid(dat, {n}, 's', {rows}); t = toc;
+if K == 1
+  dat = iddata(Y, U, 1);
+else
+  dat = iddata(mat2cell(Y, L * ones(1, K), ny), mat2cell(U, L * ones(1, K), nu), 1);
+end
+sys = n4sid(dat, {n}, 's', {rows});
+tf = zeros({k}, 1); ts = zeros({k}, 1);
+for r = 1:{k}
+  tic; sys = n4sid(dat, {n}, 's', {rows}); tf(r) = toc;
+end
+if K == 1
+  yc = dat.y; uc = dat.u;
+  [sv, nr] = __sl_ib01ad__(yc, uc, {rows}, {n}, 1, 0, 1, 1, 0.0, 0.0);
+  for r = 1:{k}
+    tic; [sv, nr] = __sl_ib01ad__(yc, uc, {rows}, {n}, 1, 0, 1, 1, 0.0, 0.0); ts(r) = toc;
+  end
+end
 [A, B, C, D] = ssdata(sys);
-fid = fopen('{out}', 'w'); fwrite(fid, [t; size(A, 1); A(:); B(:); C(:); D(:)], 'double'); fclose(fid);
+fid = fopen('{out}', 'w'); fwrite(fid, [{k}; tf; ts; size(A, 1); A(:); B(:); C(:); D(:)], 'double'); fclose(fid);
 """
 
 
-def _read_octave(out: Path) -> tuple[float, tuple]:
+def _read_octave(out: Path) -> tuple[list[float], list[float], tuple]:
     v = np.fromfile(out, dtype=float)
-    t, n = float(v[0]), int(v[1])
-    p = 2
-    a = v[p:p + n * n].reshape(n, n, order="F"); p += n * n
-    b = v[p:p + n * N_U].reshape(n, N_U, order="F"); p += n * N_U
-    c = v[p:p + N_Y * n].reshape(N_Y, n, order="F"); p += N_Y * n
+    k = int(v[0])
+    tf, ts = v[1:1 + k].tolist(), v[1 + k:1 + 2 * k].tolist()
+    p = 1 + 2 * k
+    n = int(v[p])
+    p += 1
+    a = v[p:p + n * n].reshape(n, n, order="F")
+    p += n * n
+    b = v[p:p + n * N_U].reshape(n, N_U, order="F")
+    p += n * N_U
+    c = v[p:p + N_Y * n].reshape(N_Y, n, order="F")
+    p += N_Y * n
     d = v[p:p + N_Y * N_U].reshape(N_Y, N_U, order="F")
-    return t, (a, b, c, d)
+    return tf, ts, (a, b, c, d)
 
 
-def run_peer(name: str, u: np.ndarray, y: np.ndarray, tmp: Path, timeout: float) -> dict:
-    """Run a peer in a subprocess; returns {status, time, mats}."""
-    out = tmp / f"{name}_out.bin"
-    out.unlink(missing_ok=True)
-    try:
-        if name == "slicot":
-            data = tmp / "data.bin"
-            with open(data, "wb") as f:
-                np.array([u.shape[0], N_U, N_Y], dtype=np.int64).tofile(f)
-                np.ascontiguousarray(u, dtype=float).tofile(f)   # sample-major = column-major (nu, N) for fread
-                np.ascontiguousarray(y, dtype=float).tofile(f)
-            script = tmp / "single.m"
-            script.write_text(_OCT_SINGLE.format(data=data, n=N_STATES, rows=ROWS, out=out))
-            r = subprocess.run(["octave-cli", "--no-gui", "--norc", str(script)], capture_output=True,
-                               text=True, timeout=timeout)
-            if r.returncode != 0 or not out.exists():
-                return {"status": f"failed: {r.stderr.strip()[-300:]}", "time": None}
-            t, mats = _read_octave(out)
-        else:
-            data = tmp / "data.npz"
-            np.savez(data, u=u, y=y)
-            outp = tmp / f"{name}_out.npz"
-            outp.unlink(missing_ok=True)
-            r = subprocess.run([sys.executable, __file__, "--peer", name, "--data", str(data), "--out", str(outp)],
-                               capture_output=True, text=True, timeout=timeout)
-            if r.returncode != 0 or not outp.exists():
-                last = (r.stderr.strip().splitlines() or ["no output"])[-1]
-                return {"status": f"failed: {last[-200:]}", "time": None}
-            res = np.load(outp)
-            t, mats = float(res["time"]), (res["a"], res["b"], res["c"], res["d"])
-        if not all(np.all(np.isfinite(m)) for m in mats):
-            return {"status": "failed: non-finite model", "time": t}
-        return {"status": "ok", "time": t, "mats": mats}
-    except subprocess.TimeoutExpired:
-        return {"status": f"timed out after {timeout:.0f} s (counts as slower)", "time": None}
-
-
-def run_slicot_multi(segs_u: np.ndarray, segs_y: np.ndarray, tmp: Path, timeout: float) -> dict:
-    k, length = segs_u.shape[0], segs_u.shape[1]
-    data, out, script = tmp / "multi.bin", tmp / "multi_out.bin", tmp / "multi.m"
+def run_slicot(segs_u: np.ndarray, segs_y: np.ndarray, k: int, tmp: Path, timeout: float) -> dict:
+    """SLICOT n4sid on K segments (arrays (K, L, n_u) / (K, L, n_y)); warm-up + k timed calls in octave."""
+    kk, length = segs_u.shape[0], segs_u.shape[1]
+    data, out, script = tmp / "slicot.bin", tmp / "slicot_out.bin", tmp / "slicot.m"
     out.unlink(missing_ok=True)
     with open(data, "wb") as f:
-        np.array([k, length, N_U, N_Y], dtype=np.int64).tofile(f)
+        np.array([kk, length, N_U, N_Y], dtype=np.int64).tofile(f)
         np.ascontiguousarray(segs_u.reshape(-1, N_U), dtype=float).tofile(f)
         np.ascontiguousarray(segs_y.reshape(-1, N_Y), dtype=float).tofile(f)
-    script.write_text(_OCT_MULTI.format(data=data, n=N_STATES, rows=ROWS, out=out))
+    script.write_text(_OCT_LOAD.format(data=data, out=out, n=N_STATES, rows=ROWS, k=k))
     try:
         r = subprocess.run(["octave-cli", "--no-gui", "--norc", str(script)], capture_output=True, text=True,
                            timeout=timeout)
     except subprocess.TimeoutExpired:
-        return {"status": f"timed out after {timeout:.0f} s", "time": None}
+        return {"status": f"timed out after {timeout:.0f} s", "timed_out": True}
+    if not out.exists():
+        return {"status": f"failed: {(r.stderr.strip() or 'no output')[-200:]}"}
+    tf, ts, mats = _read_octave(out)
+    return {"status": "ok", "times": tf, "subspace_times": ts if kk == 1 else None, "mats": mats}
+
+
+def run_python_peer(py: Path, name: str, u: np.ndarray, y: np.ndarray, k: int, tmp: Path, timeout: float) -> dict:
+    data, out = tmp / "peer_data.npz", tmp / f"{name}_out.npz"
+    out.unlink(missing_ok=True)
+    np.savez(data, u=u, y=y)
+    try:
+        r = subprocess.run([str(py), __file__, "--peer", name, "--data", str(data), "--out", str(out),
+                            "--k", str(k)], capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"status": f"timed out after {timeout:.0f} s", "timed_out": True}
     if r.returncode != 0 or not out.exists():
-        return {"status": f"failed: {r.stderr.strip()[-300:]}", "time": None}
-    return {"status": "ok", "time": _read_octave(out)[0]}
+        last = (r.stderr.strip().splitlines() or ["no output"])[-1]
+        return {"status": f"failed: {last[-200:]}"}
+    res = np.load(out)
+    return {"status": "ok", "times": res["times"].tolist(), "mats": (res["a"], res["b"], res["c"], res["d"])}
+
+
+# ---------------------------------------------------------------------------------------------------- runs
+def single_segment(sys_, sizes: list[int], peers: dict[str, object], tmp: Path, timeout: float,
+                   rng: np.random.Generator) -> tuple[dict, dict]:
+    """Part (a); returns (table, per-peer lists of speed-ups / error ratios / subspace-only speed-ups)."""
+    from gt_ident.subspace import identify
+    table: dict[str, dict] = {}
+    agg: dict[str, dict[str, list]] = {p: {"speed": [], "err": [], "failures": []} for p in peers}
+    agg.setdefault("slicot", {"speed": [], "err": [], "failures": []})["subspace_speed"] = []
+    dead: dict[str, str] = {}
+    for n in sizes:
+        u, y = make_data(sys_, n, rng)
+        k = K_RUNS.get(n, 3)
+        times, res = time_ours(partial(identify, u, y, order=N_STATES, rows=ROWS), k)
+        t_ours = float(np.median(times))
+        e_ours = markov_error((res.sys.A, res.sys.B, res.sys.C, res.sys.D), sys_)
+        row = {"k": k, "ours_s": t_ours, "ours_times_s": times, "ours_markov_err": e_ours, "peers": {}}
+        log(f"N={n}: ours median {t_ours:.4f} s of {k} warm runs, Markov error {e_ours:.2e}")
+        for p, runner in peers.items():
+            if p in dead:
+                out = {"status": f"not run: {dead[p]} at a smaller N (counts as slower)", "timed_out": True}
+            elif p == "slicot":
+                out = run_slicot(u[None], y[None], k, tmp, timeout)
+            else:
+                out = run_python_peer(runner, p, u, y, k, tmp, timeout)  # type: ignore[arg-type]
+            ent = _peer_entry(p, out, t_ours, e_ours, sys_, timeout, agg[p], n)
+            if out.get("timed_out"):
+                dead.setdefault(p, "timed out")
+            row["peers"][p] = ent
+            log(f"   {p:12s} {ent['status'][:70]:<12s}" + (
+                f" {ent['time_s']:.4f} s  speed-up {ent['speedup']:.2f}  Markov error {ent['markov_err']:.2e} "
+                f"(ours/peer {ent['err_ratio']:.3f})" if ent["status"] == "ok" else ""))
+        table[str(n)] = row
+    return table, agg
+
+
+def _peer_entry(p: str, out: dict, t_ours: float, e_ours: float, sys_, timeout: float, agg: dict, n: int) -> dict:
+    ent: dict = {"status": out["status"]}
+    if out["status"] == "ok":
+        mats = out["mats"]
+        if not all(np.all(np.isfinite(np.asarray(m, float))) for m in mats):
+            out = {"status": "failed: non-finite model"}
+            ent["status"] = out["status"]
+    if out["status"] == "ok":
+        t = float(np.median(out["times"]))
+        e = markov_error(out["mats"], sys_)
+        ent.update(time_s=t, times_s=out["times"], speedup=t / t_ours, markov_err=e, err_ratio=e_ours / e)
+        agg["speed"].append(t / t_ours)
+        agg["err"].append(e_ours / e)
+        if out.get("subspace_times"):
+            ts = float(np.median(out["subspace_times"]))
+            ent.update(subspace_only_s=ts, subspace_only_speedup=ts / t_ours)
+            agg["subspace_speed"].append(ts / t_ours)
+    elif out.get("timed_out"):
+        ent["speedup_lower_bound"] = timeout / t_ours          # counts as slower, at least this much
+        agg["speed"].append(timeout / t_ours)
+        agg["failures"].append(f"N={n}: {out['status']}")
+    else:
+        ent["speedup"] = float("inf")                          # failed: counts as slower
+        agg["speed"].append(float("inf"))
+        agg["failures"].append(f"N={n}: {out['status'][:120]}")
+    return ent
+
+
+def separate_segments(sys_, counts: list[int], slicot: bool, tmp: Path, timeout: float) -> dict:
+    """Part (b): K truly separate segments (own random initial states); ours vs SLICOT multi-experiment."""
+    from gt_ident.subspace import identify_segments
+    rng = np.random.default_rng(5)
+    out: dict = {"times_s": {}, "peak_mib": {}, "markov_err": {}, "slicot": {}}
+    for kseg in counts:
+        su = rng.standard_normal((kseg, SEG_LEN, N_U))
+        sy = np.stack([make_data_segment(sys_, su[i], rng) for i in range(kseg)])
+        segs = [(su[i], sy[i]) for i in range(kseg)]
+        times, res = time_ours(partial(identify_segments, segs, order=N_STATES, rows=ROWS), K_SEG_RUNS)
+        tracemalloc.start()
+        identify_segments(segs, order=N_STATES, rows=ROWS)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        t = float(np.median(times))
+        e = markov_error((res.sys.A, res.sys.B, res.sys.C, res.sys.D), sys_)
+        out["times_s"][str(kseg)] = t
+        out["peak_mib"][str(kseg)] = peak / 2 ** 20
+        out["markov_err"][str(kseg)] = e
+        log(f"segments={kseg}: ours median {t:.3f} s of {K_SEG_RUNS}, peak {peak / 2 ** 20:.1f} MiB, "
+            f"Markov error {e:.2e}")
+        if slicot and kseg in (100, 1000):
+            r = run_slicot(su, sy, K_SEG_RUNS, tmp, timeout)
+            ent = {"status": r["status"]}
+            if r["status"] == "ok":
+                ts = float(np.median(r["times"]))
+                es = markov_error(r["mats"], sys_)
+                ent.update(time_s=ts, speedup=ts / t, markov_err=es, err_ratio=e / es)
+            out["slicot"][str(kseg)] = ent
+            log(f"   SLICOT multi-experiment n4sid: {ent}")
+        del segs, su, sy
+    return out
+
+
+def make_data_segment(sys_, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One separate experiment: its own initial state (5 x standard normal), 10 % output noise."""
+    return simulate_fast(sys_, u, 5.0 * rng.standard_normal(N_STATES)) + NOISE * rng.standard_normal((u.shape[0], N_Y))
 
 
 # ------------------------------------------------------------------------------------------------------ main
+def _slope(xs: list[int], ys: list[float]) -> float:
+    return float(np.polyfit(np.log(xs), np.log(ys), 1)[0]) if len(xs) > 1 else float("nan")
+
+
+def _min(v: list[float]) -> float | None:
+    return float(min(v)) if v else None
+
+
+def _max(v: list[float]) -> float | None:
+    return float(max(v)) if v else None
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--peer")
     ap.add_argument("--data")
     ap.add_argument("--out")
+    ap.add_argument("--k", type=int, default=3)
     ap.add_argument("--sizes", default="10000,100000,1000000")
     ap.add_argument("--segments", default="10,100,1000,10000")
-    ap.add_argument("--peer-timeout", type=float, default=90.0)
+    ap.add_argument("--peer-timeout", type=float, default=100.0)
+    ap.add_argument("--peer-venv", default=str(DEFAULT_VENV))
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--only", default="", help="comma-separated subset of peers (development)")
     args = ap.parse_args()
     if args.peer:
-        peer_child(args.peer, args.data, args.out)
+        peer_child(args.peer, args.data, args.out, args.k)
         return
-
-    from gt_ident.subspace.segments import identify_segments
+    if str(ROOT / "gt_ident") not in sys.path:
+        sys.path.insert(0, str(ROOT / "gt_ident"))
     sizes = [int(s) for s in args.sizes.split(",") if s]
-    seg_counts = [int(s) for s in args.segments.split(",") if s]
+    counts = [int(s) for s in args.segments.split(",") if s]
     versions: dict[str, str] = {}
-    peers: list[str] = []
+    peers: dict[str, object] = {}
     if not args.no_peers:
-        versions.update(ensure_python_peers())
-        versions["slicot"] = ensure_octave()
-        if "unavailable" not in versions.get("sippy_unipi", "unavailable"):
-            peers += ["sippy_n4sid", "sippy_moesp"]
-        if "unavailable" not in versions.get("nfoursid", "unavailable"):
-            peers.append("nfoursid")
-        if not versions["slicot"].startswith("unavailable"):
-            peers.append("slicot")
+        py, st = ensure_peer_venv(Path(args.peer_venv))
+        versions.update(st)
+        if py is not None:
+            peers.update({"sippy_n4sid": py, "sippy_moesp": py, "nfoursid": py})
+        versions["slicot"] = octave_status()
+        peers["slicot"] = None
+        if versions["slicot"].startswith("unavailable"):
+            log(f"SLICOT: {versions['slicot']} (counted as failed)")
     if args.only:
-        peers = [p for p in peers if p in args.only.split(",")]
+        peers = {p: v for p, v in peers.items() if p in args.only.split(",")}
     log(f"peers: {json.dumps(versions)}")
-    log(f"threads: OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; peer timeout "
-        f"{args.peer_timeout:.0f} s per run")
     sys_ = make_system(0)
-    rng = np.random.default_rng(1)
-    uv, yv, yv0 = make_data(sys_, 5000, rng, clean=True)
-    run_ours(uv, yv, 2)          # warm-up (lazy imports, first-call costs) before anything is timed
-    run_floor(uv, yv, 2)
-    table: dict[str, dict] = {}
-    speed: dict[str, list[float]] = {p: [] for p in peers}
-    errs: dict[str, list[float]] = {p: [] for p in peers}
-    model_errs: dict[str, list[float]] = {p: [] for p in peers}
-    err_best: list[float] = []
-    model_best: list[float] = []
-    floors: list[float] = []
-    dead: dict[str, str] = {}
+    slicot_ok = "slicot" in peers and not versions.get("slicot", "unavailable").startswith("unavailable")
+    run_peers = {p: v for p, v in peers.items() if p != "slicot" or slicot_ok}
     with tempfile.TemporaryDirectory(prefix="bench_ssi_") as td:
         tmp = Path(td)
-        for n in sizes:
-            u, y = make_data(sys_, n, rng)
-            reps = 10 if n <= 10_000 else (3 if n <= 100_000 else 1)
-            t_ours, mats = run_ours(u, y, reps)
-            e_ours = val_error(mats, uv, yv)
-            m_ours = val_error(mats, uv, yv0)          # model error: against the noise-free validation output
-            t_floor = run_floor(u, y, reps)
-            floors.append(t_ours / t_floor)
-            row = {"ours_s": t_ours, "ours_val_rms": e_ours, "ours_model_rms": m_ours, "floor_s": t_floor,
-                   "peers": {}}
-            log(f"N={n}: ours {t_ours:.4f} s (val RMS {e_ours:.4f}), floor {t_floor:.4f} s, "
-                f"ratio {t_ours / t_floor:.2f}")
-            peer_errs, peer_merrs = [], []
-            for p in peers:
-                if p in dead:
-                    res = {"status": f"not run: {dead[p]} at a smaller N (counts as slower)", "time": None}
-                else:
-                    res = run_peer(p, u, y, tmp, args.peer_timeout)
-                ent = {"status": res["status"], "time_s": res["time"]}
-                if res["status"] == "ok":
-                    e = val_error(res["mats"], uv, yv)
-                    me = val_error(res["mats"], uv, yv0)
-                    ent.update(val_rms=e, speedup=res["time"] / t_ours, err_ratio=e_ours / e,
-                               model_err_ratio=m_ours / me)
-                    model_errs[p].append(m_ours / me)
-                    peer_merrs.append(me)
-                    speed[p].append(res["time"] / t_ours)
-                    errs[p].append(e_ours / e)
-                    peer_errs.append(e)
-                else:
-                    if res["status"].startswith("timed out") or res["status"].startswith("not run"):
-                        speed[p].append(args.peer_timeout / t_ours)   # lower bound
-                        dead.setdefault(p, "timed out")
-                    ent["speedup_lower_bound"] = args.peer_timeout / t_ours if "timed" in res["status"] else None
-                row["peers"][p] = ent
-                log(f"   {p:12s} {res['status']:<10.60s} "
-                    + (f"{res['time']:.4f} s  speed-up {res['time'] / t_ours:6.1f}  err ratio {ent['err_ratio']:.4f}"
-                       + f"  model-err ratio {ent['model_err_ratio']:.3f}" if res["status"] == "ok" else ""))
-            if peer_errs:
-                err_best.append(e_ours / min(peer_errs))
-                model_best.append(m_ours / min(peer_merrs))
-            table[str(n)] = row
-            del u, y
-
-        # (b) many short segments
-        seg_times, seg_mem, seg_cpu = [], [], []
-        multi_ref = None
-        srng = np.random.default_rng(5)
-        for k in seg_counts:
-            su = srng.standard_normal((k, 200, N_U))
-            sy = np.empty((k, 200, N_Y))
-            big = simulate_fast(sys_, su.reshape(-1, N_U))            # inputs continue; states differ per seg
-            sy[:] = big.reshape(k, 200, N_Y) + NOISE * srng.standard_normal((k, 200, N_Y))
-            segs = [(su[i], sy[i]) for i in range(k)]
-            best, best_cpu = np.inf, np.inf
-            for _ in range(3):
-                t0, c0 = time.perf_counter(), time.process_time()
-                res = identify_segments(segs, order=N_STATES, rows=ROWS)
-                best = min(best, time.perf_counter() - t0)
-                best_cpu = min(best_cpu, time.process_time() - c0)
-            seg_cpu.append(best_cpu)
-            tracemalloc.start()
-            identify_segments(segs, order=N_STATES, rows=ROWS)
-            peak = tracemalloc.get_traced_memory()[1]
-            tracemalloc.stop()
-            seg_times.append(best)
-            seg_mem.append(peak)
-            log(f"segments={k}: {best:.3f} s (CPU {best_cpu:.3f} s), peak {peak / 2 ** 20:.1f} MiB, val RMS "
-                f"{val_error((res.sys.A, res.sys.B, res.sys.C, res.sys.D), uv, yv):.4f}")
-            if k == 1000 and "slicot" in peers:
-                multi_ref = run_slicot_multi(su, sy, tmp, args.peer_timeout)
-                log(f"   SLICOT multi-experiment n4sid, 1000 segments: {multi_ref}")
-            del segs, su, sy, big
-
-    def slope(xs: list[int], ys: list[float]) -> float:
-        return float(np.polyfit(np.log(xs), np.log(ys), 1)[0]) if len(xs) > 1 else float("nan")
-
-    def mn(v: list[float]) -> float | None:
-        return float(min(v)) if v else None
-
-    def mx(v: list[float]) -> float | None:
-        return float(max(v)) if v else None
-
-    sippy_speed = speed.get("sippy_n4sid", []) + speed.get("sippy_moesp", [])
+        table, agg = single_segment(sys_, sizes, run_peers, tmp, args.peer_timeout, np.random.default_rng(1))
+        multi = separate_segments(sys_, counts, slicot_ok, tmp, args.peer_timeout)
+    if "slicot" in peers and not slicot_ok:
+        agg["slicot"]["speed"].append(float("inf"))
+        agg["slicot"]["failures"].append(versions["slicot"])
+    sippy = agg.get("sippy_n4sid", {}).get("speed", []) + agg.get("sippy_moesp", {}).get("speed", [])
+    seg_times = [multi["times_s"][str(k)] for k in counts]
+    seg_mem = [multi["peak_mib"][str(k)] for k in counts]
     out = {
-        "speedup_vs_sippy_min": mn(sippy_speed),
-        "speedup_vs_sippy_n4sid_min": mn(speed.get("sippy_n4sid", [])),
-        "speedup_vs_sippy_moesp_min": mn(speed.get("sippy_moesp", [])),
-        "speedup_vs_nfoursid_min": mn(speed.get("nfoursid", [])),
-        "speedup_vs_slicot_min": mn(speed.get("slicot", [])),
-        "err_ratio_vs_slicot_max": mx(errs.get("slicot", [])),
-        "err_ratio_vs_sippy_max": mx(errs.get("sippy_n4sid", []) + errs.get("sippy_moesp", [])),
-        "err_ratio_vs_nfoursid_max": mx(errs.get("nfoursid", [])),
-        "err_ratio_vs_best_peer_max": mx(err_best),
-        "model_err_ratio_vs_slicot_max": mx(model_errs.get("slicot", [])),
-        "model_err_ratio_vs_sippy_max": mx(model_errs.get("sippy_n4sid", []) + model_errs.get("sippy_moesp", [])),
-        "model_err_ratio_vs_nfoursid_max": mx(model_errs.get("nfoursid", [])),
-        "model_err_ratio_vs_best_peer_max": mx(model_best),
-        "floor_ratio_max": mx(floors),
-        "floor_ratio_by_n": {str(n): f for n, f in zip(sizes, floors)},
-        "segments_10000_s": seg_times[seg_counts.index(10000)] if 10000 in seg_counts else None,
-        "segments_10000_cpu_s": seg_cpu[seg_counts.index(10000)] if 10000 in seg_counts else None,
-        "segments_times_s": dict(zip(map(str, seg_counts), seg_times)),
-        "segments_peak_mib": {str(k): m / 2 ** 20 for k, m in zip(seg_counts, seg_mem)},
-        "mem_growth_exponent": slope(seg_counts, seg_mem),
-        "time_growth_exponent": slope(seg_counts, seg_times),
-        "slicot_multi_1000_s": None if multi_ref is None else multi_ref["time"],
-        "ours_s": {k: v["ours_s"] for k, v in table.items()},
-        "peer_s": {k: {p: e["time_s"] for p, e in v["peers"].items()} for k, v in table.items()},
-        "peer_status": {k: {p: e["status"][:60] for p, e in v["peers"].items()} for k, v in table.items()},
+        "speedup_vs_slicot_min": _min(agg["slicot"]["speed"]),
+        "speedup_vs_slicot_subspace_only_min": _min(agg["slicot"].get("subspace_speed", [])),
+        "speedup_vs_sippy_min": _min(sippy),
+        "speedup_vs_sippy_n4sid_min": _min(agg.get("sippy_n4sid", {}).get("speed", [])),
+        "speedup_vs_sippy_moesp_min": _min(agg.get("sippy_moesp", {}).get("speed", [])),
+        "speedup_vs_nfoursid_min": _min(agg.get("nfoursid", {}).get("speed", [])),
+        "err_ratio_vs_slicot_max": _max(agg["slicot"]["err"]),
+        "err_ratio_vs_sippy_max": _max(agg.get("sippy_n4sid", {}).get("err", [])
+                                       + agg.get("sippy_moesp", {}).get("err", [])),
+        "err_ratio_vs_nfoursid_max": _max(agg.get("nfoursid", {}).get("err", [])),
+        "segments_10000_s": multi["times_s"].get("10000"),
+        "segments_times_s": multi["times_s"],
+        "segments_peak_mib": multi["peak_mib"],
+        "segments_markov_err": multi["markov_err"],
+        "segments_slicot": multi["slicot"],
+        "mem_growth_exponent": _slope(counts, seg_mem),
+        "time_growth_exponent": _slope(counts, seg_times),
+        "single": {n: {"k": r["k"], "ours_s": r["ours_s"], "ours_markov_err": r["ours_markov_err"],
+                       "peers": {p: {key: v for key, v in e.items() if key != "times_s"} for p, e in r["peers"].items()}}
+                   for n, r in table.items()},
+        "failures": {p: a["failures"] for p, a in agg.items() if a["failures"]},
+        "timing": (f"every method in its own warm process (imports, data loading and process start untimed), one "
+                   f"untimed warm-up call on the same data, then the median of k timed calls: k = "
+                   f"{', '.join(f'{K_RUNS.get(n, 3)} at N={n}' for n in sizes)}; k = {K_SEG_RUNS} for the segment "
+                   f"counts; perf_counter (Python) / tic-toc (octave) around the identification call; a failure "
+                   f"counts as slower (speed-up inf), a timeout ({args.peer_timeout:.0f} s per job) as the lower "
+                   f"bound timeout / ours; error = max |Markov error| / max |Markov| over {N_MARKOV} parameters "
+                   f"on data with {NOISE:g} output noise, ratio ours / peer"),
         "peer_versions": versions,
         "peer_timeout_s": args.peer_timeout,
+        "threads": os.environ.get("OPENBLAS_NUM_THREADS"),
         "load_average_1min_at_end": os.getloadavg()[0],
     }
-    print(json.dumps(out))
+    print(json.dumps(_finite(out)))
+
+
+def _finite(v: object) -> object:
+    """JSON-safe: a non-finite float (a failed peer's speed-up) becomes the string "inf" / "nan"."""
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        return float(v) if np.isfinite(v) else str(float(v))
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
 
 
 if __name__ == "__main__":
