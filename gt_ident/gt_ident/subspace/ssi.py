@@ -299,11 +299,11 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     st, ln = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
     n_cap = check_request(ln, n_u, n_y, rows, order, max_memory)
     zs, e_u, e_y = _pow2_scaled(z, n_u)
-    stats, used, a, c, sv, n = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
+    stats, used, a, c, sv, n, svs = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
     supported, notes = order_notes(sv, order, rows, n_y)
     try:
         _check_columns(ln, rows, n, n_u)
-        test = subspace_rank_test(stats, n, rtol)
+        test = subspace_rank_test(stats, n, rtol, svs)
         if not test.passes:
             raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
         basis = regression_basis(a, c)
@@ -366,8 +366,10 @@ def _unscaled_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, 
 
 def _subspace_step(z: np.ndarray, st: np.ndarray, ln: np.ndarray, rows: int, n_u: int, order: int | None,
                    method: str, rtol: float, factor: str, n_cap: int
-                   ) -> tuple[SubspaceStats, str, np.ndarray, np.ndarray, np.ndarray, int]:
-    """Statistics, (4.41) on the window, and (Â, Ĉ, σ, n); falls back to the exact QR factor when needed."""
+                   ) -> tuple[SubspaceStats, str, np.ndarray, np.ndarray, np.ndarray, int,
+                              tuple[np.ndarray, np.ndarray]]:
+    """Statistics, (4.41) on the window, and (Â, Ĉ, σ, n) plus the window's scaled singular values; falls
+    back to the exact QR factor when needed."""
     stats = subspace_stats(z, st, ln, rows, n_u, exact=(factor == "qr"))
     used = "qr" if factor == "qr" else "gram"
     svs = _scaled_svs(stats)
@@ -382,8 +384,9 @@ def _subspace_step(z: np.ndarray, st: np.ndarray, ln: np.ndarray, rows: int, n_u
                                        "factor='qr' or 'auto'") from None
         stats = subspace_stats(z, st, ln, rows, n_u, exact=True)
         used = "qr"
-        a, c, sv, n = system_from_stats(stats, order, method, None, n_cap)
-    return stats, used, a, c, sv, n
+        svs = _scaled_svs(stats)
+        a, c, sv, n = system_from_stats(stats, order, method, svs[1], n_cap)
+    return stats, used, a, c, sv, n, svs
 
 
 def _theorem1_tests(z: np.ndarray, st: np.ndarray, ln: np.ndarray, n_u: int, n: int, rows: int,
