@@ -13,10 +13,10 @@
    theta - gamma N^-1 F with N = I + gamma Psi^T Psi is the LM step (Psi^T Psi + lambda I)^-1 Psi^T E
    with lambda = 1/gamma; lambda is adapted (Marquardt-scaled diagonal, /10 on success, x10 on
    failure). The mu step is taken in the null space of rho(w_bar)^T so delta(w_bar) = 0 is kept.
-   An accepted eta step is extended (2x, ... while V^N falls, ``max_extend`` tries): a nearly
-   cancelling pole/zero pair otherwise drifts along a flat valley in many tiny damped steps (on
-   gt_sim's chapter-3 data the plain scheme needs ~19 iterations, with the extension 11-16, and
-   no more simulations).
+   An accepted step of either block is extended (2x, 4x, 8x while V^N falls): a nearly cancelling
+   pole/zero pair otherwise drifts along a flat valley in many tiny damped steps (on gt_sim's
+   chapter-3 data the plain scheme needs ~19 iterations, with the extension 11-16; extending only
+   the eta steps, or only once, leaves 2 % of healthy and 40 % of half-fouled records at the cap).
    Stop when ||theta_s - theta_{s-1}|| / ||theta_{s-1}|| < tol (3.37) after an accepted step
    ("converged"), when neither block lowers V^N ("stalled": theta unchanged is not convergence),
    or after max_iter ("max_iter").
@@ -74,7 +74,7 @@ class HammersteinConfig:
     tol: float = 1e-4  # (3.37)
     noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
     min_explained: float = 0.05  # fraction of var(y) the initial model must explain (else: no response)
-    max_extend: int = 1  # line extensions (2x, 4x, ...) tried after an accepted eta step
+    max_extend: int = 3  # line extensions (2x, 4x, 8x) tried after an accepted LM step
     lam0: float = 1e-3
     max_tries: int = 6
     excited_quantiles: tuple[float, float] = (0.01, 0.99)
@@ -287,8 +287,7 @@ def _lm_step(model, traj, V, lam, which, data, loop, cfg, timer, Z):
         tr = timer.sim(cand, loop, data, guess=(traj.v + Sv @ step, traj.y + S @ step), p=p_new)
         Vc = cost(data.y, tr.y) if tr.ok else float("inf")
         if Vc < V:
-            if which == "eta":  # the flat valley (pole/zero pair) lies in eta; extending mu steps costs more than it gains
-                cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer)
+            cand, tr, Vc = _extend(model, cand, tr, Vc, step, which, Z, p_now, S, Sv, traj, data, loop, cfg, timer)
             return cand, tr, Vc, max(lam / 10.0, 1e-12), True
         lam *= 10.0
     return model, traj, V, lam, False
