@@ -77,8 +77,8 @@ def test_window_without_r_e_gives_the_same_valve_model_as_with_it():
     w = Window(0, ("n_gp", "speed_ref", "fuel_demand", "u_e1"),
                np.column_stack([rec.n_gp, applied, rec.fuel_demand, rec.u_e1]))
     got, ref = window_data(w, 0.1), ClosedLoopData.from_record(rec)
-    np.testing.assert_allclose(got.r, rec.r_e - np.mean(rec.r_e), atol=1e-9)
-    np.testing.assert_allclose(got.y, ref.y - np.mean(rec.r_e), atol=1e-9)
+    np.testing.assert_allclose(got.r, rec.r_e - np.median(rec.r_e), atol=1e-9)
+    np.testing.assert_allclose(got.y, ref.y - np.median(rec.r_e), atol=1e-9)
     np.testing.assert_allclose(got.r - got.y, applied - rec.n_gp, atol=1e-9)
     loop = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
     cfg = HammersteinConfig(td=rec.input_delay_samples)

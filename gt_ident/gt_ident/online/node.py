@@ -44,6 +44,7 @@ from std_srvs.srv import Trigger
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 
+from gt_ident.online.outer import OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
 from gt_ident.live import refit_by_profile, resolve_profile
@@ -140,9 +141,7 @@ class IdentNode(Node):
         self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._cobra_ratio: RateRatio | None = None
-        self._outer: dict[int, float] = {}             # sample index -> outer-loop fuel command answering it
-        self._outer_held = 0.0
-        self._outer_missing = 0
+        self._outer = OuterJoin()                      # the outer-loop fuel applied at each sample
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
@@ -276,7 +275,7 @@ class IdentNode(Node):
         k = int(m.sample_index)
         self._windows(self._buf.add_primary(k, [r.read(m) for r in self._sig_readers]))
         if not self._exc_readers:     # nothing logged on /gt/excitation: the signals carry the whole row
-            self._windows(self._buf.add_secondary(k, (self._outer_fuel(k),)))
+            self._push_secondary(self._outer.sample(k, ()))
         if self._cobra_buf is not None:
             crow = [r.read(m) for r in self._cobra_readers[0]]
             self._cobra_windows(self._cobra_buf.add_primary(k, crow))
@@ -300,28 +299,19 @@ class IdentNode(Node):
                                f"{self._cobra_ratio.up})")
 
     def _on_outer(self, m: OuterLoopCommand) -> None:
-        """The command answering sample k is the one applied at sample k + 1 (lockstep handshake)."""
+        """The command answering sample k is the one applied at sample k + 1 (`online.outer`)."""
         fuel = float(m.fuel_pct)
         if math.isfinite(fuel):
-            self._outer[int(m.sample_index) + 1] = fuel
-            while len(self._outer) > 2000:
-                self._outer.pop(next(iter(self._outer)))
+            self._push_secondary(self._outer.command(int(m.sample_index), fuel))
 
-    def _outer_fuel(self, k: int) -> float:
-        """Outer-loop fuel applied at sample k; a command not (yet) seen holds the previous one."""
-        fuel = self._outer.pop(k, None)
-        if fuel is None:
-            if self._outer:
-                self._outer_missing += 1
-            return self._outer_held
-        self._outer_held = fuel
-        return fuel
+    def _push_secondary(self, rows: list) -> None:
+        for k, row, fuel in rows:
+            self._windows(self._buf.add_secondary(k, [*row, fuel]))
 
     def _on_excitation(self, m: Excitation) -> None:
         k = int(m.sample_index)
         if self._exc_readers:
-            row = [r.read(m) for _, r in self._exc_readers] + [self._outer_fuel(k)]
-            self._windows(self._buf.add_secondary(k, row))
+            self._push_secondary(self._outer.sample(k, [r.read(m) for _, r in self._exc_readers]))
         if self._cobra_buf is not None:
             erow = [r.read(m) for r in self._cobra_readers[1]]
             active = erow[3] > 0.5
@@ -531,7 +521,7 @@ class IdentNode(Node):
             "max_abs_delta_psi": "" if r is None or r.health is None else f"{r.health.max_abs:.4f}",
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
-            "outer_loop_commands_missing": self._outer_missing, "unit": self.profile.unit,
+            "outer_loop_commands_missing": self._outer.missing, "unit": self.profile.unit,
             "chapter3": self._chapter3_off or f"on at {self.profile.sample_period_s:g} s",
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]

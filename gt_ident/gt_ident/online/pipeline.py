@@ -52,12 +52,13 @@ def window_data(window: Window, dt: float) -> ClosedLoopData:
 
     ``speed_ref`` is the reference C11 sees *including* r_e (TurbineSignals.speed_ref_pct), so with an
     ``r_e`` column the set point is speed_ref - r_e. Without one (a unit that logs only the applied
-    reference) the set point is taken constant, the window mean of speed_ref, and r = speed_ref - mean:
+    reference) the set point is taken constant, the window median of speed_ref (as offline,
+    `gt_ident.data.chapter3_columns`), and r = speed_ref - median:
     r - y = speed_ref - N_GP, the controller's error, either way. Columns ``u_e1`` / ``outer_fuel`` are
     optional (absent = 0)."""
     ref = window["speed_ref"]
     cols = window.columns
-    r = window["r_e"] if "r_e" in cols else ref - float(np.mean(ref))
+    r = window["r_e"] if "r_e" in cols else ref - float(np.median(ref))
     y = window["n_gp"] - (ref - r)
     u_add = np.zeros(ref.size)
     for name in ("u_e1", "outer_fuel"):
