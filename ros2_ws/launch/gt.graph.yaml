@@ -1,5 +1,7 @@
 # The gt graph: simulator, online identification, outer-loop controller.
 # Run: python ros2_ws/tools/launcher.py ros2_ws/launch/gt.graph.yaml   (or: ros2 launch gt_sim gt.launch.py)
+# One unit, one 10 Hz stream: ident and control read the unit profile set in ident.yaml / control.yaml
+# (unit_profile: gt_sim; another unit: --set ident.unit_profile:=PATH --set control.unit_profile:=PATH).
 namespace: /gt
 use_sim_time: true
 nodes:

@@ -1,12 +1,14 @@
 #!/usr/bin/env python3
 """`make demo`: the whole gt loop, headless, lockstep, accelerated, with a report folder.
 
-Stages (each a real graph of separate processes over DDS, started by the project launcher, every
-topic recorded to a rosbag2 MCAP bag by the recorder node):
+Stages 1-4 run on ONE live graph of separate processes over DDS with ONE 10 Hz stream, the nodes
+configured by gt_sim's unit profile (started by the project launcher, every topic recorded to a rosbag2
+MCAP bag by the recorder node); COBRA and the outer loop run at 0.2 s on it (anti-aliased decimation in
+gt_ident, controller stepped every 2nd sample and held in gt_control), chapter 3 at the 10 Hz rate:
   1. identification experiments (5.4) at Omega-bar = 0.9 ... 0.4 -> COBRA plant family (gt_ident online)
-  2. chapter-3 experiment at 70 % load -> healthy Hammerstein baseline
-  3. sulphur contamination (3.38) switched on -> valve fault flagged, detection delay in windows
-  4. gt_control on the identified family -> 5 % load steps with and without the outer loop
+  2. gt_control on that family -> 5 % load steps without and with the outer loop (peaks)
+  3. with the outer loop ACTIVE: chapter-3 experiment at 70 % load -> healthy Hammerstein baseline
+  4. still ACTIVE: sulphur contamination (3.38) switched on -> valve fault flagged, detection delay
   5. the recorded bags read back (messages per topic, losses)
   6. gt-ssi on archival bags of three units (chapter 4)
   7. report: Markdown + PNG (figures of chapters 3-5) and a table of the measured numbers
@@ -91,73 +93,139 @@ class Stage:
 
 
 # ---------------------------------------------------------------------------------------------
-def stage_family(run: Path, res: Results) -> Path:
-    say("stage 1: identification experiments (5.4) at loads 0.9 ... 0.4 -> COBRA family")
+RATE_HZ = 10.0
+STEP_SAMPLES = 600          # 60 s after a load step at 10 Hz
+
+
+def stage_one_stream(run: Path, res: Results) -> None:
+    """Stages 1-4 on one 10 Hz graph: family, load steps off/on, valve monitoring with the loop ACTIVE."""
+    say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA and outer loop at 0.2 s, chapter 3 at 0.1 s)")
+    ident = {"cobra_window": 3000, "window_length": 8192, "window_hop": 4096,
+             "baseline_file": str(run / "valve_baseline.json")}
+    sim = {"rate_hz": RATE_HZ, "load_fraction": LOADS[0], "seed": 1}
+    with Stage(run, "1_one_stream", sim, ident=ident) as c:
+        sig = _deep_signals(c)
+        stage_family(c, run, res)
+        stage_control(c, res, sig)
+        stage_valve(c, run, res)
+
+
+def _deep_signals(c: GraphClient) -> dict:
+    """/gt/signals into a deep reader queue: the shared client may drop samples of an accelerated 10 Hz
+    graph on a loaded machine; the step responses must be complete."""
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from gt_interfaces.msg import TurbineSignals
+
+    sig: dict = {}
+
+    def on_sig(m) -> None:
+        with c.lock:
+            sig[m.sample_index] = (m.load_fraction, m.speed_ref_pct - m.n_gp_pct, m.t5_ref_k - m.t5_k)
+
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE)
+    c.node.create_subscription(TurbineSignals, "/gt/signals", on_sig, qos)
+    return sig
+
+
+def _step_peaks(c: GraphClient, sig: dict, target: float, step: float) -> tuple[float, float]:
+    """Peaks of |z1| (speed error, %) and |z2| (T5 error, K) in the STEP_SAMPLES after a load step."""
+    k0 = c.sample_index() + 1
+    base = c.last_signal.load_fraction
+    assert c.set_load(target).success
+    found: list[int] = []
+
+    def stepped() -> bool:
+        ks = [k for k, v in list(sig.items()) if k >= k0 and abs(v[0] - base) > abs(step) / 2]
+        found[:] = [min(ks)] if ks else []
+        return bool(ks)
+
+    c.wait(stepped, 120, "the load step in the measurements")
+    ks = range(found[0] - 4, found[0] + STEP_SAMPLES)
+    c.wait(lambda: all(k in sig for k in ks), 120, "the whole step response")
+    with c.lock:
+        for k in [k for k in sig if k < found[0] - 10]:
+            del sig[k]
+        return max(abs(sig[k][1]) for k in ks), max(abs(sig[k][2]) for k in ks)
+
+
+def stage_family(c: GraphClient, run: Path, res: Results) -> Path:
+    say("stage 1: identification experiments (5.4) at loads 0.9 ... 0.4 -> COBRA family at 0.2 s")
     from gt_control.plant_io import PlantRecord, save_family
 
     plants = {}
-    with Stage(run, "1_family", {"rate_hz": 4.0, "load_fraction": 0.9, "seed": 1}, ident={"cobra_window": 3000}) as c:
-        for load in LOADS:
-            assert c.set_load(load).success
-            c.wait_samples(240, 120)
-            assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
-            c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 180,
-                   f"the plant at load {load}")
-            assert c.set_excitation(False).success
-            p = [p for p in c.rx.plants if abs(p.load_fraction - load) < 0.03][-1]
-            plants[load] = p
-            say(f"  G at {p.load_fraction:.3f}: n = {p.n_x}, stable {p.stable}, max|eig| {p.max_abs_eig:.3f}, "
-                f"fit z = {p.fit_pct[0]:.1f} / {p.fit_pct[1]:.1f} %")
+    for load in LOADS:
+        assert c.set_load(load).success
+        c.wait_samples(600, 120)
+        assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
+        c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 300,
+               f"the plant at load {load}")
+        assert c.set_excitation(False).success
+        p = [p for p in c.rx.plants if abs(p.load_fraction - load) < 0.03][-1]
+        plants[load] = p
+        say(f"  G at {p.load_fraction:.3f}: n = {p.n_x}, dt {p.dt:g} s, stable {p.stable}, max|eig| "
+            f"{p.max_abs_eig:.3f}, fit z = {p.fit_pct[0]:.1f} / {p.fit_pct[1]:.1f} %")
     recs = [PlantRecord(**{k: getattr(p, k) for k in PlantRecord.__dataclass_fields__}) for p in plants.values()]
     path = run / "plants.json"
     save_family(path, recs)
     res.tables["family"] = [(p.load_fraction, p.n_x, p.stable, p.max_abs_eig, p.fit_pct[0], p.fit_pct[1])
                             for p in plants.values()]
+    res.figures["one_stream_rate_hz"] = RATE_HZ
+    res.figures["cobra_model_dt_s"] = sorted({round(p.dt, 6) for p in plants.values()})
     return path
 
 
-def stage_valve(run: Path, res: Results) -> None:
-    say("stage 2-3: chapter-3 experiment at 70 % -> healthy baseline, then contamination onset")
-    ident = {"window_length": 8192, "window_hop": 4096, "baseline_file": str(run / "valve_baseline.json"),
-             "cobra_enabled": False}
-    sim = {"rate_hz": 10.0, "load_fraction": 0.7, "excitation_r_e_amp_pct": 4.0, "seed": 3}
-    with Stage(run, "2_valve", sim, ident=ident) as c:
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in c.rx.health), 240,
-               "the first valid Hammerstein model")
-        r = c.set_baseline()
-        say(f"  baseline: {r.message}")
-        n0 = len(c.rx.health)
-        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health[n0:]) >= 2, 240,
-               "two healthy windows")
-        onset = c.sample_index() + 1
-        assert c.set_fault(True, 1.0).success
-        say(f"  contamination on at sample {onset}")
-        after = lambda: [h for h in c.rx.health if h.window_end >= onset]  # noqa: E731
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 300, "the fault verdict")
-        hs = after()
-        i = next(i for i, h in enumerate(hs) if h.verdict == ValveHealth.VERDICT_FAULT)
-        whole = [h for h in hs if h.window_start >= onset]
-        j = next((i for i, h in enumerate(whole) if h.verdict == ValveHealth.VERDICT_FAULT), None)
-        flagged = hs[i]
-        healthy = [h for h in c.rx.health if h.verdict == ValveHealth.VERDICT_HEALTHY]
-        c.wait(lambda: (d := c.diagnostic("valve health")) is not None and d.level == DiagnosticStatus.ERROR, 20,
-               "ERROR diagnostic")
-        diag = c.diagnostic("valve health")
-        models = list(c.rx.models)
+def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
+    say("stage 3-4: outer loop ACTIVE; chapter-3 experiment at 70 % -> baseline, then contamination onset")
+    assert c.set_load(0.7).success
+    c.wait_samples(600, 120)
+    assert c.enable_control(True).success
+    c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60, "ACTIVE at 0.7")
+    n_status = len(c.rx.status)
+    assert c.set_excitation(True, r_e=4.0).success
+    k_on = c.sample_index() + 1
+    win = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
+    c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in win()), 300,
+           "the first valid Hammerstein model with the outer loop ACTIVE")
+    r = c.set_baseline()
+    say(f"  baseline: {r.message}")
+    n0 = len(win())
+    c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in win()[n0:]) >= 2, 300,
+           "two healthy windows")
+    onset = c.sample_index() + 1
+    assert c.set_fault(True, 1.0).success
+    say(f"  contamination on at sample {onset}")
+    after = lambda: [h for h in c.rx.health if h.window_end >= onset]  # noqa: E731
+    c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 300, "the fault verdict")
+    hs = after()
+    i = next(i for i, h in enumerate(hs) if h.verdict == ValveHealth.VERDICT_FAULT)
+    whole = [h for h in hs if h.window_start >= onset]
+    j = next((i for i, h in enumerate(whole) if h.verdict == ValveHealth.VERDICT_FAULT), None)
+    flagged = hs[i]
+    healthy = [h for h in win() if h.verdict == ValveHealth.VERDICT_HEALTHY and h.window_end < onset]
+    c.wait(lambda: (d := c.diagnostic("valve health")) is not None and d.level == DiagnosticStatus.ERROR, 20,
+           "ERROR diagnostic")
+    diag = c.diagnostic("valve health")
+    models = list(c.rx.models)
+    st = c.rx.status[n_status:]
+    assert c.set_excitation(False).success and c.set_fault(False).success and c.enable_control(False).success
     res.figures.update({
-        "valve_healthy_windows_false_alarms": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in c.rx.health
+        "valve_outer_loop_active_share": round(sum(s.mode == ControllerStatus.MODE_ACTIVE for s in st)
+                                               / max(len(st), 1), 3),
+        "valve_healthy_windows_false_alarms": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in win()
                                                   if h.window_end < onset),
         "valve_healthy_max_abs_dpsi": max((h.max_abs_delta_psi for h in healthy), default=float("nan")),
         "valve_fault_max_abs_dpsi": flagged.max_abs_delta_psi,
         "valve_detection_delay_windows_since_onset": i + 1,
         "valve_detection_delay_windows_entirely_after_onset": None if j is None else j + 1,
-        "valve_detection_delay_s": round((flagged.window_end - onset + 1) * 0.1, 1),
+        "valve_detection_delay_s": round((flagged.window_end - onset + 1) / RATE_HZ, 1),
         "valve_diagnostic_level": {b"\x00": "OK", b"\x01": "WARN", b"\x02": "ERROR"}.get(bytes(diag.level), "?"),
         "hammerstein_fit_pct_last": round(models[-1].fit_pct, 2) if models else None,
         "hammerstein_iterations_last": int(models[-1].iterations) if models else None,
     })
     say(f"  FAULT flagged in window {flagged.window_start}..{flagged.window_end} "
-        f"(max |dPsi| {flagged.max_abs_delta_psi:.4f} >= {flagged.tau}), {i + 1} window(s) after the onset")
+        f"(max |dPsi| {flagged.max_abs_delta_psi:.4f} >= {flagged.tau}), {i + 1} window(s) after the onset; "
+        f"outer loop ACTIVE in {res.figures['valve_outer_loop_active_share']:.0%} of the status messages")
     _plot_dpsi(run, healthy[-1] if healthy else None, flagged, res)
 
 
@@ -181,36 +249,31 @@ def _plot_dpsi(run: Path, healthy, fault, res: Results) -> None:
     res.pngs.append(out)
 
 
-def stage_control(run: Path, res: Results, family: Path) -> None:
-    say("stage 4: gt_control on the identified family: 5 % load steps without / with the outer loop")
+def stage_control(c: GraphClient, res: Results, sig: dict) -> None:
+    say("stage 2: gt_control on the live family (0.2 s, held on the 10 Hz stream): 5 % load steps off / on")
     rows = []
-    sim = {"rate_hz": 4.0, "load_fraction": 0.4, "seed": 4}
-    with Stage(run, "4_control", sim, control={"model_file": str(family)}) as c:
-        for load in sorted(LOADS):
-            step = 0.05 if load <= 0.85 else -0.05
-            peaks = []
-            for enabled in (False, True):
-                assert c.set_load(load).success
-                c.wait_samples(480, 120)
-                if enabled:
-                    assert c.enable_control(True).success
-                    c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60,
-                           f"ACTIVE at {load}")
-                    c.wait_samples(20, 30)
-                k0 = c.sample_index() + 1
-                base = c.last_signal.load_fraction
-                assert c.set_load(load + step).success
-                sig = c.step_response(k0, base, step, 240)   # 60 s after the step, at 4 Hz
-                peaks.append((max(abs(x.speed_ref_pct - x.n_gp_pct) for x in sig),
-                              max(abs(x.t5_ref_k - x.t5_k) for x in sig) if load + step > 0.5 else float("nan")))
-                mode = c.rx.status[-1].mode if c.rx.status else None
-                if enabled:
-                    assert c.enable_control(False).success
-                with c.lock:
-                    c.rx.signals.clear()
-            rows.append((load, step, *peaks[0], *peaks[1], mode == ControllerStatus.MODE_ACTIVE))
-            say(f"  load {load:.1f}: |z1| {peaks[0][0]:.3f} -> {peaks[1][0]:.3f} %, "
-                f"|z2| {peaks[0][1]:.2f} -> {peaks[1][1]:.2f} K")
+    for load in sorted(LOADS):
+        step = 0.05 if load <= 0.85 else -0.05
+        peaks = []
+        mode = None
+        for enabled in (False, True):
+            assert c.set_load(load).success
+            c.wait_samples(1200, 120)
+            if enabled:
+                assert c.enable_control(True).success
+                c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60,
+                       f"ACTIVE at {load}")
+                c.wait_samples(50, 30)
+            z1, z2 = _step_peaks(c, sig, load + step, step)
+            peaks.append((z1, z2 if load + step > 0.5 else float("nan")))
+            mode = c.rx.status[-1].mode if c.rx.status else None
+            if enabled:
+                assert c.enable_control(False).success
+            with c.lock:
+                c.rx.signals.clear()
+        rows.append((load, step, *peaks[0], *peaks[1], mode == ControllerStatus.MODE_ACTIVE))
+        say(f"  load {load:.1f}: |z1| {peaks[0][0]:.3f} -> {peaks[1][0]:.3f} %, "
+            f"|z2| {peaks[0][1]:.2f} -> {peaks[1][1]:.2f} K")
     res.tables["control_live"] = rows
     red1 = [1 - r[4] / r[2] for r in rows]
     red2 = [1 - r[5] / r[3] for r in rows if np.isfinite(r[3]) and r[3] > 0]
@@ -316,7 +379,7 @@ def write_markdown(run: Path, res: Results, wall: float) -> Path:
                "| Ω̄ | n | stable | max abs eig | fit z1 % | fit z2 % |", "|---|---|---|---|---|---|"]
         md += [f"| {a:.3f} | {n} | {s} | {e:.3f} | {f1:.1f} | {f2:.1f} |" for a, n, s, e, f1, f2 in res.tables["family"]]
     if "control_live" in res.tables:
-        md += ["", "## Load steps on the live graph (stage 4): peaks without / with the outer loop", "",
+        md += ["", "## Load steps on the one 10 Hz live graph (stage 2): peaks without / with the outer loop", "",
                "| Ω̄ | step | peak z1 off % | peak z2 off K | peak z1 on % | peak z2 on K | ACTIVE |",
                "|---|---|---|---|---|---|---|"]
         md += [f"| {r[0]:.1f} | {r[1]:+.2f} | {r[2]:.3f} | {r[3]:.2f} | {r[4]:.3f} | {r[5]:.2f} | {r[6]} |"
@@ -338,24 +401,16 @@ def write_markdown(run: Path, res: Results, wall: float) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(ROOT / "runs"), help="parent folder of the run folder")
-    ap.add_argument("--stages", default="1234567", help="which stages to run (digits)")
-    ap.add_argument("--family", default="", help="plant family JSON for stage 4 when stage 1 is skipped")
+    ap.add_argument("--stages", default="1567", help="which stages to run (digits; 1 = stages 1-4 on one stream)")
     a = ap.parse_args(argv)
     run = Path(a.out) / time.strftime("demo_%Y%m%d_%H%M%S")
     for sub in ("report", "logs", "bags"):
         (run / sub).mkdir(parents=True, exist_ok=True)
     say(f"run folder {run}")
     res = Results()
-    family = Path(a.family) if a.family else None
     try:
-        if "1" in a.stages:
-            family = stage_family(run, res)
-        if "2" in a.stages or "3" in a.stages:
-            stage_valve(run, res)
-        if "4" in a.stages:
-            if family is None:
-                raise SystemExit("stage 4 needs stage 1 or --family PATH")
-            stage_control(run, res, family)
+        if any(d in a.stages for d in "1234"):
+            stage_one_stream(run, res)
         if "5" in a.stages:
             stage_bags(run, res)
         if "6" in a.stages:
