@@ -59,6 +59,7 @@ from std_srvs.srv import Trigger
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 
+from gt_ident.online.outer import OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
 from gt_ident.live import refit_by_profile, resolve_profile
@@ -175,7 +176,7 @@ class IdentNode(Node):
         self._cfg = replace(cfg0, n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
                             M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
                             max_iter=int(gp("max_iter").value))
-        prof.known_loop()   # (the fit worker builds its own from the profile file: closures do not pickle)
+        self._loop = prof.known_loop()   # (the fit worker reads its own from the profile file)
         self._setup_readers(prof)
         self._buf = WindowBuffer(SIGNAL_COLUMNS, self._exc_columns, int(gp("window_length").value),
                                  int(gp("window_hop").value), max_pending=20000)
@@ -183,9 +184,7 @@ class IdentNode(Node):
         self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._cobra_ratio: RateRatio | None = None
-        self._outer: dict[int, float] = {}             # sample index -> outer-loop fuel command answering it
-        self._outer_held = 0.0
-        self._outer_missing = 0
+        self._outer = OuterJoin()                      # the outer-loop fuel applied at each sample
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
@@ -194,7 +193,7 @@ class IdentNode(Node):
         self._exp_active = False
         self._dt: float | None = None
         self._last_window: Window | None = None
-        self._last_loop = None
+        self._last_loop = self._loop   # its f0 gives baselines their valve-position axis
         self._health_history: collections.deque = collections.deque(maxlen=20)  # for the ΔΨ trend (3.6.4)
         self._last_result: WindowVerdict | None = None
         self._last_valid: WindowVerdict | None = None
@@ -333,7 +332,7 @@ class IdentNode(Node):
         k = int(m.sample_index)
         self._windows(self._buf.add_primary(k, [r.read(m) for r in self._sig_readers]))
         if not self._exc_readers:     # nothing logged on /gt/excitation: the signals carry the whole row
-            self._windows(self._buf.add_secondary(k, (self._outer_fuel(k),)))
+            self._push_secondary(self._outer.sample(k, ()))
         if self._cobra_buf is not None:
             crow = [r.read(m) for r in self._cobra_readers[0]]
             self._cobra_windows(self._cobra_buf.add_primary(k, crow))
@@ -357,28 +356,19 @@ class IdentNode(Node):
                                f"{self._cobra_ratio.up})")
 
     def _on_outer(self, m: OuterLoopCommand) -> None:
-        """The command answering sample k is the one applied at sample k + 1 (lockstep handshake)."""
+        """The command answering sample k is the one applied at sample k + 1 (`online.outer`)."""
         fuel = float(m.fuel_pct)
         if math.isfinite(fuel):
-            self._outer[int(m.sample_index) + 1] = fuel
-            while len(self._outer) > 2000:
-                self._outer.pop(next(iter(self._outer)))
+            self._push_secondary(self._outer.command(int(m.sample_index), fuel))
 
-    def _outer_fuel(self, k: int) -> float:
-        """Outer-loop fuel applied at sample k; a command not (yet) seen holds the previous one."""
-        fuel = self._outer.pop(k, None)
-        if fuel is None:
-            if self._outer:
-                self._outer_missing += 1
-            return self._outer_held
-        self._outer_held = fuel
-        return fuel
+    def _push_secondary(self, rows: list) -> None:
+        for k, row, fuel in rows:
+            self._windows(self._buf.add_secondary(k, [*row, fuel]))
 
     def _on_excitation(self, m: Excitation) -> None:
         k = int(m.sample_index)
         if self._exc_readers:
-            row = [r.read(m) for _, r in self._exc_readers] + [self._outer_fuel(k)]
-            self._windows(self._buf.add_secondary(k, row))
+            self._push_secondary(self._outer.sample(k, [r.read(m) for _, r in self._exc_readers]))
         if self._cobra_buf is not None:
             erow = [r.read(m) for r in self._cobra_readers[1]]
             active = erow[3] > 0.5
@@ -450,8 +440,6 @@ class IdentNode(Node):
                 if abs(dt - prof_dt) > 1e-6 * prof_dt:
                     raise IdentificationError(f"stream sample period {dt:g} s differs from the profile's "
                                               f"sample_period_s {prof_dt:g} s (K(q) is given at it)")
-                if self._last_loop is None:       # its f0 gives baselines their valve-position axis
-                    self._last_loop = self.profile.known_loop()
                 with self._lock:
                     base = self._baseline
                 result = self._pool.call(refit_by_profile, w, dt, self.profile.source, self._cfg, base,
@@ -613,7 +601,7 @@ class IdentNode(Node):
             **self._health_values(r),
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
-            "outer_loop_commands_missing": self._outer_missing, "unit": self.profile.unit,
+            "outer_loop_commands_missing": self._outer.missing, "unit": self.profile.unit,
             "chapter3": self._chapter3_off or f"on at {self.profile.sample_period_s:g} s",
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
