@@ -3,6 +3,7 @@ SHELL := /bin/bash
 ENV := source ros2_ws/env.sh
 NAME ?=
 PYTEST_ARGS ?=
+DEMO_ARGS ?=
 
 .PHONY: bootstrap demo test bench lint clean
 
@@ -10,7 +11,7 @@ bootstrap:
 	@bash ros2_ws/bootstrap.sh
 
 demo: bootstrap
-	@$(ENV) && python ros2_ws/tools/demo.py
+	@$(ENV) && python ros2_ws/tools/demo.py $(DEMO_ARGS)
 
 test: bootstrap
 	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)

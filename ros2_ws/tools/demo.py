@@ -61,7 +61,7 @@ class Stage:
     """A graph run: sim + ident + control + recorder, with a client; stopped by pid on exit."""
 
     def __init__(self, run_dir: Path, name: str, sim: dict, ident: dict | None = None,
-                 control: dict | None = None):
+                 control: dict | None = None, dashboard_port: int | None = None):
         self.bag = run_dir / "bags" / name
         self.log = (run_dir / "logs" / f"{name}.log").open("w")
         nodes = [NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(self.bag)),))]
@@ -74,6 +74,9 @@ class Stage:
         sim = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": subs + 1,
                "min_excitation_subscribers": 2 if ident is not None else 1, "min_truth_subscribers": 1, **sim}
         nodes.insert(0, NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items())))
+        if dashboard_port is not None:      # the operator's page on the same graph (issue 18)
+            nodes.append(NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",),
+                                  (("port", dashboard_port),)))
         self.launcher = Launcher(Graph("/gt", True, tuple(nodes)), out=self.log)
         self.client: GraphClient | None = None
 
@@ -97,17 +100,63 @@ RATE_HZ = 10.0
 STEP_SAMPLES = 600          # 60 s after a load step at 10 Hz
 
 
-def stage_one_stream(run: Path, res: Results) -> None:
-    """Stages 1-4 on one 10 Hz graph: family, load steps off/on, valve monitoring with the loop ACTIVE."""
+def stage_one_stream(run: Path, res: Results, dashboard_port: int) -> None:
+    """Stages 1-4 on one 10 Hz graph: family, load steps off/on, valve monitoring with the loop ACTIVE.
+    The dashboard node serves the live page meanwhile; its screenshot goes into the report."""
     say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA and outer loop at 0.2 s, chapter 3 at 0.1 s)")
     ident = {"cobra_window": 3000, "window_length": 8192, "window_hop": 4096,
              "baseline_file": str(run / "valve_baseline.json")}
     sim = {"rate_hz": RATE_HZ, "load_fraction": LOADS[0], "seed": 1}
-    with Stage(run, "1_one_stream", sim, ident=ident) as c:
+    with Stage(run, "1_one_stream", sim, ident=ident, dashboard_port=dashboard_port) as c:
+        say(f"live dashboard: http://127.0.0.1:{dashboard_port}/")
         sig = _deep_signals(c)
         stage_family(c, run, res)
         stage_control(c, res, sig)
         stage_valve(c, run, res)
+        _dashboard_shot(f"http://127.0.0.1:{dashboard_port}/", run / "report" / "dashboard.png", res)
+
+
+def _dashboard_shot(url: str, path: Path, res: Results) -> None:
+    """A screenshot of the live page in headless Chromium (skipped with a note where there is none)."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    try:
+        from browser import browser_page, chromium_path, wait_page_ready
+    except ImportError as exc:
+        res.figures["dashboard_screenshot"] = f"skipped ({exc})"
+        return
+    chromium = chromium_path()
+    if chromium is None:
+        res.figures["dashboard_screenshot"] = "skipped (no chromium on this machine)"
+        return
+    try:
+        with browser_page(chromium, height=1700) as page:
+            page.goto(url, timeout=60000)
+            wait_page_ready(page, 90000)
+            time.sleep(2.0)
+            page.screenshot(path=str(path), animations="disabled", timeout=120000)
+        res.pngs.append(path)
+        res.figures["dashboard_screenshot"] = str(path.name)
+    except Exception as exc:  # noqa: BLE001 - a screenshot never fails the demo
+        res.figures["dashboard_screenshot"] = f"failed ({exc.__class__.__name__}: {str(exc)[:120]})"
+
+
+def serve_dashboard(bag: Path, port: int) -> None:
+    """Leave the page up on the recorded bag of stages 1-4 until Ctrl-C (``--dashboard``)."""
+    from gt_ident.dashboard.offline import load_bag
+    from gt_ident.dashboard.server import serve
+    from gt_ident.dashboard.state import DashboardState
+
+    state = DashboardState(max_samples=20000, max_events=20000)
+    load_bag(bag, state)
+    server = serve(state, port=port, source=f"bag {bag}", window_s=1e9, max_rows=20000)
+    say(f"dashboard (recorded run): {server.url}  - Ctrl-C to stop")
+    try:
+        while True:
+            time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
 
 
 def _deep_signals(c: GraphClient) -> dict:
@@ -402,6 +451,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(ROOT / "runs"), help="parent folder of the run folder")
     ap.add_argument("--stages", default="1567", help="which stages to run (digits; 1 = stages 1-4 on one stream)")
+    ap.add_argument("--dashboard", action="store_true",
+                    help="leave the dashboard page up at the end (on the recorded run) and print its URL")
+    ap.add_argument("--dashboard-port", type=int, default=5006, help="port of the dashboard page (default 5006)")
     a = ap.parse_args(argv)
     run = Path(a.out) / time.strftime("demo_%Y%m%d_%H%M%S")
     for sub in ("report", "logs", "bags"):
@@ -410,7 +462,7 @@ def main(argv: list[str] | None = None) -> int:
     res = Results()
     try:
         if any(d in a.stages for d in "1234"):
-            stage_one_stream(run, res)
+            stage_one_stream(run, res, a.dashboard_port)
         if "5" in a.stages:
             stage_bags(run, res)
         if "6" in a.stages:
@@ -421,6 +473,9 @@ def main(argv: list[str] | None = None) -> int:
         out = write_markdown(run, res, time.monotonic() - T0)
         say("summary: " + json.dumps(res.figures, default=str))
         say(f"report: {out}")
+    bag = run / "bags" / "1_one_stream"
+    if a.dashboard and bag.exists():
+        serve_dashboard(bag, a.dashboard_port)
     return 0
 
 
