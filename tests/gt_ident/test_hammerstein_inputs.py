@@ -111,7 +111,9 @@ def test_stall_is_reported_as_a_stall(rec, monkeypatch):
 
 def _window(rec: ClosedLoopData) -> Window:
     cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
-    data = np.column_stack([rec.y + 100.0, np.full(rec.N, 100.0), rec.u, np.full(rec.N, 0.7), rec.r, rec.u_add])
+    # speed_ref includes r_e (TurbineSignals.speed_ref_pct); no outer loop
+    data = np.column_stack([rec.y + 100.0, 100.0 + rec.r, rec.u, np.full(rec.N, 0.7), rec.r, rec.u_add,
+                            np.zeros(rec.N)])
     return Window(start=0, columns=cols, data=data)
 
 
