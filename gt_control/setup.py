@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "control_node = gt_control.node:main",
+            "control_node = gt_control.entry:control_node",
         ],
     },
 )

@@ -22,7 +22,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "ident_node = gt_ident.online.node:main",
+            "ident_node = gt_ident.entry:ident_node",
             "recorder = gt_ident.bag.recorder:main",
             "player = gt_ident.bag.player:main",
             "gt-ssi = gt_ident.subspace.cli:main",

@@ -29,7 +29,7 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "sim_node = gt_sim.node:main",
+            "sim_node = gt_sim.entry:sim_node",
         ],
     },
 )

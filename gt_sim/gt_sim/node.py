@@ -97,6 +97,9 @@ SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "lockstep_timeout_s": (1.0, describe("wall seconds to wait for a command before going on", 0.05, 60.0)),
     "lockstep_max_timeouts": (5, describe("timeouts in a row after which the partner counts as dead and the "
                                           "simulator free-runs until it answers again", 1, 10000, integer=True)),
+    "lost_partner_ramp": ([5.0, 4.0], describe("while the lockstep partner is lost, its last command ramps to zero "
+                                               "at [fuel %/s, VIGV deg/s] (bumpless, like the supervisor's "
+                                               "fallback); each > 0")),
     "lockstep_start_timeout_s": (30.0, describe("wall seconds to wait for the peers at start" + RESTART,
                                                 0.0, 3600.0, True)),
     "min_subscribers": (0, describe("wait for this many /gt/signals readers at start" + RESTART, 0, 100, True,
@@ -113,6 +116,10 @@ SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
 }
 EXCITATION_KEYS = ("excitation_r_e_amp_pct", "excitation_fuel_amp", "excitation_vigv_amp", "excitation_load_amp")
 FAULT_KEYS = ("fault_enabled", "fault_scale", "fault_kappa", "fault_c_pct", "fault_sigma")
+
+
+def _ramp_ok(v: Any) -> bool:
+    return len(v) == 2 and all(math.isfinite(r) and r > 0 for r in v)
 
 
 def _as_type(kind: Parameter.Type, v: Any) -> Any:
@@ -139,6 +146,8 @@ class SimNode(Node):
         self.set_parameters([Parameter("use_sim_time", value=False)])
         for name, (default, desc) in SIM_PARAMETERS.items():
             self.declare_parameter(name, sc.PARAMETER_DEFAULTS[name] if default is None else default, desc)
+        if not _ramp_ok(self.get_parameter("lost_partner_ramp").value):
+            raise ValueError(f"lost_partner_ramp must be 2 values > 0, got {self.get_parameter('lost_partner_ramp').value}")
         self._syncing = False   # True while a service writes its parameters back (already applied)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -222,6 +231,9 @@ class SimNode(Node):
                                  cur["fault_sigma"])
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=f"fault parameters refused: {exc}")
+        if "lost_partner_ramp" in new and not _ramp_ok(new["lost_partner_ramp"]):
+            return SetParametersResult(successful=False,
+                                       reason=f"lost_partner_ramp must be 2 values > 0, got {list(new['lost_partner_ramp'])}")
         return SetParametersResult(successful=True)
 
     def _after_set_parameters(self, params: list[Parameter]) -> None:
@@ -317,6 +329,11 @@ class SimNode(Node):
             throttle_duration_sec=5.0)
         self._advance()
 
+    def _ramp_held_command(self) -> None:
+        """A dead partner's last command goes to zero at the lost_partner_ramp rates (no step)."""
+        rates = [float(r) * self._dt for r in self.get_parameter("lost_partner_ramp").value]
+        self._cmd = tuple(math.copysign(max(abs(u) - r, 0.0), u) for u, r in zip(self._cmd, rates))
+
     def _free_rtf(self) -> float:
         """Pace while free-running: real_time_factor, or the pace lockstep had (its median step) when 0."""
         rtf = float(self.get_parameter("real_time_factor").value)
@@ -394,6 +411,8 @@ class SimNode(Node):
             with self._mode_lock:
                 if while_free and not self._free_run.is_set():
                     return
+                if while_free:
+                    self._ramp_held_command()
                 t = self._advance()
             rtf = rtf_now()
             if rtf > 0.0:

@@ -1,0 +1,51 @@
+"""Soak benchmark: the whole graph in lockstep for 24 simulated hours with the recorder on and the outer
+loop ACTIVE, while ident, control and the recorder are killed (-9) and restarted at random moments and
+the valve fault is switched on (see soak.py for the run and every figure).
+
+    python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10]
+
+Last stdout line, one JSON object: sim_hours, lost_samples (goal 0), lost_messages per topic (goal 0),
+rss_growth_mb_per_sim_hour per node (goal <= 2), restarts, fallbacks / fallbacks_bumpless,
+control_back_active, baseline_restored, fault_detected, wall_s, rtf.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+for p in (HERE, ROOT / "tests", ROOT / "ros2_ws" / "tools", *(ROOT / n for n in ("gt_sim", "gt_ident", "gt_control",
+                                                                                  "gt_bringup"))):
+    sys.path.insert(0, str(p))
+
+from soak import SoakConfig, run_soak  # noqa: E402
+
+
+def _interrupt(signum, frame):  # noqa: ARG001 - a SIGTERM still stops every node it started
+    raise KeyboardInterrupt("SIGTERM")
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--hours", type=float, default=24.0)
+    ap.add_argument("--kills", type=int, default=12)
+    ap.add_argument("--rate", type=float, default=10.0)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--work", default=None, help="folder for bags and logs (default: a new temp folder)")
+    a = ap.parse_args(argv)
+    signal.signal(signal.SIGTERM, _interrupt)
+    t0 = time.monotonic()
+    r = run_soak(SoakConfig(sim_hours=a.hours, kills=a.kills, rate_hz=a.rate, seed=a.seed, excursions=3,
+                            wall_timeout_s=4 * 3600.0), work=a.work)
+    r["wall_s"] = round(time.monotonic() - t0, 1)
+    r["rtf"] = round(r["sim_hours"] * 3600.0 / r["wall_s"], 1)
+    return r
+
+
+if __name__ == "__main__":
+    print(json.dumps(main()))

@@ -1,0 +1,564 @@
+"""Soak with faults: the whole graph in lockstep for hours of simulated time while nodes are killed.
+
+Shared by ``bench_soak.py`` (>= 24 simulated hours) and ``tests/integration/test_soak.py`` (a short run).
+
+The run: sim (lockstep, as fast as possible) + ident + control + recorder, separate processes over DDS.
+(0) a 5.4 experiment at the nominal load gives the GeneralizedPlant of that bin, identified online at
+the signals' rate; it is saved as the family file every later control incarnation starts from;
+control is enabled and goes ACTIVE. (1) chapter-3 excitation from then on; the first valid
+Hammerstein window becomes ident's healthy baseline (saved to its baseline file). (2) at random
+simulated moments a script kills (-9, whole process group) ident, control or the recorder and
+restarts it after a random wall delay (the recorder into a new bag folder); the load leaves the
+identified range now and then (a supervisor FALLBACK, and back); at ``fault_at`` of the run the valve
+fault (3.38) is switched on.
+
+Figures (all measured, none taken from the nodes' own counters unless named so):
+- ``sim_hours``: simulated time reached (the sim's own /diagnostics);
+- ``lost_samples``: /gt/signals sample indices missing from every bag outside the recorder's downtime
+  (from its kill - ``flush_period_s`` of wall time, which a kill -9 may lose by design - to the first
+  message of the next bag);
+- ``lost_messages``: per other topic, messages missing outside that downtime: /gt/excitation and
+  /gt/truth by sample index; /gt/outer_loop by sample index within each control lifetime; verdicts,
+  models, plants, controller status by what a probe subscriber received live vs the bags;
+- ``rss_growth_mb_per_sim_hour``: per node, least-squares slope of its process RSS over simulated
+  hours (longest lifetime of the node, after a warm-up); ``rss_mb``: last RSS;
+- ``restarts``: kills -9 + restarts per node; ``fallbacks`` / ``fallbacks_bumpless``: supervisor
+  FALLBACK episodes in the recorded /gt/outer_loop, and those whose command never moved by more than
+  the rate limit per sample and that came back to ACTIVE; ``control_back_active``: restarted control
+  incarnations that reached ACTIVE again; ``max_fuel_step_at_control_kill_pct``: largest sample-to-sample
+  change of the fuel demand around a control kill (the sim ramps the dead partner's command to zero);
+- ``baseline_restored``: every restarted ident said on /diagnostics that it loaded the baseline file;
+- ``fault_detected``: a FAULT verdict after the fault was switched on (and none before).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+PAGE = os.sysconf("SC_PAGE_SIZE")
+
+
+@dataclass(frozen=True)
+class SoakConfig:
+    sim_hours: float = 24.0
+    rate_hz: float = 10.0
+    load: float = 0.6
+    kills: int = 12                 # kills -9 spread over the run (ident, control, recorder in turn, random moments)
+    excursions: int = 2             # load out of the identified range and back (supervisor FALLBACK)
+    fault_at: float = 0.6           # share of the run after which the valve fault is on
+    seed: int = 1
+    hammerstein_window: int = 4096
+    wall_timeout_s: float = 7200.0
+
+
+@dataclass
+class Life:
+    """One incarnation of a node process."""
+
+    name: str
+    launcher: object
+    started_wall: float
+    killed_wall: float | None = None
+    bag: Path | None = None
+    rss: list[tuple[float, float]] = field(default_factory=list)   # (sim hours, MB)
+
+    @property
+    def proc(self):
+        return self.launcher.running[0].proc
+
+
+def rss_mb(pid: int) -> float:
+    try:
+        with open(f"/proc/{pid}/statm") as fh:
+            return int(fh.read().split()[1]) * PAGE / 2**20
+    except (OSError, IndexError, ValueError):
+        return math.nan
+
+
+class Probe:
+    """Low-rate topics a subscriber receives live (its own rclpy context, spun in a thread)."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.experimental import EventsExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, HammersteinModel, ValveHealth
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx)
+        self.node = Node("soak_probe", context=self.ctx)
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.lock = threading.Lock()
+        self.got: dict[str, list] = {k: [] for k in ("health", "model", "plant", "status", "diag")}
+        self.sim_clock: list[tuple[float, float, int]] = []   # (wall, sim s, sample index) from the sim's diagnostics
+        rel = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.node.create_subscription(ValveHealth, "/gt/ident/valve_health", self._cb("health"), latched)
+        self.node.create_subscription(HammersteinModel, "/gt/ident/hammerstein", self._cb("model"), latched)
+        self.node.create_subscription(GeneralizedPlant, "/gt/ident/plant", self._cb("plant"), latched)
+        self.node.create_subscription(ControllerStatus, "/gt/control/status", self._cb("status"), rel)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, rel)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _cb(self, key: str):
+        def cb(msg) -> None:
+            with self.lock:
+                self.got[key].append((time.monotonic(), msg))
+        return cb
+
+    def _on_diag(self, arr) -> None:
+        now = time.monotonic()
+        with self.lock:
+            for st in arr.status:
+                vals = {kv.key: kv.value for kv in st.values}
+                self.got["diag"].append((now, st.name, int.from_bytes(st.level, "little")
+                                         if isinstance(st.level, bytes) else int(st.level), st.message, vals))
+                if st.name.startswith("sim:") and "sim_time_s" in vals:
+                    self.sim_clock.append((now, float(vals["sim_time_s"]), int(vals["sample_index"])))
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.ex.spin_once(timeout_sec=0.1)
+
+    def sim_now(self) -> tuple[float, int]:
+        with self.lock:
+            return (self.sim_clock[-1][1], self.sim_clock[-1][2]) if self.sim_clock else (0.0, 0)
+
+    def sim_at(self, wall: float) -> float:
+        """Simulated time at a wall instant, interpolated from the sim's diagnostics."""
+        with self.lock:
+            pts = np.array([(w, s) for w, s, _ in self.sim_clock]) if self.sim_clock else np.zeros((1, 2))
+        return float(np.interp(wall, pts[:, 0], pts[:, 1]))
+
+    def call(self, srv_type, name: str, timeout: float = 30.0, **fields):
+        cli = self.node.create_client(srv_type, name)
+        try:
+            if not cli.wait_for_service(timeout_sec=timeout):
+                raise RuntimeError(f"{name} not available")
+            req = srv_type.Request()
+            for k, v in fields.items():
+                setattr(req, k, v)
+            fut = cli.call_async(req)
+            end = time.monotonic() + timeout
+            while not fut.done() and time.monotonic() < end:
+                time.sleep(0.02)
+            if not fut.done():
+                raise RuntimeError(f"{name} did not answer")
+            return fut.result()
+        finally:
+            self.node.destroy_client(cli)
+
+    def close(self) -> None:
+        import rclpy
+
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def wait(pred, timeout: float, step: float = 0.1) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return bool(pred())
+
+
+# -- the graph ---------------------------------------------------------------------------------------
+def specs(cfg: SoakConfig, work: Path, family: Path | None):
+    from launcher import NodeSpec
+
+    dur = cfg.sim_hours * 3600.0
+    sim = {"lockstep": True, "real_time_factor": 0.0, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
+           "seed": cfg.seed, "duration_s": dur, "min_subscribers": 2, "min_excitation_subscribers": 1,
+           "min_truth_subscribers": 1, "lockstep_timeout_s": 0.5, "lockstep_max_timeouts": 4,
+           "excitation_fuel_amp": 0.05, "excitation_vigv_amp": 0.05, "excitation_load_amp": 0.05,
+           "use_sim_time": False}
+    ident = {"window_length": cfg.hammerstein_window, "window_hop": cfg.hammerstein_window,
+             "auto_baseline": True, "baseline_file": str(work / "baseline.json")}
+    control = {"enabled": True, "nominal_load_fraction": cfg.load}
+    if family is not None:
+        control["model_file"] = str(family)
+    return {
+        "sim": NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items()), exit_ok=True),
+        "ident": NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), tuple(ident.items())),
+        "control": NodeSpec("control", "gt_control", "control_node", ("control.yaml",), tuple(control.items())),
+        "recorder": lambda out: NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",),
+                                         (("output", str(out)), ("flush_period_s", 1.0))),
+    }
+
+
+def start(spec, log) -> Life:
+    from launcher import Graph, Launcher
+
+    la = Launcher(Graph("/gt", True, (spec,)), out=log)
+    la.start()
+    return Life(spec.name, la, time.monotonic())
+
+
+def kill9(life: Life) -> None:
+    life.killed_wall = time.monotonic()
+    try:
+        os.killpg(life.proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    life.proc.wait(timeout=10)
+    life.launcher.stop(grace=0.5)
+
+
+def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
+    """Run the soak (see module docstring); returns the figures."""
+    import io
+
+    from gt_interfaces.srv import SetExcitation
+
+    work = Path(work or tempfile.mkdtemp(prefix="gt_soak_"))
+    (work / "bags").mkdir(parents=True, exist_ok=True)
+    log = io.StringIO()
+    rng = random.Random(cfg.seed)
+    probe = Probe()
+    lives: dict[str, list[Life]] = {k: [] for k in ("sim", "ident", "control", "recorder")}
+    events: list[tuple[str, float, float]] = []     # (what, wall, sim s)
+    sp = specs(cfg, work, None)
+    t_end = cfg.sim_hours * 3600.0
+    wall_end = time.monotonic() + cfg.wall_timeout_s
+    try:
+        lives["recorder"].append(start(sp["recorder"](work / "bags" / "part_00"), log))
+        lives["recorder"][-1].bag = work / "bags" / "part_00"
+        for name in ("ident", "control", "sim"):
+            lives[name].append(start(sp[name], log))
+        # (0) the 5.4 experiment: one plant at the nominal load, at the signals' rate
+        if not wait(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s)):
+            raise RuntimeError("no GeneralizedPlant from the experiment:\n" + log.getvalue()[-3000:])
+        family = save_family(probe, work / "family.json")
+        probe.call(SetExcitation, "/gt/sim/set_excitation", enabled=True, r_e_amp_pct=4.0)
+        events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
+        sp = specs(cfg, work, family)
+        plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
+        while plan and time.monotonic() < wall_end:
+            t_sim = probe.sim_now()[0]
+            sample_rss(lives, t_sim)
+            if lives["sim"][-1].proc.poll() is not None:
+                break
+            if t_sim < plan[0][0]:
+                time.sleep(0.2)
+                continue
+            _, what, arg = plan.pop(0)
+            events.append((f"{what}:{arg}", time.monotonic(), t_sim))
+            act(what, arg, lives, sp, probe, rng, work, log)
+        # let the sim finish its duration, then stop everything cleanly
+        wait(lambda: lives["sim"][-1].proc.poll() is not None or probe.sim_now()[0] >= t_end - 1.0,
+             timeout=max(0.0, wall_end - time.monotonic()))
+        sample_rss(lives, probe.sim_now()[0])
+        sim_hours = probe.sim_now()[0] / 3600.0
+    finally:
+        for group in lives.values():
+            for life in group:
+                life.launcher.stop(grace=5.0)
+        probe.close()
+        (work / "graph.log").write_text(log.getvalue())
+    return analyse(cfg, work, lives, events, probe, sim_hours)
+
+
+def save_family(probe: Probe, path: Path) -> Path:
+    from gt_control.node import record_from_msg
+    from gt_control.plant_io import save_family as save
+
+    with probe.lock:
+        msgs = [m for _, m in probe.got["plant"]]
+    save(path, [record_from_msg(m) for m in {round(m.load_fraction, 3): m for m in msgs}.values()])
+    return path
+
+
+def schedule(cfg: SoakConfig, rng: random.Random, t0: float, t_end: float) -> list[tuple[float, str, str]]:
+    """Random simulated moments for the kills (ident, control, recorder in turn), the load excursions
+    and the valve fault."""
+    span = t_end - t0
+    plan = [(t0 + rng.uniform(0.05, 0.95) * span, "kill", ("ident", "control", "recorder")[i % 3])
+            for i in range(cfg.kills)]
+    plan += [(t0 + rng.uniform(0.1, 0.9) * span, "excursion", "") for _ in range(cfg.excursions)]
+    plan.append((t0 + cfg.fault_at * span, "fault", ""))
+    return sorted(plan)
+
+
+def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: Path, log) -> None:
+    from gt_interfaces.srv import SetFault, SetLoad
+
+    if what == "fault":
+        probe.call(SetFault, "/gt/sim/set_fault", enabled=True, scale=1.0)
+    elif what == "excursion":
+        probe.call(SetLoad, "/gt/sim/set_load", load_fraction=0.8)
+        t = probe.sim_now()[0]
+        wait(lambda: probe.sim_now()[0] > t + 300.0, timeout=120.0)
+        probe.call(SetLoad, "/gt/sim/set_load", load_fraction=float(dict(sp["control"].parameters)["nominal_load_fraction"]))
+    elif what == "kill":
+        kill9(lives[arg][-1])
+        time.sleep(rng.uniform(0.5, 3.0))
+        if arg == "recorder":
+            out = work / "bags" / f"part_{len(lives['recorder']):02d}"
+            lives["recorder"].append(start(sp["recorder"](out), log))
+            lives["recorder"][-1].bag = out
+        else:
+            lives[arg].append(start(sp[arg], log))
+
+
+def sample_rss(lives, t_sim: float) -> None:
+    for group in lives.values():
+        life = group[-1]
+        if life.killed_wall is None and life.proc.poll() is None:
+            life.rss.append((t_sim / 3600.0, rss_mb(life.proc.pid)))
+
+
+# -- analysis ----------------------------------------------------------------------------------------
+FLUSH_S = 1.0        # recorder flush_period_s: what a kill -9 may lose, wall seconds
+MARGIN_WALL_S = 2.0  # + the wall->sim interpolation of the probe (sim diagnostics come at 1 Hz)
+
+
+def _parts(lives) -> list:
+    from gt_ident.bag import BagError, read_bag
+
+    out = []
+    for life in lives["recorder"]:
+        try:
+            out.append(read_bag(life.bag))
+        except (BagError, OSError):
+            out.append(None)
+    return out
+
+
+def _stream(bag, topic: str):
+    if bag is None:
+        return None
+    got = [s for s in bag.streams if s.topic == topic]
+    return got[0] if got else None
+
+
+def _downtime(lives, parts, probe: Probe, topic: str) -> list[tuple[float, float]]:
+    """Sim-time intervals in which the recorder could not have `topic`: kill (- flush) .. next bag's first."""
+    out = []
+    for i, life in enumerate(lives["recorder"][:-1]):
+        t0 = probe.sim_at(life.killed_wall - FLUSH_S - MARGIN_WALL_S)
+        nxt = _stream(parts[i + 1], topic)
+        t1 = float(nxt.t.min()) if nxt is not None and len(nxt) else math.inf
+        out.append((t0, t1 + 1e-6))
+    return out
+
+
+def _inside(t: np.ndarray, spans: list[tuple[float, float]]) -> np.ndarray:
+    m = np.zeros(t.shape, dtype=bool)
+    for a, b in spans:
+        m |= (t >= a) & (t <= b)
+    return m
+
+
+def _indexed(parts, topic: str) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Every recorded sample index of a per-sample topic (sorted, unique) with its stamp and fields."""
+    idx, t, fields = [], [], {}
+    for bag in parts:
+        s = _stream(bag, topic)
+        if s is None or s.index is None:
+            continue
+        idx.append(s.index)
+        t.append(s.t)
+        for k, v in s.fields.items():
+            fields.setdefault(k, []).append(v)
+    if not idx:
+        return np.zeros(0, np.int64), np.zeros(0), {}
+    i = np.concatenate(idx)
+    order = np.argsort(i, kind="stable")
+    i, first = np.unique(i[order], return_index=True)
+    t = np.concatenate(t)[order][first]
+    return i, t, {k: np.concatenate(v)[order][first] for k, v in fields.items()}
+
+
+def lost_per_sample(parts, lives, probe: Probe, topic: str, dt: float, k_max: int) -> int:
+    idx, t, _ = _indexed(parts, topic)
+    if not idx.size:
+        return k_max + 1
+    missing = np.setdiff1d(np.arange(0, k_max + 1), idx)
+    t_missing = t[0] + (missing - idx[0]) * dt      # stamps are k * dt (+ a constant)
+    return int(np.count_nonzero(~_inside(t_missing, _downtime(lives, parts, probe, topic))))
+
+
+def lost_outer_loop(parts, lives, probe: Probe, dt: float) -> int:
+    """Command gaps that neither a recorder downtime nor a control kill explains (counted in samples)."""
+    idx, t, _ = _indexed(parts, "/gt/outer_loop")
+    if idx.size < 2:
+        return 0
+    down = _downtime(lives, parts, probe, "/gt/outer_loop")
+    kills = [probe.sim_at(life.killed_wall) for life in lives["control"] if life.killed_wall is not None]
+    margin = MARGIN_WALL_S * max(probe_rtf(probe), 1.0)
+    lost = 0
+    for j in np.nonzero(np.diff(idx) > 1)[0]:
+        a, b = t[j], t[j + 1]
+        if any(a - margin <= k <= b + margin for k in kills) or any(x <= b and a <= y for x, y in down):
+            continue
+        lost += int(idx[j + 1] - idx[j] - 1)
+    return lost
+
+
+def probe_rtf(probe: Probe) -> float:
+    with probe.lock:
+        pts = probe.sim_clock[-50:]
+    if len(pts) < 2 or pts[-1][0] <= pts[0][0]:
+        return 1.0
+    return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
+
+
+def lost_low_rate(parts, lives, probe: Probe) -> dict[str, int]:
+    """What the probe received live vs the bags, outside the recorder's downtime."""
+    keys = {"health": ("/gt/ident/valve_health", lambda m: (m.window_start, m.window_end),
+                       lambda f, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
+            "model": ("/gt/ident/hammerstein", lambda m: (m.window_start, m.window_end),
+                      lambda f, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
+            "status": ("/gt/control/status", lambda m: round(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, 6),
+                       None)}
+    out = {}
+    for key, (topic, live_key, bag_key) in keys.items():
+        in_bag = set()
+        for bag in parts:
+            s = _stream(bag, topic)
+            if s is None:
+                continue
+            in_bag |= ({round(float(x), 6) for x in s.t} if bag_key is None
+                       else {bag_key(s.fields, i) for i in range(len(s))})
+        down = _downtime(lives, parts, probe, topic)
+        with probe.lock:
+            live = [m for _, m in probe.got[key]]
+        n = 0
+        for m in live:
+            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            if live_key(m) not in in_bag and not _inside(np.array([stamp]), down)[0]:
+                n += 1
+        out[topic] = n
+    return out
+
+
+def rss_growth(lives) -> dict[str, float]:
+    """MB per simulated hour: least-squares slope over the longest lifetime, after a 20 % warm-up."""
+    out = {}
+    for name, group in lives.items():
+        best = max(group, key=lambda life: (life.rss[-1][0] - life.rss[0][0]) if len(life.rss) > 1 else -1.0)
+        pts = np.array(best.rss[len(best.rss) // 5:], dtype=float) if len(best.rss) >= 10 else np.zeros((0, 2))
+        pts = pts[np.isfinite(pts).all(axis=1)] if pts.size else pts
+        if len(pts) < 5 or np.ptp(pts[:, 0]) <= 0:
+            out[name] = math.nan
+            continue
+        out[name] = round(float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0]), 3)
+    return out
+
+
+def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int]:
+    """Supervisor FALLBACK episodes in the recorded commands, and the bumpless ones that came back."""
+    from gt_interfaces.msg import OuterLoopCommand as C
+
+    idx, _, f = _indexed(parts, "/gt/outer_loop")
+    if not idx.size:
+        return 0, 0
+    mode, u = f["mode"].astype(int), np.stack([f["fuel_pct"], f["vigv_deg"]], axis=1)
+    lim = np.array(rate_max) * dt * (1 + 1e-6) + 1e-9
+    total = good = 0
+    i = 1
+    while i < len(mode):
+        if mode[i] == C.MODE_FALLBACK and mode[i - 1] == C.MODE_ACTIVE:
+            total += 1
+            j = i
+            while j < len(mode) and mode[j] == C.MODE_FALLBACK:
+                j += 1
+            back = j < len(mode) and mode[j] == C.MODE_ACTIVE
+            seg = slice(i - 1, min(j + 1, len(mode)))
+            steps = np.abs(np.diff(u[seg], axis=0))[np.diff(idx[seg]) == 1]
+            good += int(back and bool(np.all(steps <= lim)))
+            i = j
+        i += 1
+    return total, good
+
+
+def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours: float) -> dict:
+    from gt_interfaces.msg import ControllerStatus, ValveHealth
+
+    dt = 1.0 / cfg.rate_hz
+    parts = _parts(lives)
+    sig_idx, sig_t, sig_f = _indexed(parts, "/gt/signals")
+    k_max = int(sig_idx.max()) if sig_idx.size else 0
+    lost_msgs = {topic: lost_per_sample(parts, lives, probe, topic, dt, k_max)
+                 for topic in ("/gt/excitation", "/gt/truth")}
+    lost_msgs["/gt/outer_loop"] = lost_outer_loop(parts, lives, probe, dt)
+    lost_msgs.update(lost_low_rate(parts, lives, probe))
+    n_fb, n_fb_ok = fallbacks(parts, dt)
+    with probe.lock:
+        status = list(probe.got["status"])
+        diags = list(probe.got["diag"])
+        health = [m for _, m in probe.got["health"]]
+    back_active = 0
+    for life in lives["control"][1:]:
+        end = life.killed_wall or math.inf
+        back_active += any(life.started_wall <= w <= end and m.mode == ControllerStatus.MODE_ACTIVE for w, m in status)
+    restored = []
+    for life in lives["ident"][1:]:
+        first = next((v for w, name, _, _, v in diags if name.startswith("ident") and w >= life.started_wall), None)
+        restored.append(first is not None and str(first.get("baseline", "")).startswith("loaded from"))
+    t_fault = next((t for what, _, t in events if what.startswith("fault")), math.inf)
+    stamp = lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec  # noqa: E731
+    faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and stamp(m) >= t_fault for m in health)
+    faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and stamp(m) < t_fault for m in health)
+    jumps = fuel_jumps(sig_idx, sig_t, sig_f, lives, probe)
+    return {
+        "sim_hours": round(sim_hours, 3),
+        "lost_samples": lost_per_sample(parts, lives, probe, "/gt/signals", dt, k_max),
+        "lost_messages": lost_msgs,
+        "rss_growth_mb_per_sim_hour": rss_growth(lives),
+        "rss_mb": {k: round(g[-1].rss[-1][1], 1) if g[-1].rss else math.nan for k, g in lives.items()},
+        "restarts": {k: len(g) - 1 for k, g in lives.items()},
+        "fallbacks": n_fb, "fallbacks_bumpless": n_fb_ok, "control_back_active": back_active,
+        "max_fuel_step_at_control_kill_pct": jumps[0], "fuel_step_p999_pct": jumps[1],
+        "baseline_restored": bool(all(restored)) if restored else None,
+        "fault_detected": bool(faults_after > 0), "fault_verdicts_before_fault": int(faults_before),
+        "verdicts": len(health), "samples": k_max + 1, "bags": len(parts),
+        "sim_summary": sim_summary(work),
+    }
+
+
+def fuel_jumps(idx, t, f, lives, probe: Probe) -> tuple[float, float]:
+    """Largest sample-to-sample fuel demand change around a control kill, and its 99.9th percentile."""
+    if idx.size < 3 or "fuel_demand_pct" not in f:
+        return math.nan, math.nan
+    ok = np.diff(idx) == 1
+    step = np.abs(np.diff(f["fuel_demand_pct"]))[ok]
+    ts = t[1:][ok]
+    margin = 2.0 * MARGIN_WALL_S * max(probe_rtf(probe), 1.0)
+    near = np.zeros(ts.shape, dtype=bool)
+    for life in lives["control"]:
+        if life.killed_wall is not None:
+            k = probe.sim_at(life.killed_wall)
+            near |= (ts >= k - margin) & (ts <= k + 4 * margin)
+    worst = float(step[near].max()) if near.any() else math.nan
+    return round(worst, 4), round(float(np.quantile(step, 0.999)), 4)
+
+
+def sim_summary(work: Path) -> dict:
+    for line in (work / "graph.log").read_text().splitlines():
+        if "gt_sim finished: " in line:
+            return json.loads(line.split("gt_sim finished: ", 1)[1])
+    return {}
