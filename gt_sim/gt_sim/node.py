@@ -9,8 +9,8 @@ the controller outputs). Services: ``~/set_load``, ``~/set_fault``, ``~/set_exci
 ``~/set_scenario``.
 
 Lockstep: after publishing sample k the node waits (at most ``lockstep_timeout_s`` wall seconds) for
-the OuterLoopCommand answering sample k before stepping to k+1; on timeout it goes on with the last
-command. After ``lockstep_max_timeouts`` timeouts in a row the partner counts as dead: the simulator
+the OuterLoopCommand answering sample k before stepping to k+1 (and, with ``real_time_factor`` > 0,
+no faster than that); on timeout it goes on with the last command. After ``lockstep_max_timeouts`` timeouts in a row the partner counts as dead: the simulator
 free-runs (at ``real_time_factor``, or at the pace lockstep had when that is 0), says so on /diagnostics
 (WARN) and takes the partner back into lockstep with its first command.
 
@@ -92,7 +92,8 @@ SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "fault_kappa": (None, describe("contamination depths kappa_i (3.38), one per deposit")),
     "fault_c_pct": (None, describe("contamination centres c_i [% span] (3.38)")),
     "fault_sigma": (None, describe("contamination widths sigma_i [(% span)^2] (3.38)")),
-    "real_time_factor": (1.0, describe("simulated / wall seconds; 0 = as fast as possible", 0.0, 10000.0)),
+    "real_time_factor": (1.0, describe("simulated / wall seconds, at most (also in lockstep); 0 = as fast as "
+                                       "possible", 0.0, 10000.0)),
     "lockstep": (False, describe("wait for the outer-loop command of each sample" + RESTART, read_only=True)),
     "lockstep_timeout_s": (1.0, describe("wall seconds to wait for a command before going on", 0.05, 60.0)),
     "lockstep_max_timeouts": (5, describe("timeouts in a row after which the partner counts as dead and the "
@@ -161,6 +162,7 @@ class SimNode(Node):
         self._partner_lost = 0               # how often the partner was declared dead
         self._partner_back = 0               # ... and came back
         self._in_a_row = 0                   # consecutive step timeouts
+        self._released = False               # lockstep: command in, step waits for real_time_factor
         self._published_wall = time.monotonic()
         self._command_wall = 0.0   # last command of any sample (monotonic s)
         self._step_wall = collections.deque(maxlen=200)   # wall seconds per lockstep step (free-run pace)
@@ -291,8 +293,24 @@ class SimNode(Node):
             now = time.monotonic()
             self._latencies.append(now - self._published_wall)
             self._in_a_row = 0
+            if self._not_before(now) > 0.0:
+                self._released = True    # real_time_factor > 0: the watchdog steps when it is time
+                return
             self._advance()
             self._step_wall.append(time.monotonic() - now + self._latencies[-1])
+
+    def _not_before(self, now: float) -> float:
+        """Wall seconds until the next step is due at real_time_factor (0 when it is 0 or already due).
+        Waits of a few ms are slept here (the executor is idle meanwhile in lockstep anyway)."""
+        rtf = float(self.get_parameter("real_time_factor").value)
+        if rtf <= 0.0:
+            return 0.0
+        wall0, t0 = self._pace
+        delay = wall0 + (self._t_last + self._dt - t0) / rtf - now
+        if 0.0 < delay <= 0.005:
+            time.sleep(delay)
+            return 0.0
+        return max(delay, 0.0)
 
     def _rejoin(self) -> None:
         """A command while free-running: the partner is back; wait for its answer to the newest sample."""
@@ -310,6 +328,11 @@ class SimNode(Node):
         """Wall timer: a command that does not come within lockstep_timeout_s -> step with the last one;
         lockstep_max_timeouts of them in a row -> the partner is dead: free-run without it."""
         if not self._lockstep_live or self._free_run.is_set() or self._finished.is_set():
+            return
+        if self._released:
+            if self._not_before(time.monotonic()) == 0.0:
+                self._released = False
+                self._advance()
             return
         waited = time.monotonic() - max(self._published_wall, self._command_wall)
         if waited < float(self.get_parameter("lockstep_timeout_s").value):

@@ -60,6 +60,7 @@ class SoakConfig:
     seed: int = 1
     hammerstein_window: int = 4096
     wall_timeout_s: float = 7200.0
+    real_time_factor: float = 20.0  # lockstep, but at most this fast: what the recorder keeps up with
 
 
 @dataclass
@@ -79,11 +80,18 @@ class Life:
 
 
 def rss_mb(pid: int) -> float:
+    """Resident memory of a process and its children (ident's fit worker) [MB]."""
     try:
         with open(f"/proc/{pid}/statm") as fh:
-            return int(fh.read().split()[1]) * PAGE / 2**20
+            own = int(fh.read().split()[1]) * PAGE / 2**20
     except (OSError, IndexError, ValueError):
         return math.nan
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            kids = [int(x) for x in fh.read().split()]
+    except (OSError, ValueError):
+        kids = []
+    return own + sum(v for v in map(rss_mb, kids) if math.isfinite(v))
 
 
 class Probe:
@@ -190,7 +198,7 @@ def specs(cfg: SoakConfig, work: Path, family: Path | None):
     from launcher import NodeSpec
 
     dur = cfg.sim_hours * 3600.0
-    sim = {"lockstep": True, "real_time_factor": 0.0, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
+    sim = {"lockstep": True, "real_time_factor": cfg.real_time_factor, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
            "seed": cfg.seed, "duration_s": dur, "min_subscribers": 2, "min_excitation_subscribers": 1,
            "min_truth_subscribers": 1, "lockstep_timeout_s": 0.5, "lockstep_max_timeouts": 4,
            "excitation_fuel_amp": 0.05, "excitation_vigv_amp": 0.05, "excitation_load_amp": 0.05,
@@ -272,13 +280,33 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
              timeout=max(0.0, wall_end - time.monotonic()))
         sample_rss(lives, probe.sim_now()[0])
         sim_hours = probe.sim_now()[0] / 3600.0
+        drain(probe)
     finally:
-        for group in lives.values():
-            for life in group:
-                life.launcher.stop(grace=5.0)
+        for name in ("sim", "ident", "control", "recorder"):   # the recorder last: it writes what the others sent
+            for life in lives[name]:
+                life.launcher.stop(grace=10.0)
         probe.close()
         (work / "graph.log").write_text(log.getvalue())
-    return analyse(cfg, work, lives, events, probe, sim_hours)
+    out = analyse(cfg, work, lives, events, probe, sim_hours)
+    out["plot"] = str(plot(work, lives, events))
+    (work / "result.json").write_text(json.dumps(out, indent=1))
+    return out
+
+
+def drain(probe: Probe, quiet_s: float = 5.0, limit_s: float = 120.0) -> None:
+    """Wait until the recorder has written its backlog: its message counts stop growing."""
+    def counts():
+        with probe.lock:
+            rec = [v for _, name, _, _, v in probe.got["diag"][-20:] if name.startswith("recorder")]
+        return rec[-1] if rec else None
+
+    end = time.monotonic() + limit_s
+    last, since = counts(), time.monotonic()
+    while time.monotonic() < end and time.monotonic() - since < quiet_s:
+        time.sleep(0.5)
+        now = counts()
+        if now != last:
+            last, since = now, time.monotonic()
 
 
 def save_family(probe: Probe, path: Path) -> Path:
@@ -295,9 +323,10 @@ def schedule(cfg: SoakConfig, rng: random.Random, t0: float, t_end: float) -> li
     """Random simulated moments for the kills (ident, control, recorder in turn), the load excursions
     and the valve fault."""
     span = t_end - t0
-    plan = [(t0 + rng.uniform(0.05, 0.95) * span, "kill", ("ident", "control", "recorder")[i % 3])
+    # kills in the first 70 %: a restarted node needs wall seconds to come up, many simulated minutes here
+    plan = [(t0 + rng.uniform(0.05, 0.7) * span, "kill", ("ident", "control", "recorder")[i % 3])
             for i in range(cfg.kills)]
-    plan += [(t0 + rng.uniform(0.1, 0.9) * span, "excursion", "") for _ in range(cfg.excursions)]
+    plan += [(t0 + rng.uniform(0.1, 0.8) * span, "excursion", "") for _ in range(cfg.excursions)]
     plan.append((t0 + cfg.fault_at * span, "fault", ""))
     return sorted(plan)
 
@@ -426,8 +455,9 @@ def probe_rtf(probe: Probe) -> float:
     return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
 
 
-def lost_low_rate(parts, lives, probe: Probe) -> dict[str, int]:
-    """What the probe received live vs the bags, outside the recorder's downtime."""
+def lost_low_rate(parts, lives, probe: Probe, detail: dict | None = None) -> dict[str, int]:
+    """What the probe received live vs the bags, outside the recorder's downtime (the stamps of the
+    missing ones go to ``detail``)."""
     keys = {"health": ("/gt/ident/valve_health", lambda m: (m.window_start, m.window_end),
                        lambda f, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
             "model": ("/gt/ident/hammerstein", lambda m: (m.window_start, m.window_end),
@@ -446,12 +476,15 @@ def lost_low_rate(parts, lives, probe: Probe) -> dict[str, int]:
         down = _downtime(lives, parts, probe, topic)
         with probe.lock:
             live = [m for _, m in probe.got[key]]
-        n = 0
+        missing = []
         for m in live:
             stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
             if live_key(m) not in in_bag and not _inside(np.array([stamp]), down)[0]:
-                n += 1
-        out[topic] = n
+                missing.append(round(stamp, 3))
+        out[topic] = len(missing)
+        if detail is not None and missing:
+            detail[topic] = {"first_missing_stamps": missing[:10], "downtime": [(round(a, 1), round(b, 1))
+                                                                                  for a, b in down]}
     return out
 
 
@@ -469,16 +502,18 @@ def rss_growth(lives) -> dict[str, float]:
     return out
 
 
-def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int]:
-    """Supervisor FALLBACK episodes in the recorded commands, and the bumpless ones that came back."""
+def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int, list[dict]]:
+    """Supervisor FALLBACK episodes in the recorded commands, the bumpless ones that came back, and
+    each episode (first sample, samples, largest step per sample of fuel / VIGV, back to ACTIVE)."""
     from gt_interfaces.msg import OuterLoopCommand as C
 
     idx, _, f = _indexed(parts, "/gt/outer_loop")
     if not idx.size:
-        return 0, 0
+        return 0, 0, []
     mode, u = f["mode"].astype(int), np.stack([f["fuel_pct"], f["vigv_deg"]], axis=1)
     lim = np.array(rate_max) * dt * (1 + 1e-6) + 1e-9
     total = good = 0
+    episodes = []
     i = 1
     while i < len(mode):
         if mode[i] == C.MODE_FALLBACK and mode[i - 1] == C.MODE_ACTIVE:
@@ -489,10 +524,14 @@ def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int]:
             back = j < len(mode) and mode[j] == C.MODE_ACTIVE
             seg = slice(i - 1, min(j + 1, len(mode)))
             steps = np.abs(np.diff(u[seg], axis=0))[np.diff(idx[seg]) == 1]
-            good += int(back and bool(np.all(steps <= lim)))
+            ok = back and bool(np.all(steps <= lim))
+            good += int(ok)
+            worst = steps.max(axis=0) if len(steps) else np.zeros(2)
+            episodes.append({"sample": int(idx[i]), "samples": int(j - i), "max_step": [round(float(x), 4) for x in worst],
+                             "back_active": bool(back), "bumpless": ok})
             i = j
         i += 1
-    return total, good
+    return total, good, episodes
 
 
 def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours: float) -> dict:
@@ -501,12 +540,15 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     dt = 1.0 / cfg.rate_hz
     parts = _parts(lives)
     sig_idx, sig_t, sig_f = _indexed(parts, "/gt/signals")
-    k_max = int(sig_idx.max()) if sig_idx.size else 0
+    summary = sim_summary(work)
+    # every sample the simulator published (its own count), not just the last one recorded
+    k_max = int(summary["samples"]) - 1 if "samples" in summary else (int(sig_idx.max()) if sig_idx.size else 0)
     lost_msgs = {topic: lost_per_sample(parts, lives, probe, topic, dt, k_max)
                  for topic in ("/gt/excitation", "/gt/truth")}
     lost_msgs["/gt/outer_loop"] = lost_outer_loop(parts, lives, probe, dt)
-    lost_msgs.update(lost_low_rate(parts, lives, probe))
-    n_fb, n_fb_ok = fallbacks(parts, dt)
+    lost_detail: dict = {}
+    lost_msgs.update(lost_low_rate(parts, lives, probe, lost_detail))
+    n_fb, n_fb_ok, episodes = fallbacks(parts, dt)
     with probe.lock:
         status = list(probe.got["status"])
         diags = list(probe.got["diag"])
@@ -519,11 +561,14 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     for life in lives["ident"][1:]:
         first = next((v for w, name, _, _, v in diags if name.startswith("ident") and w >= life.started_wall), None)
         restored.append(first is not None and str(first.get("baseline", "")).startswith("loaded from"))
+    # the fault is on from sample k_fault; a window is judged by the samples it holds
     t_fault = next((t for what, _, t in events if what.startswith("fault")), math.inf)
-    stamp = lambda m: m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec  # noqa: E731
-    faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and stamp(m) >= t_fault for m in health)
-    faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and stamp(m) < t_fault for m in health)
+    k_fault = t_fault / dt + MARGIN_WALL_S * max(probe_rtf(probe), 1.0) / dt
+    faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_start >= k_fault for m in health)
+    faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_end < t_fault / dt - 1 for m in health)
     jumps = fuel_jumps(sig_idx, sig_t, sig_f, lives, probe)
+    if "sim_s" in summary:
+        sim_hours = max(sim_hours, summary["sim_s"] / 3600.0)
     return {
         "sim_hours": round(sim_hours, 3),
         "lost_samples": lost_per_sample(parts, lives, probe, "/gt/signals", dt, k_max),
@@ -534,9 +579,14 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
         "fallbacks": n_fb, "fallbacks_bumpless": n_fb_ok, "control_back_active": back_active,
         "max_fuel_step_at_control_kill_pct": jumps[0], "fuel_step_p999_pct": jumps[1],
         "baseline_restored": bool(all(restored)) if restored else None,
-        "fault_detected": bool(faults_after > 0), "fault_verdicts_before_fault": int(faults_before),
+        "fault_detected": bool(faults_after > 0), "false_fault_verdicts": int(faults_before),
         "verdicts": len(health), "samples": k_max + 1, "bags": len(parts),
-        "sim_summary": sim_summary(work),
+        "sim_summary": summary,
+        "fallback_episodes": episodes[:20],
+        "lost_detail": lost_detail,
+        "events": [(what, round(t, 1)) for what, _, t in events],
+        "control_lives_sim_s": [(round(probe.sim_at(x.started_wall), 1), round(probe.sim_at(x.killed_wall), 1)
+                                 if x.killed_wall else None) for x in lives["control"]],
     }
 
 
@@ -562,3 +612,32 @@ def sim_summary(work: Path) -> dict:
         if "gt_sim finished: " in line:
             return json.loads(line.split("gt_sim finished: ", 1)[1])
     return {}
+
+
+def plot(work: Path, lives, events) -> Path:
+    """soak.png: RSS of every node lifetime over simulated hours, kills and the fault marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    colors = {"sim": "tab:blue", "ident": "tab:green", "control": "tab:orange", "recorder": "tab:purple"}
+    for name, group in lives.items():
+        for i, life in enumerate(group):
+            if len(life.rss) > 1:
+                h, mb = zip(*life.rss)
+                ax.plot(h, mb, color=colors[name], label=name if i == 0 else None)
+    for what, _, t in events:
+        if what.startswith(("kill", "fault")):
+            ax.axvline(t / 3600.0, color="red" if what.startswith("fault") else "grey", lw=0.8, ls=":")
+            ax.text(t / 3600.0, ax.get_ylim()[1], what.split(":")[-1] or "fault", rotation=90, va="top", fontsize=7)
+    ax.set_xlabel("simulated time [h]")
+    ax.set_ylabel("RSS [MB]")
+    ax.set_title("Soak: node memory over simulated time (dotted: kill -9 + restart, red: valve fault on)")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    out = work / "soak.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -182,6 +182,11 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         assert spin_until(ex, lambda: len(sig) > n + 500, timeout=30.0)
         idx = [m.sample_index for m in sig if m.sample_index > k_dead]
         assert idx == list(range(idx[0], idx[0] + len(idx))), "samples lost or repeated"
+        # (3) lockstep no faster than real_time_factor: 20x at 10 Hz is 200 samples per wall second
+        assert set_params(node, ex, "/gt/sim", real_time_factor=20.0)[0].successful
+        spin_until(ex, lambda: False, timeout=0.5)
+        paced = rate(ex, sig, 3.0)
+        assert 120.0 < paced < 215.0, f"{paced:.0f} samples/s in lockstep at real_time_factor 20"
 
 
 NODES = {
