@@ -2,7 +2,9 @@
 loop ACTIVE, while ident, control and the recorder are killed (-9) and restarted at random moments and
 the valve fault is switched on (see soak.py for the run and every figure).
 
-    python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10]
+    python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10] [--rtf 20]
+
+24 simulated hours at 20x take 72 wall minutes (plus start-up) on a 2-core machine.
 
 Last stdout line, one JSON object: sim_hours, lost_samples (goal 0), lost_messages per topic (goal 0),
 rss_growth_mb_per_sim_hour per node (goal <= 2), restarts, fallbacks / fallbacks_bumpless,
@@ -35,13 +37,14 @@ def main(argv=None) -> dict:
     ap.add_argument("--hours", type=float, default=24.0)
     ap.add_argument("--kills", type=int, default=12)
     ap.add_argument("--rate", type=float, default=10.0)
+    ap.add_argument("--rtf", type=float, default=20.0, help="lockstep, at most this fast (the recorder must keep up)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--work", default=None, help="folder for bags and logs (default: a new temp folder)")
     a = ap.parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)
     t0 = time.monotonic()
     r = run_soak(SoakConfig(sim_hours=a.hours, kills=a.kills, rate_hz=a.rate, seed=a.seed, excursions=3,
-                            wall_timeout_s=4 * 3600.0), work=a.work)
+                            real_time_factor=a.rtf, wall_timeout_s=6 * 3600.0), work=a.work)
     r["wall_s"] = round(time.monotonic() - t0, 1)
     r["rtf"] = round(r["sim_hours"] * 3600.0 / r["wall_s"], 1)
     return r

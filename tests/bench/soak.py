@@ -275,9 +275,11 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
             _, what, arg = plan.pop(0)
             events.append((f"{what}:{arg}", time.monotonic(), t_sim))
             act(what, arg, lives, sp, probe, rng, work, log)
-        # let the sim finish its duration, then stop everything cleanly
-        wait(lambda: lives["sim"][-1].proc.poll() is not None or probe.sim_now()[0] >= t_end - 1.0,
-             timeout=max(0.0, wall_end - time.monotonic()))
+        # let the sim finish its duration (memory still sampled), then stop everything cleanly
+        while (lives["sim"][-1].proc.poll() is None and probe.sim_now()[0] < t_end - 1.0
+               and time.monotonic() < wall_end):
+            sample_rss(lives, probe.sim_now()[0])
+            time.sleep(0.5)
         sample_rss(lives, probe.sim_now()[0])
         sim_hours = probe.sim_now()[0] / 3600.0
         drain(probe)
@@ -361,6 +363,7 @@ def sample_rss(lives, t_sim: float) -> None:
 
 # -- analysis ----------------------------------------------------------------------------------------
 FLUSH_S = 1.0        # recorder flush_period_s: what a kill -9 may lose, wall seconds
+WARMUP_H = 0.3      # simulated hours of each lifetime left out of the memory slope
 MARGIN_WALL_S = 2.0  # + the wall->sim interpolation of the probe (sim diagnostics come at 1 Hz)
 
 
@@ -489,11 +492,15 @@ def lost_low_rate(parts, lives, probe: Probe, detail: dict | None = None) -> dic
 
 
 def rss_growth(lives) -> dict[str, float]:
-    """MB per simulated hour: least-squares slope over the longest lifetime, after a 20 % warm-up."""
+    """MB per simulated hour: least-squares slope over the longest lifetime, after a warm-up (its first
+    20 % and at least its first WARMUP_H simulated hours: imports, first fits, DDS history filling)."""
     out = {}
     for name, group in lives.items():
         best = max(group, key=lambda life: (life.rss[-1][0] - life.rss[0][0]) if len(life.rss) > 1 else -1.0)
-        pts = np.array(best.rss[len(best.rss) // 5:], dtype=float) if len(best.rss) >= 10 else np.zeros((0, 2))
+        pts = np.array(best.rss, dtype=float) if len(best.rss) >= 10 else np.zeros((0, 2))
+        if pts.size:
+            h0 = pts[0, 0] + max(WARMUP_H, 0.2 * np.ptp(pts[:, 0]))
+            pts = pts[pts[:, 0] >= h0]
         pts = pts[np.isfinite(pts).all(axis=1)] if pts.size else pts
         if len(pts) < 5 or np.ptp(pts[:, 0]) <= 0:
             out[name] = math.nan
