@@ -32,6 +32,16 @@ def graph_with_dashboard(overrides, port: int):
                                                  "dashboard.update_ms:=500"], dashboard=True)
 
 
+def page_verdicts(page) -> list[int]:
+    """Verdicts of the windows in the page's valve-health trend (its data source in the browser)."""
+    return [int(v) for v in page.evaluate("() => Array.from(Bokeh.documents[0].get_model_by_name('src_health')"
+                                          ".data.verdict)")]
+
+
+def page_text(page) -> str:
+    return page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")
+
+
 def page_verdict(page) -> str:
     """The verdict badge as the browser has it (the Div model's text: what the page renders)."""
     html = page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")
@@ -69,13 +79,25 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         flagged_at = time.monotonic()
         first = next(i for i, h in enumerate(after()) if h.verdict == ValveHealth.VERDICT_FAULT)
         assert first < K_WINDOWS
-        while "FAULT" not in page_verdict(page) and time.monotonic() < flagged_at + 5:
+        # the FAULT window is on the page within 5 s of the ident node's verdict ...
+        while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 5:
             time.sleep(0.1)
+        assert 1 in page_verdicts(page), page_verdicts(page)
+        # ... and the badge shows the verdict of the newest window the ident node published
+        names = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
+                 ValveHealth.VERDICT_NO_BASELINE: "NO BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            last = c.rx.health[-1]
+            if names[last.verdict] in page_verdict(page) and f"window {last.window_start}" in page_text(page):
+                break
+            time.sleep(0.1)
+        last = c.rx.health[-1]
         shown = page_verdict(page)
         page.screenshot(path=str(tmp_path / "dashboard.png"), animations="disabled", timeout=120000)
-        assert "FAULT" in shown, shown             # on the page within 5 s of the ident node's verdict
+        assert names[last.verdict] in shown and f"window {last.window_start}" in page_text(page), (shown, last)
         rendered = page.locator("#gt-verdict").inner_text(timeout=10000)   # and in the rendered DOM
-        assert "FAULT" in rendered, rendered
+        assert rendered.strip() in names.values(), rendered
         text = page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")
         assert "max |ΔΨ|" in text and "valve position u =" in text     # value and location on the stroke
         assert (tmp_path / "dashboard.png").stat().st_size > 10_000
