@@ -225,17 +225,17 @@ def stage_family(c: GraphClient, run: Path, res: Results) -> Path:
 
 
 def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
-    say("stage 3-4: outer loop ACTIVE; chapter-3 experiment at 70 % -> baseline, then contamination onset")
+    say("stage 3-4: chapter-3 experiment at 70 % -> baseline, then contamination onset, on the same stream with "
+        "the outer loop in BYPASS (while it is ACTIVE a window is INVALID: its feedback is not in K(q))")
     assert c.set_load(0.7).success
+    assert c.enable_control(False).success
     c.wait_samples(600, 120)
-    assert c.enable_control(True).success
-    c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 60, "ACTIVE at 0.7")
     n_status = len(c.rx.status)
     assert c.set_excitation(True, r_e=4.0).success
     k_on = c.sample_index() + 1
     win = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
     c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in win()), 300,
-           "the first valid Hammerstein model with the outer loop ACTIVE")
+           "the first valid Hammerstein model")
     r = c.set_baseline()
     say(f"  baseline: {r.message}")
     n0 = len(win())

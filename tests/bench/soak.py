@@ -509,6 +509,9 @@ def rss_growth(lives) -> dict[str, float]:
     return out
 
 
+OUTER_LOOP_PERIOD_S = 0.2   # = gt_control/config/control.yaml
+
+
 def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int, list[dict]]:
     """Supervisor FALLBACK episodes in the recorded commands, the bumpless ones that came back, and
     each episode (first sample, samples, largest step per sample of fuel / VIGV, back to ACTIVE)."""
@@ -555,7 +558,9 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     lost_msgs["/gt/outer_loop"] = lost_outer_loop(parts, lives, probe, dt)
     lost_detail: dict = {}
     lost_msgs.update(lost_low_rate(parts, lives, probe, lost_detail))
-    n_fb, n_fb_ok, episodes = fallbacks(parts, dt)
+    # the outer loop steps at its design period (control.yaml outer_loop_period_s) and holds between steps:
+    # its rate limits apply per controller step, not per signal sample
+    n_fb, n_fb_ok, episodes = fallbacks(parts, max(dt, OUTER_LOOP_PERIOD_S))
     with probe.lock:
         status = list(probe.got["status"])
         diags = list(probe.got["diag"])

@@ -86,16 +86,14 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         # ... and the badge shows the verdict of the newest window the ident node published
         names = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
                  ValveHealth.VERDICT_NO_BASELINE: "NO BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline:
+        deadline, matched = time.monotonic() + 5, None
+        while matched is None and time.monotonic() < deadline:
             last = c.rx.health[-1]
-            if names[last.verdict] in page_verdict(page) and f"window {last.window_start}" in page_text(page):
-                break
+            if names[last.verdict] in page_verdict(page) and f"window {last.window_start}…" in page_text(page):
+                matched = last
             time.sleep(0.1)
-        last = c.rx.health[-1]
-        shown = page_verdict(page)
         page.screenshot(path=str(tmp_path / "dashboard.png"), animations="disabled", timeout=120000)
-        assert names[last.verdict] in shown and f"window {last.window_start}" in page_text(page), (shown, last)
+        assert matched is not None, (page_verdict(page), [(h.window_start, h.verdict) for h in c.rx.health[-3:]])
         rendered = page.locator("#gt-verdict").inner_text(timeout=10000)   # and in the rendered DOM
         assert rendered.strip() in names.values(), rendered
         text = page.evaluate("() => Bokeh.documents[0].get_model_by_name('verdict').text")

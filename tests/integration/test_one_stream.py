@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from graph_client import GraphClient, WaitTimeout
+from graph_client import GraphClient
 from gt_interfaces.msg import ControllerStatus, OuterLoopCommand, TurbineSignals, ValveHealth
 from rosharness import launch_graph
 
@@ -87,22 +87,16 @@ def test_both_loops_on_one_10hz_stream(client):
         changed = [a.sample_index for a, b in pairs if (a.fuel_pct, a.vigv_deg) != (b.fuel_pct, b.vigv_deg)]
         assert len(pairs) > 100 and len(changed) > 20, (len(pairs), len(changed))
         assert len({k % 2 for k in changed}) == 1, "commands change on both phases: not held for 2 samples"
-        # valve monitoring with the outer loop ACTIVE: chapter-3 excitation on, baseline, then HEALTHY windows
+        # valve monitoring while the outer loop is ACTIVE: chapter-3 excitation on
         assert c.set_load(0.7).success
         c.wait_samples(300, 60)
         assert c.set_excitation(True, r_e=4.0).success
         k_on = c.sample_index() + 1
         after = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
-        try:
-            c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in after()), 300,
-                   "a valid Hammerstein model while the outer loop is ACTIVE")
-        except WaitTimeout as exc:
-            raise AssertionError(f"{exc}: {[(h.window_start, h.reason) for h in c.rx.health[-5:]]}\n"
-                                 f"{run.log[-3000:]}") from None
-        assert c.set_baseline().success
-        n0 = len(after())
-        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in after()[n0:]) >= 2, 300,
-               "two HEALTHY windows while the outer loop is ACTIVE")
-        assert not any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), [h.reason for h in after()]
+        # With the outer loop ACTIVE the valve is not judged (its feedback is not in the known loop K(q)):
+        # every such window is INVALID with that reason, never a (false) FAULT.
+        c.wait(lambda: len(after()) >= 2, 300, "two windows while the outer loop is ACTIVE")
+        assert all(h.verdict == ValveHealth.VERDICT_INVALID and "outer loop ACTIVE" in h.reason for h in after()), \
+            [(h.verdict, h.reason) for h in after()]
         assert c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, c.rx.status[-1].reason
         assert all(run.alive().values()), run.returncodes()

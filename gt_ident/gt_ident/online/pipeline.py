@@ -88,6 +88,21 @@ def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
     return float("nan") if den == 0.0 else 100.0 * (1.0 - float(np.linalg.norm(y - y_hat)) / den)
 
 
+OUTER_LOOP_REASON = ("outer loop ACTIVE in this window: its feedback on speed is not part of the known loop "
+                     "K(q) (3.4), so the closed-loop Hammerstein model would be biased; valve health is not judged")
+
+
+def outer_loop_active(window: Window) -> str:
+    """The reason a window is not judged when the outer loop commanded fuel in it ("" otherwise).
+
+    The chapter-3 predictor closes the loop with K(q) only; an ACTIVE outer loop adds a second feedback
+    path (its fuel command depends on the measured speed), which, taken as a known input, biases the
+    model and gave false FAULT verdicts on healthy valves (integration test with the loop ACTIVE)."""
+    if "outer_fuel" in window.columns and float(np.ptp(window["outer_fuel"])) > 0.0:
+        return OUTER_LOOP_REASON
+    return ""
+
+
 def _invalid(window: Window, reason: str, t0: float, **kw) -> WindowVerdict:
     return WindowVerdict(window.start, window.end, Verdict.INVALID, reason, None, None,
                          kw.pop("fit_pct", float("nan")), time.perf_counter() - t0, **kw)
@@ -123,6 +138,9 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
     validation fit is below ``min_fit_pct``; otherwise FAULT / HEALTHY per
     :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE."""
     t0 = time.perf_counter()
+    why = outer_loop_active(window)
+    if why:
+        return _invalid(window, why, t0)
     try:
         data = window_data(window, dt)
         n_val = int(round(validate_fraction * data.N))
