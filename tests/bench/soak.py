@@ -5,8 +5,9 @@ Shared by ``bench_soak.py`` (>= 24 simulated hours) and ``tests/integration/test
 The run: sim (lockstep, as fast as possible) + ident + control + recorder, separate processes over DDS.
 (0) a 5.4 experiment at the nominal load gives the GeneralizedPlant of that bin, identified online at
 the signals' rate; it is saved as the family file every later control incarnation starts from;
-control is enabled and goes ACTIVE. (1) chapter-3 excitation from then on; the first valid
-Hammerstein window becomes ident's healthy baseline (saved to its baseline file). (2) at random
+(1) chapter-3 excitation from then on, with control in bypass until the first valid Hammerstein
+window has become ident's healthy baseline (saved to its baseline file); then control is enabled and
+goes ACTIVE (from then on ident's windows are INVALID: the outer loop's feedback is not in K(q)). (2) at random
 simulated moments a script kills (-9, whole process group) ident, control or the recorder and
 restarts it after a random wall delay (the recorder into a new bag folder); the load leaves the
 identified range now and then (a supervisor FALLBACK, and back); at ``fault_at`` of the run the valve
@@ -260,7 +261,15 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         if not wait(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s)):
             raise RuntimeError("no GeneralizedPlant from the experiment:\n" + log.getvalue()[-3000:])
         family = save_family(probe, work / "family.json")
+        # (1) the chapter-3 baseline with the outer loop in bypass: while it is ACTIVE a window is not
+        # judged (INVALID: its feedback is not in the known loop K(q)), so no window could become it
+        from std_srvs.srv import SetBool
+
+        probe.call(SetBool, "/gt/control/enable", data=False)
         probe.call(SetExcitation, "/gt/sim/set_excitation", enabled=True, r_e_amp_pct=4.0)
+        if not wait(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s)):
+            raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
+        probe.call(SetBool, "/gt/control/enable", data=True)
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
         sp = specs(cfg, work, family)
         plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
