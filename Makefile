@@ -24,7 +24,7 @@ bench: bootstrap
 	fi
 
 lint: bootstrap
-	@$(ENV) && ruff check gt_sim gt_ident gt_control gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py
+	@$(ENV) && ruff check gt_ros gt_sim gt_ident gt_control gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/log-build.txt

@@ -13,6 +13,7 @@
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>gt_ident</exec_depend>
   <exec_depend>gt_interfaces</exec_depend>
+  <exec_depend>gt_ros</exec_depend>
   <exec_depend>gt_sim</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>

@@ -24,14 +24,14 @@ setup(
     entry_points={
         "console_scripts": [
             "ident_node = gt_ident.entry:ident_node",
-            "recorder = gt_ident.bag.recorder:main",
-            "player = gt_ident.bag.player:main",
+            "recorder = gt_ident.entry:recorder",
+            "player = gt_ident.entry:player",
             "gt-ssi = gt_ident.subspace.cli:main",
             "gt-fleet = gt_ident.fleet.cli:main",
             "gt-valve-health = gt_ident.hammerstein.cli:main",
             "gt-import = gt_ident.bag.importer:main",
             "gt-bag = gt_ident.bag.cli:main",
-            "dashboard = gt_ident.dashboard.node:main",
+            "dashboard = gt_ident.entry:dashboard",
             "gt-dashboard = gt_ident.dashboard.cli:main",
         ],
     },

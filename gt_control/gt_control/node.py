@@ -28,26 +28,21 @@ samples' own stamps). /diagnostics goes out at a wall-clock rate; SIGINT/SIGTERM
 from __future__ import annotations
 
 import math
-import os
-import signal
 import sys
 import threading
 import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
+from gt_ros.params import RESTART, describe
+from gt_ros.run import run_node
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopCommand, TurbineSignals
 
 from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
@@ -66,19 +61,6 @@ MODE_CODE = {Mode.BYPASS: OuterLoopCommand.MODE_BYPASS, Mode.ACTIVE: OuterLoopCo
              Mode.FALLBACK: OuterLoopCommand.MODE_FALLBACK}
 
 
-def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
-             integer: bool = False) -> ParameterDescriptor:
-    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if lo is not None and hi is not None:
-        if integer:
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return d
-
-
-RESTART = " (read-only: needs a restart)"
 CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "enabled": (False, describe("outer loop switched on (like ~/enable)")),
     "nominal_load_fraction": (0.6, describe("load the controller is designed on (a change redesigns)", 0.4, 0.9)),
@@ -400,47 +382,9 @@ class ControlNode(Node):
         self._designer.join(timeout=5.0)
 
 
-def stop_on_signals() -> threading.Event:
-    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
-    stop = threading.Event()
-
-    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    return stop
-
-
 def main(args: list[str] | None = None) -> int:
-    # Our own signal handlers: the node's threads stop before the context goes away.
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # rcl's own error for bad --ros-args (a missing or broken parameter file)
-        print(f"gt_control: cannot start: {exc}", file=sys.stderr)
-        return 2
-    stop = stop_on_signals()
-    try:
-        node = ControlNode()
-    except (ValueError, TypeError, ParameterException) as exc:   # incl. ProfileError: no or a bad unit profile
-        print(f"gt_control control_node: bad configuration: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
-    executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
-    executor.add_node(node)
-    node.start()
-    try:
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)  # (EventsExecutor.spin() does not return on shutdown)
-    except ExternalShutdownException:
-        pass
-    finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # incl. ProfileError: no or a bad unit profile
+    return run_node(ControlNode, "gt_control control_node", args, config_errors=(ValueError, TypeError))
 
 
 if __name__ == "__main__":

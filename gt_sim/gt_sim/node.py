@@ -25,27 +25,22 @@ from __future__ import annotations
 import collections
 import json
 import math
-import os
-import signal
 import sys
 import threading
 import time
 from typing import Any
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from gt_ros.params import RESTART, describe
+from gt_ros.run import run_node
 from gt_interfaces.msg import Excitation, OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
 
@@ -61,19 +56,6 @@ SIGNAL_QOS = QoSProfile(
 LATENCY_KEEP = 100_000   # lockstep latencies kept for the summary (the newest ones): bounded memory
 
 
-def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
-             integer: bool = False) -> ParameterDescriptor:
-    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if lo is not None and hi is not None:
-        if integer:
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return d
-
-
-RESTART = " (read-only: needs a restart)"
 # name -> (default, descriptor). Scenario keys take their defaults from scenario.PARAMETER_DEFAULTS.
 SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "rate_hz": (None, describe("output sampling rate [Hz]" + RESTART, 4.0, 10.0, read_only=True)),
@@ -609,53 +591,18 @@ class SimNode(Node):
         self._thread.join(timeout=5.0)
 
 
-def stop_on_signals() -> threading.Event:
-    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
-    stop = threading.Event()
-
-    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    return stop
+def _finish(node: SimNode, executor, stop) -> None:  # noqa: ARG001 - gt_ros.run.run_node's after()
+    if node.finished():
+        node.get_logger().info("gt_sim finished: " + json.dumps(node.summary()))
+        # let the last messages reach reliable readers before the participant goes away
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
 
 
 def main(args: list[str] | None = None) -> int:
-    # Our own signal handlers: rclpy's would invalidate the context under the stepping thread's feet.
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # rcl's own error for bad --ros-args (a missing or broken parameter file)
-        print(f"gt_sim: cannot start: {exc}", file=sys.stderr)
-        return 2
-    stop = stop_on_signals()
-    try:
-        node = SimNode()
-    except (ValueError, TypeError, OSError, ParameterException) as exc:
-        print(f"gt_sim: bad configuration: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
-    executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
-    executor.add_node(node)
-    node.start()
-    try:
-        while rclpy.ok() and not node.finished() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        if node.finished():
-            node.get_logger().info("gt_sim finished: " + json.dumps(node.summary()))
-            # let the last messages reach reliable readers before the participant goes away
-            end = time.monotonic() + 0.5
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.05)
-    except ExternalShutdownException:
-        pass
-    finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(SimNode, "gt_sim", args, config_errors=(ValueError, TypeError, OSError),
+                    finished=lambda n: n.finished(), after=_finish)
 
 
 if __name__ == "__main__":

@@ -2,7 +2,8 @@
 """Fail when a core module imports rclpy, or gt_ident / gt_control import gt_sim.
 
 Functional core, thin shell: only node / recorder / player / launcher modules may use ROS; every
-algorithm module must run from a notebook without it.
+algorithm module must run from a notebook without it. The package gt_ros is the shared shell (descriptors,
+signals, the node main loop) and is ROS by definition; it is not checked.
 
 One unit among others (issue 13): gt_ident and gt_control work on any unit through its profile, so
 they never import the simulator, neither with ``import`` nor through importlib, except the modules in

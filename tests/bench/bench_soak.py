@@ -21,7 +21,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
-for p in (HERE, ROOT / "tests", ROOT / "ros2_ws" / "tools", *(ROOT / n for n in ("gt_sim", "gt_ident", "gt_control",
+for p in (HERE, ROOT / "tests", ROOT / "ros2_ws" / "tools", *(ROOT / n for n in ("gt_ros", "gt_sim", "gt_ident", "gt_control",
                                                                                   "gt_bringup"))):
     sys.path.insert(0, str(p))
 

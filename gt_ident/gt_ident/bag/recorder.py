@@ -28,22 +28,18 @@ from __future__ import annotations
 
 import importlib
 import re
-import signal
 import sys
-import threading
 import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-import rclpy
-from rclpy.exceptions import ParameterException
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
+
+from gt_ros.run import run_node
 
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.node_params import Param, declare_params, on_set
@@ -256,33 +252,17 @@ class RecorderNode(Node):
         (self.get_logger().warn if lost else self.get_logger().info)(msg)
 
 
+def _drain(node: RecorderNode, executor, stop) -> None:  # noqa: ARG001 - gt_ros.run.run_node's after()
+    """Take what is still queued (bounded), then the bag is closed by the node's shutdown()."""
+    deadline = time.monotonic() + node.stop_drain_s
+    node.mark_take()
+    while time.monotonic() < deadline and time.monotonic() - node.last_take < 0.2:
+        executor.spin_once(timeout_sec=0.02)
+
+
 def main(args: list[str] | None = None) -> int:
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
-    try:
-        node = RecorderNode()
-    except (ValueError, ParameterException, OSError) as exc:
-        print(f"recorder: bad configuration: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        # take what is still queued (bounded), then close the bag
-        deadline = time.monotonic() + node.stop_drain_s
-        node.mark_take()
-        while time.monotonic() < deadline and time.monotonic() - node.last_take < 0.2:
-            executor.spin_once(timeout_sec=0.02)
-    finally:
-        node.close()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(RecorderNode, "recorder", args, config_errors=(ValueError, OSError), after=_drain,
+                    events=False)
 
 
 if __name__ == "__main__":

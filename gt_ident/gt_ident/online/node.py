@@ -35,7 +35,6 @@ import collections
 import math
 import os
 import queue
-import signal
 import sys
 import threading
 from dataclasses import replace
@@ -43,19 +42,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from gt_ros.params import RESTART, describe
+from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 
@@ -95,19 +91,6 @@ COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "active")
 _RO = dict(read_only=True)
 
 
-def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
-             integer: bool = False) -> ParameterDescriptor:
-    """A parameter descriptor: description, optional range (integer or floating point), read-only flag."""
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if lo is not None and hi is not None:
-        if integer:
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
-    return d
-
-
-RESTART = " (read-only: needs a restart)"
 IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "window_length": (8192, describe("samples per Hammerstein window" + RESTART, 256, 1_000_000, True, True)),
     "window_hop": (4096, describe("samples between window starts" + RESTART, 1, 1_000_000, True, True)),
@@ -619,47 +602,9 @@ class IdentNode(Node):
         self._pool.close()
 
 
-def stop_on_signals() -> threading.Event:
-    """SIGINT and SIGTERM set the returned event (the node then shuts down in order: exit 0, no traceback)."""
-    stop = threading.Event()
-
-    def handler(signum, frame):  # noqa: ARG001 - signal handler signature
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, handler)
-    return stop
-
-
 def main(args: list[str] | None = None) -> int:
-    # Our own signal handlers: the worker thread stops before the context goes away.
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except Exception as exc:  # rcl's own error for bad --ros-args (a missing or broken parameter file)
-        print(f"gt_ident: cannot start: {exc}", file=sys.stderr)
-        return 2
-    stop = stop_on_signals()
-    try:
-        node = IdentNode()
-    except (ValueError, TypeError, ParameterException) as exc:   # incl. ProfileError: no or a bad unit profile
-        print(f"gt_ident ident_node: bad configuration: {exc}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    # The events executor cuts the lockstep round trip 2-4x; GT_ROS_EXECUTOR=single falls back.
-    executor = SingleThreadedExecutor() if os.environ.get("GT_ROS_EXECUTOR") == "single" else EventsExecutor()
-    executor.add_node(node)
-    node.start()
-    try:
-        while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)  # (EventsExecutor.spin() does not return on shutdown)
-    except ExternalShutdownException:
-        pass
-    finally:
-        node.shutdown()
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    # incl. ProfileError: no or a bad unit profile
+    return run_node(IdentNode, "gt_ident ident_node", args, config_errors=(ValueError, TypeError))
 
 
 if __name__ == "__main__":
