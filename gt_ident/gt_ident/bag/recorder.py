@@ -244,6 +244,10 @@ class RecorderNode(Node):
         arr.status = [st]
         self.pub_diag.publish(arr)
 
+    def shutdown(self) -> None:
+        """Close the bag (gt_ros.run.run_node calls this once the loop and the drain are over)."""
+        self.close()
+
     def close(self) -> None:
         self._writer.close()
         lost = {t: n for t, n in self._lost.items() if n}
