@@ -6,3 +6,4 @@
     window_s: 300.0       # strip-chart width [s of unit time]
     update_ms: 500
     max_samples: 6000
+    cpu_priority: "low"   # normal | low (nice 10) | idle (SCHED_IDLE)

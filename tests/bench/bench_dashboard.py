@@ -5,7 +5,8 @@
 The graph of `bench_loop` (sim + ident + control in lockstep, as fast as possible, chapter-3 excitation on)
 is run for the same simulated time twice per round, without and with the dashboard node and a headless
 Chromium page open on it that refreshes every 500 ms, alternating the order over ``k`` rounds (median of k
-reported). Last stdout line, one JSON object:
+reported). The browser stands in for an operator's machine: it runs at SCHED_IDLE on the same two cores
+(GT_BENCH_NICE_BROWSER=0: at normal priority); the dashboard node runs at its default ``cpu_priority``. Last stdout line, one JSON object:
   latency_p99_ms_without / latency_p99_ms_with   sim -> outer-loop command round trip (goal: within 10 %)
   rtf_without / rtf_with                         simulated / wall seconds
   lost                                           /gt/signals samples a reliable probe missed with the page open
@@ -28,6 +29,7 @@ sys.path.insert(0, str(HERE.parent))
 
 from graph_bench import run_graph  # noqa: E402
 
+NICE_BROWSER = os.environ.get("GT_BENCH_NICE_BROWSER", "1") != "0"
 SIM = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": 2, "min_excitation_subscribers": 1,
        "excitation_r_e_amp_pct": 4.0}
 
@@ -41,6 +43,8 @@ def _free_port() -> int:
 def _page(url: str, stop: threading.Event, out: dict) -> None:
     from browser import browser_page, chromium_path, rows
 
+    if NICE_BROWSER:     # the browser stands in for an operator's machine: it gets only idle CPU here
+        os.sched_setscheduler(threading.get_native_id(), os.SCHED_IDLE, os.sched_param(0))  # Chromium inherits it
     path = chromium_path()
     if path is None:
         out["error"] = "no chromium"

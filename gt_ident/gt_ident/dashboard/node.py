@@ -33,6 +33,7 @@ from rclpy.serialization import deserialize_message
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 from gt_ident.dashboard.server import DashboardServerError, serve
+from gt_ident.dashboard.priority import lower_priority
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
 
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -81,6 +82,11 @@ class DashboardNode(Node):
             description="samples decoded per wall-clock second and stream (display thinning)",
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10000.0)], **ro))
         self.declare_parameter("unit", "", ParameterDescriptor(description="unit id shown in the title", **ro))
+        self.declare_parameter("cpu_priority", "low", ParameterDescriptor(
+            description="CPU priority of the dashboard process: normal (as the graph), low (nice 10) or idle "
+                        "(SCHED_IDLE: only CPU time nobody else wants), so that serving pages never competes "
+                        "with sim, ident and control for a core", additional_constraints="normal | low | idle",
+            **ro))
         self.add_on_set_parameters_callback(self._on_set)
         p = {n: self.get_parameter(n).value for n in ("port", "address", "window_s", "update_ms", "max_samples",
                                                        "unit")}
@@ -102,6 +108,11 @@ class DashboardNode(Node):
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, EVENT_QOS)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))  # wall, 1 Hz
+        try:
+            lower_priority(str(self.get_parameter("cpu_priority").value))   # every thread so far: DDS, Bokeh
+        except ValueError as exc:
+            self.server.stop()
+            raise DashboardServerError(str(exc)) from exc
         self.get_logger().info(f"dashboard at {self.server.url}")
 
     def _on_set(self, params) -> SetParametersResult:
