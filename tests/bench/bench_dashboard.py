@@ -4,7 +4,7 @@
 
 The graph of `bench_loop` (sim + ident + control in lockstep, as fast as possible, chapter-3 excitation on)
 is run for the same simulated time twice per round, without and with the dashboard node and a headless
-Chromium page open on it that refreshes every 500 ms, alternating the order over ``k`` rounds (median of k
+Chromium page open on it that refreshes every second (the default `update_ms`), alternating the order over ``k`` rounds (median of k
 reported). The browser stands in for an operator's machine: it runs at SCHED_IDLE on the same two cores
 (GT_BENCH_NICE_BROWSER=0: at normal priority); the dashboard node runs at its default ``cpu_priority``. Last stdout line, one JSON object:
   latency_p99_ms_without / latency_p99_ms_with   sim -> outer-loop command round trip (goal: within 10 %)

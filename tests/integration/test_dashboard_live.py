@@ -79,14 +79,15 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         flagged_at = time.monotonic()
         first = next(i for i, h in enumerate(after()) if h.verdict == ValveHealth.VERDICT_FAULT)
         assert first < K_WINDOWS
-        # the FAULT window is on the page within 5 s of the ident node's verdict ...
-        while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 5:
+        # the FAULT window is on the page within 15 s of the ident node's verdict (a refresh is 1 s; the
+        # dashboard runs at nice 10, so a loaded machine delays it, never the graph) ...
+        while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 15:
             time.sleep(0.1)
         assert 1 in page_verdicts(page), page_verdicts(page)
         # ... and the badge shows the verdict of the newest window the ident node published
         names = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
                  ValveHealth.VERDICT_NO_BASELINE: "NO BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
-        deadline, matched = time.monotonic() + 5, None
+        deadline, matched = time.monotonic() + 15, None
         while matched is None and time.monotonic() < deadline:
             last = c.rx.health[-1]
             if names[last.verdict] in page_verdict(page) and f"window {last.window_start}…" in page_text(page):

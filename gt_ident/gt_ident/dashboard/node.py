@@ -72,7 +72,7 @@ class DashboardNode(Node):
         self.declare_parameter("window_s", 300.0, ParameterDescriptor(
             description="strip-chart width [s of unit time]", floating_point_range=[FloatingPointRange(
                 from_value=5.0, to_value=86400.0)], **ro))
-        self.declare_parameter("update_ms", 500, ParameterDescriptor(
+        self.declare_parameter("update_ms", 1000, ParameterDescriptor(
             description="page refresh period [ms]", integer_range=[IntegerRange(from_value=100, to_value=5000,
                                                                                 step=1)], **ro))
         self.declare_parameter("max_samples", 6000, ParameterDescriptor(

@@ -195,7 +195,7 @@ def _curve_data(u: Update) -> dict[str, list[float]]:
             "tau": [c.tau] * len(c.v), "mtau": [-c.tau] * len(c.v)}
 
 
-def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 500,
+def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 1000,
           max_rows: int = 6000, max_per_update: int = 100) -> None:
     """Fill ``doc`` and keep it up to date from ``state`` every ``update_ms`` (one cursor per page).
 

@@ -52,7 +52,7 @@ class DashboardServer:
 
 
 def serve(state: DashboardState, port: int = 5006, address: str = "127.0.0.1", source: str = "live",
-          window_s: float = 300.0, update_ms: int = 500, max_rows: int = 6000,
+          window_s: float = 300.0, update_ms: int = 1000, max_rows: int = 6000,
           start_timeout: float = 20.0) -> DashboardServer:
     """Serve the page of ``state`` on ``address:port`` (port 0: a free one); returns once it listens."""
     app = Application(FunctionHandler(partial(build, state=state, source=source, window_s=window_s,
