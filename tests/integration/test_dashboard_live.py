@@ -52,7 +52,7 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
     chromium = chromium_or_skip()
     port = _free_port()
     over = FAST10 + [f"ident.baseline_file:={tmp_path / 'baseline.json'}"]
-    with GraphClient("dash_test_client") as c, launch_graph(graph_with_dashboard(over, port)), \
+    with GraphClient("dash_test_client") as c, launch_graph(graph_with_dashboard(over, port)) as run, \
             browser_page(chromium, height=1700) as page:
         c.wait(lambda: len(c.rx.signals) > 50, 60, "samples from the simulator")
         page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
@@ -83,15 +83,17 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         # dashboard runs at nice 10, so a loaded machine delays it, never the graph) ...
         while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 15:
             time.sleep(0.1)
-        assert 1 in page_verdicts(page), page_verdicts(page)
-        # ... and the badge shows the verdict of the newest window the ident node published
+        assert 1 in page_verdicts(page), (page_verdicts(page), run.log[-4000:])
+        # ... and the badge shows the verdict of a window the ident node just published, with that window's
+        # verdict (windows come faster than a refresh at this simulation speed: one of the newest three)
         names = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
                  ValveHealth.VERDICT_NO_BASELINE: "NO BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
         deadline, matched = time.monotonic() + 15, None
         while matched is None and time.monotonic() < deadline:
-            last = c.rx.health[-1]
-            if names[last.verdict] in page_verdict(page) and f"window {last.window_start}…" in page_text(page):
-                matched = last
+            text = page_text(page)
+            for h in c.rx.health[-3:]:
+                if names[h.verdict] in page_verdict(page) and f"window {h.window_start}…" in text:
+                    matched = h
             time.sleep(0.1)
         page.screenshot(path=str(tmp_path / "dashboard.png"), animations="disabled", timeout=120000)
         assert matched is not None, (page_verdict(page), [(h.window_start, h.verdict) for h in c.rx.health[-3:]])
