@@ -5,7 +5,9 @@ object (last line):
 - detection_rate {scale: rate} at contamination scales 0.5, 1, 2 of (3.38) (30 noise seeds each,
   against one healthy baseline); a FAULT needs |Delta Psi| >= tau and outside the band, so 0.5
   (true max 0.015 < tau) is *not* to be flagged; invalid_rate says how many windows gave no verdict
-  and invalid_reasons why;
+  and invalid_reasons why; located_rate the fraction of valid windows whose argmax_u lies inside the
+  deposit (52..63 %), operating_point_shift_u_pct_median the valve-command shift at the same load
+  (the healthy reference is continued past the baseline's range there, valve_health.compare);
 - false_alarm_rate over 50 independent healthy pairs (goal 0);
 - band_coverage: fraction of cells of those pairs inside the 99 % band (goal 0.99 +- 0.05), and
   z_std, the spread of Delta Psi / s (1 for an exact band, < 1 conservative);
@@ -68,25 +70,31 @@ def truth(v: np.ndarray, scale: float) -> np.ndarray:
 
 def contaminated(base, fits_status: list) -> tuple[dict, dict, list, list, Counter]:
     rate, invalid, rel, corr, why = {}, {}, [], [], Counter()
+    loc, shift = {}, {}
     for k, sc in enumerate(SCALES):
-        hits = bad = 0
+        hits = bad = located = 0
+        shifts = []
         for j in range(SEEDS):
             try:
                 f = fit(record(5000 + 100 * k + j, sc))
                 if not f.converged:
                     raise IdentificationError(f"LM {f.status}")
-                h = compare(f.model, base, covariance=f.covariance)
+                h = compare(f.model, base, covariance=f.covariance, f0=valve.f0)
             except IdentificationError as exc:
                 bad += 1
                 why[str(exc).split(":")[0][:60]] += 1
                 continue
             hits += int(h.contaminated)
+            located += int(52.0 <= h.argmax_u <= 63.0)
+            shifts.append(h.shift_u)
             t = truth(h.v, sc)
             rel.append(abs(h.max_abs - np.max(np.abs(t))) / np.max(np.abs(t)))
             corr.append(float(np.corrcoef(h.delta_psi, t)[0, 1]))
         rate[str(sc)] = hits / SEEDS
         invalid[str(sc)] = bad / SEEDS
-    return rate, invalid, rel, corr, why
+        loc[str(sc)] = located / max(SEEDS - bad, 1)
+        shift[str(sc)] = float(np.median(shifts)) if shifts else float("nan")
+    return rate, invalid, rel, corr, why, loc, shift
 
 
 def healthy_pairs(fits_status: list) -> dict:
@@ -106,7 +114,7 @@ def healthy_pairs(fits_status: list) -> dict:
 
 def window_of(rec) -> Window:
     cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
-    data = np.column_stack([rec.n_gp, rec.speed_ref, rec.fuel_demand, np.full(N, 0.7), rec.r_e, rec.u_e1])
+    data = np.column_stack([rec.n_gp, rec.speed_ref, rec.fuel_demand, np.full(N, 0.7), rec.r_e, rec.u_e1, np.zeros(N)])
     return Window(start=0, columns=cols, data=data)
 
 
@@ -129,13 +137,17 @@ def main() -> dict:
     base = make_baseline(f1.model, covariance=f1.covariance, f0=valve.f0)
     fits_status = [f1]
     times, verdicts = refit_times(base)
-    rate, invalid, rel, corr, why = contaminated(base, fits_status)
+    rate, invalid, rel, corr, why, loc, shift = contaminated(base, fits_status)
+    true_max = {str(sc): float(np.max(np.abs(truth(base.v, sc)))) for sc in SCALES}
     pairs = healthy_pairs(fits_status)
     its = [f.iterations for f in fits_status]
     return {
         "detection_rate": rate,
         "invalid_rate": invalid,
         "invalid_reasons": dict(why),
+        "located_rate": loc, "operating_point_shift_u_pct_median": shift,
+        "true_max_abs_dpsi_on_baseline_range": true_max,
+        "note_0.5": "0.5 x (3.38): true local distortion max 0.015 < tau 0.02, below tau by design (not a FAULT)",
         **pairs,
         "dpsi_rel_err_median": float(np.median(rel)) if rel else float("nan"),
         "shape_corr_median": float(np.median(corr)) if corr else float("nan"),

@@ -124,7 +124,7 @@ def test_window_that_starts_mid_experiment(fits, baseline):
 def test_contamination_recovers_minus_delta_f(baseline, contaminated):
     """Fig. 3.9: Delta Psi ~ -Delta_f(f0^{-1}(v)) of the (3.38) deposit, in size, shape and place."""
     _, fit_c = contaminated
-    res = compare(fit_c.model, baseline, covariance=fit_c.covariance)
+    res = compare(fit_c.model, baseline, covariance=fit_c.covariance, f0=valve.f0)
     truth = true_curve(res.v, 1.0)
     assert res.contaminated and res.exceeds_tau and res.significant
     assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.2)
@@ -153,17 +153,29 @@ def test_half_deposit_is_significant_but_below_tau(baseline):
     assert res.significant and not res.exceeds_tau and not res.contaminated
 
 
-def test_large_deposit_moves_the_operating_point_out_of_the_baseline_range(baseline):
-    """At 1.5 x (3.38) the command at the same load rises so far that f0(u) no longer overlaps the
-    baseline's excited range: a clear error that says so, not a comparison on a sliver."""
-    f = fit_record(record(seed=301, scale=1.5))
+def test_badly_fouled_valve_is_a_fault_at_the_deposit(baseline):
+    """At 2 x (3.38) f = f0 - Delta_f is no longer monotone and the command at the same load rises by
+    ~6.6 %, past the baseline's whole excited range. The fit still converges (Newton from rest fails on
+    this non-monotone delta; the per-sample recursion starts it), and Delta Psi over the new range, with
+    the healthy reference continued past the baseline's, is -Delta_f in size, shape and place; the
+    shift is reported. Beyond max_extension baseline spans it is refused with the reason."""
+    f = fit_record(record(seed=302, scale=2.0))
+    assert f.converged
+    res = compare(f.model, baseline, covariance=f.covariance, f0=valve.f0)
+    truth = true_curve(res.v, 2.0)
+    assert res.contaminated and res.extended_cells > res.v.size // 2
+    assert res.max_abs == pytest.approx(np.max(np.abs(truth)), rel=0.2)
+    assert np.corrcoef(res.delta_psi, truth)[0, 1] >= 0.95
+    assert 52.0 <= res.argmax_u <= 63.0
+    shift_true = float(np.mean(record(seed=302, scale=2.0).fuel_demand)) - float(np.interp(baseline.w_bar, valve.f0(U_GRID), U_GRID))
+    assert res.shift_u == pytest.approx(shift_true, abs=0.1) and res.shift_u > 5.0
     with pytest.raises(IdentificationError, match="operating point moved"):
-        compare(f.model, baseline, covariance=f.covariance)
+        compare(f.model, baseline, covariance=f.covariance, max_extension=0.5)
 
 
 def test_report_figures(tmp_path, ident, fits, baseline, contaminated):
     rec_c, fit_c = contaminated
-    res = compare(fit_c.model, baseline, covariance=fit_c.covariance)
+    res = compare(fit_c.model, baseline, covariance=fit_c.covariance, f0=valve.f0)
     u_of_v = np.interp(res.v, valve.f0(U_GRID), U_GRID)
     paths = write_hammerstein_report(
         tmp_path, fits[5], ClosedLoopData.from_record(ident), LOOP, w_true=ident.w,

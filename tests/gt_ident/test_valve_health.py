@@ -151,10 +151,52 @@ def test_old_cumulative_baseline_format_is_refused_with_the_reason(tmp_path):
         ValveBaseline.load(p)
 
 
-def test_non_overlapping_ranges_rejected():
-    base = make_baseline(model_with(healthy, w_exc=(0.29, 0.37)))
-    with pytest.raises(IdentificationError, match="overlap"):
-        compare(model_with(healthy, w_exc=(0.36, 0.38)), base)
+def model_on(delta_fn, lo: float, hi: float, w_bar: float = W_BAR) -> HammersteinModel:
+    """Like model_with, excited over [lo, hi] (a record that excited another range), grid 0.02 wider."""
+    basis = make_grid(lo - 0.02, hi + 0.02, w_bar, M=11)
+    c = basis.centers
+    mu = basis.offset_correction(np.linalg.solve(basis.omega(), delta_fn(c) - delta_fn(np.array([w_bar]))[0]))
+    return HammersteinModel(a=A[1:], b=B, mu=mu, basis=basis, td=1, u_bar=57.0, dt=0.1, w_excited=(lo, hi))
+
+
+def test_healthy_reference_is_continued_past_the_baseline_range():
+    """A record exciting flow areas past the baseline's (0.29..0.37) on a strongly curved healthy turbine
+    curve: the baseline is continued there by its own quadratic, so the same healthy curve gives a Delta Psi
+    on the 40 continued cells as small as inside (the two RBF representations differ by ~4e-3), where the
+    baseline's unit-slope line from its end would be off by > 0.012."""
+    curved = lambda w: (w - W_BAR) + 8.0 * (w - W_BAR) ** 2  # noqa: E731
+    base = make_baseline(model_with(curved), R=200)
+    res = compare(model_on(curved, 0.30, 0.39), base)
+    ext = res.v > base.v[-1]
+    assert res.extended_cells == int(ext.sum()) > 40 and res.v[-1] > 0.385 and res.v[0] >= 0.30
+    inside = np.max(np.abs(res.delta_psi[~ext]))
+    assert np.max(np.abs(res.delta_psi[ext])) < min(1.3 * inside, 0.006) and not res.contaminated
+    s1 = np.polyfit(base.v - W_BAR, curved(base.v), 1)[0]
+    line = (curved(base.v[-1]) + s1 * (res.v[ext] - base.v[-1]) - curved(res.v[ext])) / s1
+    assert np.max(np.abs(line)) > 0.012
+    assert res.shift_w == pytest.approx(0.0, abs=1e-12)
+
+
+def test_deposit_past_the_baseline_range_is_found_there():
+    base = make_baseline(model_with(healthy), R=200)
+    site = 0.38  # past the baseline's excited range (0.29..0.37)
+    dep = lambda w: -0.03 * np.exp(-(((w - site) / 0.02) ** 2))  # noqa: E731
+    res = compare(model_on(lambda w: healthy(w) + dep(w), 0.30, 0.40), base)
+    want = cell_means(lambda w: dep(w) - dep(np.array([W_BAR]))[0], np.append(res.v - 0.5 * np.diff(base.v)[0],
+                                                                             res.v[-1] + 0.5 * np.diff(base.v)[0]))
+    assert res.max_abs == pytest.approx(np.max(np.abs(want)), rel=0.15)
+    assert np.corrcoef(res.delta_psi, want)[0, 1] > 0.97
+    assert abs(res.argmax_v - site) < 0.004 and res.argmax_v > base.v[-1]
+    assert res.contaminated
+
+
+def test_range_too_far_past_the_baseline_is_rejected():
+    base = make_baseline(model_with(healthy, w_exc=(0.29, 0.37)))  # span 0.08: continued at most 0.16 each side
+    compare(model_on(healthy, 0.40, 0.52, w_bar=0.46), base)  # 0.15 past: still compared
+    with pytest.raises(IdentificationError, match="operating point moved"):
+        compare(model_on(healthy, 0.45, 0.57, w_bar=0.51), base)
+    with pytest.raises(IdentificationError, match="operating point moved"):
+        compare(model_on(healthy, 0.40, 0.52, w_bar=0.46), base, max_extension=1.0)
 
 
 def test_grid_must_be_finer_than_basis():

@@ -209,12 +209,12 @@ class _Timer:
         self.t = {"simulate_s": 0.0, "gradient_s": 0.0, "solve_s": 0.0}
         self.n_sim = 0
 
-    def sim(self, model, loop, data, warm=None, guess=None, p=None) -> Trajectory:
+    def sim(self, model, loop, data, warm=None, guess=None, p=None, fallback=True) -> Trajectory:
         t0 = time.perf_counter()
         init = None
         if self.n0:
             init = (self.init[0], self.init[1] if p is None else p, self.init[1])
-        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess, u0=data.u0, init=init)
+        tr = simulate(model, loop, data.r, data.u_add, warm=warm, guess=guess, u0=data.u0, init=init, fallback=fallback)
         self.t["simulate_s"] += time.perf_counter() - t0
         self.n_sim += 1
         return tr
@@ -224,6 +224,17 @@ class _Timer:
         S, Sv = sensitivities(model, traj, data.r, which, with_v=True)
         self.t["gradient_s"] += time.perf_counter() - t0
         return S, Sv
+
+
+def _start_trajectory(m_c: HammersteinModel, tr_high: Trajectory, data: ClosedLoopData, loop: KnownLoop,
+                      timer: _Timer) -> Trajectory:
+    """Closed-loop simulation of a reduced candidate: from rest; if Newton fails there (strongly
+    nonlinear delta, e.g. a badly fouled valve), from the high-order model's trajectory, and last
+    from the per-sample recursion (model.simulate's fallback)."""
+    tr = timer.sim(m_c, loop, data, fallback=False)
+    if not tr.ok and tr_high.ok:
+        tr = timer.sim(m_c, loop, data, guess=(tr_high.v, tr_high.y))
+    return tr if tr.ok else timer.sim(m_c, loop, data)
 
 
 def _jacobian(model: HammersteinModel, traj: Trajectory, data: ClosedLoopData, timer: _Timer, Z: np.ndarray,
@@ -412,7 +423,7 @@ def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: R
     best = None
     for meth, A1, B1 in cands:
         m_c = m_high.with_params(a=A1[1:], b=B1)
-        tr_c = timer.sim(m_c, loop, data)
+        tr_c = _start_trajectory(m_c, tr_high, data, loop, timer)
         V_c = cost(data.y, tr_c.y) if tr_c.ok else float("inf")
         if np.isfinite(V_c) and (best is None or V_c < best[0]):
             best = (V_c, m_c, tr_c, meth)

@@ -25,7 +25,8 @@ per-sample recursion, kept as the reference the fast path is tested against.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -397,6 +398,7 @@ def simulate(
     init: tuple[np.ndarray, ...] | None = None,
     tol: float = 1e-10,
     max_newton: int = 25,
+    fallback: bool = True,
 ) -> Trajectory:
     """Closed-loop simulation of M(eta, mu) (3.11): u_hat = u0 + K(r - y_hat) + u_add with K and G
     at rest at t = 0 (u0 defaults to the model's operating point u_bar), by Newton's
@@ -407,14 +409,14 @@ def simulate(
     noise-free one, see :func:`estimate_start`), while the controller recursion sees ``y_ctrl``
     (default y_start; the measured y, which is what the real controller saw). The predictor then
     starts from the measured state instead of rest (records that do not start in steady state,
-    e.g. online windows); after n0 it follows (3.11) from that history.
+    e.g. online windows); after n0 it follows (3.11) from that history. If Newton fails from rest
+    (no ``warm``/``guess``) and ``fallback``, it is restarted from the explicit per-sample recursion.
     ``ok`` is False if Newton did not converge or the loop diverged."""
     r = np.asarray(r, dtype=float)
     n = r.size
     ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
     uoff = model.u_bar if u0 is None else float(u0)
     order = _ordering(loop, model.td, model.b[0])
-    ov, oy = order
     if guess is not None and guess[0].size == n:
         v, y = np.array(guess[0], dtype=float), np.array(guess[1], dtype=float)
     elif warm is not None and warm.y.size == n:
@@ -429,6 +431,67 @@ def simulate(
         if y_in.size != n0 or y_c.size != n0 or n0 > n or not all(np.all(np.isfinite(a)) for a in (v_in, y_in, y_c)):
             raise IdentificationError("init must be finite arrays of equal length <= N")
         v[:n0], y[:n0] = v_in, y_in
+    pins = (v_in, y_in, y_c) if n0 else None
+    tr = _newton(model, loop, r, ua, uoff, order, v, y, pins, tol, max_newton)
+    if not tr.ok and fallback and guess is None and warm is None:
+        # Cold start failed: from rest, Newton's first linearisations can be far from a strongly
+        # nonlinear trajectory (a fouled valve's non-monotone delta) and its steps blow up although
+        # the recursion (3.11) itself is well behaved. The explicit per-sample recursion is exact
+        # for this causal loop; Newton from it converges at once (and builds the Jacobian band).
+        with np.errstate(all="ignore"):
+            v_r, y_r = _recursion(model, loop, r, ua, uoff, pins)
+        if np.all(np.isfinite(v_r)) and np.all(np.isfinite(y_r)):
+            tr2 = _newton(model, loop, r, ua, uoff, order, v_r, y_r, pins, tol, max_newton)
+            tr = replace(tr2, newton_steps=tr.newton_steps + tr2.newton_steps)
+    return tr
+
+
+def _recursion(model: HammersteinModel, loop: KnownLoop, r: np.ndarray, ua: np.ndarray, uoff: float,
+               pins: tuple | None) -> tuple[np.ndarray, np.ndarray]:
+    """(v, y) of (3.11) by the explicit per-sample recursion (scalar arithmetic; the start Newton is
+    polished from when it fails from rest). Pinned samples as in :func:`simulate`."""
+    n = r.size
+    C, D, A, Bd = (list(map(float, x)) for x in (loop.den, loop.num, model.A, model.Bd))
+    cen, mu = list(map(float, model.basis.centers)), list(map(float, model.mu))
+    s2 = float(model.basis.sigma) ** 2
+    v, y, h, e = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+    n0 = 0 if pins is None else int(pins[0].size)
+    f0 = loop.f0
+    vy_first = loop.strictly_proper
+
+    def hval(t: int) -> float:
+        w = float(np.asarray(f0(np.array([uoff + v[t] + float(ua[t])])), dtype=float).ravel()[0])
+        return sum(m * math.exp(-((w - c) ** 2) / s2) for c, m in zip(cen, mu))
+
+    for t in range(n):
+        if t < n0:
+            v[t], y[t] = float(pins[0][t]), float(pins[1][t])
+            h[t] = hval(t)
+            e[t] = float(r[t]) - float(pins[2][t])
+            continue
+        for part in ("v", "y") if vy_first else ("y", "v"):
+            if part == "v":
+                v[t] = (sum(D[k] * e[t - k] for k in range(min(len(D), t + 1)))
+                        - sum(C[i] * v[t - i] for i in range(1, min(len(C), t + 1))))
+                h[t] = hval(t)
+            else:
+                y[t] = (sum(Bd[j] * h[t - j] for j in range(min(len(Bd), t + 1)))
+                        - sum(A[i] * y[t - i] for i in range(1, min(len(A), t + 1))))
+                e[t] = float(r[t]) - y[t]
+        if not (math.isfinite(y[t]) and abs(y[t]) < 1e12):
+            return np.full(n, np.nan), np.full(n, np.nan)
+    return np.array(v), np.array(y)
+
+
+def _newton(model: HammersteinModel, loop: KnownLoop, r: np.ndarray, ua: np.ndarray, uoff: float,
+            order: tuple[int, int], v: np.ndarray, y: np.ndarray, pins: tuple | None, tol: float,
+            max_newton: int) -> Trajectory:
+    """Newton's method on the interleaved closed-loop residual from (v, y) (see :func:`simulate`)."""
+    n = r.size
+    ov, oy = order
+    n0 = 0 if pins is None else int(pins[0].size)
+    if n0:
+        v_in, y_in, y_c = pins
     C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
     scale = 1.0 + float(np.max(np.abs(r))) + float(np.max(np.abs(ua)))
     ab, slots = _band_static(model, loop, n, order)
@@ -485,8 +548,11 @@ def simulate_reference(
     u_add: np.ndarray | None = None,
     u0: float | None = None,
     init: tuple[np.ndarray, ...] | None = None,
-) -> np.ndarray:
-    """Plain per-sample recursion of (3.11) (slow reference for tests). Returns y_hat."""
+    with_v: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Plain per-sample recursion of (3.11): the reference the fast path is tested against, and
+    the start :func:`simulate` falls back to when Newton fails from rest. Returns y_hat (and v
+    first, ``with_v``)."""
     r = np.asarray(r, dtype=float)
     n = r.size
     ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
@@ -521,7 +587,7 @@ def simulate_reference(
         else:
             step_y(t)
             step_v(t)
-    return y
+    return (v, y) if with_v else y
 
 
 def sensitivities(

@@ -18,6 +18,16 @@ baseline's (the turbine dynamics do not change when the valve fouls); only then 
 compared. A fouled valve then shows delta_2 - delta_1 ~ -Delta_f(f0^{-1}(v)) (the operating flow
 is set by the load, not by the valve).
 
+Operating-point shift (beyond the paper). At the same load a fouled valve needs more command for the
+same flow: the operating point w_bar = f0(mean u) moves by ~Delta_f there (at 2 x (3.38) on gt_sim by
++0.056, +6.6 % command, past the healthy baseline's whole excited range). The anchor delta_2(w_bar_2) = 0
+is then exactly the evidence: delta_2 - delta_1 = -Delta_f holds wherever delta_1 is known. So
+Delta Psi is evaluated over the *new* model's excited range, on the baseline's grid continued at its
+spacing, with the healthy reference continued past the baseline's range from its end cell by the
+least-squares quadratic of Psi_1 (the turbine's mild nonlinearity the baseline saw; linear in Psi_1,
+so its uncertainty follows from psi_factor); at most ``max_extension`` baseline spans on either side.
+The shift (w and valve %) and the number of continued cells are reported with the result.
+
 Verdict (beyond the paper). tau is a user threshold and says nothing about noise. Both models carry
 the parameter covariance of their fit (uncertainty.py); propagated to first order it gives the
 pointwise standard deviation s(v) of Delta Psi (baseline and new model both uncertain, independent
@@ -210,13 +220,16 @@ def _check_loaded(path, arr: dict, u: np.ndarray, fac: np.ndarray, scal: dict) -
 
 @dataclass(frozen=True)
 class ValveHealth:
-    """Result of a comparison, per cell of the baseline grid that both records excited:
+    """Result of a comparison, per cell of the (continued) baseline grid the new record excited:
     ``v`` cell midpoints (flow area) and ``u`` = f0^{-1}(v) (valve %, NaN if unknown), Delta Psi,
     Psi_2, the band half-width ``band`` (= z s(v) at ``confidence``) and its standard deviation
     ``std``; ``max_abs`` = max |Delta Psi| at ``argmax_v`` / ``argmax_u``; ``exceeds_tau``
     (max_abs >= tau), ``significant`` (Delta Psi outside the band somewhere), ``contaminated`` =
-    the FAULT verdict (some v with both), ``min_detectable`` = min_v max(tau, band(v)), and
-    ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow)."""
+    the FAULT verdict (some v with both), ``min_detectable`` = min_v max(tau, band(v)),
+    ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow),
+    the operating-point shift ``shift_w`` = w_bar_2 - w_bar_1 (flow area) and ``shift_u`` (valve %,
+    NaN without the baseline's u axis), and ``extended_cells``, how many cells lie past the
+    baseline's range (healthy reference continued there, see the module docstring)."""
 
     v: np.ndarray
     delta_psi: np.ndarray
@@ -234,6 +247,9 @@ class ValveHealth:
     significant: bool
     min_detectable: float
     band_complete: bool
+    shift_w: float = float("nan")
+    shift_u: float = float("nan")
+    extended_cells: int = 0
 
 
 def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
@@ -265,49 +281,135 @@ def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray
     return model.delta(v) * (h2_gain(model) / baseline.g_h2)
 
 
-def _overlap(model: HammersteinModel, baseline: ValveBaseline, min_overlap: float) -> np.ndarray:
+#: How far (in baseline spans, each side) the healthy reference is continued past the baseline's range.
+DEFAULT_MAX_EXTENSION = 2.0
+
+
+def _check_dt(model: HammersteinModel, baseline: ValveBaseline) -> None:
     if np.isfinite(baseline.dt) and abs(baseline.dt - model.dt) > 1e-9 * baseline.dt:
         raise IdentificationError(f"model sampled at {model.dt} s, baseline at {baseline.dt} s: not comparable")
-    lo = max(baseline.v[0], model.w_excited[0])
-    hi = min(baseline.v[-1], model.w_excited[1])
-    keep = (baseline.v >= lo) & (baseline.v <= hi)
-    if hi <= lo or keep.sum() < 2 or np.ptp(baseline.v[keep]) < min_overlap * np.ptp(baseline.v):
+
+
+def _evaluation_grid(model: HammersteinModel, baseline: ValveBaseline, max_extension: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the baseline grid inside the new model's excited range, continued at the grid's
+    spacing past either end of the baseline's range (at most ``max_extension`` baseline spans), and
+    their index k on the baseline grid (k < 0 or k >= R: continued points)."""
+    v = baseline.v
+    R = v.size
+    span = float(v[-1] - v[0])
+    dv = span / (R - 1)
+    lo, hi = (float(x) for x in model.w_excited)
+    beyond = max(float(v[0]) - lo, hi - float(v[-1]), 0.0)
+    if not (np.isfinite(lo) and np.isfinite(hi)) or beyond > max_extension * span:
         shift = model.basis.w_bar - baseline.w_bar
         raise IdentificationError(
-            f"excited range of the new data w = [{model.w_excited[0]:.4f}, {model.w_excited[1]:.4f}] overlaps the "
-            f"baseline's [{baseline.v[0]:.4f}, {baseline.v[-1]:.4f}] on less than {100 * min_overlap:g} %: the "
-            f"operating point moved by {shift:+.4f} in f0(u) (at the same load a fouled valve needs more command; "
-            f"otherwise the load differs: use a baseline of this load)")
-    return np.flatnonzero(keep)
+            f"excited range of the new data w = [{lo:.4f}, {hi:.4f}] reaches {beyond / span:.1f} baseline spans past the "
+            f"baseline's [{v[0]:.4f}, {v[-1]:.4f}] (limit {max_extension:g}): the operating point moved by {shift:+.4f} in "
+            "f0(u) (at the same load a fouled valve needs more command; otherwise the load differs: use a baseline of "
+            "this load)")
+    k_in = np.flatnonzero((v >= lo) & (v <= hi))
+    j1 = max(1, int(np.ceil((v[0] - hi) / dv)))
+    k_lo = -np.arange(int(np.floor((v[0] - lo) / dv)), j1 - 1, -1) if lo < v[0] else np.zeros(0, dtype=int)
+    j0 = max(1, int(np.ceil((lo - v[-1]) / dv)))
+    k_hi = R - 1 + np.arange(j0, int(np.floor((hi - v[-1]) / dv)) + 1) if hi > v[-1] else np.zeros(0, dtype=int)
+    k = np.concatenate([k_lo, k_in, k_hi]).astype(int)
+    if k.size < 2:
+        raise IdentificationError(f"excited range of the new data w = [{lo:.4f}, {hi:.4f}] spans less than one cell "
+                                  "of the baseline grid")
+    ve = v[0] + k * dv
+    inside = (k >= 0) & (k < R)
+    ve[inside] = v[k[inside]]
+    return ve, k
 
 
-def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None, min_overlap: float = 0.25,
-            *, covariance: ParameterCovariance | None = None, confidence: float | None = None) -> ValveHealth:
-    """Delta Psi = Psi_2 - Psi_1 per cell on the part of the baseline grid that ``model``'s data also
-    excited, its band from both covariances (``covariance`` = HammersteinFit.covariance of
-    ``model``) and the verdict (module docstring). Raises IdentificationError if the sample
-    periods differ or the excited ranges overlap on less than ``min_overlap`` of the baseline range."""
+def _continuation(baseline: ValveBaseline, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Healthy reference Psi_1 and its uncertainty factor on the cells between the points k.
+
+    Inside the baseline's range: its Psi_1 and psi_factor rows. Past either end, the baseline is
+    continued from its end cell by the least-squares quadratic q of Psi_1 over its cells,
+    Psi_1(c) = Psi_1(end) + q(c) - q(end): the healthy delta keeps the slope and curvature of the
+    turbine the baseline saw (a healthy valve's delta is the turbine's mild nonlinearity in flow
+    units, unit mean slope). Linear in Psi_1, so its factor is the same map applied to psi_factor."""
+    R = baseline.v.size
+    mid = cell_midpoints(baseline.v)
+    dv = float(baseline.v[-1] - baseline.v[0]) / (R - 1)
+    cells = k[:-1]  # cell of point k spans k..k+1
+    x = (mid - mid.mean()) / dv
+    X = np.column_stack([np.ones_like(x), x, x * x])
+    P = np.linalg.pinv(X)  # 3 x (R-1): quadratic coefficients from Psi_1
+    W = np.zeros((cells.size, R - 1))  # Psi_1 on the cells = W @ baseline Psi_1 (cells) ...
+    for i, c in enumerate(cells):
+        if 0 <= c <= R - 2:
+            W[i, c] = 1.0
+            continue
+        e = 0 if c < 0 else R - 2
+        xc = (mid[e] - mid.mean()) / dv + (c - e)
+        xe = x[e]
+        W[i] = P.T @ (np.array([0.0, xc - xe, xc * xc - xe * xe]))
+        W[i, e] += 1.0
+    f1 = baseline.psi_factor
+    return W @ baseline.psi, np.vstack([W @ f1[:-1], f1[-1:]])
+
+
+def _u_axis(ve: np.ndarray, k: np.ndarray, baseline: ValveBaseline, f0: Callable | None,
+            u_range: tuple[float, float]) -> np.ndarray:
+    """f0^{-1} at the points: the baseline's u where it has them, f0 inverted elsewhere (NaN without f0)."""
+    R = baseline.v.size
+    inside = (k >= 0) & (k < R)
+    u = np.full(ve.size, np.nan)
+    u[inside] = baseline.u[k[inside]]
+    if np.any(~inside) and f0 is not None:
+        u[~inside] = invert_monotone(f0, ve[~inside], *u_range)
+    return u
+
+
+def _shift_u(model: HammersteinModel, baseline: ValveBaseline) -> float:
+    """Operating-point shift in valve position: u_bar of the new model minus f0^{-1}(w_bar) of the baseline."""
+    ok = np.isfinite(baseline.u)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(model.u_bar - np.interp(baseline.w_bar, baseline.v[ok], baseline.u[ok]))
+
+
+def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None,
+            max_extension: float = DEFAULT_MAX_EXTENSION, *, covariance: ParameterCovariance | None = None,
+            confidence: float | None = None, f0: Callable | None = None,
+            u_range: tuple[float, float] = (0.0, 100.0)) -> ValveHealth:
+    """Delta Psi = Psi_2 - Psi_1 per cell over the new model's excited range on the baseline's grid,
+    its band from both covariances (``covariance`` = HammersteinFit.covariance of ``model``) and
+    the verdict (module docstring). Where the new data excite flow areas the baseline did not (a
+    fouled valve at the same load needs more command, so its operating point moves), the healthy
+    reference is continued past the baseline's range (see :func:`_continuation`; at most
+    ``max_extension`` baseline spans, ``f0`` = KnownLoop.f0 gives those cells their valve position)
+    and the shift is reported. Raises IdentificationError if the sample periods differ or the new
+    range reaches farther than that."""
     tau = baseline.tau if tau is None else float(tau)
     conf = baseline.confidence if confidence is None else float(confidence)
     if not (np.isfinite(tau) and tau > 0 and 0 < conf < 1):
         raise IdentificationError("tau must be positive and confidence in (0, 1)")
-    idx = _overlap(model, baseline, min_overlap)
-    v = baseline.v[idx]
-    cells = idx[:-1]  # cell r spans v_r..v_{r+1}, both inside the overlap
+    if not (isinstance(max_extension, (int, float)) and np.isfinite(max_extension) and max_extension >= 0):
+        raise IdentificationError("max_extension must be a non-negative number of baseline spans")
+    _check_dt(model, baseline)
+    v, k = _evaluation_grid(model, baseline, float(max_extension))
+    psi1, f1 = _continuation(baseline, k)
     unscaled = _new_curve(v)
     psi2 = unscaled(model) / baseline.g_h2
-    dpsi = psi2 - baseline.psi[cells]
-    var = np.zeros(cells.size)
+    dpsi = psi2 - psi1
+    var = np.zeros(dpsi.size)
     if covariance is not None:
         f2 = curve_factor(unscaled, model, covariance) / baseline.g_h2
         anchor = -_anchor_slope(model) * h2_gain(model) / baseline.g_h2 * covariance.w_bar_std
         var += np.sum(f2**2, axis=1) + anchor**2
     if baseline.has_uncertainty:
-        f1 = baseline.psi_factor
-        var += np.sum((-psi2[:, None] * f1[-1][None, :] - f1[cells]) ** 2, axis=1)
+        var += np.sum((-psi2[:, None] * f1[-1][None, :] - f1[:-1]) ** 2, axis=1)
     std = np.sqrt(var)
     band = float(norm.ppf(0.5 + 0.5 * conf)) * std
-    return _verdict(v, baseline, cells, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty)
+    u_mid = cell_midpoints(_u_axis(v, k, baseline, f0, u_range))
+    R = baseline.v.size
+    n_ext = int(np.sum((k[:-1] < 0) | (k[:-1] >= R - 1)))
+    shift = (float(model.basis.w_bar - baseline.w_bar), _shift_u(model, baseline), n_ext)
+    return _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty,
+                    shift)
 
 
 def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
@@ -315,14 +417,14 @@ def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
     return lambda m: local_psi(m.delta(v) * h2_gain(m), v)
 
 
-def _verdict(v, baseline, cells, dpsi, psi2, band, std, tau, conf, complete) -> ValveHealth:
+def _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, complete, shift) -> ValveHealth:
     a = np.abs(dpsi)
     i = int(np.argmax(a))
-    u_mid = cell_midpoints(baseline.u[cells[0]: cells[-1] + 2])
     outside = a > band
     hit = (a >= tau) & outside
     return ValveHealth(v=cell_midpoints(v), delta_psi=dpsi, psi=psi2, max_abs=float(a[i]),
                        argmax_v=float(cell_midpoints(v)[i]), tau=tau, contaminated=bool(np.any(hit)),
                        u=u_mid, band=band, std=std, confidence=conf, argmax_u=float(u_mid[i]),
                        exceeds_tau=bool(a[i] >= tau), significant=bool(np.any(outside)),
-                       min_detectable=float(np.min(np.maximum(tau, band))), band_complete=bool(complete))
+                       min_detectable=float(np.min(np.maximum(tau, band))), band_complete=bool(complete),
+                       shift_w=shift[0], shift_u=shift[1], extended_cells=shift[2])

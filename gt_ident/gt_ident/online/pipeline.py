@@ -118,16 +118,26 @@ def _trust(fit: HammersteinFit, fit_pct: float, cfg: HammersteinConfig, min_fit_
     return ""
 
 
+def _shift_note(h: ValveHealth) -> str:
+    """The operating-point shift against the baseline, when the comparison went past its range."""
+    if not h.extended_cells:
+        return ""
+    du = f" ({h.shift_u:+.2f} % valve command)" if np.isfinite(h.shift_u) else ""
+    return (f"; operating point moved by {h.shift_w:+.4f} in f0(u){du} from the baseline's, healthy reference "
+            f"continued over {h.extended_cells} of {h.v.size} cells (at the same load a fouled valve needs more command)")
+
+
 def _health_reason(h: ValveHealth) -> tuple[Verdict, str]:
     where = f"at w = {h.argmax_v:.4f} (u = {h.argmax_u:.2f} %)"
     band = f"band +-{h.band[int(np.argmax(np.abs(h.delta_psi)))]:.4f} ({100 * h.confidence:g} %)"
+    shift = _shift_note(h)
     if h.contaminated:
-        return Verdict.FAULT, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where}, outside the {band}"
+        return Verdict.FAULT, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where}, outside the {band}{shift}"
     if h.exceeds_tau:
         return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where} but inside the {band}: "
-                                 f"not significant")
+                                 f"not significant{shift}")
     return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} < tau {h.tau:g} {where}; smallest detectable "
-                             f"{h.min_detectable:.4f}")
+                             f"{h.min_detectable:.4f}{shift}")
 
 
 def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
@@ -154,7 +164,8 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         why = _trust(fit, fit_pct, cfg, min_fit_pct)
         if why:
             return _invalid(window, why, t0, fit_pct=fit_pct, **info)
-        health = compare(fit.model, baseline, covariance=fit.covariance) if baseline is not None else None
+        health = (compare(fit.model, baseline, covariance=fit.covariance, f0=loop.f0,
+                          u_range=cfg.u_range or (0.0, 100.0)) if baseline is not None else None)
     except IdentificationError as exc:
         return _invalid(window, str(exc), t0)
     if health is None:
