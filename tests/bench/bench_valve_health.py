@@ -114,7 +114,9 @@ def healthy_pairs(fits_status: list) -> dict:
 
 def window_of(rec) -> Window:
     cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
-    data = np.column_stack([rec.n_gp, rec.speed_ref, rec.fuel_demand, np.full(N, 0.7), rec.r_e, rec.u_e1, np.zeros(N)])
+    # TurbineSignals.speed_ref (what C11 sees) includes r_e; the record's speed_ref is the set point
+    data = np.column_stack([rec.n_gp, rec.speed_ref + rec.r_e, rec.fuel_demand, np.full(N, 0.7), rec.r_e, rec.u_e1,
+                            np.zeros(N)])
     return Window(start=0, columns=cols, data=data)
 
 
@@ -138,7 +140,7 @@ def main() -> dict:
     fits_status = [f1]
     times, verdicts = refit_times(base)
     rate, invalid, rel, corr, why, loc, shift = contaminated(base, fits_status)
-    true_max = {str(sc): float(np.max(np.abs(truth(base.v, sc)))) for sc in SCALES}
+    true_max = {str(sc): float(np.max(valve.delta_f(U_GRID, valve.Contamination(scale=sc)))) for sc in SCALES}
     pairs = healthy_pairs(fits_status)
     its = [f.iterations for f in fits_status]
     return {
@@ -146,7 +148,7 @@ def main() -> dict:
         "invalid_rate": invalid,
         "invalid_reasons": dict(why),
         "located_rate": loc, "operating_point_shift_u_pct_median": shift,
-        "true_max_abs_dpsi_on_baseline_range": true_max,
+        "true_max_abs_delta_f": true_max,
         "note_0.5": "0.5 x (3.38): true local distortion max 0.015 < tau 0.02, below tau by design (not a FAULT)",
         **pairs,
         "dpsi_rel_err_median": float(np.median(rel)) if rel else float("nan"),

@@ -165,44 +165,88 @@ def test_known_loop_rejects_non_callables():
         KnownLoop(num=[0.0, 1.0], den=[1.0, -1.0], f0=3.0, df0=None)
 
 
-def test_public_api_fuzz(rec, good_fit):
-    """Random, often hostile inputs to ClosedLoopData / HammersteinConfig / fit_hammerstein /
-    predict / make_baseline / compare: only IdentificationError may come out."""
+#: Cases of the public-API fuzz (the issue's 8000; each is a tiny record or an early refusal).
+FUZZ_CASES = 8000
+TINY = HammersteinConfig(n_a=1, n_b=0, n_e=0, M=3, max_iter=2, noise_lags=0)  # needs only 200 samples
+
+
+@pytest.fixture(scope="module")
+def tiny_fit(rec):
+    return fit_hammerstein(ClosedLoopData(r=rec.r[:400], y=rec.y[:400], u=rec.u[:400], dt=DT), LOOP, TINY)
+
+
+def _fuzz_vectors(rng, rec, n: int) -> None:
+    """Malformed signal vectors into ClosedLoopData / KnownLoop / from_measured."""
+    bad = BAD_VECTORS[rng.integers(len(BAD_VECTORS))]
+    which = rng.integers(6)
+    if which < 4:
+        kw = dict(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT, u_add=None)
+        kw[["r", "y", "u", "u_add"][which]] = bad
+        ClosedLoopData(**kw)
+    elif which == 4:
+        KnownLoop(num=bad, den=[1.0, -1.0], f0=LOOP.f0, df0=LOOP.df0)
+    else:
+        ClosedLoopData.from_measured(bad, rec.y[:n] + 100.0, rec.u[:n], DT, r0=[None, np.nan, 1e300][rng.integers(3)])
+
+
+def _fuzz_fit(rng, rec, n: int) -> None:
+    """fit_hammerstein on tiny records: extreme magnitudes with an unchecked valve domain, random
+    configurations, random data (noise, spikes, constant stretches, NaN-free but hostile)."""
+    kind = rng.integers(3)
+    if kind == 0:
+        scale = 10.0 ** rng.uniform(-300, 300)
+        d = ClosedLoopData(r=rec.r[:n] * scale, y=rec.y[:n] * scale, u=rec.u[:n] * scale, dt=DT)
+        fit_hammerstein(d, LOOP, dataclasses.replace(TINY, u_range=None))
+    elif kind == 1:
+        kw = dict(n_a=rng.integers(-1, 3), n_b=rng.integers(-1, 2), M=rng.integers(-1, 5), n_e=rng.integers(-1, 2),
+                  td=rng.integers(-1, 3), tol=rng.choice([0.0, -1.0, np.nan, 1e-4, "x"]),
+                  max_iter=rng.choice([0, 1, 2, -3, 2.5]), sigma_rel=rng.choice([1.0, 0.0, np.inf, 1e-9]),
+                  u_range=[None, (0, 100), (np.nan, 1.0), (5, 1), "ab"][rng.integers(5)],
+                  excited_quantiles=[(0.01, 0.99), (0.9, 0.1), (np.nan, 1)][rng.integers(3)])
+        fit_hammerstein(ClosedLoopData(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT), LOOP, HammersteinConfig(**kw))
+    else:
+        x = rng.standard_normal((3, n)) * 10.0 ** rng.uniform(-6, 3)
+        x[rng.integers(3), rng.integers(n)] *= 1e6
+        if rng.random() < 0.3:
+            x[rng.integers(3), : rng.integers(n)] = 0.0
+        fit_hammerstein(ClosedLoopData(r=x[0], y=x[1], u=50.0 + x[2], dt=DT), LOOP, TINY)
+
+
+def _fuzz_model(rng, rec, fit, base, n: int) -> None:
+    """predict / compare / make_baseline on mutated models and hostile settings."""
+    m = fit.model
+    which = rng.integers(3)
+    mutated = m.with_params(a=m.a * rng.uniform(-3, 3, m.a.size), mu=m.mu * rng.choice([1.0, -1.0, 0.0, 1e200]))
+    if which == 0:
+        predict(mutated, LOOP, ClosedLoopData(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n] + rng.uniform(-5, 5), dt=DT))
+    elif which == 1:
+        compare(mutated, base, covariance=fit.covariance, tau=[0.02, -1.0, np.nan][rng.integers(3)],
+                max_extension=[2.0, -1.0, np.inf, np.nan][rng.integers(4)], confidence=[None, 0.99, 1.0][rng.integers(3)])
+    else:
+        make_baseline(mutated, R=[200, 3, 10**6, 2.5][rng.integers(4)], tau=[0.02, 0.0][rng.integers(2)],
+                      covariance=fit.covariance, f0=LOOP.f0)
+
+
+def test_public_api_fuzz(rec, tiny_fit):
+    """FUZZ_CASES random, often hostile inputs to KnownLoop / ClosedLoopData / HammersteinConfig /
+    fit_hammerstein / predict / make_baseline / compare, on tiny records: only IdentificationError may
+    come out (the issue's fuzz: IndexError, TypeError, OverflowError, LinAlgError escaped)."""
     rng = np.random.default_rng(2024)
-    n = 600
-    base = make_baseline(good_fit.model, covariance=good_fit.covariance)
-    escaped = []
-    for case in range(250):
-        kind = case % 5
+    n = 200 + int(rng.integers(0, 40))
+    base = make_baseline(tiny_fit.model, covariance=tiny_fit.covariance, f0=LOOP.f0)
+    escaped, refused = [], 0
+    for case in range(FUZZ_CASES):
         try:
-            if kind == 0:  # malformed signal vectors
-                bad = BAD_VECTORS[rng.integers(len(BAD_VECTORS))]
-                field = ["r", "y", "u", "u_add"][rng.integers(4)]
-                kw = dict(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT, u_add=None)
-                kw[field] = bad
-                ClosedLoopData(**kw)
-            elif kind == 1:  # extreme magnitudes with an unchecked valve domain
-                scale = 10.0 ** rng.uniform(-300, 300)
-                d = ClosedLoopData(r=rec.r[:n] * scale, y=rec.y[:n] * scale, u=rec.u[:n] * scale, dt=DT)
-                fit_hammerstein(d, LOOP, HammersteinConfig(u_range=None, M=3, n_e=0, max_iter=2))
-            elif kind == 2:  # random configs
-                kw = {k: v for k, v in dict(n_a=rng.integers(-1, 4), n_b=rng.integers(-1, 3), M=rng.integers(-1, 6),
-                                            td=rng.integers(-1, 3), tol=rng.choice([0.0, -1.0, np.nan, 1e-4, "x"]),
-                                            u_range=[None, (0, 100), (np.nan, 1.0), (5, 1), "ab"][rng.integers(5)],
-                                            excited_quantiles=[(0.01, 0.99), (0.9, 0.1), (np.nan, 1)][rng.integers(3)],
-                                            ).items()}
-                fit_hammerstein(ClosedLoopData(r=rec.r[:n], y=rec.y[:n], u=rec.u[:n], dt=DT), LOOP,
-                                HammersteinConfig(**kw))
-            elif kind == 3:  # random data (noise, spikes, constant stretches)
-                x = rng.standard_normal((3, n)) * 10.0 ** rng.uniform(-6, 3)
-                x[rng.integers(3), rng.integers(n)] *= 1e6
-                fit_hammerstein(ClosedLoopData(r=x[0], y=x[1], u=50.0 + x[2], dt=DT), LOOP, HammersteinConfig(max_iter=2))
-            else:  # predict / compare on mutated models
-                m = good_fit.model.with_params(a=good_fit.model.a * rng.uniform(-3, 3, good_fit.model.a.size))
-                predict(m, LOOP, dataclasses.replace(rec, u=rec.u + rng.uniform(-5, 5), u0=None))
-                compare(m, base, covariance=good_fit.covariance, tau=[0.02, -1.0, np.nan][rng.integers(3)])
+            kind = case % 3
+            if kind == 0:
+                _fuzz_vectors(rng, rec, n)
+            elif kind == 1:
+                _fuzz_fit(rng, rec, n)
+            else:
+                _fuzz_model(rng, rec, tiny_fit, base, n)
         except IdentificationError:
-            pass
+            refused += 1
         except Exception as exc:  # noqa: BLE001 - collecting what escapes is the point of the test
             escaped.append((case, type(exc).__name__, str(exc)[:120]))
     assert not escaped, escaped[:5]
+    assert 0.3 * FUZZ_CASES < refused < FUZZ_CASES  # hostile cases are refused, plausible ones run

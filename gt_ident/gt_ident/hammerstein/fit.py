@@ -391,7 +391,9 @@ def fit_hammerstein(
     try:
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             return _fit(data, loop, cfg, basis, u_bar)
-    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+    except IdentificationError:
+        raise
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:  # e.g. scipy's check_finite on NaN
         raise IdentificationError(f"numerical failure on this record ({type(exc).__name__}: {exc})") from exc
 
 

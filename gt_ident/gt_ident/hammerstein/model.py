@@ -438,8 +438,11 @@ def simulate(
         # nonlinear trajectory (a fouled valve's non-monotone delta) and its steps blow up although
         # the recursion (3.11) itself is well behaved. The explicit per-sample recursion is exact
         # for this causal loop; Newton from it converges at once (and builds the Jacobian band).
-        with np.errstate(all="ignore"):
-            v_r, y_r = _recursion(model, loop, r, ua, uoff, pins)
+        try:
+            with np.errstate(all="ignore"):
+                v_r, y_r = _recursion(model, loop, r, ua, uoff, pins)
+        except (OverflowError, ValueError, ZeroDivisionError):  # scalar arithmetic on a diverging loop
+            v_r = y_r = np.full(1, np.nan)
         if np.all(np.isfinite(v_r)) and np.all(np.isfinite(y_r)):
             tr2 = _newton(model, loop, r, ua, uoff, order, v_r, y_r, pins, tol, max_newton)
             tr = replace(tr2, newton_steps=tr.newton_steps + tr2.newton_steps)

@@ -258,6 +258,26 @@ def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TA
     """Baseline from a healthy model (delta normalised to unit slope on its excited range), with
     the fit's parameter ``covariance`` (HammersteinFit.covariance; needed for the band) and the
     nominal valve map ``f0`` (KnownLoop.f0; for the valve-position axis u, inverted on ``u_range``)."""
+    return _guarded(_make_baseline, model, R, tau, covariance, f0, u_range, confidence)
+
+
+def _guarded(fn: Callable, *args, **kw):
+    """Run ``fn`` with numerical failures (overflow on extreme models, singular or non-finite
+    matrices) turned into IdentificationError, and refuse non-finite results."""
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            out = fn(*args, **kw)
+    except IdentificationError:
+        raise
+    except (ArithmeticError, np.linalg.LinAlgError, ValueError) as exc:
+        raise IdentificationError(f"numerical failure ({type(exc).__name__}: {exc})") from exc
+    arrays = [out.delta, out.psi, out.psi_factor] if isinstance(out, ValveBaseline) else [out.delta_psi, out.std]
+    if not all(np.all(np.isfinite(a)) for a in arrays):
+        raise IdentificationError("the model's delta or gain is not finite on the grid (degenerate model)")
+    return out
+
+
+def _make_baseline(model: HammersteinModel, R, tau, covariance, f0, u_range, confidence) -> ValveBaseline:
     if not isinstance(R, (int, np.integer)) or R <= model.basis.M or R > MAX_GRID:
         raise IdentificationError(f"the evaluation grid needs M < R <= {MAX_GRID} points, got {R!r}")
     if not (np.isfinite(tau) and tau > 0 and 0 < confidence < 1):
@@ -383,6 +403,10 @@ def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None 
     ``max_extension`` baseline spans, ``f0`` = KnownLoop.f0 gives those cells their valve position)
     and the shift is reported. Raises IdentificationError if the sample periods differ or the new
     range reaches farther than that."""
+    return _guarded(_compare, model, baseline, tau, max_extension, covariance, confidence, f0, u_range)
+
+
+def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_range) -> ValveHealth:
     tau = baseline.tau if tau is None else float(tau)
     conf = baseline.confidence if confidence is None else float(confidence)
     if not (np.isfinite(tau) and tau > 0 and 0 < conf < 1):
