@@ -564,11 +564,13 @@ class IdentNode(Node):
         h = None if r is None else r.health
         if h is None:
             return {"max_abs_delta_psi": "", "argmax_v": "", "argmax_u_pct": "", "band_at_argmax": "",
-                    "min_detectable": "", "fit_status": "" if r is None else f"{r.status} ({r.iterations} it)"}
+                    "min_detectable": "", "operating_point_shift_u_pct": "", "extended_cells": "",
+                    "fit_status": "" if r is None else f"{r.status} ({r.iterations} it)"}
         i = int(np.argmax(np.abs(h.delta_psi)))
         return {"max_abs_delta_psi": f"{h.max_abs:.4f}", "argmax_v": f"{h.argmax_v:.4f}",
                 "argmax_u_pct": f"{h.argmax_u:.2f}", "band_at_argmax": f"{h.band[i]:.4f} ({100 * h.confidence:g} %)",
-                "min_detectable": f"{h.min_detectable:.4f}", "fit_status": f"{r.status} ({r.iterations} it)"}
+                "min_detectable": f"{h.min_detectable:.4f}", "operating_point_shift_u_pct": f"{h.shift_u:+.2f}",
+                "extended_cells": f"{h.extended_cells} of {h.v.size}", "fit_status": f"{r.status} ({r.iterations} it)"}
 
     # -- diagnostics -------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
