@@ -173,6 +173,23 @@ def test_badly_fouled_valve_is_a_fault_at_the_deposit(baseline):
         compare(f.model, baseline, covariance=f.covariance, max_extension=0.5)
 
 
+def test_badly_fouled_valve_window_is_a_fault_online(baseline):
+    """The user's path (online node, gt-valve-health, gt-fleet): a window of the 2 x record through
+    pipeline.refit is a FAULT at the deposit, and the reason gives the operating-point shift."""
+    from gt_ident.online import pipeline
+    from gt_ident.online.windows import Window
+
+    rec = record(seed=303, scale=2.0)
+    cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS
+    data = np.column_stack([rec.n_gp, rec.speed_ref + rec.r_e, rec.fuel_demand, np.full(N, LOAD), rec.r_e, rec.u_e1,
+                            np.zeros(N)])  # TurbineSignals.speed_ref includes r_e
+    res = pipeline.refit(Window(start=0, columns=cols, data=data), 0.1, LOOP,
+                         HammersteinConfig(td=rec.input_delay_samples), baseline)
+    assert res.verdict == pipeline.Verdict.FAULT, res.reason
+    assert 52.0 <= res.health.argmax_u <= 63.0 and "operating point moved by +0.05" in res.reason
+    assert f"u = {res.health.argmax_u:.2f} %" in res.reason
+
+
 def test_report_figures(tmp_path, ident, fits, baseline, contaminated):
     rec_c, fit_c = contaminated
     res = compare(fit_c.model, baseline, covariance=fit_c.covariance, f0=valve.f0)
