@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ValveHealth.msg"
   "msg/GeneralizedPlant.msg"
   "msg/ControllerStatus.msg"
+  "msg/OuterController.msg"
   "srv/SetFault.srv"
   "srv/SetExcitation.srv"
   "srv/SetLoad.srv"

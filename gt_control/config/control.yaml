@@ -3,7 +3,7 @@
 /**:
   ros__parameters:
     unit_profile: gt_sim
-    outer_loop_period_s: 0.2     # = ident's cobra_sample_period_s; every 2nd sample of the 10 Hz stream, held
+    outer_loop_period_s: 0.0     # 0 = the profile's models.outer_loop_period_s (gt_sim: 0.1 s, a command per sample)
     enabled: false
     nominal_load_fraction: 0.6
     model_file: ""

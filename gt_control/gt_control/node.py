@@ -10,7 +10,10 @@ the signal period is refused with the reason.
 Plants come from ``/gt/ident/plant`` (GeneralizedPlant, transient-local) or a model file
 (``model_file``, JSON of `plant_io.save_family`); the controller is (re)designed in a worker thread
 whenever the family changes, never in a callback. ``~/enable`` (std_srvs/SetBool) switches the loop;
-``/gt/control/status`` and ``/diagnostics`` say what it does and why.
+``/gt/control/status`` and ``/diagnostics`` say what it does and why. Whenever the design or the schedule
+point changes (``schedule_step``: the point is kept until the filtered load moved that much, so the loop
+is LTI in between) the fuel path it runs goes out on ``/gt/control/controller`` (OuterController,
+transient-local, `fuel_path`), for the valve monitor's known loop.
 
 The unit profile (read-only ``unit_profile``: a YAML path, or ``gt_sim`` for the simulator's shipped
 profile; without one the node says so and exits 2) says which TurbineSignals fields hold the speed
@@ -48,12 +51,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
-from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopCommand, TurbineSignals
+from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterController, OuterLoopCommand, TurbineSignals
 
 from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
 
 from .design import design_outer_loop
+from .fuel_path import FuelPath, fuel_path
 from .plant_io import PlantRecord, PlantRecordError, load_family
 from .rate import RateError, StepClock, hold_factor
 from .supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
@@ -84,12 +88,17 @@ CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "nominal_load_fraction": (0.6, describe("load the controller is designed on (a change redesigns)", 0.4, 0.9)),
     "model_file": ("", describe("JSON plant family to start from" + RESTART, read_only=True)),
     "u_max": ([5.0, 5.0], describe("saturation |fuel| [% span], |VIGV| [deg]" + RESTART, read_only=True)),
-    "rate_max": ([5.0, 4.0], describe("rate limits per second, fuel and VIGV" + RESTART, read_only=True)),
+    "rate_max": ([20.0, 20.0], describe("rate limits per second, fuel and VIGV (a chapter-3 experiment with the "
+                                        "loop ACTIVE needs up to ~15 %/s of fuel at 0.1 s; a rate-limited "
+                                        "window is not judged)" + RESTART, read_only=True)),
     "timeout_s": (1.0, describe("max measurement age [s] before FALLBACK" + RESTART, 0.01, 60.0, True)),
     "recover_s": (2.0, describe("healthy time before (re)activation [s]" + RESTART, 0.0, 600.0, True)),
     "watchdog_wall_s": (1.0, describe("wall seconds without samples = stale measurement", 0.05, 60.0)),
     "status_period_s": (0.5, describe("sim seconds between status messages", 0.0, 3600.0)),
     "load_filter_s": (10.0, describe("low-pass time constant on the measured load for scheduling [s]", 0.0, 3600.0)),
+    "schedule_step": (0.02, describe("load change [fraction] after which a new schedule point (sigma, scalings) "
+                                     "is taken; in between the loop is LTI, which the valve monitor needs to put "
+                                     "it in its known loop" + RESTART, 0.001, 0.2, True)),
     "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
                                            True)),
 }
@@ -142,6 +151,7 @@ class ControlNode(Node):
             rate_max=tuple(float(v) for v in gp("rate_max").value),
             timeout_s=float(gp("timeout_s").value),
             recover_s=float(gp("recover_s").value),
+            schedule_step=float(gp("schedule_step").value),
         )
         self._loop = OuterLoop(self._cfg, enabled=bool(gp("enabled").value))
         self._lock = threading.Lock()
@@ -163,9 +173,11 @@ class ControlNode(Node):
         self._bad_msgs = 0
         self._pending_update = False
         self._samples = 0
+        self._published_key: tuple[int, int] | None = None   # (design, point) last sent on control/controller
 
         self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", SIGNAL_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, "control/status", 100)
+        self.pub_controller = self.create_publisher(OuterController, "control/controller", LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
@@ -248,7 +260,39 @@ class ControlNode(Node):
                 cmd = self._held = self._loop.tick(stamp, meas)
             else:
                 cmd = self._held                  # between controller steps: hold (zero-order hold)
+            controller = self._new_controller()
+        if controller is not None:
+            self._publish_controller(controller, index, stamp)
         self._send(cmd, index, stamp)
+
+    def _new_controller(self) -> FuelPath | None:
+        """The fuel path now in use if the design or the schedule point changed since the last one sent
+        (call under the lock, right after a tick)."""
+        lp = self._loop
+        key = (lp.design_serial, lp.point_serial)
+        if lp.design is None or lp.point is None or key == self._published_key:
+            return None
+        self._published_key = key
+        factor = 1 if self._step_clock is None else self._step_clock.factor
+        path = fuel_path(lp.design, lp.point, self._omega_f if self._omega_f is not None else math.nan,
+                         self._cfg, factor)
+        if path is None:
+            self.get_logger().warn("the controller sees more than the speed: its fuel path is not published "
+                                   "(the valve monitor cannot judge the valve while it is ACTIVE)")
+        return path
+
+    def _publish_controller(self, p: FuelPath, index: int, stamp: float) -> None:
+        """gt_interfaces/OuterController: the fuel path that answers samples from ``index`` on."""
+        m = OuterController()
+        sec, nsec = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+        m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+        m.design_id, m.point_id = self._published_key
+        m.sample_index = int(index)
+        m.dt, m.hold_factor, m.n_x = p.dt, p.hold_factor, p.n_x
+        m.a, m.b, m.c, m.d = list(p.a), list(p.b), list(p.c), p.d
+        m.y_bar, m.w_y, m.fuel_gain, m.load_fraction = p.y_bar, p.w_y, p.gain, p.load_fraction
+        m.u_min, m.u_max, m.rate_max = p.u_min, p.u_max, p.rate_max
+        self.pub_controller.publish(m)
 
     def _watch(self) -> None:
         """Feed the supervisor a 'no new sample' tick when the stream stops (wall-clock watchdog)."""

@@ -11,6 +11,12 @@ Driven by explicit time (the node passes the sim time), so every path is testabl
               identified range or at a load where no stabilising sigma exists.
 Re-entry into ACTIVE needs ``recover_s`` of continuously healthy inputs; the controller state is then
 reset and the first commands are rate limited from the current (≈ 0) output, so entry is bumpless too.
+
+Schedule points. With ``schedule_step`` > 0 the scheduled (sigma, y_bar, W_y, W_u) is taken at the load
+rounded to that grid and kept until the measured load is a whole step away, so the loop is LTI between
+switches and the same load gives the same point;
+``design_serial`` / ``point_serial`` count the designs installed and the points taken (a node publishes
+the controller it runs whenever either changes, for the valve monitor's known loop).
 """
 from __future__ import annotations
 
@@ -37,6 +43,8 @@ class SupervisorConfig:
     recover_s: float = 2.0                      # healthy time needed before (re)activation
     dt: float | None = None                     # expected sample time; a model with another dt is refused
     future_tol_s: float = 1e-6                  # stamps newer than now by more than this are refused
+    schedule_step: float = 0.0                  # keep the schedule point until the load moved this much
+                                                # (0: re-interpolated at every step; > 0: piecewise LTI)
 
 
 @dataclass(frozen=True)
@@ -70,6 +78,10 @@ class OuterLoop:
         self._ok_since: float | None = None
         self._last_stamp: float | None = None
         self._last: Command | None = None
+        self.point = None                      # the ScheduledPoint in use (None before the first)
+        self._point_omega = math.nan
+        self.design_serial = 0
+        self.point_serial = 0
 
     # ---------------------------------------------------------------- inputs
     def set_enabled(self, flag: bool) -> None:
@@ -98,7 +110,26 @@ class OuterLoop:
         rt = ControllerRuntime(design.controller, self.config.u_max, self.config.rate_max)
         rt.u = list(self._u)                   # bumpless: continue from the current command
         self.design, self._runtime, self._model_reason = design, rt, ""
+        self.design_serial += 1
+        self.point, self._point_omega = None, math.nan
         return ""
+
+    def _scheduled(self, omega_bar: float):
+        """The schedule point at this load (None where the schedule has none). With ``schedule_step`` > 0 it
+        is taken at the load rounded to that grid, and held until the load is a whole step away from it: the
+        same load gives the same point (and the same published controller) run after run."""
+        if self.design.schedule.at(omega_bar) is None:
+            return None
+        step = self.config.schedule_step
+        held = self.point
+        if step > 0 and held is not None and abs(omega_bar - self._point_omega) < step:
+            return held
+        where = round(omega_bar / step) * step if step > 0 else omega_bar
+        point = self.design.schedule.at(where) or self.design.schedule.at(omega_bar)
+        if point != held:
+            self.point_serial += 1
+        self.point, self._point_omega = point, where
+        return point
 
     # ---------------------------------------------------------------- decision
     def _check(self, now: float, meas: Measurement | None):
@@ -119,7 +150,7 @@ class OuterLoop:
             return "non-finite measurement", None
         if not math.isfinite(meas.omega_bar):
             return "non-finite load fraction", None
-        point = self.design.schedule.at(meas.omega_bar)
+        point = self._scheduled(meas.omega_bar)
         if point is None:
             return self.design.schedule.why_not(meas.omega_bar), None
         return "", point

@@ -4,6 +4,7 @@
 /**:
   ros__parameters:
     unit_profile: gt_sim
-    # One 10 Hz stream for both loops: COBRA (and so the outer loop) at 0.2 s, an integer multiple of the
-    # 0.1 s signal period (the chapter's 0.25 s is not: the controller could not hold its output on it).
-    cobra_sample_period_s: 0.2
+    # One 10 Hz stream for both loops: COBRA (and so the outer loop) at the profile's models.cobra_period_s,
+    # the signals' 0.1 s for gt_sim, so that the outer loop is an LTI filter of the speed at the signal rate and
+    # the valve monitor can put it in its known loop (README "Valve health while the outer loop is ACTIVE").
+    cobra_sample_period_s: 0.0

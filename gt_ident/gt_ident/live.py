@@ -81,11 +81,13 @@ def _profile_at(path: str) -> UnitProfile:
 
 
 def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseline: Any,
-                     validate_fraction: float) -> Any:
-    """`gt_ident.online.refit` with the KnownLoop (K(q), f0, f0') of the profile at ``profile_path``.
+                     validate_fraction: float, outer: tuple = ()) -> Any:
+    """`gt_ident.online.refit` with the KnownLoop (K(q), f0, f0') of the profile at ``profile_path`` and
+    the outer-loop controllers ``outer`` (`hammerstein.outer_loop.OuterFuelPath`) published around the window.
 
     For the node's fit worker process: a profile's f0 / f0' are closures that do not pickle, so the
     worker reads the profile itself (once per path) instead of receiving the loop."""
     from gt_ident.online.pipeline import refit
 
-    return refit(window, dt, _profile_at(str(profile_path)).known_loop(), cfg, baseline, validate_fraction)
+    return refit(window, dt, _profile_at(str(profile_path)).known_loop(), cfg, baseline, validate_fraction,
+                 outer=outer)

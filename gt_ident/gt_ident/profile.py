@@ -631,6 +631,9 @@ def _parse(doc: Any, source: str) -> UnitProfile:
     _known_keys(models, "models", {"cobra_period_s", "outer_loop_period_s"})
     cobra = _model_period(models.get("cobra_period_s", max(dt, 0.25)), "models.cobra_period_s", dt)
     outer = _model_period(models.get("outer_loop_period_s", cobra), "models.outer_loop_period_s", dt)
+    if "outer_loop_period_s" in models and abs(outer / dt - round(outer / dt)) > 1e-6 * (outer / dt):
+        raise _fail("models.outer_loop_period_s", f"{outer:g} s is not a whole multiple of sample_period_s {dt:g} s: "
+                                                  "the controller could not hold its output on the signal grid")
     tol = _number(d.get("join_tolerance_s", 0.5 * dt), "join_tolerance_s", positive=True)
     if tol >= dt:
         raise _fail("join_tolerance_s", f"{tol:g} s must be below sample_period_s {dt:g} s "

@@ -69,7 +69,7 @@ def profile_dict(config: SimConfig | None = None) -> dict:
         "identification": {"window": 8192, "hop": 4096, "tau": 0.02, "confidence": 0.95,
                            "validate_fraction": 0.25,
                            "model": {"n_a": 3, "n_b": 2, "n_e": 5, "M": 9, "td": Simulator(cfg).input_delay_samples}},
-        "models": {"cobra_period_s": 0.25, "outer_loop_period_s": 0.25},
+        "models": {"cobra_period_s": 0.1, "outer_loop_period_s": 0.1},
     }
 
 

@@ -40,4 +40,4 @@ identification:
   confidence: 0.95
   validate_fraction: 0.25
   model: {n_a: 3, n_b: 2, n_e: 5, M: 9, td: 1}
-models: {cobra_period_s: 0.25, outer_loop_period_s: 0.25}
+models: {cobra_period_s: 0.1, outer_loop_period_s: 0.1}

@@ -7,7 +7,8 @@ MCAP bag by the recorder node); COBRA and the outer loop run at 0.2 s on it (ant
 gt_ident, controller stepped every 2nd sample and held in gt_control), chapter 3 at the 10 Hz rate:
   1. identification experiments (5.4) at Omega-bar = 0.9 ... 0.4 -> COBRA plant family (gt_ident online)
   2. gt_control on that family -> 5 % load steps without and with the outer loop (peaks)
-  3. with the outer loop ACTIVE: chapter-3 experiment at 70 % load -> healthy Hammerstein baseline
+  3. with the outer loop ACTIVE (its fuel path inside the predictor's known loop): chapter-3 experiment at
+     70 % load -> healthy Hammerstein baseline
   4. still ACTIVE: sulphur contamination (3.38) switched on -> valve fault flagged, detection delay
   5. the recorded bags read back (messages per topic, losses)
   6. gt-ssi on archival bags of three units (chapter 4)
@@ -226,9 +227,10 @@ def stage_family(c: GraphClient, run: Path, res: Results) -> Path:
 
 def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     say("stage 3-4: chapter-3 experiment at 70 % -> baseline, then contamination onset, on the same stream with "
-        "the outer loop in BYPASS (while it is ACTIVE a window is INVALID: its feedback is not in K(q))")
+        "the outer loop ACTIVE (its fuel path, /gt/control/controller, inside the known loop of the predictor)")
     assert c.set_load(0.7).success
-    assert c.enable_control(False).success
+    assert c.enable_control(True).success
+    c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 120, "ACTIVE at 0.7")
     c.wait_samples(600, 120)
     n_status = len(c.rx.status)
     assert c.set_excitation(True, r_e=4.0).success
@@ -261,6 +263,8 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     res.figures.update({
         "valve_outer_loop_active_share": round(sum(s.mode == ControllerStatus.MODE_ACTIVE for s in st)
                                                / max(len(st), 1), 3),
+        "valve_windows_judged_with_outer_loop_inside": sum("inside the known loop" in h.reason for h in win()),
+        "valve_windows_invalid": sum(h.verdict == ValveHealth.VERDICT_INVALID for h in win()),
         "valve_healthy_windows_false_alarms": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in win()
                                                   if h.window_end < onset),
         "valve_healthy_max_abs_dpsi": max((h.max_abs_delta_psi for h in healthy), default=float("nan")),

@@ -5,9 +5,9 @@ Shared by ``bench_soak.py`` (>= 24 simulated hours) and ``tests/integration/test
 The run: sim (lockstep, as fast as possible) + ident + control + recorder, separate processes over DDS.
 (0) a 5.4 experiment at the nominal load gives the GeneralizedPlant of that bin, identified online at
 the signals' rate; it is saved as the family file every later control incarnation starts from;
-(1) chapter-3 excitation from then on, with control in bypass until the first valid Hammerstein
-window has become ident's healthy baseline (saved to its baseline file); then control is enabled and
-goes ACTIVE (from then on ident's windows are INVALID: the outer loop's feedback is not in K(q)). (2) at random
+(1) chapter-3 excitation from then on, with control ACTIVE: the first valid Hammerstein window (the outer
+loop's fuel path inside the predictor's known loop) becomes ident's healthy baseline (saved to its baseline
+file), and every later window with the loop ACTIVE is judged the same way. (2) at random
 simulated moments a script kills (-9, whole process group) ident, control or the recorder and
 restarts it after a random wall delay (the recorder into a new bag folder); the load leaves the
 identified range now and then (a supervisor FALLBACK, and back); at ``fault_at`` of the run the valve
@@ -261,15 +261,11 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         if not wait(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s)):
             raise RuntimeError("no GeneralizedPlant from the experiment:\n" + log.getvalue()[-3000:])
         family = save_family(probe, work / "family.json")
-        # (1) the chapter-3 baseline with the outer loop in bypass: while it is ACTIVE a window is not
-        # judged (INVALID: its feedback is not in the known loop K(q)), so no window could become it
-        from std_srvs.srv import SetBool
-
-        probe.call(SetBool, "/gt/control/enable", data=False)
+        # (1) the chapter-3 baseline with the outer loop ACTIVE: its fuel path is inside the known loop of
+        # ident's predictor (/gt/control/controller), so the first valid ACTIVE window becomes the baseline
         probe.call(SetExcitation, "/gt/sim/set_excitation", enabled=True, r_e_amp_pct=4.0)
         if not wait(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s)):
             raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
-        probe.call(SetBool, "/gt/control/enable", data=True)
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
         sp = specs(cfg, work, family)
         plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
@@ -518,10 +514,11 @@ def rss_growth(lives) -> dict[str, float]:
     return out
 
 
-OUTER_LOOP_PERIOD_S = 0.2   # = gt_control/config/control.yaml
+OUTER_LOOP_PERIOD_S = 0.1   # = gt_sim's profile models.outer_loop_period_s (control.yaml: 0 = the profile's)
+RATE_MAX = (20.0, 20.0)     # = gt_control's rate_max default
 
 
-def fallbacks(parts, dt: float, rate_max=(5.0, 4.0)) -> tuple[int, int, list[dict]]:
+def fallbacks(parts, dt: float, rate_max=RATE_MAX) -> tuple[int, int, list[dict]]:
     """Supervisor FALLBACK episodes in the recorded commands, the bumpless ones that came back, and
     each episode (first sample, samples, largest step per sample of fuel / VIGV, back to ACTIVE)."""
     from gt_interfaces.msg import OuterLoopCommand as C
@@ -567,8 +564,8 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     lost_msgs["/gt/outer_loop"] = lost_outer_loop(parts, lives, probe, dt)
     lost_detail: dict = {}
     lost_msgs.update(lost_low_rate(parts, lives, probe, lost_detail))
-    # the outer loop steps at its design period (control.yaml outer_loop_period_s) and holds between steps:
-    # its rate limits apply per controller step, not per signal sample
+    # the outer loop steps at its design period (the profile's outer_loop_period_s, the signals' rate for
+    # gt_sim): its rate limits apply per controller step
     n_fb, n_fb_ok, episodes = fallbacks(parts, max(dt, OUTER_LOOP_PERIOD_S))
     with probe.lock:
         status = list(probe.got["status"])

@@ -1,17 +1,20 @@
 """Issue 13, one unit, one stream, both loops: on ONE live 10 Hz graph configured by gt_sim's unit profile,
-COBRA identifies G_l at 0.2 s from anti-aliased, decimated windows, the outer loop runs at 0.2 s (every 2nd
-sample, output held between steps) and lowers the load-step peak, and the valve monitoring (chapter 3 at
-10 Hz) keeps giving HEALTHY verdicts while the outer loop is ACTIVE."""
+COBRA identifies G_l at the signals' rate (0.1 s, the profile's models.cobra_period_s), the outer loop runs
+at it (a command per sample, LTI between schedule points) and lowers the load-step peak, and the valve
+monitoring (chapter 3 at 10 Hz) judges the valve while the outer loop is ACTIVE, with its fuel path
+(/gt/control/controller) inside the known loop: HEALTHY before the contamination, FAULT after."""
 from __future__ import annotations
 
 import pytest
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from graph_client import GraphClient
-from gt_interfaces.msg import ControllerStatus, OuterLoopCommand, TurbineSignals, ValveHealth
+from gt_interfaces.msg import ControllerStatus, OuterController, OuterLoopCommand, TurbineSignals, ValveHealth
 from rosharness import launch_graph
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE)
 ONE_STREAM = ["sim.rate_hz:=10.0", "sim.load_fraction:=0.6", "sim.lockstep:=true", "sim.real_time_factor:=0.0",
               "sim.seed:=21", "ident.window_length:=4096", "ident.window_hop:=2048"]
@@ -58,6 +61,13 @@ def test_both_loops_on_one_10hz_stream(client):
             sig[m.sample_index] = m
 
     c.node.create_subscription(TurbineSignals, "/gt/signals", on_sig, DEEP)
+    ctrl: list[OuterController] = []
+
+    def on_ctrl(m: OuterController) -> None:
+        with c.lock:
+            ctrl.append(m)
+
+    c.node.create_subscription(OuterController, "/gt/control/controller", on_ctrl, LATCHED)
     with launch_graph("gt.graph.yaml", ONE_STREAM) as run:
         for load in (0.6, 0.7):                       # two 5.4 experiments -> G_0.6, G_0.7 at 0.2 s
             assert c.set_load(load).success
@@ -66,7 +76,7 @@ def test_both_loops_on_one_10hz_stream(client):
             c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 240,
                    f"G at {load}")
             assert c.set_excitation(False).success
-        assert all(abs(p.dt - 0.2) < 1e-9 for p in c.rx.plants), [p.dt for p in c.rx.plants]
+        assert all(abs(p.dt - 0.1) < 1e-9 for p in c.rx.plants), [p.dt for p in c.rx.plants]
         assert all(p.stable and min(p.fit_pct[:2]) > 50.0 for p in c.rx.plants), [p.fit_pct for p in c.rx.plants]
         # load step without, then with the outer loop
         assert c.set_load(0.6).success
@@ -80,23 +90,34 @@ def test_both_loops_on_one_10hz_stream(client):
         peak_on = _step_peak(c, sig, 0.6, 0.05)
         assert ControllerStatus.MODE_ACTIVE in {s.mode for s in c.rx.status[-20:]}
         assert peak_on < 0.95 * peak_off, (peak_on, peak_off)
-        # the controller steps every 2nd sample and holds in between
+        # the controller runs at the signals' rate: a new command at every sample, and it says so
         with c.lock:
             act = sorted(k for k, m in cmds.items() if m.mode == OuterLoopCommand.MODE_ACTIVE)
             pairs = [(cmds[k], cmds[k + 1]) for k in act if k + 1 in cmds]
         changed = [a.sample_index for a, b in pairs if (a.fuel_pct, a.vigv_deg) != (b.fuel_pct, b.vigv_deg)]
-        assert len(pairs) > 100 and len(changed) > 20, (len(pairs), len(changed))
-        assert len({k % 2 for k in changed}) == 1, "commands change on both phases: not held for 2 samples"
-        # valve monitoring while the outer loop is ACTIVE: chapter-3 excitation on
+        assert len(pairs) > 100 and len(changed) > 0.9 * len(pairs), (len(pairs), len(changed))
+        assert ctrl and all(m.hold_factor == 1 and abs(m.dt - 0.1) < 1e-9 and m.n_x > 0 for m in ctrl), \
+            [(m.hold_factor, m.dt) for m in ctrl]
+        # valve monitoring while the outer loop is ACTIVE: chapter-3 excitation on, baseline, then the fault
         assert c.set_load(0.7).success
         c.wait_samples(300, 60)
         assert c.set_excitation(True, r_e=4.0).success
         k_on = c.sample_index() + 1
         after = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
-        # With the outer loop ACTIVE the valve is not judged (its feedback is not in the known loop K(q)):
-        # every such window is INVALID with that reason, never a (false) FAULT.
-        c.wait(lambda: len(after()) >= 2, 300, "two windows while the outer loop is ACTIVE")
-        assert all(h.verdict == ValveHealth.VERDICT_INVALID and "outer loop ACTIVE" in h.reason for h in after()), \
-            [(h.verdict, h.reason) for h in after()]
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in after()), 400,
+               "a valid window with the outer loop ACTIVE")
+        r = c.set_baseline()
+        assert r.success, r.message
+        n0 = len(after())
+        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in after()[n0:]) >= 2, 400,
+               "two HEALTHY windows with the outer loop ACTIVE")
+        healthy = [h for h in after()[n0:] if h.verdict == ValveHealth.VERDICT_HEALTHY]
+        assert all("inside the known loop" in h.reason for h in healthy), [h.reason for h in healthy]
+        assert not any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), [h.reason for h in after()]
+        onset = c.sample_index() + 1
+        assert c.set_fault(True, 1.0).success
+        faulty = lambda: [h for h in c.rx.health if h.window_start >= onset]  # noqa: E731
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in faulty()), 400,
+               "a FAULT verdict with the outer loop ACTIVE")
         assert c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, c.rx.status[-1].reason
         assert all(run.alive().values()), run.returncodes()

@@ -2,7 +2,8 @@
 the whole graph in lockstep with the recorder on and the outer loop ACTIVE while ident, control and
 the recorder are killed (-9) and restarted, the load leaves the identified range once and the valve
 fault comes on. Nothing recorded is lost outside the recorder's own downtime, every restarted node
-is back (control ACTIVE again, ident with its baseline), and no healthy window is flagged."""
+is back (control ACTIVE again, ident with its baseline), no healthy window is flagged and the fault is
+detected with the outer loop ACTIVE."""
 from __future__ import annotations
 
 import math
@@ -27,10 +28,10 @@ def test_soak_with_kills_and_fault(tmp_path):
     assert r["control_back_active"] == 1, r
     assert r["fallbacks"] >= 1 and r["fallbacks_bumpless"] >= 1, r["fallback_episodes"]
     assert r["baseline_restored"] is True, r
-    # the outer loop is ACTIVE all along, so the valve is not judged (windows INVALID with that reason:
-    # its feedback is not in the known loop K(q)) and above all never falsely flagged; detection itself is
-    # tested with the loop in bypass (test_online, test_dashboard)
+    # the outer loop is ACTIVE all along, on a family identified at the signals' rate: its fuel path is
+    # inside ident's known loop, so the valve is judged: never falsely flagged before the fault, flagged after
     assert r["false_fault_verdicts"] == 0, r
+    assert r["fault_detected"] is True, r
     assert r["sim_summary"]["partner_lost"] >= 1 and r["sim_summary"]["partner_back"] >= 1, r["sim_summary"]
     # a dead controller's command ramps out: no step in the fuel demand larger than normal operation's
     assert not math.isnan(r["max_fuel_step_at_control_kill_pct"])

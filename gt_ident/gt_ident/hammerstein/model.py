@@ -71,27 +71,38 @@ class KnownLoop:
     """The known part of the loop: K(q) = D(q)/C(q) in powers of q^{-1} (C monic), f0 and f0'.
 
     ``num`` = [d_0, d_1, ...], ``den`` = [1, c_1, ...]. Build from python-control with
-    :func:`known_loop_from_tf`.
+    :func:`known_loop_from_tf`. ``num_r`` (default ``num``) is the numerator acting on r when the known
+    controllers treat r and y differently: C v = num_r r - num y (e.g. an outer loop that measures the speed
+    but not the reference excitation, `outer_loop.combined_loop`).
     """
 
     num: np.ndarray
     den: np.ndarray
     f0: ArrayFn
     df0: ArrayFn
+    num_r: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         num = _real_vector("KnownLoop.num", self.num)
         den = _real_vector("KnownLoop.den", self.den)
+        num_r = num if self.num_r is None else _real_vector("KnownLoop.num_r", self.num_r)
         if den[0] == 0:
             raise IdentificationError("controller denominator must have a nonzero leading coefficient")
         if not (callable(self.f0) and callable(self.df0)):
             raise IdentificationError("KnownLoop.f0 and df0 must be callables of the valve command")
         with np.errstate(all="ignore"):
-            num, den = num / den[0], den / den[0]
-        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
+            num, num_r, den = num / den[0], num_r / den[0], den / den[0]
+        if not (np.all(np.isfinite(num)) and np.all(np.isfinite(num_r)) and np.all(np.isfinite(den))):
             raise IdentificationError("controller coefficients overflow after normalising by den[0]")
         object.__setattr__(self, "num", num)
+        object.__setattr__(self, "num_r", num_r)
         object.__setattr__(self, "den", den)
+
+    def error_part(self, r: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """num_r(q) r - num(q) y (= D (r - y) for one controller on the error): the v-equation's input."""
+        if self.num_r is self.num or np.array_equal(self.num_r, self.num):
+            return fir(self.num, r - y)
+        return fir(self.num_r, r) - fir(self.num, y)
 
     @property
     def strictly_proper(self) -> bool:
@@ -367,7 +378,7 @@ def _pin_rows(ab: np.ndarray, n0: int) -> np.ndarray:
 
 def init_length(loop: KnownLoop, model: HammersteinModel) -> int:
     """Samples needed so that every past value the recursions use at t = n0 is measured."""
-    return max(loop.den.size, loop.num.size, model.A.size, model.Bd.size) - 1
+    return max(loop.den.size, loop.num.size, loop.num_r.size, model.A.size, model.Bd.size) - 1
 
 
 def _solve(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
@@ -446,9 +457,9 @@ def simulate(
             if n0:
                 yb = y.copy()
                 yb[:n0] = y_c
-                F[ov::2] = fir(C, v) - fir(D, r - yb)
+                F[ov::2] = fir(C, v) - loop.error_part(r, yb)
             else:
-                F[ov::2] = fir(C, v) - fir(D, r - y)
+                F[ov::2] = fir(C, v) - loop.error_part(r, y)
             F[oy::2] = fir(A, y) - fir(Bd, h)
             if n0:
                 F[ov : 2 * n0 : 2] = v[:n0] - v_in
@@ -490,13 +501,14 @@ def simulate_reference(
     r = np.asarray(r, dtype=float)
     n = r.size
     ua = np.zeros(n) if u_add is None else np.asarray(u_add, dtype=float)
-    C, D, A, Bd = loop.den, loop.num, model.A, model.Bd
-    v, y, h, e = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    C, D, Dr, A, Bd = loop.den, loop.num, loop.num_r, model.A, model.Bd
+    v, y, h, ys = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)   # ys: the y the controller sees
     vy_first = _ordering(loop, model.td, model.b[0]) == (0, 1)
     uoff = model.u_bar if u0 is None else float(u0)
 
     def step_v(t: int) -> None:
-        acc = sum(D[k] * e[t - k] for k in range(D.size) if t - k >= 0)
+        acc = sum(Dr[k] * r[t - k] for k in range(Dr.size) if t - k >= 0)
+        acc -= sum(D[k] * ys[t - k] for k in range(D.size) if t - k >= 0)
         acc -= sum(C[i] * v[t - i] for i in range(1, C.size) if t - i >= 0)
         v[t] = acc
         u = uoff + v[t] + ua[t]
@@ -506,16 +518,15 @@ def simulate_reference(
         acc = sum(Bd[j] * h[t - j] for j in range(Bd.size) if t - j >= 0)
         acc -= sum(A[i] * y[t - i] for i in range(1, A.size) if t - i >= 0)
         y[t] = acc
-        e[t] = r[t] - y[t]
+        ys[t] = y[t]
 
     n0 = 0 if init is None else len(init[0])
     for t in range(n0):
         v[t], y[t] = init[0][t], init[1][t]
         h[t] = float(model.basis.delta(loop.f0(np.array([uoff + v[t] + ua[t]])), model.mu)[0])
-        e[t] = r[t] - (init[2][t] if len(init) > 2 else y[t])
+        ys[t] = init[2][t] if len(init) > 2 else y[t]
     for t in range(n0, n):
-        if vy_first:
-            e[t] = r[t]  # provisional, D[0] == 0 so unused
+        if vy_first:   # D[0] == 0: v(t) does not need y(t)
             step_v(t)
             step_y(t)
         else:

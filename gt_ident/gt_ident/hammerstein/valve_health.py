@@ -134,6 +134,11 @@ class ValveBaseline:
     u: np.ndarray | None = None
     psi_factor: np.ndarray | None = None
     confidence: float = DEFAULT_CONFIDENCE
+    #: the outer-loop condition the healthy record was taken under: "" without an ACTIVE outer loop, else the
+    #: fingerprint of its fuel path (`outer_loop.OuterFuelPath.fingerprint`). The plant seen from the valve
+    #: differs between conditions (the outer loop's VIGV path also feeds the speed back), so windows are only
+    #: compared with a baseline of their own condition.
+    outer_loop: str = ""
 
     def __post_init__(self) -> None:
         R = np.asarray(self.v).size
@@ -154,7 +159,7 @@ class ValveBaseline:
             "v": self.v.tolist(), "u": [None if not np.isfinite(x) else float(x) for x in self.u],
             "delta": self.delta.tolist(), "psi": self.psi.tolist(), "psi_factor": self.psi_factor.tolist(),
             "h": self.h, "g_h2": self.g_h2, "w_bar": self.w_bar, "tau": self.tau, "dt": self.dt,
-            "confidence": self.confidence,
+            "confidence": self.confidence, "outer_loop": self.outer_loop,
         }
         p.write_text(json.dumps(doc))
         return p
@@ -169,12 +174,15 @@ class ValveBaseline:
             u = np.asarray([np.nan if x is None else x for x in doc["u"]], dtype=float)
             fac = np.asarray(doc["psi_factor"], dtype=float)
             scal = {k: float(doc[k]) for k in ("h", "g_h2", "w_bar", "tau", "dt", "confidence")}
+            outer = doc.get("outer_loop", "")
         except (KeyError, TypeError, ValueError) as exc:
             raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
+        if not isinstance(outer, str) or len(outer) > 64:
+            raise IdentificationError(f"{path}: corrupt baseline (outer_loop must be a short string)")
         _check_loaded(path, arr, u, fac, scal)
         if fac.ndim == 1:
             fac = fac.reshape(arr["v"].size, 0)
-        return ValveBaseline(u=u, psi_factor=fac, **scal, **arr)
+        return ValveBaseline(u=u, psi_factor=fac, outer_loop=outer, **scal, **arr)
 
 
 def _read_doc(p: Path) -> dict:
@@ -238,7 +246,8 @@ class ValveHealth:
 
 def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
                   covariance: ParameterCovariance | None = None, f0: Callable | None = None,
-                  u_range: tuple[float, float] = (0.0, 100.0), confidence: float = DEFAULT_CONFIDENCE) -> ValveBaseline:
+                  u_range: tuple[float, float] = (0.0, 100.0), confidence: float = DEFAULT_CONFIDENCE,
+                  outer_loop: str = "") -> ValveBaseline:
     """Baseline from a healthy model (delta normalised to unit slope on its excited range), with
     the fit's parameter ``covariance`` (HammersteinFit.covariance; needed for the band) and the
     nominal valve map ``f0`` (KnownLoop.f0; for the valve-position axis u, inverted on ``u_range``)."""
@@ -257,7 +266,7 @@ def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TA
     u = invert_monotone(f0, v, *u_range) if f0 is not None else None
     return ValveBaseline(v=v, delta=d, psi=local_psi(d, v), h=model.basis.spacing, g_h2=h2_gain(model) * s,
                          w_bar=model.basis.w_bar, tau=float(tau), dt=float(model.dt), u=u, psi_factor=fac,
-                         confidence=float(confidence))
+                         confidence=float(confidence), outer_loop=str(outer_loop))
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:

@@ -4,10 +4,15 @@ Thin shell, configured by the unit profile (read-only parameter ``unit_profile``
 ``gt_sim`` for the simulator's shipped profile; started without one it says so and exits 2): K(q) and
 f0, the fields holding each signal role, the sample periods, load bins and identification defaults
 come from the profile (`gt_ident.profile`, `gt_ident.live`). It joins ``/gt/signals``, ``/gt/excitation``
-(where the unit logs its excitation there) and ``/gt/outer_loop`` (the outer-loop fuel is a known
-additive input, (3.4)) by ``sample_index`` into a `windows.WindowBuffer` (a gap starts a new window,
+(where the unit logs its excitation there) and ``/gt/outer_loop`` (the outer-loop fuel and whether the loop
+was ACTIVE) by ``sample_index`` into a `windows.WindowBuffer` (a gap starts a new window,
 non-finite rows are rejected), hands every full window to a worker thread (callbacks never block) that
 runs `online.refit`, and publishes
+
+While the outer loop is ACTIVE its fuel path (``/gt/control/controller``, OuterController, transient-local; the
+node keeps the last 64) goes inside the known loop of the window's predictor (`hammerstein.outer_loop`);
+a window it cannot be put in (mode change, controller switch, saturation, rate limit, held output at
+another period) is INVALID with that reason. Bypass / fallback ramps are known additive inputs (3.4).
 
 - ``/gt/ident/hammerstein`` (HammersteinModel, transient-local) for every valid window,
 - ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not: ΔΨ(v),
@@ -56,8 +61,8 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
-from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterLoopCommand, TurbineSignals,
-                               ValveHealth)
+from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
+                               TurbineSignals, ValveHealth)
 
 from gt_ident.online.outer import OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
@@ -66,8 +71,10 @@ from gt_ident.live import refit_by_profile, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
 from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.outer_loop import OuterFuelPath
 from gt_ident.online.pipeline import (
     COBRA_SIGNAL_COLUMNS,
+    OUTER_MODE_COLUMN,
     SIGNAL_COLUMNS,
     Verdict,
     WindowVerdict,
@@ -82,6 +89,8 @@ SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliabilit
                         durability=DurabilityPolicy.VOLATILE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CONTROLLER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.TRANSIENT_LOCAL)
 VERDICT_CODE = {Verdict.HEALTHY: ValveHealth.VERDICT_HEALTHY, Verdict.FAULT: ValveHealth.VERDICT_FAULT,
                 Verdict.NO_BASELINE: ValveHealth.VERDICT_NO_BASELINE, Verdict.INVALID: ValveHealth.VERDICT_INVALID}
 
@@ -184,7 +193,9 @@ class IdentNode(Node):
         self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._cobra_ratio: RateRatio | None = None
-        self._outer = OuterJoin()                      # the outer-loop fuel applied at each sample
+        self._outer = OuterJoin(rest=(0.0, 0.0))       # the outer-loop (fuel, ACTIVE) applied at each sample
+        self._controllers: collections.deque[OuterFuelPath] = collections.deque(maxlen=64)  # published K_o
+        self._bad_controllers = 0
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
@@ -212,6 +223,7 @@ class IdentNode(Node):
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
         self.create_subscription(OuterLoopCommand, "outer_loop", self._on_outer, SIGNAL_QOS)
+        self.create_subscription(OuterController, "control/controller", self._on_controller, CONTROLLER_QOS)
         self.create_service(Trigger, "~/set_baseline", self._srv_set_baseline)
         self.create_service(Trigger, "~/refit", self._srv_refit)
         self.create_timer(float(gp("diagnostics_period_s").value), self._publish_diagnostics,
@@ -243,7 +255,7 @@ class IdentNode(Node):
             exc.append(("u_e1", _checked(reader(prof, "fuel_excitation"))))
         self._ref_has_r_e = prof.speed_ref_includes_excitation
         self._exc_readers = exc
-        self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel",)
+        self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel", OUTER_MODE_COLUMN)
         self._exc_note = (", ".join(f"{n} from {r.topic}:{r.field}" for n, r in exc) or "in speed_ref only")
         self._cobra_readers = None
         self._cobra_note = "no experiment seen"
@@ -359,11 +371,30 @@ class IdentNode(Node):
         """The command answering sample k is the one applied at sample k + 1 (`online.outer`)."""
         fuel = float(m.fuel_pct)
         if math.isfinite(fuel):
-            self._push_secondary(self._outer.command(int(m.sample_index), fuel))
+            active = 1.0 if m.mode == OuterLoopCommand.MODE_ACTIVE else 0.0
+            self._push_secondary(self._outer.command(int(m.sample_index), (fuel, active)))
+
+    def _on_controller(self, m: OuterController) -> None:
+        """The outer-loop controller gt_control runs from ``m.sample_index`` on (its fuel path goes inside the
+        known loop of windows where it was ACTIVE); a malformed one is refused with the reason."""
+        try:
+            path = OuterFuelPath(a=np.asarray(m.a, dtype=float).reshape(m.n_x, m.n_x) if m.n_x else np.zeros((0, 0)),
+                                 b=list(m.b), c=list(m.c), d=m.d, y_bar=m.y_bar, w_y=m.w_y, gain=m.fuel_gain,
+                                 dt=m.dt, u_min=m.u_min, u_max=m.u_max, rate_max=m.rate_max,
+                                 sample_index=m.sample_index, design_id=m.design_id, point_id=m.point_id,
+                                 hold_factor=m.hold_factor)
+        except (IdentificationError, ValueError) as exc:
+            self._bad_controllers += 1
+            self.get_logger().warn(f"OuterController from sample {m.sample_index} refused: {exc}")
+            return
+        with self._lock:
+            if self._controllers and path.sample_index < self._controllers[-1].sample_index:
+                self._controllers.clear()          # the stream restarted: older controllers no longer apply
+            self._controllers.append(path)
 
     def _push_secondary(self, rows: list) -> None:
-        for k, row, fuel in rows:
-            self._windows(self._buf.add_secondary(k, [*row, fuel]))
+        for k, row, (fuel, active) in rows:
+            self._windows(self._buf.add_secondary(k, [*row, fuel, active]))
 
     def _on_excitation(self, m: Excitation) -> None:
         k = int(m.sample_index)
@@ -442,8 +473,9 @@ class IdentNode(Node):
                                               f"sample_period_s {prof_dt:g} s (K(q) is given at it)")
                 with self._lock:
                     base = self._baseline
+                    outer = tuple(self._controllers)
                 result = self._pool.call(refit_by_profile, w, dt, self.profile.source, self._cfg, base,
-                                         float(self.get_parameter("validate_fraction").value))
+                                         float(self.get_parameter("validate_fraction").value), outer)
             except IdentificationError as exc:
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, str(exc), None, None, math.nan, 0.0)
             except Exception as exc:  # never let one window kill the node; say why
@@ -601,7 +633,8 @@ class IdentNode(Node):
             **self._health_values(r),
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
             "plants": ", ".join(f"{b:.2f}" for b in sorted(self._plants)), "cobra": self._cobra_note,
-            "outer_loop_commands_missing": self._outer.missing, "unit": self.profile.unit,
+            "outer_loop_commands_missing": self._outer.missing, "outer_controllers": len(self._controllers),
+            "refused_outer_controllers": self._bad_controllers, "unit": self.profile.unit,
             "chapter3": self._chapter3_off or f"on at {self.profile.sample_period_s:g} s",
         }
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]

@@ -12,6 +12,9 @@ command applied at it is known, and releases the samples in index order:
   command held (that is what the plant got: the simulator keeps the last command), and counted;
 - without any outer loop (no command ever seen) samples are released at once with 0;
 - at most ``max_wait`` samples are held; the oldest is then released with the held command.
+
+A command is any value (the node joins (fuel, 1 if the loop was ACTIVE else 0)); ``rest`` is what a sample
+gets before any command was seen.
 """
 from __future__ import annotations
 
@@ -22,34 +25,35 @@ from typing import Any
 class OuterJoin:
     """Samples (index, payload) -> (index, payload, outer fuel) in index order (see module docstring)."""
 
-    def __init__(self, max_wait: int = 50):
+    def __init__(self, max_wait: int = 50, rest: Any = 0.0):
         if max_wait < 1:
             raise ValueError(f"max_wait must be >= 1, got {max_wait}")
         self.max_wait = int(max_wait)
-        self._cmd: dict[int, float] = {}               # applied-at index -> fuel
-        self._held = 0.0
+        self._rest = rest
+        self._cmd: dict[int, Any] = {}                 # applied-at index -> command
+        self._held = rest
         self._newest_cmd: int | None = None            # newest applied-at index seen
         self._pending: OrderedDict[int, Any] = OrderedDict()
         self.missing = 0                               # samples released without their own command
 
-    def command(self, answered_index: int, fuel: float) -> list[tuple[int, Any, float]]:
+    def command(self, answered_index: int, fuel: Any) -> list[tuple[int, Any, Any]]:
         """The command that answered sample ``answered_index`` (so applied at answered_index + 1)."""
         k = int(answered_index) + 1
-        self._cmd[k] = float(fuel)
+        self._cmd[k] = fuel
         if self._newest_cmd is None or k > self._newest_cmd or k < self._newest_cmd - 4 * self.max_wait:
             self._newest_cmd = k                       # (far back: the stream restarted)
         while len(self._cmd) > 4 * self.max_wait:     # bounded: drop the oldest
             self._cmd.pop(next(iter(self._cmd)))
         return self._release()
 
-    def sample(self, index: int, payload: Any) -> list[tuple[int, Any, float]]:
+    def sample(self, index: int, payload: Any) -> list[tuple[int, Any, Any]]:
         """A sample (its excitation row); returns every sample that can now be released."""
         if self._newest_cmd is None:                   # no outer loop on this graph
-            return [(int(index), payload, 0.0)]
+            return [(int(index), payload, self._rest)]
         self._pending[int(index)] = payload
         return self._release()
 
-    def _release(self) -> list[tuple[int, Any, float]]:
+    def _release(self) -> list[tuple[int, Any, Any]]:
         out = []
         while self._pending:
             k = next(iter(self._pending))

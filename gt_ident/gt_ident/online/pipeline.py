@@ -17,6 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, KnownLoop, predict
+from gt_ident.hammerstein.outer_loop import OuterFuelPath, combined_loop, lti_violation, reference_input
 from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
 from gt_ident.hammerstein.init import excitation_rank_ok
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, compare, make_baseline
@@ -26,6 +27,9 @@ from gt_ident.online.windows import Window
 #: outer-loop fuel command applied at that sample, 0 without an outer loop).
 SIGNAL_COLUMNS = ("n_gp", "speed_ref", "fuel_demand", "load_fraction")
 EXCITATION_COLUMNS = ("r_e", "u_e1", "outer_fuel")
+#: Optional column after them: 1 where the outer-loop command applied at that sample came from an ACTIVE loop
+#: (its feedback on the speed), 0 where it was a bypass / fallback ramp (an open-loop known input).
+OUTER_MODE_COLUMN = "outer_mode"
 
 
 class Verdict(str, Enum):
@@ -44,13 +48,14 @@ class WindowVerdict:
     end: int
     verdict: Verdict
     reason: str
-    fit: HammersteinFit | None        # None when INVALID
+    fit: HammersteinFit | None        # None when no trusted model came out of the window
     health: ValveHealth | None        # None unless compared with a baseline
     fit_pct: float                    # validation fit of the second half [%], NaN if not validated
     seconds: float                    # wall time of the refit
     status: str = ""
     iterations: int = 0
     warnings: tuple[str, ...] = ()
+    outer_loop: str = ""              # the outer-loop condition of the window (ValveBaseline.outer_loop)
 
     @property
     def converged(self) -> bool:
@@ -93,14 +98,85 @@ OUTER_LOOP_REASON = ("outer loop ACTIVE in this window: its feedback on speed is
 
 
 def outer_loop_active(window: Window) -> str:
-    """The reason a window is not judged when the outer loop commanded fuel in it ("" otherwise).
+    """The reason a window is not judged when the outer loop commanded fuel in it and the window does not
+    say in which mode ("" otherwise): data without the ``outer_mode`` column (e.g. an export).
 
     The chapter-3 predictor closes the loop with K(q) only; an ACTIVE outer loop adds a second feedback
     path (its fuel command depends on the measured speed), which, taken as a known input, biases the
-    model and gave false FAULT verdicts on healthy valves (integration test with the loop ACTIVE)."""
-    if "outer_fuel" in window.columns and float(np.ptp(window["outer_fuel"])) > 0.0:
+    model and gave false FAULT verdicts on healthy valves (integration test with the loop ACTIVE).
+    Where the mode and the controller are known, `window_model_inputs` puts it inside the known loop."""
+    if ("outer_fuel" in window.columns and OUTER_MODE_COLUMN not in window.columns
+            and float(np.ptp(window["outer_fuel"])) > 0.0):
         return OUTER_LOOP_REASON
     return ""
+
+
+def controller_for(window: Window, outer: Sequence[OuterFuelPath]) -> OuterFuelPath:
+    """The one outer-loop controller that answered every sample of the window (IdentificationError with the
+    reason if it is unknown or a new design / schedule point took over inside the window)."""
+    known = sorted(outer, key=lambda c: c.sample_index)
+    inside = [c for c in known if window.start < c.sample_index < window.end]
+    if inside:
+        c = inside[0]
+        raise IdentificationError(f"outer-loop controller switched at sample {c.sample_index} ({c.label}) inside "
+                                  "the window: two controllers, not one LTI loop; valve health is not judged")
+    before = [c for c in known if c.sample_index <= window.start]
+    if not before:
+        first = f" (the first one known acts from sample {known[0].sample_index})" if known else ""
+        raise IdentificationError("outer loop ACTIVE in this window but the controller it ran is unknown (no "
+                                  f"OuterController message for it){first}; valve health is not judged")
+    return before[-1]
+
+
+def window_model_inputs(window: Window, dt: float, loop: KnownLoop, outer: Sequence[OuterFuelPath] = ()
+                        ) -> tuple[ClosedLoopData, KnownLoop, OuterFuelPath | None]:
+    """The record and the known loop the window's predictor (3.11) uses, and the outer-loop fuel path put
+    inside it (None without an ACTIVE outer loop).
+
+    Without an ACTIVE outer loop its fuel (0, or a bypass / fallback ramp, which does not depend on the
+    speed) is a known additive input (`window_data`). With the loop ACTIVE over the whole window, its fuel
+    path joins the known loop (`hammerstein.outer_loop`): K on r, K - H on y, u_add = u_e1 + H (s0 - y_bar),
+    once the outer-loop fuel is checked to be that LTI filter of the speed at the signals' period.
+    IdentificationError says why a window cannot be judged (mode change or controller switch inside it,
+    unknown controller, saturation, rate limit, another period, a command that does not follow it)."""
+    data = window_data(window, dt)
+    why = outer_loop_active(window)
+    if why:
+        raise IdentificationError(why)
+    if OUTER_MODE_COLUMN not in window.columns:
+        return data, loop, None
+    active = window[OUTER_MODE_COLUMN] > 0.5
+    if not active.any():
+        return data, loop, None
+    if not active.all():
+        k = int(np.flatnonzero(active != active[0])[0])
+        raise IdentificationError(f"outer loop mode changed inside the window (ACTIVE at {int(active.sum())} of "
+                                  f"{active.size} samples, first change at sample {window.start + k}): not one LTI "
+                                  "loop; valve health is not judged")
+    path = controller_for(window, outer)
+    why = lti_violation(path, window["n_gp"], window["outer_fuel"], dt, window.start)
+    if why:
+        raise IdentificationError(f"{why}; valve health is not judged")
+    set_point = window["speed_ref"] - data.r
+    u_add = data.u_add - window["outer_fuel"] + reference_input(path, set_point)
+    inner = ClosedLoopData(r=data.r, y=data.y, u=data.u, dt=dt, u_add=u_add)
+    return inner, combined_loop(loop, path), path
+
+
+def condition_name(key: str) -> str:
+    return f"the outer loop ACTIVE ({key})" if key else "no outer loop ACTIVE"
+
+
+def baseline_mismatch(baseline: ValveBaseline, key: str) -> str:
+    """Why a window taken under outer-loop condition ``key`` is not compared with ``baseline`` ("" if it is):
+    the plant seen from the valve differs between conditions (the outer loop's VIGV command also feeds the
+    speed back; on gt_sim a bypass baseline puts ACTIVE windows at max |dPsi| ~ 0.028 > tau on a healthy
+    valve), so dPsi would be biased."""
+    if baseline.outer_loop == key:
+        return ""
+    return (f"baseline taken with {condition_name(baseline.outer_loop)}, this window with {condition_name(key)}: "
+            "the plant seen from the valve differs (the outer loop also moves the VIGV), dPsi would be biased; "
+            "set a baseline under this condition (~/set_baseline)")
 
 
 def _invalid(window: Window, reason: str, t0: float, **kw) -> WindowVerdict:
@@ -132,17 +208,18 @@ def _health_reason(h: ValveHealth) -> tuple[Verdict, str]:
 
 def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
           baseline: ValveBaseline | None, validate_fraction: float = 0.25, *,
-          min_fit_pct: float = DEFAULT_MIN_FIT_PCT) -> WindowVerdict:
+          min_fit_pct: float = DEFAULT_MIN_FIT_PCT, outer: Sequence[OuterFuelPath] = ()) -> WindowVerdict:
     """Identify on the first part of the window, validate on the rest, compare with the baseline.
-    INVALID (with the reason) when the data are unusable, the LM did not converge by (3.37), or the
-    validation fit is below ``min_fit_pct``; otherwise FAULT / HEALTHY per
-    :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE."""
+    INVALID (with the reason) when the data are unusable, the outer loop cannot be put in the known loop
+    (`window_model_inputs`; ``outer`` = the outer-loop controllers published around the window), the LM
+    did not converge by (3.37), or the validation fit is below ``min_fit_pct``; otherwise FAULT / HEALTHY
+    per :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE."""
     t0 = time.perf_counter()
-    why = outer_loop_active(window)
-    if why:
-        return _invalid(window, why, t0)
+    key, note = "", ""
     try:
-        data = window_data(window, dt)
+        data, loop, path = window_model_inputs(window, dt, loop, outer)
+        if path is not None:
+            key, note = path.fingerprint, f"outer loop ACTIVE inside the known loop ({path.label})"
         n_val = int(round(validate_fraction * data.N))
         ident, val = data.split(data.N - n_val) if n_val >= 50 else (data, None)
         fit = fit_hammerstein(ident, loop, cfg)
@@ -154,6 +231,10 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         why = _trust(fit, fit_pct, cfg, min_fit_pct)
         if why:
             return _invalid(window, why, t0, fit_pct=fit_pct, **info)
+        info["outer_loop"] = key
+        if baseline is not None and baseline_mismatch(baseline, key):   # a trusted model, not comparable
+            return WindowVerdict(window.start, window.end, Verdict.INVALID, baseline_mismatch(baseline, key), fit,
+                                 None, fit_pct, time.perf_counter() - t0, **info)
         health = compare(fit.model, baseline, covariance=fit.covariance) if baseline is not None else None
     except IdentificationError as exc:
         return _invalid(window, str(exc), t0)
@@ -161,6 +242,8 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         verdict, reason = Verdict.NO_BASELINE, "no healthy baseline set"
     else:
         verdict, reason = _health_reason(health)
+    if note:
+        reason = f"{reason}; {note}"
     return WindowVerdict(window.start, window.end, verdict, reason, fit, health, fit_pct,
                          time.perf_counter() - t0, **info)
 
@@ -198,14 +281,15 @@ def excitation_precheck(window: Window, cfg: HammersteinConfig, validate_fractio
 
 
 def screened_refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
-                   baseline: ValveBaseline | None, validate_fraction: float = 0.25) -> WindowVerdict:
+                   baseline: ValveBaseline | None, validate_fraction: float = 0.25, *,
+                   outer: Sequence[OuterFuelPath] = ()) -> WindowVerdict:
     """`refit` behind `excitation_precheck`: a window the screen refuses is INVALID with its reason
     (``fit`` None, as `refit` would say), without paying for a fit."""
     t0 = time.perf_counter()
     why = excitation_precheck(window, cfg, validate_fraction)
     if why is not None:
         return _invalid(window, f"skipped: {why}", t0)
-    return refit(window, dt, loop, cfg, baseline, validate_fraction)
+    return refit(window, dt, loop, cfg, baseline, validate_fraction, outer=outer)
 
 
 def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = None) -> ValveBaseline:
@@ -214,7 +298,7 @@ def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = No
     if result.fit is None:
         raise IdentificationError(f"window {result.start}..{result.end} has no valid model: {result.reason}")
     return make_baseline(result.fit.model, tau=tau, covariance=result.fit.covariance,
-                         f0=None if loop is None else loop.f0)
+                         f0=None if loop is None else loop.f0, outer_loop=result.outer_loop)
 
 
 def health_trend(history: Sequence[ValveHealth]) -> float:

@@ -1,0 +1,58 @@
+"""The fuel path of the running outer loop, as the valve monitor needs it (no ROS).
+
+While ACTIVE, unsaturated and not rate limited, the fuel command of the scaled K_p (5.3, runtime.py) is an
+LTI filter of the speed measurement at one design and schedule point:
+
+    x+ = A x + b y_g,   fuel = g (c x + d y_g),   y_g = (speed - y_bar) / w_y,   g = sigma_fuel / w_u,fuel
+
+(the fuel row of K_p with the output scaling (5.29) and the scalings (5.5)). The chapter-3 valve monitor
+puts it inside its known loop (gt_ident.hammerstein.outer_loop); the node publishes it as
+gt_interfaces/OuterController whenever the design or the schedule point changes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .design import OuterLoopDesign
+from .scaling import ScheduledPoint
+from .supervisor import SupervisorConfig
+
+
+@dataclass(frozen=True)
+class FuelPath:
+    """The fuel row of the running controller from the speed, with its scalings and limits."""
+
+    a: tuple[float, ...]          # A, n_x * n_x row major
+    b: tuple[float, ...]          # (n_x,)
+    c: tuple[float, ...]          # (n_x,) fuel row of C
+    d: float                      # fuel entry of D
+    y_bar: float
+    w_y: float
+    gain: float                   # sigma_fuel / w_u,fuel
+    dt: float
+    hold_factor: int              # signal samples per controller step
+    load_fraction: float          # where the schedule point was taken
+    u_min: float
+    u_max: float
+    rate_max: float
+
+    @property
+    def n_x(self) -> int:
+        return len(self.b)
+
+
+def fuel_path(design: OuterLoopDesign, point: ScheduledPoint, load_fraction: float, cfg: SupervisorConfig,
+              hold_factor: int = 1) -> FuelPath | None:
+    """The fuel path of ``design`` at schedule ``point``; None if the controller sees more than the speed
+    (then its fuel is not a SISO filter of the speed and the valve monitor cannot use it)."""
+    K = design.controller
+    if K.ninputs != 1 or len(point.y_bar) != 1:
+        return None
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (K.A, K.B, K.C, K.D))
+    return FuelPath(a=tuple(A.ravel()), b=tuple(B[:, 0]), c=tuple(C[0]), d=float(D[0, 0]),
+                    y_bar=float(point.y_bar[0]), w_y=float(point.w_y[0]),
+                    gain=float(point.sigma[0]) / float(point.w_u[0]), dt=float(design.dt),
+                    hold_factor=int(hold_factor), load_fraction=float(load_fraction),
+                    u_min=-float(cfg.u_max[0]), u_max=float(cfg.u_max[0]), rate_max=float(cfg.rate_max[0]))

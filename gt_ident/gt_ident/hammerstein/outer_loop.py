@@ -1,0 +1,185 @@
+"""The outer loop inside the known loop of the closed-loop Hammerstein predictor (3.4), (3.11); no ROS.
+
+The predictor (3.11) closes the loop with the known speed controller K(q) = D/C only. While the scaled
+H2 outer loop of 5.3 is ACTIVE, unsaturated and not rate limited, its fuel command is one more known LTI
+controller of the measured speed s (the scaled K_p of 5.3 with (5.5) and the output scaling (5.29)):
+
+    u_o(t) = H(q) (s(t) - y_bar),   H(q) = g q^{-1} K_o(q),   g = sigma_fuel / (w_u,fuel w_y)
+
+with K_o the fuel row of K_p from the scaled speed and q^{-1} the one sample between a sample and the
+command that answers it (applied at the next sample). In the model's deviation variables (y = s - s0,
+s0 the speed set point without excitation, r the excitation on the reference, e = r - y):
+
+    K (r - y) + u_o = K (r - y) + H y + H (s0 - y_bar) = K r - (K - H) y + H (s0 - y_bar)
+
+i.e. (C C_o) v = (D C_o) r - (D C_o - N_H C) y: the known loop acts on r through K and on y through
+K_tot = K - H = (D C_o - N_H C) / (C C_o) (``combined_loop``: KnownLoop with num_r = D C_o; strictly proper
+when K is, thanks to the q^{-1}), and the zero-state response p = H (s0 - y_bar) over the window (a step
+where the set point differs from the controller's operating point) joins the known additive input u_add
+(``reference_input``). Keeping r out of H matters numerically: written as K_tot (r - y) + H r the two H r
+terms are large (the outer loop's gain on the speed is high) and cancel only at the solution, and Newton's
+start u_hat = u0 + u_add would lie far off the valve range. Both are exact in LTI form only: the predictor
+pins its first samples to the measured ones (`model.simulate`), whose difference equation holds for any
+initial state of either controller.
+
+``lti_violation`` says why a window's outer-loop fuel is *not* that LTI filter of the speed (saturation,
+rate limit, a command that does not follow the published controller), by replaying the controller on
+the measured speed with its initial state fitted by least squares.
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter, ss2tf
+
+from gt_ident.hammerstein.model import IdentificationError, KnownLoop
+
+#: Command delay between a sample and the outer-loop command that answers it (lockstep handshake).
+HANDSHAKE_DELAY = 1
+#: Replay tolerance on the outer-loop fuel [% span]: float rounding, far below any physical effect.
+REPLAY_ATOL = 1e-6
+
+
+@dataclass(frozen=True)
+class OuterFuelPath:
+    """The fuel path of the outer-loop controller at one design and schedule point (gt_interfaces
+    OuterController): x+ = A x + b y_g, fuel = gain (c x + d y_g), y_g = (s - y_bar) / w_y, stepping every
+    ``hold_factor`` samples at ``dt``; it answers samples from ``sample_index`` on."""
+
+    a: np.ndarray
+    b: np.ndarray
+    c: np.ndarray
+    d: float
+    y_bar: float
+    w_y: float
+    gain: float
+    dt: float
+    u_min: float
+    u_max: float
+    rate_max: float
+    sample_index: int = 0
+    design_id: int = 0
+    point_id: int = 0
+    hold_factor: int = 1
+
+    def __post_init__(self) -> None:
+        try:
+            a = np.atleast_2d(np.asarray(self.a, dtype=float))
+            b = np.asarray(self.b, dtype=float).ravel()
+            c = np.asarray(self.c, dtype=float).ravel()
+            scal = [float(getattr(self, k)) for k in ("d", "y_bar", "w_y", "gain", "dt", "u_min", "u_max",
+                                                      "rate_max")]
+        except (TypeError, ValueError) as exc:
+            raise IdentificationError(f"outer-loop controller: non-numeric field ({exc})") from exc
+        n = b.size
+        if a.shape != (n, n) or c.size != n:
+            raise IdentificationError(f"outer-loop controller: A is {a.shape}, b has {b.size}, c has {c.size} "
+                                      "entries (need n x n, n, n)")
+        if not all(np.all(np.isfinite(v)) for v in (a, b, c, scal)):
+            raise IdentificationError("outer-loop controller: NaN or Inf in its matrices or scalings")
+        d, y_bar, w_y, gain, dt, u_min, u_max, rate = scal
+        if w_y == 0.0 or dt <= 0.0 or not (u_min < 0.0 < u_max) or rate <= 0.0 or int(self.hold_factor) < 1:
+            raise IdentificationError("outer-loop controller: need w_y != 0, dt > 0, u_min < 0 < u_max, "
+                                      "rate_max > 0 and hold_factor >= 1")
+        if n and np.max(np.abs(np.linalg.eigvals(a))) >= 1.0 + 1e-9:
+            raise IdentificationError("outer-loop controller: A has eigenvalues outside the unit circle")
+        for k, v in zip(("a", "b", "c", "d", "y_bar", "w_y", "gain", "dt", "u_min", "u_max", "rate_max"),
+                        (a, b, c, *scal)):
+            object.__setattr__(self, k, v)
+        for k in ("sample_index", "design_id", "point_id", "hold_factor"):
+            object.__setattr__(self, k, int(getattr(self, k)))
+
+    @property
+    def fingerprint(self) -> str:
+        """A short key of this fuel path (matrices, scalings, gain; 6 significant digits): equal for the same
+        design at the same schedule point, e.g. after a control restart from the same plant family."""
+        vals = np.concatenate([self.a.ravel(), self.b, self.c, [self.d, self.y_bar, self.w_y, self.gain, self.dt]])
+        text = ",".join(f"{v:.6g}" for v in vals)
+        return "K_o:" + hashlib.sha1(text.encode()).hexdigest()[:12]
+
+    @property
+    def label(self) -> str:
+        return f"design {self.design_id}, point {self.point_id} (from sample {self.sample_index})"
+
+    def transfer_q(self) -> tuple[np.ndarray, np.ndarray]:
+        """H(q) = g q^{-1} K_o(q) / w_y from s - y_bar to the applied fuel, as (num, den) in powers of q^{-1}."""
+        n = self.b.size
+        if n == 0:
+            return np.array([0.0] * HANDSHAKE_DELAY + [self.gain * self.d / self.w_y]), np.array([1.0])
+        num, den = ss2tf(self.a, self.b[:, None], self.c[None, :], np.array([[self.d]]))
+        num = np.asarray(num, dtype=float).ravel() * (self.gain / self.w_y)
+        return np.concatenate([np.zeros(HANDSHAKE_DELAY), num]), np.asarray(den, dtype=float).ravel()
+
+    def replay(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Applied fuel over a window (sample 0 excluded: it answers a sample before the window) as
+        ``forced + free @ x0``: the zero-state response to the measured speed and the free response
+        of each initial state component; both (N-1,) and (N-1, n)."""
+        s = np.asarray(speed, dtype=float)
+        yg = (s[:-1] - self.y_bar) / self.w_y
+        n, m = self.b.size, yg.size
+        free = np.zeros((m, n))
+        x = np.zeros(n)
+        forced = np.zeros(m)
+        phi = self.c.copy()
+        for t in range(m):   # forced: x+ = A x + b y_g; free: c A^t
+            forced[t] = self.c @ x + self.d * yg[t]
+            x = self.a @ x + self.b * yg[t]
+            free[t] = phi
+            phi = phi @ self.a
+        return self.gain * forced, self.gain * free
+
+
+def combined_loop(loop: KnownLoop, path: OuterFuelPath) -> KnownLoop:
+    """The known loop with the outer loop's fuel path inside: C C_o v = D C_o r - (D C_o - N_H C) y, i.e. K on
+    r and K_tot = K - H on y (``loop`` must act on r - y alone)."""
+    if not np.array_equal(loop.num_r, loop.num):
+        raise IdentificationError("combined_loop needs a known loop with one controller on r - y")
+    n_h, c_o = path.transfer_q()
+    num_r = np.convolve(loop.num, c_o)
+    num_b = np.convolve(n_h, loop.den)
+    size = max(num_r.size, num_b.size)
+    num_r = np.pad(num_r, (0, size - num_r.size))
+    num = num_r - np.pad(num_b, (0, size - num_b.size))
+    return KnownLoop(num=num, den=np.convolve(loop.den, c_o), f0=loop.f0, df0=loop.df0, num_r=num_r)
+
+
+def reference_input(path: OuterFuelPath, set_point: np.ndarray) -> np.ndarray:
+    """p = H (s0 - y_bar) from rest at the window start: the outer loop's known additive input (s0 the speed
+    set point per sample, so that s = y + s0)."""
+    n_h, c_o = path.transfer_q()
+    return lfilter(n_h, c_o, np.asarray(set_point, dtype=float) - path.y_bar)
+
+
+def lti_violation(path: OuterFuelPath, speed: np.ndarray, fuel: np.ndarray, dt: float,
+                  start: int = 0) -> str:
+    """Why the applied outer-loop ``fuel`` over a window is not ``path``'s LTI filter of ``speed`` at the
+    signal period ``dt`` ("" if it is). ``start`` is the window's first sample index (for the reason)."""
+    if path.hold_factor != 1:
+        return (f"outer loop steps every {path.hold_factor} samples and holds its command: not an LTI filter of "
+                f"the speed at the signals' {dt:g} s (identify its plants at {dt:g} s)")
+    if abs(path.dt - dt) > 1e-6 * dt:
+        return (f"outer loop runs at {path.dt:g} s, the signals at {dt:g} s: not an LTI filter of the speed at "
+                f"the signals' {dt:g} s (identify its plants at {dt:g} s)")
+    u = np.asarray(fuel, dtype=float)
+    tol = 1e-9 * max(1.0, path.u_max, -path.u_min)
+    sat = np.flatnonzero((u >= path.u_max - tol) | (u <= path.u_min + tol))
+    if sat.size:
+        return (f"outer-loop fuel saturated at sample {start + int(sat[0])} ({u[sat[0]]:.3f} % in "
+                f"[{path.u_min:g}, {path.u_max:g}] %, {sat.size} samples)")
+    du = np.abs(np.diff(u))
+    lim = path.rate_max * dt * (1.0 - 1e-9)
+    fast = np.flatnonzero(du >= lim)
+    if fast.size:
+        return (f"outer-loop fuel rate limited at sample {start + int(fast[0]) + 1} (step {du[fast[0]]:.4f} % >= "
+                f"{path.rate_max:g} %/s x {dt:g} s, {fast.size} samples)")
+    forced, free = path.replay(speed)
+    target = u[1:] - forced
+    x0 = np.linalg.lstsq(free, target, rcond=None)[0] if free.shape[1] else np.zeros(0)
+    dev = np.abs(target - free @ x0)
+    worst = int(np.argmax(dev)) if dev.size else 0
+    if dev.size and dev[worst] > REPLAY_ATOL * (1.0 + float(np.max(np.abs(u)))):
+        return (f"outer-loop fuel does not follow its published controller ({path.label}): max deviation "
+                f"{dev[worst]:.3g} % at sample {start + worst + 1} (a switch, a lost command or another controller)")
+    return ""

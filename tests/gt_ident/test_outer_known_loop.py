@@ -1,0 +1,254 @@
+"""Valve health judged while the outer loop is ACTIVE: its fuel path inside the known loop (3.4), (3.11).
+
+Synthetic part: an independent per-sample closed loop (plant, PI speed controller, outer controller with
+the one-sample handshake, started mid-run) is reproduced exactly by the predictor with K on r, K_tot = K - H
+on y and u_add = H (s0 - y_bar); every way the outer loop stops being that LTI filter gives INVALID with its
+reason. gt_sim part: 10 Hz closed loop with gt_control's supervisor + runtime ACTIVE at the signals' rate
+on a COBRA family identified at 0.1 s: healthy windows are HEALTHY, a contaminated valve is a FAULT, and
+the naive treatment (the outer-loop fuel as a known input, the bias the stopgap hid) is measurably worse.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import outer_sim
+import pytest
+from test_hammerstein import DT, KI, KP, LOOP, U_BAR, f0, true_model
+
+from gt_ident.hammerstein.fit import fit_hammerstein
+from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, init_length, simulate
+from gt_ident.hammerstein.outer_loop import OuterFuelPath, combined_loop, lti_violation
+from gt_ident.hammerstein.valve_health import compare
+from gt_ident.online.pipeline import (EXCITATION_COLUMNS, OUTER_MODE_COLUMN, SIGNAL_COLUMNS, Verdict, baseline_from,
+                                      refit, window_data, window_model_inputs)
+from gt_ident.online.windows import Window
+
+S0 = 100.0            # speed set point [%]
+PATH = OuterFuelPath(a=np.array([[0.9, 0.0], [0.1, 0.5]]), b=np.array([1.0, 0.0]), c=np.array([-0.05, 0.03]),
+                     d=-0.02, y_bar=S0 + 1.0, w_y=2.0, gain=0.5, dt=DT, u_min=-5.0, u_max=5.0, rate_max=50.0)
+COLUMNS = SIGNAL_COLUMNS + EXCITATION_COLUMNS + (OUTER_MODE_COLUMN,)
+
+
+def explicit_loop(model, path: OuterFuelPath, n: int, seed: int, noise: float = 0.0, start: int = 500):
+    """Independent per-sample closed loop: y = G delta(f0(u)), u = u_bar + PI(e) + u_o, and the outer loop
+    x+ = A x + b y_g, u_o(t+1) = g (c x + d y_g(t)) on the *measured* speed; the window starts at ``start``."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(-4.0, 4.0, n)
+    e_n = noise * rng.standard_normal(n)
+    A, Bd = model.A, model.Bd
+    xi, ek_prev, uo_next = 0.0, 0.0, 0.0
+    x = np.zeros(path.b.size)
+    y, ym, u, h, uo = (np.zeros(n) for _ in range(5))
+    for t in range(n):
+        uo[t] = uo_next
+        u[t] = U_BAR + KP * ek_prev + xi + uo[t]
+        h[t] = model.delta(f0(np.array([u[t]])))[0]
+        acc = sum(Bd[j] * h[t - j] for j in range(Bd.size) if t - j >= 0)
+        acc -= sum(A[i] * y[t - i] for i in range(1, A.size) if t - i >= 0)
+        y[t] = acc
+        ym[t] = y[t] + e_n[t]
+        ek_prev = r[t] - ym[t]
+        xi += KI * DT * ek_prev
+        yg = (S0 + ym[t] - path.y_bar) / path.w_y
+        uo_next = path.gain * (path.c @ x + path.d * yg)
+        x = path.a @ x + path.b * yg
+    s = slice(start, n)
+    data = np.column_stack([S0 + ym, S0 + r, u, np.full(n, 0.7), r, np.zeros(n), uo, np.ones(n)])[s]
+    return Window(start=start, columns=COLUMNS, data=data), y[s]
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return true_model()
+
+
+@pytest.fixture(scope="module")
+def clean(truth):
+    return explicit_loop(truth, PATH, 2500, seed=3)
+
+
+def test_outer_loop_really_acts_in_the_synthetic_loop(clean):
+    w, _ = clean
+    assert np.ptp(w["outer_fuel"]) > 0.05 and np.max(np.abs(w["outer_fuel"])) < PATH.u_max
+
+
+def test_combined_loop_reproduces_the_explicit_closed_loop(truth, clean):
+    """Noise-free: the predictor with K_tot and the extra known input, pinned to the first measured samples,
+    gives the explicit loop's output; with K alone it does not."""
+    w, y_true = clean
+    data, loop, path = window_model_inputs(w, DT, LOOP, [PATH])
+    assert path is PATH and loop.strictly_proper
+    n0 = init_length(loop, truth)
+    tr = simulate(truth, loop, data.r, data.u_add, u0=data.u0, init=data.initial_samples(n0))
+    assert tr.ok and np.max(np.abs(tr.y - y_true)) < 1e-7 * (1 + np.max(np.abs(y_true)))
+    assert np.std(y_true) > 0.05
+    # the fuel the predictor feeds the valve is the recorded one (u_hat = u0 + v + u_add)
+    assert np.max(np.abs(tr.u - w["fuel_demand"])) < 1e-7
+    # the outer loop ignored (K alone, its fuel in neither the loop nor u_add) mispredicts
+    plain = ClosedLoopData(r=data.r, y=data.y, u=data.u, dt=DT, u_add=np.zeros(data.N))
+    n1 = init_length(LOOP, truth)
+    off = simulate(truth, LOOP, plain.r, plain.u_add, u0=plain.u0, init=plain.initial_samples(n1))
+    assert np.max(np.abs(off.y - y_true)) > 1e-3     # (4 orders above the exact prediction)
+
+
+def test_combined_loop_algebra(truth):
+    """On r: K; on y: K_tot = K - H, by frequency response, H from the state space by its own formula."""
+    tot = combined_loop(LOOP, PATH)
+    zs = np.exp(1j * np.linspace(0.01, 3.0, 7))
+    ev = lambda num, den, z: np.polyval(num[::-1], 1 / z) / np.polyval(den[::-1], 1 / z)  # noqa: E731
+    for z in zs:
+        k_o = PATH.c @ np.linalg.solve(z * np.eye(2) - PATH.a, PATH.b) + PATH.d
+        h = PATH.gain / PATH.w_y * k_o / z
+        k = ev(LOOP.num, LOOP.den, z)
+        assert abs(ev(tot.num, tot.den, z) - (k - h)) < 1e-10
+        assert abs(ev(tot.num_r, tot.den, z) - k) < 1e-10
+
+
+def _with(w: Window, **cols) -> Window:
+    data = w.data.copy()
+    for name, v in cols.items():
+        data[:, w.columns.index(name)] = v
+    return Window(w.start, w.columns, data)
+
+
+def _reason(w: Window, paths, dt: float = DT) -> str:
+    with pytest.raises(IdentificationError) as exc:
+        window_model_inputs(w, dt, LOOP, paths)
+    return str(exc.value)
+
+
+def test_each_non_lti_window_is_invalid_with_its_reason(clean):
+    w, _ = clean
+    fuel = w["outer_fuel"]
+    top = 0.9 * np.max(np.abs(fuel))
+    assert "saturated" in _reason(w, [dataclasses.replace(PATH, u_min=-top, u_max=top)])
+    assert "rate limited" in _reason(w, [dataclasses.replace(PATH, rate_max=0.5 * np.max(np.abs(np.diff(fuel))) / DT)])
+    held = fuel.copy()
+    held[700] = held[699]                                     # one lost command, held by the plant
+    assert "does not follow" in _reason(_with(w, outer_fuel=held), [PATH])
+    other = dataclasses.replace(PATH, gain=0.45)              # another controller than the one published
+    assert "does not follow" in _reason(w, [other])
+    mid = dataclasses.replace(PATH, sample_index=w.start + 900, point_id=2)
+    assert "switched at sample" in _reason(w, [PATH, mid])
+    mode = np.ones(w.data.shape[0])
+    mode[1200:] = 0.0
+    assert "mode changed" in _reason(_with(w, outer_mode=mode), [PATH])
+    assert "unknown" in _reason(w, [])
+    assert "holds its command" in _reason(w, [dataclasses.replace(PATH, hold_factor=2)])
+    assert "runs at 0.1 s, the signals at 0.2 s" in _reason(w, [PATH], dt=2 * DT)
+    # no mode column (e.g. an export): the stopgap's reason stays
+    bare = Window(w.start, w.columns[:-1], w.data[:, :-1])
+    assert "outer loop ACTIVE in this window" in _reason(bare, [PATH])
+
+
+def test_bypass_ramp_is_a_known_input(clean):
+    w, _ = clean
+    data, loop, path = window_model_inputs(_with(w, outer_mode=np.zeros(w.data.shape[0])), DT, LOOP, [PATH])
+    assert loop is LOOP and path is None and np.allclose(data.u_add, w["outer_fuel"])
+
+
+@pytest.mark.parametrize("bad", [dict(a=np.full((2, 2), np.nan)), dict(b=np.ones(3)), dict(w_y=0.0),
+                                 dict(dt=-0.1), dict(u_max=-1.0), dict(a=np.diag([1.5, 0.2]))])
+def test_malformed_controller_is_refused(bad):
+    with pytest.raises(IdentificationError, match="outer-loop controller"):
+        dataclasses.replace(PATH, **bad)
+
+
+def test_lti_check_on_the_explicit_loop_passes(clean):
+    w, _ = clean
+    assert lti_violation(PATH, w["n_gp"], w["outer_fuel"], DT, w.start) == ""
+
+
+# ------------------------------------------------------------------------------ gt_sim, 10 Hz, ACTIVE
+SEEDS = tuple(range(31, 41))
+
+
+def _profile():
+    from gt_ident.profile import load_profile, shipped_profile_path
+    return load_profile(shipped_profile_path("gt_sim"))
+
+
+CFG = _profile().hammerstein_config()
+
+
+@pytest.fixture(scope="module")
+def design():
+    return outer_sim.design_at_signal_rate()
+
+
+@pytest.fixture(scope="module")
+def baseline(design):
+    w, paths, share = outer_sim.closed_loop_window(design, seed=30)
+    assert share == 1.0
+    res = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
+    assert res.verdict is Verdict.NO_BASELINE, res.reason
+    return baseline_from(res, 0.02, _loop())
+
+
+def _loop():
+    return _profile().known_loop()
+
+
+@pytest.fixture(scope="module")
+def healthy(design):
+    return [outer_sim.closed_loop_window(design, seed=s) for s in SEEDS]
+
+
+@pytest.fixture(scope="module")
+def verdicts(healthy, baseline):
+    return [refit(w, outer_sim.DT, _loop(), CFG, baseline, outer=paths) for w, paths, _ in healthy]
+
+
+def test_healthy_valve_with_the_loop_active_is_healthy(healthy, verdicts):
+    assert all(share == 1.0 for _, _, share in healthy)
+    assert all(np.ptp(w["outer_fuel"]) > 0.1 for w, _, _ in healthy)    # the outer loop does act
+    kinds = [v.verdict for v in verdicts]
+    assert Verdict.FAULT not in kinds, [(v.verdict, v.reason) for v in verdicts]
+    ok = [v for v in verdicts if v.verdict is Verdict.HEALTHY and v.health.max_abs < v.health.tau]
+    assert len(ok) >= 8, [(v.verdict, v.reason) for v in verdicts]
+    assert all("inside the known loop" in v.reason for v in ok)
+
+
+def test_contaminated_valve_with_the_loop_active_is_a_fault(design, baseline):
+    w, paths, share = outer_sim.closed_loop_window(design, seed=53, scale=1.0)
+    assert share == 1.0
+    v = refit(w, outer_sim.DT, _loop(), CFG, baseline, outer=paths)
+    assert v.verdict is Verdict.FAULT, v.reason
+
+
+@pytest.fixture(scope="module")
+def bypass_baseline():
+    w, paths, share = outer_sim.closed_loop_window(None, seed=29)
+    assert share == 0.0 and not paths
+    res = refit(w, outer_sim.DT, _loop(), CFG, None)
+    assert res.verdict is Verdict.NO_BASELINE, res.reason
+    return baseline_from(res, 0.02, _loop())
+
+
+def test_active_windows_against_a_bypass_baseline_are_not_judged(healthy, verdicts, bypass_baseline):
+    """The false FAULTs of the stopgap's time: a baseline taken in bypass against windows with the loop ACTIVE.
+    Compared anyway, both treatments of the outer-loop fuel give max |dPsi| above tau on a healthy valve (the
+    outer loop's VIGV command also feeds the speed back, so the plant seen from the valve differs), the naive
+    one (its fuel as a known input, K alone) more; the pipeline refuses the comparison with the reason."""
+    w, paths, _ = healthy[0]
+    v = refit(w, outer_sim.DT, _loop(), CFG, bypass_baseline, outer=paths)
+    assert v.verdict is Verdict.INVALID and "baseline taken with no outer loop ACTIVE" in v.reason, v.reason
+    assert v.fit is not None                                   # the model itself is trusted (and published)
+    ours, naive = [], []
+    for (w, _, _), r in zip(healthy[:4], verdicts[:4]):
+        ours.append(compare(r.fit.model, bypass_baseline, covariance=r.fit.covariance).max_abs)
+        data = window_data(w, outer_sim.DT)                    # u_add = u_e1 + outer fuel
+        fit = fit_hammerstein(data.split(int(0.75 * data.N))[0], _loop(), CFG)
+        naive.append(compare(fit.model, bypass_baseline, covariance=fit.covariance).max_abs)
+    assert min(ours) > 0.02 and min(naive) > 0.02, (ours, naive)
+    assert np.median(naive) > np.median(ours), (naive, ours)
+    assert max(r.health.max_abs for r in verdicts[:4]) < 0.2 * min(ours)   # same-condition baseline: ~0
+
+
+def test_saturated_outer_loop_on_gt_sim_is_invalid(design):
+    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(0.05, 5.0))
+    w, paths, share = outer_sim.closed_loop_window(design, seed=60, n=2048, cfg=cfg)
+    assert share == 1.0
+    v = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
+    assert v.verdict is Verdict.INVALID and "saturated" in v.reason, v.reason
