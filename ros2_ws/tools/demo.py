@@ -3,8 +3,8 @@
 
 Stages 1-4 run on ONE live graph of separate processes over DDS with ONE 10 Hz stream, the nodes
 configured by gt_sim's unit profile (started by the project launcher, every topic recorded to a rosbag2
-MCAP bag by the recorder node); COBRA and the outer loop run at 0.2 s on it (anti-aliased decimation in
-gt_ident, controller stepped every 2nd sample and held in gt_control), chapter 3 at the 10 Hz rate:
+MCAP bag by the recorder node); COBRA, the outer loop and chapter 3 all run at its 0.1 s (the profile's
+models periods: the outer loop is then an LTI filter of the speed that the valve monitor puts in its known loop):
   1. identification experiments (5.4) at Omega-bar = 0.9 ... 0.4 -> COBRA plant family (gt_ident online)
   2. gt_control on that family -> 5 % load steps without and with the outer loop (peaks)
   3. with the outer loop ACTIVE (its fuel path inside the predictor's known loop): chapter-3 experiment at
@@ -104,7 +104,7 @@ STEP_SAMPLES = 600          # 60 s after a load step at 10 Hz
 def stage_one_stream(run: Path, res: Results, dashboard_port: int) -> None:
     """Stages 1-4 on one 10 Hz graph: family, load steps off/on, valve monitoring with the loop ACTIVE.
     The dashboard node serves the live page meanwhile; its screenshot goes into the report."""
-    say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA and outer loop at 0.2 s, chapter 3 at 0.1 s)")
+    say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA, outer loop and chapter 3 at 0.1 s)")
     ident = {"cobra_window": 3000, "window_length": 8192, "window_hop": 4096,
              "baseline_file": str(run / "valve_baseline.json")}
     sim = {"rate_hz": RATE_HZ, "load_fraction": LOADS[0], "seed": 1}
@@ -200,7 +200,7 @@ def _step_peaks(c: GraphClient, sig: dict, target: float, step: float) -> tuple[
 
 
 def stage_family(c: GraphClient, run: Path, res: Results) -> Path:
-    say("stage 1: identification experiments (5.4) at loads 0.9 ... 0.4 -> COBRA family at 0.2 s")
+    say("stage 1: identification experiments (5.4) at loads 0.9 ... 0.4 -> COBRA family at 0.1 s")
     from gt_control.plant_io import PlantRecord, save_family
 
     plants = {}
@@ -303,7 +303,7 @@ def _plot_dpsi(run: Path, healthy, fault, res: Results) -> None:
 
 
 def stage_control(c: GraphClient, res: Results, sig: dict) -> None:
-    say("stage 2: gt_control on the live family (0.2 s, held on the 10 Hz stream): 5 % load steps off / on")
+    say("stage 2: gt_control on the live family (0.1 s, a command per sample): 5 % load steps off / on")
     rows = []
     for load in sorted(LOADS):
         step = 0.05 if load <= 0.85 else -0.05
