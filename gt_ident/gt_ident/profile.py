@@ -25,7 +25,8 @@ Schema (README "Unit profiles" has a complete example)::
     load_bins: {width: 0.1}              # or a list of bin centres
     identification: {window: 3000, hop: 1500, tau: 0.02, confidence: 0.95, validate_fraction: 0.25,
                      model: {n_a: 3, n_b: 2, M: 9, td: 1}}
-    models: {cobra_period_s: 0.25, outer_loop_period_s: 0.25}   # >= sample_period_s (decimated)
+    models: {cobra_period_s: 0.2, outer_loop_period_s: 0.2}     # >= sample_period_s (decimated); the outer
+                                         #   loop period a whole multiple of it
     join_tolerance_s: 0.05               # joining per-signal topics by stamp (default half a period)
 
 Roles (`ROLES`): speed, speed_ref, speed_excitation, fuel_command, fuel_excitation, t5, t5_ref, p2,

@@ -252,3 +252,16 @@ def test_saturated_outer_loop_on_gt_sim_is_invalid(design):
     assert share == 1.0
     v = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
     assert v.verdict is Verdict.INVALID and "saturated" in v.reason, v.reason
+
+
+def test_a_profile_outer_loop_period_off_the_signal_grid_is_refused():
+    import yaml
+
+    from gt_ident.profile import ProfileError, parse_profile, shipped_profile_path
+    doc = yaml.safe_load(shipped_profile_path("gt_sim").read_text())
+    assert doc["models"] == {"cobra_period_s": 0.1, "outer_loop_period_s": 0.1}      # gt_sim: the signals' rate
+    doc["models"] = {"cobra_period_s": 0.25, "outer_loop_period_s": 0.25}
+    with pytest.raises(ProfileError, match="models.outer_loop_period_s: 0.25 s is not a whole multiple"):
+        parse_profile(doc, "test")
+    doc["models"] = {"cobra_period_s": 0.2, "outer_loop_period_s": 0.2}
+    assert parse_profile(doc, "test").outer_loop_period_s == 0.2
