@@ -25,7 +25,8 @@ Schema (README "Unit profiles" has a complete example)::
     load_bins: {width: 0.1}              # or a list of bin centres
     identification: {window: 3000, hop: 1500, tau: 0.02, confidence: 0.95, validate_fraction: 0.25,
                      model: {n_a: 3, n_b: 2, M: 9, td: 1}}
-    models: {cobra_period_s: 0.25, outer_loop_period_s: 0.25}   # >= sample_period_s (decimated)
+    models: {cobra_period_s: 0.2, outer_loop_period_s: 0.2}     # >= sample_period_s (decimated); the outer
+                                         #   loop period a whole multiple of it
     join_tolerance_s: 0.05               # joining per-signal topics by stamp (default half a period)
 
 Roles (`ROLES`): speed, speed_ref, speed_excitation, fuel_command, fuel_excitation, t5, t5_ref, p2,
@@ -631,6 +632,9 @@ def _parse(doc: Any, source: str) -> UnitProfile:
     _known_keys(models, "models", {"cobra_period_s", "outer_loop_period_s"})
     cobra = _model_period(models.get("cobra_period_s", max(dt, 0.25)), "models.cobra_period_s", dt)
     outer = _model_period(models.get("outer_loop_period_s", cobra), "models.outer_loop_period_s", dt)
+    if "outer_loop_period_s" in models and abs(outer / dt - round(outer / dt)) > 1e-6 * (outer / dt):
+        raise _fail("models.outer_loop_period_s", f"{outer:g} s is not a whole multiple of sample_period_s {dt:g} s: "
+                                                  "the controller could not hold its output on the signal grid")
     tol = _number(d.get("join_tolerance_s", 0.5 * dt), "join_tolerance_s", positive=True)
     if tol >= dt:
         raise _fail("join_tolerance_s", f"{tol:g} s must be below sample_period_s {dt:g} s "
