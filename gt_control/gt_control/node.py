@@ -52,6 +52,7 @@ from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterLoopComma
 
 from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
+from gt_ident.qos_ros import COMMAND_QOS, DIAGNOSTICS_QOS, STATUS_QOS
 
 from .design import design_outer_loop
 from .plant_io import PlantRecord, PlantRecordError, load_family
@@ -164,9 +165,10 @@ class ControlNode(Node):
         self._pending_update = False
         self._samples = 0
 
-        self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", SIGNAL_QOS)
-        self.pub_status = self.create_publisher(ControllerStatus, "control/status", 100)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # transient-local, deep: a reader matching this (restarted) node late still gets it all (qos_ros)
+        self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", COMMAND_QOS)
+        self.pub_status = self.create_publisher(ControllerStatus, "control/status", STATUS_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
         self.create_service(SetBool, "~/enable", self._srv_enable)

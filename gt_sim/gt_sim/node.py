@@ -56,6 +56,13 @@ SIGNAL_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10000,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
 )
+# /clock, one per sample: volatile (a late reader must not get old times), deep enough that a reliable
+# reader (the recorder) stalled for a moment loses nothing: 1000 = 2.5 wall seconds at 40x of 10 Hz
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+# /diagnostics as every gt node publishes it (gt_ident.qos_ros): transient-local, keep last 100
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 LATENCY_KEEP = 100_000   # lockstep latencies kept for the summary (the newest ones): bounded memory
@@ -194,8 +201,8 @@ class SimNode(Node):
         self.pub_signals = self.create_publisher(TurbineSignals, "signals", SIGNAL_QOS)
         self.pub_exc = self.create_publisher(Excitation, "excitation", SIGNAL_QOS)
         self.pub_truth = self.create_publisher(SimTruth, "truth", SIGNAL_QOS)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_clock = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(OuterLoopCommand, "outer_loop", self._on_command, SIGNAL_QOS)
         self.create_service(SetLoad, "~/set_load", self._srv_load)
         self.create_service(SetFault, "~/set_fault", self._srv_fault)

@@ -3,12 +3,14 @@
     source ros2_ws/env.sh && python tests/bench/bench_record.py     (from the repo root)
 
 Publishers in this process stand in for the whole /gt graph running k x faster than real time, each
-with the type, QoS depth and rate of the live node: the five per-sample topics (signals, excitation,
-truth at depth 10000, outer_loop at 10000, control/status at 100) and ``/clock`` (depth 10) at
-k x 10 Hz; ``/diagnostics`` from three nodes (depth 10 each) at k x 1 Hz; the latched verdicts
+with the type, QoS and rate of the live node: the five per-sample topics (signals, excitation, truth at
+depth 10000; outer_loop at 10000 and control/status at 1000, both transient-local, `gt_ident.qos_ros`)
+and ``/clock`` (depth 1000) at k x 10 Hz; ``/diagnostics`` from three nodes (depth 100, transient-local)
+at k x 1 Hz (the live nodes publish it at ~1 Hz of wall time: this is k times more); the latched verdicts
 ``/gt/ident/valve_health`` and ``/gt/ident/hammerstein`` (depth 1, transient-local) and
-``/gt/ident/plant`` (depth 20) at k / 20 s -- ten times the live rate of one per window, so a 5 s run
-has some.  They run for ``SECONDS`` wall seconds; the recorder runs as its own process (project
+``/gt/ident/plant`` (depth 20, transient-local) at k / 20 s -- ten times the live rate of one per window,
+so a 5 s run has some.  The publishers are new for each k (a transient-local one would hand the next
+recorder the last run's history).  They run for ``SECONDS`` wall seconds; the recorder runs as its own process (project
 launcher, in /gt, as in the graph) and is stopped with SIGINT; the bag is read back with
 `gt_ident.bag.reader`: every (topic, sample_index) of the per-sample topics is checked, every other
 topic is counted.  k goes up until a message of any topic is lost or the publisher cannot hold the rate.
@@ -65,17 +67,18 @@ def _qos(depth: int, latched: bool = False) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-# per-sample topics: (type, publisher depth of the live node)
-TOPICS = {"/gt/signals": (TurbineSignals, 10000), "/gt/excitation": (Excitation, 10000), "/gt/truth": (SimTruth, 10000),
-          "/gt/outer_loop": (OuterLoopCommand, 10000), "/gt/control/status": (ControllerStatus, 100)}
-# the others: (type, depth, latched, messages per simulated second per publisher, publishers)
-SPARSE = {"/clock": (Clock, 10, False, 10.0, 1), "/diagnostics": (DiagnosticArray, 10, False, 1.0, 3),
+# per-sample topics: (type, publisher depth of the live node, transient-local)
+TOPICS = {"/gt/signals": (TurbineSignals, 10000, False), "/gt/excitation": (Excitation, 10000, False),
+          "/gt/truth": (SimTruth, 10000, False), "/gt/outer_loop": (OuterLoopCommand, 10000, True),
+          "/gt/control/status": (ControllerStatus, 1000, True)}
+# the others: (type, depth, transient-local, messages per simulated second per publisher, publishers)
+SPARSE = {"/clock": (Clock, 1000, False, 10.0, 1), "/diagnostics": (DiagnosticArray, 100, True, 1.0, 3),
           "/gt/ident/valve_health": (ValveHealth, 1, True, 1 / 20, 1),
           "/gt/ident/hammerstein": (HammersteinModel, 1, True, 1 / 20, 1),
-          "/gt/ident/plant": (GeneralizedPlant, 20, False, 1 / 20, 1)}
+          "/gt/ident/plant": (GeneralizedPlant, 20, True, 1 / 20, 1)}
 
 
-_DOUBLES = {cls: [n for n, t in cls.get_fields_and_field_types().items() if t == "double"] for cls, _ in TOPICS.values()}
+_DOUBLES = {cls: [n for n, t in cls.get_fields_and_field_types().items() if t == "double"] for cls, _, _ in TOPICS.values()}
 
 
 POOL = 64
@@ -156,11 +159,28 @@ def _schedule(k: int, n: int) -> dict[int, list[tuple[str, int, int]]]:
     return due
 
 
-def run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
+def _publishers(node: Node) -> tuple[dict, dict]:
+    pubs = {t: node.create_publisher(cls, t, _qos(depth, tl)) for t, (cls, depth, tl) in TOPICS.items()}
+    # one node per diagnostics publisher is not needed: three writers on one topic behave as three nodes'
+    sparse = {t: [node.create_publisher(cls, t, _qos(depth, tl)) for _ in range(npub)]
+              for t, (cls, depth, tl, _, npub) in SPARSE.items()}
+    return pubs, sparse
+
+
+def run_rate(k: int, node: Node, folder: Path) -> dict:
+    pubs, sparse = _publishers(node)
+    try:
+        return _run_rate(k, node, pubs, sparse, folder)
+    finally:
+        for p in list(pubs.values()) + [p for ps in sparse.values() for p in ps]:
+            node.destroy_publisher(p)
+
+
+def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
     rng = np.random.default_rng(k)
     # a pool of messages with noisy values per topic (filling every field of every message would make
     # this publisher, not the recorder, the bottleneck); each publish sets its stamp and sample index
-    pool = {t: [cls() for _ in range(POOL)] for t, (cls, _) in TOPICS.items()}
+    pool = {t: [cls() for _ in range(POOL)] for t, (cls, _, _) in TOPICS.items()}
     for t, ms in pool.items():
         for j, m in enumerate(ms):
             _fill(m, j, 0.0, rng)
@@ -197,8 +217,8 @@ def run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict
     lost = {}
     for t in TOPICS:
         s = c.stream(t, "unit1")
-        if s.index is None:          # ControllerStatus has no sample index: count its rows
-            lost[t] = n - len(s)
+        if s.index is None:          # ControllerStatus has no sample index: its stamps (i * 0.1 s)
+            lost[t] = n - len(set(np.round(s.t * 10.0).astype(np.int64).tolist()) & set(range(n)))
         else:
             lost[t] = n - len(set(s.index.tolist()) & set(range(n)))
     # /clock and /diagnostics: the recorder's own /diagnostics are in the bag too
@@ -232,16 +252,12 @@ def _diag_names(bag: Path) -> list[str]:
 def main() -> int:
     rclpy.init()
     node = Node("bench_record_pub")
-    pubs = {t: node.create_publisher(cls, t, _qos(depth)) for t, (cls, depth) in TOPICS.items()}
-    # one node per diagnostics publisher is not needed: three writers on one topic behave as three nodes'
-    sparse = {t: [node.create_publisher(cls, t, _qos(depth, latched)) for _ in range(npub)]
-              for t, (cls, depth, latched, _, npub) in SPARSE.items()}
     results = []
     best = best_all = None
     alive, alive_all = True, True            # every lower rate so far lossless (per-sample topics / all topics)
     with tempfile.TemporaryDirectory() as tmp:
         for k in RATES:
-            r = run_rate(k, node, pubs, sparse, Path(tmp))
+            r = run_rate(k, node, Path(tmp))
             results.append(r)
             print(json.dumps(r), flush=True)
             alive = alive and r["publisher_kept_rate"] and r["lost"] == 0

@@ -4,7 +4,12 @@ the valve fault is switched on (see soak.py for the run and every figure).
 
     python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10] [--rtf 20]
 
-24 simulated hours at 20x take 72 wall minutes (plus start-up) on a 2-core machine.
+24 simulated hours at 20x take 72 wall minutes (plus start-up) on a 2-core machine; ``--rtf 40`` halves
+that where the recorder keeps up (check the losses stay 0 with a short ``--hours 1`` first).  Progress goes
+to stderr once a wall minute (simulated hours, pace, restarts, RSS, the next event).  A shorter ``--hours``
+scales the whole plan (kills in the first 70 %, the fault at 60 %), and its memory slopes leave out
+each lifetime's first 20 % (at least 0.3 h) as warm-up, so they come from a short span: ``rss_slope_span_h``
+says how long; ``complete`` says whether the simulated time asked for was reached.
 
 Last stdout line, one JSON object: sim_hours, lost_samples (goal 0), lost_messages per topic (goal 0),
 rss_growth_mb_per_sim_hour per node (goal <= 2), restarts, fallbacks / fallbacks_bumpless,
@@ -47,6 +52,10 @@ def main(argv=None) -> dict:
                             real_time_factor=a.rtf, wall_timeout_s=6 * 3600.0), work=a.work)
     r["wall_s"] = round(time.monotonic() - t0, 1)
     r["rtf"] = round(r["sim_hours"] * 3600.0 / r["wall_s"], 1)
+    # a shortened or cut run says so: the hours asked for, and whether the sim got there
+    r["hours_requested"] = a.hours
+    r["complete"] = bool(r["sim_hours"] >= a.hours - 0.005)   # sim_hours is rounded to 3.6 s
+    r["rtf_cap"] = a.rtf
     return r
 
 

@@ -19,8 +19,12 @@ Figures (all measured, none taken from the nodes' own counters unless named so):
   (from its kill - ``flush_period_s`` of wall time, which a kill -9 may lose by design - to the first
   message of the next bag);
 - ``lost_messages``: per other topic, messages missing outside that downtime: /gt/excitation and
-  /gt/truth by sample index; /gt/outer_loop by sample index within each control lifetime; verdicts,
-  models, plants, controller status by what a probe subscriber received live vs the bags;
+  /gt/truth by sample index; /gt/outer_loop the larger of the sample-index gaps no control kill explains
+  and the commands a probe subscriber received that no bag has; verdicts, models, plants, controller
+  status and /diagnostics by what the probe received live vs the bags.  The probe subscribes
+  transient-local (KEEP_ALL) where the publishers offer it, so it also gets what a restarted node published
+  before it was matched: a recorder that matches late must have that too (a message in two bags counts
+  once).  The downtime ends at the next bag's first message of the topic (log time);
 - ``rss_growth_mb_per_sim_hour``: per node, least-squares slope of its process RSS over simulated
   hours (longest lifetime of the node, after a warm-up); ``rss_mb``: last RSS;
 - ``restarts``: kills -9 + restarts per node; ``fallbacks`` / ``fallbacks_bumpless``: supervisor
@@ -35,6 +39,8 @@ from __future__ import annotations
 
 import json
 import math
+import sys
+from array import array
 import os
 import random
 import signal
@@ -72,6 +78,7 @@ class Life:
     launcher: object
     started_wall: float
     killed_wall: float | None = None
+    stopped_wall: float | None = None    # a clean stop (SIGINT) began
     bag: Path | None = None
     rss: list[tuple[float, float]] = field(default_factory=list)   # (sim hours, MB)
 
@@ -96,7 +103,9 @@ def rss_mb(pid: int) -> float:
 
 
 class Probe:
-    """Low-rate topics a subscriber receives live (its own rclpy context, spun in a thread)."""
+    """What a subscriber receives live (its own rclpy context, spun in a thread): the low-rate topics and
+    the outer-loop commands, each transient-local where its publisher offers it, so the probe also gets
+    what a restarted node published before the probe matched it (the bags must have that too)."""
 
     def __init__(self) -> None:
         import rclpy
@@ -105,7 +114,7 @@ class Probe:
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, HammersteinModel, ValveHealth
+        from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, HammersteinModel, OuterLoopCommand, ValveHealth
 
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
@@ -113,16 +122,18 @@ class Probe:
         self.ex = EventsExecutor(context=self.ctx)
         self.ex.add_node(self.node)
         self.lock = threading.Lock()
-        self.got: dict[str, list] = {k: [] for k in ("health", "model", "plant", "status", "diag")}
+        self.got: dict[str, list] = {k: [] for k in ("health", "model", "plant", "status", "diag", "diag_keys")}
         self.sim_clock: list[tuple[float, float, int]] = []   # (wall, sim s, sample index) from the sim's diagnostics
-        rel = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+        # the outer-loop commands, compactly: wall time of receipt, sample index, stamp [s]
+        self.commands = (array("d"), array("q"), array("d"))
+        latched = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.node.create_subscription(ValveHealth, "/gt/ident/valve_health", self._cb("health"), latched)
         self.node.create_subscription(HammersteinModel, "/gt/ident/hammerstein", self._cb("model"), latched)
         self.node.create_subscription(GeneralizedPlant, "/gt/ident/plant", self._cb("plant"), latched)
-        self.node.create_subscription(ControllerStatus, "/gt/control/status", self._cb("status"), rel)
-        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, rel)
+        self.node.create_subscription(ControllerStatus, "/gt/control/status", self._cb("status"), latched)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, latched)
+        self.node.create_subscription(OuterLoopCommand, "/gt/outer_loop", self._on_command, latched)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -133,9 +144,17 @@ class Probe:
                 self.got[key].append((time.monotonic(), msg))
         return cb
 
+    def _on_command(self, m) -> None:
+        w, k, t = self.commands
+        with self.lock:
+            w.append(time.monotonic())
+            k.append(int(m.sample_index))
+            t.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+
     def _on_diag(self, arr) -> None:
         now = time.monotonic()
         with self.lock:
+            self.got["diag_keys"].append((now, diag_key(arr)))
             for st in arr.status:
                 vals = {kv.key: kv.value for kv in st.values}
                 self.got["diag"].append((now, st.name, int.from_bytes(st.level, "little")
@@ -183,6 +202,35 @@ class Probe:
         self.ex.shutdown()
         self.node.destroy_node()
         rclpy.shutdown(context=self.ctx)
+
+
+def diag_key(arr) -> tuple:
+    """What tells one DiagnosticArray from another: its statuses' names and its stamp."""
+    return (tuple(st.name for st in arr.status), int(arr.header.stamp.sec), int(arr.header.stamp.nanosec))
+
+
+def say(text: str) -> None:
+    """Progress, to stderr (the last stdout line of bench_soak is its JSON)."""
+    print(f"[soak {time.strftime('%H:%M:%S')}] {text}", file=sys.stderr, flush=True)
+
+
+class Progress:
+    """Calls ``say`` at most once per ``every_s`` wall seconds: simulated hours, pace, restarts, RSS."""
+
+    def __init__(self, probe: "Probe", lives: dict, t_end: float, every_s: float = 60.0) -> None:
+        self.probe, self.lives, self.t_end, self.every_s = probe, lives, t_end, every_s
+        self.last = time.monotonic()
+
+    def __call__(self, plan: list) -> None:
+        if time.monotonic() - self.last < self.every_s:
+            return
+        self.last = time.monotonic()
+        t = self.probe.sim_now()[0]
+        rss = {k: round(g[-1].rss[-1][1]) for k, g in self.lives.items() if g and g[-1].rss}
+        nxt = f"; next {plan[0][1]}{':' + plan[0][2] if plan[0][2] else ''} at {plan[0][0] / 3600.0:.2f} h" if plan else ""
+        left = (self.t_end - t) / max(probe_rtf(self.probe), 1e-3) / 60.0
+        say(f"{t / 3600.0:.2f}/{self.t_end / 3600.0:g} sim h at {probe_rtf(self.probe):.1f}x (~{left:.0f} wall min "
+            f"left); restarts {({k: len(g) - 1 for k, g in self.lives.items()})}; RSS MB {rss}{nxt}")
 
 
 def wait(pred, timeout: float, step: float = 0.1) -> bool:
@@ -258,6 +306,8 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         for name in ("ident", "control", "sim"):
             lives[name].append(start(sp[name], log))
         # (0) the 5.4 experiment: one plant at the nominal load, at the signals' rate
+        say(f"graph up; 5.4 experiment at load {cfg.load} (then the chapter-3 baseline), "
+            f"{cfg.sim_hours:g} sim h at <= {cfg.real_time_factor:g}x planned")
         if not wait(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s)):
             raise RuntimeError("no GeneralizedPlant from the experiment:\n" + log.getvalue()[-3000:])
         family = save_family(probe, work / "family.json")
@@ -273,9 +323,13 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
         sp = specs(cfg, work, family)
         plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
+        say(f"experiment done at {probe.sim_now()[0] / 3600.0:.2f} sim h; {len(plan)} events planned: "
+            + ", ".join(f"{w}{':' + a if a else ''}@{t / 3600.0:.2f}h" for t, w, a in plan))
+        tick = Progress(probe, lives, t_end)
         while plan and time.monotonic() < wall_end:
             t_sim = probe.sim_now()[0]
             sample_rss(lives, t_sim)
+            tick(plan)
             if lives["sim"][-1].proc.poll() is not None:
                 break
             if t_sim < plan[0][0]:
@@ -283,18 +337,23 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
                 continue
             _, what, arg = plan.pop(0)
             events.append((f"{what}:{arg}", time.monotonic(), t_sim))
+            say(f"{what} {arg} at {t_sim / 3600.0:.2f} sim h")
             act(what, arg, lives, sp, probe, rng, work, log)
         # let the sim finish its duration (memory still sampled), then stop everything cleanly
         while (lives["sim"][-1].proc.poll() is None and probe.sim_now()[0] < t_end - 1.0
                and time.monotonic() < wall_end):
             sample_rss(lives, probe.sim_now()[0])
+            tick(plan)
             time.sleep(0.5)
+        say(f"run over at {probe.sim_now()[0] / 3600.0:.2f} sim h (sim alive: {lives['sim'][-1].proc.poll() is None});"
+            " draining the recorder, stopping the graph, reading the bags")
         sample_rss(lives, probe.sim_now()[0])
         sim_hours = probe.sim_now()[0] / 3600.0
         drain(probe)
     finally:
         for name in ("sim", "ident", "control", "recorder"):   # the recorder last: it writes what the others sent
             for life in lives[name]:
+                life.stopped_wall = time.monotonic()
                 life.launcher.stop(grace=10.0)
         probe.close()
         (work / "graph.log").write_text(log.getvalue())
@@ -396,12 +455,14 @@ def _stream(bag, topic: str):
 
 
 def _downtime(lives, parts, probe: Probe, topic: str) -> list[tuple[float, float]]:
-    """Sim-time intervals in which the recorder could not have `topic`: kill (- flush) .. next bag's first."""
+    """Sim-time intervals in which the recorder could not have `topic`: kill (- flush) .. the first
+    message of it in the next bag (its log time: the recorder's sim clock when it took it; what a
+    transient-local publisher hands a new reader is logged then too)."""
     out = []
     for i, life in enumerate(lives["recorder"][:-1]):
         t0 = probe.sim_at(life.killed_wall - FLUSH_S - MARGIN_WALL_S)
         nxt = _stream(parts[i + 1], topic)
-        t1 = float(nxt.t.min()) if nxt is not None and len(nxt) else math.inf
+        t1 = float(nxt.log_time_ns.min()) * 1e-9 if nxt is not None and len(nxt) else math.inf
         out.append((t0, t1 + 1e-6))
     return out
 
@@ -467,42 +528,108 @@ def probe_rtf(probe: Probe) -> float:
     return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
 
 
-def lost_low_rate(parts, lives, probe: Probe, detail: dict | None = None) -> dict[str, int]:
-    """What the probe received live vs the bags, outside the recorder's downtime (the stamps of the
-    missing ones go to ``detail``)."""
-    keys = {"health": ("/gt/ident/valve_health", lambda m: (m.window_start, m.window_end),
-                       lambda f, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
-            "model": ("/gt/ident/hammerstein", lambda m: (m.window_start, m.window_end),
-                      lambda f, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
-            "status": ("/gt/control/status", lambda m: round(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, 6),
-                       None)}
-    out = {}
-    for key, (topic, live_key, bag_key) in keys.items():
-        in_bag = set()
-        for bag in parts:
-            s = _stream(bag, topic)
-            if s is None:
-                continue
-            in_bag |= ({round(float(x), 6) for x in s.t} if bag_key is None
-                       else {bag_key(s.fields, i) for i in range(len(s))})
-        down = _downtime(lives, parts, probe, topic)
-        with probe.lock:
-            live = [m for _, m in probe.got[key]]
-        missing = []
-        for m in live:
-            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
-            if live_key(m) not in in_bag and not _inside(np.array([stamp]), down)[0]:
-                missing.append(round(stamp, 3))
-        out[topic] = len(missing)
-        if detail is not None and missing:
-            detail[topic] = {"first_missing_stamps": missing[:10], "downtime": [(round(a, 1), round(b, 1))
-                                                                                  for a, b in down]}
+def _stamp(m) -> float:
+    return m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+
+
+#: the low-rate topics the probe receives: (probe key, topic, key of a live message, key of bag row i)
+LOW_RATE = (
+    ("health", "/gt/ident/valve_health", lambda m: (m.window_start, m.window_end),
+     lambda f, t, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
+    ("model", "/gt/ident/hammerstein", lambda m: (m.window_start, m.window_end),
+     lambda f, t, i: (int(f["window_start"][i]), int(f["window_end"][i]))),
+    ("plant", "/gt/ident/plant", lambda m: (round(m.load_fraction, 4), round(_stamp(m), 6)),
+     lambda f, t, i: (round(float(f["load_fraction"][i]), 4), round(float(t[i]), 6))),
+    ("status", "/gt/control/status", lambda m: round(_stamp(m), 6), lambda f, t, i: round(float(t[i]), 6)),
+)
+
+
+def _missing(live: list[tuple[float, object]], in_bag: set, down: list[tuple[float, float]], probe: Probe,
+             end_wall: float) -> list:
+    """Live (wall, key) pairs whose key no bag has, received outside the recorder's downtime (the wall
+    time of receipt in simulated time) and before the last recorder was stopped (``end_wall``); returns
+    their simulated times."""
+    out = []
+    for wall, key in live:
+        if key in in_bag or wall >= end_wall:
+            continue
+        t = probe.sim_at(wall)
+        if not _inside(np.array([t]), down)[0]:
+            out.append(round(t, 2))
     return out
 
 
-def rss_growth(lives) -> dict[str, float]:
+def _end_wall(lives) -> float:
+    """When the last recorder began its clean stop (what comes after is not its to record)."""
+    last = lives["recorder"][-1].stopped_wall if lives["recorder"] else None
+    return last if last is not None else math.inf
+
+
+def _diag_keys(folder: Path) -> set:
+    """diag_key of every /diagnostics array in one bag (decoded: a status name list is not a field)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from gt_ident.bag import BagError
+    from gt_ident.bag.reader import index_bag, stream_messages
+
+    try:
+        return {diag_key(deserialize_message(m.data, DiagnosticArray))
+                for m in stream_messages(index_bag(folder), ["/diagnostics"])}
+    except (BagError, OSError):   # an unreadable bag has no keys: its messages count as lost
+        return set()
+
+
+def lost_low_rate(parts, lives, probe: Probe, detail: dict | None = None) -> dict[str, int]:
+    """What the probe received live vs the bags, outside the recorder's downtime (the simulated times of
+    the missing ones go to ``detail``): verdicts, models, plants, controller status, /diagnostics."""
+    out = {}
+    with probe.lock:
+        got = {k: list(v) for k, v in probe.got.items()}
+    for key, topic, live_key, bag_key in LOW_RATE:
+        in_bag = set()
+        for bag in parts:
+            s = _stream(bag, topic)
+            if s is not None:
+                in_bag |= {bag_key(s.fields, s.t, i) for i in range(len(s))}
+        down = _downtime(lives, parts, probe, topic)
+        missing = _missing([(w, live_key(m)) for w, m in got[key]], in_bag, down, probe, _end_wall(lives))
+        out[topic] = len(missing)
+        if detail is not None and missing:
+            detail[topic] = {"first_missing_sim_s": missing[:10], "downtime": [(round(a, 1), round(b, 1))
+                                                                               for a, b in down]}
+    in_bag = set().union(*(_diag_keys(life.bag) for life in lives["recorder"]))
+    down = _downtime(lives, parts, probe, "/diagnostics")
+    missing = _missing(got["diag_keys"], in_bag, down, probe, _end_wall(lives))
+    out["/diagnostics"] = len(missing)
+    if detail is not None and missing:
+        detail["/diagnostics"] = {"first_missing_sim_s": missing[:10]}
+    return out
+
+
+def lost_commands(parts, lives, probe: Probe, detail: dict | None = None) -> int:
+    """Outer-loop commands the probe received (transient-local: also a restarted controller's first
+    ones) that no bag has, outside the recorder's downtime."""
+    in_bag = set()
+    for bag in parts:
+        s = _stream(bag, "/gt/outer_loop")
+        if s is not None and s.index is not None:
+            in_bag |= set(zip(s.index.astype(np.int64).tolist(), np.round(s.t, 3).tolist()))
+    with probe.lock:
+        w, k, t = (np.frombuffer(a, dtype=a.typecode).copy() for a in probe.commands)
+    live = [(float(wi), (int(ki), round(float(ti), 3))) for wi, ki, ti in zip(w, k, t)
+            if (int(ki), round(float(ti), 3)) not in in_bag]          # only the candidates need the downtime
+    missing = _missing(live, in_bag, _downtime(lives, parts, probe, "/gt/outer_loop"), probe, _end_wall(lives))
+    if detail is not None:
+        detail["/gt/outer_loop (probe)"] = {"received": int(len(w)), "missing": len(missing),
+                                            "first_missing_sim_s": missing[:10]}
+    return len(missing)
+
+
+def rss_growth(lives, span: dict | None = None) -> dict[str, float]:
     """MB per simulated hour: least-squares slope over the longest lifetime, after a warm-up (its first
-    20 % and at least its first WARMUP_H simulated hours: imports, first fits, DDS history filling)."""
+    20 % and at least its first WARMUP_H simulated hours: imports, first fits, DDS history filling);
+    ``span`` gets the simulated hours each slope is taken over."""
     out = {}
     for name, group in lives.items():
         best = max(group, key=lambda life: (life.rss[-1][0] - life.rss[0][0]) if len(life.rss) > 1 else -1.0)
@@ -515,6 +642,8 @@ def rss_growth(lives) -> dict[str, float]:
             out[name] = math.nan
             continue
         out[name] = round(float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0]), 3)
+        if span is not None:
+            span[name] = round(float(np.ptp(pts[:, 0])), 2)
     return out
 
 
@@ -564,8 +693,11 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     k_max = int(summary["samples"]) - 1 if "samples" in summary else (int(sig_idx.max()) if sig_idx.size else 0)
     lost_msgs = {topic: lost_per_sample(parts, lives, probe, topic, dt, k_max)
                  for topic in ("/gt/excitation", "/gt/truth")}
-    lost_msgs["/gt/outer_loop"] = lost_outer_loop(parts, lives, probe, dt)
     lost_detail: dict = {}
+    # gaps in the recorded sample indices that no kill explains, and what the probe got that no bag has
+    gaps = lost_outer_loop(parts, lives, probe, dt)
+    lost_msgs["/gt/outer_loop"] = max(gaps, lost_commands(parts, lives, probe, lost_detail))
+    lost_detail["/gt/outer_loop (gaps)"] = gaps
     lost_msgs.update(lost_low_rate(parts, lives, probe, lost_detail))
     # the outer loop steps at its design period (control.yaml outer_loop_period_s) and holds between steps:
     # its rate limits apply per controller step, not per signal sample
@@ -588,13 +720,15 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_start >= k_fault for m in health)
     faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_end < t_fault / dt - 1 for m in health)
     jumps = fuel_jumps(sig_idx, sig_t, sig_f, lives, probe)
+    rss_span: dict[str, float] = {}
     if "sim_s" in summary:
         sim_hours = max(sim_hours, summary["sim_s"] / 3600.0)
     return {
         "sim_hours": round(sim_hours, 3),
         "lost_samples": lost_per_sample(parts, lives, probe, "/gt/signals", dt, k_max),
         "lost_messages": lost_msgs,
-        "rss_growth_mb_per_sim_hour": rss_growth(lives),
+        "rss_growth_mb_per_sim_hour": rss_growth(lives, rss_span),
+        "rss_slope_span_h": rss_span,
         "rss_mb": {k: round(g[-1].rss[-1][1], 1) if g[-1].rss else math.nan for k, g in lives.items()},
         "restarts": {k: len(g) - 1 for k, g in lives.items()},
         "fallbacks": n_fb, "fallbacks_bumpless": n_fb_ok, "control_back_active": back_active,

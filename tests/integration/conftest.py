@@ -13,8 +13,11 @@ from rclpy.node import Node
 @pytest.fixture
 def own_domain(monkeypatch):
     """A DDS domain of this test alone (100..199: outside conftest's per-pid 10..99), so graphs that other
-    test runs on this machine start can never feed this test's nodes. Request it before `probe`."""
-    monkeypatch.setenv("ROS_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
+    test runs on this machine start can never feed this test's nodes. Request it before `probe`.
+    ``GT_TEST_DOMAIN_ID`` (one per concurrent test run, e.g. per engineer) wins: a random domain of two
+    runs may meet, two given ones never do."""
+    given = os.environ.get("GT_TEST_DOMAIN_ID")
+    monkeypatch.setenv("ROS_DOMAIN_ID", given or str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
 
 
 @pytest.fixture

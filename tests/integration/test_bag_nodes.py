@@ -70,15 +70,17 @@ class Proc:
             self.stop(signal.SIGKILL, 5.0)
 
 
-def _set(node, ex, name: str, value) -> tuple[bool, str]:
+def _set(node, ex, name: str, value, target: str = "/gt/player") -> tuple[bool, str]:
     pv = ParameterValue()
     if isinstance(value, bool):
         pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
+    elif isinstance(value, int):
+        pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
     elif isinstance(value, float):
         pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
     else:
         pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
-    res = call(node, ex, SetParameters, "/gt/player/set_parameters", parameters=[Parameter(name=name, value=pv)])
+    res = call(node, ex, SetParameters, f"{target}/set_parameters", parameters=[Parameter(name=name, value=pv)])
     return res.results[0].successful, res.results[0].reason
 
 
@@ -217,3 +219,77 @@ def test_reliable_ack_mode_delivers_everything_to_a_slow_reader(probe, tmp_path)
         rc, out = pl.stop()
     assert rc == 0 and "acknowledgement timeouts" not in out, out
     assert got == list(range(600))
+
+
+def test_recorder_takes_transient_local_history_and_adapts_to_a_volatile_publisher(probe, tmp_path):
+    """A restarted node's first messages, published before the recorder matched it, are recorded (its
+    writers are transient-local, gt_ident.qos_ros); a volatile publisher that joins the topic later is
+    recorded too (subscribed again, with a WARN), and nothing is in the bag twice."""
+    from rclpy.parameter import Parameter as P
+
+    from gt_ident.bag.recorder import RecorderNode
+    from gt_ident.qos_ros import STATUS_QOS
+    from gt_interfaces.msg import ControllerStatus
+
+    node, ex = probe
+    tl = node.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
+    sent: list[int] = []
+
+    def pub(p, k: int) -> None:
+        m = ControllerStatus()
+        m.header.stamp.sec = k
+        p.publish(m)
+        sent.append(k)
+
+    for k in range(40):                  # before any recorder exists
+        pub(tl, k)
+    rec = RecorderNode(context=node.context, parameter_overrides=[
+        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
+        P("discovery_period_s", value=0.1)])
+    ex.add_node(rec)
+    try:
+        assert spin_until(ex, lambda: tl.get_subscription_count() >= 1, 20.0)
+        for k in range(40, 60):
+            pub(tl, k)
+        vol = node.create_publisher(ControllerStatus, "/gt/control/status", 10)   # volatile: not matched ...
+        assert spin_until(ex, lambda: vol.get_subscription_count() >= 1, 20.0)    # ... until it subscribes again
+        for k in range(60, 80):
+            pub(vol if k % 2 else tl, k)
+        assert spin_until(ex, lambda: rec.counts.get("/gt/control/status", 0) >= 80, 10.0), rec.counts
+        spin_until(ex, lambda: False, 0.5)
+    finally:
+        ex.remove_node(rec)
+        rec.close()
+        rec.destroy_node()
+    got = read_bag(tmp_path / "r").stream("/gt/control/status")
+    stamps = sorted(int(round(x)) for x in got.t)
+    assert stamps == sorted(sent) == list(range(80)), stamps     # all of them, each once
+
+
+def test_recorder_parameters_applied_or_refused_over_dds(probe, tmp_path):
+    """The recorder process: a writable parameter is applied (and reads back), a read-only or out-of-range
+    one is refused with successful=False and the reason, and the node goes on recording."""
+    from rcl_interfaces.srv import GetParameters
+
+    node, ex = probe
+    pub = node.create_publisher(TurbineSignals, "/gt/signals", RELIABLE)
+    with Proc("recorder", output=str(tmp_path / "rec"), discovery_period_s=0.2) as rec:
+        assert spin_until(ex, lambda: pub.get_subscription_count() >= 1, 30.0)
+        ok, why = _set(node, ex, "flush_period_s", 0.25, "/gt/recorder")
+        assert ok and not why
+        got = call(node, ex, GetParameters, "/gt/recorder/get_parameters", names=["flush_period_s"])
+        assert got.values[0].double_value == 0.25
+        ok, why = _set(node, ex, "flush_period_s", 0.0, "/gt/recorder")       # range 0.01 .. 3600 s
+        assert not ok and why
+        ok, why = _set(node, ex, "output", str(tmp_path / "elsewhere"), "/gt/recorder")
+        assert not ok and "read-only" in why
+        ok, why = _set(node, ex, "queue_depth", 5, "/gt/recorder")
+        assert not ok and "read-only" in why
+        for k in range(20):
+            pub.publish(TurbineSignals(sample_index=k))
+        spin_until(ex, lambda: False, 1.0)
+        rc, out = rec.stop(signal.SIGINT)
+    assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
+    assert "parameter flush_period_s := 0.25 applied" in out
+    assert read_bag(tmp_path / "rec", topics=["/gt/signals"]).stream("/gt/signals").index.tolist() == list(range(20))
+    assert not (tmp_path / "elsewhere").exists()

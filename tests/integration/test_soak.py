@@ -19,11 +19,15 @@ def test_soak_with_kills_and_fault(tmp_path):
     assert r["sim_hours"] >= 1.49, r
     assert r["restarts"] == {"sim": 0, "ident": 1, "control": 1, "recorder": 1}, r
     assert r["lost_samples"] == 0, r
-    # /gt/control/status is volatile: after a control restart the recorder can match the new publisher a
-    # few simulated seconds late and miss its first messages (known, issue 15 open; bench_soak reports it).
-    # Every other topic: nothing lost outside the recorder's own downtime.
-    lost = {k: v for k, v in r["lost_messages"].items() if k != "/gt/control/status"}
-    assert lost and all(v == 0 for v in lost.values()), (r["lost_messages"], r["lost_detail"], r["events"])
+    # every topic, the restarted nodes' status, commands, verdicts and /diagnostics included (transient-local
+    # publishers: the recorder gets what they sent before it matched them): nothing lost outside the
+    # recorder's own downtime
+    lost = r["lost_messages"]
+    assert set(lost) >= {"/gt/excitation", "/gt/truth", "/gt/outer_loop", "/gt/ident/valve_health",
+                         "/gt/ident/hammerstein", "/gt/ident/plant", "/gt/control/status", "/diagnostics"}, lost
+    assert all(v == 0 for v in lost.values()), (lost, r["lost_detail"], r["events"])
+    # the probe really saw the restarted controller's commands (the check above is not vacuous)
+    assert r["lost_detail"]["/gt/outer_loop (probe)"]["received"] > 0.9 * r["samples"], r["lost_detail"]
     assert r["control_back_active"] == 1, r
     assert r["fallbacks"] >= 1 and r["fallbacks_bumpless"] >= 1, r["fallback_episodes"]
     assert r["baseline_restored"] is True, r

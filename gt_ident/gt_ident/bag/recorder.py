@@ -4,8 +4,12 @@ Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topi
 ``/clock``, or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the
 serialized CDR bytes are written as received; nothing is deserialized), with a QoS compatible with all
 its publishers (reliable when every publisher is reliable, transient-local when every publisher is, so
-latched messages of ``/gt/ident/...`` are received) and a KEEP_ALL history (``queue_depth`` > 0: keep
-last that many instead), and writes each message with the node's clock time (simulated time under
+latched messages of ``/gt/ident/...`` are received, and what a restarted node published before the
+recorder matched it -- every gt node offers its status, commands and /diagnostics transient-local,
+`gt_ident.qos_ros`) and a KEEP_ALL history (``queue_depth`` > 0: keep last that many instead).  A
+publisher that appears later and offers less (volatile, best effort) makes it subscribe again with the
+QoS that matches it, with a WARN (a restarted recorder gets the transient-local history again: the same
+messages are then in two bags).  It writes each message with the node's clock time (simulated time under
 ``use_sim_time``) as the log time.  Each callback also takes what else is queued on its subscription
 (up to 256 messages) without a round trip through the executor.  The publishers' offered QoS profiles
 go to the bag (channel metadata and metadata.yaml), so the player re-offers them.  The node lives in
@@ -47,6 +51,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.node_params import Param, declare_params, on_set
+from gt_ident.qos_ros import DIAGNOSTICS_QOS
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
 DRAIN_MAX = 1024         # messages taken per callback directly from the subscription
@@ -131,11 +136,14 @@ class RecorderNode(Node):
         self._writer.write_metadata()
         self._subs: dict[str, object] = {}
         self._lost: dict[str, int] = {}
+        self._lost_base: dict[str, int] = {}   # losses of a topic's earlier subscriptions (see _adapt)
+        self._npub: dict[str, int] = {}        # publishers per topic at the last look
+        self._retired: list = []               # subscriptions replaced by _adapt, destroyed at the next look
         self._last_take = time.monotonic()
         self.stop_drain_s = float(gp("stop_drain_s"))
         self._clock = self.get_clock()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(float(gp("discovery_period_s")), self._discover, clock=self._wall)
         self._flush_timer = self.create_timer(float(gp("flush_period_s")), self._writer.flush, clock=self._wall)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._wall)
@@ -175,17 +183,52 @@ class RecorderNode(Node):
         return bool(self._regex.search(topic)) and not (self._exclude and self._exclude.search(topic))
 
     def _discover(self) -> None:
+        while self._retired:      # replaced at the last look; destroyed now, not inside the look that
+            self.destroy_subscription(self._retired.pop())   # replaced it (an event of it may be queued)
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subs or not self._wanted(topic):
+            if topic in self._subs:
+                self._adapt(topic)
+                continue
+            if not self._wanted(topic):
                 continue
             if len(types) != 1:
                 self.get_logger().warn(f"{topic}: {len(types)} types {types}, not recorded", throttle_duration_sec=10.0)
                 continue
-            infos = [i for i in self.get_publishers_info_by_topic(topic) if i.node_name != self.get_name()
-                     or i.node_namespace != self.get_namespace()]
+            infos = self._publishers_of(topic)
             if not infos:
                 continue  # QoS unknown until a publisher exists
             self._subscribe(topic, types[0], infos)
+
+    def _publishers_of(self, topic: str) -> list:
+        return [i for i in self.get_publishers_info_by_topic(topic) if i.node_name != self.get_name()
+                or i.node_namespace != self.get_namespace()]
+
+    def _adapt(self, topic: str) -> None:
+        """A publisher that appeared later and offers less than the subscription asks (volatile against a
+        transient-local reader, best effort against a reliable one) would never be matched: subscribe again
+        with the QoS every publisher now matches (the new subscription first and the old one destroyed at
+        the next look, so nothing is missed in between; a message both take is recorded twice, byte for
+        byte, which the reader drops)."""
+        sub = self._subs.get(topic)
+        n = self.count_publishers(topic)
+        if sub is None or n == self._npub.get(topic):
+            return
+        self._npub[topic] = n
+        infos = self._publishers_of(topic)
+        if not infos:
+            return
+        need = subscription_qos([i.qos_profile for i in infos], self._depth)
+        have = sub.qos_profile
+        weaker = ((have.durability == DurabilityPolicy.TRANSIENT_LOCAL and need.durability != have.durability)
+                  or (have.reliability == ReliabilityPolicy.RELIABLE and need.reliability != have.reliability))
+        if not weaker:
+            return   # (a stronger need is left alone: transient-local again would record the history twice)
+        self.get_logger().warn(f"{topic}: a publisher offers {_policy_name(need.reliability)}/"
+                               f"{_policy_name(need.durability)}; recording it as that from now on (was "
+                               f"{_policy_name(have.reliability)}/{_policy_name(have.durability)})")
+        self._subs[topic] = self._create(topic, sub.msg_type, need)
+        self._retired.append(sub)
+        self._lost_base[topic] = self._lost.get(topic, 0)
 
     def _subscribe(self, topic: str, typ: str, infos: list) -> None:
         try:
@@ -198,6 +241,12 @@ class RecorderNode(Node):
         type_hash = str(infos[0].topic_type_hash) if getattr(infos[0], "topic_type_hash", None) else ""
         self._writer.add_topic(TopicSpec(topic, typ, tuple(offered_qos(q) for q in offered), type_hash))
         self._lost[topic] = 0
+        self._npub[topic] = len(infos)
+        self._subs[topic] = self._create(topic, cls, subscription_qos(offered, self._depth))
+        self.get_logger().info(f"recording {topic} [{typ}]")
+
+    def _create(self, topic: str, cls, qos: QoSProfile):
+        """A raw subscription of ``topic`` that writes every message it takes (and what else is queued)."""
         events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self.on_message_lost(t, st),
                                             use_default_callbacks=False)
         holder: list = []
@@ -219,19 +268,17 @@ class RecorderNode(Node):
                 write(topic, t, got[0])
             self._last_take = time.monotonic()
 
-        qos = subscription_qos(offered, self._depth)
         try:
             sub = self.create_subscription(cls, topic, cb, qos, raw=True, event_callbacks=events)
         except Exception:  # noqa: BLE001 - message_lost is not supported by every rmw
             self.get_logger().warn(f"{topic}: the middleware reports no message-lost events; losses not counted")
             sub = self.create_subscription(cls, topic, cb, qos, raw=True)
         holder.append(sub)
-        self._subs[topic] = sub
-        self.get_logger().info(f"recording {topic} [{typ}]")
+        return sub
 
     def on_message_lost(self, topic: str, status) -> None:
         """The middleware's message-lost event of one topic (its total count goes to /diagnostics)."""
-        self._lost[topic] = int(getattr(status, "total_count", self._lost[topic] + 1))
+        self._lost[topic] = self._lost_base.get(topic, 0) + int(getattr(status, "total_count", 1))
 
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()

@@ -33,6 +33,7 @@ from rclpy.serialization import deserialize_message
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 from gt_ident.dashboard.server import DashboardServerError, serve
+from gt_ident.qos_ros import DIAGNOSTICS_QOS
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
 
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -100,7 +101,7 @@ class DashboardNode(Node):
         self.create_subscription(ValveHealth, "ident/valve_health", self._on_health, LATCHED_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, EVENT_QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(1.0, self._publish_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME))  # wall, 1 Hz
         self.get_logger().info(f"dashboard at {self.server.url}")
 

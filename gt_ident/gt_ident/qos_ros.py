@@ -1,0 +1,35 @@
+"""QoS of what gt's restartable nodes (ident, control, recorder, dashboard) publish besides the samples.
+
+A node killed and restarted comes back as a new DDS participant; its readers (the recorder, a probe, the
+dashboard) match its new writers only after discovery, a second or two of wall time, which is tens of
+messages at 20-40x real time.  A volatile writer drops what it published before the match; so every
+writer here is **transient-local** with a history deep enough for that discovery time: a reader that
+asks for transient-local (the recorder does whenever every publisher of a topic offers it, as rosbag2
+adapts its QoS) then gets what it missed, and a volatile reader is still compatible and gets nothing
+old.  The depth is also what a reliable reader stalled for a moment may fall behind before the writer
+overwrites (KEEP_LAST): depth 10 was 20 ms at 50x.
+
+- `STATUS_QOS` (``/gt/control/status``, 2 per simulated second): keep last 1000 -- 12 wall seconds at 40x.
+- `DIAGNOSTICS_QOS` (``/diagnostics``, ~1 per wall second per node): keep last 100.
+- `COMMAND_QOS` (``/gt/outer_loop``, one per sample): keep last 10000 -- 25 wall seconds at 40x of 10 Hz.
+  Its reader in the simulator is volatile: a restarted controller's first commands are not replayed to it.
+
+A writer that a transient-local reader had to give up on (another publisher of the topic is volatile)
+is recorded volatile from then on: see `gt_ident.bag.recorder`.
+"""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = ["COMMAND_QOS", "DIAGNOSTICS_QOS", "STATUS_QOS", "latched"]
+
+
+def latched(depth: int) -> QoSProfile:
+    """Reliable, transient-local, keep last ``depth``."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+STATUS_QOS = latched(1000)
+DIAGNOSTICS_QOS = latched(100)
+COMMAND_QOS = latched(10000)
