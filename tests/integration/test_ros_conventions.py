@@ -23,7 +23,8 @@ from gt_interfaces.srv import SetFault, SetLoad
 from launcher import Graph, NodeSpec
 from rosharness import call, launch_graph, spin_until, wait_until
 
-QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# as deep as the sim's writer: at free-run speed on a loaded machine a 1000-deep reader here fell behind
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 SIM = NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("real_time_factor", 5.0),))
 CONTROL = NodeSpec("control", "gt_control", "control_node", ("control.yaml",))
 IDENT = NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",))
@@ -189,23 +190,39 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         assert 120.0 < paced < 215.0, f"{paced:.0f} samples/s in lockstep at real_time_factor 20"
 
 
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
 NODES = {
-    "sim": Graph("/gt", False, (SIM,)),
-    "sim_lockstep": Graph("/gt", True, (
+    "sim": lambda: Graph("/gt", False, (SIM,)),
+    "sim_lockstep": lambda: Graph("/gt", True, (
         NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("lockstep", True), ("real_time_factor", 0.0),
                                                               ("min_subscribers", 1))), CONTROL)),
-    "control": Graph("/gt", True, (CONTROL,)),
-    "ident": Graph("/gt", True, (IDENT,)),
+    "control": lambda: Graph("/gt", True, (CONTROL,)),
+    "ident": lambda: Graph("/gt", True, (IDENT,)),
+    # ident with windows coming in (excited signals at 50x): stopped while its fit worker has work
+    "ident_fitting": lambda: Graph("/gt", False, (
+        NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("real_time_factor", 50.0), ("min_subscribers", 1),
+                                                              ("excitation_r_e_amp_pct", 4.0))),
+        NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), (("window_length", 1024), ("window_hop", 512))))),
+    "dashboard": lambda: Graph("/gt", True, (
+        NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",), (("port", _free_port()),)),)),
 }
+SETTLE_S = {"ident_fitting": 8.0}   # the first windows filled and handed to the fit worker
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 @pytest.mark.parametrize("which", sorted(NODES))
 def test_node_exits_0_without_traceback_on_signal(own_domain, which, sig):
-    name = "sim" if which.startswith("sim") else which
-    with launch_graph(NODES[which]) as run:
+    name = "sim" if which.startswith("sim") else "ident" if which.startswith("ident") else which
+    with launch_graph(NODES[which]()) as run:
         proc = next(r.proc for r in run.launcher.running if r.spec.name == name)
-        time.sleep(3.0)   # running: stepping, lockstep round trips, timers
+        time.sleep(SETTLE_S.get(which, 3.0))   # running: stepping, lockstep round trips, timers, fits
         os.killpg(proc.pid, sig)   # as a terminal's Ctrl-C / a supervisor's stop: the whole group
         assert wait_until(lambda: proc.poll() is not None, timeout=15.0), "did not exit"
         assert wait_until(lambda: all(not t.is_alive() for t in
