@@ -13,6 +13,8 @@ overwrites (KEEP_LAST): depth 10 was 20 ms at 50x.
 - `DIAGNOSTICS_QOS` (``/diagnostics``, ~1 per wall second per node): keep last 100.
 - `COMMAND_QOS` (``/gt/outer_loop``, one per sample): keep last 10000 -- 25 wall seconds at 40x of 10 Hz.
   Its reader in the simulator is volatile: a restarted controller's first commands are not replayed to it.
+- the verdicts and models (``/gt/ident/valve_health``, ``/gt/ident/hammerstein``) keep the last 20 and the
+  plants (``/gt/ident/plant``) 20, one per load bin (declared in the ident node).
 
 A writer that a transient-local reader had to give up on (another publisher of the topic is volatile)
 is recorded volatile from then on: see `gt_ident.bag.recorder`.

@@ -7,7 +7,7 @@ with the type, QoS and rate of the live node: the five per-sample topics (signal
 depth 10000; outer_loop at 10000 and control/status at 1000, both transient-local, `gt_ident.qos_ros`)
 and ``/clock`` (depth 1000) at k x 10 Hz; ``/diagnostics`` from three nodes (depth 100, transient-local)
 at k x 1 Hz (the live nodes publish it at ~1 Hz of wall time: this is k times more); the latched verdicts
-``/gt/ident/valve_health`` and ``/gt/ident/hammerstein`` (depth 1, transient-local) and
+``/gt/ident/valve_health`` and ``/gt/ident/hammerstein`` (depth 20, transient-local) and
 ``/gt/ident/plant`` (depth 20, transient-local) at k / 20 s -- ten times the live rate of one per window,
 so a 5 s run has some.  The publishers are new for each k (a transient-local one would hand the next
 recorder the last run's history).  They run for ``SECONDS`` wall seconds; the recorder runs as its own process (project
@@ -73,8 +73,8 @@ TOPICS = {"/gt/signals": (TurbineSignals, 10000, False), "/gt/excitation": (Exci
           "/gt/control/status": (ControllerStatus, 1000, True)}
 # the others: (type, depth, transient-local, messages per simulated second per publisher, publishers)
 SPARSE = {"/clock": (Clock, 1000, False, 10.0, 1), "/diagnostics": (DiagnosticArray, 100, True, 1.0, 3),
-          "/gt/ident/valve_health": (ValveHealth, 1, True, 1 / 20, 1),
-          "/gt/ident/hammerstein": (HammersteinModel, 1, True, 1 / 20, 1),
+          "/gt/ident/valve_health": (ValveHealth, 20, True, 1 / 20, 1),
+          "/gt/ident/hammerstein": (HammersteinModel, 20, True, 1 / 20, 1),
           "/gt/ident/plant": (GeneralizedPlant, 20, True, 1 / 20, 1)}
 
 
