@@ -56,6 +56,7 @@ def main(argv=None) -> dict:
     r["hours_requested"] = a.hours
     r["complete"] = bool(r["sim_hours"] >= a.hours - 0.005)   # sim_hours is rounded to 3.6 s
     r["rtf_cap"] = a.rtf
+    r["rtf_sim"] = r.get("sim_summary", {}).get("rtf")     # the sim's own pace (rtf above includes start-up)
     return r
 
 

@@ -26,7 +26,8 @@ Figures (all measured, none taken from the nodes' own counters unless named so):
   before it was matched: a recorder that matches late must have that too (a message in two bags counts
   once).  The downtime ends at the next bag's first message of the topic (log time);
 - ``rss_growth_mb_per_sim_hour``: per node, least-squares slope of its process RSS over simulated
-  hours (longest lifetime of the node, after a warm-up); ``rss_mb``: last RSS;
+  hours (longest lifetime of the node, after a warm-up; None when that leaves less than an hour:
+  ``rss_slope_span_h`` says how long it spans); ``rss_mb``: last RSS;
 - ``restarts``: kills -9 + restarts per node; ``fallbacks`` / ``fallbacks_bumpless``: supervisor
   FALLBACK episodes in the recorded /gt/outer_loop, and those whose command never moved by more than
   the rate limit per sample and that came back to ACTIVE; ``control_back_active``: restarted control
@@ -432,6 +433,7 @@ def sample_rss(lives, t_sim: float) -> None:
 # -- analysis ----------------------------------------------------------------------------------------
 FLUSH_S = 1.0        # recorder flush_period_s: what a kill -9 may lose, wall seconds
 WARMUP_H = 0.3      # simulated hours of each lifetime left out of the memory slope
+MIN_SPAN_H = 1.0    # simulated hours a memory slope must span to be reported (else None)
 MARGIN_WALL_S = 2.0  # + the wall->sim interpolation of the probe (sim diagnostics come at 1 Hz)
 
 
@@ -641,9 +643,10 @@ def rss_growth(lives, span: dict | None = None) -> dict[str, float]:
         if len(pts) < 5 or np.ptp(pts[:, 0]) <= 0:
             out[name] = math.nan
             continue
-        out[name] = round(float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0]), 3)
         if span is not None:
             span[name] = round(float(np.ptp(pts[:, 0])), 2)
+        # a slope over less than MIN_SPAN_H simulated hours is mostly start-up noise: not reported
+        out[name] = round(float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0]), 3) if np.ptp(pts[:, 0]) >= MIN_SPAN_H else None
     return out
 
 
