@@ -50,6 +50,7 @@ from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterControlle
 
 from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
+from gt_ident.qos_ros import COMMAND_QOS, DIAGNOSTICS_QOS, STATUS_QOS
 
 from .design import design_outer_loop
 from .fuel_path import FuelPath, fuel_path
@@ -157,10 +158,11 @@ class ControlNode(Node):
         self._samples = 0
         self._published_key: tuple[int, int] | None = None   # (design, point) last sent on control/controller
 
-        self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", SIGNAL_QOS)
-        self.pub_status = self.create_publisher(ControllerStatus, "control/status", 100)
+        # transient-local, deep: a reader matching this (restarted) node late still gets it all (qos_ros)
+        self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", COMMAND_QOS)
+        self.pub_status = self.create_publisher(ControllerStatus, "control/status", STATUS_QOS)
         self.pub_controller = self.create_publisher(OuterController, "control/controller", LATCHED_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
         self.create_service(SetBool, "~/enable", self._srv_enable)
