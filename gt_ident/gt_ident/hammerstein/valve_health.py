@@ -267,7 +267,7 @@ def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TA
     """Baseline from a healthy model (delta normalised to unit slope on its excited range), with
     the fit's parameter ``covariance`` (HammersteinFit.covariance; needed for the band) and the
     nominal valve map ``f0`` (KnownLoop.f0; for the valve-position axis u, inverted on ``u_range``)."""
-    return _guarded(_make_baseline, model, R, tau, covariance, f0, u_range, confidence)
+    return _guarded(_make_baseline, model, R, tau, covariance, f0, u_range, confidence, outer_loop)
 
 
 def _guarded(fn: Callable, *args, **kw):
@@ -286,7 +286,8 @@ def _guarded(fn: Callable, *args, **kw):
     return out
 
 
-def _make_baseline(model: HammersteinModel, R, tau, covariance, f0, u_range, confidence) -> ValveBaseline:
+def _make_baseline(model: HammersteinModel, R, tau, covariance, f0, u_range, confidence,
+                   outer_loop: str = "") -> ValveBaseline:
     if not isinstance(R, (int, np.integer)) or R <= model.basis.M or R > MAX_GRID:
         raise IdentificationError(f"the evaluation grid needs M < R <= {MAX_GRID} points, got {R!r}")
     if not (np.isfinite(tau) and tau > 0 and 0 < confidence < 1):
