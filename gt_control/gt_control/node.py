@@ -50,7 +50,7 @@ from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterControlle
 
 from gt_ident.live import SIGNALS_TOPIC, reader, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
-from gt_ident.qos_ros import COMMAND_QOS, DIAGNOSTICS_QOS, STATUS_QOS
+from gt_ros.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATUS_QOS
 
 from .design import design_outer_loop
 from .fuel_path import FuelPath, fuel_path
@@ -158,7 +158,7 @@ class ControlNode(Node):
         self._samples = 0
         self._published_key: tuple[int, int] | None = None   # (design, point) last sent on control/controller
 
-        # transient-local, deep: a reader matching this (restarted) node late still gets it all (qos_ros)
+        # transient-local, deep: a reader matching this (restarted) node late still gets it all (gt_ros.qos)
         self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", COMMAND_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, "control/status", STATUS_QOS)
         self.pub_controller = self.create_publisher(OuterController, "control/controller", LATCHED_QOS)

@@ -45,6 +45,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock
 
 from gt_ros.params import RESTART, describe
+from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ros.run import run_node
 from gt_interfaces.msg import Excitation, OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
@@ -60,10 +61,6 @@ SIGNAL_QOS = QoSProfile(
 # reader (the recorder) stalled for a moment loses nothing: 1000 = 2.5 wall seconds at 40x of 10 Hz
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-# /diagnostics as every gt node publishes it (gt_ident.qos_ros): transient-local, keep last 100
-DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
 
 LATENCY_KEEP = 100_000   # lockstep latencies kept for the summary (the newest ones): bounded memory
 

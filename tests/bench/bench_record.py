@@ -4,7 +4,7 @@
 
 Publishers in this process stand in for the whole /gt graph running k x faster than real time, each
 with the type, QoS and rate of the live node: the five per-sample topics (signals, excitation, truth at
-depth 10000; outer_loop at 10000 and control/status at 1000, both transient-local, `gt_ident.qos_ros`)
+depth 10000; outer_loop at 10000 and control/status at 1000, both transient-local, `gt_ros.qos`)
 and ``/clock`` (depth 1000) at k x 10 Hz; ``/diagnostics`` from three nodes (depth 100, transient-local)
 at k x 1 Hz (the live nodes publish it at ~1 Hz of wall time: this is k times more); the latched verdicts
 ``/gt/ident/valve_health`` and ``/gt/ident/hammerstein`` (depth 20, transient-local) and

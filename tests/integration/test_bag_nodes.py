@@ -223,12 +223,12 @@ def test_reliable_ack_mode_delivers_everything_to_a_slow_reader(probe, tmp_path)
 
 def test_recorder_takes_transient_local_history_and_adapts_to_a_volatile_publisher(probe, tmp_path):
     """A restarted node's first messages, published before the recorder matched it, are recorded (its
-    writers are transient-local, gt_ident.qos_ros); a volatile publisher that joins the topic later is
+    writers are transient-local, gt_ros.qos); a volatile publisher that joins the topic later is
     recorded too (subscribed again, with a WARN), and nothing is in the bag twice."""
     from rclpy.parameter import Parameter as P
 
     from gt_ident.bag.recorder import RecorderNode
-    from gt_ident.qos_ros import STATUS_QOS
+    from gt_ros.qos import STATUS_QOS
     from gt_interfaces.msg import ControllerStatus
 
     node, ex = probe

@@ -6,7 +6,7 @@ serialized CDR bytes are written as received; nothing is deserialized), with a Q
 its publishers (reliable when every publisher is reliable, transient-local when every publisher is, so
 latched messages of ``/gt/ident/...`` are received, and what a restarted node published before the
 recorder matched it -- every gt node offers its status, commands and /diagnostics transient-local,
-`gt_ident.qos_ros`) and a KEEP_ALL history (``queue_depth`` > 0: keep last that many instead).  A
+`gt_ros.qos`) and a KEEP_ALL history (``queue_depth`` > 0: keep last that many instead).  A
 publisher that appears later and offers less (volatile, best effort) makes it subscribe again with the
 QoS that matches it, with a WARN (a restarted recorder gets the transient-local history again: the same
 messages are then in two bags).  It writes each message with the node's clock time (simulated time under
@@ -47,7 +47,7 @@ from gt_ros.run import run_node
 
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.node_params import Param, declare_params, on_set
-from gt_ident.qos_ros import DIAGNOSTICS_QOS
+from gt_ros.qos import DIAGNOSTICS_QOS
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
 DRAIN_MAX = 1024         # messages taken per callback directly from the subscription

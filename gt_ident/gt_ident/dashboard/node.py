@@ -32,7 +32,7 @@ from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, O
                                ValveHealth)
 from gt_ident.dashboard.server import DashboardServerError, serve
 from gt_ident.dashboard.priority import lower_priority
-from gt_ident.qos_ros import DIAGNOSTICS_QOS
+from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
 
 STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)

@@ -65,7 +65,7 @@ from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_
 from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
 from gt_ident.live import refit_by_profile, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
-from gt_ident.qos_ros import DIAGNOSTICS_QOS
+from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.outer_loop import OuterFuelPath
@@ -204,7 +204,7 @@ class IdentNode(Node):
         plant_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                                durability=DurabilityPolicy.TRANSIENT_LOCAL)   # one per load bin, latched
         self.pub_plant = self.create_publisher(GeneralizedPlant, "ident/plant", plant_qos)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)   # qos_ros
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)   # gt_ros.qos
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
         self.create_subscription(OuterLoopCommand, "outer_loop", self._on_outer, SIGNAL_QOS)

@@ -1,4 +1,4 @@
-"""QoS of what gt's restartable nodes (ident, control, recorder, dashboard) publish besides the samples.
+"""QoS of what gt's nodes (sim, ident, control, recorder, dashboard) publish besides the samples.
 
 A node killed and restarted comes back as a new DDS participant; its readers (the recorder, a probe, the
 dashboard) match its new writers only after discovery, a second or two of wall time, which is tens of
