@@ -20,10 +20,10 @@ services keep their parameters in step (``set_load`` -> ``load_fraction`` ...). 
 ``use_sim_time`` True is refused. /diagnostics is published at a wall-clock rate
 (``diagnostics_period_s``), whatever the simulation speed. SIGINT and SIGTERM end it cleanly (exit 0).
 
-Memory: a reliable reader killed -9 stays matched until its participant's lease expires (20 s by
-Fast-DDS's default); the per-sample writers keep what it has not acknowledged meanwhile, at most their
-keep-last depth (10000) each, and the middleware keeps that memory for later (a ceiling, not a leak:
-README "Memory when a reader dies", tests/bench/bench_sim_memory.py).
+Memory: the per-sample writers keep what a reader has not acknowledged (a slow one, or one killed -9
+until its participant's lease expires, 20 s by Fast-DDS's default), at most their keep-last depth
+(10000) each, and the middleware keeps that memory for later: it grows in steps at some kills, bounded
+by that depth (README "Memory when a reader dies", tests/bench/bench_sim_memory.py).
 """
 from __future__ import annotations
 
