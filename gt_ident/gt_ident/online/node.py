@@ -193,7 +193,9 @@ class IdentNode(Node):
         self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._cobra_ratio: RateRatio | None = None
-        self._outer = OuterJoin(rest=(0.0, 0.0))       # the outer-loop (fuel, ACTIVE) applied at each sample
+        # the outer-loop (fuel, ACTIVE) applied at each sample; a command may reach this node well after its sample
+        # on a loaded, accelerated graph: wait up to 1000 samples before holding the previous one (bounded)
+        self._outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0))
         self._controllers: collections.deque[OuterFuelPath] = collections.deque(maxlen=64)  # published K_o
         self._bad_controllers = 0
         self._plants: dict[float, str] = {}    # load bin -> what was published there
