@@ -37,7 +37,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import numpy as np  # noqa: E402
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
-from graph_client import GraphClient  # noqa: E402
+from graph_client import GraphClient, WaitTimeout  # noqa: E402
 from gt_interfaces.msg import ControllerStatus, ValveHealth  # noqa: E402
 from launcher import Graph, Launcher, NodeSpec  # noqa: E402
 
@@ -254,8 +254,11 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     j = next((i for i, h in enumerate(whole) if h.verdict == ValveHealth.VERDICT_FAULT), None)
     flagged = hs[i]
     healthy = [h for h in win() if h.verdict == ValveHealth.VERDICT_HEALTHY and h.window_end < onset]
-    c.wait(lambda: (d := c.diagnostic("valve health")) is not None and d.level == DiagnosticStatus.ERROR, 20,
-           "ERROR diagnostic")
+    try:   # /diagnostics reports the newest window: a later INVALID one (WARN) may already follow the FAULT
+        c.wait(lambda: (d := c.diagnostic("valve health")) is not None and d.level == DiagnosticStatus.ERROR, 20,
+               "ERROR diagnostic")
+    except WaitTimeout:
+        say("  (the newest window after the FAULT is no longer a FAULT: /diagnostics is not ERROR now)")
     diag = c.diagnostic("valve health")
     models = list(c.rx.models)
     st = c.rx.status[n_status:]
@@ -272,7 +275,8 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
         "valve_detection_delay_windows_since_onset": i + 1,
         "valve_detection_delay_windows_entirely_after_onset": None if j is None else j + 1,
         "valve_detection_delay_s": round((flagged.window_end - onset + 1) / RATE_HZ, 1),
-        "valve_diagnostic_level": {b"\x00": "OK", b"\x01": "WARN", b"\x02": "ERROR"}.get(bytes(diag.level), "?"),
+        "valve_diagnostic_level": "?" if diag is None else {b"\x00": "OK", b"\x01": "WARN", b"\x02": "ERROR"}.get(
+            bytes(diag.level), "?"),
         "hammerstein_fit_pct_last": round(models[-1].fit_pct, 2) if models else None,
         "hammerstein_iterations_last": int(models[-1].iterations) if models else None,
     })
