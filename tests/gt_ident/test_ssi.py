@@ -78,9 +78,11 @@ def test_order_override_and_markov_shape():
     rng = np.random.default_rng(2)
     u = rng.standard_normal((2000, 1))
     y = simulate(true, u)
-    # noise-free data of a 2nd-order system cannot support n = 3: refused, naming the supported order
-    with pytest.raises(IdentifiabilityError, match=r"order 3 is 1 more than the 2 .* zero to rounding.* use order <= 2"):
-        identify(u, y, order=3, rows=4)
+    # noise-free data of a 2nd-order system do not determine a 3rd state: the model comes with the warning
+    # naming the supported order, and the extra state carries no input-output behaviour
+    with pytest.warns(OrderWarning, match=r"order 3 is 1 more than the 2 .* zero to rounding.*support order 2"):
+        exact = identify(u, y, order=3, rows=4)
+    np.testing.assert_allclose(markov_parameters(exact.sys, 30), markov_parameters(true, 30), atol=1e-9)
     yn = y + 0.01 * rng.standard_normal(y.shape)
     with pytest.warns(OrderWarning, match="order 3 is 1 more than the 2"):
         res = identify(u, yn, order=3, rows=4)

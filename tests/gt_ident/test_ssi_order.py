@@ -12,10 +12,11 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import random_mimo  # noqa: E402
 
-from gt_ident.subspace import IdentifiabilityError, identify, identify_segments  # noqa: E402
+from gt_ident.subspace import identify, identify_segments  # noqa: E402
+from gt_ident.subspace.segments import identify_batches  # noqa: E402
 from gt_ident.subspace.bounds import max_supported_order, memory_estimate  # noqa: E402
 from gt_ident.subspace.invariants import compare_systems, simulate  # noqa: E402
-from gt_ident.subspace.order import choose_order, supported_order  # noqa: E402
+from gt_ident.subspace.order import choose_order, reflect_unstable, supported_order  # noqa: E402
 from gt_ident.subspace.ssi import OrderWarning  # noqa: E402
 
 
@@ -37,15 +38,48 @@ def test_supported_order_counts_singular_values_above_noise():
     assert choose_order(dominant, 5) == 1 and supported_order(dominant, 5) == 3
 
 
-@pytest.mark.parametrize("order", [4, 5, 6])
-def test_overspecified_order_returns_model_with_warning(noisy3, order):
-    true, u, y = noisy3
-    with pytest.warns(OrderWarning, match=rf"order {order} is {order - 3} more than the 3 the singular values support"):
-        res = identify(u, y, order=order, rows=10)
+@pytest.fixture(scope="module")
+def noisy3_long():
+    """The issue's N = 1e5 case (orders 6, 8, 18 used to fail with "Â is unstable")."""
+    true = random_mimo(1)
+    rng = np.random.default_rng(7)
+    u = rng.standard_normal((100000, 3))
+    return true, u, simulate(true, u) + 0.1 * rng.standard_normal((100000, 2))
+
+
+def _check_excess_model(res, true, order, ref_err):
+    """Stable, of the requested order, the warning in ``notes``, and input-output behaviour as good as the
+    order-3 model's (the truth is the reference, not the code's own output)."""
     assert res.order == order and res.sys.nstates == order and res.supported_order == 3
-    assert res.notes and f"order {order}" in res.notes[0]
-    # the extra states fit noise: the input-output behaviour is still the true one
-    assert compare_systems(res.sys, true, n_markov=40).markov_rel < 0.01
+    assert res.notes and res.notes[0].startswith(f"order {order} is {order - 3} more than the 3")
+    assert np.abs(np.linalg.eigvals(np.asarray(res.sys.A))).max() < 1.0
+    cmp = compare_systems(res.sys, true, n_markov=40)
+    assert cmp.markov_rel < 2.0 * ref_err.markov_rel + 1e-3, (cmp, ref_err)
+    assert cmp.freq_max_rel < 4.0 * ref_err.freq_max_rel + 2e-3, (cmp, ref_err)
+
+
+@pytest.mark.parametrize("order", [4, 5, 6, 8, 12, 18])
+def test_overspecified_order_returns_stable_model_with_warning(noisy3, order):
+    true, u, y = noisy3
+    ref = compare_systems(identify(u, y, order=3, rows=10).sys, true, n_markov=40)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = identify(u, y, order=order, rows=10)
+    msgs = [str(w.message) for w in caught if isinstance(w.message, OrderWarning)]
+    assert msgs and msgs[0] == res.notes[0] and "the data support order 3" in msgs[0]
+    assert not any(isinstance(w.message, RuntimeWarning) for w in caught)     # no numpy noise either
+    _check_excess_model(res, true, order, ref)
+
+
+@pytest.mark.parametrize("order", [6, 8, 18])
+def test_overspecified_order_long_record(noisy3_long, order):
+    """N = 1e5: the excess states' eigenvalues outside the unit circle (|λ| up to ~2 at n = 18) would
+    overflow the regressors; reflected, the model is stable and as accurate as the order-3 one."""
+    true, u, y = noisy3_long
+    ref = compare_systems(identify(u, y, order=3, rows=10).sys, true, n_markov=40)
+    with pytest.warns(OrderWarning, match=rf"order {order} is {order - 3} more than the 3 .*support order 3"):
+        res = identify(u, y, order=order, rows=10)
+    _check_excess_model(res, true, order, ref)
 
 
 def test_correct_order_no_warning(noisy3):
@@ -57,28 +91,31 @@ def test_correct_order_no_warning(noisy3):
     assert identify(u, y, rows=10).order == 3
 
 
-def test_overspecified_noise_free_is_refused_naming_the_order():
+@pytest.mark.parametrize("order", [5, 6, 8, 18])
+def test_overspecified_noise_free_gives_exact_non_minimal_model(order):
+    """Exact data of order 3: the extra singular values are zero to rounding, the extra states are not
+    determined; the model is returned with the warning and has the true Markov parameters."""
     true = random_mimo(1)
     u = np.random.default_rng(1).standard_normal((3000, 3))
     y = simulate(true, u)
-    for order in (5, 6, 8):
-        with pytest.raises(IdentifiabilityError, match=r"the data support order 3: use order <= 3"):
-            identify(u, y, order=order, rows=10)
+    with pytest.warns(OrderWarning, match=rf"order {order} is {order - 3} more than the 3 .*zero to rounding"):
+        res = identify(u, y, order=order, rows=10)
+    assert res.order == order and np.abs(np.linalg.eigvals(np.asarray(res.sys.A))).max() < 1.0
+    assert compare_systems(res.sys, true, n_markov=40).markov_rel < 1e-9
 
 
-def test_far_overspecified_error_names_the_supported_order(noisy3):
-    """When the extra (noise) states cannot be fitted (e.g. unstable spurious modes), the error says that
-    the order is the problem and which order the singular values support, not 'input not exciting'."""
+def test_overspecified_order_segments_and_batches(noisy3):
+    """The multi-segment driver and the map/reduce driver take the same path: same warning, same model."""
     true, u, y = noisy3
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            res = identify(u, y, order=18, rows=10)
-        except IdentifiabilityError as exc:
-            assert "order 18 is 15 more than the 3" in str(exc) and "support order 3" in str(exc)
-        else:
-            assert res.supported_order == 3 and any(isinstance(w.message, OrderWarning) for w in caught)
-    assert not any(isinstance(w.message, RuntimeWarning) for w in caught)     # no numpy noise either
+    segs = [(u[:7000], y[:7000]), (u[7000:13000], y[7000:13000]), (u[13000:], y[13000:])]
+    with pytest.warns(OrderWarning, match="order 8 is 5 more than the 3"):
+        one = identify_segments(segs, order=8, rows=10)
+    with pytest.warns(OrderWarning, match="order 8 is 5 more than the 3"):
+        split = identify_batches([segs[:1], segs[1:]], order=8, rows=10)
+    assert one.notes == split.notes
+    ref = compare_systems(identify_segments(segs, order=3, rows=10).sys, true, n_markov=40)
+    _check_excess_model(one, true, 8, ref)
+    assert compare_systems(split.sys, one.sys, n_markov=40).markov_rel < 1e-8
 
 
 def test_rows_and_order_vs_data_refused_up_front():
@@ -133,3 +170,29 @@ def test_denormal_and_huge_data_scaled_exactly():
     big = identify(u * 1e150, y * 1e150, order=3, rows=10)
     assert compare_systems(big.sys, ref.sys, n_markov=30).markov_rel < 1e-9
     np.testing.assert_allclose(big.rms, ref.rms * 1e150, rtol=1e-9)
+
+
+def test_reflect_unstable_moves_only_the_outside_eigenvalues():
+    """λ -> 1/conj(λ) for |λ| > 1, the rest kept; checked against the eigenvalues set by construction."""
+    rng = np.random.default_rng(11)
+    lam = np.array([1.25, -0.5, 0.3, 1.1 + 0.4j, 1.1 - 0.4j, 0.6 + 0.7j, 0.6 - 0.7j, -2.5])
+    blocks = [np.array([[v.real]]) for v in lam if v.imag == 0]
+    blocks += [np.array([[v.real, v.imag], [-v.imag, v.real]]) for v in lam if v.imag > 0]
+    t = np.zeros((8, 8))
+    k = 0
+    for b in blocks:
+        t[k:k + b.shape[0], k:k + b.shape[0]] = b
+        k += b.shape[0]
+    v = rng.standard_normal((8, 8))
+    a = v @ t @ np.linalg.inv(v)
+    a2, count = reflect_unstable(a)
+    assert count == 4
+    want = np.where(np.abs(lam) > 1, 1.0 / np.conj(lam), lam)
+    got = np.linalg.eigvals(a2)
+    assert np.abs(np.sort_complex(got) - np.sort_complex(want)).max() < 1e-9
+    ev, vec = np.linalg.eig(a)          # the stable modes keep their eigenvectors (the invariant subspace)
+    for j in np.flatnonzero(np.abs(ev) < 1):
+        assert np.linalg.norm(a2 @ vec[:, j] - ev[j] * vec[:, j]) < 1e-9
+    stable = a * 0.3 / np.abs(np.linalg.eigvals(a)).max()
+    same, none = reflect_unstable(stable)
+    assert none == 0 and np.array_equal(same, stable)

@@ -344,13 +344,50 @@ def _normal(st: RegressionStats) -> _Normal:
                    g_xx=st.s_hh.sum(axis=1), b_x=st.s_ha[:, :, :, q_x].sum(axis=1), pm=pm)
 
 
-def solve_regression(st: RegressionStats, basis: RegressionBasis, rcond: float = 1e-12) -> RegressionSolution:
-    """Solve (4.36) with the x_γ eliminated per segment (Schur complement); linear in the segments."""
+def solve_regression(st: RegressionStats, basis: RegressionBasis, rcond: float = 1e-12,
+                     regularise: bool = False) -> RegressionSolution:
+    """Solve (4.36) with the x_γ eliminated per segment (Schur complement); linear in the segments.
+
+    A free-response Gram or a reduced B/D normal matrix with an eigenvalue below ``rcond`` times its largest
+    (columns scaled to unit norm) is refused with IdentifiabilityError, unless ``regularise``: then those
+    directions are dropped (truncated pseudo-inverse, the minimum-norm solution in scaled coordinates).  That
+    is the over-specified-order path (``gt_ident.subspace.order``), where the excess states carry regressors
+    at the noise level that the data cannot determine; an exactly determined problem gives the same result
+    either way."""
     n, n_u, n_y = basis.n, st.n_u, st.n_y
     q_x = n * n_u + n_u
     p_s = n * n_u + n_u * n_y
     ne = _normal(st)
+    sol = _eliminate_states(ne, rcond, regularise)
+    kx, ax = sol[:, :, :p_s], sol[:, :, p_s]
+    g_red = ne.g_ss - np.einsum("kji,kjl->il", ne.g_xs, kx)
+    r_red = ne.b_s - np.einsum("kji,kj->i", ne.g_xs, ax)
+    theta, cond = _solve_theta(0.5 * (g_red + g_red.T), r_red, rcond, regularise)
+    x0 = ax - np.einsum("kji,i->kj", kx, theta)
+    b = theta[: n * n_u].reshape(n_u, n).T
+    d = theta[n * n_u:].reshape(n_u, n_y).T
+    rss = _rss(st, ne, theta, x0, q_x)
+    tss = st.s_aa[:, q_x, q_x] - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
+    return RegressionSolution(b=b, d=d, x0=x0, rss=rss, tss=np.clip(tss, 0.0, None),
+                              n_samples=int(st.lengths.sum()), cond=cond)
+
+
+def _pinv_solve(g: np.ndarray, rhs: np.ndarray, rcond: float) -> np.ndarray:
+    """g^+ rhs for symmetric PSD g (batched over leading axes), eigenvalues <= rcond * largest dropped."""
+    ev, vec = np.linalg.eigh(g)
+    keep = ev > rcond * np.maximum(ev[..., -1:], 0.0)
+    inv = np.where(keep, 1.0 / np.where(keep, ev, 1.0), 0.0)
+    return vec @ (inv[..., :, None] * (np.swapaxes(vec, -1, -2) @ rhs))
+
+
+def _eliminate_states(ne: _Normal, rcond: float, regularise: bool) -> np.ndarray:
+    """Per segment G_xx^{-1} [G_xs, b_x] (K, n, p_s + 1) of the Schur complement of (4.34)."""
+    rhs = np.concatenate([ne.g_xs, ne.b_x[:, :, None]], axis=2)
     x_scale = np.sqrt(np.clip(np.einsum("kii->ki", ne.g_xx), 0.0, None))
+    if regularise:
+        xs = np.where(x_scale > 0.0, x_scale, 1.0)
+        gx = ne.g_xx / xs[:, :, None] / xs[:, None, :]
+        return _pinv_solve(gx, rhs / xs[:, :, None], rcond) / xs[:, :, None]
     if np.any(x_scale <= 0.0):
         k = int(np.argwhere(x_scale <= 0.0)[0, 0])
         raise IdentifiabilityError(f"segment {k}: the free response C A^t vanishes; its initial state is not "
@@ -362,12 +399,18 @@ def solve_regression(st: RegressionStats, basis: RegressionBasis, rcond: float =
         raise IdentifiabilityError(f"segment {int(bad[0])}: its initial state is not determined by the data "
                                    f"(free-response Gram condition {ev_x[bad[0], -1] / max(ev_x[bad[0], 0], 1e-300):.1e});"
                                    " the segment is too short for this order, or the order is too high")
-    sol = np.linalg.solve(ne.g_xx, np.concatenate([ne.g_xs, ne.b_x[:, :, None]], axis=2))
-    kx, ax = sol[:, :, :p_s], sol[:, :, p_s]
-    g_red = ne.g_ss - np.einsum("kji,kjl->il", ne.g_xs, kx)
-    r_red = ne.b_s - np.einsum("kji,kj->i", ne.g_xs, ax)
-    g_red = 0.5 * (g_red + g_red.T)
+    return np.linalg.solve(ne.g_xx, rhs)
+
+
+def _solve_theta(g_red: np.ndarray, r_red: np.ndarray, rcond: float,
+                 regularise: bool) -> tuple[np.ndarray, float]:
+    """θ = [vec B; vec D] from the reduced normal equations and the condition of the scaled matrix."""
     dsc = np.sqrt(np.clip(np.diag(g_red), 0.0, None))
+    if regularise:
+        ds = np.where(dsc > 0.0, dsc, 1.0)
+        gs = g_red / ds[:, None] / ds[None, :]
+        ev = np.linalg.eigvalsh(gs)
+        return _pinv_solve(gs, (r_red / ds)[:, None], rcond)[:, 0] / ds, float(ev[-1] / max(ev[0], 1e-300))
     if np.any(dsc <= 0.0):
         raise IdentifiabilityError("B/D regressors vanish after the initial states are eliminated: the input "
                                    "does not excite the model (4.34)")
@@ -377,14 +420,7 @@ def solve_regression(st: RegressionStats, basis: RegressionBasis, rcond: float =
     if ev[0] <= rcond * ev[-1]:
         raise IdentifiabilityError(f"the reduced regression for B, D is rank deficient (condition {cond:.1e}); "
                                    "the data do not determine B and D")
-    theta = sla.solve(gs, r_red / dsc, assume_a="pos") / dsc
-    x0 = ax - np.einsum("kji,i->kj", kx, theta)
-    b = theta[: n * n_u].reshape(n_u, n).T
-    d = theta[n * n_u:].reshape(n_u, n_y).T
-    rss = _rss(st, ne, theta, x0, q_x)
-    tss = st.s_aa[:, q_x, q_x] - np.sum(st.y_sum ** 2 / st.lengths[:, None], axis=0)
-    return RegressionSolution(b=b, d=d, x0=x0, rss=rss, tss=np.clip(tss, 0.0, None),
-                              n_samples=int(st.lengths.sum()), cond=cond)
+    return sla.solve(gs, r_red / dsc, assume_a="pos") / dsc, cond
 
 
 def _rss(st: RegressionStats, ne: _Normal, theta: np.ndarray, x0: np.ndarray, q_x: int) -> np.ndarray:

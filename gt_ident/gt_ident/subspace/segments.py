@@ -28,7 +28,7 @@ from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, ch
 from gt_ident.subspace.hankel import segment_layout
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError
 from gt_ident.subspace.ssi import (OrderWarning, SSIResult, SubspaceStats, _check_columns, _IllConditioned,
-                                   identify_stacked, merge_subspace_stats, order_notes, subspace_rank_test,
+                                   excess_states, identify_stacked, merge_subspace_stats, order_notes, subspace_rank_test,
                                    subspace_stats, system_from_stats)
 from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
                                      regression_stats, solve_regression)
@@ -205,17 +205,18 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
     except _IllConditioned:  # the Gram route refused: map again, returning exact R factors
         return identify_batches(batches, order, rows, method, dt, rtol, exact=True)
     supported, notes = order_notes(sv, order, rows, stats.n_y)
+    a, notes = excess_states(a, notes)
     try:
         _check_columns(lengths, rows, n, stats.n_u)
-        test = subspace_rank_test(stats, n, rtol)
+        test = subspace_rank_test(stats, supported if notes else n, rtol)
         if not test.passes:
             raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
         basis = regression_basis(a, c)
-        sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis)
+        sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis,
+                               regularise=bool(notes))
     except ValueError as exc:
         if notes:
-            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
-                                       f"{supported})") from exc
+            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc}") from exc
         raise
     for msg in notes:
         warnings.warn(OrderWarning(msg), stacklevel=2)

@@ -23,8 +23,12 @@ Order (``gt_ident.subspace.order``): ``order=None`` picks n at the largest ratio
 singular values (values below 1e-12 σ_1 count as zero, so exact data give their true order),
 1 <= n <= min((ℓ-1) n_y, 2ℓ-1, the largest order Sontag's bound lets the data carry); an integer overrides
 it.  An order above the number of singular values standing above the noise floor (``supported_order``)
-is refused when the extra ones are zero to rounding, else returns the model with an ``OrderWarning``
-naming the excess; if such a model cannot be fitted the error names the supported order.
+returns the model with an ``OrderWarning`` naming the excess and the supported order (also in
+``SSIResult.notes``): the eigenvalues of Â outside the unit circle (which only the excess states produce)
+are reflected into it (``order.stabilise``), the rank test (4.42) is run at the supported order, and B, D,
+x0 come from the regularised regression (directions the data do not determine are dropped), so the model
+is stable and its Markov parameters are those of the supported part; if even so no model can be fitted
+the IdentifiabilityError names the supported order.
 
 Bounds (``gt_ident.subspace.bounds``): integer order/rows, dt > 0, real data, rows and order vs the data,
 and the memory estimate are checked before any work.  The data are scaled by powers of two (exact) per
@@ -48,11 +52,11 @@ from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                                singular_values_from_gram, singular_values_from_r, theorem1_test)
-from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, supported_order
+from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, stabilise, supported_order
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
-           "identify_stacked", "merge_subspace_stats", "order_notes", "subspace_rank_test", "subspace_stats",
+           "excess_states", "identify_stacked", "merge_subspace_stats", "order_notes", "subspace_rank_test", "subspace_stats",
            "system_from_stats", "validate_signals"]
 
 METHODS = ("moesp", "n4sid", "cva", "ivm")
@@ -301,17 +305,17 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     zs, e_u, e_y = _pow2_scaled(z, n_u)
     stats, used, a, c, sv, n, svs = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
     supported, notes = order_notes(sv, order, rows, n_y)
+    a, notes = excess_states(a, notes)
     try:
         _check_columns(ln, rows, n, n_u)
-        test = subspace_rank_test(stats, n, rtol, svs)
+        test = subspace_rank_test(stats, supported if notes else n, rtol, svs)
         if not test.passes:
             raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
         basis = regression_basis(a, c)
-        sol = solve_regression(regression_stats(zs, st, ln, n_u, basis), basis)
+        sol = solve_regression(regression_stats(zs, st, ln, n_u, basis), basis, regularise=bool(notes))
     except ValueError as exc:
         if notes:
-            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
-                                       f"{supported})") from exc
+            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc}") from exc
         raise
     for msg in notes:
         warnings.warn(OrderWarning(msg), stacklevel=3)
@@ -332,15 +336,21 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
 
 
 def order_notes(sv: np.ndarray, order: int | None, rows: int, n_y: int) -> tuple[int, tuple[str, ...]]:
-    """(supported order, notes) for a requested ``order``; IdentifiabilityError naming the supported order
-    when the extra singular values are zero to rounding."""
+    """(supported order, notes): for a requested ``order`` above the supported one, the ``OrderWarning``
+    sentence naming the excess and the supported order (``order.order_excess``)."""
     supported = supported_order(sv, max_order(rows, n_y))
     if order is None or order <= supported:
         return supported, ()
-    msg, refuse = order_excess(sv, order, supported)
-    if refuse:
-        raise IdentifiabilityError(f"{msg}; the data support order {supported}: use order <= {supported}")
-    return supported, (msg,)
+    return supported, (order_excess(sv, order, supported),)
+
+
+def excess_states(a: np.ndarray, notes: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """For an over-specified order (``notes`` from ``order_notes`` not empty): Â with the eigenvalues outside
+    the unit circle reflected into it (``order.stabilise``) and the note saying so; else Â unchanged."""
+    if not notes:
+        return a, notes
+    a2, note = stabilise(a)
+    return a2, notes if note is None else notes + (note,)
 
 
 def _pow2_scaled(z: np.ndarray, n_u: int) -> tuple[np.ndarray, int, int]:
@@ -421,8 +431,8 @@ def identify(u: np.ndarray, y: np.ndarray, order: int | None = None, rows: int =
     Raises ValueError for NaN/Inf, mismatched or too short data, a request the data or ``max_memory``
     cannot carry (``bounds``), dt <= 0; TypeError for non-integer order/rows and complex data;
     IdentifiabilityError (a ValueError) when the rank tests (4.41)/(4.42) fail (constant or otherwise
-    unexciting input) or an order above the supported one cannot be fitted.  An order above what the
-    singular values support but fittable returns the model with an ``OrderWarning`` (and ``notes``).
+    unexciting input).  An order above what the singular values support returns a stable model with an
+    ``OrderWarning`` naming the excess and the supported order (and ``notes``), see the module docstring.
     """
     u, y = validate_signals(u, y)
     starts, lengths = segment_layout([u.shape[0]])
