@@ -106,42 +106,149 @@ def _real_coords(vals: np.ndarray, is_real: np.ndarray) -> np.ndarray:
     return np.concatenate(parts, axis=-1)
 
 
+_TINY = 1e-150            # |λ|^τ below this (relative to λ^0 = 1) is taken as 0: far below rounding
+
+
+def _horizon(lam: np.ndarray) -> int | None:
+    """Smallest τ with max_k |λ_k|^τ < _TINY (the free response is 0 to far below rounding from there on);
+    None when some |λ_k| >= 1."""
+    top = float(np.max(np.abs(lam))) if lam.size else 0.0
+    if top >= 1.0:
+        return None
+    if top <= _TINY:
+        return 1
+    return int(np.ceil(np.log(_TINY) / np.log(top))) + 1
+
+
+class _ModalFilters:
+    """The n*n_u filtered inputs g_ik(t) = Σ_{τ<t} λ_k^{t-τ-1} u_i(τ) in real coordinates, chunk by chunk.
+
+    A real λ: the first-order filter 1/(1 - λ q^-1) after one delay.  A complex pair: one real second-order
+    filter s = u / ((1 - λ q^-1)(1 - conj(λ) q^-1)); then g(t) = s(t-1) - conj(λ) s(t-2), i.e.
+    Re g = s(t-1) - Re(λ) s(t-2), Im g = Im(λ) s(t-2) (four times cheaper than a complex filter).  Filter
+    states carry across chunks; ``restart`` zeroes them (a chunk that starts a segment)."""
+
+    def __init__(self, basis: ModalBasis, n_u: int) -> None:
+        self.lam, self.is_real, self.n, self.n_u = basis.lam, basis.is_real, basis.n, n_u
+        self.den = [np.array([1.0, -lam.real]) if isr else np.array([1.0, -2.0 * lam.real, abs(lam) ** 2])
+                    for lam, isr in zip(basis.lam, basis.is_real)]
+        self.zi = [np.zeros((n_u, d.size - 1)) for d in self.den]
+        self.prev = [np.zeros((n_u, 2)) for _ in self.den]       # s(t-2), s(t-1) before the chunk
+
+    def run(self, ut: np.ndarray, restart: bool, out: np.ndarray) -> None:
+        """Filter the chunk's inputs ``ut`` (n_u, c) into ``out`` (n*n_u, c), input-major rows."""
+        blk = out.reshape(self.n_u, self.n, ut.shape[1])
+        off = 0
+        for k, (lam, isr, den) in enumerate(zip(self.lam, self.is_real, self.den)):
+            if restart:
+                self.zi[k][:] = 0.0
+                self.prev[k][:] = 0.0
+            if isr:
+                blk[:, off], self.zi[k] = ssig.lfilter([0.0, 1.0], den, ut, axis=-1, zi=self.zi[k])
+                off += 1
+                continue
+            sk, self.zi[k] = ssig.lfilter([1.0], den, ut, axis=-1, zi=self.zi[k])
+            sp = np.concatenate([self.prev[k], sk], axis=1)
+            self.prev[k] = sp[:, -2:].copy()
+            np.subtract(sp[:, 1:-1], lam.real * sp[:, :-2], out=blk[:, off])
+            np.multiply(sp[:, :-2], lam.imag, out=blk[:, off + 1])
+            off += 2
+
+    def values(self, at: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Complex g at chunk columns ``cols`` from the real rows of ``at``: (len(cols), n_rep, n_u)."""
+        blk = at[: self.n * self.n_u].reshape(self.n_u, self.n, -1)[:, :, cols]     # (n_u, n, m)
+        out = np.empty((cols.size, self.lam.size, self.n_u), dtype=complex)
+        off = 0
+        for k, isr in enumerate(self.is_real):
+            out[:, k] = (blk[:, off] if isr else blk[:, off] + 1j * blk[:, off + 1]).T
+            off += 1 if isr else 2
+        return out
+
+
+class _FreeResponse:
+    """h(τ) = real coordinates of λ^τ (the free response (4.16) in the eigenbasis), for τ below the decay
+    horizon only (``_horizon``); a table when that is short, else computed per chunk."""
+
+    _TABLE = 1 << 14
+
+    def __init__(self, basis: ModalBasis, lengths: np.ndarray) -> None:
+        self.is_real = basis.is_real
+        self.logl = np.log(basis.lam.astype(complex))
+        hor = _horizon(basis.lam)
+        self.limit = int(lengths.max()) if hor is None else min(int(lengths.max()), hor)
+        self.table = self.coords(np.arange(self.limit)) if self.limit <= self._TABLE else None
+
+    def coords(self, tau: np.ndarray) -> np.ndarray:
+        """(len(tau), n) real coordinates of λ^τ (0^0 = 1)."""
+        with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+            pw = np.exp(tau[:, None] * self.logl[None, :])
+        pw[tau == 0] = 1.0
+        return _real_coords(pw, self.is_real)
+
+    def at(self, tau: np.ndarray) -> np.ndarray:
+        return self.table[tau] if self.table is not None else self.coords(tau)
+
+    def s_hh(self, lengths: np.ndarray) -> np.ndarray | None:
+        """Σ_{τ<N_γ} h h^T per segment from the table's running sum (None without a table)."""
+        if self.table is None:
+            return None
+        hcum = np.cumsum(self.table[:, :, None] * self.table[:, None, :], axis=0)
+        return hcum[np.minimum(lengths, self.limit) - 1].copy()
+
+
 def modal_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int,
-                     basis: ModalBasis, chunk: int = _CHUNK) -> ModalStats:
-    """Map step: one pass over the stacked samples ``z = [u, y]`` (segments given by starts/lengths)."""
+                basis: ModalBasis, chunk: int = _CHUNK) -> ModalStats:
+    """Map step: one pass over the stacked samples ``z = [u, y]`` (segments given by starts/lengths).
+
+    The filters run over the stacked samples without restarts inside a chunk; the restart at each segment
+    start is applied to the statistics afterwards (``_reset_correction``).  Free-response products are
+    formed only for τ below the decay horizon (beyond it h(τ) < 1e-150)."""
     n_tot, m = z.shape
     n_y = m - n_u
     n = basis.n
     starts = np.asarray(starts, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
-    if n_tot != int(lengths.sum()) or np.any(starts != np.concatenate(([0], np.cumsum(lengths)[:-1]))):
-        raise ValueError("regression_stats needs the segments stacked end to end")
+    if (n_tot != int(lengths.sum()) or np.any(lengths < 1)
+            or np.any(starts != np.concatenate(([0], np.cumsum(lengths)[:-1])))):
+        raise ValueError("regression_stats needs non-empty segments stacked end to end")
     n_seg = starts.size
     q = n * n_u + n_u + n_y
-    lam = basis.lam
-    n_rep = lam.size
-    logl = np.log(lam.astype(complex))
     s_aa = np.zeros((q, q))
     s_ha = np.zeros((n_seg, n, q))
-    s_hh = np.zeros((n_seg, n, n))
-    y_sum = np.zeros((n_seg, n_y))
-    zi = np.zeros((n_rep, 1, n_u), dtype=complex)
-    carry = np.zeros((n_seg, n_rep, n_u), dtype=complex)     # unreset filter value at each segment start
+    free = _FreeResponse(basis, lengths)
+    s_hh = free.s_hh(lengths)
+    table = s_hh is not None
+    if not table:
+        s_hh = np.zeros((n_seg, n, n))
+    carry = np.zeros((n_seg, basis.lam.size, n_u), dtype=complex)     # unreset filter value at each start
+    filt = _ModalFilters(basis, n_u)
     seg_of = np.repeat(np.arange(n_seg), lengths)
-    ends = np.cumsum(lengths)
-    # real coordinates of g: the float view of g (c, n_u, n_rep) is [Re, Im] per rep; drop Im of real reps
-    keep_rep = np.array([j for k, r in enumerate(basis.is_real) for j in ((2 * k,) if r else (2 * k, 2 * k + 1))])
-    keep = None if np.all(~basis.is_real) else (np.arange(n_u)[:, None] * 2 * n_rep + keep_rep[None, :]).ravel()
-    max_len = int(lengths.max())
-    table = max_len <= 1 << 14        # short segments: λ^τ from a table, Σ h h^T from its running sum
-    if table:
-        ptab = np.exp(np.arange(max_len)[:, None] * logl[None, :])
-        ptab[0] = 1.0
-        htab = _real_coords(ptab, basis.is_real)
-        hcum = np.cumsum(htab[:, :, None] * htab[:, None, :], axis=0)
-        s_hh = hcum[lengths - 1].copy()
+    cuts = _chunk_cuts(n_tot, np.cumsum(lengths), chunk)
+    for c0, c1 in zip(cuts[:-1], cuts[1:]):
+        sid = seg_of[c0:c1]
+        tau = np.arange(c0, c1) - starts[sid]
+        at = np.empty((q, c1 - c0))
+        at[n * n_u:] = z[c0:c1].T
+        filt.run(at[n * n_u:n * n_u + n_u], bool(tau[0] == 0), at[:n * n_u])
+        s_aa += at @ at.T
+        first = np.flatnonzero(tau == 0)
+        carry[sid[first]] = filt.values(at, first)
+        live = np.flatnonzero(tau < free.limit)
+        if live.size == tau.size:
+            _free_products(at, free.at(tau), sid, s_ha, None if table else s_hh)
+        elif live.size:
+            _free_products(at[:, live], free.at(tau[live]), sid[live], s_ha, None if table else s_hh)
+    s_aa, s_ha = _reset_correction(s_aa, s_ha, s_hh, carry, basis, n_u, q)
+    y_sum = np.add.reduceat(z[:, n_u:], starts, axis=0)
+    if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
+        raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
+    return ModalStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(), n_u=n_u, n_y=n_y)
+
+
+def _chunk_cuts(n_tot: int, ends: np.ndarray, chunk: int) -> list[int]:
+    """Chunk boundaries; a chunk ends on a segment end when one lies in its second half."""
     cuts = [0]
-    while cuts[-1] < n_tot:   # chunk ends on a segment end when one lies in the second half of the chunk
+    while cuts[-1] < n_tot:
         c0 = cuts[-1]
         c1 = min(n_tot, c0 + chunk)
         if c1 < n_tot:
@@ -149,58 +256,28 @@ def modal_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int
             if k >= 0 and ends[k] > c0 + chunk // 2:
                 c1 = int(ends[k])
         cuts.append(c1)
-    for c0, c1 in zip(cuts[:-1], cuts[1:]):
-        zc = z[c0:c1]
-        uc = zc[:, :n_u]
-        sid = seg_of[c0:c1]
-        tau = np.arange(c0, c1) - starts[sid]
-        if tau[0] == 0:
-            zi[:] = 0.0        # the chunk starts a segment: restart the filters exactly
-        g = np.empty((c1 - c0, n_u, n_rep), dtype=complex)
-        ucc = uc.astype(complex)
-        for k in range(n_rep):
-            out, zi[k] = ssig.lfilter([0.0, 1.0], [1.0, -lam[k]], ucc, axis=0, zi=zi[k])
-            g[:, :, k] = out
-        first = np.nonzero(tau == 0)[0]
-        carry[sid[first]] = g[first].transpose(0, 2, 1)
-        if table:
-            pw, rh = ptab[tau], htab[tau]
-        else:
-            pw = np.exp(tau[:, None] * logl[None, :])              # (c, n_rep) λ^τ
-            pw[first] = 1.0
-            rh = _real_coords(pw, basis.is_real)                    # (c, n)
-        # g is not reset at segment starts here: the reset (minus λ^τ carry) is applied to the statistics
-        # after the pass, see _reset_correction
-        a = np.empty((c1 - c0, q))
-        gv = g.view(float).reshape(c1 - c0, -1)                     # (c, n_u * 2 n_rep): Re, Im per rep
-        a[:, :n * n_u] = gv[:, keep] if keep is not None else gv
-        a[:, n * n_u:] = zc
-        s_aa += a.T @ a
-        # per-segment pieces of this chunk (segments are contiguous runs of sid)
-        cut = np.flatnonzero(np.diff(sid)) + 1
-        bounds = np.concatenate(([0], cut, [c1 - c0]))
-        yc = zc[:, n_u:]
-        widths = np.diff(bounds)
-        if widths.size > 8 and np.all(widths == widths[0]):   # many equal pieces: one batched product
-            segs, w0 = sid[bounds[:-1]], int(widths[0])
-            hp = rh.reshape(-1, w0, n).transpose(0, 2, 1)
-            s_ha[segs] += hp @ a.reshape(-1, w0, q)
-            if not table:
-                s_hh[segs] += hp @ hp.transpose(0, 2, 1)
-            y_sum[segs] += yc.reshape(-1, w0, n_y).sum(axis=1)
-            continue
-        for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
-            s = sid[b0]
-            hp = rh[b0:b1]
-            s_ha[s] += hp.T @ a[b0:b1]
-            if not table:
-                s_hh[s] += hp.T @ hp
-            y_sum[s] += yc[b0:b1].sum(axis=0)
-    s_aa, s_ha = _reset_correction(s_aa, s_ha, s_hh, carry, basis, n_u, q)
-    if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
-        raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
-    return ModalStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(),
-                           n_u=n_u, n_y=n_y)
+    return cuts
+
+
+def _free_products(at: np.ndarray, rh: np.ndarray, sid: np.ndarray, s_ha: np.ndarray,
+                   s_hh: np.ndarray | None) -> None:
+    """Add Σ h a^T (and Σ h h^T when ``s_hh`` is given) per segment; ``at`` (q, c) and ``rh`` (c, n) are the
+    chunk's live columns, segments contiguous runs of ``sid``."""
+    n, c = rh.shape[1], rh.shape[0]
+    bounds = np.concatenate(([0], np.flatnonzero(np.diff(sid)) + 1, [c]))
+    widths = np.diff(bounds)
+    if widths.size > 8 and np.all(widths == widths[0]):   # many equal pieces: one batched product
+        segs, w0 = sid[bounds[:-1]], int(widths[0])
+        hp = rh.reshape(-1, w0, n).transpose(0, 2, 1)                        # (K', n, w0)
+        s_ha[segs] += hp @ at.reshape(at.shape[0], -1, w0).transpose(1, 2, 0)
+        if s_hh is not None:
+            s_hh[segs] += hp @ hp.transpose(0, 2, 1)
+        return
+    for b0, b1 in zip(bounds[:-1].tolist(), bounds[1:].tolist()):
+        hp = rh[b0:b1]
+        s_ha[sid[b0]] += hp.T @ at[:, b0:b1].T
+        if s_hh is not None:
+            s_hh[sid[b0]] += hp.T @ hp
 
 
 def _reset_correction(s_aa: np.ndarray, s_ha: np.ndarray, s_hh: np.ndarray, carry: np.ndarray,
