@@ -131,23 +131,35 @@ def hankel_gram(x: np.ndarray, rows: int, starts: Sequence[int] | None = None,
         valid[np.repeat(st, js) + (np.arange(int(js.sum())) - np.repeat(np.cumsum(js) - js, js))] = True
         lo, hi = 0, n_total
     base = _lag_products(x, valid, lo, hi, rows)   # base[d] = sum over column starts c of z_c z_{c+d}^T
-    g = np.zeros((rows * m, rows * m))
-    cur = base.copy()
-    for a in range(rows):
-        if a > 0:
-            i_out = st + a - 1
-            i_in = st + a - 1 + js
-            lag = np.arange(rows - a)
-            for i_b, sign in ((i_out, -1.0), (i_in, 1.0)):
-                ahead = x[i_b[:, None] + lag[None, :]].reshape(i_b.size, (rows - a) * m)
-                upd = (x[i_b].T @ ahead).reshape(m, rows - a, m).transpose(1, 0, 2)
-                cur[: rows - a] += sign * upd
-        for d in range(rows - a):
-            b = a + d
-            g[a * m:(a + 1) * m, b * m:(b + 1) * m] = cur[d]
-            if d:
-                g[b * m:(b + 1) * m, a * m:(a + 1) * m] = cur[d].T
-    return g
+    corr = _edge_corrections(x, st, js, rows)       # corr[a, d]: what the window shifted by a adds / drops
+    a_i, d_i = np.nonzero(np.arange(rows)[:, None] + np.arange(rows)[None, :] < rows)
+    blocks = np.empty((rows, rows, m, m))
+    upper = base[d_i] + corr[a_i, d_i]
+    blocks[a_i, a_i + d_i] = upper
+    blocks[a_i + d_i, a_i] = upper.transpose(0, 2, 1)
+    return blocks.transpose(0, 2, 1, 3).reshape(rows * m, rows * m)
+
+
+def _edge_corrections(x: np.ndarray, st: np.ndarray, js: np.ndarray, rows: int) -> np.ndarray:
+    """corr[a, d] = Σ_seg Σ_{a'<a} (z_{s+a'+j} z_{s+a'+j+d}^T - z_{s+a'} z_{s+a'+d}^T), shape (rows, rows, m, m):
+    block (a, a+d) of the Gram is base[d] + corr[a, d] (the Toeplitz-like update, all a at once).  Only
+    entries with a + d < rows are used; the others may read clipped (meaningless) samples."""
+    n_total, m = x.shape
+    ap = np.arange(rows - 1)
+    lag = np.arange(rows)
+    out = np.zeros((rows, rows, m, m))
+    if rows < 2:
+        return out
+    prod = np.zeros((rows - 1, m, rows * m))
+    batch = max(1, (1 << 16) // (rows * rows))                              # segments per gather
+    for first, sign in ((st, -1.0), (st + js, 1.0)):
+        for k0 in range(0, first.size, batch):
+            i0 = first[k0:k0 + batch, None] + ap[None, :]                   # (K', rows-1)
+            lead = x[i0].transpose(1, 2, 0)                                 # (rows-1, m, K')
+            ahead = x[np.minimum(i0[:, :, None] + lag[None, None, :], n_total - 1)]   # (K', rows-1, rows, m)
+            prod += sign * (lead @ ahead.transpose(1, 0, 2, 3).reshape(rows - 1, i0.shape[0], rows * m))
+    out[1:] = np.cumsum(prod.reshape(rows - 1, m, rows, m).transpose(0, 2, 1, 3), axis=0)
+    return out
 
 
 def _lag_products(x: np.ndarray, valid: np.ndarray | None, lo: int, hi: int, rows: int,

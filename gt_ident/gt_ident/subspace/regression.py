@@ -64,14 +64,20 @@ class SchurBasis:
     n: int
 
 
-def schur_basis(a: np.ndarray, c: np.ndarray) -> SchurBasis:
-    """Schur form of Â (any Â: repeated, defective or nearly defective eigenvalues are fine)."""
+def _checked(a: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Â, Ĉ as float arrays: Â square, Ĉ with as many columns, all finite; else ValueError."""
     a = np.asarray(a, dtype=float)
     c = np.asarray(c, dtype=float)
     if a.ndim != 2 or a.shape[0] != a.shape[1] or c.ndim != 2 or c.shape[1] != a.shape[0]:
         raise ValueError(f"Â {a.shape} must be square and Ĉ {c.shape} must have as many columns")
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(c))):
         raise ValueError("Â or Ĉ contains NaN/Inf")
+    return a, c
+
+
+def schur_basis(a: np.ndarray, c: np.ndarray) -> SchurBasis:
+    """Schur form of Â (any Â: repeated, defective or nearly defective eigenvalues are fine)."""
+    a, c = _checked(a, c)
     t, q = sla.schur(a, output="real")
     if np.any(np.diag(t, -1) != 0.0):          # a 2x2 block: complex pair
         t, q = sla.schur(a.astype(complex), output="complex")
@@ -87,11 +93,11 @@ def regression_basis(a: np.ndarray, c: np.ndarray, max_cond: float = MODAL_MAX_C
 
     Rounding errors of the eigenbasis path grow like eps cond(V)^2 through the normal equations, so the
     default 1e3 keeps them near 1e-10; Jordan blocks and nearly defective Â take the Schur path."""
-    sb = schur_basis(a, c)          # validates Â, Ĉ
+    a, c = _checked(a, c)
     try:
-        return modal_basis(sb.a, sb.c, max_cond=max_cond)
+        return modal_basis(a, c, max_cond=max_cond)
     except ValueError:
-        return sb
+        return schur_basis(a, c)
 
 
 @dataclass(frozen=True)

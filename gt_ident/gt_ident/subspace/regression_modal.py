@@ -329,8 +329,9 @@ def output_stats(st: ModalStats, basis: ModalBasis) -> tuple[np.ndarray, np.ndar
             m[o, i * n:(i + 1) * n, i * n:(i + 1) * n] = basis.k_maps[o]
         m[o, n * n_u:n * n_u + n_u, n * n_u:n * n_u + n_u] = np.eye(n_u)
         m[o, n * n_u + n_u + o, q - 1] = 1.0
-    km = basis.k_maps
+    km = basis.k_maps                                                   # (n_y, n, n)
+    kmt = km.transpose(0, 2, 1)
     s_aa = m.transpose(0, 2, 1) @ st.s_aa[None] @ m
-    s_ha = np.einsum("orn,krq,oqp->konp", km, st.s_ha, m, optimize=True)
-    s_hh = np.einsum("orn,krs,osm->konm", km, st.s_hh, km, optimize=True)
+    s_ha = kmt[None] @ st.s_ha[:, None] @ m[None]                       # (K, n_y, n, q)
+    s_hh = kmt[None] @ st.s_hh[:, None] @ km[None]                      # (K, n_y, n, n)
     return s_aa, s_ha, s_hh

@@ -356,12 +356,11 @@ def excess_states(a: np.ndarray, notes: tuple[str, ...]) -> tuple[np.ndarray, tu
 def _pow2_scaled(z: np.ndarray, n_u: int) -> tuple[np.ndarray, int, int]:
     """Inputs and outputs scaled by powers of two (exact) so that each group peaks in [0.5, 1): no denormal
     or huge values reach the BLAS; (z_scaled, e_u, e_y) with u = 2^e_u u_s, y = 2^e_y y_s."""
-    e_u = int(np.frexp(np.abs(z[:, :n_u]).max())[1])
-    e_y = int(np.frexp(np.abs(z[:, n_u:]).max())[1])
-    zs = np.empty_like(z)
-    zs[:, :n_u] = np.ldexp(z[:, :n_u], -e_u)
-    zs[:, n_u:] = np.ldexp(z[:, n_u:], -e_y)
-    return zs, e_u, e_y
+    peak = np.maximum(z.max(axis=0), -z.min(axis=0))
+    e_u = int(np.frexp(peak[:n_u].max())[1])
+    e_y = int(np.frexp(peak[n_u:].max())[1])
+    shift = np.where(np.arange(z.shape[1]) < n_u, -e_u, -e_y).astype(np.int32)
+    return np.ldexp(z, shift[None, :]), e_u, e_y
 
 
 def _unscaled_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, x0: np.ndarray, e_u: int,
