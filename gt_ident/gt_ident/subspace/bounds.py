@@ -22,7 +22,7 @@ __all__ = ["DEFAULT_MAX_MEMORY", "check_dt", "check_int", "check_request", "max_
            "memory_estimate", "real_signal"]
 
 DEFAULT_MAX_MEMORY = 4 << 30
-_CHUNK = 1 << 13
+_CHUNK = 1 << 14
 
 
 def check_int(name: str, value: object, low: int) -> int:

@@ -46,7 +46,7 @@ __all__ = ["MODAL_MAX_COND", "ModalBasis", "RegressionBasis", "RegressionRankTes
 
 MODAL_MAX_COND = 1e3     # eigenvector condition up to which the (faster) eigenbasis path is exact enough
 
-_CHUNK = 1 << 13
+_CHUNK = 1 << 14
 _FULL_PHI_MAX = 1500          # columns of Φ̄ up to which its singular values are computed in full
 
 

@@ -17,7 +17,7 @@ import scipy.signal as ssig
 
 __all__ = ["ModalBasis", "ModalStats", "modal_basis", "modal_stats", "output_stats"]
 
-_CHUNK = 1 << 13
+_CHUNK = 1 << 14
 
 
 @dataclass(frozen=True)
@@ -189,11 +189,23 @@ class _FreeResponse:
         return self.table[tau] if self.table is not None else self.coords(tau)
 
     def s_hh(self, lengths: np.ndarray) -> np.ndarray | None:
-        """Σ_{τ<N_γ} h h^T per segment from the table's running sum (None without a table)."""
+        """Σ_{τ<N_γ} h h^T per segment from the table (None without a table): a running sum of the table's
+        Gram over its pieces between the distinct segment lengths (all of them when there are many)."""
         if self.table is None:
             return None
-        hcum = np.cumsum(self.table[:, :, None] * self.table[:, None, :], axis=0)
-        return hcum[np.minimum(lengths, self.limit) - 1].copy()
+        ends = np.minimum(lengths, self.limit)
+        uniq, inv = np.unique(ends, return_inverse=True)
+        if uniq.size > 64:
+            hcum = np.cumsum(self.table[:, :, None] * self.table[:, None, :], axis=0)
+            return hcum[ends - 1].copy()
+        n = self.table.shape[1]
+        out = np.empty((uniq.size, n, n))
+        acc, prev = np.zeros((n, n)), 0
+        for k, e in enumerate(uniq.tolist()):
+            blk = self.table[prev:e]
+            acc = acc + blk.T @ blk
+            out[k], prev = acc, e
+        return out[inv]
 
 
 def modal_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int,

@@ -56,7 +56,7 @@ from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, st
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
-           "excess_states", "identify_stacked", "merge_subspace_stats", "order_notes", "subspace_rank_test", "subspace_stats",
+           "excess_states", "identify_stacked", "merge_subspace_stats", "scaled_stack", "order_notes", "subspace_rank_test", "subspace_stats",
            "system_from_stats", "validate_signals"]
 
 METHODS = ("moesp", "n4sid", "cva", "ivm")
@@ -129,6 +129,8 @@ def validate_signals(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if u.shape[0] != y.shape[0]:
         raise ValueError(f"u has {u.shape[0]} samples but y has {y.shape[0]}")
     for name, a in (("u", u), ("y", y)):
+        if a.size and np.isfinite(a.max()) and np.isfinite(a.min()):    # max/min propagate NaN: all finite
+            continue
         bad = ~np.isfinite(a)
         if bad.any():
             t = int(np.argwhere(bad)[0, 0])
@@ -285,8 +287,11 @@ def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "mo
 def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int], n_u: int,
                      order: int | None = None, rows: int = 10, method: str = "moesp", dt: float = 1.0,
                      rtol: float = DEFAULT_RTOL, factor: str = "auto", per_segment_tests: bool = False,
-                     max_memory: int = DEFAULT_MAX_MEMORY) -> SSIResult:
-    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite, real)."""
+                     max_memory: int = DEFAULT_MAX_MEMORY, exponents: tuple[int, int] | None = None) -> SSIResult:
+    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite, real).
+
+    ``exponents`` (e_u, e_y): ``z`` is already scaled by 2^-e_u (inputs) and 2^-e_y (outputs), as
+    ``scaled_stack`` returns it; None scales it here (``_pow2_scaled``)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if factor not in ("auto", "gram", "qr"):
@@ -302,7 +307,7 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
         raise ValueError("need at least one input and one output")
     st, ln = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
     n_cap = check_request(ln, n_u, n_y, rows, order, max_memory)
-    zs, e_u, e_y = _pow2_scaled(z, n_u)
+    zs, e_u, e_y = _pow2_scaled(z, n_u) if exponents is None else (z, *exponents)
     stats, used, a, c, sv, n, svs = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
     supported, notes = order_notes(sv, order, rows, n_y)
     a, notes = excess_states(a, notes)
@@ -353,14 +358,27 @@ def excess_states(a: np.ndarray, notes: tuple[str, ...]) -> tuple[np.ndarray, tu
     return a2, notes if note is None else notes + (note,)
 
 
+def _exponent(*cols: np.ndarray) -> int:
+    """e with max |x| over the arrays in [2^(e-1), 2^e) (flat reductions: fast on strided columns too)."""
+    return int(np.frexp(max(max(float(c.max()), -float(c.min())) for c in cols))[1])
+
+
 def _pow2_scaled(z: np.ndarray, n_u: int) -> tuple[np.ndarray, int, int]:
     """Inputs and outputs scaled by powers of two (exact) so that each group peaks in [0.5, 1): no denormal
     or huge values reach the BLAS; (z_scaled, e_u, e_y) with u = 2^e_u u_s, y = 2^e_y y_s."""
-    peak = np.maximum(z.max(axis=0), -z.min(axis=0))
-    e_u = int(np.frexp(peak[:n_u].max())[1])
-    e_y = int(np.frexp(peak[n_u:].max())[1])
+    e_u = _exponent(*(z[:, i] for i in range(n_u)))
+    e_y = _exponent(*(z[:, i] for i in range(n_u, z.shape[1])))
     shift = np.where(np.arange(z.shape[1]) < n_u, -e_u, -e_y).astype(np.int32)
     return np.ldexp(z, shift[None, :]), e_u, e_y
+
+
+def scaled_stack(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``_pow2_scaled(np.hstack([u, y]))`` in one pass over the data: (z_scaled, e_u, e_y)."""
+    e_u, e_y = _exponent(u), _exponent(y)
+    zs = np.empty((u.shape[0], u.shape[1] + y.shape[1]))
+    np.ldexp(u, -e_u, out=zs[:, :u.shape[1]])
+    np.ldexp(y, -e_y, out=zs[:, u.shape[1]:])
+    return zs, e_u, e_y
 
 
 def _unscaled_model(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, x0: np.ndarray, e_u: int,
@@ -435,5 +453,6 @@ def identify(u: np.ndarray, y: np.ndarray, order: int | None = None, rows: int =
     """
     u, y = validate_signals(u, y)
     starts, lengths = segment_layout([u.shape[0]])
-    return identify_stacked(np.hstack([u, y]), starts, lengths, u.shape[1], order=order, rows=rows,
-                            method=method, dt=dt, rtol=rtol, factor=factor, max_memory=max_memory)
+    zs, e_u, e_y = scaled_stack(u, y)
+    return identify_stacked(zs, starts, lengths, u.shape[1], order=order, rows=rows, method=method, dt=dt,
+                            rtol=rtol, factor=factor, max_memory=max_memory, exponents=(e_u, e_y))
