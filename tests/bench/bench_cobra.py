@@ -99,6 +99,10 @@ def main() -> dict:
     out["physical_t_peak_s_0.9_vs_0.4"] = [fs.t_peak_s[0].tolist(), fs.t_peak_s[-1].tolist()]
     out["order_auto_per_load"] = [identify_generalized_plant(sig[L], IdentSettings(order=None)).order
                                   for L in FAMILY_LOADS]
+    from gt_ident.cobra.family import family_order
+    fo = family_order(sig)
+    out["order_auto_family"] = fo.order
+    out["order_auto_candidates_holdout_fit"] = dict(zip(map(str, fo.candidates), np.round(fo.holdout_fit, 1).tolist()))
     out["bd_used_window_0_100"] = cobra(eta, nu, 6, lag_window=(0, 100), block_rows=10, dt=0.25,
                                         feedthrough=False).bd_used
     out.update(_synthetic_bias())

@@ -276,14 +276,40 @@ def test_lag_window_400_claim_of_5_4_1(signals):
     assert np.mean(fit[400]) <= np.mean(fit[100]) + 0.5, (fit[100], fit[400])
 
 
-def test_automatic_order_on_gt_sim_is_the_dominant_gap_and_validation_prefers_more(signals):
-    """order=None takes the largest singular-value gap (the SSI rule).  On the 5.4 experiment that gap is
-    at n = 2 at every load (seed 0), while the validation fit of z improves up to n = 6 (Fig. 5.6): the
-    automatic order is a floor, the paper's choice by validation stays the default."""
-    for load in (0.9, 0.4):
-        auto = identify_generalized_plant(signals[load], IdentSettings(order=None))
-        sv = np.asarray(auto.singular_values)
-        gaps = np.log(sv[:-1] / sv[1:])
-        assert auto.order == int(np.argmax(gaps[:19]) + 1) == 2
-        six = identify_generalized_plant(signals[load], IdentSettings(order=6))
-        assert np.mean(six.fit_z) > np.mean(auto.fit_z) + 5.0, (six.fit_z, auto.fit_z)
+def test_automatic_order_agrees_with_validation_on_gt_sim(signals):
+    """order=None (gt_ident.cobra.order): the singular-value-gap candidates scored on the last third of the
+    identification samples.  The family's automatic order must be as good on the independent validation half
+    (samples after n_ident, never seen by the choice) as the best fixed order 1..10, within 0.5 %-point, where
+    the dominant gap alone (n = 2, the speed / T5 pair) is 35 points worse.  Measured (seed 0): candidates
+    2, 5, 7, 14; held-out z fit 52.6 / 85.8 / 87.7 / 89.1 -> 7; validation z fit n = 6: 85.7, 7: 88.9, best
+    (8): 89.0."""
+    from gt_ident.cobra.family import family_order
+
+    choice = family_order(signals)
+    assert choice.gap_order == 2 and 2 in choice.candidates and choice.order in choice.candidates
+    assert len(choice.holdout_fit) == len(choice.candidates)
+    auto = identify_family(signals, IdentSettings())           # the family default is the automatic order
+    assert all(g.order == choice.order for g in auto) and all(g.stable for g in auto)
+    val = {n: float(np.mean([g.fit_z for g in identify_family(signals, IdentSettings(order=n))]))
+           for n in range(1, 11)}
+    fit_auto = float(np.mean([g.fit_z for g in auto]))
+    assert fit_auto >= max(val.values()) - 0.5, (choice, val)
+    assert fit_auto > val[choice.gap_order] + 30.0, (choice, val)
+    assert fit_auto > val[6] + 2.0, (choice, val)               # and better than the old fixed default
+    # one record alone (cobra(order=None) through identify_generalized_plant): a candidate, as good as 6
+    one = identify_generalized_plant(signals[0.9], IdentSettings())
+    six = identify_generalized_plant(signals[0.9], IdentSettings(order=6))
+    assert one.order >= 5 and np.mean(one.fit_z) > np.mean(six.fit_z) - 1.0, (one.order, one.fit_z, six.fit_z)
+
+
+def test_gap_candidates_and_pick_order():
+    """The candidate rule on singular values built by hand, and the parsimony pick."""
+    from gt_ident.cobra.order import gap_candidates, pick_order
+
+    sv = np.array([1.0, 0.7, 0.2, 0.15, 0.12, 0.046, 0.03, 0.018, 0.0178, 0.0176, 0.0175])
+    assert gap_candidates(sv, 9) == (2, 5, 7)          # local maxima of the log gaps >= 1/4 of the largest
+    assert gap_candidates(np.array([3.0, 1.0, 1e-15, 1e-16]), 2) == (2,)
+    assert pick_order((2, 5, 7, 14), (52.6, 85.8, 87.7, 89.1)) == 7
+    assert pick_order((2, 5, 7), (52.6, float("-inf"), 60.0)) == 7
+    with pytest.raises(CobraError, match="no candidate"):
+        pick_order((2, 5), (float("-inf"), float("nan")))

@@ -1,16 +1,17 @@
 """Chapter 5.2: COBRA generalized-plant models G_ell per operating load, with their scalings (5.2)-(5.5).
 
 The public API of the subpackage; the modules behind it are ``estimate`` (COBRA (5.11)-(5.24)),
-``generalized_plant`` (partition, scalings, the plant), ``assumptions`` (H2 Assumptions 7-11), ``family`` (per-load family), ``experiment``
+``order`` (the automatic order), ``generalized_plant`` (partition, scalings, the plant), ``assumptions`` (H2 Assumptions 7-11), ``family`` (per-load family), ``experiment``
 (gt_sim's 5.4 experiment; imports gt_sim lazily), ``synthetic`` and ``report`` (figures).
 """
 from gt_ident.cobra.assumptions import H2Readiness, h2_assumptions
 from gt_ident.cobra.estimate import CobraError, CobraResult, bd_window_ok, choose_order, cobra, validation_fit
+from gt_ident.cobra.order import OrderChoice, gap_candidates, select_order
 from gt_ident.cobra.generalized_plant import (GeneralizedPlant, GeneralizedPlantError, OperatingPointScaling,
                                               Partition, PhysicalSignals)
 from gt_ident.cobra.family import IdentSettings, identify_family, identify_generalized_plant
 
-__all__ = ["CobraError", "CobraResult", "GeneralizedPlant", "H2Readiness", "bd_window_ok", "choose_order",
+__all__ = ["CobraError", "CobraResult", "OrderChoice", "gap_candidates", "select_order", "GeneralizedPlant", "H2Readiness", "bd_window_ok", "choose_order",
            "h2_assumptions", "GeneralizedPlantError", "IdentSettings",
            "OperatingPointScaling", "Partition", "PhysicalSignals", "cobra", "identify_family",
            "identify_generalized_plant", "validation_fit"]

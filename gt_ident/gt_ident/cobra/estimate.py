@@ -31,14 +31,12 @@ excitation are both exogenous):
    whose autocovariance peaks at lag 0: a window starting at 0 fails).  bd="covariance" refuses such a window with that
    reason; bd="auto" (default) then uses the time-domain regression, which is consistent in N for
    exogenous eta (tested); ``CobraResult.bd_used`` says which one ran.
-6. Order: ``order=None`` picks n at the largest gap log(s_k / s_{k+1}) of the singular values (5.22), the
-   rule of `gt_ident.subspace` (``choose_order``), for k <= 2i - 1 (as SSI's 2ℓ - 1) and up to the numerical
-   rank r (1e-10 s_1); when r reaches the structural rank i * rank(nu) (linearly dependent outputs, e.g.
-   z = ref - y) the drop at r is not an order gap and k < r.  On exact data this is the minimal order; on
-   gt_sim's 5.4 experiment the dominant gap is at n = 2 (the speed / T5 pair), below the n = 4..6 that the
-   validation fits of Fig. 5.6 favour, so the family keeps ``IdentSettings(order=6)`` by default.
-   It picks the dominant gap, so a weakly excited mode can be left out; ``singular_values`` are kept for the
-   plot.
+6. Order: ``order=None`` is the automatic order of ``gt_ident.cobra.order``: the clear drops of the singular
+   values (5.22) (local maxima of log(s_k / s_{k+1}), k <= ``order_cap``) are the candidates, each is
+   identified on the first 2/3 of the data and scored on the last third, and the smallest candidate within
+   2 %-points of the best held-out fit wins.  The dominant gap alone (``choose_order``, the SSI rule) gives
+   n = 2 on gt_sim's 5.4 experiment where validation keeps improving up to n = 7; the held-out choice
+   agrees with the validation half (tested).  ``singular_values`` are kept for the plot.
 
 Arrays are (N, channels); an input with fewer rows than columns is refused as "transposed?".
 
@@ -215,13 +213,14 @@ def choose_order(sv: Array, n_max: int) -> int:
     return int(np.argmax(np.log(s[:-1] / s[1:])) + 1)
 
 
-def _auto_order(s: Array, nu: Array, i: int) -> int:
-    """`choose_order` on (5.22), not counting the structural drop of dependent outputs as an order gap."""
+def order_cap(s: Array, nu: Array, i: int) -> int:
+    """Largest order considered automatically: k <= 2i - 1 and below the numerical rank r of (5.22) (1e-10 s_1);
+    when r reaches the structural rank i * rank(nu) (dependent outputs) the drop at r is not an order gap."""
     nu_c = nu - nu.mean(axis=0)
     sv_nu = np.linalg.svd(nu_c, compute_uv=False)
     n_struct = i * int(np.sum(sv_nu > 1e-10 * max(sv_nu[0], 1e-300)))
     r = int(np.sum(s > 1e-10 * s[0]))
-    return choose_order(s, min(2 * i - 1, r if r < n_struct else n_struct - 1))
+    return max(1, min(2 * i - 1, r if r < n_struct else n_struct - 1))
 
 
 def peak_input_lag(r_eta: Array, tau_q: int) -> int:
@@ -253,7 +252,8 @@ def cobra(
 ) -> CobraResult:
     """COBRA identification of nu = G eta (5.10) by (5.11)-(5.24); see the module docstring.
 
-    ``order`` None: chosen from the singular values (5.22) (`choose_order`).  ``feedthrough=False`` fixes
+    ``order`` None: the automatic order (`gt_ident.cobra.order.select_order`: singular-value-gap candidates
+    chosen by the fit on the last third of the data).  ``feedthrough=False`` fixes
     D = 0 (strictly proper G: right when y(k) is sampled before u(k), w(k) act); this satisfies
     Assumption 7 but makes D12 = 0 and D21 = 0, so Assumption 9 holds only for a design plant with a
     control penalty and measurement noise added (`GeneralizedPlant.h2_assumptions`, gt_control's weights).
@@ -273,6 +273,10 @@ def cobra(
     if order is not None and (isinstance(order, bool) or not float(order).is_integer() or order < 1):
         raise CobraError(f"order must be a positive integer or None, got {order!r}")
     tq, tr = check_window(n_s, lag_window)
+    if order is None:
+        from gt_ident.cobra.order import default_fit, select_order
+        fit = default_fit(None if xi is eta else xi, (tq, tr), int(block_rows), dt, feedthrough, bd)
+        return select_order(eta, nu, fit, int(block_rows)).result  # type: ignore[return-value]
     n_eta, n_nu, n_xi = eta.shape[1], nu.shape[1], xi.shape[1]
     i = int(block_rows)
     n_lags = tr - tq + 1
@@ -310,8 +314,6 @@ def cobra(
     u, s, vt = np.linalg.svd(p_nu, full_matrices=False)        # (5.22)
     if s[0] <= 1e-12 * max(np.abs(h_nu).max(), 1e-300) or s[0] == 0.0:
         raise CobraError("outputs carry no signal correlated with the instrument")
-    if order is None:
-        order = _auto_order(s, nu, i)
     order = int(order)
     if order > s.size or s[order - 1] <= 1e-10 * s[0]:
         raise CobraError(f"order {order} exceeds the numerical rank of the projected covariance Hankel")

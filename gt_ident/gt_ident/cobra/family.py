@@ -8,13 +8,15 @@ units (means removed only), the baseline that shows what the scaling buys.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import control
 import numpy as np
 
-from gt_ident.cobra.estimate import CobraError, cobra, cross_covariance, validation_fit
+from gt_ident.cobra.estimate import CobraError, choose_order, cobra, cross_covariance, order_cap, validation_fit
+from gt_ident.cobra.order import OrderChoice, default_fit, gap_candidates, holdout_fit, pick_order
 from gt_ident.cobra.generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
                                 ScalingSchedule, freq_response, normalise_output_gains,
                                 per_unit_scaling, unit_scaling)
@@ -28,7 +30,7 @@ class IdentSettings:
     before u(k) and w(k) act, so G_l is strictly proper; this also gives D11 = D22 = 0 (Assumption 7).
     On the 5.4 experiment the validation fits are equal to those with D estimated (within 0.2 %)."""
 
-    order: int | None = 6             # None: chosen from the singular values (5.22)
+    order: int | None = None          # None: the automatic order (gt_ident.cobra.order; one order per family)
     lag_window: tuple[int, int] = (-100, 100)
     block_rows: int = 10
     n_ident: int = 1500
@@ -74,9 +76,34 @@ def identify_generalized_plant(signals: PhysicalSignals, settings: IdentSettings
     return plant
 
 
+def family_order(records: Mapping[float, PhysicalSignals], settings: IdentSettings = IdentSettings(),
+                 partition: Partition = Partition()) -> OrderChoice:
+    """One automatic order for the family (``gt_ident.cobra.order``): the singular-value-gap candidates of every
+    load, each scored by the fit of z on the last third of the identification samples, averaged over the
+    loads; the smallest within 2 %-points of the best.  The validation samples (after ``n_ident``) are not used."""
+    data, cands, gap = [], set(), []
+    for key in sorted(records, reverse=True):
+        sig = records[key]
+        sc = make_scaling(sig, settings.n_ident, settings.scaling, partition)
+        eta, nu = sc.scale_eta(sig.eta)[:settings.n_ident], sc.scale_nu(sig.nu)[:settings.n_ident]
+        fit = default_fit(None, settings.lag_window, settings.block_rows, sig.dt, settings.feedthrough, settings.bd)
+        sv = fit(eta, nu, 1).singular_values
+        cap = order_cap(sv, nu, settings.block_rows)
+        cands |= set(gap_candidates(sv, cap))
+        gap.append(choose_order(sv, cap))
+        data.append((fit, eta, nu))
+    order = tuple(sorted(cands))
+    fits = tuple(float(np.mean([holdout_fit(f, e, v, k, partition.z) for f, e, v in data])) for k in order)
+    return OrderChoice(order=pick_order(order, fits), candidates=order, holdout_fit=fits,
+                       gap_order=max(set(gap), key=gap.count))
+
+
 def identify_family(records: Mapping[float, PhysicalSignals], settings: IdentSettings = IdentSettings(),
                     ) -> tuple[GeneralizedPlant, ...]:
-    """G_l for every load of `records` (key: nominal load fraction), sorted by decreasing load."""
+    """G_l for every load of `records` (key: nominal load fraction), sorted by decreasing load; with
+    ``settings.order`` None all at the family's automatic order (``family_order``)."""
+    if settings.order is None:
+        settings = dataclasses.replace(settings, order=family_order(records, settings).order)
     return tuple(identify_generalized_plant(records[k], settings) for k in sorted(records, reverse=True))
 
 
@@ -154,8 +181,11 @@ def family_shape(plants: Sequence[GeneralizedPlant], n_steps: int = 200) -> Fami
 
 
 def lag_window_study(signals: PhysicalSignals, windows: Sequence[tuple[int, int]],
-                     settings: IdentSettings = IdentSettings()) -> tuple[tuple[tuple[int, int], bool, float, float], ...]:
-    """For each lag window: (window, stable, max|lambda|, mean z fit %) — the 5.4.1 window choice."""
+                     settings: IdentSettings = IdentSettings(order=6)
+                     ) -> tuple[tuple[tuple[int, int], bool, float, float], ...]:
+    """For each lag window: (window, stable, max|lambda|, mean z fit %) — the 5.4.1 window choice, at the
+    paper's order 6 by default (the automatic order scores on the last third of the identification samples,
+    which leaves too few samples for a +-400 window: that window would be reported as not identifiable)."""
     out = []
     for win in windows:
         s = IdentSettings(**{**settings.__dict__, "lag_window": tuple(win)})
