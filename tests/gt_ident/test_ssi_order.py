@@ -196,3 +196,13 @@ def test_reflect_unstable_moves_only_the_outside_eigenvalues():
     stable = a * 0.3 / np.abs(np.linalg.eigvals(a)).max()
     same, none = reflect_unstable(stable)
     assert none == 0 and np.array_equal(same, stable)
+
+
+def test_order_beyond_the_window_refused_naming_the_supported_order():
+    """Only where no model can be formed (n > (rows-1) n_y: no shift invariance) is the order refused."""
+    true = random_mimo(1)
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal((3000, 3))
+    y = simulate(true, u) + 0.1 * rng.standard_normal((3000, 2))
+    with pytest.raises(ValueError, match=r"order 19 outside 1\.\.18 .*no model can be formed.*support order 3\)"):
+        identify(u, y, order=19, rows=10)

@@ -274,7 +274,9 @@ def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "mo
     else:
         n = int(order)
         if not 1 <= n <= n_max:
-            raise ValueError(f"order {n} outside 1..{n_max} allowed by rows={stats.rows}, n_y={stats.n_y}")
+            raise ValueError(f"order {n} outside 1..{n_max} allowed by rows={stats.rows}, n_y={stats.n_y} (no "
+                             f"model can be formed: raise rows; the singular values support order "
+                             f"{supported_order(sv, n_max)})")
     gam = u_[:, :n] * np.sqrt(sv[:n])[None, :]
     if w1inv is not None:
         gam = w1inv @ gam
