@@ -23,8 +23,12 @@ Order (``gt_ident.subspace.order``): ``order=None`` picks n at the largest ratio
 singular values (values below 1e-12 σ_1 count as zero, so exact data give their true order),
 1 <= n <= min((ℓ-1) n_y, 2ℓ-1, the largest order Sontag's bound lets the data carry); an integer overrides
 it.  An order above the number of singular values standing above the noise floor (``supported_order``)
-is refused when the extra ones are zero to rounding, else returns the model with an ``OrderWarning``
-naming the excess; if such a model cannot be fitted the error names the supported order.
+returns the model with an ``OrderWarning`` naming the excess and the supported order (also in
+``SSIResult.notes``): the eigenvalues of Â outside the unit circle (which only the excess states produce)
+are reflected into it (``order.stabilise``), the rank test (4.42) is run at the supported order, and B, D,
+x0 come from the regularised regression (directions the data do not determine are dropped), so the model
+is stable and its Markov parameters are those of the supported part; if even so no model can be fitted
+the IdentifiabilityError names the supported order.
 
 Bounds (``gt_ident.subspace.bounds``): integer order/rows, dt > 0, real data, rows and order vs the data,
 and the memory estimate are checked before any work.  The data are scaled by powers of two (exact) per
@@ -48,11 +52,11 @@ from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                                singular_values_from_gram, singular_values_from_r, theorem1_test)
-from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, supported_order
+from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, stabilise, supported_order
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
-           "identify_stacked", "merge_subspace_stats", "order_notes", "subspace_rank_test", "subspace_stats",
+           "excess_states", "identify_stacked", "merge_subspace_stats", "scaled_stack", "order_notes", "subspace_rank_test", "subspace_stats",
            "system_from_stats", "validate_signals"]
 
 METHODS = ("moesp", "n4sid", "cva", "ivm")
@@ -125,6 +129,8 @@ def validate_signals(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarr
     if u.shape[0] != y.shape[0]:
         raise ValueError(f"u has {u.shape[0]} samples but y has {y.shape[0]}")
     for name, a in (("u", u), ("y", y)):
+        if a.size and np.isfinite(a.max()) and np.isfinite(a.min()):    # max/min propagate NaN: all finite
+            continue
         bad = ~np.isfinite(a)
         if bad.any():
             t = int(np.argwhere(bad)[0, 0])
@@ -268,7 +274,9 @@ def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "mo
     else:
         n = int(order)
         if not 1 <= n <= n_max:
-            raise ValueError(f"order {n} outside 1..{n_max} allowed by rows={stats.rows}, n_y={stats.n_y}")
+            raise ValueError(f"order {n} outside 1..{n_max} allowed by rows={stats.rows}, n_y={stats.n_y} (no "
+                             f"model can be formed: raise rows; the singular values support order "
+                             f"{supported_order(sv, n_max)})")
     gam = u_[:, :n] * np.sqrt(sv[:n])[None, :]
     if w1inv is not None:
         gam = w1inv @ gam
@@ -281,8 +289,11 @@ def system_from_stats(stats: SubspaceStats, order: int | None, method: str = "mo
 def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int], n_u: int,
                      order: int | None = None, rows: int = 10, method: str = "moesp", dt: float = 1.0,
                      rtol: float = DEFAULT_RTOL, factor: str = "auto", per_segment_tests: bool = False,
-                     max_memory: int = DEFAULT_MAX_MEMORY) -> SSIResult:
-    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite, real)."""
+                     max_memory: int = DEFAULT_MAX_MEMORY, exponents: tuple[int, int] | None = None) -> SSIResult:
+    """Core pipeline on segments stacked end to end in ``z = [u, y]`` ((N_total, n_u+n_y), finite, real).
+
+    ``exponents`` (e_u, e_y): ``z`` is already scaled by 2^-e_u (inputs) and 2^-e_y (outputs), as
+    ``scaled_stack`` returns it; None scales it here (``_pow2_scaled``)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     if factor not in ("auto", "gram", "qr"):
@@ -298,20 +309,20 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
         raise ValueError("need at least one input and one output")
     st, ln = np.asarray(starts, dtype=np.int64), np.asarray(lengths, dtype=np.int64)
     n_cap = check_request(ln, n_u, n_y, rows, order, max_memory)
-    zs, e_u, e_y = _pow2_scaled(z, n_u)
+    zs, e_u, e_y = _pow2_scaled(z, n_u) if exponents is None else (z, *exponents)
     stats, used, a, c, sv, n, svs = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
     supported, notes = order_notes(sv, order, rows, n_y)
+    a, notes = excess_states(a, notes)
     try:
         _check_columns(ln, rows, n, n_u)
-        test = subspace_rank_test(stats, n, rtol, svs)
+        test = subspace_rank_test(stats, supported if notes else n, rtol, svs)
         if not test.passes:
             raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
         basis = regression_basis(a, c)
-        sol = solve_regression(regression_stats(zs, st, ln, n_u, basis), basis)
+        sol = solve_regression(regression_stats(zs, st, ln, n_u, basis), basis, regularise=bool(notes))
     except ValueError as exc:
         if notes:
-            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
-                                       f"{supported})") from exc
+            raise IdentifiabilityError(f"{notes[0]}; at that order: {exc}") from exc
         raise
     for msg in notes:
         warnings.warn(OrderWarning(msg), stacklevel=3)
@@ -332,25 +343,43 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
 
 
 def order_notes(sv: np.ndarray, order: int | None, rows: int, n_y: int) -> tuple[int, tuple[str, ...]]:
-    """(supported order, notes) for a requested ``order``; IdentifiabilityError naming the supported order
-    when the extra singular values are zero to rounding."""
+    """(supported order, notes): for a requested ``order`` above the supported one, the ``OrderWarning``
+    sentence naming the excess and the supported order (``order.order_excess``)."""
     supported = supported_order(sv, max_order(rows, n_y))
     if order is None or order <= supported:
         return supported, ()
-    msg, refuse = order_excess(sv, order, supported)
-    if refuse:
-        raise IdentifiabilityError(f"{msg}; the data support order {supported}: use order <= {supported}")
-    return supported, (msg,)
+    return supported, (order_excess(sv, order, supported),)
+
+
+def excess_states(a: np.ndarray, notes: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
+    """For an over-specified order (``notes`` from ``order_notes`` not empty): Â with the eigenvalues outside
+    the unit circle reflected into it (``order.stabilise``) and the note saying so; else Â unchanged."""
+    if not notes:
+        return a, notes
+    a2, note = stabilise(a)
+    return a2, notes if note is None else notes + (note,)
+
+
+def _exponent(*cols: np.ndarray) -> int:
+    """e with max |x| over the arrays in [2^(e-1), 2^e) (flat reductions: fast on strided columns too)."""
+    return int(np.frexp(max(max(float(c.max()), -float(c.min())) for c in cols))[1])
 
 
 def _pow2_scaled(z: np.ndarray, n_u: int) -> tuple[np.ndarray, int, int]:
     """Inputs and outputs scaled by powers of two (exact) so that each group peaks in [0.5, 1): no denormal
     or huge values reach the BLAS; (z_scaled, e_u, e_y) with u = 2^e_u u_s, y = 2^e_y y_s."""
-    e_u = int(np.frexp(np.abs(z[:, :n_u]).max())[1])
-    e_y = int(np.frexp(np.abs(z[:, n_u:]).max())[1])
-    zs = np.empty_like(z)
-    zs[:, :n_u] = np.ldexp(z[:, :n_u], -e_u)
-    zs[:, n_u:] = np.ldexp(z[:, n_u:], -e_y)
+    e_u = _exponent(*(z[:, i] for i in range(n_u)))
+    e_y = _exponent(*(z[:, i] for i in range(n_u, z.shape[1])))
+    shift = np.where(np.arange(z.shape[1]) < n_u, -e_u, -e_y).astype(np.int32)
+    return np.ldexp(z, shift[None, :]), e_u, e_y
+
+
+def scaled_stack(u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, int, int]:
+    """``_pow2_scaled(np.hstack([u, y]))`` in one pass over the data: (z_scaled, e_u, e_y)."""
+    e_u, e_y = _exponent(u), _exponent(y)
+    zs = np.empty((u.shape[0], u.shape[1] + y.shape[1]))
+    np.ldexp(u, -e_u, out=zs[:, :u.shape[1]])
+    np.ldexp(y, -e_y, out=zs[:, u.shape[1]:])
     return zs, e_u, e_y
 
 
@@ -421,10 +450,11 @@ def identify(u: np.ndarray, y: np.ndarray, order: int | None = None, rows: int =
     Raises ValueError for NaN/Inf, mismatched or too short data, a request the data or ``max_memory``
     cannot carry (``bounds``), dt <= 0; TypeError for non-integer order/rows and complex data;
     IdentifiabilityError (a ValueError) when the rank tests (4.41)/(4.42) fail (constant or otherwise
-    unexciting input) or an order above the supported one cannot be fitted.  An order above what the
-    singular values support but fittable returns the model with an ``OrderWarning`` (and ``notes``).
+    unexciting input).  An order above what the singular values support returns a stable model with an
+    ``OrderWarning`` naming the excess and the supported order (and ``notes``), see the module docstring.
     """
     u, y = validate_signals(u, y)
     starts, lengths = segment_layout([u.shape[0]])
-    return identify_stacked(np.hstack([u, y]), starts, lengths, u.shape[1], order=order, rows=rows,
-                            method=method, dt=dt, rtol=rtol, factor=factor, max_memory=max_memory)
+    zs, e_u, e_y = scaled_stack(u, y)
+    return identify_stacked(zs, starts, lengths, u.shape[1], order=order, rows=rows, method=method, dt=dt,
+                            rtol=rtol, factor=factor, max_memory=max_memory, exponents=(e_u, e_y))
