@@ -25,6 +25,7 @@ from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, writ
 from gt_ident.fleet.unit import FleetUnit
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import WindowVerdict, screened_refit
 
 FAILED = "failed"
@@ -166,10 +167,8 @@ def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowCo
 
 def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> BaselineResult:
     """The unit's healthy baseline: the first valid window of its baseline file, with its covariance band
-    at the profile's confidence (``gt-valve-health``'s `fit_baseline`); saved as
+    at the profile's confidence (`gt_ident.online.baseline.fit_baseline`, as ``gt-valve-health``); saved as
     ``DIR/baselines/<unit>-<key>.json``. Never raises for bad data."""
-    from gt_ident.hammerstein.cli import fit_baseline
-
     try:
         win = win.resolve(unit)
         digest = content_hash(path)

@@ -29,6 +29,7 @@ import numpy as np
 
 from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windows, load_data
 from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
 from gt_ident.profile import ProfileError, UnitProfile, load_profile
 
@@ -113,28 +114,6 @@ def _no_window(data: UnitData, length: int) -> WindowResult:
     t1 = float(data.t[-1]) if len(data) else float("nan")
     nan = float("nan")
     return WindowResult(data.source, -1, t0, t1, -1, "INVALID", nan, why, nan, nan, nan, nan, None)
-
-
-def _baseline(res: WindowVerdict, profile: UnitProfile, loop, tau: float):
-    """The healthy baseline of a valid window (with its covariance band at the profile's confidence)."""
-    from gt_ident.hammerstein.valve_health import make_baseline
-
-    return make_baseline(res.fit.model, tau=tau, covariance=res.fit.covariance, f0=loop.f0,
-                         u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
-
-
-def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, tau: float, vf: float):
-    """The first valid window of the healthy data -> (ValveBaseline, its WindowVerdict, its DataWindow)."""
-    loop, cfg = profile.known_loop(), profile.hammerstein_config()
-    reasons = []
-    for dw in hammerstein_windows(data, profile, length, hop):
-        res = refit(dw.window, profile.sample_period_s, loop, cfg, None, vf)
-        if res.fit is not None:
-            return _baseline(res, profile, loop, tau), res, dw
-        reasons.append(f"t {dw.t_start:.6g}..{dw.t_end:.6g} s: {res.reason}")
-    if not reasons:
-        reasons.append(f"no gap-free stretch of {length} samples (longest {data.longest_segment})")
-    raise IdentificationError(f"{data.source}: no valid baseline window: " + "; ".join(reasons[:5]))
 
 
 def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], length: int, hop: int, tau: float,

@@ -71,11 +71,11 @@ from gt_ident.online.pipeline import (
     SIGNAL_COLUMNS,
     Verdict,
     WindowVerdict,
-    baseline_from,
     health_trend,
     identify_plant_fields,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.online.baseline import profile_baseline
 from gt_ident.online.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -296,7 +296,7 @@ class IdentNode(Node):
         try:
             if result is None:
                 raise IdentificationError("no valid Hammerstein model yet")
-            base = baseline_from(result, float(self.get_parameter("tau").value), self._last_loop)
+            base = profile_baseline(result, self.profile, float(self.get_parameter("tau").value), self._last_loop)
         except IdentificationError as exc:
             res.success, res.message = False, f"baseline not set: {exc}"
             return res
@@ -500,7 +500,8 @@ class IdentNode(Node):
             self.pub_model.publish(self._model_msg(r))
             if auto:
                 try:
-                    self._install_baseline(baseline_from(r, float(self.get_parameter("tau").value), self._last_loop),
+                    self._install_baseline(profile_baseline(r, self.profile, float(self.get_parameter("tau").value),
+                                                            self._last_loop),
                                            f"auto, window {r.start}..{r.end}")
                 except IdentificationError as exc:
                     log.warn(f"auto baseline failed: {exc}")

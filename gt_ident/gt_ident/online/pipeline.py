@@ -208,13 +208,15 @@ def screened_refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinC
     return refit(window, dt, loop, cfg, baseline, validate_fraction)
 
 
-def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = None) -> ValveBaseline:
+def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = None, **kw) -> ValveBaseline:
     """A healthy baseline from a valid window result, with its fit's covariance (for the band) and
-    the valve-position axis if ``loop`` is given (raises IdentificationError otherwise)."""
+    the valve-position axis if ``loop`` is given (raises IdentificationError otherwise); ``kw``
+    (``u_range``, ``confidence``) go to `make_baseline`. With a unit profile use
+    `gt_ident.online.baseline.profile_baseline`, which takes them from the profile."""
     if result.fit is None:
         raise IdentificationError(f"window {result.start}..{result.end} has no valid model: {result.reason}")
     return make_baseline(result.fit.model, tau=tau, covariance=result.fit.covariance,
-                         f0=None if loop is None else loop.f0)
+                         f0=None if loop is None else loop.f0, **kw)
 
 
 def health_trend(history: Sequence[ValveHealth]) -> float:
