@@ -1,5 +1,7 @@
-"""gt-fleet ssi (chapter 4 map/reduce over archive files): equal to the in-process identify_batches on the
-same segments, pooled and per unit, bad files reported, unidentifiable data refused."""
+"""gt-fleet ssi (chapter 4 map/reduce over archive files): equal to the same segment search and
+identification in one process (search_segments + identify_batches on the pieces it chose), pooled and per
+unit, bad files reported, unidentifiable data refused. The search against the truth is
+test_fleet_ssi_search.py."""
 from __future__ import annotations
 
 import json
@@ -12,9 +14,10 @@ import yaml
 
 from gt_ident.fleet.engine import run_serial
 from gt_ident.fleet.spec import load_fleet
-from gt_ident.fleet.ssi import SsiColumns, ssi_job
+from gt_ident.fleet.ssi import SsiColumns, SsiSettings, ssi_job
 from gt_ident.fleet.synthetic import write_synthetic_fleet
-from gt_ident.subspace.segments import identify_batches, split_record
+from gt_ident.subspace.search import search_segments
+from gt_ident.subspace.segments import Segment, identify_batches
 
 COLS = SsiColumns()
 
@@ -27,35 +30,43 @@ def fleet(tmp_path_factory):
                                  bearing_units=[0, 0])
 
 
-def _reference(files, rows=4, order=3):
-    """identify_batches in one process: same means, same segments, one batch per file."""
+def _reference(files, rows=4, order=3, rtol=1e-3):
+    """In one process: same means, the files end to end with a gap between them, the same search, then
+    identify_batches on the pieces it chose (one batch each, exact R factors, file order), de-meaned by
+    their own means."""
     tables = [pq.read_table(f) for f in files]
     names = COLS.inputs + COLS.outputs
     xs = [np.column_stack([t[n].to_numpy() for n in names]) for t in tables]
     allx = np.concatenate(xs)
     means = allx[np.all(np.isfinite(allx), axis=1)].mean(axis=0)
-    batches = []
-    for t, x in zip(tables, xs):
-        z = x - means
-        batches.append(split_record(z[:, :3], z[:, 3:], t["k"].to_numpy(), min_length=2 * rows))
-    return identify_batches([b for b in batches if b], order=order, rows=rows, dt=COLS.period_s)
+    z = allx - means
+    idx = np.concatenate([t["k"].to_numpy() + 10**7 * j for j, t in enumerate(tables)])
+    found = search_segments(z[:, :3], z[:, 3:], order=order, rows=rows, index=idx, rtol=rtol, keep_exciting=True)
+    segs = sorted(found.segments, key=lambda s: s.start)
+    m = np.concatenate([np.hstack([s.u, s.y]) for s in segs]).mean(axis=0)     # the means of the pieces used
+    segs = [Segment(s.start, s.u - m[:3], s.y - m[3:]) for s in segs]
+    return found, identify_batches([[s] for s in segs], order=order, rows=rows, dt=COLS.period_s, rtol=rtol,
+                                   exact=True), means + m
 
 
 @pytest.mark.parametrize("pooled", [False, True])
-def test_map_reduce_equals_identify_batches(fleet, tmp_path, pooled):
+def test_map_reduce_equals_the_search_in_one_process(fleet, tmp_path, pooled):
     spec = load_fleet(fleet.fleet_file)
-    fig = ssi_job(spec, tmp_path, run_serial, COLS, order=3, rows=4, pooled=pooled)
+    fig = ssi_job(spec, tmp_path, run_serial, COLS, SsiSettings(order=3, rows=4), pooled=pooled)
     groups = {"pooled": [f for e in spec.units for f in e.ssi_archive]} if pooled else \
         {e.unit: list(e.ssi_archive) for e in spec.units}
     assert fig["identified"] == len(groups) and fig["failed_files"] == 0
     for g, files in groups.items():
-        ref = _reference(files)
+        found, ref, means = _reference(files)
         got = json.loads((tmp_path / f"ssi-{g}.json").read_text())
+        np.testing.assert_allclose(got["means"], means, rtol=1e-10)
         assert got["order"] == ref.order == 3
+        assert [c["used"] for c in got["candidates"]] == [c.used for c in found.candidates]
+        assert [c["reason"] for c in got["candidates"]] == [c.reason for c in found.candidates]
+        assert 0 < got["segments"] == len(found.segments) < len(got["candidates"])   # short pieces dropped
         np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(np.array(got["A"]))),
                                    np.sort_complex(np.linalg.eigvals(ref.sys.A)), rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(got["fit_pct"], ref.fit, rtol=1e-8)
-        assert got["segments"] == len(ref.segments)
         assert min(got["fit_pct"]) > 50.0            # the bearing model explains the archive
 
 
@@ -71,7 +82,7 @@ def test_bad_file_is_reported_and_constant_data_not_identifiable(fleet, tmp_path
     doc["units"][1]["ssi_archive"] = [str(flat)]
     f = root / "ssi_bad.yaml"
     f.write_text(yaml.safe_dump(doc))
-    fig = ssi_job(load_fleet(f), tmp_path / "out", run_serial, COLS, order=3, rows=4)
+    fig = ssi_job(load_fleet(f), tmp_path / "out", run_serial, COLS, SsiSettings(order=3, rows=4))
     assert fig["failed_files"] == 1
     assert fig["identified"] == 1 and "unit-b" in fig["not_identified"]
     got = json.loads((tmp_path / "out" / "ssi-unit-a.json").read_text())

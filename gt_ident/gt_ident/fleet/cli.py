@@ -2,6 +2,7 @@
 
     gt-fleet valve-health FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--window N --hop N]
     gt-fleet ssi FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--pooled] [--order N --rows N]
+                 [--rtol X --min-length N --max-segments N --minimal]
 
 Without ``--scheduler`` an embedded LocalCluster sized to the machine runs the job (loopback only).
 The last line printed is one JSON object of figures. Exit codes: 0 done (also when some files failed:
@@ -44,8 +45,14 @@ def parser() -> argparse.ArgumentParser:
                     help="share of each window kept for validation (default: identification.validate_fraction)")
     ss = sub.add_parser("ssi", help="chapter-4 segmented SSI: map per file on the workers, reduce here")
     _common(ss)
-    ss.add_argument("--order", type=int, default=None, help="model order (default: from the singular values)")
+    ss.add_argument("--order", type=int, default=3, help="model order n (the segment search tests for it)")
     ss.add_argument("--rows", type=int, default=4, help="block rows of the Hankel matrices")
+    ss.add_argument("--rtol", type=float, default=1e-3, help="rank tolerance of the search and the tests (as gt-ssi)")
+    ss.add_argument("--min-length", type=int, default=None, help="shortest usable piece [samples] (Sontag's bound)")
+    ss.add_argument("--max-segments", type=int, default=None, help="at most this many pieces")
+    ss.add_argument("--minimal", action="store_true",
+                    help="stop adding pieces once the rank tests pass (as gt-ssi); default: also keep every piece "
+                         "that satisfies (4.41) on its own")
     ss.add_argument("--pooled", action="store_true", help="one model over all units (they share a model)")
     ss.add_argument("--inputs", default="n_gp,vigv_cmd,lube_oil_pressure", help="input columns")
     ss.add_argument("--outputs", default="t_brg23,t_gpthrust", help="output columns")
@@ -55,10 +62,12 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _ssi(a: argparse.Namespace, execute) -> dict:
-    from gt_ident.fleet.ssi import SsiColumns, ssi_job
+    from gt_ident.fleet.ssi import SsiColumns, SsiSettings, ssi_job
 
     cols = SsiColumns(tuple(a.inputs.split(",")), tuple(a.outputs.split(",")), a.index, a.period)
-    return ssi_job(load_fleet(a.fleet), a.out, execute, cols, order=a.order, rows=a.rows, pooled=a.pooled)
+    st = SsiSettings(a.order, a.rows, rtol=a.rtol, min_length=a.min_length, max_segments=a.max_segments,
+                     keep_exciting=not a.minimal)
+    return ssi_job(load_fleet(a.fleet), a.out, execute, cols, st, pooled=a.pooled)
 
 
 def _valve_health(a: argparse.Namespace, execute) -> dict:
@@ -82,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.cmd == "valve-health":
             WindowConfig(a.window, a.hop, a.validate_fraction)
+        else:
+            from gt_ident.fleet.ssi import SsiSettings
+
+            SsiSettings(a.order, a.rows, rtol=a.rtol, min_length=a.min_length, max_segments=a.max_segments)
         Path(a.out).mkdir(parents=True, exist_ok=True)
         if a.serial:
             figures = job(a, run_serial)

@@ -18,7 +18,7 @@ Map / reduce (the shape a distributed engine can run; ``identify_batches``):
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import control
@@ -33,7 +33,8 @@ from gt_ident.subspace.ssi import (OrderWarning, SSIResult, SubspaceStats, _chec
 from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
                                      regression_stats, solve_regression)
 
-__all__ = ["Segment", "identify_batches", "identify_record", "identify_segments", "regression_map",
+__all__ = ["Segment", "identify_batches", "identify_from_stats", "identify_record", "identify_segments",
+           "regression_map",
            "split_record", "stack_segments", "subspace_map"]
 
 
@@ -188,22 +189,43 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
     """The map/reduce driver: ``batches`` is a re-iterable sequence of segment lists (e.g. one per worker).
 
     Each batch is read twice (map 1, then map 2 with the solved Â, Ĉ); only the small statistics travel.
-    With ``exact`` the map returns R factors (merged by stacked QR) instead of Grams.
+    With ``exact`` the map returns R factors (merged by stacked QR) instead of Grams. The reduce is
+    `identify_from_stats` (which a distributed engine calls with its own maps, ``gt_ident.fleet.ssi``).
     """
     rows = check_int("rows", rows, 2)
-    order = None if order is None else check_int("order", order, 1)
-    dt = check_dt(dt)
     lengths = np.concatenate([stack_segments(b)[2] for b in batches])
     first = stack_segments(batches[0])[4][0]
-    n_cap = check_request(lengths, first.u.shape[1], first.y.shape[1], rows, order)
+    check_request(lengths, first.u.shape[1], first.y.shape[1], rows, None if order is None else check_int(
+        "order", order, 1))                      # refuse before reading the data (again in the reduce)
     stats = merge_subspace_stats([subspace_map(b, rows, exact) for b in batches])
+    try:
+        return identify_from_stats(stats, lengths, lambda basis: [regression_map(b, basis) for b in batches],
+                                   order, method, dt, rtol)
+    except _IllConditioned:  # the Gram route refused: map again, returning exact R factors
+        return identify_batches(batches, order, rows, method, dt, rtol, exact=True)
+
+
+def identify_from_stats(stats: SubspaceStats, lengths: Sequence[int],
+                        regression: Callable[[RegressionBasis], Sequence[RegressionStats]], order: int | None = None,
+                        method: str = "moesp", dt: float = 1.0, rtol: float = DEFAULT_RTOL) -> SSIResult:
+    """The reduce of the map/reduce: one model from merged map-1 statistics (4.31)-(4.32) and the
+    segment ``lengths`` they came from; ``regression(basis)`` runs map 2 ((4.34), per segment, for the
+    solved Â, Ĉ) and returns its `RegressionStats` parts, merged and solved here (4.36).
+
+    Checks the request (Sontag's bound, memory), the rank tests (4.41)-(4.42) before and after the order
+    is chosen (IdentifiabilityError with the reason) and attaches the order notes. With Gram statistics
+    (``stats.r`` None) that are too ill-conditioned for the Cholesky route it raises the private
+    ``_IllConditioned`` -- `identify_batches` then maps again with ``exact=True``; exact statistics never do.
+    """
+    order = None if order is None else check_int("order", order, 1)
+    dt = check_dt(dt)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    n_cap = check_request(lengths, stats.n_u, stats.n_y, stats.rows, order)
     test0 = subspace_rank_test(stats, None, rtol)
     if not test0.passes_u:
         raise IdentifiabilityError("data not identifiable: " + test0.reason(), test0)
-    try:
-        a, c, sv, n = system_from_stats(stats, order, method, None, n_cap)
-    except _IllConditioned:  # the Gram route refused: map again, returning exact R factors
-        return identify_batches(batches, order, rows, method, dt, rtol, exact=True)
+    a, c, sv, n = system_from_stats(stats, order, method, None, n_cap)
+    rows = stats.rows
     supported, notes = order_notes(sv, order, rows, stats.n_y)
     try:
         _check_columns(lengths, rows, n, stats.n_u)
@@ -211,7 +233,7 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
         if not test.passes:
             raise IdentifiabilityError("data not identifiable: " + test.reason(), test)
         basis = regression_basis(a, c)
-        sol = solve_regression(merge_regression_stats([regression_map(b, basis) for b in batches]), basis)
+        sol = solve_regression(merge_regression_stats(list(regression(basis))), basis)
     except ValueError as exc:
         if notes:
             raise IdentifiabilityError(f"{notes[0]}; at that order: {exc} (the data support order "
@@ -224,5 +246,5 @@ def identify_batches(batches: Sequence[Sequence[object]], order: int | None = No
     return SSIResult(sys=control.ss(a, sol.b, c, sol.d, dt), order=n, rows=rows, method=method,
                      singular_values=sv, x0=sol.x0, fit=fit, rms=np.sqrt(sol.rss / sol.n_samples),
                      rank_test=test, segments=tuple((int(s), int(l_)) for s, l_ in zip(starts, lengths)),
-                     factor="qr" if exact else "gram", regression_cond=sol.cond, supported_order=supported,
-                     notes=notes)
+                     factor="qr" if stats.r is not None else "gram", regression_cond=sol.cond,
+                     supported_order=supported, notes=notes)
