@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
-from typing import Mapping
+from typing import Iterator, Mapping
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from gt_ident.online.windows import Window
 from gt_ident.profile import ROLES, UnitProfile
 
 __all__ = ["DataError", "DataIssue", "UnitData", "assemble", "chapter3_columns", "chapter3_roles",
-           "hammerstein_windows", "load_data",
+           "hammerstein_windows", "iter_hammerstein_windows", "load_data",
            "PLAUSIBLE", "TABLE_SUFFIXES"]
 
 TABLE_SUFFIXES = (".csv", ".txt", ".parquet", ".pq")
@@ -285,16 +285,25 @@ class DataWindow:
 
 def hammerstein_windows(data: UnitData, profile: UnitProfile, length: int, hop: int) -> list[DataWindow]:
     """Windows of ``length`` rows every ``hop`` rows inside each gap-free segment (never across a break)."""
+    return list(iter_hammerstein_windows(data, profile, length, hop))
+
+
+def iter_hammerstein_windows(data: UnitData, profile: UnitProfile, length: int, hop: int) -> Iterator[DataWindow]:
+    """`hammerstein_windows` one at a time: memory of one window, not of every (overlapping) window of a
+    long record (a month at 10 Hz cut 8192/4096 would be twice the data). Argument errors are raised here,
+    not at the first ``next``."""
     if length < 2 or hop < 1:
         raise ValueError(f"window length must be >= 2 and hop >= 1, got {length}, {hop}")
     missing = [r for r in CHAPTER3_ROLES if r not in data.values]
     if missing:
         raise DataError(f"{data.source}: chapter 3 needs role(s) {missing}")
-    out = []
+    return _windows(data, profile, length, hop)
+
+
+def _windows(data: UnitData, profile: UnitProfile, length: int, hop: int) -> Iterator[DataWindow]:
     for a, b in data.segments:
         for s in range(a, b - length + 1, hop):
             cols = chapter3_columns({r: x[s:s + length] for r, x in data.values.items()}, profile)
             names = tuple(cols)
             w = Window(start=int(data.index[s]), columns=names, data=np.column_stack([cols[c] for c in names]))
-            out.append(DataWindow(w, float(data.t[s]), float(data.t[s + length - 1])))
-    return out
+            yield DataWindow(w, float(data.t[s]), float(data.t[s + length - 1]))

@@ -3,6 +3,7 @@ bad input. The Dask runs (scheduler + workers as processes, kill -9) are in test
 from __future__ import annotations
 
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -24,6 +25,9 @@ from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck, refit, screened_refit, window_data
 from gt_ident.online.windows import Window
+
+sys.path.insert(0, str(Path(__file__).parent))
+from engine_calls import DEPENDENT_CALLS, check_dependent_results  # noqa: E402
 
 WIN = WindowConfig(8192, 4096)
 
@@ -58,6 +62,20 @@ def _with(w: Window, **cols) -> Window:
     return Window(w.start, w.columns, d)
 
 
+def test_lazy_windows_are_the_list_and_refuse_bad_arguments_at_once(fleet):
+    path = fleet.fleet_file.parent / "data/unit-a/01.parquet"
+    full = iter_windows(path, _unit(fleet), 4096, 2048)
+    lazy = iter_windows(path, _unit(fleet), 4096, 2048, lazy=True)
+    assert not isinstance(lazy, list)
+    lazy = list(lazy)
+    assert len(lazy) == len(full) == 2 * 3             # two 8192-sample stretches, three windows each
+    for a, b in zip(full, lazy):
+        assert (a.window.start, a.t_start, a.t_end) == (b.window.start, b.t_start, b.t_end)
+        np.testing.assert_array_equal(a.window.data, b.window.data)
+    with pytest.raises(ValueError, match="hop"):
+        iter_windows(path, _unit(fleet), 4096, 0, lazy=True)
+
+
 def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fleet):
     prof = _unit(fleet).profile()
     cfg, loop, dt = prof.hammerstein_config(), prof.known_loop(), prof.sample_period_s
@@ -88,6 +106,11 @@ def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fl
     refit(good, dt, loop, cfg, None)
     t_fit = time.perf_counter() - t0
     assert t_skip < 0.02 * t_fit, (t_skip, t_fit)
+
+
+# -- the engine's task dependencies ----------------------------------------------------------------
+def test_serial_engine_passes_dependencies_and_their_failures():
+    check_dependent_results(run_serial(DEPENDENT_CALLS))
 
 
 # -- the valve-health job --------------------------------------------------------------------------

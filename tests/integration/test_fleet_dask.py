@@ -149,6 +149,18 @@ def test_kill_9_of_a_worker_mid_run_loses_and_duplicates_nothing(fleet, cluster,
     assert procs[1].poll() is not None and procs[2].poll() is None           # w0 died, w1 did the rest
 
 
+def test_cluster_engine_passes_dependencies_and_their_failures(cluster):
+    """`engine.run` on the real cluster: the same results as `run_serial` (tests/gt_ident/test_fleet.py)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gt_ident"))
+    from distributed import Client
+    from engine_calls import DEPENDENT_CALLS, check_dependent_results
+
+    from gt_ident.fleet.engine import run
+
+    with Client(cluster[0], timeout="30s") as client:
+        check_dependent_results(run(client, DEPENDENT_CALLS, progress=False))
+
+
 def test_sigterm_exits_0_without_traceback(fleet, tmp_path):
     job = subprocess.Popen(_fleet_cmd(fleet.fleet_file, tmp_path / "term", "--serial"), stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True, env=ENV)

@@ -6,7 +6,10 @@ address ``tcp://HOST:PORT`` is given, in which case the same job runs on that cl
 dask worker, dask-jobqueue, Kubernetes: anything with a shared filesystem). `run` submits plain function
 calls and gathers them with a progress bar; a worker that dies mid-task is handled by Dask (its tasks
 are rescheduled on the others), a task that still fails is returned as its exception, so one bad task
-never ends the job.
+never ends the job. A call's argument may be `Ref` to an earlier call of the same run: a task dependency
+(Dask starts the call when that result exists, ships it from worker to worker once per worker and keeps
+it there -- a unit's baseline reaches each worker once, not with every task -- and there is no barrier
+between rounds).
 """
 from __future__ import annotations
 
@@ -18,6 +21,14 @@ import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
+
+#: Dask settings of the embedded cluster's worker processes. Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536
+#: in every worker by default; any such setting switches off glibc's dynamic mmap threshold, so every numpy
+#: temporary above 128 KiB is a fresh mmap with its page faults: a chapter-3 refit then costs about 1.6x
+#: the CPU seconds of the same refit outside Dask (measured, bench_fleet). Unset, the workers allocate like
+#: the serial loop. (For a cluster of your own, set the same in its Dask configuration, or run the workers
+#: with ``--no-nanny``.)
+WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 ADDRESS = re.compile(r"^(tcp|tls)://[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
 
@@ -36,6 +47,24 @@ class Call:
     kwargs: dict | None = None
 
 
+@dataclass(frozen=True)
+class Ref:
+    """An argument that is the result of the earlier call ``name`` of the same run (its exception, if it
+    failed, is the dependent call's result too)."""
+
+    name: str
+
+
+def _resolve(c: Call, done: dict[str, Any]) -> tuple[tuple, dict, Exception | None]:
+    """The call's arguments with every `Ref` replaced from ``done``; the first failed dependency."""
+    def get(a):
+        return done[a.name] if isinstance(a, Ref) else a
+
+    args, kwargs = tuple(get(a) for a in c.args), {k: get(v) for k, v in (c.kwargs or {}).items()}
+    bad = next((a for a in (*args, *kwargs.values()) if isinstance(a, Exception)), None)
+    return args, kwargs, bad
+
+
 def machine_workers() -> int:
     """Cores this process may use (the affinity mask, not the host's count)."""
     try:
@@ -48,6 +77,7 @@ def machine_workers() -> int:
 def open_client(scheduler: str | None = None, workers: int | None = None,
                 timeout_s: float = 30.0) -> Iterator[Any]:
     """A `distributed.Client` on the given scheduler or on an embedded LocalCluster."""
+    import dask
     from distributed import Client, LocalCluster
 
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")      # inherited by the worker processes
@@ -64,8 +94,9 @@ def open_client(scheduler: str | None = None, workers: int | None = None,
             client.close()
         return
     n = workers or machine_workers()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    with dask.config.set(WORKER_CONFIG):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
         yield client
@@ -80,9 +111,12 @@ def run(client: Any, calls: Sequence[Call], progress: bool = True) -> dict[str, 
     from tqdm import tqdm
 
     tag = uuid.uuid4().hex[:8]
-    futs = {}
+    futs, by_name = {}, {}
     for c in calls:
-        futs[client.submit(c.fn, *c.args, key=f"{c.name}-{tag}", pure=False, **(c.kwargs or {}))] = c.name
+        args, kwargs, _ = _resolve(c, by_name)
+        by_name[c.name] = client.submit(c.fn, *args, key=f"{c.name}-{tag}", pure=False, **kwargs)
+        futs[by_name[c.name]] = c.name
+    by_name.clear()
     out: dict[str, Any] = {}
     bar = tqdm(total=len(futs), desc="gt-fleet", unit="task", file=sys.stderr, disable=not progress)
     for fut in as_completed(list(futs)):
@@ -97,13 +131,16 @@ def run(client: Any, calls: Sequence[Call], progress: bool = True) -> dict[str, 
     return out
 
 
-
 def run_serial(calls: Sequence[Call]) -> dict[str, Any]:
     """The same calls in a plain loop in this process (the no-Dask reference of the benchmark)."""
     out: dict[str, Any] = {}
     for c in calls:
+        args, kwargs, bad = _resolve(c, out)
+        if bad is not None:
+            out[c.name] = bad
+            continue
         try:
-            out[c.name] = c.fn(*c.args, **(c.kwargs or {}))
+            out[c.name] = c.fn(*args, **kwargs)
         except Exception as exc:  # same contract as `run`
             out[c.name] = exc
     return out

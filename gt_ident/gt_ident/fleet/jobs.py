@@ -1,8 +1,9 @@
 """Fleet jobs as task lists: the client plans, the workers read and fit (no ROS).
 
-`valve_health(spec, win, out, execute)` runs two rounds of tasks -- one baseline per unit, then one
-task per archive file with its unit's baseline -- through ``execute`` (``engine.run`` on a Dask client,
-or ``engine.run_serial``), and returns the window table sorted by unit, source and window start. The
+`valve_health(spec, win, out, execute)` runs one baseline task per unit and one task per archive file
+that takes its unit's baseline as a dependency (`engine.Ref`: it starts as soon as that baseline exists,
+which reaches each worker once) through ``execute`` (``engine.run`` on a Dask client, or
+``engine.run_serial``), and returns the window table sorted by unit, source and window start. The
 client only reads the small profile files; the archive is read by the workers.
 """
 from __future__ import annotations
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from gt_ident.fleet.engine import Call
+from gt_ident.fleet.engine import Call, Ref
 from gt_ident.fleet.spec import FleetSpec, UnitEntry
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
 from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
@@ -67,8 +68,6 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
     notes += [n for e in spec.units for n in e.notes]
     base_calls = [Call(f"baseline-{e.unit}", baseline_task, (str(e.baseline), units[e.unit], win, out))
                   for e in spec.units if e.unit in units]
-    got = execute(base_calls)
-    bases = {e.unit: _failed_result(e, got.get(f"baseline-{e.unit}")) for e in spec.units if e.unit in units}
     calls, rows = [], []
     for e in spec.units:
         for j, p in enumerate(e.archive):
@@ -76,9 +75,10 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
             if e.unit not in units:
                 rows.append(failed_row(e.unit, name, f"profile unusable: {bad[e.unit]}"))
                 continue
-            calls.append(Call(f"valve-{e.unit}-{j}", archive_task, (str(p), units[e.unit], bases[e.unit], win, out),
-                              {"label": name}))
-    done = execute(calls)
+            calls.append(Call(f"valve-{e.unit}-{j}", archive_task,
+                              (str(p), units[e.unit], Ref(f"baseline-{e.unit}"), win, out), {"label": name}))
+    done = execute(base_calls + calls)
+    bases = {e.unit: _failed_result(e, done.get(f"baseline-{e.unit}")) for e in spec.units if e.unit in units}
     for c in calls:
         res = done.get(c.name)
         if isinstance(res, list):

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gt_ident.data import chapter3_roles, hammerstein_windows, load_data
+from gt_ident.data import chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
 from gt_ident.hammerstein.model import IdentificationError
@@ -119,11 +119,12 @@ def content_hash(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def iter_windows(path: str | Path, unit: FleetUnit, length: int, hop: int):
-    """The chapter-3 windows (`gt_ident.data.DataWindow`) of one data source of ``unit``."""
+def iter_windows(path: str | Path, unit: FleetUnit, length: int, hop: int, lazy: bool = False):
+    """The chapter-3 windows (`gt_ident.data.DataWindow`) of one data source of ``unit``: a list, or with
+    ``lazy`` an iterator holding one window at a time."""
     prof = unit.profile()
     data = load_data(path, prof, chapter3_roles(prof))
-    return hammerstein_windows(data, prof, length, hop)
+    return (iter_hammerstein_windows if lazy else hammerstein_windows)(data, prof, length, hop)
 
 
 def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
@@ -136,7 +137,7 @@ def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: W
     prof = unit.profile()
     loop, cfg = prof.known_loop(), prof.hammerstein_config()
     rows = []
-    for tw in iter_windows(path, unit, win.length, win.hop):
+    for tw in iter_windows(path, unit, win.length, win.hop, lazy=True):
         r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, baseline, win.validate_fraction)
         rows.append(window_row(unit.name, label or str(path), digest, r, tw.t_start, tw.t_end))
     if not rows:
