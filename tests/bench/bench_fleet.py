@@ -19,8 +19,9 @@ archive tasks, so two workers can share them evenly (a few long tasks would boun
 object (last line). On a shared, loaded machine every rate is pessimistic and scaling_2 is bounded by the
 cores other jobs leave free: `loadavg_1min` is reported with the figures, and the ratios of the best
 runs (`*_best`) next to the medians; rerun idle for the real ones. `cpu_overhead_1` / `cpu_overhead_2`
-(CPU seconds of the client and its workers over the serial loop's) say what Dask costs in work whatever
-the load.
+(CPU seconds of the client and its workers over the serial loop's) say what Dask costs in work; they
+include the workers' and the scheduler's background (heartbeats, monitors: a few % of a core each), which
+grows with the wall time, so a loaded machine inflates them too.
 """
 from __future__ import annotations
 

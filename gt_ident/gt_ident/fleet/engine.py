@@ -27,8 +27,12 @@ from typing import Any, Callable, Iterator, Sequence
 #: temporary above 128 KiB is a fresh mmap with its page faults: a chapter-3 refit then costs about 1.6x
 #: the CPU seconds of the same refit outside Dask (measured, bench_fleet). Unset, the workers allocate like
 #: the serial loop. (For a cluster of your own, set the same in its Dask configuration, or run the workers
-#: with ``--no-nanny``.)
-WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+#: with ``--no-nanny``.) The memory and system monitors poll every 1 s / 2 s instead of 100 / 500 ms: an idle
+#: worker and its scheduler then cost about 2.5 % of a core each instead of 3.3 % (measured); tasks here run
+#: for seconds, a memory limit is still enforced within a second.
+WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+                 "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.admin.system-monitor.interval": "2s"}
 
 ADDRESS = re.compile(r"^(tcp|tls)://[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
 
