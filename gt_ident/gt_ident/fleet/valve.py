@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gt_ident.data import chapter3_roles, hammerstein_windows, load_data
+from gt_ident.data import chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import WindowVerdict, screened_refit
 
 FAILED = "failed"
@@ -118,11 +119,12 @@ def content_hash(path: str | Path, chunk: int = 1 << 20) -> str:
     return h.hexdigest()
 
 
-def iter_windows(path: str | Path, unit: FleetUnit, length: int, hop: int):
-    """The chapter-3 windows (`gt_ident.data.DataWindow`) of one data source of ``unit``."""
+def iter_windows(path: str | Path, unit: FleetUnit, length: int, hop: int, lazy: bool = False):
+    """The chapter-3 windows (`gt_ident.data.DataWindow`) of one data source of ``unit``: a list, or with
+    ``lazy`` an iterator holding one window at a time."""
     prof = unit.profile()
     data = load_data(path, prof, chapter3_roles(prof))
-    return hammerstein_windows(data, prof, length, hop)
+    return (iter_hammerstein_windows if lazy else hammerstein_windows)(data, prof, length, hop)
 
 
 def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
@@ -135,7 +137,7 @@ def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: W
     prof = unit.profile()
     loop, cfg = prof.known_loop(), prof.hammerstein_config()
     rows = []
-    for tw in iter_windows(path, unit, win.length, win.hop):
+    for tw in iter_windows(path, unit, win.length, win.hop, lazy=True):
         r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, baseline, win.validate_fraction)
         rows.append(window_row(unit.name, label or str(path), digest, r, tw.t_start, tw.t_end))
     if not rows:
@@ -166,10 +168,8 @@ def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowCo
 
 def baseline_task(path: str, unit: FleetUnit, win: WindowConfig, out: str) -> BaselineResult:
     """The unit's healthy baseline: the first valid window of its baseline file, with its covariance band
-    at the profile's confidence (``gt-valve-health``'s `fit_baseline`); saved as
+    at the profile's confidence (`gt_ident.online.baseline.fit_baseline`, as ``gt-valve-health``); saved as
     ``DIR/baselines/<unit>-<key>.json``. Never raises for bad data."""
-    from gt_ident.hammerstein.cli import fit_baseline
-
     try:
         win = win.resolve(unit)
         digest = content_hash(path)
