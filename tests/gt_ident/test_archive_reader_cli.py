@@ -39,7 +39,8 @@ def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_ba
     for unit in ("U1", "U3"):
         d = json.loads((tmp_path / unit / "model.json").read_text())
         assert d["identified"] and len(d["segments"]) == 2, d["reason"]
-        assert all(not s["identified"] and "not identifiable" in s["reason"] for s in d["single_segments"])
+        assert all(not s["identified"] and "not identifiable" in s["reason"] for s in d["single_segments"]), \
+            json.dumps(d["single_segments"])
         assert d["concatenated_test"]["passes"] and d["concatenated_test"]["rank_u"] == 24
         assert all(not t["passes"] for t in d["segment_tests"])                 # Fig. 4.4: each alone fails
         th1 = d["theorem1_concatenated"]                                        # Theorem 1 as stated, l = 4

@@ -39,7 +39,7 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.bag.reader import BagError, read_bag
-from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test
+from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test, window_test
 from gt_ident.subspace.search import SearchResult, search_segments
 from gt_ident.subspace.ssi import OrderWarning, SSIResult, identify
 from gt_ident.subspace.segments import Segment, identify_segments
@@ -239,6 +239,25 @@ def load_units(bags: Sequence[str | Path], inputs: list[tuple[str, str]], output
     return out
 
 
+def _alone(seg: Segment, order: int | None, rows: int, method: str, dt: float,
+           rtol: float) -> tuple[Segment, SSIResult | None, str]:
+    """One chosen segment identified on its own. A model whose order the segment's singular values do not
+    support (an `OrderWarning`: identify() returns it with excess states, as SLICOT does) counts as identified
+    at the order asked for only if the segment alone meets the algorithm's window condition (4.41)-(4.42) at
+    that order; otherwise the segment alone is not informative enough for it (Theorem 1)."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", OrderWarning)
+            res = identify(seg.u, seg.y, order=order, rows=rows, method=method, dt=dt, rtol=rtol)
+    except (IdentifiabilityError, ValueError) as exc:
+        return seg, None, str(exc)
+    if order is not None and res.notes:
+        test = window_test([seg], order, rows, rtol)      # the window condition at the order asked for
+        if not test.passes:
+            return seg, None, f"data not identifiable at order {order} alone: {test.reason()} ({res.notes[0]})"
+    return seg, res, ""
+
+
 def identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: str = "moesp",
                   min_length: int | None = None, max_segments: int | None = None, detrend: str = "mean") -> UnitResult:
     """Search the unit's pieces for informative segments and identify (see module docstring).  Order
@@ -261,10 +280,7 @@ def _identify_unit(rec: UnitRecord, order: int, rows: int, rtol: float, method: 
     th1 = _theorem1_of(search.segments, order, rows, rtol)
     singles = []
     for seg in search.segments:
-        try:
-            singles.append((seg, identify(seg.u, seg.y, order=order, rows=rows, method=method, dt=rec.dt, rtol=rtol), ""))
-        except (IdentifiabilityError, ValueError) as exc:
-            singles.append((seg, None, str(exc)))
+        singles.append(_alone(seg, order, rows, method, rec.dt, rtol))
     if not search.passed:
         why = search.test.reason() if search.test is not None else "no candidate segment long enough"
         return UnitResult(rec.unit, search, None, tuple(singles), u_mean, y_mean, f"not identifiable: {why}",
