@@ -189,7 +189,9 @@ class DashboardNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(DashboardNode, "gt_ident dashboard", args, config_errors=(DashboardServerError,))
+    # wait-set executor: each spin takes at most what every subscription holds (bounded by its depth), so a
+    # dashboard starved of CPU drops stream samples instead of queueing events, and a verdict waits one pass
+    return run_node(DashboardNode, "gt_ident dashboard", args, config_errors=(DashboardServerError,), events=False)
 
 
 if __name__ == "__main__":
