@@ -30,7 +30,6 @@ SIGINT / SIGTERM stop it cleanly (exit 0).
 """
 from __future__ import annotations
 
-import signal
 import struct
 import sys
 import threading
@@ -42,10 +41,10 @@ from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from gt_ros.run import init, stop_on_signals
 from gt_ident.bag.cdr import parse_schema
 from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import QosProfile
@@ -308,10 +307,9 @@ def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
 
 
 def main(args: list[str] | None = None) -> int:
-    stop = threading.Event()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, lambda *_: stop.set())
+    if not init(args, "player"):           # the shared shell (gt_ros.run): own SIGINT/SIGTERM handlers
+        return 2
+    stop = stop_on_signals()
     try:
         node = PlayerNode(stop)
     except (ValueError, ParameterException, BagError, OSError) as exc:
