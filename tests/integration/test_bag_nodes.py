@@ -293,3 +293,78 @@ def test_recorder_parameters_applied_or_refused_over_dds(probe, tmp_path):
     assert "parameter flush_period_s := 0.25 applied" in out
     assert read_bag(tmp_path / "rec", topics=["/gt/signals"]).stream("/gt/signals").index.tolist() == list(range(20))
     assert not (tmp_path / "elsewhere").exists()
+
+
+def test_recorder_under_sim_time_holds_history_until_the_first_clock(probe, tmp_path):
+    """A recorder restarted under use_sim_time takes the transient-local history before its clock has any
+    /clock: those messages are written with the first simulated time, not log time 0 in the middle of the run
+    (a soak once saw a restarted recorder's bag start at log time 0 and its downtime computed from that)."""
+    from rclpy.parameter import Parameter as P
+
+    from gt_ident.bag.recorder import RecorderNode
+    from gt_ros.qos import STATUS_QOS
+    from gt_interfaces.msg import ControllerStatus
+
+    node, ex = probe
+    tl = node.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
+    clock = node.create_publisher(Clock, "/clock", 10)
+    for k in range(30):
+        m = ControllerStatus()
+        m.header.stamp.sec = k
+        tl.publish(m)
+    rec = RecorderNode(context=node.context, parameter_overrides=[
+        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
+        P("discovery_period_s", value=0.1), P("use_sim_time", value=True)])
+    ex.add_node(rec)
+    try:
+        assert spin_until(ex, lambda: tl.get_subscription_count() >= 1, 20.0)
+        spin_until(ex, lambda: False, 1.0)            # the history arrives; no /clock exists yet
+        assert rec.counts.get("/gt/control/status", 0) == 0, rec.counts
+        assert spin_until(ex, lambda: clock.get_subscription_count() >= 1, 20.0)
+        c = Clock()
+        c.clock.sec, c.clock.nanosec = 1234, 500_000_000
+        clock.publish(c)
+        spin_until(ex, lambda: False, 0.5)
+        m = ControllerStatus()
+        m.header.stamp.sec = 30
+        tl.publish(m)
+        assert spin_until(ex, lambda: rec.counts.get("/gt/control/status", 0) >= 31, 10.0), rec.counts
+    finally:
+        ex.remove_node(rec)
+        rec.close()
+        rec.destroy_node()
+    got = read_bag(tmp_path / "r").stream("/gt/control/status")
+    assert sorted(int(round(x)) for x in got.t) == list(range(31))
+    log_s = got.log_time_ns * 1e-9
+    assert log_s.min() >= 1234.5 - 1e-9 and log_s.max() < 1240.0, log_s[:5]
+
+
+def test_recorder_without_any_clock_writes_held_messages_at_close(probe, tmp_path):
+    """use_sim_time and no /clock at all: nothing is lost, the held messages go to the bag (log time 0) at the
+    close, with a WARN."""
+    from rclpy.parameter import Parameter as P
+
+    from gt_ident.bag.recorder import RecorderNode
+    from gt_ros.qos import STATUS_QOS
+    from gt_interfaces.msg import ControllerStatus
+
+    node, ex = probe
+    tl = node.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
+    rec = RecorderNode(context=node.context, parameter_overrides=[
+        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
+        P("discovery_period_s", value=0.1), P("use_sim_time", value=True)])
+    ex.add_node(rec)
+    try:
+        assert spin_until(ex, lambda: tl.get_subscription_count() >= 1, 20.0)
+        for k in range(12):
+            m = ControllerStatus()
+            m.header.stamp.sec = k       # distinct (the reader drops byte-identical duplicates)
+            tl.publish(m)
+        spin_until(ex, lambda: False, 1.0)
+        assert rec.counts.get("/gt/control/status", 0) == 0, rec.counts
+    finally:
+        ex.remove_node(rec)
+        rec.close()
+        rec.destroy_node()
+    got = read_bag(tmp_path / "r").stream("/gt/control/status")
+    assert len(got) == 12 and float(got.log_time_ns.max()) == 0.0

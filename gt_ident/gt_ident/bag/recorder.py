@@ -10,7 +10,10 @@ recorder matched it -- every gt node offers its status, commands and /diagnostic
 publisher that appears later and offers less (volatile, best effort) makes it subscribe again with the
 QoS that matches it, with a WARN (a restarted recorder gets the transient-local history again: the same
 messages are then in two bags).  It writes each message with the node's clock time (simulated time under
-``use_sim_time``) as the log time.  Each callback also takes what else is queued on its subscription
+``use_sim_time``) as the log time; under ``use_sim_time``, what it takes before any /clock arrived (a
+restarted recorder gets the transient-local history at once) is held, in order, and written with the first
+simulated time, never with log time 0 in the middle of a run (only if no /clock comes before the close or
+64 MiB are held, with a WARN).  Each callback also takes what else is queued on its subscription
 (up to 256 messages) without a round trip through the executor.  The publishers' offered QoS profiles
 go to the bag (channel metadata and metadata.yaml), so the player re-offers them.  The node lives in
 the graph's namespace (``/gt`` unless remapped with ``__ns``).
@@ -38,6 +41,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rosgraph_msgs.msg import Clock as ClockMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
@@ -51,6 +55,7 @@ from gt_ros.qos import DIAGNOSTICS_QOS
 
 DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
 DRAIN_MAX = 1024         # messages taken per callback directly from the subscription
+HOLD_MAX_BYTES = 64 << 20   # messages held while simulated time is not known yet (see RecorderNode._held)
 
 
 def message_class(type_name: str):
@@ -139,6 +144,17 @@ class RecorderNode(Node):
         self.stop_drain_s = float(gp("stop_drain_s"))
         self._clock = self.get_clock()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        # Under use_sim_time the node's clock reads 0 until its time source has a /clock message, and what a
+        # transient-local publisher hands a newly matched recorder arrives right then: such messages are held
+        # (in order, at most HOLD_MAX_BYTES) and written with the first known simulated time, not log time 0
+        # in the middle of a run. /clock's own time 0 (a run that starts at 0) is a known time.
+        self._sim = bool(self.get_parameter("use_sim_time").value)
+        self._clock_ns: int | None = None
+        self._held: list[tuple[str, bytes]] = []
+        self._held_bytes = 0
+        if self._sim:
+            self.create_subscription(ClockMsg, "/clock", self._on_clock,
+                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(float(gp("discovery_period_s")), self._discover, clock=self._wall)
         self._flush_timer = self.create_timer(float(gp("flush_period_s")), self._writer.flush, clock=self._wall)
@@ -247,9 +263,9 @@ class RecorderNode(Node):
                                             use_default_callbacks=False)
         holder: list = []
 
-        def cb(data: bytes, topic: str = topic, holder: list = holder, write=self._writer.write,
-               now=self._clock.now) -> None:
-            t = now().nanoseconds
+        def cb(data: bytes, topic: str = topic, holder: list = holder) -> None:
+            t = self._log_time()
+            write = self._writer.write if t is not None else self._hold
             write(topic, t, data)
             # drain what else is queued on this subscription without a round trip through the
             # executor (its per-callback overhead is what limits a Python recorder); what is taken
@@ -271,6 +287,34 @@ class RecorderNode(Node):
             sub = self.create_subscription(cls, topic, cb, qos, raw=True)
         holder.append(sub)
         return sub
+
+    def _on_clock(self, msg) -> None:
+        self._clock_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
+
+    def _log_time(self) -> int | None:
+        """The log time of a message taken now: the node's clock, or None while simulated time is unknown
+        (use_sim_time and no /clock seen yet); held messages are written first once it is known."""
+        t = self._clock.now().nanoseconds
+        if t == 0 and self._sim:
+            if self._clock_ns is None:
+                return None
+            t = self._clock_ns       # /clock seen here before the time source applied it
+        if self._held:
+            self._release(t)
+        return t
+
+    def _hold(self, topic: str, t: None, data: bytes) -> None:  # noqa: ARG002 - BagWriter.write's signature
+        self._held.append((topic, bytes(data)))
+        self._held_bytes += len(data)
+        if self._held_bytes > HOLD_MAX_BYTES:
+            self.get_logger().warn(f"no /clock for {len(self._held)} messages ({self._held_bytes} bytes) under "
+                                   "use_sim_time: writing them with log time 0")
+            self._release(0)
+
+    def _release(self, t: int) -> None:
+        held, self._held, self._held_bytes = self._held, [], 0
+        for topic, data in held:
+            self._writer.write(topic, t, data)
 
     def on_message_lost(self, topic: str, status) -> None:
         """The middleware's message-lost event of one topic (its total count goes to /diagnostics)."""
@@ -296,6 +340,10 @@ class RecorderNode(Node):
         self.close()
 
     def close(self) -> None:
+        if self._held:
+            self.get_logger().warn(f"{len(self._held)} messages taken before any /clock under use_sim_time: "
+                                   "written with log time 0")
+            self._release(0)
         self._writer.close()
         lost = {t: n for t, n in self._lost.items() if n}
         msg = f"bag closed: {self._writer.folder} ({sum(self._writer.counts.values())} messages"
