@@ -39,7 +39,7 @@ a FAULT iff at some v |Delta Psi(v)| >= tau and |Delta Psi(v)| lies outside the 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -149,6 +149,10 @@ class ValveBaseline:
     #: differs between conditions (the outer loop's VIGV path also feeds the speed back), so windows are only
     #: compared with a baseline of their own condition.
     outer_loop: str = ""
+    #: a reference carried over from another condition (`bridge_baseline`): that condition's key ("" for a
+    #: baseline of a healthy record) and the largest |Delta Psi| it carried (0 for a healthy record)
+    bridged_from: str = ""
+    carried_max: float = 0.0
 
     def __post_init__(self) -> None:
         R = np.asarray(self.v).size
@@ -170,6 +174,7 @@ class ValveBaseline:
             "delta": self.delta.tolist(), "psi": self.psi.tolist(), "psi_factor": self.psi_factor.tolist(),
             "h": self.h, "g_h2": self.g_h2, "w_bar": self.w_bar, "tau": self.tau, "dt": self.dt,
             "confidence": self.confidence, "outer_loop": self.outer_loop,
+            "bridged_from": self.bridged_from, "carried_max": self.carried_max,
         }
         p.write_text(json.dumps(doc))
         return p
@@ -185,14 +190,19 @@ class ValveBaseline:
             fac = np.asarray(doc["psi_factor"], dtype=float)
             scal = {k: float(doc[k]) for k in ("h", "g_h2", "w_bar", "tau", "dt", "confidence")}
             outer = doc.get("outer_loop", "")
+            bridged = doc.get("bridged_from", "")
+            carried = float(doc.get("carried_max", 0.0))
         except (KeyError, TypeError, ValueError) as exc:
             raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
-        if not isinstance(outer, str) or len(outer) > 64:
-            raise IdentificationError(f"{path}: corrupt baseline (outer_loop must be a short string)")
+        if not all(isinstance(x, str) and len(x) <= 64 for x in (outer, bridged)):
+            raise IdentificationError(f"{path}: corrupt baseline (outer_loop and bridged_from must be short strings)")
+        if not (np.isfinite(carried) and carried >= 0.0):
+            raise IdentificationError(f"{path}: corrupt baseline (carried_max must be finite and >= 0)")
         _check_loaded(path, arr, u, fac, scal)
         if fac.ndim == 1:
             fac = fac.reshape(arr["v"].size, 0)
-        return ValveBaseline(u=u, psi_factor=fac, outer_loop=outer, **scal, **arr)
+        return ValveBaseline(u=u, psi_factor=fac, outer_loop=outer, bridged_from=bridged, carried_max=carried,
+                             **scal, **arr)
 
 
 def _read_doc(p: Path) -> dict:
@@ -304,6 +314,46 @@ def _make_baseline(model: HammersteinModel, R, tau, covariance, f0, u_range, con
     return ValveBaseline(v=v, delta=d, psi=local_psi(d, v), h=model.basis.spacing, g_h2=h2_gain(model) * s,
                          w_bar=model.basis.w_bar, tau=float(tau), dt=float(model.dt), u=u, psi_factor=fac,
                          confidence=float(confidence), outer_loop=str(outer_loop))
+
+
+def bridge_baseline(model: HammersteinModel, previous: ValveHealth, R: int = 200, tau: float = DEFAULT_TAU, *,
+                    covariance: ParameterCovariance, f0: Callable | None = None,
+                    u_range: tuple[float, float] = (0.0, 100.0), confidence: float = DEFAULT_CONFIDENCE,
+                    outer_loop: str = "", bridged_from: str = "") -> ValveBaseline:
+    """The reference of a new operating condition, carried over from the old one by chained differences.
+
+    Delta Psi (3.6.4) compares windows taken under the same condition (the outer loop's design changes the
+    plant seen from the valve). When the condition changes (gt_control redesigns on a refitted plant), the
+    valve itself has not changed between two neighbouring windows: with ``previous`` the comparison of the
+    last window of the old condition with its reference (Delta Psi_prev, its std s_prev) and ``model`` the
+    first trusted model of the new condition (Psi_first), the new reference is
+
+        Psi_ref = Psi_first - Delta Psi_prev      (so this window's Delta Psi is Delta Psi_prev again)
+
+    and every later window of the new condition gets Delta Psi = Psi_2 - Psi_first + Delta Psi_prev: the
+    distortion accumulated since the healthy record is kept across any number of condition changes, never
+    reset (a contamination that grew under the old condition is still seen). Delta Psi_prev and s_prev are
+    interpolated onto the new grid's cells (held at the ends of the previous range); s_prev joins the band
+    as independent per-cell uncertainty, so every bridge widens the band by the uncertainty it carries.
+    IdentificationError if the two ranges do not overlap or a covariance is missing."""
+    return _guarded(_bridge, model, previous, R, tau, covariance, f0, u_range, confidence, outer_loop, bridged_from)
+
+
+def _bridge(model, previous, R, tau, covariance, f0, u_range, confidence, outer_loop, bridged_from) -> ValveBaseline:
+    if covariance is None or not previous.band_complete:
+        raise IdentificationError("a bridged reference needs the new fit's covariance and a complete band of the "
+                                  "previous comparison")
+    base = _make_baseline(model, R, tau, covariance, f0, u_range, confidence, outer_loop)
+    mid = cell_midpoints(base.v)
+    pv = np.asarray(previous.v, dtype=float)
+    if mid[-1] < pv[0] or mid[0] > pv[-1]:
+        raise IdentificationError(f"the new condition's range w = [{base.v[0]:.4f}, {base.v[-1]:.4f}] does not overlap "
+                                  f"the previous window's [{pv[0]:.4f}, {pv[-1]:.4f}]: nothing to carry over")
+    carried = np.interp(mid, pv, previous.delta_psi)
+    s_prev = np.interp(mid, pv, previous.std)
+    extra = np.vstack([np.diag(s_prev), np.zeros((1, s_prev.size))])
+    return replace(base, psi=base.psi - carried, psi_factor=np.hstack([base.psi_factor, extra]),
+                   bridged_from=str(bridged_from), carried_max=float(np.max(np.abs(carried))))
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:

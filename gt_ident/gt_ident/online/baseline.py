@@ -16,10 +16,10 @@ from __future__ import annotations
 from gt_ident.data import DataWindow, UnitData, hammerstein_windows
 from gt_ident.hammerstein.model import IdentificationError, KnownLoop
 from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.pipeline import WindowVerdict, baseline_from, refit
+from gt_ident.online.pipeline import WindowVerdict, baseline_from, bridge_from, refit
 from gt_ident.profile import UnitProfile
 
-__all__ = ["fit_baseline", "profile_baseline"]
+__all__ = ["fit_baseline", "profile_baseline", "profile_bridge"]
 
 
 def profile_baseline(result: WindowVerdict, profile: UnitProfile, tau: float | None = None,
@@ -31,6 +31,15 @@ def profile_baseline(result: WindowVerdict, profile: UnitProfile, tau: float | N
     loop = profile.known_loop() if loop is None else loop
     return baseline_from(result, profile.identification.tau if tau is None else tau, loop,
                          u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
+
+
+def profile_bridge(previous: WindowVerdict, new: WindowVerdict, profile: UnitProfile, tau: float | None = None,
+                   loop: KnownLoop | None = None) -> ValveBaseline:
+    """The reference of ``new``'s outer-loop condition carried over from ``previous`` (`bridge_from`), made
+    as `profile_baseline` makes a baseline (tau, f0 axis, u range, confidence of the profile)."""
+    loop = profile.known_loop() if loop is None else loop
+    return bridge_from(previous, new, profile.identification.tau if tau is None else tau, loop,
+                       u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
 
 
 def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, tau: float,

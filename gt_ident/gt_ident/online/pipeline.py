@@ -10,9 +10,9 @@ converged, validation fit poor, ...).
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import Enum
-from typing import Sequence
+from typing import Sequence, Union
 
 import numpy as np
 
@@ -20,7 +20,8 @@ from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, Know
 from gt_ident.hammerstein.outer_loop import OuterFuelPath, combined_loop, lti_violation, reference_input
 from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
 from gt_ident.hammerstein.init import excitation_rank_ok
-from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth, compare, make_baseline
+from gt_ident.hammerstein.valve_health import (ValveBaseline, ValveHealth, bridge_baseline, compare,
+                                               make_baseline)
 from gt_ident.online.windows import Window
 
 #: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation and the
@@ -167,6 +168,27 @@ def condition_name(key: str) -> str:
     return f"the outer loop ACTIVE ({key})" if key else "no outer loop ACTIVE"
 
 
+@dataclass(frozen=True)
+class BaselineSet:
+    """The healthy baseline (``root``, of the condition its record was taken under) and the references
+    carried over from it to later outer-loop conditions (``bridges``, `bridge_baseline`); a window is
+    compared with the one of its own condition."""
+
+    root: ValveBaseline
+    bridges: tuple[ValveBaseline, ...] = ()
+
+    def for_condition(self, key: str) -> ValveBaseline:
+        if self.root.outer_loop == key:
+            return self.root
+        for b in reversed(self.bridges):
+            if b.outer_loop == key:
+                return b
+        return self.root
+
+
+Baselines = Union[ValveBaseline, BaselineSet]
+
+
 def baseline_mismatch(baseline: ValveBaseline, key: str) -> str:
     """Why a window taken under outer-loop condition ``key`` is not compared with ``baseline`` ("" if it is):
     the plant seen from the valve differs between conditions (the outer loop's VIGV command also feeds the
@@ -217,13 +239,14 @@ def _health_reason(h: ValveHealth) -> tuple[Verdict, str]:
 
 
 def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
-          baseline: ValveBaseline | None, validate_fraction: float = 0.25, *,
+          baseline: Baselines | None, validate_fraction: float = 0.25, *,
           min_fit_pct: float = DEFAULT_MIN_FIT_PCT, outer: Sequence[OuterFuelPath] = ()) -> WindowVerdict:
     """Identify on the first part of the window, validate on the rest, compare with the baseline.
     INVALID (with the reason) when the data are unusable, the outer loop cannot be put in the known loop
     (`window_model_inputs`; ``outer`` = the outer-loop controllers published around the window), the LM
     did not converge by (3.37), or the validation fit is below ``min_fit_pct``; otherwise FAULT / HEALTHY
-    per :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE."""
+    per :func:`gt_ident.hammerstein.compare` (|Delta Psi| >= tau and outside the band), or NO_BASELINE.
+    With a `BaselineSet` the window is compared with the reference of its own outer-loop condition."""
     t0 = time.perf_counter()
     key, note = "", ""
     try:
@@ -242,6 +265,8 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         if why:
             return _invalid(window, why, t0, fit_pct=fit_pct, **info)
         info["outer_loop"] = key
+        if isinstance(baseline, BaselineSet):
+            baseline = baseline.for_condition(key)
         if baseline is not None and baseline_mismatch(baseline, key):   # a trusted model, not comparable
             return WindowVerdict(window.start, window.end, Verdict.INVALID, baseline_mismatch(baseline, key), fit,
                                  None, fit_pct, time.perf_counter() - t0, **info)
@@ -253,10 +278,51 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         verdict, reason = Verdict.NO_BASELINE, "no healthy baseline set"
     else:
         verdict, reason = _health_reason(health)
+        reason += _bridge_note(baseline)
     if note:
         reason = f"{reason}; {note}"
     return WindowVerdict(window.start, window.end, verdict, reason, fit, health, fit_pct,
                          time.perf_counter() - t0, **info)
+
+
+def _bridge_note(baseline: ValveBaseline) -> str:
+    if not baseline.bridged_from and baseline.carried_max == 0.0:
+        return ""
+    return (f"; reference carried over from {condition_name(baseline.bridged_from)} (carried max |dPsi| "
+            f"{baseline.carried_max:.4f})")
+
+
+def bridge_from(previous: WindowVerdict, new: WindowVerdict, tau: float, loop: KnownLoop | None = None,
+                **kw) -> ValveBaseline:
+    """The reference of ``new``'s outer-loop condition carried over from ``previous`` (the last window
+    compared under another condition, `bridge_baseline`); ``kw`` (``u_range``, ``confidence``) go to it.
+    IdentificationError when ``new`` has no trusted model or ``previous`` was not compared."""
+    if new.fit is None:
+        raise IdentificationError(f"window {new.start}..{new.end} has no valid model: {new.reason}")
+    if previous.health is None:
+        raise IdentificationError(f"window {previous.start}..{previous.end} was not compared with a baseline")
+    return bridge_baseline(new.fit.model, previous.health, tau=tau, covariance=new.fit.covariance,
+                           f0=None if loop is None else loop.f0, outer_loop=new.outer_loop,
+                           bridged_from=previous.outer_loop, **kw)
+
+
+def rejudge(result: WindowVerdict, baseline: ValveBaseline, loop: KnownLoop, cfg: HammersteinConfig) -> WindowVerdict:
+    """A window with a trusted model compared again, with ``baseline`` (e.g. the reference just carried over
+    to its condition); INVALID with the reason if the comparison fails."""
+    if result.fit is None:
+        return result
+    why = baseline_mismatch(baseline, result.outer_loop)
+    if why:
+        return replace(result, verdict=Verdict.INVALID, reason=why, health=None)
+    try:
+        health = compare(result.fit.model, baseline, covariance=result.fit.covariance, f0=loop.f0,
+                         u_range=cfg.u_range or (0.0, 100.0))
+    except IdentificationError as exc:
+        return replace(result, verdict=Verdict.INVALID, reason=str(exc), health=None)
+    verdict, reason = _health_reason(health)
+    if result.outer_loop:
+        reason += f"; outer loop ACTIVE inside the known loop ({result.outer_loop})"
+    return replace(result, verdict=verdict, reason=reason + _bridge_note(baseline), health=health)
 
 
 def excitation_precheck(window: Window, cfg: HammersteinConfig, validate_fraction: float = 0.25) -> str | None:

@@ -1,0 +1,118 @@
+"""A valve judged across outer-loop redesigns: the reference carried over by chained differences
+(`bridge_baseline`, `BaselineSet`, `rejudge`) on gt_sim windows with the outer loop ACTIVE.
+
+gt_control redesigns its outer loop whenever ident publishes a refitted plant, and each design changes the
+plant seen from the valve, so a window is never compared with a baseline of another design (a 24 h soak saw
+three designs and judged no window after the first redesign: the fault went unseen). Measured here: the
+cross-design comparison is biased by ~0.01-0.015 in max |dPsi| on a healthy valve (a systematic offset, the
+same on every window), the carried reference removes it, and a contamination under the new design is found."""
+from __future__ import annotations
+
+import outer_sim
+import numpy as np
+import pytest
+from test_outer_known_loop import CFG, _loop
+
+from gt_control.design import design_outer_loop
+from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.valve_health import ValveBaseline, bridge_baseline, compare
+from gt_ident.online.pipeline import BaselineSet, Verdict, baseline_from, bridge_from, refit, rejudge
+
+DT = outer_sim.DT
+
+
+def _run(design, seed, baselines, scale=None):
+    w, paths, share = outer_sim.closed_loop_window(design, seed=seed, scale=scale)
+    assert share == 1.0
+    return refit(w, DT, _loop(), CFG, baselines, outer=paths)
+
+
+@pytest.fixture(scope="module")
+def chain():
+    """Baseline and one healthy window under design A; the first window under design B (a design on a plant
+    refitted from another 5.4 experiment, as after a redesign) and its carried reference."""
+    a = outer_sim.design_at_signal_rate()
+    b = design_outer_loop(list(outer_sim.family_points(seed=2)), 0.6)
+    res = _run(a, 30, None)
+    root = baseline_from(res, 0.02, _loop())
+    prev = _run(a, 31, BaselineSet(root))
+    first = _run(b, 41, BaselineSet(root))
+    return a, b, root, prev, first, bridge_from(prev, first, 0.02, _loop())
+
+
+def test_a_window_of_another_design_is_not_compared_with_the_root(chain):
+    _, _, root, prev, first, _ = chain
+    assert prev.verdict is Verdict.HEALTHY and prev.outer_loop == root.outer_loop, prev.reason
+    assert first.verdict is Verdict.INVALID and first.fit is not None, first.reason
+    assert first.outer_loop and first.outer_loop != root.outer_loop
+    assert "set a baseline under this condition" in first.reason
+
+
+def test_the_carried_reference_continues_the_previous_comparison(chain):
+    _, _, root, prev, first, bridged = chain
+    assert bridged.outer_loop == first.outer_loop and bridged.bridged_from == root.outer_loop
+    again = rejudge(first, bridged, _loop(), CFG)
+    assert again.verdict is Verdict.HEALTHY, again.reason
+    assert "carried over from the outer loop ACTIVE" in again.reason
+    # on the new window's own grid its dPsi is the previous window's dPsi again (interpolated onto its cells)
+    mid = again.health.v
+    inside = (mid >= prev.health.v[0]) & (mid <= prev.health.v[-1])
+    assert inside.sum() > 50
+    expect = np.interp(mid[inside], prev.health.v, prev.health.delta_psi)
+    assert np.max(np.abs(again.health.delta_psi[inside] - expect)) < 1e-9
+    # the band grew by what was carried: the previous comparison's uncertainty joins it
+    assert np.all(again.health.std[inside] >= np.interp(mid[inside], prev.health.v, prev.health.std) - 1e-12)
+
+
+def test_healthy_windows_of_the_new_design_stay_healthy_where_the_naive_comparison_is_biased(chain):
+    _, b, root, _, _, bridged = chain
+    carried = BaselineSet(root, (bridged,))
+    judged, naive = [], []
+    for seed in (42, 43, 44, 45):
+        r = _run(b, seed, carried)
+        assert r.verdict is Verdict.HEALTHY, r.reason
+        judged.append(r.health.max_abs)
+        naive.append(compare(r.fit.model, root, covariance=r.fit.covariance).max_abs)
+    # the cross-design bias is systematic (~0.014 on every window); the carried reference removes it
+    assert min(naive) > 0.01 and np.ptp(naive) < 0.003, naive
+    assert max(judged) < 0.5 * min(naive), (judged, naive)
+
+
+def test_contamination_under_the_new_design_is_a_fault(chain):
+    _, b, root, _, _, bridged = chain
+    r = _run(b, 53, BaselineSet(root, (bridged,)), scale=1.0)
+    assert r.verdict is Verdict.FAULT, r.reason
+    assert "carried over" in r.reason
+
+
+def test_a_bridge_keeps_a_fault_that_grew_under_the_old_design(chain):
+    """Chained differences never reset: the last window of design A already contaminated (FAULT), the next
+    design's reference carries that dPsi, so the same contamination under design B is still a FAULT."""
+    a, b, root, _, _, _ = chain
+    bad_a = _run(a, 53, BaselineSet(root), scale=1.0)
+    assert bad_a.verdict is Verdict.FAULT, bad_a.reason
+    first_b = _run(b, 54, BaselineSet(root), scale=1.0)
+    assert first_b.fit is not None, first_b.reason
+    bridged = bridge_from(bad_a, first_b, 0.02, _loop())
+    assert bridged.carried_max >= 0.02
+    later = _run(b, 55, BaselineSet(root, (bridged,)), scale=1.0)
+    assert later.verdict is Verdict.FAULT, later.reason
+    # a fresh baseline taken under design B instead (a reset) would call the same contaminated valve healthy
+    reset = _run(b, 55, baseline_from(first_b, 0.02, _loop()), scale=1.0)
+    assert reset.verdict is Verdict.HEALTHY, reset.reason
+
+
+def test_bridge_refusals_and_file_round_trip(chain, tmp_path):
+    _, _, root, prev, first, bridged = chain
+    with pytest.raises(IdentificationError, match="covariance"):
+        bridge_baseline(first.fit.model, prev.health, covariance=None)
+    far = prev.health.__class__(**{**prev.health.__dict__, "v": prev.health.v + 10.0})
+    with pytest.raises(IdentificationError, match="does not overlap"):
+        bridge_baseline(first.fit.model, far, covariance=first.fit.covariance)
+    with pytest.raises(IdentificationError, match="was not compared"):
+        bridge_from(first, first, 0.02, _loop())
+    back = ValveBaseline.load(bridged.save(tmp_path / "b.json"))
+    assert back.bridged_from == bridged.bridged_from and back.carried_max == pytest.approx(bridged.carried_max)
+    assert np.array_equal(back.psi, bridged.psi) and back.psi_factor.shape == bridged.psi_factor.shape
+    assert BaselineSet(root, (bridged,)).for_condition(first.outer_loop) is bridged
+    assert BaselineSet(root, (bridged,)).for_condition("K_o:unknown") is root
