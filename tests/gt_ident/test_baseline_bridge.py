@@ -116,3 +116,32 @@ def test_bridge_refusals_and_file_round_trip(chain, tmp_path):
     assert np.array_equal(back.psi, bridged.psi) and back.psi_factor.shape == bridged.psi_factor.shape
     assert BaselineSet(root, (bridged,)).for_condition(first.outer_loop) is bridged
     assert BaselineSet(root, (bridged,)).for_condition("K_o:unknown") is root
+
+
+def test_carried_references_on_disk_survive_a_restart_and_hostile_files_are_refused(chain, tmp_path):
+    from gt_ident.online.baseline import (MAX_BRIDGES, bridges_dir, load_bridges, load_judged, save_bridge,
+                                          save_judged)
+
+    _, _, root, prev, first, bridged = chain
+    folder = bridges_dir(tmp_path / "baseline.json")
+    assert folder.name == "baseline.json.bridges"
+    path = save_bridge(folder, bridged)
+    assert path.parent == folder and path.name == bridged.outer_loop.replace(":", "_") + ".json"
+    save_judged(folder, prev)
+    # hostile neighbours: a symlink, a file holding another condition, a corrupt one, an unrelated name
+    (folder / "K_o_0123456789ab.json").symlink_to(path)
+    (folder / "K_o_aaaaaaaaaaaa.json").write_text(path.read_text())
+    (folder / "K_o_bbbbbbbbbbbb.json").write_text("{not json")
+    (folder / "notes.txt").write_text("ignored")
+    got, refused = load_bridges(folder)
+    assert list(got) == [bridged.outer_loop]
+    assert len(refused) == 3, refused
+    assert np.array_equal(got[bridged.outer_loop].psi, bridged.psi)
+    # the restarted node carries from the saved last judged window exactly as from the live one
+    back = load_judged(folder)
+    assert back is not None and back.outer_loop == prev.outer_loop and back.end == prev.end
+    again = bridge_from(back, first, 0.02, _loop())
+    assert np.allclose(again.psi, bridged.psi) and np.allclose(again.psi_factor, bridged.psi_factor)
+    (folder / "last_judged.json").write_text('{"v": [0, 1], "delta_psi": [NaN, 0], "std": [0, 0]}')
+    assert load_judged(folder) is None
+    assert MAX_BRIDGES >= 8

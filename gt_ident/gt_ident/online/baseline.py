@@ -13,13 +13,21 @@ level, so a verdict made online, offline or on a cluster is judged against the s
 """
 from __future__ import annotations
 
+import json
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
 from gt_ident.data import DataWindow, UnitData, hammerstein_windows
 from gt_ident.hammerstein.model import IdentificationError, KnownLoop
-from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.pipeline import WindowVerdict, baseline_from, bridge_from, refit
+from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth
+from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
 from gt_ident.profile import UnitProfile
 
-__all__ = ["fit_baseline", "profile_baseline", "profile_bridge"]
+__all__ = ["bridges_dir", "fit_baseline", "load_bridges", "load_judged", "profile_baseline", "profile_bridge",
+           "save_bridge", "save_judged"]
 
 
 def profile_baseline(result: WindowVerdict, profile: UnitProfile, tau: float | None = None,
@@ -59,3 +67,95 @@ def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, ta
     if not reasons:
         reasons.append(f"no gap-free stretch of {length} samples (longest {data.longest_segment})")
     raise IdentificationError(f"{data.source}: no valid baseline window: " + "; ".join(reasons[:5]))
+
+
+# -- carried references on disk (the live node's restarts) -------------------------------------------------
+#: At most this many carried references are kept next to a baseline file (the oldest go first).
+MAX_BRIDGES = 32
+_BRIDGE_FILE = re.compile(r"^K_o_[0-9a-f]{12}\.json$")
+LAST_JUDGED = "last_judged.json"
+
+
+def bridges_dir(baseline_file: Path) -> Path:
+    """Where the references carried over from ``baseline_file`` live: ``<baseline_file>.bridges/``."""
+    return baseline_file.with_name(baseline_file.name + ".bridges")
+
+
+def save_bridge(folder: Path, bridge: ValveBaseline) -> Path:
+    """Write one carried reference (named by its condition) atomically; keeps at most MAX_BRIDGES."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / (bridge.outer_loop.replace(":", "_") + ".json")
+    if not _BRIDGE_FILE.match(path.name):
+        raise IdentificationError(f"not a carried reference: condition {bridge.outer_loop!r}")
+    tmp = bridge.save(folder / (path.name + ".tmp"))
+    os.replace(tmp, path)
+    files = sorted((p for p in folder.iterdir() if _BRIDGE_FILE.match(p.name)), key=lambda p: p.stat().st_mtime)
+    for old in files[:-MAX_BRIDGES]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def load_bridges(folder: Path) -> tuple[dict[str, ValveBaseline], list[str]]:
+    """The carried references in ``folder`` by condition, and what was refused (a file whose name is not its
+    condition, a corrupt file); only regular files named like ``K_o_<12 hex>.json`` directly in it are read."""
+    out: dict[str, ValveBaseline] = {}
+    refused: list[str] = []
+    if not folder.is_dir():
+        return out, refused
+    names = sorted(p for p in folder.iterdir() if _BRIDGE_FILE.match(p.name))[: 4 * MAX_BRIDGES]
+    for p in names:
+        if p.is_symlink() or not p.is_file():
+            refused.append(f"{p.name}: not a regular file")
+            continue
+        try:
+            b = ValveBaseline.load(p)
+        except IdentificationError as exc:
+            refused.append(str(exc))
+            continue
+        if b.outer_loop.replace(":", "_") + ".json" != p.name:
+            refused.append(f"{p.name}: holds condition {b.outer_loop!r}")
+            continue
+        out[b.outer_loop] = b
+    return out, refused
+
+
+def save_judged(folder: Path, r: WindowVerdict) -> None:
+    """The last window compared with a reference (what a restarted node carries the reference from)."""
+    h = r.health
+    if h is None:
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    doc = {"start": int(r.start), "end": int(r.end), "outer_loop": r.outer_loop, "v": h.v.tolist(),
+           "delta_psi": h.delta_psi.tolist(), "std": h.std.tolist(), "band_complete": bool(h.band_complete),
+           "tau": float(h.tau), "confidence": float(h.confidence), "verdict": r.verdict.value}
+    tmp = folder / (LAST_JUDGED + ".tmp")
+    tmp.write_text(json.dumps(doc))
+    os.replace(tmp, folder / LAST_JUDGED)
+
+
+def load_judged(folder: Path) -> WindowVerdict | None:
+    """`save_judged`'s window back (its health holds v, Delta Psi, std; the rest is NaN), or None if absent
+    or malformed (a restarted node then waits for its own first judged window)."""
+    p = folder / LAST_JUDGED
+    try:
+        if p.is_symlink() or not p.is_file() or p.stat().st_size > (4 << 20):
+            return None
+        doc = json.loads(p.read_text())
+        v, d, s = (np.asarray(doc[k], dtype=float) for k in ("v", "delta_psi", "std"))
+        key, start, end = str(doc["outer_loop"]), int(doc["start"]), int(doc["end"])
+        tau, conf = float(doc["tau"]), float(doc["confidence"])
+        verdict = Verdict(doc["verdict"])
+    except (OSError, ValueError, TypeError, KeyError):
+        return None
+    ok = (v.ndim == 1 and 2 <= v.size <= 100_000 and d.shape == v.shape == s.shape and len(key) <= 64
+          and all(np.all(np.isfinite(a)) for a in (v, d, s)) and np.all(np.diff(v) > 0) and np.all(s >= 0))
+    if not ok:
+        return None
+    a = np.abs(d)
+    i = int(np.argmax(a))
+    nan = np.full(v.size, np.nan)
+    health = ValveHealth(v=v, delta_psi=d, psi=nan, max_abs=float(a[i]), argmax_v=float(v[i]), tau=tau,
+                         contaminated=verdict is Verdict.FAULT, u=nan, band=nan, std=s, confidence=conf,
+                         argmax_u=float("nan"), exceeds_tau=bool(a[i] >= tau), significant=False,
+                         min_detectable=float("nan"), band_complete=bool(doc.get("band_complete", False)))
+    return WindowVerdict(start, end, verdict, "restored", None, health, float("nan"), 0.0, outer_loop=key)

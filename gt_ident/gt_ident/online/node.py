@@ -27,7 +27,12 @@ COBRA (5.2) runs at the profile's ``cobra_period_s``: its windows are low-passed
 
 The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
 or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
-``~/refit`` re-runs the newest window.
+A window is compared with the reference of its own outer-loop design. When gt_control redesigns (a
+refitted plant), the first trusted window of the new design gets a reference carried over from the last
+window judged under the old one (`valve_health.bridge_baseline`: chained differences, the accumulated
+ΔΨ is kept, the band widens by what is carried), if that window ended at most ``bridge_max_gap_s``
+before; carried references and the last judged window live in ``<baseline_file>.bridges/`` (restarts
+keep them; a new baseline clears them). ``~/refit`` re-runs the newest window.
 
 Parameters are declared with descriptors (description, range, read-only where a change needs a
 restart); a runtime change is applied or refused with the reason. ``use_sim_time`` only changes the
@@ -37,6 +42,7 @@ rate; SIGINT/SIGTERM end the node with exit 0.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 import os
 import queue
@@ -70,6 +76,7 @@ from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.outer_loop import OuterFuelPath
 from gt_ident.online.pipeline import (
+    BaselineSet,
     COBRA_SIGNAL_COLUMNS,
     OUTER_MODE_COLUMN,
     SIGNAL_COLUMNS,
@@ -77,9 +84,11 @@ from gt_ident.online.pipeline import (
     WindowVerdict,
     health_trend,
     identify_plant_fields,
+    rejudge,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.baseline import profile_baseline
+from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, profile_baseline, profile_bridge,
+                                      save_bridge, save_judged)
 from gt_ident.online.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -110,6 +119,10 @@ IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "baseline_file": ("", describe("healthy baseline JSON, loaded at start, written on set" + RESTART,
                                    read_only=True)),
     "auto_baseline": (False, describe("the first valid window becomes the healthy baseline")),
+    "bridge_max_gap_s": (1800.0, describe(
+        "when the outer loop's design changes, the reference is carried over from the last window judged under "
+        "the old design if it ended at most this long (signal time) before the first window of the new one "
+        "(0: never carry; such windows stay INVALID until a baseline is set under the new design)", 0.0, 1e7)),
     "n_a": (3, describe("Hammerstein output order n_a" + RESTART, 1, 20, True, True)),
     "n_b": (2, describe("Hammerstein input order n_b" + RESTART, 1, 20, True, True)),
     "n_e": (5, describe("noise model order n_e" + RESTART, 0, 50, True, True)),
@@ -199,6 +212,8 @@ class IdentNode(Node):
         self._windows_done = 0
         self._baseline: ValveBaseline | None = None
         self._baseline_note = "none"
+        self._bridges: dict[str, ValveBaseline] = {}   # outer-loop condition -> reference carried over to it
+        self._last_judged: WindowVerdict | None = None  # the last window compared with a reference
         self._load_baseline()
 
         self.pub_model = self.create_publisher(HammersteinModel, "ident/hammerstein", LATCHED_QOS)
@@ -288,6 +303,14 @@ class IdentNode(Node):
         except (IdentificationError, KeyError, ValueError) as exc:
             self._baseline_note = f"file {path} refused: {exc}"
             self.get_logger().error(self._baseline_note)
+            return
+        folder = bridges_dir(path)
+        self._bridges, refused = load_bridges(folder)
+        for why in refused:
+            self.get_logger().warn(f"carried reference refused: {why}")
+        self._last_judged = load_judged(folder)
+        if self._bridges:
+            self._baseline_note += f" (+{len(self._bridges)} reference(s) carried over to later outer-loop designs)"
 
     def _srv_set_baseline(self, req, res):
         with self._lock:
@@ -311,7 +334,65 @@ class IdentNode(Node):
             note += f", saved to {path}"
         with self._lock:
             self._baseline, self._baseline_note = base, note
+            self._bridges, self._last_judged = {}, None      # carried from the old baseline: void now
+        if path is not None:
+            folder = bridges_dir(path)
+            if folder.is_dir():
+                for p in folder.iterdir():
+                    if p.is_file() and not p.is_symlink():
+                        p.unlink(missing_ok=True)
         self.get_logger().info(f"healthy baseline: {note}")
+
+    def _carry(self, r: WindowVerdict) -> WindowVerdict:
+        """A trusted window of an outer-loop condition without a reference yet (refit said: another
+        condition's baseline) gets one carried over from the last judged window (`profile_bridge`), if that
+        ended within bridge_max_gap_s, and is judged with it; every judged window is remembered."""
+        with self._lock:
+            root, last = self._baseline, self._last_judged
+        if r.health is None and r.fit is not None and root is not None:
+            r = self._bridge_to(r, last)
+        if r.health is not None:
+            with self._lock:
+                self._last_judged = r
+            path = self._baseline_path()
+            if path is not None:
+                try:
+                    save_judged(bridges_dir(path), r)
+                except OSError as exc:
+                    self.get_logger().warn(f"last judged window not saved: {exc}", throttle_duration_sec=60.0)
+        return r
+
+    def _bridge_to(self, r: WindowVerdict, last: WindowVerdict | None) -> WindowVerdict:
+        gap_s = math.inf if last is None else max(0, r.start - last.end) * self.profile.sample_period_s
+        limit = float(self.get_parameter("bridge_max_gap_s").value)
+        if last is None:
+            why = "no window judged under an earlier condition to carry the reference from"
+        elif gap_s > limit:
+            why = (f"the last judged window ({last.start}..{last.end}) ended {gap_s:.0f} s before this one "
+                   f"(> bridge_max_gap_s {limit:g} s): reference not carried over")
+        else:
+            try:
+                bridge = profile_bridge(last, r, self.profile, float(self.get_parameter("tau").value), self._last_loop)
+            except IdentificationError as exc:
+                why = f"reference not carried over: {exc}"
+            else:
+                self._install_bridge(bridge, last)
+                return rejudge(r, bridge, self._last_loop, self._cfg)
+        return dataclasses.replace(r, reason=f"{r.reason}; {why}")
+
+    def _install_bridge(self, bridge: ValveBaseline, last: WindowVerdict) -> None:
+        note = ""
+        path = self._baseline_path()
+        if path is not None:
+            try:
+                note = f", saved to {save_bridge(bridges_dir(path), bridge)}"
+            except (OSError, IdentificationError) as exc:
+                note = f", not saved: {exc}"
+        with self._lock:
+            self._bridges[bridge.outer_loop] = bridge
+        self.get_logger().info(f"outer loop redesigned ({bridge.bridged_from or 'none'} -> {bridge.outer_loop}): "
+                               f"valve-health reference carried over from window {last.start}..{last.end} "
+                               f"(carried max |dPsi| {bridge.carried_max:.4f}){note}")
 
     def _srv_refit(self, req, res):
         with self._lock:
@@ -459,7 +540,8 @@ class IdentNode(Node):
                     raise IdentificationError(f"stream sample period {dt:g} s differs from the profile's "
                                               f"sample_period_s {prof_dt:g} s (K(q) is given at it)")
                 with self._lock:
-                    base = self._baseline
+                    base = (None if self._baseline is None else
+                            BaselineSet(self._baseline, tuple(self._bridges.values())))
                     outer = tuple(self._controllers)
                 result = self._pool.call(refit_by_profile, w, dt, self.profile.source, self._cfg, base,
                                          float(self.get_parameter("validate_fraction").value), outer)
@@ -468,7 +550,7 @@ class IdentNode(Node):
             except Exception as exc:  # never let one window kill the node; say why
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
                                        math.nan, 0.0)
-            self._publish_result(result)
+            self._publish_result(self._carry(result))
 
     def _fit_plant(self, w: Window, dt: float) -> None:
         from gt_ident.cobra.family import IdentSettings
@@ -619,6 +701,7 @@ class IdentNode(Node):
             "windows_done": self._windows_done, "windows_skipped_busy": self._skipped,
             "samples": s.rows, "gaps": s.gaps, "rejected_nonfinite_rows": s.rejected_nonfinite,
             "restarts": s.restarts, "unmatched_dropped": s.unmatched_dropped, "baseline": note,
+            "carried_references": len(self._bridges),
             "last_window": "" if r is None else f"{r.start}..{r.end}",
             **self._health_values(r),
             "fit_pct": "" if r is None else f"{r.fit_pct:.1f}",
