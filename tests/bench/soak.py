@@ -719,6 +719,13 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     k_fault = t_fault / dt + MARGIN_WALL_S * max(probe_rtf(probe), 1.0) / dt
     faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_start >= k_fault for m in health)
     faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_end < t_fault / dt - 1 for m in health)
+    # valve health across outer-loop redesigns: windows judged against a carried-over reference, and trusted
+    # windows left unjudged because their design had none
+    carried = sum(m.verdict in (ValveHealth.VERDICT_HEALTHY, ValveHealth.VERDICT_FAULT) and "carried over" in m.reason
+                  for m in health)
+    unjudged = sum(m.verdict == ValveHealth.VERDICT_INVALID and "set a baseline under this condition" in m.reason
+                   for m in health)
+    judged = sum(m.verdict in (ValveHealth.VERDICT_HEALTHY, ValveHealth.VERDICT_FAULT) for m in health)
     jumps = fuel_jumps(sig_idx, sig_t, sig_f, lives, probe)
     rss_span: dict[str, float] = {}
     if "sim_s" in summary:
@@ -735,7 +742,8 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
         "max_fuel_step_at_control_kill_pct": jumps[0], "fuel_step_p999_pct": jumps[1],
         "baseline_restored": bool(all(restored)) if restored else None,
         "fault_detected": bool(faults_after > 0), "false_fault_verdicts": int(faults_before),
-        "verdicts": len(health), "samples": k_max + 1, "bags": len(parts),
+        "verdicts": len(health), "judged_windows": int(judged), "judged_on_carried_reference": int(carried),
+        "unjudged_other_design": int(unjudged), "samples": k_max + 1, "bags": len(parts),
         "sim_summary": summary,
         "fallback_episodes": episodes[:20],
         "lost_detail": lost_detail,
