@@ -145,3 +145,17 @@ def test_carried_references_on_disk_survive_a_restart_and_hostile_files_are_refu
     (folder / "last_judged.json").write_text('{"v": [0, 1], "delta_psi": [NaN, 0], "std": [0, 0]}')
     assert load_judged(folder) is None
     assert MAX_BRIDGES >= 8
+
+
+def test_a_reference_carried_to_bypass_windows_is_saved_as_bypass(chain, tmp_path):
+    """Windows without the outer loop ACTIVE (control dead, FALLBACK) after an ACTIVE baseline: their carried
+    reference is the condition "" and goes to bypass.json."""
+    import dataclasses
+
+    from gt_ident.online.baseline import load_bridges, save_bridge
+
+    bridged = chain[5]
+    bypass = dataclasses.replace(bridged, outer_loop="")
+    assert save_bridge(tmp_path, bypass).name == "bypass.json"
+    got, refused = load_bridges(tmp_path)
+    assert list(got) == [""] and not refused

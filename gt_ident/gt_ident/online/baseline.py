@@ -72,7 +72,7 @@ def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, ta
 # -- carried references on disk (the live node's restarts) -------------------------------------------------
 #: At most this many carried references are kept next to a baseline file (the oldest go first).
 MAX_BRIDGES = 32
-_BRIDGE_FILE = re.compile(r"^K_o_[0-9a-f]{12}\.json$")
+_BRIDGE_FILE = re.compile(r"^(K_o_[0-9a-f]{12}|bypass)\.json$")
 LAST_JUDGED = "last_judged.json"
 
 
@@ -81,10 +81,15 @@ def bridges_dir(baseline_file: Path) -> Path:
     return baseline_file.with_name(baseline_file.name + ".bridges")
 
 
+def _file_name(condition: str) -> str:
+    """The file of a condition's reference: ``K_o_<12 hex>.json``, ``bypass.json`` for no outer loop ACTIVE."""
+    return (condition.replace(":", "_") if condition else "bypass") + ".json"
+
+
 def save_bridge(folder: Path, bridge: ValveBaseline) -> Path:
     """Write one carried reference (named by its condition) atomically; keeps at most MAX_BRIDGES."""
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / (bridge.outer_loop.replace(":", "_") + ".json")
+    path = folder / _file_name(bridge.outer_loop)
     if not _BRIDGE_FILE.match(path.name):
         raise IdentificationError(f"not a carried reference: condition {bridge.outer_loop!r}")
     tmp = bridge.save(folder / (path.name + ".tmp"))
@@ -97,7 +102,8 @@ def save_bridge(folder: Path, bridge: ValveBaseline) -> Path:
 
 def load_bridges(folder: Path) -> tuple[dict[str, ValveBaseline], list[str]]:
     """The carried references in ``folder`` by condition, and what was refused (a file whose name is not its
-    condition, a corrupt file); only regular files named like ``K_o_<12 hex>.json`` directly in it are read."""
+    condition, a corrupt file); only regular files named like ``K_o_<12 hex>.json`` or ``bypass.json`` directly in
+    it are read."""
     out: dict[str, ValveBaseline] = {}
     refused: list[str] = []
     if not folder.is_dir():
@@ -112,7 +118,7 @@ def load_bridges(folder: Path) -> tuple[dict[str, ValveBaseline], list[str]]:
         except IdentificationError as exc:
             refused.append(str(exc))
             continue
-        if b.outer_loop.replace(":", "_") + ".json" != p.name:
+        if _file_name(b.outer_loop) != p.name:
             refused.append(f"{p.name}: holds condition {b.outer_loop!r}")
             continue
         out[b.outer_loop] = b
