@@ -83,7 +83,9 @@ from gt_ident.online.pipeline import (
     Verdict,
     WindowVerdict,
     health_trend,
+    DEFAULT_MIN_PLANT_FIT_PCT,
     identify_plant_fields,
+    plant_refusal,
     rejudge,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
@@ -134,6 +136,9 @@ IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
                                     "1500 ident + 1500 validation)" + RESTART, 200,
                                     1_000_000, True, True)),
     "cobra_order": (6, describe("COBRA model order n", 1, 30, integer=True)),
+    "cobra_min_fit_pct": (DEFAULT_MIN_PLANT_FIT_PCT, describe(
+        "an identified plant whose validation fit is below this on some output is not published (the controller "
+        "would be designed on it) [%]", -1000.0, 100.0)),
     "cobra_bin_width": (0.1, describe("width of the operating-load bins", 0.01, 0.5)),
     "cobra_sample_period_s": (0.0, describe(
         "sample period [s] of the COBRA models (0 = the profile's models.cobra_period_s); the window is "
@@ -571,9 +576,9 @@ class IdentNode(Node):
             self._cobra_note = f"window from sample {w.start} (load bin {bin_:.2f}): no model: {exc}"
             log.warn(self._cobra_note)
             return
-        if not fields["stable"]:
-            self._cobra_note = (f"load bin {bin_:.2f}: identified model unstable "
-                                f"(max |eig| {fields['max_abs_eig']:.3f}); not published")
+        why = plant_refusal(fields, float(self.get_parameter("cobra_min_fit_pct").value))
+        if why:
+            self._cobra_note = f"window from sample {w.start} (load bin {bin_:.2f}): {why}; not published"
             log.warn(self._cobra_note)
             return
         msg = GeneralizedPlant()

@@ -430,3 +430,25 @@ def identify_plant_window(window: Window, dt: float, settings=None):
 def identify_plant_fields(window: Window, dt: float, settings=None) -> dict:
     """`identify_plant_window` as the GeneralizedPlant message fields (picklable: for the fit worker)."""
     return identify_plant_window(window, dt, settings).message_fields()
+
+
+#: Validation fit (per output, on the held-out half of the COBRA window) below which an identified plant is
+#: not published [%]. gt_sim's 5.4 experiments give 60-76 % at 0.1 s; a window the experiment did not excite
+#: (its tail, steady operation) gives ~0 % or less, and gt_control designed on such a plant drove its fuel
+#: command between its +-5 % limits for hours (24 h soak).
+DEFAULT_MIN_PLANT_FIT_PCT = 40.0
+
+
+def plant_refusal(fields: dict, min_fit_pct: float = DEFAULT_MIN_PLANT_FIT_PCT) -> str:
+    """Why an identified plant (`identify_plant_fields`) must not reach the controller, or "": unstable, or a
+    validation fit below ``min_fit_pct`` on some output (or not finite)."""
+    if not fields.get("stable", False):
+        return f"identified model unstable (max |eig| {float(fields.get('max_abs_eig', float('nan'))):.3f})"
+    fits = np.asarray(fields.get("fit_pct", []), dtype=float)
+    if fits.size == 0 or not np.all(np.isfinite(fits)):
+        return "no finite validation fit"
+    worst = int(np.argmin(fits))
+    if fits[worst] < min_fit_pct:
+        return (f"validation fit of output {worst + 1} is {fits[worst]:.1f} % < {min_fit_pct:g} % (cobra_min_fit_pct): "
+                "the window was not an informative 5.4 experiment")
+    return ""
