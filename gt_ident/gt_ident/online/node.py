@@ -23,7 +23,10 @@ another period) is INVALID with that reason. Bypass / fallback ramps are known a
   status and the trend of max |ΔΨ| over the last 20 windows.
 
 COBRA (5.2) runs at the profile's ``cobra_period_s``: its windows are low-passed and resampled to it
-(`online.decimate`), so chapter 3 at the signal rate and chapter 5 share one stream.
+(`online.decimate`), so chapter 3 at the signal rate and chapter 5 share one stream. A 5.4 experiment
+window in which the outer loop was ACTIVE is not identified (COBRA's plant is the one under the existing
+controllers), and a plant whose validation fit is below ``cobra_min_fit_pct`` on some output is not
+published (`pipeline.plant_refusal`): the controller is never designed on either.
 
 The healthy baseline is set by ``~/set_baseline`` (std_srvs/Trigger, from the newest valid model)
 or loaded from ``baseline_file`` at start, and is written to that file, so it survives restarts.
@@ -66,7 +69,7 @@ from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
                                TurbineSignals, ValveHealth)
 
-from gt_ident.online.outer import OuterJoin
+from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
 from gt_ident.live import refit_by_profile, resolve_profile
@@ -195,6 +198,7 @@ class IdentNode(Node):
         self._n_cobra = int(gp("cobra_window").value)
         self._cobra_dt_param = float(gp("cobra_sample_period_s").value) or prof.cobra_period_s
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
+        self._active_spans = ActiveSpans()              # where the outer loop was ACTIVE (COBRA refuses those)
         self._cobra_ratio: RateRatio | None = None
         # the outer-loop (fuel, ACTIVE) applied at each sample; a command may reach this node well after its sample
         # on a loaded, accelerated graph: wait up to 1000 samples before holding the previous one (bounded)
@@ -445,6 +449,8 @@ class IdentNode(Node):
         fuel = float(m.fuel_pct)
         if math.isfinite(fuel):
             active = 1.0 if m.mode == OuterLoopCommand.MODE_ACTIVE else 0.0
+            if active:
+                self._active_spans.add(int(m.sample_index))
             self._push_secondary(self._outer.command(int(m.sample_index), (fuel, active)))
 
     def _on_controller(self, m: OuterController) -> None:
@@ -487,6 +493,13 @@ class IdentNode(Node):
                 continue                      # only whole experiments go to the worker
             if min(np.ptp(w["omega_d"]), np.ptp(w["u_e1"]), np.ptp(w["u_e2"])) == 0.0:
                 self._cobra_note = f"window {w.start}..{w.end}: not a 5.4 experiment (no load/control excitation)"
+                continue
+            span = self._active_spans.overlaps(w.start - 1, w.end)   # command k is applied at sample k + 1
+            if span is not None:
+                self._cobra_note = (f"window {w.start}..{w.end}: the outer loop was ACTIVE in it (samples {span[0] + 1}.."
+                                    f"{span[1] + 1}); a 5.4 experiment identifies the plant under the existing "
+                                    "controllers only: not identified")
+                self.get_logger().warn(self._cobra_note, throttle_duration_sec=30.0)
                 continue
             try:   # anti-alias low-pass and resample to the COBRA period (a copy: cheap next to the fit)
                 wd = resample_window(w, self._cobra_ratio, self._n_cobra, hold=("active",))

@@ -65,3 +65,34 @@ class OuterJoin:
                 break
             out.append((k, self._pending.pop(k), self._held))
         return out
+
+
+class ActiveSpans:
+    """The sample-index spans in which the outer loop was ACTIVE (from its commands, in any order of arrival),
+    bounded to the newest ``max_spans``: COBRA (5.2) identifies the plant under the existing controllers
+    only, so a 5.4 experiment window with the outer loop ACTIVE anywhere in it is not identified."""
+
+    def __init__(self, max_spans: int = 1000, join_gap: int = 5):
+        if max_spans < 1 or join_gap < 1:
+            raise ValueError("max_spans and join_gap must be >= 1")
+        self._spans: list[list[int]] = []
+        self._max, self._gap = int(max_spans), int(join_gap)
+
+    def add(self, index: int) -> None:
+        """One ACTIVE command answering sample ``index`` (a lost command shorter than ``join_gap`` samples
+        between two ACTIVE ones does not split the span)."""
+        k = int(index)
+        if self._spans and self._spans[-1][0] - self._gap <= k <= self._spans[-1][1] + self._gap:
+            s = self._spans[-1]
+            s[0], s[1] = min(s[0], k), max(s[1], k)
+            return
+        self._spans.append([k, k])
+        self._spans.sort()
+        del self._spans[:-self._max]
+
+    def overlaps(self, start: int, end: int) -> tuple[int, int] | None:
+        """The first ACTIVE span that meets samples ``start``..``end`` (inclusive), or None."""
+        for a, b in self._spans:
+            if a <= end and b >= start:
+                return a, b
+        return None
