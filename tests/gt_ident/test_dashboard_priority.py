@@ -25,8 +25,12 @@ def probe():
     tid = threading.get_native_id()
     out["later"] = [os.sched_getscheduler(tid), os.getpriority(os.PRIO_PROCESS, tid)]
 later = threading.Thread(target=probe); later.start(); later.join()
-tids = [int(t) for t in os.listdir("/proc/self/task")]
-out["all"] = [[os.sched_getscheduler(t), os.getpriority(os.PRIO_PROCESS, t)] for t in tids]
+out["all"] = []
+for t in (int(x) for x in os.listdir("/proc/self/task")):
+    try:      # a thread of the runtime may end between the listing and the query (seen in CI)
+        out["all"].append([os.sched_getscheduler(t), os.getpriority(os.PRIO_PROCESS, t)])
+    except ProcessLookupError:
+        pass
 out["changed"] = n
 stop.set(); before.join()
 print(json.dumps(out))
