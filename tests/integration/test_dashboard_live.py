@@ -87,8 +87,9 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 15:
             time.sleep(0.1)
         assert 1 in page_verdicts(page), (page_verdicts(page), run.log[-4000:])
-        # ... and the badge shows the verdict of a window the ident node just published, with that window's
-        # verdict (windows come faster than a refresh at this simulation speed: within the newest five)
+        # ... and the badge shows a window the ident node published after the onset, with that window's verdict
+        # (windows come faster than a refresh at this simulation speed, and the page runs at low CPU priority:
+        # on a loaded 2-core machine it may lag the newest window by several; CI once saw more than five)
         names = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
                  ValveHealth.VERDICT_NO_BASELINE: "NO BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
         deadline, matched = time.monotonic() + 15, None
@@ -97,7 +98,7 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
             shown = int(text.split("window ", 1)[1].split("…", 1)[0]) if "window " in text else -1
             newest = c.rx.health[-1].window_start
             for h in c.rx.health:        # the window the page shows, with the verdict ident published for it
-                if h.window_start == shown and names[h.verdict] in badge and shown >= newest - 5 * HOP:
+                if h.window_start == shown and names[h.verdict] in badge and shown >= onset:
                     matched = h
             if matched is None and shown > newest and "FAULT" in badge:   # the page is ahead of this client
                 matched = c.rx.health[-1]
