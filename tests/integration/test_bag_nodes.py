@@ -295,13 +295,21 @@ def test_recorder_parameters_applied_or_refused_over_dds(probe, tmp_path):
     assert not (tmp_path / "elsewhere").exists()
 
 
+def _sim_time_recorder(node, tmp_path):
+    """A recorder of /gt/control/status under use_sim_time, in the probe's context."""
+    from rclpy.parameter import Parameter as P
+
+    from gt_ident.bag.recorder import RecorderNode
+
+    return RecorderNode(context=node.context, parameter_overrides=[
+        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
+        P("discovery_period_s", value=0.1), P("use_sim_time", value=True)])
+
+
 def test_recorder_under_sim_time_holds_history_until_the_first_clock(probe, tmp_path):
     """A recorder restarted under use_sim_time takes the transient-local history before its clock has any
     /clock: those messages are written with the first simulated time, not log time 0 in the middle of the run
     (a soak once saw a restarted recorder's bag start at log time 0 and its downtime computed from that)."""
-    from rclpy.parameter import Parameter as P
-
-    from gt_ident.bag.recorder import RecorderNode
     from gt_ros.qos import STATUS_QOS
     from gt_interfaces.msg import ControllerStatus
 
@@ -312,9 +320,7 @@ def test_recorder_under_sim_time_holds_history_until_the_first_clock(probe, tmp_
         m = ControllerStatus()
         m.header.stamp.sec = k
         tl.publish(m)
-    rec = RecorderNode(context=node.context, parameter_overrides=[
-        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
-        P("discovery_period_s", value=0.1), P("use_sim_time", value=True)])
+    rec = _sim_time_recorder(node, tmp_path)
     ex.add_node(rec)
     try:
         assert spin_until(ex, lambda: tl.get_subscription_count() >= 1, 20.0)
@@ -342,17 +348,12 @@ def test_recorder_under_sim_time_holds_history_until_the_first_clock(probe, tmp_
 def test_recorder_without_any_clock_writes_held_messages_at_close(probe, tmp_path):
     """use_sim_time and no /clock at all: nothing is lost, the held messages go to the bag (log time 0) at the
     close, with a WARN."""
-    from rclpy.parameter import Parameter as P
-
-    from gt_ident.bag.recorder import RecorderNode
     from gt_ros.qos import STATUS_QOS
     from gt_interfaces.msg import ControllerStatus
 
     node, ex = probe
     tl = node.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
-    rec = RecorderNode(context=node.context, parameter_overrides=[
-        P("output", value=str(tmp_path / "r")), P("topics", value=["/gt/control/status"]),
-        P("discovery_period_s", value=0.1), P("use_sim_time", value=True)])
+    rec = _sim_time_recorder(node, tmp_path)
     ex.add_node(rec)
     try:
         assert spin_until(ex, lambda: tl.get_subscription_count() >= 1, 20.0)
