@@ -5,12 +5,14 @@ LTI filter of the speed measurement at one design and schedule point:
 
     x+ = A x + b y_g,   fuel = g (c x + d y_g),   y_g = (speed - y_bar) / w_y,   g = sigma_fuel / w_u,fuel
 
-(the fuel row of K_p with the output scaling (5.29) and the scalings (5.5)). The chapter-3 valve monitor
+(the fuel row of K_p with the output scaling (5.29) and the scalings (5.5)). It carries the VIGV row's limits
+too: while the VIGV command saturates or is rate limited, the loop the valve sees is not the design's. The chapter-3 valve monitor
 puts it inside its known loop (gt_ident.hammerstein.outer_loop); the node publishes it as
 gt_interfaces/OuterController whenever the design or the schedule point changes.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +39,9 @@ class FuelPath:
     u_min: float
     u_max: float
     rate_max: float
+    vigv_min: float = -math.inf   # the VIGV command's limits (inf: the controller has no VIGV row)
+    vigv_max: float = math.inf
+    vigv_rate_max: float = math.inf
 
     @property
     def n_x(self) -> int:
@@ -55,4 +60,12 @@ def fuel_path(design: OuterLoopDesign, point: ScheduledPoint, load_fraction: flo
                     y_bar=float(point.y_bar[0]), w_y=float(point.w_y[0]),
                     gain=float(point.sigma[0]) / float(point.w_u[0]), dt=float(design.dt),
                     hold_factor=int(hold_factor), load_fraction=float(load_fraction),
-                    u_min=-float(cfg.u_max[0]), u_max=float(cfg.u_max[0]), rate_max=float(cfg.rate_max[0]))
+                    u_min=-float(cfg.u_max[0]), u_max=float(cfg.u_max[0]), rate_max=float(cfg.rate_max[0]),
+                    **_vigv_limits(K.noutputs, cfg))
+
+
+def _vigv_limits(n_outputs: int, cfg: SupervisorConfig) -> dict[str, float]:
+    """The VIGV row's saturation and rate limit (output 2 of K_p); none (inf) for a fuel-only controller."""
+    if n_outputs < 2 or len(cfg.u_max) < 2 or len(cfg.rate_max) < 2:
+        return {}
+    return {"vigv_min": -float(cfg.u_max[1]), "vigv_max": float(cfg.u_max[1]), "vigv_rate_max": float(cfg.rate_max[1])}

@@ -276,6 +276,7 @@ class ControlNode(Node):
         m.a, m.b, m.c, m.d = list(p.a), list(p.b), list(p.c), p.d
         m.y_bar, m.w_y, m.fuel_gain, m.load_fraction = p.y_bar, p.w_y, p.gain, p.load_fraction
         m.u_min, m.u_max, m.rate_max = p.u_min, p.u_max, p.rate_max
+        m.vigv_min, m.vigv_max, m.vigv_rate_max = p.vigv_min, p.vigv_max, p.vigv_rate_max
         self.pub_controller.publish(m)
 
     def _watch(self) -> None:

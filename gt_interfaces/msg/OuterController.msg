@@ -29,3 +29,9 @@ float64 load_fraction
 float64 u_min
 float64 u_max
 float64 rate_max
+# Limits on the additive VIGV command: saturation [deg] and rate [deg / s] (inf: no VIGV row; all three 0:
+# not published, e.g. an older bag). While the VIGV command sits at a limit the plant seen from the valve
+# is not the one of the ACTIVE design (the VIGV also feeds the speed back): the valve is not judged there.
+float64 vigv_min
+float64 vigv_max
+float64 vigv_rate_max

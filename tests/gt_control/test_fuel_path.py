@@ -63,6 +63,7 @@ def test_published_fuel_path_reproduces_the_runtime_command(design):
     w_u = np.interp(0.64, om, design.schedule.w_u[:, 0])
     assert p.w_y == pytest.approx(w_y, rel=1e-3) and p.gain == pytest.approx(sig / w_u, rel=1e-3)
     assert (p.u_min, p.u_max, p.rate_max, p.dt, p.hold_factor) == (-50.0, 50.0, 500.0, DT, 1)
+    assert (p.vigv_min, p.vigv_max, p.vigv_rate_max) == (-50.0, 50.0, 500.0)     # the VIGV row's limits too
 
 
 def test_schedule_point_switches_only_after_the_step(design):

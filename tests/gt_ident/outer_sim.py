@@ -14,14 +14,14 @@ from gt_control.supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
 from gt_ident.cobra.experiment import family_signals
 from gt_ident.cobra.family import IdentSettings, identify_family
 from gt_ident.hammerstein.outer_loop import OuterFuelPath
-from gt_ident.online.pipeline import EXCITATION_COLUMNS, OUTER_MODE_COLUMN, SIGNAL_COLUMNS
+from gt_ident.online.pipeline import EXCITATION_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
 from gt_ident.online.windows import Window
 from gt_sim import valve
 from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig, Simulator
 
 DT = 0.1
-COLUMNS = SIGNAL_COLUMNS + EXCITATION_COLUMNS + (OUTER_MODE_COLUMN,)
+COLUMNS = SIGNAL_COLUMNS + EXCITATION_COLUMNS + (OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN)
 #: the node's defaults (gt_control/node.py): u_max, rate_max, schedule_step; the load filter of the node
 SUPERVISOR = SupervisorConfig(u_max=(5.0, 5.0), rate_max=(20.0, 20.0), dt=DT, schedule_step=0.02, recover_s=2.0)
 LOAD_FILTER_S = 10.0
@@ -46,7 +46,8 @@ def to_outer_path(p, index: int, design_id: int, point_id: int) -> OuterFuelPath
     n = p.n_x
     return OuterFuelPath(a=np.asarray(p.a).reshape(n, n), b=p.b, c=p.c, d=p.d, y_bar=p.y_bar, w_y=p.w_y,
                          gain=p.gain, dt=p.dt, u_min=p.u_min, u_max=p.u_max, rate_max=p.rate_max,
-                         sample_index=index, design_id=design_id, point_id=point_id, hold_factor=p.hold_factor)
+                         sample_index=index, design_id=design_id, point_id=point_id, hold_factor=p.hold_factor,
+                         vigv_min=p.vigv_min, vigv_max=p.vigv_max, vigv_rate_max=p.vigv_rate_max)
 
 
 def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 0.7, n: int = 8192,
@@ -66,7 +67,7 @@ def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 
     u, mode, key, omega_f = (0.0, 0.0), 0.0, None, None
     for k in range(n_pre + n):
         s = sim.step(*u)
-        rows.append((s.n_gp, s.speed_ref + s.r_e, s.fuel_demand, s.load_fraction, s.r_e, s.u_e1, u[0], mode))
+        rows.append((s.n_gp, s.speed_ref + s.r_e, s.fuel_demand, s.load_fraction, s.r_e, s.u_e1, u[0], mode, u[1]))
         if ol is None:
             continue
         omega_f = s.load_fraction if omega_f is None else \

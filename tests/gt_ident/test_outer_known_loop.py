@@ -18,7 +18,8 @@ from test_hammerstein import DT, KI, KP, LOOP, U_BAR, f0, true_model
 
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, init_length, simulate
-from gt_ident.hammerstein.outer_loop import OuterFuelPath, combined_loop, lti_violation
+from gt_ident.hammerstein.outer_loop import (MAX_VIGV_LIMITED_SHARE, OuterFuelPath, combined_loop, lti_violation,
+                                            vigv_limited_share)
 from gt_ident.hammerstein.valve_health import compare
 from gt_ident.online.pipeline import (EXCITATION_COLUMNS, OUTER_MODE_COLUMN, SIGNAL_COLUMNS, Verdict, baseline_from,
                                       refit, window_data, window_model_inputs)
@@ -160,6 +161,53 @@ def test_lti_check_on_the_explicit_loop_passes(clean):
     assert lti_violation(PATH, w["n_gp"], w["outer_fuel"], DT, w.start) == ""
 
 
+VPATH = dataclasses.replace(PATH, vigv_min=-2.0, vigv_max=2.0, vigv_rate_max=10.0)
+
+
+def _vigv_reason(w: Window, vigv: np.ndarray, path: OuterFuelPath = VPATH) -> str:
+    return lti_violation(path, w["n_gp"], w["outer_fuel"], DT, w.start, vigv=vigv)
+
+
+def test_vigv_row_at_its_limits_for_much_of_the_window_is_a_violation(clean):
+    w, _ = clean
+    n = w.data.shape[0]
+    t = np.arange(n)
+    inside = 1.5 * np.sin(2 * np.pi * t / 400.0)             # |v| <= 1.5 deg, steps <= 0.024 deg < 1 deg/step
+    assert _vigv_reason(w, inside) == ""
+    few = inside.copy()
+    few[100:100 + int(0.05 * n)] = 2.0                         # 5 % of the samples at the limit: still judged
+    assert _vigv_reason(w, few) == ""
+    sat = inside.copy()
+    sat[300:300 + int(0.2 * n)] = -2.0                         # 20 %: not judged, with the share and the first sample
+    why = _vigv_reason(w, sat)
+    assert "VIGV command at its limits" in why and "at 20." in why and f"sample {w.start + 300}" in why, why
+    fast = inside + np.where(t % 4 < 2, 0.6, -0.6)             # 1.2 deg steps > 10 deg/s x 0.1 s, every other sample
+    assert "VIGV command at its limits" in _vigv_reason(w, np.clip(fast, -1.9, 1.9))
+    assert share_close(vigv_limited_share(VPATH, sat, DT)[0], 0.2)
+    nan = inside.copy()
+    nan[5] = np.nan
+    assert "not finite" in _vigv_reason(w, nan)
+    # the window's other checks come first: a saturated fuel command says so
+    top = 0.9 * np.max(np.abs(w["outer_fuel"]))
+    assert "fuel saturated" in _vigv_reason(w, sat, dataclasses.replace(VPATH, u_min=-top, u_max=top))
+
+
+def share_close(x: float, want: float) -> bool:
+    return abs(x - want) < 2e-3
+
+
+def test_vigv_limits_not_published_are_not_checked_and_bad_ones_refused(clean):
+    w, _ = clean
+    old = dataclasses.replace(PATH, vigv_min=0.0, vigv_max=0.0, vigv_rate_max=0.0)   # an older OuterController
+    assert not old.vigv_limits_known and PATH.vigv_limits_known is False
+    assert _vigv_reason(w, np.full(w.data.shape[0], 9.0), old) == ""
+    assert dataclasses.replace(PATH, vigv_min=-np.inf, vigv_max=np.inf, vigv_rate_max=np.inf).vigv_limits_known
+    for bad in (dict(vigv_min=1.0, vigv_max=2.0, vigv_rate_max=1.0), dict(vigv_min=-1.0, vigv_max=1.0, vigv_rate_max=0.0),
+                dict(vigv_min=-1.0, vigv_max=1.0), dict(vigv_min="x", vigv_max=1.0, vigv_rate_max=1.0)):
+        with pytest.raises(IdentificationError, match="VIGV limit"):
+            dataclasses.replace(PATH, **bad)
+
+
 # ------------------------------------------------------------------------------ gt_sim, 10 Hz, ACTIVE
 SEEDS = tuple(range(31, 41))
 
@@ -208,6 +256,32 @@ def test_healthy_valve_with_the_loop_active_is_healthy(healthy, verdicts):
     ok = [v for v in verdicts if v.verdict is Verdict.HEALTHY and v.health.max_abs < v.health.tau]
     assert len(ok) >= 8, [(v.verdict, v.reason) for v in verdicts]
     assert all("inside the known loop" in v.reason for v in ok)
+
+
+def _without_vigv(w: Window) -> Window:
+    """The window as it was judged before the VIGV row was checked (no outer_vigv column)."""
+    keep = [i for i, c in enumerate(w.columns) if c != "outer_vigv"]
+    return Window(w.start, tuple(w.columns[i] for i in keep), w.data[:, keep])
+
+
+def test_vigv_row_saturating_biases_dpsi_and_such_windows_are_not_judged(design, baseline, healthy, verdicts):
+    """The VIGV limit at 2 deg instead of 5: the row sits at it for ~45 % of a chapter-3 window (the node's
+    defaults: ~5 %). Judged anyway (without the check), a healthy valve's max |dPsi| is several times that of the
+    default-limit windows (measured 0.012 against 0.0008-0.0037, median 0.0016); the pipeline refuses such a window with the share."""
+    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(5.0, 2.0))
+    w, paths, share = outer_sim.closed_loop_window(design, seed=31, cfg=cfg)
+    assert share == 1.0 and paths[-1].vigv_max == 2.0
+    limited = vigv_limited_share(paths[-1], w["outer_vigv"], outer_sim.DT)[0]
+    assert 0.3 < limited < 0.7, limited
+    v = refit(w, outer_sim.DT, _loop(), CFG, baseline, outer=paths)
+    assert v.verdict is Verdict.INVALID and "VIGV command at its limits" in v.reason, v.reason
+    naive = refit(_without_vigv(w), outer_sim.DT, _loop(), CFG, baseline, outer=paths)
+    assert naive.health is not None
+    usual = [r.health.max_abs for r in verdicts if r.health is not None]
+    assert naive.health.max_abs > max(2.5 * max(usual), 5.0 * float(np.median(usual))), (naive.health.max_abs, usual)
+    # the node's default limits: every healthy window is limited for a few % only, well under the bound
+    shares = [vigv_limited_share(p[-1], hw["outer_vigv"], outer_sim.DT)[0] for hw, p, _ in healthy]
+    assert max(shares) < MAX_VIGV_LIMITED_SHARE and min(shares) > 0.0, shares
 
 
 def test_contaminated_valve_with_the_loop_active_is_a_fault(design, baseline):

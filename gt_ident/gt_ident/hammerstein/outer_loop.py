@@ -29,6 +29,7 @@ the measured speed with its initial state fitted by least squares.
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,6 +41,12 @@ from gt_ident.hammerstein.model import IdentificationError, KnownLoop
 HANDSHAKE_DELAY = 1
 #: Replay tolerance on the outer-loop fuel [% span]: float rounding, far below any physical effect.
 REPLAY_ATOL = 1e-6
+#: Largest share of a window's samples with the outer-loop VIGV command at its saturation or rate limit for
+#: which the valve is still judged. Measured on gt_sim at 10 Hz (healthy valve, chapter-3 windows, the loop
+#: ACTIVE on one design, its baseline window 4.5 % limited; tests/gt_ident/test_outer_known_loop.py): max
+#: |dPsi| 0.0012-0.0019 at 5-7 % limited, 0.0043-0.0050 at 13-14 %, 0.008-0.009 at 27 %, 0.012 at 46 %,
+#: 0.015 at 70 % (tau 0.02): 10 % keeps the bias below ~0.004, a fifth of tau.
+MAX_VIGV_LIMITED_SHARE = 0.10
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,11 @@ class OuterFuelPath:
     design_id: int = 0
     point_id: int = 0
     hold_factor: int = 1
+    #: the VIGV command's saturation [deg] and rate limit [deg/s]; inf: no VIGV row; NaN: not known (an
+    #: older OuterController without them), then the VIGV row is not checked
+    vigv_min: float = math.nan
+    vigv_max: float = math.nan
+    vigv_rate_max: float = math.nan
 
     def __post_init__(self) -> None:
         try:
@@ -90,6 +102,25 @@ class OuterFuelPath:
             object.__setattr__(self, k, v)
         for k in ("sample_index", "design_id", "point_id", "hold_factor"):
             object.__setattr__(self, k, int(getattr(self, k)))
+        self._check_vigv_limits()
+
+    def _check_vigv_limits(self) -> None:
+        try:
+            lo, hi, rate = (float(getattr(self, k)) for k in ("vigv_min", "vigv_max", "vigv_rate_max"))
+        except (TypeError, ValueError) as exc:
+            raise IdentificationError(f"outer-loop controller: non-numeric VIGV limit ({exc})") from exc
+        if (lo, hi, rate) == (0.0, 0.0, 0.0):          # a message without them: not known
+            lo = hi = rate = math.nan
+        known = [not math.isnan(v) for v in (lo, hi, rate)]
+        if any(known) and not (all(known) and lo < 0.0 < hi and rate > 0.0):
+            raise IdentificationError(f"outer-loop controller: VIGV limits [{lo:g}, {hi:g}] deg, rate {rate:g} deg/s "
+                                      "(need vigv_min < 0 < vigv_max and vigv_rate_max > 0, or none)")
+        for k, v in (("vigv_min", lo), ("vigv_max", hi), ("vigv_rate_max", rate)):
+            object.__setattr__(self, k, v)
+
+    @property
+    def vigv_limits_known(self) -> bool:
+        return not math.isnan(self.vigv_max)
 
     @property
     def fingerprint(self) -> str:
@@ -153,9 +184,17 @@ def reference_input(path: OuterFuelPath, set_point: np.ndarray) -> np.ndarray:
 
 
 def lti_violation(path: OuterFuelPath, speed: np.ndarray, fuel: np.ndarray, dt: float,
-                  start: int = 0) -> str:
+                  start: int = 0, vigv: np.ndarray | None = None,
+                  max_vigv_limited: float = MAX_VIGV_LIMITED_SHARE) -> str:
     """Why the applied outer-loop ``fuel`` over a window is not ``path``'s LTI filter of ``speed`` at the
-    signal period ``dt`` ("" if it is). ``start`` is the window's first sample index (for the reason)."""
+    signal period ``dt`` ("" if it is). ``start`` is the window's first sample index (for the reason).
+
+    With the applied outer-loop ``vigv`` command and the path's VIGV limits known, a VIGV command at its
+    saturation or rate limit for more than ``max_vigv_limited`` of the window is a violation too: the fuel
+    row stays LTI (the controller has no anti-windup), but the VIGV then does not feed the speed back as
+    the design does, so the plant seen from the valve drifts from the one of this condition. The bias grows
+    with the share (`MAX_VIGV_LIMITED_SHARE`); a few limited samples, as every chapter-3 window on gt_sim
+    has with the loop ACTIVE, cost nothing measurable."""
     if path.hold_factor != 1:
         return (f"outer loop steps every {path.hold_factor} samples and holds its command: not an LTI filter of "
                 f"the speed at the signals' {dt:g} s (identify its plants at {dt:g} s)")
@@ -174,6 +213,9 @@ def lti_violation(path: OuterFuelPath, speed: np.ndarray, fuel: np.ndarray, dt: 
     if fast.size:
         return (f"outer-loop fuel rate limited at sample {start + int(fast[0]) + 1} (step {du[fast[0]]:.4f} % >= "
                 f"{path.rate_max:g} %/s x {dt:g} s, {fast.size} samples)")
+    why = _vigv_violation(path, vigv, dt, start, max_vigv_limited)
+    if why:
+        return why
     forced, free = path.replay(speed)
     target = u[1:] - forced
     x0 = np.linalg.lstsq(free, target, rcond=None)[0] if free.shape[1] else np.zeros(0)
@@ -182,4 +224,35 @@ def lti_violation(path: OuterFuelPath, speed: np.ndarray, fuel: np.ndarray, dt: 
     if dev.size and dev[worst] > REPLAY_ATOL * (1.0 + float(np.max(np.abs(u)))):
         return (f"outer-loop fuel does not follow its published controller ({path.label}): max deviation "
                 f"{dev[worst]:.3g} % at sample {start + worst + 1} (a switch, a lost command or another controller)")
+    return ""
+
+
+def vigv_limited_share(path: OuterFuelPath, vigv: np.ndarray, dt: float) -> tuple[float, int]:
+    """Share of the window's samples at which the VIGV command sits at its saturation or moves at its rate
+    limit, and the first such sample (-1 if none); (nan, -1) if the path's VIGV limits are not known."""
+    if not path.vigv_limits_known:
+        return math.nan, -1
+    v = np.asarray(vigv, dtype=float)
+    lo, hi = path.vigv_min, path.vigv_max
+    tol = 1e-9 * max([1.0] + [abs(x) for x in (lo, hi) if math.isfinite(x)])
+    limited = (v >= hi - tol) | (v <= lo + tol)
+    if v.size > 1:
+        limited[1:] |= np.abs(np.diff(v)) >= path.vigv_rate_max * dt * (1.0 - 1e-9)
+    first = np.flatnonzero(limited)
+    return float(np.mean(limited)) if v.size else 0.0, int(first[0]) if first.size else -1
+
+
+def _vigv_violation(path: OuterFuelPath, vigv: np.ndarray | None, dt: float, start: int,
+                    max_share: float) -> str:
+    """The VIGV row at a limit for more than ``max_share`` of the window ("" if not, or if the command or
+    its limits are unknown)."""
+    if vigv is None or not path.vigv_limits_known:
+        return ""
+    if not np.all(np.isfinite(np.asarray(vigv, dtype=float))):
+        return "outer-loop VIGV command not finite in the window"
+    share, first = vigv_limited_share(path, vigv, dt)
+    if share > max_share:
+        return (f"outer-loop VIGV command at its limits ([{path.vigv_min:g}, {path.vigv_max:g}] deg, "
+                f"{path.vigv_rate_max:g} deg/s) at {100 * share:.1f} % of the window's samples (first at sample "
+                f"{start + first}; at most {100 * max_share:g} %): the plant seen from the valve is not the design's")
     return ""

@@ -82,6 +82,7 @@ from gt_ident.online.pipeline import (
     BaselineSet,
     COBRA_SIGNAL_COLUMNS,
     OUTER_MODE_COLUMN,
+    OUTER_VIGV_COLUMN,
     SIGNAL_COLUMNS,
     Verdict,
     WindowVerdict,
@@ -202,7 +203,7 @@ class IdentNode(Node):
         self._cobra_ratio: RateRatio | None = None
         # the outer-loop (fuel, ACTIVE) applied at each sample; a command may reach this node well after its sample
         # on a loaded, accelerated graph: wait up to 1000 samples before holding the previous one (bounded)
-        self._outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0))
+        self._outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0, 0.0))
         self._controllers: collections.deque[OuterFuelPath] = collections.deque(maxlen=64)  # published K_o
         self._bad_controllers = 0
         self._plants: dict[float, str] = {}    # load bin -> what was published there
@@ -266,7 +267,7 @@ class IdentNode(Node):
             exc.append(("u_e1", _checked(reader(prof, "fuel_excitation"))))
         self._ref_has_r_e = prof.speed_ref_includes_excitation
         self._exc_readers = exc
-        self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel", OUTER_MODE_COLUMN)
+        self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel", OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN)
         self._exc_note = (", ".join(f"{n} from {r.topic}:{r.field}" for n, r in exc) or "in speed_ref only")
         self._cobra_readers = None
         self._cobra_note = "no experiment seen"
@@ -446,12 +447,12 @@ class IdentNode(Node):
 
     def _on_outer(self, m: OuterLoopCommand) -> None:
         """The command answering sample k is the one applied at sample k + 1 (`online.outer`)."""
-        fuel = float(m.fuel_pct)
-        if math.isfinite(fuel):
+        fuel, vigv = float(m.fuel_pct), float(m.vigv_deg)
+        if math.isfinite(fuel) and math.isfinite(vigv):
             active = 1.0 if m.mode == OuterLoopCommand.MODE_ACTIVE else 0.0
             if active:
                 self._active_spans.add(int(m.sample_index))
-            self._push_secondary(self._outer.command(int(m.sample_index), (fuel, active)))
+            self._push_secondary(self._outer.command(int(m.sample_index), (fuel, active, vigv)))
 
     def _on_controller(self, m: OuterController) -> None:
         """The outer-loop controller gt_control runs from ``m.sample_index`` on (its fuel path goes inside the
@@ -461,7 +462,8 @@ class IdentNode(Node):
                                  b=list(m.b), c=list(m.c), d=m.d, y_bar=m.y_bar, w_y=m.w_y, gain=m.fuel_gain,
                                  dt=m.dt, u_min=m.u_min, u_max=m.u_max, rate_max=m.rate_max,
                                  sample_index=m.sample_index, design_id=m.design_id, point_id=m.point_id,
-                                 hold_factor=m.hold_factor)
+                                 hold_factor=m.hold_factor, vigv_min=m.vigv_min, vigv_max=m.vigv_max,
+                                 vigv_rate_max=m.vigv_rate_max)
         except (IdentificationError, ValueError) as exc:
             self._bad_controllers += 1
             self.get_logger().warn(f"OuterController from sample {m.sample_index} refused: {exc}")
@@ -472,8 +474,8 @@ class IdentNode(Node):
             self._controllers.append(path)
 
     def _push_secondary(self, rows: list) -> None:
-        for k, row, (fuel, active) in rows:
-            self._windows(self._buf.add_secondary(k, [*row, fuel, active]))
+        for k, row, (fuel, active, vigv) in rows:
+            self._windows(self._buf.add_secondary(k, [*row, fuel, active, vigv]))
 
     def _on_excitation(self, m: Excitation) -> None:
         k = int(m.sample_index)

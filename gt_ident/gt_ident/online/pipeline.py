@@ -31,6 +31,9 @@ EXCITATION_COLUMNS = ("r_e", "u_e1", "outer_fuel")
 #: Optional column after them: 1 where the outer-loop command applied at that sample came from an ACTIVE loop
 #: (its feedback on the speed), 0 where it was a bypass / fallback ramp (an open-loop known input).
 OUTER_MODE_COLUMN = "outer_mode"
+#: Optional column: the outer-loop VIGV command applied at that sample [deg] (checked against its limits
+#: while the loop is ACTIVE, `lti_violation`).
+OUTER_VIGV_COLUMN = "outer_vigv"
 
 
 class Verdict(str, Enum):
@@ -139,7 +142,8 @@ def window_model_inputs(window: Window, dt: float, loop: KnownLoop, outer: Seque
     path joins the known loop (`hammerstein.outer_loop`): K on r, K - H on y, u_add = u_e1 + H (s0 - y_bar),
     once the outer-loop fuel is checked to be that LTI filter of the speed at the signals' period.
     IdentificationError says why a window cannot be judged (mode change or controller switch inside it,
-    unknown controller, saturation, rate limit, another period, a command that does not follow it)."""
+    unknown controller, saturation, rate limit, another period, a command that does not follow it, the VIGV
+    command at a limit)."""
     data = window_data(window, dt)
     why = outer_loop_active(window)
     if why:
@@ -155,7 +159,8 @@ def window_model_inputs(window: Window, dt: float, loop: KnownLoop, outer: Seque
                                   f"{active.size} samples, first change at sample {window.start + k}): not one LTI "
                                   "loop; valve health is not judged")
     path = controller_for(window, outer)
-    why = lti_violation(path, window["n_gp"], window["outer_fuel"], dt, window.start)
+    vigv = window[OUTER_VIGV_COLUMN] if OUTER_VIGV_COLUMN in window.columns else None
+    why = lti_violation(path, window["n_gp"], window["outer_fuel"], dt, window.start, vigv=vigv)
     if why:
         raise IdentificationError(f"{why}; valve health is not judged")
     set_point = window["speed_ref"] - data.r
