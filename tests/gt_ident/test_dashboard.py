@@ -239,3 +239,41 @@ def test_foxglove_layout_names_real_topics_and_fields():
         assert topic in topic_types, path
         if field:
             assert field in fields(topic_types[topic]), path
+
+
+def _page_of(state: DashboardState, **kw):
+    from bokeh.document import Document
+
+    from gt_ident.dashboard.page import build
+
+    doc = Document()
+    build(doc, state, update_ms=1000, **kw)
+    refresh = doc.session_callbacks[0].callback
+    return doc, refresh
+
+
+def _sig(st: DashboardState, t0: float, n: int, dt: float = 0.1) -> None:
+    for i in range(n):
+        st.append("signals", t0 + i * dt, n_gp=100.0, speed_ref=100.0, t5=800.0, t5_ref=800.0, fuel=50.0, vigv=0.0,
+                  load_fraction=0.6, load_mw=10.0)
+
+
+def test_live_page_keeps_only_the_strip_chart_window_in_the_browser():
+    """keep_s (the live page: the charts' width): a strip-chart source holds the newest keep_s seconds only,
+    whatever max_rows allows; the valve-health trend keeps its whole history; keep_s 0 (bag pages) keeps
+    max_rows."""
+    st = DashboardState(max_samples=5000)
+    _sig(st, 0.0, 3000)                                  # 300 s at 10 Hz
+    for k in range(40):
+        st.append("health", 10.0 * k, max_abs=0.01, tau=0.02, band=0.001, detectable=0.02, verdict=0,
+                  argmax_v=0.5, argmax_u=50.0)
+    doc, refresh = _page_of(st, keep_s=60.05, max_rows=4000, max_per_update=100000)
+    t = doc.get_model_by_name("src_signals").data["t"]
+    assert len(t) == 601 and t[0] == pytest.approx(239.9) and t[-1] == pytest.approx(299.9)
+    _sig(st, 300.0, 300)                                 # 30 s more: the window moves on
+    refresh()
+    t = doc.get_model_by_name("src_signals").data["t"]
+    assert len(t) == 601 and t[0] == pytest.approx(269.9) and t[-1] == pytest.approx(329.9)
+    assert len(doc.get_model_by_name("src_health").data["t"]) == 40
+    full, _ = _page_of(st, keep_s=0.0, max_rows=4000)
+    assert len(full.get_model_by_name("src_signals").data["t"]) == 3300

@@ -92,7 +92,8 @@ class DashboardNode(Node):
         self.state = DashboardState(max_samples=int(p["max_samples"]), unit=str(p["unit"]))
         self.server = serve(self.state, port=int(p["port"]), address=str(p["address"]),
                             source=f"live {self.get_namespace()}", window_s=float(p["window_s"]),
-                            update_ms=int(p["update_ms"]), max_rows=int(p["max_samples"]))
+                            update_ms=int(p["update_ms"]), max_rows=int(p["max_samples"]),
+                            keep_s=float(p["window_s"]))
         self.dropped = 0
         self.thinned = 0
         self._min_gap = 1.0 / float(self.get_parameter("max_rate_hz").value)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import math
 import time
+from collections import deque
 from typing import Mapping
 
 from bokeh.layouts import column, row
@@ -24,6 +25,23 @@ COLORS = {"main": "#1f77b4", "ref": "#ff7f0e", "exc": "#2ca02c", "tau": "#d62728
           "grey": "#7f7f7f"}
 VERDICT_COLORS = ("#2ca02c", "#d62728", "#7f7f7f", "#ff7f0e")
 MODE_COLORS = ("#7f7f7f", "#2ca02c", "#ff7f0e")
+
+
+#: Streams drawn as strip charts over time (trimmed to the window on a live page).
+STRIP_STREAMS = ("signals", "excitation", "outer", "mode")
+
+
+def _rollover(held: deque, new_t: list[float], max_rows: int, keep_s: float) -> int:
+    """Rows a page source keeps after streaming ``new_t``: at most ``max_rows``, and with ``keep_s`` > 0 only
+    those within ``keep_s`` of the newest (``held``: the t of the rows it holds, updated here)."""
+    held.extend(new_t)
+    while len(held) > max_rows:
+        held.popleft()
+    if keep_s > 0.0 and held:
+        newest = held[-1]
+        while len(held) > 1 and not (held[0] >= newest - keep_s):
+            held.popleft()
+    return max(len(held), 1)
 
 
 def _source(name: str, stream: str) -> ColumnDataSource:
@@ -196,12 +214,15 @@ def _curve_data(u: Update) -> dict[str, list[float]]:
 
 
 def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 1000,
-          max_rows: int = 6000, max_per_update: int = 100) -> None:
+          max_rows: int = 6000, max_per_update: int = 100, keep_s: float = 0.0) -> None:
     """Fill ``doc`` and keep it up to date from ``state`` every ``update_ms`` (one cursor per page).
 
     A page holds at most ``max_rows`` rows per stream and takes at most ``max_per_update`` new rows per
     stream and refresh after the first (evenly thinned when a graph runs faster than real time: a display
-    needs no more); the first refresh sends the whole history the state holds.
+    needs no more); the first refresh sends the whole history the state holds. With ``keep_s`` > 0 (the
+    live page: the strip charts' width) the strip-chart streams keep only their newest ``keep_s`` seconds in
+    the browser: every refresh re-renders every row a chart holds, visible or not, so rows that scrolled out
+    of the window would only cost the operator's CPU (the valve-health trend keeps its history).
     """
     src: dict[str, ColumnDataSource] = {name: _source(f"src_{name}", name) for name in STREAMS}
     src["health"].data["color"] = []
@@ -225,6 +246,7 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
                     sizing_mode="stretch_width")
     cursor: dict[str, int] = {}
     last: dict[str, object] = {}
+    held: dict[str, deque] = {name: deque() for name in STREAMS}     # t of the rows each page source holds
 
     def refresh() -> None:
         u = state.since(cursor)
@@ -240,7 +262,8 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
             if name == "health":
                 new = dict(new, color=[VERDICT_COLORS[int(v)] if v == v and 0 <= int(v) < 4 else COLORS["grey"]
                                        for v in new["verdict"]])
-            src[name].stream(new, rollover=max_rows)
+            src[name].stream(new, rollover=_rollover(held[name], new["t"], max_rows,
+                                                     keep_s if name in STRIP_STREAMS else 0.0))
         if u.curve is not last.get("curve"):
             src["curve"].data = _curve_data(u)
             last["curve"] = u.curve

@@ -53,10 +53,11 @@ class DashboardServer:
 
 def serve(state: DashboardState, port: int = 5006, address: str = "127.0.0.1", source: str = "live",
           window_s: float = 300.0, update_ms: int = 1000, max_rows: int = 6000,
-          start_timeout: float = 20.0) -> DashboardServer:
-    """Serve the page of ``state`` on ``address:port`` (port 0: a free one); returns once it listens."""
+          start_timeout: float = 20.0, keep_s: float = 0.0) -> DashboardServer:
+    """Serve the page of ``state`` on ``address:port`` (port 0: a free one); returns once it listens.
+    ``keep_s`` > 0: the strip charts keep only their newest ``keep_s`` seconds in the browser (live pages)."""
     app = Application(FunctionHandler(partial(build, state=state, source=source, window_s=window_s,
-                                              update_ms=update_ms, max_rows=max_rows)))
+                                              update_ms=update_ms, max_rows=max_rows, keep_s=keep_s)))
     return serve_app(app, port, address, start_timeout)
 
 
