@@ -37,7 +37,7 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 import numpy as np  # noqa: E402
 
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
-from graph_client import GraphClient, WaitTimeout  # noqa: E402
+from graph_client import R_E_ACTIVE_PCT, GraphClient, WaitTimeout  # noqa: E402
 from gt_interfaces.msg import ControllerStatus, ValveHealth  # noqa: E402
 from launcher import Graph, Launcher, NodeSpec  # noqa: E402
 
@@ -233,7 +233,7 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     c.wait(lambda: c.rx.status and c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, 120, "ACTIVE at 0.7")
     c.wait_samples(600, 120)
     n_status = len(c.rx.status)
-    assert c.set_excitation(True, r_e=4.0).success
+    assert c.set_excitation(True, r_e=R_E_ACTIVE_PCT).success   # an amplitude the ACTIVE outer loop stays linear on
     k_on = c.sample_index() + 1
     win = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
     c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in win()), 300,

@@ -25,6 +25,14 @@ from gt_interfaces.msg import (
 )
 from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
 
+#: Chapter-3 excitation amplitude on the speed reference [%] while the outer loop is ACTIVE. The outer loop
+#: regulates the speed, so it answers the excitation too; at 4 % (the bypass experiments' amplitude) its VIGV
+#: row sat at its limits in more than 10 % of the window's samples in 2 of 5 live one-stream runs, and its
+#: fuel saturated in another, so the valve was not judged. At 2 % neither row reaches a limit on gt_sim
+#: (offline, design of tests/gt_ident/outer_sim.py) and a healthy valve's max |dPsi| is 0.0001-0.0005
+#: (FAULT at 0.039 with the contamination).
+R_E_ACTIVE_PCT = 2.0
+
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from graph_client import GraphClient
+from graph_client import R_E_ACTIVE_PCT, GraphClient, WaitTimeout
 from gt_interfaces.msg import ControllerStatus, OuterController, OuterLoopCommand, TurbineSignals, ValveHealth
 from rosharness import launch_graph
 
@@ -18,6 +18,37 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=Reli
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000, reliability=ReliabilityPolicy.RELIABLE)
 ONE_STREAM = ["sim.rate_hz:=10.0", "sim.load_fraction:=0.6", "sim.lockstep:=true", "sim.real_time_factor:=0.0",
               "sim.seed:=21", "ident.window_length:=4096", "ident.window_hop:=2048"]
+
+
+#: INVALID reasons of the known gap of issue #13: with some identified families the outer-loop design answers the
+#: chapter-3 excitation so strongly that its VIGV row sits at its limits (or its fuel saturates), or the
+#: predictor with that loop inside finds no stable initial model; the valve is then rightly not judged.
+AGGRESSIVE_DESIGN = ("outer-loop VIGV command at its limits", "outer-loop fuel saturated",
+                     "no stable reduced initial model")
+
+
+def _known_gap(got: list) -> bool:
+    return len(got) >= 4 and all(v == ValveHealth.VERDICT_INVALID and any(k in r for k in AGGRESSIVE_DESIGN)
+                                 for _, v, r in got)
+
+
+def _wait_health(c: GraphClient, pred, timeout: float, what: str, seen) -> None:
+    """c.wait for a valve-health condition; on timeout the verdicts seen so far, with their reasons. If four or
+    more windows came and every one was refused for the known gap (AGGRESSIVE_DESIGN), the test is an
+    expected failure, said so at once; any other outcome fails."""
+    rows = lambda: [(h.window_start, h.verdict, h.reason) for h in seen()]  # noqa: E731
+    try:
+        c.wait(lambda: pred() or _known_gap(rows()), timeout, what)
+    except WaitTimeout as exc:
+        with c.lock:
+            got = rows()
+        raise AssertionError(f"{exc}; verdicts since then: {got}") from None
+    with c.lock:
+        if pred():
+            return
+        got = rows()
+    pytest.xfail(f"known gap, issue #13 open: the outer-loop design of this run drives its limits under the "
+                 f"chapter-3 excitation, so no window is judged ({len(got)} windows, first: {got[0][2]})")
 
 
 @pytest.fixture
@@ -45,9 +76,6 @@ def _step_peak(c: GraphClient, sig: dict, load: float, step: float, n: int = 400
     return max(abs(sig[k].speed_ref_pct - sig[k].n_gp_pct) for k in ks)
 
 
-@pytest.mark.xfail(strict=False, reason="known bug, issue #13 open: with the outer loop at the signals' 0.1 s the "
-                   "load-step peak was higher than without it in 2 of 7 runs (e.g. 1.35 vs 0.99 %), and one plant's "
-                   "z-fit fell to 49 %; the test still runs and reports XPASS/XFAIL")
 def test_both_loops_on_one_10hz_stream(client):
     c = client
     cmds: dict[int, OuterLoopCommand] = {}
@@ -106,23 +134,23 @@ def test_both_loops_on_one_10hz_stream(client):
         # valve monitoring while the outer loop is ACTIVE: chapter-3 excitation on, baseline, then the fault
         assert c.set_load(0.7).success
         c.wait_samples(300, 60)
-        assert c.set_excitation(True, r_e=4.0).success
+        assert c.set_excitation(True, r_e=R_E_ACTIVE_PCT).success     # the ACTIVE outer loop stays linear on it
         k_on = c.sample_index() + 1
         after = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in after()), 400,
-               "a valid window with the outer loop ACTIVE")
+        _wait_health(c, lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in after()), 400,
+                     "a valid window with the outer loop ACTIVE", after)
         r = c.set_baseline()
         assert r.success, r.message
         n0 = len(after())
-        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in after()[n0:]) >= 2, 400,
-               "two HEALTHY windows with the outer loop ACTIVE")
+        _wait_health(c, lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in after()[n0:]) >= 2, 400,
+                     "two HEALTHY windows with the outer loop ACTIVE", lambda: after()[n0:])
         healthy = [h for h in after()[n0:] if h.verdict == ValveHealth.VERDICT_HEALTHY]
         assert all("inside the known loop" in h.reason for h in healthy), [h.reason for h in healthy]
         assert not any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), [h.reason for h in after()]
         onset = c.sample_index() + 1
         assert c.set_fault(True, 1.0).success
         faulty = lambda: [h for h in c.rx.health if h.window_start >= onset]  # noqa: E731
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in faulty()), 400,
-               "a FAULT verdict with the outer loop ACTIVE")
+        _wait_health(c, lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in faulty()), 400,
+                     "a FAULT verdict with the outer loop ACTIVE", faulty)
         assert c.rx.status[-1].mode == ControllerStatus.MODE_ACTIVE, c.rx.status[-1].reason
         assert all(run.alive().values()), run.returncodes()

@@ -47,6 +47,8 @@ REPLAY_ATOL = 1e-6
 #: |dPsi| 0.0012-0.0019 at 5-7 % limited, 0.0043-0.0050 at 13-14 %, 0.008-0.009 at 27 %, 0.012 at 46 %,
 #: 0.015 at 70 % (tau 0.02): 10 % keeps the bias below ~0.004, a fifth of tau.
 MAX_VIGV_LIMITED_SHARE = 0.10
+#: What an operator can do about a window refused for an outer-loop limit.
+LINEAR_HINT = "the outer loop answers the chapter-3 excitation too: lower its amplitude while the loop is ACTIVE"
 
 
 @dataclass(frozen=True)
@@ -206,7 +208,7 @@ def lti_violation(path: OuterFuelPath, speed: np.ndarray, fuel: np.ndarray, dt: 
     sat = np.flatnonzero((u >= path.u_max - tol) | (u <= path.u_min + tol))
     if sat.size:
         return (f"outer-loop fuel saturated at sample {start + int(sat[0])} ({u[sat[0]]:.3f} % in "
-                f"[{path.u_min:g}, {path.u_max:g}] %, {sat.size} samples)")
+                f"[{path.u_min:g}, {path.u_max:g}] %, {sat.size} samples; {LINEAR_HINT})")
     du = np.abs(np.diff(u))
     lim = path.rate_max * dt * (1.0 - 1e-9)
     fast = np.flatnonzero(du >= lim)
@@ -254,5 +256,6 @@ def _vigv_violation(path: OuterFuelPath, vigv: np.ndarray | None, dt: float, sta
     if share > max_share:
         return (f"outer-loop VIGV command at its limits ([{path.vigv_min:g}, {path.vigv_max:g}] deg, "
                 f"{path.vigv_rate_max:g} deg/s) at {100 * share:.1f} % of the window's samples (first at sample "
-                f"{start + first}; at most {100 * max_share:g} %): the plant seen from the valve is not the design's")
+                f"{start + first}; at most {100 * max_share:g} %): the plant seen from the valve is not the design's; "
+                f"{LINEAR_HINT}")
     return ""
