@@ -4,11 +4,13 @@ Subscribes (relative to its namespace, /gt in the graph) to ``signals``, ``excit
 ``control/status``, ``ident/valve_health``, ``ident/plant`` and to ``/diagnostics``; each callback only
 translates the message into a row of the bounded `DashboardState` (O(1), short lock). The Bokeh server runs
 in its own thread (`gt_ident.dashboard.server`), so the ROS side never waits for a page and a slow or
-disconnected browser costs the graph nothing. The per-sample streams are subscribed BEST_EFFORT with a
-shallow queue and raw (serialized): the dashboard can never hold back a reliable publisher, and it decodes
-at most ``max_rate_hz`` samples per wall-clock second of each stream (all of them at the unit's real rate;
-a graph running 100x faster than real time is thinned for display, never the recording or identification).
-Samples it did not take are counted on /diagnostics (``thinned``, ``dropped`` for sample-index gaps).
+disconnected browser costs the graph nothing. The per-sample streams are *polled*, not called back: their
+readers (BEST_EFFORT, keep-last 1, raw) belong to a helper node (``<name>_taps``) that no executor spins,
+and a wall-clock timer takes the newest sample of each at most ``max_rate_hz`` times per second. The
+dashboard can never hold back a reliable publisher, and a graph running 100x faster than real time costs
+it ``max_rate_hz`` Python calls per stream and second, not one per sample (at the unit's real rate, below
+``max_rate_hz``, it still gets every sample). Samples it did not take (sample-index gaps) are counted on
+/diagnostics (``thinned``), malformed ones too (``dropped_malformed``).
 
 Parameters (all read-only: the page is served with them): ``port`` (5006), ``address`` (127.0.0.1),
 ``window_s`` (strip-chart width in seconds of unit time), ``update_ms`` (page refresh period), ``max_samples``
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -35,10 +36,18 @@ from gt_ident.dashboard.priority import lower_priority
 from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
 
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.BEST_EFFORT)
+TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def take_raw(sub) -> bytes | None:
+    """The serialized message a subscription holds (None if none): what an executor does before calling the
+    callback (rclpy's own ``take_message``), done here on demand for a subscription no executor spins."""
+    with sub.handle:
+        got = sub.handle.take_message(sub.msg_type, True)
+    return None if got is None else got[0]
 
 
 def stamp(msg) -> float:
@@ -96,12 +105,15 @@ class DashboardNode(Node):
                             keep_s=float(p["window_s"]))
         self.dropped = 0
         self.thinned = 0
-        self._min_gap = 1.0 / float(self.get_parameter("max_rate_hz").value)
-        self._last_take: dict[str, float] = {}
-        for typ, topic, cb in ((TurbineSignals, "signals", self._on_signals), (Excitation, "excitation",
-                                                                                self._on_excitation),
-                               (OuterLoopCommand, "outer_loop", self._on_outer)):
-            self.create_subscription(typ, topic, self._thinned(topic, typ, cb), STREAM_QOS, raw=True)
+        self._taps_node = Node(f"{self.get_name()}_taps", namespace=self.get_namespace(), context=self.context,
+                               start_parameter_services=False)
+        self._taps = [(self._taps_node.create_subscription(typ, topic, lambda _m: None, TAP_QOS, raw=True), typ, cb)
+                      for typ, topic, cb in ((TurbineSignals, "signals", self._on_signals),
+                                             (Excitation, "excitation", self._on_excitation),
+                                             (OuterLoopCommand, "outer_loop", self._on_outer))]
+        self._last_index: dict[int, int] = {}
+        self.create_timer(1.0 / float(self.get_parameter("max_rate_hz").value), self._poll,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_subscription(ControllerStatus, "control/status", self._on_status, EVENT_QOS)
         self.create_subscription(ValveHealth, "ident/valve_health", self._on_health, LATCHED_QOS)
         self.create_subscription(GeneralizedPlant, "ident/plant", self._on_plant, LATCHED_QOS)
@@ -122,21 +134,23 @@ class DashboardNode(Node):
         return SetParametersResult(successful=True)
 
     # -- callbacks: translate, append, return ------------------------------------------------------
-    def _thinned(self, topic: str, typ, cb):
-        """A raw-subscription callback that decodes at most one message per ``_min_gap`` wall seconds."""
-        def on_raw(data: bytes) -> None:
-            now = time.monotonic()
-            if now - self._last_take.get(topic, -1e9) < self._min_gap:
-                self.thinned += 1
-                return
-            self._last_take[topic] = now
+    def _poll(self) -> None:
+        """Take the newest sample of each polled stream (if a new one came), decode it, append it."""
+        for i, (sub, typ, cb) in enumerate(self._taps):
+            data = take_raw(sub)
+            if data is None:
+                continue
             try:
                 msg = deserialize_message(data, typ)
+                k = int(msg.sample_index)
             except Exception:          # noqa: BLE001 - a malformed message is dropped and counted
                 self.dropped += 1
-                return
+                continue
+            last = self._last_index.get(i)
+            if last is not None and k > last + 1:
+                self.thinned += k - last - 1
+            self._last_index[i] = k
             cb(msg)
-        return on_raw
 
     def _on_signals(self, m: TurbineSignals) -> None:
         self.state.append("signals", stamp(m), n_gp=m.n_gp_pct, speed_ref=m.speed_ref_pct, t5=m.t5_k,
@@ -187,6 +201,7 @@ class DashboardNode(Node):
 
     def shutdown(self) -> None:
         self.server.stop()
+        self._taps_node.destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
