@@ -58,6 +58,12 @@ def rows(page, source: str) -> int:
     return int(page.evaluate(f"() => Bokeh.documents[0].get_model_by_name('{source}').data.t.length"))
 
 
+def newest_t(page, source: str) -> float:
+    """The newest time stamp the page's source ``source`` holds (-inf if empty)."""
+    return float(page.evaluate(f"() => {{ const t = Bokeh.documents[0].get_model_by_name('{source}').data.t; "
+                               "return t.length ? Math.max(...t) : -Infinity; }"))
+
+
 def wait_page_ready(page, timeout_ms: int = 30000) -> None:
     page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                            "Bokeh.documents[0].get_model_by_name('src_signals') !== null", timeout=timeout_ms)

@@ -8,13 +8,13 @@ import time
 
 import pytest
 
-from browser import browser_page, chromium_or_skip, rows, wait_page_ready
+from browser import browser_page, chromium_or_skip, newest_t, rows, wait_page_ready
 from graph_client import GraphClient
 from gt_interfaces.msg import ValveHealth
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph
 
-FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=0.0", "sim.load_fraction:=0.7",
+FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=30.0", "sim.load_fraction:=0.7",
           "sim.excitation_r_e_amp_pct:=4.0", "sim.seed:=11", "ident.window_length:=4096",
           "ident.window_hop:=4096", "ident.auto_baseline:=true"]
 K_WINDOWS = 2
@@ -63,11 +63,13 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         c.wait(lambda: len(c.rx.signals) > 50, 60, "samples from the simulator")
         page.goto(f"http://127.0.0.1:{port}/", timeout=30000)
         wait_page_ready(page, 90000)
-        n0 = rows(page, "src_signals")
+        n0, t0 = rows(page, "src_signals"), newest_t(page, "src_signals")
         c.wait_samples(300, 60)
         time.sleep(1.0)
-        n1 = rows(page, "src_signals")
-        assert n1 > n0, (n0, n1)                  # the browser's data grow without a reload
+        t1 = newest_t(page, "src_signals")
+        # the browser's data move on without a reload (its row count stops growing once the strip charts' window
+        # is full: a live page keeps only that window)
+        assert n0 > 0 and t1 > t0 + 10.0, (n0, t0, t1)
         # healthy first: the baseline window, then HEALTHY verdicts, shown on the page
         c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health) >= 1, 180,
                "a healthy verdict")
