@@ -51,9 +51,10 @@ def page_verdict(page) -> str:
     return html.split('id="gt-verdict">', 1)[1].split("</div>", 1)[0] if 'id="gt-verdict"' in html else ""
 
 
-@pytest.mark.xfail(strict=False, reason="known bug, issue #18 open: on a loaded 2-core machine the low-priority page "
-                   "lags the ident node's newest windows; the fresh-clone CI of this session failed here twice in 2 runs "
-                   "(the page showed FAULT, but not a window this client matched); the test still runs and reports")
+@pytest.mark.xfail(strict=False, reason="known bug, issue #18 open: on a 2-core machine the low-priority page lags the "
+                   "ident node; with the graph capped at 30x real time 1 of 4 runs passed, the others showed the FAULT "
+                   "window more than 15 s after ident's verdict or answered a DOM query late; the test still runs and "
+                   "reports")
 def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
     chromium = chromium_or_skip()
     port = _free_port()
