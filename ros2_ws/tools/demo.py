@@ -400,7 +400,7 @@ def _hammerstein_figures(folder: Path) -> list[Path]:
     from gt_ident.hammerstein.model import ClosedLoopData, known_loop_from_tf
     from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein
     from gt_ident.hammerstein.report import write_hammerstein_report
-    from gt_ident.hammerstein.valve_health import compare, make_baseline, true_delta_psi
+    from gt_ident.hammerstein.valve_health import compare, make_baseline
     from gt_sim import controllers, valve
     from gt_sim.excitation import CHAPTER3
     from gt_sim.simulator import SimConfig, simulate
@@ -423,7 +423,7 @@ def _hammerstein_figures(folder: Path) -> list[Path]:
     dfv = valve.delta_f(u_of_v, valve.Contamination())
     return [Path(p) for p in write_hammerstein_report(
         folder, f1, ClosedLoopData.from_record(healthy), loop, w_true=healthy.w, fit_contaminated=f2,
-        baseline=base, health=health, true_dpsi=true_delta_psi(health.v, dfv, base.h), true_delta_f=dfv)]
+        baseline=base, health=health, true_dpsi=-dfv, true_delta_f=dfv)]      # (3.6.4): dPsi = -Delta_f(f0^-1(v))
 
 
 def write_markdown(run: Path, res: Results, wall: float) -> Path:
