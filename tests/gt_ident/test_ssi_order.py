@@ -189,7 +189,10 @@ def test_reflect_unstable_moves_only_the_outside_eigenvalues():
     assert count == 4
     want = np.where(np.abs(lam) > 1, 1.0 / np.conj(lam), lam)
     got = np.linalg.eigvals(a2)
-    assert np.abs(np.sort_complex(got) - np.sort_complex(want)).max() < 1e-9
+    # round-off of building A = V T V^-1 and of its eigenproblem: ~ eps cond(V)^2 (cond(V) ~ 2.9e3 here, so
+    # ~1.8e-9; a fixed 1e-9 failed on another machine's LAPACK kernels with 2.1e-9)
+    tol = 10.0 * np.finfo(float).eps * np.linalg.cond(v) ** 2
+    assert np.abs(np.sort_complex(got) - np.sort_complex(want)).max() < tol
     ev, vec = np.linalg.eig(a)          # the stable modes keep their eigenvectors (the invariant subspace)
     for j in np.flatnonzero(np.abs(ev) < 1):
         assert np.linalg.norm(a2 @ vec[:, j] - ev[j] * vec[:, j]) < 1e-9
