@@ -5,9 +5,9 @@ LTI filter of the speed measurement at one design and schedule point:
 
     x+ = A x + b y_g,   fuel = g (c x + d y_g),   y_g = (speed - y_bar) / w_y,   g = sigma_fuel / w_u,fuel
 
-(the fuel row of K_p with the output scaling (5.29) and the scalings (5.5)). It carries the VIGV row's limits
-too: while the VIGV command saturates or is rate limited, the loop the valve sees is not the design's. The chapter-3 valve monitor
-puts it inside its known loop (gt_ident.hammerstein.outer_loop); the node publishes it as
+(the fuel row of K_p with the output scaling (5.29) and the scalings (5.5)), with the VIGV row's limits: while
+the VIGV command saturates or is rate limited, the loop the valve sees is not the design's. The chapter-3 valve
+monitor puts it inside its known loop (gt_ident.hammerstein.outer_loop); the node publishes it as
 gt_interfaces/OuterController whenever the design or the schedule point changes.
 """
 from __future__ import annotations

@@ -55,8 +55,6 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = os.sysconf("SC_PAGE_SIZE")
-#: chapter-3 amplitude with the outer loop ACTIVE (see ros2_ws/tools/graph_client.py: the loop stays linear on it)
-R_E_ACTIVE_PCT = 2.0
 
 
 @dataclass(frozen=True)
@@ -316,6 +314,7 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         family = save_family(probe, work / "family.json")
         # (1) the chapter-3 baseline with the outer loop ACTIVE: its fuel path is inside the known loop of
         # ident's predictor (/gt/control/controller), so the first valid ACTIVE window becomes the baseline
+        from graph_client import R_E_ACTIVE_PCT   # the amplitude the ACTIVE outer loop stays linear on
         probe.call(SetExcitation, "/gt/sim/set_excitation", enabled=True, r_e_amp_pct=R_E_ACTIVE_PCT)
         if not wait(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s)):
             raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
