@@ -201,7 +201,7 @@ class IdentNode(Node):
         self._cobra_buf: WindowBuffer | None = None    # made at the first sample: its length needs the rate
         self._active_spans = ActiveSpans()              # where the outer loop was ACTIVE (COBRA refuses those)
         self._cobra_ratio: RateRatio | None = None
-        # the outer-loop (fuel, ACTIVE) applied at each sample; a command may reach this node well after its sample
+        # the outer-loop (fuel, ACTIVE, VIGV) applied at each sample; a command may reach this node well after its sample
         # on a loaded, accelerated graph: wait up to 1000 samples before holding the previous one (bounded)
         self._outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0, 0.0))
         self._controllers: collections.deque[OuterFuelPath] = collections.deque(maxlen=64)  # published K_o

@@ -13,7 +13,7 @@ command applied at it is known, and releases the samples in index order:
 - without any outer loop (no command ever seen) samples are released at once with 0;
 - at most ``max_wait`` samples are held; the oldest is then released with the held command.
 
-A command is any value (the node joins (fuel, 1 if the loop was ACTIVE else 0)); ``rest`` is what a sample
+A command is any value (the node joins (fuel, 1 if the loop was ACTIVE else 0, VIGV)); ``rest`` is what a sample
 gets before any command was seen.
 """
 from __future__ import annotations
