@@ -7,6 +7,7 @@ import math
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
@@ -196,6 +197,15 @@ def test_pages_render_in_chromium(tmp_path):
             wait_page_ready(page, 90000)
             assert rows(page, "src_signals") == 1000 and rows(page, "src_health") == 6
             assert "FAULT" in page.locator("#gt-verdict").inner_text(timeout=30000)
+            assert page.locator("#gt-mode").count() == 1          # every root of the template is on the page
+            # the browser acknowledges the updates it has drawn, and the server sees the acknowledgements
+            page.wait_for_function("() => { const s = Bokeh.documents[0].get_model_by_name('sync'); "
+                                   "return Number(s.text) >= 3 && s.tags[0] >= Number(s.text) - 1; }", timeout=30000)
+            session = bag_srv._server.get_sessions("/")[0]
+            deadline = time.monotonic() + 10
+            while session.document.get_model_by_name("sync").tags[0] < 2 and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert session.document.get_model_by_name("sync").tags[0] >= 2
             page.goto(fleet_srv.url, timeout=60000)
             page.wait_for_function("() => window.Bokeh && Bokeh.documents.length > 0 && "
                                    "Bokeh.documents[0].get_model_by_name('src_fleet_summary') !== null",
@@ -277,3 +287,59 @@ def test_live_page_keeps_only_the_strip_chart_window_in_the_browser():
     assert len(doc.get_model_by_name("src_health").data["t"]) == 40
     full, _ = _page_of(st, keep_s=0.0, max_rows=4000)
     assert len(full.get_model_by_name("src_signals").data["t"]) == 3300
+
+
+def test_pacer_holds_updates_the_browser_has_not_drawn():
+    from gt_ident.dashboard.page import Pacer
+
+    p = Pacer(max_unacked=2, stale_s=10.0)
+    assert p.should_send(0.0) and p.send(0.0) == 1
+    assert p.should_send(0.5) and p.send(0.5) == 2
+    assert not p.should_send(1.0) and not p.should_send(9.9)     # two updates in flight: wait for the page
+    p.ack(1, 2.0)
+    assert p.should_send(2.0) and p.send(2.0) == 3
+    assert not p.should_send(3.0)
+    p.ack(7, 3.0)                                     # an acknowledgement of an update never sent is ignored
+    assert p.acked == 1 and not p.should_send(11.9)
+    assert p.should_send(12.0)                        # no progress for stale_s: send anyway (a hidden tab)
+    p.ack(3, 12.5)
+    assert p.acked == 3 and p.should_send(12.5)
+
+
+def test_page_skips_updates_until_the_browser_acknowledges_and_loses_no_window():
+    """A page that has not drawn two updates gets none; once it acknowledges, the next update carries what
+    it skipped (strip-chart rows thinned to max_per_update, every valve-health window)."""
+    st = DashboardState(max_samples=5000)
+    _sig(st, 0.0, 10)
+    doc, refresh = _page_of(st, keep_s=600.0, max_rows=4000)   # build's refresh: update 1
+    sync, src = doc.get_model_by_name("sync"), doc.get_model_by_name("src_signals")
+    refresh()                                                   # update 2, nothing drawn yet
+    assert sync.text == "2" and len(src.data["t"]) == 10
+    _sig(st, 1.0, 500)
+    for k in range(5):
+        st.append("health", 1.0 + k, max_abs=0.01, tau=0.02, band=0.001, detectable=0.02, verdict=k % 2,
+                  argmax_v=0.5, argmax_u=50.0)
+    refresh()
+    refresh()
+    assert sync.text == "2" and len(src.data["t"]) == 10 and not doc.get_model_by_name("src_health").data["t"]
+    sync.tags = [2]                                             # the browser drew both
+    refresh()
+    assert sync.text == "3"
+    t = src.data["t"]
+    assert len(t) == 10 + 100 and t[-1] == pytest.approx(1.0 + 499 * 0.1)
+    assert doc.get_model_by_name("src_health").data["verdict"] == [0, 1, 0, 1, 0]
+
+
+def test_every_root_is_placed_by_the_template_and_text_panels_are_roots_of_their_own():
+    """A Div's text change makes BokehJS lay out its whole root again: the text panels that change every
+    refresh must not share a root with the charts, and a root the template does not embed is not shown."""
+    from bokeh.models import Div
+
+    from gt_ident.dashboard.page import TEMPLATE
+
+    doc, _ = _page_of(DashboardState())
+    names = [r.name for r in doc.roots]
+    assert len(set(names)) == len(names) and all(names)
+    for name in names:
+        assert "{{ embed(roots.%s) }}" % name in TEMPLATE, name
+    assert {"status", "verdict", "control"} <= {r.name for r in doc.roots if isinstance(r, Div)}

@@ -29,7 +29,7 @@ def _free_port() -> int:
 def graph_with_dashboard(overrides, port: int):
     """The project's graph file with its dashboard argument on (as `launcher.py --dashboard`)."""
     return load_graph(GRAPHS / "gt.graph.yaml", [*overrides, f"dashboard.port:={port}", "dashboard.window_s:=120.0",
-                                                 "dashboard.update_ms:=500"], dashboard=True)
+                                                 "dashboard.update_ms:=1000"], dashboard=True)
 
 
 HOP = 4096   # samples between window starts (ident.yaml window_hop)
@@ -51,10 +51,6 @@ def page_verdict(page) -> str:
     return html.split('id="gt-verdict">', 1)[1].split("</div>", 1)[0] if 'id="gt-verdict"' in html else ""
 
 
-@pytest.mark.xfail(strict=False, reason="known bug, issue #18 open: on a 2-core machine the low-priority page lags the "
-                   "ident node; with the graph capped at 30x real time 1 of 4 runs passed, the others showed the FAULT "
-                   "window more than 15 s after ident's verdict or answered a DOM query late; the test still runs and "
-                   "reports")
 def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
     chromium = chromium_or_skip()
     port = _free_port()

@@ -12,10 +12,11 @@ import html
 import math
 import time
 from collections import deque
+from dataclasses import dataclass
 from typing import Mapping
 
-from bokeh.layouts import column, row
-from bokeh.models import (Band, ColumnDataSource, DataRange1d, DataTable, Div, HoverTool, LinearAxis, Range1d,
+from bokeh.layouts import column
+from bokeh.models import (Band, ColumnDataSource, CustomJS, DataRange1d, DataTable, Div, HoverTool, LinearAxis, Range1d,
                           TableColumn)
 from bokeh.plotting import figure
 
@@ -213,6 +214,77 @@ def _curve_data(u: Update) -> dict[str, list[float]]:
             "tau": [c.tau] * len(c.v), "mtau": [-c.tau] * len(c.v)}
 
 
+#: The page: two columns of separate Bokeh roots. Each text panel and chart group is a layout root of its own
+#: because BokehJS re-lays-out the whole root (measuring every axis of every chart in it) whenever a Div's
+#: text changes: in one root, the status line changing every refresh cost a headless Chromium on a busy
+#: 2-core machine tens of seconds per second of page (it fell behind without bound); as roots of their own
+#: a text change lays out that panel alone.
+TEMPLATE = """{% block contents %}
+<div style="display:grid;grid-template-columns:minmax(0,1fr) minmax(0,1fr);gap:0 12px;font-family:sans-serif">
+  <div style="grid-column:1 / span 2">{{ embed(roots.status) }}{{ embed(roots.sync) }}</div>
+  <div>{{ embed(roots.strips) }}</div>
+  <div>{{ embed(roots.verdict) }}{{ embed(roots.valve) }}{{ embed(roots.control) }}{{ embed(roots.control_charts) }}
+       {{ embed(roots.plants) }}<h3>/diagnostics</h3>{{ embed(roots.diag) }}</div>
+</div>
+{% endblock %}"""
+
+
+@dataclass
+class Pacer:
+    """Back-pressure for one page: send an update only while the browser has drawn all but
+    ``max_unacked - 1`` of those sent, or when it has acknowledged nothing for ``stale_s`` (a page that
+    never answers, e.g. a hidden tab, still gets an update that often). A page on a slow or busy machine
+    then shows data at most about one refresh old instead of falling behind without bound with a queue of
+    updates it has not drawn; the rows it skipped go out, thinned, with the next update."""
+
+    max_unacked: int = 2
+    stale_s: float = 10.0
+    sent: int = 0
+    acked: int = 0
+    last_progress: float = -math.inf
+
+    def ack(self, seq: int, now: float) -> None:
+        if self.acked < seq <= self.sent:
+            self.acked = seq
+            self.last_progress = now
+
+    def should_send(self, now: float) -> bool:
+        return self.sent - self.acked < self.max_unacked or now - self.last_progress >= self.stale_s
+
+    def send(self, now: float) -> int:
+        if self.sent == self.acked:
+            self.last_progress = now
+        self.sent += 1
+        return self.sent
+
+
+#: Runs in the browser when an update's sequence number arrives (the last change of an update): after the
+#: next frame is drawn, it writes the number back (``tags``), which Bokeh syncs to the server.
+ACK_JS = "const seq = Number(m.text); requestAnimationFrame(() => setTimeout(() => { m.tags = [seq]; }, 0));"
+
+
+def _sync_div() -> Div:
+    sync = Div(name="sync", text="0", visible=False, tags=[0])
+    sync.js_on_change("text", CustomJS(args={"m": sync}, code=ACK_JS))
+    return sync
+
+
+def _acked(sync: Div) -> int:
+    try:
+        return int(sync.tags[0]) if sync.tags else 0
+    except (TypeError, ValueError):
+        return 0
+
+
+def _roots(status: Div, sync: Div, strips: list, verdict: Div, trend, curve, control: Div, mode, cmd, plants: DataTable,
+           diag: DataTable) -> list:
+    """The page's roots, named as `TEMPLATE` places them."""
+    plants.name, diag.name = "plants", "diag"
+    return [status, sync, column(*strips, sizing_mode="stretch_width", name="strips"), verdict,
+            column(trend, curve, sizing_mode="stretch_width", name="valve"), control,
+            column(mode, cmd, sizing_mode="stretch_width", name="control_charts"), plants, diag]
+
+
 def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 1000,
           max_rows: int = 6000, max_per_update: int = 100, keep_s: float = 0.0) -> None:
     """Fill ``doc`` and keep it up to date from ``state`` every ``update_ms`` (one cursor per page).
@@ -238,17 +310,22 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
     strips = _signal_charts(src, window_s)
     trend, curve = _valve_charts(src)
     mode, cmd = _control_charts(src, window_s)
-    layout = column(status,
-                    row(column(*strips, sizing_mode="stretch_width"),
-                        column(verdict, trend, curve, control, mode, cmd, plants,
-                               Div(text="<h3>/diagnostics</h3>"), diag, sizing_mode="stretch_width"),
-                        sizing_mode="stretch_width"),
-                    sizing_mode="stretch_width")
+    sync = _sync_div()
+    pacer = Pacer()
+    roots = _roots(status, sync, strips, verdict, trend, curve, control, mode, cmd, plants, diag)
     cursor: dict[str, int] = {}
     last: dict[str, object] = {}
     held: dict[str, deque] = {name: deque() for name in STREAMS}     # t of the rows each page source holds
 
     def refresh() -> None:
+        now = time.monotonic()
+        pacer.ack(_acked(sync), now)
+        if last.get("started") and not pacer.should_send(now):
+            return          # the browser has not drawn the last updates yet: the next one carries these rows
+        update()
+        sync.text = str(pacer.send(now))     # last change of the update: the browser acknowledges it
+
+    def update() -> None:
         u = state.since(cursor)
         cursor.update(u.cursor)
         for name in STREAMS:
@@ -286,6 +363,8 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
 
     refresh()
     last["started"] = True
-    doc.add_root(layout)
+    for root in roots:
+        doc.add_root(root)
+    doc.template = TEMPLATE
     doc.title = f"gt dashboard · {state.unit or source}"
     doc.add_periodic_callback(refresh, update_ms)
