@@ -12,6 +12,7 @@ reported). The browser stands in for an operator's machine: it runs at SCHED_IDL
   latency_p99_ms_idle_spinner                    no dashboard, a bare SCHED_IDLE busy loop: the machine's floor
   rtf_without / rtf_with                         simulated / wall seconds
   lost                                           /gt/signals samples a reliable probe missed with the page open
+                                                 (max over rounds; lost_<configuration> for each configuration)
   page_rows                                      rows the page's signal source held at the end (> 0: it was live)
 """
 from __future__ import annotations
@@ -117,11 +118,12 @@ def main() -> dict:
     p_without = med("without", "p99")
     ratio = lambda c: round(med(c, "p99") / p_without, 3) if p_without > 0 else None  # noqa: E731
     out = {"latency_p99_ms_without": round(p_without, 3), "latency_p99_ms_with": round(med("with", "p99"), 3),
-           "latency_p99_ratio": ratio("with"), "lost": int(max(x["lost"] for c in CONFIGS for x in got[c]))}
+           "latency_p99_ratio": ratio("with"), "lost": int(max(x["lost"] for x in got["with"]))}
     for c in CONFIGS:
         out[f"latency_p99_ms_{c}"] = round(med(c, "p99"), 3)
         out[f"latency_p50_ms_{c}"] = round(med(c, "p50"), 3)
         out[f"rtf_{c}"] = round(med(c, "rtf"), 1)
+        out[f"lost_{c}"] = int(max(x["lost"] for x in got[c]))
     out.update({"latency_p99_ratio_node_only": ratio("node_only"), "latency_p99_ratio_idle_spinner": ratio("idle_spinner"),
                 "page_rows": int(min(x["rows"] for x in got["with"])),
                 "page_errors": sorted({str(x["page_error"]) for x in got["with"] if x["page_error"]}),
