@@ -9,6 +9,7 @@ import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from graph_client import R_E_ACTIVE_PCT, GraphClient, WaitTimeout
+from gt_ident.online.pipeline import DEFAULT_MIN_PLANT_FIT_PCT
 from gt_interfaces.msg import ControllerStatus, OuterController, OuterLoopCommand, TurbineSignals, ValveHealth
 from rosharness import launch_graph
 
@@ -108,9 +109,11 @@ def test_both_loops_on_one_10hz_stream(client):
                    f"G at {load}")
             assert c.set_excitation(False).success
         assert all(abs(p.dt - 0.1) < 1e-9 for p in c.rx.plants), [p.dt for p in c.rx.plants]
-        # z-fits at 0.1 s are 64-76 % typically; one plant of a CI run gave 49 %: the bound is a sanity check, the
-        # outer loop's effect on the peaks below is the acceptance
-        assert all(p.stable and min(p.fit_pct[:2]) > 45.0 for p in c.rx.plants), [p.fit_pct for p in c.rx.plants]
+        # z-fits at 0.1 s are 64-76 % typically, one plant of a CI run gave 49 %: what reaches the controller must
+        # pass ident's own gate (stable, every validation fit >= cobra_min_fit_pct); the outer loop's effect on the
+        # peaks below is the acceptance
+        assert all(p.stable and min(p.fit_pct) >= DEFAULT_MIN_PLANT_FIT_PCT for p in c.rx.plants), \
+            [(p.load_fraction, p.stable, p.max_abs_eig, list(p.fit_pct)) for p in c.rx.plants]
         # load step without, then with the outer loop
         assert c.set_load(0.6).success
         c.wait_samples(800, 60)
