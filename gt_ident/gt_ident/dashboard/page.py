@@ -346,7 +346,7 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
             last["curve"] = u.curve
         plants_key = tuple(u.plants)
         if plants_key != last.get("plants"):
-            src["plants"].data = {"load_fraction": [p.load_fraction for p in u.plants],
+            src["plants"].data = {"load_fraction": [round(p.load_fraction, 3) for p in u.plants],
                                   "n_x": [p.n_x for p in u.plants], "stable": [str(p.stable) for p in u.plants],
                                   "max_abs_eig": [round(p.max_abs_eig, 4) for p in u.plants],
                                   "fit": [", ".join(f"{f:.0f}" for f in p.fit_pct) for p in u.plants]}
