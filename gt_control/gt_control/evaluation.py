@@ -96,12 +96,19 @@ def step_direction(load: float, delta: float = STEP_FRACTION) -> float:
 
 def run_step(load: float, design: OuterLoopDesign | None, n_pre: int = 80, n_post: int = 480,
              noise: bool = False, cfg: SupervisorConfig = SUPERVISOR, seed: int = 0,
-             delta: float = STEP_FRACTION) -> StepRun:
-    """One load step of ``delta`` (sign by ``step_direction``) on gt_sim from trim at ``load``."""
+             delta: float = STEP_FRACTION, sample_rate_hz: float = SAMPLE_RATE_HZ,
+             load_filter_s: float = 0.0) -> StepRun:
+    """One load step of ``delta`` (sign by ``step_direction``) on gt_sim from trim at ``load``.
+
+    ``sample_rate_hz`` is the simulator's (and so the controller's) rate; ``load_filter_s`` > 0 schedules
+    on the measured load low-passed with that time constant, as the node does (its ``load_filter_s``).
+    """
     from gt_sim import simulator
-    if not (math.isfinite(load) and n_pre >= 5 and n_post >= TAIL_SAMPLES):
-        raise ValueError(f"bad step run request: load={load}, n_pre={n_pre}, n_post={n_post}")
-    sc = simulator.SimConfig(sample_rate_hz=SAMPLE_RATE_HZ, load_fraction=load, seed=seed,
+    if not (math.isfinite(load) and n_pre >= 5 and n_post >= TAIL_SAMPLES and sample_rate_hz > 0
+            and math.isfinite(load_filter_s) and load_filter_s >= 0):
+        raise ValueError(f"bad step run request: load={load}, n_pre={n_pre}, n_post={n_post}, "
+                         f"rate={sample_rate_hz}, load_filter_s={load_filter_s}")
+    sc = simulator.SimConfig(sample_rate_hz=sample_rate_hz, load_fraction=load, seed=seed,
                              **({} if noise else {"noise": simulator.NOISE_OFF}))
     sim = simulator.Simulator(sc)
     sim.reset()
@@ -113,12 +120,15 @@ def run_step(load: float, design: OuterLoopDesign | None, n_pre: int = 80, n_pos
             raise ValueError(f"design refused: {reason}")
     step = step_direction(load, delta)
     u, e, modes, cmds = (0.0, 0.0), [], [], []
+    alpha = 1.0 - math.exp(-sim.dt / load_filter_s) if load_filter_s > 0 else 1.0
+    omega = None
     for k in range(n_pre + n_post):
         if k == n_pre:
             sim.step_load(step)
         s = sim.step(*u)
+        omega = s.load_fraction if omega is None else omega + alpha * (s.load_fraction - omega)
         if ol is not None:
-            c = ol.tick(s.t, Measurement(s.t, (s.n_gp,), s.load_fraction))
+            c = ol.tick(s.t, Measurement(s.t, (s.n_gp,), omega))
             u = c.u
             if k >= n_pre:
                 modes.append(c.mode)
@@ -129,7 +139,7 @@ def run_step(load: float, design: OuterLoopDesign | None, n_pre: int = 80, n_pos
     z = e - base
     dev = np.abs(z[n_pre:])
     peak = dev.max(axis=0) if np.all(np.isfinite(dev)) else np.full(2, np.inf)
-    tail = e[-TAIL_SAMPLES:]
+    tail = e[-max(TAIL_SAMPLES, int(round(TAIL_SAMPLES * sample_rate_hz / SAMPLE_RATE_HZ))):]   # last 10 s
     t = (np.arange(n_pre + n_post) - n_pre) * sim.dt
     return StepRun(peak, tail.max(axis=0) - tail.min(axis=0), tuple(modes),
                    np.array(cmds, dtype=float).reshape(-1, 2), t, z)

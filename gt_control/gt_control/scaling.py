@@ -15,16 +15,21 @@ controllers alone (sigma = 0 in the output, i.e. ||G11||_inf), the outer loop is
 Robustness (beyond the paper): the identified G_ell are models.  Plain (5.29) drives sigma to the edge of
 the stability region *of the model* (sigma_fuel ~ 4 on the COBRA models of gt_sim), and on the nonlinear
 gt_sim those gains oscillate or diverge at loads 0.5-0.9 while sigma = 1 is fine.  The search is therefore
-restricted to sigma for which the model loop is also stable with every output gain multiplied by
-``gain_margin`` and by 1/``gain_margin`` (default 3, ~9.5 dB; ``gain_margin=1`` gives plain (5.29)).
-With the default the scaled loop is stable at every load on the nonlinear simulator and beats the
-existing controllers at every load (step of 5 % load, 0.4..0.9).
+restricted to sigma for which the model loop is also stable with each output gain multiplied
+*independently* by ``gain_margin`` or 1/``gain_margin`` (every corner of {1/g, g}^n_u; default g = 3,
+~9.5 dB; ``gain_margin=1`` gives plain (5.29)).  Independently, because the fuel and VIGV paths can
+cancel: on a family identified live from gt_sim at 0.1 s, sigma = (2.70, 1.36) at load 0.9 was stable
+with both gains scaled together, while the fuel path alone (2.70, 0) was unstable on the model and the
+VIGV path alone had a return-difference minimum of 0.09.  On the nonlinear simulator that loop cycled
+between the VIGV limits (+-5 deg, about 25 s period) and raised the 5 % load-step speed peak from 0.865
+to 1.29 %; with the per-channel check the same family gives sigma = (1.29, 0.94) and 0.61 %.
 
 sigma is absorbed into the output map Pi_I of (5.8): the runtime applies u = W_u^-1 diag(sigma) K y_g.
 """
 from __future__ import annotations
 
 import bisect
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -57,8 +62,8 @@ class ScalingOptions:
     coarse: int = 9            # coarse grid points per axis
     n_freq: int = 300          # frequency grid points on (0, pi]
     stability_margin: float = 1e-3   # required 1 - spectral radius
-    gain_margin: float = 3.0         # the loop must also be stable with diag(sigma) * g, g in
-                                     # {1/gain_margin, gain_margin} (1 = plain (5.29), no margin)
+    gain_margin: float = 3.0         # the loop must also be stable with sigma_i * g_i, each g_i in
+                                     # {1/gain_margin, gain_margin} independently (1 = plain (5.29))
     require_improvement: bool = True  # disable the load if no sigma beats ||G11||_inf ...
     min_improvement: float = 1e-3     # ... by at least this fraction
 
@@ -121,6 +126,16 @@ class _FreqLoop:
         return float(np.max(np.abs(np.linalg.eigvals(Acl)))) if Acl.size else 0.0
 
 
+def margin_corners(n_u: int, gain_margin: float) -> tuple[np.ndarray, ...]:
+    """The per-channel gain perturbations the scaled loop must survive: every vector in
+    {1/gain_margin, gain_margin}^n_u (none for gain_margin = 1)."""
+    if not (math.isfinite(gain_margin) and gain_margin >= 1.0):
+        raise ValueError(f"gain_margin must be finite and >= 1, got {gain_margin}")
+    if gain_margin == 1.0:
+        return ()
+    return tuple(np.array(c) for c in itertools.product((1.0 / gain_margin, gain_margin), repeat=n_u))
+
+
 def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
                   opts: ScalingOptions = ScalingOptions()) -> SigmaResult:
     """Solve (5.29) for one plant.  P must already carry only the controller's measurements."""
@@ -135,11 +150,10 @@ def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
     hinf_open = hinf_norm(P.A, P.B1, P.C1, P.D11)
 
     gm = float(opts.gain_margin)
+    corners = margin_corners(nu, gm)
 
     def robust(s: np.ndarray) -> bool:
-        if loop.radius(s) >= limit:
-            return False
-        return gm == 1.0 or (loop.radius(s * gm) < limit and loop.radius(s / gm) < limit)
+        return loop.radius(s) < limit and all(loop.radius(s * c) < limit for c in corners)
 
     def cost(s: np.ndarray) -> float:
         s = np.clip(s, opts.lower, opts.upper)

@@ -1,6 +1,7 @@
 """Output scaling (5.29), the load schedule and the design pipeline on a synthetic plant family."""
 from __future__ import annotations
 
+import itertools
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -38,8 +39,10 @@ def test_design_uses_nominal_plant_and_enables_all_loads(design):
 
 
 def robust_ok(P, K, sigma, gm=ScalingOptions().gain_margin, limit=1 - 1e-3):
-    for g in (1.0, gm, 1.0 / gm):
-        Ks = scaled_controller(K, np.asarray(sigma) * g)
+    """Stable with each output gain scaled by 1, gm or 1/gm, every combination (eigenvalues of the
+    state-space closed loop, not the frequency-grid helper the design uses)."""
+    for g in itertools.product((1.0, gm, 1.0 / gm), repeat=len(sigma)):
+        Ks = scaled_controller(K, np.asarray(sigma) * np.asarray(g))
         A = closed_loop_matrices(P, Ks.A, Ks.B, Ks.C, Ks.D)[0]
         if np.max(np.abs(np.linalg.eigvals(A))) >= limit:
             return False
@@ -55,7 +58,7 @@ def test_sigma_is_a_local_minimum_of_the_exact_hinf_norm(design, i):
     assert r.hinf_scaled == pytest.approx(exact_hinf(Pm, K, r.sigma), rel=1e-9)
     assert r.hinf_scaled < r.hinf_open                   # better than the existing controllers
     assert r.spectral_radius < 1 - 1e-3
-    assert robust_ok(Pm, K, r.sigma)                     # stable for gains x3 and /3 as well
+    assert robust_ok(Pm, K, r.sigma)                     # stable for each gain x3 or /3 as well
     if robust_ok(Pm, K, np.ones(2)):
         assert r.hinf_scaled <= r.hinf_nominal * (1 + 1e-6)
     n_feasible = 0

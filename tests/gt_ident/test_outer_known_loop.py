@@ -265,12 +265,13 @@ def _without_vigv(w: Window) -> Window:
 
 
 def test_vigv_row_saturating_biases_dpsi_and_such_windows_are_not_judged(design, baseline, healthy, verdicts):
-    """The VIGV limit at 2 deg instead of 5: the row sits at it for ~45 % of a chapter-3 window (the node's
-    defaults: ~5 %). Judged anyway (without the check), a healthy valve's max |dPsi| is several times that of the
-    default-limit windows (measured 0.012 against 0.0008-0.0037, median 0.0016); the pipeline refuses such a window with the share."""
-    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(5.0, 2.0))
+    """The VIGV limit at 1 deg instead of 5: the row sits at it for ~49 % of a chapter-3 window (the node's
+    defaults: none). Judged anyway (without the check), a healthy valve's max |dPsi| is several times that of
+    the default-limit windows (measured 0.0037 against 0.00011-0.0008, median 0.0003; the share and the bias grow
+    as the limit falls: 2 deg 16 % 0.0015, 1.5 deg 29 % 0.0025); the pipeline refuses such a window with the share."""
+    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(5.0, 1.0))
     w, paths, share = outer_sim.closed_loop_window(design, seed=31, cfg=cfg)
-    assert share == 1.0 and paths[-1].vigv_max == 2.0
+    assert share == 1.0 and paths[-1].vigv_max == 1.0
     limited = vigv_limited_share(paths[-1], w["outer_vigv"], outer_sim.DT)[0]
     assert 0.3 < limited < 0.7, limited
     v = refit(w, outer_sim.DT, _loop(), CFG, baseline, outer=paths)
@@ -279,9 +280,10 @@ def test_vigv_row_saturating_biases_dpsi_and_such_windows_are_not_judged(design,
     assert naive.health is not None
     usual = [r.health.max_abs for r in verdicts if r.health is not None]
     assert naive.health.max_abs > max(2.5 * max(usual), 5.0 * float(np.median(usual))), (naive.health.max_abs, usual)
-    # the node's default limits: every healthy window is limited for a few % only, well under the bound
+    # the node's default limits: no healthy window comes near the bound (measured: none limited with this
+    # design; 4.5-6.6 % with the joint-gain robustness rule's designs)
     shares = [vigv_limited_share(p[-1], hw["outer_vigv"], outer_sim.DT)[0] for hw, p, _ in healthy]
-    assert max(shares) < MAX_VIGV_LIMITED_SHARE and min(shares) > 0.0, shares
+    assert max(shares) < 0.5 * MAX_VIGV_LIMITED_SHARE, shares
 
 
 def test_contaminated_valve_with_the_loop_active_is_a_fault(design, baseline):
@@ -302,9 +304,11 @@ def bypass_baseline():
 
 def test_active_windows_against_a_bypass_baseline_are_not_judged(healthy, verdicts, bypass_baseline):
     """The false FAULTs of the stopgap's time: a baseline taken in bypass against windows with the loop ACTIVE.
-    Compared anyway, both treatments of the outer-loop fuel give max |dPsi| above tau on a healthy valve (the
-    outer loop's VIGV command also feeds the speed back, so the plant seen from the valve differs), the naive
-    one (its fuel as a known input, K alone) more; the pipeline refuses the comparison with the reason."""
+    Compared anyway, both treatments of the outer-loop fuel give a systematic max |dPsi| on a healthy valve (the
+    outer loop's VIGV command also feeds the speed back, so the plant seen from the valve differs): measured
+    0.0080-0.0086 with this design, 40 % of tau and 20-50 times the same-condition comparison (above tau with the
+    more aggressive designs of the joint-gain robustness rule), the naive one (its fuel as a known input, K alone)
+    more; the pipeline refuses the comparison with the reason."""
     w, paths, _ = healthy[0]
     v = refit(w, outer_sim.DT, _loop(), CFG, bypass_baseline, outer=paths)
     assert v.verdict is Verdict.INVALID and "baseline taken with no outer loop ACTIVE" in v.reason, v.reason
@@ -315,7 +319,7 @@ def test_active_windows_against_a_bypass_baseline_are_not_judged(healthy, verdic
         data = window_data(w, outer_sim.DT)                    # u_add = u_e1 + outer fuel
         fit = fit_hammerstein(data.split(int(0.75 * data.N))[0], _loop(), CFG)
         naive.append(compare(fit.model, bypass_baseline, covariance=fit.covariance).max_abs)
-    assert min(ours) > 0.02 and min(naive) > 0.02, (ours, naive)
+    assert min(ours) > 0.3 * 0.02 and min(naive) > 0.3 * 0.02, (ours, naive)
     assert np.median(naive) > np.median(ours), (naive, ours)
     assert max(r.health.max_abs for r in verdicts[:4]) < 0.2 * min(ours)   # same-condition baseline: ~0
 

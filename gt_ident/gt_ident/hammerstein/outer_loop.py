@@ -45,7 +45,9 @@ REPLAY_ATOL = 1e-6
 #: which the valve is still judged. Measured on gt_sim at 10 Hz (healthy valve, chapter-3 windows, the loop
 #: ACTIVE on one design, its baseline window 4.5 % limited; tests/gt_ident/test_outer_known_loop.py): max
 #: |dPsi| 0.0012-0.0019 at 5-7 % limited, 0.0043-0.0050 at 13-14 %, 0.008-0.009 at 27 %, 0.012 at 46 %,
-#: 0.015 at 70 % (tau 0.02): 10 % keeps the bias below ~0.004, a fifth of tau.
+#: 0.015 at 70 % (tau 0.02): 10 % keeps the bias below ~0.004, a fifth of tau. That design came from the
+#: joint-gain robustness rule; with the per-channel rule's gentler design no default-limit window is limited
+#: and the bias per share is lower (0.0015 at 16 %, 0.0025 at 29 %, 0.0037 at 49 %, 0.0045 at 63 %).
 MAX_VIGV_LIMITED_SHARE = 0.10
 #: What an operator can do about a window refused for an outer-loop limit.
 LINEAR_HINT = "the outer loop answers the chapter-3 excitation too: lower its amplitude while the loop is ACTIVE"
