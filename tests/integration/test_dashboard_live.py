@@ -10,6 +10,7 @@ import pytest
 
 from browser import browser_page, chromium_or_skip, newest_t, rows, wait_page_ready
 from graph_client import GraphClient
+from gt_ident.dashboard.page import Pacer
 from gt_interfaces.msg import ValveHealth
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph
@@ -62,11 +63,15 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         wait_page_ready(page, 90000)
         n0, t0 = rows(page, "src_signals"), newest_t(page, "src_signals")
         c.wait_samples(300, 60)
-        time.sleep(1.0)
-        t1 = newest_t(page, "src_signals")
         # the browser's data move on without a reload (its row count stops growing once the strip charts' window
-        # is full: a live page keeps only that window)
-        assert n0 > 0 and t1 > t0 + 10.0, (n0, t0, t1)
+        # is full: a live page keeps only that window). The server sends an update only once the page has drawn
+        # the previous ones, and a page's first drawing on a busy 2-core machine (the graph at 30x real time) can
+        # take seconds: a CI run once saw no new rows 2 s after the document arrived. Bounded by two stale periods.
+        t_wait = time.monotonic()
+        deadline = t_wait + 2 * Pacer.stale_s
+        while (t1 := newest_t(page, "src_signals")) <= t0 + 10.0 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert n0 > 0 and t1 > t0 + 10.0, (n0, t0, t1, time.monotonic() - t_wait)
         # healthy first: the baseline window, then HEALTHY verdicts, shown on the page
         c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health) >= 1, 180,
                "a healthy verdict")
