@@ -4,6 +4,7 @@ fuel paths the control node publishes (tests only: imports gt_sim and gt_control
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
@@ -52,12 +53,13 @@ def to_outer_path(p, index: int, design_id: int, point_id: int) -> OuterFuelPath
 
 def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 0.7, n: int = 8192,
                        n_pre: int = 600, scale: float | None = None, cfg: SupervisorConfig = SUPERVISOR,
-                       hold: int = 1) -> tuple[Window, tuple[OuterFuelPath, ...], float]:
-    """One chapter-3 window (r_e ~ U[-4, 4] %) of gt_sim at 10 Hz after ``n_pre`` samples, the outer loop
-    enabled on ``design`` (None: no outer loop) stepping every ``hold`` samples; returns the window, the
-    fuel paths published up to its end and the share of window samples in which the loop was ACTIVE."""
+                       hold: int = 1, r_e_amp: float = CHAPTER3.speed_ref
+                       ) -> tuple[Window, tuple[OuterFuelPath, ...], float]:
+    """One chapter-3 window (r_e ~ U[-r_e_amp, r_e_amp] %, default 4) of gt_sim at 10 Hz after ``n_pre`` samples,
+    the outer loop enabled on ``design`` (None: no outer loop) stepping every ``hold`` samples; returns the window, the fuel paths published up to its end and the share of window samples in which the loop was ACTIVE."""
     cont = None if scale is None else valve.Contamination(scale=scale)
-    sim = Simulator(SimConfig(sample_rate_hz=1.0 / DT, load_fraction=load, excitation=CHAPTER3, seed=seed,
+    sim = Simulator(SimConfig(sample_rate_hz=1.0 / DT, load_fraction=load, seed=seed,
+                              excitation=replace(CHAPTER3, speed_ref=r_e_amp),
                               contamination=cont))
     ol = None
     if design is not None:

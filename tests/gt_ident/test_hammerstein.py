@@ -23,7 +23,8 @@ from gt_ident.hammerstein.model import (
     simulate_reference,
 )
 from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein, gain_normalized
-from gt_ident.hammerstein.reduction import reduce_candidates, reduce_plant, reduced_poles, spa_poles
+from gt_ident.hammerstein.reduction import (reduce_candidates, reduce_plant, reduced_poles, reflect_unstable,
+                                            ReductionError, spa_poles)
 from gt_ident.hammerstein.init import decompose
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 
@@ -245,6 +246,32 @@ def test_spa_reduction_removes_cancelling_modes():
         Ar = reduced_poles(A5, B5, 3, meth)
         assert np.allclose(np.sort_complex(np.roots(Ar)), np.sort_complex(TRUE_POLES), atol=1e-6), meth
     assert [c[0] for c in reduce_candidates(A5, B5, 3, 2, x, td=1)] == ["spa", "spa_bf", "bt"]
+
+
+def test_a_high_order_plant_with_a_pole_just_outside_the_circle_is_reduced_after_reflection():
+    """Closed-loop least squares can put a slow pole just outside the unit circle (1.0022 measured on gt_sim):
+    every method then refuses (the SPA keeps the unstable part), and the candidates come from the plant with
+    that pole reflected, 1/1.0022; a stable plant's candidates are never reflected."""
+    poles = np.array([1.0022, 0.8 + 0.3j, 0.8 - 0.3j, 0.3, -0.2])
+    A5 = np.real(np.poly(poles))
+    B5 = np.convolve([1.0, 0.6, 0.2], np.poly([0.3, -0.2]))
+    x = np.random.default_rng(3).normal(size=2000)
+    for meth in ("spa", "spa_bf", "bt"):
+        with pytest.raises(ReductionError):
+            reduce_plant(A5, B5, 3, 2, x, td=1, method=meth)
+    refl = np.sort_complex(np.roots(reflect_unstable(A5)))
+    expect = np.sort_complex(np.r_[1.0 / 1.0022, poles[1:]])
+    assert np.allclose(refl, expect, atol=1e-9), refl
+    cands = reduce_candidates(A5, B5, 3, 2, x, td=1)
+    assert [c[0] for c in cands] == ["spa/reflected", "spa_bf/reflected", "bt/reflected"]
+    for _, A1, _ in cands:
+        got = np.sort_complex(np.roots(A1))
+        assert np.allclose(got, np.sort_complex([1.0 / 1.0022, 0.8 + 0.3j, 0.8 - 0.3j]), atol=1e-4), got
+    # a root on the circle goes just inside; stable roots are kept exactly
+    on = reflect_unstable(np.real(np.poly([1.0, 0.5])))
+    assert np.allclose(np.sort(np.abs(np.roots(on))), [0.5, 0.999], atol=1e-12)
+    stable = reduce_candidates(np.real(np.poly(poles[1:])), np.array([1.0, 0.6, 0.2, 0.1]), 3, 2, x, td=1)
+    assert stable and not [c[0] for c in stable if "reflected" in c[0]]
 
 
 def test_reduction_of_a_genuinely_higher_order_plant_keeps_dominant_poles():

@@ -16,6 +16,7 @@ import outer_sim
 import pytest
 from test_hammerstein import DT, KI, KP, LOOP, U_BAR, f0, true_model
 
+from gt_control.design import design_outer_loop
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, init_length, simulate
 from gt_ident.hammerstein.outer_loop import (MAX_VIGV_LIMITED_SHARE, OuterFuelPath, combined_loop, lti_violation,
@@ -343,3 +344,27 @@ def test_a_profile_outer_loop_period_off_the_signal_grid_is_refused():
         parse_profile(doc, "test")
     doc["models"] = {"cobra_period_s": 0.2, "outer_loop_period_s": 0.2}
     assert parse_profile(doc, "test").outer_loop_period_s == 0.2
+
+
+def test_a_design_whose_windows_give_a_high_order_plant_just_unstable_is_still_judged():
+    """The known gap of issue 13's one-stream test: with the design of some families (here the one identified from
+    the seed-1 5.4 experiment, sigma (1.78, 1.35) at 0.7) and the live test's r_e amplitude of 2 %, the
+    high-order least-squares plant of every window had a slow pole just outside the circle (1.0022), every
+    reduction refused it and no window was judged ("no stable reduced initial model"). Reduced after reflecting
+    that pole, the windows are judged: measured HEALTHY 4 of 5 healthy windows, FAULT 4 of 5 contaminated, the
+    fifth of each INVALID (its final plant unstable), never a wrong verdict."""
+    d = design_outer_loop(list(outer_sim.family_points(seed=1)), 0.6)
+    w, paths, _ = outer_sim.closed_loop_window(d, seed=30, n=4096, r_e_amp=2.0)
+    first = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
+    assert first.verdict is Verdict.NO_BASELINE, first.reason
+    assert first.fit.timing["reduction"].endswith("/reflected")
+    base = baseline_from(first, 0.02, _loop())
+    for scale, right, wrong in ((None, Verdict.HEALTHY, Verdict.FAULT), (1.0, Verdict.FAULT, Verdict.HEALTHY)):
+        got = []
+        for seed in range(31, 36):
+            w, paths, share = outer_sim.closed_loop_window(d, seed=seed, n=4096, r_e_amp=2.0, scale=scale)
+            assert share == 1.0
+            got.append(refit(w, outer_sim.DT, _loop(), CFG, base, outer=paths))
+        kinds = [r.verdict for r in got]
+        assert kinds.count(right) >= 4 and wrong not in kinds, [(r.verdict, r.reason[:90]) for r in got]
+        assert not any("no stable reduced" in r.reason for r in got)
