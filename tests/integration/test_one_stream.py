@@ -21,9 +21,11 @@ ONE_STREAM = ["sim.rate_hz:=10.0", "sim.load_fraction:=0.6", "sim.lockstep:=true
               "sim.seed:=21", "ident.window_length:=4096", "ident.window_hop:=2048"]
 
 
-#: INVALID reasons of the known gap of issue #13: with some identified families the outer-loop design answers the
-#: chapter-3 excitation so strongly that its VIGV row sits at its limits (or its fuel saturates), or the
-#: predictor with that loop inside finds no stable initial model; the valve is then rightly not judged.
+#: INVALID reasons of a known limitation (README, "Excite gently while the outer loop is ACTIVE"): with some
+#: identified families the outer-loop design answers the chapter-3 excitation so strongly that its VIGV row sits at
+#: its limits (or its fuel saturates), or the predictor with that loop inside finds no stable initial model; the
+#: valve is then rightly not judged. Measured: 1 run of 16 (VIGV limited 12.7 % of a window's samples) since the
+#: initialisation reflects a just-unstable high-order pole; 5 of 17 before (3 without a stable initial model).
 AGGRESSIVE_DESIGN = ("outer-loop VIGV command at its limits", "outer-loop fuel saturated",
                      "no stable reduced initial model")
 
@@ -48,7 +50,7 @@ def _wait_health(c: GraphClient, pred, timeout: float, what: str, seen) -> None:
         if pred():
             return
         got = rows()
-    pytest.xfail(f"known gap, issue #13 open: the outer-loop design of this run drives its limits under the "
+    pytest.xfail(f"known limitation: the outer-loop design of this run drives its limits under the "
                  f"chapter-3 excitation, so no window is judged ({len(got)} windows, first: {got[0][2]})")
 
 
