@@ -88,6 +88,7 @@ def _bag(path, n=3000, fault_after=2000):
     for k in range(n):
         m = TurbineSignals(sample_index=k, n_gp_pct=100.0 + 0.001 * k, speed_ref_pct=100.0)
         m.header.stamp.sec, m.header.stamp.nanosec = k // 10, (k % 10) * 100_000_000
+        m.header.frame_id = "unit-7\x1b[2J"          # the unit's name, with a terminal escape a page must not keep
         w.write("/gt/signals", k * 100_000_000, serialize_message(m))
         if k % 500 == 499:
             bad = k > fault_after
@@ -119,6 +120,10 @@ def test_a_bag_opens_as_it_was_recorded(tmp_path):
     assert u.rows["health"]["verdict"] == [0, 0, 0, 0, 1, 1]                   # 6 windows, faults after 2000
     assert u.curve is not None and u.curve.reason == "window 2999" and u.curve.verdict == 1
     assert u.diagnostics["ident: valve health"][0] == 2
+    assert st.unit == "unit-7[2J"                     # the title names the unit of the signals' frame_id ...
+    named = DashboardState(unit="given")
+    load_bag(tmp_path / "b", named)
+    assert named.unit == "given"                      # ... unless the user named it
 
 
 def test_unreadable_or_foreign_bags_are_bag_errors(tmp_path):

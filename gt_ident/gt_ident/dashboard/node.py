@@ -14,7 +14,8 @@ it ``max_rate_hz`` Python calls per stream and second, not one per sample (at th
 
 Parameters (all read-only: the page is served with them): ``port`` (5006), ``address`` (127.0.0.1),
 ``window_s`` (strip-chart width in seconds of unit time), ``update_ms`` (page refresh period), ``max_samples``
-(rows kept per stream), ``max_rate_hz`` (samples decoded per second and stream), ``unit`` (shown in the title).
+(rows kept per stream), ``max_rate_hz`` (samples decoded per second and stream), ``unit`` (shown in the title;
+empty: the signals' header.frame_id).
 """
 from __future__ import annotations
 
@@ -89,7 +90,8 @@ class DashboardNode(Node):
         self.declare_parameter("max_rate_hz", 50.0, ParameterDescriptor(
             description="samples decoded per wall-clock second and stream (display thinning)",
             floating_point_range=[FloatingPointRange(from_value=1.0, to_value=10000.0)], **ro))
-        self.declare_parameter("unit", "", ParameterDescriptor(description="unit id shown in the title", **ro))
+        self.declare_parameter("unit", "", ParameterDescriptor(
+            description="unit id shown in the title (empty: the signals' header.frame_id)", **ro))
         self.declare_parameter("cpu_priority", "low", ParameterDescriptor(
             description="CPU priority of the dashboard process: normal (as the graph), low (nice 10) or idle "
                         "(SCHED_IDLE: only CPU time nobody else wants), so that serving pages never competes "
@@ -153,6 +155,7 @@ class DashboardNode(Node):
             cb(msg)
 
     def _on_signals(self, m: TurbineSignals) -> None:
+        self.state.name_unit(m.header.frame_id)
         self.state.append("signals", stamp(m), n_gp=m.n_gp_pct, speed_ref=m.speed_ref_pct, t5=m.t5_k,
                           t5_ref=m.t5_ref_k, fuel=m.fuel_demand_pct, vigv=m.vigv_cmd_deg,
                           load_fraction=m.load_fraction, load_mw=m.load_power_mw)

@@ -108,6 +108,8 @@ def load_bag(bag: str | Path, state: DashboardState, progress: Callable[[int], N
             skipped[raw.topic] = "some messages could not be decoded"
             continue
         row = _rows(kind, m)
+        if kind == "TurbineSignals":
+            state.name_unit(getattr(getattr(m, "header", None), "frame_id", None))
         if row is not None:
             per_stream.setdefault(row[0], []).append((row[1], row[2]))
             if kind == "ControllerStatus":

@@ -119,6 +119,15 @@ class DashboardState:
         self.unit = unit
 
     # -- producer side ---------------------------------------------------------------------------
+    def name_unit(self, frame_id: object) -> None:
+        """The unit's name from a signal's ``header.frame_id`` (the simulator's and gt-import's unit id), if no
+        name was given: printable characters only, at most 64."""
+        if self.unit or not isinstance(frame_id, str):
+            return
+        name = "".join(ch for ch in frame_id if ch.isprintable())[:64].strip()
+        if name:
+            self.unit = name
+
     def append(self, stream: str, t: float, **values: float) -> None:
         """One row; columns not given are NaN, unknown columns raise `DashboardError`."""
         ring = self._rings.get(stream)
