@@ -73,6 +73,27 @@ def test_band_at_the_maximum():
     assert math.isnan(band_at(None))
 
 
+def test_an_invalid_window_leaves_the_last_curve_on_the_panel_and_says_which():
+    """An INVALID window has no ΔΨ(v): the verdict is the newest window's, the curve panel keeps the last
+    window that had one and the verdict text names it (the demo's page showed an empty panel)."""
+    from gt_ident.dashboard.page import _curve_data, verdict_html
+
+    st = DashboardState()
+    st.set_curve(Curve(10.0, (0, 8191), (0.1, 0.2), (0.001, -0.002), (0.004, 0.004), 0, "ok", 0.002, 0.02,
+                       0.2, 40.0))
+    u = st.since()
+    assert u.drawn is u.curve and "ΔΨ(v) below" not in verdict_html(u)
+    st.set_curve(Curve(20.0, (4096, 12287), (), (), (), 3, "outer loop mode changed", math.nan, 0.02,
+                       math.nan, math.nan))
+    u = st.since()
+    assert u.curve.verdict == 3 and u.drawn.window == (0, 8191)
+    text = verdict_html(u)
+    assert "window 4096…12287" in text.split("ΔΨ(v) below")[0]           # the verdict is the newest window's
+    assert "ΔΨ(v) below: window 0…8191 (HEALTHY)" in text
+    d = _curve_data(u)
+    assert d["v"] == [0.1, 0.2] and d["lo"] == [0.001 - 0.004, -0.002 - 0.004]
+
+
 def _bag(path, n=3000, fault_after=2000):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.serialization import serialize_message

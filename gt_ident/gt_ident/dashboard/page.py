@@ -182,7 +182,16 @@ def verdict_html(u: Update) -> str:
     return (f'<h3>Valve health</h3><div id="gt-verdict">{_badge(name, color)}</div>'
             f"<p>window {c.window[0]}…{c.window[1]} · max |ΔΨ| {_fmt(c.max_abs)} (τ {_fmt(c.tau, 'g')}, "
             f"band {_fmt(band_at(c))}) at w = {_fmt(c.argmax_v, '.3f')}, valve position u = "
-            f"{_fmt(c.argmax_u, '.1f')} %</p><p><i>{html.escape(c.reason)}</i></p>")
+            f"{_fmt(c.argmax_u, '.1f')} %{_drawn_note(u)}</p><p><i>{html.escape(c.reason)}</i></p>")
+
+
+def _drawn_note(u: Update) -> str:
+    """Which window the ΔΨ(v) panel shows when it is not the newest (whose verdict has no curve)."""
+    d = u.drawn
+    if d is None or d is u.curve:
+        return "" if d is not None else " · ΔΨ(v): no window with a curve yet"
+    name = VERDICTS[d.verdict] if 0 <= d.verdict < len(VERDICTS) else f"verdict {d.verdict}"
+    return f" · ΔΨ(v) below: window {d.window[0]}…{d.window[1]} ({name})"
 
 
 def control_html(u: Update) -> str:
@@ -205,7 +214,7 @@ def status_html(u: Update, source: str) -> str:
 
 
 def _curve_data(u: Update) -> dict[str, list[float]]:
-    c = u.curve
+    c = u.drawn
     if c is None:
         return {k: [] for k in ("v", "delta_psi", "lo", "hi", "tau", "mtau")}
     band = list(c.band) if len(c.band) == len(c.v) else [math.nan] * len(c.v)
@@ -341,9 +350,9 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
                                        for v in new["verdict"]])
             src[name].stream(new, rollover=_rollover(held[name], new["t"], max_rows,
                                                      keep_s if name in STRIP_STREAMS else 0.0))
-        if u.curve is not last.get("curve"):
+        if u.drawn is not last.get("curve"):
             src["curve"].data = _curve_data(u)
-            last["curve"] = u.curve
+            last["curve"] = u.drawn
         plants_key = tuple(u.plants)
         if plants_key != last.get("plants"):
             src["plants"].data = {"load_fraction": [round(p.load_fraction, 3) for p in u.plants],

@@ -80,6 +80,7 @@ class Update:
     diagnostics: Mapping[str, tuple[int, str, str]]   # "node: name" -> (level, message, node)
     unit: str
     last_t: float
+    drawn: Curve | None = None     # the newest curve with points (an INVALID window's has none): the ΔΨ(v) panel
 
 
 @dataclass
@@ -111,6 +112,7 @@ class DashboardState:
         self._rings = {name: _Ring(cols, max_samples if name in ("signals", "excitation", "outer") else max_events)
                        for name, cols in STREAMS.items()}
         self._curve: Curve | None = None
+        self._drawn: Curve | None = None
         self._control: dict[str, object] = {"mode": -1, "reason": "no controller status yet", "enabled": False,
                                             "sigma": (), "design_load_fraction": math.nan, "load_fraction": math.nan}
         self._plants: dict[float, Plant] = {}
@@ -146,6 +148,8 @@ class DashboardState:
     def set_curve(self, curve: Curve) -> None:
         with self._lock:
             self._curve = curve
+            if len(curve.v):
+                self._drawn = curve
 
     def set_control(self, **values: object) -> None:
         with self._lock:
@@ -184,7 +188,7 @@ class DashboardState:
                 new_cursor[name] = ring.count
             return Update(new_cursor, rows, missed, self._curve, dict(self._control),
                           tuple(sorted(self._plants.values(), key=lambda p: p.load_fraction)),
-                          dict(self._diag), self.unit, self._last_t)
+                          dict(self._diag), self.unit, self._last_t, self._drawn)
 
     def capacity(self, stream: str) -> int:
         """Rows a stream holds at most."""
