@@ -55,8 +55,10 @@ def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 
                        n_pre: int = 600, scale: float | None = None, cfg: SupervisorConfig = SUPERVISOR,
                        hold: int = 1, r_e_amp: float = CHAPTER3.speed_ref
                        ) -> tuple[Window, tuple[OuterFuelPath, ...], float]:
-    """One chapter-3 window (r_e ~ U[-r_e_amp, r_e_amp] %, default 4) of gt_sim at 10 Hz after ``n_pre`` samples,
-    the outer loop enabled on ``design`` (None: no outer loop) stepping every ``hold`` samples; returns the window, the fuel paths published up to its end and the share of window samples in which the loop was ACTIVE."""
+    """One chapter-3 window (r_e ~ U[-r_e_amp, r_e_amp] %, default 4) of gt_sim at 10 Hz after ``n_pre``
+    samples, the outer loop enabled on ``design`` (None: no outer loop) stepping every ``hold`` samples;
+    returns the window, the fuel paths published up to its end and the share of window samples in which the
+    loop was ACTIVE."""
     cont = None if scale is None else valve.Contamination(scale=scale)
     sim = Simulator(SimConfig(sample_rate_hz=1.0 / DT, load_fraction=load, seed=seed,
                               excitation=replace(CHAPTER3, speed_ref=r_e_amp),

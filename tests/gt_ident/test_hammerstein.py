@@ -23,8 +23,7 @@ from gt_ident.hammerstein.model import (
     simulate_reference,
 )
 from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein, gain_normalized
-from gt_ident.hammerstein.reduction import (reduce_candidates, reduce_plant, reduced_poles, reflect_unstable,
-                                            ReductionError, spa_poles)
+from gt_ident.hammerstein.reduction import ReductionError, reduce_candidates, reduce_plant, reduced_poles, spa_poles
 from gt_ident.hammerstein.init import decompose
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
 
@@ -259,17 +258,15 @@ def test_a_high_order_plant_with_a_pole_just_outside_the_circle_is_reduced_after
     for meth in ("spa", "spa_bf", "bt"):
         with pytest.raises(ReductionError):
             reduce_plant(A5, B5, 3, 2, x, td=1, method=meth)
-    refl = np.sort_complex(np.roots(reflect_unstable(A5)))
-    expect = np.sort_complex(np.r_[1.0 / 1.0022, poles[1:]])
-    assert np.allclose(refl, expect, atol=1e-9), refl
     cands = reduce_candidates(A5, B5, 3, 2, x, td=1)
     assert [c[0] for c in cands] == ["spa/reflected", "spa_bf/reflected", "bt/reflected"]
     for _, A1, _ in cands:
         got = np.sort_complex(np.roots(A1))
         assert np.allclose(got, np.sort_complex([1.0 / 1.0022, 0.8 + 0.3j, 0.8 - 0.3j]), atol=1e-4), got
-    # a root on the circle goes just inside; stable roots are kept exactly
-    on = reflect_unstable(np.real(np.poly([1.0, 0.5])))
-    assert np.allclose(np.sort(np.abs(np.roots(on))), [0.5, 0.999], atol=1e-12)
+    # a root on the circle is not reflected (subspace.order.reflect_unstable moves only |λ| > 1): no candidate,
+    # and the fit says it has no stable initial model
+    on = np.real(np.poly([1.0, 0.8 + 0.3j, 0.8 - 0.3j, 0.3, -0.2]))
+    assert reduce_candidates(on, B5, 3, 2, x, td=1) == []
     stable = reduce_candidates(np.real(np.poly(poles[1:])), np.array([1.0, 0.6, 0.2, 0.1]), 3, 2, x, td=1)
     assert stable and not [c[0] for c in stable if "reflected" in c[0]]
 

@@ -13,7 +13,10 @@ the denominator fixed, linear in B_1).
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import companion
 from scipy.signal import lfilter, tf2ss
+
+from gt_ident.subspace.order import reflect_unstable
 
 
 class ReductionError(ValueError):
@@ -94,17 +97,18 @@ def reduce_candidates(
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """All stable reductions by the methods in METHODS (the caller keeps the best by V^N).
 
-    If none is stable and the high-order plant itself has poles on or outside the unit circle, the
-    reductions of that plant with those poles reflected into it (`reflect_unstable`) are the candidates,
-    named ``<method>/reflected``: closed-loop least squares with a slow plant pole (gt_sim's shaft,
-    |lambda| ~ 0.99 at 10 Hz) can put it just outside (1.002 measured on gt_sim with an aggressive
-    outer loop inside the known loop), and the SPA keeps an unstable part as it is. A reflected pole
-    near 1 changes the model's response over a window little; the LM refit (3.35)-(3.37) starts from
-    it and the fit's own gates judge the result."""
+    If none is stable and the high-order plant itself has poles outside the unit circle, the reductions
+    of that plant with those poles reflected into it (λ -> 1/conj(λ), `gt_ident.subspace.order.reflect_unstable`
+    on its companion matrix) are the candidates, named ``<method>/reflected``: closed-loop least squares with
+    a slow plant pole (gt_sim's shaft, |λ| ~ 0.99 at 10 Hz) can put it just outside (1.002 measured on
+    gt_sim with an aggressive outer loop inside the known loop), and the SPA keeps an unstable part as it
+    is. A reflected pole near 1 changes the model's response over a window little; the LM refit
+    (3.35)-(3.37) starts from it and the fit's own gates judge the result."""
     out = _stable_reductions(A_hi, B_hi, n_a, n_b, x, td, "")
-    if out or np.all(np.abs(np.roots(A_hi)) < 1.0):
+    if out:
         return out
-    return _stable_reductions(reflect_unstable(A_hi), B_hi, n_a, n_b, x, td, "/reflected")
+    a_refl, k = reflect_unstable(companion(np.asarray(A_hi, dtype=float)))
+    return _stable_reductions(np.real(np.poly(a_refl)), B_hi, n_a, n_b, x, td, "/reflected") if k else []
 
 
 def _stable_reductions(A_hi: np.ndarray, B_hi: np.ndarray, n_a: int, n_b: int, x: np.ndarray, td: int,
@@ -117,13 +121,3 @@ def _stable_reductions(A_hi: np.ndarray, B_hi: np.ndarray, n_a: int, n_b: int, x
             continue
         out.append((meth + tag, A_lo, B_lo))
     return out
-
-
-def reflect_unstable(A: np.ndarray, max_radius: float = 0.999) -> np.ndarray:
-    """The monic polynomial A(q^-1) with each root lambda, |lambda| >= 1, replaced by 1/conj(lambda)
-    (at most ``max_radius`` in modulus: a root on the circle goes just inside), others kept."""
-    A = np.asarray(A, dtype=float)
-    r = np.roots(A)
-    mag = np.abs(r)
-    out = np.where(mag >= 1.0, r / mag * np.minimum(1.0 / np.maximum(mag, 1e-300), max_radius), r)
-    return np.real(np.poly(out))
