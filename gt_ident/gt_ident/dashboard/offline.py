@@ -109,7 +109,7 @@ def load_bag(bag: str | Path, state: DashboardState, progress: Callable[[int], N
             continue
         row = _rows(kind, m)
         if kind == "TurbineSignals":
-            state.name_unit(getattr(getattr(m, "header", None), "frame_id", None))
+            state.name_unit(m.header.frame_id)
         if row is not None:
             per_stream.setdefault(row[0], []).append((row[1], row[2]))
             if kind == "ControllerStatus":

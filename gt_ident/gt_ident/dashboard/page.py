@@ -188,8 +188,10 @@ def verdict_html(u: Update) -> str:
 def _drawn_note(u: Update) -> str:
     """Which window the ΔΨ(v) panel shows when it is not the newest (whose verdict has no curve)."""
     d = u.drawn
-    if d is None or d is u.curve:
-        return "" if d is not None else " · ΔΨ(v): no window with a curve yet"
+    if d is u.curve:
+        return ""
+    if d is None:
+        return " · ΔΨ(v): no window with a curve yet"
     name = VERDICTS[d.verdict] if 0 <= d.verdict < len(VERDICTS) else f"verdict {d.verdict}"
     return f" · ΔΨ(v) below: window {d.window[0]}…{d.window[1]} ({name})"
 
