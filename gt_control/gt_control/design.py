@@ -54,6 +54,9 @@ class OuterLoopDesign:
     weights: DesignWeights
     sigmas: tuple[SigmaResult, ...]    # (5.29) per identified load
     schedule: Schedule
+    # how the design plant was chosen: () = the plant nearest the requested nominal load (5.3 as in the
+    # paper); else one gt_control.nominal.NominalScore per candidate design plant (nominal.best_nominal_design)
+    nominal_scores: tuple = ()
 
     @property
     def dt(self) -> float:
