@@ -53,6 +53,7 @@ from gt_ident.profile import ProfileError, UnitProfile
 from gt_ros.qos import COMMAND_QOS, DIAGNOSTICS_QOS, STATUS_QOS
 
 from .design import design_outer_loop
+from .nominal import best_nominal_design
 from .fuel_path import FuelPath, fuel_path
 from .plant_io import PlantRecord, PlantRecordError, load_family
 from .rate import RateError, StepClock, hold_factor
@@ -68,7 +69,13 @@ MODE_CODE = {Mode.BYPASS: OuterLoopCommand.MODE_BYPASS, Mode.ACTIVE: OuterLoopCo
 
 CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "enabled": (False, describe("outer loop switched on (like ~/enable)")),
-    "nominal_load_fraction": (0.6, describe("load the controller is designed on (a change redesigns)", 0.4, 0.9)),
+    "nominal_load_fraction": (0.6, describe("load whose plant the controller is designed on (with "
+                                            "nominal_from_family: kept unless another plant is better; a change "
+                                            "redesigns)", 0.4, 0.9)),
+    "nominal_from_family": (True, describe("choose the design plant among the identified plants by the family "
+                                           "cost J = mean over the loads of the predicted ||T_zw||inf / ||G11||inf "
+                                           "(gt_control.nominal); false: the plant nearest nominal_load_fraction, "
+                                           "as in the dissertation (a change redesigns)")),
     "model_file": ("", describe("JSON plant family to start from" + RESTART, read_only=True)),
     "u_max": ([5.0, 5.0], describe("saturation |fuel| [% span], |VIGV| [deg]" + RESTART, read_only=True)),
     "rate_max": ([20.0, 20.0], describe("rate limits per second, fuel and VIGV (a chapter-3 experiment with the "
@@ -85,6 +92,14 @@ CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
                                            True)),
 }
+
+
+def _choice(design) -> str:
+    """How the design plant was chosen, for the design note: the family costs J of the candidates."""
+    if not design.nominal_scores:
+        return ""
+    costs = ", ".join(f"{s.omega_bar:.2f}: {s.cost:.3f}" for s in design.nominal_scores)
+    return f" (family cost J {costs})"
 
 
 def _stamp_s(msg) -> float:
@@ -206,7 +221,7 @@ class ControlNode(Node):
         if "enabled" in names:
             with self._lock:
                 self._loop.set_enabled(bool(self.get_parameter("enabled").value))
-        if "nominal_load_fraction" in names:
+        if names & {"nominal_load_fraction", "nominal_from_family"}:
             self._design_event.set()
         self.get_logger().info("parameters applied: " + ", ".join(sorted(names)))
 
@@ -359,8 +374,10 @@ class ControlNode(Node):
             if self._stop.is_set() or not recs:
                 continue
             try:
-                design = design_outer_loop([r.to_operating_point() for r in recs],
-                                           float(self.get_parameter("nominal_load_fraction").value))
+                points = [r.to_operating_point() for r in recs]
+                nominal = float(self.get_parameter("nominal_load_fraction").value)
+                design = (best_nominal_design(points, nominal) if self.get_parameter("nominal_from_family").value
+                          else design_outer_loop(points, nominal))
             except (ValueError, RuntimeError, ArithmeticError) as exc:
                 with self._lock:
                     self._loop.set_model(None)
@@ -382,7 +399,8 @@ class ControlNode(Node):
                 if clock is not None:
                     self._step_clock = clock
                 loads = ", ".join(f"{s.omega_bar:.2f}{'' if s.enabled else '(off)'}" for s in design.sigmas)
-                self._design_note = reason or (f"designed on {design.nominal_omega:.2f} at {design.dt:g} s"
+                self._design_note = reason or (f"designed on {design.nominal_omega:.2f}{_choice(design)} at "
+                                               f"{design.dt:g} s"
                                                + (f" (every {clock.factor} samples, held)" if clock else "")
                                                + f"; loads {loads}")
             self.get_logger().info(f"controller: {self._design_note}")

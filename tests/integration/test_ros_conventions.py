@@ -9,6 +9,7 @@ import os
 import re
 import signal
 import time
+from pathlib import Path
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
@@ -125,6 +126,21 @@ def test_control_and_ident_parameters(own_domain, probe):
         assert get_param(node, ex, "/gt/ident", "tau") == pytest.approx(0.05)
         # use_sim_time is theirs to follow (the supervisor and the windows run on the samples' stamps)
         assert set_params(node, ex, "/gt/ident", use_sim_time=False)[0].successful
+
+
+def test_control_design_plant_follows_nominal_from_family(own_domain, probe):
+    """The live family of a one-stream demo (tests/gt_control/data): the family cost chooses its 0.8 plant;
+    nominal_from_family:=false redesigns on the 0.6 plant (nominal_load_fraction), as in the dissertation."""
+    node, ex = probe
+    family = Path(__file__).resolve().parents[1] / "gt_control" / "data" / "live_family_demo6.json"
+    ctl = NodeSpec("control", "gt_control", "control_node", ("control.yaml",), (("model_file", str(family)),))
+    note = lambda: call(node, ex, SetBool, "/gt/control/enable", data=False).message  # noqa: E731
+    with launch_graph(Graph("/gt", True, (ctl,))):
+        assert wait_until(lambda: "designed on" in note(), 60.0, step=0.5), note()
+        assert re.search(r"designed on 0\.80 \(family cost J 0\.40: [0-9.]+, .*0\.80: 0\.469", note()), note()
+        assert get_param(node, ex, "/gt/control", "nominal_from_family") is True
+        assert set_params(node, ex, "/gt/control", nominal_from_family=False)[0].successful
+        assert wait_until(lambda: "designed on 0.60 at" in note(), 60.0, step=0.5), note()
 
 
 def _diag_of(arr: DiagnosticArray, prefix: str) -> dict | None:
