@@ -332,6 +332,11 @@ def stage_control(c: GraphClient, res: Results, sig: dict) -> None:
         say(f"  load {load:.1f}: |z1| {peaks[0][0]:.3f} -> {peaks[1][0]:.3f} %, "
             f"|z2| {peaks[0][1]:.2f} -> {peaks[1][1]:.2f} K")
     res.tables["control_live"] = rows
+    note = c.enable_control(False).message          # "...; model: designed on 0.80 (family cost J ...) at ..."
+    say(f"  {note}")
+    st = c.rx.status[-1] if c.rx.status else None
+    res.figures["outer_loop_design_load_fraction"] = round(st.design_load_fraction, 3) if st else None
+    res.figures["outer_loop_design_note"] = note.split("model: ", 1)[-1]
     red1 = [1 - r[4] / r[2] for r in rows]
     red2 = [1 - r[5] / r[3] for r in rows if np.isfinite(r[3]) and r[3] > 0]
     res.figures.update({"live_speed_peak_reduction_mean": round(float(np.mean(red1)), 3),
