@@ -368,3 +368,22 @@ def test_a_design_whose_windows_give_a_high_order_plant_just_unstable_is_still_j
         kinds = [r.verdict for r in got]
         assert kinds.count(right) >= 4 and wrong not in kinds, [(r.verdict, r.reason[:90]) for r in got]
         assert not any("no stable reduced" in r.reason for r in got)
+
+
+def test_a_no_baseline_window_is_one_a_baseline_can_be_set_from():
+    """A CI run of the one-stream test: the first NO_BASELINE window with the outer loop ACTIVE could not be made a
+    baseline (~/set_baseline: "plant is unstable: no finite H2 gain"): its plant lies so close to the circle that
+    the models of the band's finite differences (uncertainty.curve_factor) are unstable. Such a window is INVALID
+    now, with that reason, as it is once a baseline exists; every NO_BASELINE window gives a baseline. Seeds 32
+    (healthy) and 35 (contaminated) are those windows of the seed-1 family's design at r_e 2 % (compared with a
+    baseline they were the INVALID ones of the test above)."""
+    d = design_outer_loop(list(outer_sim.family_points(seed=1)), 0.6)
+    for seed, scale in ((32, None), (33, None), (35, 1.0)):
+        w, paths, _ = outer_sim.closed_loop_window(d, seed=seed, n=4096, r_e_amp=2.0, scale=scale)
+        r = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
+        if seed == 33:
+            assert r.verdict is Verdict.NO_BASELINE, r.reason
+            assert baseline_from(r, 0.02, _loop()).psi_factor is not None
+        else:
+            assert r.verdict is Verdict.INVALID and r.fit is None, r.reason
+            assert r.reason.startswith("no baseline can be set from this window: plant is unstable"), r.reason

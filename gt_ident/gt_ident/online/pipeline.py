@@ -275,6 +275,11 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
         if baseline is not None and baseline_mismatch(baseline, key):   # a trusted model, not comparable
             return WindowVerdict(window.start, window.end, Verdict.INVALID, baseline_mismatch(baseline, key), fit,
                                  None, fit_pct, time.perf_counter() - t0, **info)
+        if baseline is None:   # NO_BASELINE promises a window a baseline can be set from (3.6.4: H2 gain, band)
+            try:
+                make_baseline(fit.model, covariance=fit.covariance, f0=loop.f0, u_range=cfg.u_range or (0.0, 100.0))
+            except IdentificationError as exc:
+                raise IdentificationError(f"no baseline can be set from this window: {exc}") from exc
         health = (compare(fit.model, baseline, covariance=fit.covariance, f0=loop.f0,
                           u_range=cfg.u_range or (0.0, 100.0)) if baseline is not None else None)
     except IdentificationError as exc:
