@@ -167,8 +167,8 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
 
     def on_diag(arr: DiagnosticArray) -> None:
         d = _diag_of(arr, "sim")
-        if d is not None:
-            diags.append({**d, "wall": time.monotonic()})
+        if d is not None:   # the sim refuses use_sim_time: its stamps are the wall clock of publication
+            diags.append({**d, "wall": time.monotonic(), "stamp": arr.header.stamp.sec + 1e-9 * arr.header.stamp.nanosec})
 
     node.create_subscription(TurbineSignals, "/gt/signals", on_signal, QOS)
     node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 100)
@@ -177,10 +177,14 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         lockstep_max_timeouts=3).items()))
     with launch_graph(Graph("/gt", False, (sim,))) as run:
         assert spin_until(ex, lambda: len(sig) > 2000, timeout=60.0), run.log[-2000:]
-        n_diag, t0 = len(diags), time.monotonic()
+        n_diag = len(diags)
         spin_until(ex, lambda: False, timeout=3.0)
-        per_s = (len(diags) - n_diag) / (time.monotonic() - t0)
-        assert per_s <= 1.5, f"{per_s:.1f} /diagnostics per wall second from the sim"
+        # the publication rate, from the stamps: counted on arrival, a backlog the busy probe delivers late read as
+        # 1.7 per second in a CI run
+        st = [d["stamp"] for d in diags[n_diag:]]
+        assert len(st) >= 2, len(st)
+        per_s = (len(st) - 1) / (st[-1] - st[0])
+        assert per_s <= 1.5, f"{per_s:.1f} /diagnostics per wall second from the sim ({len(st)} in {st[-1] - st[0]:.2f} s)"
         assert all(d["lockstep_partner"] == "ok" for d in diags[-2:])
         # (1) the partner goes silent: after 3 timeouts of 0.5 s the sim goes on without it
         answering[0] = False
