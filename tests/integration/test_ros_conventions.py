@@ -186,6 +186,8 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         per_s = (len(st) - 1) / (st[-1] - st[0])
         assert per_s <= 1.5, f"{per_s:.1f} /diagnostics per wall second from the sim ({len(st)} in {st[-1] - st[0]:.2f} s)"
         assert all(d["lockstep_partner"] == "ok" for d in diags[-2:])
+        # a CI run lost the partner once at sample 2, before the probe's answers reached the sim: count from here
+        lost0, back0 = int(diags[-1]["partner_lost_total"]), int(diags[-1]["partner_back_total"])
         # (1) the partner goes silent: after 3 timeouts of 0.5 s the sim goes on without it
         answering[0] = False
         k_dead = sig[-1].sample_index
@@ -198,7 +200,8 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         pub.publish(OuterLoopCommand(sample_index=sig[-1].sample_index))
         assert spin_until(ex, lambda: diags[-1]["lockstep_partner"] == "ok", timeout=10.0)
         lines = [ln for ln in run.log.splitlines() if "partner" in ln]
-        assert int(diags[-1]["partner_lost_total"]) == 1 and int(diags[-1]["partner_back_total"]) == 1, lines
+        assert int(diags[-1]["partner_lost_total"]) - lost0 == 1, (lost0, lines)
+        assert int(diags[-1]["partner_back_total"]) - back0 == 1, (back0, lines)
         n = len(sig)
         assert spin_until(ex, lambda: len(sig) > n + 500, timeout=30.0)
         idx = [m.sample_index for m in sig if m.sample_index > k_dead]
