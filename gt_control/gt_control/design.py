@@ -63,6 +63,18 @@ class OuterLoopDesign:
         return float(self.controller.dt)
 
 
+def finite(p: OperatingPoint) -> bool:
+    """Every matrix of the plant and its (5.5) scalings is finite."""
+    P = p.plant
+    return all(np.all(np.isfinite(M)) for M in (P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12,
+                                                P.D21, P.D22, p.y_bar, p.w_y, p.w_u))
+
+
+def can_design_on(p: OperatingPoint) -> bool:
+    """A plant K_p may be designed on: flagged stable by the identification and finite."""
+    return p.stable and finite(p)
+
+
 def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0.6,
                       weights: DesignWeights = DesignWeights(),
                       opts: ScalingOptions = ScalingOptions(),
@@ -80,12 +92,7 @@ def design_outer_loop(points: Sequence[OperatingPoint], nominal_omega: float = 0
     dts = {p.plant.dt for p in pts}
     if len(dts) != 1:
         raise H2AssumptionError(f"plants have different sample times {sorted(dts)}")
-    def finite(p: OperatingPoint) -> bool:
-        P = p.plant
-        return all(np.all(np.isfinite(M)) for M in (P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12,
-                                                    P.D21, P.D22, p.y_bar, p.w_y, p.w_u))
-
-    candidates = [p for p in pts if p.stable and finite(p)]
+    candidates = [p for p in pts if can_design_on(p)]
     if not candidates:
         raise H2AssumptionError("no stable identified plant to design on")
     nom = min(candidates, key=lambda p: abs(p.omega_bar - nominal_omega))

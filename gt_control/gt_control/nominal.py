@@ -25,7 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .design import OperatingPoint, OuterLoopDesign, design_outer_loop
+from .design import OperatingPoint, OuterLoopDesign, can_design_on, design_outer_loop
 from .h2 import H2AssumptionError
 from .scaling import ScalingOptions
 from .weights import DesignWeights
@@ -36,7 +36,7 @@ MIN_GAIN = 0.02
 
 @dataclass(frozen=True)
 class NominalScore:
-    """One candidate design plant: its load, family cost J (inf if its design failed) and why not chosen."""
+    """One candidate design plant: its load, family cost J (inf if its design failed) and why it failed."""
 
     omega_bar: float
     cost: float
@@ -51,12 +51,6 @@ def family_cost(design: OuterLoopDesign) -> float:
     return float(np.mean(ratios)) if ratios else math.inf
 
 
-def _usable(p: OperatingPoint) -> bool:
-    P = p.plant
-    return p.stable and all(np.all(np.isfinite(M)) for M in (P.A, P.B1, P.B2, P.C1, P.C2, P.D11, P.D12, P.D21,
-                                                             P.D22, p.y_bar, p.w_y, p.w_u))
-
-
 def best_nominal_design(points: Sequence[OperatingPoint], nominal_omega: float = 0.6,
                         weights: DesignWeights = DesignWeights(), opts: ScalingOptions = ScalingOptions(),
                         drop_feedthrough: bool = False, min_gain: float = MIN_GAIN) -> OuterLoopDesign:
@@ -64,24 +58,23 @@ def best_nominal_design(points: Sequence[OperatingPoint], nominal_omega: float =
     ``nominal_scores`` list every candidate.  Raises H2AssumptionError if no candidate can be designed on."""
     if not (math.isfinite(min_gain) and min_gain >= 0):
         raise ValueError(f"min_gain must be finite and >= 0, got {min_gain}")
-    cands = sorted((p for p in points if _usable(p)), key=lambda p: p.omega_bar)
+    cands = sorted((p for p in points if can_design_on(p)), key=lambda p: p.omega_bar)
     if not cands:
         return design_outer_loop(points, nominal_omega, weights, opts, drop_feedthrough)  # raises with the reason
-    designs: dict[float, OuterLoopDesign] = {}
-    scores = []
+    scores, done = [], []
     for p in cands:
         try:
             d = design_outer_loop(points, p.omega_bar, weights, opts, drop_feedthrough)
         except (H2AssumptionError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             scores.append(NominalScore(float(p.omega_bar), math.inf, f"design failed: {exc}"))
             continue
-        designs[float(d.nominal_omega)] = d
         scores.append(NominalScore(float(d.nominal_omega), family_cost(d)))
-    if not designs:
+        done.append((scores[-1], d))
+    if not done:
         raise H2AssumptionError("no identified plant could be designed on: "
                                 + "; ".join(f"{s.omega_bar:.2f}: {s.reason}" for s in scores))
-    preferred = min(cands, key=lambda p: abs(p.omega_bar - nominal_omega)).omega_bar
-    best = min((s for s in scores if s.omega_bar in designs), key=lambda s: (s.cost, abs(s.omega_bar - nominal_omega)))
-    pref = next(s for s in scores if s.omega_bar == preferred)
-    chosen = best if (pref.omega_bar not in designs or best.cost < pref.cost - min_gain) else pref
-    return replace(designs[chosen.omega_bar], nominal_scores=tuple(scores))
+    distance = lambda sd: abs(sd[0].omega_bar - nominal_omega)  # noqa: E731
+    best = min(done, key=lambda sd: (sd[0].cost, distance(sd)))
+    pref = min(done, key=distance)          # the requested plant (the nearest one that could be designed on)
+    chosen = best if best[0].cost < pref[0].cost - min_gain else pref
+    return replace(chosen[1], nominal_scores=tuple(scores))
