@@ -20,21 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from gt_control.design import OperatingPoint, design_outer_loop
+from gt_control.design import design_outer_loop
 from gt_control.evaluation import run_step
 from gt_control.nominal import best_nominal_design
 from gt_control.plant_io import load_family
 from gt_control.supervisor import SupervisorConfig
-from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals
-from gt_ident.cobra.family import IdentSettings, identify_family
+from gt_ident.cobra.experiment import FAMILY_LOADS
+from outer_rate_study import family   # the offline COBRA family at a rate (order 6, 3000 samples)
 
 NODE_CFG = SupervisorConfig(dt=0.1, u_max=(5.0, 5.0), rate_max=(20.0, 20.0), recover_s=2.0, schedule_step=0.02)
 STEP = dict(n_pre=600, n_post=1200, noise=True, cfg=NODE_CFG, sample_rate_hz=10.0, load_filter_s=10.0)
-
-
-def offline_family(seed: int) -> list[OperatingPoint]:
-    sig = family_signals(loads=FAMILY_LOADS, seed=seed, n_samples=3000, sample_rate_hz=10.0)
-    return [OperatingPoint.from_identified(g) for g in identify_family(sig, IdentSettings(order=6))]
 
 
 def peak_changes(design, points, base: dict) -> dict:
@@ -59,7 +54,7 @@ def main() -> None:
     ap.add_argument("--seeds", nargs="*", type=int, default=[0, 10, 20, 30], help="offline families' seeds")
     a = ap.parse_args()
     fams = [(Path(f).name, [r.to_operating_point() for r in load_family(f)]) for f in a.family]
-    fams += [(f"gt_sim seed {s}", offline_family(s)) for s in a.seeds]
+    fams += [(f"gt_sim seed {s}", family(FAMILY_LOADS, 10.0, seed=s)[1]) for s in a.seeds]
     base: dict = {}
     out = []
     for name, pts in fams:
