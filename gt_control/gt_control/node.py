@@ -44,6 +44,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
+from gt_ros.diagnostics import status_name
 from gt_ros.params import RESTART, describe
 from gt_ros.run import run_node
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterController, OuterLoopCommand, TurbineSignals
@@ -417,7 +418,7 @@ class ControlNode(Node):
     # -- diagnostics ------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()
-        st.name = f"{self.get_name()}: outer loop"
+        st.name = status_name(self.get_fully_qualified_name(), "outer loop")
         with self._lock:
             mode, reason = self._loop.mode, self._loop.reason
             n_plants = len(self._plants)

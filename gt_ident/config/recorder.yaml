@@ -2,7 +2,8 @@
 /**:
   ros__parameters:
     output: "bags/gt_run"          # bag folder; must not exist (or be empty)
-    topic_regex: "^/gt/.*|^/diagnostics$|^/clock$"
+    topic_regex: ""                # empty: the node's namespace's topics (/gt/.*), /diagnostics and /clock
+    diagnostics_scope: "unit"      # unit: of /diagnostics only the statuses of this namespace's nodes; all: every one
     exclude_regex: ""
     chunk_size: 65536              # bytes per zstd chunk
     max_bag_size: 0                # split at this many bytes (0 = never)

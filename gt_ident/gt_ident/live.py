@@ -22,6 +22,9 @@ from typing import Any
 from gt_ident.profile import ROLES, ProfileError, UnitProfile, load_profile, shipped_profile_path
 
 SIGNALS_TOPIC, EXCITATION_TOPIC = "/gt/signals", "/gt/excitation"
+#: A profile names gt's topics as a bag under the default namespace holds them; in a live graph they are the
+#: node's own ``signals`` / ``excitation``, resolved in its namespace (``/plant2/signals`` under ``/plant2``).
+LIVE_NAMES = {SIGNALS_TOPIC: "signals", EXCITATION_TOPIC: "excitation"}
 NEEDS_PROFILE = ("no unit profile: set the read-only parameter unit_profile to the unit's profile YAML "
                  "(README 'Unit profiles'), or unit_profile:=gt_sim for the simulator's shipped profile")
 

@@ -3,7 +3,7 @@
 Thin shell around `gt_sim.simulator`: it owns the clock, the stepping thread, the lockstep
 handshake with gt_control and the services; all physics is in the core.
 
-Publishes (namespace /gt): ``signals`` (TurbineSignals), ``excitation`` (Excitation), ``truth``
+Publishes (in its namespace, /gt by default): ``signals`` (TurbineSignals), ``excitation`` (Excitation), ``truth``
 (SimTruth), ``/clock`` and ``/diagnostics``. Subscribes ``outer_loop`` (OuterLoopCommand, added to
 the controller outputs). Services: ``~/set_load``, ``~/set_fault``, ``~/set_excitation``,
 ``~/set_scenario``.
@@ -44,6 +44,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from gt_ros.diagnostics import status_name
 from gt_ros.params import RESTART, describe
 from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ros.run import run_node
@@ -94,11 +95,11 @@ SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
                                                "fallback); each > 0")),
     "lockstep_start_timeout_s": (30.0, describe("wall seconds to wait for the peers at start" + RESTART,
                                                 0.0, 3600.0, True)),
-    "min_subscribers": (0, describe("wait for this many /gt/signals readers at start" + RESTART, 0, 100, True,
+    "min_subscribers": (0, describe("wait for this many <ns>/signals readers at start" + RESTART, 0, 100, True,
                                     integer=True)),
-    "min_excitation_subscribers": (0, describe("... and /gt/excitation readers" + RESTART, 0, 100, True,
+    "min_excitation_subscribers": (0, describe("... and <ns>/excitation readers" + RESTART, 0, 100, True,
                                                integer=True)),
-    "min_truth_subscribers": (0, describe("... and /gt/truth readers (a recorder)" + RESTART, 0, 100, True,
+    "min_truth_subscribers": (0, describe("... and <ns>/truth readers (a recorder)" + RESTART, 0, 100, True,
                                           integer=True)),
     "duration_s": (0.0, describe("simulated seconds, then exit; 0 = forever", 0.0, 1e9)),
     "unit_id": ("unit1", describe("unit name written to header.frame_id")),
@@ -356,26 +357,29 @@ class SimNode(Node):
         step = sorted(self._step_wall)[len(self._step_wall) // 2]
         return self._dt / max(step, 1e-6)
 
-    def _peers_ready(self) -> bool:
-        need_subs = int(self.get_parameter("min_subscribers").value)
-        need_exc = int(self.get_parameter("min_excitation_subscribers").value)
-        need_truth = int(self.get_parameter("min_truth_subscribers").value)
+    def _peers_missing(self) -> list[str]:
+        """The peers the start still waits for, by the topic names this node resolves (its namespace)."""
         lockstep = bool(self.get_parameter("lockstep").value)
-        subs_ok = (self.pub_signals.get_subscription_count() >= max(need_subs, 1 if lockstep else 0)
-                   and self.pub_exc.get_subscription_count() >= need_exc
-                   and self.pub_truth.get_subscription_count() >= need_truth)
-        ctrl_ok = (not lockstep) or self.count_publishers(self.resolve_topic_name("outer_loop")) >= 1
-        return subs_ok and ctrl_ok
+        need = ((self.pub_signals, max(int(self.get_parameter("min_subscribers").value), 1 if lockstep else 0)),
+                (self.pub_exc, int(self.get_parameter("min_excitation_subscribers").value)),
+                (self.pub_truth, int(self.get_parameter("min_truth_subscribers").value)))
+        missing = [f"{pub.topic_name}: {pub.get_subscription_count()} of {n} readers"
+                   for pub, n in need if pub.get_subscription_count() < n]
+        outer = self.resolve_topic_name("outer_loop")
+        if lockstep and self.count_publishers(outer) < 1:
+            missing.append(f"{outer}: no controller (lockstep)")
+        return missing
 
     def _wait_peers(self) -> None:
         """Before the first step: wait for the readers (and in lockstep the controller) to be matched."""
         deadline = time.monotonic() + float(self.get_parameter("lockstep_start_timeout_s").value)
         while not self._stop.is_set() and time.monotonic() < deadline:
-            if self._peers_ready():
+            if not self._peers_missing():
                 return
             time.sleep(0.02)
         if not self._stop.is_set():
-            self.get_logger().warn("peers not matched in time; starting anyway")
+            self.get_logger().warn("peers not matched in time (" + "; ".join(self._peers_missing())
+                                   + "); starting anyway")
 
     # -- stepping -----------------------------------------------------------------------------
     def _advance(self) -> float:
@@ -540,7 +544,7 @@ class SimNode(Node):
     # -- diagnostics --------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()
-        st.name = f"{self.get_name()}: simulator"
+        st.name = status_name(self.get_fully_qualified_name(), "simulator")
         st.hardware_id = str(self.get_parameter("unit_id").value)
         new_timeouts = self._timeouts - self._timeouts_reported
         self._timeouts_reported = self._timeouts

@@ -1,4 +1,5 @@
-"""A client of a running gt graph: one rclpy node that listens to every /gt topic, calls the services
+"""A client of a running gt graph: one rclpy node that listens to every topic of one unit (``/gt`` unless
+given another namespace), calls the services
 and waits (always with a timeout) for conditions on what it received. Used by the demo and by the
 headless integration tests.
 """
@@ -16,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
+from gt_ros.diagnostics import in_namespace
 from gt_interfaces.msg import (
     ControllerStatus,
     GeneralizedPlant,
@@ -59,7 +61,8 @@ class Received:
 class GraphClient:
     """Spin a probe node in a background thread; thread-safe reads of `Received` through `lock`."""
 
-    def __init__(self, name: str = "gt_client"):
+    def __init__(self, name: str = "gt_client", namespace: str = "/gt"):
+        self.ns = namespace.rstrip("/")        # the unit's namespace: its topics, services and /diagnostics entries
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx)
         self.node = Node(name, context=self.ctx)
@@ -67,11 +70,11 @@ class GraphClient:
         self.lock = threading.RLock()
         self.last_signal: TurbineSignals | None = None
         n = self.node
-        n.create_subscription(TurbineSignals, "/gt/signals", self._on_signal, STREAM)
-        n.create_subscription(ControllerStatus, "/gt/control/status", self._listed(self.rx.status), 100)
-        n.create_subscription(HammersteinModel, "/gt/ident/hammerstein", self._listed(self.rx.models), LATCHED)
-        n.create_subscription(ValveHealth, "/gt/ident/valve_health", self._listed(self.rx.health), LATCHED)
-        n.create_subscription(GeneralizedPlant, "/gt/ident/plant", self._listed(self.rx.plants), LATCHED)
+        n.create_subscription(TurbineSignals, f"{self.ns}/signals", self._on_signal, STREAM)
+        n.create_subscription(ControllerStatus, f"{self.ns}/control/status", self._listed(self.rx.status), 100)
+        n.create_subscription(HammersteinModel, f"{self.ns}/ident/hammerstein", self._listed(self.rx.models), LATCHED)
+        n.create_subscription(ValveHealth, f"{self.ns}/ident/valve_health", self._listed(self.rx.health), LATCHED)
+        n.create_subscription(GeneralizedPlant, f"{self.ns}/ident/plant", self._listed(self.rx.plants), LATCHED)
         n.create_subscription(DiagnosticArray, "/diagnostics", self._listed(self.rx.diagnostics), 100)
         self._ex = EventsExecutor(context=self.ctx)
         self._ex.add_node(n)
@@ -164,33 +167,33 @@ class GraphClient:
             self.node.destroy_client(cli)
 
     def set_load(self, fraction: float, ramp_per_s: float = 0.0):
-        return self.call(SetLoad, "/gt/sim/set_load", load_fraction=float(fraction), ramp_per_s=float(ramp_per_s))
+        return self.call(SetLoad, f"{self.ns}/sim/set_load", load_fraction=float(fraction), ramp_per_s=float(ramp_per_s))
 
     def set_fault(self, enabled: bool, scale: float = 1.0):
-        return self.call(SetFault, "/gt/sim/set_fault", enabled=enabled, scale=float(scale))
+        return self.call(SetFault, f"{self.ns}/sim/set_fault", enabled=enabled, scale=float(scale))
 
     def set_excitation(self, enabled: bool, r_e: float = 0.0, fuel: float = 0.0, vigv: float = 0.0,
                        load: float = 0.0, seed: int = 0):
-        return self.call(SetExcitation, "/gt/sim/set_excitation", enabled=enabled, r_e_amp_pct=float(r_e),
+        return self.call(SetExcitation, f"{self.ns}/sim/set_excitation", enabled=enabled, r_e_amp_pct=float(r_e),
                          fuel_amp_fraction=float(fuel), vigv_amp_fraction=float(vigv),
                          load_amp_fraction=float(load), seed=int(seed))
 
     def set_scenario(self, yaml_text: str):
-        return self.call(SetScenario, "/gt/sim/set_scenario", scenario_yaml=yaml_text)
+        return self.call(SetScenario, f"{self.ns}/sim/set_scenario", scenario_yaml=yaml_text)
 
     def enable_control(self, flag: bool):
-        return self.call(SetBool, "/gt/control/enable", data=bool(flag))
+        return self.call(SetBool, f"{self.ns}/control/enable", data=bool(flag))
 
     def set_baseline(self):
-        return self.call(Trigger, "/gt/ident/set_baseline")
+        return self.call(Trigger, f"{self.ns}/ident/set_baseline")
 
     # -- diagnostics --------------------------------------------------------------------------------
     def diagnostic(self, name_part: str):
-        """The newest DiagnosticStatus whose name contains name_part (or None)."""
+        """The newest DiagnosticStatus of the unit's nodes whose name contains name_part (or None)."""
         with self.lock:
             for arr in reversed(self.rx.diagnostics):
                 for st in arr.status:
-                    if name_part in st.name:
+                    if name_part in st.name and in_namespace(st.name, self.ns):
                         return st
         return None
 

@@ -17,7 +17,8 @@ QoS (``qos_mode``):
 ``/clock`` (rosgraph_msgs/Clock, when ``publish_clock``): from the recorded log time
 (``clock_source: log_time``) or from the messages' ``header.stamp`` (``header_stamp``: the largest stamp
 so far, from topics whose type starts with a ``std_msgs/Header header``), published before the messages
-of that time.  A recorded ``/clock`` topic is not replayed while ``publish_clock`` is on.
+of that time.  A recorded ``/clock`` topic (or the node's remapped clock topic, e.g. a unit clock
+``<ns>/clock``) is not replayed while ``publish_clock`` is on.
 
 Parameters (read-only unless marked): ``bag``, ``topics`` / ``exclude_topics``, ``start_s`` / ``end_s``
 (offsets from the bag's first log time; end < 0 = to the end), ``rate`` (dynamic; x recorded speed,
@@ -145,7 +146,7 @@ class PlayerNode(Node):
         excl = {t for t in gp("exclude_topics") if t}
         self.clock_on = bool(gp("publish_clock"))
         if self.clock_on:
-            excl.add("/clock")
+            excl |= {"/clock", self.resolve_topic_name("/clock")}   # (a unit clock: <ns>/clock, remapped)
         unknown = [t for t in only if t not in topics]
         if unknown:
             raise ValueError(f"topics {unknown} not in the bag {bag} (it has {sorted(topics)})")

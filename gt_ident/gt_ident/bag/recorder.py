@@ -1,10 +1,11 @@
 """gt_ident recorder node: records topics to a rosbag2-compatible MCAP bag (`gt_ident.bag.format`).
 
-Thin shell: it discovers topics (``topic_regex``, default every ``/gt/...`` topic, ``/diagnostics`` and
-``/clock``, or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the
+Thin shell: it discovers topics (``topic_regex``, by default every topic of the node's own namespace --
+the unit's, ``/gt`` unless remapped with ``__ns`` -- plus ``/diagnostics`` and ``/clock`` as the node resolves
+them, or the explicit ``topics`` list), subscribes to each with a **raw** subscription (the
 serialized CDR bytes are written as received; nothing is deserialized), with a QoS compatible with all
 its publishers (reliable when every publisher is reliable, transient-local when every publisher is, so
-latched messages of ``/gt/ident/...`` are received, and what a restarted node published before the
+latched messages of ``<ns>/ident/...`` are received, and what a restarted node published before the
 recorder matched it -- every gt node offers its status, commands and /diagnostics transient-local,
 `gt_ros.qos`) and a KEEP_ALL history (``queue_depth`` > 0: keep last that many instead).  A
 publisher that appears later and offers less (volatile, best effort) makes it subscribe again with the
@@ -18,13 +19,19 @@ simulated time, never with log time 0 in the middle of a run (only if no /clock 
 go to the bag (channel metadata and metadata.yaml), so the player re-offers them.  The node lives in
 the graph's namespace (``/gt`` unless remapped with ``__ns``).
 
+``/diagnostics`` is shared by every unit on the domain: with ``diagnostics_scope: unit`` (the default) only
+the statuses of nodes in the recorder's namespace are written (gt names a status by its node's fully
+qualified name, `gt_ros.diagnostics`); a message that holds none is not written, one that holds some is
+written with those only (the others are counted on the recorder's own /diagnostics), one that holds only
+the unit's is written byte for byte. ``all`` writes every message as received.
+
 Losses it cannot prevent (a publisher overwrote samples before the recorder took them: the
 middleware's message-lost events, per topic) are counted and published on ``/diagnostics`` (~1 Hz, WARN
 when any), with the messages recorded per topic; the final counts are logged at close.
 
 Parameters (all read-only but ``flush_period_s``): ``output`` (bag folder, must not exist or be empty;
 default ``bags/gt_<UTC time>``), ``topics`` (string list; empty = use ``topic_regex``), ``topic_regex``,
-``exclude_regex``, ``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split],
+``exclude_regex``, ``diagnostics_scope`` (``unit`` | ``all``), ``chunk_size`` [bytes], ``max_bag_size`` [bytes, 0 = no split],
 ``max_bag_duration_s`` [0 = no split], ``flush_period_s`` (wall seconds between forced chunk flushes:
 the most a kill -9 can lose), ``discovery_period_s``, ``stop_drain_s``, ``queue_depth``.
 
@@ -46,14 +53,42 @@ from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message, serialize_message
 
+from gt_ros.diagnostics import in_namespace, status_name
 from gt_ros.run import run_node
 
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.node_params import Param, declare_params, on_set
 from gt_ros.qos import DIAGNOSTICS_QOS
 
-DEFAULT_REGEX = r"^/gt/.*|^/diagnostics$|^/clock$"
+SCOPES = ("unit", "all")
+
+
+def default_regex(namespace: str, diagnostics: str = "/diagnostics", clock: str = "/clock") -> str:
+    """What the recorder records unless told otherwise: the topics of its namespace (every topic in the root
+    namespace), ``/diagnostics`` and ``/clock`` (as the node resolves them: a unit clock is in the namespace)."""
+    ns = namespace.rstrip("/")
+    own = f"^{re.escape(ns)}/.*" if ns else "^/.*"
+    return "|".join([own, f"^{re.escape(diagnostics)}$", f"^{re.escape(clock)}$"])
+
+
+def unit_diagnostics(data: bytes, namespace: str) -> tuple[bytes | None, int]:
+    """A serialized DiagnosticArray reduced to the statuses of ``namespace`` (`gt_ros.diagnostics.in_namespace`):
+    (the bytes to write or None, the number of statuses left out). Bytes that do not deserialize are written as
+    received (the bag keeps what the middleware delivered)."""
+    try:
+        arr = deserialize_message(data, DiagnosticArray)
+    except Exception:  # noqa: BLE001 - not for the recorder to judge; recorded as is
+        return data, 0
+    keep = [st for st in arr.status if in_namespace(st.name, namespace)]
+    left = len(arr.status) - len(keep)
+    if not left:
+        return data, 0
+    if not keep:
+        return None, left
+    arr.status = keep
+    return serialize_message(arr), left
 DRAIN_MAX = 1024         # messages taken per callback directly from the subscription
 HOLD_MAX_BYTES = 64 << 20   # messages held while simulated time is not known yet (see RecorderNode._held)
 
@@ -97,7 +132,10 @@ def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
 PARAMS = (
     Param("output", "", "bag folder (must not exist or be empty); empty: bags/gt_<UTC time>"),
     Param("topics", [""], "record exactly these topics (empty: use topic_regex)"),
-    Param("topic_regex", DEFAULT_REGEX, "record the topics this regular expression finds (when topics is empty)"),
+    Param("topic_regex", "", "record the topics this regular expression finds (when topics is empty); empty: "
+          "the node's namespace's topics, /diagnostics and /clock"),
+    Param("diagnostics_scope", "unit", "unit: of /diagnostics only the statuses of nodes in the recorder's "
+          "namespace; all: every status", choices=SCOPES),
     Param("exclude_regex", "", "do not record the topics this regular expression finds"),
     Param("chunk_size", 64 * 1024, "bytes of uncompressed records per zstd chunk", lo=1024, hi=1 << 30),
     Param("max_bag_size", 0, "split into a new file at this many bytes (0: never)", lo=0, hi=1 << 50),
@@ -126,7 +164,11 @@ class RecorderNode(Node):
         declare_params(self, PARAMS)
         gp = lambda n: self.get_parameter(n).value  # noqa: E731
         self._explicit = [t for t in gp("topics") if t]
-        self._regex = _compile(str(gp("topic_regex")), "topic_regex")
+        self._diag_topic, clock_topic = self.resolve_topic_name("/diagnostics"), self.resolve_topic_name("/clock")
+        self._regex = _compile(str(gp("topic_regex")) or default_regex(self.get_namespace(), self._diag_topic,
+                                                                       clock_topic), "topic_regex")
+        self._unit_diag = gp("diagnostics_scope") == "unit"
+        self._diag_left_out = 0
         ex = str(gp("exclude_regex"))
         self._exclude = _compile(ex, "exclude_regex") if ex else None
         self._depth = int(gp("queue_depth"))
@@ -262,10 +304,13 @@ class RecorderNode(Node):
         events = SubscriptionEventCallbacks(message_lost=lambda st, t=topic: self.on_message_lost(t, st),
                                             use_default_callbacks=False)
         holder: list = []
+        unit_only = self._unit_diag and topic == self._diag_topic
 
         def cb(data: bytes, topic: str = topic, holder: list = holder) -> None:
             t = self._log_time()
             write = self._writer.write if t is not None else self._hold
+            if unit_only:
+                write = self._unit_writer(write)
             write(topic, t, data)
             # drain what else is queued on this subscription without a round trip through the
             # executor (its per-callback overhead is what limits a Python recorder); what is taken
@@ -287,6 +332,15 @@ class RecorderNode(Node):
             sub = self.create_subscription(cls, topic, cb, qos, raw=True)
         holder.append(sub)
         return sub
+
+    def _unit_writer(self, write):
+        """``write`` for /diagnostics under ``diagnostics_scope: unit``: only this namespace's statuses."""
+        def unit_write(topic: str, t: int | None, data: bytes) -> None:
+            kept, left = unit_diagnostics(bytes(data), self.get_namespace())
+            self._diag_left_out += left
+            if kept is not None:
+                write(topic, t, kept)
+        return unit_write
 
     def _on_clock(self, msg) -> None:
         self._clock_ns = int(msg.clock.sec) * 1_000_000_000 + int(msg.clock.nanosec)
@@ -322,13 +376,15 @@ class RecorderNode(Node):
 
     def _publish_diagnostics(self) -> None:
         st = DiagnosticStatus()
-        st.name = f"{self.get_name()}: recorder"
+        st.name = status_name(self.get_fully_qualified_name(), "recorder")
         st.hardware_id = str(self._writer.folder)
         lost = sum(self._lost.values())
         st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
         st.message = f"{lost} messages lost before the recorder took them" if lost else "recording"
         vals = {f"count {t}": n for t, n in self._writer.counts.items()}
         vals.update({f"lost {t}": n for t, n in self._lost.items() if n})
+        if self._unit_diag:
+            vals["diagnostics of other namespaces left out"] = self._diag_left_out
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self._clock.now().to_msg()

@@ -1,11 +1,13 @@
 """gt dashboard node: the live unit in the browser (``ros2 run gt_ident dashboard``).
 
 Subscribes (relative to its namespace, /gt in the graph) to ``signals``, ``excitation``, ``outer_loop``,
-``control/status``, ``ident/valve_health``, ``ident/plant`` and to ``/diagnostics``; each callback only
+``control/status``, ``ident/valve_health``, ``ident/plant`` and to ``/diagnostics`` (of which it shows the
+statuses of its own namespace's nodes); each callback only
 translates the message into a row of the bounded `DashboardState` (O(1), short lock). The Bokeh server runs
 in its own thread (`gt_ident.dashboard.server`), so the ROS side never waits for a page and a slow or
 disconnected browser costs the graph nothing. The per-sample streams are *polled*, not called back: their
-readers (BEST_EFFORT, keep-last 1, raw) belong to a helper node (``<name>_taps``) that no executor spins,
+readers (BEST_EFFORT, keep-last 1, raw) belong to a helper node (``<name>_taps``, named after the dashboard
+node whatever the launch remaps) that no executor spins,
 and a wall-clock timer takes the newest sample of each at most ``max_rate_hz`` times per second. The
 dashboard can never hold back a reliable publisher, and a graph running 100x faster than real time costs
 it ``max_rate_hz`` Python calls per stream and second, not one per sample (at the unit's real rate, below
@@ -29,6 +31,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
+from gt_ros.diagnostics import in_namespace, status_name
 from gt_ros.run import run_node
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
@@ -107,9 +110,12 @@ class DashboardNode(Node):
                             keep_s=float(p["window_s"]))
         self.dropped = 0
         self.thinned = 0
+        # The helper node takes no command-line arguments: a launch's `__node:=` remap would rename it too (two
+        # nodes of one name); it reads the topics under the names the dashboard node itself resolves them to.
         self._taps_node = Node(f"{self.get_name()}_taps", namespace=self.get_namespace(), context=self.context,
-                               start_parameter_services=False)
-        self._taps = [(self._taps_node.create_subscription(typ, topic, lambda _m: None, TAP_QOS, raw=True), typ, cb)
+                               start_parameter_services=False, use_global_arguments=False)
+        self._taps = [(self._taps_node.create_subscription(typ, self.resolve_topic_name(topic), lambda _m: None,
+                                                           TAP_QOS, raw=True), typ, cb)
                       for typ, topic, cb in ((TurbineSignals, "signals", self._on_signals),
                                              (Excitation, "excitation", self._on_excitation),
                                              (OuterLoopCommand, "outer_loop", self._on_outer))]
@@ -186,11 +192,12 @@ class DashboardNode(Node):
                                    as_tuple(m.fit_pct)))
 
     def _on_diagnostics(self, m: DiagnosticArray) -> None:
-        for st in m.status:
-            self.state.set_diagnostic(st.hardware_id, st.name, level_of(st), st.message)
+        for st in m.status:       # the unit's own nodes only: /diagnostics is shared by every unit on the domain
+            if in_namespace(st.name, self.get_namespace()):
+                self.state.set_diagnostic(st.hardware_id, st.name, level_of(st), st.message)
 
     def _publish_diagnostics(self) -> None:
-        st = DiagnosticStatus(name=f"{self.get_name()}: page", hardware_id=self.get_name(),
+        st = DiagnosticStatus(name=status_name(self.get_fully_qualified_name(), "page"), hardware_id=self.get_name(),
                               level=DiagnosticStatus.OK, message=f"serving {self.server.url}")
         sizes = self.state.sizes()
         st.values = [KeyValue(key="url", value=self.server.url), KeyValue(key="pages", value=str(self.server.sessions)),

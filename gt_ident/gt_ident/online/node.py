@@ -64,6 +64,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from gt_ros.diagnostics import status_name
 from gt_ros.params import RESTART, describe
 from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
@@ -71,7 +72,7 @@ from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, O
 
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
-from gt_ident.live import EXCITATION_TOPIC, FieldReader, excitation_logged, reader
+from gt_ident.live import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
 from gt_ident.live import refit_by_profile, resolve_profile
 from gt_ident.profile import ProfileError, UnitProfile
 from gt_ros.qos import DIAGNOSTICS_QOS
@@ -261,14 +262,15 @@ class IdentNode(Node):
         if excitation_logged(prof, "speed_excitation"):
             exc.append(("r_e", _checked(reader(prof, "speed_excitation"))))
         elif not prof.speed_ref_includes_excitation:
-            self._chapter3_off = ("the profile has neither speed_excitation on /gt/excitation nor speed_ref "
-                                  "with includes_excitation: true: no known excitation for chapter 3")
+            self._chapter3_off = (f"the profile has neither speed_excitation on {self._live('excitation')} nor "
+                                  "speed_ref with includes_excitation: true: no known excitation for chapter 3")
         if excitation_logged(prof, "fuel_excitation"):
             exc.append(("u_e1", _checked(reader(prof, "fuel_excitation"))))
         self._ref_has_r_e = prof.speed_ref_includes_excitation
         self._exc_readers = exc
         self._exc_columns = tuple(name for name, _ in exc) + ("outer_fuel", OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN)
-        self._exc_note = (", ".join(f"{n} from {r.topic}:{r.field}" for n, r in exc) or "in speed_ref only")
+        self._exc_note = (", ".join(f"{n} from {self._live(LIVE_NAMES[r.topic])}:{r.field}" for n, r in exc)
+                          or "in speed_ref only")
         self._cobra_readers = None
         self._cobra_note = "no experiment seen"
         try:
@@ -286,6 +288,10 @@ class IdentNode(Node):
         self._cobra_columns = COBRA_EXCITATION_COLUMNS + (("r_e",) if r_e else ())
 
     _chapter3_off = ""
+
+    def _live(self, name: str) -> str:
+        """A live topic as this node reads it (in its namespace)."""
+        return self.resolve_topic_name(name)
 
     # -- parameters -------------------------------------------------------------------------------
     def _after_set_parameters(self, params: list[Parameter]) -> None:
@@ -700,7 +706,7 @@ class IdentNode(Node):
             r, note = self._last_result, self._baseline_note
         s = self._buf.stats
         st = DiagnosticStatus()
-        st.name = f"{self.get_name()}: valve health"
+        st.name = status_name(self.get_fully_qualified_name(), "valve health")
         if self._chapter3_off:
             st.level, st.message = DiagnosticStatus.WARN, f"no valve monitoring: {self._chapter3_off}"
         elif r is None:
