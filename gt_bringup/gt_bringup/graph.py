@@ -21,8 +21,9 @@ nodes with the same parameters. A graph file (YAML)::
 
 The graph arguments (`load_graph` keywords, launch arguments of the same names) are ``namespace``,
 ``use_sim_time``, ``unit_profile``, ``params_file`` (one more parameter file for every node, applied
-after the package defaults), ``record`` (a bag folder: the recorder node runs) and ``dashboard`` (the
-dashboard node runs and serves its page).
+after the package defaults), ``record`` (a bag folder: the recorder node runs), ``dashboard`` (the
+dashboard node runs and serves its page) and ``unit_clock`` (every node's ``/clock`` is remapped to
+``<namespace>/clock``: several simulated units on one domain, each with its own time; see `Graph.remaps`).
 """
 from __future__ import annotations
 
@@ -57,6 +58,16 @@ class Graph:
     namespace: str
     use_sim_time: bool
     nodes: tuple[NodeSpec, ...]
+    unit_clock: bool = False
+
+    @property
+    def remaps(self) -> tuple[tuple[str, str], ...]:
+        """Topic remaps of every node: with ``unit_clock`` the simulator publishes, and every node follows,
+        ``<namespace>/clock`` instead of the domain's one ``/clock`` (two simulators in lockstep on one
+        domain would otherwise both drive it, and every node's time would jump between their two times)."""
+        if not self.unit_clock or self.namespace.rstrip("/") == "":
+            return ()
+        return (("/clock", self.namespace.rstrip("/") + "/clock"),)
 
 
 def ros_value(v: object) -> str:
@@ -100,7 +111,7 @@ def _node(n: dict, path: Path, extra: dict, params_file: str, unit_profile: str,
 
 def load_graph(path: str | Path, overrides: Sequence[str] = (), *, namespace: str | None = None,
                use_sim_time: bool | None = None, unit_profile: str = "", params_file: str = "",
-               record: str = "", dashboard: bool = False) -> Graph:
+               record: str = "", dashboard: bool = False, unit_clock: bool = False) -> Graph:
     """Read a graph YAML and apply the graph arguments and ``node.param:=value`` overrides."""
     path = Path(path)
     try:
@@ -127,7 +138,7 @@ def load_graph(path: str | Path, overrides: Sequence[str] = (), *, namespace: st
     if not str(ns).startswith("/"):
         ns = "/" + str(ns)
     sim_time = bool(raw.get("use_sim_time", True)) if use_sim_time is None else bool(use_sim_time)
-    return Graph(namespace=str(ns), use_sim_time=sim_time, nodes=nodes)
+    return Graph(namespace=str(ns), use_sim_time=sim_time, nodes=nodes, unit_clock=bool(unit_clock))
 
 
 def parse_bool(text: str) -> bool:

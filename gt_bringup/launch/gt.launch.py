@@ -3,7 +3,8 @@
 Arguments: ``use_sim_time`` (true), ``namespace`` (/gt), ``unit_profile`` (a unit profile file for
 ident and control; empty: their default), ``params_file`` (one more parameter file for every node,
 after the package defaults), ``record`` (a bag folder: the recorder runs too; empty: no recording),
-``dashboard`` (false; true: the dashboard node serves its page), ``graph`` (the graph file, default this
+``dashboard`` (false; true: the dashboard node serves its page), ``unit_clock`` (false; true: the unit's
+own ``<namespace>/clock``, for several simulated units on one domain), ``graph`` (the graph file, default this
 package's gt.graph.yaml).
 
 It reads the same graph file as the project's own launcher (ros2_ws/tools/launcher.py) through the
@@ -24,8 +25,10 @@ ARGUMENTS = {
     "namespace": ("/gt", "namespace of every node and topic"),
     "unit_profile": ("", "unit profile file for ident and control (empty: their default)"),
     "params_file": ("", "extra parameter file for every node (applied after the package defaults)"),
-    "record": ("", "bag folder to record every /gt topic into (empty: no recorder)"),
+    "record": ("", "bag folder to record the unit's topics into (empty: no recorder)"),
     "dashboard": ("false", "serve the dashboard page (gt_ident dashboard node, http://127.0.0.1:5006/)"),
+    "unit_clock": ("false", "true: the simulator publishes, and every node follows, <namespace>/clock instead of "
+                            "/clock (several simulated units on one domain)"),
     "graph": ("gt.graph.yaml", "graph file (relative: in gt_bringup's share/launch)"),
 }
 
@@ -41,12 +44,12 @@ def _nodes(context):
         graph_file = Path(get_package_share_directory("gt_bringup")) / "launch" / graph_file
     graph = load_graph(graph_file, namespace=arg["namespace"], use_sim_time=parse_bool(arg["use_sim_time"]),
                        unit_profile=arg["unit_profile"], params_file=arg["params_file"], record=arg["record"],
-                       dashboard=parse_bool(arg["dashboard"]))
+                       dashboard=parse_bool(arg["dashboard"]), unit_clock=parse_bool(arg["unit_clock"]))
     return [
         Node(package=n.package, executable=n.executable, name=n.name, namespace=graph.namespace,
              parameters=[*(_param_file(n.package, p) for p in n.params),
                          {"use_sim_time": graph.use_sim_time, **dict(n.parameters)}],
-             arguments=list(n.args), output="screen")
+             remappings=list(graph.remaps), arguments=list(n.args), output="screen")
         for n in graph.nodes
     ]
 

@@ -13,7 +13,7 @@ exits non-zero when a node died (exit status != 0, or an exit that was not ``exi
 come up in time.
 
 Graph arguments, as the launch file's: ``--namespace``, ``--use-sim-time``, ``--unit-profile``,
-``--params-file``, ``--record DIR`` (starts the recorder into DIR).
+``--params-file``, ``--record DIR`` (starts the recorder into DIR), ``--dashboard``, ``--unit-clock``.
 """
 from __future__ import annotations
 
@@ -53,6 +53,8 @@ def command(spec: NodeSpec, graph: Graph, install: Path = INSTALL_DIR) -> list[s
     if not exe.exists():
         raise FileNotFoundError(f"{exe} not found: build the workspace (make bootstrap)")
     cmd = [str(exe), *spec.args, "--ros-args", "-r", f"__node:={spec.name}", "-r", f"__ns:={graph.namespace}"]
+    for src, dst in graph.remaps:
+        cmd += ["-r", f"{src}:={dst}"]
     for p in spec.params:
         cmd += ["--params-file", str(param_file(spec, p))]
     cmd += ["-p", f"use_sim_time:={ros_value(graph.use_sim_time)}"]
@@ -244,12 +246,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--params-file", default="", help="extra parameter file for every node")
     ap.add_argument("--record", default="", metavar="DIR", help="also run the recorder into this bag folder")
     ap.add_argument("--dashboard", action="store_true", help="also run the dashboard node (its page's URL is logged)")
+    ap.add_argument("--unit-clock", action="store_true",
+                    help="the unit's own clock, <namespace>/clock, instead of /clock (several simulated units on "
+                         "one domain)")
     ap.add_argument("--print", action="store_true", help="print the node command lines and exit")
     a = ap.parse_args(argv)
     try:
         graph = load_graph(a.graph, a.set, namespace=a.namespace, use_sim_time=a.use_sim_time,
                            unit_profile=a.unit_profile, params_file=a.params_file, record=a.record,
-                           dashboard=a.dashboard)
+                           dashboard=a.dashboard, unit_clock=a.unit_clock)
         cmds = [command(spec, graph) for spec in graph.nodes]
     except (GraphError, FileNotFoundError) as exc:
         print(f"launcher: {exc}", file=sys.stderr)
