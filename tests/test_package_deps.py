@@ -18,10 +18,10 @@ ROS_PACKAGES = {"rclpy", "rcl_interfaces", "diagnostic_msgs", "std_msgs", "std_s
                 *PACKAGES}
 # Python import name -> rosdep key (Debian package keys of rosdistro's python.yaml, or ros2_ws/rosdep.yaml)
 PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "python3-yaml",
-               "matplotlib": "python3-matplotlib", "zstandard": "python3-zstandard", "lz4": "python3-lz4",
+               "matplotlib": "python3-matplotlib", "zstandard": "python3-zstandard-pip", "lz4": "python3-lz4-pip",
                "tqdm": "python3-tqdm", "control": "python3-control-pip", "slycot": "python3-slycot-pip",
                "mcap": "python3-mcap-pip", "rosbags": "python3-rosbags-pip", "pyarrow": "python3-pyarrow-pip",
-               "distributed": "python3-distributed", "dask": "python3-dask", "bokeh": "python3-bokeh-pip",
+               "distributed": "python3-distributed-pip", "dask": "python3-dask-pip", "bokeh": "python3-bokeh-pip",
                "tornado": "python3-tornado"}
 BUILD_ONLY = {"setuptools"}   # setup.py
 
@@ -93,3 +93,46 @@ def test_the_scan_finds_imports_and_launched_packages(tmp_path):
     assert imports("demo_pkg", tmp_path) == {"numpy", "scipy", "launch_ros"}
     assert launched("demo_pkg", tmp_path) == {"gt_sim"}
     assert {key_of(m) for m in imports("demo_pkg", tmp_path)} == {"python3-numpy", "python3-scipy", "launch_ros"}
+
+
+ALL_TAGS = ("depend", "exec_depend", "build_depend", "buildtool_depend", "build_export_depend", "test_depend")
+WORKSPACE = {*PACKAGES, "gt_interfaces"}
+
+
+def _rosdistro() -> dict:
+    return yaml.safe_load((ROOT / "ros2_ws" / "rosdistro_keys.yaml").read_text())
+
+
+@pytest.mark.parametrize("pkg", (*PACKAGES, "gt_interfaces"))
+def test_every_key_resolves_from_rosdistro_or_rosdep_yaml(pkg):
+    """`rosdep install --from-paths ros2_ws/src --ignore-src` resolves every key of every package.xml: a
+    workspace package, a ROS package released for Jazzy, a system key rosdistro resolves on Jazzy's
+    platforms (the dated list ros2_ws/rosdistro_keys.yaml), or a key ros2_ws/rosdep.yaml defines."""
+    known = _rosdistro()
+    custom = yaml.safe_load((ROOT / "ros2_ws" / "rosdep.yaml").read_text())
+    resolvable = WORKSPACE | set(known["ros_packages"]) | set(known["system_keys"]) | set(custom)
+    keys = declared(pkg, ALL_TAGS)
+    assert keys, f"{pkg}/package.xml lists no dependency at all"
+    assert not keys - resolvable, f"{pkg}/package.xml: no rosdep definition for {sorted(keys - resolvable)}"
+
+
+def test_no_package_xml_lists_a_key_twice():
+    for pkg in (*PACKAGES, "gt_interfaces"):
+        root = ET.parse(ROOT / pkg / "package.xml").getroot()
+        keys = [(t, e.text.strip()) for t in ALL_TAGS for e in root.findall(t)]
+        twice = sorted({k for k in keys if keys.count(k) > 1})
+        assert not twice, f"{pkg}/package.xml lists {twice} more than once"
+
+
+def test_rosdep_yaml_and_the_rosdistro_list_cover_every_platform_of_jazzy():
+    known = _rosdistro()
+    platforms = set(known["release_platforms"])
+    assert platforms == {"ubuntu", "debian", "rhel"}
+    for key, where in known["system_keys"].items():
+        assert set(where) >= platforms, f"{key} does not resolve on {sorted(platforms - set(where))}"
+    custom = yaml.safe_load((ROOT / "ros2_ws" / "rosdep.yaml").read_text())
+    shadow = set(custom) & (set(known["system_keys"]) | set(known["ros_packages"]))
+    assert not shadow, f"ros2_ws/rosdep.yaml redefines rosdistro keys {sorted(shadow)}"
+    for key, rules in custom.items():
+        assert key.endswith("-pip"), f"{key}: a pip-only key is named *-pip"
+        assert set(rules) >= platforms, f"{key} has no rule for {sorted(platforms - set(rules))}"
