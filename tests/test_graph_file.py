@@ -62,3 +62,14 @@ def test_bad_arguments_are_refused():
         command(load_graph(GRAPH, params_file="/nonexistent/x.yaml").nodes[0], load_graph(GRAPH))
     with pytest.raises(GraphError, match="cannot read"):
         load_graph("/nonexistent/graph.yaml")
+
+
+def test_unit_clock_remaps_every_nodes_clock_into_the_namespace():
+    g = load_graph(GRAPH, namespace="/plant2", record="/tmp/b", dashboard=True, unit_clock=True)
+    for spec in g.nodes:
+        cmd = command(spec, g)
+        assert "/clock:=/plant2/clock" in cmd, (spec.name, cmd)
+        assert cmd[cmd.index("/clock:=/plant2/clock") - 1] == "-r"
+    plain = load_graph(GRAPH, namespace="/plant2")
+    assert plain.remaps == () and not any("/clock" in a for a in command(plain.nodes[0], plain))
+    assert load_graph(GRAPH, namespace="/", unit_clock=True).remaps == ()   # the root namespace's clock is /clock

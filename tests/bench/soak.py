@@ -160,7 +160,7 @@ class Probe:
                 vals = {kv.key: kv.value for kv in st.values}
                 self.got["diag"].append((now, st.name, int.from_bytes(st.level, "little")
                                          if isinstance(st.level, bytes) else int(st.level), st.message, vals))
-                if st.name.startswith("sim:") and "sim_time_s" in vals:
+                if st.name.startswith("/gt/sim:") and "sim_time_s" in vals:
                     self.sim_clock.append((now, float(vals["sim_time_s"]), int(vals["sample_index"])))
 
     def _spin(self) -> None:
@@ -365,7 +365,7 @@ def drain(probe: Probe, quiet_s: float = 5.0, limit_s: float = 120.0) -> None:
     """Wait until the recorder has written its backlog: its message counts stop growing."""
     def counts():
         with probe.lock:
-            rec = [v for _, name, _, _, v in probe.got["diag"][-20:] if name.startswith("recorder")]
+            rec = [v for _, name, _, _, v in probe.got["diag"][-20:] if name.startswith("/gt/recorder:")]
         return rec[-1] if rec else None
 
     end = time.monotonic() + limit_s
@@ -713,7 +713,7 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
         back_active += any(life.started_wall <= w <= end and m.mode == ControllerStatus.MODE_ACTIVE for w, m in status)
     restored = []
     for life in lives["ident"][1:]:
-        first = next((v for w, name, _, _, v in diags if name.startswith("ident") and w >= life.started_wall), None)
+        first = next((v for w, name, _, _, v in diags if name.startswith("/gt/ident:") and w >= life.started_wall), None)
         restored.append(first is not None and str(first.get("baseline", "")).startswith("loaded from"))
     # the fault is on from sample k_fault; a window is judged by the samples it holds
     t_fault = next((t for what, _, t in events if what.startswith("fault")), math.inf)

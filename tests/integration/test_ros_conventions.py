@@ -166,7 +166,7 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
             pub.publish(OuterLoopCommand(sample_index=m.sample_index))
 
     def on_diag(arr: DiagnosticArray) -> None:
-        d = _diag_of(arr, "sim")
+        d = _diag_of(arr, "/gt/sim:")
         if d is not None:   # the sim refuses use_sim_time: its stamps are the wall clock of publication
             diags.append({**d, "wall": time.monotonic(), "stamp": arr.header.stamp.sec + 1e-9 * arr.header.stamp.nanosec})
 
