@@ -59,3 +59,25 @@ def test_a_mixed_message_keeps_the_units_statuses_whole():
 def test_bytes_that_are_no_diagnostic_array_are_recorded_as_received():
     for bad in (b"", b"\x00\x01\x00\x00\xff\xff\xff", _array("/plant2/a: b")[:9]):
         assert unit_diagnostics(bad, "/plant2") == (bad, 0)
+
+
+# -- reading a bag recorded in another namespace with a profile (gt_ident.bag.join.recorded_names) ------------
+from gt_ident.bag.join import recorded_names  # noqa: E402
+
+
+def test_gt_topics_are_found_under_the_one_namespace_that_holds_them():
+    bag = ["/plant2/signals", "/plant2/excitation", "/plant2/truth", "/diagnostics", "/plant2/clock"]
+    assert recorded_names(bag, ["/gt/excitation", "/gt/signals"]) == {"/gt/excitation": "/plant2/excitation",
+                                                                      "/gt/signals": "/plant2/signals"}
+    assert recorded_names(["/site/u7/signals"], ["/gt/signals"]) == {"/gt/signals": "/site/u7/signals"}
+
+
+@pytest.mark.parametrize("bag, asked", [
+    (["/gt/signals", "/plant2/signals"], ["/gt/signals"]),                       # the bag has it as named
+    (["/plant1/signals", "/plant2/signals"], ["/gt/signals"]),                    # two units: which one is not guessed
+    (["/plant2/signals"], ["/gt/signals", "/gt/excitation"]),                     # no namespace holds all of them
+    (["/signals"], ["/gt/signals"]),                                              # the root namespace is no unit
+    (["/plant2/speed"], ["/unit7/speed"]),                                        # not gt's own topics: as named
+])
+def test_names_stay_as_given_where_no_single_namespace_fits(bag, asked):
+    assert recorded_names(bag, asked) == {t: t for t in asked}

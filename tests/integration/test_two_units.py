@@ -9,12 +9,16 @@ import contextlib
 import re
 import urllib.request
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.serialization import deserialize_message
 
 from graph_client import GraphClient
 from gt_interfaces.msg import ValveHealth
 from gt_ident.bag.reader import index_bag, stream_messages
+from gt_ident.data import load_data
+from gt_ident.live import resolve_profile
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph, spin_until
 
@@ -91,6 +95,7 @@ def test_two_units_on_one_domain_record_judge_and_show_only_their_own(own_domain
         assert titles[ns] == f"gt dashboard · {ns.strip('/')}", titles
 
     # the bags, closed: every topic of the unit, none of the other's, only the unit's /diagnostics entries
+    sim_profile = resolve_profile("gt_sim")
     for ns in UNITS:
         other = next(u for u in UNITS if u != ns)
         ix = index_bag(tmp_path / f"bag_{ns.strip('/')}")
@@ -103,3 +108,6 @@ def test_two_units_on_one_domain_record_judge_and_show_only_their_own(own_domain
         assert statuses and all(s.startswith(ns + "/") for s in statuses), sorted(statuses)
         assert {f"{ns}/sim: simulator", f"{ns}/ident: valve health", f"{ns}/control: outer loop",
                 f"{ns}/recorder: recorder", f"{ns}/dashboard: page"} <= statuses, sorted(statuses)
+        # the offline tools read it with the unit's profile (which names gt's topics as under /gt)
+        data = load_data(tmp_path / f"bag_{ns.strip('/')}", sim_profile, ("speed", "fuel_command", "speed_excitation"))
+        assert len(data) > 3 * 4096 and np.nanstd(data.values["speed_excitation"]) > 0.5

@@ -6,19 +6,25 @@ time: header stamp, or log time where there is no header. The rows are those of 
 sample of another topic joins a row when it lies within the profile's ``join_tolerance_s`` (default half
 a sample period) of it, each sample at most once (the nearest row). A row that some signal lacks is a gap,
 never interpolated (`DataIssue` "unmatched").
+
+A profile names gt's own topics as under the default namespace (``/gt/signals``); a bag recorded in another
+unit's namespace holds them there (``/plant2/signals``). Such a bag is read under that namespace when exactly one
+namespace holds every topic asked for (`recorded_names`); otherwise the error names the topics the bag has.
 """
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
-from gt_ident.bag.reader import BagError, SignalStream, read_bag
+from gt_ident.bag.reader import BagContents, BagError, SignalStream, index_bag, read_bag
 from gt_ident.data import DataError, DataIssue, UnitData, assemble
 from gt_ident.profile import UnitProfile
 
-__all__ = ["join_by_time", "join_by_index", "read_bag_roles", "pick_stream"]
+__all__ = ["join_by_time", "join_by_index", "read_bag_roles", "pick_stream", "recorded_names"]
+
+GT_NAMESPACE = "/gt"     # the namespace a profile names gt's own topics in
 
 
 def join_by_time(t_rows: np.ndarray, t_other: np.ndarray, tol: float) -> np.ndarray:
@@ -69,16 +75,48 @@ def pick_stream(streams: Sequence[SignalStream], topic: str, unit: str, source: 
     raise DataError(f"{source}: {topic} holds units {sorted(s.unit for s in got)}, none is the profile's {unit!r}")
 
 
+def recorded_names(names: Iterable[str], topics: Sequence[str]) -> dict[str, str]:
+    """Each of ``topics`` (as a profile names them) -> the name a bag holding ``names`` has it under: as named,
+    or, for gt's own ``/gt/...`` topics that the bag lacks, under the one other namespace that holds all of
+    them (``/gt/signals`` -> ``/plant2/signals``). Where no namespace or several do, the names stay as given."""
+    names = set(names)
+    same = {t: t for t in topics}
+    gt = [t for t in topics if t.startswith(GT_NAMESPACE + "/")]
+    if not gt or all(t in names for t in topics):
+        return same
+    leaves = [t[len(GT_NAMESPACE):] for t in gt]
+    spaces = {n[: -len(leaves[0])] for n in names if n.endswith(leaves[0]) and len(n) > len(leaves[0])}
+    fits = sorted(ns for ns in spaces if ns.startswith("/") and all(ns + leaf in names for leaf in leaves))
+    if len(fits) != 1:
+        return same
+    return {**same, **{t: fits[0] + leaf for t, leaf in zip(gt, leaves)}}
+
+
+def _read(bag: str | Path, topics: list[str]) -> tuple[BagContents, dict[str, str]]:
+    """The topics' messages and the names they were read under (`recorded_names`); DataError if absent."""
+    try:
+        return read_bag(bag, topics=topics), {t: t for t in topics}
+    except BagError as exc:
+        first = DataError(str(exc))
+    try:
+        names = recorded_names(index_bag(bag).topics, topics)
+    except BagError:
+        raise first from None
+    if all(a == b for a, b in names.items()):
+        raise first from None
+    try:
+        return read_bag(bag, topics=sorted(set(names.values()))), names
+    except BagError as exc:
+        raise DataError(str(exc)) from None
+
+
 def read_bag_roles(bag: str | Path, profile: UnitProfile, roles: Sequence[str]) -> UnitData:
     """The profile's roles from a bag as `UnitData` (module docstring)."""
     src = str(bag)
     fields = profile.topic_fields(tuple(roles))
     topics = sorted({tp for tp, _ in fields.values()})
-    try:
-        c = read_bag(bag, topics=topics)
-    except BagError as exc:
-        raise DataError(str(exc)) from None
-    streams = {tp: pick_stream(c.streams, tp, profile.unit, src) for tp in topics}
+    c, names = _read(bag, topics)
+    streams = {tp: pick_stream(c.streams, names[tp], profile.unit, src) for tp in topics}
     for role, (tp, fld) in fields.items():
         if fld not in streams[tp].fields:
             raise DataError(f"{src}: {tp} ({streams[tp].type}) has no numeric field {fld!r} for {role}; "
