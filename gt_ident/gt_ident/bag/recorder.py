@@ -89,6 +89,8 @@ def unit_diagnostics(data: bytes, namespace: str) -> tuple[bytes | None, int]:
         return None, left
     arr.status = keep
     return serialize_message(arr), left
+
+
 DRAIN_MAX = 1024         # messages taken per callback directly from the subscription
 HOLD_MAX_BYTES = 64 << 20   # messages held while simulated time is not known yet (see RecorderNode._held)
 
