@@ -51,11 +51,32 @@ def say(msg: str) -> None:
 
 @dataclass
 class Results:
-    """Everything measured, for the report table."""
+    """Everything measured, for the report table, and the goals a stage did not reach (stage -> why)."""
 
     figures: dict = field(default_factory=dict)
     tables: dict = field(default_factory=dict)
     pngs: list = field(default_factory=list)
+    failed: dict = field(default_factory=dict)
+
+
+class StageFailed(RuntimeError):
+    """A stage could not reach its goal; the message says why (no traceback: it goes into the report)."""
+
+
+#: what a stage can fail on: a bounded wait ran out, a service refused, the graph did not come up
+STAGE_ERRORS = (WaitTimeout, StageFailed, AssertionError, RuntimeError)
+
+
+def attempt(res: Results, name: str, fn, *args) -> bool:
+    """Run one stage; a goal it cannot reach is said (and kept for the report), not raised."""
+    try:
+        fn(*args)
+        return True
+    except STAGE_ERRORS as exc:
+        why = str(exc) or f"{type(exc).__name__} (a service refused its request)"
+        res.failed[name] = why
+        say(f"{name}: goal not reached: {why}")
+        return False
 
 
 class Stage:
@@ -111,9 +132,9 @@ def stage_one_stream(run: Path, res: Results, dashboard_port: int) -> None:
     with Stage(run, "1_one_stream", sim, ident=ident, dashboard_port=dashboard_port) as c:
         say(f"live dashboard: http://127.0.0.1:{dashboard_port}/")
         sig = _deep_signals(c)
-        stage_family(c, run, res)
-        stage_control(c, res, sig)
-        stage_valve(c, run, res)
+        if attempt(res, "stage 1 (COBRA family)", stage_family, c, run, res):
+            attempt(res, "stage 2 (load steps)", stage_control, c, res, sig)
+            attempt(res, "stages 3-4 (valve health with the outer loop ACTIVE)", stage_valve, c, run, res)
         _dashboard_shot(f"http://127.0.0.1:{dashboard_port}/", run / "report" / "dashboard.png", res)
 
 
@@ -236,8 +257,11 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     assert c.set_excitation(True, r_e=R_E_ACTIVE_PCT).success   # an amplitude the ACTIVE outer loop stays linear on
     k_on = c.sample_index() + 1
     win = lambda: [h for h in c.rx.health if h.window_start >= k_on]  # noqa: E731
-    c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in win()), 300,
-           "the first valid Hammerstein model")
+    try:
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in win()), 300,
+               "the first valid Hammerstein model")
+    except WaitTimeout as exc:
+        raise StageFailed(f"{exc}: {_invalid_note(win())}") from None
     r = c.set_baseline()
     say(f"  baseline: {r.message}")
     n0 = len(win())
@@ -284,6 +308,14 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
         f"(max |dPsi| {flagged.max_abs_delta_psi:.4f} >= {flagged.tau}), {i + 1} window(s) after the onset; "
         f"outer loop ACTIVE in {res.figures['valve_outer_loop_active_share']:.0%} of the status messages")
     _plot_dpsi(run, healthy[-1] if healthy else None, flagged, res)
+
+
+def _invalid_note(windows: list) -> str:
+    """What the windows of an experiment were judged, for a stage that did not get the verdict it waited for."""
+    bad = [h for h in windows if h.verdict == ValveHealth.VERDICT_INVALID]
+    if not bad:
+        return f"{len(windows)} window(s) published since the experiment began, none INVALID"
+    return f"{len(bad)} of {len(windows)} window(s) INVALID, the last one: {bad[-1].reason}"
 
 
 def _plot_dpsi(run: Path, healthy, fault, res: Results) -> None:
@@ -434,6 +466,9 @@ def _hammerstein_figures(folder: Path) -> list[Path]:
 def write_markdown(run: Path, res: Results, wall: float) -> Path:
     rep = run / "report"
     md = ["# gt demo report", "", f"Wall time: {wall:.0f} s. Everything below was measured in this run.", ""]
+    if res.failed:
+        md += ["## Goals not reached", "", "| stage | why |", "|---|---|"]
+        md += [f"| {k} | {v} |" for k, v in res.failed.items()] + [""]
     md += ["## Measured numbers", "", "| figure | value |", "|---|---|"]
     md += [f"| {k} | {v} |" for k, v in res.figures.items()]
     if "family" in res.tables:
@@ -475,21 +510,23 @@ def main(argv: list[str] | None = None) -> int:
     res = Results()
     try:
         if any(d in a.stages for d in "1234"):
-            stage_one_stream(run, res, a.dashboard_port)
+            attempt(res, "stages 1-4 (one stream)", stage_one_stream, run, res, a.dashboard_port)
         if "5" in a.stages:
-            stage_bags(run, res)
+            attempt(res, "stage 5 (bags)", stage_bags, run, res)
         if "6" in a.stages:
-            stage_ssi(run, res)
+            attempt(res, "stage 6 (gt-ssi)", stage_ssi, run, res)
         if "7" in a.stages:
-            stage_offline_figures(run, res)
+            attempt(res, "stage 7 (figures)", stage_offline_figures, run, res)
     finally:
         out = write_markdown(run, res, time.monotonic() - T0)
         say("summary: " + json.dumps(res.figures, default=str))
         say(f"report: {out}")
+    for name, why in res.failed.items():
+        print(f"demo: {name} did not reach its goal: {why}", file=sys.stderr)
     bag = run / "bags" / "1_one_stream"
     if a.dashboard and bag.exists():
         serve_dashboard(bag, a.dashboard_port)
-    return 0
+    return 1 if res.failed else 0
 
 
 if __name__ == "__main__":
