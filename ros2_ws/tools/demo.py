@@ -96,7 +96,7 @@ class Stage:
         sim = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": subs + 1,
                "min_excitation_subscribers": 2 if ident is not None else 1, "min_truth_subscribers": 1, **sim}
         nodes.insert(0, NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items())))
-        if dashboard_port is not None:      # the operator's page on the same graph (issue 18)
+        if dashboard_port is not None:      # the operator's page on the same graph
             nodes.append(NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",),
                                   (("port", dashboard_port),)))
         self.launcher = Launcher(Graph("/gt", True, tuple(nodes)), out=self.log)
