@@ -188,6 +188,13 @@ def test_rerun_skips_finished_work_and_a_changed_config_recomputes(fleet, first_
     assert time.perf_counter() - t0 < 0.5 * res.seconds
     assert again.table.equals(res.table)             # the cached rows, timings included
     assert len(list((out / "tasks").glob("*.parquet"))) == n_tasks
+    # what a worker killed (SIGKILL) in the middle of write_atomic leaves: swept once every task has finished
+    stale = out / "tasks" / ".0123abcd.parquet.x1y2z3.tmp"
+    stale.write_bytes(b"PAR1 half a file")
+    swept = valve_health(spec, WIN, out, run_serial)
+    assert not stale.exists() and not list((out / "tasks").glob(".*.tmp"))
+    assert any("removed 1 partial task file" in n for n in swept.notes), swept.notes
+    assert swept.table.equals(res.table) and len(list((out / "tasks").glob("*.parquet"))) == n_tasks
     other = valve_health(spec, WindowConfig(8192, 4096, validate_fraction=0.3), out, run_serial)
     assert len(list((out / "tasks").glob("*.parquet"))) == 2 * n_tasks
     changed = [a["fit_pct"] != b["fit_pct"] for a, b in zip(res.table.to_pylist(), other.table.to_pylist())

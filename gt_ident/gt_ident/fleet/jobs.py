@@ -15,6 +15,7 @@ from typing import Any, Callable, Sequence
 
 from gt_ident.fleet.engine import Call, Ref
 from gt_ident.fleet.spec import FleetSpec, UnitEntry
+from gt_ident.fleet.store import sweep_partial
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
 from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
                                   row_schema)
@@ -78,6 +79,9 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
             calls.append(Call(f"valve-{e.unit}-{j}", archive_task,
                               (str(p), units[e.unit], Ref(f"baseline-{e.unit}"), win, out), {"label": name}))
     done = execute(base_calls + calls)
+    swept = sweep_partial(Path(out) / "tasks")     # every task has finished: a killed writer's leftovers
+    if swept:
+        notes.append(f"removed {len(swept)} partial task file(s) of writes a killed worker did not finish")
     bases = {e.unit: _failed_result(e, done.get(f"baseline-{e.unit}")) for e in spec.units if e.unit in units}
     for c in calls:
         res = done.get(c.name)

@@ -5,7 +5,8 @@ content hash, the task kind and the full configuration (profile, window, baselin
 rerun finds finished work and any change of configuration or data recomputes. Files are written to a
 temporary name in the same folder and renamed (`os.replace`, atomic on POSIX): a task killed mid-write
 leaves no partial result, and a task that runs twice (a worker died after writing) writes the same
-bytes under the same name, so nothing is duplicated.
+bytes under the same name, so nothing is duplicated. A worker killed (SIGKILL) while writing cannot remove
+its temporary file; once every task of a run has finished, `sweep_partial` removes what such writes left.
 """
 from __future__ import annotations
 
@@ -40,6 +41,15 @@ def write_atomic(path: Path, write) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def sweep_partial(folder: str | Path) -> list[Path]:
+    """Remove the temporary files `write_atomic` left in ``folder`` (a writer killed mid-write); returns them.
+    Only for a folder no task writes to any more."""
+    left = sorted(Path(folder).glob(".*.tmp")) if Path(folder).is_dir() else []
+    for p in left:
+        p.unlink(missing_ok=True)
+    return left
 
 
 def save_rows(path: Path, rows: list[dict], schema) -> None:
