@@ -8,7 +8,10 @@ object (last line):
   and invalid_reasons why; located_rate the fraction of valid windows whose argmax_u lies inside the
   deposit (52..63 %), operating_point_shift_u_pct_median the valve-command shift at the same load
   (the healthy reference is continued past the baseline's range there, valve_health.compare);
-- false_alarm_rate over 50 independent healthy pairs (goal 0);
+- false_alarm_rate over 100 independent healthy pairs (goal 0);
+- window_false_significant_rate: share of those pairs the window verdict calls significant (Delta Psi outside
+  the simultaneous 99 % band anywhere; goal <= 0.02), next to window_false_significant_rate_pointwise (outside
+  the pointwise band anywhere, what a per-cell band would say) and z_simultaneous_median;
 - band_coverage: fraction of cells of those pairs inside the 99 % band (goal 0.99 +- 0.05), and
   z_std, the spread of Delta Psi / s (1 for an exact band, < 1 conservative);
 - dpsi_rel_err_median: median |max|Delta Psi| - max|Delta_f|| / max|Delta_f| against the true local
@@ -51,7 +54,7 @@ LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
 U_GRID = np.linspace(0.0, 100.0, 200001)
 SCALES = (0.5, 1.0, 2.0)
 SEEDS = int(os.environ.get("BENCH_VH_SEEDS", 30))
-PAIRS = int(os.environ.get("BENCH_VH_PAIRS", 50))
+PAIRS = int(os.environ.get("BENCH_VH_PAIRS", 100))
 
 
 def record(seed: int, scale: float | None = None):
@@ -98,16 +101,21 @@ def contaminated(base, fits_status: list) -> tuple[dict, dict, list, list, Count
 
 
 def healthy_pairs(fits_status: list) -> dict:
-    alarms, inside, z, worst = 0, [], [], 0.0
+    alarms, inside, z, worst, sig, sig_pw, c = 0, [], [], 0.0, 0, 0, []
     for i in range(PAIRS):
         fa, fb = fit(record(1000 + 2 * i)), fit(record(1001 + 2 * i))
         fits_status += [fa, fb]
         h = compare(fb.model, make_baseline(fa.model, covariance=fa.covariance), covariance=fb.covariance)
         alarms += int(h.contaminated)
+        sig += int(h.significant)
+        sig_pw += int(np.any(np.abs(h.delta_psi) > h.band))
+        c.append(h.z_simultaneous)
         inside.append(float(np.mean(np.abs(h.delta_psi) <= h.band)))
         z.append(h.delta_psi / h.std)
         worst = max(worst, h.max_abs)
-    return {"false_alarm_rate": alarms / PAIRS, "band_coverage": float(np.mean(inside)),
+    return {"false_alarm_rate": alarms / PAIRS, "window_false_significant_rate": sig / PAIRS,
+            "window_false_significant_rate_pointwise": sig_pw / PAIRS, "z_simultaneous_median": float(np.median(c)),
+            "band_coverage": float(np.mean(inside)),
             "band_coverage_min_pair": float(np.min(inside)), "z_std": float(np.std(np.concatenate(z))),
             "healthy_max_abs_dpsi": worst}
 

@@ -289,7 +289,11 @@ def test_verdict_needs_tau_and_significance(baseline):
     same = compare((g := fitted(4)).model, baseline, covariance=g.covariance, tau=1e-6)
     assert same.exceeds_tau  # any difference exceeds a tiny tau ...
     assert not same.contaminated  # ... but a healthy pair lies inside the 99 % band
-    assert same.min_detectable == pytest.approx(np.min(same.band), rel=1e-12)
+    # the smallest flaggable |dPsi| is that of the simultaneous band, wider than the pointwise one
+    z = 2.5758293035489
+    assert z < same.z_simultaneous
+    assert same.min_detectable == pytest.approx(np.min(same.z_simultaneous * same.std), rel=1e-12)
+    assert same.min_detectable > np.min(same.band)
 
 
 def test_band_coverage_over_healthy_pairs():
@@ -308,3 +312,37 @@ def test_band_coverage_over_healthy_pairs():
     # conservative here: the operating-point term uses the long-run variance of mean(u), which the
     # fit partly absorbs), and test_verdict_needs_tau_and_significance finds a 0.006 deposit with it
     assert 0.3 < np.std(z) < 1.5
+
+
+def test_simultaneous_z_between_the_correlated_and_the_independent_limit():
+    """c of the simultaneous band against closed forms: one common error (every cell the same) gives the
+    pointwise z; n independent cells give P(max_i |Z_i| <= c) = (2 Phi(c) - 1)^n = confidence."""
+    from scipy.stats import norm as N
+
+    from gt_ident.hammerstein.valve_health import simultaneous_z
+    z = N.ppf(0.995)
+    common = np.outer(np.linspace(1.0, 3.0, 50), [2.0])               # rank one: s differs, the error does not
+    assert simultaneous_z(common, 0.99) == pytest.approx(z, rel=0.03)
+    for n in (10, 200):
+        exact = N.ppf(0.5 + 0.5 * 0.99 ** (1.0 / n))
+        assert simultaneous_z(np.diag(np.linspace(0.5, 2.0, n)), 0.99) == pytest.approx(exact, rel=0.03)
+    assert simultaneous_z(np.zeros((5, 0)), 0.99) == pytest.approx(z)  # no uncertainty at all: the pointwise z
+    assert simultaneous_z(np.zeros((5, 3)), 0.95) == pytest.approx(N.ppf(0.975))
+
+
+def test_simultaneous_band_keeps_the_window_level_rate_at_the_nominal_level():
+    """Errors drawn independently of the quantile's own draws, through a factor of mixed correlation (smooth
+    columns as a fitted delta has, plus independent cells as a carried reference adds): the share of windows
+    with any cell outside the band is 1 - confidence for the simultaneous band, far more for the pointwise."""
+    from gt_ident.hammerstein.valve_health import simultaneous_z
+    rng = np.random.default_rng(7)
+    x = np.linspace(0.0, 1.0, 200)
+    smooth = np.column_stack([np.exp(-((x - c) / 0.08) ** 2) for c in np.linspace(0, 1, 12)])
+    F = np.hstack([smooth * rng.uniform(0.5, 1.5, 12), np.diag(np.full(200, 0.3))])
+    s = np.sqrt(np.sum(F**2, axis=1))
+    c = simultaneous_z(F, 0.99)
+    e = rng.standard_normal((20000, F.shape[1])) @ F.T
+    window_rate = np.mean(np.any(np.abs(e) > c * s, axis=1))
+    pointwise_rate = np.mean(np.any(np.abs(e) > 2.5758 * s, axis=1))
+    assert abs(window_rate - 0.01) < 0.004, window_rate
+    assert pointwise_rate > 0.1, pointwise_rate

@@ -32,9 +32,14 @@ Verdict (beyond the paper). tau is a user threshold and says nothing about noise
 the parameter covariance of their fit (uncertainty.py); propagated to first order it gives the
 pointwise standard deviation s(v) of Delta Psi (baseline and new model both uncertain, independent
 experiments; plus the operating-point anchor delta(w_bar) = 0, which moves with the sample mean of
-u) and the band +-z s(v) at the chosen confidence (default 99 %, z = 2.576). The window is
-a FAULT iff at some v |Delta Psi(v)| >= tau and |Delta Psi(v)| lies outside the band;
-``min_detectable`` = min_v max(tau, z s(v)) is the smallest |Delta Psi| this comparison could flag.
+u) and the pointwise band +-z s(v) at the chosen confidence (default 99 %, z = 2.576), drawn in the
+figures. The verdict is one per window, over ~200 cells: "somewhere outside the pointwise band" would be
+true for a healthy valve far more often than 1 - confidence. So the verdict uses the *simultaneous* band
++-c s(v): c is the ``confidence`` quantile of max_v |e(v)| / s(v) for the propagated first-order error
+e = F xi (F the per-cell factor whose row norms are s, xi standard normal; by `SIMULTANEOUS_DRAWS` draws
+of a fixed seed), so a healthy pair leaves it anywhere with probability 1 - confidence. The window is a
+FAULT iff at some v |Delta Psi(v)| >= tau and |Delta Psi(v)| > c s(v); ``min_detectable`` =
+min_v max(tau, c s(v)) is the smallest |Delta Psi| this comparison could flag.
 """
 from __future__ import annotations
 
@@ -55,6 +60,9 @@ DEFAULT_CONFIDENCE = 0.99
 FORMAT = "gt_ident.valve_baseline/2"
 MAX_BASELINE_BYTES = 16 * 1024 * 1024
 MAX_GRID = 20000
+#: Draws of the first-order error for the simultaneous band's quantile (fixed seed: a verdict is reproducible);
+#: at 99 % the quantile's own sampling error is then ~1 % of c.
+SIMULTANEOUS_DRAWS = 4000
 
 
 def h2_gain(model: HammersteinModel, n_imp: int = 4000) -> float:
@@ -240,10 +248,11 @@ def _check_loaded(path, arr: dict, u: np.ndarray, fac: np.ndarray, scal: dict) -
 class ValveHealth:
     """Result of a comparison, per cell of the (continued) baseline grid the new record excited:
     ``v`` cell midpoints (flow area) and ``u`` = f0^{-1}(v) (valve %, NaN if unknown), Delta Psi,
-    Psi_2, the band half-width ``band`` (= z s(v) at ``confidence``) and its standard deviation
+    Psi_2, the pointwise band half-width ``band`` (= z s(v) at ``confidence``) and its standard deviation
     ``std``; ``max_abs`` = max |Delta Psi| at ``argmax_v`` / ``argmax_u``; ``exceeds_tau``
-    (max_abs >= tau), ``significant`` (Delta Psi outside the band somewhere), ``contaminated`` =
-    the FAULT verdict (some v with both), ``min_detectable`` = min_v max(tau, band(v)),
+    (max_abs >= tau), ``significant`` (Delta Psi outside the simultaneous band ``z_simultaneous`` * std
+    somewhere), ``contaminated`` = the FAULT verdict (some v with both), ``min_detectable`` =
+    min_v max(tau, z_simultaneous * std(v)),
     ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow),
     the operating-point shift ``shift_w`` = w_bar_2 - w_bar_1 (flow area) and ``shift_u`` (valve %,
     NaN without the baseline's u axis), and ``extended_cells``, how many cells lie past the
@@ -268,6 +277,7 @@ class ValveHealth:
     shift_w: float = float("nan")
     shift_u: float = float("nan")
     extended_cells: int = 0
+    z_simultaneous: float = float("nan")
 
 
 def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
@@ -479,21 +489,40 @@ def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_
     unscaled = _new_curve(v)
     psi2 = unscaled(model) / baseline.g_h2
     dpsi = psi2 - psi1
-    var = np.zeros(dpsi.size)
+    parts = [np.zeros((dpsi.size, 0))]
     if covariance is not None:
-        f2 = curve_factor(unscaled, model, covariance) / baseline.g_h2
+        parts.append(curve_factor(unscaled, model, covariance) / baseline.g_h2)
         anchor = -_anchor_slope(model) * h2_gain(model) / baseline.g_h2 * covariance.w_bar_std
-        var += np.sum(f2**2, axis=1) + anchor**2
+        parts.append(np.broadcast_to(np.asarray(anchor, dtype=float), dpsi.shape)[:, None])
     if baseline.has_uncertainty:
-        var += np.sum((-psi2[:, None] * f1[-1][None, :] - f1[:-1]) ** 2, axis=1)
-    std = np.sqrt(var)
+        parts.append(-psi2[:, None] * f1[-1][None, :] - f1[:-1])
+    factor = np.hstack(parts)
+    std = np.sqrt(np.sum(factor**2, axis=1))
     band = float(norm.ppf(0.5 + 0.5 * conf)) * std
+    c_sim = simultaneous_z(factor, conf)
     u_mid = cell_midpoints(_u_axis(v, k, baseline, f0, u_range))
     R = baseline.v.size
     n_ext = int(np.sum((k[:-1] < 0) | (k[:-1] >= R - 1)))
     shift = (float(model.basis.w_bar - baseline.w_bar), _shift_u(model, baseline), n_ext)
     return _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty,
-                    shift)
+                    shift, c_sim)
+
+
+def simultaneous_z(factor: np.ndarray, confidence: float, draws: int = SIMULTANEOUS_DRAWS, seed: int = 0) -> float:
+    """The ``confidence`` quantile of max_i |(F xi)_i| / s_i, xi ~ N(0, I), s_i = ||F_i||: the half-width, in
+    standard deviations, of a band that the error e = F xi leaves nowhere with probability ``confidence``.
+    Between the pointwise z (cells fully correlated) and the Bonferroni bound (independent cells). Cells with
+    s_i = 0 do not count; without any uncertainty it is the pointwise z."""
+    z = float(norm.ppf(0.5 + 0.5 * confidence))
+    F = np.asarray(factor, dtype=float)
+    s = np.sqrt(np.sum(F**2, axis=1))
+    keep = s > 0
+    if F.ndim != 2 or F.shape[1] == 0 or not np.any(keep):
+        return z
+    G = F[keep] / s[keep, None]
+    xi = np.random.default_rng(seed).standard_normal((draws, G.shape[1]))
+    m = np.max(np.abs(xi @ G.T), axis=1)
+    return max(z, float(np.quantile(m, confidence)))
 
 
 def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
@@ -501,14 +530,15 @@ def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
     return lambda m: local_psi(m.delta(v) * h2_gain(m), v)
 
 
-def _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, complete, shift) -> ValveHealth:
+def _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, complete, shift, c_sim) -> ValveHealth:
     a = np.abs(dpsi)
     i = int(np.argmax(a))
-    outside = a > band
+    sim_band = c_sim * std
+    outside = a > sim_band
     hit = (a >= tau) & outside
     return ValveHealth(v=cell_midpoints(v), delta_psi=dpsi, psi=psi2, max_abs=float(a[i]),
                        argmax_v=float(cell_midpoints(v)[i]), tau=tau, contaminated=bool(np.any(hit)),
                        u=u_mid, band=band, std=std, confidence=conf, argmax_u=float(u_mid[i]),
                        exceeds_tau=bool(a[i] >= tau), significant=bool(np.any(outside)),
-                       min_detectable=float(np.min(np.maximum(tau, band))), band_complete=bool(complete),
-                       shift_w=shift[0], shift_u=shift[1], extended_cells=shift[2])
+                       min_detectable=float(np.min(np.maximum(tau, sim_band))), band_complete=bool(complete),
+                       shift_w=shift[0], shift_u=shift[1], extended_cells=shift[2], z_simultaneous=float(c_sim))
