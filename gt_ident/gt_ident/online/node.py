@@ -18,8 +18,8 @@ another period) is INVALID with that reason. Bypass / fallback ramps are known a
 - ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not: ΔΨ(v),
   u = f0^-1(v), the confidence band, the location of max |ΔΨ| and the verdict,
 - ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason: also a fit
-  that did not converge or validates poorly), ERROR (valve fault: |ΔΨ| >= tau outside the band);
-  key-values give the location (argmax_v, argmax_u_pct), band_at_argmax, min_detectable, the fit
+  that did not converge or validates poorly), ERROR (valve fault: |ΔΨ| >= tau outside the simultaneous band);
+  key-values give the location (argmax_v, argmax_u_pct), band_at_argmax, min_detectable, z_simultaneous, the fit
   status and the trend of max |ΔΨ| over the last 20 windows.
 
 COBRA (5.2) runs at the profile's ``cobra_period_s``: its windows are low-passed and resampled to it
@@ -692,12 +692,13 @@ class IdentNode(Node):
         h = None if r is None else r.health
         if h is None:
             return {"max_abs_delta_psi": "", "argmax_v": "", "argmax_u_pct": "", "band_at_argmax": "",
-                    "min_detectable": "", "operating_point_shift_u_pct": "", "extended_cells": "",
-                    "fit_status": "" if r is None else f"{r.status} ({r.iterations} it)"}
+                    "min_detectable": "", "z_simultaneous": "", "operating_point_shift_u_pct": "",
+                    "extended_cells": "", "fit_status": "" if r is None else f"{r.status} ({r.iterations} it)"}
         i = int(np.argmax(np.abs(h.delta_psi)))
         return {"max_abs_delta_psi": f"{h.max_abs:.4f}", "argmax_v": f"{h.argmax_v:.4f}",
                 "argmax_u_pct": f"{h.argmax_u:.2f}", "band_at_argmax": f"{h.band[i]:.4f} ({100 * h.confidence:g} %)",
-                "min_detectable": f"{h.min_detectable:.4f}", "operating_point_shift_u_pct": f"{h.shift_u:+.2f}",
+                "min_detectable": f"{h.min_detectable:.4f}", "z_simultaneous": f"{h.z_simultaneous:.3f}",
+                "operating_point_shift_u_pct": f"{h.shift_u:+.2f}",
                 "extended_cells": f"{h.extended_cells} of {h.v.size}", "fit_status": f"{r.status} ({r.iterations} it)"}
 
     # -- diagnostics -------------------------------------------------------------------------------
