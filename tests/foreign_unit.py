@@ -1,4 +1,4 @@
-"""A second, foreign unit for the tests (issue 13): not gt_sim, a closed-loop Hammerstein data set.
+"""A second, foreign unit for the tests: not gt_sim, a closed-loop Hammerstein data set.
 
 Different from gt_sim in everything gt used to hard-wire: its own speed controller (a proper PI with a
 first-order filter, Tustin at 0.2 s, so K(q) has a direct feedthrough), its own valve characteristic

@@ -1,4 +1,4 @@
-"""Evaluation of the outer loop beyond the paper: 5 % load steps on the NONLINEAR gt_sim (issue 7).
+"""Evaluation of the outer loop beyond the paper: 5 % load steps on the NONLINEAR gt_sim.
 
 The dissertation judges K_p and its output scaling (5.29) on the identified models only (Figs 5.9-5.11,
 mean peak improvements 14 % / 31 % nominal, 20 % / 31 % scaled).  Here the same three loops

@@ -5,7 +5,7 @@ Functional core, thin shell: only node / recorder / player / launcher modules ma
 algorithm module must run from a notebook without it. The package gt_ros is the shared shell (descriptors,
 signals, the node main loop) and is ROS by definition; it is not checked.
 
-One unit among others (issue 13): gt_ident and gt_control work on any unit through its profile, so
+One unit among others: gt_ident and gt_control work on any unit through its profile, so
 they never import the simulator, neither with ``import`` nor through importlib, except the modules in
 `SIM_ALLOWED` (evaluations and demo data generated *on* the simulator). Tests and ros2_ws/tools
 (the demo) are not checked.

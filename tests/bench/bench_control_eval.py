@@ -1,4 +1,4 @@
-"""Benchmark of the outer loop on the NONLINEAR gt_sim (issue 7, evaluation beyond the paper).
+"""Benchmark of the outer loop on the NONLINEAR gt_sim (the evaluation beyond the paper).
 
 A step load disturbance of 5 % of maximum power (-5 % at 0.9) at Omega_bar = 0.4 ... 0.9 with
     existing : the existing controllers C11, C22 alone,

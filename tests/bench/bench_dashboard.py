@@ -1,4 +1,4 @@
-"""Benchmark: does an open dashboard page cost the graph anything? (issue 18)
+"""Benchmark: does an open dashboard page cost the graph anything?
 
     python tests/bench/bench_dashboard.py        (after `source ros2_ws/env.sh`; GT_BENCH_SIM_S=1800 by default)
 

@@ -1,4 +1,4 @@
-"""Benchmark: fleet valve health (issue #14) serially (a plain loop, no Dask), on 1 and on 2 Dask workers.
+"""Benchmark: fleet valve health serially (a plain loop, no Dask), on 1 and on 2 Dask workers.
 
 The synthetic fleet (gt_ident.fleet.synthetic: gt_sim units, monthly archive files of steady operation plus
 one chapter-3 experiment, two units with growing contamination) is run by the same job

@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""bench_ssi: segmented subspace identification against peers, timed fairly (issue #17).
+"""bench_ssi: segmented subspace identification against peers, timed fairly.
 
 (a) One segment, N = 1e4, 1e5, 1e6, n_u = 3, n_y = 2, n = 4, ℓ = 10 block rows (past and future), white
     inputs, 10 % white output noise, on the same data for every method: ours (``gt_ident.subspace.identify``,

@@ -1,4 +1,4 @@
-"""The archival example of 4.5.2 reproduced against gt_sim's truth (issue #17).
+"""The archival example of 4.5.2 reproduced against gt_sim's truth.
 
 Run from the repo root:  python tests/bench/bench_ssi_archive.py [--plot DIR]
 Last stdout line: one JSON object.  For each of ``SEEDS`` scenarios (`gt_sim.archive.generate_joint_archive`,

@@ -2,7 +2,7 @@
 
 A load step of 5 % of maximum power (+5 %, -5 % at 0.9) after 20 s at rest, 2 min after the step,
 4 Hz; the outer loop runs through ``OuterLoop.tick`` exactly as in the node.  The code lives in the core
-module gt_control.evaluation (the evaluation beyond the paper, issue 7); this module re-exports it.
+module gt_control.evaluation (the evaluation beyond the paper); this module re-exports it.
 """
 from __future__ import annotations
 

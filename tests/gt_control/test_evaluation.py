@@ -1,4 +1,4 @@
-"""Evaluation beyond the paper (issue 7): 5 % load steps on the nonlinear gt_sim with the existing
+"""Evaluation beyond the paper: 5 % load steps on the nonlinear gt_sim with the existing
 controllers alone, + K_p and + scaled K_p, and the same loops on the identified COBRA plants."""
 from __future__ import annotations
 

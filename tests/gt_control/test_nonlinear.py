@@ -1,7 +1,7 @@
 """The scaled outer loop, designed on COBRA models, run through the supervisor on the nonlinear gt_sim.
 
 A 5 % load step (of maximum power) after 20 s at rest; peaks of the speed and T5 errors after the step
-are compared with the existing controllers alone (the evaluation beyond the paper, issue 7).
+are compared with the existing controllers alone (the evaluation beyond the paper).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The reader on hostile bags (each case of issue #16, built byte by byte): paths outside the bag, schema
+"""The reader on hostile bags (each case built byte by byte): paths outside the bag, schema
 bombs, decompression bombs, extreme log times, broken records, hostile metadata.yaml and QoS YAML, an
 unknown CDR encapsulation, and /diagnostics arrays of two nodes with one stamp."""
 from __future__ import annotations

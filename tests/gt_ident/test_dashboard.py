@@ -1,4 +1,4 @@
-"""Issue 18, core: the dashboard's bounded store, the offline bag and fleet views, the CLI's errors, and
+"""The dashboard, core: its bounded store, the offline bag and fleet views, the CLI's errors, and
 the pages rendered in headless Chromium (skipped with the reason where Chromium cannot be had)."""
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Bags that are not gt's (issue 13): one std_msgs/Float64 topic per signal, gaps between segments, log
+"""Bags that are not gt's: one std_msgs/Float64 topic per signal, gaps between segments, log
 times jittered, written with rosbags -> gt-ssi and gt-valve-health give the same model / verdicts as the
 same data in gt's own format (TurbineSignals with sample_index)."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Historian data in (issue 13): CSV / Parquet through the profile, every data problem found and reported
+"""Historian data in: CSV / Parquet through the profile, every data problem found and reported
 (never interpolated), bad files get clear errors, gt-import writes a bag that reads back the same."""
 from __future__ import annotations
 

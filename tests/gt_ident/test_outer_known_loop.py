@@ -347,7 +347,7 @@ def test_a_profile_outer_loop_period_off_the_signal_grid_is_refused():
 
 
 def test_a_design_whose_windows_give_a_high_order_plant_just_unstable_is_still_judged():
-    """The known gap of issue 13's one-stream test: with the design of some families (here the one identified from
+    """The known gap of the one-stream test: with the design of some families (here the one identified from
     the seed-1 5.4 experiment, sigma (1.78, 1.35) at 0.7) and the live test's r_e amplitude of 2 %, the
     high-order least-squares plant of every window had a slow pole just outside the circle (1.0022), every
     reduction refused it and no window was judged ("no stable reduced initial model"). Reduced after reflecting

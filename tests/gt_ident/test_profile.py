@@ -1,4 +1,4 @@
-"""Unit profiles (issue 13): the contract keys, K(q) and f0 from the profile, and bad profiles."""
+"""Unit profiles: the contract keys, K(q) and f0 from the profile, and bad profiles."""
 from __future__ import annotations
 
 import copy

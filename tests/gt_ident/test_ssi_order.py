@@ -1,4 +1,4 @@
-"""Honest orders and resource bounds of the subspace identification (issue #17)."""
+"""Honest orders and resource bounds of the subspace identification."""
 from __future__ import annotations
 
 import sys

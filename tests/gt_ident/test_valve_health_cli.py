@@ -1,4 +1,4 @@
-"""gt-valve-health on a foreign unit (issue 13): its own controller, valve table, 5 Hz, rpm, CSV export."""
+"""gt-valve-health on a foreign unit: its own controller, valve table, 5 Hz, rpm, CSV export."""
 from __future__ import annotations
 
 import json

@@ -1,4 +1,4 @@
-"""gt-valve-health on gt_sim's bags configured only by gt_sim's shipped profile (issue 13): the simulated
+"""gt-valve-health on gt_sim's bags configured only by gt_sim's shipped profile: the simulated
 unit is one unit among others -- nothing of gt_sim is imported by the tool, the profile says it all."""
 from __future__ import annotations
 

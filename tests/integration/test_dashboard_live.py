@@ -1,4 +1,4 @@
-"""Issue 18 in a real browser: the dashboard node against a running lockstep graph (separate processes,
+"""The dashboard in a real browser: the dashboard node against a running lockstep graph (separate processes,
 real DDS), the page opened in headless Chromium. The charts' data grow as samples arrive; switching the
 valve fault on turns the verdict on the page to FAULT as soon as the ident node has flagged it."""
 from __future__ import annotations

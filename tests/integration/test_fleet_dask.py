@@ -1,5 +1,5 @@
 """gt-fleet valve-health on a real Dask cluster: `dask scheduler` and two `dask worker` processes on
-127.0.0.1 (issue #14, "Must show"): contaminated units flagged, healthy ones not, the table equal to the
+127.0.0.1: contaminated units flagged, healthy ones not, the table equal to the
 embedded default's; kill -9 of a worker mid-run: the job completes, no window missing or duplicated.
 Small fleet (4 units, 2 months, one steady and one excited 4096-sample window per file) so the whole file stays well under two minutes idle."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Issue 13, must show: a foreign unit (not gt_sim: its own PI with filter, a valve known only as a table,
+"""A foreign unit (not gt_sim: its own PI with filter, a valve known only as a table,
 5 Hz, rpm, CSV export, no separate excitation signal) converted by gt-import, replayed by the player into
 the live ident node configured only by its profile, gives the same verdicts (and max |dPsi|) as the
 offline gt-valve-health on the same CSV files."""

@@ -1,4 +1,4 @@
-"""Issue 13, one unit, one stream, both loops: on ONE live 10 Hz graph configured by gt_sim's unit profile,
+"""One unit, one stream, both loops: on ONE live 10 Hz graph configured by gt_sim's unit profile,
 COBRA identifies G_l at the signals' rate (0.1 s, the profile's models.cobra_period_s), the outer loop runs
 at it (a command per sample, LTI between schedule points) and lowers the load-step peak, and the valve
 monitoring (chapter 3 at 10 Hz) judges the valve while the outer loop is ACTIVE, with its fuel path

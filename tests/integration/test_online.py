@@ -1,4 +1,4 @@
-"""Issue 8 over real DDS, separate processes: the valve fault is flagged and /diagnostics goes ERROR
+"""Valve health and the outer loop over real DDS, separate processes: the valve fault is flagged and /diagnostics goes ERROR
 (healthy windows stay OK), the ident node survives bad input, gaps, a simulator restart and its own
 restart with its baseline, and the outer loop lowers the load-step peak of the running graph."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""COBRA's automatic model order: singular-value-gap candidates chosen by a held-out fit (issue #17).
+"""COBRA's automatic model order: singular-value-gap candidates chosen by a held-out fit.
 
 The dominant gap of the singular values (5.22) alone (``estimate.choose_order``, the SSI rule) picks n = 2
 on gt_sim's 5.4 experiment (the speed / T5 pair), while the validation fits of Fig. 5.6 keep improving up
