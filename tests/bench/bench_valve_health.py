@@ -19,6 +19,12 @@ object (last line):
   median shape correlation;
 - converged_fraction of the default fit on gt_sim's default experiment (goal 1.0) and the
   iterations (median, max; cap 25);
+- bridge_scale_err_max: max |chained max|Delta Psi| / same-design max|Delta Psi| - 1| over the growth cases of
+  tests/gt_ident/bridge_cases.py (exact models of a valve fouling after one and two outer-loop redesigns, the
+  deposit above and below the operating point; goal <= 0.05), bridge_scale_err_unit_slope the same with the
+  first window's own unit slope as the carried scale (what the fitted scale corrects), and
+  bridge_scale_err_gtsim on gt_sim with the loop ACTIVE (half the (3.38) deposit at the bridge, the whole one
+  later; noise included, tests/gt_ident/test_baseline_bridge.py);
 - refit_s_median: online.refit of an 8192-sample window (75 % identification, 25 % validation,
   compare), warm, median of 9 windows (goal < 0.5 s).
 """
@@ -33,7 +39,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
-for pkg in ("gt_sim", "gt_ident", "gt_control"):
+for pkg in ("gt_sim", "gt_ident", "gt_control", "tests/gt_ident"):
     if str(ROOT / pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / pkg))
 
@@ -141,6 +147,45 @@ def refit_times(base, k: int = 9) -> tuple[list, list]:
     return times, verdicts
 
 
+def bridge_scale() -> dict:
+    """The carried reference's scale on exact growth cases (fitted k, and the unit slope it replaces) and on
+    gt_sim."""
+    import dataclasses
+
+    import bridge_cases as bc
+    from gt_ident.hammerstein import valve_health as vh
+
+    fitted = [bc.growth_case(c, d, seed=i).scale_err for i, (c, d) in enumerate(bc.CASES)]
+    real_rescaled = vh._rescaled
+    vh._rescaled = lambda m, unit, scale, cov: real_rescaled(m, unit, dataclasses.replace(scale, k=1.0), cov)
+    try:
+        unit = [bc.growth_case(c, d, seed=i).scale_err for i, (c, d) in enumerate(bc.CASES)]
+    finally:
+        vh._rescaled = real_rescaled
+    return {"bridge_scale_err_max": max(fitted), "bridge_scale_err_unit_slope": max(unit),
+            "bridge_cases": len(fitted), "bridge_scale_err_gtsim": bridge_scale_gtsim()}
+
+
+def bridge_scale_gtsim() -> float:
+    import outer_sim
+    from test_outer_known_loop import CFG, _loop
+
+    from gt_control.design import design_outer_loop
+
+    def run(design, seed, baselines, scale):
+        w, paths, _ = outer_sim.closed_loop_window(design, seed=seed, scale=scale)
+        return pipeline.refit(w, outer_sim.DT, _loop(), CFG, baselines, outer=paths)
+
+    a = outer_sim.design_at_signal_rate()
+    b = design_outer_loop(list(outer_sim.family_points(seed=2)), 0.6)
+    root = pipeline.baseline_from(run(a, 30, None, None), 0.02, _loop())
+    bridged = pipeline.bridge_from(run(a, 53, pipeline.BaselineSet(root), 0.5), run(b, 54, pipeline.BaselineSet(root), 0.5),
+                                   0.02, _loop())
+    later = run(b, 55, pipeline.BaselineSet(root, (bridged,)), 1.0)
+    same = run(a, 55, pipeline.BaselineSet(root), 1.0)
+    return abs(later.health.max_abs / same.health.max_abs - 1.0)
+
+
 def main() -> dict:
     t0 = time.perf_counter()
     f1 = fit(record(1))
@@ -159,6 +204,7 @@ def main() -> dict:
         "true_max_abs_delta_f": true_max,
         "note_0.5": "0.5 x (3.38): true local distortion max 0.015 < tau 0.02, below tau by design (not a FAULT)",
         **pairs,
+        **bridge_scale(),
         "dpsi_rel_err_median": float(np.median(rel)) if rel else float("nan"),
         "shape_corr_median": float(np.median(corr)) if corr else float("nan"),
         "converged_fraction": float(np.mean([f.converged for f in fits_status])),

@@ -161,3 +161,21 @@ def test_a_reference_carried_to_bypass_windows_is_saved_as_bypass(chain, tmp_pat
     assert save_bridge(tmp_path, bypass).name == "bypass.json"
     got, refused = load_bridges(tmp_path)
     assert list(got) == [""] and not refused
+
+
+def test_a_deposit_growing_after_a_bridge_reads_as_under_the_old_design(chain):
+    """Half the (3.38) deposit under design A at the bridge, the whole deposit later under design B: the carried
+    reference keeps design A's scale (fitted k ~0.80 over the fouled valve, ~1 over a healthy one), so the later
+    window reads what design A's own comparison of the same valve reads (measured 0.0355 against 0.0363; with
+    the fouled first window's unit slope as the scale it would read ~1/k = 1.25 times that)."""
+    a, b, root, _, _, healthy_bridge = chain
+    assert healthy_bridge.carried_scale == pytest.approx(1.0, abs=0.02)
+    bad_a = _run(a, 53, BaselineSet(root), scale=0.5)
+    first_b = _run(b, 54, BaselineSet(root), scale=0.5)
+    bridged = bridge_from(bad_a, first_b, 0.02, _loop())
+    assert 0.7 < bridged.carried_scale < 0.9
+    later = _run(b, 55, BaselineSet(root, (bridged,)), scale=1.0)
+    same = _run(a, 55, BaselineSet(root), scale=1.0)
+    assert later.verdict is Verdict.FAULT and same.verdict is Verdict.FAULT, (later.reason, same.reason)
+    assert later.health.max_abs == pytest.approx(same.health.max_abs, rel=0.08)
+    assert f"scale {bridged.carried_scale:.3f}" in later.reason

@@ -161,6 +161,9 @@ class ValveBaseline:
     #: baseline of a healthy record) and the largest |Delta Psi| it carried (0 for a healthy record)
     bridged_from: str = ""
     carried_max: float = 0.0
+    #: the factor k that brought the new condition's first model to the old condition's scale (1 for a
+    #: baseline of a healthy record; `bridge_baseline`)
+    carried_scale: float = 1.0
 
     def __post_init__(self) -> None:
         R = np.asarray(self.v).size
@@ -183,6 +186,7 @@ class ValveBaseline:
             "h": self.h, "g_h2": self.g_h2, "w_bar": self.w_bar, "tau": self.tau, "dt": self.dt,
             "confidence": self.confidence, "outer_loop": self.outer_loop,
             "bridged_from": self.bridged_from, "carried_max": self.carried_max,
+            "carried_scale": self.carried_scale,
         }
         p.write_text(json.dumps(doc))
         return p
@@ -200,17 +204,19 @@ class ValveBaseline:
             outer = doc.get("outer_loop", "")
             bridged = doc.get("bridged_from", "")
             carried = float(doc.get("carried_max", 0.0))
+            k = float(doc.get("carried_scale", 1.0))
         except (KeyError, TypeError, ValueError) as exc:
             raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
         if not all(isinstance(x, str) and len(x) <= 64 for x in (outer, bridged)):
             raise IdentificationError(f"{path}: corrupt baseline (outer_loop and bridged_from must be short strings)")
-        if not (np.isfinite(carried) and carried >= 0.0):
-            raise IdentificationError(f"{path}: corrupt baseline (carried_max must be finite and >= 0)")
+        if not (np.isfinite(carried) and carried >= 0.0 and np.isfinite(k) and k > 0.0):
+            raise IdentificationError(f"{path}: corrupt baseline (carried_max must be finite and >= 0, "
+                                      "carried_scale finite and > 0)")
         _check_loaded(path, arr, u, fac, scal)
         if fac.ndim == 1:
             fac = fac.reshape(arr["v"].size, 0)
         return ValveBaseline(u=u, psi_factor=fac, outer_loop=outer, bridged_from=bridged, carried_max=carried,
-                             **scal, **arr)
+                             carried_scale=k, **scal, **arr)
 
 
 def _read_doc(p: Path) -> dict:
@@ -345,7 +351,15 @@ def bridge_baseline(model: HammersteinModel, previous: ValveHealth, R: int = 200
     reset (a contamination that grew under the old condition is still seen). Delta Psi_prev and s_prev are
     interpolated onto the new grid's cells (held at the ends of the previous range); s_prev joins the band
     as independent per-cell uncertainty, so every bridge widens the band by the uncertainty it carries.
-    IdentificationError if the two ranges do not overlap or a covariance is missing."""
+
+    Psi_first is in the old condition's scale, not in the unit slope of its own delta: over a valve that is
+    already fouled that slope is not the healthy one, and every later growth of the deposit would be read
+    times 1/slope. The valve is the same in both windows, so Psi_prev (the previous window's Psi_2, in the old
+    scale) = k Psi_first,unit + b on the overlap (b: the two anchors); k is fitted by least squares
+    (``carried_scale``), and its uncertainty (the new fit's parameters, and the previous window's band by the
+    triangle inequality) joins the band as one more factor column.
+    IdentificationError if the two ranges do not overlap, share too few cells to fit k, k is not positive, the
+    previous comparison has no Psi_2, or a covariance is missing."""
     return _guarded(_bridge, model, previous, R, tau, covariance, f0, u_range, confidence, outer_loop, bridged_from)
 
 
@@ -353,17 +367,78 @@ def _bridge(model, previous, R, tau, covariance, f0, u_range, confidence, outer_
     if covariance is None or not previous.band_complete:
         raise IdentificationError("a bridged reference needs the new fit's covariance and a complete band of the "
                                   "previous comparison")
-    base = _make_baseline(model, R, tau, covariance, f0, u_range, confidence, outer_loop)
-    mid = cell_midpoints(base.v)
+    if not np.all(np.isfinite(np.asarray(previous.psi, dtype=float))):
+        raise IdentificationError("the previous comparison has no Psi_2 (a window restored without it): its scale "
+                                  "cannot be carried over")
+    unit = _make_baseline(model, R, tau, covariance, f0, u_range, confidence, outer_loop)
+    mid = cell_midpoints(unit.v)
     pv = np.asarray(previous.v, dtype=float)
-    if mid[-1] < pv[0] or mid[0] > pv[-1]:
-        raise IdentificationError(f"the new condition's range w = [{base.v[0]:.4f}, {base.v[-1]:.4f}] does not overlap "
+    overlap = (mid >= pv[0]) & (mid <= pv[-1])
+    if not np.any(overlap):
+        raise IdentificationError(f"the new condition's range w = [{unit.v[0]:.4f}, {unit.v[-1]:.4f}] does not overlap "
                                   f"the previous window's [{pv[0]:.4f}, {pv[-1]:.4f}]: nothing to carry over")
+    scale = _old_scale(unit, previous, mid, overlap)
+    base = _rescaled(model, unit, scale, covariance)
     carried = np.interp(mid, pv, previous.delta_psi)
     s_prev = np.interp(mid, pv, previous.std)
     extra = np.vstack([np.diag(s_prev), np.zeros((1, s_prev.size))])
     return replace(base, psi=base.psi - carried, psi_factor=np.hstack([base.psi_factor, extra]),
-                   bridged_from=str(bridged_from), carried_max=float(np.max(np.abs(carried))))
+                   bridged_from=str(bridged_from), carried_max=float(np.max(np.abs(carried))),
+                   carried_scale=scale.k)
+
+
+@dataclass(frozen=True)
+class _OldScale:
+    """The factor k with Psi_prev = k Psi_first + b on the overlap (the unit-slope Psi_first brought to the old
+    condition's scale; b absorbs the two windows' anchors delta(w_bar) = 0), and how k is computed from a
+    model's unit-slope Psi (for its sensitivity to the new fit's parameters)."""
+
+    k: float
+    k_std: float          # from the previous window's Psi_2 (its band, any correlation between cells)
+    of: Callable[[np.ndarray], float]
+
+
+def _old_scale(unit: ValveBaseline, previous: ValveHealth, mid: np.ndarray, overlap: np.ndarray) -> _OldScale:
+    """Fit the old condition's scale on the overlap. The valve is the same in the last window of the old
+    condition and the first of the new one, so their delta differ by the gain split and the anchor only:
+    Psi_prev = k Psi_first + b, fitted by least squares. The previous window's std (of its Delta Psi, which
+    bounds that of its Psi_2) enters k by the triangle inequality, valid whatever the cells' correlation."""
+    pv = np.asarray(previous.v, dtype=float)
+    psi_prev = np.interp(mid[overlap], pv, np.asarray(previous.psi, dtype=float))
+    s_prev = np.interp(mid[overlap], pv, np.asarray(previous.std, dtype=float))
+
+    def pinv_row(psi_unit: np.ndarray) -> np.ndarray:
+        X = np.column_stack([psi_unit[overlap], np.ones(int(overlap.sum()))])
+        if overlap.sum() < 3 or np.linalg.cond(X) > 1e8:
+            raise IdentificationError(f"the two windows share {int(overlap.sum())} cell(s) over which delta hardly "
+                                      "varies: the old condition's scale cannot be fitted")
+        return np.linalg.pinv(X)[0]
+
+    row = pinv_row(unit.psi)
+    k = float(row @ psi_prev)
+    if not (np.isfinite(k) and k > 0.0):
+        raise IdentificationError(f"the first window of the new condition does not match the previous one's delta "
+                                  f"(fitted scale {k:.3g}): not the same valve")
+    return _OldScale(k=k, k_std=float(np.sum(np.abs(row) * s_prev)), of=lambda psi: float(pinv_row(psi) @ psi_prev))
+
+
+def _rescaled(model: HammersteinModel, unit: ValveBaseline, scale: _OldScale,
+              covariance: ParameterCovariance) -> ValveBaseline:
+    """``unit`` (the unit-slope reference of the new condition's first model) in the old condition's scale:
+    delta and Psi times k, the H2 gain over k, and the uncertainty of k (from the new fit's parameters and from
+    the previous window) in the factor."""
+    v, k = unit.v, scale.k
+    unit_curve = _baseline_curve(v)
+
+    def curve(m: HammersteinModel) -> np.ndarray:
+        c = unit_curve(m)
+        km = scale.of(c[:-1])
+        return np.concatenate([km * c[:-1], [c[-1] - np.log(km)]])
+
+    anchor = np.concatenate([unit.psi_factor[:-1, -1] * k, [0.0]])
+    k_col = np.concatenate([unit.psi, [-1.0 / k]]) * scale.k_std
+    fac = np.column_stack([curve_factor(curve, model, covariance), anchor, k_col])
+    return replace(unit, delta=unit.delta * k, psi=unit.psi * k, g_h2=unit.g_h2 / k, psi_factor=fac)
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:

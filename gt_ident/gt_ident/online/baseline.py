@@ -132,7 +132,7 @@ def save_judged(folder: Path, r: WindowVerdict) -> None:
         return
     folder.mkdir(parents=True, exist_ok=True)
     doc = {"start": int(r.start), "end": int(r.end), "outer_loop": r.outer_loop, "v": h.v.tolist(),
-           "delta_psi": h.delta_psi.tolist(), "std": h.std.tolist(), "band_complete": bool(h.band_complete),
+           "delta_psi": h.delta_psi.tolist(), "psi": h.psi.tolist(), "std": h.std.tolist(), "band_complete": bool(h.band_complete),
            "tau": float(h.tau), "confidence": float(h.confidence), "verdict": r.verdict.value}
     tmp = folder / (LAST_JUDGED + ".tmp")
     tmp.write_text(json.dumps(doc))
@@ -140,27 +140,28 @@ def save_judged(folder: Path, r: WindowVerdict) -> None:
 
 
 def load_judged(folder: Path) -> WindowVerdict | None:
-    """`save_judged`'s window back (its health holds v, Delta Psi, std; the rest is NaN), or None if absent
-    or malformed (a restarted node then waits for its own first judged window)."""
+    """`save_judged`'s window back (its health holds v, Delta Psi, Psi_2, std; the rest is NaN), or None if
+    absent or malformed, or saved without Psi_2 (whose scale a carried reference needs): a restarted node then
+    waits for its own first judged window."""
     p = folder / LAST_JUDGED
     try:
         if p.is_symlink() or not p.is_file() or p.stat().st_size > (4 << 20):
             return None
         doc = json.loads(p.read_text())
-        v, d, s = (np.asarray(doc[k], dtype=float) for k in ("v", "delta_psi", "std"))
+        v, d, psi, s = (np.asarray(doc[k], dtype=float) for k in ("v", "delta_psi", "psi", "std"))
         key, start, end = str(doc["outer_loop"]), int(doc["start"]), int(doc["end"])
         tau, conf = float(doc["tau"]), float(doc["confidence"])
         verdict = Verdict(doc["verdict"])
     except (OSError, ValueError, TypeError, KeyError):
         return None
-    ok = (v.ndim == 1 and 2 <= v.size <= 100_000 and d.shape == v.shape == s.shape and len(key) <= 64
-          and all(np.all(np.isfinite(a)) for a in (v, d, s)) and np.all(np.diff(v) > 0) and np.all(s >= 0))
+    ok = (v.ndim == 1 and 2 <= v.size <= 100_000 and d.shape == v.shape == s.shape == psi.shape and len(key) <= 64
+          and all(np.all(np.isfinite(a)) for a in (v, d, psi, s)) and np.all(np.diff(v) > 0) and np.all(s >= 0))
     if not ok:
         return None
     a = np.abs(d)
     i = int(np.argmax(a))
     nan = np.full(v.size, np.nan)
-    health = ValveHealth(v=v, delta_psi=d, psi=nan, max_abs=float(a[i]), argmax_v=float(v[i]), tau=tau,
+    health = ValveHealth(v=v, delta_psi=d, psi=psi, max_abs=float(a[i]), argmax_v=float(v[i]), tau=tau,
                          contaminated=verdict is Verdict.FAULT, u=nan, band=nan, std=s, confidence=conf,
                          argmax_u=float("nan"), exceeds_tau=bool(a[i] >= tau), significant=False,
                          min_detectable=float("nan"), band_complete=bool(doc.get("band_complete", False)))

@@ -408,7 +408,7 @@ class IdentNode(Node):
             self._bridges[bridge.outer_loop] = bridge
         self.get_logger().info(f"outer loop redesigned ({bridge.bridged_from or 'none'} -> {bridge.outer_loop}): "
                                f"valve-health reference carried over from window {last.start}..{last.end} "
-                               f"(carried max |dPsi| {bridge.carried_max:.4f}){note}")
+                               f"(carried max |dPsi| {bridge.carried_max:.4f}, scale {bridge.carried_scale:.3f}){note}")
 
     def _srv_refit(self, req, res):
         with self._lock:

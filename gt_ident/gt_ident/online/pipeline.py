@@ -299,7 +299,7 @@ def _bridge_note(baseline: ValveBaseline) -> str:
     if not baseline.bridged_from and baseline.carried_max == 0.0:
         return ""
     return (f"; reference carried over from {condition_name(baseline.bridged_from)} (carried max |dPsi| "
-            f"{baseline.carried_max:.4f})")
+            f"{baseline.carried_max:.4f}, scale {baseline.carried_scale:.3f})")
 
 
 def bridge_from(previous: WindowVerdict, new: WindowVerdict, tau: float, loop: KnownLoop | None = None,
