@@ -5,7 +5,7 @@ NAME ?=
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
-.PHONY: bootstrap demo test bench lint clean
+.PHONY: bootstrap demo test bench lint docs-figures clean
 
 bootstrap:
 	@bash ros2_ws/bootstrap.sh
@@ -22,6 +22,9 @@ bench: bootstrap
 	else \
 	  rc=0; for b in tests/bench/bench_*.py; do echo "== $$b"; python "$$b" || rc=1; done; exit $$rc; \
 	fi
+
+docs-figures: bootstrap
+	@$(ENV) && python ros2_ws/tools/hammerstein_figures.py --docs
 
 lint: bootstrap
 	@$(ENV) && ruff check gt_ros gt_sim gt_ident gt_control gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py

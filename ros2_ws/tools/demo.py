@@ -415,7 +415,7 @@ def stage_offline_figures(run: Path, res: Results) -> None:
     from gt_sim.report import write_report as sim_report
 
     res.pngs += [Path(p) for p in sim_report(rep / "sim")]
-    res.pngs += _hammerstein_figures(rep / "hammerstein")
+    res.pngs += _hammerstein_figures(rep / "hammerstein", res)
     from gt_ident.cobra.experiment import family_signals
     from gt_ident.cobra.report import write_report as cobra_report
 
@@ -432,35 +432,13 @@ def stage_offline_figures(run: Path, res: Results) -> None:
     res.pngs += sorted((rep / "ssi").glob("*.png")) if (rep / "ssi").exists() else []
 
 
-def _hammerstein_figures(folder: Path) -> list[Path]:
+def _hammerstein_figures(folder: Path, res: Results) -> list[Path]:
     """Figs 3.5-3.9 on gt_sim records (70 %, chapter-3 excitation, 10 Hz, N = 8192): healthy and (3.38)."""
-    from gt_ident.hammerstein.model import ClosedLoopData, known_loop_from_tf
-    from gt_ident.hammerstein.fit import HammersteinConfig, fit_hammerstein
-    from gt_ident.hammerstein.report import write_hammerstein_report
-    from gt_ident.hammerstein.valve_health import compare, make_baseline
-    from gt_sim import controllers, valve
-    from gt_sim.excitation import CHAPTER3
-    from gt_sim.simulator import SimConfig, simulate
+    from hammerstein_figures import hammerstein_case
 
-    loop = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
-
-    def rec(seed: int, cont=None):
-        return simulate(SimConfig(sample_rate_hz=10.0, load_fraction=0.7, excitation=CHAPTER3, seed=seed,
-                                  contamination=cont), 8192)
-
-    def fit(r):
-        return fit_hammerstein(ClosedLoopData.from_record(r), loop, HammersteinConfig(td=r.input_delay_samples))
-
-    healthy, fouled = rec(1), rec(2, valve.Contamination())
-    f1, f2 = fit(healthy), fit(fouled)
-    base = make_baseline(f1.model)
-    health = compare(f2.model, base)
-    grid = np.linspace(0.0, 100.0, 20001)
-    u_of_v = np.interp(health.v, valve.f0(grid), grid)
-    dfv = valve.delta_f(u_of_v, valve.Contamination())
-    return [Path(p) for p in write_hammerstein_report(
-        folder, f1, ClosedLoopData.from_record(healthy), loop, w_true=healthy.w, fit_contaminated=f2,
-        baseline=base, health=health, true_dpsi=-dfv, true_delta_f=dfv)]      # (3.6.4): dPsi = -Delta_f(f0^-1(v))
+    case = hammerstein_case(folder)
+    res.figures["fig3_9"] = case.summary
+    return list(case.pngs)
 
 
 def write_markdown(run: Path, res: Results, wall: float) -> Path:

@@ -130,8 +130,13 @@ def _fig3_9(out: Path, plt, baseline: ValveBaseline, health: ValveHealth, true_d
     ax[0].plot(x, health.psi, label="Psi_2")
     ax[0].set_ylabel("Psi (local, flow area)")
     ax[0].legend(fontsize=8)
-    ax[1].fill_between(x, health.delta_psi - health.band, health.delta_psi + health.band, color="b", alpha=0.2,
-                       label=f"{100 * health.confidence:g} % band")
+    if health.band_complete:
+        ax[1].fill_between(x, health.delta_psi - health.band, health.delta_psi + health.band, color="b", alpha=0.2,
+                           label=f"{100 * health.confidence:g} % pointwise band")
+        sim = health.z_simultaneous * health.std
+        if np.all(np.isfinite(sim)):
+            ax[1].plot(x, health.delta_psi - sim, "b:", lw=0.8, label="simultaneous band (the verdict's)")
+            ax[1].plot(x, health.delta_psi + sim, "b:", lw=0.8)
     ax[1].plot(x, health.delta_psi, "b", label="Delta Psi(v)")
     if true_dpsi is not None:
         ax[1].plot(x, true_dpsi, "k--", label="true -Delta_f(f0^-1(v))")
@@ -144,7 +149,9 @@ def _fig3_9(out: Path, plt, baseline: ValveBaseline, health: ValveHealth, true_d
     ax[1].set_ylabel("Delta Psi (flow area)")
     ax[1].legend(fontsize=8)
     verdict = "FAULT" if health.contaminated else ("not significant" if health.exceeds_tau else "healthy")
-    fig.suptitle(f"Fig. 3.9: max |Delta Psi| = {health.max_abs:.3g} at u = {health.argmax_u:.1f} % -> {verdict}")
+    where = f"u = {health.argmax_u:.1f} %" if x is health.u else f"v = {health.argmax_v:.4f}"
+    band = "" if health.band_complete else " (no band: a fit without covariance)"
+    fig.suptitle(f"Fig. 3.9: max |Delta Psi| = {health.max_abs:.3g} at {where} -> {verdict}{band}")
     return _save(fig, out / "fig3_9_delta_psi.png", plt)
 
 
