@@ -138,7 +138,8 @@ def write_report(points: Sequence[OperatingPoint], design: OuterLoopDesign, fold
         def trio(attr, i, e=e):
             return " / ".join("-" if getattr(e, w) is None else f"{getattr(getattr(e, w), attr)[i]:.4g}"
                               for w in ("open", "nominal", "scaled"))
-        sg = "-" if not s.enabled else ", ".join(f"{v:.3f}" for v in s.sigma)
+        sg = "-" if not s.enabled else ", ".join(f"{v:.3f}" + (" (bound)" if b else "")
+                                                 for v, b in zip(s.sigma, s.on_upper_bound))
         lines.append(f"| {e.omega_bar:.2f} | {sg} | {'yes' if s.enabled else 'no: ' + s.reason} | "
                      f"{trio('peak', 0)} | {trio('peak', 1)} | {trio('hinf', 0)} | {trio('hinf', 1)} |")
     lines += ["", f"speed peak reduction mean (scaled): {summ.speed_peak_reduction_mean:.3f}",

@@ -212,7 +212,10 @@ class Evaluation:
              "nominal_speed_peak_reduction_mean": r4(self.nominal.speed_peak_reduction_mean),
              "nominal_temp_peak_reduction_mean": r4(self.nominal.temp_peak_reduction_mean),
              "nominal_worst_point_change": r4(self.nominal.worst_point_change),
-             "nominal_stable_all_loads": self.nominal.stable_all_loads}
+             "nominal_stable_all_loads": self.nominal.stable_all_loads,
+             # loads whose sigma of (5.29) sits on the search box's upper bound (its optimum may lie beyond)
+             "sigma_on_bound_loads": [round(float(s.omega_bar), 2) for s in self.design.sigmas
+                                      if any(s.on_upper_bound)]}
         if self.identified is not None:
             s = self.identified
             f.update({"identified_speed_peak_reduction_mean": r4(s.speed_peak_reduction_mean),

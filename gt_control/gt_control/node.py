@@ -95,6 +95,15 @@ CONTROL_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
 }
 
 
+def _bound_note(design) -> str:
+    """Which loads' sigma sits on the search box's upper bound (the optimum of (5.29) may lie beyond it)."""
+    hits = [f"{s.omega_bar:.2f} ({', '.join(n for n, b in zip(('fuel', 'VIGV'), s.on_upper_bound) if b)})"
+            for s in design.sigmas if any(s.on_upper_bound)]
+    if not hits:
+        return ""
+    return f"; sigma on its search bound {design.sigmas[0].upper:g} at {', '.join(hits)}"
+
+
 def _choice(design) -> str:
     """How the design plant was chosen, for the design note: the family costs J of the candidates."""
     if not design.nominal_scores:
@@ -403,7 +412,7 @@ class ControlNode(Node):
                 self._design_note = reason or (f"designed on {design.nominal_omega:.2f}{_choice(design)} at "
                                                f"{design.dt:g} s"
                                                + (f" (every {clock.factor} samples, held)" if clock else "")
-                                               + f"; loads {loads}")
+                                               + f"; loads {loads}" + _bound_note(design))
             self.get_logger().info(f"controller: {self._design_note}")
 
     def _srv_enable(self, req, res):

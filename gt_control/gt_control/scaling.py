@@ -53,6 +53,12 @@ class SigmaResult:
     hinf_nominal: float        # ||F_l(G, K)||_inf (sigma = 1), inf if unstable
     hinf_open: float           # ||G11||_inf: existing controllers alone
     spectral_radius: float     # of the scaled closed loop
+    upper: float = float("inf")   # the search box's upper bound on each sigma_i
+
+    @property
+    def on_upper_bound(self) -> tuple[bool, ...]:
+        """Per command: sigma_i at the search box's upper bound (the optimum may lie beyond it)."""
+        return tuple(bool(self.enabled and v >= self.upper * (1.0 - 1e-6)) for v in np.asarray(self.sigma, float))
 
 
 @dataclass(frozen=True)
@@ -187,8 +193,8 @@ def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
     if opts.require_improvement and not hs < hinf_open * (1.0 - opts.min_improvement):
         return SigmaResult(omega_bar, s, False,
                            f"no improvement over the existing controllers "
-                           f"(||T||inf {hs:.4g} >= {hinf_open:.4g})", hs, hinf_nominal, hinf_open, rho)
-    return SigmaResult(omega_bar, s, True, "", hs, hinf_nominal, hinf_open, rho)
+                           f"(||T||inf {hs:.4g} >= {hinf_open:.4g})", hs, hinf_nominal, hinf_open, rho, opts.upper)
+    return SigmaResult(omega_bar, s, True, "", hs, hinf_nominal, hinf_open, rho, opts.upper)
 
 
 @dataclass(frozen=True)

@@ -257,3 +257,17 @@ def test_affine_closed_loop_radius_equals_the_general_construction(design):
     assert loop22.radius(s) == pytest.approx(
         np.max(np.abs(np.linalg.eigvals(loop22.closed_loop(s)[0]))), rel=1e-12)
     assert loop22.radius(s) != pytest.approx(loop.radius(s), rel=1e-9)
+
+
+def test_a_sigma_on_the_search_bound_is_reported(design):
+    """With the box cut below the optimum found in [0, 4], sigma lands on the bound, and says so; with the full
+    box it does not (the optimum found there is interior on this plant)."""
+    P = sp.plant(0.4).select_measurements([0])
+    K = design.controller
+    free = optimal_sigma(P, K, 0.4)
+    assert free.enabled and not any(free.on_upper_bound) and free.upper == 4.0
+    cut = 0.8 * float(np.max(free.sigma))
+    boxed = optimal_sigma(P, K, 0.4, ScalingOptions(upper=cut))
+    worst = int(np.argmax(free.sigma))
+    assert boxed.on_upper_bound[worst] and boxed.sigma[worst] == pytest.approx(cut)
+    assert boxed.hinf_scaled >= free.hinf_scaled * (1 - 1e-6)
