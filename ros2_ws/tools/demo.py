@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import time
@@ -292,6 +293,7 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
                                                / max(len(st), 1), 3),
         "valve_windows_judged_with_outer_loop_inside": sum("inside the known loop" in h.reason for h in win()),
         "valve_windows_invalid": sum(h.verdict == ValveHealth.VERDICT_INVALID for h in win()),
+        "valve_vigv_limited_share_pct": _vigv_shares(win()),
         "valve_healthy_windows_false_alarms": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in win()
                                                   if h.window_end < onset),
         "valve_healthy_max_abs_dpsi": max((h.max_abs_delta_psi for h in healthy), default=float("nan")),
@@ -308,6 +310,13 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
         f"(max |dPsi| {flagged.max_abs_delta_psi:.4f} >= {flagged.tau}), {i + 1} window(s) after the onset; "
         f"outer loop ACTIVE in {res.figures['valve_outer_loop_active_share']:.0%} of the status messages")
     _plot_dpsi(run, healthy[-1] if healthy else None, flagged, res)
+
+
+def _vigv_shares(windows: list) -> list:
+    """Per window of the experiment, the share of samples [%] at which the outer loop's VIGV command sat at a
+    limit, as ident's reason gives it (judged or refused)."""
+    pat = re.compile(r"VIGV command at (?:a limit at|its limits \(.*?\) at) ([0-9.]+) %")
+    return [float(m.group(1)) for h in windows if (m := pat.search(h.reason))]
 
 
 def _invalid_note(windows: list) -> str:

@@ -257,6 +257,13 @@ def test_healthy_valve_with_the_loop_active_is_healthy(healthy, verdicts):
     ok = [v for v in verdicts if v.verdict is Verdict.HEALTHY and v.health.max_abs < v.health.tau]
     assert len(ok) >= 8, [(v.verdict, v.reason) for v in verdicts]
     assert all("inside the known loop" in v.reason for v in ok)
+    # the reason says how close the VIGV row came to the refusal: its share of samples at a limit, counted here
+    # from the window's VIGV column and the published limits
+    for (w, paths, _), v in zip(healthy, verdicts):
+        vg, lim = w["outer_vigv"], paths[-1]
+        at = (np.abs(vg) >= lim.vigv_max - 1e-9)
+        at[1:] |= np.abs(np.diff(vg)) >= lim.vigv_rate_max * outer_sim.DT * (1 - 1e-9)
+        assert f"VIGV command at a limit at {100 * at.mean():.1f} % of the samples" in v.reason, v.reason
 
 
 def _without_vigv(w: Window) -> Window:

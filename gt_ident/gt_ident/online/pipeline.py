@@ -9,6 +9,7 @@ converged, validation fit poor, ...).
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, replace
 from enum import Enum
@@ -17,7 +18,8 @@ from typing import Sequence, Union
 import numpy as np
 
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, KnownLoop, predict
-from gt_ident.hammerstein.outer_loop import OuterFuelPath, combined_loop, lti_violation, reference_input
+from gt_ident.hammerstein.outer_loop import (OuterFuelPath, combined_loop, lti_violation, reference_input,
+                                             vigv_limited_share)
 from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
 from gt_ident.hammerstein.init import excitation_rank_ok
 from gt_ident.hammerstein.valve_health import (ValveBaseline, ValveHealth, bridge_baseline, compare,
@@ -169,6 +171,14 @@ def window_model_inputs(window: Window, dt: float, loop: KnownLoop, outer: Seque
     return inner, combined_loop(loop, path), path
 
 
+def _vigv_note(window: Window, path: OuterFuelPath, dt: float) -> str:
+    """How much of the window the outer loop's VIGV command spent at a limit (how close to refusal it was)."""
+    if OUTER_VIGV_COLUMN not in window.columns:
+        return ""
+    share, _ = vigv_limited_share(path, window[OUTER_VIGV_COLUMN], dt)
+    return "" if math.isnan(share) else f"; VIGV command at a limit at {100 * share:.1f} % of the samples"
+
+
 def condition_name(key: str) -> str:
     return f"the outer loop ACTIVE ({key})" if key else "no outer loop ACTIVE"
 
@@ -257,7 +267,7 @@ def refit(window: Window, dt: float, loop: KnownLoop, cfg: HammersteinConfig,
     try:
         data, loop, path = window_model_inputs(window, dt, loop, outer)
         if path is not None:
-            key, note = path.fingerprint, f"outer loop ACTIVE inside the known loop ({path.label})"
+            key, note = path.fingerprint, f"outer loop ACTIVE inside the known loop ({path.label}{_vigv_note(window, path, dt)})"
         n_val = int(round(validate_fraction * data.N))
         ident, val = data.split(data.N - n_val) if n_val >= 50 else (data, None)
         fit = fit_hammerstein(ident, loop, cfg)
