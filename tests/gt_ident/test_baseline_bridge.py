@@ -179,3 +179,18 @@ def test_a_deposit_growing_after_a_bridge_reads_as_under_the_old_design(chain):
     assert later.verdict is Verdict.FAULT and same.verdict is Verdict.FAULT, (later.reason, same.reason)
     assert later.health.max_abs == pytest.approx(same.health.max_abs, rel=0.08)
     assert f"scale {bridged.carried_scale:.3f}" in later.reason
+
+
+def test_a_reference_is_not_carried_across_a_long_gap_and_the_reason_says_the_valve_is_unwatched(chain):
+    from gt_ident.online.pipeline import carry_refusal
+
+    import dataclasses
+
+    _, _, _, prev, first, _ = chain
+    first = dataclasses.replace(first, start=prev.end + 12000, end=prev.end + 12000 + first.end - first.start)
+    gap_s = 12000 * DT
+    assert carry_refusal(prev, first, DT, gap_s + 1.0) == ""
+    why = carry_refusal(prev, first, DT, gap_s - 1.0)
+    assert f"ended {gap_s:.0f} s before" in why and "not monitored under this condition" in why
+    assert "not monitored" in carry_refusal(prev, first, DT, 0.0)          # 0: never carry
+    assert "no window judged" in carry_refusal(None, first, DT, 1e9)

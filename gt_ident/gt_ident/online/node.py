@@ -87,6 +87,8 @@ from gt_ident.online.pipeline import (
     SIGNAL_COLUMNS,
     Verdict,
     WindowVerdict,
+    carry_refusal,
+    condition_name,
     health_trend,
     DEFAULT_MIN_PLANT_FIT_PCT,
     identify_plant_fields,
@@ -225,6 +227,7 @@ class IdentNode(Node):
         self._baseline_note = "none"
         self._bridges: dict[str, ValveBaseline] = {}   # outer-loop condition -> reference carried over to it
         self._last_judged: WindowVerdict | None = None  # the last window compared with a reference
+        self._unmonitored: set[str] = set()   # conditions told to have no reference (warned once each)
         self._load_baseline()
 
         self.pub_model = self.create_publisher(HammersteinModel, "ident/hammerstein", LATCHED_QOS)
@@ -351,6 +354,7 @@ class IdentNode(Node):
         with self._lock:
             self._baseline, self._baseline_note = base, note
             self._bridges, self._last_judged = {}, None      # carried from the old baseline: void now
+            self._unmonitored = set()
         if path is not None:
             folder = bridges_dir(path)
             if folder.is_dir():
@@ -379,14 +383,11 @@ class IdentNode(Node):
         return r
 
     def _bridge_to(self, r: WindowVerdict, last: WindowVerdict | None) -> WindowVerdict:
-        gap_s = math.inf if last is None else max(0, r.start - last.end) * self.profile.sample_period_s
-        limit = float(self.get_parameter("bridge_max_gap_s").value)
-        if last is None:
-            why = "no window judged under an earlier condition to carry the reference from"
-        elif gap_s > limit:
-            why = (f"the last judged window ({last.start}..{last.end}) ended {gap_s:.0f} s before this one "
-                   f"(> bridge_max_gap_s {limit:g} s): reference not carried over")
-        else:
+        why = carry_refusal(last, r, self.profile.sample_period_s, float(self.get_parameter("bridge_max_gap_s").value))
+        if why and last is not None and r.outer_loop not in self._unmonitored:
+            self._unmonitored.add(r.outer_loop)
+            self.get_logger().warn(f"valve health not monitored under {condition_name(r.outer_loop)}: {why}")
+        if not why:
             try:
                 bridge = profile_bridge(last, r, self.profile, float(self.get_parameter("tau").value), self._last_loop)
             except IdentificationError as exc:

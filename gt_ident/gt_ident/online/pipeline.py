@@ -326,6 +326,21 @@ def bridge_from(previous: WindowVerdict, new: WindowVerdict, tau: float, loop: K
                            bridged_from=previous.outer_loop, **kw)
 
 
+def carry_refusal(last: WindowVerdict | None, new: WindowVerdict, sample_period_s: float, max_gap_s: float) -> str:
+    """Why the reference of ``new``'s condition is not carried over from ``last`` (the last judged window; ""
+    if it may be): none judged yet, or a gap above ``max_gap_s`` (0: never carry), across which the valve may
+    have changed unseen. Then nothing is judged under that condition until a baseline is set there, and the
+    reason says so."""
+    if last is None:
+        return "no window judged under an earlier condition to carry the reference from"
+    gap_s = max(0, new.start - last.end) * sample_period_s
+    if gap_s > max_gap_s or max_gap_s <= 0.0:
+        return (f"the last judged window ({last.start}..{last.end}) ended {gap_s:.0f} s before this one "
+                f"(> bridge_max_gap_s {max_gap_s:g} s): reference not carried over; the valve is not monitored "
+                f"under this condition until a baseline is set (~/set_baseline)")
+    return ""
+
+
 def rejudge(result: WindowVerdict, baseline: ValveBaseline, loop: KnownLoop, cfg: HammersteinConfig) -> WindowVerdict:
     """A window with a trusted model compared again, with ``baseline`` (e.g. the reference just carried over
     to its condition); INVALID with the reason if the comparison fails."""
