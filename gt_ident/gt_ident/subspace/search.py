@@ -7,7 +7,9 @@
    break ties, the mean log of its normalised input singular values (a log-volume: larger = more evenly
    exciting).  Candidates with rank 0 (all-zero input) are discarded.
 4. Greedy: add candidates in decreasing excitation; a candidate is kept only if it raises the numerical
-   rank of Ū_L or W̄_L of the concatenation (4.41)/(4.42); stop as soon as both tests pass -- or, with
+   rank of Ū_L or W̄_L of the concatenation (4.41)/(4.42) on the algorithm's window of L = 2*rows block rows
+   (past and future: the test the identification needs, stronger than Theorem 1 as stated on ``rows``
+   block rows, which `identifiability.theorem1_test` checks); stop as soon as both tests pass -- or, with
    ``keep_exciting``, go on adding every candidate that satisfies (4.41) on its own (it excites every input
    direction over the window, so with noisy data it lowers the variance of the model; section 4.6:
    discarding the uninformative stretches, not the informative ones, is what improves the estimate).
