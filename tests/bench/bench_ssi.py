@@ -19,6 +19,16 @@ N = 1e4 / 1e5 / 1e6, and 3 in (b).  A peer that fails (exception, MemoryError, n
 as slower (its speed-up is reported as ``inf`` and listed under ``failures``); one that times out
 (``--peer-timeout`` per job) counts with the lower bound timeout / our time, and is not run at larger N.
 
+(c) ``floor_ratio`` per N of (a): our median time over the Hankel-Gram step's FLOP count (N (m L)^2 for the
+    symmetric Gram of the m L x N block-Hankel matrix, m = n_u + n_y, L = 2ℓ) at this machine's GEMM rate
+    (a warm 1500 x 1500 product, one thread, median of 5); ``floor_ratio_max`` over the N (goal <= 2).
+(d) ``lightly_damped``: a case set like real flexible-structure records, made here (``tests/gt_ident/
+    ssi_fixtures.flexible_arm``): two modes of damping 0.002/0.01 or 0.005/0.02 (|λ| 0.998-0.9994), an AR(1)
+    input, ARMA-coloured output noise at 0.3 or 1 times the output RMS, N = 1024 or 4096, requested order 4 or 6,
+    4 seeds each (64 records). Per method (MOESP, N4SID): records refused, records whose Â was reflected into
+    the unit circle (``UnstableEstimateWarning``), the median noise-free validation fit on a fresh input, and
+    ``n4sid_minus_moesp_fit_mean`` (goal >= -1 point: N4SID as good as MOESP).
+
 Errors: the model (Markov) error |M̂_k - M_k| / max |M_k| over 50 Markov parameters against the true
 system, on the noisy data; ``err_ratio_vs_slicot_max`` is ours / SLICOT's (goal <= 1.05).
 
@@ -382,6 +392,55 @@ def make_data_segment(sys_, u: np.ndarray, rng: np.random.Generator) -> np.ndarr
 
 
 # ------------------------------------------------------------------------------------------------------ main
+def gemm_rate(n: int = 1500, k: int = 5) -> float:
+    """FLOP/s of a warm n x n matrix product (2 n^3 FLOPs), median of k."""
+    a = np.random.default_rng(0).standard_normal((n, n))
+    a @ a
+    times = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        a @ a
+        times.append(time.perf_counter() - t0)
+    return 2.0 * n ** 3 / float(np.median(times))
+
+
+def floor_ratios(table: dict, rate: float) -> dict[str, float]:
+    """Our time per N over the Hankel-Gram FLOP floor N (m L)^2 / rate."""
+    mL = (N_U + N_Y) * 2 * ROWS
+    return {n: r["ours_s"] / (int(n) * mL ** 2 / rate) for n, r in table.items()}
+
+
+def lightly_damped() -> dict:
+    """Part (d): MOESP and N4SID at the requested order over the flexible-arm-like case set."""
+    import warnings
+
+    sys.path.insert(0, str(ROOT / "tests" / "gt_ident"))
+    from ssi_fixtures import LIGHTLY_DAMPED, flexible_arm, noise_free_fit
+
+    from gt_ident.subspace import identify
+    from gt_ident.subspace.order import UnstableEstimateWarning
+
+    out: dict[str, dict] = {m: {"refused": 0, "reflected": 0, "fits": []} for m in ("moesp", "n4sid")}
+    for zeta, noise, n, order in LIGHTLY_DAMPED:
+        for seed in range(4):
+            u, y, true = flexible_arm(seed, n=n, zeta=zeta, noise=noise)
+            for m, o in out.items():
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    try:
+                        r = identify(u, y, order=order, rows=10, method=m)
+                    except ValueError:
+                        o["refused"] += 1
+                        o["fits"].append(float("nan"))
+                        continue
+                o["reflected"] += any(issubclass(w.category, UnstableEstimateWarning) for w in caught)
+                o["fits"].append(noise_free_fit(r.sys, true))
+    gap = np.array(out["n4sid"]["fits"]) - np.array(out["moesp"]["fits"])
+    return {"records": len(gap), "n4sid_minus_moesp_fit_mean": float(np.nanmean(gap)),
+            **{m: {"refused": o["refused"], "reflected": o["reflected"],
+                   "noise_free_fit_median": float(np.nanmedian(o["fits"]))} for m, o in out.items()}}
+
+
 def _slope(xs: list[int], ys: list[float]) -> float:
     return float(np.polyfit(np.log(xs), np.log(ys), 1)[0]) if len(xs) > 1 else float("nan")
 
@@ -435,6 +494,9 @@ def main() -> None:
         tmp = Path(td)
         table, agg = single_segment(sys_, sizes, run_peers, tmp, args.peer_timeout, np.random.default_rng(1))
         multi = separate_segments(sys_, counts, slicot_ok, tmp, args.peer_timeout)
+    rate = gemm_rate()
+    floors = floor_ratios(table, rate)
+    damped = lightly_damped()
     if "slicot" in peers and not slicot_ok:
         agg["slicot"]["speed"].append(float("inf"))
         agg["slicot"]["failures"].append(versions["slicot"])
@@ -452,6 +514,10 @@ def main() -> None:
         "err_ratio_vs_sippy_max": _max(agg.get("sippy_n4sid", {}).get("err", [])
                                        + agg.get("sippy_moesp", {}).get("err", [])),
         "err_ratio_vs_nfoursid_max": _max(agg.get("nfoursid", {}).get("err", [])),
+        "floor_ratio_max": max(floors.values()) if floors else None,
+        "floor_ratio": floors,
+        "gemm_gflops": rate / 1e9,
+        "lightly_damped": damped,
         "segments_10000_s": multi["times_s"].get("10000"),
         "segments_times_s": multi["times_s"],
         "segments_peak_mib": multi["peak_mib"],

@@ -45,3 +45,42 @@ def noisy_segments(sys_: control.StateSpace, count: int, rng: np.random.Generato
         y = simulate(sys_, u, x0_scale * rng.standard_normal(3)) + noise * rng.standard_normal((n, 2))
         out.append((u, y))
     return out
+
+
+#: the lightly damped case set: (damping ratios of the two modes, output noise / signal RMS, N, order)
+LIGHTLY_DAMPED = tuple((z, s, n, o) for z in ((0.002, 0.01), (0.005, 0.02)) for s in (0.3, 1.0)
+                       for n in (1024, 4096) for o in (4, 6))
+
+
+def flexible_arm(seed: int, n: int = 1024, zeta: tuple[float, float] = (0.002, 0.01), noise: float = 1.0,
+                 wn: tuple[float, float] = (0.3, 0.9)) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """A record like a flexible arm's: two lightly damped modes (damping ``zeta`` at ``wn`` rad/sample, |λ| =
+    exp(-ζ ω_n), 0.998-0.9994), driven by an AR(1) input (pole 0.9), with MA(1)/AR(1)-coloured output noise
+    at ``noise`` times the output's RMS, 500 samples of start-up dropped. Returns u (n, 1), y (n, 1) and the
+    true (num, den) in powers of q^-1."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    poles = []
+    for z, w in zip(zeta, wn):
+        p = np.exp(-z * w + 1j * w * np.sqrt(1 - z * z))
+        poles += [p, np.conj(p)]
+    den = np.real(np.poly(poles))
+    num = np.array([0.0, 0.2, 0.1, -0.05, 0.02])
+    u = lfilter([1.0], [1.0, -0.9], rng.standard_normal(n + 500))
+    y0 = lfilter(num, den, u)
+    e = lfilter([1.0, 0.5], [1.0, -0.8], rng.standard_normal(n + 500))
+    y = y0 + noise * np.std(y0) * e / np.std(e)
+    return u[500:, None], y[500:, None], (num, den)
+
+
+def noise_free_fit(model: control.StateSpace, true: tuple[np.ndarray, np.ndarray], seed: int = 99,
+                   n: int = 4096) -> float:
+    """Fit [%] of ``model``'s simulation to the true system's noise-free output on a fresh AR(1) input."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    u = lfilter([1.0], [1.0, -0.9], rng.standard_normal(n + 500))
+    y0 = lfilter(*true, u)[500:]
+    yh = simulate(model, u[:, None], np.zeros(model.nstates))[500:, 0]
+    return float(100.0 * (1.0 - np.linalg.norm(y0 - yh) / np.linalg.norm(y0 - y0.mean())))

@@ -37,6 +37,11 @@ class OrderWarning(UserWarning):
     """A model was returned at an order above what the singular values support."""
 
 
+class UnstableEstimateWarning(UserWarning):
+    """Â at a supported order had eigenvalues outside the unit circle (noise on lightly damped modes); they
+    were reflected into it and B, D, x0 fitted for the reflected Â."""
+
+
 def choose_order(sv: np.ndarray, n_max: int) -> int:
     """Order at the largest gap log(σ_k / σ_{k+1}), 1 <= k <= n_max (σ below 1e-12 σ_1 taken as 1e-12 σ_1)."""
     sv = np.asarray(sv, dtype=float)
@@ -97,11 +102,12 @@ def reflect_unstable(a: np.ndarray) -> tuple[np.ndarray, int]:
     return q @ t @ q.T, n - int(sdim)
 
 
-def stabilise(a: np.ndarray) -> tuple[np.ndarray, str | None]:
+def stabilise(a: np.ndarray, cause: str = "from the excess states",
+              then: str = "B, D fitted by the regularised regression") -> tuple[np.ndarray, str | None]:
     """``reflect_unstable`` with the sentence for the model's notes (None when Â was stable)."""
     top = float(np.max(np.abs(np.linalg.eigvals(a)))) if np.size(a) else 0.0
     a2, k = reflect_unstable(a)
     if k == 0:
         return a2, None
-    return a2, (f"{k} eigenvalue(s) of Â outside the unit circle (largest |λ| = {top:.4g}), from the excess states, "
-                "reflected into it (λ -> 1/conj(λ)); B, D fitted by the regularised regression")
+    return a2, (f"{k} eigenvalue(s) of Â outside the unit circle (largest |λ| = {top:.4g}), {cause}, "
+                f"reflected into it (λ -> 1/conj(λ)); {then}")

@@ -403,8 +403,7 @@ def _eliminate_states(ne: _Normal, rcond: float, regularise: bool) -> np.ndarray
     bad = np.flatnonzero(ev_x[:, 0] <= rcond * ev_x[:, -1])
     if bad.size:
         raise IdentifiabilityError(f"segment {int(bad[0])}: its initial state is not determined by the data "
-                                   f"(free-response Gram condition {ev_x[bad[0], -1] / max(ev_x[bad[0], 0], 1e-300):.1e});"
-                                   " the segment is too short for this order, or the order is too high")
+                                   f"(free-response Gram condition {ev_x[bad[0], -1] / max(ev_x[bad[0], 0], 1e-300):.1e})")
     return np.linalg.solve(ne.g_xx, rhs)
 
 

@@ -52,7 +52,8 @@ from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r,
                              stacked_order)
 from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                                singular_values_from_gram, singular_values_from_r, theorem1_test)
-from gt_ident.subspace.order import OrderWarning, choose_order, order_excess, stabilise, supported_order
+from gt_ident.subspace.order import (OrderWarning, UnstableEstimateWarning, choose_order, order_excess, stabilise,
+                                     supported_order)
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
 
 __all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
@@ -313,6 +314,8 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     stats, used, a, c, sv, n, svs = _subspace_step(zs, st, ln, rows, n_u, order, method, rtol, factor, n_cap)
     supported, notes = order_notes(sv, order, rows, n_y)
     a, notes = excess_states(a, notes)
+    a, unstable = (a, None) if notes else stabilise(
+        a, "at a supported order (noise on lightly damped modes)", "B, D and x0 fitted for the reflected Â")
     try:
         _check_columns(ln, rows, n, n_u)
         test = subspace_rank_test(stats, supported if notes else n, rtol, svs)
@@ -323,9 +326,14 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
     except ValueError as exc:
         if notes:
             raise IdentifiabilityError(f"{notes[0]}; at that order: {exc}") from exc
+        if isinstance(exc, IdentifiabilityError) and "initial state" in str(exc):
+            raise IdentifiabilityError(f"{exc}: {free_response_cause(a, ln)}", exc.test) from exc
         raise
     for msg in notes:
         warnings.warn(OrderWarning(msg), stacklevel=3)
+    if unstable is not None:
+        warnings.warn(UnstableEstimateWarning(unstable), stacklevel=3)
+        notes = notes + (unstable,)
     fit = 100.0 * (1.0 - np.sqrt(sol.rss / np.where(sol.tss > 0, sol.tss, np.inf)))
     rms = np.ldexp(np.sqrt(sol.rss / sol.n_samples), e_y)
     seg_tests: tuple[RankTest, ...] = ()
@@ -340,6 +348,17 @@ def identify_stacked(z: np.ndarray, starts: Sequence[int], lengths: Sequence[int
                      segments=tuple((int(s), int(l_)) for s, l_ in zip(st, ln)), factor=used,
                      regression_cond=sol.cond, supported_order=supported, notes=notes, theorem1=th1,
                      segment_theorem1=seg_th1)
+
+
+def free_response_cause(a: np.ndarray, lengths: np.ndarray) -> str:
+    """What makes a segment's free response C Â^t unfit to determine its initial state: a mode that grows or
+    stays on the unit circle (its response dominates the Gram over N samples), else too few samples."""
+    r = float(np.max(np.abs(np.linalg.eigvals(a)))) if np.size(a) else 0.0
+    n_max = int(np.max(lengths))
+    if r >= 1.0:
+        return (f"Â has |λ| = {r:.6g} (largest), so its free response changes by |λ|^N = 10^{n_max * np.log10(r):.0f} "
+                f"over the longest segment's {n_max} samples")
+    return f"the segments ({n_max} samples at most) are too short for order {a.shape[0]}, or the order is too high"
 
 
 def order_notes(sv: np.ndarray, order: int | None, rows: int, n_y: int) -> tuple[int, tuple[str, ...]]:
