@@ -1,16 +1,20 @@
 """The archival example of 4.5.2 reproduced against a truth (gt_sim's joint-identifiability archive).
 
-Given training segments that are each uninformative (Theorem 1, (4.41)-(4.42), fails on each) but
-informative together, and held-out validation segments, this compares three models of the bearing
+Given training segments that are informative together, and held-out validation segments, this compares three
+models of the bearing
 temperatures, all of order n and ℓ block rows (the paper's n = 3, ℓ = 4).  Identifiability is reported
 twice: Theorem 1 as stated on ℓ block rows (``gt_ident.subspace.theorem1_test``, with the sensor noise level
 of the archive) and the algorithm's own window condition on 2ℓ block rows (what ``identify`` checks).
 
 (a) **concatenated**: one model from the training segments with one initial state each, (4.25)-(4.36)
     (``gt_ident.subspace.identify_segments``);
-(b) **single segment**: each training segment alone.  Theorem 1 fails there because one input is held
-    constant, so the model a single segment supports has only the inputs that move in it (the held one is a
-    constant offset inside that segment); the best of them per output is the reference, as in Fig. 4.5;
+(b) **single segment**: each training segment alone.  Where one input is held constant Theorem 1 fails, and
+    the model that segment supports has only the inputs that move in it (the held one is a constant offset
+    inside it); the best of them per output is one reference. The dissertation's reference is the best
+    segment identifiable on its own (its segment 2, Fig. 4.4): ``improvement_vs_best_identifiable_single``,
+    on a scenario that has one (`gt_sim.archive.PAPER_LIKE`). On the default scenario no segment is
+    identifiable alone, so the single-segment models lack an input that moves in validation and the
+    improvement over them is large by construction: that scenario shows identifiability by the union;
 (c) **glued**: the training segments pasted end to end as if they were one contiguous record (one initial
     state; the Hankel columns straddle the joins).
 
@@ -27,7 +31,7 @@ for T_BRG23 and T_GPTHRUST against the single-segment model.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import control
 import numpy as np
@@ -72,6 +76,10 @@ class ArchiveStudy:
     rms_glued: np.ndarray
     improvement_vs_best_single: np.ndarray
     improvement_vs_glued: np.ndarray
+    #: training stretches that pass Theorem 1 as stated on their own, and 1 - RMS(concatenated) / RMS(best of
+    #: them) per output (NaN without one): the dissertation's comparison (its segment 2, Fig. 4.4)
+    identifiable_singles: tuple[int, ...] = ()
+    improvement_vs_best_identifiable_single: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
 
 
 def steady_state_gain(sys: control.StateSpace) -> np.ndarray:
@@ -166,6 +174,8 @@ def run_archive_study(joint, order: int = 3, rows: int = 4) -> ArchiveStudy:
                      dt=dt)
     rms_c = held_out_rms(concat.sys, val)
     rms_s = np.array(rms_single)
+    alone = tuple(i for i, t in enumerate(t1_segs) if t.passes)
+    vs_alone = 1.0 - rms_c / rms_s[list(alone)].min(axis=0) if alone else np.full(rms_c.shape, np.nan)
     rms_g = held_out_rms(glued.sys, val)
     gain = steady_state_gain(concat.sys)
     truth = joint.truth
@@ -177,4 +187,5 @@ def run_archive_study(joint, order: int = 3, rows: int = 4) -> ArchiveStudy:
         modes=continuous_modes(np.linalg.eigvals(np.asarray(concat.sys.A)), dt),
         modes_truth=continuous_modes(truth.poles, truth.sample_period_s),
         single_inputs=tuple(singles), rms_concatenated=rms_c, rms_single=rms_s, rms_glued=rms_g,
-        improvement_vs_best_single=1.0 - rms_c / rms_s.min(axis=0), improvement_vs_glued=1.0 - rms_c / rms_g)
+        improvement_vs_best_single=1.0 - rms_c / rms_s.min(axis=0), improvement_vs_glued=1.0 - rms_c / rms_g,
+        identifiable_singles=alone, improvement_vs_best_identifiable_single=vs_alone)

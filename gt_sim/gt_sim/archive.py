@@ -28,7 +28,7 @@ import numpy as np
 
 from .bearing import UNIT_BEARINGS, BearingParams, discretize, continuous_ss
 
-__all__ = ["UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "BearingTruth",
+__all__ = ["PAPER_LIKE", "UnitOperation", "UNIT_OPERATIONS", "ArchiveConfig", "ArchiveRecord", "BearingTruth",
            "JointArchive", "JointArchiveConfig", "bearing_truth", "generate_archive", "generate_fleet",
            "generate_joint_archive"]
 
@@ -290,15 +290,19 @@ def bearing_truth(p: BearingParams, sample_period_s: float = 3600.0) -> BearingT
 class JointArchiveConfig:
     """The joint-identifiability scenario: stretch lengths [h], noise and how the unit is run.
 
-    Stretches in time order: train A (VIGV in manual: GV_C held at ``vigv_manual_deg``), validation,
-    train B (lube-oil pressure regulated at ``lube_regulated_kpa``; the historian's deadband stores that one
-    value), validation, ...  Between stretches the unit is shut down for ``gap_h`` hours (uniform), so each
-    stretch starts from its own partly cooled state.
+    Stretches in time order: each training stretch followed by a validation stretch while there are any,
+    the remaining validation stretches last. ``train_held`` says per training stretch which input the unit
+    holds there: 1 = VIGV in manual (GV_C held at ``vigv_manual_deg``), 2 = lube-oil pressure regulated at
+    ``lube_regulated_kpa`` (the historian's deadband stores that one value), None = every input moves (a
+    stretch identifiable on its own). The default, (1, 2), has no stretch identifiable alone; `PAPER_LIKE`
+    has one, as the dissertation's segment 2 (Fig. 4.4). Between stretches the unit is shut down for
+    ``gap_h`` hours (uniform), so each stretch starts from its own partly cooled state.
     """
 
     unit: int = 0
     seed: int = 0
-    train_h: tuple[int, int] = (300, 280)
+    train_h: tuple[int, ...] = (300, 280)
+    train_held: tuple[int | None, ...] = (1, 2)
     validation_h: tuple[int, ...] = (200, 180)
     gap_h: tuple[int, int] = (12, 72)
     load_range: tuple[float, float] = (0.4, 1.0)
@@ -318,8 +322,11 @@ class JointArchiveConfig:
             raise ValueError(f"JointArchiveConfig.unit must be 0, 1 or 2, got {self.unit!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError("JointArchiveConfig.seed must be a non-negative int")
-        if len(self.train_h) != 2 or len(self.validation_h) < 1:
-            raise ValueError("JointArchiveConfig needs two training stretches and at least one validation stretch")
+        if not 2 <= len(self.train_h) <= 8 or len(self.validation_h) < 1:
+            raise ValueError("JointArchiveConfig needs 2 to 8 training stretches and at least one validation stretch")
+        if len(self.train_held) != len(self.train_h) or any(h not in (None, 1, 2) for h in self.train_held):
+            raise ValueError("JointArchiveConfig.train_held needs one entry per training stretch, each 1 (VIGV "
+                             "held), 2 (lube-oil pressure held) or None (every input moves)")
         if any(int(h) != h or not 48 <= h <= 20000 for h in (*self.train_h, *self.validation_h)):
             raise ValueError("JointArchiveConfig: stretch lengths must be whole hours in [48, 20000]")
         lo, hi = self.gap_h
@@ -336,6 +343,11 @@ class JointArchiveConfig:
             raise ValueError("JointArchiveConfig.lube_range_kpa must be an increasing positive range")
 
 
+#: the dissertation's situation (4.5.2): one shorter training stretch identifiable on its own (every input
+#: moves), two that are not (VIGV in manual; lube-oil pressure regulated)
+PAPER_LIKE = JointArchiveConfig(train_h=(300, 150, 280), train_held=(1, None, 2), validation_h=(200, 180))
+
+
 @dataclass(frozen=True, eq=False)
 class JointArchive:
     """An archive whose training stretches are identifiable only together, with its truth.
@@ -347,7 +359,7 @@ class JointArchive:
     """
 
     record: ArchiveRecord
-    train: tuple[int, int]
+    train: tuple[int, ...]
     validation: tuple[int, ...]
     held_constant: tuple[int | None, ...]
     truth: BearingTruth
@@ -401,12 +413,18 @@ def generate_joint_archive(cfg: JointArchiveConfig = JointArchiveConfig()) -> Jo
     _, _, c, _ = continuous_ss(bp)
     lengths, held, role = [], [], []
     vals = list(cfg.validation_h)
-    order = [("train", 0, 1), ("val", None, None), ("train", 1, 2)]
-    order += [("val", None, None)] * (len(vals) - 1)
-    for kind, ti, h in order:
-        lengths.append(int(cfg.train_h[ti]) if kind == "train" else int(vals.pop(0)))
+    for n_train, h in zip(cfg.train_h, cfg.train_held):
+        lengths.append(int(n_train))
         held.append(h)
-        role.append(kind)
+        role.append("train")
+        if vals:
+            lengths.append(int(vals.pop(0)))
+            held.append(None)
+            role.append("val")
+    for n_val in vals:
+        lengths.append(int(n_val))
+        held.append(None)
+        role.append("val")
     x = np.zeros(3)
     k0, rows_u, rows_x, ks = int(rng.integers(0, 24)), [], [], []
     for n, h in zip(lengths, held):
@@ -436,5 +454,5 @@ def generate_joint_archive(cfg: JointArchiveConfig = JointArchiveConfig()) -> Jo
                         bearing=bp, t_ambient=amb + cfg.noise_k * noise[:, 2])
     train = tuple(i for i, r in enumerate(role) if r == "train")
     val = tuple(i for i, r in enumerate(role) if r == "val")
-    return JointArchive(record=rec, train=(train[0], train[1]), validation=val, held_constant=tuple(held),
+    return JointArchive(record=rec, train=train, validation=val, held_constant=tuple(held),
                         truth=bearing_truth(bp, 3600.0), rise_noise_k=math.sqrt(2.0) * cfg.noise_k)

@@ -14,6 +14,14 @@ validated on held-out stretches (`gt_ident.archive_study`).  Keys (worst case ov
   ``gt_ident.subspace.theorem1_test``) alone, summed (goal 0); ``union_identifiable``: seeds whose union passes;
 * ``tau_heating_rel_err_max``, ``omega_rel_err_max``, ``zeta_abs_err_max``: the recovered modes;
 * ``study_s_median``: warm wall time of one study (3 identifications + validation), median of ``k`` runs.
+
+The keys above are on the default scenario, where no training stretch is identifiable alone: it shows that the
+union is identifiable where no segment is, and its improvement over single segments (models that lack an input
+which moves in validation) is large by construction. ``paper_like`` is the dissertation's situation
+(`gt_sim.archive.PAPER_LIKE`: a 150 h stretch where every input moves, identifiable alone, between 300 h and
+280 h stretches that are not; the same seeds and units): ``rms_improvement_vs_best_identifiable_single``
+(median per output beside the paper's [0.26, 0.09], and the minimum), ``single_segments_identifiable`` (goal
+>= 1 per seed) and ``improved_seeds`` (seeds where the concatenation is better on both outputs).
 ``--plot DIR`` writes archive_study.png (Fig. 4.5 analogue: held-out T_BRG23 / T_GPTHRUST, the three models).
 """
 from __future__ import annotations
@@ -34,7 +42,7 @@ for pkg in ("gt_sim", "gt_ident"):
 import numpy as np  # noqa: E402
 
 from gt_ident.archive_study import PAPER_IMPROVEMENT, run_archive_study  # noqa: E402
-from gt_sim.archive import JointArchiveConfig, generate_joint_archive  # noqa: E402
+from gt_sim.archive import PAPER_LIKE, JointArchiveConfig, generate_joint_archive  # noqa: E402
 
 SEEDS = 6
 TIMING_RUNS = 5
@@ -88,6 +96,7 @@ def main(plot_dir: Path | None = None) -> dict:
                                       for s in studies), 4),
         "single_segment_inputs": [list(map(list, s.single_inputs)) for s in studies[:1]],
     }
+    out["paper_like"] = paper_like()
     out["study_s_median"] = round(_median_time(lambda: run_archive_study(joints[0]), TIMING_RUNS), 4)
     out["timing"] = f"warm (one untimed call first), median of k={TIMING_RUNS} runs, perf_counter, seed 0"
     out["goals_met"] = bool(out["gain_rel_err_max"] <= 0.10 and out["rms_improvement_vs_best_single"] >= 0.09
@@ -95,6 +104,23 @@ def main(plot_dir: Path | None = None) -> dict:
     if plot_dir is not None:
         out["plot"] = str(_plot(joints[0], studies[0], plot_dir))
     return out
+
+
+def paper_like() -> dict:
+    """The concatenation against the best segment identifiable on its own (`PAPER_LIKE`, seeds 0..SEEDS-1)."""
+    from dataclasses import replace
+
+    studies = [run_archive_study(generate_joint_archive(replace(PAPER_LIKE, seed=seed, unit=seed % 3)))
+               for seed in range(SEEDS)]
+    imp = np.array([s.improvement_vs_best_identifiable_single for s in studies])
+    return {
+        "rms_improvement_vs_best_identifiable_single_median_per_output": np.round(np.nanmedian(imp, axis=0), 3).tolist(),
+        "rms_improvement_vs_best_identifiable_single_min": round(float(np.nanmin(imp)), 3),
+        "single_segments_identifiable": [len(s.identifiable_singles) for s in studies],
+        "improved_seeds": int(np.sum(np.all(imp > 0, axis=1))),
+        "gain_rel_err_max": round(float(max(s.gain_rel_err.max() for s in studies)), 4),
+        "paper_improvement_per_output": list(PAPER_IMPROVEMENT),
+    }
 
 
 def _plot(joint, study, plot_dir: Path) -> Path:

@@ -126,7 +126,8 @@ def test_helpers_refuse_bad_input():
 @pytest.mark.parametrize("kwargs", [dict(unit=5), dict(seed=-1), dict(train_h=(300,)), dict(validation_h=()),
                                     dict(train_h=(10, 300)), dict(gap_h=(5, 1)), dict(noise_k=float("nan")),
                                     dict(load_range=(0.8, 0.2)), dict(lube_range_kpa=(300.0, 200.0)),
-                                    dict(train_h=(300.5, 300))])
+                                    dict(train_h=(300.5, 300)), dict(train_held=(1,)),
+                                    dict(train_h=(300, 280, 100), train_held=(1, 2, 0))])
 def test_bad_joint_config_refused(kwargs):
     with pytest.raises(ValueError):
         JointArchiveConfig(**kwargs)
@@ -143,3 +144,27 @@ def test_joint_archive_layout_and_determinism():
     with pytest.raises(ValueError, match="ambient"):
         from gt_sim.archive import ArchiveConfig, generate_archive
         generate_archive(ArchiveConfig(days=2)).temperature_rise()
+
+
+def test_paper_like_archive_compares_with_the_segment_identifiable_alone():
+    """The dissertation's situation (`PAPER_LIKE`): the 150 h stretch where every input moves passes Theorem 1
+    alone, the two others do not; the concatenation of all three predicts held-out data better than that
+    stretch's own model on both outputs in 5 of 6 seeds (median 0.12 / 0.12 against the paper's 0.26 / 0.09;
+    seed 4: -0.08 / -0.04), and its gains are within 6 % of the truth."""
+    from dataclasses import replace
+
+    from gt_sim.archive import PAPER_LIKE
+
+    imps = []
+    for seed in range(6):
+        j = generate_joint_archive(replace(PAPER_LIKE, seed=seed, unit=seed % 3))
+        assert j.train == (0, 2, 4) and j.held_constant[2] is None
+        st = run_archive_study(j)
+        assert st.identifiable_singles == (1,), [t.passes for t in st.theorem1_segments]
+        assert st.gain_rel_err.max() < 0.06
+        # against the identifiable stretch, not against the ones missing an input (those are far worse)
+        assert np.all(st.rms_single[1] < st.rms_single[[0, 2]].min(axis=0))
+        imps.append(st.improvement_vs_best_identifiable_single)
+    imps = np.array(imps)
+    assert int(np.sum(np.all(imps > 0, axis=1))) >= 5, imps
+    assert np.all(np.median(imps, axis=0) > 0.08), imps
