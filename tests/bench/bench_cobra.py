@@ -6,6 +6,11 @@ Last stdout line: one JSON object.  Key figure: fit_s_median = median wall time 
 experiment at Omega_bar = 0.6 (goal < 0.1 s).  Also reported: the full per-load pipeline time,
 validation fits per load and order, stability, the lag-window study, family spreads with and without
 scaling, and COBRA vs MOESP on the same data.
+
+``lag_window_auto``: the window `gt_ident.cobra.lag` chooses for each load (span 10 s / 25 s at the sample
+period, held-out fit on the identification samples) at 4 Hz (the paper's rate) and at 10 Hz (the live rate),
+seeds 0 and 1, with the family's validation z fits before (the paper's +-100 lags) and after, and the mean
+change per output.
 """
 from __future__ import annotations
 
@@ -105,8 +110,29 @@ def main() -> dict:
     out["order_auto_candidates_holdout_fit"] = dict(zip(map(str, fo.candidates), np.round(fo.holdout_fit, 1).tolist()))
     out["bd_used_window_0_100"] = cobra(eta, nu, 6, lag_window=(0, 100), block_rows=10, dt=0.25,
                                         feedthrough=False).bd_used
+    out["lag_window_auto"] = _lag_window_auto()
     out.update(_synthetic_bias())
     out.update(_linearisation_bias(sig))
+    return out
+
+
+def _lag_window_auto() -> dict:
+    from gt_ident.cobra.lag import PAPER_WINDOW
+
+    out = {}
+    for rate in (4.0, 10.0):
+        rows, d = [], []
+        for seed in (0, 1):
+            sig = family_signals(FAMILY_LOADS, seed=seed, n_samples=3000, sample_rate_hz=rate)
+            paper = identify_family(sig, IdentSettings(order=6, lag_window=PAPER_WINDOW))
+            auto = identify_family(sig, IdentSettings(order=6))
+            for p, a in zip(paper, auto):
+                rows.append({"seed": seed, "load": round(a.omega_bar, 2), "window": list(a.lag_window),
+                             "fit_z_paper": [round(v, 1) for v in p.fit_z], "fit_z_auto": [round(v, 1) for v in a.fit_z]})
+                d.append(np.array(a.fit_z) - np.array(p.fit_z))
+        out[f"{rate:g}_hz"] = {"per_load": rows, "fit_z_change_mean": np.round(np.mean(d, axis=0), 2).tolist(),
+                               "fit_z_change_min": np.round(np.min(d, axis=0), 2).tolist(),
+                               "windows_changed": sum(r["window"] != list(PAPER_WINDOW) for r in rows)}
     return out
 
 

@@ -102,7 +102,9 @@ def test_scaling_schedule_predicts_held_out_loads(family):
 
 def test_partition_and_message_fields(family):
     g = family[6][3]
-    assert round(g.omega_bar, 1) == 0.6 and g.order == 6 and g.lag_window == (-100, 100)
+    from gt_ident.cobra.lag import lag_candidates
+
+    assert round(g.omega_bar, 1) == 0.6 and g.order == 6 and g.lag_window in lag_candidates(g.dt, 1000, 10)
     b = g.blocks()
     assert b["B1"].shape == (6, 1) and b["B2"].shape == (6, 2) and b["C1"].shape == (2, 6) \
         and b["C2"].shape == (3, 6)
@@ -206,7 +208,7 @@ def test_bias_against_the_simulator_linearisation(signals):
     e100, e400, e_mo = [], [], []
     for load in (0.9, 0.6, 0.4):
         truth = _linear_truth(load)
-        g = identify_generalized_plant(signals[load], IdentSettings(order=6))
+        g = identify_generalized_plant(signals[load], IdentSettings(order=6, lag_window=(-100, 100)))
         e100.append(truth_error(g, truth))
         g400 = identify_generalized_plant(signals[load], IdentSettings(order=6, lag_window=(-400, 400)))
         e400.append(truth_error(g400, truth))

@@ -16,6 +16,7 @@ import control
 import numpy as np
 
 from gt_ident.cobra.estimate import CobraError, choose_order, cobra, cross_covariance, order_cap, validation_fit
+from gt_ident.cobra.lag import AUTO, PROVISIONAL_WINDOW, choose_lag_window
 from gt_ident.cobra.order import OrderChoice, default_fit, gap_candidates, holdout_fit, pick_order
 from gt_ident.cobra.generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
                                 ScalingSchedule, freq_response, normalise_output_gains,
@@ -31,7 +32,7 @@ class IdentSettings:
     On the 5.4 experiment the validation fits are equal to those with D estimated (within 0.2 %)."""
 
     order: int | None = None          # None: the automatic order (gt_ident.cobra.order; one order per family)
-    lag_window: tuple[int, int] = (-100, 100)
+    lag_window: tuple[int, int] | str = AUTO   # "auto": chosen per record by span and held-out fit (cobra.lag)
     block_rows: int = 10
     n_ident: int = 1500
     feedthrough: bool = False          # y(k) is measured before u(k), w(k) act: G_l strictly proper
@@ -61,7 +62,8 @@ def identify_generalized_plant(signals: PhysicalSignals, settings: IdentSettings
         raise CobraError(f"n_ident={n_id} leaves no validation samples (record has {n_tot})")
     sc = make_scaling(signals, n_id, settings.scaling, partition)
     eta_g, nu_g = sc.scale_eta(signals.eta), sc.scale_nu(signals.nu)
-    res = cobra(eta_g[:n_id], nu_g[:n_id], settings.order, lag_window=settings.lag_window,
+    window = _window_for(eta_g[:n_id], nu_g[:n_id], settings, signals.dt, partition)
+    res = cobra(eta_g[:n_id], nu_g[:n_id], settings.order, lag_window=window,
                 block_rows=settings.block_rows, dt=signals.dt, feedthrough=settings.feedthrough,
                 bd=settings.bd)
     fit, _ = validation_fit(res.system, eta_g[n_id:], nu_g[n_id:], eta_before=eta_g[:n_id])
@@ -76,6 +78,22 @@ def identify_generalized_plant(signals: PhysicalSignals, settings: IdentSettings
     return plant
 
 
+def _window_for(eta: Array, nu: Array, settings: IdentSettings, dt: float, partition: Partition) -> tuple[int, int]:
+    """The lag window for one record: the given one, or with ``AUTO`` the one of best held-out z fit at the
+    order (the automatic one, found with the paper's window, when none is given)."""
+    if settings.lag_window != AUTO:
+        return tuple(settings.lag_window)
+    order = settings.order
+    if order is None:
+        order = cobra(eta, nu, None, lag_window=PROVISIONAL_WINDOW, block_rows=settings.block_rows, dt=dt,
+                      feedthrough=settings.feedthrough, bd=settings.bd).order
+    return choose_lag_window(eta, nu, order, dt, settings.block_rows, settings.feedthrough, settings.bd).window
+
+
+def _order_window(settings: IdentSettings) -> tuple[int, int]:
+    return PROVISIONAL_WINDOW if settings.lag_window == AUTO else tuple(settings.lag_window)
+
+
 def family_order(records: Mapping[float, PhysicalSignals], settings: IdentSettings = IdentSettings(),
                  partition: Partition = Partition()) -> OrderChoice:
     """One automatic order for the family (``gt_ident.cobra.order``): the singular-value-gap candidates of every
@@ -86,7 +104,7 @@ def family_order(records: Mapping[float, PhysicalSignals], settings: IdentSettin
         sig = records[key]
         sc = make_scaling(sig, settings.n_ident, settings.scaling, partition)
         eta, nu = sc.scale_eta(sig.eta)[:settings.n_ident], sc.scale_nu(sig.nu)[:settings.n_ident]
-        fit = default_fit(None, settings.lag_window, settings.block_rows, sig.dt, settings.feedthrough, settings.bd)
+        fit = default_fit(None, _order_window(settings), settings.block_rows, sig.dt, settings.feedthrough, settings.bd)
         sv = fit(eta, nu, 1).singular_values
         cap = order_cap(sv, nu, settings.block_rows)
         cands |= set(gap_candidates(sv, cap))
