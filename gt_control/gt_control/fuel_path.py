@@ -42,6 +42,7 @@ class FuelPath:
     vigv_min: float = -math.inf   # the VIGV command's limits (inf: the controller has no VIGV row)
     vigv_max: float = math.inf
     vigv_rate_max: float = math.inf
+    vigv_gain: float = math.nan   # sigma_VIGV / w_u,VIGV at this point (NaN: the controller has no VIGV row)
 
     @property
     def n_x(self) -> int:
@@ -61,6 +62,7 @@ def fuel_path(design: OuterLoopDesign, point: ScheduledPoint, load_fraction: flo
                     gain=float(point.sigma[0]) / float(point.w_u[0]), dt=float(design.dt),
                     hold_factor=int(hold_factor), load_fraction=float(load_fraction),
                     u_min=-float(cfg.u_max[0]), u_max=float(cfg.u_max[0]), rate_max=float(cfg.rate_max[0]),
+                    vigv_gain=float(point.sigma[1]) / float(point.w_u[1]) if len(point.sigma) > 1 else math.nan,
                     **_vigv_limits(K.noutputs, cfg))
 
 

@@ -182,6 +182,7 @@ class ControlNode(Node):
         self._pending_update = False
         self._samples = 0
         self._published_key: tuple[int, int] | None = None   # (design, point) last sent on control/controller
+        self._vigv_note = ""                                   # the VIGV guard's last note, logged once
 
         # transient-local, deep: a reader matching this (restarted) node late still gets it all (gt_ros.qos)
         self.pub_cmd = self.create_publisher(OuterLoopCommand, "outer_loop", COMMAND_QOS)
@@ -283,8 +284,11 @@ class ControlNode(Node):
             return None
         self._published_key = key
         factor = 1 if self._step_clock is None else self._step_clock.factor
-        path = fuel_path(lp.design, lp.point, self._omega_f if self._omega_f is not None else math.nan,
+        path = fuel_path(lp.design, lp.applied_point, self._omega_f if self._omega_f is not None else math.nan,
                          self._cfg, factor)
+        if lp.vigv_note and lp.vigv_note != self._vigv_note:
+            self._vigv_note = lp.vigv_note
+            self.get_logger().warn(f"controller: {lp.vigv_note}")
         if path is None:
             self.get_logger().warn("the controller sees more than the speed: its fuel path is not published "
                                    "(the valve monitor cannot judge the valve while it is ACTIVE)")
@@ -302,6 +306,7 @@ class ControlNode(Node):
         m.y_bar, m.w_y, m.fuel_gain, m.load_fraction = p.y_bar, p.w_y, p.gain, p.load_fraction
         m.u_min, m.u_max, m.rate_max = p.u_min, p.u_max, p.rate_max
         m.vigv_min, m.vigv_max, m.vigv_rate_max = p.vigv_min, p.vigv_max, p.vigv_rate_max
+        m.vigv_gain = p.vigv_gain if math.isfinite(p.vigv_gain) else 0.0
         self.pub_controller.publish(m)
 
     def _watch(self) -> None:
@@ -439,7 +444,8 @@ class ControlNode(Node):
         cmd = self._last_cmd
         vals = {"mode": mode.value, "reason": reason, "enabled": self._loop.enabled, "plants": n_plants,
                 "model": self._design_note, "samples": self._samples, "refused_plant_msgs": self._bad_msgs,
-                "command": "" if cmd is None else f"{cmd.u[0]:.3f} %, {cmd.u[1]:.3f} deg"}
+                "command": "" if cmd is None else f"{cmd.u[0]:.3f} %, {cmd.u[1]:.3f} deg",
+                "vigv_authority": f"{self._loop.vigv_authority:.2f}", "vigv_guard": self._loop.vigv_note}
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()

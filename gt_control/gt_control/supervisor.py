@@ -17,6 +17,10 @@ rounded to that grid and kept until the measured load is a whole step away, so t
 switches and the same load gives the same point;
 ``design_serial`` / ``point_serial`` count the designs installed and the points taken (a node publishes
 the controller it runs whenever either changes, for the valve monitor's known loop).
+
+VIGV authority (``vigv_guard``): a VIGV command at its limits for more than a twentieth of a minute lowers
+the VIGV row's authority (``vigv_authority``, a factor on sigma_VIGV; ``applied_point`` is the point with
+it); each lowering counts as a new point. Back to 1 with the next design or when enabled again.
 """
 from __future__ import annotations
 
@@ -26,6 +30,8 @@ from enum import Enum
 
 from .design import OuterLoopDesign
 from .runtime import ControllerRuntime
+from .scaling import ScheduledPoint
+from .vigv_guard import VigvGuard, VigvGuardConfig
 
 
 class Mode(str, Enum):
@@ -45,6 +51,7 @@ class SupervisorConfig:
     future_tol_s: float = 1e-6                  # stamps newer than now by more than this are refused
     schedule_step: float = 0.0                  # keep the schedule point until the load moved this much
                                                 # (0: re-interpolated at every step; > 0: piecewise LTI)
+    vigv_guard: VigvGuardConfig = VigvGuardConfig()   # keeps the VIGV row off its limits (vigv_guard.py)
 
 
 @dataclass(frozen=True)
@@ -82,11 +89,32 @@ class OuterLoop:
         self._point_omega = math.nan
         self.design_serial = 0
         self.point_serial = 0
+        self._guard: VigvGuard | None = None
 
     # ---------------------------------------------------------------- inputs
     def set_enabled(self, flag: bool) -> None:
+        if flag and not self.enabled and self._guard is not None and self._guard.authority < 1.0:
+            self._guard.reset()
+            self.point_serial += 1
         self.enabled = bool(flag)
         self._ok_since = None
+
+    @property
+    def vigv_authority(self) -> float:
+        return 1.0 if self._guard is None else self._guard.authority
+
+    @property
+    def vigv_note(self) -> str:
+        return "" if self._guard is None else self._guard.note
+
+    @property
+    def applied_point(self) -> ScheduledPoint | None:
+        """The schedule point as the runtime applies it: sigma_VIGV times the VIGV authority."""
+        if self.point is None or len(self.point.sigma) < 2 or self.vigv_authority == 1.0:
+            return self.point
+        s = list(self.point.sigma)
+        s[1] *= self.vigv_authority
+        return ScheduledPoint(tuple(s), self.point.y_bar, self.point.w_y, self.point.w_u)
 
     def set_model(self, design: OuterLoopDesign | None, model_stable: bool = True) -> str:
         """Install a design (None = withdraw).  Returns "" if accepted, else the reason it is not used."""
@@ -110,6 +138,7 @@ class OuterLoop:
         rt = ControllerRuntime(design.controller, self.config.u_max, self.config.rate_max)
         rt.u = list(self._u)                   # bumpless: continue from the current command
         self.design, self._runtime, self._model_reason = design, rt, ""
+        self._guard = VigvGuard(self.config.vigv_guard, rt.dt) if rt.p >= 2 else None
         self.design_serial += 1
         self.point, self._point_omega = None, math.nan
         return ""
@@ -195,7 +224,15 @@ class OuterLoop:
         return self._last
 
     def _step(self, point, meas: Measurement):
-        rt = self._runtime
-        rt.set_point(point.sigma, point.y_bar, point.w_y, point.w_u)
+        rt, guard = self._runtime, self._guard
+        if guard is not None and guard.update():
+            self.point_serial += 1               # the applied point changed: published again
+        applied = self.applied_point if self.point is point else point
+        rt.set_point(applied.sigma, applied.y_bar, applied.w_y, applied.w_u)
+        prev = rt.u[1] if rt.p >= 2 else 0.0
         self._u = rt.step(meas.y)
-        return self._u, point.sigma
+        if guard is not None:
+            v = self._u[1]
+            guard.record(v >= rt.u_max[1] * (1 - 1e-9) or v <= rt.u_min[1] * (1 - 1e-9)
+                         or abs(v - prev) >= rt.du_max[1] * (1 - 1e-9))
+        return self._u, applied.sigma

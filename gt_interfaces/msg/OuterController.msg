@@ -35,3 +35,7 @@ float64 rate_max
 float64 vigv_min
 float64 vigv_max
 float64 vigv_rate_max
+# The VIGV row's gain sigma_VIGV / w_u,VIGV [deg per unit of the controller's VIGV output] at this schedule
+# point, after the VIGV authority guard (0: not published). The plant seen from the valve depends on it, so
+# it is part of the condition a valve baseline belongs to.
+float64 vigv_gain

@@ -48,7 +48,8 @@ def to_outer_path(p, index: int, design_id: int, point_id: int) -> OuterFuelPath
     return OuterFuelPath(a=np.asarray(p.a).reshape(n, n), b=p.b, c=p.c, d=p.d, y_bar=p.y_bar, w_y=p.w_y,
                          gain=p.gain, dt=p.dt, u_min=p.u_min, u_max=p.u_max, rate_max=p.rate_max,
                          sample_index=index, design_id=design_id, point_id=point_id, hold_factor=p.hold_factor,
-                         vigv_min=p.vigv_min, vigv_max=p.vigv_max, vigv_rate_max=p.vigv_rate_max)
+                         vigv_min=p.vigv_min, vigv_max=p.vigv_max, vigv_rate_max=p.vigv_rate_max,
+                         vigv_gain=p.vigv_gain)
 
 
 def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 0.7, n: int = 8192,
@@ -81,7 +82,7 @@ def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 
             u, mode = c.u, 1.0 if c.mode == Mode.ACTIVE else 0.0
         if ol.point is not None and (ol.design_serial, ol.point_serial) != key:
             key = (ol.design_serial, ol.point_serial)
-            paths.append(to_outer_path(fuel_path(ol.design, ol.point, omega_f, cfg, hold), k, *key))
+            paths.append(to_outer_path(fuel_path(ol.design, ol.applied_point, omega_f, cfg, hold), k, *key))
     data = np.array(rows[n_pre:], dtype=float)
     w = Window(start=n_pre, columns=COLUMNS, data=data)
     return w, tuple(p for p in paths if p.sample_index <= w.end), float(np.mean(w[OUTER_MODE_COLUMN]))

@@ -2,11 +2,10 @@
 (`bridge_baseline`, `BaselineSet`, `rejudge`) on gt_sim windows with the outer loop ACTIVE.
 
 gt_control redesigns its outer loop whenever ident publishes a refitted plant, and each design changes the
-plant seen from the valve, so a window is never compared with a baseline of another design (a 24 h soak saw
-three designs and judged no window after the first redesign: the fault went unseen). Measured here: the
-cross-design comparison is biased by ~0.0055 in max |dPsi| on a healthy valve (a systematic offset, the same on
-every window, a quarter of tau; 0.01-0.015 with the joint-gain robustness rule's more aggressive designs), the
-carried reference removes it, and a contamination under the new design is found."""
+plant seen from the valve, so a window is never compared with a baseline of another design. Measured here: the
+cross-design comparison is biased by 0.0022-0.0026 in max |dPsi| on a healthy valve (a systematic offset, the
+same on every window; 0.01-0.015 with the joint-gain robustness rule's more aggressive designs), the carried
+reference removes it, and a contamination under the new design is found."""
 from __future__ import annotations
 
 import outer_sim
@@ -74,9 +73,9 @@ def test_healthy_windows_of_the_new_design_stay_healthy_where_the_naive_comparis
         assert r.verdict is Verdict.HEALTHY, r.reason
         judged.append(r.health.max_abs)
         naive.append(compare(r.fit.model, root, covariance=r.fit.covariance).max_abs)
-    # the cross-design bias is systematic (measured 0.0054-0.0056 on every window, judged 0.0004-0.0007);
-    # the carried reference removes it
-    assert min(naive) > 0.004 and np.ptp(naive) < 0.001, naive
+    # the cross-design bias is systematic (measured 0.0022-0.0026 on every window); the carried reference
+    # removes it
+    assert min(naive) > 0.0018 and np.ptp(naive) < 0.001, naive
     assert max(judged) < 0.5 * min(naive), (judged, naive)
 
 

@@ -277,7 +277,10 @@ def test_vigv_row_saturating_biases_dpsi_and_such_windows_are_not_judged(design,
     defaults: none). Judged anyway (without the check), a healthy valve's max |dPsi| is several times that of
     the default-limit windows (measured 0.0037 against 0.00011-0.0008, median 0.0003; the share and the bias grow
     as the limit falls: 2 deg 16 % 0.0015, 1.5 deg 29 % 0.0025); the pipeline refuses such a window with the share."""
-    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(5.0, 1.0))
+    from gt_control.vigv_guard import VigvGuardConfig
+
+    # the guard off: this is the refusal it exists to avoid
+    cfg = dataclasses.replace(outer_sim.SUPERVISOR, u_max=(5.0, 1.0), vigv_guard=VigvGuardConfig(window_s=0.0))
     w, paths, share = outer_sim.closed_loop_window(design, seed=31, cfg=cfg)
     assert share == 1.0 and paths[-1].vigv_max == 1.0
     limited = vigv_limited_share(paths[-1], w["outer_vigv"], outer_sim.DT)[0]
@@ -314,9 +317,9 @@ def test_active_windows_against_a_bypass_baseline_are_not_judged(healthy, verdic
     """The false FAULTs of the stopgap's time: a baseline taken in bypass against windows with the loop ACTIVE.
     Compared anyway, both treatments of the outer-loop fuel give a systematic max |dPsi| on a healthy valve (the
     outer loop's VIGV command also feeds the speed back, so the plant seen from the valve differs): measured
-    0.0080-0.0086 with this design, 40 % of tau and 20-50 times the same-condition comparison (above tau with the
-    more aggressive designs of the joint-gain robustness rule), the naive one (its fuel as a known input, K alone)
-    more; the pipeline refuses the comparison with the reason."""
+    0.0057-0.0060 with this design, 30 % of tau and several times the same-condition comparison (above tau with
+    the more aggressive designs of the joint-gain robustness rule), the naive one (its fuel as a known input, K
+    alone) about the same; the pipeline refuses the comparison with the reason."""
     w, paths, _ = healthy[0]
     v = refit(w, outer_sim.DT, _loop(), CFG, bypass_baseline, outer=paths)
     assert v.verdict is Verdict.INVALID and "baseline taken with no outer loop ACTIVE" in v.reason, v.reason
@@ -327,8 +330,8 @@ def test_active_windows_against_a_bypass_baseline_are_not_judged(healthy, verdic
         data = window_data(w, outer_sim.DT)                    # u_add = u_e1 + outer fuel
         fit = fit_hammerstein(data.split(int(0.75 * data.N))[0], _loop(), CFG)
         naive.append(compare(fit.model, bypass_baseline, covariance=fit.covariance).max_abs)
-    assert min(ours) > 0.3 * 0.02 and min(naive) > 0.3 * 0.02, (ours, naive)
-    assert np.median(naive) > np.median(ours), (naive, ours)
+    assert min(ours) > 0.25 * 0.02 and min(naive) > 0.25 * 0.02, (ours, naive)
+    assert np.ptp(ours) < 0.001 and np.ptp(naive) < 0.001, (ours, naive)      # systematic, window after window
     assert max(r.health.max_abs for r in verdicts[:4]) < 0.2 * min(ours)   # same-condition baseline: ~0
 
 

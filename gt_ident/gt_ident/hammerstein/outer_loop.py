@@ -79,6 +79,8 @@ class OuterFuelPath:
     vigv_min: float = math.nan
     vigv_max: float = math.nan
     vigv_rate_max: float = math.nan
+    #: the VIGV row's gain at this point (NaN: not published); part of the condition (``fingerprint``)
+    vigv_gain: float = math.nan
 
     def __post_init__(self) -> None:
         try:
@@ -107,6 +109,11 @@ class OuterFuelPath:
         for k in ("sample_index", "design_id", "point_id", "hold_factor"):
             object.__setattr__(self, k, int(getattr(self, k)))
         self._check_vigv_limits()
+        try:
+            g = float(self.vigv_gain)
+        except (TypeError, ValueError) as exc:
+            raise IdentificationError(f"outer-loop controller: non-numeric VIGV gain ({exc})") from exc
+        object.__setattr__(self, "vigv_gain", math.nan if g == 0.0 or not math.isfinite(g) else g)
 
     def _check_vigv_limits(self) -> None:
         try:
@@ -128,10 +135,13 @@ class OuterFuelPath:
 
     @property
     def fingerprint(self) -> str:
-        """A short key of this fuel path (matrices, scalings, gain; 6 significant digits): equal for the same
-        design at the same schedule point, e.g. after a control restart from the same plant family."""
+        """A short key of this fuel path (matrices, scalings, gain, and the VIGV row's gain where published;
+        6 significant digits): equal for the same design at the same schedule point, e.g. after a control
+        restart from the same plant family."""
         vals = np.concatenate([self.a.ravel(), self.b, self.c, [self.d, self.y_bar, self.w_y, self.gain, self.dt]])
         text = ",".join(f"{v:.6g}" for v in vals)
+        if math.isfinite(self.vigv_gain):            # the VIGV row feeds the speed back too
+            text += f";vigv {self.vigv_gain:.6g}"
         return "K_o:" + hashlib.sha1(text.encode()).hexdigest()[:12]
 
     @property

@@ -470,7 +470,7 @@ class IdentNode(Node):
                                  dt=m.dt, u_min=m.u_min, u_max=m.u_max, rate_max=m.rate_max,
                                  sample_index=m.sample_index, design_id=m.design_id, point_id=m.point_id,
                                  hold_factor=m.hold_factor, vigv_min=m.vigv_min, vigv_max=m.vigv_max,
-                                 vigv_rate_max=m.vigv_rate_max)
+                                 vigv_rate_max=m.vigv_rate_max, vigv_gain=m.vigv_gain)
         except (IdentificationError, ValueError) as exc:
             self._bad_controllers += 1
             self.get_logger().warn(f"OuterController from sample {m.sample_index} refused: {exc}")
