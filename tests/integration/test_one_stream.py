@@ -21,37 +21,14 @@ ONE_STREAM = ["sim.rate_hz:=10.0", "sim.load_fraction:=0.6", "sim.lockstep:=true
               "sim.seed:=21", "ident.window_length:=4096", "ident.window_hop:=2048"]
 
 
-#: INVALID reasons of a known limitation (README, "Excite gently while the outer loop is ACTIVE"): with some
-#: identified families the outer-loop design answers the chapter-3 excitation so strongly that its VIGV row sits at
-#: its limits (or its fuel saturates), or the predictor with that loop inside finds no stable initial model; the
-#: valve is then rightly not judged. Measured: 1 run of 16 (VIGV limited 12.7 % of a window's samples) since the
-#: initialisation reflects a just-unstable high-order pole; 5 of 17 before (3 without a stable initial model).
-AGGRESSIVE_DESIGN = ("outer-loop VIGV command at its limits", "outer-loop fuel saturated",
-                     "no stable reduced initial model")
-
-
-def _known_gap(got: list) -> bool:
-    return len(got) >= 4 and all(v == ValveHealth.VERDICT_INVALID and any(k in r for k in AGGRESSIVE_DESIGN)
-                                 for _, v, r in got)
-
-
 def _wait_health(c: GraphClient, pred, timeout: float, what: str, seen) -> None:
-    """c.wait for a valve-health condition; on timeout the verdicts seen so far, with their reasons. If four or
-    more windows came and every one was refused for the known gap (AGGRESSIVE_DESIGN), the test is an
-    expected failure, said so at once; any other outcome fails."""
-    rows = lambda: [(h.window_start, h.verdict, h.reason) for h in seen()]  # noqa: E731
+    """c.wait for a valve-health condition; on timeout the verdicts seen so far, with their reasons."""
     try:
-        c.wait(lambda: pred() or _known_gap(rows()), timeout, what)
+        c.wait(pred, timeout, what)
     except WaitTimeout as exc:
         with c.lock:
-            got = rows()
+            got = [(h.window_start, h.verdict, h.reason) for h in seen()]
         raise AssertionError(f"{exc}; verdicts since then: {got}") from None
-    with c.lock:
-        if pred():
-            return
-        got = rows()
-    pytest.xfail(f"known limitation: the outer-loop design of this run drives its limits under the "
-                 f"chapter-3 excitation, so no window is judged ({len(got)} windows, first: {got[0][2]})")
 
 
 @pytest.fixture
