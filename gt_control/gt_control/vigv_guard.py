@@ -11,8 +11,9 @@ when their share exceeds ``max_share`` (8 %, below the valve monitor's 10 %) it 
 (a factor on sigma_VIGV at every schedule point) by ``step``, down to ``floor``, and starts counting again.
 The authority goes back to 1 with the next design or when the loop is enabled again. Each change is a new
 schedule point (the controller is published again, with its VIGV gain, and the valve monitor treats it as a
-new condition). Load steps saturate the VIGV for seconds, not for a twentieth of a minute, so they do not
-trigger it.
+new condition). The window is long (600 s) so that a transient does not trigger it: a load step or a
+sudden valve fault saturates the VIGV for seconds (15 s after a (3.38) onset on gt_sim, 2.5 % of the window),
+which on top of a share just below the valve monitor's limit must not lower the authority.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ __all__ = ["VigvGuard", "VigvGuardConfig"]
 
 @dataclass(frozen=True)
 class VigvGuardConfig:
-    window_s: float = 300.0     # counting window [s]; 0 turns the guard off
+    window_s: float = 600.0     # counting window [s]; 0 turns the guard off
     max_share: float = 0.08     # share of the window at a limit above which the authority is lowered
     step: float = 0.6           # factor per lowering
     floor: float = 0.1          # lowest authority
