@@ -18,7 +18,7 @@ switches and the same load gives the same point;
 ``design_serial`` / ``point_serial`` count the designs installed and the points taken (a node publishes
 the controller it runs whenever either changes, for the valve monitor's known loop).
 
-VIGV authority (``vigv_guard``): a VIGV command at its limits for more than a twentieth of a minute lowers
+VIGV authority (``vigv_guard``): a VIGV command at its limits for more than 8 % of the last 600 s lowers
 the VIGV row's authority (``vigv_authority``, a factor on sigma_VIGV; ``applied_point`` is the point with
 it); each lowering counts as a new point. Back to 1 with the next design or when enabled again.
 """
@@ -227,7 +227,7 @@ class OuterLoop:
         rt, guard = self._runtime, self._guard
         if guard is not None and guard.update():
             self.point_serial += 1               # the applied point changed: published again
-        applied = self.applied_point if self.point is point else point
+        applied = self.applied_point          # ``point`` is self.point (_scheduled), with the authority on
         rt.set_point(applied.sigma, applied.y_bar, applied.w_y, applied.w_u)
         prev = rt.u[1] if rt.p >= 2 else 0.0
         self._u = rt.step(meas.y)
