@@ -36,3 +36,34 @@ float64 fit_pct
 # Verdict (VERDICT_*) and the reason in words.
 uint8 verdict
 string reason
+# Trend of max |Delta-Psi| over the judged windows (HEALTHY or FAULT) since the baseline or the last
+# detected cleaning (the segment), and when it crosses tau (gt_ident.online.prognosis). The same for every
+# window until the next judged one (an INVALID window carries the last trend). trend_status: "too_few",
+# "no_trend", "crossed" or "forecast" ("" when no trend is computed: no judged window under this baseline
+# yet); trend_reason says why in words.
+string trend_status
+string trend_reason
+# Slope of the trend at the last judged window and its standard error [normalised flow area per day].
+float64 trend_rate_per_day
+float64 trend_rate_se_per_day
+# When the trend's mean crosses tau [s, the epoch of header.stamp] ("crossed": when it did; NaN if none),
+# and the interval at trend_level (0..1) [s] (crossing_upper inf: unbounded; NaN without a forecast).
+float64 crossing_time
+float64 crossing_lower
+float64 crossing_upper
+float64 trend_level
+# Judged windows in the segment's trend, and the segment's start [s] (NaN without a judged window).
+uint32 trend_windows
+float64 trend_start
+# Crossing time of the trend of Delta-Psi at the located cell (where the newest window has its max) [s]
+# (NaN if none).
+float64 located_crossing_time
+# The trend's confidence band at trend_level for drawing, from trend_start on: times [s], mean, lower and
+# upper [normalised flow area] (empty without a fitted trend).
+float64[] forecast_t
+float64[] forecast_mean
+float64[] forecast_lower
+float64[] forecast_upper
+# The segment's judged windows: time [s] and max |Delta-Psi| [normalised flow area].
+float64[] history_t
+float64[] history_max_abs
