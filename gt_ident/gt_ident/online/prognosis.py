@@ -42,6 +42,8 @@ from gt_ident.hammerstein.valve_health import ValveHealth
 __all__ = ["DAY_S", "Forecast", "HealthSample", "Prognosis", "PrognosisConfig", "prognose", "segment_starts"]
 
 DAY_S = 86400.0
+#: The cleaning test compares a window with the trend of at most this many windows before it.
+RESET_WINDOWS = 30
 #: Furthest a crossing is looked for, past the last window [days] (an upper end beyond it is "unbounded").
 MAX_HORIZON_DAYS = 3650.0
 
@@ -226,7 +228,10 @@ def _wls(X: np.ndarray, y: np.ndarray, var: np.ndarray) -> tuple[np.ndarray, np.
     """Weighted least squares: (coef, (X'WX)^-1, weighted RSS)."""
     w = 1.0 / var
     A = X.T @ (X * w[:, None])
-    Ai = np.linalg.pinv(A)
+    try:
+        Ai = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        Ai = np.linalg.pinv(A)
     beta = Ai @ (X.T @ (w * y))
     r = y - X @ beta
     return beta, Ai, float(np.sum(w * r * r))
@@ -239,7 +244,7 @@ def _sigma0(X: np.ndarray, y: np.ndarray, var: np.ndarray, dof: int) -> float:
     lo, hi = 0.0, float(np.std(y) + np.sqrt(np.max(var)) + 1e-300)
     while _wls(X, y, var + hi * hi)[2] > dof:
         hi *= 2.0
-    for _ in range(60):
+    for _ in range(40):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if _wls(X, y, var + mid * mid)[2] > dof else (lo, mid)
     return hi
@@ -267,12 +272,13 @@ def _choose(x: np.ndarray, y: np.ndarray, sd: np.ndarray, cfg: PrognosisConfig) 
 
 
 def _sd(sd: np.ndarray) -> np.ndarray:
-    """Per-window standard deviations with unknown ones (NaN, <= 0) set to the median of the known ones
-    (all unknown: equal weights, the scatter comes from σ_0 and s²)."""
+    """Per-window standard deviations, none below the median of the known ones: unknown ones (NaN, <= 0)
+    and the narrow band of a window whose max |ΔΨ| fell on a cell off the deposit (a healthy or barely
+    fouled valve) would otherwise carry the fit (all unknown: equal weights, the scatter comes from σ_0 and s²)."""
     sd = np.asarray(sd, dtype=float)
     good = np.isfinite(sd) & (sd > 0)
-    fill = float(np.median(sd[good])) if good.any() else 1.0
-    return np.where(good, sd, fill)
+    floor = float(np.median(sd[good])) if good.any() else 1.0
+    return np.where(good, np.maximum(sd, floor), floor)
 
 
 # -- crossing ------------------------------------------------------------------------------------------
@@ -281,30 +287,27 @@ def _inside(f: _Fit, x: np.ndarray, tau: float) -> np.ndarray:
     return np.abs(f.mean(x) - tau) <= f.q * f.se(x)
 
 
-def _edge(f: _Fit, a: float, b: float, tau: float) -> float:
-    """The boundary of the band test between a (inside) and b (outside), by bisection."""
-    ia = bool(_inside(f, np.array([a]), tau)[0])
-    for _ in range(60):
-        m = 0.5 * (a + b)
-        if bool(_inside(f, np.array([m]), tau)[0]) == ia:
-            a = m
-        else:
-            b = m
-    return 0.5 * (a + b)
+def _refine(mask_of, a: float, b: float) -> float:
+    """The first point between grid neighbours a < b at which ``mask_of`` changes from its value at a
+    (two dense passes: a resolution of (b - a) / 1e6)."""
+    for _ in range(2):
+        xs = np.linspace(a, b, 1001)
+        m = mask_of(xs)
+        k = np.flatnonzero(m != m[0])
+        if k.size == 0:
+            return float(b)
+        a, b = xs[k[0] - 1], xs[k[0]]
+    return float(0.5 * (a + b))
 
 
 def _first_root(f: _Fit, x0: float, x1: float, tau: float) -> float:
-    """First x in [x0, x1] with p̂(x) = τ (NaN if none)."""
+    """First x in [x0, x1] with p̂(x) = τ, p̂ rising through it (NaN if none)."""
     xs = np.linspace(x0, x1, 4001)
     g = f.mean(xs) - tau
     k = np.flatnonzero((g[:-1] < 0) & (g[1:] >= 0))
     if k.size == 0:
         return float("nan")
-    a, b = xs[k[0]], xs[k[0] + 1]
-    for _ in range(60):
-        m = 0.5 * (a + b)
-        a, b = (m, b) if f.mean(np.array([m]))[0] < tau else (a, m)
-    return 0.5 * (a + b)
+    return _refine(lambda z: f.mean(z) >= tau, xs[k[0]], xs[k[0] + 1])
 
 
 def _interval(f: _Fit, x_hat: float, x_first: float, tau: float) -> tuple[float, float]:
@@ -314,15 +317,12 @@ def _interval(f: _Fit, x_hat: float, x_first: float, tau: float) -> tuple[float,
     j = int(np.clip(np.searchsorted(xs, x_hat), 0, xs.size - 1))
     if not inside[j]:
         return x_hat, x_hat
-    lo = j
-    while lo > 0 and inside[lo - 1]:
-        lo -= 1
-    hi = j
-    while hi < xs.size - 1 and inside[hi + 1]:
-        hi += 1
-    lower = xs[lo] if lo == 0 else _edge(f, xs[lo], xs[lo - 1], tau)
-    upper = math.inf if hi == xs.size - 1 else _edge(f, xs[hi], xs[hi + 1], tau)
-    return float(lower), float(upper)
+    out = np.flatnonzero(~inside)
+    below, above = out[out < j], out[out > j]
+    test = lambda z: _inside(f, z, tau)  # noqa: E731
+    lower = float(xs[0]) if below.size == 0 else _refine(test, xs[below[-1]], xs[below[-1] + 1])
+    upper = math.inf if above.size == 0 else _refine(test, xs[above[0] - 1], xs[above[0]])
+    return lower, upper
 
 
 def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: float,
@@ -378,12 +378,13 @@ def segment_starts(t: np.ndarray, y: np.ndarray, sd: np.ndarray, cfg: PrognosisC
                    ) -> tuple[list[int], int | None, list[int]]:
     """Indices at which a segment starts (0 first), the index of an unconfirmed cleaning candidate (the last
     window, None if none) and the windows dropped as one-off low outliers (a candidate the next window did
-    not confirm). Windows in time order; the test needs 3 windows in the segment before."""
+    not confirm). Windows in time order; the test needs 3 windows in the segment before and uses the linear
+    trend of the last RESET_WINDOWS of them."""
     starts, outliers, start, j = [0], [], 0, 3
     n = int(t.size)
     pending: int | None = None
     while j < n:
-        keep = [i for i in range(start, j) if i not in outliers]
+        keep = [i for i in range(start, j) if i not in outliers][-RESET_WINDOWS:]
         idx = np.array(keep + [j])
         if len(keep) < 3 or not _below(t[idx], y[idx], sd[idx], len(keep), cfg):
             j += 1
