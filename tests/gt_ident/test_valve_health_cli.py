@@ -9,7 +9,9 @@ import yaml
 
 import foreign_unit as fu
 
-from gt_ident.hammerstein.cli import main
+from gt_ident.hammerstein.cli import build_parser, main
+from gt_ident.online.prognosis import DAY_S, PrognosisConfig
+from gt_ident.online.prognosis_report import prognosis_config
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +50,14 @@ def test_foreign_unit_healthy_vs_contaminated(files, capsys, tmp_path):
             assert abs(r["location_u_pct"] - u_true) < 2.0, r       # within 2 % of the stroke
             assert r["max_abs_dpsi"] > 0.5 * rec.delta_f.max()
     assert "FAULT" in out and "location" in out                 # the table
-    assert {p.name for p in (tmp_path / "rep").iterdir()} == {"trend.png", "dpsi.png", "results.json"}
+    assert {p.name for p in (tmp_path / "rep").iterdir()} == {"trend.png", "dpsi.png", "prognosis.png",
+                                                                "results.json"}
+    # the trend of the four judged windows: the same prognosis on stdout, in --json and in results.json
+    prog = json.loads(out.strip().splitlines()[-1])["prognosis"]
+    assert prog["status"] in ("too_few", "no_trend", "crossed", "forecast") and prog["judged_windows"] == 4
+    assert prog["level"] == 0.9 and prog["horizon_days"] == 14 and set(prog["located"]) >= {"status", "crossing_t"}
+    assert json.loads((tmp_path / "rep" / "results.json").read_text())["prognosis"] == prog
+    assert f"trend: max |dPsi| {prog['status']}" in out and "trend: cleanings detected" in out
 
 
 @pytest.mark.parametrize("case, words", [
@@ -60,6 +69,8 @@ def test_foreign_unit_healthy_vs_contaminated(files, capsys, tmp_path):
     ("missing_data", "no such file"),
     ("no_time", "no time column"),
     ("window", "--window"),
+    ("level", "--level 1.2"),
+    ("horizon", "--horizon-days"),
 ])
 def test_bad_input_exit_2_with_reason(files, capsys, tmp_path, case, words):
     doc = fu.profile_doc()
@@ -83,6 +94,10 @@ def test_bad_input_exit_2_with_reason(files, capsys, tmp_path, case, words):
         data = str(p)
     elif case == "window":
         extra = ["--window", "10"]
+    elif case == "level":
+        extra = ["--level", "1.2"]
+    elif case == "horizon":
+        extra = ["--horizon-days", "inf"]
     prof = tmp_path / "p.yaml"
     prof.write_text(yaml.safe_dump(doc))
     rc, out, err = _run(["--profile", str(prof), "--baseline", str(files["healthy"]), data, "--json",
@@ -90,6 +105,11 @@ def test_bad_input_exit_2_with_reason(files, capsys, tmp_path, case, words):
     assert rc == 2
     assert err.startswith("gt-valve-health: ") and words in err, err
     assert "Traceback" not in err
+
+
+def test_prognosis_options_default_to_the_cores():
+    args = build_parser().parse_args(["--profile", "p", "--baseline", "b", "d"])
+    assert prognosis_config(args) == PrognosisConfig() and args.horizon_days * DAY_S == PrognosisConfig().horizon_s
 
 
 def test_short_and_unusable_data_are_invalid_rows_not_crashes(files, capsys, tmp_path):

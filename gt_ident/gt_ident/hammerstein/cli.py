@@ -1,17 +1,32 @@
 """``gt-valve-health``: the offline chapter-3 tool -- fuel-valve health of any unit from its data.
 
     gt-valve-health --profile P.yaml --baseline HEALTHY DATA [DATA ...] [--window N --hop N]
-                    [--tau X] [--report DIR] [--json] [--no-progress]
+                    [--tau X] [--level L --horizon-days D] [--report DIR] [--json] [--no-progress]
 
 HEALTHY and DATA are bags (folder or .mcap), CSV or Parquet files, read as the unit profile says
 (`gt_ident.data`: gaps, NaN, out-of-range rows are segment breaks, never interpolated). The first valid
 window of HEALTHY is the baseline model; then every window of every DATA goes through the same one-window
 pipeline as the live node (`gt_ident.online.pipeline.refit`: closed-loop Hammerstein fit (3.35)-(3.36),
 validation, ΔΨ against the baseline (3.6.4)). It prints a table (source, window, verdict, max |ΔΨ|,
-location on the valve stroke, band, fit %, converged) and, with ``--json``, one JSON object as the last line:
-``{"results": [{"source", "start", "end", "verdict": "HEALTHY"|"FAULT"|"INVALID", "max_abs_dpsi", "reason",
-...}]}`` (start / end in seconds of the data's time). ``--report DIR`` writes ``trend.png`` (max |ΔΨ| per
-window with τ), ``dpsi.png`` (ΔΨ(v) of every compared window) and ``results.json``.
+location on the valve stroke, band, fit %, converged).
+
+The judged windows (HEALTHY or FAULT) of all DATA, in time order, are one valve's series: their trend
+(`gt_ident.online.prognosis`: max |ΔΨ| and ΔΨ where the last window peaks, since the last cleaning it
+detects) and when it crosses τ, with an interval at ``--level`` (default 0.9), are printed as "trend:"
+lines after the table: status, rate per day, the crossing time (a date when the data's times are UNIX
+seconds, else seconds and days of the data's clock) and its interval, the cleanings detected, and a
+warning when the interval starts within ``--horizon-days`` (default 14) of the last judged window. DATA
+files whose windows overlap in time (each with a clock of its own) are named in a note: one series mixes them.
+
+With ``--json``, one JSON object as the last line: ``{"results": [{"source", "start", "end", "verdict":
+"HEALTHY"|"FAULT"|"INVALID", "max_abs_dpsi", "reason", ...}], "prognosis": {"status":
+"too_few"|"no_trend"|"crossed"|"forecast", "reason", "rate_per_day", "rate_se_per_day", "crossing_t",
+"lower_t", "upper_t", "upper_unbounded", "level", "windows", "segment_start_t", "resets", "located_v",
+"located": {"status", "crossing_t", "lower_t", "upper_t"}, "warning", ...}}`` (times in seconds of the
+data's time; NaN / inf as null). ``--report DIR`` writes ``trend.png`` (max |ΔΨ| per window with τ),
+``dpsi.png`` (ΔΨ(v) of every compared window), ``prognosis.png`` (max |ΔΨ| of the judged windows over
+days, τ, the trend's band and mean, the crossing interval shaded, cleanings) and ``results.json``
+(with the same ``prognosis``).
 
 Exit status: 0 when it ran (whatever the verdicts), 2 on bad input (profile, files, options) with the reason.
 """
@@ -31,9 +46,12 @@ from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windo
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
+from gt_ident.online.prognosis import HealthSample, PrognosisConfig
+from gt_ident.online.prognosis_report import (ValveTrend, add_prognosis_options, judged_sample, plot_trend,
+                                              prognosis_config, prognosis_json, summary_lines, valve_trend)
 from gt_ident.profile import ProfileError, UnitProfile, load_profile
 
-__all__ = ["WindowResult", "run", "main"]
+__all__ = ["WindowResult", "run", "main", "trend_of"]
 
 
 @dataclass(frozen=True)
@@ -59,6 +77,7 @@ class WindowResult:
     delta_psi: np.ndarray | None = None
     u: np.ndarray | None = None               # f0^-1(v): the valve stroke [% span]
     band_curve: np.ndarray | None = None      # band half-width per cell
+    sample: HealthSample | None = None        # the trend's sample (judged windows only), t = window end
 
     def as_json(self) -> dict:
         def num(x: float) -> float | None:
@@ -100,7 +119,7 @@ def _result(source: str, k: int, t0: float, t1: float, res: WindowVerdict, profi
                         None if res.fit is None else _converged(res), res.status, tuple(res.warnings),
                         None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi),
                         None if h is None else np.asarray(h.u, dtype=float),
-                        None if h is None else np.asarray(h.band, dtype=float))
+                        None if h is None else np.asarray(h.band, dtype=float), judged_sample(t1, res.verdict, h))
 
 
 def _converged(res: WindowVerdict) -> bool:
@@ -139,6 +158,32 @@ def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], len
     return results, base_res
 
 
+def trend_of(results: Sequence[WindowResult], cfg: PrognosisConfig) -> ValveTrend:
+    """The prognosis of the judged windows of all data sets (one valve, one series in time order)."""
+    return valve_trend((r.sample for r in results if r.sample is not None), cfg)
+
+
+def overlap_note(results: Sequence[WindowResult]) -> str:
+    """Why the series may mix data sets ("" if their windows' time spans do not overlap)."""
+    spans: dict[str, tuple[float, float]] = {}
+    for r in results:
+        if r.window >= 0:
+            a, b = spans.get(r.source, (math.inf, -math.inf))
+            spans[r.source] = (min(a, r.start), max(b, r.end))
+    ordered = sorted(spans.items(), key=lambda kv: kv[1])
+    clash = [(x[0], y[0]) for x, y in zip(ordered, ordered[1:]) if y[1][0] < x[1][1]]
+    if not clash:
+        return ""
+    return (f"trend: note: {Path(clash[0][0]).name} and {Path(clash[0][1]).name} overlap in time: one series "
+            f"in time order mixes them (give each file its own clock, e.g. UNIX time)")
+
+
+def print_trend(trend: ValveTrend, results: Sequence[WindowResult], out) -> None:
+    note = overlap_note(results)
+    for line in summary_lines(trend) + ([note] if note else []):
+        print(line, file=out)
+
+
 def _fmt(x: float, spec: str) -> str:
     return "-" if x is None or not math.isfinite(x) else format(x, spec)
 
@@ -159,8 +204,9 @@ def print_table(results: Sequence[WindowResult], out) -> None:
             print(f"{'':<28} {'':>6} reason: {r.reason}", file=out)
 
 
-def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float, unit: str) -> list[Path]:
-    """trend.png, dpsi.png and results.json in ``folder``."""
+def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float, unit: str,
+                 trend: ValveTrend | None = None) -> list[Path]:
+    """trend.png, dpsi.png, prognosis.png (with ``trend`` and a judged window) and results.json in ``folder``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -215,8 +261,13 @@ def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float
     files.append(folder / "dpsi.png")
     fig.savefig(files[-1], dpi=110)
     plt.close(fig)
+    if trend is not None and plot_trend(trend, folder / "prognosis.png", f"{unit}: valve-health trend and tau crossing"):
+        files.append(folder / "prognosis.png")
     files.append(folder / "results.json")
-    files[-1].write_text(json.dumps({"unit": unit, "tau": tau, "results": [r.as_json() for r in results]}, indent=1))
+    doc = {"unit": unit, "tau": tau, "results": [r.as_json() for r in results]}
+    if trend is not None:
+        doc["prognosis"] = prognosis_json(trend)
+    files[-1].write_text(json.dumps(doc, indent=1))
     return files
 
 
@@ -229,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--window", type=int, default=None, help="window length [samples] (profile default)")
     ap.add_argument("--hop", type=int, default=None, help="hop between windows [samples] (profile default)")
     ap.add_argument("--tau", type=float, default=None, help="threshold on max |dPsi| (profile default)")
-    ap.add_argument("--report", default=None, help="write trend.png, dpsi.png, results.json here")
+    add_prognosis_options(ap)
+    ap.add_argument("--report", default=None, help="write trend.png, dpsi.png, prognosis.png, results.json here")
     ap.add_argument("--json", action="store_true", help="print one JSON object of the results as the last line")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     return ap
@@ -256,6 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     out = sys.stdout
     try:
+        cfg = prognosis_config(args)
         profile, baseline, datas, length, hop, tau = _inputs(args)
     except (ProfileError, DataError, ValueError, OSError) as exc:
         print(f"gt-valve-health: {exc}", file=sys.stderr)
@@ -271,15 +324,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"baseline: {baseline.source} window at sample {base.start}: fit {base.fit_pct:.1f} %, "
           f"tau {tau:g}, window {length}, hop {hop}", file=out)
     print_table(results, out)
+    trend = trend_of(results, cfg)
+    print_trend(trend, results, out)
     if args.report:
         try:
-            files = write_report(args.report, results, tau, profile.unit)
+            files = write_report(args.report, results, tau, profile.unit, trend)
         except OSError as exc:
             print(f"gt-valve-health: --report: {exc}", file=sys.stderr)
             return 2
         print(f"report: {', '.join(str(f) for f in files)}", file=out)
     if args.json:
-        print(json.dumps({"results": [r.as_json() for r in results]}), file=out)
+        print(json.dumps({"results": [r.as_json() for r in results], "prognosis": prognosis_json(trend)}), file=out)
     return 0
 
 
