@@ -17,6 +17,7 @@ import json
 import os
 import re
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -24,10 +25,11 @@ from gt_ident.data import DataWindow, UnitData, hammerstein_windows
 from gt_ident.hammerstein.model import IdentificationError, KnownLoop
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth
 from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
+from gt_ident.online.prognosis import HealthSample
 from gt_ident.profile import UnitProfile
 
-__all__ = ["bridges_dir", "fit_baseline", "load_bridges", "load_judged", "profile_baseline", "profile_bridge",
-           "save_bridge", "save_judged"]
+__all__ = ["bridges_dir", "fit_baseline", "load_bridges", "load_judged", "load_trend", "profile_baseline",
+           "profile_bridge", "save_bridge", "save_judged", "save_trend"]
 
 
 def profile_baseline(result: WindowVerdict, profile: UnitProfile, tau: float | None = None,
@@ -74,6 +76,11 @@ def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, ta
 MAX_BRIDGES = 32
 _BRIDGE_FILE = re.compile(r"^(K_o_[0-9a-f]{12}|bypass)\.json$")
 LAST_JUDGED = "last_judged.json"
+VALVE_TREND = "valve_trend.json"
+#: A trend file holds at most this many judged windows and is refused unread above this size.
+MAX_TREND_SAMPLES = 2000
+MAX_TREND_BYTES = 64 << 20
+TREND_FORMAT = "gt-valve-trend/1"
 
 
 def bridges_dir(baseline_file: Path) -> Path:
@@ -166,3 +173,39 @@ def load_judged(folder: Path) -> WindowVerdict | None:
                          argmax_u=float("nan"), exceeds_tau=bool(a[i] >= tau), significant=False,
                          min_detectable=float("nan"), band_complete=bool(doc.get("band_complete", False)))
     return WindowVerdict(start, end, verdict, "restored", None, health, float("nan"), 0.0, outer_loop=key)
+
+
+def save_trend(folder: Path, samples: Sequence[HealthSample]) -> Path:
+    """The judged windows of the valve-health trend (`gt_ident.online.prognosis.HealthSample`), written
+    atomically; the newest MAX_TREND_SAMPLES at most."""
+    folder.mkdir(parents=True, exist_ok=True)
+    doc = {"format": TREND_FORMAT, "samples": [s.as_json() for s in list(samples)[-MAX_TREND_SAMPLES:]]}
+    tmp = folder / (VALVE_TREND + ".tmp")
+    tmp.write_text(json.dumps(doc))
+    path = folder / VALVE_TREND
+    os.replace(tmp, path)
+    return path
+
+
+def load_trend(folder: Path) -> tuple[list[HealthSample], str]:
+    """`save_trend`'s windows back in time order, and why the file was refused ("" when it was read or is
+    absent; then the list is empty): not a regular file (a symlink), above MAX_TREND_BYTES, not JSON of that
+    format, a malformed window, more than MAX_TREND_SAMPLES."""
+    p = folder / VALVE_TREND
+    if not p.exists() and not p.is_symlink():
+        return [], ""
+    try:
+        if p.is_symlink() or not p.is_file():
+            return [], f"{p}: not a regular file"
+        size = p.stat().st_size
+        if size > MAX_TREND_BYTES:
+            return [], f"{p}: {size} bytes, above {MAX_TREND_BYTES}"
+        doc = json.loads(p.read_text())
+        if not isinstance(doc, dict) or doc.get("format") != TREND_FORMAT or not isinstance(doc.get("samples"), list):
+            return [], f"{p}: not a valve-trend file ({TREND_FORMAT})"
+        if len(doc["samples"]) > MAX_TREND_SAMPLES:
+            return [], f"{p}: {len(doc['samples'])} windows, above {MAX_TREND_SAMPLES}"
+        samples = [HealthSample.from_json(d) for d in doc["samples"]]
+    except (OSError, ValueError, TypeError, KeyError, AttributeError, RecursionError) as exc:
+        return [], f"{p}: {exc}"
+    return sorted(samples, key=lambda s: s.t), ""
