@@ -18,9 +18,18 @@ another period) is INVALID with that reason. Bypass / fallback ramps are known a
 - ``/gt/ident/valve_health`` (ValveHealth, transient-local) for every window, valid or not: ΔΨ(v),
   u = f0^-1(v), the confidence band, the location of max |ΔΨ| and the verdict,
 - ``/diagnostics``: OK (healthy / no baseline yet), WARN (invalid window, with the reason: also a fit
-  that did not converge or validates poorly), ERROR (valve fault: |ΔΨ| >= tau outside the simultaneous band);
-  key-values give the location (argmax_v, argmax_u_pct), band_at_argmax, min_detectable, z_simultaneous, the fit
-  status and the trend of max |ΔΨ| over the last 20 windows.
+  that did not converge or validates poorly; or the trend of max |ΔΨ| needs planning, below), ERROR (valve
+  fault: |ΔΨ| >= tau outside the simultaneous band); key-values give the location (argmax_v, argmax_u_pct),
+  band_at_argmax, min_detectable, z_simultaneous, the fit status and the trend (`TREND_KEYS`).
+
+The trend (`online.prognosis`): the judged windows (HEALTHY or FAULT; the newest ``trend_max_windows``) at the
+node clock's time of their ValveHealth stamp go to `prognosis.prognose` after each judged window (in the fit
+worker process: it takes seconds at hundreds of windows); every ValveHealth carries the last trend (status,
+rate, the time max |ΔΨ| crosses tau with its interval at ``prognosis_level``, the forecast cone and the
+segment's windows: `trend_fields`), and /diagnostics WARNs (an OK status; an ERROR stays) with
+`Prognosis.warning` when the crossing interval starts within ``prognosis_horizon_days`` or the trend crossed.
+The windows are saved after each judged one next to the last judged window (``valve_trend.json``) and read at
+start; a new baseline starts a new series.
 
 COBRA (5.2) runs at the profile's ``cobra_period_s``: its windows are low-passed and resampled to it
 (`online.decimate`), so chapter 3 at the signal rate and chapter 5 share one stream. A 5.4 experiment
@@ -53,7 +62,7 @@ import sys
 import threading
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -89,15 +98,16 @@ from gt_ident.online.pipeline import (
     WindowVerdict,
     carry_refusal,
     condition_name,
-    health_trend,
     DEFAULT_MIN_PLANT_FIT_PCT,
     identify_plant_fields,
     plant_refusal,
     rejudge,
 )
 from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, profile_baseline, profile_bridge,
-                                      save_bridge, save_judged)
+from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, load_trend, profile_baseline,
+                                      profile_bridge, save_bridge, save_judged, save_trend)
+from gt_ident.online.prognosis import (DAY_S, MAX_HORIZON_DAYS, HealthSample, Prognosis, PrognosisConfig,
+                                       prognose)
 from gt_ident.online.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -153,7 +163,21 @@ IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
         "loop needs an integer multiple" + RESTART, 0.0, 3600.0, True)),
     "diagnostics_period_s": (1.0, describe("wall seconds between /diagnostics messages" + RESTART, 0.1, 60.0,
                                            True)),
+    "trend_max_windows": (400, describe(
+        "judged windows (HEALTHY or FAULT) kept for the valve-health trend, the oldest go first (the trend's "
+        "cost grows with the square of it: seconds at 400, in the fit worker)", 4, 2000, integer=True)),
+    "prognosis_horizon_days": (14.0, describe(
+        "/diagnostics WARNs when the max |dPsi| trend's crossing interval of tau starts within this many days "
+        "(or the trend crossed); the forecast cone is drawn at least this far past the last window [days]",
+        0.0, 3650.0)),
+    "prognosis_level": (0.9, describe("level of the trend's confidence band and crossing interval (two-sided)",
+                                      0.5, 0.999)),
 }
+#: /diagnostics keys of the valve-health trend (`trend_values`).
+TREND_KEYS = ("trend", "crossing_in_days", "crossing_interval_days", "trend_rate_per_day", "trend_windows",
+              "trend_resets")
+#: Points of the forecast cone in a ValveHealth message.
+CONE_POINTS = 60
 
 
 def _checked(r: FieldReader) -> FieldReader:
@@ -169,6 +193,74 @@ class _Zero:
 
     def read(self, msg) -> float:
         return 0.0
+
+
+def trend_fields(p: Prognosis | None, horizon_s: float, history: Sequence[HealthSample] = ()) -> dict[str, Any]:
+    """The trend fields of a ValveHealth message from the prognosis of max |ΔΨ| (None: no trend; status "").
+
+    The cone: CONE_POINTS times from the segment's first window to the last window plus ``horizon_s``, or to
+    the upper end of the crossing interval (the crossing time when it is unbounded) when that is later, at
+    most MAX_HORIZON_DAYS past the last window; empty without a fitted trend. The history: the windows of
+    ``history`` from the segment's start on (all of them when it has none)."""
+    nan = math.nan
+    out: dict[str, Any] = dict(trend_status="", trend_reason="", trend_rate_per_day=nan, trend_rate_se_per_day=nan,
+                               crossing_time=nan, crossing_lower=nan, crossing_upper=nan, trend_level=nan,
+                               trend_windows=0, trend_start=nan, located_crossing_time=nan, forecast_t=[],
+                               forecast_mean=[], forecast_lower=[], forecast_upper=[], history_t=[],
+                               history_max_abs=[])
+    if p is None:
+        return out
+    f = p.max_abs
+    out.update(trend_status=f.status, trend_reason=f.reason, trend_rate_per_day=float(f.rate_per_day),
+               trend_rate_se_per_day=float(f.rate_se_per_day), crossing_time=float(f.crossing_t),
+               crossing_lower=float(f.lower_t), crossing_upper=float(f.upper_t), trend_level=float(f.level),
+               trend_windows=int(f.n), trend_start=float(p.segment_start_t),
+               located_crossing_time=float(p.located.crossing_t))
+    seg = [s for s in sorted(history, key=lambda s: s.t) if not (s.t < p.segment_start_t)]
+    out.update(history_t=[float(s.t) for s in seg], history_max_abs=[s.max_abs for s in seg])
+    if f.coef and math.isfinite(f.t_first) and math.isfinite(f.t_last):
+        end = f.t_last + horizon_s
+        if f.status == "forecast":
+            end = max(end, f.upper_t if math.isfinite(f.upper_t) else f.crossing_t)
+        end = min(end, f.t_last + MAX_HORIZON_DAYS * DAY_S)
+        t = np.linspace(f.t_first, max(end, f.t_first), CONE_POINTS)
+        mean, lo, hi = f.cone(t)
+        out.update(forecast_t=t.tolist(), forecast_mean=mean.tolist(), forecast_lower=lo.tolist(),
+                   forecast_upper=hi.tolist())
+    return out
+
+
+def _days_from(t: float, now: float) -> str:
+    d = (t - now) / DAY_S
+    return "inf" if math.isinf(d) else f"{d:.1f}"
+
+
+def trend_values(p: Prognosis | None, now: float) -> dict[str, str]:
+    """/diagnostics key-values (`TREND_KEYS`) of the max |ΔΨ| trend at ``now`` [s, the samples' epoch]:
+    the status and its reason, days until the crossing and its interval (negative: in the past), the rate ±
+    its standard error, the windows in the trend and the cleanings detected ("" each without a trend)."""
+    if p is None:
+        return dict.fromkeys(TREND_KEYS, "")
+    f = p.max_abs
+    fin = math.isfinite
+    resets = f"{len(p.resets)}" + (" (+1 unconfirmed)" if fin(p.pending_reset_t) else "")
+    return {"trend": f"{f.status}: {f.reason}",
+            "crossing_in_days": _days_from(f.crossing_t, now) if fin(f.crossing_t) else "",
+            "crossing_interval_days": (f"{_days_from(f.lower_t, now)} .. {_days_from(f.upper_t, now)} "
+                                       f"({100 * f.level:g} %)" if fin(f.lower_t) else ""),
+            "trend_rate_per_day": (f"{f.rate_per_day:+.3e} +- {f.rate_se_per_day:.1e}" if fin(f.rate_per_day)
+                                   else ""),
+            "trend_windows": str(f.n), "trend_resets": resets}
+
+
+def with_trend_warning(level: bytes, message: str, warning: str) -> tuple[bytes, str]:
+    """The /diagnostics level and message with the trend's warning (`Prognosis.warning`, "" for none): an OK
+    status becomes WARN with the warning, a WARN adds it to its message, an ERROR (a fault) stays as it is."""
+    if not warning or level == DiagnosticStatus.ERROR:
+        return level, message
+    if level == DiagnosticStatus.OK:
+        return DiagnosticStatus.WARN, warning
+    return level, f"{message}; {warning}"
 
 
 class IdentNode(Node):
@@ -218,7 +310,12 @@ class IdentNode(Node):
         self._dt: float | None = None
         self._last_window: Window | None = None
         self._last_loop = self._loop   # its f0 gives baselines their valve-position axis
-        self._health_history: collections.deque = collections.deque(maxlen=20)  # for the ΔΨ trend (3.6.4)
+        # judged windows of the valve-health trend, its last prognosis, the series' generation (a new baseline
+        # starts a new one) and whether the prognosis needs computing again (a restored series, a parameter)
+        self._trend: collections.deque[HealthSample] = collections.deque(maxlen=int(gp("trend_max_windows").value))
+        self._prognosis: Prognosis | None = None
+        self._trend_gen = 0
+        self._trend_stale = False
         self._last_result: WindowVerdict | None = None
         self._last_valid: WindowVerdict | None = None
         self._skipped = 0
@@ -301,6 +398,11 @@ class IdentNode(Node):
         """Apply an accepted change (types, ranges and read-only were checked by rclpy against the
         descriptors). The fit settings are read at every window, so they act on the next one."""
         names = {p.name for p in params}
+        if "trend_max_windows" in names:
+            with self._lock:
+                self._trend = collections.deque(self._trend, maxlen=int(self.get_parameter("trend_max_windows").value))
+        if names & {"trend_max_windows", "prognosis_level", "prognosis_horizon_days"}:
+            self._trend_stale = True       # the worker computes the prognosis again when it is idle
         if "cobra_enabled" in names:
             self._cobra_on = bool(self.get_parameter("cobra_enabled").value)
             if self._cobra_buf is not None:
@@ -328,6 +430,11 @@ class IdentNode(Node):
         for why in refused:
             self.get_logger().warn(f"carried reference refused: {why}")
         self._last_judged = load_judged(folder)
+        samples, why = load_trend(folder)
+        if why:
+            self.get_logger().warn(f"valve-health trend not restored: {why}")
+        self._trend.extend(samples)
+        self._trend_stale = bool(samples)
         if self._bridges:
             self._baseline_note += f" (+{len(self._bridges)} reference(s) carried over to later outer-loop designs)"
 
@@ -355,6 +462,9 @@ class IdentNode(Node):
             self._baseline, self._baseline_note = base, note
             self._bridges, self._last_judged = {}, None      # carried from the old baseline: void now
             self._unmonitored = set()
+            self._trend.clear()                              # a new reference: a new series
+            self._prognosis, self._trend_stale = None, False
+            self._trend_gen += 1
         if path is not None:
             folder = bridges_dir(path)
             if folder.is_dir():
@@ -558,10 +668,13 @@ class IdentNode(Node):
             try:
                 item = self._queue.get(timeout=0.2)
             except queue.Empty:
+                if self._trend_stale:
+                    self._update_prognosis(self._trend_gen, save=False)
                 continue
             if item is None:
                 break
             w, dt = item
+            gen = self._trend_gen
             try:
                 if abs(dt - prof_dt) > 1e-6 * prof_dt:
                     raise IdentificationError(f"stream sample period {dt:g} s differs from the profile's "
@@ -570,6 +683,7 @@ class IdentNode(Node):
                     base = (None if self._baseline is None else
                             BaselineSet(self._baseline, tuple(self._bridges.values())))
                     outer = tuple(self._controllers)
+                    gen = self._trend_gen          # the series the verdict belongs to
                 result = self._pool.call(refit_by_profile, w, dt, self.profile.source, self._cfg, base,
                                          float(self.get_parameter("validate_fraction").value), outer)
             except IdentificationError as exc:
@@ -577,7 +691,7 @@ class IdentNode(Node):
             except Exception as exc:  # never let one window kill the node; say why
                 result = WindowVerdict(w.start, w.end, Verdict.INVALID, f"refit failed: {exc!r}", None, None,
                                        math.nan, 0.0)
-            self._publish_result(self._carry(result))
+            self._publish_result(self._carry(result), gen)
 
     def _fit_plant(self, w: Window, dt: float) -> None:
         from gt_ident.cobra.family import IdentSettings
@@ -614,18 +728,21 @@ class IdentNode(Node):
         self._cobra_note = f"load bin {bin_:.2f}: G_l published (n={fields['n_x']}, fit {fit} %)"
         log.info(f"COBRA window from sample {w.start}: {self._cobra_note}")
 
-    def _publish_result(self, r: WindowVerdict) -> None:
+    def _publish_result(self, r: WindowVerdict, gen: int) -> None:
+        """Publish a window's model and valve health; a judged window of the current series (``gen``: a
+        baseline set while it was fitted makes it another's) goes into the trend first."""
+        stamp = self.get_clock().now()
         with self._lock:
             self._last_result = r
             self._windows_done += 1
             if r.fit is not None:
                 self._last_valid = r
-            if r.health is not None:
-                self._health_history.append(r.health)
             auto = bool(self.get_parameter("auto_baseline").value) and self._baseline is None
+        if r.health is not None and r.verdict in (Verdict.HEALTHY, Verdict.FAULT):
+            self._add_to_trend(HealthSample.from_health(stamp.nanoseconds * 1e-9, r.health), gen)
         log = self.get_logger()
         if r.fit is not None:
-            self.pub_model.publish(self._model_msg(r))
+            self.pub_model.publish(self._model_msg(r, stamp))
             if auto:
                 try:
                     self._install_baseline(profile_baseline(r, self.profile, float(self.get_parameter("tau").value),
@@ -633,7 +750,7 @@ class IdentNode(Node):
                                            f"auto, window {r.start}..{r.end}")
                 except IdentificationError as exc:
                     log.warn(f"auto baseline failed: {exc}")
-        self.pub_health.publish(self._health_msg(r))
+        self.pub_health.publish(self._health_msg(r, stamp))
         for w in r.warnings:
             log.warn(f"window {r.start}..{r.end}: {w}")
         text = (f"window {r.start}..{r.end}: {r.verdict.value} ({r.reason}); fit {r.fit_pct:.1f} %, "
@@ -645,15 +762,55 @@ class IdentNode(Node):
         else:
             log.info(text)
 
-    def _header(self, msg, r: WindowVerdict) -> None:
-        msg.header.stamp = self.get_clock().now().to_msg()
+    def _add_to_trend(self, sample: HealthSample, gen: int) -> None:
+        with self._lock:
+            if gen != self._trend_gen:
+                return                        # judged against a baseline replaced since
+            if self._trend and sample.t < self._trend[-1].t:
+                self.get_logger().warn(f"valve-health trend restarted: window time {sample.t:.1f} s is before the "
+                                       f"last one's {self._trend[-1].t:.1f} s (another clock)")
+                self._trend.clear()
+            self._trend.append(sample)
+        self._update_prognosis(gen, save=True)
+
+    def _update_prognosis(self, gen: int, save: bool) -> None:
+        """The prognosis of the trend's windows (in the fit worker process: seconds at hundreds of windows, off
+        the lock), kept unless a new baseline came meanwhile; with ``save`` the windows are written too."""
+        with self._lock:
+            samples, self._trend_stale = tuple(self._trend), False
+        log = self.get_logger()
+        prognosis = None
+        if samples:
+            cfg = PrognosisConfig(level=float(self.get_parameter("prognosis_level").value),
+                                  horizon_s=float(self.get_parameter("prognosis_horizon_days").value) * DAY_S)
+            try:
+                prognosis = self._pool.call(prognose, samples, cfg)
+            except Exception as exc:  # never let the trend end the worker; say why
+                log.warn(f"valve-health trend not computed: {exc!r}", throttle_duration_sec=60.0)
+        with self._lock:
+            if gen != self._trend_gen:
+                return
+            self._prognosis = prognosis
+        path = self._baseline_path()
+        if not save or path is None:
+            return
+        try:
+            written = save_trend(bridges_dir(path), samples)
+        except OSError as exc:
+            log.warn(f"valve-health trend not saved: {exc}", throttle_duration_sec=60.0)
+            return
+        if gen != self._trend_gen:            # a new baseline while it was written: not its series
+            written.unlink(missing_ok=True)
+
+    def _header(self, msg, r: WindowVerdict, stamp) -> None:
+        msg.header.stamp = stamp.to_msg()
         msg.window_start, msg.window_end = int(r.start), int(r.end)
 
-    def _model_msg(self, r: WindowVerdict) -> HammersteinModel:
+    def _model_msg(self, r: WindowVerdict, stamp) -> HammersteinModel:
         f = r.fit
         m = f.model
         msg = HammersteinModel()
-        self._header(msg, r)
+        self._header(msg, r, stamp)
         msg.n_a, msg.n_b, msg.t_d = int(m.n_a), int(m.n_b), int(m.td)
         msg.a = [float(v) for v in m.A]
         msg.b = [float(v) for v in m.b]
@@ -668,9 +825,9 @@ class IdentNode(Node):
         msg.fit_pct = float(r.fit_pct)
         return msg
 
-    def _health_msg(self, r: WindowVerdict) -> ValveHealth:
+    def _health_msg(self, r: WindowVerdict, stamp) -> ValveHealth:
         msg = ValveHealth()
-        self._header(msg, r)
+        self._header(msg, r, stamp)
         msg.tau = float(self.get_parameter("tau").value)
         nan = math.nan
         msg.max_abs_delta_psi = msg.argmax_v = msg.argmax_u = msg.min_detectable = msg.confidence = nan
@@ -685,6 +842,11 @@ class IdentNode(Node):
         msg.converged, msg.iterations, msg.fit_pct = bool(r.converged), int(r.iterations), float(r.fit_pct)
         msg.verdict = VERDICT_CODE[r.verdict]
         msg.reason = r.reason
+        with self._lock:
+            p, history = self._prognosis, tuple(self._trend)
+        horizon_s = float(self.get_parameter("prognosis_horizon_days").value) * DAY_S
+        for k, v in trend_fields(p, horizon_s, history).items():
+            setattr(msg, k, v)
         return msg
 
     @staticmethod
@@ -723,9 +885,13 @@ class IdentNode(Node):
         else:
             st.level, st.message = DiagnosticStatus.OK, f"valve healthy: {r.reason}"
         with self._lock:
-            trend = health_trend(list(self._health_history))
+            prognosis = self._prognosis
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if prognosis is not None and not self._chapter3_off:
+            horizon_s = float(self.get_parameter("prognosis_horizon_days").value) * DAY_S
+            st.level, st.message = with_trend_warning(st.level, st.message, prognosis.warning(now, horizon_s))
         vals = {
-            "dpsi_trend_per_window": "" if not math.isfinite(trend) else f"{trend:+.5f}",
+            **trend_values(prognosis, now),
             "windows_done": self._windows_done, "windows_skipped_busy": self._skipped,
             "samples": s.rows, "gaps": s.gaps, "rejected_nonfinite_rows": s.rejected_nonfinite,
             "restarts": s.restarts, "unmatched_dropped": s.unmatched_dropped, "baseline": note,
