@@ -15,15 +15,16 @@ import pytest
 import yaml
 
 from gt_ident.fleet.engine import run_serial
-from gt_ident.fleet.jobs import valve_health
-from gt_ident.fleet.report import summary, write_outputs
+from gt_ident.fleet.jobs import ValveHealthRun, unit_trends, valve_health
+from gt_ident.fleet.report import markdown, ranking, summary, write_outputs
 from gt_ident.fleet.spec import FleetSpecError, load_fleet
 from gt_ident.fleet.synthetic import write_synthetic_fleet
 from gt_ident.fleet.unit import ProfileError, load_unit
-from gt_ident.fleet.valve import WindowConfig, iter_windows
+from gt_ident.fleet.valve import WindowConfig, failed_row, iter_windows, row_schema, sample_of_row
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck, refit, screened_refit, window_data
+from gt_ident.online.prognosis import PrognosisConfig
 from gt_ident.online.windows import Window
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -134,6 +135,14 @@ def test_contaminated_unit_flagged_healthy_units_not(fleet, first_run):
     made = write_outputs(res, out)
     assert pq.read_table(made["table"]).equals(res.table)
     assert "unit-c" in made["summary"].read_text() and made["trend-unit-c"].stat().st_size > 10_000
+    # the prognosis per unit: two judged windows each (one experiment a month) are too few for a trend
+    for u in truth:
+        doc = json.loads((out / f"prognosis-{u}.json").read_text())
+        assert doc["unit"] == u and doc["status"] == "too_few" and doc["judged_windows"] == 2
+        assert doc["level"] == 0.9 and doc["horizon_days"] == 14 and "located" in doc
+        assert (out / f"prognosis-{u}.png").stat().st_size > 10_000
+    assert s["crossing_ranking"] == sorted(truth) and s["units_warned"] == []
+    assert "## When each valve's trend crosses tau" in made["summary"].read_text()
 
 
 def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
@@ -154,6 +163,12 @@ def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
             assert v.verdict.value == r["verdict"]
             if v.health is not None:
                 assert v.health.max_abs == r["max_abs_dpsi"] and v.fit_pct == r["fit_pct"]
+            sample = sample_of_row(r)                   # the trend's sample: the judged window's curve
+            assert (sample is None) == (v.verdict not in (Verdict.HEALTHY, Verdict.FAULT))
+            if sample is not None:
+                np.testing.assert_array_equal(sample.delta_psi, v.health.delta_psi)
+                np.testing.assert_array_equal(sample.std, v.health.std)
+                assert sample.t == pytest.approx(w.t_end, abs=1e-3) and sample.tau == v.health.tau
 
 
 def test_profile_path_reproduces_gt_sims_own_loop(fleet, first_run):
@@ -200,6 +215,56 @@ def test_rerun_skips_finished_work_and_a_changed_config_recomputes(fleet, first_
     changed = [a["fit_pct"] != b["fit_pct"] for a, b in zip(res.table.to_pylist(), other.table.to_pylist())
                if a["fit_pct"] is not None]
     assert any(changed)
+
+
+# -- the prognosis ranking -------------------------------------------------------------------------
+DAY = 86400.0
+T0 = 1_767_225_600.0                                    # 2026-01-01 00:00 UTC
+
+
+def _trend_rows(unit: str, a: float, b: float, days: int = 8, tau: float = 0.02) -> list[dict]:
+    """Judged-window rows with max |dPsi| = a + b d (d days since T0) and a fixed scatter orthogonal to the
+    line and its curvature: the fitted trend crosses tau at (tau - a) / b days."""
+    d = np.arange(float(days))
+    X = np.vander(d, 3, increasing=True)
+    r = np.resize([1.0, -1.0, -1.0, 1.0], days)
+    e = r - X @ np.linalg.lstsq(X, r, rcond=None)[0]
+    y = a + b * d + 3e-4 * e / np.max(np.abs(e))
+    v = np.linspace(0.2, 0.8, 31)
+    shape = np.exp(-((v - 0.5) / 0.1) ** 2)
+    rows = []
+    for di, yi in zip(d, y):
+        row = failed_row(unit, f"data/{unit}/{int(di):02d}.parquet", "")
+        row.update(verdict="fault" if yi >= tau else "healthy", tau=tau, max_abs_dpsi=float(yi),
+                   start_time=int((T0 + di * DAY - 600) * 1000), end_time=int((T0 + di * DAY) * 1000),
+                   dpsi_v=v.tolist(), dpsi=(yi * shape).tolist(), dpsi_std=[4e-4] * v.size)
+        rows.append(row)
+    return rows
+
+
+def test_units_ranked_by_when_their_trend_crosses_tau(tmp_path):
+    """Known trends: above tau already first, then by the crossing (18 d before 36 d), no trend and too few
+    windows last; per unit prognosis-<unit>.json, the ranked table in summary.md, the figures' JSON."""
+    rows = (_trend_rows("slow", 0.002, 0.0005) + _trend_rows("flat", 0.004, 0.0)
+            + _trend_rows("fast", 0.002, 0.001) + _trend_rows("over", 0.018, 0.001) + _trend_rows("new", 0.002, 0.001, 2))
+    table = pa.Table.from_pylist(rows, schema=row_schema())
+    units = ["slow", "flat", "fast", "over", "new"]
+    run = ValveHealthRun(table, {}, (), 0.0, unit_trends(table.to_pylist(), units, PrognosisConfig()))
+    made = write_outputs(run, tmp_path)
+    docs = {u: json.loads(made[f"prognosis-{u}"].read_text()) for u in units}
+    assert {u: d["status"] for u, d in docs.items()} == {"slow": "forecast", "flat": "no_trend", "fast": "forecast",
+                                                          "over": "crossed", "new": "too_few"}
+    assert docs["fast"]["crossing_t"] == pytest.approx(T0 + 18 * DAY, abs=1.0)
+    assert docs["slow"]["crossing_t"] == pytest.approx(T0 + 36 * DAY, abs=1.0)
+    assert docs["over"]["crossing_t"] == pytest.approx(T0 + 2 * DAY, abs=1.0)
+    assert ranking(docs) == ["over", "fast", "slow", "flat", "new"]
+    fig = summary(run)
+    assert fig["crossing_ranking"] == ["over", "fast", "slow", "flat", "new"] and "over" in fig["units_warned"]
+    text = markdown(run)
+    lines = [ln for ln in text.splitlines() if ln.startswith("| ") and ln.split("|")[1].strip().isdigit()]
+    assert [ln.split("|")[2].strip() for ln in lines] == ["over", "fast", "slow", "flat", "new"]
+    assert "| 2 | fast | forecast | 2026-01-19 00:00 UTC | 2026-01-" in text
+    assert made["prognosis-plot-fast"].stat().st_size > 10_000 and "prognosis-plot-new" in made
 
 
 # -- bad input -------------------------------------------------------------------------------------

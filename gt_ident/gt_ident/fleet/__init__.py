@@ -2,7 +2,8 @@
 
 The public API; modules: ``spec`` (the fleet file), ``unit`` (a unit profile as a task argument),
 ``store`` (keyed atomic task results), ``valve`` (the valve-health tasks), ``jobs`` (task lists),
-``engine`` (Dask client: embedded or a cluster), ``report`` (table, trend plots, summary; matplotlib),
+``engine`` (Dask client: embedded or a cluster), ``report`` (table, trend plots, prognosis per unit ranked by
+its tau crossing, summary; matplotlib),
 ``ssi`` (map/reduce SSI with the segment search), ``ssi_report`` (its figure), ``cli`` (gt-fleet) and
 ``synthetic`` (test/bench fleet; imports gt_sim, not imported here).
 """

@@ -1,10 +1,15 @@
 """``gt-fleet``: fleet analytics on Dask (valve-health trends, archival SSI).
 
     gt-fleet valve-health FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--window N --hop N]
+                          [--level L --horizon-days D]
     gt-fleet ssi FLEET.yaml --out DIR [--scheduler tcp://HOST:PORT] [--pooled] [--order N --rows N]
                  [--rtol X --min-length N --max-segments N --minimal]
 
 Without ``--scheduler`` an embedded LocalCluster sized to the machine runs the job (loopback only).
+``valve-health`` also gives each unit's valve-health trend and when it crosses τ, as ``gt-valve-health``
+(``--level`` of the interval, default 0.9; a warning when it starts within ``--horizon-days``, default 14,
+of the unit's last judged window): ``DIR/prognosis-<unit>.json`` / ``.png`` and the units ranked by that
+crossing in ``DIR/summary.md``.
 The last line printed is one JSON object of figures. Exit codes: 0 done (also when some files failed:
 they are rows with their reason; also on SIGINT/SIGTERM, after saying so), 2 unusable fleet file or
 arguments, 3 the cluster cannot be reached.
@@ -22,6 +27,7 @@ from typing import Sequence
 from gt_ident.fleet.engine import EngineError, open_client, run, run_serial
 from gt_ident.fleet.spec import FleetSpecError, load_fleet
 from gt_ident.fleet.valve import WindowConfig
+from gt_ident.online.prognosis_report import add_prognosis_options, prognosis_config
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -43,6 +49,7 @@ def parser() -> argparse.ArgumentParser:
     vh.add_argument("--hop", type=int, default=None, help="window hop [samples] (default: identification.hop)")
     vh.add_argument("--validate-fraction", type=float, default=None,
                     help="share of each window kept for validation (default: identification.validate_fraction)")
+    add_prognosis_options(vh)
     ss = sub.add_parser("ssi", help="chapter-4 segmented SSI: map per file on the workers, reduce here")
     _common(ss)
     ss.add_argument("--order", type=int, default=3, help="model order n (the segment search tests for it)")
@@ -75,7 +82,8 @@ def _valve_health(a: argparse.Namespace, execute) -> dict:
     from gt_ident.fleet.report import summary, write_outputs
 
     spec = load_fleet(a.fleet)
-    res = valve_health(spec, WindowConfig(a.window, a.hop, a.validate_fraction), a.out, execute)
+    res = valve_health(spec, WindowConfig(a.window, a.hop, a.validate_fraction), a.out, execute,
+                       prognosis_config(a))
     made = write_outputs(res, a.out)
     return {**summary(res), "table": str(made["table"])}
 
@@ -91,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.cmd == "valve-health":
             WindowConfig(a.window, a.hop, a.validate_fraction)
+            prognosis_config(a)
         else:
             from gt_ident.fleet.ssi import SsiSettings
 

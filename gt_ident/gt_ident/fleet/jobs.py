@@ -3,13 +3,14 @@
 `valve_health(spec, win, out, execute)` runs one baseline task per unit and one task per archive file
 that takes its unit's baseline as a dependency (`engine.Ref`: it starts as soon as that baseline exists,
 which reaches each worker once) through ``execute`` (``engine.run`` on a Dask client, or
-``engine.run_serial``), and returns the window table sorted by unit, source and window start. The
-client only reads the small profile files; the archive is read by the workers.
+``engine.run_serial``), and returns the window table sorted by unit, source and window start with each
+unit's valve-health trend (its judged windows in time order through `gt_ident.online.prognosis`, as
+``gt-valve-health`` does). The client only reads the small profile files; the archive is read by the workers.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -18,19 +19,23 @@ from gt_ident.fleet.spec import FleetSpec, UnitEntry
 from gt_ident.fleet.store import sweep_partial
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
 from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
-                                  row_schema)
+                                  row_schema, sample_of_row)
+from gt_ident.online.prognosis import PrognosisConfig
+from gt_ident.online.prognosis_report import ValveTrend, valve_trend
 
 Execute = Callable[[Sequence[Call]], dict[str, Any]]
 
 
 @dataclass(frozen=True)
 class ValveHealthRun:
-    """The result table (pyarrow), the baselines per unit, notes (unusable profiles, empty globs), time."""
+    """The result table (pyarrow), the baselines per unit, notes (unusable profiles, empty globs), time,
+    and the valve-health trend per unit."""
 
     table: Any
     baselines: dict[str, BaselineResult]
     notes: tuple[str, ...]
     seconds: float
+    trends: dict[str, ValveTrend] = field(default_factory=dict)
 
 
 def label(spec: FleetSpec, path: Path) -> str:
@@ -58,7 +63,18 @@ def _failed_result(entry: UnitEntry, res: object) -> BaselineResult:
     return BaselineResult(entry.unit, None, f"baseline task failed: {res!r}", "none")
 
 
-def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: Execute) -> ValveHealthRun:
+def unit_trends(rows: Sequence[dict], units: Sequence[str], cfg: PrognosisConfig) -> dict[str, ValveTrend]:
+    """Each unit's trend from its rows' judged windows (a unit without one: no judged windows)."""
+    samples: dict[str, list] = {u: [] for u in units}
+    for r in rows:
+        s = sample_of_row(r)
+        if s is not None:
+            samples.setdefault(r["unit"], []).append(s)
+    return {u: valve_trend(ss, cfg) for u, ss in samples.items()}
+
+
+def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: Execute,
+                 prognosis: PrognosisConfig = PrognosisConfig()) -> ValveHealthRun:
     """See module docstring."""
     import pyarrow as pa
 
@@ -91,4 +107,5 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
             rows.append(failed_row(c.args[1].name, c.kwargs["label"], f"task failed: {res!r}"))
     rows.sort(key=lambda r: (r["unit"], r["source"], -1 if r["window_start"] is None else r["window_start"]))
     table = pa.Table.from_pylist(rows, schema=row_schema())
-    return ValveHealthRun(table, bases, tuple(notes), time.perf_counter() - t0)
+    trends = unit_trends(table.to_pylist(), [e.unit for e in spec.units], prognosis)
+    return ValveHealthRun(table, bases, tuple(notes), time.perf_counter() - t0, trends)

@@ -2,7 +2,9 @@
 
 Every window of a file goes through ``gt_ident.online.pipeline.screened_refit`` -- the one-window pipeline
 of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4). A
-task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window;
+task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window
+(a judged window's row also holds its ΔΨ curve, ``dpsi_v`` / ``dpsi`` / ``dpsi_std``, the sample of the
+unit's trend, `sample_of_row`);
 The data are read as the unit profile describes them by ``gt_ident.data.load_data`` (CSV, Parquet or bag;
 checked: gaps, duplicated stamps, NaN, out of range and wrong units break segments or refuse the file) and
 cut by ``gt_ident.data.hammerstein_windows`` -- the same readers ``gt-valve-health`` uses. A task's rows are
@@ -16,6 +18,7 @@ import hashlib
 import math
 import time
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +30,8 @@ from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import WindowVerdict, screened_refit
+from gt_ident.online.prognosis import HealthSample
+from gt_ident.online.prognosis_report import judged_sample
 
 FAILED = "failed"
 
@@ -72,7 +77,8 @@ def row_schema():
                       ("max_abs_dpsi", pa.float64()), ("argmax_w", pa.float64()), ("argmax_u", pa.float64()),
                       ("band", pa.float64()), ("tau", pa.float64()), ("fit_pct", pa.float64()),
                       ("converged", pa.bool_()), ("status", pa.string()), ("skipped", pa.bool_()),
-                      ("seconds", pa.float64())])
+                      ("seconds", pa.float64()), ("dpsi_v", pa.list_(pa.float64())),
+                      ("dpsi", pa.list_(pa.float64())), ("dpsi_std", pa.list_(pa.float64()))])
 
 
 def _ms(t: float | None) -> int | None:
@@ -90,18 +96,40 @@ def _health_fields(r: WindowVerdict) -> dict:
             "argmax_u": au if np.isfinite(au) else None, "band": band, "tau": float(h.tau)}
 
 
+_CURVE = ("dpsi_v", "dpsi", "dpsi_std")
+
+
+def _curve_fields(s: HealthSample | None) -> dict:
+    """The ΔΨ curve of a judged window (None for the others)."""
+    if s is None:
+        return dict.fromkeys(_CURVE)
+    return {"dpsi_v": s.v.tolist(), "dpsi": s.delta_psi.tolist(), "dpsi_std": s.std.tolist()}
+
+
 def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float, t1: float) -> dict:
     """The table row of one window verdict."""
     return {"unit": unit, "source": source, "content_hash": digest, "window_start": int(r.start),
             "window_end": int(r.end), "start_time": _ms(t0), "end_time": _ms(t1), "verdict": r.verdict.value,
             "reason": r.reason, **_health_fields(r), "fit_pct": None if math.isnan(r.fit_pct) else float(r.fit_pct),
             "converged": None if not r.status else r.converged, "status": r.status or None,
-            "skipped": r.fit is None and r.reason.startswith("skipped:"), "seconds": float(r.seconds)}
+            "skipped": r.fit is None and r.reason.startswith("skipped:"), "seconds": float(r.seconds),
+            **_curve_fields(judged_sample(t1, r.verdict, r.health))}
+
+
+def sample_of_row(row: dict) -> HealthSample | None:
+    """The trend's sample of a table row (as `Table.to_pylist` gives it): the judged window's ΔΨ curve at
+    its end time [s]; None for a row without one."""
+    if row.get("dpsi") is None or row["end_time"] is None:
+        return None
+    t = row["end_time"]
+    t = t.timestamp() if isinstance(t, datetime) else float(t) / 1000.0
+    return HealthSample(t, np.asarray(row["dpsi_v"], dtype=float), np.asarray(row["dpsi"], dtype=float),
+                        np.asarray(row["dpsi_std"], dtype=float), float(row["tau"]))
 
 
 def failed_row(unit: str, source: str, reason: str, digest: str = "", seconds: float = 0.0) -> dict:
     empty = {k: None for k in ("window_start", "window_end", "start_time", "end_time", "max_abs_dpsi", "argmax_w",
-                               "argmax_u", "band", "tau", "fit_pct", "converged", "status")}
+                               "argmax_u", "band", "tau", "fit_pct", "converged", "status", *_CURVE)}
     return {"unit": unit, "source": source, "content_hash": digest, **empty, "verdict": FAILED,
             "reason": reason, "skipped": False, "seconds": float(seconds)}
 
