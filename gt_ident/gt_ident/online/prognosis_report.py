@@ -25,7 +25,8 @@ import numpy as np
 
 from gt_ident.hammerstein.valve_health import ValveHealth
 from gt_ident.online.pipeline import Verdict
-from gt_ident.online.prognosis import DAY_S, Forecast, HealthSample, Prognosis, PrognosisConfig, prognose
+from gt_ident.online.prognosis import (DAY_S, MAX_HORIZON_DAYS, Forecast, HealthSample, Prognosis, PrognosisConfig,
+                                       prognose)
 
 __all__ = ["ValveTrend", "add_prognosis_options", "format_t", "is_epoch", "judged_sample", "plot_trend", "prognosis_config",
            "prognosis_json", "rank_key", "summary_lines", "valve_trend"]
@@ -170,17 +171,20 @@ def rank_key(unit: str, doc: dict) -> tuple[int, float, str]:
 
 # -- figure --------------------------------------------------------------------------------------------
 def _cone_end(trend: ValveTrend) -> float:
+    """The last window plus the horizon, or the crossing interval's upper end (its crossing time when
+    unbounded) when later, at most MAX_HORIZON_DAYS out (as the ident node's cone)."""
     f = trend.prognosis.max_abs
-    if math.isfinite(f.upper_t):
-        return max(f.upper_t, f.t_last)
-    return trend.as_of_t + max(trend.cfg.horizon_s, 0.05 * (trend.as_of_t - trend.samples[0].t))
+    end = f.t_last + trend.cfg.horizon_s
+    if f.status == "forecast":
+        end = max(end, f.upper_t if math.isfinite(f.upper_t) else f.crossing_t)
+    return min(end, f.t_last + MAX_HORIZON_DAYS * DAY_S)
 
 
 def _draw_cone(ax, trend: ValveTrend, t0: float) -> None:
     f = trend.prognosis.max_abs
     if not f.coef:
         return
-    t = np.linspace(trend.prognosis.segment_start_t, _cone_end(trend), 400)
+    t = np.linspace(f.t_first, _cone_end(trend), 400)
     mean, lo, hi = f.cone(t)
     d = (t - t0) / DAY_S
     ax.plot(d, mean, color="tab:blue", lw=1.4, label=f"trend ({f.status})")
@@ -207,7 +211,8 @@ def _draw_samples(ax, trend: ValveTrend, t0: float) -> None:
 
 def plot_trend(trend: ValveTrend, path: str | Path, title: str) -> Path | None:
     """max |ΔΨ| of the judged windows over time [days], τ, the trend's band and mean up to the crossing
-    interval's upper end (or the horizon), the interval shaded, cleanings as vertical lines (None: no window)."""
+    interval's upper end or the horizon (`_cone_end`), the interval shaded, cleanings as vertical lines
+    (None: no window)."""
     if not trend.samples:
         return None
     import matplotlib
