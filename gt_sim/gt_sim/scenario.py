@@ -14,7 +14,7 @@ import yaml
 
 from .bearing import UNIT_BEARINGS
 from .excitation import ExcitationConfig
-from .simulator import NoiseConfig, SimConfig, Simulator
+from .simulator import DAYS_PER_HOUR_MAX, REAL_TIME_DAYS_PER_HOUR, NoiseConfig, SimConfig, Simulator
 from .valve import Contamination
 
 #: Every scenario key with its default (the types are the ROS parameter types).
@@ -35,7 +35,12 @@ PARAMETER_DEFAULTS: dict[str, Any] = {
     "fault_kappa": [0.02, 0.03],
     "fault_c_pct": [55.0, 60.0],
     "fault_sigma": [20.0, 10.0],
+    "fault_growth_per_day": 0.0,     # the (3.38) scale grows by this per deposit day after the onset (0 = constant)
+    "fault_days_per_hour": REAL_TIME_DAYS_PER_HOUR,  # deposit days per simulated hour (1/24 = real time)
 }
+
+#: The keys of a growing deposit (3.38): growth per deposit day and deposit days per simulated hour.
+GROWTH_KEYS = ("fault_growth_per_day", "fault_days_per_hour")
 
 
 def _num(params: Mapping[str, Any], key: str) -> float:
@@ -72,6 +77,20 @@ def contamination(enabled: bool, scale: float, kappa: Sequence[float] = (), c: S
     )
 
 
+def growth(params: Mapping[str, Any]) -> tuple[float, float]:
+    """(fault_growth_per_day, fault_days_per_hour) from the flat keys, checked: finite, growth >= 0 and only
+    with fault_enabled (a deposit must be there to grow), 0 <= days per hour <= DAYS_PER_HOUR_MAX."""
+    g, d = _num(params, "fault_growth_per_day"), _num(params, "fault_days_per_hour")
+    if g < 0.0:
+        raise ValueError(f"fault_growth_per_day must be >= 0, got {g}")
+    if not 0.0 <= d <= DAYS_PER_HOUR_MAX:
+        raise ValueError(f"fault_days_per_hour must be within 0..{DAYS_PER_HOUR_MAX:g} deposit days per simulated "
+                         f"hour (at most one deposit day per simulated second), got {d}")
+    if g > 0.0 and not bool(params["fault_enabled"]):
+        raise ValueError(f"fault_growth_per_day = {g} needs fault_enabled: there is no deposit to grow")
+    return g, d
+
+
 def excitation(r_e_amp_pct: float, fuel: float, vigv: float, load: float) -> ExcitationConfig:
     return ExcitationConfig(speed_ref=float(r_e_amp_pct), fuel=float(fuel), vigv=float(vigv), load=float(load))
 
@@ -96,6 +115,7 @@ def config_from_parameters(params: Mapping[str, Any]) -> SimConfig:
     onset = _num(p, "fault_onset_s")
     if onset < 0.0:
         raise ValueError(f"fault_onset_s must be >= 0, got {onset}")
+    growth_per_day, days_per_hour = growth(p)
     return SimConfig(
         sample_rate_hz=rate,
         substeps=_int(p, "substeps", 1, 100),
@@ -106,6 +126,8 @@ def config_from_parameters(params: Mapping[str, Any]) -> SimConfig:
                               _num(p, "excitation_vigv_amp"), _num(p, "excitation_load_amp")),
         contamination=cont,
         contamination_onset_s=onset,
+        contamination_growth_per_day=growth_per_day,
+        deposit_days_per_hour=days_per_hour,
         bearing=UNIT_BEARINGS[unit],
     )
 
@@ -135,7 +157,17 @@ def apply_fault(sim: Simulator, enabled: bool, scale: float, kappa: Sequence[flo
                 sigma: Sequence[float]) -> str:
     cont = contamination(enabled, scale, kappa, c, sigma, base=sim.contamination)
     sim.set_fault(cont)
-    return "fault off" if cont is None else f"fault on, scale {cont.scale:g}, kappa {cont.kappa}"
+    if cont is None:
+        return "fault off"
+    g = sim.contamination_growth_per_day
+    return f"fault on, scale {cont.scale:g}, kappa {cont.kappa}" + (f", growing {g:g} per day" if g > 0 else "")
+
+
+def apply_growth(sim: Simulator, growth_per_day: float, days_per_hour: float) -> str:
+    """A new deposit growth (3.38) from now on: the deposit keeps its scale and age, only the slope changes."""
+    sim.set_growth(float(growth_per_day), float(days_per_hour))
+    g, d = sim.contamination_growth_per_day, sim.deposit_days_per_hour
+    return f"deposit growth {g:g} per day, {d:g} deposit days per simulated hour" if g > 0 else "deposit constant"
 
 
 def apply_excitation(sim: Simulator, enabled: bool, r_e: float, fuel: float, vigv: float, load: float,

@@ -23,7 +23,7 @@ spawned from SimConfig.seed (one for excitation, one for sensor noise).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Sequence
 
 import numpy as np
@@ -34,9 +34,16 @@ from .excitation import EXCITATION_OFF, ExcitationConfig
 from .turbine import DEFAULT_TURBINE, LOAD_MAX, LOAD_MIN, TrimPoint, TurbineParams, trim
 from .valve import Contamination, ValveParams
 
-__all__ = ["NoiseConfig", "NOISE_OFF", "SimConfig", "config_from_dict", "Sample", "Record", "Simulator", "simulate", "SAMPLE_FIELDS"]
+__all__ = ["NoiseConfig", "NOISE_OFF", "SimConfig", "config_from_dict", "Sample", "Record", "Simulator", "simulate",
+           "SAMPLE_FIELDS", "REAL_TIME_DAYS_PER_HOUR", "DAYS_PER_HOUR_MAX"]
 
 _BLOCK = 1024  # random numbers are drawn in blocks of this many samples (deterministic)
+
+#: Deposit days per simulated hour when the deposit grows in real time (no compression).
+REAL_TIME_DAYS_PER_HOUR = 1.0 / 24.0
+#: Largest deposit time compression: one deposit day per simulated second, so a deposit day still
+#: spans 4..10 samples (rate_hz) and the scale (3.38) moves by at most growth/rate_hz per sample.
+DAYS_PER_HOUR_MAX = 3600.0
 
 
 def _check_finite(name: str, v: float) -> float:
@@ -54,6 +61,20 @@ def _check_load(name: str, v: float) -> float:
     if not (LOAD_MIN - 1e-9 <= fv <= LOAD_MAX + 1e-9):
         raise ValueError(f"{name} = {fv} outside the operating range [{LOAD_MIN}, {LOAD_MAX}] (load fraction)")
     return fv
+
+
+def _check_growth(growth_name: str, growth: float, days_name: str, days_per_hour: float, fault: bool) -> None:
+    """A growing deposit (3.38): growth >= 0 per deposit day, compression 0..DAYS_PER_HOUR_MAX, growth
+    only where there is a deposit to grow."""
+    g = _check_finite(growth_name, growth)
+    if g < 0.0:
+        raise ValueError(f"{growth_name} = {g} must be >= 0 (a deposit does not shrink by itself)")
+    d = _check_finite(days_name, days_per_hour)
+    if not 0.0 <= d <= DAYS_PER_HOUR_MAX:
+        raise ValueError(f"{days_name} = {d} outside [0, {DAYS_PER_HOUR_MAX:g}] deposit days per simulated hour "
+                         "(at most one deposit day per simulated second)")
+    if g > 0.0 and not fault:
+        raise ValueError(f"{growth_name} = {g} needs a contamination to grow (the fault is off)")
 
 
 @dataclass(frozen=True)
@@ -85,6 +106,13 @@ class SimConfig:
     [0.4, 0.9]; seed drives all randomness; contamination (3.38) switches on at
     contamination_onset_s (0 = from the start, then the trim already accounts for it);
     bearing selects the unit (UNIT_BEARINGS[0..2]).
+
+    A slowly growing deposit: from the onset the (3.38) scale grows by contamination_growth_per_day
+    (>= 0, only with a contamination) per deposit day on top of contamination.scale, and
+    deposit_days_per_hour (0..DAYS_PER_HOUR_MAX) deposit days pass per simulated hour, so
+    scale(t) = contamination.scale + growth * (t - onset) * days_per_hour / 3600.  The default
+    REAL_TIME_DAYS_PER_HOUR (1/24) is real time; 240 runs 240 deposit days per simulated hour (40
+    days, 10 minutes).  Growth 0 is a constant deposit, sample for sample the same as without growth.
     """
 
     sample_rate_hz: float = 10.0
@@ -95,6 +123,8 @@ class SimConfig:
     excitation: ExcitationConfig = EXCITATION_OFF
     contamination: Contamination | None = None
     contamination_onset_s: float = 0.0
+    contamination_growth_per_day: float = 0.0
+    deposit_days_per_hour: float = REAL_TIME_DAYS_PER_HOUR
     speed_ref_pct: float = 100.0
     valve: ValveParams = field(default_factory=ValveParams)
     turbine: TurbineParams = DEFAULT_TURBINE
@@ -123,6 +153,8 @@ class SimConfig:
                 raise ValueError(f"SimConfig.{name} must be a {typ.__name__}")
         if self.contamination is not None and not isinstance(self.contamination, Contamination):
             raise ValueError("SimConfig.contamination must be a Contamination or None")
+        _check_growth("SimConfig.contamination_growth_per_day", self.contamination_growth_per_day,
+                      "SimConfig.deposit_days_per_hour", self.deposit_days_per_hour, self.contamination is not None)
         h = 1.0 / fs / int(self.substeps)
         if h > 0.05 + 1e-12:
             raise ValueError(f"internal step {h:.3f} s coarser than 0.05 s; raise substeps")
@@ -248,8 +280,36 @@ class Simulator:
 
     @property
     def contamination(self) -> Contamination | None:
-        """The valve contamination now in force (None = healthy; a pending onset is not yet in force)."""
-        return self._cont
+        """The valve contamination (3.38) now in force, with the scale the last sample's valve map used
+        (or the one set since); None = healthy, and a pending onset is not yet in force."""
+        cont = self._cont
+        if cont is None or not self._rate:
+            return cont
+        return replace(cont, scale=self._deposit_scale(self._dep_t))
+
+    @property
+    def deposit_scale(self) -> float | None:
+        """The (3.38) scale of `contamination` as a float, without building a Contamination (per sample)."""
+        if self._cont is None:
+            return None
+        return self._deposit_scale(self._dep_t) if self._rate else self._cont.scale
+
+    @property
+    def deposit_day(self) -> float | None:
+        """Deposit days since the contamination now in force came into force (None = healthy)."""
+        if self._cont is None:
+            return None
+        return self._deposit_day(self._dep_t)
+
+    @property
+    def contamination_growth_per_day(self) -> float:
+        """Growth of the (3.38) scale per deposit day now in force (0 = a constant deposit)."""
+        return self._growth
+
+    @property
+    def deposit_days_per_hour(self) -> float:
+        """Deposit days per simulated hour now in force (the time compression of the growth)."""
+        return self._days_per_hour
 
     @property
     def load_setpoint(self) -> float:
@@ -285,6 +345,9 @@ class Simulator:
         self._cont_pending = cfg.contamination if cfg.contamination_onset_s > 0.0 else None
         self._cont = None if self._cont_pending is not None else cfg.contamination
         self._onset = cfg.contamination_onset_s
+        self._set_growth_rates(cfg.contamination_growth_per_day, cfg.deposit_days_per_hour)
+        self._dep_t0 = self._dep_t = self._onset   # the deposit has scale self._cont.scale at _dep_t0
+        self._dep_day0 = 0.0                       # ... and is that many deposit days old there
 
         load = float(cfg.load_fraction)
         tr = trim(load, tp, cfg.valve, self._cont)
@@ -327,7 +390,7 @@ class Simulator:
             r = _check_finite("ramp_per_s", ramp_per_s)
             if r <= 0.0:
                 raise ValueError("ramp_per_s must be > 0 (or None for a step)")
-        self._ref_trim = trim(target, self.config.turbine, self.config.valve, self._cont)
+        self._ref_trim = trim(target, self.config.turbine, self.config.valve, self.contamination)
         self._load_target = target
         if ramp_per_s is None:
             self._load_set = target
@@ -341,11 +404,50 @@ class Simulator:
         self.set_load(self._load_target + d)
 
     def set_fault(self, contamination: Contamination | None) -> None:
-        """Switch valve contamination on (now) or off (None)."""
+        """Switch valve contamination on (now) or off (None).
+
+        A deposit set now is deposit day 0 at its own scale and grows from there at the growth in
+        force; switching the fault off also ends the growth (there is nothing left to grow).
+        """
         if contamination is not None and not isinstance(contamination, Contamination):
             raise ValueError("set_fault needs a Contamination or None")
         self._cont = contamination
         self._cont_pending = None
+        self._dep_t0 = self._dep_t = self.t
+        self._dep_day0 = 0.0
+        if contamination is None:
+            self._set_growth_rates(0.0, self._days_per_hour)
+
+    def set_growth(self, growth_per_day: float, days_per_hour: float) -> None:
+        """New growth of the (3.38) scale per deposit day and time compression, from now on.
+
+        The deposit in force keeps its scale and its age: only the slope changes (no step in the
+        valve map); a pending onset starts growing at the new rate.  Growth > 0 needs a fault.
+        """
+        _check_growth("growth_per_day", growth_per_day, "days_per_hour", days_per_hour,
+                      self._cont is not None or self._cont_pending is not None)
+        if self._cont is not None:
+            t = self.t
+            scale, day = self._deposit_scale(t), self._deposit_day(t)
+            if scale != self._cont.scale:
+                self._cont = replace(self._cont, scale=scale)
+            self._dep_t0 = self._dep_t = t
+            self._dep_day0 = day
+        self._set_growth_rates(growth_per_day, days_per_hour)
+
+    def _set_growth_rates(self, growth_per_day: float, days_per_hour: float) -> None:
+        """Keep growth, compression and their product (the scale's slope per simulated second) together."""
+        self._growth = float(growth_per_day)
+        self._days_per_hour = float(days_per_hour)
+        self._rate = self._growth * self._days_per_hour / 3600.0   # scale per simulated second
+
+    def _deposit_scale(self, t: float) -> float:
+        """(3.38) scale at simulated time t of the current growth: base + growth * deposit days since _dep_t0."""
+        return self._cont.scale + self._rate * (t - self._dep_t0)
+
+    def _deposit_day(self, t: float) -> float:
+        """Deposit age at simulated time t: days since the deposit came into force, at the compression in force."""
+        return self._dep_day0 + (t - self._dep_t0) * self._days_per_hour / 3600.0
 
     def set_excitation(self, excitation: ExcitationConfig, seed: int | None = None) -> None:
         """Change excitation amplitudes; optionally restart the excitation stream from `seed`."""
@@ -455,7 +557,9 @@ class Simulator:
         if cont is not None:
             for kk, cc, ss in zip(cont.kappa, cont.c, cont.sigma):
                 df += kk * math.exp(-((u - cc) ** 2) / ss)
-            df *= cont.scale
+            self._dep_t = t
+            rate = self._rate   # growing deposit: _deposit_scale(t), inlined (per sample)
+            df *= cont.scale + rate * (t - self._dep_t0) if rate else cont.scale
         w = f0u - df
         if w < 0.0:
             w = 0.0
