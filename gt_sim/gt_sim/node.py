@@ -18,7 +18,9 @@ Parameters are declared with descriptors (description, range, read-only where a 
 restart); a runtime change is applied at once or refused with the reason (``_on_set_parameters``). The
 services keep their parameters in step (``set_load`` -> ``load_fraction`` ...). The node owns /clock, so
 ``use_sim_time`` True is refused. /diagnostics is published at a wall-clock rate
-(``diagnostics_period_s``), whatever the simulation speed. SIGINT and SIGTERM end it cleanly (exit 0).
+(``diagnostics_period_s``), whatever the simulation speed; with a growing deposit (3.38)
+(``fault_growth_per_day`` > 0, compressed by ``fault_days_per_hour``) it gives the scale in force
+(``fault_scale``) and the deposit's age (``deposit_day``). SIGINT and SIGTERM end it cleanly (exit 0).
 
 Memory: the per-sample writers keep what a reader has not acknowledged (a slow one, or one killed -9
 until its participant's lease expires, 20 s by Fast-DDS's default), at most their keep-last depth
@@ -79,11 +81,18 @@ SIM_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     "excitation_vigv_amp": (None, describe("excitation on the VIGV command, fraction of its steady value", 0.0, 1.0)),
     "excitation_load_amp": (None, describe("excitation on the load, fraction of max power", 0.0, 1.0)),
     "fault_enabled": (None, describe("valve sulphur contamination (3.38) on/off, like set_fault")),
-    "fault_scale": (None, describe("contamination scale factor on kappa (3.38)", 0.0, 100.0)),
+    "fault_scale": (None, describe("contamination scale factor on kappa (3.38); with growth the scale at deposit day 0 "
+                                   "(a change restarts the deposit there, like set_fault)", 0.0, 100.0)),
     "fault_onset_s": (None, describe("simulated time the configured fault appears [s]" + RESTART, 0.0, 1e9, True)),
     "fault_kappa": (None, describe("contamination depths kappa_i (3.38), one per deposit")),
     "fault_c_pct": (None, describe("contamination centres c_i [% span] (3.38)")),
     "fault_sigma": (None, describe("contamination widths sigma_i [(% span)^2] (3.38)")),
+    "fault_growth_per_day": (None, describe("growth of the contamination scale (3.38) per deposit day after the onset; "
+                                            "0 = a constant deposit, > 0 needs fault_enabled; a change keeps the "
+                                            "deposit's scale and changes its slope from now", 0.0, 100.0)),
+    "fault_days_per_hour": (None, describe("deposit days per simulated hour, the time compression of the growth "
+                                           "(1/24 = real time, 240 = 40 deposit days in 10 minutes)", 0.0,
+                                           sc.DAYS_PER_HOUR_MAX)),
     "real_time_factor": (1.0, describe("simulated / wall seconds, at most (also in lockstep); 0 = as fast as "
                                        "possible", 0.0, 10000.0)),
     "lockstep": (False, describe("wait for the outer-loop command of each sample" + RESTART, read_only=True)),
@@ -223,6 +232,8 @@ class SimNode(Node):
                 # the shape must be valid whether the fault is on now or later
                 sc.contamination(True, float(cur["fault_scale"]), cur["fault_kappa"], cur["fault_c_pct"],
                                  cur["fault_sigma"])
+            if any(k in new for k in (*sc.GROWTH_KEYS, "fault_enabled")):
+                sc.growth(cur)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=f"fault parameters refused: {exc}")
         if "lost_partner_ramp" in new and not _ramp_ok(new["lost_partner_ramp"]):
@@ -245,6 +256,8 @@ class SimNode(Node):
             if names & set(FAULT_KEYS):
                 sc.apply_fault(self._sim, bool(cur["fault_enabled"]), float(cur["fault_scale"]),
                                cur["fault_kappa"], cur["fault_c_pct"], cur["fault_sigma"])
+            if names & set(sc.GROWTH_KEYS):
+                sc.apply_growth(self._sim, float(cur["fault_growth_per_day"]), float(cur["fault_days_per_hour"]))
             self._params.update({k: cur[k] for k in names if k in cur})
         if "real_time_factor" in names:
             self._pace = (time.monotonic(), self._t_last)
@@ -467,9 +480,9 @@ class SimNode(Node):
         tr.header = m.header
         tr.sample_index = k
         tr.w, tr.f0_u, tr.delta_f = s.w, s.f0_u, s.delta_f
-        cont = self._sim.contamination
-        tr.fault_active = cont is not None
-        tr.fault_scale = float(cont.scale) if cont is not None else 0.0
+        scale = self._sim.deposit_scale   # the scale this sample's valve map used (grows with the deposit)
+        tr.fault_active = scale is not None
+        tr.fault_scale = float(scale) if scale is not None else 0.0
         clk = Clock()
         clk.clock = m.header.stamp
         self.pub_clock.publish(clk)
@@ -503,7 +516,8 @@ class SimNode(Node):
         )
         if res.success:
             cont = self._sim.contamination
-            values: dict[str, Any] = {"fault_enabled": cont is not None}
+            values: dict[str, Any] = {"fault_enabled": cont is not None,
+                                      "fault_growth_per_day": self._sim.contamination_growth_per_day}
             if cont is not None:
                 values.update(fault_scale=float(cont.scale), fault_kappa=list(cont.kappa), fault_c_pct=list(cont.c),
                               fault_sigma=list(cont.sigma))
@@ -559,13 +573,14 @@ class SimNode(Node):
             st.message = f"lockstep: {new_timeouts} outer-loop command(s) late, went on with the last command"
         else:
             st.level, st.message = DiagnosticStatus.OK, "running"
-        cont = self._sim.contamination
+        scale = self._sim.deposit_scale
         values = {
             "sample_index": self._k,
             "sim_time_s": f"{t:.2f}",
             "real_time_factor": f"{t / wall:.1f}",
             "load_fraction": f"{self._sim.load_setpoint:.3f}",
-            "fault_scale": f"{cont.scale:.3f}" if cont is not None else "off",
+            "fault_scale": f"{scale:.3f}" if scale is not None else "off",
+            **self._growth_diagnostics(),
             "excitation": "on" if self._sim.excitation.active else "off",
             "lockstep_timeouts_total": self._timeouts,
             "lockstep_partner": ("n/a" if not self._lockstep_live else "lost" if self._free_run.is_set() else "ok"),
@@ -577,6 +592,14 @@ class SimNode(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]
         self.pub_diag.publish(arr)
+
+    def _growth_diagnostics(self) -> dict[str, str]:
+        """While the deposit grows: its age in deposit days and its growth (the scale is fault_scale)."""
+        growth, day = self._sim.contamination_growth_per_day, self._sim.deposit_day
+        if growth <= 0.0 or day is None:
+            return {}
+        return {"deposit_day": f"{day:.2f}", "deposit_growth_per_day": f"{growth:g}",
+                "deposit_days_per_hour": f"{self._sim.deposit_days_per_hour:g}"}
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> None:
