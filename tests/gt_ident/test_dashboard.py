@@ -113,8 +113,6 @@ def _bag(path, n=3000, fault_after=2000):
         w.write("/gt/signals", k * 100_000_000, serialize_message(m))
         if k % 500 == 499:
             bad = k > fault_after
-            # every sequence filled: rosbags' CDR reader (used here) does not accept an empty float64[]
-            # followed by 8-aligned fields as rclpy serializes it
             h = ValveHealth(window_start=k - 499, window_end=k, v=[0.1, 0.2, 0.3], u=[10.0, 20.0, 30.0],
                             band=[0.005, 0.005, 0.005], delta_psi=[0.0, 0.03 * bad, 0.0],
                             max_abs_delta_psi=0.03 * bad, tau=0.02, verdict=int(bad), reason=f"window {k}")

@@ -38,7 +38,7 @@ from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, O
 from gt_ident.dashboard.server import DashboardServerError, serve
 from gt_ident.dashboard.priority import lower_priority
 from gt_ros.qos import DIAGNOSTICS_QOS
-from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
+from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at, trend_of
 
 TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -186,6 +186,7 @@ class DashboardNode(Node):
                           detectable=float(getattr(m, "min_detectable", math.nan)), verdict=c.verdict,
                           argmax_v=c.argmax_v, argmax_u=c.argmax_u)
         self.state.set_curve(c)
+        self.state.set_trend(trend_of(m))
 
     def _on_plant(self, m: GeneralizedPlant) -> None:
         self.state.set_plant(Plant(float(m.load_fraction), int(m.n_x), bool(m.stable), float(m.max_abs_eig),

@@ -3,7 +3,8 @@
 A bag is read with gt's own reader (`gt_ident.bag`: crash-tolerant, hostile-file safe) and each message is
 decoded with rosbags' CDR deserializer from the message definitions stored in the bag itself, so the page
 shows exactly what was recorded (strings, ΔΨ curves and all). Long bags are thinned evenly to the state's
-capacity (never interpolated); how many rows were left out is reported.
+capacity (never interpolated); how many rows were left out is reported. A ValveHealth recorded before it had
+the trend fields shows no trend.
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from gt_ident.bag import BagError
 from gt_ident.bag.reader import iter_messages, scan_bag
-from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at
+from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at, trend_of
 
 _SEP = re.compile(r"^={10,}\s*$", re.M)
 
@@ -51,6 +52,28 @@ def _typestore(topics) -> object:
         except Exception:         # noqa: BLE001 - a broken definition only hides that topic
             continue
     return ts
+
+
+def _decode(ts, data: bytes | memoryview, typename: str) -> object:
+    """One CDR message. rclpy serializes a message with an empty sequence of 8-byte elements into a buffer up
+    to 4 bytes per such sequence longer than its content (the tail is not part of the message), which rosbags
+    refuses as a size mismatch: such a message is decoded from its content alone, the tail bounded by the
+    sequences the type has."""
+    from rosbags.interfaces import Nodetype
+    from rosbags.serde import SerdeError
+
+    try:
+        return ts.deserialize_cdr(data, typename)
+    except SerdeError as exc:
+        if "size mismatch" not in str(exc):
+            raise
+        msgdef = ts.get_msgdef(typename)
+        func = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
+        message, pos = func(memoryview(data)[4:], 0, msgdef.cls, ts)
+        n_seq = sum(1 for _, desc in msgdef.fields if desc[0] == Nodetype.SEQUENCE)
+        if not (0 <= len(data) - 4 - pos <= 4 * n_seq + 7):
+            raise
+        return message
 
 
 def _norm(name: str) -> str:
@@ -103,7 +126,7 @@ def load_bag(bag: str | Path, state: DashboardState, progress: Callable[[int], N
     for i, raw in enumerate(msgs):
         kind = kinds[raw.topic]
         try:
-            m = ts.deserialize_cdr(raw.data, _norm(topics[raw.topic].type))   # type: ignore[attr-defined]
+            m = _decode(ts, raw.data, _norm(topics[raw.topic].type))
         except Exception:          # noqa: BLE001 - one undecodable message is skipped and counted
             skipped[raw.topic] = "some messages could not be decoded"
             continue
@@ -122,6 +145,7 @@ def load_bag(bag: str | Path, state: DashboardState, progress: Callable[[int], N
                 max_abs=c.max_abs, tau=c.tau, band=band_at(c), verdict=c.verdict, argmax_v=c.argmax_v,
                 argmax_u=c.argmax_u, detectable=float(getattr(m, "min_detectable", math.nan)))))
             state.set_curve(c)
+            state.set_trend(trend_of(m))
         elif kind == "GeneralizedPlant":
             state.set_plant(Plant(float(m.load_fraction), int(m.n_x), bool(m.stable), float(m.max_abs_eig),
                                   as_tuple(m.fit_pct)))

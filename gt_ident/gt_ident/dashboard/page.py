@@ -4,10 +4,12 @@
 streams what is new (``ColumnDataSource.stream`` with ``rollover``: the browser holds a bounded window too).
 Model names (``name=``) are stable so that tests and users' scripts can find them:
 ``src_signals``, ``src_excitation``, ``src_outer``, ``src_mode``, ``src_health``, ``src_curve``,
-``src_plants``, ``src_diag``, ``verdict``, ``control``, ``status``.
+``src_plants``, ``src_diag``, ``verdict``, ``control``, ``status``; the valve-health trend: ``src_trend_history``,
+``src_trend_cone``, ``src_trend_tau``, ``src_trend_crossing`` (times in ms since the epoch) and ``trend_text``.
 """
 from __future__ import annotations
 
+import datetime as dt
 import html
 import math
 import time
@@ -20,7 +22,7 @@ from bokeh.models import (Band, ColumnDataSource, CustomJS, DataRange1d, DataTab
                           TableColumn)
 from bokeh.plotting import figure
 
-from gt_ident.dashboard.state import LEVELS, MODES, STREAMS, VERDICTS, DashboardState, Update, band_at
+from gt_ident.dashboard.state import LEVELS, MODES, STREAMS, VERDICTS, DashboardState, Trend, Update, band_at
 
 COLORS = {"main": "#1f77b4", "ref": "#ff7f0e", "exc": "#2ca02c", "tau": "#d62728", "band": "#9467bd",
           "grey": "#7f7f7f"}
@@ -126,6 +128,99 @@ def _valve_charts(src: Mapping[str, ColumnDataSource]) -> list:
     curve.line("v", "mtau", source=c, color=COLORS["tau"], line_dash="dashed")
     curve.legend.location = "top_left"
     return [trend, curve]
+
+
+#: Columns of the trend panel's sources (`trend_data`).
+TREND_SOURCES = {"history": ("t", "max_abs"), "cone": ("t", "mean", "lower", "upper"), "tau": ("t", "tau"),
+                 "crossing": ("t", "tau", "lower", "upper")}
+
+
+def _ms(t: float) -> float:
+    return 1000.0 * t
+
+
+def trend_data(tr: Trend | None) -> dict[str, dict[str, list[float]]]:
+    """The trend panel's source data: the segment's windows (max |ΔΨ|), the forecast cone (mean, lower,
+    upper), τ across both, and the crossing with its interval at τ (an unbounded end drawn to the cone's end);
+    times in ms since the epoch (Bokeh's datetime axis). Empty columns without a trend."""
+    out = {name: {c: [] for c in cols} for name, cols in TREND_SOURCES.items()}
+    if tr is None:
+        return out
+    out["history"] = {"t": [_ms(t) for t in tr.history_t], "max_abs": list(tr.history_max_abs)}
+    out["cone"] = {"t": [_ms(t) for t in tr.forecast_t], "mean": list(tr.forecast_mean),
+                   "lower": list(tr.forecast_lower), "upper": list(tr.forecast_upper)}
+    ts = [t for t in (*tr.history_t, *tr.forecast_t) if math.isfinite(t)]
+    if ts and math.isfinite(tr.tau):
+        out["tau"] = {"t": [_ms(min(ts)), _ms(max(ts))], "tau": [tr.tau, tr.tau]}
+    if math.isfinite(tr.crossing_t) and math.isfinite(tr.tau):
+        end = max(ts) if ts else tr.crossing_t
+        lo = tr.lower_t if math.isfinite(tr.lower_t) else tr.crossing_t
+        hi = tr.upper_t if math.isfinite(tr.upper_t) else max(end, tr.crossing_t)
+        out["crossing"] = {"t": [_ms(tr.crossing_t)], "tau": [tr.tau], "lower": [_ms(lo)], "upper": [_ms(hi)]}
+    return out
+
+
+#: Times above this are UNIX seconds, shown as dates (UTC); below, seconds of the data's own clock (a simulator
+#: started at 0), shown as its days -- the offline tools' convention (`gt_ident.online.prognosis_report`).
+EPOCH_MIN_S = 1e9
+
+
+def _date(t: float, fmt: str = "%Y-%m-%d") -> str:
+    """A time as a date (UTC) with ``fmt``, or the data clock's day below EPOCH_MIN_S."""
+    if math.isinf(t):
+        return "unbounded"
+    if not math.isfinite(t):
+        return "–"
+    if t < EPOCH_MIN_S:
+        return f"day {t / 86400.0:.2f}"
+    return dt.datetime.fromtimestamp(t, tz=dt.timezone.utc).strftime(fmt)
+
+
+def crossing_text(tr: Trend | None) -> str:
+    """When the trend crosses τ, in words (UTC dates; with the hour when the interval is under two days, the
+    ends without the year when it is the crossing's), or why there is no forecast."""
+    if tr is None:
+        return "no trend: no judged window under this baseline (or recorded before the trend existed)"
+    if tr.status == "forecast" and math.isfinite(tr.crossing_t):
+        short = math.isfinite(tr.upper_t) and tr.upper_t - tr.lower_t < 2 * 86400.0
+        fmt = "%Y-%m-%d %H:%M" if short else "%Y-%m-%d"
+        year = _date(tr.crossing_t, "%Y")
+        end = lambda t: _date(t, fmt[3:] if _date(t, "%Y") == year else fmt)  # noqa: E731
+        return (f"crosses τ on {_date(tr.crossing_t, fmt)} ({_fmt(100 * tr.level, 'g')} %: "
+                f"{end(tr.lower_t)} .. {end(tr.upper_t)})")
+    if tr.status == "crossed":
+        return f"trend above τ since {_date(tr.crossing_t, '%Y-%m-%d %H:%M')}"
+    return tr.reason or tr.status
+
+
+def trend_html(u: Update) -> str:
+    tr = u.trend
+    text = f"<b>Trend:</b> {html.escape(crossing_text(tr))}"
+    if tr is not None:
+        text += (f"<br>rate {_fmt(tr.rate_per_day, '+.2e')} ± {_fmt(tr.rate_se_per_day, '.1e')} per day over "
+                 f"{tr.windows} judged window(s) since {_date(tr.start_t, '%Y-%m-%d %H:%M')}")
+        if math.isfinite(tr.located_crossing_t):
+            text += f" · at the located cell: crosses τ on {_date(tr.located_crossing_t)}"
+    return f'<div id="gt-trend">{text}</div>'
+
+
+def _trend_chart(src: Mapping[str, ColumnDataSource]) -> figure:
+    h, c, tau, x = (src[f"trend_{k}"] for k in ("history", "cone", "tau", "crossing"))
+    p = figure(title="Valve-health trend: max |ΔΨ| of the judged windows since the baseline or the last cleaning, "
+                     "forecast band", height=240, sizing_mode="stretch_width", x_axis_type="datetime",
+               x_axis_label="window end (UTC)", y_axis_label="flow-area units", tools="pan,box_zoom,wheel_zoom,reset,save")
+    p.toolbar.logo = None
+    p.add_layout(Band(base="t", lower="lower", upper="upper", source=c, fill_alpha=0.2, fill_color=COLORS["band"]))
+    p.line("t", "mean", source=c, color=COLORS["band"], line_dash="dashed", legend_label="trend")
+    p.line("t", "tau", source=tau, color=COLORS["tau"], line_dash="dashed", legend_label="τ")
+    p.scatter("t", "max_abs", source=h, color=COLORS["main"], size=6, legend_label="max |ΔΨ|")
+    p.segment(x0="lower", x1="upper", y0="tau", y1="tau", source=x, color=COLORS["tau"], line_width=4, alpha=0.6,
+              legend_label="crossing interval")
+    p.scatter("t", "tau", source=x, color=COLORS["tau"], size=10, marker="diamond")
+    p.add_tools(HoverTool(tooltips=[("t", "@t{%F %H:%M}"), ("max |ΔΨ|", "@max_abs{0.0000}")],
+                          formatters={"@t": "datetime"}))
+    p.legend.location = "top_left"
+    return p
 
 
 def _control_charts(src: Mapping[str, ColumnDataSource], window_s: float) -> list:
@@ -234,7 +329,8 @@ TEMPLATE = """{% block contents %}
 <div style="display:grid;grid-template-columns:minmax(0,1fr) minmax(0,1fr);gap:0 12px;font-family:sans-serif">
   <div style="grid-column:1 / span 2">{{ embed(roots.status) }}{{ embed(roots.sync) }}</div>
   <div>{{ embed(roots.strips) }}</div>
-  <div>{{ embed(roots.verdict) }}{{ embed(roots.valve) }}{{ embed(roots.control) }}{{ embed(roots.control_charts) }}
+  <div>{{ embed(roots.verdict) }}{{ embed(roots.valve) }}{{ embed(roots.trend_text) }}{{ embed(roots.trend) }}
+       {{ embed(roots.control) }}{{ embed(roots.control_charts) }}
        {{ embed(roots.plants) }}<h3>/diagnostics</h3>{{ embed(roots.diag) }}</div>
 </div>
 {% endblock %}"""
@@ -287,12 +383,13 @@ def _acked(sync: Div) -> int:
         return 0
 
 
-def _roots(status: Div, sync: Div, strips: list, verdict: Div, trend, curve, control: Div, mode, cmd, plants: DataTable,
-           diag: DataTable) -> list:
+def _roots(status: Div, sync: Div, strips: list, verdict: Div, trend, curve, trend_text: Div, forecast, control: Div,
+           mode, cmd, plants: DataTable, diag: DataTable) -> list:
     """The page's roots, named as `TEMPLATE` places them."""
     plants.name, diag.name = "plants", "diag"
     return [status, sync, column(*strips, sizing_mode="stretch_width", name="strips"), verdict,
-            column(trend, curve, sizing_mode="stretch_width", name="valve"), control,
+            column(trend, curve, sizing_mode="stretch_width", name="valve"), trend_text,
+            column(forecast, sizing_mode="stretch_width", name="trend"), control,
             column(mode, cmd, sizing_mode="stretch_width", name="control_charts"), plants, diag]
 
 
@@ -313,17 +410,21 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
     src["plants"] = ColumnDataSource({k: [] for k in ("load_fraction", "n_x", "stable", "max_abs_eig", "fit")},
                                      name="src_plants")
     src["diag"] = ColumnDataSource({"name": [], "level": [], "message": []}, name="src_diag")
+    for name, data in trend_data(None).items():
+        src[f"trend_{name}"] = ColumnDataSource(data, name=f"src_trend_{name}")
     # fixed heights: a text change then re-renders the Div alone instead of re-laying-out the page
     status = Div(name="status", sizing_mode="stretch_width", height=70)
     verdict = Div(name="verdict", sizing_mode="stretch_width", height=130)
     control = Div(name="control", sizing_mode="stretch_width", height=120)
+    trend_text = Div(name="trend_text", sizing_mode="stretch_width", height=60)
     plants, diag = _tables(src)
     strips = _signal_charts(src, window_s)
     trend, curve = _valve_charts(src)
+    forecast = _trend_chart(src)
     mode, cmd = _control_charts(src, window_s)
     sync = _sync_div()
     pacer = Pacer()
-    roots = _roots(status, sync, strips, verdict, trend, curve, control, mode, cmd, plants, diag)
+    roots = _roots(status, sync, strips, verdict, trend, curve, trend_text, forecast, control, mode, cmd, plants, diag)
     cursor: dict[str, int] = {}
     last: dict[str, object] = {}
     held: dict[str, deque] = {name: deque() for name in STREAMS}     # t of the rows each page source holds
@@ -355,6 +456,10 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
         if u.drawn is not last.get("curve"):
             src["curve"].data = _curve_data(u)
             last["curve"] = u.drawn
+        if u.trend is not last.get("trend", False):
+            for name, data in trend_data(u.trend).items():
+                src[f"trend_{name}"].data = data
+            last["trend"] = u.trend
         plants_key = tuple(u.plants)
         if plants_key != last.get("plants"):
             src["plants"].data = {"load_fraction": [round(p.load_fraction, 3) for p in u.plants],
@@ -368,7 +473,8 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
                                 "level": [LEVELS[v[0]] if 0 <= v[0] < 4 else str(v[0]) for _, v in diag_key],
                                 "message": [v[1] for _, v in diag_key]}
             last["diag"] = diag_key
-        for div, text in ((verdict, verdict_html(u)), (control, control_html(u)), (status, status_html(u, source))):
+        for div, text in ((verdict, verdict_html(u)), (trend_text, trend_html(u)), (control, control_html(u)),
+                          (status, status_html(u, source))):
             if div.text != text:
                 div.text = text
 

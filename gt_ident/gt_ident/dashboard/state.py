@@ -12,8 +12,9 @@ Streams (columns in SI or stated units, ``t`` in seconds of the unit's clock):
   outer       fuel, vigv                       (outer-loop commands)
   mode        mode (0 BYPASS, 1 ACTIVE, 2 FALLBACK), load_fraction, design_load_fraction
   health      max_abs, tau, band, detectable, verdict (0 HEALTHY 1 FAULT 2 NO_BASELINE 3 INVALID), argmax_v, argmax_u
-Latest values (not streams): the last ΔΨ(v) curve with its band, the verdict and its reason, the controller
-mode and reason, σ(Ω̄), the plant family, the /diagnostics level of every node.
+Latest values (not streams): the last ΔΨ(v) curve with its band, the verdict and its reason, the valve-health
+trend of the newest verdict (`Trend`), the controller mode and reason, σ(Ω̄), the plant family, the
+/diagnostics level of every node.
 """
 from __future__ import annotations
 
@@ -57,6 +58,67 @@ class Curve:
 
 
 @dataclass(frozen=True)
+class Trend:
+    """The trend of max |ΔΨ| a ValveHealth message carries (the ident node's prognosis): times in seconds of
+    the message stamps' epoch, ``upper_t`` inf when the crossing interval is unbounded, NaN where there is
+    none; the forecast cone and the segment's windows for drawing."""
+
+    t: float
+    status: str
+    reason: str
+    rate_per_day: float
+    rate_se_per_day: float
+    crossing_t: float
+    lower_t: float
+    upper_t: float
+    level: float
+    windows: int
+    start_t: float
+    located_crossing_t: float
+    tau: float
+    forecast_t: tuple[float, ...] = ()
+    forecast_mean: tuple[float, ...] = ()
+    forecast_lower: tuple[float, ...] = ()
+    forecast_upper: tuple[float, ...] = ()
+    history_t: tuple[float, ...] = ()
+    history_max_abs: tuple[float, ...] = ()
+
+
+def _num(x: object) -> float:
+    """A float, inf kept (an unbounded interval), NaN for what is not a number."""
+    try:
+        return float(x)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def trend_of(m: object) -> Trend | None:
+    """The trend of a ValveHealth message, live or decoded from a bag; None for one without a trend (status
+    "") or recorded before the trend fields existed. Arrays of unequal lengths are cut to the shorter."""
+    status = getattr(m, "trend_status", None)
+    if not isinstance(status, str) or not status:
+        return None
+    g = lambda name: getattr(m, name, math.nan)  # noqa: E731
+    stamp = getattr(m, "header", None)
+    t = (_num(stamp.stamp.sec) + 1e-9 * _num(stamp.stamp.nanosec)) if stamp is not None else math.nan
+    cone = [as_tuple(getattr(m, k, ())) for k in ("forecast_t", "forecast_mean", "forecast_lower", "forecast_upper")]
+    n = min(len(c) for c in cone)
+    hist = [as_tuple(getattr(m, k, ())) for k in ("history_t", "history_max_abs")]
+    k = min(len(h) for h in hist)
+    try:
+        windows = int(g("trend_windows"))
+    except (TypeError, ValueError):
+        windows = 0
+    return Trend(t=t, status=status[:32], reason=str(getattr(m, "trend_reason", ""))[:300],
+                 rate_per_day=_num(g("trend_rate_per_day")), rate_se_per_day=_num(g("trend_rate_se_per_day")),
+                 crossing_t=_num(g("crossing_time")), lower_t=_num(g("crossing_lower")),
+                 upper_t=_num(g("crossing_upper")), level=_num(g("trend_level")), windows=windows,
+                 start_t=_num(g("trend_start")), located_crossing_t=_num(g("located_crossing_time")),
+                 tau=_num(g("tau")), forecast_t=cone[0][:n], forecast_mean=cone[1][:n], forecast_lower=cone[2][:n],
+                 forecast_upper=cone[3][:n], history_t=hist[0][:k], history_max_abs=hist[1][:k])
+
+
+@dataclass(frozen=True)
 class Plant:
     """One identified generalized plant of the family in use."""
 
@@ -81,6 +143,7 @@ class Update:
     unit: str
     last_t: float
     drawn: Curve | None = None     # the newest curve with points (an INVALID window's has none): the ΔΨ(v) panel
+    trend: Trend | None = None     # the newest verdict's valve-health trend
 
 
 @dataclass
@@ -113,6 +176,7 @@ class DashboardState:
                        for name, cols in STREAMS.items()}
         self._curve: Curve | None = None
         self._drawn: Curve | None = None
+        self._trend: Trend | None = None
         self._control: dict[str, object] = {"mode": -1, "reason": "no controller status yet", "enabled": False,
                                             "sigma": (), "design_load_fraction": math.nan, "load_fraction": math.nan}
         self._plants: dict[float, Plant] = {}
@@ -151,6 +215,11 @@ class DashboardState:
             if len(curve.v):
                 self._drawn = curve
 
+    def set_trend(self, trend: Trend | None) -> None:
+        """The trend of the newest verdict (None: it has none, e.g. a new baseline or an older recording)."""
+        with self._lock:
+            self._trend = trend
+
     def set_control(self, **values: object) -> None:
         with self._lock:
             self._control.update(values)
@@ -188,7 +257,7 @@ class DashboardState:
                 new_cursor[name] = ring.count
             return Update(new_cursor, rows, missed, self._curve, dict(self._control),
                           tuple(sorted(self._plants.values(), key=lambda p: p.load_fraction)),
-                          dict(self._diag), self.unit, self._last_t, self._drawn)
+                          dict(self._diag), self.unit, self._last_t, self._drawn, self._trend)
 
     def capacity(self, stream: str) -> int:
         """Rows a stream holds at most."""
