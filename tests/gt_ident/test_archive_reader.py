@@ -99,7 +99,14 @@ def test_reads_a_bag_written_by_rosbags(store, tmp_path):
                                 v=np.linspace(0, 1, 5 + j), u=np.linspace(0, 100, 5 + j), delta_psi=np.zeros(5 + j),
                                 band=np.full(5 + j, 0.01), confidence=0.99, max_abs_delta_psi=0.1 * j, argmax_v=0.5,
                                 argmax_u=50.0, tau=0.02, min_detectable=0.02, exceeds_tau=bool(j), significant=bool(j),
-                                converged=True, iterations=7, fit_pct=90.0, verdict=j, reason="r" * j)
+                                converged=True, iterations=7, fit_pct=90.0, verdict=j, reason="r" * j,
+                                trend_status="forecast" if j else "", trend_reason="t" * j, trend_rate_per_day=1e-4 * j,
+                                trend_rate_se_per_day=1e-5, crossing_time=100.0 + j, crossing_lower=np.nan,
+                                crossing_upper=np.inf, trend_level=0.9, trend_windows=4 * j, trend_start=0.0,
+                                located_crossing_time=np.nan, forecast_t=np.linspace(0, 1, 2 * j),
+                                forecast_mean=np.zeros(2 * j), forecast_lower=np.zeros(2 * j),
+                                forecast_upper=np.zeros(2 * j), history_t=np.arange(j, dtype=float),
+                                history_max_abs=np.full(j, 0.01))
             w.write(conn2, j, bytes(store.serialize_cdr(m, VH)))
         conn3 = w.add_connection("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", typestore=store)
         DS, KV = store.types["diagnostic_msgs/msg/DiagnosticStatus"], store.types["diagnostic_msgs/msg/KeyValue"]
@@ -118,6 +125,9 @@ def test_reads_a_bag_written_by_rosbags(store, tmp_path):
     np.testing.assert_allclose(vh.signal("max_abs_delta_psi"), [0.0, 0.1, 0.2])
     np.testing.assert_array_equal(vh.signal("verdict"), [0, 1, 2])
     np.testing.assert_array_equal(vh.signal("window_end"), [9, 10, 11])
+    np.testing.assert_array_equal(vh.signal("trend_windows"), [0, 4, 8])             # after more sequences
+    np.testing.assert_array_equal(vh.signal("crossing_time"), [100.0, 101.0, 102.0])
+    np.testing.assert_array_equal(vh.signal("crossing_upper"), [np.inf] * 3)
     dg = c.stream("/diagnostics")
     assert sorted(dg.fields) == ["header.stamp.nanosec", "header.stamp.sec"]     # scalars inside sequences skipped
     np.testing.assert_allclose(dg.t, 10 + np.arange(4) + 5e-9)
