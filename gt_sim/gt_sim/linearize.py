@@ -91,8 +91,10 @@ def _one(sim: Simulator, x: list[float], v: tuple[float, float, float]) -> tuple
 
 
 def linearize(config: SimConfig, load: float | None = None, eps: float = 1e-4) -> LinearModel:
-    """Linear model about the trim at `load` (default config.load_fraction)."""
+    """Linear model about the trim at `load` (default config.load_fraction), with the deposit held at its
+    configured scale (a growing one would change the plant between the perturbation steps)."""
     cfg = replace(config, noise=NOISE_OFF, excitation=EXCITATION_OFF, contamination_onset_s=0.0,
+                  contamination_growth_per_day=0.0,
                   load_fraction=config.load_fraction if load is None else load)
     sim = Simulator(cfg)
     x0 = _get_state(sim)
