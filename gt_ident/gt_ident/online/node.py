@@ -401,7 +401,7 @@ class IdentNode(Node):
         if "trend_max_windows" in names:
             with self._lock:
                 self._trend = collections.deque(self._trend, maxlen=int(self.get_parameter("trend_max_windows").value))
-        if names & {"trend_max_windows", "prognosis_level", "prognosis_horizon_days"}:
+        if names & {"trend_max_windows", "prognosis_level"}:
             self._trend_stale = True       # the worker computes the prognosis again when it is idle
         if "cobra_enabled" in names:
             self._cobra_on = bool(self.get_parameter("cobra_enabled").value)
