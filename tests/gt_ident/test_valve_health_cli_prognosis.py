@@ -120,7 +120,7 @@ def test_plot_has_the_data_the_cone_and_the_interval(tmp_path):
 
 def test_only_judged_windows_are_samples():
     class H:
-        v, delta_psi, std, tau = V, np.zeros(V.size), np.ones(V.size), TAU
+        v, delta_psi, std, tau, std_reference = V, np.zeros(V.size), np.ones(V.size), TAU, None
 
     assert judged_sample(5.0, Verdict.FAULT, H()).t == 5.0
     assert judged_sample(5.0, "healthy", H()) is not None                 # the table's verdict strings

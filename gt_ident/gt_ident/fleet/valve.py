@@ -3,7 +3,7 @@
 Every window of a file goes through ``gt_ident.online.pipeline.screened_refit`` -- the one-window pipeline
 of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4). A
 task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window
-(a judged window's row also holds its ΔΨ curve, ``dpsi_v`` / ``dpsi`` / ``dpsi_std``, the sample of the
+(a judged window's row also holds its ΔΨ curve, ``dpsi_v`` / ``dpsi`` / ``dpsi_std`` / ``dpsi_std_ref``, the sample of the
 unit's trend, `sample_of_row`);
 The data are read as the unit profile describes them by ``gt_ident.data.load_data`` (CSV, Parquet or bag;
 checked: gaps, duplicated stamps, NaN, out of range and wrong units break segments or refuse the file) and
@@ -78,7 +78,8 @@ def row_schema():
                       ("band", pa.float64()), ("tau", pa.float64()), ("fit_pct", pa.float64()),
                       ("converged", pa.bool_()), ("status", pa.string()), ("skipped", pa.bool_()),
                       ("seconds", pa.float64()), ("dpsi_v", pa.list_(pa.float64())),
-                      ("dpsi", pa.list_(pa.float64())), ("dpsi_std", pa.list_(pa.float64()))])
+                      ("dpsi", pa.list_(pa.float64())), ("dpsi_std", pa.list_(pa.float64())),
+                      ("dpsi_std_ref", pa.list_(pa.float64()))])
 
 
 def _ms(t: float | None) -> int | None:
@@ -96,14 +97,15 @@ def _health_fields(r: WindowVerdict) -> dict:
             "argmax_u": au if np.isfinite(au) else None, "band": band, "tau": float(h.tau)}
 
 
-_CURVE = ("dpsi_v", "dpsi", "dpsi_std")
+_CURVE = ("dpsi_v", "dpsi", "dpsi_std", "dpsi_std_ref")
 
 
 def _curve_fields(s: HealthSample | None) -> dict:
     """The ΔΨ curve of a judged window (None for the others)."""
     if s is None:
         return dict.fromkeys(_CURVE)
-    return {"dpsi_v": s.v.tolist(), "dpsi": s.delta_psi.tolist(), "dpsi_std": s.std.tolist()}
+    return {"dpsi_v": s.v.tolist(), "dpsi": s.delta_psi.tolist(), "dpsi_std": s.std.tolist(),
+            "dpsi_std_ref": None if s.std_ref is None else s.std_ref.tolist()}
 
 
 def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float, t1: float) -> dict:
@@ -123,8 +125,10 @@ def sample_of_row(row: dict) -> HealthSample | None:
         return None
     t = row["end_time"]
     t = t.timestamp() if isinstance(t, datetime) else float(t) / 1000.0
+    ref = row.get("dpsi_std_ref")
     return HealthSample(t, np.asarray(row["dpsi_v"], dtype=float), np.asarray(row["dpsi"], dtype=float),
-                        np.asarray(row["dpsi_std"], dtype=float), float(row["tau"]))
+                        np.asarray(row["dpsi_std"], dtype=float), float(row["tau"]),
+                        None if ref is None else np.asarray(ref, dtype=float))
 
 
 def failed_row(unit: str, source: str, reason: str, digest: str = "", seconds: float = 0.0) -> dict:

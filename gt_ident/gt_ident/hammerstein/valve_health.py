@@ -284,6 +284,8 @@ class ValveHealth:
     shift_u: float = float("nan")
     extended_cells: int = 0
     z_simultaneous: float = float("nan")
+    std_reference: np.ndarray | None = None   # the part of ``std`` from the reference (common to every window
+                                              # compared with it); None if not known
 
 
 def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
@@ -569,8 +571,10 @@ def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_
         parts.append(curve_factor(unscaled, model, covariance) / baseline.g_h2)
         anchor = -_anchor_slope(model) * h2_gain(model) / baseline.g_h2 * covariance.w_bar_std
         parts.append(np.broadcast_to(np.asarray(anchor, dtype=float), dpsi.shape)[:, None])
+    ref = np.zeros((dpsi.size, 0))
     if baseline.has_uncertainty:
-        parts.append(-psi2[:, None] * f1[-1][None, :] - f1[:-1])
+        ref = -psi2[:, None] * f1[-1][None, :] - f1[:-1]
+        parts.append(ref)
     factor = np.hstack(parts)
     std = np.sqrt(np.sum(factor**2, axis=1))
     band = float(norm.ppf(0.5 + 0.5 * conf)) * std
@@ -579,8 +583,9 @@ def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_
     R = baseline.v.size
     n_ext = int(np.sum((k[:-1] < 0) | (k[:-1] >= R - 1)))
     shift = (float(model.basis.w_bar - baseline.w_bar), _shift_u(model, baseline), n_ext)
-    return _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty,
-                    shift, c_sim)
+    h = _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty,
+                 shift, c_sim)
+    return replace(h, std_reference=np.sqrt(np.sum(ref**2, axis=1)))
 
 
 def simultaneous_z(factor: np.ndarray, confidence: float, draws: int = SIMULTANEOUS_DRAWS, seed: int = 0) -> float:

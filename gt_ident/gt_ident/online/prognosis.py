@@ -39,9 +39,12 @@ from scipy import stats
 
 from gt_ident.hammerstein.valve_health import ValveHealth
 
-__all__ = ["DAY_S", "Forecast", "HealthSample", "Prognosis", "PrognosisConfig", "prognose", "segment_starts"]
+__all__ = ["DAY_S", "JUDGED_VERDICTS", "MAX_HORIZON_DAYS", "Forecast", "HealthSample", "Prognosis", "PrognosisConfig", "prognose", "segment_starts",
+           "urgency"]
 
 DAY_S = 86400.0
+#: Verdicts of the windows a trend is made of (`pipeline.Verdict` values).
+JUDGED_VERDICTS = ("healthy", "fault")
 #: The cleaning test compares a window with the trend of at most this many windows before it.
 RESET_WINDOWS = 30
 #: Furthest a crossing is looked for, past the last window [days] (an upper end beyond it is "unbounded").
@@ -58,11 +61,21 @@ class HealthSample:
     delta_psi: np.ndarray
     std: np.ndarray
     tau: float
+    std_ref: np.ndarray | None = None     # the reference's part of std (common to the windows), None: unknown
 
     @staticmethod
     def from_health(t: float, h: ValveHealth) -> "HealthSample":
+        ref = None if h.std_reference is None else np.asarray(h.std_reference, dtype=float)
         return HealthSample(float(t), np.asarray(h.v, dtype=float), np.asarray(h.delta_psi, dtype=float),
-                            np.asarray(h.std, dtype=float), float(h.tau))
+                            np.asarray(h.std, dtype=float), float(h.tau), ref)
+
+    @staticmethod
+    def of_window(t: float, verdict: str, h: ValveHealth | None) -> "HealthSample | None":
+        """The trend's sample of a window ending at ``t`` [s], or None: only a window judged against its
+        reference (verdict HEALTHY or FAULT, with its ΔΨ) is one; INVALID and NO_BASELINE windows are gaps."""
+        if h is None or verdict not in JUDGED_VERDICTS:
+            return None
+        return HealthSample.from_health(t, h)
 
     @property
     def argmax(self) -> int:
@@ -76,6 +89,13 @@ class HealthSample:
     def max_std(self) -> float:
         return float(self.std[self.argmax])
 
+    def ref_std_at(self, v: float) -> float:
+        """The reference's std at flow area ``v`` (0 when unknown or outside the grid)."""
+        if self.std_ref is None or not (self.v[0] <= v <= self.v[-1]):
+            return 0.0
+        r = float(np.interp(v, self.v, self.std_ref))
+        return r if math.isfinite(r) and r > 0 else 0.0
+
     def at(self, v: float) -> tuple[float, float]:
         """(ΔΨ, std) interpolated at flow area ``v``; NaN outside the window's grid."""
         if not (self.v[0] <= v <= self.v[-1]):
@@ -83,8 +103,11 @@ class HealthSample:
         return float(np.interp(v, self.v, self.delta_psi)), float(np.interp(v, self.v, self.std))
 
     def as_json(self) -> dict:
-        return {"t": self.t, "v": self.v.tolist(), "delta_psi": self.delta_psi.tolist(), "std": self.std.tolist(),
-                "tau": self.tau}
+        doc = {"t": self.t, "v": self.v.tolist(), "delta_psi": self.delta_psi.tolist(), "std": self.std.tolist(),
+               "tau": self.tau}
+        if self.std_ref is not None:
+            doc["std_ref"] = self.std_ref.tolist()
+        return doc
 
     @staticmethod
     def from_json(doc: dict) -> "HealthSample":
@@ -94,9 +117,12 @@ class HealthSample:
         ok = (v.ndim == 1 and 1 <= v.size <= 100_000 and d.shape == v.shape == s.shape and math.isfinite(t)
               and math.isfinite(tau) and tau > 0 and np.all(np.isfinite(v)) and np.all(np.isfinite(d))
               and np.all(np.diff(v) > 0))
+        ref = np.asarray(doc["std_ref"], dtype=float) if doc.get("std_ref") is not None else None
+        if ref is not None and ref.shape != v.shape:
+            ok = False
         if not ok:
             raise ValueError("not a valve-health sample (v, delta_psi, std of one shape, finite, v increasing)")
-        return HealthSample(t, v, d, s, tau)
+        return HealthSample(t, v, d, s, tau, ref)
 
 
 @dataclass(frozen=True)
@@ -111,6 +137,8 @@ class PrognosisConfig:
     reset_fraction: float = 0.5
     accelerating: bool = True
     horizon_s: float = 14 * DAY_S
+    curvature_level: float = 0.95
+    fit_windows: int = 0
 
     def __post_init__(self) -> None:
         if not (0.5 <= self.level < 1.0):
@@ -176,6 +204,14 @@ class Forecast:
     cov: tuple[tuple[float, ...], ...] = ()
     q: float = float("nan")
 
+    def cone_end(self, horizon_s: float) -> float:
+        """Where a drawn cone ends [s]: the last window plus ``horizon_s``, or the crossing interval's upper
+        end (the crossing when unbounded) if later, at most MAX_HORIZON_DAYS past the last window."""
+        end = self.t_last + horizon_s
+        if self.status == "forecast":
+            end = max(end, self.upper_t if math.isfinite(self.upper_t) else self.crossing_t)
+        return max(min(end, self.t_last + MAX_HORIZON_DAYS * DAY_S), self.t_first)
+
     def cone(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(mean, lower, upper) of the trend's confidence band at times ``t`` [s] (NaN without a fit)."""
         t = np.asarray(t, dtype=float)
@@ -214,6 +250,14 @@ class Prognosis:
                     f"({100 * f.level:g} % interval {_days(f.lower_t - now)} .. {_days(f.upper_t - now)}), "
                     f"within the {horizon_s / DAY_S:g}-day horizon")
         return ""
+
+
+def urgency(status: str, crossing_t: float | None) -> tuple[int, float]:
+    """Sort key of valves by need, from a max |ΔΨ| forecast's status and crossing time: trends above τ
+    first, then forecasts, each by crossing time (earliest first); no significant trend or too few windows last."""
+    group = {"crossed": 0, "forecast": 1}.get(status, 2)
+    ok = group < 2 and crossing_t is not None and math.isfinite(crossing_t)
+    return group, (float(crossing_t) if ok else math.inf)
 
 
 def _days(dt_s: float) -> str:
@@ -268,7 +312,7 @@ def _choose(x: np.ndarray, y: np.ndarray, sd: np.ndarray, cfg: PrognosisConfig) 
         return lin
     quad = _fit(x, y, sd, 2, cfg.level)
     t2 = abs(quad.coef[2]) / math.sqrt(max(quad.cov[2, 2], 1e-300))
-    return quad if t2 > stats.t.ppf(0.975, quad.dof) else lin
+    return quad if t2 > stats.t.ppf(0.5 + cfg.curvature_level / 2, quad.dof) else lin
 
 
 def _sd(sd: np.ndarray) -> np.ndarray:
@@ -325,8 +369,21 @@ def _interval(f: _Fit, x_hat: float, x_first: float, tau: float) -> tuple[float,
     return lower, upper
 
 
+def _with_reference(f: _Fit, sd: np.ndarray, ref_sd: float) -> _Fit:
+    """The fit with the reference's error added to its level: every window was compared with the same
+    reference, so its error is one offset of the whole series, which no number of windows averages out and
+    the residuals do not show. Its first-order std ``ref_sd`` is inflated as the windows' own band was
+    (the median of s² (σ_i² + σ_0²) / σ_i²)."""
+    if not (math.isfinite(ref_sd) and ref_sd > 0):
+        return f
+    inflation = float(np.median(f.s2 * (sd * sd + f.sigma0 ** 2) / (sd * sd)))
+    cov = f.cov.copy()
+    cov[0, 0] += max(inflation, 1.0) * ref_sd * ref_sd
+    return replace(f, cov=cov)
+
+
 def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: float,
-              cfg: PrognosisConfig) -> Forecast:
+              cfg: PrognosisConfig, ref_sd: float = 0.0) -> Forecast:
     n = int(t.size)
     base = dict(series=series, n=n, t_first=float(t[0]) if n else math.nan, t_last=float(t[-1]) if n else math.nan,
                 tau=tau, level=cfg.level)
@@ -335,7 +392,7 @@ def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: fl
     x = (t - t[-1]) / DAY_S
     if float(np.ptp(x)) <= 0.0:
         return Forecast(status="too_few", reason="all judged windows at one time", **base)
-    f = _choose(x, y, _sd(sd), cfg)
+    f = _with_reference(_choose(x, y, _sd(sd), cfg), _sd(sd), ref_sd)
     rate, rate_se = f.rate(0.0)
     fitted = dict(degree=f.coef.size - 1, rate_per_day=rate, rate_se_per_day=rate_se, sigma0=f.sigma0,
                   coef=tuple(float(c) for c in f.coef), cov=tuple(tuple(float(c) for c in r) for r in f.cov), q=f.q)
@@ -422,13 +479,17 @@ def prognose(history: Sequence[HealthSample], cfg: PrognosisConfig = PrognosisCo
     starts, pending, outliers = segment_starts(t, y, sd, cfg)
     drop = set(outliers) | ({pending} if pending is not None else set())
     seg = [samples[i] for i in range(starts[-1], len(samples)) if i not in drop]
+    if cfg.fit_windows:
+        seg = seg[-cfg.fit_windows:]
     if not seg:
         empty = _forecast("max_abs", np.array([]), np.array([]), np.array([]), tau, cfg)
         return Prognosis(empty, replace(empty, series="located"), math.nan, math.nan, n_samples=len(samples))
     ts = np.array([s.t for s in seg])
-    fmax = _forecast("max_abs", ts, np.array([s.max_abs for s in seg]), np.array([s.max_std for s in seg]), tau, cfg)
+    newest = seg[-1]
+    fmax = _forecast("max_abs", ts, np.array([s.max_abs for s in seg]), np.array([s.max_std for s in seg]), tau, cfg,
+                     newest.ref_std_at(float(newest.v[newest.argmax])))
     v_loc, tl, yl, sdl = _located_series(seg)
-    floc = _forecast("located", tl, yl, sdl, tau, cfg)
+    floc = _forecast("located", tl, yl, sdl, tau, cfg, newest.ref_std_at(v_loc))
     return Prognosis(fmax, floc, v_loc, float(ts[0]), tuple(float(t[i]) for i in starts[1:]),
                      float(t[pending]) if pending is not None else math.nan, len(samples),
                      tuple(float(t[i]) for i in outliers))

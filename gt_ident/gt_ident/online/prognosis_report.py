@@ -25,15 +25,14 @@ import numpy as np
 
 from gt_ident.hammerstein.valve_health import ValveHealth
 from gt_ident.online.pipeline import Verdict
-from gt_ident.online.prognosis import (DAY_S, MAX_HORIZON_DAYS, Forecast, HealthSample, Prognosis, PrognosisConfig,
-                                       prognose)
+from gt_ident.online.prognosis import (DAY_S, Forecast, HealthSample, Prognosis, PrognosisConfig,
+                                       prognose, urgency)
 
 __all__ = ["ValveTrend", "add_prognosis_options", "format_t", "is_epoch", "judged_sample", "plot_trend", "prognosis_config",
            "prognosis_json", "rank_key", "summary_lines", "valve_trend"]
 
 #: Times above this are taken as UNIX seconds (shown as dates), below as seconds of the data's own clock.
 EPOCH_MIN_S = 1e9
-JUDGED = (Verdict.HEALTHY, Verdict.FAULT)
 
 
 @dataclass(frozen=True)
@@ -54,11 +53,8 @@ class ValveTrend:
 
 
 def judged_sample(t: float, verdict: Verdict | str, health: ValveHealth | None) -> HealthSample | None:
-    """The trend's sample of a window ending at ``t`` [s]: only a window judged against the baseline
-    (HEALTHY or FAULT, with its ΔΨ) is one."""
-    if health is None or verdict not in JUDGED:
-        return None
-    return HealthSample.from_health(t, health)
+    """`HealthSample.of_window` for the tools' verdicts (a `Verdict` or its value, any case)."""
+    return HealthSample.of_window(t, str(getattr(verdict, "value", verdict)).lower(), health)
 
 
 def valve_trend(samples: Iterable[HealthSample], cfg: PrognosisConfig) -> ValveTrend:
@@ -158,26 +154,14 @@ def summary_lines(trend: ValveTrend) -> list[str]:
 
 
 # -- fleet ranking -------------------------------------------------------------------------------------
-_RANK = {"crossed": 0, "forecast": 1}
-
-
 def rank_key(unit: str, doc: dict) -> tuple[int, float, str]:
-    """Sort key of a unit's `prognosis_json`: trends already above τ first, then forecasts, each by their
-    crossing time (earliest first); units without a significant trend (or too few windows) last, by name."""
-    group = _RANK.get(doc.get("status", ""), 2)
-    t = doc.get("crossing_t")
-    return group, (t if group < 2 and t is not None else math.inf), unit
+    """Sort key of a unit's `prognosis_json`: `prognosis.urgency`, then the unit's name."""
+    return (*urgency(str(doc.get("status", "")), doc.get("crossing_t")), unit)
 
 
 # -- figure --------------------------------------------------------------------------------------------
 def _cone_end(trend: ValveTrend) -> float:
-    """The last window plus the horizon, or the crossing interval's upper end (its crossing time when
-    unbounded) when later, at most MAX_HORIZON_DAYS out (as the ident node's cone)."""
-    f = trend.prognosis.max_abs
-    end = f.t_last + trend.cfg.horizon_s
-    if f.status == "forecast":
-        end = max(end, f.upper_t if math.isfinite(f.upper_t) else f.crossing_t)
-    return min(end, f.t_last + MAX_HORIZON_DAYS * DAY_S)
+    return trend.prognosis.max_abs.cone_end(trend.cfg.horizon_s)
 
 
 def _draw_cone(ax, trend: ValveTrend, t0: float) -> None:
@@ -209,10 +193,11 @@ def _draw_samples(ax, trend: ValveTrend, t0: float) -> None:
         ax.axvline((t - t0) / DAY_S, color="k", lw=1.0, label="cleaning" if k == 0 else None)
 
 
-def plot_trend(trend: ValveTrend, path: str | Path, title: str) -> Path | None:
+def plot_trend(trend: ValveTrend, path: str | Path, title: str,
+               marks: Iterable[tuple[float, str]] = ()) -> Path | None:
     """max |ΔΨ| of the judged windows over time [days], τ, the trend's band and mean up to the crossing
-    interval's upper end or the horizon (`_cone_end`), the interval shaded, cleanings as vertical lines
-    (None: no window)."""
+    interval's upper end or the horizon (`_cone_end`), the interval shaded, cleanings as vertical lines,
+    ``marks`` (time [s], label) as dotted vertical lines (None: no window)."""
     if not trend.samples:
         return None
     import matplotlib
@@ -224,6 +209,8 @@ def plot_trend(trend: ValveTrend, path: str | Path, title: str) -> Path | None:
     fig, ax = plt.subplots(figsize=(9, 4))
     _draw_samples(ax, trend, t0)
     _draw_cone(ax, trend, t0)
+    for t, label in marks:
+        ax.axvline((t - t0) / DAY_S, color="tab:purple", ls=":", lw=1.5, label=label)
     tau = trend.samples[-1].tau
     ax.axhline(tau, color="k", ls="--", lw=1, label=f"tau = {tau:g}")
     top = max(max(s.max_abs for s in trend.samples), tau)
