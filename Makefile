@@ -25,6 +25,7 @@ bench: bootstrap
 
 docs-figures: bootstrap
 	@$(ENV) && python ros2_ws/tools/hammerstein_figures.py --docs
+	@$(ENV) && python ros2_ws/tools/prognosis_figure.py --docs
 
 lint: bootstrap
 	@$(ENV) && ruff check gt_ros gt_sim gt_ident gt_control gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py

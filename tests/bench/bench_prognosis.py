@@ -22,7 +22,8 @@ pool of 2 processes. Prints one JSON object (last line):
   first judged window after the cleaning, found within 2 judged windows (goal 1.0); false_resets on the
   growth and healthy runs (goal 0);
 - prognose_ms_median: one `prognose` over 30 windows, warm, median of 9.
-Environment: BENCH_PROG_SEEDS (20), BENCH_PROG_HEALTHY (20), BENCH_PROG_CLEAN (10), BENCH_PROG_WORKERS (2).
+Environment: BENCH_PROG_SEEDS (20), BENCH_PROG_HEALTHY (20), BENCH_PROG_CLEAN (10), BENCH_PROG_WORKERS (2),
+BENCH_PROG_CACHE (a JSON file keeping the judged windows, to re-run the evaluation only).
 """
 from __future__ import annotations
 
@@ -239,12 +240,26 @@ def cleaning_metrics(units: list[dict]) -> dict:
             "resets_per_cleaning_run": late}
 
 
+def simulate_units(jobs: list[tuple[str, int]]) -> list[dict]:
+    """Every unit's judged windows, from BENCH_PROG_CACHE (a JSON file) if it holds these jobs, else simulated
+    (and written there when the variable is set): the evaluation can be re-run without the simulations."""
+    cache = os.environ.get("BENCH_PROG_CACHE", "")
+    if cache and Path(cache).is_file():
+        units = json.loads(Path(cache).read_text())
+        if [(u["kind"], u["seed"]) for u in units] == [tuple(j) for j in jobs]:
+            return units
+    with ProcessPoolExecutor(WORKERS) as pool:
+        units = list(pool.map(run_unit, jobs))
+    if cache:
+        Path(cache).write_text(json.dumps(units))
+    return units
+
+
 def main() -> dict:
     t0 = time.perf_counter()
     jobs = ([("growth", s) for s in range(SEEDS)] + [("healthy", 100 + s) for s in range(HEALTHY)]
             + [("clean", 200 + s) for s in range(CLEAN)])
-    with ProcessPoolExecutor(WORKERS) as pool:
-        units = list(pool.map(run_unit, jobs))
+    units = simulate_units(jobs)
     by = {k: [u for u in units if u["kind"] == k] for k in ("growth", "healthy", "clean")}
     verdicts = [r["verdict"] for u in units for r in u["rows"]]
     growth = growth_metrics(by["growth"])
