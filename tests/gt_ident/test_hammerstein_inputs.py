@@ -140,12 +140,6 @@ def test_refit_verdicts_with_a_baseline(truth, good_fit):
     assert np.isfinite(res.health.argmax_u) and f"u = {res.health.argmax_u:.2f} %" in res.reason
 
 
-def test_health_trend_is_the_least_squares_slope():
-    h = [type("H", (), {"max_abs": v})() for v in (0.01, 0.012, 0.017, 0.019)]
-    assert pipeline.health_trend(h) == pytest.approx(np.polyfit(np.arange(4), [0.01, 0.012, 0.017, 0.019], 1)[0])
-    assert np.isnan(pipeline.health_trend(h[:1]))
-
-
 # ---------------------------------------------------------------- fuzzing the public API
 BAD_VECTORS = [[], [[1.0, 2.0]], [1 + 2j, 0.5], ["a", "b"], [np.nan, 1.0], [1e300, -1e300], None, {"x": 1},
                np.zeros((3, 3)), [np.inf], "text", [True, False], [1e-320, 1.0]]

@@ -415,16 +415,6 @@ def baseline_from(result: WindowVerdict, tau: float, loop: KnownLoop | None = No
                          f0=None if loop is None else loop.f0, outer_loop=result.outer_loop, **kw)
 
 
-def health_trend(history: Sequence[ValveHealth]) -> float:
-    """Least-squares slope of max |Delta Psi| per window over successive windows (3.6.4: "successive
-    batch estimates may be evaluated and trended over time"); NaN for fewer than two windows."""
-    y = np.array([h.max_abs for h in history], dtype=float)
-    if y.size < 2:
-        return float("nan")
-    x = np.arange(y.size, dtype=float)
-    return float(np.polyfit(x, y, 1)[0])
-
-
 # -- COBRA per operating-load bin (chapter 5.2) -------------------------------------------------------
 #: Columns of the COBRA window (TurbineSignals first, then Excitation incl. its "active" flag).
 COBRA_SIGNAL_COLUMNS = ("n_gp", "speed_ref", "t5", "t5_ref", "p2", "fuel_demand", "vigv_cmd", "load_power",
