@@ -49,7 +49,7 @@ def coverage(m, days, reps, seed):
         if f.status == "forecast":
             n += 1
             hits += f.lower_t <= truth <= f.upper_t
-            errs.append(abs(f.crossing_t - truth) / (truth - days[-1] * DAY_S))
+            errs.append(abs(f.crossing_t - truth) / truth)
     return n, hits / max(n, 1), float(np.median(errs))
 
 
@@ -57,7 +57,7 @@ def test_linear_growth_crossing_and_its_interval_cover_the_truth_at_the_nominal_
     n, cov, err = coverage(linear, np.arange(12), 160, seed=1)
     assert n >= 155                       # a 0.001/day trend against sd 0.001 is significant after 12 days
     assert abs(cov - 0.9) <= 0.06
-    assert err < 0.15                     # of the time still to go (truth 20 days, last window day 11)
+    assert err < 0.15                     # of the crossing time (20 days; the last window is on day 11)
 
 
 def test_accelerating_growth_is_fitted_as_such_and_crosses_when_the_truth_does():

@@ -13,14 +13,18 @@ trend.
 
 The model, per series, on one *segment* (the windows since the last cleaning):
 
-* y_i = p(t_i) + e_i, p a polynomial in time (degree 1; degree 2 for accelerating growth when its
-  coefficient is significant), e_i ~ N(0, s² (σ_i² + σ_0²)), σ_i the window's own standard deviation of ΔΨ
-  at that cell (the band of (3.6.4) divided by its z), σ_0 the scatter between windows the band does not
-  hold (Paule-Mandel: the smallest σ_0 ≥ 0 that makes the weighted residuals' mean square 1), s² the
-  weighted residual mean square (Student t with n - p degrees of freedom);
+* y_i = p(t_i) + b + e_i, p a polynomial in time (degree 2 when its curvature is positive and the segment
+  has min_points + 2 windows, else degree 1; `PrognosisConfig.curvature_level`), e_i ~ N(0, s² (σ_i² + σ_0²)), σ_i the window's own
+  standard deviation of ΔΨ at that cell (the band of (3.6.4) divided by its z; none below the segment's
+  median), σ_0 the scatter between windows the band does not hold (Paule-Mandel: the smallest σ_0 ≥ 0 that
+  makes the weighted residuals' mean square 1), s² the weighted residual mean square (Student t with n - p
+  degrees of freedom), b the error of the reference every window was compared with: one offset of the
+  whole series, its first-order std (`ValveHealth.std_reference`) inflated as the windows' band was, added
+  to the level's variance (not to the rate's);
 * the crossing interval is the set of times at which τ lies inside the trend's confidence band,
-  {t : |p̂(t) - τ| ≤ q se(p̂(t))} (Fieller's interval for the linear case): a bounded interval when the
-  rate is significant at the same q, else "no significant trend".
+  {t : |p̂(t) - τ| ≤ q se(p̂(t))} (Fieller's interval for the linear case); whether there is a trend at all
+  is the straight line's slope, significant at the same q (the more powerful test: "no significant trend"
+  otherwise); the crossing and its interval come from the chosen degree.
 
 Gaps (INVALID windows, outages) are simply absent: the series is over time, not over window number. A
 controller redesign does not break the series: the carried reference (`valve_health.bridge_baseline`) keeps
@@ -129,7 +133,16 @@ class HealthSample:
 class PrognosisConfig:
     """``level`` of the crossing interval (two-sided), ``min_points`` judged windows a segment needs for a
     trend, ``reset_z`` / ``reset_fraction`` of the cleaning test (module docstring), ``accelerating``: allow a
-    degree-2 trend, ``horizon_s``: a forecast whose interval starts within it is a warning."""
+    degree-2 trend once the segment has min_points + 2 windows, kept when its curvature is positive and
+    significant at ``curvature_level`` (0: whenever it is positive), ``horizon_s``: a forecast whose interval
+    starts within it is a warning.
+
+    ``curvature_level`` 0 by default: on gt_sim's growing deposit max |ΔΨ| is slightly convex in time (the
+    operating point moves towards the deposit as it grows), too little to be significant at half of τ but
+    enough to put a straight line's crossing a day late with an interval that misses it (bench_prognosis,
+    coverage at half of τ: 0.3 with the curvature kept at 95 %, 0.85 kept whenever positive). A negative
+    curvature is not kept: a deposit does not shrink by itself, and a trend levelling off would put the
+    crossing late, the unsafe side for planning."""
 
     level: float = 0.9
     min_points: int = 4
@@ -137,8 +150,7 @@ class PrognosisConfig:
     reset_fraction: float = 0.5
     accelerating: bool = True
     horizon_s: float = 14 * DAY_S
-    curvature_level: float = 0.95
-    fit_windows: int = 0
+    curvature_level: float = 0.0
 
     def __post_init__(self) -> None:
         if not (0.5 <= self.level < 1.0):
@@ -149,6 +161,8 @@ class PrognosisConfig:
             raise ValueError(f"PrognosisConfig.reset_z must be > 0, got {self.reset_z}")
         if not (0.0 < self.reset_fraction <= 1.0):
             raise ValueError(f"PrognosisConfig.reset_fraction must be in (0, 1], got {self.reset_fraction}")
+        if not (0.0 <= self.curvature_level < 1.0):
+            raise ValueError(f"PrognosisConfig.curvature_level must be in [0, 1), got {self.curvature_level}")
         if not (math.isfinite(self.horizon_s) and self.horizon_s >= 0):
             raise ValueError(f"PrognosisConfig.horizon_s must be >= 0, got {self.horizon_s}")
 
@@ -306,13 +320,14 @@ def _fit(x: np.ndarray, y: np.ndarray, sd: np.ndarray, degree: int, level: float
 
 
 def _choose(x: np.ndarray, y: np.ndarray, sd: np.ndarray, cfg: PrognosisConfig) -> _Fit:
-    """Degree 1, or 2 when allowed, with enough windows and its curvature significant at 95 %."""
+    """Degree 1, or 2 when allowed, with enough windows and its curvature positive and significant at
+    ``curvature_level`` (one-sided)."""
     lin = _fit(x, y, sd, 1, cfg.level)
     if not cfg.accelerating or x.size < cfg.min_points + 2:
         return lin
     quad = _fit(x, y, sd, 2, cfg.level)
-    t2 = abs(quad.coef[2]) / math.sqrt(max(quad.cov[2, 2], 1e-300))
-    return quad if t2 > stats.t.ppf(0.5 + cfg.curvature_level / 2, quad.dof) else lin
+    t2 = quad.coef[2] / math.sqrt(max(quad.cov[2, 2], 1e-300))
+    return quad if t2 > max(stats.t.ppf(cfg.curvature_level, quad.dof), 0.0) else lin
 
 
 def _sd(sd: np.ndarray) -> np.ndarray:
@@ -394,6 +409,8 @@ def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: fl
         return Forecast(status="too_few", reason="all judged windows at one time", **base)
     f = _with_reference(_choose(x, y, _sd(sd), cfg), _sd(sd), ref_sd)
     rate, rate_se = f.rate(0.0)
+    lin = f if f.coef.size == 2 else _fit(x, y, _sd(sd), 1, cfg.level)
+    lin_rate, lin_se = lin.rate(0.0)
     fitted = dict(degree=f.coef.size - 1, rate_per_day=rate, rate_se_per_day=rate_se, sigma0=f.sigma0,
                   coef=tuple(float(c) for c in f.coef), cov=tuple(tuple(float(c) for c in r) for r in f.cov), q=f.q)
     now = float(f.mean(np.array([0.0]))[0])
@@ -402,13 +419,13 @@ def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: fl
         tc = float(t[0]) if math.isnan(xc) else float(t[-1] + xc * DAY_S)
         return Forecast(status="crossed", reason=f"trend {now:.4f} at the last window, above tau {tau:g}",
                         crossing_t=tc, **base, **fitted)
-    if not (rate > f.q * rate_se):
-        return Forecast(status="no_trend", reason=(f"no significant trend: {rate:+.2e} +- {f.q * rate_se:.2e} per day "
-                                                   f"({100 * cfg.level:g} %)"), **base, **fitted)
+    if not (lin_rate > lin.q * lin_se):
+        return Forecast(status="no_trend", reason=(f"no significant trend: {lin_rate:+.2e} +- {lin.q * lin_se:.2e} "
+                                                   f"per day ({100 * cfg.level:g} %)"), **base, **fitted)
     xc = _first_root(f, 0.0, MAX_HORIZON_DAYS, tau)
     if math.isnan(xc):
-        return Forecast(status="no_trend", reason=f"trend does not reach tau {tau:g} within {MAX_HORIZON_DAYS:g} days",
-                        **base, **fitted)
+        return Forecast(status="no_trend", reason=(f"rising ({lin_rate:+.2e} per day) but the trend levels off below "
+                                                   f"tau {tau:g} within {MAX_HORIZON_DAYS:g} days"), **base, **fitted)
     lo, hi = _interval(f, xc, float(x[0]), tau)
     to_t = lambda z: float(t[-1] + z * DAY_S) if math.isfinite(z) else math.inf  # noqa: E731
     return Forecast(status="forecast", reason=(f"rate {rate:+.2e} per day; crosses tau {tau:g} in {xc:.1f} days "
@@ -479,8 +496,6 @@ def prognose(history: Sequence[HealthSample], cfg: PrognosisConfig = PrognosisCo
     starts, pending, outliers = segment_starts(t, y, sd, cfg)
     drop = set(outliers) | ({pending} if pending is not None else set())
     seg = [samples[i] for i in range(starts[-1], len(samples)) if i not in drop]
-    if cfg.fit_windows:
-        seg = seg[-cfg.fit_windows:]
     if not seg:
         empty = _forecast("max_abs", np.array([]), np.array([]), np.array([]), tau, cfg)
         return Prognosis(empty, replace(empty, series="located"), math.nan, math.nan, n_samples=len(samples))
