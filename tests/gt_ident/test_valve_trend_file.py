@@ -19,12 +19,14 @@ def _samples(n: int, t0: float = 1.8e9) -> list[HealthSample]:
 
 def test_round_trip_in_time_order_and_atomic(tmp_path):
     s = _samples(12)
+    s[-1] = HealthSample(s[-1].t, s[-1].v, s[-1].delta_psi, s[-1].std, s[-1].tau, np.full(9, 2e-4))  # + reference std
     path = bl.save_trend(tmp_path / "b.bridges", s[::-1])             # any order in, time order out
     assert path.name == bl.VALVE_TREND and not (path.parent / (bl.VALVE_TREND + ".tmp")).exists()
     back, why = bl.load_trend(tmp_path / "b.bridges")
     assert why == "" and [x.t for x in back] == [x.t for x in s]
     assert all(np.array_equal(a.delta_psi, b.delta_psi) and np.array_equal(a.std, b.std) and a.tau == b.tau
                for a, b in zip(back, s))
+    assert back[0].std_ref is None and np.array_equal(back[-1].std_ref, s[-1].std_ref)
 
 
 def test_absent_file_is_no_trend_and_no_complaint(tmp_path):

@@ -106,8 +106,7 @@ from gt_ident.online.pipeline import (
 from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, load_trend, profile_baseline,
                                       profile_bridge, save_bridge, save_judged, save_trend)
-from gt_ident.online.prognosis import (DAY_S, MAX_HORIZON_DAYS, HealthSample, Prognosis, PrognosisConfig,
-                                       prognose)
+from gt_ident.online.prognosis import DAY_S, HealthSample, Prognosis, PrognosisConfig, prognose
 from gt_ident.online.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
@@ -198,10 +197,9 @@ class _Zero:
 def trend_fields(p: Prognosis | None, horizon_s: float, history: Sequence[HealthSample] = ()) -> dict[str, Any]:
     """The trend fields of a ValveHealth message from the prognosis of max |ΔΨ| (None: no trend; status "").
 
-    The cone: CONE_POINTS times from the segment's first window to the last window plus ``horizon_s``, or to
-    the upper end of the crossing interval (the crossing time when it is unbounded) when that is later, at
-    most MAX_HORIZON_DAYS past the last window; empty without a fitted trend. The history: the windows of
-    ``history`` from the segment's start on (all of them when it has none)."""
+    The cone: CONE_POINTS times from the segment's first window to `Forecast.cone_end` (the last window plus
+    ``horizon_s``, or the crossing interval's upper end if later, capped), empty without a fitted trend. The
+    history: the windows of ``history`` from the segment's start on (all of them when it has none)."""
     nan = math.nan
     out: dict[str, Any] = dict(trend_status="", trend_reason="", trend_rate_per_day=nan, trend_rate_se_per_day=nan,
                                crossing_time=nan, crossing_lower=nan, crossing_upper=nan, trend_level=nan,
@@ -219,11 +217,7 @@ def trend_fields(p: Prognosis | None, horizon_s: float, history: Sequence[Health
     seg = [s for s in sorted(history, key=lambda s: s.t) if not (s.t < p.segment_start_t)]
     out.update(history_t=[float(s.t) for s in seg], history_max_abs=[s.max_abs for s in seg])
     if f.coef and math.isfinite(f.t_first) and math.isfinite(f.t_last):
-        end = f.t_last + horizon_s
-        if f.status == "forecast":
-            end = max(end, f.upper_t if math.isfinite(f.upper_t) else f.crossing_t)
-        end = min(end, f.t_last + MAX_HORIZON_DAYS * DAY_S)
-        t = np.linspace(f.t_first, max(end, f.t_first), CONE_POINTS)
+        t = np.linspace(f.t_first, f.cone_end(horizon_s), CONE_POINTS)
         mean, lo, hi = f.cone(t)
         out.update(forecast_t=t.tolist(), forecast_mean=mean.tolist(), forecast_lower=lo.tolist(),
                    forecast_upper=hi.tolist())
@@ -738,8 +732,9 @@ class IdentNode(Node):
             if r.fit is not None:
                 self._last_valid = r
             auto = bool(self.get_parameter("auto_baseline").value) and self._baseline is None
-        if r.health is not None and r.verdict in (Verdict.HEALTHY, Verdict.FAULT):
-            self._add_to_trend(HealthSample.from_health(stamp.nanoseconds * 1e-9, r.health), gen)
+        sample = HealthSample.of_window(stamp.nanoseconds * 1e-9, r.verdict.value, r.health)
+        if sample is not None:
+            self._add_to_trend(sample, gen)
         log = self.get_logger()
         if r.fit is not None:
             self.pub_model.publish(self._model_msg(r, stamp))
