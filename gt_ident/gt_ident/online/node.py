@@ -24,7 +24,7 @@ another period) is INVALID with that reason. Bypass / fallback ramps are known a
 
 The trend (`online.prognosis`): the judged windows (HEALTHY or FAULT; the newest ``trend_max_windows``) at the
 node clock's time of their ValveHealth stamp go to `prognosis.prognose` after each judged window (in the fit
-worker process: it takes seconds at hundreds of windows); every ValveHealth carries the last trend (status,
+worker process: about 0.5 s at 400 windows); every ValveHealth carries the last trend (status,
 rate, the time max |ΔΨ| crosses tau with its interval at ``prognosis_level``, the forecast cone and the
 segment's windows: `trend_fields`), and /diagnostics WARNs (an OK status; an ERROR stays) with
 `Prognosis.warning` when the crossing interval starts within ``prognosis_horizon_days`` or the trend crossed.
@@ -164,7 +164,8 @@ IDENT_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
                                            True)),
     "trend_max_windows": (400, describe(
         "judged windows (HEALTHY or FAULT) kept for the valve-health trend, the oldest go first (the trend's "
-        "cost grows with the square of it: seconds at 400, in the fit worker)", 4, 2000, integer=True)),
+        "cost grows with it: about 0.5 s at 400 and 2 s at 2000 windows, in the fit worker)", 4, 2000,
+        integer=True)),
     "prognosis_horizon_days": (14.0, describe(
         "/diagnostics WARNs when the max |dPsi| trend's crossing interval of tau starts within this many days "
         "(or the trend crossed); the forecast cone is drawn at least this far past the last window [days]",
