@@ -770,7 +770,7 @@ class IdentNode(Node):
         self._update_prognosis(gen, save=True)
 
     def _update_prognosis(self, gen: int, save: bool) -> None:
-        """The prognosis of the trend's windows (in the fit worker process: seconds at hundreds of windows, off
+        """The prognosis of the trend's windows (in the fit worker process, off
         the lock), kept unless a new baseline came meanwhile; with ``save`` the windows are written too."""
         with self._lock:
             samples, self._trend_stale = tuple(self._trend), False
