@@ -33,7 +33,7 @@ def figure(kind: str, seed: int, out: Path, upto_half_way: bool) -> dict:
     trend = valve_trend(bench.samples_of(unit, j), bench.CFG)
     truth = bench.true_crossing_s(unit) if kind == "growth" else float("nan")
     name = "prognosis_half_way.png" if upto_half_way else "prognosis_cleaning.png"
-    title = (f"gt_sim, deposit growing 0.025/day: trend at half of tau (true crossing day {truth / DAY_S:.1f})"
+    title = ("gt_sim, deposit growing 0.025 of (3.38) per day: the trend at half of tau"
              if upto_half_way else f"gt_sim, valve cleaned on day {bench.CLEAN_DAY:g}: a new trend after it")
     marks = [(truth, "true crossing (deposit)")] if upto_half_way else []
     path = plot_trend(trend, out / name, title, marks)
