@@ -179,16 +179,36 @@ def test_unknown_window_std_falls_back_to_the_scatter():
     {"t": 0.0, "v": [0.1, 0.2], "delta_psi": [0.0, float("inf")], "std": [0.0, 0.0], "tau": 0.02},
     {"t": 0.0, "v": [0.1, 0.2], "delta_psi": [0.0, 0.0], "std": [0.0, 0.0], "tau": -1},
     {"t": 0.0, "v": [0.1, 0.2], "delta_psi": [0.0, 0.0], "std": [0.0, 0.0]},
+    {"t": 0.0, "v": [0.1, 0.2], "delta_psi": [0.0, 0.0], "std": [0.0, 0.0], "tau": 0.02, "std_ref": [0.0]},
 ])
 def test_malformed_samples_are_refused(doc):
     with pytest.raises((ValueError, KeyError, TypeError)):
         HealthSample.from_json(doc)
 
 
+def test_the_references_error_widens_the_level_not_the_rate():
+    h = series(np.random.default_rng(15), np.arange(12), linear)
+    ref = 2e-3                                        # one offset of the whole series, as large as 2 sd
+    with_ref = [HealthSample(s.t, s.v, s.delta_psi, s.std, s.tau, np.full(s.v.size, ref)) for s in h]
+    a, b = prognose(h).max_abs, prognose(with_ref).max_abs
+    assert b.rate_se_per_day == pytest.approx(a.rate_se_per_day, rel=1e-9)
+    assert b.crossing_t == pytest.approx(a.crossing_t, rel=1e-9)
+    # the level's variance grows by (at least) ref², everywhere: the band's half-width is q sqrt(se² + c²), c >= ref
+    t = np.array([b.t_last, b.crossing_t])
+    _, lo, hi = b.cone(t)
+    _, lo0, hi0 = a.cone(t)
+    half, half0 = (hi - lo) / 2, (hi0 - lo0) / 2
+    assert np.all(half >= np.sqrt(half0**2 + (b.q * ref) ** 2) * (1 - 1e-9))
+    assert b.lower_t < a.lower_t and b.upper_t > a.upper_t
+
+
 def test_json_round_trip():
     s = series(np.random.default_rng(14), [3.0], linear)[0]
     back = HealthSample.from_json(s.as_json())
     assert back.t == s.t and np.array_equal(back.delta_psi, s.delta_psi) and back.max_abs == s.max_abs
+    assert back.std_ref is None
+    r = HealthSample(s.t, s.v, s.delta_psi, s.std, s.tau, s.std * 0.5)
+    assert np.array_equal(HealthSample.from_json(r.as_json()).std_ref, r.std_ref)
 
 
 @pytest.mark.parametrize("kw", [dict(level=1.0), dict(level=0.3), dict(min_points=2), dict(reset_z=0.0),
