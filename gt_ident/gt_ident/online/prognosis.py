@@ -39,7 +39,7 @@ from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
-from scipy import stats
+from scipy import optimize, stats
 
 from gt_ident.hammerstein.valve_health import ValveHealth
 
@@ -120,9 +120,9 @@ class HealthSample:
         t, tau = float(doc["t"]), float(doc["tau"])
         ok = (v.ndim == 1 and 1 <= v.size <= 100_000 and d.shape == v.shape == s.shape and math.isfinite(t)
               and math.isfinite(tau) and tau > 0 and np.all(np.isfinite(v)) and np.all(np.isfinite(d))
-              and np.all(np.diff(v) > 0))
+              and np.all(np.diff(v) > 0) and not np.any(s < 0))
         ref = np.asarray(doc["std_ref"], dtype=float) if doc.get("std_ref") is not None else None
-        if ref is not None and ref.shape != v.shape:
+        if ref is not None and (ref.shape != v.shape or not np.all(np.isfinite(ref)) or np.any(ref < 0)):
             ok = False
         if not ok:
             raise ValueError("not a valve-health sample (v, delta_psi, std of one shape, finite, v increasing)")
@@ -258,9 +258,9 @@ class Prognosis:
         max |ΔΨ| crossing interval lies within it, or the trend already crossed τ."""
         f = self.max_abs
         if f.status == "crossed":
-            return f"max |dPsi| trend above tau {f.tau:g} since {_days(f.crossing_t - now)}"
+            return f"max |dPsi| trend crossed tau {f.tau:g} {_days(f.crossing_t - now)}"
         if f.status == "forecast" and f.lower_t - now <= horizon_s:
-            return (f"max |dPsi| trend crosses tau {f.tau:g} in {_days(f.crossing_t - now)} "
+            return (f"max |dPsi| trend crosses tau {f.tau:g} {_days(f.crossing_t - now)} "
                     f"({100 * f.level:g} % interval {_days(f.lower_t - now)} .. {_days(f.upper_t - now)}), "
                     f"within the {horizon_s / DAY_S:g}-day horizon")
         return ""
@@ -278,7 +278,7 @@ def _days(dt_s: float) -> str:
     if math.isinf(dt_s):
         return "never (unbounded)"
     d = dt_s / DAY_S
-    return f"{d:.1f} days" if d >= 0 else f"{-d:.1f} days ago"
+    return f"in {d:.1f} days" if d >= 0 else f"{-d:.1f} days ago"
 
 
 # -- fitting -------------------------------------------------------------------------------------------
@@ -299,13 +299,11 @@ def _sigma0(X: np.ndarray, y: np.ndarray, var: np.ndarray, dof: int) -> float:
     """Paule-Mandel: the smallest σ_0 ≥ 0 with weighted RSS / dof = 1 (0 when the bands already explain it)."""
     if _wls(X, y, var)[2] <= dof:
         return 0.0
-    lo, hi = 0.0, float(np.std(y) + np.sqrt(np.max(var)) + 1e-300)
-    while _wls(X, y, var + hi * hi)[2] > dof:
+    excess = lambda s0: _wls(X, y, var + s0 * s0)[2] - dof  # noqa: E731  (decreasing in s0)
+    hi = float(np.std(y) + np.sqrt(np.max(var)) + 1e-300)
+    while excess(hi) > 0:
         hi *= 2.0
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if _wls(X, y, var + mid * mid)[2] > dof else (lo, mid)
-    return hi
+    return float(optimize.brentq(excess, 0.0, hi, xtol=1e-12 * hi, rtol=1e-10))
 
 
 def _fit(x: np.ndarray, y: np.ndarray, sd: np.ndarray, degree: int, level: float) -> _Fit:
