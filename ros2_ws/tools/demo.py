@@ -13,6 +13,20 @@ models periods: the outer loop is then an LTI filter of the speed that the valve
   5. the recorded bags read back (messages per topic, losses)
   6. gt-ssi on archival bags of three units (chapter 4)
   7. report: Markdown + PNG (figures of chapters 3-5) and a table of the measured numbers
+  8. (only when asked: ``--stages 8``) the valve-health prognosis live: its own lockstep 10 Hz graph (sim, ident,
+     control, recorder; the control node stays in BYPASS, the lockstep partner answering every sample), the
+     chapter-3 experiment (r_e = U[-4, 4] %, 70 % load) from the start; the first valid window becomes the
+     baseline (auto_baseline), after one HEALTHY window a growing deposit (3.38) is switched on (fault_scale 0 + 0.025 per deposit
+     day) compressed so that one deposit day passes per judged window: a window comes every hop samples (the
+     profile's 8192-sample windows overlap by half), so 3600 / (4096 x 0.1 s) = 8.79 deposit days per sim hour;
+     the ident node's horizon is its 14 days counted in deposit days. Every ValveHealth is kept until the true
+     max |dPsi| (gt_sim.deposit_growth.true_max_dpsi at the scale of the schedule) has reached tau / 2 and
+     three judged windows more (at most 20 wall minutes); the report gets the table per window, the crossing
+     estimate's error and whether its interval holds the true crossing at the first window past tau / 2, and
+     live_prognosis.png. Times are the node clock (sim time), compressed. The core searches the crossing
+     interval on a grid of 0.18 node-clock days, more than this whole run: the live interval comes out as the
+     estimate alone, so the same windows (the node's saved trend) also go through `prognosis.prognose` on a
+     deposit-day clock after the run (``prognosis_deposit_clock_*``).
 Run outputs go to runs/<timestamp>/ (git-ignored); the report path is printed at the end.
 """
 from __future__ import annotations
@@ -24,7 +38,7 @@ import re
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -84,18 +98,22 @@ class Stage:
     """A graph run: sim + ident + control + recorder, with a client; stopped by pid on exit."""
 
     def __init__(self, run_dir: Path, name: str, sim: dict, ident: dict | None = None,
-                 control: dict | None = None, dashboard_port: int | None = None):
+                 control: dict | None = None, dashboard_port: int | None = None, record: bool = True):
         self.bag = run_dir / "bags" / name
         self.log = (run_dir / "logs" / f"{name}.log").open("w")
-        nodes = [NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(self.bag)),))]
-        subs = 2  # recorder and control (+1 below: this client)
+        nodes = []
+        if record:
+            nodes.append(NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",),
+                                  (("output", str(self.bag)),)))
+        subs = 1 + int(record)  # control and the recorder (+1 below: this client)
         if ident is not None:
             nodes.append(NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), tuple(ident.items())))
             subs += 1
         nodes.append(NodeSpec("control", "gt_control", "control_node", ("control.yaml",),
                               tuple((control or {}).items())))
         sim = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": subs + 1,
-               "min_excitation_subscribers": 2 if ident is not None else 1, "min_truth_subscribers": 1, **sim}
+               "min_excitation_subscribers": int(record) + int(ident is not None),
+               "min_truth_subscribers": int(record), **sim}
         nodes.insert(0, NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), tuple(sim.items())))
         if dashboard_port is not None:      # the operator's page on the same graph
             nodes.append(NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",),
@@ -450,6 +468,352 @@ def _hammerstein_figures(folder: Path, res: Results) -> list[Path]:
     return list(case.pngs)
 
 
+# ---------------------------------------------------------------------------------------------
+PROGNOSIS_LOAD = 0.7
+PROGNOSIS_R_E_PCT = 4.0              # chapter 3: r_e = U[-4, 4] % on the speed reference (outer loop off)
+PROGNOSIS_GROWTH_PER_DAY = 0.025     # (3.38) scale per deposit day: the dissertation's deposit (1) at day 40
+PROGNOSIS_HORIZON_DEPOSIT_DAYS = 14.0  # the ident node's default planning horizon, counted in deposit days
+PROGNOSIS_EXTRA_WINDOWS = 3          # judged windows taken after the first one whose truth reached tau / 2
+PROGNOSIS_TIMEOUT_S = 1200.0         # wall seconds from the graph being up
+VERDICT_NAME = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
+                ValveHealth.VERDICT_NO_BASELINE: "NO_BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
+JUDGED = (ValveHealth.VERDICT_HEALTHY, ValveHealth.VERDICT_FAULT)
+
+
+@dataclass(frozen=True)
+class DepositSchedule:
+    """The compressed growing deposit as the simulator runs it: the scale is growth * deposit days since t0
+    [sim s], one deposit day lasting day_s sim seconds; the truth the prognosis is measured against."""
+
+    t0: float
+    day_s: float
+    growth: float
+
+    def days(self, t: float) -> float:
+        return max(t - self.t0, 0.0) / self.day_s
+
+    def scale(self, t: float) -> float:
+        return self.growth * self.days(t)
+
+    def true_max(self, v, t: float) -> float:
+        from gt_sim.deposit_growth import true_max_dpsi
+
+        return true_max_dpsi(np.asarray(v, dtype=float), self.scale(t))
+
+    def crossing(self, v, tau: float) -> float:
+        """Sim time at which the true max |dPsi| over the cells v reaches tau (linear growth: closed form)."""
+        from gt_sim.deposit_growth import true_max_dpsi
+
+        return self.t0 + tau / (true_max_dpsi(np.asarray(v, dtype=float), 1.0) * self.growth) * self.day_s
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def stage_prognosis(run: Path, res: Results) -> None:
+    """Stage 8: the valve-health prognosis live on a compressed growing deposit (module docstring)."""
+    from gt_ident.live import resolve_profile
+
+    prof = resolve_profile("gt_sim")
+    dt, win, hop = prof.sample_period_s, prof.identification.window, prof.identification.hop
+    # a judged window comes every hop samples (windows of `win` overlap by win - hop): one deposit day per hop
+    day_s = hop * dt
+    days_per_hour = 3600.0 / day_s
+    horizon_days = PROGNOSIS_HORIZON_DEPOSIT_DAYS * day_s / 86400.0   # node-clock days
+    say(f"stage 8: valve-health prognosis on a growing deposit (3.38), lockstep at {1 / dt:g} Hz, chapter-3 "
+        f"r_e U[-{PROGNOSIS_R_E_PCT:g}, {PROGNOSIS_R_E_PCT:g}] % at {PROGNOSIS_LOAD:.0%} load; windows {win}, hop "
+        f"{hop} -> one deposit day per judged window ({days_per_hour:.3f} deposit days per sim hour)")
+    sim = {"rate_hz": 1.0 / dt, "load_fraction": PROGNOSIS_LOAD, "excitation_r_e_amp_pct": PROGNOSIS_R_E_PCT,
+           "seed": 8}
+    ident = {"window_length": win, "window_hop": hop, "auto_baseline": True, "cobra_enabled": False,
+             "baseline_file": str(run / "prognosis_baseline.json"), "prognosis_horizon_days": horizon_days}
+    wall0 = time.monotonic()
+    with Stage(run, "8_prognosis", sim, ident=ident, record=True) as c:
+        up = time.monotonic()
+        deadline = up + PROGNOSIS_TIMEOUT_S
+        got = _prognosis_run(c, deadline, day_s, days_per_hour)
+        sim_diag = c.diagnostic_values("simulator") or {}
+        ident_diag = c.diagnostic_values("valve health") or {}
+        deposit = [d for d in c.diagnostic_history("simulator") if d.get("deposit_day")]
+        run_s = time.monotonic() - up
+    wall = time.monotonic() - wall0
+    t0 = float(np.median([float(d["sim_time_s"]) - float(d["deposit_day"]) * day_s for d in deposit]))
+    clock = DepositSchedule(t0, day_s, PROGNOSIS_GROWTH_PER_DAY)
+    _prognosis_report(run, res, got, clock, dict(dt=dt, win=win, hop=hop, days_per_hour=days_per_hour,
+                                                 horizon_days=horizon_days, wall=wall, run_s=run_s,
+                                                 sim_diag=sim_diag, ident_diag=ident_diag))
+
+
+@dataclass
+class _PrognosisRun:
+    health: list            # every ValveHealth after the baseline's, arrival order
+    base: ValveHealth       # the window that became the baseline (NO_BASELINE, auto_baseline)
+    k_on: int               # newest sample index the client had when the growth was switched on
+    k_ref: int              # a sample index and its sim time: t(k) = t_ref + (k - k_ref) dt
+    t_ref: float
+    dt: float
+    i_half: int | None      # index (in the judged windows) of the first one whose truth reached tau / 2
+
+    def t_of(self, k: int) -> float:
+        return self.t_ref + (k - self.k_ref) * self.dt
+
+    @property
+    def judged(self) -> list:
+        return [h for h in self.health if h.verdict in JUDGED]
+
+
+def _prognosis_run(c: GraphClient, deadline: float, day_s: float, days_per_hour: float) -> _PrognosisRun:
+    """Baseline, then the growing deposit, then the judged windows until the truth passed tau / 2."""
+    left = lambda: max(deadline - time.monotonic(), 1.0)  # noqa: E731
+
+    def status() -> str:
+        sd, idg = c.diagnostic_values("simulator") or {}, c.diagnostic_values("valve health") or {}
+        with c.lock:
+            hs = list(c.rx.health)
+        judged = sum(h.verdict in JUDGED for h in hs)
+        return (f"{len(hs)} ValveHealth messages ({judged} judged, "
+                f"{sum(h.verdict == ValveHealth.VERDICT_INVALID for h in hs)} INVALID), sim at "
+                f"{sd.get('sim_time_s', '?')} s ({sd.get('real_time_factor', '?')}x real time), deposit day "
+                f"{sd.get('deposit_day', '-')}, scale {sd.get('fault_scale', '?')}, ident windows skipped busy "
+                f"{idg.get('windows_skipped_busy', '?')}")
+
+    def wait(pred, what: str) -> None:
+        try:
+            c.wait(pred, left(), what)
+        except WaitTimeout as exc:
+            raise StageFailed(f"{exc} (stage timeout {PROGNOSIS_TIMEOUT_S:.0f} s): {status()}") from None
+
+    wait(lambda: c.last_signal is not None, "the first signal sample")
+    with c.lock:
+        k_ref, t_ref, dt = (int(c.last_signal.sample_index), _stamp_s(c.last_signal),
+                            float(c.last_signal.sample_period_s))
+    wait(lambda: any(h.verdict == ValveHealth.VERDICT_NO_BASELINE for h in c.rx.health),
+         "the first valid window (auto_baseline)")
+    with c.lock:
+        base = next(h for h in c.rx.health if h.verdict == ValveHealth.VERDICT_NO_BASELINE)
+    say(f"  baseline: window {base.window_start}..{base.window_end} (fit {base.fit_pct:.1f} %)")
+    after = lambda: [h for h in c.rx.health if h.window_start > base.window_start]  # noqa: E731
+    wait(lambda: any(h.verdict == ValveHealth.VERDICT_HEALTHY for h in after()), "a healthy window")
+    h = next(h for h in after() if h.verdict == ValveHealth.VERDICT_HEALTHY)
+    say(f"  healthy window {h.window_start}..{h.window_end}: max |dPsi| {h.max_abs_delta_psi:.4f} (tau {h.tau:g})")
+    r = c.set_parameters("sim", fault_enabled=True, fault_scale=0.0, fault_growth_per_day=PROGNOSIS_GROWTH_PER_DAY,
+                         fault_days_per_hour=days_per_hour)
+    if not r.successful:
+        raise StageFailed(f"the growing deposit was refused by the simulator: {r.reason}")
+    k_on = c.sample_index()
+    say(f"  growing deposit on near sample {k_on}: fault_scale 0 + {PROGNOSIS_GROWTH_PER_DAY} per deposit day, "
+        f"{days_per_hour:.3f} deposit days per sim hour")
+    wait(lambda: bool((c.diagnostic_values("simulator") or {}).get("deposit_day")), "the deposit's age on /diagnostics")
+    d = c.diagnostic_values("simulator")
+    clock = DepositSchedule(float(d["sim_time_s"]) - float(d["deposit_day"]) * day_s, day_s, PROGNOSIS_GROWTH_PER_DAY)
+    got = _PrognosisRun([], base, k_on, k_ref, t_ref, dt, None)
+    seen = [0]
+
+    def done() -> bool:
+        got.health = after()
+        if len(c.rx.signals) > 5000:      # only the newest sample index is needed here
+            newest = c.sample_index()
+            for k in [k for k in c.rx.signals if k < newest - 1000]:
+                del c.rx.signals[k]
+        judged = got.judged
+        for i in range(seen[0], len(judged)):
+            h = judged[i]
+            truth = clock.true_max(h.v, got.t_of(h.window_end))
+            say(f"  window {h.window_start}..{h.window_end}: {VERDICT_NAME[h.verdict]}, max |dPsi| "
+                f"{h.max_abs_delta_psi:.4f} (true {truth:.4f}), deposit day {clock.days(got.t_of(h.window_end)):.2f}, "
+                f"trend {h.trend_status or '-'} ({h.trend_windows} windows)")
+            if got.i_half is None and truth >= h.tau / 2:
+                got.i_half = i
+        seen[0] = len(judged)
+        return got.i_half is not None and len(judged) > got.i_half + PROGNOSIS_EXTRA_WINDOWS
+
+    wait(done, f"the judged windows until the true max |dPsi| reached tau/2 and {PROGNOSIS_EXTRA_WINDOWS} more")
+    return got
+
+
+def _prognosis_report(run: Path, res: Results, got: _PrognosisRun, clock: DepositSchedule, m: dict) -> None:
+    """The table per window, the figures at the first window whose truth reached tau / 2, the PNG."""
+    t0, day_s, fin = clock.t0, clock.day_s, np.isfinite
+    rel = lambda t: t - t0 if fin(t) else t  # noqa: E731  (node-clock time -> sim s from the growth start)
+    rows = []
+    for h in got.health:
+        t_end = got.t_of(h.window_end)
+        judged = h.verdict in JUDGED
+        truth = clock.true_max(h.v, t_end) if len(h.v) else float("nan")
+        true_x = clock.crossing(h.v, h.tau) if len(h.v) else float("nan")
+        rows.append(dict(window=f"{h.window_start}..{h.window_end}", t_end=rel(t_end), t_msg=rel(_stamp_s(h)),
+                         day=clock.days(t_end), scale=clock.scale(t_end),
+                         scale_mid=clock.scale(got.t_of((h.window_start + h.window_end) / 2)), true_max=truth,
+                         max_abs=h.max_abs_delta_psi, verdict=VERDICT_NAME[h.verdict],
+                         trend=h.trend_status or "-", n=int(h.trend_windows), crossing=rel(h.crossing_time),
+                         lower=rel(h.crossing_lower), upper=rel(h.crossing_upper), true_crossing=rel(true_x),
+                         judged=judged))
+    res.tables["prognosis"] = rows
+    judged = got.judged
+    half = judged[got.i_half]
+    tau = half.tau
+    true_x = clock.crossing(half.v, tau)
+    est, lo, hi = half.crossing_time, half.crossing_lower, half.crossing_upper
+    last = judged[-1]
+    lag = [_stamp_s(h) - got.t_of(h.window_end) for h in judged]
+    sd, idg = m["sim_diag"], m["ident_diag"]
+    f = {
+        "prognosis_stage_wall_s": round(m["wall"], 1),
+        "prognosis_graph_run_wall_s": round(m["run_s"], 1),
+        "prognosis_sim_s": sd.get("sim_time_s"),
+        "prognosis_real_time_factor": sd.get("real_time_factor"),
+        "prognosis_window_hop_samples": f"{m['win']} / {m['hop']} (overlap {m['win'] - m['hop']})",
+        "prognosis_judged_window_rate_set_by": f"the hop: a window every {m['hop']} samples = {day_s:g} sim s",
+        "prognosis_deposit_days_per_sim_hour": round(m["days_per_hour"], 4),
+        "prognosis_horizon_node_days": round(m["horizon_days"], 5),
+        "prognosis_growth_start_sim_s": round(t0, 1),
+        "prognosis_windows_after_baseline": len(got.health),
+        "prognosis_windows_judged": len(judged),
+        "prognosis_windows_invalid": sum(h.verdict == ValveHealth.VERDICT_INVALID for h in got.health),
+        "prognosis_invalid_reasons": [f"{h.window_start}..{h.window_end}: {h.reason[:160]}" for h in got.health
+                                      if h.verdict == ValveHealth.VERDICT_INVALID],
+        "prognosis_ident_windows_skipped_busy": idg.get("windows_skipped_busy"),
+        "prognosis_window_end_to_message_lag_sim_s": [round(float(np.min(lag)), 1), round(float(np.median(lag)), 1),
+                                                      round(float(np.max(lag)), 1)],
+        "prognosis_tau": tau,
+        "prognosis_first_half_tau_window": f"{half.window_start}..{half.window_end}",
+        "prognosis_first_half_tau_true_max_dpsi": round(clock.true_max(half.v, got.t_of(half.window_end)), 5),
+        "prognosis_first_half_tau_measured_max_dpsi": round(half.max_abs_delta_psi, 5),
+        "prognosis_first_half_tau_trend_status": half.trend_status,
+        "prognosis_first_half_tau_trend_reason": half.trend_reason,
+        "prognosis_first_half_tau_trend_windows": int(half.trend_windows),
+        "prognosis_true_crossing_sim_s_from_growth": round(true_x - t0, 1),
+        "prognosis_true_crossing_deposit_day": round((true_x - t0) / day_s, 2),
+        "prognosis_crossing_estimate_sim_s_from_growth": round(est - t0, 1) if fin(est) else None,
+        "prognosis_crossing_interval_sim_s_from_growth": ([round(lo - t0, 1), round(hi - t0, 1) if fin(hi) else "inf"]
+                                                          if fin(lo) else None),
+        "prognosis_crossing_level": half.trend_level,
+        "prognosis_live_interval_width_sim_s": round(hi - lo, 1) if fin(lo) and fin(hi) else None,
+        "prognosis_crossing_rel_error": (round((est - true_x) / (true_x - t0), 4) if fin(est) else None),
+        "prognosis_crossing_error_deposit_days": round((est - true_x) / day_s, 2) if fin(est) else None,
+        "prognosis_interval_holds_truth": bool(fin(lo) and lo <= true_x <= hi),
+        "prognosis_lead_time_deposit_days": round((true_x - _stamp_s(half)) / day_s, 2),
+        "prognosis_rate_per_deposit_day": (round(half.trend_rate_per_day * day_s / 86400.0, 5)
+                                           if fin(half.trend_rate_per_day) else None),
+        "prognosis_true_rate_per_deposit_day": round(clock.true_max(half.v, t0 + day_s), 5),
+        "prognosis_last_window_crossing_rel_error": (round((last.crossing_time - clock.crossing(last.v, tau))
+                                                           / (clock.crossing(last.v, tau) - t0), 4)
+                                                     if fin(last.crossing_time) else None),
+        "prognosis_last_window_interval_holds_truth": bool(fin(last.crossing_lower) and last.crossing_lower
+                                                           <= clock.crossing(last.v, tau) <= last.crossing_upper),
+        "prognosis_faults": sum(h.verdict == ValveHealth.VERDICT_FAULT for h in judged),
+    }
+    ratio = [(h.max_abs_delta_psi / clock.true_max(h.v, got.t_of(h.window_end)),
+              h.max_abs_delta_psi / clock.true_max(h.v, got.t_of((h.window_start + h.window_end) / 2)))
+             for h in judged if clock.true_max(h.v, got.t_of(h.window_start)) >= tau / 4]
+    if ratio:
+        f["prognosis_measured_over_true_max_dpsi_median_end_centre"] = [round(float(np.median([r[i] for r in ratio])),
+                                                                              3) for i in (0, 1)]
+    # what the trend's points are: a window's max |dPsi| follows the scale at its centre (half a window before
+    # its end) and is stamped when its fit is published (the lag after the window end)
+    frame = (half.window_end - half.window_start + 1) / 2 * got.dt + float(np.median(lag))
+    f["prognosis_true_crossing_trend_frame_sim_s_from_growth"] = round(true_x - t0 + frame, 1)
+    if fin(est):
+        f["prognosis_crossing_rel_error_trend_frame"] = round((est - true_x - frame) / (true_x - t0 + frame), 4)
+    f.update(_deposit_clock_check(run, half, clock, true_x))
+    dc = f.pop("prognosis_deposit_clock_interval", None)
+    res.figures.update(f)
+    say(f"  at window {half.window_start}..{half.window_end} (truth {f['prognosis_first_half_tau_true_max_dpsi']} "
+        f">= tau/2): crossing estimate {f['prognosis_crossing_estimate_sim_s_from_growth']} sim s after the growth "
+        f"start, interval {f['prognosis_crossing_interval_sim_s_from_growth']}, truth "
+        f"{f['prognosis_true_crossing_sim_s_from_growth']} s: relative error {f['prognosis_crossing_rel_error']}, "
+        f"interval holds the truth: {f['prognosis_interval_holds_truth']}")
+    _plot_prognosis(run, res, got, clock, half, m["days_per_hour"], dc)
+
+
+def _deposit_clock_check(run: Path, half, clock: DepositSchedule, true_x: float) -> dict:
+    """The same judged windows (the ident node's saved trend up to the window ``half``) through the same core,
+    `prognosis.prognose`, with their times stretched to a deposit-day clock (one deposit day = one node-clock
+    day, as on a unit in real time) and mapped back: whether the crossing interval holds the true crossing
+    where the compression does not put the whole interval inside the core's search grid (offline, after the
+    live run)."""
+    from gt_ident.online.baseline import bridges_dir, load_trend
+    from gt_ident.online.prognosis import DAY_S, PrognosisConfig, prognose
+
+    samples, why = load_trend(bridges_dir(run / "prognosis_baseline.json"))
+    upto = [s for s in samples if s.t <= _stamp_s(half) + 1e-6]
+    if why or not upto:
+        return {"prognosis_deposit_clock_check": f"not done: {why or 'no saved trend windows'}"}
+    k, t0 = DAY_S / clock.day_s, clock.t0
+    p = prognose([replace(s, t=t0 + (s.t - t0) * k) for s in upto],
+                 PrognosisConfig(level=half.trend_level, horizon_s=PROGNOSIS_HORIZON_DEPOSIT_DAYS * DAY_S))
+    fc = p.max_abs
+    back = lambda z: t0 + (z - t0) / k if np.isfinite(z) else z  # noqa: E731
+    est, lo, hi = back(fc.crossing_t), back(fc.lower_t), back(fc.upper_t)
+    r = lambda z: round(z - t0, 1) if np.isfinite(z) else str(z)  # noqa: E731
+    return {
+        "prognosis_deposit_clock_windows": fc.n,
+        "prognosis_deposit_clock_status": fc.status,
+        "prognosis_deposit_clock_crossing_sim_s_from_growth": r(est),
+        "prognosis_deposit_clock_interval_sim_s_from_growth": [r(lo), r(hi)],
+        "prognosis_deposit_clock_rel_error": round((est - true_x) / (true_x - t0), 4) if np.isfinite(est) else None,
+        "prognosis_deposit_clock_interval_holds_truth": bool(np.isfinite(lo) and lo <= true_x <= hi),
+        "prognosis_deposit_clock_interval": (est, lo, hi),
+    }
+
+
+def _plot_prognosis(run: Path, res: Results, got: _PrognosisRun, clock: DepositSchedule, half, days_per_hour: float,
+                    dc: tuple | None) -> None:
+    import matplotlib.pyplot as plt
+
+    t0, day_s = clock.t0, clock.day_s
+    judged = got.judged
+    last = judged[-1]
+    fig, ax = plt.subplots(figsize=(9, 5))
+    ft = np.asarray(half.forecast_t, dtype=float) - t0
+    if ft.size:
+        ax.fill_between(ft, half.forecast_lower, half.forecast_upper, color="tab:blue", alpha=0.18,
+                        label=f"forecast cone at window {half.window_end} ({100 * half.trend_level:g} %)")
+        ax.plot(ft, half.forecast_mean, color="tab:blue", lw=1.2, label="trend mean (same message)")
+    lt = np.asarray(last.forecast_t, dtype=float) - t0
+    if lt.size and last is not half:
+        ax.plot(lt, last.forecast_mean, color="tab:purple", lw=0.9, ls="--", label="trend mean at the last window")
+    t_end = np.array([got.t_of(h.window_end) for h in judged]) - t0
+    t_msg = np.array([_stamp_s(h) for h in judged]) - t0
+    y = np.array([h.max_abs_delta_psi for h in judged])
+    fault = np.array([h.verdict == ValveHealth.VERDICT_FAULT for h in judged])
+    ax.plot(t_msg[~fault], y[~fault], "o", color="k", ms=4, label="max |ΔΨ| per judged window (message time)")
+    if fault.any():
+        ax.plot(t_msg[fault], y[fault], "o", color="r", ms=5, label="FAULT windows")
+    ax.plot(t_end, y, ".", color="0.6", ms=3, label="the same at the window end")
+    true_x = clock.crossing(half.v, half.tau)
+    xmax = max(float(np.nanmax(ft)) if ft.size else 0.0, true_x - t0, float(t_msg.max())) * 1.05
+    tt = np.linspace(min(0.0, float(t_end.min())), xmax, 200)
+    ax.plot(tt, [clock.true_max(half.v, t + t0) for t in tt], color="g", lw=1.0,
+            label="true max |ΔΨ| (schedule, cells of that window)")
+    ax.axhline(half.tau, color="r", ls="--", lw=0.8, label="τ")
+    ax.axhline(half.tau / 2, color="r", ls=":", lw=0.6, label="τ/2")
+    ax.axvline(true_x - t0, color="g", ls="--", lw=0.8, label="true crossing")
+    if np.isfinite(half.crossing_time):
+        hi = half.crossing_upper if np.isfinite(half.crossing_upper) else xmax + t0
+        ax.errorbar([half.crossing_time - t0], [half.tau], xerr=[[half.crossing_time - half.crossing_lower],
+                                                                 [hi - half.crossing_time]],
+                    fmt="s", color="tab:blue", capsize=4, label="crossing estimate and interval")
+    if dc is not None and all(np.isfinite(dc)):
+        ax.errorbar([dc[0] - t0], [half.tau * 1.03], xerr=[[dc[0] - dc[1]], [dc[2] - dc[0]]], fmt="d",
+                    color="tab:orange", capsize=4, label="same windows on a deposit-day clock (offline)")
+    ax.set_xlim(min(0.0, float(t_end.min())) - 0.02 * xmax, xmax)
+    ax.set_ylim(0.0, max(1.4 * half.tau, float(np.nanmax(y)) * 1.1))
+    ax.set_xlabel(f"sim time since the growth start [s] (node clock, compressed: 1 sim hour = "
+                  f"{days_per_hour:.3f} deposit days)")
+    ax.set_ylabel("max |ΔΨ|")
+    sec = ax.secondary_xaxis("top", functions=(lambda x: x / day_s, lambda d: d * day_s))
+    sec.set_xlabel("deposit days")
+    ax.set_title("Valve-health prognosis live on a growing deposit (3.38), lockstep graph")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    out = run / "report" / "live_prognosis.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    res.pngs.append(out)
+
+
 def write_markdown(run: Path, res: Results, wall: float) -> Path:
     rep = run / "report"
     md = ["# gt demo report", "", f"Wall time: {wall:.0f} s. Everything below was measured in this run.", ""]
@@ -472,6 +836,26 @@ def write_markdown(run: Path, res: Results, wall: float) -> Path:
         md += ["", "## Recorded bags (stage 5)", "", "| bag | signal samples | index gaps | losses | MiB |",
                "|---|---|---|---|---|"]
         md += [f"| {a} | {b} | {c} | {d} | {e} |" for a, b, c, d, e in res.tables["bags"]]
+    if "prognosis" in res.tables:
+        md += ["", "## Valve-health prognosis live on a growing deposit (stage 8)", "",
+               "Times in sim seconds from the growth start (node clock; compressed: one deposit day per judged "
+               f"window = {res.figures.get('prognosis_deposit_days_per_sim_hour')} deposit days per sim hour). "
+               "Deposit day, scale and true max |ΔΨ| at the window end (schedule); true crossing from the "
+               "window's cells; crossing and interval as the window's ValveHealth message gives them.", "",
+               "| window | end s | msg s | deposit day | scale end (mid) | true max\\|ΔΨ\\| | max\\|ΔΨ\\| | verdict "
+               "| trend (windows) | crossing s | interval s | true crossing s |",
+               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        g = lambda x: f"{x:.0f}" if np.isfinite(x) else ("inf" if x > 0 else "-")  # noqa: E731
+        md += [f"| {r['window']} | {r['t_end']:.0f} | {r['t_msg']:.0f} | {r['day']:.2f} | {r['scale']:.3f} "
+               f"({r['scale_mid']:.3f}) | {r['true_max']:.4f} | {r['max_abs']:.4f} | {r['verdict']} | {r['trend']} "
+               f"({r['n']}) | {g(r['crossing'])} | {g(r['lower'])} .. {g(r['upper'])} | {g(r['true_crossing'])} |"
+               for r in res.tables["prognosis"]]
+        if res.figures.get("prognosis_live_interval_width_sim_s") == 0.0:
+            md += ["", "The live crossing interval has zero width: the core looks for it on a grid of "
+                   "3650 days / 20000 = 0.18 node-clock days (15768 sim s), and with this compression the whole "
+                   "interval lies inside one grid step, so it is returned as the estimate alone. The "
+                   "`prognosis_deposit_clock_*` figures run the same windows through the same core with their "
+                   "times on a deposit-day clock (offline, after the run)."]
     if "ssi_output" in res.tables:
         md += ["", "## gt-ssi on the archive (stage 6)", "", "```", *res.tables["ssi_output"], "```"]
     md += ["", "## Figures", ""]
@@ -485,7 +869,7 @@ def write_markdown(run: Path, res: Results, wall: float) -> Path:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(ROOT / "runs"), help="parent folder of the run folder")
-    ap.add_argument("--stages", default="1567", help="which stages to run (digits; 1 = stages 1-4 on one stream)")
+    ap.add_argument("--stages", default="1567", help="which stages to run (digits; 1 = stages 1-4 on one stream; 8 is not run by default)")
     ap.add_argument("--dashboard", action="store_true",
                     help="leave the dashboard page up at the end (on the recorded run) and print its URL")
     ap.add_argument("--dashboard-port", type=int, default=5006, help="port of the dashboard page (default 5006)")
@@ -504,6 +888,8 @@ def main(argv: list[str] | None = None) -> int:
             attempt(res, "stage 6 (gt-ssi)", stage_ssi, run, res)
         if "7" in a.stages:
             attempt(res, "stage 7 (figures)", stage_offline_figures, run, res)
+        if "8" in a.stages:
+            attempt(res, "stage 8 (prognosis live)", stage_prognosis, run, res)
     finally:
         out = write_markdown(run, res, time.monotonic() - T0)
         say("summary: " + json.dumps(res.figures, default=str))

@@ -14,6 +14,8 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
@@ -187,6 +189,14 @@ class GraphClient:
     def set_baseline(self):
         return self.call(Trigger, f"{self.ns}/ident/set_baseline")
 
+    def set_parameters(self, node: str, **values):
+        """Set parameters of one of the unit's nodes in ONE change (``~/set_parameters_atomically``): its
+        callbacks see them together, so keys that depend on each other (a fault and its growth) go at once.
+        Returns the SetParametersResult (successful, reason)."""
+        params = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        return self.call(SetParametersAtomically, f"{self.ns}/{node}/set_parameters_atomically",
+                         parameters=params).result
+
     # -- diagnostics --------------------------------------------------------------------------------
     def diagnostic(self, name_part: str):
         """The newest DiagnosticStatus of the unit's nodes whose name contains name_part (or None)."""
@@ -196,6 +206,18 @@ class GraphClient:
                     if name_part in st.name and in_namespace(st.name, self.ns):
                         return st
         return None
+
+    def diagnostic_values(self, name_part: str) -> dict[str, str] | None:
+        """The key-values of `diagnostic` (None when there is no such status yet)."""
+        st = self.diagnostic(name_part)
+        return None if st is None else {kv.key: kv.value for kv in st.values}
+
+    def diagnostic_history(self, name_part: str) -> list[dict[str, str]]:
+        """The key-values of every DiagnosticStatus received so far of the unit's nodes whose name contains
+        name_part, oldest first."""
+        with self.lock:
+            return [{kv.key: kv.value for kv in st.values} for arr in self.rx.diagnostics for st in arr.status
+                    if name_part in st.name and in_namespace(st.name, self.ns)]
 
     def close(self) -> None:
         self._stop.set()
