@@ -16,9 +16,10 @@ models periods: the outer loop is then an LTI filter of the speed that the valve
   8. (only when asked: ``--stages 8``) the valve-health prognosis live: its own lockstep 10 Hz graph (sim, ident,
      control, recorder; the control node stays in BYPASS, the lockstep partner answering every sample), the
      chapter-3 experiment (r_e = U[-4, 4] %, 70 % load) from the start; the first valid window becomes the
-     baseline (auto_baseline), after one HEALTHY window a growing deposit (3.38) is switched on (fault_scale 0 + 0.025 per deposit
-     day) compressed so that one deposit day passes per judged window: a window comes every hop samples (the
-     profile's 8192-sample windows overlap by half), so 3600 / (4096 x 0.1 s) = 8.79 deposit days per sim hour;
+     baseline (auto_baseline), after one HEALTHY window a growing deposit (3.38) is switched on (fault_scale 0
+     + 0.025 per deposit day) compressed so that one deposit day passes per judged window: a window comes every
+     hop samples (the profile's 8192-sample windows overlap by half), so 3600 / (4096 x 0.1 s) = 8.79 deposit
+     days per sim hour;
      the ident node's horizon is its 14 days counted in deposit days. Every ValveHealth is kept until the true
      max |dPsi| (gt_sim.deposit_growth.true_max_dpsi at the scale of the schedule) has reached tau / 2 and
      three judged windows more (at most 20 wall minutes); the report gets the table per window, the crossing
