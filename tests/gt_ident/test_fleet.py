@@ -168,7 +168,8 @@ def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
             if sample is not None:
                 np.testing.assert_array_equal(sample.delta_psi, v.health.delta_psi)
                 np.testing.assert_array_equal(sample.std, v.health.std)
-                assert sample.t == pytest.approx(w.t_end, abs=1e-3) and sample.tau == v.health.tau
+                assert sample.t == pytest.approx(0.5 * (w.t_start + w.t_end), abs=1e-3)    # the window's middle
+                assert sample.tau == v.health.tau
 
 
 def test_profile_path_reproduces_gt_sims_own_loop(fleet, first_run):
@@ -236,7 +237,7 @@ def _trend_rows(unit: str, a: float, b: float, days: int = 8, tau: float = 0.02)
     for di, yi in zip(d, y):
         row = failed_row(unit, f"data/{unit}/{int(di):02d}.parquet", "")
         row.update(verdict="fault" if yi >= tau else "healthy", tau=tau, max_abs_dpsi=float(yi),
-                   start_time=int((T0 + di * DAY - 600) * 1000), end_time=int((T0 + di * DAY) * 1000),
+                   start_time=int((T0 + di * DAY - 600) * 1000), end_time=int((T0 + di * DAY + 600) * 1000),
                    dpsi_v=v.tolist(), dpsi=(yi * shape).tolist(), dpsi_std=[4e-4] * v.size)
         rows.append(row)
     return rows

@@ -216,3 +216,15 @@ def test_json_round_trip():
 def test_bad_config_is_refused(kw):
     with pytest.raises(ValueError):
         PrognosisConfig(**kw)
+
+
+def test_a_compressed_clock_gives_the_same_interval_in_its_own_units():
+    # a live run compressed in time: one deposit day every 409.6 s of the node clock
+    h = series(np.random.default_rng(16), np.arange(12), linear)
+    k = 409.6 / DAY_S
+    fast = prognose([HealthSample(s.t * k, s.v, s.delta_psi, s.std, s.tau) for s in h]).max_abs
+    slow = prognose(h).max_abs
+    assert fast.status == slow.status == "forecast"
+    for a, b in ((fast.lower_t, slow.lower_t), (fast.crossing_t, slow.crossing_t), (fast.upper_t, slow.upper_t)):
+        assert a == pytest.approx(b * k, rel=1e-6)
+    assert fast.upper_t - fast.lower_t > 0.2 * 409.6          # a day-scale interval, not one point

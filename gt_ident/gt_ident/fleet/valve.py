@@ -115,16 +115,18 @@ def window_row(unit: str, source: str, digest: str, r: WindowVerdict, t0: float,
             "reason": r.reason, **_health_fields(r), "fit_pct": None if math.isnan(r.fit_pct) else float(r.fit_pct),
             "converged": None if not r.status else r.converged, "status": r.status or None,
             "skipped": r.fit is None and r.reason.startswith("skipped:"), "seconds": float(r.seconds),
-            **_curve_fields(judged_sample(t1, r.verdict, r.health))}
+            **_curve_fields(judged_sample(0.5 * (t0 + t1), r.verdict, r.health))}
 
 
 def sample_of_row(row: dict) -> HealthSample | None:
     """The trend's sample of a table row (as `Table.to_pylist` gives it): the judged window's ΔΨ curve at
-    its end time [s]; None for a row without one."""
-    if row.get("dpsi") is None or row["end_time"] is None:
+    the middle of the window [s] (what a slowly growing deposit was on average in it); None for a row
+    without one."""
+    if row.get("dpsi") is None or row["end_time"] is None or row["start_time"] is None:
         return None
-    t = row["end_time"]
-    t = t.timestamp() if isinstance(t, datetime) else float(t) / 1000.0
+    t0, t1 = (t.timestamp() if isinstance(t, datetime) else float(t) / 1000.0
+              for t in (row["start_time"], row["end_time"]))
+    t = 0.5 * (t0 + t1)
     ref = row.get("dpsi_std_ref")
     return HealthSample(t, np.asarray(row["dpsi_v"], dtype=float), np.asarray(row["dpsi"], dtype=float),
                         np.asarray(row["dpsi_std"], dtype=float), float(row["tau"]),

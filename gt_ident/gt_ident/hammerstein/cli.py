@@ -77,7 +77,7 @@ class WindowResult:
     delta_psi: np.ndarray | None = None
     u: np.ndarray | None = None               # f0^-1(v): the valve stroke [% span]
     band_curve: np.ndarray | None = None      # band half-width per cell
-    sample: HealthSample | None = None        # the trend's sample (judged windows only), t = window end
+    sample: HealthSample | None = None        # the trend's sample (judged windows only), t = window middle
 
     def as_json(self) -> dict:
         def num(x: float) -> float | None:
@@ -119,7 +119,7 @@ def _result(source: str, k: int, t0: float, t1: float, res: WindowVerdict, profi
                         None if res.fit is None else _converged(res), res.status, tuple(res.warnings),
                         None if h is None else np.asarray(h.v), None if h is None else np.asarray(h.delta_psi),
                         None if h is None else np.asarray(h.u, dtype=float),
-                        None if h is None else np.asarray(h.band, dtype=float), judged_sample(t1, res.verdict, h))
+                        None if h is None else np.asarray(h.band, dtype=float), judged_sample(0.5 * (t0 + t1), res.verdict, h))
 
 
 def _converged(res: WindowVerdict) -> bool:

@@ -23,7 +23,7 @@ another period) is INVALID with that reason. Bypass / fallback ramps are known a
   band_at_argmax, min_detectable, z_simultaneous, the fit status and the trend (`TREND_KEYS`).
 
 The trend (`online.prognosis`): the judged windows (HEALTHY or FAULT; the newest ``trend_max_windows``) at the
-node clock's time of their ValveHealth stamp go to `prognosis.prognose` after each judged window (in the fit
+node clock's time of their middle (the clock when the window's last sample came, less half its length) go to `prognosis.prognose` after each judged window (in the fit
 worker process: about 0.5 s at 400 windows); every ValveHealth carries the last trend (status,
 rate, the time max |ΔΨ| crosses tau with its interval at ``prognosis_level``, the forecast cone and the
 segment's windows: `trend_fields`), and /diagnostics WARNs (an OK status; an ERROR stays) with
@@ -299,6 +299,7 @@ class IdentNode(Node):
         self._plants: dict[float, str] = {}    # load bin -> what was published there
         self._lock = threading.Lock()
         self._queue: queue.Queue[tuple[Window, float] | None] = queue.Queue(maxsize=1)
+        self._window_times: dict[int, float] = {}   # window start -> its middle on the node clock [s]
         self._cobra_queue: queue.Queue[tuple[Window, float]] = queue.Queue(maxsize=4)
         self._cobra_on = bool(gp("cobra_enabled").value) and self._cobra_readers is not None
         self._exp_active = False
@@ -631,7 +632,17 @@ class IdentNode(Node):
             with self._lock:
                 self._last_window = w
             if self._dt is not None and not self._chapter3_off:
+                self._note_window_time(w, self._dt)
                 self._enqueue(w, self._dt)
+
+    def _note_window_time(self, w: Window, dt: float) -> None:
+        """The trend's time of a window: the middle of it, on the node clock (its last sample arrived now); a
+        slowly growing deposit is what the window saw on average, i.e. at its middle."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        with self._lock:
+            self._window_times[w.start] = now - 0.5 * (w.data.shape[0] - 1) * dt
+            while len(self._window_times) > 64:
+                self._window_times.pop(next(iter(self._window_times)))
 
     def _enqueue(self, w: Window, dt: float) -> None:
         try:
@@ -728,12 +739,13 @@ class IdentNode(Node):
         baseline set while it was fitted makes it another's) goes into the trend first."""
         stamp = self.get_clock().now()
         with self._lock:
+            t_window = self._window_times.pop(r.start, stamp.nanoseconds * 1e-9)
             self._last_result = r
             self._windows_done += 1
             if r.fit is not None:
                 self._last_valid = r
             auto = bool(self.get_parameter("auto_baseline").value) and self._baseline is None
-        sample = HealthSample.of_window(stamp.nanoseconds * 1e-9, r.verdict.value, r.health)
+        sample = HealthSample.of_window(t_window, r.verdict.value, r.health)
         if sample is not None:
             self._add_to_trend(sample, gen)
         log = self.get_logger()

@@ -357,9 +357,19 @@ def _refine(mask_of, a: float, b: float) -> float:
     return float(0.5 * (a + b))
 
 
-def _first_root(f: _Fit, x0: float, x1: float, tau: float) -> float:
+def _outward(x0: float, span: float, limit: float) -> np.ndarray:
+    """Points from x0 towards ``limit`` (either side) in geometric steps from 1e-6 of the data's ``span`` on,
+    ``limit`` itself last: fine near x0 whatever the clock's unit, and out to the horizon in a few hundred."""
+    d = limit - x0
+    if d == 0.0:
+        return np.array([x0])
+    steps = np.geomspace(1e-6 * span, abs(d), 600)
+    return np.concatenate([[x0], x0 + np.sign(d) * steps[steps < abs(d)], [limit]])
+
+
+def _first_root(f: _Fit, x0: float, x1: float, tau: float, span: float) -> float:
     """First x in [x0, x1] with p̂(x) = τ, p̂ rising through it (NaN if none)."""
-    xs = np.linspace(x0, x1, 4001)
+    xs = _outward(x0, span, x1)
     g = f.mean(xs) - tau
     k = np.flatnonzero((g[:-1] < 0) & (g[1:] >= 0))
     if k.size == 0:
@@ -367,19 +377,22 @@ def _first_root(f: _Fit, x0: float, x1: float, tau: float) -> float:
     return _refine(lambda z: f.mean(z) >= tau, xs[k[0]], xs[k[0] + 1])
 
 
-def _interval(f: _Fit, x_hat: float, x_first: float, tau: float) -> tuple[float, float]:
-    """The connected part of {x : τ inside the band} around ``x_hat`` (upper inf past MAX_HORIZON_DAYS)."""
-    xs = np.linspace(x_first, MAX_HORIZON_DAYS, 20001)
-    inside = _inside(f, xs, tau)
-    j = int(np.clip(np.searchsorted(xs, x_hat), 0, xs.size - 1))
-    if not inside[j]:
+def _interval(f: _Fit, x_hat: float, x_first: float, tau: float, span: float) -> tuple[float, float]:
+    """The connected part of {x : τ inside the band} around ``x_hat`` (upper inf past MAX_HORIZON_DAYS),
+    searched outwards from ``x_hat`` (geometric steps, `_outward`) and refined at each end."""
+    if not _inside(f, np.array([x_hat]), tau)[0]:
         return x_hat, x_hat
-    out = np.flatnonzero(~inside)
-    below, above = out[out < j], out[out > j]
     test = lambda z: _inside(f, z, tau)  # noqa: E731
-    lower = float(xs[0]) if below.size == 0 else _refine(test, xs[below[-1]], xs[below[-1] + 1])
-    upper = math.inf if above.size == 0 else _refine(test, xs[above[0] - 1], xs[above[0]])
-    return lower, upper
+    ends = []
+    for limit in (x_first, MAX_HORIZON_DAYS):
+        xs = _outward(x_hat, span, limit)
+        out = np.flatnonzero(~test(xs))
+        if out.size == 0:
+            ends.append(float(limit) if limit == x_first else math.inf)
+            continue
+        a, b = (xs[out[0] - 1], xs[out[0]])
+        ends.append(_refine(test, b, a) if limit == x_first else _refine(test, a, b))
+    return ends[0], ends[1]
 
 
 def _with_reference(f: _Fit, sd: np.ndarray, ref_sd: float) -> _Fit:
@@ -403,7 +416,8 @@ def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: fl
     if n < cfg.min_points:
         return Forecast(status="too_few", reason=f"{n} judged windows in this trend, need {cfg.min_points}", **base)
     x = (t - t[-1]) / DAY_S
-    if float(np.ptp(x)) <= 0.0:
+    span = float(np.ptp(x))
+    if span <= 0.0:
         return Forecast(status="too_few", reason="all judged windows at one time", **base)
     f = _with_reference(_choose(x, y, _sd(sd), cfg), _sd(sd), ref_sd)
     rate, rate_se = f.rate(0.0)
@@ -413,18 +427,18 @@ def _forecast(series: str, t: np.ndarray, y: np.ndarray, sd: np.ndarray, tau: fl
                   coef=tuple(float(c) for c in f.coef), cov=tuple(tuple(float(c) for c in r) for r in f.cov), q=f.q)
     now = float(f.mean(np.array([0.0]))[0])
     if now >= tau:
-        xc = _first_root(f, float(x[0]), 0.0, tau)
+        xc = _first_root(f, float(x[0]), 0.0, tau, span)
         tc = float(t[0]) if math.isnan(xc) else float(t[-1] + xc * DAY_S)
         return Forecast(status="crossed", reason=f"trend {now:.4f} at the last window, above tau {tau:g}",
                         crossing_t=tc, **base, **fitted)
     if not (lin_rate > lin.q * lin_se):
         return Forecast(status="no_trend", reason=(f"no significant trend: {lin_rate:+.2e} +- {lin.q * lin_se:.2e} "
                                                    f"per day ({100 * cfg.level:g} %)"), **base, **fitted)
-    xc = _first_root(f, 0.0, MAX_HORIZON_DAYS, tau)
+    xc = _first_root(f, 0.0, MAX_HORIZON_DAYS, tau, span)
     if math.isnan(xc):
         return Forecast(status="no_trend", reason=(f"rising ({lin_rate:+.2e} per day) but the trend levels off below "
                                                    f"tau {tau:g} within {MAX_HORIZON_DAYS:g} days"), **base, **fitted)
-    lo, hi = _interval(f, xc, float(x[0]), tau)
+    lo, hi = _interval(f, xc, float(x[0]), tau, span)
     to_t = lambda z: float(t[-1] + z * DAY_S) if math.isfinite(z) else math.inf  # noqa: E731
     return Forecast(status="forecast", reason=(f"rate {rate:+.2e} per day; crosses tau {tau:g} in {xc:.1f} days "
                                                f"({100 * cfg.level:g} %: {lo:.1f} .. {hi:.1f})"),
