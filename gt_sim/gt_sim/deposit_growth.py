@@ -29,7 +29,8 @@ import numpy as np
 
 from .excitation import CHAPTER3
 from .simulator import Record, SimConfig, Simulator
-from .turbine import LOAD_MAX, LOAD_MIN
+from .simulator import _check_finite as _finite
+from .simulator import _check_load as _load
 from .valve import DEFAULT_CONTAMINATION, DEFAULT_VALVE, Contamination, ValveParams, delta_f, f0
 
 __all__ = ["DepositGrowthConfig", "DailyTest", "scale_at", "n_tests", "schedule_days", "dispatch_load",
@@ -40,27 +41,10 @@ _U_GRID = np.linspace(0.0, 100.0, 200001)   # dense tabulation of f0 for its inv
 _DAY_STEP = 1.0 / 1440.0                    # coarse grid of true_crossing_day: one minute
 
 
-def _finite(name: str, v: float) -> float:
-    try:
-        fv = float(v)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a number, got {v!r}") from exc
-    if not math.isfinite(fv):
-        raise ValueError(f"{name} must be finite, got {v!r}")
-    return fv
-
-
 def _at_least(name: str, v: float, low: float, strict: bool = False) -> float:
     fv = _finite(name, v)
     if fv < low or (strict and fv == low):
         raise ValueError(f"{name} = {fv} must be {'>' if strict else '>='} {low}")
-    return fv
-
-
-def _load(name: str, v: float) -> float:
-    fv = _finite(name, v)
-    if not LOAD_MIN <= fv <= LOAD_MAX:
-        raise ValueError(f"{name} = {fv} outside the operating range [{LOAD_MIN}, {LOAD_MAX}]")
     return fv
 
 
