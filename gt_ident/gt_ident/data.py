@@ -28,7 +28,7 @@ from typing import Iterator, Mapping
 
 import numpy as np
 
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 from gt_ident.profile import ROLES, UnitProfile
 
 __all__ = ["DataError", "DataIssue", "UnitData", "assemble", "chapter3_columns", "chapter3_roles",

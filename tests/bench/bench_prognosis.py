@@ -52,7 +52,7 @@ from gt_sim.simulator import SimConfig, simulate  # noqa: E402
 from gt_ident.hammerstein import HammersteinConfig, known_loop_from_tf  # noqa: E402
 from gt_ident.online import pipeline  # noqa: E402
 from gt_ident.online.prognosis import DAY_S, HealthSample, PrognosisConfig, prognose  # noqa: E402
-from gt_ident.online.windows import Window  # noqa: E402
+from gt_ident.windows import Window  # noqa: E402
 
 TAU = 0.02
 N = 8192

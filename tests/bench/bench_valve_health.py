@@ -53,7 +53,7 @@ from gt_sim.simulator import simulate as sim_run  # noqa: E402
 from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, IdentificationError, compare,  # noqa: E402
                                   fit_hammerstein, known_loop_from_tf, make_baseline)
 from gt_ident.online import pipeline  # noqa: E402
-from gt_ident.online.windows import Window  # noqa: E402
+from gt_ident.windows import Window  # noqa: E402
 
 N = 8192
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)

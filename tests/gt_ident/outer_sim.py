@@ -16,7 +16,7 @@ from gt_ident.cobra.experiment import family_signals
 from gt_ident.cobra.family import IdentSettings, identify_family
 from gt_ident.hammerstein.outer_loop import OuterFuelPath
 from gt_ident.online.pipeline import EXCITATION_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 from gt_sim import valve
 from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig, Simulator

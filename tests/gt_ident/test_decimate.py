@@ -9,7 +9,7 @@ import pytest
 
 from gt_ident.online.decimate import RateError, rate_ratio, resample_columns, resample_window
 from gt_ident.online.pipeline import EXCITATION_COLUMNS, SIGNAL_COLUMNS, window_data
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 
 def _tones(dt: float, n: int, f_in: float, f_out: float) -> np.ndarray:

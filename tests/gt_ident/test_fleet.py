@@ -25,7 +25,7 @@ from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck, refit, screened_refit, window_data
 from gt_ident.online.prognosis import PrognosisConfig
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 sys.path.insert(0, str(Path(__file__).parent))
 from engine_calls import DEPENDENT_CALLS, check_dependent_results  # noqa: E402

@@ -177,7 +177,7 @@ def test_badly_fouled_valve_window_is_a_fault_online(baseline):
     """The user's path (online node, gt-valve-health, gt-fleet): a window of the 2 x record through
     pipeline.refit is a FAULT at the deposit, and the reason gives the operating-point shift."""
     from gt_ident.online import pipeline
-    from gt_ident.online.windows import Window
+    from gt_ident.windows import Window
 
     rec = record(seed=303, scale=2.0)
     cols = pipeline.SIGNAL_COLUMNS + pipeline.EXCITATION_COLUMNS

@@ -13,7 +13,7 @@ from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, Identificat
                                   fit_hammerstein, make_baseline, predict)
 from gt_ident.hammerstein import fit as fit_mod
 from gt_ident.online import pipeline
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 
 @pytest.fixture(scope="module")

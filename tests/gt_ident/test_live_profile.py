@@ -10,7 +10,7 @@ import yaml
 
 from gt_ident.live import NEEDS_PROFILE, reader, resolve_profile
 from gt_ident.online.pipeline import window_data
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 from gt_ident.profile import ProfileError, parse_profile
 
 BASE = {

@@ -24,7 +24,7 @@ from gt_ident.hammerstein.outer_loop import (MAX_VIGV_LIMITED_SHARE, OuterFuelPa
 from gt_ident.hammerstein.valve_health import compare
 from gt_ident.online.pipeline import (EXCITATION_COLUMNS, OUTER_MODE_COLUMN, SIGNAL_COLUMNS, Verdict, baseline_from,
                                       refit, window_data, window_model_inputs)
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 S0 = 100.0            # speed set point [%]
 PATH = OuterFuelPath(a=np.array([[0.9, 0.0], [0.1, 0.5]]), b=np.array([1.0, 0.0]), c=np.array([-0.05, 0.03]),

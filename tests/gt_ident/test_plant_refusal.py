@@ -13,7 +13,7 @@ import pytest
 from gt_ident.cobra.experiment import run_load_experiment
 from gt_ident.online.pipeline import (COBRA_EXCITATION_COLUMNS, COBRA_SIGNAL_COLUMNS, DEFAULT_MIN_PLANT_FIT_PCT,
                                       identify_plant_fields, plant_refusal)
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 OUTPUTS = ("n_gp", "t5", "p2")
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gt_ident.online.windows import WindowBuffer
+from gt_ident.windows import WindowBuffer
 
 
 def feed(buf, idx, a, b, order="ab"):

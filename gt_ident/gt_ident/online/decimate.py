@@ -18,7 +18,7 @@ import math
 import numpy as np
 from scipy.signal import resample_poly
 
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 MAX_DENOMINATOR = 100   # ratios with a larger denominator are refused (no exact polyphase filter)
 

@@ -107,7 +107,7 @@ from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, load_trend, profile_baseline,
                                       profile_bridge, save_bridge, save_judged, save_trend)
 from gt_ident.online.prognosis import DAY_S, HealthSample, Prognosis, PrognosisConfig, prognose
-from gt_ident.online.windows import Window, WindowBuffer
+from gt_ident.windows import Window, WindowBuffer
 
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)

@@ -24,7 +24,7 @@ from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hamm
 from gt_ident.hammerstein.init import excitation_rank_ok
 from gt_ident.hammerstein.valve_health import (ValveBaseline, ValveHealth, bridge_baseline, compare,
                                                make_baseline)
-from gt_ident.online.windows import Window
+from gt_ident.windows import Window
 
 #: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation and the
 #: outer-loop fuel command applied at that sample, 0 without an outer loop).
