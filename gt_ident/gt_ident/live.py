@@ -19,6 +19,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from gt_ident.hammerstein import known_loop
 from gt_ident.profile import ROLES, ProfileError, UnitProfile, load_profile, shipped_profile_path
 
 SIGNALS_TOPIC, EXCITATION_TOPIC = "/gt/signals", "/gt/excitation"
@@ -92,5 +93,5 @@ def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseli
     worker reads the profile itself (once per path) instead of receiving the loop."""
     from gt_ident.online.pipeline import refit
 
-    return refit(window, dt, _profile_at(str(profile_path)).known_loop(), cfg, baseline, validate_fraction,
+    return refit(window, dt, known_loop(_profile_at(str(profile_path))), cfg, baseline, validate_fraction,
                  outer=outer)

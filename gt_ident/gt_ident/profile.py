@@ -3,7 +3,7 @@ and what gt must know about that unit (its speed controller K(q), its nominal va
 operating range, load bins and identification defaults). No ROS; the only place that knows names.
 
     profile = load_profile("unit.yaml")      # yaml.safe_load + validation; ProfileError names the key
-    loop = profile.known_loop()              # gt_ident.hammerstein.KnownLoop: K(q), f0, f0' (3.4), (3.1)
+    loop = gt_ident.hammerstein.known_loop(profile)   # KnownLoop: K(q), f0, f0' (3.4), (3.1)
 
 Schema (README "Unit profiles" has a complete example)::
 
@@ -37,8 +37,8 @@ fuel_command are required.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from fractions import Fraction
-from dataclasses import dataclass, field, fields
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Callable, Mapping
@@ -409,9 +409,6 @@ class IdentificationDefaults:
 
 
 def _identification(d: Any, key: str) -> IdentificationDefaults:
-    from gt_ident.hammerstein.fit import HammersteinConfig
-    from gt_ident.hammerstein.model import IdentificationError
-
     d = _mapping({} if d is None else d, key)
     _known_keys(d, key, {"window", "hop", "tau", "confidence", "validate_fraction", "model"})
     base = IdentificationDefaults()
@@ -423,13 +420,20 @@ def _identification(d: Any, key: str) -> IdentificationDefaults:
         raise _fail(f"{key}.confidence", f"must be in (0, 1), got {conf:g}")
     vf = _number(d.get("validate_fraction", base.validate_fraction), f"{key}.validate_fraction", 0.0, 0.9)
     model = dict(_mapping(d.get("model", {}) or {}, f"{key}.model"))
-    allowed = {f.name for f in fields(HammersteinConfig)} - {"u_range", "excited_quantiles"}
-    _known_keys(model, f"{key}.model", allowed)
-    try:
-        HammersteinConfig(**model)
-    except (IdentificationError, TypeError) as exc:
-        raise _fail(f"{key}.model", str(exc)) from None
+    for name, value in model.items():
+        _model_value(name, value, f"{key}.model")
     return IdentificationDefaults(window, hop, tau, conf, vf, MappingProxyType(model))
+
+
+def _model_value(name: Any, value: Any, key: str) -> None:
+    """A model override is a name and a finite number or a flag; what it means is chapter 3's to say
+    (`gt_ident.hammerstein.unit.hammerstein_config`)."""
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise _fail(key, f"{name!r} is not a parameter name")
+    if isinstance(value, bool):
+        return
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _fail(f"{key}.{name}", f"must be a finite number or true/false, got {value!r}")
 
 
 def _model_period(value: Any, key: str, dt: float) -> float:
@@ -498,19 +502,6 @@ class UnitProfile:
     def hammerstein_period_s(self) -> float:
         """The chapter-3 model runs at the signal rate (K(q) is given at it)."""
         return self.sample_period_s
-
-    def known_loop(self):
-        """`gt_ident.hammerstein.KnownLoop`: K(q) (3.4) and f0, f0' (3.1) of this unit."""
-        from gt_ident.hammerstein.model import KnownLoop
-
-        return KnownLoop(num=self.controller.num.copy(), den=self.controller.den.copy(),
-                         f0=self.valve_map.f0, df0=self.valve_map.df0)
-
-    def hammerstein_config(self):
-        """`HammersteinConfig` with the profile's overrides and u_range = the valve map's domain."""
-        from gt_ident.hammerstein.fit import HammersteinConfig
-
-        return HammersteinConfig(**dict(self.identification.model), u_range=self.valve_map.u_range)
 
     def stroke_location(self, w: np.ndarray | float) -> np.ndarray:
         """Where on the valve stroke [% span] a flow area w sits: f0^{-1}(w)."""

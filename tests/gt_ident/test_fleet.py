@@ -21,6 +21,7 @@ from gt_ident.fleet.spec import FleetSpecError, load_fleet
 from gt_ident.fleet.synthetic import write_synthetic_fleet
 from gt_ident.fleet.unit import ProfileError, load_unit
 from gt_ident.fleet.valve import WindowConfig, failed_row, iter_windows, row_schema, sample_of_row
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck, refit, screened_refit, window_data
@@ -79,7 +80,7 @@ def test_lazy_windows_are_the_list_and_refuse_bad_arguments_at_once(fleet):
 
 def test_precheck_refuses_only_what_the_fit_refuses_and_costs_a_tiny_fraction(fleet):
     prof = _unit(fleet).profile()
-    cfg, loop, dt = prof.hammerstein_config(), prof.known_loop(), prof.sample_period_s
+    cfg, loop, dt = hammerstein_config(prof), known_loop(prof), prof.sample_period_s
     good = _window(fleet, excited=True)
     n = good.data.shape[0]
     t = np.arange(n)
@@ -152,7 +153,7 @@ def test_fleet_rows_are_the_pipeline_functions_verdicts(fleet, first_run):
     root = fleet.fleet_file.parent
     unit = _unit(fleet, "unit-c")
     prof = unit.profile()
-    loop, cfg, dt = prof.known_loop(), prof.hammerstein_config(), prof.sample_period_s
+    loop, cfg, dt = known_loop(prof), hammerstein_config(prof), prof.sample_period_s
     base = res.baselines["unit-c"].baseline             # the baseline the fleet tasks used
     for month in ("01", "02"):
         mine = [r for r in res.table.to_pylist() if r["source"] == f"data/unit-c/{month}.parquet"]

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.live import NEEDS_PROFILE, reader, resolve_profile
 from gt_ident.online.pipeline import window_data
 from gt_ident.windows import Window
@@ -110,8 +111,8 @@ def test_the_fit_worker_refits_by_profile_path_like_in_process(tmp_path):
             "load_fraction": rec.load_fraction, "r_e": rec.r_e, "u_e1": rec.u_e1, "outer_fuel": 0 * rec.r_e}
     names = SIGNAL_COLUMNS + EXCITATION_COLUMNS
     w = Window(0, names, np.column_stack([cols[c] for c in names]))
-    cfg = prof.hammerstein_config()
-    here = refit(w, 0.1, prof.known_loop(), cfg, None)
+    cfg = hammerstein_config(prof)
+    here = refit(w, 0.1, known_loop(prof), cfg, None)
     pool = FitWorker()
     try:
         there = pool.call(refit_by_profile, w, 0.1, prof.source, cfg, None, 0.25)

@@ -17,6 +17,7 @@ import pytest
 from test_hammerstein import DT, KI, KP, LOOP, U_BAR, f0, true_model
 
 from gt_control.design import design_outer_loop
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, init_length, simulate
 from gt_ident.hammerstein.outer_loop import (MAX_VIGV_LIMITED_SHARE, OuterFuelPath, combined_loop, lti_violation,
@@ -218,7 +219,7 @@ def _profile():
     return load_profile(shipped_profile_path("gt_sim"))
 
 
-CFG = _profile().hammerstein_config()
+CFG = hammerstein_config(_profile())
 
 
 @pytest.fixture(scope="module")
@@ -236,7 +237,7 @@ def baseline(design):
 
 
 def _loop():
-    return _profile().known_loop()
+    return known_loop(_profile())
 
 
 @pytest.fixture(scope="module")

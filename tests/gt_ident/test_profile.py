@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.profile import ProfileError, load_profile, parse_profile
 
 CONTRACT = """
@@ -36,7 +37,7 @@ def test_contract_keys_load_as_written(tmp_path):
     prof = load_profile(p)
     assert prof.unit == "foreign-1" and prof.sample_period_s == 0.1
     assert prof.signal("speed").column == "y" and prof.speed_ref_includes_excitation
-    loop = prof.known_loop()
+    loop = known_loop(prof)
     np.testing.assert_allclose(loop.num, [0.9, -0.8])
     np.testing.assert_allclose(loop.den, [1.0, -1.5, 0.5])
     assert prof.join_tolerance_s == pytest.approx(0.05)          # default: half a sample period
@@ -65,7 +66,7 @@ def test_pi_gains_zoh_equal_gt_sim_c11(doc):
 
     doc["speed_controller"] = {"kp": C11_DESIGN.kp, "ti_s": C11_DESIGN.ti_s, "tf_s": C11_DESIGN.tf_s,
                                "discretisation": "zoh"}
-    loop = parse_profile(doc).known_loop()
+    loop = known_loop(parse_profile(doc))
     ref = known_loop_from_tf(c11(0.1), np.asarray, np.asarray)
     np.testing.assert_allclose(loop.num, ref.num, atol=1e-12)
     np.testing.assert_allclose(loop.den, ref.den, atol=1e-12)
@@ -75,7 +76,7 @@ def test_pi_gains_zoh_equal_gt_sim_c11(doc):
 def test_pi_tustin_by_hand(doc):
     """Tustin of a pure PI, s = 2/T (1 - q^-1)/(1 + q^-1): K = kp [1 + a, a - 1] / [1, -1], a = T / (2 ti)."""
     doc["speed_controller"] = {"kp": 2.0, "ti_s": 5.0, "discretisation": "tustin"}
-    loop = parse_profile(doc).known_loop()
+    loop = known_loop(parse_profile(doc))
     a = 0.1 / 10.0
     np.testing.assert_allclose(loop.num, [2.0 * (1 + a), 2.0 * (a - 1)], atol=1e-12)
     np.testing.assert_allclose(loop.den, [1.0, -1.0], atol=1e-12)
@@ -147,7 +148,8 @@ def _bad(doc: dict, path: list, value) -> dict:
     (["valve_map"], {"form": "polynomial", "coefficients": [0, 1, -2]}, ["valve_map", "increasing"]),
     (["join_tolerance_s"], 0.2, ["join_tolerance_s"]),
     (["identification"], {"window": 10}, ["identification.window"]),
-    (["identification"], {"model": {"n_a": 0}}, ["identification.model", "n_a"]),
+    (["identification"], {"model": {"n_a": "two"}}, ["identification.model.n_a", "finite number"]),
+    (["identification"], {"model": {"M": float("inf")}}, ["identification.model.M", "finite number"]),
     (["identification"], {"confidence": 1.5}, ["identification.confidence"]),
     (["models"], {"cobra_period_s": 0.05}, ["models.cobra_period_s", "shorter"]),
     (["spead_controller"], {}, ["unknown key", "spead_controller"]),
@@ -159,6 +161,29 @@ def test_bad_profile_names_the_key(doc, path, value, words):
     assert msg.startswith("unit.yaml: ")
     for w in words:
         assert w in msg, msg
+
+
+@pytest.mark.parametrize("model, words", [
+    ({"n_a": 0}, ["identification.model", "n_a"]),
+    ({"n_q": 2}, ["identification.model", "unknown", "n_q"]),
+    ({"u_range": 3}, ["identification.model", "unknown", "u_range"]),
+])
+def test_model_override_chapter3_refuses_names_the_key(doc, model, words):
+    doc["identification"] = {"model": model}
+    prof = parse_profile(doc, "unit.yaml")   # names and numbers: the profile takes it
+    with pytest.raises(ProfileError) as err:
+        hammerstein_config(prof)
+    msg = str(err.value)
+    assert msg.startswith("unit.yaml: ")
+    for w in words:
+        assert w in msg, msg
+
+
+def test_model_override_reaches_the_config(doc):
+    doc["identification"] = {"model": {"n_a": 3, "M": 11, "normalize_gain": False}}
+    cfg = hammerstein_config(parse_profile(doc))
+    assert (cfg.n_a, cfg.M, cfg.normalize_gain) == (3, 11, False)
+    assert cfg.u_range == parse_profile(doc).valve_map.u_range
 
 
 def test_mixing_columns_and_topics_refused(doc):
@@ -227,7 +252,7 @@ def test_known_loop_pickles_for_worker_processes(doc, valve_map):
 
     if valve_map is not None:
         doc["valve_map"] = valve_map
-    loop = parse_profile(doc).known_loop()
+    loop = known_loop(parse_profile(doc))
     back = pickle.loads(pickle.dumps(loop))
     u = np.linspace(0.5, 99.5, 50)
     np.testing.assert_array_equal(back.f0(u), loop.f0(u))

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_sim.controllers import c11
 from gt_sim.simulator import SimConfig, Simulator
 from gt_sim.unit_profile import profile_yaml
@@ -37,7 +38,7 @@ def test_controller_is_c11(prof):
     dt = 1.0 / SimConfig().sample_rate_hz
     assert prof.sample_period_s == pytest.approx(dt)
     ref = known_loop_from_tf(c11(dt), f0, df0)
-    loop = prof.known_loop()
+    loop = known_loop(prof)
     np.testing.assert_allclose(loop.num, ref.num, atol=1e-12)
     np.testing.assert_allclose(loop.den, ref.den, atol=1e-12)
 
@@ -46,11 +47,11 @@ def test_valve_map_is_the_simulators(prof):
     u = np.linspace(0.0, 100.0, 401)
     np.testing.assert_allclose(prof.valve_map.f0(u), f0(u), atol=1e-13)
     np.testing.assert_allclose(prof.valve_map.df0(u), df0(u), atol=1e-13)
-    assert prof.hammerstein_config().u_range == (0.0, 100.0)
+    assert hammerstein_config(prof).u_range == (0.0, 100.0)
 
 
 def test_input_delay_is_the_simulators(prof):
-    assert prof.hammerstein_config().td == Simulator(SimConfig()).input_delay_samples
+    assert hammerstein_config(prof).td == Simulator(SimConfig()).input_delay_samples
 
 
 def test_operating_range_is_what_the_simulator_accepts(prof):

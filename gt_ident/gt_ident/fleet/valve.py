@@ -26,6 +26,7 @@ import numpy as np
 from gt_ident.data import chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.model import IdentificationError
 from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import fit_baseline
@@ -169,7 +170,7 @@ def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: W
               digest: str = "", label: str | None = None) -> list[dict]:
     """Every window of one file through the live node's pipeline (no caching)."""
     prof = unit.profile()
-    loop, cfg = prof.known_loop(), prof.hammerstein_config()
+    loop, cfg = known_loop(prof), hammerstein_config(prof)
     rows = []
     for tw in iter_windows(path, unit, win.length, win.hop, lazy=True):
         r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, baseline, win.validate_fraction)

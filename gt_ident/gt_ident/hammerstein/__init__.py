@@ -2,16 +2,30 @@
 
 The public API of the subpackage; the modules behind it are ``model`` (the model, the closed-loop
 predictor), ``fit`` (high-order LS start, reduction, two-step LM), ``init``, ``rbf``, ``reduction``,
-``uncertainty`` (parameter covariance and its propagation), ``valve_health`` (local ΔΨ, its
+``uncertainty`` (parameter covariance and its propagation), ``unit`` (a unit profile's known loop and
+config), ``valve_health`` (local ΔΨ, its
 confidence band and verdict, baselines), ``frf`` and ``report`` (figures; imports matplotlib, so not re-exported).
 """
-from gt_ident.hammerstein.model import (ClosedLoopData, HammersteinModel, IdentificationError, KnownLoop,
-                                        known_loop_from_tf, predict)
 from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
+from gt_ident.hammerstein.model import (
+                                        ClosedLoopData,
+                                        HammersteinModel,
+                                        IdentificationError,
+                                        KnownLoop,
+                                        known_loop_from_tf,
+                                        predict,
+)
 from gt_ident.hammerstein.uncertainty import ParameterCovariance
-from gt_ident.hammerstein.valve_health import (DEFAULT_CONFIDENCE, DEFAULT_TAU, ValveBaseline, ValveHealth, compare,
-                                               make_baseline)
+from gt_ident.hammerstein.unit import hammerstein_config, known_loop
+from gt_ident.hammerstein.valve_health import (
+                                        DEFAULT_CONFIDENCE,
+                                        DEFAULT_TAU,
+                                        ValveBaseline,
+                                        ValveHealth,
+                                        compare,
+                                        make_baseline,
+)
 
 __all__ = ["ClosedLoopData", "DEFAULT_CONFIDENCE", "DEFAULT_TAU", "HammersteinConfig", "HammersteinFit",
            "HammersteinModel", "IdentificationError", "KnownLoop", "ParameterCovariance", "ValveBaseline",
-           "ValveHealth", "compare", "fit_hammerstein", "known_loop_from_tf", "make_baseline", "predict"]
+           "ValveHealth", "compare", "fit_hammerstein", "hammerstein_config", "known_loop", "known_loop_from_tf", "make_baseline", "predict"]

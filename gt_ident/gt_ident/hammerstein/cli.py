@@ -44,6 +44,7 @@ import numpy as np
 
 from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windows, load_data
 from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.unit import hammerstein_config, known_loop
 from gt_ident.online.baseline import fit_baseline
 from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
 from gt_ident.online.prognosis import HealthSample, PrognosisConfig
@@ -142,7 +143,7 @@ def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], len
 
     vf = profile.identification.validate_fraction
     base, base_res, _ = fit_baseline(baseline, profile, length, hop, tau, vf)
-    loop, cfg = profile.known_loop(), profile.hammerstein_config()
+    loop, cfg = known_loop(profile), hammerstein_config(profile)
     jobs = [(d, hammerstein_windows(d, profile, length, hop)) for d in datas]
     results: list[WindowResult] = []
     bar = tqdm(total=sum(len(w) for _, w in jobs), desc="windows", unit="window", disable=not progress,

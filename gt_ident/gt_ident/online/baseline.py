@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.data import DataWindow, UnitData, hammerstein_windows
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.model import IdentificationError, KnownLoop
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth
 from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
@@ -38,7 +39,7 @@ def profile_baseline(result: WindowVerdict, profile: UnitProfile, tau: float | N
     (default the profile's ``identification.tau``), the f0 axis of ``loop`` (default the profile's known
     loop) on the valve map's u range, the profile's confidence. IdentificationError for a window without
     a valid model."""
-    loop = profile.known_loop() if loop is None else loop
+    loop = known_loop(profile) if loop is None else loop
     return baseline_from(result, profile.identification.tau if tau is None else tau, loop,
                          u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
 
@@ -47,7 +48,7 @@ def profile_bridge(previous: WindowVerdict, new: WindowVerdict, profile: UnitPro
                    loop: KnownLoop | None = None) -> ValveBaseline:
     """The reference of ``new``'s outer-loop condition carried over from ``previous`` (`bridge_from`), made
     as `profile_baseline` makes a baseline (tau, f0 axis, u range, confidence of the profile)."""
-    loop = profile.known_loop() if loop is None else loop
+    loop = known_loop(profile) if loop is None else loop
     return bridge_from(previous, new, profile.identification.tau if tau is None else tau, loop,
                        u_range=profile.valve_map.u_range, confidence=profile.identification.confidence)
 
@@ -59,7 +60,7 @@ def fit_baseline(data: UnitData, profile: UnitProfile, length: int, hop: int, ta
     Windows of ``length`` samples every ``hop`` (`gt_ident.data.hammerstein_windows`: never across a gap)
     go through the live node's one-window pipeline (`refit`, no baseline); IdentificationError with the
     first reasons when none gives a valid model."""
-    loop, cfg = profile.known_loop(), profile.hammerstein_config()
+    loop, cfg = known_loop(profile), hammerstein_config(profile)
     reasons = []
     for dw in hammerstein_windows(data, profile, length, hop):
         res = refit(dw.window, profile.sample_period_s, loop, cfg, None, validate_fraction)

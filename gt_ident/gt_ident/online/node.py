@@ -79,6 +79,7 @@ from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
                                TurbineSignals, ValveHealth)
 
+from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.live import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
@@ -269,7 +270,7 @@ class IdentNode(Node):
                         + RESTART, **_RO))
         self.profile: UnitProfile = resolve_profile(str(self.get_parameter("unit_profile").value))
         prof, ident = self.profile, self.profile.identification
-        cfg0 = prof.hammerstein_config()
+        cfg0 = hammerstein_config(prof)
         # defaults from the profile (the parameter files and the command line still override them)
         from_profile = {"window_length": ident.window, "window_hop": ident.hop,
                         "validate_fraction": ident.validate_fraction, "tau": ident.tau, "n_a": cfg0.n_a,
@@ -282,7 +283,7 @@ class IdentNode(Node):
         self._cfg = replace(cfg0, n_a=int(gp("n_a").value), n_b=int(gp("n_b").value), n_e=int(gp("n_e").value),
                             M=int(gp("n_rbf").value), td=int(gp("input_delay").value),
                             max_iter=int(gp("max_iter").value))
-        self._loop = prof.known_loop()   # (the fit worker reads its own from the profile file)
+        self._loop = known_loop(prof)   # (the fit worker reads its own from the profile file)
         self._setup_readers(prof)
         self._buf = WindowBuffer(SIGNAL_COLUMNS, self._exc_columns, int(gp("window_length").value),
                                  int(gp("window_hop").value), max_pending=20000)
