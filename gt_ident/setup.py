@@ -29,7 +29,7 @@ setup(
             "gt-ssi = gt_ident.subspace.cli:main",
             "gt-fleet = gt_ident.fleet.cli:main",
             "gt-valve-health = gt_ident.hammerstein.cli:main",
-            "gt-import = gt_ident.bag.importer:main",
+            "gt-import = gt_ident.bag.import_tool:main",
             "gt-bag = gt_ident.bag.cli:main",
             "dashboard = gt_ident.entry:dashboard",
             "gt-dashboard = gt_ident.dashboard.cli:main",

@@ -29,9 +29,11 @@ from typing import Iterator, Mapping
 import numpy as np
 
 from gt_ident.windows import Window
+from gt_ident.bag import bag_columns, table_columns
 from gt_ident.profile import ROLES, UnitProfile
+from gt_ident.source import DataError, DataIssue, SourceColumns
 
-__all__ = ["DataError", "DataIssue", "UnitData", "assemble", "chapter3_columns", "chapter3_roles",
+__all__ = ["DataError", "DataIssue", "UnitData", "assemble", "assemble_columns", "chapter3_columns", "chapter3_roles",
            "hammerstein_windows", "iter_hammerstein_windows", "load_data",
            "PLAUSIBLE", "TABLE_SUFFIXES"]
 
@@ -43,24 +45,6 @@ PLAUSIBLE: Mapping[str, tuple[float, float]] = MappingProxyType({
     "angle": (-180.0, 180.0), "power": (-10.0, 2000.0), "fraction": (-0.1, 1.2)})
 #: Roles that are deviations around zero (no plausibility test on their median).
 DEVIATION_ROLES = ("speed_excitation", "fuel_excitation", "vigv_excitation", "load_disturbance", "excitation_active")
-
-
-class DataError(ValueError):
-    """A data file that cannot be used as the profile describes it (the message says why)."""
-
-
-@dataclass(frozen=True)
-class DataIssue:
-    """One kind of problem found in the data: ``count`` occurrences, the first at time ``first_t`` [s]."""
-
-    kind: str        # gap, duplicate, non_monotone, irregular, non_finite, out_of_range, unmatched
-    role: str        # the signal role, or "time"
-    count: int
-    first_t: float
-    detail: str
-
-    def describe(self) -> str:
-        return f"{self.kind} ({self.role}): {self.count}x, first at t = {self.first_t:.3f} s; {self.detail}"
 
 
 @dataclass(frozen=True, eq=False)
@@ -234,12 +218,14 @@ def load_data(path: str | Path, profile: UnitProfile, roles: tuple[str, ...] | N
     roles = tuple(profile.signals) if roles is None else tuple(roles)
     profile.require(*roles)
     if p.is_file() and p.suffix.lower() in TABLE_SUFFIXES:
-        from gt_ident.bag.importer import read_table
+        return assemble_columns(table_columns(p, profile, roles), profile)
+    return assemble_columns(bag_columns(p, profile, roles), profile)
 
-        return read_table(p, profile, roles)
-    from gt_ident.bag.join import read_bag_roles
 
-    return read_bag_roles(p, profile, roles)
+def assemble_columns(cols: SourceColumns, profile: UnitProfile) -> UnitData:
+    """`assemble` on what a reader returned."""
+    return assemble(cols.source, profile, cols.t, cols.raw, index=cols.index, extra_issues=cols.issues,
+                    present=cols.present)
 
 
 # -- chapter-3 windows ----------------------------------------------------------------------------

@@ -42,13 +42,13 @@ SIM_ALLOWED = {
 }
 
 #: The floors of gt_ident, lowest first. A module may import modules on its own floor or below.
-#: 0 "unit": what a unit and its data are (profile, units, data, windows, errors, lti) and the bag readers
+#: 0 "unit": what a unit and its data are (profile, units, source, data, windows, errors, lti) and the bag readers
 #:   (the ``gt_ident.bag`` package itself and its reading modules). Names that do not exist are inert.
 #: 1 "chapters": the identification methods, every module of `CHAPTERS` except those named ``cli``.
 #: 2 "what runs": everything else (online, fleet, dashboard, live, entry, archives, bag recorder / player /
 #:   cli / node_params, every ``cli`` module).
 FLOOR_NAMES = {0: "unit", 1: "chapters", 2: "what runs"}
-UNIT = frozenset({f"gt_ident.{m}" for m in ("profile", "units", "data", "windows", "errors", "lti", "bag")}
+UNIT = frozenset({f"gt_ident.{m}" for m in ("profile", "units", "source", "data", "windows", "errors", "lti", "bag")}
                  | {f"gt_ident.bag.{m}" for m in ("cdr", "format", "reader", "records", "repair", "importer",
                                                   "join", "errors")})
 CHAPTERS = ("gt_ident.hammerstein", "gt_ident.cobra", "gt_ident.subspace")

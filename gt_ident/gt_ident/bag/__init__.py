@@ -2,12 +2,15 @@
 
 The public API of the subpackage (no ROS needed): ``format`` (the writer, QoS, metadata.yaml) and
 ``reader`` (the crash-tolerant reader, streaming in log-time order), ``records`` (MCAP records) and ``cdr``
-(schemas, CDR), ``repair`` (`gt-bag repair`). The ROS nodes ``recorder`` and ``player`` live here too but are
+(schemas, CDR), ``repair`` (`gt-bag repair`); the readers of a unit's roles, ``join`` (a bag's topics joined
+into rows) and ``importer`` (CSV / Parquet), which `gt_ident.data` checks. The ROS nodes ``recorder`` and ``player`` live here too but are
 not imported by this package's ``__init__`` (they need rclpy).
 """
 from gt_ident.bag.errors import BagError, CorruptBagError, Loss, UnknownTypeError
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
+from gt_ident.bag.importer import table_columns
+from gt_ident.bag.join import bag_columns
 from gt_ident.bag.reader import BagContents, BagIndex, Limits, index_bag, read_bag, stream_messages
 
 __all__ = ["BagContents", "BagError", "BagIndex", "BagWriter", "CorruptBagError", "Limits", "Loss", "QosProfile",
-           "TopicSpec", "UnknownTypeError", "index_bag", "read_bag", "stream_messages"]
+           "TopicSpec", "UnknownTypeError", "bag_columns", "index_bag", "read_bag", "stream_messages", "table_columns"]

@@ -19,10 +19,10 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from gt_ident.bag.reader import BagContents, BagError, SignalStream, index_bag, read_bag
-from gt_ident.data import DataError, DataIssue, UnitData, assemble
 from gt_ident.profile import UnitProfile
+from gt_ident.source import DataError, DataIssue, SourceColumns
 
-__all__ = ["join_by_time", "join_by_index", "read_bag_roles", "pick_stream", "recorded_names"]
+__all__ = ["join_by_time", "join_by_index", "bag_columns", "pick_stream", "recorded_names"]
 
 GT_NAMESPACE = "/gt"     # the namespace a profile names gt's own topics in
 
@@ -110,8 +110,8 @@ def _read(bag: str | Path, topics: list[str]) -> tuple[BagContents, dict[str, st
         raise DataError(str(exc)) from None
 
 
-def read_bag_roles(bag: str | Path, profile: UnitProfile, roles: Sequence[str]) -> UnitData:
-    """The profile's roles from a bag as `UnitData` (module docstring)."""
+def bag_columns(bag: str | Path, profile: UnitProfile, roles: Sequence[str]) -> SourceColumns:
+    """The profile's roles from a bag, joined into rows (module docstring); `gt_ident.data.load_data` checks them."""
     src = str(bag)
     fields = profile.topic_fields(tuple(roles))
     topics = sorted({tp for tp, _ in fields.values()})
@@ -140,5 +140,5 @@ def read_bag_roles(bag: str | Path, profile: UnitProfile, roles: Sequence[str]) 
                                     f"no {tp} sample with {how} of the row: gap, never interpolated"))
     for loss in c.losses:
         issues.append(DataIssue("bag_loss", "bag", 1, float("nan"), loss.describe()))
-    return assemble(src, profile, master.t, raw, index=master.index if exact else None,
-                    extra_issues=tuple(issues), present=present)
+    return SourceColumns(src, master.t, raw, index=master.index if exact else None, issues=tuple(issues),
+                         present=present)
