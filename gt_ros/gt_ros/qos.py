@@ -1,4 +1,9 @@
-"""QoS of what gt's nodes (sim, ident, control, recorder, dashboard) publish besides the samples.
+"""QoS of what gt's nodes (sim, ident, control, recorder, dashboard) publish and read: the one table.
+
+- `SIGNAL_QOS` (``/gt/signals``, ``/gt/excitation``, ``/gt/truth``: one per sample): reliable, volatile (a late
+  reader must not get old samples), keep last 10000 -- 25 wall seconds at 40x of 10 Hz for a reader stalled
+  for a moment. Every writer and reader of the samples uses it.
+- `LATCHED_QOS` (the verdicts, models, plants and controllers: a few per window): `latched` (50).
 
 A node killed and restarted comes back as a new DDS participant; its readers (the recorder, a probe, the
 dashboard) match its new writers only after discovery, a second or two of wall time, which is tens of
@@ -23,7 +28,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND_QOS", "DIAGNOSTICS_QOS", "STATUS_QOS", "latched"]
+__all__ = ["COMMAND_QOS", "DIAGNOSTICS_QOS", "LATCHED_QOS", "SIGNAL_QOS", "STATUS_QOS", "latched"]
 
 
 def latched(depth: int) -> QoSProfile:
@@ -35,3 +40,6 @@ def latched(depth: int) -> QoSProfile:
 STATUS_QOS = latched(1000)
 DIAGNOSTICS_QOS = latched(100)
 COMMAND_QOS = latched(10000)
+LATCHED_QOS = latched(50)
+SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
