@@ -16,8 +16,9 @@ from gt_ident.fleet.engine import run_serial
 from gt_ident.fleet.spec import load_fleet
 from gt_ident.fleet.ssi import SsiColumns, SsiSettings, ssi_job
 from gt_ident.fleet.synthetic import write_synthetic_fleet
+from gt_ident.subspace import Segment
 from gt_ident.subspace.search import search_segments
-from gt_ident.subspace.segments import Segment, identify_batches
+from gt_ident.subspace.segments import identify_batches
 
 COLS = SsiColumns()
 

@@ -11,8 +11,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, two_sine_segments  # noqa: E402
 
 from gt_ident.subspace.hankel import block_hankel, segment_layout  # noqa: E402
+from gt_ident.subspace import window_test  # noqa: E402
 from gt_ident.subspace.identifiability import (numerical_rank, rank_test, singular_values_from_gram,  # noqa: E402
-                                               singular_values_from_r, theorem1_test, window_test)
+                                               singular_values_from_r, theorem1_test)
 from gt_ident.subspace.ssi import merge_subspace_stats, subspace_rank_test, subspace_stats  # noqa: E402
 from gt_ident.subspace.invariants import simulate  # noqa: E402
 

@@ -10,10 +10,10 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, noisy_segments, random_mimo, two_sine_segments  # noqa: E402
 
+from gt_ident.subspace import Segment  # noqa: E402
 from gt_ident.subspace.identifiability import IdentifiabilityError  # noqa: E402
 from gt_ident.subspace.ssi import identify  # noqa: E402
-from gt_ident.subspace.segments import (Segment, identify_batches, identify_record, identify_segments,  # noqa: E402
-                                   split_record)
+from gt_ident.subspace.segments import identify_batches, identify_record, identify_segments, split_record  # noqa: E402
 from gt_ident.subspace.invariants import compare_systems, prediction_error, similarity_transform, simulate  # noqa: E402
 
 

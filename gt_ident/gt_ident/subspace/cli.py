@@ -39,10 +39,14 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.bag.reader import BagError, read_bag
-from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test, window_test
+from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test
+from gt_ident.subspace.regression import merge_regression_stats, regression_basis, regression_rank_test
+from gt_ident.subspace.report import (plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values,
+                                      plot_theorem1)
 from gt_ident.subspace.search import SearchResult, search_segments
-from gt_ident.subspace.ssi import OrderWarning, SSIResult, identify
-from gt_ident.subspace.segments import Segment, identify_segments
+from gt_ident.subspace.ssi import OrderWarning, SSIResult, identify, window_test
+from gt_ident.subspace.segments import identify_segments, regression_map
+from gt_ident.subspace.stacking import Segment
 
 __all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
 
@@ -392,9 +396,6 @@ def plot_timeline(folder: Path, rec: UnitRecord, res: UnitResult, filename: str 
 
 def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> list[Path]:
     """model.json and the figures (timeline always; Figs. 4.4-4.6 when a model was identified)."""
-    from gt_ident.subspace.report import (plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values,
-                                          plot_theorem1)
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     files = [plot_timeline(folder, rec, res)]
@@ -430,9 +431,6 @@ def write_unit_report(folder: str | Path, rec: UnitRecord, res: UnitResult) -> l
 
 def _phi_tests(rec: UnitRecord, res: UnitResult) -> list | None:
     """Rank of the regressor Φ̄ (4.34) per chosen segment and concatenated, for the model's Â, Ĉ."""
-    from gt_ident.subspace.regression import merge_regression_stats, regression_basis, regression_rank_test
-    from gt_ident.subspace.segments import regression_map
-
     if res.model is None:
         return None
     basis = regression_basis(np.asarray(res.model.sys.A), np.asarray(res.model.sys.C))

@@ -3,16 +3,16 @@
 Theorem 1: for a window of ℓ > n block rows, the system is identifiable from the (concatenated,
 non-contiguous) data if  rank(Ū_ℓ) = n_u ℓ  (4.41)  and  rank(W̄_ℓ) = n_u ℓ + n  (4.42), W̄ = [Ū; Ȳ] (4.40).
 
-Two different questions are answered here and reported separately:
+Two different questions are answered and reported separately:
 
 * ``theorem1_test``: the theorem **as stated**, on ℓ block rows (default the smallest ℓ > n), kind
   ``"theorem1"``.  (4.42) is tested as an *equality* with a noise-aware rank: since
   rank(W̄) = rank(Ū) + rank(Ȳ Π⊥_Ū), the number of state directions is the number of singular values of
   Ȳ Π⊥_Ū above the noise floor (below).  Fewer than n: a state direction is not excited; more than n:
   the data carry more dynamics than order n.
-* ``window_test`` / ``ssi.subspace_rank_test``: the condition of the algorithm that runs, kind ``"window"``:
-  the subspace step in ``gt_ident.subspace.ssi`` uses past and future windows of ``rows`` block rows each,
-  so it needs (4.41) on L = 2*rows (rank(W̄_L) >= n_u L + n is reported there, as a necessary condition).
+* ``window_test`` / ``subspace_rank_test`` (in ``gt_ident.subspace.ssi``): the condition of the algorithm
+  that runs, kind ``"window"``: the subspace step there uses past and future windows of ``rows`` block rows
+  each, so it needs (4.41) on L = 2*rows (rank(W̄_L) >= n_u L + n is reported there, as a necessary condition).
   This is stricter than Theorem 1: data can satisfy the theorem and still be too short in excitation
   for the algorithm's window.
 * ``regression_rank_test`` (in ``gt_ident.subspace.regression``): the rank of the regressor Φ̄ (4.34) for
@@ -41,9 +41,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gt_ident.subspace.hankel import hankel_r, stacked_order
+from gt_ident.subspace.stacking import stack_segments
+
 __all__ = ["DEFAULT_MARGIN", "DEFAULT_RTOL", "IdentifiabilityError", "RankTest", "numerical_rank", "rank_test",
-           "singular_values_from_gram", "singular_values_from_r", "state_rank_test", "theorem1_test",
-           "window_test"]
+           "singular_values_from_gram", "singular_values_from_r", "state_rank_test", "theorem1_test"]
 
 DEFAULT_RTOL = 1e-7
 DEFAULT_MARGIN = 1.5
@@ -188,16 +190,9 @@ def state_rank_test(sv_u: np.ndarray, sv_w: np.ndarray, sv_state: np.ndarray, n_
                     noise_floor=floor, columns=int(columns))
 
 
-def _stacked(segments: Sequence[object]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    from gt_ident.subspace.segments import stack_segments   # lazy: segments imports this module
-    z, starts, lengths, n_u, _ = stack_segments(segments)
-    return z, starts, lengths, n_u
-
-
 def _scaled_r(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int, rows: int,
               noise_std: np.ndarray | None) -> np.ndarray:
     """Exact R factor (R^T R = W W^T, rows [U; Y]) of the channel-scaled concatenated Hankel data."""
-    from gt_ident.subspace.hankel import hankel_r, stacked_order
     n_y = z.shape[1] - n_u
     rms = np.sqrt(np.mean(z ** 2, axis=0))
     scale = np.where(rms > 0, rms, 1.0)
@@ -235,7 +230,7 @@ def theorem1_test(segments: Sequence[object], n: int, ell: int | None = None, no
     ell = n + 1 if ell is None else _check_rows("ell", ell, 1)
     if ell <= n:
         raise ValueError(f"Theorem 1 needs l > n block rows; got l = {ell}, n = {n}")
-    z, starts, lengths, n_u = _stacked(segments)
+    z, starts, lengths, n_u, _ = stack_segments(segments)
     n_y = z.shape[1] - n_u
     short = np.flatnonzero(lengths < ell)
     if short.size:
@@ -246,16 +241,3 @@ def theorem1_test(segments: Sequence[object], n: int, ell: int | None = None, no
     return state_rank_test(singular_values_from_r(r[:a, :a]), singular_values_from_r(r),
                            singular_values_from_r(r[a:, a:]), n_u, n_y, ell, n,
                            int(np.sum(lengths - ell + 1)), noise_known=nv is not None, rtol=rtol, margin=margin)
-
-
-def window_test(segments: Sequence[object], n: int | None, rows: int, rtol: float = DEFAULT_RTOL) -> RankTest:
-    """The algorithm's own window condition: (4.41) and rank(W̄_L) >= n_u L + n on L = 2*rows block rows
-    (exactly what ``identify`` checks; ``ssi.subspace_rank_test`` on exact R factors)."""
-    from gt_ident.subspace.ssi import subspace_rank_test, subspace_stats   # lazy: ssi imports this module
-    rows = _check_rows("rows", rows, 2)
-    z, starts, lengths, n_u = _stacked(segments)
-    short = np.flatnonzero(lengths < 2 * rows)
-    if short.size:
-        raise ValueError(f"segment {int(short[0])} has {int(lengths[short[0]])} samples, fewer than "
-                         f"2*rows = {2 * rows}")
-    return subspace_rank_test(subspace_stats(z, starts, lengths, rows, n_u, exact=True), n, rtol)

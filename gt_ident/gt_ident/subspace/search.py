@@ -29,7 +29,8 @@ import numpy as np
 from gt_ident.subspace.hankel import min_samples, segment_layout
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, RankTest
 from gt_ident.subspace.ssi import SubspaceStats, merge_subspace_stats, subspace_rank_test, subspace_stats
-from gt_ident.subspace.segments import Segment, split_record
+from gt_ident.subspace.segments import split_record
+from gt_ident.subspace.stacking import Segment
 
 __all__ = ["Candidate", "PieceStats", "SearchResult", "min_segment_length", "piece_stats", "search_pieces",
            "search_segments"]

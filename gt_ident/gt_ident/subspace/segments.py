@@ -19,79 +19,22 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 
 import control
 import numpy as np
 
-from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, check_request, real_signal
+from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, check_request
 from gt_ident.subspace.hankel import segment_layout
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError
+from gt_ident.subspace.stacking import Segment, stack_segments
 from gt_ident.subspace.ssi import (OrderWarning, SSIResult, SubspaceStats, _check_columns, _IllConditioned,
                                    excess_states, identify_stacked, merge_subspace_stats, order_notes, subspace_rank_test,
                                    subspace_stats, system_from_stats)
 from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
                                      regression_stats, solve_regression)
 
-__all__ = ["Segment", "identify_batches", "identify_from_stats", "identify_record", "identify_segments",
-           "regression_map",
-           "split_record", "stack_segments", "subspace_map"]
-
-
-@dataclass(frozen=True)
-class Segment:
-    """A contiguous piece of a record: ``start`` is its first sample index in the original record."""
-
-    start: int
-    u: np.ndarray
-    y: np.ndarray
-
-    @property
-    def length(self) -> int:
-        return int(self.u.shape[0])
-
-
-def _as_segment(s: object, k: int) -> Segment:
-    """Shape checks only; finiteness is checked once on the stacked array."""
-    if isinstance(s, Segment):
-        u, y, start = s.u, s.y, s.start
-    else:
-        try:
-            u, y = s  # type: ignore[misc]
-        except (TypeError, ValueError) as exc:
-            raise TypeError(f"segment {k}: expected (u, y) or Segment") from exc
-        start = -1
-    u = real_signal(u, f"segment {k}: u")
-    y = real_signal(y, f"segment {k}: y")
-    u = u[:, None] if u.ndim == 1 else u
-    y = y[:, None] if y.ndim == 1 else y
-    if u.ndim != 2 or y.ndim != 2 or u.shape[0] != y.shape[0]:
-        raise ValueError(f"segment {k}: u {u.shape} and y {y.shape} must be (N, n_u) and (N, n_y)")
-    return Segment(start, u, y)
-
-
-def stack_segments(segments: Sequence[object]) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, list[Segment]]:
-    """Validate segments and stack them end to end: (z = [u, y], starts, lengths, n_u, segments)."""
-    if len(segments) == 0:
-        raise ValueError("no segments given")
-    segs = [_as_segment(s, k) for k, s in enumerate(segments)]
-    n_u, n_y = segs[0].u.shape[1], segs[0].y.shape[1]
-    for k, s in enumerate(segs):
-        if s.u.shape[1] != n_u or s.y.shape[1] != n_y:
-            raise ValueError(f"segment {k} has {s.u.shape[1]} inputs / {s.y.shape[1]} outputs, segment 0 has "
-                             f"{n_u} / {n_y}")
-    z = np.empty((sum(s.length for s in segs), n_u + n_y))
-    starts, lengths = segment_layout([s.length for s in segs])
-    for s, a in zip(segs, starts):
-        z[a:a + s.length, :n_u] = s.u
-        z[a:a + s.length, n_u:] = s.y
-    bad = ~np.isfinite(z)
-    if bad.any():
-        t = int(np.argwhere(bad)[0, 0])
-        k = int(np.searchsorted(starts, t, side="right")) - 1
-        raise ValueError(f"segment {k} contains NaN/Inf (first at its sample {t - int(starts[k])}); split the "
-                         "record at missing samples (split_record) instead of passing them")
-    return z, starts, lengths, n_u, segs
+__all__ = ["identify_batches", "identify_from_stats", "identify_record", "identify_segments", "regression_map",
+           "split_record", "subspace_map"]
 
 
 def split_record(u: np.ndarray, y: np.ndarray, index: np.ndarray | None = None, dt: float | None = None,

@@ -36,6 +36,7 @@ group (inputs, outputs) so that denormal or huge values never reach the BLAS.
 
 Identifiability: before any model is formed the rank tests of Theorem 1 ((4.41)-(4.42), window L = 2ℓ,
 ``identifiability``) are run on the concatenated data; failure raises ``IdentifiabilityError``.
+``window_test`` runs the same window condition on given segments.
 """
 from __future__ import annotations
 
@@ -50,15 +51,16 @@ from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, ch
 
 from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
                              stacked_order)
-from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
+from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, _check_rows, rank_test,
                                                singular_values_from_gram, singular_values_from_r, theorem1_test)
 from gt_ident.subspace.order import (OrderWarning, UnstableEstimateWarning, choose_order, order_excess, stabilise,
                                      supported_order)
 from gt_ident.subspace.regression import regression_basis, regression_stats, solve_regression
+from gt_ident.subspace.stacking import stack_segments
 
 __all__ = ["METHODS", "OrderWarning", "SSIResult", "SubspaceStats", "choose_order", "data_order", "identify",
            "excess_states", "identify_stacked", "merge_subspace_stats", "scaled_stack", "order_notes", "subspace_rank_test", "subspace_stats",
-           "system_from_stats", "validate_signals"]
+           "system_from_stats", "validate_signals", "window_test"]
 
 METHODS = ("moesp", "n4sid", "cva", "ivm")
 _GRAM_COND_LIMIT = 1e-6      # smallest/largest scaled singular value of H accepted for the Cholesky route
@@ -202,6 +204,18 @@ def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAUL
     ``(sv_u, sv_w)`` of the channel-scaled matrices)."""
     sv_u, sv_w = _scaled_svs(stats) if svs is None else svs
     return replace(rank_test(sv_u, sv_w, stats.n_u, 2 * stats.rows, n, rtol), columns=stats.n_columns)
+
+
+def window_test(segments: Sequence[object], n: int | None, rows: int, rtol: float = DEFAULT_RTOL) -> RankTest:
+    """The algorithm's own window condition: (4.41) and rank(W̄_L) >= n_u L + n on L = 2*rows block rows
+    (exactly what ``identify`` checks; ``subspace_rank_test`` on exact R factors)."""
+    rows = _check_rows("rows", rows, 2)
+    z, starts, lengths, n_u, _ = stack_segments(segments)
+    short = np.flatnonzero(lengths < 2 * rows)
+    if short.size:
+        raise ValueError(f"segment {int(short[0])} has {int(lengths[short[0]])} samples, fewer than "
+                         f"2*rows = {2 * rows}")
+    return subspace_rank_test(subspace_stats(z, starts, lengths, rows, n_u, exact=True), n, rtol)
 
 
 def _lower_factor(stats: SubspaceStats, sv_w: np.ndarray | None = None) -> np.ndarray:
