@@ -1,7 +1,7 @@
 """Outer-loop design pipeline of 5.3: nominal H2 controller K_p + output scaling sigma(Omega_bar).
 
 Input is the family of identified generalized plants G_ell with their operating-point data (5.2)-(5.5)
-(from gt_ident.cobra.estimate, or synthetic ones in tests); output is the SIMO controller y1 = N_GP -> [fuel,
+(from gt_ident.cobra, or synthetic ones in tests); output is the SIMO controller y1 = N_GP -> [fuel,
 VIGV] on the scaled signals and the load schedule the runtime uses.
 """
 from __future__ import annotations

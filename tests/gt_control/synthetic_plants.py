@@ -1,6 +1,6 @@
 """Synthetic discrete generalized plants of the (5.7) shape for tests and benches.
 
-Until the COBRA identification (gt_ident.cobra.estimate) delivers identified G_ell, the gt_control tests run on
+Until the COBRA identification (gt_ident.cobra) delivers identified G_ell, the gt_control tests run on
 a small physical caricature of the closed loop "turbine + existing decentralized PI controllers",
 linearised at the load fraction Omega_bar and discretised (ZOH) at Ts = 0.25 s (the paper's rate):
 

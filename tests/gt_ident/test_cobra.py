@@ -5,8 +5,8 @@ import control
 import numpy as np
 import pytest
 
-from gt_ident.cobra.estimate import (CobraError, cobra, covariance_hankel, cross_covariance, fit_percent,
-                            validation_fit)
+from gt_ident.cobra import CobraError, cobra, validation_fit
+from gt_ident.cobra.estimate import covariance_hankel, cross_covariance, fit_percent
 from gt_ident.cobra.synthetic import default_loop, simulate_loop
 from gt_ident.cobra.generalized_plant import freq_response
 
@@ -236,7 +236,7 @@ def test_window_starting_at_lag_0_refused_in_covariance_domain_and_consistent_in
 
 
 def test_bd_window_rule_matches_the_lag_where_the_input_covariance_peaks():
-    from gt_ident.cobra.estimate import bd_window_ok
+    from gt_ident.cobra import bd_window_ok
     r = np.zeros((201, 3, 3))
     r[100] = np.eye(3)                                  # white instrument = eta: peak at lag 0 (index 100)
     assert bd_window_ok(r, -100, 6)[0]

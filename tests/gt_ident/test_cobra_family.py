@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_ident.cobra.estimate import CobraError
+from gt_ident.cobra import CobraError
 from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,
                                    identify_generalized_plant, peak_spread, sensitivity_spread,
                                    step_w_to_z)

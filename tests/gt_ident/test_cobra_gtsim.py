@@ -14,7 +14,7 @@ try:
 except ImportError as exc:  # pragma: no cover - only when the simulator package is missing
     pytest.skip(f"gt_sim not importable: {exc}", allow_module_level=True)
 
-from gt_ident.cobra.estimate import CobraError
+from gt_ident.cobra import CobraError
 from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals
 from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,
                                    identify_generalized_plant, lag_window_study, peak_spread,

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gt_ident.cobra.estimate import CobraError
+from gt_ident.cobra import CobraError
 from gt_ident.cobra.experiment import family_signals
 from gt_ident.cobra.family import IdentSettings, identify_generalized_plant
 from gt_ident.cobra.lag import PAPER_WINDOW, lag_candidates

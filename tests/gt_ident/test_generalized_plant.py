@@ -184,7 +184,7 @@ def test_message_fields_round_trip_and_bad_message():
 
 
 def _cobra_plant(feedthrough: bool) -> GeneralizedPlant:
-    from gt_ident.cobra.estimate import cobra
+    from gt_ident.cobra import cobra
     from gt_ident.cobra.synthetic import default_loop, simulate_loop
 
     eta, nu = simulate_loop(default_loop(), 3000, seed=4, meas_noise=0.01, proc_noise=0.01)

@@ -31,12 +31,8 @@ excitation are both exogenous):
    whose autocovariance peaks at lag 0: a window starting at 0 fails).  bd="covariance" refuses such a window with that
    reason; bd="auto" (default) then uses the time-domain regression, which is consistent in N for
    exogenous eta (tested); ``CobraResult.bd_used`` says which one ran.
-6. Order: ``order=None`` is the automatic order of ``gt_ident.cobra.order``: the clear drops of the singular
-   values (5.22) (local maxima of log(s_k / s_{k+1}), k <= ``order_cap``) are the candidates, each is
-   identified on the first 2/3 of the data and scored on the last third, and the smallest candidate within
-   2 %-points of the best held-out fit wins.  The dominant gap alone (``choose_order``, the SSI rule) gives
-   n = 2 on gt_sim's 5.4 experiment where validation keeps improving up to n = 7; the held-out choice
-   agrees with the validation half (tested).  ``singular_values`` are kept for the plot.
+6. Order: `realize` takes it as given; ``gt_ident.cobra.order.cobra`` with ``order=None`` chooses it from the
+   singular values (5.22), which every `CobraResult` keeps (``singular_values``, also for the plot).
 
 Arrays are (N, channels); an input with fewer rows than columns is refused as "transposed?".
 
@@ -239,29 +235,11 @@ def bd_window_ok(r_eta: Array, tau_q: int, order: int) -> tuple[bool, str]:
 
 
 # ------------------------------------------------------------------------------------- core
-def cobra(
-    eta: Array,
-    nu: Array,
-    order: int | None,
-    xi: Array | None = None,
-    lag_window: tuple[int, int] = (-100, 100),
-    block_rows: int = 10,
-    dt: float = 1.0,
-    feedthrough: bool = True,
-    bd: str = "auto",
-) -> CobraResult:
-    """COBRA identification of nu = G eta (5.10) by (5.11)-(5.24); see the module docstring.
-
-    ``order`` None: the automatic order (`gt_ident.cobra.order.select_order`: singular-value-gap candidates
-    chosen by the fit on the last third of the data).  ``feedthrough=False`` fixes
-    D = 0 (strictly proper G: right when y(k) is sampled before u(k), w(k) act); this satisfies
-    Assumption 7 but makes D12 = 0 and D21 = 0, so Assumption 9 holds only for a design plant with a
-    control penalty and measurement noise added (`GeneralizedPlant.h2_assumptions`, gt_control's weights).
-    Raises CobraError for NaN/Inf, (channels, N) input, too few samples for the window, an unexcited input
-    channel or an instrument not correlated with eta, outputs not correlated with the instrument, an order
-    larger than the rank of the projected covariance Hankel, and bd="covariance" on a window where the
-    covariance domain cannot determine B (`bd_window_ok`).
-    """
+def checked_inputs(eta: Array, nu: Array, xi: Array | None, lag_window: tuple[int, int], bd: str,
+                   order: int | None) -> tuple[Array, Array, Array, tuple[int, int]]:
+    """(eta, nu, xi, window) as (N, channels) float arrays (xi is eta itself when None) and the checked
+    [tau_q, tau_r]; raises CobraError for NaN/Inf, (channels, N) input, unequal lengths, an unknown ``bd``,
+    an order that is neither a positive integer nor None, and too few samples for the window."""
     eta = _as_2d(eta, "eta")
     nu = _as_2d(nu, "nu")
     xi = eta if xi is None else _as_2d(xi, "xi")
@@ -272,16 +250,39 @@ def cobra(
         raise CobraError(f"bd must be 'covariance', 'time' or 'auto', got {bd!r}")
     if order is not None and (isinstance(order, bool) or not float(order).is_integer() or order < 1):
         raise CobraError(f"order must be a positive integer or None, got {order!r}")
-    tq, tr = check_window(n_s, lag_window)
+    return eta, nu, xi, check_window(n_s, lag_window)
+
+
+def realize(
+    eta: Array,
+    nu: Array,
+    order: int,
+    xi: Array | None = None,
+    lag_window: tuple[int, int] = (-100, 100),
+    block_rows: int = 10,
+    dt: float = 1.0,
+    feedthrough: bool = True,
+    bd: str = "auto",
+) -> CobraResult:
+    """COBRA realization of nu = G eta (5.10) at the given order by (5.11)-(5.24); see the module docstring.
+
+    ``feedthrough=False`` fixes D = 0 (strictly proper G: right when y(k) is sampled before u(k), w(k) act); this
+    satisfies Assumption 7 but makes D12 = 0 and D21 = 0, so Assumption 9 holds only for a design plant with a
+    control penalty and measurement noise added (`GeneralizedPlant.h2_assumptions`, gt_control's weights).
+    Raises CobraError for the input errors of `checked_inputs`, a missing order, an unexcited input
+    channel or an instrument not correlated with eta, outputs not correlated with the instrument, an order
+    larger than the rank of the projected covariance Hankel, and bd="covariance" on a window where the
+    covariance domain cannot determine B (`bd_window_ok`).
+    """
+    eta, nu, xi, (tq, tr) = checked_inputs(eta, nu, xi, lag_window, bd, order)
     if order is None:
-        from gt_ident.cobra.order import default_fit, select_order
-        fit = default_fit(None if xi is eta else xi, (tq, tr), int(block_rows), dt, feedthrough, bd)
-        return select_order(eta, nu, fit, int(block_rows)).result  # type: ignore[return-value]
+        raise CobraError("realize needs an order; gt_ident.cobra.cobra with order=None chooses one")
+    n_s = eta.shape[0]
     n_eta, n_nu, n_xi = eta.shape[1], nu.shape[1], xi.shape[1]
     i = int(block_rows)
     n_lags = tr - tq + 1
     j = n_lags - i
-    n_chk = 1 if order is None else int(order)
+    n_chk = int(order)
     if i * n_nu <= n_chk or i < 2:
         raise CobraError(f"block_rows={i} too small for order {order} with {n_nu} outputs")
     if j * n_xi < n_eta * (i + 1) + n_chk:

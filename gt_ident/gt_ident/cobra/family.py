@@ -15,12 +15,13 @@ from typing import Mapping, Sequence
 import control
 import numpy as np
 
-from gt_ident.cobra.estimate import CobraError, choose_order, cobra, cross_covariance, order_cap, validation_fit
+from gt_ident.cobra.estimate import CobraError, choose_order, cross_covariance, order_cap, validation_fit
 from gt_ident.cobra.lag import AUTO, PROVISIONAL_WINDOW, choose_lag_window
-from gt_ident.cobra.order import OrderChoice, default_fit, gap_candidates, holdout_fit, pick_order
+from gt_ident.cobra.order import OrderChoice, cobra, default_fit, gap_candidates, holdout_fit, pick_order
 from gt_ident.cobra.generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
                                 ScalingSchedule, freq_response, normalise_output_gains,
                                 per_unit_scaling, unit_scaling)
+from gt_ident.subspace import identify as subspace_identify
 
 Array = np.ndarray
 
@@ -248,13 +249,11 @@ def open_loop_comparison(signals: PhysicalSignals, settings: IdentSettings = Ide
                          method: str = "moesp", rows: int = 10) -> MethodComparison:
     """Identify the same scaled (eta, nu) by COBRA and by gt_ident.subspace.ssi (MOESP / N4SID, past inputs
     and outputs as instruments) and score both on the validation half (same rule as COBRA's fit)."""
-    from gt_ident.subspace.ssi import identify
-
     g = identify_generalized_plant(signals, settings)
     sc = make_scaling(signals, settings.n_ident, settings.scaling)
     eta_g, nu_g = sc.scale_eta(signals.eta), sc.scale_nu(signals.nu)
     n_id = settings.n_ident
-    res = identify(eta_g[:n_id], nu_g[:n_id], order=settings.order, rows=rows, method=method, dt=signals.dt)
+    res = subspace_identify(eta_g[:n_id], nu_g[:n_id], order=settings.order, rows=rows, method=method, dt=signals.dt)
     fit, _ = validation_fit(res.sys, eta_g[n_id:], nu_g[n_id:], eta_before=eta_g[:n_id])
     p = g.partition
     return MethodComparison(

@@ -1,4 +1,5 @@
-"""COBRA's automatic model order: singular-value-gap candidates chosen by a held-out fit.
+"""COBRA's automatic model order: singular-value-gap candidates chosen by a held-out fit; ``cobra``, the
+realization of ``estimate`` at a given order or at the order chosen here.
 
 The dominant gap of the singular values (5.22) alone (``estimate.choose_order``, the SSI rule) picks n = 2
 on gt_sim's 5.4 experiment (the speed / T5 pair), while the validation fits of Fig. 5.6 keep improving up
@@ -26,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gt_ident.cobra.estimate import CobraError, CobraResult, choose_order, cobra, order_cap, validation_fit
+from gt_ident.cobra.estimate import (CobraError, CobraResult, checked_inputs, choose_order, order_cap, realize,
+                                     validation_fit)
 
 Array = np.ndarray
 
@@ -34,8 +36,8 @@ GAP_FRACTION = 0.25
 TOLERANCE = 2.0
 HOLDOUT = 1.0 / 3.0
 
-__all__ = ["GAP_FRACTION", "HOLDOUT", "OrderChoice", "TOLERANCE", "gap_candidates", "holdout_fit", "pick_order",
-           "select_order"]
+__all__ = ["GAP_FRACTION", "HOLDOUT", "OrderChoice", "TOLERANCE", "cobra", "default_fit", "gap_candidates",
+           "holdout_fit", "pick_order", "select_order"]
 
 
 @dataclass(frozen=True)
@@ -105,9 +107,34 @@ def select_order(eta: Array, nu: Array, fit: Callable[[Array, Array, int], Cobra
 
 def default_fit(xi: Array | None, lag_window: tuple[int, int], block_rows: int, dt: float, feedthrough: bool,
                 bd: str) -> Callable[[Array, Array, int], CobraResult]:
-    """``fit(eta, nu, order)`` = ``cobra`` with these settings (the instrument cut to the same samples)."""
+    """``fit(eta, nu, order)`` = ``realize`` with these settings (the instrument cut to the same samples)."""
     def fit(eta: Array, nu: Array, order: int) -> CobraResult:
         x = None if xi is None else xi[: eta.shape[0]]
-        return cobra(eta, nu, order, xi=x, lag_window=lag_window, block_rows=block_rows, dt=dt,
-                     feedthrough=feedthrough, bd=bd)
+        return realize(eta, nu, order, xi=x, lag_window=lag_window, block_rows=block_rows, dt=dt,
+                       feedthrough=feedthrough, bd=bd)
     return fit
+
+
+def cobra(
+    eta: Array,
+    nu: Array,
+    order: int | None,
+    xi: Array | None = None,
+    lag_window: tuple[int, int] = (-100, 100),
+    block_rows: int = 10,
+    dt: float = 1.0,
+    feedthrough: bool = True,
+    bd: str = "auto",
+) -> CobraResult:
+    """COBRA identification of nu = G eta (5.10) by (5.11)-(5.24): ``estimate.realize`` at ``order``.
+
+    ``order`` None: the automatic order (`select_order`: singular-value-gap candidates chosen by the fit on the
+    last third of the data), the model identified on all of it.  The other arguments and the errors are those
+    of `realize` (see there for ``feedthrough`` and ``bd``); the inputs are checked before any order is tried.
+    """
+    if order is not None:
+        return realize(eta, nu, order, xi=xi, lag_window=lag_window, block_rows=block_rows, dt=dt,
+                       feedthrough=feedthrough, bd=bd)
+    eta, nu, xi_2d, window = checked_inputs(eta, nu, xi, lag_window, bd, order)
+    fit = default_fit(None if xi_2d is eta else xi_2d, window, int(block_rows), dt, feedthrough, bd)
+    return select_order(eta, nu, fit, int(block_rows)).result  # type: ignore[return-value]

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from gt_ident.cobra.estimate import validation_fit  # noqa: E402
+from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals  # noqa: E402
 from gt_ident.cobra.family import (IdentSettings, covariance_envelope, eigenvalue_table,  # noqa: E402
                            family_shape, identify_family, sensitivity_w_to_z, step_w_to_z)
 from gt_ident.cobra.generalized_plant import GeneralizedPlant, PhysicalSignals  # noqa: E402
@@ -189,8 +190,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """CLI: run the 5.4 experiment on gt_sim and write the report, e.g.
     ``python -m gt_ident.cobra.report out/cobra --seed 0``."""
     import argparse
-
-    from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals
 
     ap = argparse.ArgumentParser(description="COBRA generalized-plant family report (Figs 5.3-5.8, Table 5.1)")
     ap.add_argument("folder")
