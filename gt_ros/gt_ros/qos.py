@@ -43,3 +43,12 @@ COMMAND_QOS = latched(10000)
 LATCHED_QOS = latched(50)
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+
+
+def qos_of(choice: object) -> QoSProfile:
+    """The QoSProfile of a plain-data choice naming its policies as rosbag2 does: ``history`` (``keep_last`` |
+    ``keep_all``), ``depth``, ``reliability`` (``reliable`` | ``best_effort``), ``durability``
+    (``transient_local`` | ``volatile``) -- what the bag recorder and player decide without ROS."""
+    return QoSProfile(history=HistoryPolicy[choice.history.upper()], depth=int(choice.depth),
+                      reliability=ReliabilityPolicy[choice.reliability.upper()],
+                      durability=DurabilityPolicy[choice.durability.upper()])
