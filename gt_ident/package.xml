@@ -15,6 +15,7 @@
   <exec_depend>gt_ros</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>gt_sim</exec_depend>
+  <exec_depend>gt_unit</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>

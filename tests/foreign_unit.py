@@ -42,7 +42,7 @@ def valve_true(u: np.ndarray) -> np.ndarray:
 
 
 def controller_q() -> tuple[list[float], list[float]]:
-    """K(q) = num/den in powers of q^-1 (python-control's Tustin, independent of gt_ident.profile)."""
+    """K(q) = num/den in powers of q^-1 (python-control's Tustin, independent of gt_unit.profile)."""
     c = control.tf([KP * TI, KP], [TI * TF, TI, 0.0])
     kd = control.sample_system(c, DT, method="tustin")
     num = np.atleast_1d(np.squeeze(kd.num[0][0])).astype(float)

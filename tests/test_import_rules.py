@@ -32,7 +32,7 @@ def _edges(root: Path) -> set[tuple[str, str]]:
 
 
 @pytest.mark.parametrize("module, expected", [
-    ("gt_ident.profile", 0), ("gt_ident.data", 0), ("gt_ident.bag", 0), ("gt_ident.bag.reader", 0),
+    ("gt_ident.source", 0), ("gt_ident.data", 0), ("gt_ident.bag", 0), ("gt_ident.bag.reader", 0),
     ("gt_ident.lti", 0), ("gt_ident.hammerstein", 1), ("gt_ident.hammerstein.fit", 1),
     ("gt_ident.cobra.family", 1), ("gt_ident.subspace.ssi", 1), ("gt_ident.subspace.cli", 2),
     ("gt_ident.hammerstein.cli", 2), ("gt_ident.bag.cli", 2), ("gt_ident.bag.recorder", 2),
@@ -63,13 +63,13 @@ def test_a_package_re_exporting_its_submodules_is_no_circle(tmp_path):
 
 
 def test_an_upward_import_floor0_to_floor1_is_found_and_fails(tmp_path, capsys):
-    root = _tree(tmp_path, {"profile.py": "import numpy\nfrom gt_ident.hammerstein.fit import fit\n",
-                            "hammerstein/fit.py": "from gt_ident.profile import UnitProfile\n"})
+    root = _tree(tmp_path, {"source.py": "import numpy\nfrom gt_ident.hammerstein.fit import fit\n",
+                            "hammerstein/fit.py": "from gt_ident.source import SourceColumns\n"})
     r = lint.check(root)
-    assert [(e.src, e.dst, e.line) for e in r.upward] == [("gt_ident.profile", "gt_ident.hammerstein.fit", 2)]
+    assert [(e.src, e.dst, e.line) for e in r.upward] == [("gt_ident.source", "gt_ident.hammerstein.fit", 2)]
     assert lint.main(["--root", str(root)]) == 1
     out = capsys.readouterr().out
-    assert "gt_ident/gt_ident/profile.py:2: upward import of gt_ident.hammerstein.fit (floor 0 unit -> floor 1" in out
+    assert "gt_ident/gt_ident/source.py:2: upward import of gt_ident.hammerstein.fit (floor 0 unit -> floor 1" in out
     assert "upward imports: 1" in out
 
 
@@ -80,13 +80,13 @@ def test_a_chapter_cli_may_import_what_runs(tmp_path):
 
 
 def test_function_level_imports_are_edges_and_counted(tmp_path):
-    root = _tree(tmp_path, {"data.py": "import os\n\ndef f():\n    import os.path\n    from gt_ident import units\n"
+    root = _tree(tmp_path, {"data.py": "import os\n\ndef f():\n    import os.path\n    from gt_ident import windows\n"
                                        "    from gt_sim import valve\n\nclass C:\n"
-                                       "    def g(self):\n        from gt_ident.units import K\n",
-                            "units.py": "K = 1\n"})
+                                       "    def g(self):\n        from gt_ident.windows import K\n",
+                            "windows.py": "K = 1\n"})
     r = lint.check(root)
     assert r.function_level == 3
-    assert ("gt_ident.data", "gt_ident.units") in _edges(root)
+    assert ("gt_ident.data", "gt_ident.windows") in _edges(root)
 
 
 def test_relative_imports_are_resolved(tmp_path):
@@ -121,8 +121,8 @@ def test_cross_subpackage_imports_are_counted_not_failed(tmp_path, capsys):
 
 
 def test_a_clean_tree_passes_with_every_figure(tmp_path, capsys):
-    root = _tree(tmp_path, {"profile.py": "from gt_ident.units import K\n", "units.py": "K = 1\n",
-                            "hammerstein/fit.py": "from gt_ident import profile\n",
+    root = _tree(tmp_path, {"source.py": "from gt_ident.windows import K\n", "windows.py": "K = 1\n",
+                            "hammerstein/fit.py": "from gt_ident import source\n",
                             "online/pipeline.py": "from gt_ident.hammerstein import fit_x\n",
                             "online/node.py": "from gt_ident.online.pipeline import x\n" + "y = 1\n" * 400})
     assert lint.main(["--root", str(root)]) == 0

@@ -33,7 +33,7 @@ def test_every_spelling_of_a_gt_sim_import_is_found(tmp_path, capsys, code):
 
 def test_allowed_modules_tests_and_gt_sim_itself_pass(tmp_path, capsys):
     root = _tree(tmp_path, {
-        "gt_control/gt_control/evaluation.py": "from gt_sim import simulator\n",
+        "gt_bringup/gt_bringup/evaluation.py": "from gt_sim import simulator\n",
         "gt_sim/gt_sim/x.py": "from gt_sim import valve\n",
         "tests/test_x.py": "import gt_sim\n",
         "gt_ident/gt_ident/y.py": "from .gt_sim import a  # relative: not the simulator\nname = 'gt_sim'\n",

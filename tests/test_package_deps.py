@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("gt_ros", "gt_sim", "gt_ident", "gt_control", "gt_bringup")
+PACKAGES = ("gt_ros", "gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup")
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "diagnostic_msgs", "std_msgs", "std_srvs", "rosgraph_msgs",
                 "builtin_interfaces", "launch", "launch_ros", "ament_index_python", "gt_interfaces",
                 *PACKAGES}

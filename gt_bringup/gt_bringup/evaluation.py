@@ -19,7 +19,8 @@ the full ||T_zw||_inf of (5.29) (scaling.SigmaResult).
 
 The plant family comes from the real COBRA identification (gt_ident.cobra.experiment /
 gt_ident.cobra.family, order 6, strictly proper) on gt_sim's 5.4 experiment, imported lazily: this module
-imports neither gt_sim nor gt_ident at import time and never rclpy.
+imports neither gt_sim nor gt_ident at import time and never rclpy. It lives in gt_bringup, the package that
+runs the whole graph, because it needs the simulator and the identification; gt_control itself needs neither.
 """
 from __future__ import annotations
 
@@ -30,10 +31,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .closed_loop import EvaluationSummary, LoadEvaluation, summarize
-from .design import OperatingPoint, OuterLoopDesign, design_outer_loop
-from .scaling import SigmaResult
-from .supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
+from gt_control.closed_loop import EvaluationSummary, LoadEvaluation, summarize
+from gt_control.design import OperatingPoint, OuterLoopDesign, design_outer_loop
+from gt_control.scaling import SigmaResult
+from gt_control.supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
 
 LOADS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 STEP_FRACTION = 0.05                   # load step, fraction of maximum power
@@ -285,7 +286,7 @@ def evaluate(seed: int = 0, loads: Sequence[float] = LOADS, noise: bool = False,
         raise ValueError("a design needs its identified points for the identified-plant figures")
     points = tuple(sorted(points, key=lambda p: p.omega_bar))
     nominal = nominal_only(design)
-    from .control_report import evaluate_design
+    from gt_control.control_report import evaluate_design
     ident = evaluate_design(points, design)
     rows = []
     kw = dict(n_pre=n_pre, n_post=n_post, seed=sim_seed)

@@ -30,7 +30,7 @@ import numpy as np
 
 from gt_ident.windows import Window
 from gt_ident.bag import bag_columns, table_columns
-from gt_ident.profile import ROLES, UnitProfile
+from gt_unit.profile import ROLES, UnitProfile
 from gt_ident.source import DataError, DataIssue, SourceColumns
 
 __all__ = ["DataError", "DataIssue", "UnitData", "assemble", "assemble_columns", "chapter3_columns", "chapter3_roles",

@@ -1,6 +1,6 @@
 """The unit profile of the simulated unit, generated from gt_sim's own parameters.
 
-gt_ident and gt_control know a unit only through its profile (gt_ident.profile); gt_sim is one
+gt_ident and gt_control know a unit only through its profile (gt_unit.profile); gt_sim is one
 unit among others and ships ``profiles/gt_sim.yaml`` in its share folder. That file is written by
 
     python -m gt_sim.unit_profile > gt_sim/profiles/gt_sim.yaml

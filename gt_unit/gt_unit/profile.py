@@ -45,7 +45,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from gt_ident.units import CANONICAL, Conversion, UnitError, converter
+from gt_unit.units import CANONICAL, Conversion, UnitError, converter
 
 __all__ = ["ROLES", "REQUIRED_ROLES", "ProfileError", "SignalSpec", "ControllerSpec", "ValveMap",
            "IdentificationDefaults", "UnitProfile", "load_profile", "parse_profile", "shipped_profile_path"]

@@ -3,7 +3,7 @@
 The live graph carries one unit's stream as ``TurbineSignals`` (``/gt/signals``) and, where the unit
 logs it, ``Excitation`` (``/gt/excitation``): gt_sim publishes both, ``gt-import`` writes a unit's
 CSV/Parquet export as ``TurbineSignals`` in gt's canonical units. The profile says which field holds
-which role (`gt_ident.profile.ROLES`); `reader` returns the field and the affine conversion to gt's
+which role (`gt_unit.profile.ROLES`); `reader` returns the field and the affine conversion to gt's
 units (none for a tabular profile: its data reach the graph through gt-import, already converted).
 Roles on other topics (one ``std_msgs/Float64`` per signal) are offline inputs: a live node refuses
 them with the reason.
@@ -15,12 +15,10 @@ gt_control never import gt_sim); empty is refused with what to set.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from gt_ident.hammerstein import known_loop
-from gt_ident.profile import ROLES, ProfileError, UnitProfile, load_profile, shipped_profile_path
+from gt_unit.profile import ROLES, ProfileError, UnitProfile, load_profile, shipped_profile_path
 
 SIGNALS_TOPIC, EXCITATION_TOPIC = "/gt/signals", "/gt/excitation"
 #: A profile names gt's topics as a bag under the default namespace holds them; in a live graph they are the
@@ -77,21 +75,3 @@ def excitation_logged(profile: UnitProfile, role: str) -> bool:
     """True when ``role`` reaches the live node on the Excitation topic."""
     r = optional_reader(profile, role)
     return r is not None and r.topic == EXCITATION_TOPIC
-
-
-@lru_cache(maxsize=4)
-def _profile_at(path: str) -> UnitProfile:
-    return load_profile(path)
-
-
-def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseline: Any,
-                     validate_fraction: float, outer: tuple = ()) -> Any:
-    """`gt_ident.online.refit` with the KnownLoop (K(q), f0, f0') of the profile at ``profile_path`` and
-    the outer-loop controllers ``outer`` (`hammerstein.outer_loop.OuterFuelPath`) published around the window.
-
-    For the node's fit worker process: a profile's f0 / f0' are closures that do not pickle, so the
-    worker reads the profile itself (once per path) instead of receiving the loop."""
-    from gt_ident.online.pipeline import refit
-
-    return refit(window, dt, known_loop(_profile_at(str(profile_path))), cfg, baseline, validate_fraction,
-                 outer=outer)

@@ -448,8 +448,8 @@ def stage_offline_figures(run: Path, res: Results) -> None:
     from gt_ident.cobra.report import write_report as cobra_report
 
     res.pngs += [Path(p) for p in cobra_report(family_signals(seed=0), rep / "cobra", orders=(6,))]
-    from gt_control.evaluation import evaluate
-    from gt_control.evaluation_report import write_report as control_report
+    from gt_bringup.evaluation import evaluate
+    from gt_bringup.evaluation_report import write_report as control_report
 
     ev = evaluate(seed=0)
     control_report(ev, rep / "control")
@@ -514,7 +514,7 @@ def _stamp_s(msg) -> float:
 
 def stage_prognosis(run: Path, res: Results) -> None:
     """Stage 8: the valve-health prognosis live on a compressed growing deposit (module docstring)."""
-    from gt_ident.live import resolve_profile
+    from gt_unit.topics import resolve_profile
 
     prof = resolve_profile("gt_sim")
     dt, win, hop = prof.sample_period_s, prof.identification.window, prof.identification.hop

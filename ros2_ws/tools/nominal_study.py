@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from gt_control.design import design_outer_loop
-from gt_control.evaluation import run_step
+from gt_bringup.evaluation import run_step
 from gt_control.nominal import best_nominal_design
 from gt_control.plant_io import load_family
 from gt_control.supervisor import SupervisorConfig

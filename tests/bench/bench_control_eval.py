@@ -4,7 +4,7 @@ A step load disturbance of 5 % of maximum power (-5 % at 0.9) at Omega_bar = 0.4
     existing : the existing controllers C11, C22 alone,
     nominal  : + K_p (H2 design on the identified Omega_bar = 0.6 plant, sigma = 1),
     scaled   : + K_p with the output scaling sigma(Omega_bar) of (5.29),
-the outer loop run through OuterLoop.tick as in the node (gt_control.evaluation).  The plant family is the
+the outer loop run through OuterLoop.tick as in the node (gt_bringup.evaluation).  The plant family is the
 COBRA identification (order 6, strictly proper) of gt_sim's 5.4 experiment.
 
 Headline keys (noise-free step runs, identification seed 0; fractions, 0.2 = 20 %):
@@ -35,7 +35,7 @@ for p in (ROOT / "gt_sim", ROOT / "gt_ident", ROOT / "gt_control"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from gt_control.evaluation import evaluate  # noqa: E402
+from gt_bringup.evaluation import evaluate  # noqa: E402
 
 HEADLINE = ("speed_peak_reduction_mean", "temp_peak_reduction_mean", "worst_point_change",
             "nominal_speed_peak_reduction_mean", "nominal_temp_peak_reduction_mean",
@@ -83,7 +83,7 @@ def main() -> None:
     fig["headline_seed"] = 0
     fig["plants"] = "COBRA order 6, feedthrough=False, gt_sim 5.4 experiment"
     if args.report is not None:
-        from gt_control.evaluation_report import write_report
+        from gt_bringup.evaluation_report import write_report
         rep = write_report(ev, args.report)
         fig["report_files"] = [p.name for p in rep.paths]
         print(f"report written to {args.report}")

@@ -10,11 +10,11 @@ import pytest
 pytest.importorskip("gt_sim.simulator")
 pytest.importorskip("gt_ident.cobra.family")
 
-from gt_control import evaluation as ev_mod  # noqa: E402
+from gt_bringup import evaluation as ev_mod  # noqa: E402
 from gt_control.closed_loop import summarize  # noqa: E402
 from gt_control.control_report import evaluate_design  # noqa: E402
 from gt_control.design import design_outer_loop  # noqa: E402
-from gt_control.evaluation import LOADS, evaluate, run_step  # noqa: E402
+from gt_bringup.evaluation import LOADS, evaluate, run_step  # noqa: E402
 from gt_control.scaling import ScalingOptions  # noqa: E402
 from gt_control.supervisor import Mode  # noqa: E402
 
@@ -125,7 +125,7 @@ def test_bad_requests_are_refused(ev):
 
 
 def test_report_files_written(ev, tmp_path):
-    from gt_control.evaluation_report import write_report
+    from gt_bringup.evaluation_report import write_report
     rep = write_report(ev, tmp_path / "rep")
     names = sorted(p.name for p in rep.paths)
     assert names == ["commands_nonlinear.png", "hinf_identified.png", "peaks_identified.png",

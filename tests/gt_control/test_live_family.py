@@ -17,7 +17,7 @@ import pytest
 
 from gt_control.closed_loop import scaled_controller
 from gt_control.design import design_outer_loop
-from gt_control.evaluation import run_step
+from gt_bringup.evaluation import run_step
 from gt_control.h2 import closed_loop_matrices
 from gt_control.plant_io import load_family
 from gt_control.supervisor import SupervisorConfig

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from gt_control.design import design_outer_loop
-from gt_control.evaluation import run_step
+from gt_bringup.evaluation import run_step
 from gt_control.h2 import H2AssumptionError
 from gt_control.nominal import best_nominal_design, family_cost
 from gt_control.plant_io import load_family

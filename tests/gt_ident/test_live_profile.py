@@ -9,10 +9,10 @@ import pytest
 import yaml
 
 from gt_ident.hammerstein import hammerstein_config, known_loop
-from gt_ident.live import NEEDS_PROFILE, reader, resolve_profile
+from gt_unit.topics import NEEDS_PROFILE, reader, resolve_profile
 from gt_ident.online.pipeline import window_data
 from gt_ident.windows import Window
-from gt_ident.profile import ProfileError, parse_profile
+from gt_unit.profile import ProfileError, parse_profile
 
 BASE = {
     "unit": "u7", "sample_period_s": 0.1,

@@ -215,7 +215,7 @@ SEEDS = tuple(range(31, 41))
 
 
 def _profile():
-    from gt_ident.profile import load_profile, shipped_profile_path
+    from gt_unit.profile import load_profile, shipped_profile_path
     return load_profile(shipped_profile_path("gt_sim"))
 
 
@@ -347,7 +347,7 @@ def test_saturated_outer_loop_on_gt_sim_is_invalid(design):
 def test_a_profile_outer_loop_period_off_the_signal_grid_is_refused():
     import yaml
 
-    from gt_ident.profile import ProfileError, parse_profile, shipped_profile_path
+    from gt_unit.profile import ProfileError, parse_profile, shipped_profile_path
     doc = yaml.safe_load(shipped_profile_path("gt_sim").read_text())
     assert doc["models"] == {"cobra_period_s": 0.1, "outer_loop_period_s": 0.1}      # gt_sim: the signals' rate
     doc["models"] = {"cobra_period_s": 0.25, "outer_loop_period_s": 0.25}

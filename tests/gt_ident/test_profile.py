@@ -8,7 +8,7 @@ import pytest
 import yaml
 
 from gt_ident.hammerstein import hammerstein_config, known_loop
-from gt_ident.profile import ProfileError, load_profile, parse_profile
+from gt_unit.profile import ProfileError, load_profile, parse_profile
 
 CONTRACT = """
 unit: foreign-1

@@ -14,7 +14,7 @@ from gt_sim.unit_profile import profile_yaml
 from gt_sim.valve import df0, f0
 
 from gt_ident.hammerstein import known_loop_from_tf
-from gt_ident.profile import ROLES, load_profile, shipped_profile_path
+from gt_unit.profile import ROLES, load_profile, shipped_profile_path
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"

@@ -18,7 +18,7 @@ from graph_client import GraphClient
 from gt_interfaces.msg import ValveHealth
 from gt_ident.bag.reader import index_bag, stream_messages
 from gt_ident.data import load_data
-from gt_ident.live import resolve_profile
+from gt_unit.topics import resolve_profile
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph, spin_until
 

@@ -21,7 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.data import DataError, UnitData, load_data
-from gt_ident.profile import ROLES, ProfileError, UnitProfile, load_profile
+from gt_unit.profile import ROLES, ProfileError, UnitProfile, load_profile
 
 __all__ = ["write_turbine_bag", "imported_profile", "main"]
 

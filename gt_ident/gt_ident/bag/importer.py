@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gt_ident.profile import TIME_UNITS, UnitProfile
+from gt_unit.profile import TIME_UNITS, UnitProfile
 from gt_ident.source import DataError, SourceColumns
 
 __all__ = ["MAX_ROWS", "MAX_TABLE_BYTES", "table_columns"]

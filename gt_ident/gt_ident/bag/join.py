@@ -19,7 +19,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from gt_ident.bag.reader import BagContents, BagError, SignalStream, index_bag, read_bag
-from gt_ident.profile import UnitProfile
+from gt_unit.profile import UnitProfile
 from gt_ident.source import DataError, DataIssue, SourceColumns
 
 __all__ = ["join_by_time", "join_by_index", "bag_columns", "pick_stream", "recorded_names"]

@@ -1,7 +1,7 @@
 """A fleet unit: its name and unit profile, as a small picklable task argument (no ROS).
 
 Tasks get the profile's *path* and its content hash, and load it on the worker with
-``gt_ident.profile.load_profile`` (cached per process): the cluster shares the filesystem, the profile is
+``gt_unit.profile.load_profile`` (cached per process): the cluster shares the filesystem, the profile is
 the only place that knows which column is which signal (DESIGN.md), and the hash keys the results (an
 edited profile recomputes).
 """
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from gt_ident.profile import ProfileError, UnitProfile, load_profile
+from gt_unit.profile import ProfileError, UnitProfile, load_profile
 
 __all__ = ["FleetUnit", "ProfileError", "load_unit"]
 

@@ -50,7 +50,7 @@ from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
 from gt_ident.online.prognosis import HealthSample, PrognosisConfig
 from gt_ident.online.prognosis_report import (ValveTrend, add_prognosis_options, judged_sample, plot_trend,
                                               prognosis_config, prognosis_json, summary_lines, valve_trend)
-from gt_ident.profile import ProfileError, UnitProfile, load_profile
+from gt_unit.profile import ProfileError, UnitProfile, load_profile
 
 __all__ = ["WindowResult", "run", "main", "trend_of"]
 

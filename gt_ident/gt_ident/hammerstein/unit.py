@@ -11,7 +11,7 @@ from dataclasses import fields
 
 from gt_ident.hammerstein.fit import HammersteinConfig
 from gt_ident.hammerstein.model import IdentificationError, KnownLoop
-from gt_ident.profile import ProfileError, UnitProfile
+from gt_unit.profile import ProfileError, UnitProfile
 
 __all__ = ["hammerstein_config", "known_loop"]
 

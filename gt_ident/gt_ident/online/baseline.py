@@ -27,7 +27,7 @@ from gt_ident.hammerstein.model import IdentificationError, KnownLoop
 from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth
 from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
 from gt_ident.online.prognosis import HealthSample
-from gt_ident.profile import UnitProfile
+from gt_unit.profile import UnitProfile
 
 __all__ = ["bridges_dir", "fit_baseline", "load_bridges", "load_judged", "load_trend", "profile_baseline",
            "profile_bridge", "save_bridge", "save_judged", "save_trend"]

@@ -3,7 +3,7 @@
 Thin shell, configured by the unit profile (read-only parameter ``unit_profile``: a YAML path, or
 ``gt_sim`` for the simulator's shipped profile; started without one it says so and exits 2): K(q) and
 f0, the fields holding each signal role, the sample periods, load bins and identification defaults
-come from the profile (`gt_ident.profile`, `gt_ident.live`). It joins ``/gt/signals``, ``/gt/excitation``
+come from the profile (`gt_unit.profile`, `gt_unit.topics`). It joins ``/gt/signals``, ``/gt/excitation``
 (where the unit logs its excitation there) and ``/gt/outer_loop`` (the outer-loop fuel and whether the loop
 was ACTIVE) by ``sample_index`` into a `windows.WindowBuffer` (a gap starts a new window,
 non-finite rows are rejected), hands every full window to a worker thread (callbacks never block) that
@@ -82,9 +82,10 @@ from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, O
 from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
-from gt_ident.live import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
-from gt_ident.live import refit_by_profile, resolve_profile
-from gt_ident.profile import ProfileError, UnitProfile
+from gt_unit.topics import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
+from gt_ident.live import refit_by_profile
+from gt_unit.topics import resolve_profile
+from gt_unit.profile import ProfileError, UnitProfile
 from gt_ros.qos import DIAGNOSTICS_QOS
 from gt_ident.online.worker import FitWorker
 from gt_ident.hammerstein.model import IdentificationError

@@ -506,7 +506,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--report {args.report} is a file, not a folder")
         profile = None
         if args.profile:
-            from gt_ident.profile import load_profile
+            from gt_unit.profile import load_profile
 
             profile = load_profile(args.profile)
         tol = args.join_tolerance if args.join_tolerance is not None else (

@@ -1,0 +1,3 @@
+"""One unit as gt knows it (no ROS): ``profile`` (the unit profile and its validation), ``units`` (signal
+units and their conversion to gt's canonical ones) and ``topics`` (what a live node reads from gt's
+messages, by the profile)."""
