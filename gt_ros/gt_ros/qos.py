@@ -4,6 +4,9 @@
   reader must not get old samples), keep last 10000 -- 25 wall seconds at 40x of 10 Hz for a reader stalled
   for a moment. Every writer and reader of the samples uses it.
 - `LATCHED_QOS` (the verdicts, models, plants and controllers: a few per window): `latched` (50).
+- `CLOCK_QOS` (``/clock``, one per sample, published by the simulator): reliable, volatile (a late reader
+  must not get old times), keep last 1000 -- 2.5 wall seconds at 40x of 10 Hz, so a reliable reader (the
+  recorder) stalled for a moment loses nothing.
 
 A node killed and restarted comes back as a new DDS participant; its readers (the recorder, a probe, the
 dashboard) match its new writers only after discovery, a second or two of wall time, which is tens of
@@ -28,7 +31,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["COMMAND_QOS", "DIAGNOSTICS_QOS", "LATCHED_QOS", "SIGNAL_QOS", "STATUS_QOS", "latched"]
+__all__ = ["CLOCK_QOS", "COMMAND_QOS", "DIAGNOSTICS_QOS", "LATCHED_QOS", "SIGNAL_QOS", "STATUS_QOS", "latched"]
 
 
 def latched(depth: int) -> QoSProfile:
@@ -43,6 +46,8 @@ COMMAND_QOS = latched(10000)
 LATCHED_QOS = latched(50)
 SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 
 
 def qos_of(choice: object) -> QoSProfile:
