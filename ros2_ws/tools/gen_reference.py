@@ -151,7 +151,62 @@ def _type_name(expr: ast.AST, node: ast.AST, parents: dict) -> list[str]:
 
 
 def _eval(expr: ast.AST, glb: dict, loc: dict) -> Any:
-    return eval(compile(ast.Expression(expr), "<descriptor>", "eval"), glb, loc)   # noqa: S307 - own source
+    return eval(compile(ast.Expression(expr), "<descriptor>", "eval"), {**glb, **loc})   # noqa: S307 - own source
+
+
+def _bind(target: ast.AST, val: Any, loc: dict) -> None:
+    if isinstance(target, ast.Name):
+        loc[target.id] = val
+    elif isinstance(target, (ast.Tuple, ast.List)):
+        for t, v in zip(target.elts, val):
+            _bind(t, v, loc)
+
+
+def _table_rows(call: ast.Call, parents: dict, glb: dict, loc: dict, from_profile: set[str]) -> list:
+    """The parameters a ``for ... in TABLE.items(): declare_parameter(name, default, desc)`` loop declares: the
+    loop is run on the table with the call's default and descriptor expressions evaluated per entry."""
+    up = call
+    while up in parents and not isinstance(up, ast.For):
+        up = parents[up]
+    if not isinstance(up, ast.For):
+        return []
+    rows = []
+    for item in _eval(up.iter, glb, loc):
+        env = dict(loc)
+        _bind(up.target, item, env)
+        try:
+            default = _eval(call.args[1], glb, env)
+        except Exception:                                # e.g. a default the unit profile gives: the table's
+            default = _eval(call.args[1].args[1], glb, env)
+        name = _eval(call.args[0], glb, env)
+        rows.append((name, default, _eval(call.args[2], glb, env),
+                     "from the unit profile" if name in from_profile else ""))
+    return rows
+
+
+def _spec_rows(mod) -> list:
+    """Every parameter spec the node module can see (``*_PARAMETERS`` tables and single specs, of its own and of
+    the ``params`` / ``parameters`` module of its package): name, default, description, range, read-only."""
+    pkg = mod.__name__.rsplit(".", 1)[0]
+    mods = [mod] + [m for m in (sys.modules.get(f"{pkg}.params"), sys.modules.get(f"{pkg}.parameters")) if m]
+    found: dict[str, tuple] = {}
+    for m in mods:
+        for key, val in vars(m).items():
+            items = val.items() if isinstance(val, dict) and key.endswith("PARAMETERS") else \
+                [(getattr(val, "name", None), val)] if hasattr(val, "text") or hasattr(val, "description") else []
+            for name, spec in items:
+                if name is None or name in found or not isinstance(name, str):
+                    continue
+                if isinstance(spec, tuple):
+                    default, desc = spec
+                    found[name] = (name, default, desc, "")
+                elif hasattr(spec, "default"):
+                    lo, hi = getattr(spec, "lo", None), getattr(spec, "hi", None)
+                    found[name] = (name, spec.default, {
+                        "description": getattr(spec, "text", getattr(spec, "description", "")),
+                        "read_only": bool(getattr(spec, "read_only", False)),
+                        "range": "" if lo is None else f"[{lo:g}, {hi:g}]"}, "")
+    return list(found.values())
 
 
 def node_reference(exe: str, pkg: str, modname: str) -> str:
@@ -190,16 +245,10 @@ def node_reference(exe: str, pkg: str, modname: str) -> str:
                 rows.append((c.args[0].value, _eval(c.args[1], glb, loc),
                              _eval(desc, glb, loc) if desc is not None else None, ""))
             else:                                        # for name, (default, desc) in TABLE.items()
-                up = c
-                while up in parents and not isinstance(up, ast.For):
-                    up = parents[up]
-                table = getattr(getattr(getattr(up, "iter", None), "func", None), "value", None)
-                if isinstance(table, ast.Name):
-                    defaults = getattr(mod, "sc", None)
-                    for name, (default, desc) in getattr(mod, table.id).items():
-                        if default is None and defaults is not None:
-                            default = defaults.PARAMETER_DEFAULTS[name]
-                        rows.append((name, default, desc, "from the unit profile" if name in from_profile else ""))
+                try:
+                    rows += _table_rows(c, parents, glb, loc, from_profile)
+                except Exception:                        # a loop over values only the node has: the tables
+                    rows += _spec_rows(mod)
         elif attr == "declare_params" or (isinstance(c.func, ast.Name) and c.func.id == "declare_params"):
             pass
         elif attr in ("create_publisher", "create_subscription", "create_service"):
