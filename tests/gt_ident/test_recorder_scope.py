@@ -1,5 +1,5 @@
-"""What the recorder takes of a shared domain by default (gt_ident.bag.recorder): its namespace's topics, the
-clock it follows and /diagnostics, and of /diagnostics its unit's statuses only."""
+"""What the recorder takes of a shared domain by default (gt_ident.bag.scope, gt_ident.bag.recorder): its
+namespace's topics, the clock it follows and /diagnostics, and of /diagnostics its unit's statuses only."""
 from __future__ import annotations
 
 import re
@@ -8,7 +8,8 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.serialization import deserialize_message, serialize_message
 
-from gt_ident.bag.recorder import default_regex, unit_diagnostics
+from gt_ident.bag.recorder import unit_diagnostics
+from gt_ident.bag.scope import default_regex
 
 
 @pytest.mark.parametrize("ns, clock, topic, taken", [

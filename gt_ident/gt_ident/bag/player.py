@@ -3,6 +3,8 @@
 Thin shell over `gt_ident.bag.reader`: the bag is indexed once (one pass, no data kept), then streamed
 chunk by chunk in log-time order across its split files (`stream_messages`), so memory does not grow
 with the bag's length.  Every message is published as its serialized CDR bytes (never deserialized).
+What is replayed, with which QoS and when are decided by `gt_ident.bag.scope`, `gt_ident.bag.qos_choice`
+and `gt_ident.bag.pacing`.
 
 QoS (``qos_mode``):
 
@@ -31,7 +33,6 @@ SIGINT / SIGTERM stop it cleanly (exit 0).
 """
 from __future__ import annotations
 
-import struct
 import sys
 import threading
 import time
@@ -41,17 +42,23 @@ from rclpy.exceptions import ParameterException
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
+from gt_ros.qos import qos_of
 from gt_ros.run import init, stop_on_signals
-from gt_ident.bag.cdr import parse_schema
 from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import QosProfile
+from gt_ident.bag.msgtypes import message_class
 from gt_ident.bag.node_params import Param, declare_params, on_set
-from gt_ident.bag.reader import BagIndex, TopicInfo, index_bag, stream_messages
-from gt_ident.bag.recorder import message_class
+from gt_ident.bag.pacing import AckWindow, Pacer, ReplayClock, has_header
+from gt_ident.bag.qos_choice import ack_choice, clock_choice, publisher_choice
+from gt_ident.bag.reader import BagIndex, index_bag, stream_messages
+from gt_ident.bag.scope import replay_scope
+from gt_ident.bag.summary import played_line, playing_line
+
+__all__ = ["PlayerNode", "main", "publisher_qos"]
 
 PARAMS = (
     Param("bag", "", "bag folder or .mcap file to play (required)"),
@@ -78,49 +85,8 @@ PARAMS = (
 
 
 def publisher_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
-    """The strongest of the recorded offered profiles (matches every reader any of them matched)."""
-    if not offered:
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    rel = any(q.reliability == "reliable" for q in offered)
-    tl = any(q.durability == "transient_local" for q in offered)
-    keep_all = any(q.history == "keep_all" for q in offered)
-    depth = max(int(q.depth) for q in offered)
-    if depth <= 0 or any(q.history not in ("keep_last", "keep_all") for q in offered):
-        # DDS discovery does not carry history / depth (rosbag2 records "unknown", 0): latched topics keep
-        # their last message
-        depth = 1 if tl else 1000
-    if not tl:
-        # a volatile stream's depth is only the writer's resend queue: deep, so a fast replay does not
-        # overwrite samples before reliable readers acknowledged them
-        depth = max(depth, 1000)
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL if keep_all else HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE if rel else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
-
-
-def ack_qos(offered: tuple[QosProfile, ...]) -> QoSProfile:
-    """reliable_ack mode: reliable, KEEP_ALL, the recorded durability."""
-    tl = any(q.durability == "transient_local" for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if tl else DurabilityPolicy.VOLATILE)
-
-
-def has_header(info: TopicInfo) -> bool:
-    """Whether the type's first field is ``std_msgs/Header header`` (its stamp then sits at CDR bytes 4..12)."""
-    try:
-        mt = parse_schema(info.type, info.schema or "")
-    except BagError:
-        return False
-    return bool(mt.fields) and mt.fields[0].name == "header" and mt.fields[0].base == "std_msgs/Header" \
-        and mt.fields[0].array is None
-
-
-def header_stamp_ns(data: bytes) -> int | None:
-    """``header.stamp`` of a CDR message whose first field is a std_msgs/Header (None when too short)."""
-    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
-        return None
-    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
-    return sec * 1_000_000_000 + nsec
+    """The publisher of a topic recorded with ``offered`` (`gt_ident.bag.qos_choice.publisher_choice`)."""
+    return qos_of(publisher_choice(offered))
 
 
 class PlayerNode(Node):
@@ -137,24 +103,18 @@ class PlayerNode(Node):
         self.rate, self.loop = float(gp("rate")), bool(gp("loop"))
         self.resumed = threading.Event()
         self.resumed.set()
-        self._retime = False
+        self._pacer = Pacer()
         if bool(gp("paused")):
             self.resumed.clear()
         self.index: BagIndex = index_bag(bag)
         topics = self.index.topics
-        only = [t for t in gp("topics") if t]
-        excl = {t for t in gp("exclude_topics") if t}
         self.clock_on = bool(gp("publish_clock"))
+        excl = list(gp("exclude_topics"))
         if self.clock_on:
-            excl |= {"/clock", self.resolve_topic_name("/clock")}   # (a unit clock: <ns>/clock, remapped)
-        unknown = [t for t in only if t not in topics]
-        if unknown:
-            raise ValueError(f"topics {unknown} not in the bag {bag} (it has {sorted(topics)})")
-        self.names = [t for t in (only or topics) if t not in excl and topics[t].message_count > 0]
-        first = self.index.start_ns
-        start, end = float(gp("start_s")), float(gp("end_s"))
-        self.lo = None if first is None or start <= 0 else first + int(start * 1e9)
-        self.hi = None if first is None or end < 0 else first + int(end * 1e9)
+            excl += ["/clock", self.resolve_topic_name("/clock")]   # (a unit clock: <ns>/clock, remapped)
+        scope = replay_scope(topics, self.index.start_ns, gp("topics"), excl, float(gp("start_s")),
+                             float(gp("end_s")), bag)
+        self.names, self.lo, self.hi = scope.names, scope.lo, scope.hi
         for loss in self.index.losses:
             self.get_logger().warn(f"bag damage: {loss.describe()}")
         self.ack = str(gp("qos_mode")) == "reliable_ack"
@@ -162,20 +122,19 @@ class PlayerNode(Node):
         self.ack_timeout = float(gp("ack_timeout_s"))
         self.header_clock = str(gp("clock_source")) == "header_stamp"
         self.pubs = {}
-        self.stamped: set[str] = set()
+        stamped: set[str] = set()
         for t in self.names:
             info = topics[t]
             try:
                 cls = message_class(info.type)
             except (ImportError, AttributeError, ValueError) as exc:
                 raise ValueError(f"{t}: type {info.type} not importable here ({exc})") from exc
-            qos = ack_qos(info.offered_qos) if self.ack else publisher_qos(info.offered_qos)
-            self.pubs[t] = (self.create_publisher(cls, t, qos), qos.reliability == ReliabilityPolicy.RELIABLE)
+            choice = ack_choice(info.offered_qos) if self.ack else publisher_choice(info.offered_qos)
+            self.pubs[t] = (self.create_publisher(cls, t, qos_of(choice)), choice.reliable)
             if self.header_clock and has_header(info):
-                self.stamped.add(t)
-        clock_qos = QoSProfile(history=HistoryPolicy.KEEP_ALL if self.ack else HistoryPolicy.KEEP_LAST, depth=1000,
-                               reliability=ReliabilityPolicy.RELIABLE)
-        self.pub_clock = self.create_publisher(Clock, "/clock", clock_qos) if self.clock_on else None
+                stamped.add(t)
+        self.stamped = frozenset(stamped)
+        self.pub_clock = self.create_publisher(Clock, "/clock", qos_of(clock_choice(self.ack))) if self.clock_on else None
         self.clock_period_ns = int(float(gp("clock_period_s")) * 1e9)
         self.min_subs = int(gp("min_subscribers"))
         self.wait_timeout = float(gp("wait_timeout_s"))
@@ -186,8 +145,7 @@ class PlayerNode(Node):
             self.create_service(Trigger, name, fn)
         on_set(self, PARAMS, self._check, self._commit)
         n = sum(topics[t].message_count for t in self.names)
-        self.get_logger().info(f"playing {bag}: {n} messages on {sorted(self.pubs)}, rate "
-                               f"{'max' if self.rate == 0 else self.rate}, qos {'reliable_ack' if self.ack else 'recorded'}")
+        self.get_logger().info(playing_line(bag, n, self.pubs, self.rate, self.ack))
 
     # parameters and services
     def _check(self, name: str, value: object) -> str | None:
@@ -196,7 +154,7 @@ class PlayerNode(Node):
     def _commit(self, name: str, value: object) -> None:
         if name == "rate":
             self.rate = float(value)
-            self._retime = True
+            self._pacer.retime()
         elif name == "loop":
             self.loop = bool(value)
         elif name == "paused":
@@ -206,7 +164,7 @@ class PlayerNode(Node):
         if paused:
             self.resumed.clear()
         else:
-            self._retime = True
+            self._pacer.retime()
             self.resumed.set()
 
     def _pause(self, _req, resp):
@@ -257,49 +215,38 @@ class PlayerNode(Node):
             # do not leave before reliable readers have every sample (a dropped burst is repaired only
             # after the writer's next heartbeat)
             self._wait_acked(reliable)
-        self.get_logger().info(f"played {self.published} messages" + (f", {self.ack_timeouts} acknowledgement "
-                               "timeouts" if self.ack_timeouts else ""))
+        self.get_logger().info(played_line(self.published, self.ack_timeouts))
         return self.published
 
+    def _held_back(self) -> bool:
+        """Wait while paused; whether the replay is to stop."""
+        if not self.resumed.is_set():
+            while not self.resumed.wait(0.1):
+                if self.stop.is_set():
+                    return True
+        return self.stop.is_set()
+
     def _play_once(self) -> None:
+        clock = ReplayClock(self.clock_period_ns, self.header_clock, self.stamped)
         clk = Clock()
-        last_clock: int | None = None
-        t0 = wall0 = None
-        pending: set = set()
-        since_ack = 0
+        acks = AckWindow(self.ack_window)
+        self._pacer.retime()
         for m in stream_messages(self.index, self.names, self.lo, self.hi):
-            if not self.resumed.is_set():
-                while not self.resumed.wait(0.1):
-                    if self.stop.is_set():
-                        return
-            if self.stop.is_set():
+            if self._held_back():
                 return
-            if t0 is None or self._retime:
-                t0, wall0, self._retime = m.log_time_ns, time.monotonic(), False
-            if self.rate > 0:
-                delay = wall0 + (m.log_time_ns - t0) * 1e-9 / self.rate - time.monotonic()
-                if delay > 0 and self.stop.wait(delay):
-                    return
-            now_ns = m.log_time_ns
-            if self.header_clock:
-                stamp = header_stamp_ns(m.data) if m.topic in self.stamped else None
-                now_ns = max(stamp, last_clock or stamp) if stamp is not None else last_clock
-            if self.pub_clock is not None and now_ns is not None and (
-                    last_clock is None or now_ns - last_clock > self.clock_period_ns
-                    or (self.clock_period_ns == 0 and now_ns > last_clock)):
+            delay = self._pacer.delay(m.log_time_ns, self.rate, time.monotonic())
+            if delay > 0 and self.stop.wait(delay):
+                return
+            now_ns = clock.tick(m.topic, m.log_time_ns, m.data) if self.pub_clock is not None else None
+            if now_ns is not None:
                 clk.clock.sec, clk.clock.nanosec = divmod(now_ns, 1_000_000_000)
                 self.pub_clock.publish(clk)
-                last_clock = now_ns
-                pending.add(self.pub_clock)
+                acks.clock_sent(self.pub_clock)
             pub = self.pubs[m.topic][0]
             pub.publish(m.data)
             self.published += 1
-            if self.ack:
-                pending.add(pub)
-                since_ack += 1
-                if since_ack >= self.ack_window:
-                    self._wait_acked(pending)
-                    pending, since_ack = set(), 0
+            if self.ack and acks.sent(pub):
+                self._wait_acked(acks.take())
 
 
 def _spin(executor: SingleThreadedExecutor, stop: threading.Event) -> None:
