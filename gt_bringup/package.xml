@@ -13,6 +13,7 @@
   <exec_depend>gt_control</exec_depend>
   <exec_depend>gt_ident</exec_depend>
   <exec_depend>gt_sim</exec_depend>
+  <exec_depend>gt_unit</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

@@ -32,10 +32,7 @@ from pathlib import Path
 from typing import Sequence
 
 import yaml
-
-
-class GraphError(ValueError):
-    """A graph file or an argument that cannot describe a graph (the message says what and where)."""
+from gt_bringup.errors import GraphError
 
 
 @dataclass(frozen=True)

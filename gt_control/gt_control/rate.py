@@ -11,10 +11,7 @@ designed loop.
 from __future__ import annotations
 
 import math
-
-
-class RateError(ValueError):
-    """The design period is not an integer multiple of the signal period."""
+from gt_control.errors import RateError
 
 
 def hold_factor(signal_dt: float, design_dt: float, rtol: float = 1e-6) -> int:

@@ -12,12 +12,9 @@ from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
+from gt_ident.errors import DataError
 
 __all__ = ["DataError", "DataIssue", "SourceColumns"]
-
-
-class DataError(ValueError):
-    """A data file that cannot be used as the profile describes it (the message says why)."""
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from gt_unit.errors import ProfileError
 from gt_unit.units import CANONICAL, Conversion, UnitError, converter
 
 __all__ = ["ROLES", "REQUIRED_ROLES", "ProfileError", "SignalSpec", "ControllerSpec", "ValveMap",
@@ -74,10 +75,6 @@ REQUIRED_ROLES = ("speed", "speed_ref", "fuel_command")
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "datetime": 1.0}
 DISCRETISATIONS = {"zoh": "zoh", "tustin": "bilinear", "bilinear": "bilinear", "backward_euler": "backward_diff",
                    "forward_euler": "euler", "foh": "foh"}
-
-
-class ProfileError(ValueError):
-    """A unit profile that cannot be used; the message names the file and the offending key."""
 
 
 # -- small validators ---------------------------------------------------------------------------

@@ -10,12 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from gt_unit.errors import UnitError
 
 __all__ = ["CANONICAL", "UNITS", "Conversion", "UnitError", "converter"]
-
-
-class UnitError(ValueError):
-    """An unknown unit, a unit of the wrong quantity, or a relative unit without its rated value."""
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from gt_unit.errors import GtError
+
 __all__ = ["BagError", "UnknownTypeError", "CorruptBagError", "Loss"]
 
 
-class BagError(ValueError):
+class BagError(GtError):
     """A bag (or part of it) cannot be read as asked; the message says why."""
 
 

@@ -45,12 +45,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 import scipy.fft
+from gt_ident.cobra.errors import CobraError
 
 Array = np.ndarray
-
-
-class CobraError(ValueError):
-    """Data or settings from which COBRA cannot produce a trustworthy model."""
 
 
 @dataclass(frozen=True)

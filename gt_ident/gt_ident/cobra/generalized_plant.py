@@ -35,6 +35,7 @@ from typing import Any, Sequence
 
 import control
 import numpy as np
+from gt_ident.cobra.errors import GeneralizedPlantError
 
 Array = np.ndarray
 
@@ -42,10 +43,6 @@ Z_NAMES = ("z1_speed_error", "z2_t5_error")
 Y_NAMES = ("y1_n_gp", "y2_t5", "y3_p2")
 W_NAMES = ("w_omega_d",)
 U_NAMES = ("u1_fuel", "u2_vigv")
-
-
-class GeneralizedPlantError(ValueError):
-    """Raised for data or parameters from which no generalized plant can be built."""
 
 
 @dataclass(frozen=True)

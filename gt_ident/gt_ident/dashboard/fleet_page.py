@@ -20,13 +20,10 @@ from bokeh.application.handlers.function import FunctionHandler
 from bokeh.layouts import column
 from bokeh.models import ColumnDataSource, DataTable, DateFormatter, Div, HoverTool, TableColumn
 from bokeh.plotting import figure
+from gt_ident.dashboard.errors import FleetError
 
 TABLE = "windows.parquet"
 VERDICT_COLORS = {"healthy": "#2ca02c", "fault": "#d62728", "invalid": "#ff7f0e", "no_baseline": "#7f7f7f"}
-
-
-class FleetError(ValueError):
-    """Not a readable gt-fleet result folder."""
 
 
 @dataclass(frozen=True)

@@ -17,12 +17,9 @@ from bokeh.application.handlers.function import FunctionHandler
 from bokeh.server.server import Server
 from tornado.ioloop import IOLoop
 
+from gt_ident.dashboard.errors import DashboardServerError
 from gt_ident.dashboard.page import build
 from gt_ident.dashboard.state import DashboardState
-
-
-class DashboardServerError(RuntimeError):
-    """The server could not start (e.g. the port is taken)."""
 
 
 @dataclass

@@ -23,6 +23,7 @@ import threading
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
+from gt_ident.dashboard.errors import DashboardError
 
 STREAMS: Mapping[str, tuple[str, ...]] = {
     "signals": ("n_gp", "speed_ref", "t5", "t5_ref", "fuel", "vigv", "load_fraction", "load_mw"),
@@ -34,10 +35,6 @@ STREAMS: Mapping[str, tuple[str, ...]] = {
 VERDICTS = ("HEALTHY", "FAULT", "NO BASELINE", "INVALID")
 MODES = ("BYPASS", "ACTIVE", "FALLBACK")
 LEVELS = ("OK", "WARN", "ERROR", "STALE")
-
-
-class DashboardError(ValueError):
-    """A row that does not fit its stream (unknown stream or columns)."""
 
 
 @dataclass(frozen=True)

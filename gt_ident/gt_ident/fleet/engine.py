@@ -21,6 +21,7 @@ import uuid
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
+from gt_ident.fleet.errors import EngineError
 
 #: Dask settings of the embedded cluster's worker processes. Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536
 #: in every worker by default; any such setting switches off glibc's dynamic mmap threshold, so every numpy
@@ -35,10 +36,6 @@ WORKER_CONFIG = {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": N
                  "distributed.admin.system-monitor.interval": "2s"}
 
 ADDRESS = re.compile(r"^(tcp|tls)://[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
-
-
-class EngineError(RuntimeError):
-    """The cluster cannot be reached or started."""
 
 
 @dataclass(frozen=True)

@@ -22,14 +22,11 @@ from pathlib import Path
 
 import yaml
 
+from gt_ident.fleet.errors import FleetSpecError
 from gt_ident.data import TABLE_SUFFIXES
 
 MAX_FLEET_BYTES = 4 << 20
 MAX_FILES_PER_UNIT = 100_000
-
-
-class FleetSpecError(ValueError):
-    """A fleet file that cannot be used."""
 
 
 @dataclass(frozen=True)

@@ -10,10 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import coherence as _coherence
 from scipy.signal import csd, welch
-
-
-class SpectralError(ValueError):
-    """Signals unusable for spectral estimation (too short, non-finite, mismatched, constant)."""
+from gt_ident.hammerstein.errors import SpectralError
 
 
 @dataclass(frozen=True)

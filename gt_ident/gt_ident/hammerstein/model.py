@@ -32,15 +32,10 @@ from typing import Callable
 import numpy as np
 from scipy.linalg.lapack import dtbtrs
 
+from gt_ident.hammerstein.errors import IdentificationError
 from gt_ident.hammerstein.rbf import RBFBasis
 
 ArrayFn = Callable[[np.ndarray], np.ndarray]
-
-
-class IdentificationError(ValueError):
-    """Raised for data or settings from which no trustworthy Hammerstein model can be built:
-    too short, non-finite, controller output outside the basis grid, not persistently exciting
-    (rank test), unstable/degenerate estimates. A model is never returned in these cases."""
 
 
 #: Signal magnitudes beyond this are not physical measurements (and overflow the squared costs).

@@ -11,10 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-
-class GridError(ValueError):
-    """The basis grid is malformed or does not cover the data."""
+from gt_ident.hammerstein.errors import GridError
 
 
 @dataclass(frozen=True)

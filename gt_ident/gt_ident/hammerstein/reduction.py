@@ -16,11 +16,8 @@ import numpy as np
 from scipy.linalg import companion
 from scipy.signal import lfilter, tf2ss
 
+from gt_ident.hammerstein.errors import ReductionError
 from gt_ident.subspace.order import reflect_unstable
-
-
-class ReductionError(ValueError):
-    """Model reduction impossible (e.g. more unstable poles than the target order)."""
 
 
 METHODS = ("spa", "spa_bf", "bt")  # SLICOT AB09ND job B / job N (balancing-free), AB09AD

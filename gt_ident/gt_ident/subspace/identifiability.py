@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gt_ident.subspace.errors import IdentifiabilityError
 from gt_ident.subspace.hankel import hankel_r, stacked_order
 from gt_ident.subspace.stacking import stack_segments
 
@@ -49,14 +50,6 @@ __all__ = ["DEFAULT_MARGIN", "DEFAULT_RTOL", "IdentifiabilityError", "RankTest",
 
 DEFAULT_RTOL = 1e-7
 DEFAULT_MARGIN = 1.5
-
-
-class IdentifiabilityError(ValueError):
-    """The data do not satisfy the rank conditions (4.41)/(4.42): no model is returned."""
-
-    def __init__(self, message: str, test: "RankTest | None" = None) -> None:
-        super().__init__(message)
-        self.test = test
 
 
 @dataclass(frozen=True)
