@@ -16,7 +16,7 @@ from typing import Sequence
 import control
 import numpy as np
 
-from .h2 import GeneralizedPlant, closed_loop_matrices, hinf_norm, is_schur
+from .h2 import H2Plant, closed_loop_matrices, hinf_norm, is_schur
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,7 @@ def scaled_controller(K: control.StateSpace, sigma: Sequence[float]) -> control.
     return control.ss(K.A, K.B, S @ K.C, S @ K.D, K.dt)
 
 
-def evaluate_load(P: GeneralizedPlant, K: control.StateSpace, sigma: Sequence[float] | None,
+def evaluate_load(P: H2Plant, K: control.StateSpace, sigma: Sequence[float] | None,
                   omega_bar: float, n_steps: int = 400) -> LoadEvaluation:
     """Figures at one load; P carries only the controller's measurements."""
     op = loop_figures(P.A, P.B1, P.C1, P.D11, n_steps)

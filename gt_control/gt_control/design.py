@@ -12,7 +12,7 @@ from typing import Sequence
 import control
 import numpy as np
 
-from .h2 import GeneralizedPlant, H2AssumptionError, H2Design, h2syn_discrete
+from .h2 import H2Plant, H2AssumptionError, H2Design, h2syn_discrete
 from .scaling import Schedule, ScalingOptions, SigmaResult, optimal_sigma
 from .weights import DesignWeights, augment
 
@@ -22,14 +22,14 @@ class OperatingPoint:
     """One identified G_ell with the (5.5) data: y_g = (y - y_bar)/w_y, u_g = w_u (u - u_bar)."""
 
     omega_bar: float
-    plant: GeneralizedPlant        # scaled model (5.6), all n_y measurements
+    plant: H2Plant        # scaled model (5.6), all n_y measurements
     y_bar: np.ndarray              # (n_y,)
     w_y: np.ndarray                # (n_y,) diagonal of W_y
     w_u: np.ndarray                # (n_u,) diagonal of W_u
     stable: bool = True            # the identification's own verdict on the model
 
     @classmethod
-    def unscaled(cls, omega_bar: float, plant: GeneralizedPlant) -> "OperatingPoint":
+    def unscaled(cls, omega_bar: float, plant: H2Plant) -> "OperatingPoint":
         return cls(omega_bar, plant, np.zeros(plant.n_y), np.ones(plant.n_y), np.ones(plant.n_u))
 
     @classmethod
@@ -41,7 +41,7 @@ class OperatingPoint:
         must be 0 when the controller output is 0 (bypass is bumpless); it is ~0 by construction.
         """
         p, sc = gp.partition, gp.scaling
-        plant = GeneralizedPlant.from_statespace(gp.system, p.n_w, p.n_u, p.n_z, p.n_y)
+        plant = H2Plant.from_statespace(gp.system, p.n_w, p.n_u, p.n_z, p.n_y)
         return cls(float(sc.omega_bar), plant, np.asarray(sc.y_bar, float),
                    np.asarray(sc.W_y, float), np.asarray(sc.W_u, float), bool(gp.stable))
 

@@ -33,18 +33,11 @@ import control
 import numpy as np
 import scipy.linalg as sla
 import slycot
-
-
-class H2AssumptionError(ValueError):
-    """The generalized plant violates one of Assumptions 7-11 (or is not a discrete plant)."""
-
-
-class H2SynthesisError(RuntimeError):
-    """A Riccati equation had no stabilizing solution (numerically)."""
+from gt_control.errors import H2AssumptionError, H2SynthesisError
 
 
 @dataclass(frozen=True)
-class GeneralizedPlant:
+class H2Plant:
     """Partitioned discrete generalized plant (5.7): inputs [w; u], outputs [z; y]."""
 
     A: np.ndarray
@@ -80,7 +73,7 @@ class GeneralizedPlant:
 
     @classmethod
     def from_matrices(cls, A, B, C, D, n_w: int, n_u: int, n_z: int, n_y: int,
-                      dt: float) -> "GeneralizedPlant":
+                      dt: float) -> "H2Plant":
         """Split packed matrices (5.7) by the partition (n_w, n_u | n_z, n_y)."""
         A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
         n = A.shape[0]
@@ -95,7 +88,7 @@ class GeneralizedPlant:
 
     @classmethod
     def from_statespace(cls, sys: control.StateSpace, n_w: int, n_u: int, n_z: int,
-                        n_y: int) -> "GeneralizedPlant":
+                        n_y: int) -> "H2Plant":
         dt = sys.dt
         if dt is None or dt is True or not dt:
             raise H2AssumptionError("plant is not discrete-time (dt must be a positive sample time)")
@@ -107,10 +100,10 @@ class GeneralizedPlant:
         D = np.block([[self.D11, self.D12], [self.D21, self.D22]])
         return control.ss(self.A, B, C, D, self.dt)
 
-    def select_measurements(self, rows) -> "GeneralizedPlant":
+    def select_measurements(self, rows) -> "H2Plant":
         """Keep only the measurements y[rows] (e.g. [0] for the SIMO design on y1 = N_GP)."""
         r = list(rows)
-        return GeneralizedPlant(self.A, self.B1, self.B2, self.C1, self.C2[r], self.D11,
+        return H2Plant(self.A, self.B1, self.B2, self.C1, self.C2[r], self.D11,
                                 self.D12, self.D21[r], self.D22[r], self.dt)
 
 
@@ -158,7 +151,7 @@ def _not_stabilizable(A: np.ndarray, B: np.ndarray, tol: float) -> list[complex]
     return bad
 
 
-def check_assumptions(P: GeneralizedPlant, tol: float = 1e-9) -> None:
+def check_assumptions(P: H2Plant, tol: float = 1e-9) -> None:
     """Raise :class:`H2AssumptionError` naming the first violated assumption of 5.3.1.
 
     7: D11 = 0 and D22 = 0;  8: (A, B2) stabilizable, (A, C2) detectable;  9: D12 full column rank,
@@ -230,7 +223,7 @@ def _dare(a, b, q, r, s) -> np.ndarray:
     return 0.5 * (X + X.T)
 
 
-def h2syn_discrete(P: GeneralizedPlant, check: bool = True) -> H2Design:
+def h2syn_discrete(P: H2Plant, check: bool = True) -> H2Design:
     """H2-optimal controller over all causal controllers for a discrete plant (5.26), cf. ``dh2lqg``.
 
     Returns the controller y -> u as a ``control.StateSpace`` with the plant's dt and the optimal
@@ -264,7 +257,7 @@ def h2syn_discrete(P: GeneralizedPlant, check: bool = True) -> H2Design:
 
 # ---------------------------------------------------------------- closed loop
 
-def closed_loop_matrices(P: GeneralizedPlant, Ak, Bk, Ck, Dk):
+def closed_loop_matrices(P: H2Plant, Ak, Bk, Ck, Dk):
     """State-space matrices of F_l(P, K) (w -> z), general D22 (well-posedness checked)."""
     Ak, Bk, Ck, Dk = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (Ak, Bk, Ck, Dk))
     nk = Ak.shape[0]
@@ -285,7 +278,7 @@ def closed_loop_matrices(P: GeneralizedPlant, Ak, Bk, Ck, Dk):
     return Acl, Bcl, Ccl, Dcl
 
 
-def lft_lower(P: GeneralizedPlant, K: control.StateSpace) -> control.StateSpace:
+def lft_lower(P: H2Plant, K: control.StateSpace) -> control.StateSpace:
     """F_l(P, K), the closed-loop map w -> z, as a discrete StateSpace."""
     Acl, Bcl, Ccl, Dcl = closed_loop_matrices(P, K.A, K.B, K.C, K.D)
     return control.ss(Acl, Bcl, Ccl, Dcl, P.dt)

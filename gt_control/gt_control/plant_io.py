@@ -1,6 +1,6 @@
 """Identified generalized plants as plain records: message fields <-> design inputs <-> JSON files.
 
-A `PlantRecord` carries exactly the fields of gt_interfaces/GeneralizedPlant (row-major matrices,
+A `PlantRecord` carries exactly the fields of gt_interfaces/H2Plant (row-major matrices,
 partition, operating-point means and the diagonals of W_I, W_O with eta_g = W_I (eta - eta_bar) and
 nu = nu_bar + W_O nu_g, (5.3)-(5.5)). The controller node builds them from messages or from a model
 file and turns them into `design.OperatingPoint`s. No ROS here.
@@ -15,12 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
+from gt_control.errors import PlantRecordError
 from .design import OperatingPoint
-from .h2 import GeneralizedPlant
-
-
-class PlantRecordError(ValueError):
-    """A plant record is malformed (shapes, non-finite values, bad partition)."""
+from .h2 import H2Plant
 
 
 @dataclass(frozen=True)
@@ -75,7 +72,7 @@ class PlantRecord:
 
     def to_operating_point(self) -> OperatingPoint:
         A, B, C, D = self.matrices()
-        plant = GeneralizedPlant.from_matrices(A, B, C, D, self.n_w, self.n_u, self.n_z, self.n_y, self.dt)
+        plant = H2Plant.from_matrices(A, B, C, D, self.n_w, self.n_u, self.n_z, self.n_y, self.dt)
         stable = bool(self.stable) and bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
         return OperatingPoint(
             omega_bar=float(self.load_fraction),

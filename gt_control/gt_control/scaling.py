@@ -38,7 +38,7 @@ import scipy.optimize as so
 
 import control
 
-from .h2 import GeneralizedPlant, H2AssumptionError, closed_loop_matrices, hinf_norm
+from .h2 import H2Plant, H2AssumptionError, closed_loop_matrices, hinf_norm
 
 
 @dataclass(frozen=True)
@@ -77,7 +77,7 @@ class ScalingOptions:
 class _FreqLoop:
     """Frequency responses of G_ell (for y = the controller's measurements) and K on a grid."""
 
-    def __init__(self, P: GeneralizedPlant, K: control.StateSpace, n_freq: int):
+    def __init__(self, P: H2Plant, K: control.StateSpace, n_freq: int):
         w = np.concatenate([[0.0], np.logspace(-4, 0, n_freq - 1) * np.pi])
         self.zs = np.exp(1j * w)
         self.P, self.K = P, K
@@ -142,7 +142,7 @@ def margin_corners(n_u: int, gain_margin: float) -> tuple[np.ndarray, ...]:
     return tuple(np.array(c) for c in itertools.product((1.0 / gain_margin, gain_margin), repeat=n_u))
 
 
-def optimal_sigma(P: GeneralizedPlant, K: control.StateSpace, omega_bar: float,
+def optimal_sigma(P: H2Plant, K: control.StateSpace, omega_bar: float,
                   opts: ScalingOptions = ScalingOptions()) -> SigmaResult:
     """Solve (5.29) for one plant.  P must already carry only the controller's measurements."""
     if K.ninputs != P.n_y or K.noutputs != P.n_u:

@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .h2 import GeneralizedPlant, H2AssumptionError
+from .h2 import H2Plant, H2AssumptionError
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ def peak_gains(A, B, C, D, n_freq: int = 400) -> np.ndarray:
     return np.max(np.abs(H), axis=0)
 
 
-def effective_weights(P: GeneralizedPlant, W: DesignWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def effective_weights(P: H2Plant, W: DesignWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(q, rho, mu) actually used for P: W's numbers, made relative to P's gains if W.relative."""
     q, rho, mu = (np.asarray(v, dtype=float) for v in (W.q, W.rho, W.mu))
     if not W.relative:
@@ -100,7 +100,7 @@ def effective_weights(P: GeneralizedPlant, W: DesignWeights) -> tuple[np.ndarray
     return q, rho * authority, mu * y_peak
 
 
-def augment(P: GeneralizedPlant, W: DesignWeights = DesignWeights()) -> GeneralizedPlant:
+def augment(P: H2Plant, W: DesignWeights = DesignWeights()) -> H2Plant:
     """Design plant: P with performance/control weights, measurement noise and disturbance filter."""
     if len(W.q) != P.n_z or len(W.rho) != P.n_u:
         raise H2AssumptionError(f"weights sized for n_z={len(W.q)}, n_u={len(W.rho)}, "
@@ -131,5 +131,5 @@ def augment(P: GeneralizedPlant, W: DesignWeights = DesignWeights()) -> Generali
     B1a = np.hstack([B1, np.zeros((nx, nm))])
     D11a = np.vstack([np.hstack([Q @ D11, np.zeros((P.n_z, nm))]), np.zeros((P.n_u, P.n_w + nm))])
     D21a = np.hstack([D21, Mu])
-    return GeneralizedPlant(A=A, B1=B1a, B2=B2, C1=C1a, C2=C2, D11=D11a, D12=D12a, D21=D21a,
+    return H2Plant(A=A, B1=B1a, B2=B2, C1=C1a, C2=C2, D11=D11a, D12=D12a, D21=D21a,
                             D22=Ps.D22, dt=P.dt)

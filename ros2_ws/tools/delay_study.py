@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from gt_control.design import OperatingPoint
-from gt_control.h2 import GeneralizedPlant
+from gt_control.h2 import H2Plant
 from gt_control.nominal import best_nominal_design
 from gt_control.plant_io import load_family
 from gt_ident.cobra.experiment import FAMILY_LOADS
@@ -34,7 +34,7 @@ def delayed(p: OperatingPoint) -> OperatingPoint:
     P = p.plant
     n, nu, nw = P.n, P.n_u, P.n_w
     A = np.block([[P.A, P.B2], [np.zeros((nu, n)), np.zeros((nu, nu))]])
-    plant = GeneralizedPlant(A=A, B1=np.vstack([P.B1, np.zeros((nu, nw))]),
+    plant = H2Plant(A=A, B1=np.vstack([P.B1, np.zeros((nu, nw))]),
                              B2=np.vstack([np.zeros((n, nu)), np.eye(nu)]), C1=np.hstack([P.C1, P.D12]),
                              C2=np.hstack([P.C2, P.D22]), D11=P.D11, D12=np.zeros_like(P.D12), D21=P.D21,
                              D22=np.zeros_like(P.D22), dt=P.dt)

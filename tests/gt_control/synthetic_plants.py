@@ -26,7 +26,7 @@ _ROOT = Path(__file__).resolve().parents[2]
 if str(_ROOT / "gt_control") not in sys.path:
     sys.path.insert(0, str(_ROOT / "gt_control"))
 
-from gt_control.h2 import GeneralizedPlant  # noqa: E402
+from gt_control.h2 import H2Plant  # noqa: E402
 
 TS = 0.25
 LOADS = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
@@ -98,12 +98,12 @@ def _eliminate(A, B, i, row, brow):
     return A2, B2
 
 
-def plant(load: float, order: int = 6, dt: float = TS) -> GeneralizedPlant:
+def plant(load: float, order: int = 6, dt: float = TS) -> H2Plant:
     """Discrete generalized plant G_ell at the given load (ZOH)."""
     A, B, C, D = continuous_plant(load, order)
     sysd = control.c2d(control.ss(A, B, C, D), dt, method="zoh")
-    return GeneralizedPlant.from_statespace(sysd, n_w=1, n_u=2, n_z=2, n_y=3)
+    return H2Plant.from_statespace(sysd, n_w=1, n_u=2, n_z=2, n_y=3)
 
 
-def family(order: int = 6, loads=LOADS) -> list[tuple[float, GeneralizedPlant]]:
+def family(order: int = 6, loads=LOADS) -> list[tuple[float, H2Plant]]:
     return [(float(L), plant(L, order)) for L in loads]

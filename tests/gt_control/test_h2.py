@@ -15,13 +15,13 @@ from slycot.exceptions import SlycotArithmeticError
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import synthetic_plants as sp  # noqa: E402
 
-from gt_control.h2 import (GeneralizedPlant, H2AssumptionError, closed_loop_matrices,  # noqa: E402
+from gt_control.h2 import (H2Plant, H2AssumptionError, closed_loop_matrices,  # noqa: E402
                            h2_norm_gramian, h2syn_discrete, hinf_norm, is_schur, lft_lower)
 from gt_control.weights import DesignWeights, augment  # noqa: E402
 
 
 @pytest.fixture(scope="module")
-def design_plant() -> GeneralizedPlant:
+def design_plant() -> H2Plant:
     return augment(sp.plant(0.6), DesignWeights())
 
 
@@ -31,8 +31,8 @@ def design(design_plant):
 
 
 def scalar_plant(a=0.5, b1=(1.0, 0.0), b2=1.0, c1=(1.0, 0.0), c2=1.0, d12=(0.0, 1.0), d21=(0.0, 1.0),
-                 d11=0.0, d22=0.0, dt=0.1) -> GeneralizedPlant:
-    return GeneralizedPlant(A=np.array([[a]]), B1=np.array([b1]), B2=np.array([[b2]]),
+                 d11=0.0, d22=0.0, dt=0.1) -> H2Plant:
+    return H2Plant(A=np.array([[a]]), B1=np.array([b1]), B2=np.array([[b2]]),
                             C1=np.array(c1, float).reshape(2, 1), C2=np.array([[c2]]),
                             D11=np.full((2, 2), d11), D12=np.array(d12, float).reshape(2, 1),
                             D21=np.array([d21]), D22=np.array([[d22]]), dt=dt)
@@ -188,10 +188,10 @@ def test_raw_identified_shape_violates_assumption_9_and_points_at_weights():
 
 def test_partition_mismatch_and_continuous_statespace_rejected():
     with pytest.raises(H2AssumptionError, match="partition"):
-        GeneralizedPlant.from_matrices(np.eye(2), np.ones((2, 3)), np.ones((5, 2)), np.zeros((5, 3)),
+        H2Plant.from_matrices(np.eye(2), np.ones((2, 3)), np.ones((5, 2)), np.zeros((5, 3)),
                                        1, 2, 2, 2, 0.25)
     with pytest.raises(H2AssumptionError, match="not discrete"):
-        GeneralizedPlant.from_statespace(control.ss(-np.eye(2), np.ones((2, 3)), np.ones((5, 2)),
+        H2Plant.from_statespace(control.ss(-np.eye(2), np.ones((2, 3)), np.ones((5, 2)),
                                                     np.zeros((5, 3))), 1, 2, 2, 3)
 
 

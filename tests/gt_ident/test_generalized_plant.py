@@ -194,7 +194,7 @@ def _cobra_plant(feedthrough: bool) -> GeneralizedPlant:
 
 
 def test_strictly_proper_plant_reports_assumption_9_and_regularisation_fixes_it():
-    from gt_control.h2 import GeneralizedPlant as H2Plant, H2AssumptionError, check_assumptions
+    from gt_control.h2 import H2AssumptionError, H2Plant, check_assumptions
     from gt_ident.cobra.assumptions import h2_assumptions, regularised_blocks
 
     plant = _cobra_plant(feedthrough=False)
