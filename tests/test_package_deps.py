@@ -136,3 +136,28 @@ def test_rosdep_yaml_and_the_rosdistro_list_cover_every_platform_of_jazzy():
     for key, rules in custom.items():
         assert key.endswith("-pip"), f"{key}: a pip-only key is named *-pip"
         assert set(rules) >= platforms, f"{key} has no rule for {sorted(platforms - set(rules))}"
+
+
+def _closure(pkg: str) -> set[str]:
+    """Every key ``pkg`` pulls in: its exec dependencies and, through gt's own packages, theirs."""
+    seen, todo = set(), [pkg]
+    while todo:
+        p = todo.pop()
+        for k in declared(p):
+            if k not in seen:
+                seen.add(k)
+                if k in PACKAGES:
+                    todo.append(k)
+    return seen
+
+
+def test_gt_control_alone_pulls_neither_the_simulator_nor_the_identification_stack():
+    pulled = _closure("gt_control")
+    assert "gt_unit" in pulled and "gt_ros" in pulled, pulled
+    heavy = {"gt_sim", "gt_ident", "python3-dask-pip", "python3-distributed-pip", "python3-bokeh-pip",
+             "python3-pyarrow-pip"}
+    assert not pulled & heavy, sorted(pulled & heavy)
+
+
+def test_the_closure_follows_gt_packages():
+    assert {"gt_sim", "gt_unit", "python3-pyarrow-pip"} <= _closure("gt_ident")
