@@ -130,11 +130,13 @@ class PlayerNode(Node):
             except (ImportError, AttributeError, ValueError) as exc:
                 raise ValueError(f"{t}: type {info.type} not importable here ({exc})") from exc
             choice = ack_choice(info.offered_qos) if self.ack else publisher_choice(info.offered_qos)
-            self.pubs[t] = (self.create_publisher(cls, t, qos_of(choice)), choice.reliable)
+            qos = qos_of(choice)
+            self.pubs[t] = (self.create_publisher(cls, t, qos), choice.reliable)
             if self.header_clock and has_header(info):
                 stamped.add(t)
         self.stamped = frozenset(stamped)
-        self.pub_clock = self.create_publisher(Clock, "/clock", qos_of(clock_choice(self.ack))) if self.clock_on else None
+        clock_qos = qos_of(clock_choice(self.ack))
+        self.pub_clock = self.create_publisher(Clock, "/clock", clock_qos) if self.clock_on else None
         self.clock_period_ns = int(float(gp("clock_period_s")) * 1e9)
         self.min_subs = int(gp("min_subscribers"))
         self.wait_timeout = float(gp("wait_timeout_s"))
