@@ -20,8 +20,8 @@ rclpy = pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from gt_interfaces.msg import ValveHealth as ValveHealthMsg  # noqa: E402
 
-from gt_ident.online.node import (CONE_POINTS, TREND_KEYS, trend_fields, trend_values,  # noqa: E402
-                                  with_trend_warning)
+from gt_ident.online.messages import (CONE_POINTS, TREND_KEYS, trend_fields, trend_values,  # noqa: E402
+                                      with_trend_warning)
 
 V = np.linspace(0.1, 0.9, 17)
 TAU = 0.02
@@ -180,9 +180,9 @@ def test_ident_node_trend_parameters_diagnostics_persistence(domain, tmp_path):
     from rclpy.parameter import Parameter
 
     from gt_ident.online.baseline import VALVE_TREND, bridges_dir, load_trend, save_trend
-    from gt_ident.online.node import LATCHED_QOS, IdentNode
+    from gt_ident.online.node import IdentNode
     from gt_ident.online.pipeline import Verdict, WindowVerdict
-    from gt_ros.qos import DIAGNOSTICS_QOS
+    from gt_ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS
     from rosharness import wait_until
 
     base = tmp_path / "baseline.json"
@@ -234,7 +234,7 @@ def test_ident_node_trend_parameters_diagnostics_persistence(domain, tmp_path):
                                  ("prognosis_horizon_days", -1.0, "range"), ("prognosis_horizon_days", 7, "type")):
             r = node.set_parameters([Parameter(name, value=value)])[0]
             assert not r.successful and why in r.reason, (name, value, r.reason)
-        assert node.get_parameter("prognosis_level").value == 0.9 and node._trend.maxlen == 400
+        assert node.get_parameter("prognosis_level").value == 0.9 and node.monitor.trend_maxlen == 400
 
         # the restored trend, computed by the worker: WARN within the 14-day horizon
         assert spin(lambda: diags and status()[2].get("trend_windows") == "40"), diags[-1:] and status()
@@ -253,12 +253,12 @@ def test_ident_node_trend_parameters_diagnostics_persistence(domain, tmp_path):
         assert spin(lambda: "(99 %)" in status()[2]["crossing_interval_days"])
         assert width(status()[2]["crossing_interval_days"]) > w90
         assert node.set_parameters([Parameter("trend_max_windows", value=30)])[0].successful
-        assert spin(lambda: status()[2]["trend_windows"] == "30") and node._trend.maxlen == 30
+        assert spin(lambda: status()[2]["trend_windows"] == "30") and node.monitor.trend_maxlen == 30
         assert node.set_parameters([Parameter("prognosis_horizon_days", value=14.0)])[0].successful
         assert spin(lambda: status()[0] == DiagnosticStatus.WARN)
 
         # a FAULT stays ERROR with its own message; the trend key-values stay
-        node._last_result = WindowVerdict(0, 8191, Verdict.FAULT, "|dPsi| 0.03 >= tau", None, None, 80.0, 1.0)
+        node.monitor.last_result = WindowVerdict(0, 8191, Verdict.FAULT, "|dPsi| 0.03 >= tau", None, None, 80.0, 1.0)
         assert spin(lambda: status()[0] == DiagnosticStatus.ERROR)
         assert status()[1] == "fuel valve fault: |dPsi| 0.03 >= tau" and status()[2]["trend_windows"] == "30"
 
@@ -267,7 +267,7 @@ def test_ident_node_trend_parameters_diagnostics_persistence(domain, tmp_path):
         node._worker.join(timeout=10.0)
         assert not node._worker.is_alive()
         r = WindowVerdict(8192, 16383, Verdict.HEALTHY, "within tau", None, _health(0.016), 85.0, 1.0)
-        node._publish_result(r, node._trend_gen)
+        node._publish_result(r, node.monitor.generation)
         assert spin(lambda: health and health[-1].window_end == 16383)
         m = health[-1]
         stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -279,25 +279,25 @@ def test_ident_node_trend_parameters_diagnostics_persistence(domain, tmp_path):
         assert why == "" and len(saved) == 30 and saved[-1].t == pytest.approx(stamp, abs=1e-6)
         # an INVALID window carries the last trend; it does not go into it
         node._publish_result(WindowVerdict(16384, 24575, Verdict.INVALID, "mode changed", None, None, math.nan,
-                                           0.0), node._trend_gen)
+                                           0.0), node.monitor.generation)
         assert spin(lambda: health[-1].window_end == 24575)
         assert health[-1].trend_windows == 30 and list(health[-1].history_t) == list(m.history_t)
 
         # a new baseline: a new series (no trend, no file); a symlinked trend file is refused at start
-        node._install_baseline(node._baseline, "test")
+        node.monitor.install(node.monitor.baseline, "test")
         assert not (folder / VALVE_TREND).exists()
-        node._last_result = None
+        node.monitor.last_result = None
         assert spin(lambda: status()[2]["trend"] == "" and status()[0] == DiagnosticStatus.OK)
         node._publish_result(WindowVerdict(24576, 32767, Verdict.NO_BASELINE, "none", None, None, 85.0, 1.0),
-                             node._trend_gen)
+                             node.monitor.generation)
         assert spin(lambda: health[-1].window_end == 32767)
         assert health[-1].trend_status == "" and len(health[-1].history_t) == 0
         other = tmp_path / "other.json"
         save_trend(tmp_path, restored)
         (tmp_path / VALVE_TREND).rename(other)
         (folder / VALVE_TREND).symlink_to(other)
-        node._load_baseline()
-        assert len(node._trend) == 0 and not node._trend_stale
+        node.monitor.load()
+        assert len(node.monitor.trend) == 0 and not node.monitor.trend_stale
     finally:
         node.shutdown()
         ex.shutdown()

@@ -326,14 +326,17 @@ def bridge_from(previous: WindowVerdict, new: WindowVerdict, tau: float, loop: K
                            bridged_from=previous.outer_loop, **kw)
 
 
-def carry_refusal(last: WindowVerdict | None, new: WindowVerdict, sample_period_s: float, max_gap_s: float) -> str:
+def carry_refusal(last: WindowVerdict | None, new: WindowVerdict, sample_period_s: float, max_gap_s: float,
+                  gap_s: float | None = None) -> str:
     """Why the reference of ``new``'s condition is not carried over from ``last`` (the last judged window; ""
     if it may be): none judged yet, or a gap above ``max_gap_s`` (0: never carry), across which the valve may
     have changed unseen. Then nothing is judged under that condition until a baseline is set there, and the
-    reason says so."""
+    reason says so. The gap is ``gap_s`` when given (the data's own times), else the sample indices between
+    the windows times ``sample_period_s``."""
     if last is None:
         return "no window judged under an earlier condition to carry the reference from"
-    gap_s = max(0, new.start - last.end) * sample_period_s
+    if gap_s is None:
+        gap_s = max(0, new.start - last.end) * sample_period_s
     if gap_s > max_gap_s or max_gap_s <= 0.0:
         return (f"the last judged window ({last.start}..{last.end}) ended {gap_s:.0f} s before this one "
                 f"(> bridge_max_gap_s {max_gap_s:g} s): reference not carried over; the valve is not monitored "
@@ -341,17 +344,18 @@ def carry_refusal(last: WindowVerdict | None, new: WindowVerdict, sample_period_
     return ""
 
 
-def rejudge(result: WindowVerdict, baseline: ValveBaseline, loop: KnownLoop, cfg: HammersteinConfig) -> WindowVerdict:
+def rejudge(result: WindowVerdict, baseline: ValveBaseline, loop: KnownLoop | None,
+            cfg: HammersteinConfig) -> WindowVerdict:
     """A window with a trusted model compared again, with ``baseline`` (e.g. the reference just carried over
-    to its condition); INVALID with the reason if the comparison fails."""
+    to its condition; ``loop`` None: no valve-position axis); INVALID with the reason if the comparison fails."""
     if result.fit is None:
         return result
     why = baseline_mismatch(baseline, result.outer_loop)
     if why:
         return replace(result, verdict=Verdict.INVALID, reason=why, health=None)
     try:
-        health = compare(result.fit.model, baseline, covariance=result.fit.covariance, f0=loop.f0,
-                         u_range=cfg.u_range or (0.0, 100.0))
+        health = compare(result.fit.model, baseline, covariance=result.fit.covariance,
+                         f0=None if loop is None else loop.f0, u_range=cfg.u_range or (0.0, 100.0))
     except IdentificationError as exc:
         return replace(result, verdict=Verdict.INVALID, reason=str(exc), health=None)
     verdict, reason = _health_reason(health)
