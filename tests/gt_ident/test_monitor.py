@@ -171,3 +171,70 @@ def test_set_baseline_needs_a_valid_window_and_status_follows_the_last_verdict()
     assert valve_status(mon.last_result, "", "x") == (ERROR, f"fuel valve fault: {fault.result.reason}")
     assert valve_status(None, "no excitation known", "x") == (WARN, "no valve monitoring: no excitation known")
 
+
+# -- one record through the three entry points -----------------------------------------------------------
+def test_the_node_gt_valve_health_and_gt_fleet_judge_the_same_windows_alike_across_a_redesign():
+    """gt_sim windows with the outer loop ACTIVE under design A (the first one the baseline), then design B (a
+    redesign on a refitted plant, the valve fouled in the last one), laid end to end (11808 samples = 1181 s
+    between windows, inside bridge_max_gap_s) with the controllers each ran: the monitor as the node uses it
+    (`jobs.window_job` + `judge`), ``gt-valve-health``'s `judge_windows` and ``gt-fleet valve-health``'s
+    per-unit `window_rows` give the same verdicts window by window, the first window of B carried over."""
+    import dataclasses
+    import hashlib
+    from pathlib import Path
+
+    import outer_sim
+    from gt_control.design import design_outer_loop
+    from gt_ident.data import DataWindow
+    from gt_ident.fleet.unit import FleetUnit
+    from gt_ident.fleet.valve import WindowConfig, window_rows
+    from gt_ident.hammerstein.cli import judge_windows
+    from gt_ident.online.jobs import window_job
+    from gt_ident.windows import Window
+    from gt_unit.profile import load_profile, shipped_profile_path
+
+    path = Path(shipped_profile_path("gt_sim"))
+    prof = load_profile(path)
+    a = outer_sim.design_at_signal_rate()
+    b = design_outer_loop(list(outer_sim.family_points(seed=2)), 0.6)
+    record, paths = [], []
+    for k, (design, seed, scale) in enumerate(((a, 30, None), (a, 31, None), (b, 41, None), (b, 42, None),
+                                               (b, 53, 1.0))):
+        w, ps, share = outer_sim.closed_loop_window(design, seed=seed, scale=scale)
+        assert share == 1.0
+        off = 20000 * k                                # one record: window k and its controllers shifted
+        w = Window(w.start + off, w.columns, w.data)
+        record.append(DataWindow(w, w.start * DT, w.end * DT))
+        paths += [dataclasses.replace(p, sample_index=p.sample_index + off) for p in ps]
+    tau, vf = prof.identification.tau, prof.identification.validate_fraction
+    call = lambda fn, *args: fn(*args)  # noqa: E731
+
+    node = ValveMonitor(MonitorUnit.of(prof), MonitorSettings(tau=tau, auto_baseline=True))
+    live = []
+    for dw in record:                                 # the node: fit against the reference, then judge
+        ref = node.reference()
+        r = window_job(call, dw.window, DT, prof, _cfg_of(prof), ref.baselines, vf, paths)
+        live.append(node.judge(r, dw.t_start, ref.generation).result)
+    assert [r.verdict for r in live] == [Verdict.NO_BASELINE, Verdict.HEALTHY, Verdict.HEALTHY, Verdict.HEALTHY,
+                                         Verdict.FAULT], [r.reason for r in live]
+    assert "reference carried over from the outer loop ACTIVE" in live[2].reason
+    assert live[2].outer_loop != live[1].outer_loop == node.baseline.outer_loop
+
+    base = node.baseline                              # the same baseline (auto, from the first window)
+    cli = judge_windows(prof, base, [("rec", record[1:], None, tuple(paths))], tau, len(record[0].window.data))
+    unit = FleetUnit("gt_sim", str(path), hashlib.sha256(path.read_bytes()).hexdigest())
+    fleet = window_rows(unit, base, record[1:], WindowConfig(validate_fraction=vf), "rec", outer=paths)
+    want = [r.verdict.value for r in live[1:]]
+    assert [r.verdict.lower() for r in cli] == want
+    assert [row["verdict"] for row in fleet] == want
+    for r, c, f in zip(live[1:], cli, fleet):
+        assert c.max_abs_dpsi == pytest.approx(r.health.max_abs, rel=1e-6)
+        assert f["max_abs_dpsi"] == pytest.approx(r.health.max_abs, rel=1e-6)
+    assert "carried over" in cli[1].reason and "carried over" in fleet[1]["reason"]
+
+
+def _cfg_of(prof):
+    """The fit settings the node starts with (its parameters at the profile's defaults)."""
+    from gt_ident.hammerstein import hammerstein_config
+
+    return hammerstein_config(prof)

@@ -1,7 +1,9 @@
 """Fleet valve-health tasks (chapter 3 trended over time): one task per data file, on a Dask worker.
 
 Every window of a file goes through ``gt_ident.online.pipeline.screened_refit`` -- the one-window pipeline
-of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4). A
+of the live ident node behind the excitation screen -- against the unit's healthy baseline (3.6.4), in time
+order through one valve monitor (`gt_ident.online.monitor`, `window_rows`): a window under another outer-loop
+condition is judged against the reference carried over from the file's last judged window, as the node does. A
 task takes file paths, reads the data itself (`gt_ident.fleet.source`) and returns one row per window
 (a judged window's row also holds its ΔΨ curve, ``dpsi_v`` / ``dpsi`` / ``dpsi_std`` / ``dpsi_std_ref``, the sample of the
 unit's trend, `sample_of_row`);
@@ -20,17 +22,19 @@ import time
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import Iterable, Sequence
 
 import numpy as np
 
-from gt_ident.data import chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
+from gt_ident.data import DataWindow, chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
-from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.model import IdentificationError
+from gt_ident.hammerstein.outer_loop import OuterFuelPath
 from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import fit_baseline
-from gt_ident.online.pipeline import WindowVerdict, screened_refit
+from gt_ident.online.monitor import MonitorSettings, MonitorUnit, ValveMonitor
+from gt_ident.online.pipeline import WindowVerdict
 from gt_ident.online.prognosis import HealthSample
 from gt_ident.online.prognosis_report import judged_sample
 
@@ -168,16 +172,27 @@ def _task_config(unit: FleetUnit, win: WindowConfig, baseline_key: str) -> dict:
 
 def file_rows(path: str, unit: FleetUnit, baseline: ValveBaseline | None, win: WindowConfig,
               digest: str = "", label: str | None = None) -> list[dict]:
-    """Every window of one file through the live node's pipeline (no caching)."""
-    prof = unit.profile()
-    loop, cfg = known_loop(prof), hammerstein_config(prof)
-    rows = []
-    for tw in iter_windows(path, unit, win.length, win.hop, lazy=True):
-        r = screened_refit(tw.window, prof.sample_period_s, loop, cfg, baseline, win.validate_fraction)
-        rows.append(window_row(unit.name, label or str(path), digest, r, tw.t_start, tw.t_end))
+    """Every window of one file through the live node's pipeline and valve monitor (no caching)."""
+    windows = iter_windows(path, unit, win.length, win.hop, lazy=True)
+    rows = window_rows(unit, baseline, windows, win, label or str(path), digest)
     if not rows:
         raise ValueError(f"{Path(path).name}: no window of {win.length} gap-free valid samples")
     return rows
+
+
+def window_rows(unit: FleetUnit, baseline: ValveBaseline | None, windows: Iterable[DataWindow], win: WindowConfig,
+                label: str, digest: str = "", outer: Sequence[OuterFuelPath] = ()) -> list[dict]:
+    """The rows of one unit's windows in time order (`gt_ident.data.DataWindow`), judged by one valve monitor
+    (`gt_ident.online.monitor`, as the live node and ``gt-valve-health`` judge them) behind the excitation
+    screen: a window under another outer-loop condition (``outer``: the controllers published around the
+    windows) gets the reference carried over from the last judged window within the unit's
+    ``bridge_max_gap_s`` (the node's default)."""
+    prof = unit.profile()
+    mon = ValveMonitor(MonitorUnit.of(prof), MonitorSettings(tau=prof.identification.tau))
+    if baseline is not None:
+        mon.install(baseline, "fleet baseline")
+    return [window_row(unit.name, label, digest, mon.assess(dw, win.validate_fraction, outer, screen=True).result,
+                       dw.t_start, dw.t_end) for dw in windows]
 
 
 def archive_task(path: str, unit: FleetUnit, base: BaselineResult, win: WindowConfig, out: str,

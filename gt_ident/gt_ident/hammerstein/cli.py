@@ -5,9 +5,12 @@
 
 HEALTHY and DATA are bags (folder or .mcap), CSV or Parquet files, read as the unit profile says
 (`gt_ident.data`: gaps, NaN, out-of-range rows are segment breaks, never interpolated). The first valid
-window of HEALTHY is the baseline model; then every window of every DATA goes through the same one-window
-pipeline as the live node (`gt_ident.online.pipeline.refit`: closed-loop Hammerstein fit (3.35)-(3.36),
-validation, ΔΨ against the baseline (3.6.4)). It prints a table (source, window, verdict, max |ΔΨ|,
+window of HEALTHY is the baseline model; then every window of every DATA, in the order given, goes through the
+same one-window pipeline as the live node (`gt_ident.online.pipeline.refit`: closed-loop Hammerstein fit
+(3.35)-(3.36), validation, ΔΨ against the baseline (3.6.4)) and is judged by the same valve monitor
+(`gt_ident.online.monitor`): a window whose outer-loop condition changed (a controller redesign inside the
+known loop) is judged against the reference carried over from the last judged window if that ended at most
+``--bridge-max-gap-s`` (default 1800 s of the data's time) before, else it is INVALID with the reason. It prints a table (source, window, verdict, max |ΔΨ|,
 location on the valve stroke, band, fit %, converged).
 
 The judged windows (HEALTHY or FAULT) of all DATA, in time order, are one valve's series: their trend
@@ -38,21 +41,22 @@ import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from gt_ident.data import DataError, UnitData, chapter3_roles, hammerstein_windows, load_data
+from gt_ident.data import DataError, DataWindow, UnitData, chapter3_roles, hammerstein_windows, load_data
 from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.hammerstein.unit import hammerstein_config, known_loop
+from gt_ident.hammerstein.valve_health import ValveBaseline
 from gt_ident.online.baseline import fit_baseline
-from gt_ident.online.pipeline import Verdict, WindowVerdict, refit
+from gt_ident.online.monitor import MonitorSettings, MonitorUnit, ValveMonitor
+from gt_ident.online.pipeline import Verdict, WindowVerdict
 from gt_ident.online.prognosis import HealthSample, PrognosisConfig
 from gt_ident.online.prognosis_report import (ValveTrend, add_prognosis_options, judged_sample, plot_trend,
                                               prognosis_config, prognosis_json, summary_lines, valve_trend)
 from gt_unit.profile import ProfileError, UnitProfile, load_profile
 
-__all__ = ["WindowResult", "run", "main", "trend_of"]
+__all__ = ["WindowResult", "judge_windows", "run", "main", "trend_of"]
 
 
 @dataclass(frozen=True)
@@ -137,26 +141,39 @@ def _no_window(data: UnitData, length: int) -> WindowResult:
 
 
 def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], length: int, hop: int, tau: float,
-        progress: bool = False) -> tuple[list[WindowResult], WindowVerdict]:
+        progress: bool = False, bridge_max_gap_s: float = MonitorSettings.bridge_max_gap_s
+        ) -> tuple[list[WindowResult], WindowVerdict]:
     """Fit the baseline, then every window of every data set (see module docstring)."""
+    vf = profile.identification.validate_fraction
+    base, base_res, _ = fit_baseline(baseline, profile, length, hop, tau, vf)
+    jobs = [(d.source, hammerstein_windows(d, profile, length, hop), d) for d in datas]
+    return judge_windows(profile, base, jobs, tau, length, progress, bridge_max_gap_s), base_res
+
+
+def judge_windows(profile: UnitProfile, base: ValveBaseline, jobs: Sequence[tuple[str, Sequence[DataWindow], Any]],
+                  tau: float, length: int, progress: bool = False,
+                  bridge_max_gap_s: float = MonitorSettings.bridge_max_gap_s) -> list[WindowResult]:
+    """The windows of each job (source, its DataWindows in time order, its UnitData or None) judged in order by
+    one valve monitor (`gt_ident.online.monitor`, as the live node judges them) from the baseline ``base``: a
+    window under another outer-loop condition gets the reference carried over within ``bridge_max_gap_s``.
+    A job's optional fourth item is the outer-loop controllers published around its windows."""
     from tqdm import tqdm
 
     vf = profile.identification.validate_fraction
-    base, base_res, _ = fit_baseline(baseline, profile, length, hop, tau, vf)
-    loop, cfg = known_loop(profile), hammerstein_config(profile)
-    jobs = [(d, hammerstein_windows(d, profile, length, hop)) for d in datas]
+    mon = ValveMonitor(MonitorUnit.of(profile), MonitorSettings(tau=tau, bridge_max_gap_s=bridge_max_gap_s))
+    mon.install(base, "--baseline")
     results: list[WindowResult] = []
-    bar = tqdm(total=sum(len(w) for _, w in jobs), desc="windows", unit="window", disable=not progress,
+    bar = tqdm(total=sum(len(j[1]) for j in jobs), desc="windows", unit="window", disable=not progress,
                file=sys.stderr)
-    for d, windows in jobs:
-        if not windows:
-            results.append(_no_window(d, length))
+    for source, windows, data, *outer in jobs:
+        if not windows and data is not None:
+            results.append(_no_window(data, length))
         for k, dw in enumerate(windows):
-            res = refit(dw.window, profile.sample_period_s, loop, cfg, base, vf)
-            results.append(_result(d.source, k, dw.t_start, dw.t_end, res, profile))
+            res = mon.assess(dw, vf, outer[0] if outer else ()).result
+            results.append(_result(source, k, dw.t_start, dw.t_end, res, profile))
             bar.update(1)
     bar.close()
-    return results, base_res
+    return results
 
 
 def trend_of(results: Sequence[WindowResult], cfg: PrognosisConfig) -> ValveTrend:
@@ -281,6 +298,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--window", type=int, default=None, help="window length [samples] (profile default)")
     ap.add_argument("--hop", type=int, default=None, help="hop between windows [samples] (profile default)")
     ap.add_argument("--tau", type=float, default=None, help="threshold on max |dPsi| (profile default)")
+    ap.add_argument("--bridge-max-gap-s", type=float, default=MonitorSettings.bridge_max_gap_s,
+                    help="carry the reference across an outer-loop redesign only from a judged window that ended at "
+                         "most this long before (the ident node's bridge_max_gap_s; 0: never)")
     add_prognosis_options(ap)
     ap.add_argument("--report", default=None, help="write trend.png, dpsi.png, prognosis.png, results.json here")
     ap.add_argument("--json", action="store_true", help="print one JSON object of the results as the last line")
@@ -299,6 +319,8 @@ def _inputs(args) -> tuple[UnitProfile, UnitData, list[UnitData], int, int, floa
         raise ValueError(f"--window must be >= 100 and --hop >= 1, got {length}, {hop}")
     if not (math.isfinite(tau) and tau > 0):
         raise ValueError(f"--tau must be a positive number, got {tau}")
+    if not args.bridge_max_gap_s >= 0.0:
+        raise ValueError(f"--bridge-max-gap-s must be >= 0, got {args.bridge_max_gap_s}")
     roles = chapter3_roles(profile)
     baseline = load_data(args.baseline, profile, roles)
     datas = [load_data(p, profile, roles) for p in args.data]
@@ -318,7 +340,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(d.report(), file=out)
     try:
         results, base = run(profile, baseline, datas, length, hop, tau,
-                            progress=not args.no_progress and sys.stderr.isatty())
+                            progress=not args.no_progress and sys.stderr.isatty(),
+                            bridge_max_gap_s=args.bridge_max_gap_s)
     except IdentificationError as exc:
         print(f"gt-valve-health: baseline: {exc}", file=sys.stderr)
         return 2
