@@ -12,6 +12,7 @@ from rclpy.parameter import Parameter
 from gt_interfaces.srv import SetFault, SetScenario
 from gt_sim import scenario as sc
 from gt_sim.node import SimNode
+from gt_sim.status import growth_values
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "gt_sim" / "config" / "deposit_growth.yaml"
 
@@ -51,9 +52,9 @@ def test_growth_applies_at_once_and_the_fault_cannot_go_off_under_it(node):
     sim = node._sim
     assert sim.contamination_growth_per_day == 0.025 and sim.deposit_days_per_hour == 240.0
     for _ in range(600):
-        node._advance()
+        node._stepper.advance()
     assert sim.deposit_scale == pytest.approx(0.025 * 59.9 * 240.0 / 3600.0, rel=1e-12)
-    diag = node._growth_diagnostics()
+    diag = growth_values(node._sim)
     assert diag["deposit_day"] == f"{59.9 * 240.0 / 3600.0:.2f}" and diag["deposit_growth_per_day"] == "0.025"
     assert _set(node, fault_days_per_hour=480.0)[0]            # a new slope from now (t = 60 s), the deposit kept
     assert sim.deposit_days_per_hour == 480.0
@@ -61,7 +62,7 @@ def test_growth_applies_at_once_and_the_fault_cannot_go_off_under_it(node):
     ok, reason = _set(node, fault_enabled=False)
     assert not ok and "needs fault_enabled" in reason and sim.contamination is not None
     assert _set(node, fault_enabled=False, fault_growth_per_day=0.0)[0]
-    assert sim.contamination is None and node._growth_diagnostics() == {}
+    assert sim.contamination is None and growth_values(node._sim) == {}
 
 
 def test_set_fault_off_ends_the_growth_and_its_parameter(node):
