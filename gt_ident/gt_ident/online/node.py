@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from gt_ros.diagnostics import status_name
-from gt_ros.params import RESTART, describe
+from gt_ros.params import describe
 from gt_ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, latched
 from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
@@ -36,8 +36,7 @@ from gt_ident.online.jobs import plant_job, window_job
 from gt_ident.online.messages import (CONE_POINTS, TREND_KEYS, diagnostic_values, health_fields, model_fields,
                                       trend_fields, trend_values, with_trend_warning)
 from gt_ident.online.monitor import Judgement, MonitorUnit, Note, ValveMonitor, valve_status
-from gt_ident.online.params import (IDENT_PARAMETERS, UNIT_PROFILE, ParamSpec, fit_config, monitor_settings,
-                                    profile_defaults)
+from gt_ident.online.params import IDENT_PARAMETERS, UNIT_PROFILE, fit_config, monitor_settings
 from gt_ident.online.pipeline import WindowVerdict
 from gt_ident.online.prognosis import DAY_S, PrognosisConfig
 from gt_ident.online.streams import (ChapterThreeStream, CobraStream, Controllers, WindowTimes, finite, put_newest,
@@ -47,6 +46,7 @@ from gt_ident.windows import Window
 from gt_unit.profile import UnitProfile
 from gt_unit.topics import EXCITATION_TOPIC, resolve_profile
 
+PLANT_QOS = latched(20)   # the plants: one per load bin
 __all__ = ["CONE_POINTS", "IdentNode", "TREND_KEYS", "main", "trend_fields", "trend_values", "with_trend_warning"]
 
 
@@ -55,11 +55,15 @@ class IdentNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ident")
-        self._declare("unit_profile", UNIT_PROFILE.default, UNIT_PROFILE)
+        self.declare_parameter("unit_profile", "", describe(UNIT_PROFILE.text, read_only=True))
         self.profile: UnitProfile = resolve_profile(str(self._value("unit_profile")))
-        prof, cfg0 = self.profile, hammerstein_config(self.profile)
-        for name, value in profile_defaults(prof, cfg0).items():
-            self._declare(name, value, IDENT_PARAMETERS[name])
+        prof, ident, cfg0 = self.profile, self.profile.identification, hammerstein_config(self.profile)
+        from_profile = {"window_length": ident.window, "window_hop": ident.hop, "tau": ident.tau, "n_a": cfg0.n_a,
+                        "validate_fraction": ident.validate_fraction, "n_b": cfg0.n_b, "n_e": cfg0.n_e,
+                        "n_rbf": cfg0.M, "input_delay": cfg0.td, "max_iter": cfg0.max_iter}  # defaults of the unit
+        for name, s in IDENT_PARAMETERS.items():
+            self.declare_parameter(name, from_profile.get(name, s.default), describe(s.text, s.lo, s.hi, s.read_only,
+                                                                                       s.integer))
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._cfg = fit_config(cfg0, self._value)
         rd = readers(prof, lambda t: Excitation() if t == EXCITATION_TOPIC else TurbineSignals(),
@@ -81,7 +85,7 @@ class IdentNode(Node):
         self._log(self.monitor.load())
         self.pub_model = self.create_publisher(HammersteinModel, "ident/hammerstein", LATCHED_QOS)
         self.pub_health = self.create_publisher(ValveHealth, "ident/valve_health", LATCHED_QOS)
-        self.pub_plant = self.create_publisher(GeneralizedPlant, "ident/plant", latched(20))  # one per load bin
+        self.pub_plant = self.create_publisher(GeneralizedPlant, "ident/plant", PLANT_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_subscription(TurbineSignals, "signals", self._on_signals, SIGNAL_QOS)
         self.create_subscription(Excitation, "excitation", self._on_excitation, SIGNAL_QOS)
@@ -101,10 +105,6 @@ class IdentNode(Node):
             f"{self._stream.buf.hop} at {prof.sample_period_s:g} s, K(q) {prof.controller.origin}, f0 "
             f"{prof.valve_map.description}; excitation {rd.excitation_note}; COBRA {self._cobra.note}; "
             f"baseline {self.monitor.note}")
-
-    def _declare(self, name: str, value, s: ParamSpec) -> None:
-        self.declare_parameter(name, value, describe(s.text + (RESTART if s.read_only else ""), s.lo, s.hi,
-                                                     s.read_only, s.integer))
 
     def _value(self, name: str):
         return self.get_parameter(name).value

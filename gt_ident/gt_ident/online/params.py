@@ -1,10 +1,10 @@
 """The ident node's parameters as data, their defaults from the unit profile and what they configure (no ROS).
 
 Every parameter is a `ParamSpec`: default, description, range, read-only (a change needs a restart, which the
-node appends to the description) and whether it is an integer; the node turns each into a descriptor, so
+description says) and whether it is an integer; the node turns each into a descriptor, so
 rclpy refuses a wrong type, a value out of range or a read-only change with its reason. Window, fit and
-COBRA settings default to the profile's (`profile_defaults`); the parameter files and the command line still
-override them. What a value configures: `fit_config` (the Hammerstein fit) and `monitor_settings` (the valve
+fit settings default to the profile's (the node reads them from it); the parameter files and the command line
+still override them. What a value configures: `fit_config` (the Hammerstein fit) and `monitor_settings` (the valve
 monitor, `online.monitor`).
 """
 from __future__ import annotations
@@ -15,14 +15,18 @@ from typing import Any, Callable
 from gt_ident.hammerstein.fit import HammersteinConfig
 from gt_ident.online.monitor import MonitorSettings
 from gt_ident.online.pipeline import DEFAULT_MIN_PLANT_FIT_PCT
-from gt_unit.profile import UnitProfile
 
-__all__ = ["IDENT_PARAMETERS", "UNIT_PROFILE", "ParamSpec", "fit_config", "monitor_settings", "profile_defaults"]
+__all__ = ["IDENT_PARAMETERS", "RESTART", "UNIT_PROFILE", "ParamSpec", "fit_config", "monitor_settings"]
+
+
+#: Appended to the description of a parameter that needs a restart (as `gt_ros.params.RESTART`).
+RESTART = " (read-only: needs a restart)"
 
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter: default, description, optional range, read-only (needs a restart), integer range."""
+    """One parameter: default, description, optional range, read-only (needs a restart: the description
+    says so), integer range."""
 
     default: Any
     text: str
@@ -30,6 +34,10 @@ class ParamSpec:
     hi: float | None = None
     read_only: bool = False
     integer: bool = False
+
+    def __post_init__(self) -> None:
+        if self.read_only and not self.text.endswith(RESTART):
+            object.__setattr__(self, "text", self.text + RESTART)
 
 
 #: Declared first: the profile gives the others their defaults.
@@ -77,15 +85,6 @@ IDENT_PARAMETERS: dict[str, ParamSpec] = {
     "prognosis_level": ParamSpec(0.9, "level of the trend's confidence band and crossing interval (two-sided)",
                                  0.5, 0.999),
 }
-
-
-def profile_defaults(profile: UnitProfile, cfg: HammersteinConfig) -> dict[str, Any]:
-    """Each parameter's default: the profile's identification settings and fit orders where it has them."""
-    ident = profile.identification
-    given = {"window_length": ident.window, "window_hop": ident.hop, "validate_fraction": ident.validate_fraction,
-             "tau": ident.tau, "n_a": cfg.n_a, "n_b": cfg.n_b, "n_e": cfg.n_e, "n_rbf": cfg.M,
-             "input_delay": cfg.td, "max_iter": cfg.max_iter}
-    return {name: given.get(name, spec.default) for name, spec in IDENT_PARAMETERS.items()}
 
 
 def fit_config(cfg: HammersteinConfig, value: Callable[[str], Any]) -> HammersteinConfig:
