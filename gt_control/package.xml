@@ -9,13 +9,10 @@
 
   <!-- every key is imported by this package's code or launch files (tests/test_package_deps.py);
        *-pip keys: ros2_ws/rosdep.yaml -->
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>gt_unit</exec_depend>
   <exec_depend>gt_interfaces</exec_depend>
   <exec_depend>gt_ros</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-control-pip</exec_depend>

@@ -2,34 +2,9 @@
 
 Arguments: ``namespace``, ``use_sim_time``, ``params_file``, ``output``.
 """
-from pathlib import Path
-
-from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
-
-ARGUMENTS = {
-    "namespace": ("/gt", "namespace of the node and its topics"),
-    "use_sim_time": ("true", "follow /clock (the simulator's or the player's)"),
-    "params_file": ("", "extra parameter file, applied after the package defaults"),
-    "output": ("bags/gt_run", "bag folder to write (must not exist or be empty)"),
-}
-
-
-def _node(context):
-    arg = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS}
-    files = [str(Path(get_package_share_directory("gt_ident")) / "config" / "recorder.yaml")]
-    if arg.get("params_file"):
-        files.append(arg["params_file"])
-    inline = {"use_sim_time": arg["use_sim_time"].strip().lower() in ("true", "1", "yes"), "output": arg["output"]}
-    return [Node(package="gt_ident", executable="recorder", name="recorder", namespace=arg["namespace"],
-                 parameters=[*files, inline], output="screen")]
+from gt_ros.launch_one import one_node
 
 
 def generate_launch_description():
-    return LaunchDescription([
-        *(DeclareLaunchArgument(k, default_value=v, description=d) for k, (v, d) in ARGUMENTS.items()),
-        OpaqueFunction(function=_node),
-    ])
+    return one_node("gt_ident", "recorder", "recorder", "recorder.yaml",
+                    extra={"output": ("bags/gt_run", "bag folder to write (must not exist or be empty)")})
