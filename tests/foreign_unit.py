@@ -127,7 +127,7 @@ def imported_bag(folder: str | Path, n: int = 5000, seed: int = 1, kappa: float 
     The bag holds only /gt/signals (TurbineSignals, frame_id foreign-1, speed_ref_pct includes the
     excitation, no /gt/excitation: the unit does not log one); the profile maps speed / speed_ref /
     fuel_command to n_gp_pct / speed_ref_pct / fuel_demand_pct with includes_excitation: true."""
-    from gt_ident.bag.import_tool import main as gt_import
+    from gt_ident.tools.import_table import main as gt_import
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

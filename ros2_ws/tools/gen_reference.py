@@ -42,10 +42,10 @@ NODES = (
 #: (command as typed, module or tools/<file>.py, function) of every CLI
 CLIS = (
     ("gt-valve-health", "gt_ident.hammerstein.cli", "main"),
-    ("gt-ssi", "gt_ident.subspace.cli", "main"),
+    ("gt-ssi", "gt_ident.tools.ssi", "main"),
     ("gt-fleet", "gt_ident.fleet.cli", "main"),
-    ("gt-import", "gt_ident.bag.import_tool", "main"),
-    ("gt-bag", "gt_ident.bag.cli", "main"),
+    ("gt-import", "gt_ident.tools.import_table", "main"),
+    ("gt-bag", "gt_ident.tools.bag", "main"),
     ("gt-dashboard", "gt_ident.dashboard.cli", "main"),
     ("python -m gt_ident.archive_bag", "gt_ident.archive_bag", "main"),
     ("python -m gt_ident.fleet.synthetic", "gt_ident.fleet.synthetic", "main"),

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from gt_ident.archive_bag import EPOCH_S, write_archive_bag, write_fleet_bags
-from gt_ident.subspace.cli import identify_unit, load_units, main
+from gt_ident.tools.ssi import identify_unit, load_units, main
 from gt_sim.archive import generate_fleet
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -61,7 +61,7 @@ def test_gt_ssi_identifies_from_two_segments_where_single_segments_fail(fleet_ba
 
 def test_bags_carry_the_archive_exactly(fleet_bags):
     fleet, bags, _ = fleet_bags
-    from gt_ident.subspace.cli import _parse_signals
+    from gt_ident.tools.ssi import _parse_signals
 
     recs = load_units(bags, _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))
     assert sorted(recs) == ["U1", "U2", "U3"]
@@ -85,7 +85,7 @@ def test_bags_carry_the_archive_exactly(fleet_bags):
 def test_nan_rows_split_segments_and_bad_requests_fail_clearly(fleet_bags, tmp_path, capsys):
     fleet, bags, root = fleet_bags
     nan_bag = write_archive_bag(tmp_path / "nan", fleet[0], nan_rows=(100, 2500), prefixes=PREFIXES)
-    from gt_ident.subspace.cli import _parse_signals
+    from gt_ident.tools.ssi import _parse_signals
 
     rec = load_units([nan_bag], _parse_signals(INPUTS, "/gt/signals"), _parse_signals(OUTPUTS, "/gt/signals"))["U1"]
     assert rec.u.shape[0] == len(fleet[0]) - 2 and np.isfinite(rec.y).all()

@@ -7,8 +7,8 @@ import pytest
 import yaml
 from bag_craft import channel, f64_message, message, schema, write
 
-from gt_ident.bag.cli import main as gt_bag
-from gt_ident.subspace.cli import main as gt_ssi
+from gt_ident.tools.bag import main as gt_bag
+from gt_ident.tools.ssi import main as gt_ssi
 
 ARGS = ["--inputs", "x", "--outputs", "x", "--topic", "/x", "--no-progress", "--order", "1", "--rows", "2"]
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from gt_ident.bag.cli import main as gt_bag
+from gt_ident.tools.bag import main as gt_bag
 from gt_ident.bag.reader import index_bag, stream_messages
 from gt_ident.bag.repair import repair_bag
 

@@ -8,7 +8,7 @@ import yaml
 
 import foreign_unit as fu
 
-from gt_ident.bag.import_tool import main as import_main
+from gt_ident.tools.import_table import main as import_main
 from gt_ident.bag.join import join_by_time
 from gt_ident.data import DataError, hammerstein_windows, load_data
 from gt_unit.profile import load_profile, parse_profile

@@ -4,7 +4,7 @@ The profile names the columns (``signals.<role>.column``), their units, and the 
 (``time: {column, unit}``; s, ms, us, ns or datetime) or none (rows every ``sample_period_s``).
 A column header may carry its unit, ``T5 [degC]`` or ``T5 (degC)``: it must then agree with the profile.
 Gaps, duplicated / non-monotone stamps, NaN and out-of-range values are found and reported by
-`gt_ident.data`, never interpolated; `gt_ident.bag.import_tool` (``gt-import``) writes such a file as a bag.
+`gt_ident.data`, never interpolated; `gt_ident.tools.import_table` (``gt-import``) writes such a file as a bag.
 """
 from __future__ import annotations
 
