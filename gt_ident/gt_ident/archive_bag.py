@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
+from gt_ident.bag import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
 
 SIG = "gt_interfaces/msg/TurbineSignals"
 EPOCH_S = 1_700_000_000          # hour 0 of the archives (2023-11-14 UTC)

@@ -26,7 +26,7 @@ def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseli
 
     For the node's fit worker process: a profile's f0 / f0' are closures that do not pickle, so the
     worker reads the profile itself (once per path) instead of receiving the loop."""
-    from gt_ident.online.pipeline import refit
+    from gt_ident.online import refit
 
     return refit(window, dt, known_loop(_profile_at(str(profile_path))), cfg, baseline, validate_fraction,
                  outer=outer)

@@ -41,7 +41,7 @@ NODES = (
 
 #: (command as typed, module or tools/<file>.py, function) of every CLI
 CLIS = (
-    ("gt-valve-health", "gt_ident.hammerstein.cli", "main"),
+    ("gt-valve-health", "gt_ident.tools.valve_health", "main"),
     ("gt-ssi", "gt_ident.tools.ssi", "main"),
     ("gt-fleet", "gt_ident.fleet.cli", "main"),
     ("gt-import", "gt_ident.tools.import_table", "main"),

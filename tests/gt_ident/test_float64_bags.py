@@ -13,7 +13,7 @@ import yaml
 import foreign_unit as fu
 from ssi_fixtures import noisy_segments, random_mimo
 
-from gt_ident.hammerstein.cli import main as valve_main
+from gt_ident.tools.valve_health import main as valve_main
 from gt_ident.tools.ssi import main as ssi_main
 
 ROOT = Path(__file__).resolve().parents[2]

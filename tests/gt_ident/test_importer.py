@@ -244,7 +244,7 @@ def test_foreign_imported_bag_gives_the_csv_verdicts(tmp_path, capsys):
     """Converted by gt-import, the foreign unit's data give the same verdicts and ΔΨ as the CSV offline."""
     import json
 
-    from gt_ident.hammerstein.cli import main as valve_main
+    from gt_ident.tools.valve_health import main as valve_main
 
     hb, hp = fu.imported_bag(tmp_path, 5000, seed=31)
     db, _ = fu.imported_bag(tmp_path, 5000, seed=32, kappa=0.04)

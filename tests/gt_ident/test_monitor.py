@@ -188,7 +188,7 @@ def test_the_node_gt_valve_health_and_gt_fleet_judge_the_same_windows_alike_acro
     from gt_ident.data import DataWindow
     from gt_ident.fleet.unit import FleetUnit
     from gt_ident.fleet.valve import WindowConfig, window_rows
-    from gt_ident.hammerstein.cli import judge_windows
+    from gt_ident.tools.valve_health import judge_windows
     from gt_ident.online.jobs import window_job
     from gt_ident.windows import Window
     from gt_unit.profile import load_profile, shipped_profile_path

@@ -9,7 +9,7 @@ import yaml
 
 import foreign_unit as fu
 
-from gt_ident.hammerstein.cli import build_parser, main
+from gt_ident.tools.valve_health import build_parser, main
 from gt_ident.online.prognosis import DAY_S, PrognosisConfig
 from gt_ident.online.prognosis_report import prognosis_config
 

@@ -13,7 +13,7 @@ from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig
 from gt_sim.simulator import simulate as sim_run
 
-from gt_ident.hammerstein.cli import main
+from gt_ident.tools.valve_health import main
 
 ROOT = Path(__file__).resolve().parents[2]
 PROFILE = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"

@@ -36,7 +36,7 @@ def _player(bag) -> NodeSpec:
 
 def _offline(healthy_csv, dirty_csv, profile) -> list[dict]:
     """gt-valve-health on the CSV files (in this process), its JSON results."""
-    from gt_ident.hammerstein.cli import main
+    from gt_ident.tools.valve_health import main
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):

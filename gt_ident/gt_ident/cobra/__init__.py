@@ -12,7 +12,9 @@ from gt_ident.cobra.generalized_plant import (GeneralizedPlant, GeneralizedPlant
                                               Partition, PhysicalSignals)
 from gt_ident.cobra.family import IdentSettings, identify_family, identify_generalized_plant
 
-__all__ = ["CobraError", "CobraResult", "OrderChoice", "gap_candidates", "select_order", "GeneralizedPlant", "H2Readiness", "bd_window_ok", "choose_order",
-           "h2_assumptions", "GeneralizedPlantError", "IdentSettings",
-           "OperatingPointScaling", "Partition", "PhysicalSignals", "cobra", "identify_family",
-           "identify_generalized_plant", "validation_fit"]
+from gt_ident.cobra.generalized_plant import signals_from_record
+
+__all__ = ["CobraError", "CobraResult", "GeneralizedPlant", "GeneralizedPlantError", "H2Readiness", "IdentSettings",
+           "OperatingPointScaling", "OrderChoice", "Partition", "PhysicalSignals", "bd_window_ok", "choose_order",
+           "cobra", "gap_candidates", "h2_assumptions", "identify_family", "identify_generalized_plant",
+           "select_order", "signals_from_record", "validation_fit"]

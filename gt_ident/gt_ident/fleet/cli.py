@@ -27,7 +27,7 @@ from typing import Sequence
 from gt_ident.fleet.engine import EngineError, open_client, run, run_serial
 from gt_ident.fleet.spec import FleetSpecError, load_fleet
 from gt_ident.fleet.valve import WindowConfig
-from gt_ident.online.prognosis_report import add_prognosis_options, prognosis_config
+from gt_ident.online import add_prognosis_options, prognosis_config
 
 
 def _common(p: argparse.ArgumentParser) -> None:

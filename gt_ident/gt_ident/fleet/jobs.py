@@ -20,8 +20,8 @@ from gt_ident.fleet.store import sweep_partial
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
 from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
                                   row_schema, sample_of_row)
-from gt_ident.online.prognosis import PrognosisConfig
-from gt_ident.online.prognosis_report import ValveTrend, valve_trend
+from gt_ident.online import PrognosisConfig
+from gt_ident.online import ValveTrend, valve_trend
 
 Execute = Callable[[Sequence[Call]], dict[str, Any]]
 

@@ -39,11 +39,11 @@ from gt_ident.fleet.engine import Call
 from gt_ident.fleet.spec import FleetSpec
 from gt_ident.fleet.store import write_atomic
 from gt_ident.subspace import Segment
-from gt_ident.subspace.identifiability import IdentifiabilityError
-from gt_ident.subspace.regression import RegressionBasis, RegressionStats
-from gt_ident.subspace.search import PieceStats, min_segment_length, piece_stats, search_pieces
-from gt_ident.subspace.segments import identify_from_stats, regression_map, split_record, subspace_map
-from gt_ident.subspace.ssi import METHODS, SSIResult, SubspaceStats, merge_subspace_stats
+from gt_ident.subspace import IdentifiabilityError
+from gt_ident.subspace import RegressionBasis, RegressionStats
+from gt_ident.subspace import PieceStats, min_segment_length, piece_stats, search_pieces
+from gt_ident.subspace import identify_from_stats, regression_map, split_record, subspace_map
+from gt_ident.subspace import METHODS, SSIResult, SubspaceStats, merge_subspace_stats
 
 Execute = Callable[[Sequence[Call]], dict[str, Any]]
 

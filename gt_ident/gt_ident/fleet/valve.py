@@ -29,14 +29,14 @@ import numpy as np
 from gt_ident.data import DataWindow, chapter3_roles, hammerstein_windows, iter_hammerstein_windows, load_data
 from gt_ident.fleet.store import load_rows, save_rows, task_key, task_path, write_atomic
 from gt_ident.fleet.unit import FleetUnit
-from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.hammerstein.outer_loop import OuterFuelPath
-from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.baseline import fit_baseline
-from gt_ident.online.monitor import MonitorSettings, MonitorUnit, ValveMonitor
-from gt_ident.online.pipeline import WindowVerdict
-from gt_ident.online.prognosis import HealthSample
-from gt_ident.online.prognosis_report import judged_sample
+from gt_ident.hammerstein import IdentificationError
+from gt_ident.hammerstein import OuterFuelPath
+from gt_ident.hammerstein import ValveBaseline
+from gt_ident.online import fit_baseline
+from gt_ident.online import MonitorSettings, MonitorUnit, ValveMonitor
+from gt_ident.online import WindowVerdict
+from gt_ident.online import HealthSample
+from gt_ident.online import judged_sample
 
 FAILED = "failed"
 

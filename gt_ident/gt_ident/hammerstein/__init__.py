@@ -26,6 +26,13 @@ from gt_ident.hammerstein.valve_health import (
                                         make_baseline,
 )
 
+from gt_ident.hammerstein.init import excitation_rank_ok
+from gt_ident.hammerstein.outer_loop import (OuterFuelPath, combined_loop, lti_violation, reference_input,
+                                             vigv_limited_share)
+from gt_ident.hammerstein.valve_health import bridge_baseline
+
 __all__ = ["ClosedLoopData", "DEFAULT_CONFIDENCE", "DEFAULT_TAU", "HammersteinConfig", "HammersteinFit",
-           "HammersteinModel", "IdentificationError", "KnownLoop", "ParameterCovariance", "ValveBaseline",
-           "ValveHealth", "compare", "fit_hammerstein", "hammerstein_config", "known_loop", "known_loop_from_tf", "make_baseline", "predict"]
+           "HammersteinModel", "IdentificationError", "KnownLoop", "OuterFuelPath", "ParameterCovariance",
+           "ValveBaseline", "ValveHealth", "bridge_baseline", "combined_loop", "compare", "excitation_rank_ok",
+           "fit_hammerstein", "hammerstein_config", "known_loop", "known_loop_from_tf", "lti_violation",
+           "make_baseline", "predict", "reference_input", "vigv_limited_share"]

@@ -17,7 +17,7 @@ from scipy.linalg import companion
 from scipy.signal import lfilter, tf2ss
 
 from gt_ident.hammerstein.errors import ReductionError
-from gt_ident.subspace.order import reflect_unstable
+from gt_ident.subspace import reflect_unstable
 
 
 METHODS = ("spa", "spa_bf", "bt")  # SLICOT AB09ND job B / job N (balancing-free), AB09AD

@@ -23,8 +23,8 @@ import numpy as np
 
 from gt_ident.data import DataWindow, UnitData, hammerstein_windows
 from gt_ident.hammerstein import hammerstein_config, known_loop
-from gt_ident.hammerstein.model import IdentificationError, KnownLoop
-from gt_ident.hammerstein.valve_health import ValveBaseline, ValveHealth
+from gt_ident.hammerstein import IdentificationError, KnownLoop
+from gt_ident.hammerstein import ValveBaseline, ValveHealth
 from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
 from gt_ident.online.prognosis import HealthSample
 from gt_unit.profile import UnitProfile

@@ -37,12 +37,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from gt_ident.hammerstein.fit import HammersteinConfig
-from gt_ident.hammerstein.model import IdentificationError, KnownLoop
-from gt_ident.hammerstein.valve_health import ValveBaseline
+from gt_ident.hammerstein import HammersteinConfig
+from gt_ident.hammerstein import IdentificationError, KnownLoop
+from gt_ident.hammerstein import ValveBaseline
 from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, load_trend, save_bridge, save_judged,
                                       save_trend)
-from gt_ident.hammerstein.outer_loop import OuterFuelPath
+from gt_ident.hammerstein import OuterFuelPath
 from gt_ident.online.pipeline import (BaselineSet, Verdict, WindowVerdict, baseline_from, bridge_from, carry_refusal,
                                       condition_name, refit, rejudge, screened_refit)
 from gt_ident.online.prognosis import HealthSample, Prognosis, PrognosisConfig, prognose

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Any, Callable
 
-from gt_ident.hammerstein.fit import HammersteinConfig
+from gt_ident.hammerstein import HammersteinConfig
 from gt_ident.online.monitor import MonitorSettings
 from gt_ident.online.pipeline import DEFAULT_MIN_PLANT_FIT_PCT
 

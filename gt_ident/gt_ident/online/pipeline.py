@@ -17,13 +17,11 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, KnownLoop, predict
-from gt_ident.hammerstein.outer_loop import (OuterFuelPath, combined_loop, lti_violation, reference_input,
-                                             vigv_limited_share)
-from gt_ident.hammerstein.fit import HammersteinConfig, HammersteinFit, fit_hammerstein
-from gt_ident.hammerstein.init import excitation_rank_ok
-from gt_ident.hammerstein.valve_health import (ValveBaseline, ValveHealth, bridge_baseline, compare,
-                                               make_baseline)
+from gt_ident.hammerstein import ClosedLoopData, IdentificationError, KnownLoop, predict
+from gt_ident.hammerstein import OuterFuelPath, combined_loop, lti_violation, reference_input, vigv_limited_share
+from gt_ident.hammerstein import HammersteinConfig, HammersteinFit, fit_hammerstein
+from gt_ident.hammerstein import excitation_rank_ok
+from gt_ident.hammerstein import ValveBaseline, ValveHealth, bridge_baseline, compare, make_baseline
 from gt_ident.windows import Window
 
 #: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation and the
@@ -440,9 +438,9 @@ def identify_plant_window(window: Window, dt: float, settings=None):
     """
     from types import SimpleNamespace
 
-    from gt_ident.cobra.estimate import CobraError
-    from gt_ident.cobra.family import IdentSettings, identify_generalized_plant
-    from gt_ident.cobra.generalized_plant import signals_from_record
+    from gt_ident.cobra import CobraError
+    from gt_ident.cobra import IdentSettings, identify_generalized_plant
+    from gt_ident.cobra import signals_from_record
 
     if not np.all(window["active"] > 0.5):
         raise CobraError("identification experiment not running over the whole window")

@@ -41,7 +41,7 @@ from typing import Sequence
 import numpy as np
 from scipy import optimize, stats
 
-from gt_ident.hammerstein.valve_health import ValveHealth
+from gt_ident.hammerstein import ValveHealth
 
 __all__ = ["DAY_S", "JUDGED_VERDICTS", "MAX_HORIZON_DAYS", "Forecast", "HealthSample", "Prognosis", "PrognosisConfig", "prognose", "segment_starts",
            "urgency"]

@@ -23,7 +23,7 @@ from typing import Iterable
 
 import numpy as np
 
-from gt_ident.hammerstein.valve_health import ValveHealth
+from gt_ident.hammerstein import ValveHealth
 from gt_ident.online.pipeline import Verdict
 from gt_ident.online.prognosis import (DAY_S, Forecast, HealthSample, Prognosis, PrognosisConfig,
                                        prognose, urgency)

@@ -15,8 +15,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.hammerstein.outer_loop import OuterFuelPath
+from gt_ident.hammerstein import IdentificationError
+from gt_ident.hammerstein import OuterFuelPath
 from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.pipeline import COBRA_SIGNAL_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS

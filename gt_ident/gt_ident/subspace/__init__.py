@@ -12,5 +12,19 @@ from gt_ident.subspace.ssi import SSIResult, identify, window_test
 from gt_ident.subspace.segments import identify_segments, split_record
 from gt_ident.subspace.search import SearchResult, search_segments
 
-__all__ = ["IdentifiabilityError", "RankTest", "SSIResult", "SearchResult", "Segment", "identify",
-           "identify_segments", "search_segments", "split_record", "theorem1_test", "window_test"]
+from gt_ident.subspace.order import reflect_unstable
+from gt_ident.subspace.regression import (RegressionBasis, RegressionStats, merge_regression_stats, regression_basis,
+                                          regression_rank_test)
+from gt_ident.subspace.report import (plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values,
+                                      plot_theorem1)
+from gt_ident.subspace.search import PieceStats, min_segment_length, piece_stats, search_pieces
+from gt_ident.subspace.segments import identify_from_stats, regression_map, subspace_map
+from gt_ident.subspace.ssi import METHODS, OrderWarning, SubspaceStats, merge_subspace_stats
+
+__all__ = ["IdentifiabilityError", "METHODS", "OrderWarning", "PieceStats", "RankTest", "RegressionBasis",
+           "RegressionStats", "SSIResult", "SearchResult", "Segment", "SubspaceStats", "identify",
+           "identify_from_stats", "identify_segments", "merge_regression_stats", "merge_subspace_stats",
+           "min_segment_length", "piece_stats", "plot_magnitudes", "plot_predictions", "plot_rank_tests",
+           "plot_singular_values", "plot_theorem1", "reflect_unstable", "regression_basis", "regression_map",
+           "regression_rank_test", "search_pieces", "search_segments", "split_record", "subspace_map",
+           "theorem1_test", "window_test"]

@@ -16,23 +16,29 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-import matplotlib
+import control
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import control  # noqa: E402
-import numpy as np  # noqa: E402
-
-from gt_ident.subspace.identifiability import RankTest  # noqa: E402
-from gt_ident.subspace.order import choose_order, supported_order  # noqa: E402
-from gt_ident.subspace.regression import RegressionRankTest  # noqa: E402
-from gt_ident.subspace.ssi import SSIResult, max_order  # noqa: E402
-from gt_ident.subspace.invariants import frequency_response, prediction_error, simulate  # noqa: E402
+from gt_ident.subspace.identifiability import RankTest
+from gt_ident.subspace.order import choose_order, supported_order
+from gt_ident.subspace.regression import RegressionRankTest
+from gt_ident.subspace.ssi import SSIResult, max_order
+from gt_ident.subspace.invariants import frequency_response, prediction_error, simulate
 
 __all__ = ["plot_magnitudes", "plot_predictions", "plot_rank_tests", "plot_singular_values", "plot_theorem1",
            "write_ssi_report"]
 
 _MARKERS = ("s", "D", "^", "v", "<", ">", "p", "h")
+
+
+def _plt():
+    """matplotlib.pyplot on the Agg backend, imported when a figure is drawn (not with the package)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
 
 
 def _folder(folder: str | Path) -> Path:
@@ -44,6 +50,7 @@ def _folder(folder: str | Path) -> Path:
 def plot_rank_tests(folder: str | Path, segment_tests: Sequence[RankTest], concat_test: RankTest,
                     labels: Sequence[str] | None = None, filename: str = "ssi_rank_tests.png") -> Path:
     """Fig. 4.4: normalised singular values of Ū_L and W̄_L per segment (open markers) and concatenated (o)."""
+    plt = _plt()
     out = _folder(folder) / filename
     labels = list(labels) if labels is not None else [f"segment {k + 1}" for k in range(len(segment_tests))]
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 6.5))
@@ -77,6 +84,7 @@ def plot_predictions(folder: str | Path, u: np.ndarray, y: np.ndarray, models: M
     """Fig. 4.5: measured y (black) and each model's simulated output (x0 fitted by least squares).
 
     Returns the file and the RMS prediction error per output for each model."""
+    plt = _plt()
     out = _folder(folder) / filename
     y = np.asarray(y, dtype=float)
     y = y[:, None] if y.ndim == 1 else y
@@ -114,6 +122,7 @@ def plot_magnitudes(folder: str | Path, models: Mapping[str, control.StateSpace]
                     input_names: Sequence[str] | None = None, output_names: Sequence[str] | None = None,
                     filename: str = "ssi_magnitudes.png") -> Path:
     """Fig. 4.6: magnitude of each input (column) to output (row) channel for every model."""
+    plt = _plt()
     out = _folder(folder) / filename
     first = next(iter(models.values()))
     n_y, n_u = np.asarray(first.D).shape
@@ -156,6 +165,7 @@ def plot_theorem1(folder: str | Path, segment_tests: Sequence[RankTest], concat_
                   filename: str = "ssi_theorem1.png") -> Path:
     """Theorem 1 as stated: U_l (4.41), the state directions of W_l (4.42) and Φ̄ (4.34); ``phi_tests`` are the
     regressor tests per segment followed by the concatenated one."""
+    plt = _plt()
     out = _folder(folder) / filename
     labels = list(labels) if labels is not None else [f"segment {k + 1}" for k in range(len(segment_tests))]
     panels = 3 if phi_tests else 2
@@ -203,6 +213,7 @@ def plot_theorem1(folder: str | Path, segment_tests: Sequence[RankTest], concat_
 
 def plot_singular_values(folder: str | Path, result: SSIResult, filename: str = "ssi_singular_values.png") -> Path:
     """The weighted singular values (4.8) with the automatic order, the supported order and the order used."""
+    plt = _plt()
     out = _folder(folder) / filename
     sv = np.asarray(result.singular_values, dtype=float)
     n_y = np.asarray(result.sys.C).shape[0]

@@ -52,7 +52,7 @@ def _gt_values(data: UnitData, profile: UnitProfile) -> dict[str, np.ndarray]:
 
 def write_turbine_bag(data: UnitData, profile: UnitProfile, folder: str | Path) -> tuple[Path, int]:
     """The usable rows of ``data`` as a bag of TurbineSignals (+ Excitation); returns (folder, rows written)."""
-    from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
+    from gt_ident.bag import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
 
     sig_def, exc_def = message_definition(SIG), message_definition(EXC)
     ts = _typestore(sig_def, exc_def)

@@ -38,15 +38,14 @@ from typing import Sequence
 
 import numpy as np
 
-from gt_ident.bag.reader import BagError, read_bag
-from gt_ident.subspace.identifiability import IdentifiabilityError, RankTest, theorem1_test
-from gt_ident.subspace.regression import merge_regression_stats, regression_basis, regression_rank_test
-from gt_ident.subspace.report import (plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values,
-                                      plot_theorem1)
-from gt_ident.subspace.search import SearchResult, search_segments
-from gt_ident.subspace.ssi import OrderWarning, SSIResult, identify, window_test
-from gt_ident.subspace.segments import identify_segments, regression_map
-from gt_ident.subspace.stacking import Segment
+from gt_ident.bag import BagError, read_bag
+from gt_ident.subspace import IdentifiabilityError, RankTest, theorem1_test
+from gt_ident.subspace import merge_regression_stats, regression_basis, regression_rank_test
+from gt_ident.subspace import plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values, plot_theorem1
+from gt_ident.subspace import SearchResult, search_segments
+from gt_ident.subspace import OrderWarning, SSIResult, identify, window_test
+from gt_ident.subspace import identify_segments, regression_map
+from gt_ident.subspace import Segment
 
 __all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
 
@@ -132,7 +131,7 @@ def _join(streams: dict[str, object], sigs: list[tuple[str, str]], tolerance: fl
     std_msgs/Float64 topic per signal) by time -- header stamp, else log time -- on the first topic's rows,
     each sample within ``tolerance`` (default half its sample period) of a row; a row some signal lacks
     is NaN (a gap: the caller breaks the segment there), never interpolated."""
-    from gt_ident.bag.join import join_by_time
+    from gt_ident.bag import join_by_time
 
     topics = list(dict.fromkeys(tp for tp, _ in sigs))
     if len(topics) == 1:

@@ -46,14 +46,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from gt_ident.data import DataError, DataWindow, UnitData, chapter3_roles, hammerstein_windows, load_data
-from gt_ident.hammerstein.model import IdentificationError
-from gt_ident.hammerstein.valve_health import ValveBaseline
-from gt_ident.online.baseline import fit_baseline
-from gt_ident.online.monitor import MonitorSettings, MonitorUnit, ValveMonitor
-from gt_ident.online.pipeline import Verdict, WindowVerdict
-from gt_ident.online.prognosis import HealthSample, PrognosisConfig
-from gt_ident.online.prognosis_report import (ValveTrend, add_prognosis_options, judged_sample, plot_trend,
-                                              prognosis_config, prognosis_json, summary_lines, valve_trend)
+from gt_ident.hammerstein import IdentificationError
+from gt_ident.hammerstein import ValveBaseline
+from gt_ident.online import fit_baseline
+from gt_ident.online import MonitorSettings, MonitorUnit, ValveMonitor
+from gt_ident.online import Verdict, WindowVerdict
+from gt_ident.online import HealthSample, PrognosisConfig
+from gt_ident.online import (ValveTrend, add_prognosis_options, judged_sample, plot_trend, prognosis_config,
+                             prognosis_json, summary_lines, valve_trend)
 from gt_unit.profile import ProfileError, UnitProfile, load_profile
 
 __all__ = ["WindowResult", "judge_windows", "run", "main", "trend_of"]
