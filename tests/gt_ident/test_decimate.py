@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gt_ident.online.decimate import RateError, rate_ratio, resample_columns, resample_window
+from gt_ident.online.decimate import DecimationError, rate_ratio, resample_columns, resample_window
 from gt_ident.online.pipeline import EXCITATION_COLUMNS, SIGNAL_COLUMNS, window_data
 from gt_ident.windows import Window
 
@@ -62,7 +62,7 @@ def test_rate_ratio_and_lengths():
     (0.1, 0.1 * math.pi, "rational"),
 ])
 def test_unusable_rates_are_refused_with_the_reason(dt, model_dt, words):
-    with pytest.raises(RateError, match=words):
+    with pytest.raises(DecimationError, match=words):
         rate_ratio(dt, model_dt)
 
 
@@ -70,9 +70,9 @@ def test_nonfinite_or_short_windows_are_refused():
     r = rate_ratio(0.1, 0.2)
     x = _tones(0.1, 100, 0.3, 3.7)
     x[40, 0] = np.nan
-    with pytest.raises(RateError, match="NaN"):
+    with pytest.raises(DecimationError, match="NaN"):
         resample_columns(x, r)
-    with pytest.raises(RateError, match="needed"):
+    with pytest.raises(DecimationError, match="needed"):
         resample_columns(_tones(0.1, 100, 0.3, 3.7), r, n_out=60)
 
 

@@ -18,13 +18,10 @@ import math
 import numpy as np
 from scipy.signal import resample_poly
 
+from gt_ident.online.errors import DecimationError
 from gt_ident.windows import Window
 
 MAX_DENOMINATOR = 100   # ratios with a larger denominator are refused (no exact polyphase filter)
-
-
-class RateError(ValueError):
-    """The model period cannot be reached from the signal period (see `rate_ratio`)."""
 
 
 @dataclass(frozen=True)
@@ -45,16 +42,16 @@ class RateRatio:
 
 
 def rate_ratio(dt: float, model_dt: float) -> RateRatio:
-    """The ratio model_dt / dt as a fraction; RateError (with the reason) when it is not usable."""
+    """The ratio model_dt / dt as a fraction; DecimationError (with the reason) when it is not usable."""
     for name, v in (("signal sample period", dt), ("model sample period", model_dt)):
         if not (math.isfinite(v) and v > 0):
-            raise RateError(f"{name} must be finite and > 0, got {v}")
+            raise DecimationError(f"{name} must be finite and > 0, got {v}")
     if model_dt < dt * (1 - 1e-9):
-        raise RateError(f"model sample period {model_dt:g} s is shorter than the signal period {dt:g} s "
+        raise DecimationError(f"model sample period {model_dt:g} s is shorter than the signal period {dt:g} s "
                         "(the data cannot be upsampled into information)")
     frac = Fraction(model_dt / dt).limit_denominator(MAX_DENOMINATOR)
     if abs(float(frac) * dt - model_dt) > 1e-9 * model_dt:
-        raise RateError(f"model sample period {model_dt:g} s is not a rational multiple p/q (q <= "
+        raise DecimationError(f"model sample period {model_dt:g} s is not a rational multiple p/q (q <= "
                         f"{MAX_DENOMINATOR}) of the signal period {dt:g} s")
     return RateRatio(up=frac.denominator, down=frac.numerator)
 
@@ -64,19 +61,19 @@ def resample_columns(data: np.ndarray, ratio: RateRatio, n_out: int | None = Non
 
     Each column's mean is removed before filtering and added back (padtype "mean"), so a large
     operating point (N_GP ~ 100 %, T5 ~ 800 K) does not ring at the window edges.
-    Raises RateError on non-finite data or too few rows."""
+    Raises DecimationError on non-finite data or too few rows."""
     x = np.asarray(data, dtype=float)
     if x.ndim != 2 or x.shape[0] < 2:
-        raise RateError("need a 2-D window of at least 2 rows")
+        raise DecimationError("need a 2-D window of at least 2 rows")
     if not np.all(np.isfinite(x)):
-        raise RateError("window contains NaN or Inf: nothing is filtered across it")
+        raise DecimationError("window contains NaN or Inf: nothing is filtered across it")
     if ratio.up == ratio.down:
         y = x.copy()
     else:
         y = resample_poly(x, ratio.up, ratio.down, axis=0, padtype="mean")
     if n_out is not None:
         if y.shape[0] < n_out:
-            raise RateError(f"{x.shape[0]} signal samples give {y.shape[0]} model samples, {n_out} needed")
+            raise DecimationError(f"{x.shape[0]} signal samples give {y.shape[0]} model samples, {n_out} needed")
         y = y[:n_out]
     return y
 

@@ -17,7 +17,7 @@ import numpy as np
 
 from gt_ident.hammerstein import IdentificationError
 from gt_ident.hammerstein import OuterFuelPath
-from gt_ident.online.decimate import RateError, RateRatio, rate_ratio, resample_window
+from gt_ident.online.decimate import DecimationError, RateRatio, rate_ratio, resample_window
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.pipeline import COBRA_SIGNAL_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
 from gt_ident.windows import Window, WindowBuffer
@@ -158,7 +158,7 @@ class CobraStream:
         model_dt = self.param_dt if self.param_dt > 0 else dt
         try:
             self.ratio = rate_ratio(dt, model_dt)
-        except RateError as exc:
+        except DecimationError as exc:
             self.note = f"COBRA off: {exc}"
             return ""
         n = self.ratio.input_length(self.n_model)
@@ -200,7 +200,7 @@ class CobraStream:
                 continue
             try:   # anti-alias low-pass and resample to the COBRA period (a copy: cheap next to the fit)
                 out.append(resample_window(w, self.ratio, self.n_model, hold=("active",)))
-            except RateError as exc:
+            except DecimationError as exc:
                 self.note = f"window {w.start}..{w.end}: {exc}"
         return out, warn
 

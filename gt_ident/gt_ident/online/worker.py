@@ -12,9 +12,7 @@ import signal
 import threading
 from typing import Any, Callable
 
-
-class WorkerDied(RuntimeError):
-    """The worker process ended while a call was in flight (it is restarted for the next call)."""
+from gt_ident.online.errors import WorkerDied
 
 
 def _die_with_parent() -> None:
