@@ -36,7 +36,7 @@ def _edges(root: Path) -> set[tuple[str, str]]:
     ("gt_ident.lti", 0), ("gt_ident.hammerstein", 1), ("gt_ident.hammerstein.fit", 1),
     ("gt_ident.cobra.family", 1), ("gt_ident.subspace.ssi", 1), ("gt_ident.tools.ssi", 2),
     ("gt_ident.tools.valve_health", 2), ("gt_ident.tools.bag", 2), ("gt_ident.bag.recorder", 2),
-    ("gt_ident.online.pipeline", 2), ("gt_ident.live", 2), ("gt_ident", 2),
+    ("gt_ident.online.pipeline", 2), ("gt_ident.online.jobs", 2), ("gt_ident", 2),
 ])
 def test_floor_table(module, expected):
     assert lint.floor(module) == expected

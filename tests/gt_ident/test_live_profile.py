@@ -91,7 +91,7 @@ def test_window_without_r_e_gives_the_same_valve_model_as_with_it():
 def test_the_fit_worker_refits_by_profile_path_like_in_process(tmp_path):
     """The node's worker process gets the profile's path, not its (unpicklable) f0 closures, and returns
     the same verdict and fit as the in-process refit with the profile's KnownLoop."""
-    from gt_ident.live import refit_by_profile
+    from gt_ident.online.jobs import refit_by_profile
     from gt_ident.online.pipeline import EXCITATION_COLUMNS, SIGNAL_COLUMNS, refit
     from gt_ident.online.worker import FitWorker
     from gt_sim.excitation import ExcitationConfig

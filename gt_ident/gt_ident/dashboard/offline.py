@@ -16,8 +16,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from gt_ident.bag import BagError
-from gt_ident.bag import iter_messages, scan_bag
+from gt_ident.bag import BagError, iter_messages, scan_bag
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at, trend_of
 
 _SEP = re.compile(r"^={10,}\s*$", re.M)

@@ -20,8 +20,7 @@ import numpy as np
 from gt_ident.fleet.jobs import ValveHealthRun
 from gt_ident.fleet.store import write_atomic
 from gt_ident.fleet.valve import FAILED
-from gt_ident.online import Verdict
-from gt_ident.online import format_t, is_epoch, plot_trend, prognosis_json, rank_key
+from gt_ident.online import Verdict, format_t, is_epoch, plot_trend, prognosis_json, rank_key
 
 COLORS = {Verdict.HEALTHY.value: "tab:green", Verdict.FAULT.value: "tab:red",
           Verdict.NO_BASELINE.value: "tab:gray", Verdict.INVALID.value: "tab:orange"}

@@ -38,12 +38,9 @@ import numpy as np
 from gt_ident.fleet.engine import Call
 from gt_ident.fleet.spec import FleetSpec
 from gt_ident.fleet.store import write_atomic
-from gt_ident.subspace import Segment
-from gt_ident.subspace import IdentifiabilityError
-from gt_ident.subspace import RegressionBasis, RegressionStats
-from gt_ident.subspace import PieceStats, min_segment_length, piece_stats, search_pieces
-from gt_ident.subspace import identify_from_stats, regression_map, split_record, subspace_map
-from gt_ident.subspace import METHODS, SSIResult, SubspaceStats, merge_subspace_stats
+from gt_ident.subspace import (IdentifiabilityError, METHODS, PieceStats, RegressionBasis, RegressionStats, SSIResult,
+                               Segment, SubspaceStats, identify_from_stats, merge_subspace_stats, min_segment_length,
+                               piece_stats, regression_map, search_pieces, split_record, subspace_map)
 
 Execute = Callable[[Sequence[Call]], dict[str, Any]]
 

@@ -8,8 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import coherence as _coherence
-from scipy.signal import csd, welch
+from scipy.signal import coherence as _coherence, csd, welch
 from gt_ident.hammerstein.errors import SpectralError
 
 

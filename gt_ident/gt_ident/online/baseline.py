@@ -22,9 +22,8 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.data import DataWindow, UnitData, hammerstein_windows
-from gt_ident.hammerstein import hammerstein_config, known_loop
-from gt_ident.hammerstein import IdentificationError, KnownLoop
-from gt_ident.hammerstein import ValveBaseline, ValveHealth
+from gt_ident.hammerstein import (IdentificationError, KnownLoop, ValveBaseline, ValveHealth, hammerstein_config,
+                                  known_loop)
 from gt_ident.online.pipeline import Verdict, WindowVerdict, baseline_from, bridge_from, refit
 from gt_ident.online.prognosis import HealthSample
 from gt_unit.profile import UnitProfile

@@ -5,21 +5,36 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from gt_ident.hammerstein import HammersteinConfig
-from gt_ident.hammerstein import IdentificationError
-from gt_ident.hammerstein import OuterFuelPath
-from gt_ident.live import refit_by_profile
-from gt_ident.online.pipeline import BaselineSet, Verdict, WindowVerdict, identify_plant_fields, plant_refusal
+from gt_ident.hammerstein import HammersteinConfig, IdentificationError, OuterFuelPath, known_loop
+from gt_ident.online.pipeline import (BaselineSet, Verdict, WindowVerdict, identify_plant_fields, plant_refusal,
+                                      refit)
 from gt_ident.windows import Window
-from gt_unit.profile import UnitProfile
+from gt_unit.profile import UnitProfile, load_profile
 
-__all__ = ["PlantOutcome", "plant_job", "window_job"]
+__all__ = ["PlantOutcome", "plant_job", "refit_by_profile", "window_job"]
 
 Call = Callable[..., Any]
+
+
+@lru_cache(maxsize=4)
+def _profile_at(path: str) -> UnitProfile:
+    return load_profile(path)
+
+
+def refit_by_profile(window: Any, dt: float, profile_path: str, cfg: Any, baseline: Any,
+                     validate_fraction: float, outer: tuple = ()) -> Any:
+    """`gt_ident.online.refit` with the KnownLoop (K(q), f0, f0') of the profile at ``profile_path`` and
+    the outer-loop controllers ``outer`` (`hammerstein.outer_loop.OuterFuelPath`) published around the window.
+
+    For the node's fit worker process: a profile's f0 / f0' are closures that do not pickle, so the
+    worker reads the profile itself (once per path) instead of receiving the loop."""
+    return refit(window, dt, known_loop(_profile_at(str(profile_path))), cfg, baseline, validate_fraction,
+                 outer=outer)
 
 
 def window_job(call: Call, w: Window, dt: float, profile: UnitProfile, cfg: HammersteinConfig,

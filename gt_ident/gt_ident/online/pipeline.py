@@ -17,11 +17,10 @@ from typing import Sequence, Union
 
 import numpy as np
 
-from gt_ident.hammerstein import ClosedLoopData, IdentificationError, KnownLoop, predict
-from gt_ident.hammerstein import OuterFuelPath, combined_loop, lti_violation, reference_input, vigv_limited_share
-from gt_ident.hammerstein import HammersteinConfig, HammersteinFit, fit_hammerstein
-from gt_ident.hammerstein import excitation_rank_ok
-from gt_ident.hammerstein import ValveBaseline, ValveHealth, bridge_baseline, compare, make_baseline
+from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, HammersteinFit, IdentificationError, KnownLoop,
+                                  OuterFuelPath, ValveBaseline, ValveHealth, bridge_baseline, combined_loop, compare,
+                                  excitation_rank_ok, fit_hammerstein, lti_violation, make_baseline, predict,
+                                  reference_input, vigv_limited_share)
 from gt_ident.windows import Window
 
 #: Columns the node puts in a window, in this order (TurbineSignals first, then Excitation and the

@@ -15,9 +15,7 @@ import sys
 from datetime import datetime, timezone
 from typing import Sequence, TextIO
 
-from gt_ident.bag import BagError
-from gt_ident.bag import BagIndex, index_bag
-from gt_ident.bag import repair_bag
+from gt_ident.bag import BagError, BagIndex, index_bag, repair_bag
 
 __all__ = ["main", "format_info"]
 

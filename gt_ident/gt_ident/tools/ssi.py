@@ -39,13 +39,10 @@ from typing import Sequence
 import numpy as np
 
 from gt_ident.bag import BagError, read_bag
-from gt_ident.subspace import IdentifiabilityError, RankTest, theorem1_test
-from gt_ident.subspace import merge_regression_stats, regression_basis, regression_rank_test
-from gt_ident.subspace import plot_magnitudes, plot_predictions, plot_rank_tests, plot_singular_values, plot_theorem1
-from gt_ident.subspace import SearchResult, search_segments
-from gt_ident.subspace import OrderWarning, SSIResult, identify, window_test
-from gt_ident.subspace import identify_segments, regression_map
-from gt_ident.subspace import Segment
+from gt_ident.subspace import (IdentifiabilityError, OrderWarning, RankTest, SSIResult, SearchResult, Segment,
+                               identify, identify_segments, merge_regression_stats, plot_magnitudes, plot_predictions,
+                               plot_rank_tests, plot_singular_values, plot_theorem1, regression_basis, regression_map,
+                               regression_rank_test, search_segments, theorem1_test, window_test)
 
 __all__ = ["Piece", "UnitRecord", "UnitResult", "load_units", "identify_unit", "write_unit_report", "main"]
 
