@@ -4,6 +4,7 @@ ENV := source ros2_ws/env.sh
 NAME ?=
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
+TEST_WORKERS ?= 2
 
 .PHONY: bootstrap demo test bench lint docs-figures clean
 
@@ -13,8 +14,16 @@ bootstrap:
 demo: bootstrap
 	@$(ENV) && python ros2_ws/tools/demo.py $(DEMO_ARGS)
 
+# Two tiers, $(PYTEST_ARGS) passed to both: the unit tests on $(TEST_WORKERS) pytest-xdist workers (each takes
+# whole files, so module fixtures are built once), then the integration tests (tests/integration: ROS graphs,
+# marked `integration` by tests/conftest.py) serially. Both always run; the target fails if either failed.
+# pytest's exit 5 (no test selected) of one tier is no failure, e.g. PYTEST_ARGS="-k" matching one tier only.
 test: bootstrap
-	@$(ENV) && python -m pytest tests $(PYTEST_ARGS)
+	@$(ENV) && \
+	python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration" tests $(PYTEST_ARGS); unit=$$?; \
+	python -m pytest -m integration tests $(PYTEST_ARGS); integ=$$?; \
+	if [ $$unit = 5 ] && [ $$integ = 5 ]; then exit 5; fi; \
+	for rc in $$unit $$integ; do if [ $$rc != 0 ] && [ $$rc != 5 ]; then exit $$rc; fi; done
 
 bench: bootstrap
 	@$(ENV) && if [ -n "$(NAME)" ]; then \
