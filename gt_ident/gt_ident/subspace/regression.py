@@ -39,6 +39,7 @@ import scipy.signal as ssig
 
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError, numerical_rank
 from gt_ident.subspace.regression_modal import ModalBasis, modal_basis, modal_stats, output_stats
+from gt_ident.subspace.stacking import chunk_cuts
 
 __all__ = ["MODAL_MAX_COND", "ModalBasis", "RegressionBasis", "RegressionRankTest", "RegressionSolution",
            "RegressionStats", "SchurBasis", "merge_regression_stats", "regression_basis", "regression_rank_test",
@@ -117,20 +118,6 @@ class RegressionStats:
     lengths: np.ndarray
     n_u: int
     n_y: int
-
-
-def _chunk_cuts(n_tot: int, ends: np.ndarray, chunk: int) -> list[int]:
-    """Chunk boundaries; a chunk ends on a segment end when one lies in its second half."""
-    cuts = [0]
-    while cuts[-1] < n_tot:
-        c0 = cuts[-1]
-        c1 = min(n_tot, c0 + chunk)
-        if c1 < n_tot:
-            k = int(np.searchsorted(ends, c1, side="right")) - 1
-            if k >= 0 and ends[k] > c0 + chunk // 2:
-                c1 = int(ends[k])
-        cuts.append(c1)
-    return cuts
 
 
 class _Filters:
@@ -245,7 +232,7 @@ def _schur_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: in
     y_sum = np.zeros((n_seg, n_y))
     seg_of = np.repeat(np.arange(n_seg), lengths)
     filt = _Filters(basis, n_u, lengths)
-    cuts = _chunk_cuts(n_tot, np.cumsum(lengths), chunk)
+    cuts = chunk_cuts(n_tot, np.cumsum(lengths), chunk)
     for c0, c1 in zip(cuts[:-1], cuts[1:]):
         zc = z[c0:c1]
         sid = seg_of[c0:c1]

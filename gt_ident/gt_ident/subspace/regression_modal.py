@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.signal as ssig
 
+from gt_ident.subspace.stacking import chunk_cuts
+
 __all__ = ["ModalBasis", "ModalStats", "modal_basis", "modal_stats", "output_stats"]
 
 _CHUNK = 1 << 14
@@ -235,7 +237,7 @@ def modal_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int
     carry = np.zeros((n_seg, basis.lam.size, n_u), dtype=complex)     # unreset filter value at each start
     filt = _ModalFilters(basis, n_u)
     seg_of = np.repeat(np.arange(n_seg), lengths)
-    cuts = _chunk_cuts(n_tot, np.cumsum(lengths), chunk)
+    cuts = chunk_cuts(n_tot, np.cumsum(lengths), chunk)
     for c0, c1 in zip(cuts[:-1], cuts[1:]):
         sid = seg_of[c0:c1]
         tau = np.arange(c0, c1) - starts[sid]
@@ -255,20 +257,6 @@ def modal_stats(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int
     if not (np.all(np.isfinite(s_aa)) and np.all(np.isfinite(s_ha)) and np.all(np.isfinite(s_hh))):
         raise ValueError("filtered regressors overflow: Â is unstable over these segment lengths")
     return ModalStats(s_aa=s_aa, s_ha=s_ha, s_hh=s_hh, y_sum=y_sum, lengths=lengths.copy(), n_u=n_u, n_y=n_y)
-
-
-def _chunk_cuts(n_tot: int, ends: np.ndarray, chunk: int) -> list[int]:
-    """Chunk boundaries; a chunk ends on a segment end when one lies in its second half."""
-    cuts = [0]
-    while cuts[-1] < n_tot:
-        c0 = cuts[-1]
-        c1 = min(n_tot, c0 + chunk)
-        if c1 < n_tot:
-            k = int(np.searchsorted(ends, c1, side="right")) - 1
-            if k >= 0 and ends[k] > c0 + chunk // 2:
-                c1 = int(ends[k])
-        cuts.append(c1)
-    return cuts
 
 
 def _free_products(at: np.ndarray, rh: np.ndarray, sid: np.ndarray, s_ha: np.ndarray,

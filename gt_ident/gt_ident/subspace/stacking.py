@@ -16,7 +16,7 @@ import numpy as np
 from gt_ident.subspace.bounds import real_signal
 from gt_ident.subspace.hankel import segment_layout
 
-__all__ = ["Segment", "stack_segments"]
+__all__ = ["Segment", "chunk_cuts", "stack_segments"]
 
 
 @dataclass(frozen=True)
@@ -73,3 +73,18 @@ def stack_segments(segments: Sequence[object]) -> tuple[np.ndarray, np.ndarray, 
         raise ValueError(f"segment {k} contains NaN/Inf (first at its sample {t - int(starts[k])}); split the "
                          "record at missing samples (split_record) instead of passing them")
     return z, starts, lengths, n_u, segs
+
+
+def chunk_cuts(n_tot: int, ends: np.ndarray, chunk: int) -> list[int]:
+    """Chunk boundaries of ``n_tot`` stacked rows (segments ending at ``ends``) for streaming sums; a chunk
+    ends on a segment end when one lies in its second half."""
+    cuts = [0]
+    while cuts[-1] < n_tot:
+        c0 = cuts[-1]
+        c1 = min(n_tot, c0 + chunk)
+        if c1 < n_tot:
+            k = int(np.searchsorted(ends, c1, side="right")) - 1
+            if k >= 0 and ends[k] > c0 + chunk // 2:
+                c1 = int(ends[k])
+        cuts.append(c1)
+    return cuts
