@@ -10,6 +10,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from gt_ident.cobra import IdentSettings
 from gt_ident.hammerstein import HammersteinConfig, IdentificationError, OuterFuelPath, known_loop
 from gt_ident.online.pipeline import (BaselineSet, Verdict, WindowVerdict, identify_plant_fields, plant_refusal,
                                       refit)
@@ -66,8 +67,6 @@ class PlantOutcome:
 def plant_job(call: Call, w: Window, dt: float, profile: UnitProfile, order: int, min_fit_pct: float) -> PlantOutcome:
     """Identify the plant of one whole 5.4 experiment window at its load bin; not published when the load is
     outside the profile's operating range, the identification fails, or `plant_refusal` says why."""
-    from gt_ident.cobra import IdentSettings
-
     load = float(np.mean(w["load_fraction"]))
     bin_ = profile.load_bin(load)
     if bin_ is None:

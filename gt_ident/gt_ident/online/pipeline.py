@@ -17,6 +17,7 @@ from typing import Sequence, Union
 
 import numpy as np
 
+from gt_ident.cobra import CobraError, IdentSettings, identify_generalized_plant, signals_from_record
 from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, HammersteinFit, IdentificationError, KnownLoop,
                                   OuterFuelPath, ValveBaseline, ValveHealth, bridge_baseline, combined_loop, compare,
                                   excitation_rank_ok, fit_hammerstein, lti_violation, make_baseline, predict,
@@ -436,10 +437,6 @@ def identify_plant_window(window: Window, dt: float, settings=None):
     data are unusable; never returns a model then.
     """
     from types import SimpleNamespace
-
-    from gt_ident.cobra import CobraError
-    from gt_ident.cobra import IdentSettings, identify_generalized_plant
-    from gt_ident.cobra import signals_from_record
 
     if not np.all(window["active"] > 0.5):
         raise CobraError("identification experiment not running over the whole window")

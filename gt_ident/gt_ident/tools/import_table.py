@@ -20,6 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
+from gt_ident.bag import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
 from gt_ident.data import DataError, UnitData, load_data
 from gt_unit.profile import ROLES, ProfileError, UnitProfile, load_profile
 
@@ -52,8 +53,6 @@ def _gt_values(data: UnitData, profile: UnitProfile) -> dict[str, np.ndarray]:
 
 def write_turbine_bag(data: UnitData, profile: UnitProfile, folder: str | Path) -> tuple[Path, int]:
     """The usable rows of ``data`` as a bag of TurbineSignals (+ Excitation); returns (folder, rows written)."""
-    from gt_ident.bag import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
-
     sig_def, exc_def = message_definition(SIG), message_definition(EXC)
     ts = _typestore(sig_def, exc_def)
     T, H, S, E = (ts.types[k] for k in ("builtin_interfaces/msg/Time", "std_msgs/msg/Header", SIG, EXC))

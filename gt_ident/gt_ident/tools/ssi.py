@@ -38,6 +38,8 @@ from typing import Sequence
 
 import numpy as np
 
+from gt_ident.bag import join_by_time
+from gt_unit.profile import load_profile
 from gt_ident.bag import BagError, read_bag
 from gt_ident.subspace import (IdentifiabilityError, OrderWarning, RankTest, SSIResult, SearchResult, Segment,
                                identify, identify_segments, merge_regression_stats, plot_magnitudes, plot_predictions,
@@ -128,8 +130,6 @@ def _join(streams: dict[str, object], sigs: list[tuple[str, str]], tolerance: fl
     std_msgs/Float64 topic per signal) by time -- header stamp, else log time -- on the first topic's rows,
     each sample within ``tolerance`` (default half its sample period) of a row; a row some signal lacks
     is NaN (a gap: the caller breaks the segment there), never interpolated."""
-    from gt_ident.bag import join_by_time
-
     topics = list(dict.fromkeys(tp for tp, _ in sigs))
     if len(topics) == 1:
         s = streams[topics[0]]
@@ -502,8 +502,6 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--report {args.report} is a file, not a folder")
         profile = None
         if args.profile:
-            from gt_unit.profile import load_profile
-
             profile = load_profile(args.profile)
         tol = args.join_tolerance if args.join_tolerance is not None else (
             profile.join_tolerance_s if profile is not None else None)
