@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.parameter import Parameter
 
-#: Appended to the description of a parameter that needs a restart.
-RESTART = " (read-only: needs a restart)"
+from gt_ros.spec import RESTART, ParamSpec, description
+
+__all__ = ["RESTART", "describe", "descriptor"]
 
 
 def describe(text: str, lo: float | None = None, hi: float | None = None, read_only: bool = False,
@@ -16,4 +18,17 @@ def describe(text: str, lo: float | None = None, hi: float | None = None, read_o
             d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
         else:
             d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """The descriptor ``spec`` is declared with: `describe` of its description (with the restart note), range
+    and read-only flag; its name; its choices as additional constraints; the type of its default (as rclpy
+    infers it from the declared value)."""
+    d = describe(description(spec), spec.lo, spec.hi, spec.read_only, spec.integer)
+    d.name = spec.name
+    if spec.choices:
+        d.additional_constraints = "one of: " + ", ".join(spec.choices)
+    if spec.default is not None:
+        d.type = Parameter.Type.from_parameter_value(spec.default).value
     return d
