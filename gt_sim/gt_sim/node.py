@@ -40,7 +40,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from gt_ros.diagnostics import status_name
-from gt_ros.params import RESTART, describe
+from gt_ros.params import descriptor
 from gt_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, SIGNAL_QOS
 from gt_ros.run import run_node
 from gt_interfaces.msg import Excitation, OuterLoopCommand, SimTruth, TurbineSignals
@@ -54,11 +54,6 @@ from .simulator import Sample, Simulator
 from .stepping import Hooks, Stepper
 
 __all__ = ["SimNode", "main"]
-
-
-def _descriptor(spec: pm.ParamSpec):
-    """The ROS descriptor of a parameter (a read-only one says it needs a restart)."""
-    return describe(spec.text + (RESTART if spec.read_only else ""), spec.lo, spec.hi, spec.read_only, spec.integer)
 
 
 def _as_type(kind: Parameter.Type, v: Any) -> Any:
@@ -77,8 +72,8 @@ class SimNode(Node):
         super().__init__("sim", parameter_overrides=[Parameter("use_sim_time", value=False)])
         # The simulator is the clock source: it never runs on sim time itself (True is refused).
         self.set_parameters([Parameter("use_sim_time", value=False)])
-        for name, spec in pm.SIM_PARAMETERS.items():
-            self.declare_parameter(name, pm.default_value(name), _descriptor(spec))
+        for spec in pm.SIM_PARAMETERS.values():
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
         reason = pm.ramp_refusal(self._value("lost_partner_ramp"))
         if reason:
             raise ValueError(reason)

@@ -1,78 +1,72 @@
 """The simulator node's parameters without ROS: the table, the apply-or-refuse policy, the mirror of the state.
 
-`SIM_PARAMETERS` names every parameter with its default and the fields of its descriptor (the node turns a
-`ParamSpec` into a ROS descriptor; a read-only one needs a restart). Scenario keys take their defaults from
-`scenario.PARAMETER_DEFAULTS`. rclpy enforces ranges and read-only flags from the descriptors; `refusal`
-gives the reason for what a range cannot express, `apply_changes` brings an accepted change to the running
-simulator, and the ``*_values`` functions are the parameter values that mirror the simulator's state after a
-service changed it (``set_load`` -> ``load_fraction`` ...), so parameters and simulator stay in step.
+`SIM_PARAMETERS` is every parameter as a `gt_ros.spec.ParamSpec`: its default and the fields of its
+descriptor (the node declares it with `gt_ros.params.descriptor`; a read-only one needs a restart). Scenario
+keys take their defaults from `scenario.PARAMETER_DEFAULTS`. rclpy enforces ranges and read-only flags from
+the descriptors; `refusal` gives the reason for what a range cannot express, `apply_changes` brings an
+accepted change to the running simulator, and the ``*_values`` functions are the parameter values that mirror
+the simulator's state after a service changed it (``set_load`` -> ``load_fraction`` ...), so parameters and
+simulator stay in step.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
+
+from gt_ros.spec import ParamSpec, by_name
 
 from . import scenario as sc
 from .simulator import SimConfig, Simulator
 
-__all__ = ["EXCITATION_KEYS", "FAULT_KEYS", "SIM_PARAMETERS", "ParamSpec", "apply_changes", "default_value",
+__all__ = ["EXCITATION_KEYS", "FAULT_KEYS", "SIM_PARAMETERS", "apply_changes", "default_value",
            "excitation_values", "fault_values", "load_values", "ramp_refusal", "refusal", "restart_parameters"]
 
 
-@dataclass(frozen=True)
-class ParamSpec:
-    """One parameter: default (None: the scenario default), description, range, read-only (= needs a restart)."""
-
-    default: Any
-    text: str
-    lo: float | None = None
-    hi: float | None = None
-    read_only: bool = False
-    integer: bool = False
-
-
-SIM_PARAMETERS: dict[str, ParamSpec] = {
-    "rate_hz": ParamSpec(None, "output sampling rate [Hz]", 4.0, 10.0, read_only=True),
-    "substeps": ParamSpec(None, "integration steps per sample", 1, 100, True, integer=True),
-    "load_fraction": ParamSpec(None, "load set point Omega-bar (a change is a step, like set_load)", 0.4, 0.9),
-    "seed": ParamSpec(None, "seed of all randomness", 0, 2**32 - 1, True, integer=True),
-    "noise_scale": ParamSpec(None, "factor on every sensor noise level", 0.0, 100.0, True),
-    "unit": ParamSpec(None, "unit index (bearing / lube-oil parameters)", 0, 2, True, integer=True),
-    "excitation_r_e_amp_pct": ParamSpec(None, "excitation half-width on the speed reference [% rated]", 0.0, 20.0),
-    "excitation_fuel_amp": ParamSpec(None, "excitation on the fuel command, fraction of its steady value", 0.0, 1.0),
-    "excitation_vigv_amp": ParamSpec(None, "excitation on the VIGV command, fraction of its steady value", 0.0, 1.0),
-    "excitation_load_amp": ParamSpec(None, "excitation on the load, fraction of max power", 0.0, 1.0),
-    "fault_enabled": ParamSpec(None, "valve sulphur contamination (3.38) on/off, like set_fault"),
-    "fault_scale": ParamSpec(None, "contamination scale factor on kappa (3.38); with growth the scale at deposit "
-                             "day 0 (a change restarts the deposit there, like set_fault)", 0.0, 100.0),
-    "fault_onset_s": ParamSpec(None, "simulated time the configured fault appears [s]", 0.0, 1e9, True),
-    "fault_kappa": ParamSpec(None, "contamination depths kappa_i (3.38), one per deposit"),
-    "fault_c_pct": ParamSpec(None, "contamination centres c_i [% span] (3.38)"),
-    "fault_sigma": ParamSpec(None, "contamination widths sigma_i [(% span)^2] (3.38)"),
-    "fault_growth_per_day": ParamSpec(None, "growth of the contamination scale (3.38) per deposit day after the "
-                                      "onset; 0 = a constant deposit, > 0 needs fault_enabled; a change keeps the "
-                                      "deposit's scale and changes its slope from now", 0.0, 100.0),
-    "fault_days_per_hour": ParamSpec(None, "deposit days per simulated hour, the time compression of the growth "
-                                     "(1/24 = real time, 240 = 40 deposit days in 10 minutes)", 0.0,
-                                     sc.DAYS_PER_HOUR_MAX),
-    "real_time_factor": ParamSpec(1.0, "simulated / wall seconds, at most (also in lockstep); 0 = as fast as "
-                                  "possible", 0.0, 10000.0),
-    "lockstep": ParamSpec(False, "wait for the outer-loop command of each sample", read_only=True),
-    "lockstep_timeout_s": ParamSpec(1.0, "wall seconds to wait for a command before going on", 0.05, 60.0),
-    "lockstep_max_timeouts": ParamSpec(5, "timeouts in a row after which the partner counts as dead and the "
-                                       "simulator free-runs until it answers again", 1, 10000, integer=True),
-    "lost_partner_ramp": ParamSpec([5.0, 4.0], "while the lockstep partner is lost, its last command ramps to zero "
-                                   "at [fuel %/s, VIGV deg/s] (bumpless, like the supervisor's fallback); each > 0"),
-    "lockstep_start_timeout_s": ParamSpec(30.0, "wall seconds to wait for the peers at start", 0.0, 3600.0, True),
-    "min_subscribers": ParamSpec(0, "wait for this many <ns>/signals readers at start", 0, 100, True, integer=True),
-    "min_excitation_subscribers": ParamSpec(0, "... and <ns>/excitation readers", 0, 100, True, integer=True),
-    "min_truth_subscribers": ParamSpec(0, "... and <ns>/truth readers (a recorder)", 0, 100, True, integer=True),
-    "duration_s": ParamSpec(0.0, "simulated seconds, then exit; 0 = forever", 0.0, 1e9),
-    "unit_id": ParamSpec("unit1", "unit name written to header.frame_id"),
-    "scenario_file": ParamSpec("", "scenario YAML applied at start", read_only=True),
-    "diagnostics_period_s": ParamSpec(1.0, "wall seconds between /diagnostics messages", 0.1, 60.0, True),
-}
+_TABLE = (
+    ParamSpec("rate_hz", None, "output sampling rate [Hz]", 4.0, 10.0, read_only=True),
+    ParamSpec("substeps", None, "integration steps per sample", 1, 100, True, integer=True),
+    ParamSpec("load_fraction", None, "load set point Omega-bar (a change is a step, like set_load)", 0.4, 0.9),
+    ParamSpec("seed", None, "seed of all randomness", 0, 2**32 - 1, True, integer=True),
+    ParamSpec("noise_scale", None, "factor on every sensor noise level", 0.0, 100.0, True),
+    ParamSpec("unit", None, "unit index (bearing / lube-oil parameters)", 0, 2, True, integer=True),
+    ParamSpec("excitation_r_e_amp_pct", None, "excitation half-width on the speed reference [% rated]", 0.0, 20.0),
+    ParamSpec("excitation_fuel_amp", None, "excitation on the fuel command, fraction of its steady value", 0.0, 1.0),
+    ParamSpec("excitation_vigv_amp", None, "excitation on the VIGV command, fraction of its steady value", 0.0, 1.0),
+    ParamSpec("excitation_load_amp", None, "excitation on the load, fraction of max power", 0.0, 1.0),
+    ParamSpec("fault_enabled", None, "valve sulphur contamination (3.38) on/off, like set_fault"),
+    ParamSpec("fault_scale", None, "contamination scale factor on kappa (3.38); with growth the scale at deposit "
+              "day 0 (a change restarts the deposit there, like set_fault)", 0.0, 100.0),
+    ParamSpec("fault_onset_s", None, "simulated time the configured fault appears [s]", 0.0, 1e9, True),
+    ParamSpec("fault_kappa", None, "contamination depths kappa_i (3.38), one per deposit"),
+    ParamSpec("fault_c_pct", None, "contamination centres c_i [% span] (3.38)"),
+    ParamSpec("fault_sigma", None, "contamination widths sigma_i [(% span)^2] (3.38)"),
+    ParamSpec("fault_growth_per_day", None, "growth of the contamination scale (3.38) per deposit day after the "
+              "onset; 0 = a constant deposit, > 0 needs fault_enabled; a change keeps the "
+              "deposit's scale and changes its slope from now", 0.0, 100.0),
+    ParamSpec("fault_days_per_hour", None, "deposit days per simulated hour, the time compression of the growth "
+              "(1/24 = real time, 240 = 40 deposit days in 10 minutes)", 0.0,
+              sc.DAYS_PER_HOUR_MAX),
+    ParamSpec("real_time_factor", 1.0, "simulated / wall seconds, at most (also in lockstep); 0 = as fast as "
+              "possible", 0.0, 10000.0),
+    ParamSpec("lockstep", False, "wait for the outer-loop command of each sample", read_only=True),
+    ParamSpec("lockstep_timeout_s", 1.0, "wall seconds to wait for a command before going on", 0.05, 60.0),
+    ParamSpec("lockstep_max_timeouts", 5, "timeouts in a row after which the partner counts as dead and the "
+              "simulator free-runs until it answers again", 1, 10000, integer=True),
+    ParamSpec("lost_partner_ramp", [5.0, 4.0], "while the lockstep partner is lost, its last command ramps to zero "
+              "at [fuel %/s, VIGV deg/s] (bumpless, like the supervisor's fallback); each > 0"),
+    ParamSpec("lockstep_start_timeout_s", 30.0, "wall seconds to wait for the peers at start", 0.0, 3600.0, True),
+    ParamSpec("min_subscribers", 0, "wait for this many <ns>/signals readers at start", 0, 100, True, integer=True),
+    ParamSpec("min_excitation_subscribers", 0, "... and <ns>/excitation readers", 0, 100, True, integer=True),
+    ParamSpec("min_truth_subscribers", 0, "... and <ns>/truth readers (a recorder)", 0, 100, True, integer=True),
+    ParamSpec("duration_s", 0.0, "simulated seconds, then exit; 0 = forever", 0.0, 1e9),
+    ParamSpec("unit_id", "unit1", "unit name written to header.frame_id"),
+    ParamSpec("scenario_file", "", "scenario YAML applied at start", read_only=True),
+    ParamSpec("diagnostics_period_s", 1.0, "wall seconds between /diagnostics messages", 0.1, 60.0, True),
+)
+#: By name; a default of None in `_TABLE` is the scenario default.
+SIM_PARAMETERS: dict[str, ParamSpec] = by_name(
+    replace(s, default=sc.PARAMETER_DEFAULTS[s.name]) if s.default is None else s for s in _TABLE)
 EXCITATION_KEYS = ("excitation_r_e_amp_pct", "excitation_fuel_amp", "excitation_vigv_amp", "excitation_load_amp")
 FAULT_KEYS = ("fault_enabled", "fault_scale", "fault_kappa", "fault_c_pct", "fault_sigma")
 
@@ -81,8 +75,7 @@ SIM_TIME_REFUSED = "use_sim_time: the simulator publishes /clock; it runs on wal
 
 def default_value(name: str) -> Any:
     """The value a parameter is declared with: its own default, or the scenario default."""
-    spec = SIM_PARAMETERS[name]
-    return sc.PARAMETER_DEFAULTS[name] if spec.default is None else spec.default
+    return SIM_PARAMETERS[name].default
 
 
 def ramp_refusal(ramp: Sequence[float]) -> str | None:
