@@ -43,7 +43,8 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
 
 from gt_ros.diagnostics import status_name
-from gt_ros.params import RESTART, describe
+from gt_ros.params import descriptor
+from gt_ros.spec import ParamSpec
 from gt_ros.qos import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, STATUS_QOS
 from gt_ros.run import run_node
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterController, OuterLoopCommand, TurbineSignals
@@ -57,7 +58,7 @@ from .errors import PlantRecordError
 from .load_filter import low_pass
 from .messages import command_msg, controller_msg, diagnostic_status, record_from_msg, signal_readers
 from .messages import stamp_s, status_msg
-from .params import CONTROL_PARAMETERS, OUTER_LOOP_PERIOD, UNIT_PROFILE, ControlParam, design_period, effect
+from .params import CONTROL_PARAMETERS, OUTER_LOOP_PERIOD, UNIT_PROFILE, design_period, effect
 from .params import supervisor_config
 from .rate import StepClock
 from .redesign import design_note, redesign
@@ -117,11 +118,9 @@ class ControlNode(Node):
         self.get_logger().info(f"gt_control ready for unit {self.profile.unit!r}: enabled={self._loop.enabled}, "
                                f"{len(self._family)} plant(s), design period {self._design_dt:g} s")
 
-    def _declare(self, spec: ControlParam) -> Any:
+    def _declare(self, spec: ParamSpec) -> Any:
         """Declare ``spec`` with its descriptor; its value (the default unless overridden at start)."""
-        note = RESTART if spec.read_only and spec.restart_note else ""
-        self.declare_parameter(spec.name, spec.default,
-                               describe(spec.text + note, spec.lo, spec.hi, spec.read_only))
+        self.declare_parameter(spec.name, spec.default, descriptor(spec))
         return self.get_parameter(spec.name).value
 
     def _load_model_file(self, path: str) -> None:
