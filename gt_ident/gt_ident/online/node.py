@@ -25,7 +25,7 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from gt_ros.diagnostics import status_name
-from gt_ros.params import describe
+from gt_ros.params import descriptor
 from gt_ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, latched
 from gt_ros.run import run_node
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
@@ -55,15 +55,14 @@ class IdentNode(Node):
 
     def __init__(self) -> None:
         super().__init__("ident")
-        self.declare_parameter("unit_profile", "", describe(UNIT_PROFILE.text, read_only=True))
-        self.profile: UnitProfile = resolve_profile(str(self._value("unit_profile")))
+        self.declare_parameter(UNIT_PROFILE.name, UNIT_PROFILE.default, descriptor(UNIT_PROFILE))
+        self.profile: UnitProfile = resolve_profile(str(self._value(UNIT_PROFILE.name)))
         prof, ident, cfg0 = self.profile, self.profile.identification, hammerstein_config(self.profile)
         from_profile = {"window_length": ident.window, "window_hop": ident.hop, "tau": ident.tau, "n_a": cfg0.n_a,
                         "validate_fraction": ident.validate_fraction, "n_b": cfg0.n_b, "n_e": cfg0.n_e,
                         "n_rbf": cfg0.M, "input_delay": cfg0.td, "max_iter": cfg0.max_iter}  # defaults of the unit
         for name, s in IDENT_PARAMETERS.items():
-            self.declare_parameter(name, from_profile.get(name, s.default), describe(s.text, s.lo, s.hi, s.read_only,
-                                                                                       s.integer))
+            self.declare_parameter(name, from_profile.get(name, s.default), descriptor(s))
         self.add_post_set_parameters_callback(self._after_set_parameters)
         self._cfg = fit_config(cfg0, self._value)
         rd = readers(prof, lambda t: Excitation() if t == EXCITATION_TOPIC else TurbineSignals(),
