@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import pytest
 
 from gt_ident.bag.format import DEFAULT_QOS, LATCHED, QosProfile
-from gt_ident.bag.pacing import AckWindow, Pacer, ReplayClock, header_stamp_ns
+from gt_ident.bag.pacing import AckWindow, ReplayClock, ReplayPacer, header_stamp_ns
 from gt_ident.bag.qos_choice import (QosChoice, ack_choice, choice_of, clock_choice, gives_up, offered_qos,
                                      publisher_choice, subscription_choice, topic_spec)
 from gt_ident.bag.scope import StatusFilter, bag_folder, replay_scope, topic_filter
@@ -143,7 +143,7 @@ def test_an_offered_profile_is_recorded_with_rosbag2_names():
 
 
 def test_the_pacer_spaces_messages_by_log_time_over_rate_and_re_anchors():
-    p = Pacer()
+    p = ReplayPacer()
     assert p.delay(10_000_000_000, 2.0, 100.0) == 0.0           # the first message anchors
     assert p.delay(11_000_000_000, 2.0, 100.1) == pytest.approx(0.4)
     assert p.delay(12_000_000_000, 0.0, 100.1) == 0.0           # rate 0: at once

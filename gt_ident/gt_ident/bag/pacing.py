@@ -1,6 +1,6 @@
 """When the player publishes each message and each /clock, and when it waits for its readers (no ROS).
 
-* `Pacer`: a message is due ``(log time - anchor log time) / rate`` wall seconds after the anchor; the
+* `ReplayPacer`: a message is due ``(log time - anchor log time) / rate`` wall seconds after the anchor; the
   anchor is the first message played and is set again after a pause or a change of rate (so neither
   makes the replay rush to catch up).  Rate 0: every message at once.
 * `ReplayClock`: the /clock time to publish before a message, from its log time or from the largest
@@ -17,7 +17,7 @@ from gt_ident.bag.cdr import parse_schema
 from gt_ident.bag.errors import BagError
 from gt_ident.bag.reader import TopicInfo
 
-__all__ = ["AckWindow", "Pacer", "ReplayClock", "has_header", "header_stamp_ns"]
+__all__ = ["AckWindow", "ReplayClock", "ReplayPacer", "has_header", "header_stamp_ns"]
 
 
 def has_header(info: TopicInfo) -> bool:
@@ -38,7 +38,7 @@ def header_stamp_ns(data: bytes) -> int | None:
     return sec * 1_000_000_000 + nsec
 
 
-class Pacer:
+class ReplayPacer:
     """Wall-time pacing of one pass over the bag (see module docstring). `retime` may be called from
     another thread (a parameter or service callback): the anchor is replaced in one assignment."""
 

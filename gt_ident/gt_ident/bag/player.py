@@ -51,8 +51,8 @@ from gt_ros.run import init, stop_on_signals
 from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import QosProfile
 from gt_ident.bag.msgtypes import message_class
-from gt_ident.bag.node_params import Param, declare_params, on_set
-from gt_ident.bag.pacing import AckWindow, Pacer, ReplayClock, has_header
+from gt_ident.bag.node_params import bag_param, declare_params, on_set
+from gt_ident.bag.pacing import AckWindow, ReplayClock, ReplayPacer, has_header
 from gt_ident.bag.qos_choice import ack_choice, clock_choice, publisher_choice
 from gt_ident.bag.reader import BagIndex, index_bag, stream_messages
 from gt_ident.bag.scope import replay_scope
@@ -61,26 +61,27 @@ from gt_ident.bag.summary import played_line, playing_line
 __all__ = ["PlayerNode", "main", "publisher_qos"]
 
 PARAMS = (
-    Param("bag", "", "bag folder or .mcap file to play (required)"),
-    Param("topics", [""], "only these topics (empty: all)"),
-    Param("exclude_topics", [""], "topics not to replay"),
-    Param("start_s", 0.0, "start at this offset from the first recorded log time [s]", lo=0.0, hi=1e12),
-    Param("end_s", -1.0, "stop at this offset from the first recorded log time [s]; < 0: to the end", lo=-1.0, hi=1e12),
-    Param("rate", 1.0, "x recorded speed; 0 = as fast as possible (or as the readers acknowledge)", False, 0.0, 1e6),
-    Param("loop", False, "start again at the end", False),
-    Param("paused", False, "hold the replay (also ~/pause, ~/resume, ~/toggle_paused)", False),
-    Param("qos_mode", "recorded", "recorded: the publishers' QoS; reliable_ack: reliable KEEP_ALL, wait for "
-          "acknowledgements every ack_window messages", choices=("recorded", "reliable_ack")),
-    Param("ack_window", 1000, "reliable_ack: messages between waits for acknowledgements (a wait lasts until the "
-          "readers answer the next heartbeat: small windows are slow)", lo=1, hi=1_000_000),
-    Param("ack_timeout_s", 30.0, "longest wait for acknowledgements (per window, and at the end) [s]", lo=0.0, hi=3600.0),
-    Param("publish_clock", True, "publish /clock from the recorded time"),
-    Param("clock_source", "log_time", "log_time: the recorded log time; header_stamp: the largest header.stamp so far",
+    bag_param("bag", "", "bag folder or .mcap file to play (required)"),
+    bag_param("topics", [""], "only these topics (empty: all)"),
+    bag_param("exclude_topics", [""], "topics not to replay"),
+    bag_param("start_s", 0.0, "start at this offset from the first recorded log time [s]", lo=0.0, hi=1e12),
+    bag_param("end_s", -1.0, "stop at this offset from the first recorded log time [s]; < 0: to the end", lo=-1.0, hi=1e12),
+    bag_param("rate", 1.0, "x recorded speed; 0 = as fast as possible (or as the readers acknowledge)", 0.0, 1e6,
+              writable=True),
+    bag_param("loop", False, "start again at the end", writable=True),
+    bag_param("paused", False, "hold the replay (also ~/pause, ~/resume, ~/toggle_paused)", writable=True),
+    bag_param("qos_mode", "recorded", "recorded: the publishers' QoS; reliable_ack: reliable KEEP_ALL, wait for "
+              "acknowledgements every ack_window messages", choices=("recorded", "reliable_ack")),
+    bag_param("ack_window", 1000, "reliable_ack: messages between waits for acknowledgements (a wait lasts until the "
+              "readers answer the next heartbeat: small windows are slow)", lo=1, hi=1_000_000),
+    bag_param("ack_timeout_s", 30.0, "longest wait for acknowledgements (per window, and at the end) [s]", lo=0.0, hi=3600.0),
+    bag_param("publish_clock", True, "publish /clock from the recorded time"),
+    bag_param("clock_source", "log_time", "log_time: the recorded log time; header_stamp: the largest header.stamp so far",
           choices=("log_time", "header_stamp")),
-    Param("clock_period_s", 0.0, "minimum recorded-time spacing of /clock messages; 0: at every new time", lo=0.0, hi=3600.0),
-    Param("min_subscribers", 0, "wait until each replayed topic has this many readers", lo=0, hi=1000),
-    Param("wait_timeout_s", 10.0, "longest wait for the readers [s]", lo=0.0, hi=3600.0),
-    Param("start_delay_s", 0.5, "wall seconds between the readers being there and the first message", lo=0.0, hi=3600.0),
+    bag_param("clock_period_s", 0.0, "minimum recorded-time spacing of /clock messages; 0: at every new time", lo=0.0, hi=3600.0),
+    bag_param("min_subscribers", 0, "wait until each replayed topic has this many readers", lo=0, hi=1000),
+    bag_param("wait_timeout_s", 10.0, "longest wait for the readers [s]", lo=0.0, hi=3600.0),
+    bag_param("start_delay_s", 0.5, "wall seconds between the readers being there and the first message", lo=0.0, hi=3600.0),
 )
 
 
@@ -103,7 +104,7 @@ class PlayerNode(Node):
         self.rate, self.loop = float(gp("rate")), bool(gp("loop"))
         self.resumed = threading.Event()
         self.resumed.set()
-        self._pacer = Pacer()
+        self._pacer = ReplayPacer()
         if bool(gp("paused")):
             self.resumed.clear()
         self.index: BagIndex = index_bag(bag)

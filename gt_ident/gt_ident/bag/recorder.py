@@ -40,7 +40,7 @@ from gt_ros.run import run_node
 
 from gt_ident.bag.format import BagWriter
 from gt_ident.bag.msgtypes import message_class
-from gt_ident.bag.node_params import Param, declare_params, on_set
+from gt_ident.bag.node_params import bag_param, declare_params, on_set
 from gt_ident.bag.qos_choice import choice_of, gives_up, offered_qos, subscription_choice, topic_spec
 from gt_ident.bag.scope import SCOPES, StatusFilter, bag_folder, topic_filter
 from gt_ident.bag.summary import closed_report, recorder_status
@@ -75,22 +75,23 @@ def subscription_qos(offered: list[QoSProfile], depth: int) -> QoSProfile:
 
 
 PARAMS = (
-    Param("output", "", "bag folder (must not exist or be empty); empty: bags/gt_<UTC time>"),
-    Param("topics", [""], "record exactly these topics (empty: use topic_regex)"),
-    Param("topic_regex", "", "record the topics this regular expression finds (when topics is empty); empty: "
-          "the node's namespace's topics, /diagnostics and /clock"),
-    Param("diagnostics_scope", "unit", "unit: of /diagnostics only the statuses of nodes in the recorder's "
-          "namespace; all: every status", choices=SCOPES),
-    Param("exclude_regex", "", "do not record the topics this regular expression finds"),
-    Param("chunk_size", 64 * 1024, "bytes of uncompressed records per zstd chunk", lo=1024, hi=1 << 30),
-    Param("max_bag_size", 0, "split into a new file at this many bytes (0: never)", lo=0, hi=1 << 50),
-    Param("max_bag_duration_s", 0.0, "split into a new file after this much recorded time [s] (0: never)", lo=0.0, hi=1e9),
-    Param("flush_period_s", 1.0, "wall seconds between forced chunk flushes: the most a kill -9 can lose", False, 0.01, 3600.0),
-    Param("discovery_period_s", 0.5, "wall seconds between looks for new topics", lo=0.01, hi=3600.0),
-    Param("stop_drain_s", 4.0, "on SIGINT / SIGTERM: take what is still queued for at most this long before "
-          "closing (stops earlier once nothing came for 0.2 s)", lo=0.0, hi=60.0),
-    Param("queue_depth", 0, "reader queue per topic: 0 = KEEP_ALL (nothing overwritten in the recorder), "
-          "n > 0 = keep the last n", lo=0, hi=10_000_000),
+    bag_param("output", "", "bag folder (must not exist or be empty); empty: bags/gt_<UTC time>"),
+    bag_param("topics", [""], "record exactly these topics (empty: use topic_regex)"),
+    bag_param("topic_regex", "", "record the topics this regular expression finds (when topics is empty); empty: "
+              "the node's namespace's topics, /diagnostics and /clock"),
+    bag_param("diagnostics_scope", "unit", "unit: of /diagnostics only the statuses of nodes in the recorder's "
+              "namespace; all: every status", choices=SCOPES),
+    bag_param("exclude_regex", "", "do not record the topics this regular expression finds"),
+    bag_param("chunk_size", 64 * 1024, "bytes of uncompressed records per zstd chunk", lo=1024, hi=1 << 30),
+    bag_param("max_bag_size", 0, "split into a new file at this many bytes (0: never)", lo=0, hi=1 << 50),
+    bag_param("max_bag_duration_s", 0.0, "split into a new file after this much recorded time [s] (0: never)", lo=0.0, hi=1e9),
+    bag_param("flush_period_s", 1.0, "wall seconds between forced chunk flushes: the most a kill -9 can lose", 0.01,
+              3600.0, writable=True),
+    bag_param("discovery_period_s", 0.5, "wall seconds between looks for new topics", lo=0.01, hi=3600.0),
+    bag_param("stop_drain_s", 4.0, "on SIGINT / SIGTERM: take what is still queued for at most this long before "
+              "closing (stops earlier once nothing came for 0.2 s)", lo=0.0, hi=60.0),
+    bag_param("queue_depth", 0, "reader queue per topic: 0 = KEEP_ALL (nothing overwritten in the recorder), "
+              "n > 0 = keep the last n", lo=0, hi=10_000_000),
 )
 
 
