@@ -1,9 +1,10 @@
 """Write docs/reference/*.md from the code: every node's parameters, topics and services, and every CLI.
 
-Nothing is spun and no node is constructed. Parameters come from the tables the nodes declare from
-(``SIM_PARAMETERS``, ``IDENT_PARAMETERS``, ``CONTROL_PARAMETERS``, the recorder's and player's ``PARAMS``)
-and from the ``declare_parameter`` calls in each node class, whose descriptor expressions are evaluated
-in the node module's namespace. Topics and services are the ``create_publisher`` / ``create_subscription``
+Nothing is spun and no node is constructed. Parameters come from the `gt_ros.spec.ParamSpec` tables the
+nodes declare from (``SIM_PARAMETERS``, ``IDENT_PARAMETERS``, ``CONTROL_PARAMETERS`` and the single specs
+beside them, the recorder's and player's ``PARAMS``), each with the descriptor `gt_ros.params.descriptor`
+makes of it, and from the ``declare_parameter`` calls with a literal name in each node class, whose
+descriptor expressions are evaluated in the node module's namespace. Topics and services are the ``create_publisher`` / ``create_subscription``
 / ``create_service`` calls with their names. CLIs are the argparse parsers their ``main`` builds: the
 parser is taken when ``parse_args`` is called, before anything runs.
 
@@ -23,6 +24,9 @@ import os
 import sys
 from pathlib import Path
 from typing import Any, Callable
+
+from gt_ros.params import descriptor
+from gt_ros.spec import ParamSpec
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "reference"
@@ -154,58 +158,27 @@ def _eval(expr: ast.AST, glb: dict, loc: dict) -> Any:
     return eval(compile(ast.Expression(expr), "<descriptor>", "eval"), {**glb, **loc})   # noqa: S307 - own source
 
 
-def _bind(target: ast.AST, val: Any, loc: dict) -> None:
-    if isinstance(target, ast.Name):
-        loc[target.id] = val
-    elif isinstance(target, (ast.Tuple, ast.List)):
-        for t, v in zip(target.elts, val):
-            _bind(t, v, loc)
+def _specs(val: Any) -> list[ParamSpec]:
+    """The parameter specs a module-level value holds: a spec, or a table (dict or tuple) of them."""
+    if isinstance(val, ParamSpec):
+        return [val]
+    items = val.values() if isinstance(val, dict) else val if isinstance(val, tuple) else ()
+    return [s for s in items if isinstance(s, ParamSpec)]
 
 
-def _table_rows(call: ast.Call, parents: dict, glb: dict, loc: dict, from_profile: set[str]) -> list:
-    """The parameters a ``for ... in TABLE.items(): declare_parameter(name, default, desc)`` loop declares: the
-    loop is run on the table with the call's default and descriptor expressions evaluated per entry."""
-    up = call
-    while up in parents and not isinstance(up, ast.For):
-        up = parents[up]
-    if not isinstance(up, ast.For):
-        return []
-    rows = []
-    for item in _eval(up.iter, glb, loc):
-        env = dict(loc)
-        _bind(up.target, item, env)
-        try:
-            default = _eval(call.args[1], glb, env)
-        except Exception:                                # e.g. a default the unit profile gives: the table's
-            default = _eval(call.args[1].args[1], glb, env)
-        name = _eval(call.args[0], glb, env)
-        rows.append((name, default, _eval(call.args[2], glb, env),
-                     "from the unit profile" if name in from_profile else ""))
-    return rows
-
-
-def _spec_rows(mod) -> list:
-    """Every parameter spec the node module can see (``*_PARAMETERS`` tables and single specs, of its own and of
-    the ``params`` / ``parameters`` module of its package): name, default, description, range, read-only."""
+def _spec_rows(mod, from_profile: set[str]) -> list:
+    """Every parameter spec the node module declares from, in definition order: the public specs and tables of
+    the ``params`` / ``parameters`` module of its package, then the module's own (``PARAMS``); name, default,
+    the descriptor it is declared with (`gt_ros.params.descriptor`) and a note for a default the unit
+    profile gives."""
     pkg = mod.__name__.rsplit(".", 1)[0]
-    mods = [mod] + [m for m in (sys.modules.get(f"{pkg}.params"), sys.modules.get(f"{pkg}.parameters")) if m]
+    mods = [m for m in (sys.modules.get(f"{pkg}.params"), sys.modules.get(f"{pkg}.parameters")) if m] + [mod]
     found: dict[str, tuple] = {}
     for m in mods:
         for key, val in vars(m).items():
-            items = val.items() if isinstance(val, dict) and key.endswith("PARAMETERS") else \
-                [(getattr(val, "name", None), val)] if hasattr(val, "text") or hasattr(val, "description") else []
-            for name, spec in items:
-                if name is None or name in found or not isinstance(name, str):
-                    continue
-                if isinstance(spec, tuple):
-                    default, desc = spec
-                    found[name] = (name, default, desc, "")
-                elif hasattr(spec, "default"):
-                    lo, hi = getattr(spec, "lo", None), getattr(spec, "hi", None)
-                    found[name] = (name, spec.default, {
-                        "description": getattr(spec, "text", getattr(spec, "description", "")),
-                        "read_only": bool(getattr(spec, "read_only", False)),
-                        "range": "" if lo is None else f"[{lo:g}, {hi:g}]"}, "")
+            for spec in [] if key.startswith("_") else _specs(val):
+                note = "from the unit profile" if spec.name in from_profile else ""
+                found.setdefault(spec.name, (spec.name, spec.default, descriptor(spec), note))
     return list(found.values())
 
 
@@ -236,6 +209,7 @@ def node_reference(exe: str, pkg: str, modname: str) -> str:
                 getattr(stmt.targets[0], "id", "") == "from_profile":
             from_profile = {k.value for k in stmt.value.keys if isinstance(k, ast.Constant)}
     topics: list[tuple[str, str, str, str]] = []       # kind, name, type, qos
+    from_specs = False
     for c in calls:
         attr = c.func.attr
         if attr == "declare_parameter" and c.args:
@@ -244,13 +218,9 @@ def node_reference(exe: str, pkg: str, modname: str) -> str:
                 desc = c.args[2] if len(c.args) > 2 else kw.get("descriptor")
                 rows.append((c.args[0].value, _eval(c.args[1], glb, loc),
                              _eval(desc, glb, loc) if desc is not None else None, ""))
-            else:                                        # for name, (default, desc) in TABLE.items()
-                try:
-                    rows += _table_rows(c, parents, glb, loc, from_profile)
-                except Exception:                        # a loop over values only the node has: the tables
-                    rows += _spec_rows(mod)
-        elif attr == "declare_params" or (isinstance(c.func, ast.Name) and c.func.id == "declare_params"):
-            pass
+            elif not from_specs:                         # declared from the spec tables
+                rows += _spec_rows(mod, from_profile)
+                from_specs = True
         elif attr in ("create_publisher", "create_subscription", "create_service"):
             kind = {"create_publisher": "publishes", "create_subscription": "subscribes",
                     "create_service": "service"}[attr]
@@ -267,15 +237,9 @@ def node_reference(exe: str, pkg: str, modname: str) -> str:
                 continue
             for i, n in enumerate(names):
                 topics.append((kind, str(n), types[i] if len(types) == len(names) else types[0], qos))
-    for c in ast.walk(tree):                              # declare_params(self, PARAMS) of the recorder / player
-        if isinstance(c, ast.Call) and getattr(c.func, "id", "") == "declare_params":
-            for p in getattr(mod, c.args[1].id):
-                rng = "" if p.lo is None else f"[{p.lo}, {p.hi}]" if isinstance(p.default, int) \
-                    else f"[{p.lo:g}, {p.hi:g}]"
-                if p.choices:
-                    rng = "; ".join(x for x in (rng, "one of: " + ", ".join(p.choices)) if x)
-                rows.append((p.name, p.default, {"description": p.description, "read_only": p.read_only,
-                                                 "range": rng}, ""))
+    if not from_specs and any(isinstance(c, ast.Call) and getattr(c.func, "id", "") == "declare_params"
+                              for c in ast.walk(tree)):          # declare_params(self, PARAMS): recorder, player
+        rows += _spec_rows(mod, from_profile)
     out = [f"## {exe} (`{pkg}`, node `{node_name}`)\n", f"`{modname}`. {' '.join(doc.split())}\n" if doc else "",
            f"`ros2 run {pkg} {exe}`; parameter file `{pkg}/config/`.\n",
            "| parameter | default | range | read-only | description |", "|---|---|---|---|---|"]
