@@ -106,7 +106,7 @@ def test_from_package_import_name_counts_as_the_package_init(tmp_path):
     assert _edges(root) == {("gt_ident.online.a", "gt_ident.hammerstein")}
 
 
-def test_cross_subpackage_imports_are_counted_not_failed(tmp_path, capsys):
+def test_a_cross_subpackage_import_past_the_init_fails(tmp_path, capsys):
     root = _tree(tmp_path, {"online/a.py": "from gt_ident.hammerstein.fit import x\n"
                                            "from gt_ident.hammerstein import y\nfrom gt_ident.data import D\n"
                                            "from gt_ident.online.b import z\n",
@@ -114,33 +114,48 @@ def test_cross_subpackage_imports_are_counted_not_failed(tmp_path, capsys):
     r = lint.check(root)
     assert [(e.src, e.dst) for e in r.cross_bad] == [("gt_ident.online.a", "gt_ident.hammerstein.fit")]
     assert r.cross_total == 3
-    assert lint.main(["--root", str(root), "--verbose"]) == 0
+    assert lint.main(["--root", str(root)]) == 1
     out = capsys.readouterr().out
     assert "cross-subpackage imports not through __init__: 1 of 3" in out
-    assert "gt_ident/gt_ident/online/a.py:1: cross-subpackage import of gt_ident.hammerstein.fit" in out
+    assert "gt_ident/gt_ident/online/a.py:1: cross-subpackage import of gt_ident.hammerstein.fit (import it from " \
+           "gt_ident.hammerstein" in out
+    assert "core-import check: 1 violation(s)" in out
 
 
 def test_a_clean_tree_passes_with_every_figure(tmp_path, capsys):
     root = _tree(tmp_path, {"source.py": "from gt_ident.windows import K\n", "windows.py": "K = 1\n",
                             "hammerstein/fit.py": "from gt_ident import source\n",
                             "online/pipeline.py": "from gt_ident.hammerstein import fit_x\n",
-                            "online/node.py": "from gt_ident.online.pipeline import x\n" + "y = 1\n" * 400})
+                            "online/node.py": "from gt_ident.online.pipeline import x\n" + "y = 1\n" * 299})
     assert lint.main(["--root", str(root)]) == 0
     out = capsys.readouterr().out
     for line in ("import circles: 0", "upward imports: 0", "cross-subpackage imports not through __init__: 0 of 3",
                  "function-level project imports: 0",
-                 "node modules over 300 lines: 1 (largest: gt_ident/gt_ident/online/node.py 401 lines)",
+                 "node modules over 300 lines: 0 (largest: gt_ident/gt_ident/online/node.py 300 lines)",
                  "core-import check: 0 violation(s)"):
         assert line in out
     assert lint.main(["--root", str(root), "--json"]) == 0
     figures = json.loads(capsys.readouterr().out)
-    assert figures["import_circles"] == 0 and figures["node_modules_over_300_lines"] == 1
-    assert figures["largest_node_module_lines"] == 401
+    assert figures["import_circles"] == 0 and figures["node_modules_over_300_lines"] == 0
+    assert figures["largest_node_module_lines"] == 300
 
 
-def test_this_checkout_has_no_rclpy_or_gt_sim_violation_circle_or_upward_import():
+def test_a_node_module_over_300_lines_fails(tmp_path, capsys):
+    root = _tree(tmp_path, {"online/node.py": "y = 1\n" * 301})
+    (tmp_path / "gt_sim" / "gt_sim").mkdir(parents=True)
+    (tmp_path / "gt_sim" / "gt_sim" / "node.py").write_text("y = 1\n" * 302)
+    assert lint.main(["--root", str(root)]) == 1
+    out = capsys.readouterr().out
+    assert "gt_ident/gt_ident/online/node.py: node module of 301 lines" in out
+    assert "gt_sim/gt_sim/node.py: node module of 302 lines" in out
+    assert "node modules over 300 lines: 2 (largest: gt_sim/gt_sim/node.py 302 lines)" in out
+
+
+def test_this_checkout_keeps_every_rule():
     r = lint.check(ROOT)
     assert r.shell == []
     assert lint.violation_lines(ROOT, r) == []
-    assert r.figures()["import_circles"] == 0
-    assert r.figures()["upward_imports"] == 0
+    f = r.figures()
+    assert (f["import_circles"], f["upward_imports"], f["cross_subpackage_not_through_init"],
+            f["node_modules_over_300_lines"]) == (0, 0, 0, 0), f
+    assert f["cross_subpackage_imports"] > 20 and f["largest_node_module_lines"] > 200, f

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Fail on rclpy in core modules, gt_sim in gt_ident / gt_control, upward imports and circles in gt_ident.
+"""Fail on rclpy in core modules, gt_sim in gt_ident / gt_control, gt_ident's import rules and long nodes.
 
 Functional core, thin shell: only node / recorder / player / launcher modules may use ROS; every
 algorithm module must run from a notebook without it. The package gt_ros is the shared shell (descriptors,
@@ -15,8 +15,9 @@ level and inside functions, relative ones resolved; importlib calls are not foll
 
 * floors (`floor`): a module never imports a module on a higher floor (an *upward import*);
 * circles: no strongly connected component of the import graph holds two or more real modules;
-* cross-subpackage imports reach another subpackage through its ``__init__`` (counted, not failed);
-* figures (not failed): project imports inside functions, node modules' sizes.
+* cross-subpackage imports reach another subpackage through its ``__init__`` (its ``__all__`` is the API);
+* a node module (`SHELL`, of gt_sim, gt_ident and gt_control) is a page of at most `NODE_LINES` lines;
+* a figure (not failed): project imports inside functions.
 
     python ros2_ws/tools/check_core_imports.py [--root DIR] [--verbose] [--json]
 """
@@ -354,9 +355,9 @@ def cross_subpackage(es: list[Edge]) -> tuple[list[Edge], int]:
 
 
 def node_sizes(root: Path) -> list[tuple[str, int]]:
-    """(path, line count) of every `SHELL` module of gt_ident and gt_control, largest first."""
+    """(path, line count) of every `SHELL` module of gt_sim, gt_ident and gt_control, largest first."""
     out = [(p.relative_to(root).as_posix(), len(p.read_text().splitlines()))
-           for pkg in ("gt_ident", "gt_control") for p in sorted((root / pkg / pkg).rglob("*.py"))
+           for pkg in ("gt_sim", "gt_ident", "gt_control") for p in sorted((root / pkg / pkg).rglob("*.py"))
            if SHELL.search(p.name)]
     return sorted(out, key=lambda t: (-t[1], t[0]))
 
@@ -378,12 +379,17 @@ class Report:
     nodes: list[tuple[str, int]]
 
     def failed(self) -> bool:
-        """Whether a rule that fails the check is broken (rclpy / gt_sim, circles, upward imports)."""
-        return bool(self.shell or self.circles or self.upward)
+        """Whether a rule that fails the check is broken (rclpy / gt_sim, circles, upward imports, imports
+        past an ``__init__``, long node modules)."""
+        return bool(self.shell or self.circles or self.upward or self.cross_bad or self.long_nodes())
+
+    def long_nodes(self) -> list[tuple[str, int]]:
+        """The node modules longer than `NODE_LINES`."""
+        return [n for n in self.nodes if n[1] > NODE_LINES]
 
     def figures(self) -> dict[str, object]:
         """The figures, by name (the --json object)."""
-        big = [n for n in self.nodes if n[1] > NODE_LINES]
+        big = self.long_nodes()
         return {
             "rclpy_gt_sim_violations": len(self.shell),
             "import_circles": len(self.circles),
@@ -421,6 +427,10 @@ def violation_lines(root: Path, r: Report) -> list[str]:
     out += [f"{_file(root, pkg, e.src)}:{e.line}: upward import of {e.dst} (floor {floor(e.src)} "
             f"{FLOOR_NAMES[floor(e.src)]} -> floor {floor(e.dst)} {FLOOR_NAMES[floor(e.dst)]}): {e.text}"
             for e in r.upward]
+    out += [f"{_file(root, pkg, e.src)}:{e.line}: cross-subpackage import of {e.dst} (import it from "
+            f"{subpackage(e.dst)}, adding it to that __init__'s __all__): {e.text}" for e in r.cross_bad]
+    out += [f"{path}: node module of {n} lines (over {NODE_LINES}: move what is not ROS wiring to core modules)"
+            for path, n in r.long_nodes()]
     return out
 
 
@@ -441,7 +451,7 @@ def summary_lines(r: Report) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--root", type=Path, default=ROOT, help="repository root (default: this checkout)")
-    ap.add_argument("--verbose", action="store_true", help="also list the cross-subpackage imports")
+    ap.add_argument("--verbose", action="store_true", help="(kept for scripts: every violation is listed anyway)")
     ap.add_argument("--json", action="store_true", help="print only one JSON object of the figures")
     args = ap.parse_args(argv)
     root = args.root.resolve()
@@ -452,9 +462,6 @@ def main(argv: list[str] | None = None) -> int:
     msgs = violation_lines(root, r)
     for m in msgs:
         print(m)
-    if args.verbose:
-        for e in r.cross_bad:
-            print(f"{_file(root, r.pkg, e.src)}:{e.line}: cross-subpackage import of {e.dst}: {e.text}")
     for line in summary_lines(r):
         print(line)
     print(f"core-import check: {len(msgs)} violation(s)")
