@@ -89,6 +89,28 @@ def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready
         assert not stray, f"processes survived teardown: {stray}"
 
 
+@contextlib.contextmanager
+def launch_graphs(graphs: Sequence[Graph], ready_timeout: float = 60.0) -> Iterator[list[GraphRun]]:
+    """Several graphs at once (each its own namespace, so they never meet): every process is started
+    before the first readiness wait, so their start-ups overlap; yields the runs in order, then stops
+    every process by pid and asserts, as launch_graph, that nothing survived."""
+    runs = [GraphRun(Launcher(g, out=log), log) for g, log in ((g, io.StringIO()) for g in graphs)]
+    try:
+        for run in runs:
+            run.launcher.start()
+        for run in runs:
+            if not run.launcher.wait_ready(ready_timeout):
+                raise RuntimeError(f"graph {run.launcher.graph.namespace} did not come up:\n" + run.log[-4000:])
+        yield runs
+    finally:
+        for run in runs:
+            run.launcher.stop()
+        every = [r for run in runs for r in run.launcher.running]
+        wait_until(lambda: not any(process_group_alive(r.proc.pid) for r in every), 10.0, 0.1)
+        stray = [r.spec.name for r in every if process_group_alive(r.proc.pid)]
+        assert not stray, f"processes survived teardown: {stray}"
+
+
 def call(node, ex, srv_type, name: str, timeout: float = 20.0, **fields):
     """Call a service from a probe node, spinning its executor; returns the response."""
     cli = node.create_client(srv_type, name)

@@ -22,7 +22,7 @@ from std_srvs.srv import SetBool
 from gt_interfaces.msg import OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetFault, SetLoad
 from launcher import Graph, NodeSpec
-from rosharness import call, launch_graph, spin_until, wait_until
+from rosharness import call, launch_graph, launch_graphs, spin_until, wait_until
 
 # as deep as the sim's writer: at free-run speed on a loaded machine a 1000-deep reader here fell behind
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -222,34 +222,55 @@ def _free_port() -> int:
 
 
 NODES = {
-    "sim": lambda: Graph("/gt", False, (SIM,)),
-    "sim_lockstep": lambda: Graph("/gt", True, (
+    "sim": lambda ns: Graph(ns, False, (SIM,), unit_clock=True),
+    "sim_lockstep": lambda ns: Graph(ns, True, (
         NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("lockstep", True), ("real_time_factor", 0.0),
-                                                              ("min_subscribers", 1))), CONTROL)),
-    "control": lambda: Graph("/gt", True, (CONTROL,)),
-    "ident": lambda: Graph("/gt", True, (IDENT,)),
+                                                              ("min_subscribers", 1))), CONTROL), unit_clock=True),
+    "control": lambda ns: Graph(ns, True, (CONTROL,), unit_clock=True),
+    "ident": lambda ns: Graph(ns, True, (IDENT,), unit_clock=True),
     # ident with windows coming in (excited signals at 50x): stopped while its fit worker has work
-    "ident_fitting": lambda: Graph("/gt", False, (
+    "ident_fitting": lambda ns: Graph(ns, False, (
         NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("real_time_factor", 50.0), ("min_subscribers", 1),
                                                               ("excitation_r_e_amp_pct", 4.0))),
-        NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), (("window_length", 1024), ("window_hop", 512))))),
-    "dashboard": lambda: Graph("/gt", True, (
-        NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",), (("port", _free_port()),)),)),
+        NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",), (("window_length", 1024), ("window_hop", 512)))),
+        unit_clock=True),
+    "dashboard": lambda ns: Graph(ns, True, (
+        NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",), (("port", _free_port()),)),), unit_clock=True),
 }
 SETTLE_S = {"ident_fitting": 8.0}   # the first windows filled and handed to the fit worker
+SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM}
+CASES = [(which, sig) for which in sorted(NODES) for sig in SIGNALS]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+@pytest.fixture(scope="module")
+def signal_exits(own_module_domain):
+    """Every (node, signal) case at once: each graph under a namespace (and unit clock) of its own on this
+    module's domain, all started together; each signalled once it has run its settle time (stepping,
+    lockstep round trips, timers, fits), the whole process group as a terminal's Ctrl-C / a supervisor's
+    stop; then per case: exited within 15 s, its output pumps done, exit status and its own output lines."""
+    out: dict[tuple[str, str], dict] = {}
+    with launch_graphs([NODES[w](f"/sig_{w}_{s.lower()}") for w, s in CASES], ready_timeout=120.0) as runs:
+        up = time.monotonic()
+        procs = {}
+        for (which, sig), run in sorted(zip(CASES, runs), key=lambda c: SETTLE_S.get(c[0][0], 3.0)):
+            name = "sim" if which.startswith("sim") else "ident" if which.startswith("ident") else which
+            r = next(r for r in run.launcher.running if r.spec.name == name)
+            time.sleep(max(0.0, up + SETTLE_S.get(which, 3.0) - time.monotonic()))
+            os.killpg(r.proc.pid, SIGNALS[sig])
+            procs[(which, sig)] = (name, r, run, time.monotonic())
+        for case, (name, r, run, t_sig) in procs.items():
+            exited = wait_until(lambda: r.proc.poll() is not None, timeout=max(0.0, t_sig + 15.0 - time.monotonic()))
+            pumped = exited and wait_until(lambda: all(not t.is_alive() for t in r.threads), 5.0)
+            own = "\n".join(ln for ln in run.log.splitlines() if ln.startswith(f"[{name}]"))
+            out[case] = {"exited": exited, "pumped": pumped, "returncode": r.proc.returncode, "own": own}
+    return out
+
+
+@pytest.mark.parametrize("sig", list(SIGNALS))
 @pytest.mark.parametrize("which", sorted(NODES))
-def test_node_exits_0_without_traceback_on_signal(own_domain, which, sig):
-    name = "sim" if which.startswith("sim") else "ident" if which.startswith("ident") else which
-    with launch_graph(NODES[which]()) as run:
-        proc = next(r.proc for r in run.launcher.running if r.spec.name == name)
-        time.sleep(SETTLE_S.get(which, 3.0))   # running: stepping, lockstep round trips, timers, fits
-        os.killpg(proc.pid, sig)   # as a terminal's Ctrl-C / a supervisor's stop: the whole group
-        assert wait_until(lambda: proc.poll() is not None, timeout=15.0), "did not exit"
-        assert wait_until(lambda: all(not t.is_alive() for t in
-                                      next(r for r in run.launcher.running if r.spec.name == name).threads), 5.0)
-        own = "\n".join(ln for ln in run.log.splitlines() if ln.startswith(f"[{name}]"))
-        assert proc.returncode == 0, own[-2000:]
-        assert not re.search(r"Traceback|FATAL|Failed to publish log message", own), own[-3000:]
+def test_node_exits_0_without_traceback_on_signal(signal_exits, which, sig):
+    got = signal_exits[(which, sig)]
+    assert got["exited"], "did not exit"
+    assert got["pumped"]
+    assert got["returncode"] == 0, got["own"][-2000:]
+    assert not re.search(r"Traceback|FATAL|Failed to publish log message", got["own"]), got["own"][-3000:]
