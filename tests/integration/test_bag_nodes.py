@@ -142,9 +142,13 @@ def test_player_clock_from_header_stamps_and_loop(probe, tmp_path):
 def test_player_and_recorder_exit_0_on_signals(probe, tmp_path, sig):
     node, ex = probe
     bag = _bag(tmp_path / "p", 2000)
+    played: list[TurbineSignals] = []
+    sub = node.create_subscription(TurbineSignals, "/gt/signals", played.append, RELIABLE)
     with Proc("player", bag=str(bag), rate=1.0, publish_clock=True, start_delay_s=0.0) as pl:
-        time.sleep(4.0)                                                     # well inside the replay
+        # well inside the replay (200 s of it): a second of it has arrived here
+        assert spin_until(ex, lambda: len(played) >= 10, 30.0), len(played)
         rc, out = pl.stop(sig)
+    node.destroy_subscription(sub)
     assert rc == 0 and not any(t in out for t in BAD_EXIT_TEXT), out
     out_bag = tmp_path / "rec"
     pub = node.create_publisher(TurbineSignals, "/gt/signals", RELIABLE)

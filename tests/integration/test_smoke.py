@@ -2,6 +2,8 @@
 project launcher, exchanging gt_interfaces messages over real DDS; nothing survives teardown."""
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 
@@ -41,23 +43,33 @@ def test_graph_exchanges_messages_and_stops_cleanly(probe):
 
 
 def test_launcher_exits_nonzero_when_a_node_dies(tmp_path):
-    graph = tmp_path / "g.yaml"
     text = (
         "namespace: /gt\nnodes:\n"
         "  - name: sim\n    package: gt_sim\n    executable: sim_node\n    params: [sim.yaml]\n"
         "    parameters: {real_time_factor: 1.0, duration_s: 6.0}\n"
         "  - {name: control, package: gt_control, executable: control_node, params: [control.yaml]}\n"
     )
-    graph.write_text(text)
-    out = subprocess.run([sys.executable, str(ROOT / "ros2_ws/tools/launcher.py"), str(graph), "--duration", "60"],
-                         capture_output=True, text=True, timeout=90)
+    undeclared, declared = tmp_path / "undeclared.yaml", tmp_path / "declared.yaml"
+    undeclared.write_text(text)
+    declared.write_text(text.replace("duration_s: 6.0}\n", "duration_s: 6.0}\n    exit_ok: true\n"))
+    # both launcher runs at once, each graph under a namespace and clock of its own
+    runs = {g: subprocess.Popen([sys.executable, str(ROOT / "ros2_ws/tools/launcher.py"), str(g), "--duration", "60",
+                                 "--namespace", f"/gt_{g.stem}", "--unit-clock"],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+            for g in (undeclared, declared)}
+    out = {}
+    try:
+        for g, proc in runs.items():
+            out[g] = proc.communicate(timeout=90)[0]
+    finally:
+        for proc in runs.values():
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=10)
     # the simulator ends after 6 s of sim time; that exit was not declared exit_ok, so the run fails
-    assert out.returncode != 0, out.stdout[-2000:]
-    assert "sim exited with status 0" in out.stdout
-    graph.write_text(text.replace("duration_s: 6.0}\n", "duration_s: 6.0}\n    exit_ok: true\n"))
-    out = subprocess.run([sys.executable, str(ROOT / "ros2_ws/tools/launcher.py"), str(graph), "--duration", "60"],
-                         capture_output=True, text=True, timeout=90)
-    assert out.returncode == 0, out.stdout[-2000:]
+    assert runs[undeclared].returncode != 0, out[undeclared][-2000:]
+    assert "sim exited with status 0" in out[undeclared]
+    assert runs[declared].returncode == 0, out[declared][-2000:]
 
 
 def test_launcher_refuses_bad_graphs(tmp_path):
