@@ -18,9 +18,17 @@ semantics (TurbineSignals.speed_ref_pct includes r_e): ``n_gp`` = speed, ``fuel_
   the set point is the median of the reference over the window (constant within a window), r_e = ref - it.
   The controller error r - y = ref - speed is exact either way;
 * neither: r_e = 0 (the excitation must then be the fuel-command excitation).
+
+The outer loop: ``load_data(..., outer_loop=True)`` of a bag that holds gt_control's ``outer_loop`` and
+``control/controller`` topics (`gt_ident.bag.join.bag_record`) also gives the outer-loop command applied at
+each row (``UnitData.outer``: the window columns ``outer_fuel``, ``outer_mode``, ``outer_vigv``, joined on the
+sample index as the ident node joins them) and the controllers published (``UnitData.controllers``, with
+their times); each window then carries both, the controllers published up to its last sample in
+``DataWindow.controllers``. A source without those topics gives neither: its windows are what they were.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -29,7 +37,7 @@ from typing import Iterator, Mapping
 import numpy as np
 
 from gt_ident.windows import Window
-from gt_ident.bag import bag_columns, table_columns
+from gt_ident.bag import OuterLog, PublishedMessage, bag_columns, bag_record, outer_columns, table_columns
 from gt_unit.profile import ROLES, UnitProfile
 from gt_ident.source import DataError, DataIssue, SourceColumns
 
@@ -50,7 +58,9 @@ DEVIATION_ROLES = ("speed_excitation", "fuel_excitation", "vigv_excitation", "lo
 @dataclass(frozen=True, eq=False)
 class UnitData:
     """Rows of one unit: time ``t`` [s], ``index`` (sample index), ``values`` role -> canonical units,
-    ``segments`` (start, stop) row ranges that are gap-free and valid, and the issues found."""
+    ``segments`` (start, stop) row ranges that are gap-free and valid, and the issues found; from a bag with
+    the outer loop, ``outer`` (window column -> the command applied at each row) and ``controllers``
+    (the OuterController messages published, in time order); both empty otherwise."""
 
     source: str
     unit: str
@@ -61,6 +71,8 @@ class UnitData:
     valid: np.ndarray
     segments: tuple[tuple[int, int], ...]
     issues: tuple[DataIssue, ...]
+    outer: Mapping[str, np.ndarray] = dataclasses.field(default_factory=lambda: MappingProxyType({}))
+    controllers: tuple[PublishedMessage, ...] = ()
 
     def __len__(self) -> int:
         return int(self.t.size)
@@ -207,10 +219,12 @@ def _check_period(t: np.ndarray, dt: float, tol: float, source: str) -> None:
 
 
 # -- sources --------------------------------------------------------------------------------------
-def load_data(path: str | Path, profile: UnitProfile, roles: tuple[str, ...] | None = None) -> UnitData:
+def load_data(path: str | Path, profile: UnitProfile, roles: tuple[str, ...] | None = None,
+              outer_loop: bool = False) -> UnitData:
     """A bag (folder or .mcap), CSV or Parquet file of one unit, as the profile describes it.
 
-    ``roles`` limits what is read (default: every role of the profile).
+    ``roles`` limits what is read (default: every role of the profile); with ``outer_loop`` a bag's
+    outer loop too (module docstring).
     """
     p = Path(path)
     if not p.exists():
@@ -219,7 +233,21 @@ def load_data(path: str | Path, profile: UnitProfile, roles: tuple[str, ...] | N
     profile.require(*roles)
     if p.is_file() and p.suffix.lower() in TABLE_SUFFIXES:
         return assemble_columns(table_columns(p, profile, roles), profile)
-    return assemble_columns(bag_columns(p, profile, roles), profile)
+    if not outer_loop:
+        return assemble_columns(bag_columns(p, profile, roles), profile)
+    cols, log = bag_record(p, profile, roles)
+    data = assemble_columns(cols, profile)
+    return data if log is None else with_outer(data, log, cols.index is not None)
+
+
+def with_outer(data: UnitData, log: OuterLog, by_index: bool) -> UnitData:
+    """``data`` with the outer loop of its bag (DataError when commands cannot be joined: no sample index)."""
+    if log.applied_at is not None and not by_index:
+        raise DataError(f"{data.source}: the bag holds outer-loop commands but its signals carry no sample_index "
+                        "to join them on")
+    cols, held = outer_columns(log, data.index, data.t)
+    issues = data.issues + log.issues + ((held,) if held is not None else ())
+    return dataclasses.replace(data, outer=MappingProxyType(cols), controllers=log.controllers, issues=issues)
 
 
 def assemble_columns(cols: SourceColumns, profile: UnitProfile) -> UnitData:
@@ -262,11 +290,13 @@ def chapter3_columns(values: Mapping[str, np.ndarray], profile: UnitProfile) -> 
 
 @dataclass(frozen=True)
 class DataWindow:
-    """A chapter-3 window of a source plus where it is in time."""
+    """A chapter-3 window of a source plus where it is in time, and the outer-loop controllers published up
+    to its last sample (empty: none known)."""
 
     window: Window
     t_start: float
     t_end: float
+    controllers: tuple[PublishedMessage, ...] = ()
 
 
 def hammerstein_windows(data: UnitData, profile: UnitProfile, length: int, hop: int) -> list[DataWindow]:
@@ -290,6 +320,8 @@ def _windows(data: UnitData, profile: UnitProfile, length: int, hop: int) -> Ite
     for a, b in data.segments:
         for s in range(a, b - length + 1, hop):
             cols = chapter3_columns({r: x[s:s + length] for r, x in data.values.items()}, profile)
+            cols.update({c: x[s:s + length] for c, x in data.outer.items()})
             names = tuple(cols)
             w = Window(start=int(data.index[s]), columns=names, data=np.column_stack([cols[c] for c in names]))
-            yield DataWindow(w, float(data.t[s]), float(data.t[s + length - 1]))
+            t1 = float(data.t[s + length - 1])
+            yield DataWindow(w, float(data.t[s]), t1, tuple(m for m in data.controllers if m.t <= t1))

@@ -9,7 +9,7 @@ not imported by this package's ``__init__`` (they need rclpy).
 from gt_ident.bag.errors import BagError, CorruptBagError, Loss, UnknownTypeError
 from gt_ident.bag.format import BagWriter, QosProfile, TopicSpec
 from gt_ident.bag.importer import table_columns
-from gt_ident.bag.join import bag_columns
+from gt_ident.bag.join import OuterLog, PublishedMessage, bag_columns, bag_record, outer_columns
 from gt_ident.bag.reader import BagContents, BagIndex, Limits, index_bag, read_bag, stream_messages
 
 from gt_ident.bag.format import DEFAULT_QOS, message_definition
@@ -17,7 +17,7 @@ from gt_ident.bag.join import join_by_time
 from gt_ident.bag.reader import iter_messages, scan_bag
 from gt_ident.bag.repair import repair_bag
 
-__all__ = ["BagContents", "BagError", "BagIndex", "BagWriter", "CorruptBagError", "DEFAULT_QOS", "Limits", "Loss",
+__all__ = ["OuterLog", "PublishedMessage", "bag_record", "outer_columns", "BagContents", "BagError", "BagIndex", "BagWriter", "CorruptBagError", "DEFAULT_QOS", "Limits", "Loss",
            "QosProfile", "TopicSpec", "UnknownTypeError", "bag_columns", "index_bag", "iter_messages",
            "join_by_time", "message_definition", "read_bag", "repair_bag", "scan_bag", "stream_messages",
            "table_columns"]
