@@ -11,8 +11,8 @@ from gt_ident.fleet.engine import Call, EngineError, Ref, open_client, run, run_
 from gt_ident.fleet.jobs import ValveHealthRun, valve_health
 from gt_ident.fleet.spec import FleetSpec, FleetSpecError, UnitEntry, load_fleet
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
-from gt_ident.fleet.valve import WindowConfig, archive_task, baseline_task, file_rows, iter_windows
+from gt_ident.fleet.valve import WindowConfig, archive_task, baseline_task, file_rows, iter_windows, unit_task
 
 __all__ = ["Call", "EngineError", "FleetSpec", "FleetSpecError", "FleetUnit", "ProfileError", "Ref",
-           "UnitEntry", "ValveHealthRun", "WindowConfig", "archive_task", "baseline_task", "file_rows",
+           "UnitEntry", "ValveHealthRun", "WindowConfig", "archive_task", "baseline_task", "file_rows", "unit_task",
            "iter_windows", "load_fleet", "load_unit", "open_client", "run", "run_serial", "valve_health"]

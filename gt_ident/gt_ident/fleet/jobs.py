@@ -1,8 +1,11 @@
 """Fleet jobs as task lists: the client plans, the workers read and fit (no ROS).
 
-`valve_health(spec, win, out, execute)` runs one baseline task per unit and one task per archive file
-that takes its unit's baseline as a dependency (`engine.Ref`: it starts as soon as that baseline exists,
-which reaches each worker once) through ``execute`` (``engine.run`` on a Dask client, or
+`valve_health(spec, win, out, execute)` runs one baseline task per unit and one task per unit for its
+archive files (`valve.unit_task`) that takes the unit's baseline as a dependency (`engine.Ref`: it starts as
+soon as that baseline exists) through ``execute``. A unit's files are judged one after the other, in time
+order, by one valve monitor, so a reference carried across an outer-loop redesign in one file goes on in the
+next (as the live node carries it); the parallelism is across units (the other jobs, ``gt-fleet ssi``, stay
+one task per file) (``engine.run`` on a Dask client, or
 ``engine.run_serial``), and returns the window table sorted by unit, source and window start with each
 unit's valve-health trend (its judged windows in time order through `gt_ident.online.prognosis`, as
 ``gt-valve-health`` does). The client only reads the small profile files; the archive is read by the workers.
@@ -18,10 +21,9 @@ from gt_ident.fleet.engine import Call, Ref
 from gt_ident.fleet.spec import FleetSpec, UnitEntry
 from gt_ident.fleet.store import sweep_partial
 from gt_ident.fleet.unit import FleetUnit, ProfileError, load_unit
-from gt_ident.fleet.valve import (BaselineResult, WindowConfig, archive_task, baseline_task, failed_row,
-                                  row_schema, sample_of_row)
-from gt_ident.online import PrognosisConfig
-from gt_ident.online import ValveTrend, valve_trend
+from gt_ident.fleet.valve import (BaselineResult, WindowConfig, baseline_task, failed_row, row_schema,
+                                  sample_of_row, unit_task)
+from gt_ident.online import PrognosisConfig, ValveTrend, valve_trend
 
 Execute = Callable[[Sequence[Call]], dict[str, Any]]
 
@@ -87,13 +89,12 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
                   for e in spec.units if e.unit in units]
     calls, rows = [], []
     for e in spec.units:
-        for j, p in enumerate(e.archive):
-            name = label(spec, p)
-            if e.unit not in units:
-                rows.append(failed_row(e.unit, name, f"profile unusable: {bad[e.unit]}"))
-                continue
-            calls.append(Call(f"valve-{e.unit}-{j}", archive_task,
-                              (str(p), units[e.unit], Ref(f"baseline-{e.unit}"), win, out), {"label": name}))
+        names = [label(spec, p) for p in e.archive]
+        if e.unit not in units:
+            rows += [failed_row(e.unit, name, f"profile unusable: {bad[e.unit]}") for name in names]
+        elif names:
+            calls.append(Call(f"valve-{e.unit}", unit_task, ([str(p) for p in e.archive], units[e.unit],
+                                                              Ref(f"baseline-{e.unit}"), win, out), {"labels": names}))
     done = execute(base_calls + calls)
     swept = sweep_partial(Path(out) / "tasks")     # every task has finished: a killed writer's leftovers
     if swept:
@@ -104,7 +105,7 @@ def valve_health(spec: FleetSpec, win: WindowConfig, out: str | Path, execute: E
         if isinstance(res, list):
             rows += res
         else:
-            rows.append(failed_row(c.args[1].name, c.kwargs["label"], f"task failed: {res!r}"))
+            rows += [failed_row(c.args[1].name, name, f"task failed: {res!r}") for name in c.kwargs["labels"]]
     rows.sort(key=lambda r: (r["unit"], r["source"], -1 if r["window_start"] is None else r["window_start"]))
     table = pa.Table.from_pylist(rows, schema=row_schema())
     trends = unit_trends(table.to_pylist(), [e.unit for e in spec.units], prognosis)

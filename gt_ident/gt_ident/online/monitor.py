@@ -25,7 +25,11 @@ the conditions warned about are cleared. Given a baseline file, the monitor keep
 the last judged window and the trend next to it (`online.baseline`: ``<baseline_file>.bridges/``) and
 `load` reads them back after a restart. The gap between two windows is measured on the signal time: the
 window's ``span_s`` (start, end) [s], by default its sample indices times the sample period (the live node);
-the offline tools give their data's times. Thread-safe: the node's fit thread judges while its executor
+the offline tools give their data's times. `assess` is the offline tools' path: a window read from a bag with
+the outer loop (`gt_ident.data`) brings the controllers published up to its end, taken as the node keeps them
+(`streams.record_controllers`); one refused is named in the reason of a window that is INVALID. `carry` /
+`resume` hand what carries a reference on (the carried references and the last judged window with its span)
+from one record to the next (gt-fleet's files of a unit). Thread-safe: the node's fit thread judges while its executor
 installs a baseline and reads the diagnostics.
 """
 from __future__ import annotations
@@ -37,18 +41,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from gt_ident.hammerstein import HammersteinConfig
-from gt_ident.hammerstein import IdentificationError, KnownLoop
-from gt_ident.hammerstein import ValveBaseline
+from gt_ident.hammerstein import HammersteinConfig, IdentificationError, KnownLoop, ValveBaseline
 from gt_ident.online.baseline import (bridges_dir, load_bridges, load_judged, load_trend, save_bridge, save_judged,
                                       save_trend)
 from gt_ident.hammerstein import OuterFuelPath
 from gt_ident.online.pipeline import (BaselineSet, Verdict, WindowVerdict, baseline_from, bridge_from, carry_refusal,
                                       condition_name, refit, rejudge, screened_refit)
 from gt_ident.online.prognosis import HealthSample, Prognosis, PrognosisConfig, prognose
+from gt_ident.online.streams import record_controllers
 from gt_unit.profile import UnitProfile
 
-__all__ = ["Judgement", "MonitorSettings", "MonitorUnit", "Note", "Reference", "ValveMonitor", "valve_status",
+__all__ = ["Carry", "Judgement", "MonitorSettings", "MonitorUnit", "Note", "Reference", "ValveMonitor", "record_baseline",
+           "valve_status",
            "OK", "WARN", "ERROR"]
 
 #: /diagnostics levels (the values of diagnostic_msgs/DiagnosticStatus).
@@ -116,6 +120,38 @@ class Judgement:
     sample: HealthSample | None
     baseline_set: bool
     notes: tuple[Note, ...]
+
+
+@dataclass(frozen=True)
+class Carry:
+    """What carries a reference from one record to the next: the references carried to other outer-loop
+    conditions and the last judged window with its signal-time span (None: none yet)."""
+
+    bridges: tuple[ValveBaseline, ...] = ()
+    last_judged: WindowVerdict | None = None
+    span_s: tuple[float, float] | None = None
+
+
+def record_baseline(data: Any, profile: UnitProfile, length: int, hop: int, tau: float, validate_fraction: float
+                    ) -> tuple[ValveBaseline, WindowVerdict, Any]:
+    """`online.baseline.fit_baseline` of a record (`gt_ident.data.UnitData`) that holds the outer loop: each
+    window fitted with the controllers published up to its end (`ValveMonitor.assess`), so the baseline is
+    keyed by the condition it was taken under; a record without the outer loop goes to `fit_baseline` itself."""
+    from gt_ident.data import hammerstein_windows
+    from gt_ident.online.baseline import fit_baseline
+
+    if not data.outer:
+        return fit_baseline(data, profile, length, hop, tau, validate_fraction)
+    unit, reasons = MonitorUnit.of(profile), []
+    for dw in hammerstein_windows(data, profile, length, hop):
+        mon = ValveMonitor(unit, MonitorSettings(tau=tau))
+        r = mon.assess(dw, validate_fraction).result
+        if r.fit is not None:
+            return mon.make_baseline(r), r, dw
+        reasons.append(f"t {dw.t_start:.6g}..{dw.t_end:.6g} s: {r.reason}")
+    if not reasons:
+        reasons.append(f"no gap-free stretch of {length} samples (longest {data.longest_segment})")
+    raise IdentificationError(f"{data.source}: no valid baseline window: " + "; ".join(reasons[:5]))
 
 
 def verdict_note(r: WindowVerdict) -> Note:
@@ -300,9 +336,25 @@ class ValveMonitor:
         controllers published around it) and judged at its middle, its gap measured on the record's time: the
         offline tools' path, the node's verdict for the same windows."""
         ref, u = self.reference(), self.unit
+        outer, refused = (tuple(outer), ()) if outer else record_controllers(getattr(dw, "controllers", ()))
         fit = screened_refit if screen else refit
-        r = fit(dw.window, u.sample_period_s, u.loop, u.cfg, ref.baselines, validate_fraction, outer=tuple(outer))
+        r = fit(dw.window, u.sample_period_s, u.loop, u.cfg, ref.baselines, validate_fraction, outer=outer)
+        if refused and r.verdict is Verdict.INVALID:
+            r = dataclasses.replace(r, reason=f"{r.reason}; {'; '.join(refused)}")
         return self.judge(r, 0.5 * (dw.t_start + dw.t_end), ref.generation, span_s=(dw.t_start, dw.t_end))
+
+    def carry(self) -> Carry:
+        """What the next record needs to carry a reference on (see `Carry`)."""
+        with self._lock:
+            last = self._last_judged
+            return Carry(tuple(self._bridges.values()), None if last is None else last[0],
+                         None if last is None else last[1])
+
+    def resume(self, c: Carry) -> None:
+        """Go on from where another monitor of the same baseline left a record (`carry`)."""
+        with self._lock:
+            self._bridges = {b.outer_loop: b for b in c.bridges}
+            self._last_judged = None if c.last_judged is None or c.span_s is None else (c.last_judged, c.span_s)
 
     def _carry(self, r: WindowVerdict, span: tuple[float, float]) -> tuple[WindowVerdict, list[Note]]:
         """Carry a reference to ``r``'s condition if it needs one; remember (and save) a judged window."""

@@ -15,8 +15,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from gt_ident.hammerstein import IdentificationError
-from gt_ident.hammerstein import OuterFuelPath
+from gt_ident.hammerstein import IdentificationError, OuterFuelPath
 from gt_ident.online.decimate import DecimationError, RateRatio, rate_ratio, resample_window
 from gt_ident.online.outer import ActiveSpans, OuterJoin
 from gt_ident.online.pipeline import COBRA_SIGNAL_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
@@ -25,7 +24,7 @@ from gt_unit.profile import ProfileError, UnitProfile
 from gt_unit.topics import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
 
 __all__ = ["ChapterThreeStream", "CobraStream", "Controllers", "Readers", "WindowTimes", "fuel_path_of", "put_newest",
-           "readers"]
+           "readers", "record_controllers"]
 
 #: Roles of the Hammerstein window (TurbineSignals) and of the COBRA window, in column order.
 SIGNAL_ROLES = ("speed", "speed_ref", "fuel_command", "load_fraction")
@@ -243,6 +242,27 @@ class Controllers:
 
     def __len__(self) -> int:
         return len(self._paths)
+
+
+def record_controllers(published: Sequence[Any], keep: int = 64) -> tuple[tuple[OuterFuelPath, ...], tuple[str, ...]]:
+    """The controllers a record's OuterController messages (``published``: `gt_ident.data.DataWindow.controllers`,
+    in time order, each with ``message`` or its decoding ``error``) leave the node with (`Controllers`: a
+    restart drops the older ones, the newest ``keep``), and why the others were refused."""
+    known, refused = Controllers(keep), []
+    for p in published:
+        why = f"OuterController refused: {p.error}" if p.message is None else _add(known, p.message)
+        if why:
+            refused.append(why)
+    return known.snapshot(), tuple(refused)
+
+
+def _add(known: Controllers, m: Any) -> str:
+    """`Controllers.add` of a message read from a record: a field missing or of the wrong kind is a reason too."""
+    try:
+        return known.add(m)
+    except (AttributeError, TypeError) as exc:
+        known.refused += 1
+        return f"OuterController from sample {getattr(m, 'sample_index', '?')} refused: {exc}"
 
 
 def finite(*xs: float) -> bool:

@@ -10,7 +10,10 @@ same one-window pipeline as the live node (`gt_ident.online.pipeline.refit`: clo
 (3.35)-(3.36), validation, ΔΨ against the baseline (3.6.4)) and is judged by the same valve monitor
 (`gt_ident.online.monitor`): a window whose outer-loop condition changed (a controller redesign inside the
 known loop) is judged against the reference carried over from the last judged window if that ended at most
-``--bridge-max-gap-s`` (default 1800 s of the data's time) before, else it is INVALID with the reason. It prints a table (source, window, verdict, max |ΔΨ|,
+``--bridge-max-gap-s`` (default 1800 s of the data's time) before, else it is INVALID with the reason. A bag
+that holds gt_control's ``outer_loop`` and ``control/controller`` topics gives each window the outer-loop
+command applied at each sample and the controllers published up to its end (`gt_ident.data`), so its condition
+is the node's; the baseline is keyed by the condition HEALTHY was taken under (`online.record_baseline`). It prints a table (source, window, verdict, max |ΔΨ|,
 location on the valve stroke, band, fit %, converged).
 
 The judged windows (HEALTHY or FAULT) of all DATA, in time order, are one valve's series: their trend
@@ -46,14 +49,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from gt_ident.data import DataError, DataWindow, UnitData, chapter3_roles, hammerstein_windows, load_data
-from gt_ident.hammerstein import IdentificationError
-from gt_ident.hammerstein import ValveBaseline
-from gt_ident.online import fit_baseline
-from gt_ident.online import MonitorSettings, MonitorUnit, ValveMonitor
-from gt_ident.online import Verdict, WindowVerdict
-from gt_ident.online import HealthSample, PrognosisConfig
-from gt_ident.online import (ValveTrend, add_prognosis_options, judged_sample, plot_trend, prognosis_config,
-                             prognosis_json, summary_lines, valve_trend)
+from gt_ident.hammerstein import IdentificationError, ValveBaseline
+from gt_ident.online import (HealthSample, MonitorSettings, MonitorUnit, PrognosisConfig, ValveMonitor, ValveTrend,
+                             Verdict, WindowVerdict, add_prognosis_options, judged_sample, plot_trend,
+                             prognosis_config, prognosis_json, record_baseline, summary_lines, valve_trend)
 from gt_unit.profile import ProfileError, UnitProfile, load_profile
 
 __all__ = ["WindowResult", "judge_windows", "run", "main", "trend_of"]
@@ -145,7 +144,7 @@ def run(profile: UnitProfile, baseline: UnitData, datas: Sequence[UnitData], len
         ) -> tuple[list[WindowResult], WindowVerdict]:
     """Fit the baseline, then every window of every data set (see module docstring)."""
     vf = profile.identification.validate_fraction
-    base, base_res, _ = fit_baseline(baseline, profile, length, hop, tau, vf)
+    base, base_res, _ = record_baseline(baseline, profile, length, hop, tau, vf)
     jobs = [(d.source, hammerstein_windows(d, profile, length, hop), d) for d in datas]
     return judge_windows(profile, base, jobs, tau, length, progress, bridge_max_gap_s), base_res
 
@@ -322,8 +321,8 @@ def _inputs(args) -> tuple[UnitProfile, UnitData, list[UnitData], int, int, floa
     if not args.bridge_max_gap_s >= 0.0:
         raise ValueError(f"--bridge-max-gap-s must be >= 0, got {args.bridge_max_gap_s}")
     roles = chapter3_roles(profile)
-    baseline = load_data(args.baseline, profile, roles)
-    datas = [load_data(p, profile, roles) for p in args.data]
+    baseline = load_data(args.baseline, profile, roles, outer_loop=True)
+    datas = [load_data(p, profile, roles, outer_loop=True) for p in args.data]
     return profile, baseline, datas, length, hop, tau
 
 
