@@ -21,7 +21,7 @@ __all__ = ["CONTROL_PARAMETERS", "OUTER_LOOP_PERIOD", "ParameterEffect", "UNIT_P
 
 
 UNIT_PROFILE = ParamSpec(
-    "unit_profile", "", "unit profile YAML (README 'Unit profiles'), or 'gt_sim' for the simulator's shipped "
+    "unit_profile", "", "unit profile YAML (docs/guides/unit_profiles.md), or 'gt_sim' for the simulator's shipped "
     "profile: signal fields, load bins, the outer loop's design period", read_only=True, restart_note=False)
 OUTER_LOOP_PERIOD = ParamSpec(
     "outer_loop_period_s", 0.0, "design period [s] of the outer loop (0 = the profile's "

@@ -5,7 +5,7 @@ operating range, load bins and identification defaults). No ROS; the only place 
     profile = load_profile("unit.yaml")      # yaml.safe_load + validation; ProfileError names the key
     loop = gt_ident.hammerstein.known_loop(profile)   # KnownLoop: K(q), f0, f0' (3.4), (3.1)
 
-Schema (README "Unit profiles" has a complete example)::
+Schema (README "Your own unit" and docs/guides/unit_profiles.md have a complete example)::
 
     unit: foreign-1                      # unit id (header.frame_id of the bags gt writes for it)
     sample_period_s: 0.1                 # signal rate; the chapter-3 model runs at this rate

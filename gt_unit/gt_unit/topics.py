@@ -25,7 +25,7 @@ SIGNALS_TOPIC, EXCITATION_TOPIC = "/gt/signals", "/gt/excitation"
 #: node's own ``signals`` / ``excitation``, resolved in its namespace (``/plant2/signals`` under ``/plant2``).
 LIVE_NAMES = {SIGNALS_TOPIC: "signals", EXCITATION_TOPIC: "excitation"}
 NEEDS_PROFILE = ("no unit profile: set the read-only parameter unit_profile to the unit's profile YAML "
-                 "(README 'Unit profiles'), or unit_profile:=gt_sim for the simulator's shipped profile")
+                 "(docs/guides/unit_profiles.md), or unit_profile:=gt_sim for the simulator's shipped profile")
 
 
 def resolve_profile(value: str) -> UnitProfile:

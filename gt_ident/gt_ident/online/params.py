@@ -22,7 +22,7 @@ __all__ = ["IDENT_PARAMETERS", "UNIT_PROFILE", "fit_config", "monitor_settings"]
 
 
 #: Declared first: the profile gives the others their defaults.
-UNIT_PROFILE = ParamSpec("unit_profile", "", "unit profile YAML (README 'Unit profiles'), or 'gt_sim' for the "
+UNIT_PROFILE = ParamSpec("unit_profile", "", "unit profile YAML (docs/guides/unit_profiles.md), or 'gt_sim' for the "
                          "simulator's shipped profile: K(q), f0, signal fields, sample periods, load bins, "
                          "identification defaults", read_only=True)
 _GAP = ("when the outer loop's design changes, the reference is carried over from the last window judged under "
