@@ -51,6 +51,10 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 sys.path.insert(0, str(ROOT / "ros2_ws" / "tools"))
 sys.path.insert(0, str(ROOT / "tests"))
+# shared fixtures of the chapter tests (ssi_fixtures, bridge_cases, bag_craft, ...; synthetic_plants, ...)
+for helpers in ("gt_ident", "gt_control"):
+    if str(ROOT / "tests" / helpers) not in sys.path:
+        sys.path.insert(0, str(ROOT / "tests" / helpers))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

@@ -10,7 +10,7 @@ a time column. Contamination is a local loss of flow area Δf as in (3.38).
     rec = simulate(6000, seed=1, kappa=0.0)              # healthy;  kappa > 0: contaminated
     write_csv(path, rec)
 
-Used by tests/gt_ident/test_valve_health_cli.py, test_importer.py and the live replay test (onestream).
+Used by tests/gt_ident/tools/test_valve_health_cli.py, test_importer.py and the live replay test (onestream).
 """
 from __future__ import annotations
 

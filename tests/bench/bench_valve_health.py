@@ -24,7 +24,7 @@ object (last line):
   deposit above and below the operating point; goal <= 0.05), bridge_scale_err_unit_slope the same with the
   first window's own unit slope as the carried scale (what the fitted scale corrects), and
   bridge_scale_err_gtsim on gt_sim with the loop ACTIVE (half the (3.38) deposit at the bridge, the whole one
-  later; noise included, tests/gt_ident/test_baseline_bridge.py);
+  later; noise included, tests/gt_ident/online/test_baseline_bridge.py);
 - refit_s_median: online.refit of an 8192-sample window (75 % identification, 25 % validation,
   compare), warm, median of 9 windows (goal < 0.5 s).
 """

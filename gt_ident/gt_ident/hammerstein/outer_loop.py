@@ -43,7 +43,7 @@ HANDSHAKE_DELAY = 1
 REPLAY_ATOL = 1e-6
 #: Largest share of a window's samples with the outer-loop VIGV command at its saturation or rate limit for
 #: which the valve is still judged. Measured on gt_sim at 10 Hz (healthy valve, chapter-3 windows, the loop
-#: ACTIVE on one design, its baseline window 4.5 % limited; tests/gt_ident/test_outer_known_loop.py): max
+#: ACTIVE on one design, its baseline window 4.5 % limited; tests/gt_ident/hammerstein/test_outer_known_loop.py): max
 #: |dPsi| 0.0012-0.0019 at 5-7 % limited, 0.0043-0.0050 at 13-14 %, 0.008-0.009 at 27 %, 0.012 at 46 %,
 #: 0.015 at 70 % (tau 0.02): 10 % keeps the bias below ~0.004, a fifth of tau. That design came from the
 #: joint-gain robustness rule; with the per-channel rule's gentler design no default-limit window is limited

@@ -1,14 +1,11 @@
 """Report figures like Figs. 4.4-4.6, and the similarity invariants used to compare models."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import control
 import matplotlib.image as mpimg
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import noisy_segments, random_mimo  # noqa: E402
 
 from gt_ident.subspace.ssi import identify  # noqa: E402

@@ -16,7 +16,7 @@ from ssi_fixtures import noisy_segments, random_mimo
 from gt_ident.tools.valve_health import main as valve_main
 from gt_ident.tools.ssi import main as ssi_main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 SIG = "gt_interfaces/msg/TurbineSignals"
 SIG_FIELDS = ("load_fraction", "n_gp_pct", "speed_ref_pct", "t5_k", "t5_ref_k", "p2_kpa", "fuel_demand_pct",
               "vigv_cmd_deg", "load_power_mw", "lube_oil_pressure_kpa", "t_brg23_k", "t_gpthrust_k")

@@ -15,7 +15,7 @@ from gt_sim.simulator import simulate as sim_run
 
 from gt_ident.tools.valve_health import main
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PROFILE = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
 SIG, EXC = "gt_interfaces/msg/TurbineSignals", "gt_interfaces/msg/Excitation"
 N = 8192

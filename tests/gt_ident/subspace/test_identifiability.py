@@ -1,13 +1,10 @@
 """Rank tests of Theorem 1, (4.41)-(4.42)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, two_sine_segments  # noqa: E402
 
 from gt_ident.subspace.hankel import block_hankel, segment_layout  # noqa: E402

@@ -1,13 +1,10 @@
 """Multi-segment SSI (4.25)-(4.36): example 4.5.1, noisy MIMO segments, gaps, map/reduce."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, noisy_segments, random_mimo, two_sine_segments  # noqa: E402
 
 from gt_ident.subspace import Segment  # noqa: E402

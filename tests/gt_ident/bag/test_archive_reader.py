@@ -13,7 +13,7 @@ from gt_ident.bag.reader import (BagError, CorruptBagError, UnknownTypeError, pa
                                      scan_bag)
 from gt_ident.bag.format import DEFAULT_QOS, LATCHED, BagWriter, TopicSpec, message_definition
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MSG = ROOT / "gt_interfaces" / "msg"
 PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
 SIG = "gt_interfaces/msg/TurbineSignals"

@@ -23,7 +23,7 @@ from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
 from gt_ident.bag.reader import index_bag, read_bag, stream_messages
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
 CASES = int(os.environ.get("GT_FUZZ_CASES", "1000"))
 SEED = int(os.environ.get("GT_FUZZ_SEED", "16"))

@@ -1,14 +1,11 @@
 """Single-segment SSI (4.3)-(4.22) and the block-Hankel helpers."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import control
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, random_mimo  # noqa: E402
 
 from gt_ident.subspace.hankel import (block_hankel, hankel_gram, hankel_r, min_samples, segment_layout,  # noqa: E402

@@ -1,13 +1,10 @@
 """Segment search over a long record with gaps (sections 4.4 and 4.6)."""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import example_451, two_sine_segments  # noqa: E402
 
 from gt_ident.subspace.hankel import min_samples  # noqa: E402

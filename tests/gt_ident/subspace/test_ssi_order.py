@@ -1,15 +1,12 @@
 """Honest orders and resource bounds of the subspace identification."""
 from __future__ import annotations
 
-import sys
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
 from ssi_fixtures import random_mimo  # noqa: E402
 
 from gt_ident.subspace import identify, identify_segments  # noqa: E402

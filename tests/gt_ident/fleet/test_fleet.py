@@ -3,7 +3,6 @@ bad input. The Dask runs (scheduler + workers as processes, kill -9) are in test
 from __future__ import annotations
 
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -28,7 +27,6 @@ from gt_ident.online.pipeline import Verdict, baseline_from, excitation_precheck
 from gt_ident.online.prognosis import PrognosisConfig
 from gt_ident.windows import Window
 
-sys.path.insert(0, str(Path(__file__).parent))
 from engine_calls import DEPENDENT_CALLS, check_dependent_results  # noqa: E402
 
 WIN = WindowConfig(8192, 4096)

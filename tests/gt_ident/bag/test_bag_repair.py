@@ -19,7 +19,7 @@ from gt_ident.tools.bag import main as gt_bag
 from gt_ident.bag.reader import index_bag, stream_messages
 from gt_ident.bag.repair import repair_bag
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
 
 WRITER = textwrap.dedent("""

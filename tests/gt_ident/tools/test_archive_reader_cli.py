@@ -13,7 +13,7 @@ from gt_ident.archive_bag import EPOCH_S, write_archive_bag, write_fleet_bags
 from gt_ident.tools.ssi import identify_unit, load_units, main
 from gt_sim.archive import generate_fleet
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
 INPUTS = "n_gp_pct,vigv_cmd_deg,lube_oil_pressure_kpa"
 OUTPUTS = "t_brg23_k,t_gpthrust_k"

@@ -247,7 +247,7 @@ def test_foxglove_layout_names_real_topics_and_fields():
     import json
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[2]
+    root = Path(__file__).resolve().parents[3]
     layout = json.loads((root / "gt_ident" / "foxglove" / "gt_layout.json").read_text())
     topic_types = {"/gt/signals": "TurbineSignals", "/gt/excitation": "Excitation", "/gt/outer_loop": "OuterLoopCommand",
                    "/gt/ident/valve_health": "ValveHealth", "/gt/control/status": "ControllerStatus"}
