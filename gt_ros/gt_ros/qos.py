@@ -31,7 +31,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["CLOCK_QOS", "COMMAND_QOS", "DIAGNOSTICS_QOS", "LATCHED_QOS", "SIGNAL_QOS", "STATUS_QOS", "latched"]
+__all__ = ["CLOCK_QOS", "COMMAND_QOS", "DIAGNOSTICS_QOS", "EVENT_QOS", "LATCHED_QOS", "SIGNAL_QOS", "STATUS_QOS",
+           "TAP_QOS", "latched", "qos_of"]
 
 
 def latched(depth: int) -> QoSProfile:
@@ -48,6 +49,10 @@ SIGNAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliabilit
                         durability=DurabilityPolicy.VOLATILE)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: A reader that only needs the newest message (the dashboard's taps, the recorder's /clock): best effort, keep 1.
+TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+#: A reader of status and /diagnostics events that must not miss one while busy: reliable, volatile, keep 50.
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def qos_of(choice: object) -> QoSProfile:

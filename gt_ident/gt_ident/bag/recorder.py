@@ -31,11 +31,11 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message, serialize_message
 
 from gt_ros.diagnostics import in_namespace, status_name
-from gt_ros.qos import DIAGNOSTICS_QOS, qos_of
+from gt_ros.qos import DIAGNOSTICS_QOS, TAP_QOS, qos_of
 from gt_ros.run import run_node
 
 from gt_ident.bag.format import BagWriter
@@ -125,7 +125,7 @@ class RecorderNode(Node):
         self._stamps = Stamping(self._writer.write, sim)   # log times; held before /clock (`gt_ident.bag.tally`)
         if sim:
             self.create_subscription(ClockMsg, "/clock", self._on_clock,
-                                     QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+                                     TAP_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.create_timer(float(gp("discovery_period_s")), self._discover, clock=self._wall)
         self._flush_timer = self.create_timer(float(gp("flush_period_s")), self._writer.flush, clock=self._wall)

@@ -28,7 +28,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
 from gt_ros.diagnostics import in_namespace, status_name
@@ -37,13 +36,9 @@ from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, O
                                ValveHealth)
 from gt_ident.dashboard.server import DashboardServerError, serve
 from gt_ident.dashboard.priority import lower_priority
-from gt_ros.qos import DIAGNOSTICS_QOS
+from gt_ros.qos import DIAGNOSTICS_QOS, EVENT_QOS, LATCHED_QOS, TAP_QOS
 from gt_ident.dashboard.state import Curve, DashboardState, Plant, as_tuple, band_at, trend_of
 
-TAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def take_raw(sub) -> bytes | None:
