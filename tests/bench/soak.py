@@ -34,7 +34,8 @@ Figures (all measured, none taken from the nodes' own counters unless named so):
   incarnations that reached ACTIVE again; ``max_fuel_step_at_control_kill_pct``: largest sample-to-sample
   change of the fuel demand around a control kill (the sim ramps the dead partner's command to zero);
 - ``baseline_restored``: every restarted ident said on /diagnostics that it loaded the baseline file;
-- ``fault_detected``: a FAULT verdict after the fault was switched on (and none before).
+- ``fault_detected``: a FAULT verdict after the fault was switched on (and none before);
+  ``false_fault_verdicts`` / ``healthy_before_fault``: FAULT / HEALTHY verdicts of windows that end before it.
 """
 from __future__ import annotations
 
@@ -65,6 +66,7 @@ class SoakConfig:
     kills: int = 12                 # kills -9 spread over the run (ident, control, recorder in turn, random moments)
     excursions: int = 2             # load out of the identified range and back (supervisor FALLBACK)
     fault_at: float = 0.6           # share of the run after which the valve fault is on
+    events_until: float = 0.7       # kills within 5 %..this share of the run, excursions within 10 %..this + 10 %
     seed: int = 1
     hammerstein_window: int = 4096
     wall_timeout_s: float = 7200.0
@@ -361,12 +363,17 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
     return out
 
 
+#: the simulator's streams: once it has ended, their counts in the recorder's status stop growing when its
+#: backlog is written (the other nodes go on publishing /diagnostics, and the controller its commands)
+SIM_STREAMS = ("/gt/signals", "/gt/excitation", "/gt/truth")
+
+
 def drain(probe: Probe, quiet_s: float = 5.0, limit_s: float = 120.0) -> None:
-    """Wait until the recorder has written its backlog: its message counts stop growing."""
+    """Wait until the recorder has written its backlog: its counts of the simulator's streams stop growing."""
     def counts():
         with probe.lock:
             rec = [v for _, name, _, _, v in probe.got["diag"][-20:] if name.startswith("/gt/recorder:")]
-        return rec[-1] if rec else None
+        return {k: v for k, v in rec[-1].items() if k in {f"count {t}" for t in SIM_STREAMS}} if rec else None
 
     end = time.monotonic() + limit_s
     last, since = counts(), time.monotonic()
@@ -391,10 +398,11 @@ def schedule(cfg: SoakConfig, rng: random.Random, t0: float, t_end: float) -> li
     """Random simulated moments for the kills (ident, control, recorder in turn), the load excursions
     and the valve fault."""
     span = t_end - t0
-    # kills in the first 70 %: a restarted node needs wall seconds to come up, many simulated minutes here
-    plan = [(t0 + rng.uniform(0.05, 0.7) * span, "kill", ("ident", "control", "recorder")[i % 3])
+    # kills in the first 70 % (events_until): a restarted node needs wall seconds to come up, many simulated
+    # minutes here
+    plan = [(t0 + rng.uniform(0.05, cfg.events_until) * span, "kill", ("ident", "control", "recorder")[i % 3])
             for i in range(cfg.kills)]
-    plan += [(t0 + rng.uniform(0.1, 0.8) * span, "excursion", "") for _ in range(cfg.excursions)]
+    plan += [(t0 + rng.uniform(0.1, cfg.events_until + 0.1) * span, "excursion", "") for _ in range(cfg.excursions)]
     plan.append((t0 + cfg.fault_at * span, "fault", ""))
     return sorted(plan)
 
@@ -405,6 +413,8 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
     if what == "fault":
         probe.call(SetFault, "/gt/sim/set_fault", enabled=True, scale=1.0)
     elif what == "excursion":
+        # from ACTIVE (a FALLBACK episode to judge): a control incarnation restarted just before is let come up
+        wait(lambda: control_active_since(probe, lives["control"][-1].started_wall), timeout=120.0)
         probe.call(SetLoad, "/gt/sim/set_load", load_fraction=0.8)
         t = probe.sim_now()[0]
         wait(lambda: probe.sim_now()[0] > t + 300.0, timeout=120.0)
@@ -418,6 +428,14 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
             lives["recorder"][-1].bag = out
         else:
             lives[arg].append(start(sp[arg], log))
+
+
+def control_active_since(probe: Probe, wall: float) -> bool:
+    """The controller said ACTIVE on its status at or after the wall instant ``wall``."""
+    from gt_interfaces.msg import ControllerStatus
+
+    with probe.lock:
+        return any(w >= wall and m.mode == ControllerStatus.MODE_ACTIVE for w, m in probe.got["status"][-50:])
 
 
 def sample_rss(lives, t_sim: float) -> None:
@@ -720,6 +738,7 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
     k_fault = t_fault / dt + MARGIN_WALL_S * max(probe_rtf(probe), 1.0) / dt
     faults_after = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_start >= k_fault for m in health)
     faults_before = sum(m.verdict == ValveHealth.VERDICT_FAULT and m.window_end < t_fault / dt - 1 for m in health)
+    healthy_before = sum(m.verdict == ValveHealth.VERDICT_HEALTHY and m.window_end < t_fault / dt - 1 for m in health)
     # valve health across outer-loop redesigns: windows judged against a carried-over reference, and trusted
     # windows left unjudged because their design had none
     carried = sum(m.verdict in (ValveHealth.VERDICT_HEALTHY, ValveHealth.VERDICT_FAULT) and "carried over" in m.reason
@@ -743,6 +762,7 @@ def analyse(cfg: SoakConfig, work: Path, lives, events, probe: Probe, sim_hours:
         "max_fuel_step_at_control_kill_pct": jumps[0], "fuel_step_p999_pct": jumps[1],
         "baseline_restored": bool(all(restored)) if restored else None,
         "fault_detected": bool(faults_after > 0), "false_fault_verdicts": int(faults_before),
+        "healthy_before_fault": int(healthy_before),
         "verdicts": len(health), "judged_windows": int(judged), "judged_on_carried_reference": int(carried),
         "unjudged_other_design": int(unjudged), "samples": k_max + 1, "bags": len(parts),
         "sim_summary": summary,

@@ -15,9 +15,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 from soak import SoakConfig, run_soak  # noqa: E402
 
 
+#: 1.25 simulated hours: the experiment and the baseline (~0.25 h), the three kills and the excursion within
+#: the next 30 % (each restart is back within ~200 simulated seconds at 20x), then more than two 4096-sample
+#: windows with the outer loop ACTIVE and no fault (one of them whole, to be judged healthy), the fault at
+#: 62 % and more than three windows (two whole ones after the onset, plus a fit) with the fault on
+SHORT = SoakConfig(sim_hours=1.25, kills=3, excursions=1, seed=3, events_until=0.3, fault_at=0.62,
+                   wall_timeout_s=900.0)
+
+
 def test_soak_with_kills_and_fault(tmp_path):
-    r = run_soak(SoakConfig(sim_hours=1.5, kills=3, excursions=1, seed=3, wall_timeout_s=900.0), work=tmp_path)
-    assert r["sim_hours"] >= 1.49, r
+    r = run_soak(SHORT, work=tmp_path)
+    assert r["sim_hours"] >= SHORT.sim_hours - 0.01, r
     assert r["restarts"] == {"sim": 0, "ident": 1, "control": 1, "recorder": 1}, r
     assert r["lost_samples"] == 0, r
     # every topic, the restarted nodes' status, commands, verdicts and /diagnostics included (transient-local
@@ -34,7 +42,7 @@ def test_soak_with_kills_and_fault(tmp_path):
     assert r["baseline_restored"] is True, r
     # the outer loop is ACTIVE all along, on a family identified at the signals' rate: its fuel path is
     # inside ident's known loop, so the valve is judged: never falsely flagged before the fault, flagged after
-    assert r["false_fault_verdicts"] == 0, r
+    assert r["false_fault_verdicts"] == 0 and r["healthy_before_fault"] >= 1, r
     assert r["fault_detected"] is True, r
     assert r["sim_summary"]["partner_lost"] >= 1 and r["sim_summary"]["partner_back"] >= 1, r["sim_summary"]
     # a dead controller's command ramps out: no step in the fuel demand larger than normal operation's
