@@ -28,15 +28,18 @@ def _dask(*args: str, log: Path) -> subprocess.Popen:
 
 
 def _stop(procs: list[subprocess.Popen]) -> None:
-    for p in procs:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGTERM)
-    for p in procs:
-        try:
-            p.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait(timeout=10)
+    """SIGTERM the workers, then the scheduler (a worker whose scheduler went first waits to reconnect),
+    each waited for with a bound, SIGKILL after it."""
+    for group in (procs[1:], procs[:1]):
+        for p in group:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in group:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=10)
 
 
 def _fleet_cmd(fleet: Path, out: Path, *extra: str) -> list[str]:
@@ -150,7 +153,7 @@ def test_kill_9_of_a_worker_mid_run_loses_and_duplicates_nothing(fleet, cluster,
 
 
 def test_cluster_engine_passes_dependencies_and_their_failures(cluster):
-    """`engine.run` on the real cluster: the same results as `run_serial` (tests/gt_ident/test_fleet.py)."""
+    """`engine.run` on the real cluster: the same results as `run_serial` (tests/gt_ident/fleet/test_fleet.py)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "gt_ident"))
     from distributed import Client
     from engine_calls import DEPENDENT_CALLS, check_dependent_results
