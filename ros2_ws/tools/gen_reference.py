@@ -75,7 +75,18 @@ def cell(x: Any) -> str:
     return s.replace("|", "\\|") or " "
 
 
+def _relative(v: Any) -> Any:
+    """A default under this checkout, written relative to it (the reference is the same in every clone)."""
+    root = str(ROOT)
+    if isinstance(v, Path) and str(v).startswith(root):
+        return f"<repo>{str(v)[len(root):]}"
+    if isinstance(v, str) and v.startswith(root):
+        return "<repo>" + v[len(root):]
+    return v
+
+
 def value(v: Any) -> str:
+    v = _relative(v)
     if isinstance(v, str):
         return f'`"{v}"`'
     if isinstance(v, bool):
