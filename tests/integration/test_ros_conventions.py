@@ -247,22 +247,31 @@ def signal_exits(own_module_domain):
     """Every (node, signal) case at once: each graph under a namespace (and unit clock) of its own on this
     module's domain, all started together; each signalled once it has run its settle time (stepping,
     lockstep round trips, timers, fits), the whole process group as a terminal's Ctrl-C / a supervisor's
-    stop; then per case: exited within 15 s, its output pumps done, exit status and its own output lines."""
+    stop, the longer-settling ones only after the others have exited (their shutdowns are not what they
+    share the CPU with); then per case: exited within 15 s, its output pumps done, exit status and its
+    own output lines."""
     out: dict[tuple[str, str], dict] = {}
+
+    def collect(case, name, r, run, t_sig) -> None:
+        exited = wait_until(lambda: r.proc.poll() is not None, timeout=max(0.0, t_sig + 15.0 - time.monotonic()))
+        pumped = exited and wait_until(lambda: all(not t.is_alive() for t in r.threads), 5.0)
+        own = "\n".join(ln for ln in run.log.splitlines() if ln.startswith(f"[{name}]"))
+        out[case] = {"exited": exited, "pumped": pumped, "returncode": r.proc.returncode, "own": own}
+
     with launch_graphs([NODES[w](f"/sig_{w}_{s.lower()}") for w, s in CASES], ready_timeout=120.0) as runs:
         up = time.monotonic()
-        procs = {}
-        for (which, sig), run in sorted(zip(CASES, runs), key=lambda c: SETTLE_S.get(c[0][0], 3.0)):
-            name = "sim" if which.startswith("sim") else "ident" if which.startswith("ident") else which
-            r = next(r for r in run.launcher.running if r.spec.name == name)
-            time.sleep(max(0.0, up + SETTLE_S.get(which, 3.0) - time.monotonic()))
-            os.killpg(r.proc.pid, SIGNALS[sig])
-            procs[(which, sig)] = (name, r, run, time.monotonic())
-        for case, (name, r, run, t_sig) in procs.items():
-            exited = wait_until(lambda: r.proc.poll() is not None, timeout=max(0.0, t_sig + 15.0 - time.monotonic()))
-            pumped = exited and wait_until(lambda: all(not t.is_alive() for t in r.threads), 5.0)
-            own = "\n".join(ln for ln in run.log.splitlines() if ln.startswith(f"[{name}]"))
-            out[case] = {"exited": exited, "pumped": pumped, "returncode": r.proc.returncode, "own": own}
+        for settle in sorted({SETTLE_S.get(w, 3.0) for w, _ in CASES}):
+            batch = []
+            for (which, sig), run in zip(CASES, runs):
+                if SETTLE_S.get(which, 3.0) != settle:
+                    continue
+                name = "sim" if which.startswith("sim") else "ident" if which.startswith("ident") else which
+                r = next(r for r in run.launcher.running if r.spec.name == name)
+                time.sleep(max(0.0, up + settle - time.monotonic()))
+                os.killpg(r.proc.pid, SIGNALS[sig])
+                batch.append(((which, sig), name, r, run, time.monotonic()))
+            for item in batch:
+                collect(*item)
     return out
 
 
@@ -270,7 +279,7 @@ def signal_exits(own_module_domain):
 @pytest.mark.parametrize("which", sorted(NODES))
 def test_node_exits_0_without_traceback_on_signal(signal_exits, which, sig):
     got = signal_exits[(which, sig)]
-    assert got["exited"], "did not exit"
-    assert got["pumped"]
-    assert got["returncode"] == 0, got["own"][-2000:]
+    assert got["exited"], "did not exit:\n" + got["own"][-2000:]
+    assert got["pumped"], got["own"][-2000:]
+    assert got["returncode"] == 0, f"exit status {got['returncode']}:\n" + got["own"][-2000:]
     assert not re.search(r"Traceback|FATAL|Failed to publish log message", got["own"]), got["own"][-3000:]
