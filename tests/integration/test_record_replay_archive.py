@@ -39,7 +39,8 @@ def test_an_hour_at_10_hz_is_recorded_without_loss(tmp_path):
         _spec("recorder", "gt_ident", "recorder", ["recorder.yaml"], output=str(bag))))
     with launch_graph(g) as run:
         sim = next(r for r in run.launcher.running if r.spec.name == "sim")
-        assert wait_until(lambda: sim.proc.poll() is not None, 58.0), "sim did not finish an hour in time"
+        # 40 s at 90x; the bound only stops a hung run (how fast the recorder keeps up is bench_record's figure)
+        assert wait_until(lambda: sim.proc.poll() is not None, 180.0), "sim did not finish an hour in 180 s"
         time.sleep(1.0)
     c = read_bag(bag)
     assert not c.losses, c.report()
