@@ -20,8 +20,9 @@ What `judge` decides:
   series, unless a new baseline came while it was fitted (its generation is then another's);
 * with ``auto_baseline``, the first window with a trusted model becomes the healthy baseline.
 
-A new baseline (`install`) starts a new series: carried references, the last judged window, the trend and
-the conditions warned about are cleared. Given a baseline file, the monitor keeps it, the carried references,
+A new baseline (`install`) starts a new series: carried references, the trend and the conditions warned
+about are cleared, and the window the baseline was made from, compared with it, is the last judged window
+(so a redesign right after it carries the reference on). Given a baseline file, the monitor keeps it, the carried references,
 the last judged window and the trend next to it (`online.baseline`: ``<baseline_file>.bridges/``) and
 `load` reads them back after a restart. The gap between two windows is measured on the signal time: the
 window's ``span_s`` (start, end) [s], by default its sample indices times the sample period (the live node);
@@ -194,6 +195,7 @@ class ValveMonitor:
         self.trend_stale = False                           # the prognosis must be computed again
         self.last_result: WindowVerdict | None = None
         self.last_valid: WindowVerdict | None = None
+        self._last_valid_span: tuple[float, float] | None = None
         self.windows_done = 0
 
     # -- state ---------------------------------------------------------------------------------------
@@ -271,18 +273,22 @@ class ValveMonitor:
     def set_baseline(self) -> tuple[bool, str]:
         """``~/set_baseline``: the newest window with a trusted model becomes the baseline; (done, message)."""
         with self._lock:
-            r = self.last_valid
+            r, span = self.last_valid, self._last_valid_span
         try:
             if r is None:
                 raise IdentificationError("no valid Hammerstein model yet")
             base = self.make_baseline(r)
         except IdentificationError as exc:
             return False, f"baseline not set: {exc}"
-        self.install(base, f"window {r.start}..{r.end}")
+        self.install(base, f"window {r.start}..{r.end}", (r, span or self._span(r)))
         return True, f"baseline set from {self.note}"
 
-    def install(self, base: ValveBaseline, origin: str) -> Note:
-        """A new healthy baseline (saved to the baseline file): a new series, nothing carried from the old."""
+    def install(self, base: ValveBaseline, origin: str,
+                source: tuple[WindowVerdict, tuple[float, float]] | None = None) -> Note:
+        """A new healthy baseline (saved to the baseline file): a new series, nothing carried from the old.
+        ``source`` (the window the baseline was made from, with its signal-time span) is then the last
+        judged window, compared with its own baseline (|dPsi| 0 inside its band), so an outer-loop
+        redesign right after the baseline window carries the reference from it."""
         path, note = self.baseline_file, origin
         if path is not None:
             base.save(path)
@@ -298,7 +304,24 @@ class ValveMonitor:
             for p in folder.iterdir():
                 if p.is_file() and not p.is_symlink():
                     p.unlink(missing_ok=True)
+        if source is not None:
+            note += self._remember_source(base, *source)
         return Note("info", f"healthy baseline: {note}")
+
+    def _remember_source(self, base: ValveBaseline, r: WindowVerdict, span: tuple[float, float]) -> str:
+        u = self.unit
+        own = rejudge(r, base, u.loop, u.cfg)
+        if own.health is None:
+            return f"; its window is not a reference to carry: {own.reason}"
+        with self._lock:
+            self._last_judged = (own, span)
+        folder = self._folder()
+        if folder is not None:
+            try:
+                save_judged(folder, own)
+            except OSError as exc:
+                return f"; its window not saved as the last judged one: {exc}"
+        return ""
 
     # -- a window ------------------------------------------------------------------------------------
     def judge(self, r: WindowVerdict, t: float, generation: int | None = None,
@@ -312,7 +335,7 @@ class ValveMonitor:
             self.last_result = r
             self.windows_done += 1
             if r.fit is not None:
-                self.last_valid = r
+                self.last_valid, self._last_valid_span = r, span
             auto = self.settings.auto_baseline and self._root is None
         sample = HealthSample.of_window(t, r.verdict.value, r.health)
         if sample is not None:
@@ -322,7 +345,7 @@ class ValveMonitor:
         baseline_set = False
         if auto and r.fit is not None:
             try:
-                notes.append(self.install(self.make_baseline(r), f"auto, window {r.start}..{r.end}"))
+                notes.append(self.install(self.make_baseline(r), f"auto, window {r.start}..{r.end}", (r, span)))
                 baseline_set = True
             except IdentificationError as exc:
                 notes.append(Note("warn", f"auto baseline failed: {exc}"))

@@ -89,6 +89,33 @@ def test_baseline_from_the_first_valid_window_then_carried_across_a_redesign():
     assert len(mon.trend) == 3 and mon.windows_done == 4
 
 
+def test_a_redesign_right_after_the_baseline_window_carries_the_reference_from_it(tmp_path):
+    base = tmp_path / "baseline.json"
+    mon = ValveMonitor(UNIT, SETTINGS, base)
+    first = _run(mon, 0, 0.0, 0, KA)
+    assert first.baseline_set and first.result.verdict is Verdict.NO_BASELINE     # published as it was fitted
+    own = mon.last_judged                                                        # compared with itself
+    assert own is not None and own.start == 0 and own.verdict is Verdict.HEALTHY
+    assert own.health.max_abs < 1e-9 and (bridges_dir(base) / LAST_JUDGED).is_file()
+
+    carried = _run(mon, 1, 0.0, 1, KB)              # the very next window is already another design's
+    assert carried.result.verdict is Verdict.HEALTHY, carried.result.reason
+    assert mon.bridges[KB].bridged_from == KA and mon.bridges[KB].carried_max < 1e-9
+    later = _run(mon, 2, 0.04, 1, KB)
+    assert later.result.verdict is Verdict.FAULT
+    assert later.result.health.max_abs == pytest.approx(_same_design(0.04), rel=0.05)
+
+    # ~/set_baseline does the same with the newest valid window, at the span it was judged at
+    mon2 = ValveMonitor(UNIT, MonitorSettings(tau=0.02, bridge_max_gap_s=1800.0, auto_baseline=False))
+    ref = mon2.reference()
+    mon2.judge(refit_like(0, 0.0, 0, KA, ref), 0.0, ref.generation, span_s=(100.0, 900.0))
+    assert mon2.last_judged is None and mon2.set_baseline()[0]
+    assert mon2.last_judged.start == 0 and mon2.carry().span_s == (100.0, 900.0)
+    ref = mon2.reference()
+    j = mon2.judge(refit_like(1, 0.005, 1, KB, ref), 0.0, ref.generation, span_s=(900.0, 1700.0))
+    assert j.result.verdict is Verdict.HEALTHY, j.result.reason
+
+
 def test_past_bridge_max_gap_the_window_is_not_judged_and_a_warning_is_given_once():
     mon = ValveMonitor(UNIT, SETTINGS)
     _run(mon, 0, 0.0, 0, KA)
