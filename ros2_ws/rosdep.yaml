@@ -44,3 +44,11 @@ python3-zstandard-pip:
   debian: {pip: {packages: [zstandard]}}
   ubuntu: {pip: {packages: [zstandard]}}
   rhel: {pip: {packages: [zstandard]}}
+python3-asyncua-pip:
+  debian: {pip: {packages: [asyncua]}}
+  ubuntu: {pip: {packages: [asyncua]}}
+  rhel: {pip: {packages: [asyncua]}}
+python3-cryptography-pip:
+  debian: {pip: {packages: [cryptography]}}
+  ubuntu: {pip: {packages: [cryptography]}}
+  rhel: {pip: {packages: [cryptography]}}

@@ -19,4 +19,5 @@ system_keys:
   python3-tqdm: [ubuntu, debian, rhel]
   python3-yaml: [ubuntu, debian, rhel]
 # Not in rosdistro (so defined in rosdep.yaml as *-pip): python3-zstandard, python3-lz4, python3-dask,
-# python3-distributed, and python3-control, -slycot, -mcap, -rosbags, -pyarrow, -bokeh.
+# python3-distributed, python3-asyncua, and python3-control, -slycot, -mcap, -rosbags, -pyarrow, -bokeh;
+# python3-cryptography is, but too old on bookworm for asyncua (>= 45), so it is python3-cryptography-pip.
