@@ -28,6 +28,7 @@ Schema (README "Your own unit" and docs/guides/unit_profiles.md have a complete 
     models: {cobra_period_s: 0.2, outer_loop_period_s: 0.2}     # >= sample_period_s (decimated); the outer
                                          #   loop period a whole multiple of it
     join_tolerance_s: 0.05               # joining per-signal topics by stamp (default half a period)
+    opcua: {endpoint: opc.tcp://..., ...}  # the unit's control system over OPC UA (`gt_unit.opcua`)
 
 Roles (`ROLES`): speed, speed_ref, speed_excitation, fuel_command, fuel_excitation, t5, t5_ref, p2,
 vigv_command, vigv_excitation, load_fraction, load_power, load_disturbance, lube_oil_pressure,
@@ -46,6 +47,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from gt_unit.errors import ProfileError
+from gt_unit.opcua import OpcUaSection, parse_opcua
 from gt_unit.units import CANONICAL, Conversion, UnitError, converter
 
 __all__ = ["ROLES", "REQUIRED_ROLES", "ProfileError", "SignalSpec", "ControllerSpec", "ValveMap",
@@ -493,6 +495,7 @@ class UnitProfile:
     time_column: str | None = None
     time_unit: str = "s"
     source: str = "<dict>"
+    opcua: OpcUaSection | None = None         # the unit's OPC UA connection (`gt_unit.opcua`), if it has one
 
     # -- chapter 3 ---------------------------------------------------------------------------------
     @property
@@ -579,18 +582,22 @@ class UnitProfile:
         return float(c[int(np.argmin(np.abs(c - load_fraction)))])
 
 
-def parse_profile(doc: Any, source: str = "<dict>") -> UnitProfile:
-    """Validate a loaded profile document (a mapping) into a `UnitProfile`."""
+def parse_profile(doc: Any, source: str = "<dict>", base_dir: str | Path | None = None) -> UnitProfile:
+    """Validate a loaded profile document (a mapping) into a `UnitProfile`; relative paths in it (the
+    ``opcua:`` certificates) start at ``base_dir`` (default: the folder of ``source`` when it is a file)."""
+    if base_dir is None:
+        base_dir = Path(source).parent if source != "<dict>" else Path(".")
     try:
-        return _parse(doc, source)
+        return _parse(doc, source, Path(base_dir))
     except ProfileError as exc:
         raise ProfileError(f"{source}: {exc}") from None
 
 
-def _parse(doc: Any, source: str) -> UnitProfile:
+def _parse(doc: Any, source: str, base_dir: Path) -> UnitProfile:
     d = _mapping(doc, "profile")
     _known_keys(d, "profile", {"unit", "sample_period_s", "time", "signals", "speed_controller", "valve_map",
-                               "operating_range", "load_bins", "identification", "models", "join_tolerance_s"})
+                               "operating_range", "load_bins", "identification", "models", "join_tolerance_s",
+                               "opcua"})
     for key in ("unit", "sample_period_s", "signals", "speed_controller", "valve_map"):
         if key not in d:
             raise _fail(key, "missing (required)")
@@ -627,8 +634,9 @@ def _parse(doc: Any, source: str) -> UnitProfile:
     if tol >= dt:
         raise _fail("join_tolerance_s", f"{tol:g} s must be below sample_period_s {dt:g} s "
                                         "(else one sample could join two)")
+    opcua = None if d.get("opcua") is None else parse_opcua(d["opcua"], signals, base_dir)
     return UnitProfile(unit, dt, MappingProxyType(signals), controller, valve, rng, bins, ident, cobra, outer, tol,
-                       time_col, time_unit, source)
+                       time_col, time_unit, source, opcua)
 
 
 #: Largest profile file read (a profile is a few kB; anything this big is not one).
