@@ -37,7 +37,7 @@ docs-figures: bootstrap
 	@$(ENV) && python ros2_ws/tools/prognosis_figure.py --docs
 
 lint: bootstrap
-	@$(ENV) && ruff check gt_ros gt_unit gt_sim gt_ident gt_control gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py
+	@$(ENV) && ruff check gt_ros gt_unit gt_sim gt_ident gt_control gt_plant gt_bringup tests ros2_ws/tools && python ros2_ws/tools/check_core_imports.py
 
 clean:
 	rm -rf ros2_ws/build ros2_ws/install ros2_ws/log ros2_ws/log-build.txt

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-for pkg in ("gt_ros", "gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup"):
+for pkg in ("gt_ros", "gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_plant", "gt_bringup"):
     p = str(ROOT / pkg)
     if p not in sys.path:
         sys.path.insert(0, p)

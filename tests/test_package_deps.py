@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("gt_ros", "gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup")
+PACKAGES = ("gt_ros", "gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup", "gt_plant")
 ROS_PACKAGES = {"rclpy", "rcl_interfaces", "diagnostic_msgs", "std_msgs", "std_srvs", "rosgraph_msgs",
                 "builtin_interfaces", "launch", "launch_ros", "ament_index_python", "gt_interfaces",
                 *PACKAGES}
@@ -22,7 +22,8 @@ PYTHON_KEYS = {"numpy": "python3-numpy", "scipy": "python3-scipy", "yaml": "pyth
                "tqdm": "python3-tqdm", "control": "python3-control-pip", "slycot": "python3-slycot-pip",
                "mcap": "python3-mcap-pip", "rosbags": "python3-rosbags-pip", "pyarrow": "python3-pyarrow-pip",
                "distributed": "python3-distributed-pip", "dask": "python3-dask-pip", "bokeh": "python3-bokeh-pip",
-               "tornado": "python3-tornado"}
+               "tornado": "python3-tornado", "asyncua": "python3-asyncua-pip",
+               "cryptography": "python3-cryptography-pip"}
 BUILD_ONLY = {"setuptools"}   # setup.py
 
 

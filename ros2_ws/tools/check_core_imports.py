@@ -54,7 +54,7 @@ UNIT = frozenset({f"gt_ident.{m}" for m in ("source", "data", "windows", "errors
                                                   "join", "errors")})
 CHAPTERS = ("gt_ident.hammerstein", "gt_ident.cobra", "gt_ident.subspace")
 #: Top-level packages of this repository: an import of one of them is a project import.
-PROJECT = ("gt_unit", "gt_ident", "gt_control", "gt_sim", "gt_ros", "gt_bringup", "gt_interfaces")
+PROJECT = ("gt_unit", "gt_ident", "gt_control", "gt_sim", "gt_ros", "gt_bringup", "gt_interfaces", "gt_plant")
 NODE_LINES = 300
 
 
@@ -103,11 +103,11 @@ def shell_violations(root: Path) -> list[str]:
     """One message per core module importing rclpy and per gt_sim import outside `SIM_ALLOWED`."""
     msgs = [
         f"{p.relative_to(root)}: core module imports rclpy (move the ROS part into a node module)"
-        for pkg in ("gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup")
+        for pkg in ("gt_unit", "gt_sim", "gt_ident", "gt_control", "gt_bringup", "gt_plant")
         for p in sorted((root / pkg / pkg).rglob("*.py"))
         if not SHELL.search(p.name) and imports_rclpy(p)
     ]
-    for pkg in ("gt_ident", "gt_control"):
+    for pkg in ("gt_ident", "gt_control", "gt_plant"):
         for p in sorted((root / pkg / pkg).rglob("*.py")):
             rel = p.relative_to(root).as_posix()
             if rel not in SIM_ALLOWED:
@@ -357,7 +357,8 @@ def cross_subpackage(es: list[Edge]) -> tuple[list[Edge], int]:
 def node_sizes(root: Path) -> list[tuple[str, int]]:
     """(path, line count) of every `SHELL` module of gt_sim, gt_ident and gt_control, largest first."""
     out = [(p.relative_to(root).as_posix(), len(p.read_text().splitlines()))
-           for pkg in ("gt_sim", "gt_ident", "gt_control") for p in sorted((root / pkg / pkg).rglob("*.py"))
+           for pkg in ("gt_sim", "gt_ident", "gt_control", "gt_plant")
+           for p in sorted((root / pkg / pkg).rglob("*.py"))
            if SHELL.search(p.name)]
     return sorted(out, key=lambda t: (-t[1], t[0]))
 

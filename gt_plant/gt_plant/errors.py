@@ -1,0 +1,18 @@
+"""What goes wrong between gt and a plant's OPC UA server, as `gt_unit.errors.GtError` subclasses."""
+from __future__ import annotations
+
+from gt_unit.errors import GtError
+
+__all__ = ["PlantError", "CertificateError", "PlantConnectionError"]
+
+
+class PlantError(GtError):
+    """A plant connection that cannot be used as configured; the message says which setting and why."""
+
+
+class CertificateError(PlantError):
+    """A certificate, key or trust list that cannot be used (missing, unreadable, not trusted, bad mode)."""
+
+
+class PlantConnectionError(PlantError, RuntimeError):
+    """The plant's server refused or lost the session (the environment failed, not the configuration alone)."""
