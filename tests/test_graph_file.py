@@ -73,3 +73,24 @@ def test_unit_clock_remaps_every_nodes_clock_into_the_namespace():
     plain = load_graph(GRAPH, namespace="/plant2")
     assert plain.remaps == () and not any("/clock" in a for a in command(plain.nodes[0], plain))
     assert load_graph(GRAPH, namespace="/", unit_clock=True).remaps == ()   # the root namespace's clock is /clock
+
+
+def test_the_opcua_graph_runs_the_bridge_and_ident_models_what_the_plant_applied():
+    g = load_graph(GRAPH.with_name("gt_opcua.graph.yaml"), unit_profile="/units/u1.yaml", record="/tmp/b")
+    assert [n.name for n in g.nodes] == ["bridge", "ident", "control", "recorder"]
+    bridge, ident = g.nodes[0], g.nodes[1]
+    assert (bridge.package, bridge.executable) == ("gt_plant", "opcua_bridge")
+    assert _params(g, "bridge") == {"use_sim_time": False, "unit_profile": "/units/u1.yaml"}
+    assert ident.remaps == (("outer_loop", "plant/applied"),)
+    assert g.nodes[2].remaps == () and g.remaps == ()
+
+
+def test_node_remaps_reach_the_command_line_and_bad_ones_are_refused(tmp_path):
+    f = tmp_path / "g.yaml"
+    f.write_text("nodes: [{name: ident, package: gt_ident, executable: ident_node, remaps: {outer_loop: a/b}}]")
+    g = load_graph(f, unit_clock=True, namespace="/u2")
+    cmd = command(g.nodes[0], g)
+    assert cmd[cmd.index("outer_loop:=a/b") - 1] == "-r" and "/clock:=/u2/clock" in cmd
+    f.write_text("nodes: [{name: ident, package: gt_ident, executable: ident_node, remaps: [outer_loop]}]")
+    with pytest.raises(GraphError, match="remaps must map topic names"):
+        load_graph(f)

@@ -17,6 +17,7 @@ nodes with the same parameters. A graph file (YAML)::
         when: record                   # started only when the graph is recorded (output := the folder);
                                        # `when: dashboard`: only when the dashboard is asked for
         args: []                       # extra command-line arguments
+        remaps: {outer_loop: /gt/plant/applied}   # topic remaps of this node (name:=new name)
         exit_ok: false                 # true: its clean exit ends a launcher run with status 0
 
 The graph arguments (`load_graph` keywords, launch arguments of the same names) are ``namespace``,
@@ -46,6 +47,7 @@ class NodeSpec:
     parameters: tuple[tuple[str, object], ...] = ()
     args: tuple[str, ...] = ()
     exit_ok: bool = False
+    remaps: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -103,7 +105,15 @@ def _node(n: dict, path: Path, extra: dict, params_file: str, unit_profile: str,
     files = tuple(n.get("params") or ()) + ((params_file,) if params_file else ())
     return NodeSpec(name=n["name"], package=n["package"], executable=n["executable"], params=files,
                     parameters=tuple(params.items()), args=tuple(str(a) for a in n.get("args") or ()),
-                    exit_ok=bool(n.get("exit_ok", False)))
+                    exit_ok=bool(n.get("exit_ok", False)), remaps=_remaps(n, path))
+
+
+def _remaps(n: dict, path: Path) -> tuple[tuple[str, str], ...]:
+    raw = n.get("remaps") or {}
+    if not isinstance(raw, dict) or not all(isinstance(k, str) and isinstance(v, str) and k and v
+                                            for k, v in raw.items()):
+        raise GraphError(f"{path}: node {n['name']!r}: remaps must map topic names to topic names, got {raw!r}")
+    return tuple((k, v) for k, v in raw.items())
 
 
 def load_graph(path: str | Path, overrides: Sequence[str] = (), *, namespace: str | None = None,

@@ -49,7 +49,7 @@ def _nodes(context):
         Node(package=n.package, executable=n.executable, name=n.name, namespace=graph.namespace,
              parameters=[*(_param_file(n.package, p) for p in n.params),
                          {"use_sim_time": graph.use_sim_time, **dict(n.parameters)}],
-             remappings=list(graph.remaps), arguments=list(n.args), output="screen")
+             remappings=[*graph.remaps, *n.remaps], arguments=list(n.args), output="screen")
         for n in graph.nodes
     ]
 

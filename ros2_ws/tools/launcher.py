@@ -53,7 +53,7 @@ def command(spec: NodeSpec, graph: Graph, install: Path = INSTALL_DIR) -> list[s
     if not exe.exists():
         raise FileNotFoundError(f"{exe} not found: build the workspace (make bootstrap)")
     cmd = [str(exe), *spec.args, "--ros-args", "-r", f"__node:={spec.name}", "-r", f"__ns:={graph.namespace}"]
-    for src, dst in graph.remaps:
+    for src, dst in (*graph.remaps, *spec.remaps):
         cmd += ["-r", f"{src}:={dst}"]
     for p in spec.params:
         cmd += ["--params-file", str(param_file(spec, p))]
