@@ -4,7 +4,7 @@
 # Run: python ros2_ws/tools/launcher.py gt_bringup/launch/gt_opcua.graph.yaml --unit-profile unit.yaml
 #  or: ros2 launch gt_bringup gt.launch.py graph:=gt_opcua.graph.yaml unit_profile:=unit.yaml
 # use_sim_time: true follows the /clock the bridge publishes from the unit's simulated-time tag (a plant
-# emulator); a real unit has none: give use_sim_time:=false (--no-sim-time).
+# emulator); a real unit has none: give use_sim_time:=false (the launcher: --use-sim-time false).
 namespace: /gt
 use_sim_time: true
 nodes:
