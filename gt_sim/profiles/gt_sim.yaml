@@ -41,3 +41,55 @@ identification:
   validate_fraction: 0.25
   model: {n_a: 3, n_b: 2, n_e: 5, M: 9, td: 1}
 models: {cobra_period_s: 0.1, outer_loop_period_s: 0.1}
+opcua:
+  endpoint: opc.tcp://127.0.0.1:4840/gt/gt_sim
+  security:
+    policy: Basic256Sha256
+    mode: SignAndEncrypt
+  certificate: opcua/bridge_cert.der
+  private_key: opcua/bridge_key.pem
+  trusted: opcua/trusted
+  user:
+    name: gt-writer
+    password_env: GT_OPCUA_PASSWORD
+  read:
+    speed: ns=2;s=gt_sim.Speed
+    speed_ref: ns=2;s=gt_sim.SpeedRef
+    speed_excitation: ns=2;s=gt_sim.SpeedExcitation
+    fuel_command: ns=2;s=gt_sim.FuelCommand
+    fuel_excitation: ns=2;s=gt_sim.FuelExcitation
+    t5: ns=2;s=gt_sim.T5
+    t5_ref: ns=2;s=gt_sim.T5Ref
+    p2: ns=2;s=gt_sim.P2
+    vigv_command: ns=2;s=gt_sim.VigvCommand
+    vigv_excitation: ns=2;s=gt_sim.VigvExcitation
+    load_fraction: ns=2;s=gt_sim.LoadFraction
+    load_power: ns=2;s=gt_sim.LoadPower
+    load_disturbance: ns=2;s=gt_sim.LoadDisturbance
+    lube_oil_pressure: ns=2;s=gt_sim.LubeOilPressure
+    bearing_temperature_23: ns=2;s=gt_sim.BearingT23
+    bearing_temperature_thrust: ns=2;s=gt_sim.BearingTThrust
+    excitation_active: ns=2;s=gt_sim.ExcitationActive
+  write:
+    fuel_offset: ns=2;s=gt_sim.Gt.FuelOffset
+    vigv_offset: ns=2;s=gt_sim.Gt.VigvOffset
+    heartbeat: ns=2;s=gt_sim.Gt.Heartbeat
+    active: ns=2;s=gt_sim.Gt.Active
+  echo:
+    fuel_offset: ns=2;s=gt_sim.Gt.FuelOffsetApplied
+    vigv_offset: ns=2;s=gt_sim.Gt.VigvOffsetApplied
+  permissive: ns=2;s=gt_sim.Gt.Permissive
+  limits:
+    fuel_offset_pct: 5.0
+    vigv_offset_deg: 5.0
+    fuel_rate_pct_per_s: 20.0
+    vigv_rate_deg_per_s: 20.0
+  heartbeat_timeout_s: 1.0
+  export:
+    verdict: ns=2;s=gt_sim.Gt.ValveVerdict
+    max_abs_dpsi: ns=2;s=gt_sim.Gt.ValveMaxDpsi
+    location_pct: ns=2;s=gt_sim.Gt.ValveLocationPct
+    band: ns=2;s=gt_sim.Gt.ValveBand
+    mode: ns=2;s=gt_sim.Gt.Mode
+    alarm_source: ns=2;s=gt_sim.Gt
+  sim_time: ns=2;s=gt_sim.SimTime

@@ -78,3 +78,33 @@ def test_installed_in_the_share_folder():
     except Exception as exc:          # noqa: BLE001 - workspace not sourced
         pytest.skip(f"workspace not built/sourced: {exc}")
     assert p.read_text() == SHIPPED.read_text()
+
+
+def test_opcua_section_is_the_emulators_layout(prof):
+    from gt_sim import plant_tags as tags
+    op = prof.opcua
+    assert op is not None and op.writes
+    assert op.endpoint == "opc.tcp://127.0.0.1:4840/gt/gt_sim" and op.host == "127.0.0.1"
+    assert (op.policy, op.mode) == ("Basic256Sha256", "SignAndEncrypt")
+    assert set(op.read) == set(prof.signals)            # every role gt_sim publishes is a tag
+    assert dict(op.read) == {role: f"ns=2;s=gt_sim.{tags.READ[role].name}" for role in prof.signals}
+    assert op.read["speed"] == "ns=2;s=gt_sim.Speed"
+    c = op.command
+    assert (c.fuel_offset, c.heartbeat, c.echo_vigv_offset, c.permissive) == (
+        "ns=2;s=gt_sim.Gt.FuelOffset", "ns=2;s=gt_sim.Gt.Heartbeat", "ns=2;s=gt_sim.Gt.VigvOffsetApplied",
+        "ns=2;s=gt_sim.Gt.Permissive")
+    assert op.sim_time == "ns=2;s=gt_sim.SimTime" and op.export["alarm_source"] == "ns=2;s=gt_sim.Gt"
+    assert op.heartbeat_timeout_s == 1.0
+    # relative to the profile's folder, as `gt-plant certs <folder>/opcua` writes them
+    assert op.certificate == SHIPPED.parent / "opcua" / "bridge_cert.der"
+    assert op.trusted == SHIPPED.parent / "opcua" / "trusted"
+    assert op.user.name == "gt-writer" and op.user.password_env == "GT_OPCUA_PASSWORD"
+
+
+def test_opcua_limits_are_the_outer_loops_own(prof):
+    """The plant never clamps what the outer loop considers legal: its saturation and rate limits."""
+    from gt_control.params import CONTROL_PARAMETERS
+    ctl = {s.name: s.default for s in CONTROL_PARAMETERS}
+    lim = prof.opcua.limits
+    assert [lim.fuel_offset_pct, lim.vigv_offset_deg] == ctl["u_max"] == [5.0, 5.0]
+    assert [lim.fuel_rate_pct_per_s, lim.vigv_rate_deg_per_s] == ctl["rate_max"] == [20.0, 20.0]
