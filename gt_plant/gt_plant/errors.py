@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from gt_unit.errors import GtError
 
-__all__ = ["PlantError", "CertificateError", "PlantConnectionError"]
+__all__ = ["PlantError", "CertificateError", "PlantConnectionError", "PlantUsersError"]
 
 
 class PlantError(GtError):
@@ -16,3 +16,7 @@ class CertificateError(PlantError):
 
 class PlantConnectionError(PlantError, RuntimeError):
     """The plant's server refused or lost the session (the environment failed, not the configuration alone)."""
+
+
+class PlantUsersError(PlantError):
+    """An OPC UA server's users file that cannot be used (bad entry, duplicate name, unreadable password)."""
