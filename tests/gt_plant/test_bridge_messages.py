@@ -1,0 +1,138 @@
+"""The bridge's messages from rows (gt_plant.bridge_messages) and its parameter settings (gt_plant.bridge_params):
+fields by the profile, NaN for Bad and unread values, stamps, the applied command's mode, the exports."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+from diagnostic_msgs.msg import DiagnosticStatus
+from gt_interfaces.msg import OuterLoopCommand, ValveHealth
+
+from gt_plant.bridge_messages import (alarm_text, applied_msg, clock_msg, diagnostics_array, excitation_msg,
+                                      export_values, signals_msg, topic_fields, unread_roles)
+from gt_plant.bridge_params import BRIDGE_PARAMETERS, UNIT_PROFILE, settings
+from gt_plant.errors import PlantError
+from gt_plant.sampler import Assembler
+from gt_unit.profile import parse_profile
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
+
+
+def profile_doc() -> dict:
+    return yaml.safe_load(SHIPPED.read_text())
+
+
+@pytest.fixture(scope="module")
+def profile():
+    return parse_profile(profile_doc(), str(SHIPPED))
+
+
+def one_row(profile, values: dict, status: dict | None = None, ts: float = 1_700_000_000.25):
+    a = Assembler(tuple(profile.opcua.read), profile.sample_period_s)
+    status = status or {}
+    a.sample(ts, {r: (v, status.get(r, 0)) for r, v in values.items()})
+    (row,) = a.ready()
+    return row
+
+
+def test_topic_fields_follow_the_profile(profile):
+    f = topic_fields(profile)
+    assert f.signals["speed"] == "n_gp_pct" and f.signals["fuel_command"] == "fuel_demand_pct"
+    assert f.excitation == {"speed_excitation": "r_e_pct", "fuel_excitation": "u_e1_pct",
+                            "vigv_excitation": "u_e2_deg", "load_disturbance": "omega_d_mw",
+                            "excitation_active": "active"}
+    assert len(f.signals) + len(f.excitation) == len(profile.opcua.read) == 17
+    assert unread_roles(profile) == ()
+
+
+def test_signals_carry_values_stamp_and_nan_for_bad_and_unread(profile):
+    doc = profile_doc()
+    for role in ("t5", "p2"):
+        del doc["opcua"]["read"][role]
+    prof = parse_profile(doc, str(SHIPPED))
+    assert unread_roles(prof) == ("p2", "t5")
+    values = {r: 10.0 + i for i, r in enumerate(prof.opcua.read)}
+    row = one_row(prof, values, status={"speed_ref": 0x80000000, "load_power": 0x40000000})
+    m = signals_msg(row, topic_fields(prof), "unit7", 0.1)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (1_700_000_000, 250_000_000)
+    assert m.header.frame_id == "unit7" and m.sample_index == 0 and m.sample_period_s == 0.1
+    assert m.n_gp_pct == values["speed"] and m.fuel_demand_pct == values["fuel_command"]
+    assert math.isnan(m.speed_ref_pct)            # Bad
+    assert math.isnan(m.load_power_mw)            # Uncertain, read as bad by default
+    assert math.isnan(m.t5_k) and math.isnan(m.p2_kpa)   # not read from the plant: NaN, never 0
+    assert row.bad == ("speed_ref", "load_power")
+
+
+def test_excitation_shares_the_header_and_reads_the_flag(profile):
+    values = {r: 1.5 for r in profile.opcua.read}
+    values["excitation_active"] = 1.0
+    row = one_row(profile, values)
+    f = topic_fields(profile)
+    sig = signals_msg(row, f, "gt_sim", 0.1)
+    e = excitation_msg(row, f, sig.header)
+    assert e.header == sig.header and e.sample_index == sig.sample_index
+    assert e.active is True and e.u_e1_pct == 1.5 and e.omega_d_mw == 1.5
+    values["excitation_active"] = 0.0
+    assert excitation_msg(one_row(profile, values), f, sig.header).active is False
+    bad = one_row(profile, values | {"excitation_active": 1.0}, status={"excitation_active": 0x80000000})
+    assert excitation_msg(bad, f, sig.header).active is False
+
+
+def test_applied_answers_the_previous_index_with_its_mode():
+    m = applied_msg(41, 12.5, 0.0, 0.0, False, "u")
+    assert m.sample_index == 41 and m.mode == OuterLoopCommand.MODE_BYPASS
+    assert m.header.stamp.sec == 12 and m.header.stamp.nanosec == 500_000_000
+    assert applied_msg(41, 12.5, 0.0, 0.0, True, "u").mode == OuterLoopCommand.MODE_ACTIVE
+    # the plant still ramping its offset down after gt dropped its flag: the offset is applied
+    assert applied_msg(41, 12.5, 0.3, 0.0, False, "u").mode == OuterLoopCommand.MODE_ACTIVE
+    assert applied_msg(41, 12.5, math.nan, math.nan, False, "u").mode == OuterLoopCommand.MODE_BYPASS
+    assert applied_msg(-1, 0.0, 0.0, 0.0, False, "u").sample_index == 0
+
+
+def test_export_values_take_the_band_at_the_largest_change():
+    v = ValveHealth(verdict=ValveHealth.VERDICT_FAULT, max_abs_delta_psi=0.031, argmax_u=42.5, tau=0.02,
+                    window_start=8192, window_end=16384, reason="deposit")
+    v.delta_psi = [0.001, -0.031, 0.01]
+    v.band = [0.002, 0.007, 0.004]
+    out = export_values(v)
+    assert out == {"verdict": 1, "max_abs_dpsi": 0.031, "location_pct": 42.5, "band": 0.007}
+    text = alarm_text(v, "unit7")
+    assert "unit7" in text and "8192..16384" in text and "42.5 %" in text and "deposit" in text
+    empty = ValveHealth(verdict=ValveHealth.VERDICT_NO_BASELINE)
+    assert math.isnan(export_values(empty)["band"])
+
+
+def test_clock_and_diagnostics():
+    c = clock_msg(3.000000001)
+    assert (c.clock.sec, c.clock.nanosec) == (3, 1)
+    arr = diagnostics_array("/gt/opcua_bridge: plant", "opc.tcp://x", "WARN", "bad quality", {"gaps": 2}, c.clock)
+    (st,) = arr.status
+    assert st.level == DiagnosticStatus.WARN and st.values[0].key == "gaps" and st.values[0].value == "2"
+
+
+def test_a_profile_the_bridge_cannot_serve_is_refused_with_the_reason(profile):
+    doc = profile_doc()
+    doc.pop("opcua")
+    with pytest.raises(PlantError, match="no opcua: section"):
+        topic_fields(parse_profile(doc, str(SHIPPED)))
+    doc = profile_doc()
+    doc["signals"]["t5"]["topic"] = "/gt/truth"
+    with pytest.raises(PlantError, match=r"opcua.read.t5: .*/gt/truth"):
+        topic_fields(parse_profile(doc, str(SHIPPED)))
+    doc = profile_doc()
+    doc["signals"]["t5"]["field"] = "t5_celsius"
+    with pytest.raises(PlantError, match="TurbineSignals has no field 't5_celsius'"):
+        topic_fields(parse_profile(doc, str(SHIPPED)))
+
+
+def test_parameters_hold_no_secret_and_the_hold_time_defaults_to_the_watchdog():
+    names = {p.name for p in (UNIT_PROFILE, *BRIDGE_PARAMETERS)}
+    assert names == {"unit_profile", "connect_timeout_s", "command_max_age_s", "diagnostics_period_s"}
+    assert UNIT_PROFILE.read_only
+    defaults = {p.name: p.default for p in BRIDGE_PARAMETERS}
+    assert settings(defaults, 1.5).command_max_age_s == 1.5
+    assert settings(defaults | {"command_max_age_s": 0.3}, 1.5).command_max_age_s == 0.3
+    assert settings(defaults, 1.5).connect_timeout_s == 4.0
