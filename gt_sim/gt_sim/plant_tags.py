@@ -1,4 +1,5 @@
-"""The plant emulator's tag layout and what one simulator sample puts into it (no asyncua, no ROS).
+"""The plant emulator without OPC UA: its tag layout, what one sample puts into it, its scenario flags and
+its operator console (no asyncua, no ROS; the server is `gt_sim.opcua_plant`).
 
 One table is the layout of the emulator's address space and of the ``opcua:`` section of gt_sim's unit
 profile (`gt_sim.unit_profile` builds the section from it, so the two cannot drift): every tag is a string
@@ -15,16 +16,28 @@ that it gets index 2.
 
 A `Tag` names its OPC UA built-in type (``Double``, ``Boolean``, ``UInt32``, ``Int32``) by name, so this
 module needs no OPC UA library.
+
+The simulator is configured as the sim node is: `add_scenario_flags` gives every scenario key of
+`gt_sim.scenario` but the rate a flag (``--load``, ``--fault``, ``--fault-scale``, ``--excitation-r-e-amp-pct``,
+...), `scenario_config` checks them on top of a scenario file with the profile's sample period.
+`console` applies one line of the operator console: ``load L [RAMP_PER_S]``, ``fault on [SCALE]`` / ``fault
+off``, ``excitation R_E_PCT FUEL VIGV LOAD`` / ``excitation off`` (as the sim node's services) and
+``permissive on|off``.
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
-from typing import Mapping
+from pathlib import Path
+from typing import Any, Mapping
 
-from .simulator import Sample
+from . import scenario as sc
+from .parameters import SIM_PARAMETERS
+from .simulator import Sample, SimConfig, Simulator
 
 __all__ = ["ALARM_SOURCE", "ECHO", "EXPORT", "NAMESPACE_INDEX", "NAMESPACE_URI", "PERMISSIVE", "PREFIX", "READ",
-           "SIM_TIME", "Tag", "WRITE", "node_id", "sample_values"]
+           "SIM_TIME", "Tag", "WRITE", "add_scenario_flags", "all_tags", "command_line", "console", "node_id", "sample_values",
+           "scenario_config"]
 
 #: The namespace of the emulator's tags, and the index it has (the first namespace a server registers).
 NAMESPACE_URI = "urn:gt:plant:gt_sim"
@@ -115,3 +128,85 @@ def sample_values(s: Sample, excitation_active: bool) -> dict[str, float | bool]
         "bearing_temperature_thrust": s.t_gpthrust,
         "excitation_active": bool(excitation_active),
     }
+
+
+def all_tags() -> tuple[Tag, ...]:
+    """Every variable of the emulator."""
+    return (*READ.values(), SIM_TIME, *WRITE.values(), *ECHO.values(), PERMISSIVE, *EXPORT.values())
+
+
+def add_scenario_flags(parser: argparse.ArgumentParser) -> None:
+    """A flag for every scenario key but ``rate_hz`` (``--load``, ``--fault``, else ``--<key-with-dashes>``);
+    a flag not given leaves its key out of the parsed namespace."""
+    for key, default in sc.PARAMETER_DEFAULTS.items():
+        if key == "rate_hz":
+            continue
+        flag = {"load_fraction": "--load", "fault_enabled": "--fault"}.get(key, "--" + key.replace("_", "-"))
+        kind: dict[str, Any] = ({"action": argparse.BooleanOptionalAction} if isinstance(default, bool) else
+                                {"nargs": "+", "type": float} if isinstance(default, list) else
+                                {"type": type(default)})
+        parser.add_argument(flag, dest=key, default=argparse.SUPPRESS, help=SIM_PARAMETERS[key].text, **kind)
+
+
+def scenario_config(flags: Mapping[str, Any], scenario_text: str, sample_period_s: float) -> SimConfig:
+    """The simulator's configuration: the scenario text, then the flags given, at the profile's sample period
+    (ValueError with the reason)."""
+    params = sc.parse_scenario(scenario_text)
+    params.update({k: v for k, v in flags.items() if k in sc.PARAMETER_DEFAULTS})
+    params["rate_hz"] = 1.0 / sample_period_s
+    return sc.config_from_parameters(params)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:     # one line, exit 2 (argparse would print the usage first)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def command_line(prog: str) -> argparse.ArgumentParser:
+    """The emulator's command line (`gt_sim.opcua_plant`); an error is one line and exit 2."""
+    p = _Parser(prog=prog, description="gt_sim's turbine behind a secured OPC UA server (see gt_sim.opcua_plant).")
+    p.add_argument("--profile", type=Path, required=True, help="unit profile with an opcua: section")
+    p.add_argument("--pki", type=Path, required=True, help="folder of gt-plant certs (server_cert.der, "
+                   "server_key.pem, server_trusted/)")
+    p.add_argument("--users", type=Path, required=True, help="YAML users file (gt_plant.security.load_users)")
+    p.add_argument("--endpoint", help="opc.tcp://host:port/path to listen on (default: the profile's)")
+    p.add_argument("--real-time-factor", type=float, default=1.0, help="simulated / wall seconds (0: as fast as "
+                   "possible)")
+    p.add_argument("--duration-s", type=float, default=0.0, help="simulated seconds, then exit (0: forever)")
+    p.add_argument("--permissive", action=argparse.BooleanOptionalAction, default=True,
+                   help="the plant permits gt's offsets at start")
+    p.add_argument("--lockstep", action="store_true", help="wait for gt's heartbeat after each sample")
+    p.add_argument("--lockstep-timeout-s", type=float, default=1.0, help="wall seconds to wait for it")
+    p.add_argument("--lockstep-start-timeout-s", type=float, default=30.0, help="... for the first one")
+    p.add_argument("--console", action="store_true", help="read operator commands from stdin")
+    p.add_argument("--scenario", type=Path, help="scenario YAML (gt_sim.scenario keys) applied first")
+    add_scenario_flags(p)
+    return p
+
+
+def _switch(word: str) -> bool:
+    if word not in ("on", "off"):
+        raise ValueError(f"expected on or off, got {word!r}")
+    return word == "on"
+
+
+def console(sim: Simulator, line: str) -> tuple[str, bool | None]:
+    """Apply one operator line to ``sim``: (what was done, the new permissive or None when the line was not
+    about it). ValueError says why a line is refused (the simulator is then unchanged)."""
+    verb, *args = line.split()
+    try:
+        if verb == "permissive" and len(args) == 1:
+            on = _switch(args[0])
+            return f"permissive {args[0]}", on
+        if verb == "load" and len(args) in (1, 2):
+            return sc.apply_load(sim, float(args[0]), float(args[1]) if len(args) == 2 else 0.0), None
+        if verb == "fault" and len(args) in (1, 2) and (args[0] == "on" or len(args) == 1):
+            return sc.apply_fault(sim, _switch(args[0]), float(args[1]) if len(args) == 2 else 1.0, (), (), ()), None
+        if verb == "excitation" and args == ["off"]:
+            return sc.apply_excitation(sim, False, 0.0, 0.0, 0.0, 0.0, 0), None
+        if verb == "excitation" and len(args) == 4:
+            return sc.apply_excitation(sim, True, *(float(a) for a in args), 0), None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{line.strip()!r}: {exc}") from None
+    raise ValueError(f"{line.strip()!r}: commands are permissive on|off, load L [RAMP_PER_S], fault on [SCALE], "
+                     "fault off, excitation R_E_PCT FUEL VIGV LOAD, excitation off")
