@@ -28,6 +28,7 @@ NAMESPACE = "urn:gt:test:plant"
 COMMAND_NODE = "ns=2;s=Test.Command"     # Double, writable
 SPEED_NODE = "ns=2;s=Test.Speed"         # Double, read-only
 SPEED_VALUE = 3000.0
+PERMISSIVE_NODE = "ns=2;s=Test.Permissive"   # Boolean, writable, but not by gt-writer (write_nodes)
 
 
 def free_loopback_port() -> int:
@@ -66,7 +67,8 @@ def stranger_pki(tmp_path_factory) -> Pki:
 
 @dataclass(frozen=True)
 class PlantUsers:
-    """A users file with a writer and a reader, their owner-only password files and the passwords."""
+    """A users file with gt's writer and reader and the plant's own admin (a writer of everything writable),
+    their owner-only password files and the passwords."""
 
     users_file: Path
     users: tuple[PlantUser, ...]
@@ -80,7 +82,7 @@ class PlantUsers:
 def plant_users(tmp_path_factory) -> PlantUsers:
     d = tmp_path_factory.mktemp("users")
     (d / "secrets").mkdir(mode=0o700)
-    passwords = {"gt-writer": secrets.token_urlsafe(18), "gt-reader": secrets.token_urlsafe(18)}
+    passwords = {name: secrets.token_urlsafe(18) for name in ("gt-writer", "gt-reader", "plant-admin")}
     for name, pw in passwords.items():
         f = d / "secrets" / name
         f.write_text(pw + "\n")
@@ -88,12 +90,18 @@ def plant_users(tmp_path_factory) -> PlantUsers:
     users_file = d / "users.yaml"
     users_file.write_text("users:\n"
                           "  - {name: gt-writer, password_file: secrets/gt-writer, role: write}\n"
-                          "  - {name: gt-reader, password_file: secrets/gt-reader, role: read}\n")
+                          "  - {name: gt-reader, password_file: secrets/gt-reader, role: read}\n"
+                          "  - {name: plant-admin, password_file: secrets/plant-admin, role: write}\n")
     return PlantUsers(users_file, load_users(users_file), MappingProxyType(passwords))
 
 
 class ServerThread:
     """An asyncua server on 127.0.0.1 whose event loop runs in a thread; `call` runs a coroutine there."""
+
+    command_node = COMMAND_NODE
+    permissive_node = PERMISSIVE_NODE
+    speed_node = SPEED_NODE
+    speed_value = SPEED_VALUE
 
     def __init__(self, url: str) -> None:
         self.url = url
@@ -123,7 +131,9 @@ class ServerThread:
         cmd = await folder.add_variable(COMMAND_NODE, "Command", 0.0)
         await cmd.set_writable()
         speed = await folder.add_variable(SPEED_NODE, "Speed", SPEED_VALUE)
-        self.nodes = {"command": cmd, "speed": speed}
+        permissive = await folder.add_variable(PERMISSIVE_NODE, "Permissive", False)
+        await permissive.set_writable()
+        self.nodes = {"command": cmd, "speed": speed, "permissive": permissive}
         await server.start()
         self.server = server
 
@@ -150,11 +160,13 @@ class ServerThread:
 @pytest.fixture(scope="session")
 def plant_server(pki, plant_users):
     """One secured server for the session: Basic256Sha256 SignAndEncrypt, trusting `pki`'s bridge, with
-    `plant_users`; ``Test.Command`` writable, ``Test.Speed`` read-only."""
+    `plant_users`; ``command_node`` (Double) writable, ``speed_node`` (Double, ``speed_value``) read-only,
+    ``permissive_node`` (Boolean) writable by plant-admin only."""
 
     async def configure(server):
         await secure_server(server, policy="Basic256Sha256", certificate=pki.server_cert,
-                            private_key=pki.server_key, trusted=pki.server_trusted, users=plant_users.users)
+                            private_key=pki.server_key, trusted=pki.server_trusted, users=plant_users.users,
+                            write_nodes={"gt-writer": [COMMAND_NODE]})
 
     st = ServerThread(f"opc.tcp://127.0.0.1:{free_loopback_port()}/gt/test")
     try:
