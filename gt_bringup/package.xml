@@ -12,6 +12,7 @@
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>gt_control</exec_depend>
   <exec_depend>gt_ident</exec_depend>
+  <exec_depend>gt_plant</exec_depend>
   <exec_depend>gt_sim</exec_depend>
   <exec_depend>gt_unit</exec_depend>
   <exec_depend>launch</exec_depend>

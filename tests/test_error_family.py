@@ -16,7 +16,7 @@ import pytest
 from gt_unit.errors import GtError
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("gt_unit", "gt_ros", "gt_sim", "gt_ident", "gt_control", "gt_bringup")
+PACKAGES = ("gt_unit", "gt_ros", "gt_sim", "gt_ident", "gt_control", "gt_bringup", "gt_plant")
 BUILTIN_ERRORS = {"Exception", "ValueError", "RuntimeError", "TypeError", "KeyError", "OSError", "LookupError"}
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 from urllib.parse import unquote
 
 ROOT = Path(__file__).resolve().parents[1]
-CODE_DIRS = ("gt_ros", "gt_sim", "gt_ident", "gt_control", "gt_bringup", "gt_interfaces", "gt_unit", "tests",
+CODE_DIRS = ("gt_ros", "gt_sim", "gt_ident", "gt_control", "gt_bringup", "gt_interfaces", "gt_unit", "gt_plant", "tests",
              "ros2_ws/tools")
 SKIP = ("/.venv/", "/ros2_ws/build/", "/ros2_ws/install/", "/ros2_ws/log/")
 
