@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from gt_unit.errors import GtError
 
-__all__ = ["DashboardError", "DashboardServerError", "FleetError"]
+__all__ = ["DashboardAccessError", "DashboardError", "DashboardServerError", "FleetError", "UsersFileError"]
 
 
 class DashboardError(GtError):
@@ -17,3 +17,13 @@ class DashboardServerError(GtError, RuntimeError):
 
 class FleetError(GtError):
     """Not a readable gt-fleet result folder."""
+
+
+class DashboardAccessError(GtError):
+    """The page may not be served as asked: an address off loopback without TLS and a login, a login
+    without TLS, or a TLS / secret file that cannot be used. The message names what is missing."""
+
+
+class UsersFileError(DashboardAccessError):
+    """A users file (or cookie secret file) that cannot be used: readable by others than its owner, a
+    malformed line, too few PBKDF2 iterations, or a user name / password that cannot be stored."""
