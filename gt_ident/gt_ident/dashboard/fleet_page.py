@@ -165,11 +165,14 @@ def build_fleet(doc, folder: Path, poll_ms: int = 3000) -> None:
     doc.add_periodic_callback(poll, poll_ms)
 
 
-def serve_fleet(folder: str | Path, port: int = 5006, address: str = "127.0.0.1"):
-    """Serve the fleet page (raises `FleetError` before starting when the folder is not a result folder)."""
+def serve_fleet(folder: str | Path, port: int = 5006, address: str = "127.0.0.1", access=None):
+    """Serve the fleet page (raises `FleetError` before starting when the folder is not a result folder);
+    ``access``: a `gt_ident.dashboard.access.Access` (TLS and login, required off loopback)."""
+    from gt_ident.dashboard.access import Access
     from gt_ident.dashboard.server import serve_app
 
     folder = Path(folder)
     read_rows(folder)
-    return serve_app(Application(FunctionHandler(partial(build_fleet, folder=folder))), port=port, address=address)
+    return serve_app(Application(FunctionHandler(partial(build_fleet, folder=folder))), port=port, address=address,
+                     access=access or Access())
 

@@ -17,10 +17,14 @@ it ``max_rate_hz`` Python calls per stream and second, not one per sample (at th
 Parameters (all read-only: the page is served with them): ``port`` (5006), ``address`` (127.0.0.1),
 ``window_s`` (strip-chart width in seconds of unit time), ``update_ms`` (page refresh period), ``max_samples``
 (rows kept per stream), ``max_rate_hz`` (samples decoded per second and stream), ``unit`` (shown in the title;
-empty: the signals' header.frame_id).
+empty: the signals' header.frame_id). Off loopback the page needs TLS and a login
+(`gt_ident.dashboard.access`): ``certfile`` / ``keyfile`` (PEM), ``users_file`` (owner-only, made with
+``gt-dashboard passwd``), ``cookie_secret_file`` (optional) and ``require_login`` (the same on loopback); without
+them an off-loopback ``address`` is refused (exit 2, the reason on one line). Login events go to the node's log.
 """
 from __future__ import annotations
 
+import logging
 import math
 import sys
 
@@ -34,6 +38,8 @@ from gt_ros.diagnostics import in_namespace, status_name
 from gt_ros.run import run_node
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
+from gt_ident.dashboard.access import NODE, Access
+from gt_ident.dashboard.errors import DashboardAccessError
 from gt_ident.dashboard.server import DashboardServerError, serve
 from gt_ident.dashboard.priority import lower_priority
 from gt_ros.qos import DIAGNOSTICS_QOS, EVENT_QOS, LATCHED_QOS, TAP_QOS
@@ -95,14 +101,32 @@ class DashboardNode(Node):
                         "(SCHED_IDLE: only CPU time nobody else wants), so that serving pages never competes "
                         "with sim, ident and control for a core", additional_constraints="normal | low | idle",
             **ro))
+        self.declare_parameter("certfile", "", ParameterDescriptor(
+            description="TLS certificate (PEM): the page is https (required off loopback)", **ro))
+        self.declare_parameter("keyfile", "", ParameterDescriptor(
+            description="private key of certfile (PEM, no passphrase), unless in certfile", **ro))
+        self.declare_parameter("users_file", "", ParameterDescriptor(
+            description="users file of PBKDF2 hashes (owner-only; `gt-dashboard passwd FILE USER`): log in to see "
+                        "the page (required off loopback)", **ro))
+        self.declare_parameter("cookie_secret_file", "", ParameterDescriptor(
+            description="key signing login cookies (owner-only, >= 32 bytes); empty: a new one at each start", **ro))
+        self.declare_parameter("require_login", False, ParameterDescriptor(
+            description="TLS and login on loopback too", **ro))
         self.add_on_set_parameters_callback(self._on_set)
         p = {n: self.get_parameter(n).value for n in ("port", "address", "window_s", "update_ms", "max_samples",
                                                        "unit")}
         self.state = DashboardState(max_samples=int(p["max_samples"]), unit=str(p["unit"]))
+        access = Access(**{n: self.get_parameter(n).value for n in ("certfile", "keyfile", "users_file",
+                                                                     "cookie_secret_file", "require_login")})
+        self._login_log = RosLog(self.get_logger())
+        if access.login:
+            login_logger = logging.getLogger("gt_ident.dashboard.auth")
+            login_logger.setLevel(logging.INFO)
+            login_logger.addHandler(self._login_log)
         self.server = serve(self.state, port=int(p["port"]), address=str(p["address"]),
                             source=f"live {self.get_namespace()}", window_s=float(p["window_s"]),
                             update_ms=int(p["update_ms"]), max_rows=int(p["max_samples"]),
-                            keep_s=float(p["window_s"]))
+                            keep_s=float(p["window_s"]), access=access, names=NODE)
         self.dropped = 0
         self.thinned = 0
         # The helper node takes no command-line arguments: a launch's `__node:=` remap would rename it too (two
@@ -207,13 +231,27 @@ class DashboardNode(Node):
 
     def shutdown(self) -> None:
         self.server.stop()
+        logging.getLogger("gt_ident.dashboard.auth").removeHandler(self._login_log)
         self._taps_node.destroy_node()
+
+
+class RosLog(logging.Handler):
+    """Python log records (the login log) into the node's ROS log."""
+
+    def __init__(self, logger) -> None:
+        super().__init__(logging.INFO)
+        self.ros = logger
+
+    def emit(self, record: logging.LogRecord) -> None:
+        text = record.getMessage()
+        (self.ros.warning if record.levelno >= logging.WARNING else self.ros.info)(text)
 
 
 def main(args: list[str] | None = None) -> int:
     # wait-set executor: each spin takes at most what every subscription holds (bounded by its depth), so a
     # dashboard starved of CPU drops stream samples instead of queueing events, and a verdict waits one pass
-    return run_node(DashboardNode, "gt_ident dashboard", args, config_errors=(DashboardServerError,), events=False)
+    return run_node(DashboardNode, "gt_ident dashboard", args, config_errors=(DashboardServerError, DashboardAccessError),
+                    events=False)
 
 
 if __name__ == "__main__":

@@ -326,6 +326,8 @@ def _curve_data(u: Update) -> dict[str, list[float]]:
 #: 2-core machine tens of seconds per second of page (it fell behind without bound); as roots of their own
 #: a text change lays out that panel alone.
 TEMPLATE = """{% block contents %}
+{% if logout_url %}<div style="text-align:right;font-family:sans-serif"><a id="gt-logout" href="{{ logout_url }}">log
+  out</a></div>{% endif %}
 <div style="display:grid;grid-template-columns:minmax(0,1fr) minmax(0,1fr);gap:0 12px;font-family:sans-serif">
   <div style="grid-column:1 / span 2">{{ embed(roots.status) }}{{ embed(roots.sync) }}</div>
   <div>{{ embed(roots.strips) }}</div>
@@ -391,6 +393,12 @@ def _roots(status: Div, sync: Div, strips: list, verdict: Div, trend, curve, tre
             column(trend, curve, sizing_mode="stretch_width", name="valve"), trend_text,
             column(forecast, sizing_mode="stretch_width", name="trend"), control,
             column(mode, cmd, sizing_mode="stretch_width", name="control_charts"), plants, diag]
+
+
+def logout_url(doc) -> str:
+    """The server's logout address when the page is behind a login (Bokeh's session context has it), else ""."""
+    ctx = getattr(doc, "session_context", None)
+    return str(getattr(ctx, "logout_url", None) or "") if ctx is not None else ""
 
 
 def build(doc, state: DashboardState, source: str = "live", window_s: float = 300.0, update_ms: int = 1000,
@@ -483,5 +491,6 @@ def build(doc, state: DashboardState, source: str = "live", window_s: float = 30
     for root in roots:
         doc.add_root(root)
     doc.template = TEMPLATE
+    doc.template_variables["logout_url"] = logout_url(doc)
     doc.title = f"gt dashboard · {state.unit or source}"
     doc.add_periodic_callback(refresh, update_ms)
