@@ -14,7 +14,8 @@ What either side accepts, and why asyncua needs telling:
   gets a session over SecurityPolicy None), so the user manager refuses a channel without a trusted
   certificate itself.
 * writer users read, browse, subscribe and write (writable variables only: the server's nodes decide
-  which); reader users read, browse and subscribe. asyncua's `SimpleRoleRuleset` lets every `User` write.
+  which; a writer given a node list in ``write_nodes`` writes only those); reader users read, browse and
+  subscribe; nobody calls methods. asyncua's `SimpleRoleRuleset` lets every `User` write and call.
 
 Passwords never appear in a log, repr or exception of this module, nor in asyncua's: its client logs every
 request it sends at DEBUG, the ActivateSession request with the password in it too, so that record is
@@ -31,13 +32,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Collection, Mapping, Sequence
 
+import yaml
 from asyncua import Client, Server, ua
 from asyncua.common.utils import ServiceError
-from asyncua.ua.ua_binary import struct_from_binary
 from asyncua.crypto import security_policies
 from asyncua.crypto.permission_rules import USER_TYPES, PermissionRuleset, User, UserRole
 from asyncua.crypto.truststore import TrustStore
 from asyncua.crypto.validator import CertificateValidator, CertificateValidatorOptions
+from asyncua.ua.ua_binary import struct_from_binary
 from cryptography import x509
 from cryptography.hazmat.primitives import serialization
 
@@ -133,8 +135,6 @@ def load_users(path: Path, environ: Mapping[str, str] | None = None) -> tuple[Pl
     """The users of a YAML users file (``users: [{name, password_file | password_env, role: write|read}]``,
     paths relative to the file's folder). Every password is read once here, so a missing one or a password
     file readable by others is refused now, not at the first login. PlantUsersError names the entry."""
-    import yaml
-
     path = Path(path)
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
@@ -374,8 +374,7 @@ _REFUSALS = {
 }
 
 
-async def _open(client: Client, section: OpcUaSection, password: str, store: _FolderTrustStore,
-                check: _RecordingValidator) -> None:
+async def _open(client: Client, section: OpcUaSection, password: str, store: _FolderTrustStore) -> None:
     """Discover the server's certificate, check it against the trust folder, then connect and log in."""
     await client.set_security(_policy_class(section.policy), str(section.certificate), str(section.private_key),
                               mode=ua.MessageSecurityMode.SignAndEncrypt)
@@ -406,7 +405,7 @@ async def connect_client(section: OpcUaSection, password: str, timeout_s: float 
     client.name = client.description = "gt bridge"
     client.certificate_validator = check
     try:
-        await asyncio.wait_for(_open(client, section, password, store, check), timeout_s)
+        await asyncio.wait_for(_open(client, section, password, store), timeout_s)
     except BaseException as exc:
         client.disconnect_socket()
         raise _connect_error(exc, section, password, check, timeout_s) from None

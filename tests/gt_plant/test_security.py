@@ -450,3 +450,9 @@ def test_secure_server_refuses_bad_user_settings(pki, plant_users, run_bounded):
     for extra, match in cases:
         with pytest.raises(PlantUsersError, match=match):
             run_bounded(secure_server(Server(), **{**base, **extra}), TIMEOUT_S)
+
+
+def test_a_policy_the_server_does_not_offer_is_a_connection_error(plant_server, bridge_section, run_bounded):
+    section = bridge_section(plant_server.url, policy="Aes256Sha256RsaPss")
+    with pytest.raises(PlantConnectionError, match="offers no Aes256Sha256RsaPss SignAndEncrypt endpoint"):
+        run_bounded(connect_client(section, password_of(section)), TIMEOUT_S)
