@@ -197,15 +197,17 @@ def _check_pair(certificate: Path, private_key: Path) -> x509.Certificate:
 
 
 class _FolderTrustStore(TrustStore):
-    """asyncua's TrustStore over one trust folder read by `gt_plant.certs.load_trusted` (a file named like a
-    certificate that is not one is a CertificateError, not an exception inside asyncua)."""
+    """asyncua's TrustStore over one trust folder, read once by `gt_plant.certs.load_trusted` (a file named
+    like a certificate that is not one is a CertificateError, not an exception inside asyncua); a
+    certificate added later is trusted after a restart."""
 
     def __init__(self, folder: Path) -> None:
         super().__init__([Path(folder)], [])
-        self.pinned = frozenset(c.public_bytes(serialization.Encoding.DER) for c in load_trusted(folder))
+        self._certs = load_trusted(folder)
+        self.pinned = frozenset(c.public_bytes(serialization.Encoding.DER) for c in self._certs)
 
     async def _load_trust_location(self, location: Path) -> list[x509.Certificate]:
-        return list(load_trusted(location))
+        return list(self._certs)
 
     def trusts_der(self, der: bytes | None) -> bool:
         """True when ``der`` is one of the trusted certificates or is issued by one (asyncua's chain check)."""
