@@ -243,8 +243,9 @@ class RosLog(logging.Handler):
         self.ros = logger
 
     def emit(self, record: logging.LogRecord) -> None:
-        text = record.getMessage()
-        (self.ros.warning if record.levelno >= logging.WARNING else self.ros.info)(text)
+        write = (self.ros.error if record.levelno >= logging.ERROR else
+                 self.ros.warning if record.levelno >= logging.WARNING else self.ros.info)
+        write(record.getMessage())
 
 
 def main(args: list[str] | None = None) -> int:
