@@ -11,10 +11,13 @@
        *-pip keys: ros2_ws/rosdep.yaml -->
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>gt_interfaces</exec_depend>
+  <exec_depend>gt_plant</exec_depend>
   <exec_depend>gt_ros</exec_depend>
+  <exec_depend>gt_unit</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-asyncua-pip</exec_depend>
   <exec_depend>python3-control-pip</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numpy</exec_depend>

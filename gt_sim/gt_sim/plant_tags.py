@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from gt_plant.errors import PlantError
+
 from . import scenario as sc
 from .parameters import SIM_PARAMETERS
 from .simulator import Sample, SimConfig, Simulator
@@ -186,13 +188,13 @@ def command_line(prog: str) -> argparse.ArgumentParser:
 
 def _switch(word: str) -> bool:
     if word not in ("on", "off"):
-        raise ValueError(f"expected on or off, got {word!r}")
+        raise PlantError(f"expected on or off, got {word!r}")
     return word == "on"
 
 
 def console(sim: Simulator, line: str) -> tuple[str, bool | None]:
     """Apply one operator line to ``sim``: (what was done, the new permissive or None when the line was not
-    about it). ValueError says why a line is refused (the simulator is then unchanged)."""
+    about it). PlantError (a ValueError) says why a line is refused (the simulator is then unchanged)."""
     verb, *args = line.split()
     try:
         if verb == "permissive" and len(args) == 1:
@@ -207,6 +209,6 @@ def console(sim: Simulator, line: str) -> tuple[str, bool | None]:
         if verb == "excitation" and len(args) == 4:
             return sc.apply_excitation(sim, True, *(float(a) for a in args), 0), None
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{line.strip()!r}: {exc}") from None
-    raise ValueError(f"{line.strip()!r}: commands are permissive on|off, load L [RAMP_PER_S], fault on [SCALE], "
+        raise PlantError(f"{line.strip()!r}: {exc}") from None
+    raise PlantError(f"{line.strip()!r}: commands are permissive on|off, load L [RAMP_PER_S], fault on [SCALE], "
                      "fault off, excitation R_E_PCT FUEL VIGV LOAD, excitation off")

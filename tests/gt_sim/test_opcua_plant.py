@@ -1,0 +1,578 @@
+"""gt_sim.opcua_plant over a real asyncua server on 127.0.0.1 (and gt_sim.plant_tags without one): the tags of
+the profile with their types, one row per SimTime change, the DCS gate over OPC UA (applied within a sample,
+clamped, rate limited, ramped to zero on a stalled heartbeat or without the permissive), the users' rights,
+the alarm of a FAULT verdict, the command line's exits.
+
+The server runs on an event loop in a thread of its own; a test steps it sample by sample (`Plant.step`), so
+what is asserted is the sample, not a timing. Clients are `gt_plant.security.connect_client` sessions."""
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import queue
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import replace
+from datetime import timedelta
+from pathlib import Path
+from typing import Any, Awaitable
+
+import pytest
+from asyncua import ua
+
+from gt_plant.certs import make_pki
+from gt_plant.security import connect_client
+from gt_sim import plant_tags as tags
+from gt_sim.opcua_plant import PlantOptions, PlantServer, main, options_from_args
+from gt_sim.simulator import Simulator
+from gt_unit.profile import load_profile
+
+ROOT = Path(__file__).resolve().parents[2]
+SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
+TIMEOUT_S = 20.0
+DT = 0.1
+FUEL_STEP = 20.0 * DT        # the profile's rate limits per sample
+VIGV_STEP = 20.0 * DT
+TYPES = {"Double": ua.ObjectIds.Double, "Boolean": ua.ObjectIds.Boolean, "UInt32": ua.ObjectIds.UInt32,
+         "Int32": ua.ObjectIds.Int32}
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def flat(pairs) -> list[float]:
+    return [x for pair in pairs for x in pair]
+
+
+def run_bounded(coro: Awaitable[Any], timeout_s: float = TIMEOUT_S) -> Any:
+    return asyncio.run(asyncio.wait_for(coro, timeout_s))
+
+
+@pytest.fixture(scope="module")
+def unit(tmp_path_factory):
+    """gt_sim's profile copied next to a PKI in ``opcua/`` (its relative paths), a users file with a writer
+    and a reader (passwords in the environment), the passwords."""
+    d = tmp_path_factory.mktemp("unit")
+    shutil.copy(SHIPPED, d / "gt_sim.yaml")
+    pki = make_pki(d / "opcua")
+    passwords = {"GT_OPCUA_PASSWORD": secrets.token_urlsafe(18), "GT_TEST_READER_PASSWORD": secrets.token_urlsafe(18)}
+    (d / "users.yaml").write_text("users:\n"
+                                  "  - {name: gt-writer, password_env: GT_OPCUA_PASSWORD, role: write}\n"
+                                  "  - {name: gt-reader, password_env: GT_TEST_READER_PASSWORD, role: read}\n")
+    saved = {k: os.environ.get(k) for k in passwords}
+    os.environ.update(passwords)
+    try:
+        yield {"dir": d, "profile": d / "gt_sim.yaml", "pki": pki, "users": d / "users.yaml", "passwords": passwords}
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class Plant:
+    """A `PlantServer` on its own event loop in a thread; `step` steps it one sample, `call` runs a coroutine
+    there."""
+
+    def __init__(self, options: PlantOptions) -> None:
+        self._loop = asyncio.new_event_loop()
+        self._thread = threading.Thread(target=self._loop.run_forever, name="opcua-plant", daemon=True)
+        self._thread.start()
+        self.plant: PlantServer = self.call(self._make(options))
+
+    @staticmethod
+    async def _make(options: PlantOptions) -> PlantServer:
+        plant = PlantServer(options)
+        await plant.start()
+        return plant
+
+    def call(self, coro: Awaitable[Any], timeout_s: float = TIMEOUT_S) -> Any:
+        return asyncio.run_coroutine_threadsafe(coro, self._loop).result(timeout_s)
+
+    def step(self, n: int = 1) -> float:
+        for _ in range(n):
+            t = self.call(self.plant.step())
+        return t
+
+    def stop(self) -> None:
+        try:
+            self.call(self.plant.stop())
+        finally:
+            self._loop.call_soon_threadsafe(self._loop.stop)
+            self._thread.join(10.0)
+
+
+def _options(unit, *extra: str) -> PlantOptions:
+    url = f"opc.tcp://127.0.0.1:{free_port()}/gt/gt_sim"
+    return options_from_args(["--profile", str(unit["profile"]), "--pki", str(unit["pki"].directory),
+                              "--users", str(unit["users"]), "--endpoint", url, "--seed", "3", *extra])
+
+
+@pytest.fixture
+def plant(unit, request):
+    extra = getattr(request, "param", ())
+    p = Plant(_options(unit, *extra))
+    try:
+        yield p
+    finally:
+        p.stop()
+
+
+def _section(plant: Plant, user: str = "gt-writer"):
+    section = replace(plant.plant.options.section, endpoint=plant.plant.options.endpoint)
+    return replace(section, user=replace(section.user, name=user))
+
+
+async def _session(plant: Plant, user: str = "gt-writer"):
+    env = {"gt-writer": "GT_OPCUA_PASSWORD", "gt-reader": "GT_TEST_READER_PASSWORD"}[user]
+    return await connect_client(_section(plant, user), os.environ[env])
+
+
+def _dv(value: Any, kind: str) -> ua.DataValue:
+    return ua.DataValue(ua.Variant(value, {"Double": ua.VariantType.Double, "Boolean": ua.VariantType.Boolean,
+                                           "UInt32": ua.VariantType.UInt32}[kind]))
+
+
+class Writer:
+    """gt's side of the command path in its session: `send` writes offsets, heartbeat and active at once."""
+
+    def __init__(self, client) -> None:
+        self.client = client
+        self.heartbeat = 0
+        self.nodes = [client.get_node(tags.WRITE[k].node_id) for k in ("fuel_offset", "vigv_offset", "heartbeat",
+                                                                       "active")]
+
+    async def send(self, fuel: float, vigv: float, active: bool = True, beat: bool = True) -> None:
+        self.heartbeat += beat
+        await self.client.write_values(self.nodes, [_dv(fuel, "Double"), _dv(vigv, "Double"),
+                                                    _dv(self.heartbeat, "UInt32"), _dv(active, "Boolean")])
+
+    async def echo(self) -> tuple[float, float]:
+        f, v = await self.client.read_values([self.client.get_node(tags.ECHO[k].node_id)
+                                              for k in ("fuel_offset", "vigv_offset")])
+        return f, v
+
+
+# -- the layout ----------------------------------------------------------------------------------------
+
+def test_tags_exist_with_the_profiles_node_ids_and_types(plant):
+    section = load_profile(SHIPPED).opcua
+    c = section.command
+    expected = {nid: tags.READ[role].kind for role, nid in section.read.items()}
+    expected |= {c.fuel_offset: "Double", c.vigv_offset: "Double", c.heartbeat: "UInt32", c.active: "Boolean",
+                 c.echo_fuel_offset: "Double", c.echo_vigv_offset: "Double", c.permissive: "Boolean",
+                 section.sim_time: "Double"}
+    expected |= {section.export[k]: tags.EXPORT[k].kind for k in tags.EXPORT}
+    writable = {c.fuel_offset, c.vigv_offset, c.heartbeat, c.active, *(section.export[k] for k in tags.EXPORT)}
+    plant.step()
+
+    async def go():
+        client = await _session(plant, "gt-reader")
+        try:
+            assert await client.get_namespace_index(tags.NAMESPACE_URI) == 2
+            found = {}
+            for nid in expected:
+                node = client.get_node(nid)
+                dtype = await node.read_data_type()
+                access = (await node.read_attribute(ua.AttributeIds.AccessLevel)).Value.Value
+                found[nid] = (dtype.Identifier, bool(access & (1 << ua.AccessLevel.CurrentWrite)))
+            source = client.get_node(section.export["alarm_source"])
+            return found, await source.read_node_class(), await source.read_event_notifier()
+        finally:
+            await client.disconnect()
+
+    found, node_class, notifier = run_bounded(go())
+    assert found == {nid: (TYPES[kind], nid in writable) for nid, kind in expected.items()}
+    assert len(found) == 17 + 7 + 1 + 5
+    assert node_class == ua.NodeClass.Object and ua.EventNotifier.SubscribeToEvents in notifier
+
+
+def test_sample_values_are_what_the_sim_node_publishes_in_each_field():
+    msgs = pytest.importorskip("gt_sim.messages")
+    prof = load_profile(SHIPPED)
+    sim = Simulator(_options_config())
+    for _ in range(5):
+        s = sim.step(0.5, -0.25)
+    m = msgs.sample_messages(s, 4, s.t, "gt_sim", DT, sim.excitation.active, None)
+    by_topic = {"/gt/signals": m.signals, "/gt/excitation": m.excitation}
+    values = tags.sample_values(s, sim.excitation.active)
+    assert set(values) == set(prof.signals) == set(tags.READ)
+    for role, spec in prof.signals.items():
+        assert values[role] == getattr(by_topic[spec.topic], spec.field), role
+    assert values["speed_ref"] == s.speed_ref + s.r_e and values["excitation_active"] is True
+
+
+def _options_config():
+    from gt_sim.excitation import CHAPTER3
+    from gt_sim.simulator import SimConfig
+    return SimConfig(excitation=CHAPTER3, seed=5)
+
+
+# -- the rows ------------------------------------------------------------------------------------------
+
+def test_every_simtime_is_one_row_one_period_after_the_last(plant):
+    """Each step writes every read tag with SourceTimestamp = epoch + t and SimTime = t; the values are the
+    simulator's (the same seed stepped by hand); nothing is written between steps."""
+    section = plant.plant.options.section
+    ref = Simulator(plant.plant.options.sim)
+    roles = list(section.read)
+
+    async def read_row(client):
+        nodes = [client.get_node(section.read[r]) for r in roles] + [client.get_node(section.sim_time)]
+        return await client.read_attributes(nodes)
+
+    async def go():
+        client = await _session(plant, "gt-reader")
+        rows = []
+        try:
+            for _ in range(6):
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                rows.append((await read_row(client), await read_row(client)))
+        finally:
+            await client.disconnect()
+        return rows
+
+    rows = run_bounded(go())
+    epoch = plant.plant.epoch
+    for k, (row, again) in enumerate(rows):
+        s = ref.step(0.0, 0.0)
+        assert [dv.Value.Value for dv in row] == [dv.Value.Value for dv in again]     # one row per SimTime
+        values = tags.sample_values(s, False)
+        assert [dv.Value.Value for dv in row[:-1]] == [values[r] for r in roles]
+        assert row[-1].Value.Value == pytest.approx(k * DT, abs=1e-9)
+        assert {dv.SourceTimestamp for dv in row} == {epoch + timedelta(seconds=s.t)}
+        assert all(dv.StatusCode.is_good() for dv in row)
+    stamps = [r[0][-1].SourceTimestamp for r in rows]
+    assert [(b - a).total_seconds() for a, b in zip(stamps, stamps[1:])] == pytest.approx([DT] * 5, abs=1e-6)
+
+
+# -- the command path ----------------------------------------------------------------------------------
+
+def test_written_offsets_are_applied_in_the_next_sample_clamped_and_rate_limited(plant):
+    """Active + permissive + a fresh heartbeat: the request reaches the sample after it, at most
+    rate * period further than the last applied value and at most the limit; the fuel command carries it."""
+    ref = Simulator(plant.plant.options.sim)
+    plant.step()
+    ref.step(0.0, 0.0)
+    fuel_tag = tags.READ["fuel_command"].node_id
+
+    async def go():
+        client = await _session(plant)
+        w = Writer(client)
+        out = []
+        try:
+            for request in ((12.0, -1.5), (12.0, -1.5), (12.0, -1.5), (12.0, -9.0), (12.0, -9.0), (-0.5, 0.0)):
+                await w.send(*request)
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                out.append((*await w.echo(), await client.get_node(fuel_tag).read_value()))
+        finally:
+            await client.disconnect()
+        return out
+
+    out = run_bounded(go())
+    applied = [(f, v) for f, v, _ in out]
+    assert flat(applied) == pytest.approx(flat([(2.0, -1.5), (4.0, -1.5), (5.0, -1.5), (5.0, -3.5), (5.0, -5.0),
+                                                (3.0, -3.0)]), abs=1e-9)
+    for (f, v, fuel_command) in out:
+        assert fuel_command == ref.step(f, v).fuel_demand        # the simulator stepped with the applied offsets
+
+
+def test_a_stalled_heartbeat_ramps_the_applied_offsets_to_zero(plant):
+    """No heartbeat for more than heartbeat_timeout_s: the plant ramps to zero by itself within the timeout
+    plus the ramp time, each step at most rate * period; a new heartbeat brings gt back from zero."""
+    timeout_s = plant.plant.options.section.heartbeat_timeout_s
+
+    async def go():
+        client = await _session(plant)
+        w = Writer(client)
+        trace = []
+        try:
+            for _ in range(4):                      # up to 5 % fuel, -5 deg VIGV
+                await w.send(5.0, -5.0)
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+            trace.append(await w.echo())
+            for _ in range(25):                     # gt hangs: the same values, no new heartbeat
+                await w.send(5.0, -5.0, beat=False)
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                trace.append(await w.echo())
+            await w.send(5.0, -5.0)                 # back: from zero at the rate limit
+            await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+            trace.append(await w.echo())
+        finally:
+            await client.disconnect()
+        return trace
+
+    trace = run_bounded(go())
+    assert trace[0] == (5.0, -5.0)
+    steps = [(abs(b[0] - a[0]), abs(b[1] - a[1])) for a, b in zip(trace, trace[1:-1])]
+    assert max(f for f, _ in steps) <= FUEL_STEP + 1e-9 and max(v for _, v in steps) <= VIGV_STEP + 1e-9
+    zero_at = next(i for i, (f, v) in enumerate(trace) if f == 0.0 and v == 0.0)
+    ramp_s = max(5.0 / 20.0, 5.0 / 20.0)
+    assert zero_at * DT <= timeout_s + ramp_s + DT + 1e-9
+    assert trace[zero_at - 1] != (0.0, 0.0) and all(t == (0.0, 0.0) for t in trace[zero_at:-1])
+    assert trace[5] == (5.0, -5.0)                  # held while the heartbeat is younger than the timeout
+    assert list(trace[-1]) == pytest.approx([FUEL_STEP, -VIGV_STEP])
+
+
+@pytest.mark.parametrize("plant", [("--no-permissive",)], indirect=True)
+def test_without_the_permissive_no_offset_is_applied(plant):
+    """The plant withholds its permissive: gt's requests are not applied (the fuel command is the simulator's
+    without them) until the plant gives it, then they come in at the rate limit."""
+    ref = Simulator(plant.plant.options.sim)
+    fuel_tag = tags.READ["fuel_command"].node_id
+
+    async def go():
+        client = await _session(plant)
+        w = Writer(client)
+        out = []
+        try:
+            assert await client.get_node(tags.PERMISSIVE.node_id).read_value() is False
+            for i in range(8):
+                if i == 4:
+                    await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.set_permissive(True),
+                                                                               plant._loop))
+                    assert await client.get_node(tags.PERMISSIVE.node_id).read_value() is True
+                await w.send(3.0, 1.0)
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                out.append((*await w.echo(), await client.get_node(fuel_tag).read_value()))
+        finally:
+            await client.disconnect()
+        return out
+
+    out = run_bounded(go())
+    assert flat((f, v) for f, v, _ in out) == pytest.approx(flat([(0.0, 0.0)] * 4 + [(2.0, 1.0)] + [(3.0, 1.0)] * 3))
+    assert [u for _, _, u in out] == [ref.step(f, v).fuel_demand for f, v, _ in out]
+
+
+def test_the_reader_cannot_write_and_nobody_writes_the_permissive_or_a_measurement(plant):
+    plant.step()
+
+    async def go():
+        reader = await _session(plant, "gt-reader")
+        writer = await _session(plant)
+        refused = []
+        try:
+            cases = ((reader, tags.WRITE["fuel_offset"].node_id, 1.0, "Double"),
+                     (reader, tags.WRITE["heartbeat"].node_id, 7, "UInt32"),
+                     (writer, tags.PERMISSIVE.node_id, False, "Boolean"),
+                     (writer, tags.READ["speed"].node_id, 50.0, "Double"),
+                     (writer, tags.ECHO["fuel_offset"].node_id, 5.0, "Double"))
+            for client, nid, value, kind in cases:
+                with pytest.raises(ua.UaStatusCodeError) as exc:
+                    await client.get_node(nid).write_value(_dv(value, kind))
+                refused.append(type(exc.value).__name__)
+            permissive = await reader.get_node(tags.PERMISSIVE.node_id).read_value()
+            await writer.get_node(tags.EXPORT["max_abs_dpsi"].node_id).write_value(_dv(0.01, "Double"))
+        finally:
+            await reader.disconnect()
+            await writer.disconnect()
+        return refused, permissive
+
+    refused, permissive = run_bounded(go())
+    assert refused == ["BadUserAccessDenied"] * 5
+    assert permissive is True
+    assert plant.plant.server.read_attribute_value(
+        ua.NodeId.from_string(tags.EXPORT["max_abs_dpsi"].node_id)).Value.Value == 0.01
+
+
+def test_a_fault_verdict_raises_an_alarm_from_gt(plant):
+    class Handler:
+        def __init__(self) -> None:
+            self.events: list[Any] = []
+
+        def event_notification(self, event: Any) -> None:
+            self.events.append(event)
+
+    async def go():
+        client = await _session(plant)
+        h = Handler()
+        try:
+            sub = await client.create_subscription(50, h)
+            await sub.subscribe_events(client.get_node(tags.node_id(tags.ALARM_SOURCE)))
+            for verdict in (0, 1, 1):          # HEALTHY, FAULT, FAULT again: one alarm
+                await client.write_values([client.get_node(tags.EXPORT[k].node_id) for k in
+                                           ("max_abs_dpsi", "location_pct", "verdict")],
+                                          [_dv(0.031, "Double"), _dv(58.0, "Double"),
+                                           ua.DataValue(ua.Variant(verdict, ua.VariantType.Int32))])
+            end = time.monotonic() + 5.0
+            while not h.events and time.monotonic() < end:
+                await asyncio.sleep(0.05)
+            await asyncio.sleep(0.3)
+        finally:
+            await client.disconnect()
+        return h.events
+
+    events = run_bounded(go())
+    assert len(events) == 1
+    assert events[0].Severity == 800 and "FAULT" in events[0].Message.Text and "0.0310" in events[0].Message.Text
+
+
+# -- the operator console ------------------------------------------------------------------------------
+
+def test_console_lines_change_the_simulator_or_are_refused_with_the_reason():
+    sim = Simulator(_options_config())
+    assert tags.console(sim, "permissive off\n") == ("permissive off", False)
+    msg, perm = tags.console(sim, "load 0.8 0.01")
+    assert perm is None and sim.load_setpoint == pytest.approx(0.8) and "ramp" in msg
+    tags.console(sim, "fault on 2")
+    assert sim.contamination is not None and sim.contamination.scale == 2.0
+    tags.console(sim, "fault off")
+    assert sim.contamination is None
+    tags.console(sim, "excitation 0 0.05 0.05 0.05")
+    assert (sim.excitation.speed_ref, sim.excitation.fuel, sim.excitation.load) == (0.0, 0.05, 0.05)
+    tags.console(sim, "excitation off")
+    assert not sim.excitation.active
+    for bad, why in (("load 1.5", "outside the operating range"), ("load x", "could not convert"),
+                     ("permissive maybe", "on or off"), ("fault off 3", "commands are"),
+                     ("excitation 20 0 0 0", "not a safe experiment"), ("warp 9", "commands are")):
+        with pytest.raises(ValueError, match=why):
+            tags.console(sim, bad)
+    assert sim.load_setpoint == pytest.approx(0.8) and not sim.excitation.active
+
+
+# -- the command line ----------------------------------------------------------------------------------
+
+def test_bad_configurations_exit_2_with_one_line(unit, tmp_path, capsys, monkeypatch):
+    base = ["--pki", str(unit["pki"].directory), "--users", str(unit["users"])]
+    no_opcua = tmp_path / "plain.yaml"
+    no_opcua.write_text(unit["profile"].read_text().split("opcua:")[0])
+    endpoint = ["--endpoint", f"opc.tcp://127.0.0.1:{free_port()}/gt/gt_sim"]
+    cases = (
+        (["--profile", str(tmp_path / "missing.yaml"), *base], "missing.yaml"),
+        (["--profile", str(no_opcua), *base], "command path"),
+        (["--profile", str(unit["profile"]), *base, "--load", "1.5"], "load_fraction"),
+        (["--profile", str(unit["profile"]), *base, "--fault-growth-per-day", "0.1"], "needs fault_enabled"),
+        (["--profile", str(unit["profile"]), *base, "--real-time-factor", "-1"], "--real-time-factor"),
+        (["--profile", str(unit["profile"]), *base, "--endpoint", "http://127.0.0.1:1/x"], "opc.tcp://"),
+        (["--profile", str(unit["profile"]), "--pki", str(tmp_path), "--users", str(unit["users"]), *endpoint],
+         "server_cert.der"),
+        (["--profile", str(unit["profile"]), *base, "--bogus"], "unrecognized arguments"),
+        (["--pki", str(unit["pki"].directory)], "required"),
+    )
+    for args, why in cases:
+        try:
+            rc = main(args)
+        except SystemExit as exc:         # argparse's own refusals
+            rc = exc.code
+        err = capsys.readouterr().err.strip().splitlines()
+        assert rc == 2, (args, err)
+        assert len(err) == 1 and err[0].startswith("gt-opcua-plant: error:") and why in err[0], (args, err)
+    pw = unit["passwords"]["GT_OPCUA_PASSWORD"]
+    monkeypatch.setenv("GT_TEST_READER_PASSWORD", "")
+    assert main(["--profile", str(unit["profile"]), *base]) == 2
+    err = capsys.readouterr().err
+    assert "GT_TEST_READER_PASSWORD" in err and pw not in err
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_ends_the_emulator_with_exit_0(unit, sig):
+    """The console script's process: it listens, answers the operator console on stdout, and a signal ends it
+    with exit 0, its figures on stderr, no traceback and no password."""
+    url = f"opc.tcp://127.0.0.1:{free_port()}/gt/gt_sim"
+    proc = subprocess.Popen([sys.executable, "-m", "gt_sim.opcua_plant", "--profile", str(unit["profile"]),
+                             "--pki", str(unit["pki"].directory), "--users", str(unit["users"]), "--endpoint", url,
+                             "--real-time-factor", "1", "--console"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        _wait_listening(url, proc, 90.0)
+        proc.stdin.write("load 0.8 0.01\nfault sideways\n")
+        proc.stdin.flush()
+        lines = _lines(proc.stdout)
+        answers = [lines.get(timeout=20.0), lines.get(timeout=20.0)]
+        proc.send_signal(sig)
+        proc.wait(timeout=30.0)              # its stderr is a few lines: the pipe does not fill
+        err = proc.stderr.read()
+        out = "\n".join(lines.queue)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10.0)
+    assert answers[0] == "ok: load set point 0.800 (ramp 0.01/s)" and answers[1].startswith("refused: 'fault")
+    assert proc.returncode == 0, err
+    assert "Traceback" not in err and "finished:" in err
+    assert unit["passwords"]["GT_OPCUA_PASSWORD"] not in err + out
+
+
+def _lines(stream) -> queue.Queue:
+    """The lines of ``stream`` as they come (a reader thread; ``get(timeout=...)`` bounds each wait)."""
+    q: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        for line in stream:
+            q.put(line.strip())
+
+    threading.Thread(target=read, daemon=True).start()
+    return q
+
+
+def _wait_listening(url: str, proc: subprocess.Popen, timeout_s: float) -> None:
+    host, port = url.split("//")[1].split("/")[0].split(":")
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        assert proc.poll() is None, "the emulator ended before listening"
+        try:
+            with socket.create_connection((host, int(port)), timeout=0.2):
+                return
+        except OSError:
+            time.sleep(0.05)
+    raise AssertionError(f"nothing listens on {url} after {timeout_s} s")
+
+
+# -- running -------------------------------------------------------------------------------------------
+
+@pytest.mark.integration
+def test_lockstep_with_a_partner_answering_every_sample(unit):
+    """--lockstep at real-time factor 0: each sample waits for gt's heartbeat, so every command reaches the
+    sample after it (the echo of row k is the request written after row k - 1)."""
+    options = _options(unit, "--lockstep", "--real-time-factor", "0", "--duration-s", "3.0")
+    p = Plant(options)
+    rows: list[tuple[float, float]] = []
+
+    async def partner(done: asyncio.Event):
+        client = await _session(p)
+        w = Writer(client)
+        sim_time, echo = client.get_node(tags.SIM_TIME.node_id), client.get_node(tags.ECHO["fuel_offset"].node_id)
+        last = -1.0
+        try:
+            while not done.is_set():
+                t, f = await client.read_values([sim_time, echo])
+                if t != last and not math.isnan(t):
+                    last = t
+                    rows.append((t, f))
+                    await w.send(0.1 * (len(rows) % 3), 0.0)
+                else:
+                    await asyncio.sleep(0.002)
+        finally:
+            await client.disconnect()
+
+    async def go():
+        done = asyncio.Event()
+        task = asyncio.ensure_future(partner(done))
+        await asyncio.sleep(0.3)
+        summary = await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(p.plant.run(asyncio.Event()), p._loop))
+        await asyncio.sleep(0.2)
+        done.set()
+        await task
+        return summary
+
+    try:
+        summary = run_bounded(go(), 60.0)
+    finally:
+        p.stop()
+    assert summary["samples"] == 31 and summary["lockstep_timeouts"] == 0
+    times = [t for t, _ in rows]
+    assert times == pytest.approx([k * DT for k in range(len(times))]) and len(times) >= 30
+    for k in range(1, len(rows)):
+        assert rows[k][1] == pytest.approx(0.1 * (k % 3)), k       # request after row k-1 applied to row k
