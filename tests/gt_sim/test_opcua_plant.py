@@ -418,6 +418,30 @@ def test_a_fault_verdict_raises_an_alarm_from_gt(plant):
     assert events[0].Severity == 800 and "FAULT" in events[0].Message.Text and "0.0310" in events[0].Message.Text
 
 
+def test_the_scenario_flags_configure_the_simulator_as_the_sim_node_parameters_do(unit):
+    """The chapter-3 experiment (r_e = U[-4, 4] % at 70 % load) is the sim node's: the same SimConfig, so the
+    same seed gives the same samples; the fault and load flags are the node's keys; the rate is the profile's."""
+    from gt_sim import scenario as sc
+    from gt_sim.excitation import CHAPTER3
+    from gt_sim.simulator import SimConfig
+    from gt_sim.valve import Contamination
+
+    o = _options(unit, "--excitation-r-e-amp-pct", "4", "--seed", "1")
+    assert o.sim == SimConfig(excitation=CHAPTER3, seed=1) == sc.config_from_parameters(
+        {"excitation_r_e_amp_pct": 4.0, "seed": 1})
+    o = _options(unit, "--load", "0.6", "--fault", "--fault-scale", "2", "--fault-onset-s", "60", "--fault-kappa",
+                 "0.05", "--fault-c-pct", "50", "--fault-sigma", "15", "--noise-scale", "0")
+    assert (o.sim.load_fraction, o.sim.contamination_onset_s, o.sim.sample_rate_hz) == (0.6, 60.0, 10.0)
+    assert o.sim.contamination == Contamination(kappa=(0.05,), c=(50.0,), sigma=(15.0,), scale=2.0)
+    assert o.sim.noise.speed_pct == 0.0 and o.sim.seed == 3
+    scenario = unit["dir"] / "scenario.yaml"
+    scenario.write_text("load_fraction: 0.5\nexcitation_fuel_amp: 0.05\n")
+    o = _options(unit, "--scenario", str(scenario), "--load", "0.8")      # flags on top of the file
+    assert (o.sim.load_fraction, o.sim.excitation.fuel) == (0.8, 0.05)
+    assert (o.real_time_factor, o.permissive, o.lockstep, o.duration_s) == (1.0, True, False, 0.0)
+    assert o.server_trusted == unit["pki"].server_trusted and o.section.limits.fuel_rate_pct_per_s == 20.0
+
+
 # -- the operator console ------------------------------------------------------------------------------
 
 def test_console_lines_change_the_simulator_or_are_refused_with_the_reason():
@@ -576,3 +600,37 @@ def test_lockstep_with_a_partner_answering_every_sample(unit):
     assert times == pytest.approx([k * DT for k in range(len(times))]) and len(times) >= 30
     for k in range(1, len(rows)):
         assert rows[k][1] == pytest.approx(0.1 * (k % 3)), k       # request after row k-1 applied to row k
+
+
+@pytest.mark.integration
+def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
+    """Real-time factor 1: 2 s of simulated time take 2 s of wall time, and a SimTime subscription (what the
+    bridge follows) sees every sample once, stamped epoch + k * period."""
+    p = Plant(_options(unit, "--real-time-factor", "1", "--duration-s", "2.0"))
+    seen: list[tuple[float, Any]] = []
+
+    class Handler:
+        def datachange_notification(self, node: Any, value: Any, data: Any) -> None:
+            dv = data.monitored_item.Value
+            if not math.isnan(value):
+                seen.append((value, dv.SourceTimestamp))
+
+    async def go():
+        client = await _session(p, "gt-reader")
+        try:
+            sub = await client.create_subscription(0, Handler())
+            await sub.subscribe_data_change(client.get_node(tags.SIM_TIME.node_id))
+            summary = await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(p.plant.run(asyncio.Event()),
+                                                                                  p._loop))
+            await asyncio.sleep(0.5)
+            return summary
+        finally:
+            await client.disconnect()
+
+    try:
+        summary = run_bounded(go(), 60.0)
+    finally:
+        p.stop()
+    assert summary["samples"] == 21 and 1.9 <= summary["wall_s"] <= 2.6, summary
+    assert [t for t, _ in seen] == pytest.approx([k * DT for k in range(21)])
+    assert [ts for _, ts in seen] == [p.plant.epoch + timedelta(seconds=k * DT) for k in range(21)]
