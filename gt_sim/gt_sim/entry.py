@@ -1,5 +1,5 @@
-"""Console entry point of ``sim_node``: nothing heavy is imported before the process can stop quietly
-(gt_ros.entry says why and how)."""
+"""Console entry points of ``sim_node`` and the OPC UA plant emulator: nothing heavy is imported before the
+process can stop quietly (gt_ros.entry says why and how)."""
 from __future__ import annotations
 
 from gt_ros.entry import run_quietly
@@ -7,3 +7,7 @@ from gt_ros.entry import run_quietly
 
 def sim_node() -> int:
     return run_quietly("gt_sim.node")
+
+
+def opcua_plant() -> int:
+    return run_quietly("gt_sim.opcua_plant")
