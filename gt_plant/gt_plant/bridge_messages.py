@@ -6,7 +6,8 @@ roles, an Excitation on ``excitation``: each role in the field its profile entry
 (``signals.<role>.field``), the value as the plant gave it (the profile's unit: readers convert), NaN for a
 Bad or missing sample and for every float field the plant does not serve, ``header.stamp`` the row's OPC UA
 source timestamp, ``frame_id`` the unit. What the plant applied (its echo tags) goes out as an
-OuterLoopCommand on ``plant/applied``. ``diagnostics_array`` says what the session did.
+OuterLoopCommand on ``plant/applied``. ``bridge_health``, ``diagnostic_values`` and ``diagnostics_array`` say
+what the session did on /diagnostics.
 """
 from __future__ import annotations
 
@@ -25,8 +26,10 @@ from .errors import PlantError
 
 if TYPE_CHECKING:
     from .sampler import Row
+    from .session import SessionStats
 
-__all__ = ["TopicFields", "applied_msg", "alarm_text", "clock_msg", "diagnostics_array",
+__all__ = ["TopicFields", "applied_msg", "alarm_text", "bridge_health", "clock_msg", "diagnostic_values",
+           "diagnostics_array",
            "excitation_msg", "export_values", "set_stamp", "signals_msg", "topic_fields", "unread_roles"]
 
 #: The topics the bridge publishes a role on, by the last part of the profile's topic name.
@@ -176,3 +179,47 @@ def diagnostics_array(name: str, hardware_id: str, level: str, message: str, val
     arr.header.stamp = now
     arr.status = [st]
     return arr
+
+
+def bridge_health(now: SessionStats, before: SessionStats | None) -> tuple[str, str]:
+    """The /diagnostics level and message from the counters now and at the last report: ERROR while it never
+    connected, WARN while reconnecting and when Bad values, gaps or refused writes came since the last
+    report (the newest of them said), else OK with what the command path does."""
+    b = before if before is not None else type(now)()
+    if not now.connected:
+        why = f": {now.last_error}" if now.last_error else ""
+        if now.connects == 0:
+            return "ERROR", f"cannot connect to {now.endpoint}{why}"
+        return "WARN", f"connection to {now.endpoint} lost, reconnecting{why}"
+    if now.bad_samples > b.bad_samples:
+        return "WARN", f"{now.last_bad} ({now.bad_samples - b.bad_samples} sample(s) since the last report)"
+    if now.gaps > b.gaps:
+        return "WARN", f"{now.gap_samples - b.gap_samples} sample(s) missing in {now.gaps - b.gaps} gap(s) " \
+                       f"before sample {now.last_index}"
+    if now.write_failures > b.write_failures:
+        return "WARN", now.last_write_error
+    if not now.reason:
+        return "OK", f"connected to {now.endpoint}"
+    return "OK", f"connected to {now.endpoint}; " + ("writing" if now.active else f"not writing: {now.reason}")
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def diagnostic_values(stats: SessionStats) -> dict[str, str]:
+    """The counters as /diagnostics key-values (clock skew: host - plant source time, median and range)."""
+    keys = ("connected", "connects", "reconnects", "connect_failures", "losses", "samples", "bad_samples",
+            "missing_samples", "gaps", "gap_samples", "stale_rows", "torn_reads", "last_index", "held_steps",
+            "steps", "writes", "write_failures", "heartbeat", "permissive", "active", "fuel_offset",
+            "vigv_offset", "limit_fuel", "limit_vigv", "rate_fuel", "rate_vigv", "refused_requests",
+            "stale_requests", "drops", "exports", "alarms", "plant_alarms")
+    out = {"endpoint": stats.endpoint, "clock_skew_s": _fmt(stats.skew_offset_s),
+           "clock_skew_spread_s": _fmt(stats.skew_spread_s), "clock_skew_n": str(stats.skew_n)}
+    out |= {k: _fmt(getattr(stats, k)) for k in keys}
+    out |= {"clamps": str(stats.limit_fuel + stats.limit_vigv + stats.rate_fuel + stats.rate_vigv),
+            "command_reason": stats.reason, "last_bad": stats.last_bad, "last_error": stats.last_error,
+            "last_write_error": stats.last_write_error}
+    return out

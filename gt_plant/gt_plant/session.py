@@ -442,7 +442,8 @@ class PlantSession:
         ids = {self._ids[k]: k for k in monitored}
         alarms = self._sec.export.get("alarm_source")
         if ids or alarms:
-            interval_ms = max(5.0, 100.0 * self._period)  # a tenth of the period: a change reaches us at once
+            # a twentieth of the period (5..20 ms): a change reaches the bridge well within the sample
+            interval_ms = max(5.0, min(20.0, 50.0 * self._period))
             sub = await self._call(conn.client.create_subscription(interval_ms, _Handler(conn.queue, ids)))
         if ids:
             nodes = [conn.client.get_node(nid) for nid in ids]
