@@ -198,6 +198,8 @@ def bridge_health(now: SessionStats, before: SessionStats | None) -> tuple[str, 
                        f"before sample {now.last_index}"
     if now.write_failures > b.write_failures:
         return "WARN", now.last_write_error
+    if now.callback_errors > b.callback_errors:
+        return "ERROR", f"publishing a sample failed: {now.last_callback_error}"
     if not now.reason:
         return "OK", f"connected to {now.endpoint}"
     return "OK", f"connected to {now.endpoint}; " + ("writing" if now.active else f"not writing: {now.reason}")
@@ -215,11 +217,11 @@ def diagnostic_values(stats: SessionStats) -> dict[str, str]:
             "missing_samples", "gaps", "gap_samples", "stale_rows", "torn_reads", "last_index", "held_steps",
             "steps", "writes", "write_failures", "heartbeat", "permissive", "active", "fuel_offset",
             "vigv_offset", "limit_fuel", "limit_vigv", "rate_fuel", "rate_vigv", "refused_requests",
-            "stale_requests", "drops", "exports", "alarms", "plant_alarms")
+            "stale_requests", "drops", "exports", "alarms", "plant_alarms", "callback_errors")
     out = {"endpoint": stats.endpoint, "clock_skew_s": _fmt(stats.skew_offset_s),
            "clock_skew_spread_s": _fmt(stats.skew_spread_s), "clock_skew_n": str(stats.skew_n)}
     out |= {k: _fmt(getattr(stats, k)) for k in keys}
     out |= {"clamps": str(stats.limit_fuel + stats.limit_vigv + stats.rate_fuel + stats.rate_vigv),
             "command_reason": stats.reason, "last_bad": stats.last_bad, "last_error": stats.last_error,
-            "last_write_error": stats.last_write_error}
+            "last_write_error": stats.last_write_error, "last_callback_error": stats.last_callback_error}
     return out

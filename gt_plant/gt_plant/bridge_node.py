@@ -121,8 +121,13 @@ class BridgeNode(Node):
                                                  applied.active, self._unit))
 
     def _on_log(self, level: str, text: str) -> None:
-        log = self.get_logger()
-        {"info": log.info, "warn": log.warn, "error": log.error}.get(level, log.info)(text)
+        # one call site per severity: rclpy refuses a call site whose severity changes
+        if level == "error":
+            self.get_logger().error(text)
+        elif level == "warn":
+            self.get_logger().warn(text)
+        else:
+            self.get_logger().info(text)
 
     # -- from gt -----------------------------------------------------------------------------------
     def _on_command(self, msg: OuterLoopCommand) -> None:

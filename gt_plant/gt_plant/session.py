@@ -152,6 +152,8 @@ class SessionStats:
     exports: int = 0
     alarms: int = 0
     plant_alarms: int = 0
+    callback_errors: int = 0
+    last_callback_error: str = ""
 
 
 def bad_quality_text(stamp_s: float, roles: Sequence[str]) -> str:
@@ -254,7 +256,7 @@ class PlantSession:
             raise PlantError(f"{profile.source}: the profile has no opcua: section")
         self._sec = profile.opcua
         self._secret = password
-        self._cb = callbacks
+        self._cb = SessionCallbacks(*(self._guarded(f) for f in (callbacks.row, callbacks.applied, callbacks.log)))
         self._period = float(profile.sample_period_s)
         self._timeout = float(connect_timeout_s)
         self._max_age = float(command_max_age_s if command_max_age_s else self._sec.heartbeat_timeout_s)
@@ -279,6 +281,18 @@ class PlantSession:
         self._gate: CommandGate | None = None
         self._gate_base: dict[str, int] = {}
         self._alarms: list[str] = []
+
+    def _guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
+        """``fn`` such that an exception in it is counted, not raised: the node's publishing must never stop
+        the command path (the zeros on stop included)."""
+        def call(*args: Any) -> None:
+            try:
+                fn(*args)
+            except Exception as exc:  # noqa: BLE001 - counted and shown on /diagnostics
+                with self._lock:
+                    self._stats = replace(self._stats, callback_errors=self._stats.callback_errors + 1,
+                                          last_callback_error=f"{type(exc).__name__}: {_why(exc)}")
+        return call
 
     def __repr__(self) -> str:
         return f"PlantSession({self._sec.endpoint!r}, user {self._sec.user.name!r})"

@@ -528,3 +528,24 @@ def test_monitored_items_without_a_sample_time_tag(plant, bridge):
     rows_match_the_plant(plant, rows)
     assert all(not r.missing for r in rows) and rows[-1].sample_index - rows[0].sample_index == 19
     assert plant.heartbeats[:5] == [1, 2, 3, 4, 5]                   # the command path answers these rows too
+
+
+def test_a_failing_callback_is_counted_and_the_command_path_goes_on(plant, pki, plant_users, tmp_path):
+    seen: list[int] = []
+
+    def broken(row: Any) -> None:
+        seen.append(row.sample_index)
+        raise RuntimeError("publisher gone")
+
+    prof = profile_for(plant.url, pki, plant_users, tmp_path)
+    s = PlantSession(prof, plant_users.passwords["gt-writer"], SessionCallbacks(broken))
+    th = SessionThread(s)
+    th.start()
+    try:
+        assert wait_until(lambda: len(seen) >= 10 and len(plant.heartbeats) >= 9, 60.0), s.stats()
+    finally:
+        assert th.stop(10.0)
+    st = s.stats()
+    assert th.error is None and st.callback_errors >= 10
+    assert st.last_callback_error == "RuntimeError: publisher gone"
+    assert plant.value("active") is False                           # the zeros on stop went out too
