@@ -136,3 +136,25 @@ def test_parameters_hold_no_secret_and_the_hold_time_defaults_to_the_watchdog():
     assert settings(defaults, 1.5).command_max_age_s == 1.5
     assert settings(defaults | {"command_max_age_s": 0.3}, 1.5).command_max_age_s == 0.3
     assert settings(defaults, 1.5).connect_timeout_s == 4.0
+
+
+def test_health_says_the_newest_trouble_since_the_last_report():
+    from gt_plant.bridge_messages import bridge_health, diagnostic_values
+    from gt_plant.session import SessionStats
+
+    base = SessionStats(endpoint="opc.tcp://plant:4840", connected=True, connects=1, samples=100,
+                        reason="controller not active")
+    assert bridge_health(base, None) == ("OK", "connected to opc.tcp://plant:4840; not writing: controller not active")
+    bad = SessionStats(**{**vars(base), "bad_samples": 3, "last_bad": "bad quality from the plant at X: speed"})
+    level, msg = bridge_health(bad, base)
+    assert level == "WARN" and msg.startswith("bad quality from the plant at X: speed") and "3 sample(s)" in msg
+    assert bridge_health(bad, bad)[0] == "OK"                      # reported once, not for ever
+    gap = SessionStats(**{**vars(base), "gaps": 1, "gap_samples": 12, "last_index": 412})
+    assert bridge_health(gap, base) == ("WARN", "12 sample(s) missing in 1 gap(s) before sample 412")
+    lost = SessionStats(**{**vars(base), "connected": False, "last_error": "refused"})
+    assert bridge_health(lost, base) == ("WARN", "connection to opc.tcp://plant:4840 lost, reconnecting: refused")
+    never = SessionStats(endpoint="opc.tcp://plant:4840", last_error="timed out")
+    assert bridge_health(never, None) == ("ERROR", "cannot connect to opc.tcp://plant:4840: timed out")
+    vals = diagnostic_values(SessionStats(**{**vars(base), "rate_fuel": 2, "limit_vigv": 1, "skew_offset_s": 0.0125}))
+    assert vals["clamps"] == "3" and vals["clock_skew_s"] == "0.0125" and vals["connected"] == "True"
+    assert vals["reconnects"] == "0" and "password" not in " ".join(vals)

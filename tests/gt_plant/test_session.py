@@ -549,3 +549,24 @@ def test_a_failing_callback_is_counted_and_the_command_path_goes_on(plant, pki, 
     assert th.error is None and st.callback_errors >= 10
     assert st.last_callback_error == "RuntimeError: publisher gone"
     assert plant.value("active") is False                           # the zeros on stop went out too
+
+
+def test_a_monitoring_only_unit_never_writes(plant, pki, plant_users, tmp_path):
+    prof = profile_for(plant.url, pki, plant_users, tmp_path)
+    doc = yaml.safe_load(Path(prof.source).read_text())
+    for key in ("write", "echo", "permissive", "limits", "export"):
+        doc["opcua"].pop(key)
+    prof = parse_profile(doc, prof.source)
+    rec = Recorder()
+    s = PlantSession(prof, plant_users.passwords["gt-writer"], rec.callbacks())
+    th = SessionThread(s)
+    th.start()
+    try:
+        assert wait_until(lambda: len(rec.rows) >= 10, 60.0), rec.logs
+        s.offer_status(True, 1)
+        s.offer_command(rec.rows[-1].sample_index, 1.0, 1.0, True)
+        assert wait_until(lambda: len(rec.rows) >= 15, 10.0)
+    finally:
+        assert th.stop(10.0)
+    assert plant.heartbeats == [] and rec.applied == []
+    assert s.stats().writes == 0 and s.stats().samples >= 15
