@@ -11,6 +11,7 @@ nodes:
   - name: bridge
     package: gt_plant
     executable: opcua_bridge
+    params: [opcua_bridge.yaml]
     # the bridge owns /clock (from the unit's sim_time tag) and never runs on sim time
     parameters: {use_sim_time: false}
     unit_profile: true

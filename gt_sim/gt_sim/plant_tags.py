@@ -147,7 +147,8 @@ def add_scenario_flags(parser: argparse.ArgumentParser) -> None:
         kind: dict[str, Any] = ({"action": argparse.BooleanOptionalAction} if isinstance(default, bool) else
                                 {"nargs": "+", "type": float} if isinstance(default, list) else
                                 {"type": type(default)})
-        parser.add_argument(flag, dest=key, default=argparse.SUPPRESS, help=SIM_PARAMETERS[key].text, **kind)
+        text = SIM_PARAMETERS[key].text.replace("%", "%%")        # argparse formats help with %
+        parser.add_argument(flag, dest=key, default=argparse.SUPPRESS, help=text, **kind)
 
 
 def scenario_config(flags: Mapping[str, Any], scenario_text: str, sample_period_s: float) -> SimConfig:

@@ -41,6 +41,7 @@ NODES = (
     ("recorder", "gt_ident", "gt_ident.bag.recorder"),
     ("player", "gt_ident", "gt_ident.bag.player"),
     ("dashboard", "gt_ident", "gt_ident.dashboard.node"),
+    ("opcua_bridge", "gt_plant", "gt_plant.bridge_node"),
 )
 
 #: (command as typed, module or tools/<file>.py, function) of every CLI
@@ -51,6 +52,9 @@ CLIS = (
     ("gt-import", "gt_ident.tools.import_table", "main"),
     ("gt-bag", "gt_ident.tools.bag", "main"),
     ("gt-dashboard", "gt_ident.dashboard.cli", "main"),
+    ("gt-plant", "gt_plant.cli", "main"),
+    ("gt-opcua-plant", "gt_sim.opcua_plant", "main"),
+    ("gt-opcua-plant-setup", "gt_sim.plant_setup", "main"),
     ("python -m gt_ident.archive_bag", "gt_ident.archive_bag", "main"),
     ("python -m gt_ident.fleet.synthetic", "gt_ident.fleet.synthetic", "main"),
     ("python -m gt_ident.cobra.report", "gt_ident.cobra.report", "main"),

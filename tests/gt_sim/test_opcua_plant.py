@@ -634,3 +634,12 @@ def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
     assert summary["samples"] == 21 and 1.9 <= summary["wall_s"] <= 2.6, summary
     assert [t for t, _ in seen] == pytest.approx([k * DT for k in range(21)])
     assert [ts for _, ts in seen] == [p.plant.epoch + timedelta(seconds=k * DT) for k in range(21)]
+
+
+def test_the_help_shows_the_scenario_flags_units(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--help"])
+    out = capsys.readouterr().out
+    assert exc.value.code == 0
+    assert "excitation half-width on the speed reference [% rated]" in " ".join(out.split())
+    assert "option_strings" not in out
