@@ -39,7 +39,7 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
-for pkg in ("gt_sim", "gt_ident", "gt_control", "tests/gt_ident"):
+for pkg in ("gt_sim", "gt_ident", "gt_control", "tests/gt_ident", "tests/gt_ident/hammerstein"):
     if str(ROOT / pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / pkg))
 
