@@ -58,6 +58,7 @@ from gt_interfaces.msg import ControllerStatus, ValveHealth  # noqa: E402
 from launcher import Graph, Launcher, NodeSpec  # noqa: E402
 
 LOADS = (0.9, 0.8, 0.7, 0.6, 0.5, 0.4)
+PLANTS = ("sim", "opcua")      # --plant: how stages 1-4 reach the unit
 T0 = time.monotonic()
 
 
@@ -137,25 +138,148 @@ class Stage:
         self.log.close()
 
 
+class OpcUaStage:
+    """The same graph with the unit served over OPC UA: the plant emulator (gt_sim's turbine behind a secured
+    asyncua server, its own process, no ROS; lockstep with gt's heartbeat at real-time factor 0, its operator
+    console on stdin) on a free loopback port, its unit folder (certificates, users, passwords, profile) made
+    by `gt_sim.plant_setup.make_emulated_unit` in the run folder, and the unit's OPC UA graph
+    (gt_bringup/launch/gt_opcua.graph.yaml: the bridge instead of the sim node, ident on the offsets the plant
+    applied, control; + recorder and dashboard). The client's scenario calls go to the emulator's console
+    (`plant_operator.OperatedClient`); everything is stopped by pid on exit, the bridge first (it writes zero
+    offsets to the plant), then the emulator (its run's figures go to ``figures``)."""
+
+    GRAPH = ROOT / "gt_bringup" / "launch" / "gt_opcua.graph.yaml"
+    EMULATOR = ROOT / "ros2_ws" / "install" / "gt_sim" / "lib" / "gt_sim" / "opcua_plant"
+    START_TIMEOUT_S = 180.0        # the emulator waits this long for the bridge's first heartbeat
+    #: the stages' waits are sized for the sim graph (about 250 samples/s on 2 busy cores); the OPC UA chain
+    #: (a Publish, a Read and a Write round trip per lockstep sample) delivers 40-80: their bounds x this
+    WAIT_SCALE = 5.0
+
+    def __init__(self, run_dir: Path, name: str, load: float, seed: int, ident: dict,
+                 dashboard_port: int | None = None):
+        from gt_sim.plant_setup import make_emulated_unit
+        from launcher import load_graph
+        from plant_operator import free_port
+
+        self.bag = run_dir / "bags" / name
+        self.log = (run_dir / "logs" / f"{name}.log").open("w")
+        self.unit = make_emulated_unit(run_dir / "plant", free_port())
+        self.load, self.seed = load, seed
+        overrides = [f"ident.{k}:={v}" for k, v in ident.items()]
+        if dashboard_port is not None:
+            overrides.append(f"dashboard.port:={dashboard_port}")
+        graph = load_graph(self.GRAPH, overrides, unit_profile=str(self.unit.profile), record=str(self.bag),
+                           dashboard=dashboard_port is not None)
+        self.launcher = Launcher(graph, out=self.log)
+        self.client: GraphClient | None = None
+        self.emulator = None
+        self.summary: dict = {}
+
+    @property
+    def connection(self) -> str:
+        from gt_unit.profile import load_profile
+
+        sec = load_profile(self.unit.profile).opcua
+        return f"OPC UA {sec.mode} at {sec.endpoint}, policy {sec.policy}, user {sec.user.name}"
+
+    def __enter__(self):
+        from plant_operator import OperatedClient, PlantConsoleError, start_emulator
+
+        self.client = GraphClient("demo_client")
+        try:
+            self.emulator = start_emulator(self.EMULATOR, self.unit, self.log, load=self.load, seed=self.seed,
+                                           start_timeout_s=self.START_TIMEOUT_S)
+        except PlantConsoleError:
+            self.__exit__(None, None, None)
+            raise
+        self.launcher.start()
+        if not self.launcher.wait_ready(60.0):
+            self.__exit__(None, None, None)
+            raise RuntimeError(f"graph did not come up; see {self.log.name}")
+        try:
+            self.client.wait(lambda: self.client.last_signal is not None, 60.0, "the first signals from the bridge")
+        except WaitTimeout as exc:
+            self.__exit__(None, None, None)
+            raise RuntimeError(f"{exc}; see {self.log.name}") from None
+        return OperatedClient(self.client, self.emulator.operator, self.WAIT_SCALE)
+
+    def __exit__(self, *exc) -> None:
+        self.launcher.stop()
+        if self.emulator is not None:
+            self.summary = self.emulator.stop()
+            self.emulator = None
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        self.log.close()
+
+
 # ---------------------------------------------------------------------------------------------
 RATE_HZ = 10.0
 STEP_SAMPLES = 600          # 60 s after a load step at 10 Hz
 
 
-def stage_one_stream(run: Path, res: Results, dashboard_port: int) -> None:
+def stage_one_stream(run: Path, res: Results, dashboard_port: int, plant: str = "sim") -> None:
     """Stages 1-4 on one 10 Hz graph: family, load steps off/on, valve monitoring with the loop ACTIVE.
-    The dashboard node serves the live page meanwhile; its screenshot goes into the report."""
-    say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA, outer loop and chapter 3 at 0.1 s)")
+    The dashboard node serves the live page meanwhile; its screenshot goes into the report. ``plant``: "sim"
+    (the sim node on the graph) or "opcua" (the emulator over a SignAndEncrypt session, `OpcUaStage`)."""
     ident = {"cobra_window": 3000, "window_length": 8192, "window_hop": 4096,
              "baseline_file": str(run / "valve_baseline.json")}
+    if plant == "opcua":
+        return _one_stream_opcua(run, res, dashboard_port, ident)
+    say("stages 1-4 on ONE 10 Hz stream (unit_profile gt_sim; COBRA, outer loop and chapter 3 at 0.1 s)")
+    res.figures["plant_connection"] = "sim graph (gt_sim sim_node, lockstep over DDS)"
     sim = {"rate_hz": RATE_HZ, "load_fraction": LOADS[0], "seed": 1}
     with Stage(run, "1_one_stream", sim, ident=ident, dashboard_port=dashboard_port) as c:
         say(f"live dashboard: http://127.0.0.1:{dashboard_port}/")
-        sig = _deep_signals(c)
-        if attempt(res, "stage 1 (COBRA family)", stage_family, c, run, res):
-            attempt(res, "stage 2 (load steps)", stage_control, c, res, sig)
-            attempt(res, "stages 3-4 (valve health with the outer loop ACTIVE)", stage_valve, c, run, res)
-        _dashboard_shot(f"http://127.0.0.1:{dashboard_port}/", run / "report" / "dashboard.png", res)
+        _stages_1_to_4(c, run, res, dashboard_port)
+
+
+def _stages_1_to_4(c: GraphClient, run: Path, res: Results, dashboard_port: int) -> None:
+    sig = _deep_signals(c)
+    if attempt(res, "stage 1 (COBRA family)", stage_family, c, run, res):
+        attempt(res, "stage 2 (load steps)", stage_control, c, res, sig)
+        attempt(res, "stages 3-4 (valve health with the outer loop ACTIVE)", stage_valve, c, run, res)
+    _dashboard_shot(f"http://127.0.0.1:{dashboard_port}/", run / "report" / "dashboard.png", res)
+
+
+def _one_stream_opcua(run: Path, res: Results, dashboard_port: int, ident: dict) -> None:
+    """Stages 1-4 with the unit over OPC UA (`OpcUaStage`); the connection, the chain's pace and the
+    bridge's counters go into the report."""
+    try:
+        stage = OpcUaStage(run, "1_one_stream", LOADS[0], 1, ident, dashboard_port)
+    except (ValueError, OSError) as exc:      # GtError (PlantError, GraphError, ...) are ValueErrors
+        raise StageFailed(f"the emulated unit could not be set up: {exc}") from None
+    res.figures["plant_connection"] = stage.connection
+    say(f"stages 1-4 on ONE 10 Hz stream over {stage.connection} (emulator in lockstep at real-time factor 0; "
+        "COBRA, outer loop and chapter 3 at 0.1 s)")
+    t0 = time.monotonic()
+    try:
+        with stage as c:
+            say(f"live dashboard: http://127.0.0.1:{dashboard_port}/")
+            k0 = c.sample_index()
+            try:
+                _stages_1_to_4(c, run, res, dashboard_port)
+            finally:
+                n, wall = c.sample_index() - k0, time.monotonic() - t0
+                res.figures["opcua_chain_samples_per_s"] = round(n / wall, 1) if wall > 0 else None
+                res.figures.update(_bridge_figures(c.diagnostic_values("plant connection")))
+    finally:
+        s = stage.summary
+        if s:
+            res.figures.update({"opcua_plant_samples": s.get("samples"), "opcua_plant_samples_per_s":
+                                s.get("samples_per_s"), "opcua_plant_lockstep_timeouts": s.get("lockstep_timeouts"),
+                                "opcua_plant_gate_drops": s.get("gate_drops")})
+
+
+def _bridge_figures(values: dict | None) -> dict:
+    """The bridge's /diagnostics counters the report keeps (connection, samples, gaps, command steps)."""
+    if not values:
+        return {"opcua_bridge": "no /diagnostics from the bridge"}
+    keys = ("connects", "reconnects", "samples", "bad_samples", "gaps", "gap_samples", "torn_reads", "steps",
+            "held_steps", "write_failures", "clamps", "refused_requests", "stale_requests", "drops", "alarms",
+            "plant_alarms", "clock_skew_s")
+    return {f"opcua_bridge_{k}": values.get(k) for k in keys}
 
 
 def _dashboard_shot(url: str, path: Path, res: Results) -> None:
@@ -815,9 +939,37 @@ def _plot_prognosis(run: Path, res: Results, got: _PrognosisRun, clock: DepositS
     res.pngs.append(out)
 
 
+def outcome_lines(res: Results) -> list[str]:
+    """What stages 1-4 showed, one sentence each, from the measured numbers (nothing for a stage not run)."""
+    f, out = res.figures, []
+    fam = res.tables.get("family")
+    if fam:
+        stable = sum(bool(r[2]) for r in fam)
+        out.append(f"COBRA family identified: {len(fam)} of {len(LOADS)} loads ({', '.join(f'{r[0]:.2f}' for r in fam)}), "
+                   f"{stable} stable")
+    rows = res.tables.get("control_live")
+    if rows:
+        lower = sum(r[4] < r[2] for r in rows)
+        out.append(f"outer loop {'lowers' if lower == len(rows) else 'does not lower'} the speed peaks of the load "
+                   f"steps: at {lower} of {len(rows)} loads (mean reduction "
+                   f"{f.get('live_speed_peak_reduction_mean')}, T5 {f.get('live_temp_peak_reduction_mean')})")
+    if "valve_detection_delay_s" in f:
+        out.append(f"valve fault flagged {f['valve_detection_delay_s']} s after the contamination onset "
+                   f"({f.get('valve_detection_delay_windows_since_onset')} window(s))")
+    if "valve_healthy_windows_false_alarms" in f:
+        n = f["valve_healthy_windows_false_alarms"]
+        out.append("no false alarm on the healthy valve" if n == 0 else f"{n} false alarm(s) on the healthy valve")
+    return out
+
+
 def write_markdown(run: Path, res: Results, wall: float) -> Path:
     rep = run / "report"
     md = ["# gt demo report", "", f"Wall time: {wall:.0f} s. Everything below was measured in this run.", ""]
+    if "plant_connection" in res.figures:
+        md += [f"Plant connection (stages 1-4): {res.figures['plant_connection']}.", ""]
+    outcome = outcome_lines(res)
+    if outcome:
+        md += ["## Outcome of stages 1-4", "", *[f"- {line}" for line in outcome], ""]
     if res.failed:
         md += ["## Goals not reached", "", "| stage | why |", "|---|---|"]
         md += [f"| {k} | {v} |" for k, v in res.failed.items()] + [""]
@@ -867,14 +1019,23 @@ def write_markdown(run: Path, res: Results, wall: float) -> Path:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The demo's command line (argparse: a bad value is one usage line and exit 2)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=str(ROOT / "runs"), help="parent folder of the run folder")
     ap.add_argument("--stages", default="1567", help="which stages to run (digits; 1 = stages 1-4 on one stream; 8 is not run by default)")
     ap.add_argument("--dashboard", action="store_true",
                     help="leave the dashboard page up at the end (on the recorded run) and print its URL")
     ap.add_argument("--dashboard-port", type=int, default=5006, help="port of the dashboard page (default 5006)")
-    a = ap.parse_args(argv)
+    ap.add_argument("--plant", choices=PLANTS, default="sim",
+                    help="how stages 1-4 reach the unit: sim (the sim node on the graph, default) or opcua (the "
+                    "plant emulator over a SignAndEncrypt OPC UA session on loopback, the bridge instead of the "
+                    "sim node)")
+    return ap.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
     run = Path(a.out) / time.strftime("demo_%Y%m%d_%H%M%S")
     for sub in ("report", "logs", "bags"):
         (run / sub).mkdir(parents=True, exist_ok=True)
@@ -882,7 +1043,7 @@ def main(argv: list[str] | None = None) -> int:
     res = Results()
     try:
         if any(d in a.stages for d in "1234"):
-            attempt(res, "stages 1-4 (one stream)", stage_one_stream, run, res, a.dashboard_port)
+            attempt(res, "stages 1-4 (one stream)", stage_one_stream, run, res, a.dashboard_port, a.plant)
         if "5" in a.stages:
             attempt(res, "stage 5 (bags)", stage_bags, run, res)
         if "6" in a.stages:
