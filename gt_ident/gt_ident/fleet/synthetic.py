@@ -54,10 +54,12 @@ COLUMNS = {"speed": "n_gp", "speed_ref": "speed_ref", "speed_excitation": "r_e",
 
 
 def _profile_doc(name: str) -> dict:
-    """gt_sim's own profile (``gt_sim.unit_profile``) with the signals as the columns of these files."""
+    """gt_sim's own profile (``gt_sim.unit_profile``) with the signals as the columns of these files (its
+    OPC UA connection dropped: a historian's files are read, not served)."""
     from gt_sim.unit_profile import profile_dict
 
     doc = profile_dict()
+    doc.pop("opcua", None)
     units = {r: s["unit"] for r, s in doc["signals"].items()}
     doc["unit"] = name
     doc["signals"] = {r: {"column": c, "unit": units[r]} for r, c in COLUMNS.items()}
