@@ -28,6 +28,12 @@ models periods: the outer loop is then an LTI filter of the speed that the valve
      interval on a grid of 0.18 node-clock days, more than this whole run: the live interval comes out as the
      estimate alone, so the same windows (the node's saved trend) also go through `prognosis.prognose` on a
      deposit-day clock after the run (``prognosis_deposit_clock_*``).
+``--plant opcua`` runs stages 1-4 with the unit behind OPC UA instead (`OpcUaStage`): the plant emulator
+(gt-opcua-plant, its own process without ROS, lockstep with gt's heartbeat at real-time factor 0) serves the
+turbine on a free loopback port over a Basic256Sha256 SignAndEncrypt session, the unit's folder (certificates,
+trust lists, users, passwords, profile) made in the run folder; the bridge takes the sim node's place, ident
+models the offsets the plant applied, and the scenario calls go to the emulator's operator console
+(`plant_operator`). The report names the connection and the chain's pace (samples per second).
 Run outputs go to runs/<timestamp>/ (git-ignored); the report path is printed at the end.
 """
 from __future__ import annotations
@@ -278,7 +284,7 @@ def _bridge_figures(values: dict | None) -> dict:
         return {"opcua_bridge": "no /diagnostics from the bridge"}
     keys = ("connects", "reconnects", "samples", "bad_samples", "gaps", "gap_samples", "torn_reads", "steps",
             "held_steps", "write_failures", "clamps", "refused_requests", "stale_requests", "drops", "alarms",
-            "plant_alarms", "clock_skew_s")
+            "plant_alarms")
     return {f"opcua_bridge_{k}": values.get(k) for k in keys}
 
 
@@ -409,13 +415,20 @@ def stage_valve(c: GraphClient, run: Path, res: Results) -> None:
     r = c.set_baseline()
     say(f"  baseline: {r.message}")
     n0 = len(win())
-    c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in win()[n0:]) >= 2, 300,
-           "two healthy windows")
+    try:
+        c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in win()[n0:]) >= 2, 300,
+               "two healthy windows")
+    except WaitTimeout as exc:
+        raise StageFailed(f"{exc}: {_invalid_note(win()[n0:])}") from None
     onset = c.sample_index() + 1
     assert c.set_fault(True, 1.0).success
     say(f"  contamination on at sample {onset}")
+    res.figures["valve_healthy_windows_false_alarms"] = sum(h.verdict == ValveHealth.VERDICT_FAULT for h in win())
     after = lambda: [h for h in c.rx.health if h.window_end >= onset]  # noqa: E731
-    c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 300, "the fault verdict")
+    try:
+        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 300, "the fault verdict")
+    except WaitTimeout as exc:
+        raise StageFailed(f"{exc}: {_invalid_note(after())}") from None
     hs = after()
     i = next(i for i, h in enumerate(hs) if h.verdict == ValveHealth.VERDICT_FAULT)
     whole = [h for h in hs if h.window_start >= onset]
