@@ -189,22 +189,27 @@ class OpcUaStage:
         return f"OPC UA {sec.mode} at {sec.endpoint}, policy {sec.policy}, user {sec.user.name}"
 
     def __enter__(self):
+        """The graph first, then the emulator once every node and this client take /gt/signals (as the sim
+        node waits for its readers): the plant's first sample reaches them all, and the bridge, which
+        retries its connection with backoff meanwhile, writes the heartbeat that starts the lockstep."""
         from plant_operator import OperatedClient, PlantConsoleError, start_emulator
 
         self.client = GraphClient("demo_client")
-        try:
-            self.emulator = start_emulator(self.EMULATOR, self.unit, self.log, load=self.load, seed=self.seed,
-                                           start_timeout_s=self.START_TIMEOUT_S)
-        except PlantConsoleError:
-            self.__exit__(None, None, None)
-            raise
         self.launcher.start()
         if not self.launcher.wait_ready(60.0):
             self.__exit__(None, None, None)
             raise RuntimeError(f"graph did not come up; see {self.log.name}")
+        readers = len(self.launcher.graph.nodes)      # every node but the bridge, and this client
         try:
-            self.client.wait(lambda: self.client.last_signal is not None, 60.0, "the first signals from the bridge")
+            self.client.wait(lambda: self.client.node.count_subscribers("/gt/signals") >= readers, 60.0,
+                             f"{readers} readers of /gt/signals")
         except WaitTimeout as exc:
+            self.log.write(f"[demo] {exc}: the plant starts anyway\n")
+        try:
+            self.emulator = start_emulator(self.EMULATOR, self.unit, self.log, load=self.load, seed=self.seed,
+                                           start_timeout_s=self.START_TIMEOUT_S)
+            self.client.wait(lambda: self.client.last_signal is not None, 60.0, "the first signals from the bridge")
+        except (PlantConsoleError, WaitTimeout) as exc:
             self.__exit__(None, None, None)
             raise RuntimeError(f"{exc}; see {self.log.name}") from None
         return OperatedClient(self.client, self.emulator.operator, self.WAIT_SCALE)
@@ -272,9 +277,8 @@ def _one_stream_opcua(run: Path, res: Results, dashboard_port: int, ident: dict)
                 res.figures.update(_bridge_figures(c.diagnostic_values("plant connection")))
     finally:
         s = stage.summary
-        if s:
-            res.figures.update({"opcua_plant_samples": s.get("samples"), "opcua_plant_samples_per_s":
-                                s.get("samples_per_s"), "opcua_plant_lockstep_timeouts": s.get("lockstep_timeouts"),
+        if s:      # (its own samples per second count the free run after the bridge stopped too)
+            res.figures.update({"opcua_plant_lockstep_timeouts": s.get("lockstep_timeouts"),
                                 "opcua_plant_gate_drops": s.get("gate_drops")})
 
 
