@@ -213,7 +213,8 @@ class EmulatorProcess:
         self._stderr: list[str] = []
         self._replies: "queue.Queue[Reply | None]" = queue.Queue()
         self.proc = subprocess.Popen(list(cmd), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, env=env, start_new_session=True)
+                                     stderr=subprocess.PIPE, env=env, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         self._threads = [threading.Thread(target=self._pump_stdout, daemon=True),
                          threading.Thread(target=self._pump_stderr, daemon=True)]
         for t in self._threads:
@@ -308,6 +309,16 @@ def start_emulator(exe: Path, unit, log: IO[str], *, load: float, seed: int, sta
             time.sleep(0.2)
     emu.stop()
     raise PlantConsoleError(f"the plant emulator did not listen on {unit.endpoint} within {ready_timeout_s:.0f} s")
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the demo dies, even by SIGKILL (Linux; elsewhere nothing)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _host_port(endpoint: str) -> tuple[str, int]:
