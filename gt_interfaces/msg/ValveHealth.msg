@@ -15,7 +15,7 @@ float64[] u
 # normalised spacing [normalised flow area]; ~ -Delta_f(f0^-1(v)) for a fouled valve.
 float64[] delta_psi
 # Half-width of the pointwise confidence band of Delta-Psi at `confidence` (0..1), from both
-# fits' parameter covariances [normalised flow area].
+# fits' parameter covariances [normalised flow area]; for the plot (the verdict uses the simultaneous band).
 float64[] band
 float64 confidence
 # max |Delta-Psi| over the excited range, where it is (flow area and valve position [%]), and
@@ -24,9 +24,13 @@ float64 max_abs_delta_psi
 float64 argmax_v
 float64 argmax_u
 float64 tau
-# Smallest |Delta-Psi| this window could flag: min over v of max(tau, band) [normalised flow area].
+# Smallest |Delta-Psi| this window could flag: min over the judged cells of max(tau, c s(v)), c s(v) the
+# half-width of the simultaneous band (c: the `confidence` quantile of max |Delta-Psi / s| over the judged
+# cells, s = band / z); NaN if no cell is judged [normalised flow area]. Judged cells: at least 10 % of the
+# window's data on either side (gt_ident.hammerstein.valve_health).
 float64 min_detectable
-# max |Delta-Psi| >= tau; Delta-Psi outside the band somewhere. FAULT iff both at the same v.
+# max |Delta-Psi| >= tau (over every cell); Delta-Psi outside the simultaneous band at some judged cell (a
+# healthy valve: in a share 1 - confidence of windows). FAULT iff both at the same judged v.
 bool exceeds_tau
 bool significant
 # The window's LM: converged by (3.37), iterations, validation fit [%] (NaN if not validated).

@@ -39,6 +39,7 @@ from gt_ident.hammerstein.model import (
     HammersteinModel,
     IdentificationError,
     KnownLoop,
+    W_QUANTILE_LEVELS,
     Trajectory,
     cost,
     sensitivities,
@@ -47,7 +48,8 @@ from gt_ident.hammerstein.model import (
 from gt_ident.hammerstein.reduction import reduce_candidates
 from gt_ident.hammerstein.init import decompose, excitation_rank_ok, least_squares_theta
 from gt_ident.hammerstein.rbf import GridError, RBFBasis, make_grid
-from gt_ident.hammerstein.uncertainty import ParameterCovariance, operating_point_std, parameter_covariance
+from gt_ident.hammerstein.uncertainty import (ParameterCovariance, equivalent_dof, operating_point_std,
+                                              parameter_covariance)
 
 _LOG = logging.getLogger(__name__)
 
@@ -417,7 +419,8 @@ def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: R
     Z = null_space(basis.rho(np.array([basis.w_bar])))  # directions with delta(w_bar) = 0
     theta0 = least_squares_theta(data.y, R, na0, nb0, cfg.td, Z=Z)
     a0, b0, mu0 = decompose(theta0, na0, nb0, basis)
-    m_high = HammersteinModel(a=a0, b=b0, mu=mu0, basis=basis, td=cfg.td, u_bar=ub, dt=data.dt, w_excited=w_exc)
+    m_high = HammersteinModel(a=a0, b=b0, mu=mu0, basis=basis, td=cfg.td, u_bar=ub, dt=data.dt, w_excited=w_exc,
+                              w_quantiles=np.quantile(w_meas, W_QUANTILE_LEVELS))
     cands = reduce_candidates(m_high.A, b0, cfg.n_a, cfg.n_b, R @ mu0, cfg.td)
     t_init = time.perf_counter() - t0
     tr_high = timer.sim(m_high, loop, data)
@@ -446,7 +449,8 @@ def _fit(data: ClosedLoopData, loop: KnownLoop, cfg: HammersteinConfig, basis: R
     t0 = time.perf_counter()
     cov, _ = _final_covariance(model, tr, data, loop, cfg, timer, Z)
     if cov is not None:
-        cov = replace(cov, w_bar_std=operating_point_std(data.u, loop.df0, data.N // 4))
+        cov = replace(cov, w_bar_std=operating_point_std(data.u, loop.df0, data.N // 4),
+                      w_bar_dof=equivalent_dof(data.N, data.N // 4))
     timing = dict(timer.t)
     timing.update(init_s=t_init, lm_s=t_lm, cov_s=time.perf_counter() - t0, total_s=time.perf_counter() - t_all,
                   n_simulations=timer.n_sim)

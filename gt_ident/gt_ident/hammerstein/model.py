@@ -214,11 +214,17 @@ class ClosedLoopData:
         )
 
 
+#: Levels of HammersteinModel.w_quantiles: every percent of the identification data.
+W_QUANTILE_LEVELS = np.linspace(0.0, 1.0, 101)
+
+
 @dataclass(frozen=True)
 class HammersteinModel:
     """Identified closed-loop Hammerstein model: A = 1 + a_1 q^-1 + ..., B = b_0 + ... (3.9),
     delay ``td``, RBF weights ``mu`` on ``basis`` (delta(w_bar) = 0), operating point ``u_bar``,
-    and the excited range [w_lo, w_hi] of the identification data."""
+    the excited range [w_lo, w_hi] of the identification data and, from the fit, the distribution of its
+    measured w = f0(u) (the histogram of Fig. 3.4): ``w_quantiles`` at the levels `W_QUANTILE_LEVELS`
+    (None for a model built by hand; valve_health judges where the data lie)."""
 
     a: np.ndarray
     b: np.ndarray
@@ -228,10 +234,24 @@ class HammersteinModel:
     u_bar: float
     dt: float
     w_excited: tuple[float, float]
+    w_quantiles: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for name in ("a", "b", "mu"):
             object.__setattr__(self, name, np.atleast_1d(np.asarray(getattr(self, name), dtype=float)))
+        if self.w_quantiles is not None:
+            q = np.asarray(self.w_quantiles, dtype=float)
+            if q.shape != W_QUANTILE_LEVELS.shape or not np.all(np.isfinite(q)) or np.any(np.diff(q) < 0):
+                raise IdentificationError(f"w_quantiles must be {W_QUANTILE_LEVELS.size} finite non-decreasing "
+                                          "values (the quantiles of w at W_QUANTILE_LEVELS)")
+            object.__setattr__(self, "w_quantiles", q)
+
+    def w_cdf(self, w: np.ndarray) -> np.ndarray | None:
+        """Share of the identification data's measured w below ``w`` (linear between the stored quantiles, 0 and 1
+        outside them), or None without ``w_quantiles``."""
+        if self.w_quantiles is None:
+            return None
+        return np.interp(np.asarray(w, dtype=float), self.w_quantiles, W_QUANTILE_LEVELS, left=0.0, right=1.0)
 
     @property
     def n_a(self) -> int:
@@ -279,6 +299,7 @@ class HammersteinModel:
             u_bar=self.u_bar,
             dt=self.dt,
             w_excited=self.w_excited,
+            w_quantiles=self.w_quantiles,
         )
 
 

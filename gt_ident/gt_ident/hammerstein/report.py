@@ -134,8 +134,10 @@ def _fig3_9(out: Path, plt, baseline: ValveBaseline, health: ValveHealth, true_d
         ax[1].fill_between(x, health.delta_psi - health.band, health.delta_psi + health.band, color="b", alpha=0.2,
                            label=f"{100 * health.confidence:g} % pointwise band")
         sim = health.z_simultaneous * health.std
-        if np.all(np.isfinite(sim)):
-            ax[1].plot(x, health.delta_psi - sim, "b:", lw=0.8, label="simultaneous band (the verdict's)")
+        if health.judged is not None:   # the verdict's band only where it judges (valve_health.judged_cells)
+            sim = np.where(health.judged, sim, np.nan)
+        if np.any(np.isfinite(sim)):
+            ax[1].plot(x, health.delta_psi - sim, "b:", lw=0.8, label="simultaneous band (the verdict's, judged cells)")
             ax[1].plot(x, health.delta_psi + sim, "b:", lw=0.8)
     ax[1].plot(x, health.delta_psi, "b", label="Delta Psi(v)")
     if true_dpsi is not None:

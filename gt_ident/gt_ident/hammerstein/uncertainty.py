@@ -34,7 +34,10 @@ class ParameterCovariance:
     residual variance ``sigma2`` with ``dof`` degrees of freedom, ``rank`` of Psi^T Psi, and
     ``w_bar_std``, the standard deviation of the operating point w_bar = f0(mean u) (the anchor
     delta(w_bar) = 0 moves with the sample mean of u: a constant shift of delta, see
-    :func:`operating_point_std`)."""
+    :func:`operating_point_std`), and ``w_bar_dof``, the equivalent degrees of freedom of that estimate
+    (:func:`equivalent_dof`; inf: known exactly). w_bar_std is itself a long-run variance estimate (Parzen, lags
+    N / 4, nu ~ 7), so a record whose estimate came out low is over-trusted near w_bar unless its sampling
+    distribution is accounted for (valve_health.simultaneous_z)."""
 
     cov: np.ndarray
     Z: np.ndarray
@@ -42,6 +45,7 @@ class ParameterCovariance:
     dof: int
     rank: int
     w_bar_std: float = 0.0
+    w_bar_dof: float = float("inf")
 
     def sqrt(self) -> np.ndarray:
         """L with L L^T = cov (eigen-decomposition; columns with zero variance dropped)."""
@@ -104,6 +108,22 @@ def long_run_std_of_mean(x: np.ndarray, lags: int) -> float:
     L = max(0, min(int(lags), x.size // 4))
     r = residual_acov(x, L) if L > 0 else np.array([float(np.var(x))])
     return float(np.sqrt(max(r[0] + 2.0 * float(np.sum(r[1:])), 0.0) / x.size))
+
+
+def equivalent_dof(n: int, lags: int) -> float:
+    """Equivalent degrees of freedom of a Parzen lag-window estimate of a spectrum at zero frequency (the
+    long-run variance of :func:`long_run_std_of_mean`) from n samples: the estimate is ~ S chi2_nu / nu with
+    nu = 2 S^2 / var, and at frequency zero var = 2 S^2 sum_{|k| <= L} w(k)^2 / n (twice the variance at
+    other frequencies; Priestley, Spectral Analysis and Time Series, the window estimates' chi-square
+    approximation), so nu = n / sum_{|k| <= L} w(k)^2 (L = ``lags``, clipped to n / 4 as the estimate is).
+    About 7.4 at L = n / 4 whatever n (over 200 gt_sim records the w_bar_std it gives spreads by 0.25 of its
+    mean: nu ~ 7.7); n - 1 for L = 0 (the sample variance of white data)."""
+    n = int(n)
+    L = max(0, min(int(lags), n // 4))
+    if L == 0:
+        return float(max(n - 1, 1))
+    w = parzen(L)
+    return float(n / (w[0] ** 2 + 2.0 * float(np.sum(w[1:] ** 2))))
 
 
 def operating_point_std(u: np.ndarray, df0: Callable[[np.ndarray], np.ndarray], lags: int) -> float:

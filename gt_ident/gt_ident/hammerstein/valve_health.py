@@ -29,17 +29,47 @@ so its uncertainty follows from psi_factor); at most ``max_extension`` baseline 
 The shift (w and valve %) and the number of continued cells are reported with the result.
 
 Verdict (beyond the paper). tau is a user threshold and says nothing about noise. Both models carry
-the parameter covariance of their fit (uncertainty.py); propagated to first order it gives the
-pointwise standard deviation s(v) of Delta Psi (baseline and new model both uncertain, independent
-experiments; plus the operating-point anchor delta(w_bar) = 0, which moves with the sample mean of
-u) and the pointwise band +-z s(v) at the chosen confidence (default 99 %, z = 2.576), drawn in the
-figures. The verdict is one per window, over ~200 cells: "somewhere outside the pointwise band" would be
-true for a healthy valve far more often than 1 - confidence. So the verdict uses the *simultaneous* band
-+-c s(v): c is the ``confidence`` quantile of max_v |e(v)| / s(v) for the propagated first-order error
-e = F xi (F the per-cell factor whose row norms are s, xi standard normal; by `SIMULTANEOUS_DRAWS` draws
-of a fixed seed), so a healthy pair leaves it anywhere with probability 1 - confidence. The window is a
-FAULT iff at some v |Delta Psi(v)| >= tau and |Delta Psi(v)| > c s(v); ``min_detectable`` =
-min_v max(tau, c s(v)) is the smallest |Delta Psi| this comparison could flag.
+the parameter covariance of their fit (uncertainty.py: the closed-loop gradients of Lemma 1 / Lemma 2,
+(3.26)-(3.34), at the minimum of (3.21)); propagated to first order it gives the pointwise standard
+deviation s(v) of Delta Psi (baseline and new model both uncertain, independent experiments; plus the
+operating-point anchor delta(w_bar) = 0 of 3.5.2, which moves with the sample mean of u) and the pointwise
+band +-z s(v) at the chosen confidence (default 99 %, z = 2.576), drawn in the figures (``band``).
+
+The verdict is one per window over ~200 cells, so it is taken with a *simultaneous* band, calibrated so that
+a healthy pair is called significant in at most a share 1 - confidence of windows. Two steps, each chosen
+by measurement on healthy gt_sim pairs (70 % load, chapter-3 excitation, N = 8192, 99 %; 1500 random pairs
+of 200 records, then again on 200 other records):
+
+1. How wide: c is the ``confidence`` quantile of max over the judged cells of |e(v)| / s(v) for the
+   propagated first-order error e = F xi (F the per-cell factor with row norms s, xi standard normal: the
+   full cross-cell covariance F F^T; `simultaneous_z`, `SIMULTANEOUS_DRAWS` draws of a fixed seed). The
+   anchor's column (40-50 % of s^2 at most cells) is itself an estimate: w_bar_std is a long-run variance at
+   zero frequency with nu = N / sum w_k^2 ~ 7.4 equivalent degrees of freedom (uncertainty.equivalent_dof;
+   over 200 records its spread is 0.25 of its mean, nu ~ 7.7). Each draw studentises the error with the s
+   its own redrawn estimate s_a^2 chi2_nu / nu would give (the bootstrap-t of `simultaneous_z`; Student's t
+   for the anchor alone), so a record whose w_bar_std came out low is not over-trusted.
+2. Where it is judged. Assumption 6: a record identifies delta over a limited range, and most informatively
+   where u mostly is (3.6.2, the histograms of Fig. 3.4). The excited range (1 %..99 % of the data, what
+   Fig. 3.9 draws) reaches into the tails, where the first-order s is too small (an RBF fit's shape is least
+   determined where few samples are, and each record's grid spacing follows its own extremes): the spread
+   of Delta Psi / s is 1.43, 1.26, 1.24, 1.15, 1.08 at cells with 1-2, 2-3, 3-5, 5-7.5, 7.5-10 % of the new
+   record's w beyond them, 1.04 at 10-15 % and 0.88-0.94 further in. The verdict judges the cells with at
+   least ``judged_tail`` (JUDGED_TAIL = 10 %) of the new record's measured w on either side (``judged``,
+   ~60 % of the cells: where s is honest; HammersteinModel.w_quantiles; a model without them is judged over
+   its whole range). Cells past the baseline's range (the continued reference) are judged like any other
+   where the new record's data are (a fouled valve moves its operating point there).
+
+Measured share of healthy pairs called significant at 99 % (1500 random pairs of records 1000-1199, and of
+1200-1399): 0.106 with the simultaneous band over the whole excited range and w_bar_std taken as exact; 0.075
+/ 0.069 with step 1 alone; with both steps 0.022 / 0.017, 0.015 / 0.010, 0.008 / 0.007 and 0.0067 / 0.0060
+for judged_tail = 3, 5, 7.5 and 10 %; step 2 alone (10 %): 0.011. The cost: at 0.01 x (3.38) (true max
+|Delta_f| 3.7e-4, ~2.6 times the smallest c s) 84 % of windows are significant against 92 % with
+the whole range and w_bar_std as exact (whose false share is 0.106); from 0.02 x (3.38) on, all; the FAULT rate at the chapter's deposit stays 1.
+
+The window is ``significant`` iff |Delta Psi(v)| > c s(v) at some judged cell, a FAULT iff at some judged cell
+also |Delta Psi(v)| >= tau; ``min_detectable`` = min over the judged cells of max(tau, c s(v)) is the smallest
+|Delta Psi| this comparison could flag. max |Delta Psi| (``max_abs``, ``exceeds_tau``, the location) stays over
+the whole excited range, and ``band`` is the pointwise band.
 """
 from __future__ import annotations
 
@@ -63,6 +93,9 @@ MAX_GRID = 20000
 #: Draws of the first-order error for the simultaneous band's quantile (fixed seed: a verdict is reproducible);
 #: at 99 % the quantile's own sampling error is then ~1 % of c.
 SIMULTANEOUS_DRAWS = 4000
+#: Share of the new record's measured w that must lie beyond a cell on either side for the cell to be judged
+#: (module docstring, step 2).
+JUDGED_TAIL = 0.10
 
 
 def h2_gain(model: HammersteinModel, n_imp: int = 4000) -> float:
@@ -139,7 +172,9 @@ class ValveBaseline:
     not given), unit-slope delta_1(v), Psi_1 per cell (R - 1), RBF spacing h, H2 gain of G_1, w_bar,
     tau, sample period dt, and ``psi_factor`` (R x k): rows 0..R-2 and R-1 are the first-order
     sensitivity of [Psi_1, log g_h2] to the baseline fit's parameters times the square root of their
-    covariance, so Cov = F F^T (k = 0: the baseline's uncertainty is unknown)."""
+    covariance, so Cov = F F^T (k = 0: the baseline's uncertainty is unknown), and ``factor_dof`` (k): the
+    equivalent degrees of freedom of each column's scale (inf: known; the operating-point anchor's is
+    estimated, see `simultaneous_z`)."""
 
     v: np.ndarray
     delta: np.ndarray
@@ -164,6 +199,7 @@ class ValveBaseline:
     #: the factor k that brought the new condition's first model to the old condition's scale (1 for a
     #: baseline of a healthy record; `bridge_baseline`)
     carried_scale: float = 1.0
+    factor_dof: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         R = np.asarray(self.v).size
@@ -171,6 +207,11 @@ class ValveBaseline:
             object.__setattr__(self, "u", np.full(R, np.nan))
         if self.psi_factor is None:
             object.__setattr__(self, "psi_factor", np.zeros((R, 0)))
+        k = self.psi_factor.shape[1]
+        dof = np.full(k, np.inf) if self.factor_dof is None else np.asarray(self.factor_dof, dtype=float)
+        if dof.shape != (k,) or np.any(np.isnan(dof)) or np.any(dof <= 0):
+            raise IdentificationError(f"factor_dof must hold one positive value (or inf) per psi_factor column ({k})")
+        object.__setattr__(self, "factor_dof", dof)
 
     @property
     def has_uncertainty(self) -> bool:
@@ -187,6 +228,7 @@ class ValveBaseline:
             "confidence": self.confidence, "outer_loop": self.outer_loop,
             "bridged_from": self.bridged_from, "carried_max": self.carried_max,
             "carried_scale": self.carried_scale,
+            "factor_dof": [None if not np.isfinite(x) else float(x) for x in self.factor_dof],
         }
         p.write_text(json.dumps(doc))
         return p
@@ -205,6 +247,8 @@ class ValveBaseline:
             bridged = doc.get("bridged_from", "")
             carried = float(doc.get("carried_max", 0.0))
             k = float(doc.get("carried_scale", 1.0))
+            dof_doc = doc.get("factor_dof")
+            dof = None if dof_doc is None else np.asarray([np.inf if x is None else x for x in dof_doc], dtype=float)
         except (KeyError, TypeError, ValueError) as exc:
             raise IdentificationError(f"{path}: corrupt baseline ({exc})") from exc
         if not all(isinstance(x, str) and len(x) <= 64 for x in (outer, bridged)):
@@ -215,8 +259,11 @@ class ValveBaseline:
         _check_loaded(path, arr, u, fac, scal)
         if fac.ndim == 1:
             fac = fac.reshape(arr["v"].size, 0)
+        if dof is not None and (dof.shape != (fac.shape[1],) or not np.all(dof > 0)):
+            raise IdentificationError(f"{path}: corrupt baseline (factor_dof must hold one positive value or null per "
+                                      "psi_factor column)")
         return ValveBaseline(u=u, psi_factor=fac, outer_loop=outer, bridged_from=bridged, carried_max=carried,
-                             carried_scale=k, **scal, **arr)
+                             carried_scale=k, factor_dof=dof, **scal, **arr)
 
 
 def _read_doc(p: Path) -> dict:
@@ -254,12 +301,13 @@ def _check_loaded(path, arr: dict, u: np.ndarray, fac: np.ndarray, scal: dict) -
 class ValveHealth:
     """Result of a comparison, per cell of the (continued) baseline grid the new record excited:
     ``v`` cell midpoints (flow area) and ``u`` = f0^{-1}(v) (valve %, NaN if unknown), Delta Psi,
-    Psi_2, the pointwise band half-width ``band`` (= z s(v) at ``confidence``) and its standard deviation
-    ``std``; ``max_abs`` = max |Delta Psi| at ``argmax_v`` / ``argmax_u``; ``exceeds_tau``
-    (max_abs >= tau), ``significant`` (Delta Psi outside the simultaneous band ``z_simultaneous`` * std
-    somewhere), ``contaminated`` = the FAULT verdict (some v with both), ``min_detectable`` =
-    min_v max(tau, z_simultaneous * std(v)),
-    ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow),
+    Psi_2, the pointwise band half-width ``band`` (= z s(v) at ``confidence``, for the figures) and its standard
+    deviation ``std``; ``max_abs`` = max |Delta Psi| at ``argmax_v`` / ``argmax_u`` (over every cell);
+    ``exceeds_tau`` (max_abs >= tau), ``judged`` (bool per cell: where the verdict is taken, at least
+    ``judged_tail`` of the new record's w on either side), ``significant`` (Delta Psi outside the simultaneous
+    band ``z_simultaneous`` * std at some judged cell), ``contaminated`` = the FAULT verdict (some judged v with
+    both), ``min_detectable`` = min over the judged v of max(tau, z_simultaneous * std(v)) (NaN if no cell is
+    judged), ``band_complete`` (False if one of the two models had no covariance: the band is then too narrow),
     the operating-point shift ``shift_w`` = w_bar_2 - w_bar_1 (flow area) and ``shift_u`` (valve %,
     NaN without the baseline's u axis), and ``extended_cells``, how many cells lie past the
     baseline's range (healthy reference continued there, see the module docstring)."""
@@ -286,6 +334,17 @@ class ValveHealth:
     z_simultaneous: float = float("nan")
     std_reference: np.ndarray | None = None   # the part of ``std`` from the reference (common to every window
                                               # compared with it); None if not known
+    judged: np.ndarray | None = None          # None: every cell (a result restored without it)
+    judged_tail: float = float("nan")
+
+    @property
+    def judged_range_u(self) -> tuple[float, float]:
+        """Valve positions [%] of the first and last judged cell (NaN if unknown or none judged)."""
+        j = np.ones(self.v.size, dtype=bool) if self.judged is None else np.asarray(self.judged, dtype=bool)
+        if not np.any(j):
+            return float("nan"), float("nan")
+        idx = np.flatnonzero(j)
+        return float(self.u[idx[0]]), float(self.u[idx[-1]])
 
 
 def make_baseline(model: HammersteinModel, R: int = 200, tau: float = DEFAULT_TAU, *,
@@ -324,14 +383,15 @@ def _make_baseline(model: HammersteinModel, R, tau, covariance, f0, u_range, con
     v = np.linspace(lo, hi, int(R))
     s = _slope(model, v)
     d = model.delta(v) / s
-    fac = None
+    fac = dof = None
     if covariance is not None:
         anchor = np.concatenate([np.full(v.size - 1, -_anchor_slope(model) / s), [0.0]]) * covariance.w_bar_std
         fac = np.column_stack([curve_factor(_baseline_curve(v), model, covariance), anchor])
+        dof = np.concatenate([np.full(fac.shape[1] - 1, np.inf), [covariance.w_bar_dof]])
     u = invert_monotone(f0, v, *u_range) if f0 is not None else None
     return ValveBaseline(v=v, delta=d, psi=local_psi(d, v), h=model.basis.spacing, g_h2=h2_gain(model) * s,
                          w_bar=model.basis.w_bar, tau=float(tau), dt=float(model.dt), u=u, psi_factor=fac,
-                         confidence=float(confidence), outer_loop=str(outer_loop))
+                         confidence=float(confidence), outer_loop=str(outer_loop), factor_dof=dof)
 
 
 def bridge_baseline(model: HammersteinModel, previous: ValveHealth, R: int = 200, tau: float = DEFAULT_TAU, *,
@@ -385,6 +445,7 @@ def _bridge(model, previous, R, tau, covariance, f0, u_range, confidence, outer_
     s_prev = np.interp(mid, pv, previous.std)
     extra = np.vstack([np.diag(s_prev), np.zeros((1, s_prev.size))])
     return replace(base, psi=base.psi - carried, psi_factor=np.hstack([base.psi_factor, extra]),
+                   factor_dof=np.concatenate([base.factor_dof, np.full(extra.shape[1], np.inf)]),
                    bridged_from=str(bridged_from), carried_max=float(np.max(np.abs(carried))),
                    carried_scale=scale.k)
 
@@ -440,7 +501,8 @@ def _rescaled(model: HammersteinModel, unit: ValveBaseline, scale: _OldScale,
     anchor = np.concatenate([unit.psi_factor[:-1, -1] * k, [0.0]])
     k_col = np.concatenate([unit.psi, [-1.0 / k]]) * scale.k_std
     fac = np.column_stack([curve_factor(curve, model, covariance), anchor, k_col])
-    return replace(unit, delta=unit.delta * k, psi=unit.psi * k, g_h2=unit.g_h2 / k, psi_factor=fac)
+    dof = np.concatenate([np.full(fac.shape[1] - 2, np.inf), [unit.factor_dof[-1], np.inf]])
+    return replace(unit, delta=unit.delta * k, psi=unit.psi * k, g_h2=unit.g_h2 / k, psi_factor=fac, factor_dof=dof)
 
 
 def scaled_delta(model: HammersteinModel, baseline: ValveBaseline, v: np.ndarray) -> np.ndarray:
@@ -541,67 +603,103 @@ def _shift_u(model: HammersteinModel, baseline: ValveBaseline) -> float:
 def compare(model: HammersteinModel, baseline: ValveBaseline, tau: float | None = None,
             max_extension: float = DEFAULT_MAX_EXTENSION, *, covariance: ParameterCovariance | None = None,
             confidence: float | None = None, f0: Callable | None = None,
-            u_range: tuple[float, float] = (0.0, 100.0)) -> ValveHealth:
+            u_range: tuple[float, float] = (0.0, 100.0), judged_tail: float = JUDGED_TAIL) -> ValveHealth:
     """Delta Psi = Psi_2 - Psi_1 per cell over the new model's excited range on the baseline's grid,
     its band from both covariances (``covariance`` = HammersteinFit.covariance of ``model``) and
-    the verdict (module docstring). Where the new data excite flow areas the baseline did not (a
+    the verdict over the cells with at least ``judged_tail`` of the new record's w on either side (module
+    docstring). Where the new data excite flow areas the baseline did not (a
     fouled valve at the same load needs more command, so its operating point moves), the healthy
     reference is continued past the baseline's range (see :func:`_continuation`; at most
     ``max_extension`` baseline spans, ``f0`` = KnownLoop.f0 gives those cells their valve position)
     and the shift is reported. Raises IdentificationError if the sample periods differ or the new
     range reaches farther than that."""
-    return _guarded(_compare, model, baseline, tau, max_extension, covariance, confidence, f0, u_range)
+    return _guarded(_compare, model, baseline, tau, max_extension, covariance, confidence, f0, u_range, judged_tail)
 
 
-def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_range) -> ValveHealth:
+def _compare(model, baseline, tau, max_extension, covariance, confidence, f0, u_range, judged_tail) -> ValveHealth:
     tau = baseline.tau if tau is None else float(tau)
     conf = baseline.confidence if confidence is None else float(confidence)
     if not (np.isfinite(tau) and tau > 0 and 0 < conf < 1):
         raise IdentificationError("tau must be positive and confidence in (0, 1)")
     if not (isinstance(max_extension, (int, float)) and np.isfinite(max_extension) and max_extension >= 0):
         raise IdentificationError("max_extension must be a non-negative number of baseline spans")
+    if not (isinstance(judged_tail, (int, float)) and 0.0 <= judged_tail < 0.5):
+        raise IdentificationError("judged_tail must be a share of the data in [0, 0.5)")
     _check_dt(model, baseline)
     v, k = _evaluation_grid(model, baseline, float(max_extension))
     psi1, f1 = _continuation(baseline, k)
     unscaled = _new_curve(v)
     psi2 = unscaled(model) / baseline.g_h2
     dpsi = psi2 - psi1
-    parts = [np.zeros((dpsi.size, 0))]
+    parts, dofs = [np.zeros((dpsi.size, 0))], [np.zeros(0)]
     if covariance is not None:
         parts.append(curve_factor(unscaled, model, covariance) / baseline.g_h2)
+        dofs.append(np.full(parts[-1].shape[1], np.inf))
         anchor = -_anchor_slope(model) * h2_gain(model) / baseline.g_h2 * covariance.w_bar_std
         parts.append(np.broadcast_to(np.asarray(anchor, dtype=float), dpsi.shape)[:, None])
+        dofs.append(np.array([covariance.w_bar_dof], dtype=float))
     ref = np.zeros((dpsi.size, 0))
     if baseline.has_uncertainty:
         ref = -psi2[:, None] * f1[-1][None, :] - f1[:-1]
         parts.append(ref)
-    factor = np.hstack(parts)
+        dofs.append(baseline.factor_dof)
+    factor, dof = np.hstack(parts), np.concatenate(dofs)
     std = np.sqrt(np.sum(factor**2, axis=1))
     band = float(norm.ppf(0.5 + 0.5 * conf)) * std
-    c_sim = simultaneous_z(factor, conf)
+    judged = judged_cells(model, cell_midpoints(v), float(judged_tail))
+    c_sim = simultaneous_z(factor[judged], conf, dof=dof)
     u_mid = cell_midpoints(_u_axis(v, k, baseline, f0, u_range))
     R = baseline.v.size
     n_ext = int(np.sum((k[:-1] < 0) | (k[:-1] >= R - 1)))
     shift = (float(model.basis.w_bar - baseline.w_bar), _shift_u(model, baseline), n_ext)
     h = _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, covariance is not None and baseline.has_uncertainty,
-                 shift, c_sim)
-    return replace(h, std_reference=np.sqrt(np.sum(ref**2, axis=1)))
+                 shift, c_sim, judged)
+    return replace(h, std_reference=np.sqrt(np.sum(ref**2, axis=1)), judged_tail=float(judged_tail))
 
 
-def simultaneous_z(factor: np.ndarray, confidence: float, draws: int = SIMULTANEOUS_DRAWS, seed: int = 0) -> float:
+def judged_cells(model: HammersteinModel, mid: np.ndarray, tail: float = JUDGED_TAIL) -> np.ndarray:
+    """The cells (midpoints ``mid``, flow area) the verdict judges: at least ``tail`` of the model's
+    identification data (its measured w, HammersteinModel.w_cdf) below and above (module docstring, step 2).
+    Every cell for a model without ``w_quantiles`` or ``tail`` = 0."""
+    mid = np.asarray(mid, dtype=float)
+    cdf = model.w_cdf(mid)
+    if cdf is None or tail <= 0.0:
+        return np.ones(mid.size, dtype=bool)
+    return (cdf >= tail) & (cdf <= 1.0 - tail)
+
+
+def simultaneous_z(factor: np.ndarray, confidence: float, draws: int = SIMULTANEOUS_DRAWS, seed: int = 0,
+                   dof: np.ndarray | None = None) -> float:
     """The ``confidence`` quantile of max_i |(F xi)_i| / s_i, xi ~ N(0, I), s_i = ||F_i||: the half-width, in
     standard deviations, of a band that the error e = F xi leaves nowhere with probability ``confidence``.
-    Between the pointwise z (cells fully correlated) and the Bonferroni bound (independent cells). Cells with
-    s_i = 0 do not count; without any uncertainty it is the pointwise z."""
+    Between the pointwise z (cells fully correlated) and the Bonferroni bound (independent cells).
+
+    ``dof`` (one per column of F; inf: known) marks columns whose scale is itself estimated, with that many
+    equivalent degrees of freedom nu_j (the estimate ~ F_j chi2_nu / nu). Each draw then divides the error by
+    the s_i its own estimate would have given, s_i*^2 = s_i^2 + sum_j (r_j - 1) F_ij^2 with r_j ~ chi2_nu_j /
+    nu_j (a parametric bootstrap of the studentised error): for one column alone the band is Student t_nu's,
+    for cells each with its own estimated column it is t_nu's with the independent cells' quantile. Cells
+    with s_i = 0 do not count; without any uncertainty (or no cells) it is the pointwise z."""
     z = float(norm.ppf(0.5 + 0.5 * confidence))
     F = np.asarray(factor, dtype=float)
+    if F.ndim != 2 or F.shape[0] == 0 or F.shape[1] == 0:
+        return z
     s = np.sqrt(np.sum(F**2, axis=1))
     keep = s > 0
-    if F.ndim != 2 or F.shape[1] == 0 or not np.any(keep):
+    if not np.any(keep):
         return z
     G = F[keep] / s[keep, None]
-    xi = np.random.default_rng(seed).standard_normal((draws, G.shape[1]))
-    m = np.max(np.abs(xi @ G.T), axis=1)
+    rng = np.random.default_rng(seed)
+    e = rng.standard_normal((draws, G.shape[1])) @ G.T
+    if dof is not None:
+        nu = np.asarray(dof, dtype=float)
+        if nu.shape != (G.shape[1],) or np.any(np.isnan(nu)) or np.any(nu <= 0):
+            raise IdentificationError(f"dof must hold one positive value (or inf) per factor column ({G.shape[1]})")
+        est = np.flatnonzero(np.isfinite(nu))
+        if est.size:
+            r = rng.chisquare(nu[est], (draws, est.size)) / nu[est]
+            e = e / np.sqrt(1.0 + (r - 1.0) @ (G[:, est] ** 2).T)
+    m = np.max(np.abs(e), axis=1)
     return max(z, float(np.quantile(m, confidence)))
 
 
@@ -610,15 +708,17 @@ def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
     return lambda m: local_psi(m.delta(v) * h2_gain(m), v)
 
 
-def _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, complete, shift, c_sim) -> ValveHealth:
+def _verdict(v, u_mid, dpsi, psi2, band, std, tau, conf, complete, shift, c_sim, judged) -> ValveHealth:
     a = np.abs(dpsi)
     i = int(np.argmax(a))
     sim_band = c_sim * std
-    outside = a > sim_band
+    outside = judged & (a > sim_band)
     hit = (a >= tau) & outside
+    detectable = float(np.min(np.maximum(tau, sim_band[judged]))) if np.any(judged) else float("nan")
     return ValveHealth(v=cell_midpoints(v), delta_psi=dpsi, psi=psi2, max_abs=float(a[i]),
                        argmax_v=float(cell_midpoints(v)[i]), tau=tau, contaminated=bool(np.any(hit)),
                        u=u_mid, band=band, std=std, confidence=conf, argmax_u=float(u_mid[i]),
                        exceeds_tau=bool(a[i] >= tau), significant=bool(np.any(outside)),
-                       min_detectable=float(np.min(np.maximum(tau, sim_band))), band_complete=bool(complete),
-                       shift_w=shift[0], shift_u=shift[1], extended_cells=shift[2], z_simultaneous=float(c_sim))
+                       min_detectable=detectable, band_complete=bool(complete),
+                       shift_w=shift[0], shift_u=shift[1], extended_cells=shift[2], z_simultaneous=float(c_sim),
+                       judged=judged)

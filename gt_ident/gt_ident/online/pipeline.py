@@ -239,15 +239,37 @@ def _shift_note(h: ValveHealth) -> str:
 
 
 def _health_reason(h: ValveHealth) -> tuple[Verdict, str]:
-    where = f"at w = {h.argmax_v:.4f} (u = {h.argmax_u:.2f} %)"
-    band = f"band +-{h.band[int(np.argmax(np.abs(h.delta_psi)))]:.4f} ({100 * h.confidence:g} %)"
+    """The verdict of a comparison in words: the largest |dPsi|, where, and against which band. The verdict's band
+    is the simultaneous one over the judged cells (`gt_ident.hammerstein.valve_health`); a largest |dPsi| in a
+    cell that is not judged (too few of the window's data beyond it) says so."""
+    a = np.abs(np.asarray(h.delta_psi, dtype=float))
+    judged = np.ones(a.size, dtype=bool) if h.judged is None else np.asarray(h.judged, dtype=bool)
+    sim = h.z_simultaneous * np.asarray(h.std, dtype=float)
     shift = _shift_note(h)
+
+    def at(i: int) -> str:
+        return f"at w = {h.v[i]:.4f} (u = {h.u[i]:.2f} %)"
+
+    def band(i: int) -> str:
+        return f"simultaneous {100 * h.confidence:g} % band +-{sim[i]:.4f}"
+
+    i = int(np.argmax(a))
+    lo_u, hi_u = h.judged_range_u
+    unjudged = (f" (not judged: fewer than {100 * h.judged_tail:g} % of the window's data beyond it; judged "
+                f"u = {lo_u:.2f}..{hi_u:.2f} %)")
     if h.contaminated:
-        return Verdict.FAULT, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where}, outside the {band}{shift}"
+        hit = judged & (a >= h.tau) & (a > sim)
+        j = int(np.flatnonzero(hit)[np.argmax(a[hit])])
+        if j == i:
+            return Verdict.FAULT, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {at(i)}, outside the {band(i)}{shift}"
+        return Verdict.FAULT, (f"|dPsi| {a[j]:.4f} >= tau {h.tau:g} {at(j)}, outside the {band(j)}; max |dPsi| "
+                               f"{h.max_abs:.4f} {at(i)}{'' if judged[i] else unjudged}{shift}")
     if h.exceeds_tau:
-        return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {where} but inside the {band}: "
+        if not judged[i]:
+            return Verdict.HEALTHY, f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {at(i)}{unjudged}{shift}"
+        return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} >= tau {h.tau:g} {at(i)} but inside the {band(i)}: "
                                  f"not significant{shift}")
-    return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} < tau {h.tau:g} {where}; smallest detectable "
+    return Verdict.HEALTHY, (f"max |dPsi| {h.max_abs:.4f} < tau {h.tau:g} {at(i)}; smallest detectable "
                              f"{h.min_detectable:.4f}{shift}")
 
 

@@ -292,8 +292,21 @@ def test_verdict_needs_tau_and_significance(baseline):
     # the smallest flaggable |dPsi| is that of the simultaneous band, wider than the pointwise one
     z = 2.5758293035489
     assert z < same.z_simultaneous
-    assert same.min_detectable == pytest.approx(np.min(same.z_simultaneous * same.std), rel=1e-12)
-    assert same.min_detectable > np.min(same.band)
+    assert same.min_detectable == pytest.approx(np.min(same.z_simultaneous * same.std[same.judged]), rel=1e-12)
+    assert same.min_detectable > np.min(same.band[same.judged])
+
+
+def test_the_fit_records_the_distribution_of_its_data(base_fit):
+    """The fit keeps the quantiles of its measured w (where valve_health judges) and the degrees of freedom of the
+    operating point's std (how the simultaneous band treats that estimate)."""
+    from gt_ident.hammerstein.model import W_QUANTILE_LEVELS
+    from gt_ident.hammerstein.uncertainty import equivalent_dof
+    data = record(1)
+    q = np.quantile(LOOP.f0(data.u), W_QUANTILE_LEVELS)
+    m = base_fit.model
+    assert np.allclose(m.w_quantiles, q) and m.w_cdf(np.array([q[10], q[90]])) == pytest.approx([0.1, 0.9])
+    assert base_fit.covariance.w_bar_dof == pytest.approx(equivalent_dof(data.N, data.N // 4))
+    assert m.with_params(a=m.a * 1.0).w_quantiles is m.w_quantiles
 
 
 def test_band_coverage_over_healthy_pairs():
