@@ -10,8 +10,15 @@ object (last line):
   (the healthy reference is continued past the baseline's range there, valve_health.compare);
 - false_alarm_rate over 100 independent healthy pairs (goal 0);
 - window_false_significant_rate: share of those pairs the window verdict calls significant (Delta Psi outside
-  the simultaneous 99 % band anywhere; goal <= 0.02), next to window_false_significant_rate_pointwise (outside
-  the pointwise band anywhere, what a per-cell band would say) and z_simultaneous_median;
+  the simultaneous 99 % band at some judged cell, valve_health's module docstring; goal <= 0.02), next to
+  window_false_significant_rate_pointwise (outside the pointwise band anywhere, what a per-cell band would say)
+  and window_false_significant_rate_excited_range (the simultaneous band over every cell of the excited range
+  with the operating point's std taken as exact: the verdict without its two calibration steps);
+  z_simultaneous_median, judged_share_median (judged cells / cells) and noise_floor_median (min over the
+  judged cells of c s: the smallest |Delta Psi| the band alone could flag, i.e. min_detectable without tau);
+- small_deposit_significant_rate {scale: rate} at 0.01 x (3.38) (true max |Delta_f| 3.7e-4, a few noise
+  floors; 30 seeds against the baseline of the detection runs): what the calibration costs in power, next to
+  small_deposit_significant_rate_excited_range (the uncalibrated verdict, with its false share above);
 - band_coverage: fraction of cells of those pairs inside the 99 % band (goal 0.99 +- 0.05), and
   z_std, the spread of Delta Psi / s (1 for an exact band, < 1 conservative);
 - dpsi_rel_err_median: median |max|Delta Psi| - max|Delta_f|| / max|Delta_f| against the true local
@@ -30,6 +37,7 @@ object (last line):
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -59,6 +67,7 @@ N = 8192
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
 U_GRID = np.linspace(0.0, 100.0, 200001)
 SCALES = (0.5, 1.0, 2.0)
+SMALL_SCALES = (0.01,)
 SEEDS = int(os.environ.get("BENCH_VH_SEEDS", 30))
 PAIRS = int(os.environ.get("BENCH_VH_PAIRS", 100))
 
@@ -106,8 +115,13 @@ def contaminated(base, fits_status: list) -> tuple[dict, dict, list, list, Count
     return rate, invalid, rel, corr, why, loc, shift
 
 
+def uncalibrated(f):
+    """The fit's covariance with the operating point's std taken as exact (the verdict without step 1)."""
+    return dataclasses.replace(f.covariance, w_bar_dof=float("inf"))
+
+
 def healthy_pairs(fits_status: list) -> dict:
-    alarms, inside, z, worst, sig, sig_pw, c = 0, [], [], 0.0, 0, 0, []
+    alarms, inside, z, worst, sig, sig_pw, sig_all, c, share, floor = 0, [], [], 0.0, 0, 0, 0, [], [], []
     for i in range(PAIRS):
         fa, fb = fit(record(1000 + 2 * i)), fit(record(1001 + 2 * i))
         fits_status += [fa, fb]
@@ -115,15 +129,40 @@ def healthy_pairs(fits_status: list) -> dict:
         alarms += int(h.contaminated)
         sig += int(h.significant)
         sig_pw += int(np.any(np.abs(h.delta_psi) > h.band))
+        sig_all += int(compare(fb.model, make_baseline(fa.model, covariance=uncalibrated(fa)), covariance=uncalibrated(fb),
+                               judged_tail=0.0).significant)
         c.append(h.z_simultaneous)
+        share.append(float(np.mean(h.judged)))
+        floor.append(float(np.min(h.z_simultaneous * h.std[h.judged])))
         inside.append(float(np.mean(np.abs(h.delta_psi) <= h.band)))
         z.append(h.delta_psi / h.std)
         worst = max(worst, h.max_abs)
     return {"false_alarm_rate": alarms / PAIRS, "window_false_significant_rate": sig / PAIRS,
-            "window_false_significant_rate_pointwise": sig_pw / PAIRS, "z_simultaneous_median": float(np.median(c)),
+            "window_false_significant_rate_pointwise": sig_pw / PAIRS,
+            "window_false_significant_rate_excited_range": sig_all / PAIRS, "z_simultaneous_median": float(np.median(c)),
+            "judged_share_median": float(np.median(share)), "noise_floor_median": float(np.median(floor)),
             "band_coverage": float(np.mean(inside)),
             "band_coverage_min_pair": float(np.min(inside)), "z_std": float(np.std(np.concatenate(z))),
             "healthy_max_abs_dpsi": worst}
+
+
+def small_deposits(f1, fits_status: list) -> dict:
+    """Share of windows called significant at deposits of a few noise floors, calibrated and not."""
+    base = make_baseline(f1.model, covariance=f1.covariance, f0=valve.f0)
+    raw = make_baseline(f1.model, covariance=uncalibrated(f1), f0=valve.f0)
+    rate, rate_all = {}, {}
+    for k, sc in enumerate(SMALL_SCALES):
+        hits = hits_all = n = 0
+        for j in range(SEEDS):
+            f = fit(record(5900 + 100 * k + j, sc))
+            fits_status.append(f)
+            if not f.converged:
+                continue
+            n += 1
+            hits += int(compare(f.model, base, covariance=f.covariance, f0=valve.f0).significant)
+            hits_all += int(compare(f.model, raw, covariance=uncalibrated(f), f0=valve.f0, judged_tail=0.0).significant)
+        rate[str(sc)], rate_all[str(sc)] = hits / max(n, 1), hits_all / max(n, 1)
+    return {"small_deposit_significant_rate": rate, "small_deposit_significant_rate_excited_range": rate_all}
 
 
 def window_of(rec) -> Window:
@@ -150,8 +189,6 @@ def refit_times(base, k: int = 9) -> tuple[list, list]:
 def bridge_scale() -> dict:
     """The carried reference's scale on exact growth cases (fitted k, and the unit slope it replaces) and on
     gt_sim."""
-    import dataclasses
-
     import bridge_cases as bc
     from gt_ident.hammerstein import valve_health as vh
 
@@ -195,6 +232,7 @@ def main() -> dict:
     rate, invalid, rel, corr, why, loc, shift = contaminated(base, fits_status)
     true_max = {str(sc): float(np.max(valve.delta_f(U_GRID, valve.Contamination(scale=sc)))) for sc in SCALES}
     pairs = healthy_pairs(fits_status)
+    small = small_deposits(f1, fits_status)
     its = [f.iterations for f in fits_status]
     return {
         "detection_rate": rate,
@@ -204,6 +242,7 @@ def main() -> dict:
         "true_max_abs_delta_f": true_max,
         "note_0.5": "0.5 x (3.38): true local distortion max 0.015 < tau 0.02, below tau by design (not a FAULT)",
         **pairs,
+        **small,
         **bridge_scale(),
         "dpsi_rel_err_median": float(np.median(rel)) if rel else float("nan"),
         "shape_corr_median": float(np.median(corr)) if corr else float("nan"),
