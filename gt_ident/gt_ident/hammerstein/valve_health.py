@@ -697,10 +697,13 @@ def simultaneous_z(factor: np.ndarray, confidence: float, draws: int = SIMULTANE
             raise IdentificationError(f"dof must hold one positive value (or inf) per factor column ({G.shape[1]})")
         est = np.flatnonzero(np.isfinite(nu))
         if est.size:
-            r = rng.chisquare(nu[est], (draws, est.size)) / nu[est]
-            e = e / np.sqrt(1.0 + (r - 1.0) @ (G[:, est] ** 2).T)
-    m = np.max(np.abs(e), axis=1)
-    return max(z, float(np.quantile(m, confidence)))
+            r = rng.chisquare(nu[est], (draws, est.size)) / nu[est] - 1.0
+            den = r @ (G[:, est] ** 2).T
+            den += 1.0
+            np.sqrt(den, out=den)
+            np.divide(e, den, out=e)
+    np.abs(e, out=e)
+    return max(z, float(np.quantile(np.max(e, axis=1), confidence)))
 
 
 def _new_curve(v: np.ndarray) -> Callable[[HammersteinModel], np.ndarray]:
