@@ -49,8 +49,8 @@ GRAPH = ROOT / "gt_bringup" / "launch" / "gt_opcua.graph.yaml"
 FAMILY = ROOT / "tests" / "gt_control" / "data" / "live_family_demo6.json"
 PERIOD_S = 0.1
 
-#: Tag name -> node id of everything a watch can follow: the read roles, SimTime, the echo, gt's command tags
-#: and the permissive.
+#: Tag name -> node id of everything a watch can follow: the read roles, SimTime, the echo, gt's command tags,
+#: the permissive and the exports (``export_<key>``).
 TAG_IDS: dict[str, str] = {
     **{role: t.node_id for role, t in tags.READ.items()},
     "sim_time": tags.SIM_TIME.node_id,
@@ -58,6 +58,7 @@ TAG_IDS: dict[str, str] = {
     "echo_vigv": tags.ECHO["vigv_offset"].node_id,
     **{name: t.node_id for name, t in tags.WRITE.items()},
     "permissive": tags.PERMISSIVE.node_id,
+    **{f"export_{key}": t.node_id for key, t in tags.EXPORT.items()},
 }
 READ_ROLES: tuple[str, ...] = tuple(tags.READ)
 
@@ -74,7 +75,7 @@ def emulated_unit(directory: Path, port: int | None = None) -> EmulatedUnit:
     return make_emulated_unit(directory, free_port() if port is None else port)
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In the child before exec: SIGTERM when the process that started it dies, even by SIGKILL (Linux)."""
     try:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
@@ -106,13 +107,22 @@ def stamp_of(msg: Any) -> float:
 
 # -- the emulator's process --------------------------------------------------------------------------
 
-class Emulator:
-    """``gt-opcua-plant`` on ``unit`` with ``flags`` (e.g. ``--lockstep --real-time-factor 0``) and its console."""
+#: The emulator's entry, its imports done before it waits for one line on stdin (`Emulator.release`).
+_HELD = ("import sys\nimport gt_sim.opcua_plant as plant\nprint('held', flush=True)\nsys.stdin.readline()\n"
+         "sys.exit(plant.main(sys.argv[1:]))")
 
-    def __init__(self, unit: EmulatedUnit, *flags: str, env: Mapping[str, str] | None = None) -> None:
+
+class Emulator:
+    """``gt-opcua-plant`` on ``unit`` with ``flags`` (e.g. ``--lockstep --real-time-factor 0``) and its console.
+    ``held``: the process imports everything, then waits for `release` before it serves (a restart whose
+    down time is the server's, not the interpreter's start)."""
+
+    def __init__(self, unit: EmulatedUnit, *flags: str, env: Mapping[str, str] | None = None,
+                 held: bool = False) -> None:
         self.unit = unit
-        self.cmd = [sys.executable, "-m", "gt_sim.opcua_plant", "--profile", str(unit.profile), "--pki",
-                    str(unit.pki.directory), "--users", str(unit.users), "--console", *flags]
+        args = ["--profile", str(unit.profile), "--pki", str(unit.pki.directory), "--users", str(unit.users),
+                "--console", *flags]
+        self.cmd = [sys.executable, "-c", _HELD, *args] if held else [sys.executable, "-m", "gt_sim.opcua_plant", *args]
         self.env = dict(os.environ if env is None else env)
         self.proc: subprocess.Popen | None = None
         self.lines: list[str] = []
@@ -134,7 +144,7 @@ class Emulator:
     def start(self) -> Emulator:
         self.proc = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, env=self.env, cwd=ROOT,
-                                     start_new_session=True, preexec_fn=_die_with_parent)
+                                     start_new_session=True, preexec_fn=die_with_parent)
         for stream, answers in ((self.proc.stdout, True), (self.proc.stderr, False)):
             t = threading.Thread(target=self._pump, args=(stream, answers), daemon=True)
             t.start()
@@ -147,6 +157,14 @@ class Emulator:
             self.lines.append(line)
             if answers and line.startswith(("ok:", "refused:")):
                 self._answers.put(line)
+
+    def release(self, timeout_s: float = 120.0) -> None:
+        """Let a ``held`` emulator serve, once its imports are done."""
+        assert self.proc is not None and self.proc.stdin is not None
+        assert wait_for(lambda: "held" in self.lines or self.proc.poll() is not None, timeout_s, 0.05), \
+            f"the emulator did not get ready in {timeout_s} s"
+        self.proc.stdin.write("go\n")
+        self.proc.stdin.flush()
 
     def listening(self) -> bool:
         try:
@@ -444,6 +462,7 @@ class LoopProbe:
         n.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, latched)
         self.pub_command = n.create_publisher(OuterLoopCommand, "/gt/outer_loop", reliable)
         self.pub_status = n.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
+        self._status_timer: Any = None
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, name="loop-probe", daemon=True)
         self._thread.start()
@@ -464,9 +483,17 @@ class LoopProbe:
                 self.pub_command.publish(cmd)
                 self.published[int(m.sample_index)] = t
 
-    def publish_status(self, active: bool) -> None:
+    def publish_status(self, active: bool, every_s: float = 0.0) -> None:
+        """A controller status ACTIVE (or BYPASS) on /gt/control/status; with ``every_s`` > 0 again every
+        ``every_s`` wall seconds, as gt_control does (its status_period_s), until the next call."""
         cs = self._ControllerStatus
-        self.pub_status.publish(cs(mode=cs.MODE_ACTIVE if active else cs.MODE_BYPASS))
+        msg = cs(mode=cs.MODE_ACTIVE if active else cs.MODE_BYPASS)
+        self.pub_status.publish(msg)
+        if self._status_timer is not None:
+            self.node.destroy_timer(self._status_timer)
+            self._status_timer = None
+        if every_s > 0.0:
+            self._status_timer = self.node.create_timer(every_s, lambda: self.pub_status.publish(msg))
 
     def bridge_statuses(self) -> list[Any]:
         """The bridge's /diagnostics statuses ("<node>: plant connection"), in arrival order."""

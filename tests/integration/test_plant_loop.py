@@ -60,10 +60,20 @@ class Plant:
         self.emu.wait_listening(120.0)
 
     def restart(self) -> int | None:
+        """Stop the emulator and start a new one (its interpreter started beforehand, held until the old one
+        is gone); the old one's exit status."""
         assert self.emu is not None
-        rc = self.emu.stop()
-        self._texts.append(self.emu.text)
-        self.start()
+        new = pl.Emulator(self.unit, *FLAGS, held=True).start()
+        try:
+            assert pl.wait_for(lambda: "held" in new.lines, 120.0, 0.05), new.text[-2000:]
+            rc = self.emu.stop()
+            self._texts.append(self.emu.text)
+            self.emu = new
+            new.release()
+            new.wait_listening(60.0)
+        except BaseException:
+            new.stop()
+            raise
         return rc
 
     def stop(self) -> None:
