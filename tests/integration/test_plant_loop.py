@@ -29,6 +29,7 @@ import os
 import signal
 import time
 from pathlib import Path
+from typing import Callable
 
 import pytest
 from rclpy.serialization import serialize_message
@@ -59,9 +60,9 @@ class Plant:
         self.emu = pl.Emulator(self.unit, *FLAGS).start()
         self.emu.wait_listening(120.0)
 
-    def restart(self) -> int | None:
+    def restart(self, between: Callable[[], None] = lambda: None) -> int | None:
         """Stop the emulator and start a new one (its interpreter started beforehand, held until the old one
-        is gone); the old one's exit status."""
+        is gone; ``between`` runs when no server is there); the old one's exit status."""
         assert self.emu is not None
         new = pl.Emulator(self.unit, *FLAGS, held=True).start()
         try:
@@ -69,6 +70,7 @@ class Plant:
             rc = self.emu.stop()
             self._texts.append(self.emu.text)
             self.emu = new
+            between()
             new.release()
             new.wait_listening(60.0)
         except BaseException:
@@ -158,7 +160,7 @@ def test_signals_carry_the_plants_source_stamps_and_values(plant, unit, watch, p
     served = [sample_of(samples, m) for m in got]
     assert all(s is not None for s in served), "a sample on /gt/signals that the plant did not serve"
     # every sample the plant served in that time went out, once
-    assert sum(stamps[0] - 1e-6 <= s <= stamps[-1] + 1e-6 for s in samples) == 30
+    assert sum(stamps[0] - 1e-6 <= stamp <= stamps[-1] + 1e-6 for stamp in samples) == 30
     epochs = [s.stamp_s - s.t for s in served]
     assert max(epochs) - min(epochs) < 1e-6 and abs(epochs[0] - round(epochs[0])) < 1e-6   # epoch + t
     fields = {role: spec for role, spec in prof.signals.items() if role in pl.READ_ROLES}
@@ -183,7 +185,6 @@ def test_command_path_end_to_end_with_gt_control_and_the_permissive(plant, unit,
         pl.enable_control(probe)
         k_on = int(probe.signals[-1][1].sample_index)
         assert pl.wait_for(lambda: any(m.sample_index >= k_on + 32 for _, m in probe.applied), 30.0), run.log[-3000:]
-        held_on = int(probe.bridge_values()["held_steps"])
         assert plant.emu.console("permissive off") == "ok: permissive off"
         k_off = int(probe.signals[-1][1].sample_index)
         assert pl.wait_for(lambda: probe.bridge_values().get("permissive") == "False"
@@ -194,6 +195,7 @@ def test_command_path_end_to_end_with_gt_control_and_the_permissive(plant, unit,
         k_back = int(probe.signals[-1][1].sample_index)
         assert pl.wait_for(lambda: any(m.sample_index >= k_back + 20 for _, m in probe.applied), 10.0)
         assert probe.control_active()
+        time.sleep(1.5)                              # the next /diagnostics counts every step so far
         held = int(probe.bridge_values()["held_steps"])
 
     cmds = {int(m.sample_index): m for _, m in probe.outer_loop}
@@ -214,7 +216,7 @@ def test_command_path_end_to_end_with_gt_control_and_the_permissive(plant, unit,
         assert s.echo == (a.fuel_pct, a.vigv_deg) and a.mode == a.MODE_ACTIVE
     differ = [k for k in active if (applied[k].fuel_pct, applied[k].vigv_deg) != (cmds[k].fuel_pct, cmds[k].vigv_deg)]
     # a command later than half a sample is answered with the one before (held_steps counts those)
-    assert len(differ) <= held_on, differ
+    assert len(differ) <= held, differ
     assert all((applied[k].fuel_pct, applied[k].vigv_deg) == (cmds[k - 1].fuel_pct, cmds[k - 1].vigv_deg)
                for k in differ)
     assert any(applied[k].fuel_pct != 0.0 for k in active)
@@ -239,7 +241,7 @@ def test_command_path_end_to_end_with_gt_control_and_the_permissive(plant, unit,
     back = [applied[k] for k in range(k_back + 10, k_back + 20) if k in applied]
     assert len(back) >= 5 and sum((a.fuel_pct, a.vigv_deg) == (cmds[a.sample_index].fuel_pct,
                                                                  cmds[a.sample_index].vigv_deg)
-                                  for a in back) >= len(back) - (held - held_on)
+                                  for a in back) >= len(back) - held
 
 
 # -- 3. kill -9 of gt_control, then of the bridge ------------------------------------------------------
@@ -269,6 +271,7 @@ def test_kill_9_of_control_and_of_the_bridge_drop_gts_offsets_bumpless(plant, un
         probe.answer = lambda m: BIG
         assert pl.wait_for(lambda: echo_after(took_over, BIG, 5), 10.0), probe.bridge_values()
         bridge = run.proc("bridge")
+        said = len(plant.emu.lines)
         os.kill(bridge.pid, signal.SIGKILL)
         bridge.wait(10.0)
         died = time.time()
@@ -307,7 +310,7 @@ def test_kill_9_of_control_and_of_the_bridge_drop_gts_offsets_bumpless(plant, un
     ramp = [s.echo for s in after if s.t <= zero.t]
     assert max(steps([f for f, _ in ramp])) <= fstep + 1e-9 and max(steps([v for _, v in ramp])) <= vstep + 1e-9
     assert [e for e in ramp if e != BIG] == [(BIG[0] - fstep, BIG[1] + vstep), (0.0, 0.0)]
-    assert "heartbeat stalled" in plant.emu.text
+    assert any("heartbeat stalled" in line for line in plant.emu.lines[said:])   # the plant says why
 
 
 # -- 4. a server restart -------------------------------------------------------------------------------
@@ -316,8 +319,9 @@ def test_a_server_restart_is_a_gap_never_filled_in(plant, unit, probe):
     with pl.started(pl.loop_graph(unit, ("bridge",))) as run:
         assert pl.wait_for(lambda: len(probe.signals) >= 30, 60.0), run.log[-3000:]
         assert probe.bridge_values().get("connected") == "True"
-        assert plant.restart() == 0                  # SIGTERM: the emulator ends with exit 0
-        last_before = int(probe.signals[-1][1].sample_index)
+        down: list[int] = []
+        assert plant.restart(lambda: down.append(int(probe.signals[-1][1].sample_index))) == 0  # SIGTERM: exit 0
+        last_before = down[0]
         assert pl.wait_for(lambda: sum(m.sample_index > last_before for _, m in probe.signals) >= 30
                            and probe.bridge_values().get("reconnects") == "1", 90.0), run.log[-3000:]
         diag = probe.bridge_values()
@@ -396,7 +400,7 @@ def test_no_password_in_any_log_bag_diagnostic_or_parameter_of_a_run(plant, unit
     assert all(len(s) >= 20 for s in secrets) and secrets[0] != secrets[1]
     texts = {"the nodes' output": run.log, "the emulator's output": plant.text}
     texts |= {str(p): p.read_text(errors="replace") for p in logs.rglob("*") if p.is_file()}
-    assert any(str(logs) in k for k in texts), "no ROS log file written"
+    assert any("as gt-writer" in v for k, v in texts.items() if str(logs) in k), "no log file of the bridge"
     assert "as gt-writer" in run.log
     blobs: dict[str, bytes] = {k: v.encode() for k, v in texts.items()}
     blobs |= {f"/diagnostics #{i}": serialize_message(arr) for i, arr in enumerate(probe.diagnostics)}
@@ -407,7 +411,7 @@ def test_no_password_in_any_log_bag_diagnostic_or_parameter_of_a_run(plant, unit
     assert any(p.suffix == ".mcap" for p in files)
     blobs |= {str(p): p.read_bytes() for p in files}
     payloads = [b for p in files if p.suffix == ".mcap" for b in _mcap_payloads(p)]
-    assert len(payloads) > 100
+    assert len(payloads) > 100 and any(b"plant connection" in b for b in payloads)   # the bridge's /diagnostics
     blobs |= {f"bag record #{i}": b for i, b in enumerate(payloads)}
     for secret in secrets:
         leaks = [k for k, v in blobs.items() if secret.encode() in v]
