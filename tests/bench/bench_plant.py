@@ -1,6 +1,6 @@
 """Benchmark of gt's connection to a plant over OPC UA (Basic256Sha256 SignAndEncrypt on loopback).
 
-    python tests/bench/bench_plant.py [--quick] [--units 1,10,20] [--window-s S] [--skip-units | --skip-loop]
+    python tests/bench/bench_plant.py [--quick] [--units 1,5,10,20] [--window-s S] [--skip-units | --skip-loop]
         (from the repo root, after `source ros2_ws/env.sh`; `make bench NAME=plant`)
 
 One host, one wall clock. "When the plant had a value" is the ServerTimestamp its server gave it: the
@@ -681,7 +681,7 @@ def units_figures(args: argparse.Namespace, work: Path) -> dict:
 def main(argv: Sequence[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="short windows, units 5 and 10")
-    ap.add_argument("--units", default="1,10,20", help="unit counts to try, ascending (default 1,10,20)")
+    ap.add_argument("--units", default="1,5,10,20", help="unit counts to try, ascending (default 1,5,10,20)")
     ap.add_argument("--window-s", type=float, default=6.0, help="wall seconds per window of the loop figures")
     ap.add_argument("--units-window-s", type=float, default=4.0, help="wall seconds per window of a units run")
     ap.add_argument("--warm-s", type=float, default=4.0, help="wall seconds before measuring")
