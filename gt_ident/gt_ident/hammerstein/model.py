@@ -290,7 +290,7 @@ class HammersteinModel:
         return control.tf(np.trim_zeros(num, "b") if np.any(num) else [0.0], np.trim_zeros(den, "b"), self.dt)
 
     def with_params(self, a=None, b=None, mu=None) -> "HammersteinModel":
-        return HammersteinModel(
+        m = HammersteinModel(
             a=self.a if a is None else a,
             b=self.b if b is None else b,
             mu=self.mu if mu is None else mu,
@@ -299,8 +299,9 @@ class HammersteinModel:
             u_bar=self.u_bar,
             dt=self.dt,
             w_excited=self.w_excited,
-            w_quantiles=self.w_quantiles,
         )
+        object.__setattr__(m, "w_quantiles", self.w_quantiles)   # already checked; the LM makes many models
+        return m
 
 
 @dataclass(frozen=True)
