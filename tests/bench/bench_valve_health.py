@@ -16,8 +16,8 @@ object (last line):
   with the operating point's std taken as exact: the verdict without its two calibration steps);
   z_simultaneous_median, judged_share_median (judged cells / cells) and noise_floor_median (min over the
   judged cells of c s: the smallest |Delta Psi| the band alone could flag, i.e. min_detectable without tau);
-- small_deposit_significant_rate {scale: rate} at 0.01 x (3.38) (true max |Delta_f| 3.7e-4, a few noise
-  floors; 30 seeds against the baseline of the detection runs): what the calibration costs in power, next to
+- small_deposit_significant_rate {scale: rate} at 0.005 and 0.01 x (3.38) (true max |Delta_f| 1.8e-4 and
+  3.7e-4, one to a few noise floors; 30 seeds each against the baseline of the detection runs): what the calibration costs in power, next to
   small_deposit_significant_rate_excited_range (the uncalibrated verdict, with its false share above);
 - band_coverage: fraction of cells of those pairs inside the 99 % band (goal 0.99 +- 0.05), and
   z_std, the spread of Delta Psi / s (1 for an exact band, < 1 conservative);
@@ -67,7 +67,7 @@ N = 8192
 LOOP = known_loop_from_tf(controllers.c11(0.1), valve.f0, valve.df0)
 U_GRID = np.linspace(0.0, 100.0, 200001)
 SCALES = (0.5, 1.0, 2.0)
-SMALL_SCALES = (0.01,)
+SMALL_SCALES = (0.005, 0.01)
 SEEDS = int(os.environ.get("BENCH_VH_SEEDS", 30))
 PAIRS = int(os.environ.get("BENCH_VH_PAIRS", 100))
 
