@@ -60,11 +60,12 @@ of 200 records, then again on 200 other records):
    where the new record's data are (a fouled valve moves its operating point there).
 
 Measured share of healthy pairs called significant at 99 % (1500 random pairs of records 1000-1199, and of
-1200-1399): 0.106 with the simultaneous band over the whole excited range and w_bar_std taken as exact; 0.075
-/ 0.069 with step 1 alone; with both steps 0.022 / 0.017, 0.015 / 0.010, 0.008 / 0.007 and 0.0067 / 0.0060
-for judged_tail = 3, 5, 7.5 and 10 %; step 2 alone (10 %): 0.011. The cost: at 0.01 x (3.38) (true max
-|Delta_f| 3.7e-4, ~2.6 times the smallest c s) 84 % of windows are significant against 92 % with
-the whole range and w_bar_std as exact (whose false share is 0.106); from 0.02 x (3.38) on, all; the FAULT rate at the chapter's deposit stays 1.
+1200-1399): 0.106 / 0.101 with the simultaneous band over the whole excited range and w_bar_std as exact;
+0.075 / 0.069 with step 1 alone; 0.011 / 0.015 with step 2 alone (10 %); with both steps 0.022 / 0.017,
+0.015 / 0.010, 0.008 / 0.007 and 0.0067 / 0.0060 for judged_tail = 3, 5, 7.5 and 10 %. The cost: at
+0.01 x (3.38) (true max |Delta_f| 3.7e-4, ~2.6 times the smallest c s) 84 % of windows are significant,
+against 92 % without the two steps (whose false share is 0.106); from 0.02 x (3.38) on, all; the FAULT rate
+at the chapter's deposit stays 1.
 
 The window is ``significant`` iff |Delta Psi(v)| > c s(v) at some judged cell, a FAULT iff at some judged cell
 also |Delta Psi(v)| >= tau; ``min_detectable`` = min over the judged cells of max(tau, c s(v)) is the smallest
