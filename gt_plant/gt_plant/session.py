@@ -62,6 +62,8 @@ __all__ = ["Applied", "Request", "PlantSession", "SessionCallbacks", "SessionSta
 
 #: What a lost connection looks like from asyncua (a refused or timed-out connect is a PlantError).
 LOST = (ConnectionError, OSError, asyncio.TimeoutError, ua.UaError)
+#: A service fault that refuses a request on a connection that stays up.
+REFUSED = (ua.uaerrors.BadUserAccessDenied, ua.uaerrors.BadNotWritable, ua.uaerrors.BadWriteNotSupported)
 #: The status of a value that is not a number (the plant served a string where a signal was expected).
 BAD_TYPE = 0x80740000
 #: OPC UA built-in type ids (ns=0) of the values gt writes.
@@ -718,7 +720,15 @@ class PlantSession:
     async def _flush_exports(self, conn: _Conn, keys: Sequence[str] = (), everything: bool = False) -> None:
         names = [k for k in self._exports if everything or k in keys]
         if names:
-            res = await self._write(conn, names, [self._exports[n] for n in names])
+            try:
+                res = await self._write(conn, names, [self._exports[n] for n in names])
+            except REFUSED as exc:          # the whole Write refused (e.g. a read-only user): not a lost link
+                self._add(writes=1, write_failures=1)
+                text = f"the plant refused the exports {names}: {type(exc).__name__}"
+                if text != self._stats.last_write_error:
+                    self._cb.log("warn", text)
+                self._count(last_write_error=text)
+                return
             self._note_write(names, res)
             self._add(exports=1)
         while self._alarms:

@@ -10,7 +10,8 @@ writes, under DIR (mode 0700):
 * ``users.yaml``: the emulator's users (gt-writer may write gt's command and export tags, gt-reader only reads);
 * ``gt_sim.yaml``: gt_sim's shipped profile with its ``opcua:`` section pointing at the endpoint, DIR's
   certificates and the writer's password file (what the bridge and gt's nodes take);
-* ``gt_sim_monitor.yaml``: the same unit for a monitoring-only deployment: the reader, no command path.
+* ``gt_sim_monitor.yaml``: the same unit for a monitoring-only deployment: the reader, no command path and no
+  exports.
 
 Then ``gt-opcua-plant --profile DIR/gt_sim.yaml --pki DIR/pki --users DIR/users.yaml`` serves the unit and
 ``ros2 run gt_plant opcua_bridge --ros-args -p unit_profile:=DIR/gt_sim.yaml`` connects gt to it. Nothing
@@ -36,7 +37,8 @@ from .unit_profile import profile_dict
 
 __all__ = ["EmulatedUnit", "make_emulated_unit", "main"]
 
-COMMAND_KEYS = ("write", "echo", "permissive", "limits")
+#: What a monitoring-only (read-only user's) profile leaves out: the command path and the exports it may not write.
+WRITING_KEYS = ("write", "echo", "permissive", "limits", "export")
 
 
 @dataclass(frozen=True)
@@ -72,7 +74,7 @@ def _profile(endpoint: str, user: str, command: bool) -> dict:
     section.update(endpoint=endpoint, certificate="pki/bridge_cert.der", private_key="pki/bridge_key.pem",
                    trusted="pki/trusted", user={"name": user, "password_file": f"secrets/{user}"})
     if not command:
-        for key in COMMAND_KEYS:
+        for key in WRITING_KEYS:
             section.pop(key, None)
     doc["opcua"] = section
     return doc

@@ -416,3 +416,16 @@ def test_no_password_in_any_log_bag_diagnostic_or_parameter_of_a_run(plant, unit
     for secret in secrets:
         leaks = [k for k, v in blobs.items() if secret.encode() in v]
         assert not leaks, f"a password in {leaks}"
+
+
+def test_a_monitoring_only_bridge_keeps_serving_with_a_controller_on_the_graph(plant, unit, watch, probe):
+    """The unit's monitoring profile (gt_sim_monitor.yaml: the reader, no command path) on a graph where the
+    controller's status goes out, as it does in gt_opcua.graph.yaml: the signals keep flowing, one connection,
+    no write attempted."""
+    with pl.started(pl.loop_graph(unit, ("bridge",), profile=unit.monitor_profile)) as run:
+        assert pl.wait_for(lambda: len(probe.signals) >= 10, 60.0), run.log[-3000:]
+        probe.publish_status(True)
+        n = len(probe.signals)
+        assert pl.wait_for(lambda: len(probe.signals) >= n + 30, 10.0), (len(probe.signals) - n, run.log[-3000:])
+        diag = probe.bridge_values()
+    assert (diag["connects"], diag["losses"], diag["writes"], diag["write_failures"]) == ("1", "0", "0", "0"), diag
