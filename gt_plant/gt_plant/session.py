@@ -273,6 +273,7 @@ class PlantSession:
         self._lock = threading.Lock()
         self._stats = SessionStats(endpoint=self._sec.endpoint)
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._early: list[tuple[Callable, tuple]] = []     # offers made before `run` has its loop
         self._stopping = threading.Event()
         self._wake: asyncio.Event | None = None
         self._conn: _Conn | None = None
@@ -331,8 +332,12 @@ class PlantSession:
         self._soon(self._wake_up)
 
     def _soon(self, fn: Callable, *args: Any) -> None:
-        loop = self._loop
-        if loop is not None and not loop.is_closed():
+        with self._lock:
+            loop = self._loop
+            if loop is None:                  # before `run`: kept (e.g. latched messages of the first spin)
+                self._early.append((fn, args))
+                return
+        if not loop.is_closed():
             try:
                 loop.call_soon_threadsafe(fn, *args)
             except RuntimeError:          # the loop closed in between: nothing left to hand over
@@ -350,8 +355,12 @@ class PlantSession:
     # -- the loop ---------------------------------------------------------------------------------
     async def run(self) -> None:
         """Connect, serve, reconnect with backoff, until `request_stop`."""
-        self._loop = asyncio.get_running_loop()
         self._wake = asyncio.Event()
+        with self._lock:
+            self._loop = asyncio.get_running_loop()
+            early, self._early = self._early, []
+        for fn, args in early:
+            fn(*args)
         delay = self._sec.reconnect_initial_s
         while not self._stopping.is_set():
             try:

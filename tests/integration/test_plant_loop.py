@@ -429,3 +429,19 @@ def test_a_monitoring_only_bridge_keeps_serving_with_a_controller_on_the_graph(p
         assert pl.wait_for(lambda: len(probe.signals) >= n + 30, 10.0), (len(probe.signals) - n, run.log[-3000:])
         diag = probe.bridge_values()
     assert (diag["connects"], diag["losses"], diag["writes"], diag["write_failures"]) == ("1", "0", "0", "0"), diag
+
+
+def test_a_bridge_started_after_a_latched_verdict_exports_it(plant, unit, watch, probe):
+    """The newest valve-health verdict is latched (transient-local, one per window): a bridge (re)started after
+    it was published gets it on its first spin and must write it to the plant's export tags."""
+    from gt_interfaces.msg import ValveHealth
+    from gt_ros.qos import LATCHED_QOS
+
+    pub = probe.node.create_publisher(ValveHealth, "/gt/ident/valve_health", LATCHED_QOS)
+    pub.publish(ValveHealth(window_start=0, window_end=4095, verdict=ValveHealth.VERDICT_HEALTHY,
+                            max_abs_delta_psi=0.0123, argmax_u=42.0, delta_psi=[0.0123], band=[0.02]))
+    time.sleep(1.0)
+    with pl.started(pl.loop_graph(unit, ("bridge",))) as run:
+        assert pl.wait_for(lambda: len(probe.signals) >= 20, 60.0), run.log[-3000:]
+        assert pl.wait_for(lambda: any(c.value == 0.0123 for c in watch.changes("export_max_abs_dpsi")), 5.0), \
+            (probe.bridge_values().get("exports"), [c.value for c in watch.changes("export_max_abs_dpsi")])
