@@ -18,9 +18,7 @@ Every wait is bounded; every process is stopped by its pid.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import ctypes
-import io
 import math
 import os
 import queue
@@ -33,7 +31,7 @@ import time
 from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 from asyncua import ua
 
@@ -41,7 +39,8 @@ from gt_plant.security import connect_client
 from gt_sim import plant_tags as tags
 from gt_sim.plant_setup import EmulatedUnit, make_emulated_unit
 from gt_unit.profile import load_profile
-from launcher import Graph, Launcher, load_graph
+from launcher import Graph, load_graph
+from rosharness import launch_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPH = ROOT / "gt_bringup" / "launch" / "gt_opcua.graph.yaml"
@@ -374,51 +373,13 @@ def loop_graph(unit: EmulatedUnit, nodes: Sequence[str] = ("bridge", "control"),
     return replace(g, nodes=tuple(wanted))
 
 
-class Started:
-    """A started graph: its launcher and every line its nodes printed (`log`)."""
-
-    def __init__(self, launcher: Launcher, log: io.StringIO) -> None:
-        self.launcher, self._log = launcher, log
-
-    @property
-    def log(self) -> str:
-        return self._log.getvalue()
-
-    def proc(self, name: str) -> subprocess.Popen:
-        """The process of node ``name``."""
-        return next(r.proc for r in self.launcher.running if r.spec.name == name)
-
-
-def _group_alive(pgid: int) -> bool:
-    try:
-        os.killpg(pgid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-@contextlib.contextmanager
-def started(graph: Graph, env: Mapping[str, str] | None = None, ready_timeout_s: float = 60.0) -> Iterator[Started]:
-    """Start ``graph`` (the project's launcher, every node its own process group), wait until every node is up,
-    yield; then stop every process by its pid (SIGINT, SIGTERM, SIGKILL) and check that none survived."""
-    log = io.StringIO()
-    launcher = Launcher(graph, out=log, env=None if env is None else dict(env))
-    run = Started(launcher, log)
-    try:
-        launcher.start()
-        if not launcher.wait_ready(ready_timeout_s):
-            raise AssertionError("the graph did not come up:\n" + run.log[-4000:])
-        yield run
-    finally:
-        launcher.stop()
-        wait_for(lambda: not any(_group_alive(r.proc.pid) for r in launcher.running), 10.0, 0.1)
-        stray = [r.spec.name for r in launcher.running if _group_alive(r.proc.pid)]
-        assert not stray, f"processes survived: {stray}"
-
+def started(graph: Graph, env: Mapping[str, str] | None = None, ready_timeout_s: float = 60.0):
+    """Start ``graph`` with the nodes' environment ``env`` (`rosharness.launch_graph`: every process stopped by
+    its pid, none may survive)."""
+    return launch_graph(graph, ready_timeout=ready_timeout_s, env=env)
 
 class LoopProbe:
+
     """What the bridge and the controller publish, each with its arrival (wall) time, from a node in a context
     of its own spun in a thread; ``answer`` (TurbineSignals -> (fuel, vigv) or None) makes it a controller that
     answers every sample on /gt/outer_loop (ACTIVE), noting when it published."""

@@ -8,7 +8,7 @@ import io
 import os
 import time
 from pathlib import Path
-from typing import Callable, Iterator, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 from launcher import Graph, Launcher, load_graph
 
@@ -63,10 +63,16 @@ class GraphRun:
     def returncodes(self) -> dict[str, int | None]:
         return {r.spec.name: r.proc.returncode for r in self.launcher.running}
 
+    def proc(self, name: str):
+        """The process of node ``name``."""
+        return next(r.proc for r in self.launcher.running if r.spec.name == name)
+
 
 @contextlib.contextmanager
-def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready_timeout: float = 30.0) -> Iterator[GraphRun]:
-    """Start a graph headless, wait until every node is up, yield, then stop every process by pid.
+def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready_timeout: float = 30.0,
+                 env: Mapping[str, str] | None = None) -> Iterator[GraphRun]:
+    """Start a graph headless (``env``: the nodes' environment, default this process's), wait until every node
+    is up, yield, then stop every process by pid.
 
     On exit it asserts that no process (nor anything in its process group) survived.
     """
@@ -74,7 +80,7 @@ def launch_graph(graph: str | Path | Graph, overrides: Sequence[str] = (), ready
         path = Path(graph)
         graph = load_graph(path if path.is_absolute() else GRAPHS / path, overrides)
     log = io.StringIO()
-    launcher = Launcher(graph, out=log)
+    launcher = Launcher(graph, out=log, env=None if env is None else dict(env))
     run = GraphRun(launcher, log)
     try:
         launcher.start()
