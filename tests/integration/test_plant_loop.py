@@ -293,8 +293,10 @@ def test_kill_9_of_control_and_of_the_bridge_drop_gts_offsets_bumpless(plant, un
     drop = [s.echo for s in samples if first.t <= s.t <= zero.t]
     assert max(steps([f for f, _ in drop])) <= fstep + 1e-9 and max(steps([v for _, v in drop])) <= vstep + 1e-9
 
-    # the probe's offsets come in from zero at the ramp limit (both gates), then the plant holds them
-    mine = [s.echo for s in samples if took_over < s.wall_s < died]
+    # the probe's offsets come in from zero at the ramp limit (both gates), then the plant holds them; from the
+    # last sample the plant wrote before the take-over (the bridge can hand that one to the probe after it)
+    start = max(i for i, s in enumerate(samples) if s.wall_s <= took_over)
+    mine = [s.echo for s in samples[start:] if s.wall_s < died]
     distinct = [e for i, e in enumerate(mine) if i == 0 or e != mine[i - 1]]
     assert distinct == [(0.0, 0.0), (fstep, -vstep), BIG]
 
