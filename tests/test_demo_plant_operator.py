@@ -204,5 +204,7 @@ def test_demo_outcome_lines_say_what_stages_1_to_4_showed():
     lines = demo.outcome_lines(res)
     assert lines[0].startswith("COBRA family identified: 2 of 6 loads (0.90, 0.80), 1 stable")
     assert lines[1].startswith("outer loop does not lower the speed peaks of the load steps: at 1 of 2 loads")
-    assert lines[2] == "valve fault flagged 819.2 s after the contamination onset (2 window(s))"
-    assert lines[3] == "1 false alarm(s) on the healthy valve"
+    # T5 only at the loads whose step ends above 0.5: 0.9's 6.1 -> 3.2 K
+    assert lines[2].startswith("outer loop lowers the T5 peaks: at 1 of 1 loads above 0.5")
+    assert lines[3] == "valve fault flagged 819.2 s after the contamination onset (2 window(s))"
+    assert lines[4] == "1 false alarm(s) on the healthy valve"

@@ -543,6 +543,12 @@ def stage_control(c: GraphClient, res: Results, sig: dict) -> None:
     res.figures.update({"live_speed_peak_reduction_mean": round(float(np.mean(red1)), 3),
                         "live_temp_peak_reduction_mean": round(float(np.mean(red2)), 3) if red2 else None,
                         "live_active_all_loads": all(r[6] for r in rows)})
+    # the worst load, per channel: peak with the outer loop / peak of the existing controllers alone - 1
+    # (> 0: that load got worse); T5 only where the step ends above 0.5 (below it the T5 loop is off its limit)
+    worse1 = [r[4] / r[2] - 1 for r in rows]
+    worse2 = [r[5] / r[3] - 1 for r in rows if np.isfinite(r[3]) and r[3] > 0]
+    res.figures.update({"live_speed_worst_point_change": round(float(max(worse1)), 4),
+                        "live_temp_worst_point_change": round(float(max(worse2)), 4) if worse2 else None})
 
 
 def stage_bags(run: Path, res: Results) -> None:
@@ -969,7 +975,13 @@ def outcome_lines(res: Results) -> list[str]:
         lower = sum(r[4] < r[2] for r in rows)
         out.append(f"outer loop {'lowers' if lower == len(rows) else 'does not lower'} the speed peaks of the load "
                    f"steps: at {lower} of {len(rows)} loads (mean reduction "
-                   f"{f.get('live_speed_peak_reduction_mean')}, T5 {f.get('live_temp_peak_reduction_mean')})")
+                   f"{f.get('live_speed_peak_reduction_mean')}, worst load change "
+                   f"{f.get('live_speed_worst_point_change')})")
+        t5 = [r for r in rows if np.isfinite(r[3]) and r[3] > 0]
+        low5 = sum(r[5] < r[3] for r in t5)
+        out.append(f"outer loop {'lowers' if low5 == len(t5) else 'does not lower'} the T5 peaks: at {low5} of "
+                   f"{len(t5)} loads above 0.5 (mean reduction {f.get('live_temp_peak_reduction_mean')}, worst load "
+                   f"change {f.get('live_temp_worst_point_change')})")
     if "valve_detection_delay_s" in f:
         out.append(f"valve fault flagged {f['valve_detection_delay_s']} s after the contamination onset "
                    f"({f.get('valve_detection_delay_windows_since_onset')} window(s))")

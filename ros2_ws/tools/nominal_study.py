@@ -29,6 +29,7 @@ from gt_ident.cobra.experiment import FAMILY_LOADS
 from outer_rate_study import family   # the offline COBRA family at a rate (order 6, 3000 samples)
 
 NODE_CFG = SupervisorConfig(dt=0.1, u_max=(5.0, 5.0), rate_max=(20.0, 20.0), recover_s=2.0, schedule_step=0.02)
+SEEDS = (0, 10, 20, 30)   # the offline families' seeds
 STEP = dict(n_pre=600, n_post=1200, noise=True, cfg=NODE_CFG, sample_rate_hz=10.0, load_filter_s=10.0)
 
 
@@ -51,7 +52,7 @@ def peak_changes(design, points, base: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--family", nargs="*", default=[], help="plant-family JSON files")
-    ap.add_argument("--seeds", nargs="*", type=int, default=[0, 10, 20, 30], help="offline families' seeds")
+    ap.add_argument("--seeds", nargs="*", type=int, default=list(SEEDS), help="offline families' seeds")
     a = ap.parse_args()
     fams = [(Path(f).name, [r.to_operating_point() for r in load_family(f)]) for f in a.family]
     fams += [(f"gt_sim seed {s}", family(FAMILY_LOADS, 10.0, seed=s)[1]) for s in a.seeds]

@@ -11,6 +11,12 @@ are on the identified linear plants (Figs 5.9-5.11); the nonlinear_* figures com
 steps on the nonlinear gt_sim (sensor noise on; the stability verdict -- never left ACTIVE, settled
 without oscillation after 2 min -- from a noise-free repeat) with the outer loop run through OuterLoop.tick
 (tests/gt_control/nonlinear_runs.py): peak changes w.r.t. the existing controllers alone.
+The shipped_* figures are the design gt ships (`nominal.best_nominal_design`: the design plant of lowest family
+cost J) on every family of ros2_ws/tools/nominal_study.py -- the offline gt_sim families of its seeds (0.1 s,
+order 6) and the live families saved from demos in tests/gt_control/data -- each through 5 % load steps at every
+identified load on gt_sim at 10 Hz with sensor noise and the node's supervisor settings
+(`nominal_study.peak_changes`): the mean and the worst change of the speed and T5 peaks per family, and the worst
+over all of them (goal: <= 0, no load worse than the existing controllers alone).
 Prints one JSON object as its last line.
 """
 from __future__ import annotations
@@ -23,7 +29,8 @@ from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
-for p in (ROOT / "gt_sim", ROOT / "gt_ident", ROOT / "gt_control", ROOT / "tests" / "gt_control"):
+for p in (ROOT / "gt_sim", ROOT / "gt_ident", ROOT / "gt_control", ROOT / "tests" / "gt_control",
+          ROOT / "ros2_ws" / "tools"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
@@ -52,6 +59,31 @@ def identified_points():
     from gt_ident.cobra.family import IdentSettings, identify_family
     fam = identify_family(family_signals(seed=0), IdentSettings(order=6, feedthrough=False))
     return [OperatingPoint.from_identified(g) for g in fam]
+
+
+def shipped_design_figures() -> dict:
+    """The shipped design's load-step peak changes on nominal_study's families (see the module docstring)."""
+    from gt_control.nominal import best_nominal_design
+    from gt_control.plant_io import load_family
+    from gt_ident.cobra.experiment import FAMILY_LOADS
+    from nominal_study import SEEDS, peak_changes
+    from outer_rate_study import family
+
+    fams = [(f.stem, [r.to_operating_point() for r in load_family(f)])
+            for f in sorted((ROOT / "tests" / "gt_control" / "data").glob("live_family_*.json"))]
+    fams += [(f"gt_sim seed {s}", family(FAMILY_LOADS, 10.0, seed=s)[1]) for s in SEEDS]
+    base: dict = {}
+    rows = {}
+    for name, pts in fams:
+        d = best_nominal_design(pts, 0.6)
+        rows[name] = {"chosen": round(d.nominal_omega, 2), **peak_changes(d, pts, base)}
+    worst = lambda k: max(r[k] for r in rows.values())  # noqa: E731
+    return {"shipped_families": rows,
+            "shipped_speed_worst_point_change_pct": worst("speed_worst_pct"),
+            "shipped_temp_worst_point_change_pct": worst("t5_worst_pct"),
+            "shipped_speed_peak_change_mean_pct": round(float(np.mean([r["speed_mean_pct"] for r in rows.values()])), 1),
+            "shipped_temp_peak_change_mean_pct": round(float(np.mean([r["t5_mean_pct"] for r in rows.values()])), 1),
+            "shipped_no_load_worse": worst("speed_worst_pct") <= 0.0 and worst("t5_worst_pct") <= 0.0}
 
 
 def main() -> None:
@@ -131,6 +163,9 @@ def main() -> None:
         "design_goal_met": design_s < 1.0,
         "step_goal_met": step_us < 1000.0,
     }
+    t0 = time.perf_counter()
+    figures.update(shipped_design_figures())
+    figures["shipped_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(figures))
 
 
