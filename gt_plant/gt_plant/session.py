@@ -69,10 +69,13 @@ BAD_TYPE = 0x80740000
 #: OPC UA built-in type ids (ns=0) of the values gt writes.
 _BUILTIN = {1: ua.VariantType.Boolean, 4: ua.VariantType.Int16, 5: ua.VariantType.UInt16,
             6: ua.VariantType.Int32, 7: ua.VariantType.UInt32, 8: ua.VariantType.Int64,
-            9: ua.VariantType.UInt64, 10: ua.VariantType.Float, 11: ua.VariantType.Double}
+            9: ua.VariantType.UInt64, 10: ua.VariantType.Float, 11: ua.VariantType.Double,
+            12: ua.VariantType.String}
 _DEFAULT_KIND = {"fuel_offset": ua.VariantType.Double, "vigv_offset": ua.VariantType.Double,
                  "heartbeat": ua.VariantType.UInt32, "active": ua.VariantType.Boolean,
-                 "verdict": ua.VariantType.Int32, "mode": ua.VariantType.Int32}
+                 "verdict": ua.VariantType.Int32, "mode": ua.VariantType.Int32, "message": ua.VariantType.String}
+#: The longest text written to a String export (a plant's string tags are bounded; the rest is cut).
+MAX_TEXT = 1000
 
 
 @dataclass(frozen=True)
@@ -194,8 +197,13 @@ def _number(dv: ua.DataValue, uncertain: str) -> float:
     return v if usable(code, uncertain) else math.nan
 
 
-def _variant(value: float | int | bool, kind: ua.VariantType) -> ua.DataValue:
-    """A value as the tag's type takes it (no timestamps: the server stamps what it accepts)."""
+def _variant(value: float | int | bool | str, kind: ua.VariantType) -> ua.DataValue:
+    """A value as the tag's type takes it (no timestamps: the server stamps what it accepts); a text for a
+    String tag (at most `MAX_TEXT` characters), a number for any other (a text there is 0)."""
+    if kind == ua.VariantType.String:
+        return ua.DataValue(ua.Variant(str(value)[:MAX_TEXT], kind))
+    if isinstance(value, str):
+        value = 0
     if kind == ua.VariantType.Boolean:
         v: Any = bool(value)
     elif kind in (ua.VariantType.Float, ua.VariantType.Double):
@@ -280,7 +288,7 @@ class PlantSession:
         self._request: Request | None = None
         self._controller_active = False
         self._pending: int | None = None       # the row whose command step is still due
-        self._exports: dict[str, float | int] = {}
+        self._exports: dict[str, float | int | str] = {}
         self._gate: CommandGate | None = None
         self._gate_base: dict[str, int] = {}
         self._alarms: list[str] = []
@@ -322,8 +330,9 @@ class PlantSession:
         """The controller's status: ACTIVE or not, and its mode code for the ``mode`` export."""
         self._soon(self._on_status, bool(active), int(mode))
 
-    def offer_export(self, values: Mapping[str, float | int], alarm: str | None = None) -> None:
-        """New export values (keys of ``opcua.export``; others are ignored) and, for a FAULT, its alarm text."""
+    def offer_export(self, values: Mapping[str, float | int | str], alarm: str | None = None) -> None:
+        """New export values (keys of ``opcua.export``; others are ignored; ``message`` is a text) and, for a
+        FAULT, its alarm text."""
         self._soon(self._on_export, dict(values), alarm)
 
     def request_stop(self) -> None:
@@ -712,7 +721,7 @@ class PlantSession:
             self._cb.log("warn", f"could not write zero offsets on stop: {_why(exc)}")
 
     # -- exports ----------------------------------------------------------------------------------
-    def _on_export(self, values: Mapping[str, float | int], alarm: str | None) -> None:
+    def _on_export(self, values: Mapping[str, float | int | str], alarm: str | None) -> None:
         self._exports.update({k: v for k, v in values.items() if k in self._sec.export and k != "alarm_source"})
         if alarm and "verdict" in self._sec.export:
             self._alarms.append(alarm)

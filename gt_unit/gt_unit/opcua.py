@@ -43,8 +43,9 @@ __all__ = ["POLICIES", "EXPORT_KEYS", "CommandLimits", "CommandTags", "OpcUaSect
 
 #: Security policies accepted (asyncua's names); None, Basic128Rsa15 and Basic256 are deprecated or insecure.
 POLICIES = ("Basic256Sha256", "Aes128Sha256RsaOaep", "Aes256Sha256RsaPss")
-#: What gt may export to the plant (``export:`` keys); ``alarm_source`` is the node its FAULT alarm comes from.
-EXPORT_KEYS = ("verdict", "max_abs_dpsi", "location_pct", "band", "mode", "alarm_source")
+#: What gt may export to the plant (``export:`` keys); ``message`` is a String tag with the newest verdict's
+#: text (unit, size and place, window, reason); ``alarm_source`` is the node its FAULT alarm comes from.
+EXPORT_KEYS = ("verdict", "max_abs_dpsi", "location_pct", "band", "mode", "message", "alarm_source")
 WRITE_KEYS = ("fuel_offset", "vigv_offset", "heartbeat", "active")
 ECHO_KEYS = ("fuel_offset", "vigv_offset")
 LIMIT_KEYS = ("fuel_offset_pct", "vigv_offset_deg", "fuel_rate_pct_per_s", "vigv_rate_deg_per_s")

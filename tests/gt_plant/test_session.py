@@ -35,8 +35,8 @@ ROLES = {"speed": "Speed", "speed_ref": "SpeedRef", "fuel_command": "FuelCommand
 GT = {"fuel_offset": ("FuelOffset", 0.0), "vigv_offset": ("VigvOffset", 0.0), "heartbeat": ("Heartbeat", "u32"),
       "active": ("Active", False), "echo_fuel": ("FuelOffsetApplied", 0.0), "echo_vigv": ("VigvOffsetApplied", 0.0),
       "permissive": ("Permissive", True), "verdict": ("ValveVerdict", "i32"), "mode": ("Mode", "i32"),
-      "max_abs_dpsi": ("ValveMaxDpsi", 0.0)}
-WRITABLE = ("fuel_offset", "vigv_offset", "heartbeat", "active", "verdict", "mode", "max_abs_dpsi")
+      "max_abs_dpsi": ("ValveMaxDpsi", 0.0), "message": ("ValveMessage", "")}
+WRITABLE = ("fuel_offset", "vigv_offset", "heartbeat", "active", "verdict", "mode", "max_abs_dpsi", "message")
 
 
 def nid(name: str) -> str:
@@ -241,7 +241,7 @@ def profile_for(url: str, pki: Any, users: Any, tmp_path: Path, **opcua: Any):
                    "vigv_rate_deg_per_s": 100.0},
         "heartbeat_timeout_s": 1.0, "sim_time": nid("SimTime"),
         "export": {"verdict": nid("Gt.ValveVerdict"), "mode": nid("Gt.Mode"), "max_abs_dpsi": nid("Gt.ValveMaxDpsi"),
-                   "alarm_source": nid("Gt")},
+                   "message": nid("Gt.ValveMessage"), "alarm_source": nid("Gt")},
         "reconnect": {"initial_s": 0.1, "max_s": 0.4},
     }
     section.update(opcua)
@@ -437,10 +437,16 @@ def test_stop_writes_zeros_and_drops_active(plant, bridge, pki, plant_users, tmp
 def test_exports_are_written_and_typed(plant, bridge):
     s, rec = bridge()
     assert wait_until(lambda: len(rec.rows) >= 3, 60.0), rec.logs
-    s.offer_export({"verdict": 1, "max_abs_dpsi": 0.031, "location_pct": 40.0}, alarm="gt valve health FAULT")
+    text = "gt valve health FAULT on unit1: max |dPsi| 0.031 at 40.0 % valve span, window samples 0..8191"
+    s.offer_export({"verdict": 1, "max_abs_dpsi": 0.031, "location_pct": 40.0, "message": text},
+                   alarm="gt valve health FAULT")
     s.offer_status(False, 2)
     assert wait_until(lambda: plant.value("verdict") == 1 and plant.value("mode") == 2, 5.0), rec.logs
     assert plant.value("max_abs_dpsi") == 0.031
+    assert plant.value("message") == text                                  # a String tag takes the text
+    s.offer_export({"verdict": 0, "message": "x" * 5000})                  # bounded
+    assert wait_until(lambda: plant.value("verdict") == 0, 5.0), rec.logs
+    assert plant.value("message") == "x" * 1000
     assert wait_until(lambda: s.stats().plant_alarms == 1, 5.0), rec.logs   # and the plant's alarm followed
     st = s.stats()
     assert st.exports >= 2 and st.alarms == 1 and st.write_failures == 0
