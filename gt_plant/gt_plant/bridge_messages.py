@@ -30,7 +30,8 @@ if TYPE_CHECKING:
 
 __all__ = ["TopicFields", "applied_msg", "alarm_text", "bridge_health", "clock_msg", "diagnostic_values",
            "diagnostics_array",
-           "excitation_msg", "export_values", "set_stamp", "signals_msg", "topic_fields", "unread_roles"]
+           "excitation_msg", "export_values", "set_stamp", "signals_msg", "topic_fields", "unread_roles",
+           "verdict_text"]
 
 #: The topics the bridge publishes a role on, by the last part of the profile's topic name.
 _TOPICS = {"signals": TurbineSignals, "excitation": Excitation}
@@ -154,16 +155,32 @@ def _located(msg: ValveHealth) -> float:
     return float(band[max(cells, key=lambda i: abs(dp[i]))])
 
 
-def export_values(msg: ValveHealth) -> dict[str, float | int]:
-    """A verdict as the export tags take it: verdict code, max |Delta-Psi|, its valve position [%] and the
-    band there."""
+def export_values(msg: ValveHealth, unit: str) -> dict[str, float | int | str]:
+    """A verdict as the export tags take it: verdict code, max |Delta-Psi|, its valve position [%], the band
+    there and ``message``, the verdict in words (`verdict_text`)."""
     return {"verdict": int(msg.verdict), "max_abs_dpsi": float(msg.max_abs_delta_psi),
-            "location_pct": float(msg.argmax_u), "band": _located(msg)}
+            "location_pct": float(msg.argmax_u), "band": _located(msg), "message": verdict_text(msg, unit)}
 
 
 def alarm_text(msg: ValveHealth, unit: str) -> str:
     """The message of the plant alarm a FAULT verdict raises: unit, size and place, window, reason."""
     return (f"gt valve health FAULT on {unit}: max |dPsi| {msg.max_abs_delta_psi:.4g} >= tau {msg.tau:.4g} at "
+            f"{msg.argmax_u:.1f} % valve span, window samples {msg.window_start}..{msg.window_end}"
+            + (f": {msg.reason}" if msg.reason else ""))
+
+
+#: ValveHealth verdict code -> its name in a verdict's text.
+_VERDICTS = {ValveHealth.VERDICT_HEALTHY: "HEALTHY", ValveHealth.VERDICT_FAULT: "FAULT",
+             ValveHealth.VERDICT_NO_BASELINE: "NO_BASELINE", ValveHealth.VERDICT_INVALID: "INVALID"}
+
+
+def verdict_text(msg: ValveHealth, unit: str) -> str:
+    """One line for the ``message`` export: for a FAULT `alarm_text`, for any other verdict the same shape
+    (verdict name, max |dPsi|, location, window, reason)."""
+    if msg.verdict == ValveHealth.VERDICT_FAULT:
+        return alarm_text(msg, unit)
+    name = _VERDICTS.get(msg.verdict, f"verdict {msg.verdict}")
+    return (f"gt valve health {name} on {unit}: max |dPsi| {msg.max_abs_delta_psi:.4g} (tau {msg.tau:.4g}) at "
             f"{msg.argmax_u:.1f} % valve span, window samples {msg.window_start}..{msg.window_end}"
             + (f": {msg.reason}" if msg.reason else ""))
 

@@ -143,7 +143,7 @@ class BridgeNode(Node):
         if msg.verdict == ValveHealth.VERDICT_FAULT and window not in self._fault_windows:
             self._fault_windows.add(window)          # a verdict replayed to a late reader is no new alarm
             alarm = alarm_text(msg, self._unit)
-        self._session.offer_export(export_values(msg), alarm)
+        self._session.offer_export(export_values(msg, self._unit), alarm)
 
     # -- diagnostics -------------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

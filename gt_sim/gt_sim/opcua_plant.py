@@ -55,8 +55,8 @@ __all__ = ["PlantOptions", "PlantServer", "main", "options_from_args"]
 PROG = "gt-opcua-plant"
 _log = logging.getLogger(PROG)
 _VARIANT = {"Double": ua.VariantType.Double, "Boolean": ua.VariantType.Boolean, "UInt32": ua.VariantType.UInt32,
-            "Int32": ua.VariantType.Int32}
-_INITIAL = {"Double": math.nan, "Boolean": False, "UInt32": 0, "Int32": -1}
+            "Int32": ua.VariantType.Int32, "String": ua.VariantType.String}
+_INITIAL = {"Double": math.nan, "Boolean": False, "UInt32": 0, "Int32": -1, "String": ""}
 _FAULT = 1    # ValveHealth.VERDICT_FAULT
 
 

@@ -10,11 +10,12 @@ that it gets index 2.
   into the message field of that role (`sample_values`; the speed reference includes r_e as on /gt/signals);
 - the command path (`WRITE`): what gt writes (offsets, heartbeat, active flag); `ECHO`: the offsets the
   plant applied to the sample; `PERMISSIVE`: the plant's consent, set by the plant side only;
-- exports (`EXPORT`): the valve verdict and the controller's mode gt writes for the plant's operators;
+- exports (`EXPORT`): the valve verdict, its text (``message``) and the controller's mode gt writes for the
+  plant's operators;
   ``alarm_source`` is the object ``gt_sim.Gt`` whose events are the alarms;
 - `SIM_TIME`: the sample's simulated time [s], written after every other tag of the sample.
 
-A `Tag` names its OPC UA built-in type (``Double``, ``Boolean``, ``UInt32``, ``Int32``) by name, so this
+A `Tag` names its OPC UA built-in type (``Double``, ``Boolean``, ``UInt32``, ``Int32``, ``String``) by name, so this
 module needs no OPC UA library.
 
 The simulator is configured as the sim node is: `add_scenario_flags` gives every scenario key of
@@ -102,6 +103,7 @@ EXPORT: Mapping[str, Tag] = {
     "location_pct": Tag("Gt.ValveLocationPct"),
     "band": Tag("Gt.ValveBand"),
     "mode": Tag("Gt.Mode", "Int32"),
+    "message": Tag("Gt.ValveMessage", "String"),
 }
 #: The object the command and export tags sit in; the emulator's alarms are its events.
 ALARM_SOURCE = "Gt"

@@ -91,5 +91,6 @@ opcua:
     location_pct: ns=2;s=gt_sim.Gt.ValveLocationPct
     band: ns=2;s=gt_sim.Gt.ValveBand
     mode: ns=2;s=gt_sim.Gt.Mode
+    message: ns=2;s=gt_sim.Gt.ValveMessage
     alarm_source: ns=2;s=gt_sim.Gt
   sim_time: ns=2;s=gt_sim.SimTime

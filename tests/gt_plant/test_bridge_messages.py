@@ -11,7 +11,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from gt_interfaces.msg import OuterLoopCommand, ValveHealth
 
 from gt_plant.bridge_messages import (alarm_text, applied_msg, clock_msg, diagnostics_array, excitation_msg,
-                                      export_values, signals_msg, topic_fields, unread_roles)
+                                      export_values, signals_msg, topic_fields, unread_roles, verdict_text)
 from gt_plant.bridge_params import BRIDGE_PARAMETERS, UNIT_PROFILE, settings
 from gt_plant.errors import PlantError
 from gt_plant.sampler import Assembler
@@ -97,12 +97,27 @@ def test_export_values_take_the_band_at_the_largest_change():
                     window_start=8192, window_end=16384, reason="deposit")
     v.delta_psi = [0.001, -0.031, 0.01]
     v.band = [0.002, 0.007, 0.004]
-    out = export_values(v)
-    assert out == {"verdict": 1, "max_abs_dpsi": 0.031, "location_pct": 42.5, "band": 0.007}
+    out = export_values(v, "unit7")
     text = alarm_text(v, "unit7")
+    assert out == {"verdict": 1, "max_abs_dpsi": 0.031, "location_pct": 42.5, "band": 0.007, "message": text}
     assert "unit7" in text and "8192..16384" in text and "42.5 %" in text and "deposit" in text
     empty = ValveHealth(verdict=ValveHealth.VERDICT_NO_BASELINE)
-    assert math.isnan(export_values(empty)["band"])
+    assert math.isnan(export_values(empty, "unit7")["band"])
+
+
+def test_the_message_export_says_every_verdict_in_one_line_of_the_alarm_texts_shape():
+    v = ValveHealth(verdict=ValveHealth.VERDICT_HEALTHY, max_abs_delta_psi=0.004, argmax_u=37.25, tau=0.02,
+                    window_start=4096, window_end=12288, reason="within the band")
+    text = export_values(v, "unit7")["message"]
+    assert text == ("gt valve health HEALTHY on unit7: max |dPsi| 0.004 (tau 0.02) at 37.2 % valve span, "
+                    "window samples 4096..12288: within the band")
+    assert verdict_text(v, "unit7") == text and "\n" not in text
+    for code, name in ((ValveHealth.VERDICT_NO_BASELINE, "NO_BASELINE"), (ValveHealth.VERDICT_INVALID, "INVALID")):
+        v.verdict, v.reason = code, ""
+        text = export_values(v, "unit7")["message"]
+        assert text.startswith(f"gt valve health {name} on unit7: ") and text.endswith("window samples 4096..12288")
+    v.verdict = ValveHealth.VERDICT_FAULT
+    assert export_values(v, "unit7")["message"] == alarm_text(v, "unit7")
 
 
 def test_clock_and_diagnostics():

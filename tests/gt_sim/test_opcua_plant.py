@@ -41,7 +41,7 @@ DT = 0.1
 FUEL_STEP = 20.0 * DT        # the profile's rate limits per sample
 VIGV_STEP = 20.0 * DT
 TYPES = {"Double": ua.ObjectIds.Double, "Boolean": ua.ObjectIds.Boolean, "UInt32": ua.ObjectIds.UInt32,
-         "Int32": ua.ObjectIds.Int32}
+         "Int32": ua.ObjectIds.Int32, "String": ua.ObjectIds.String}
 
 
 def free_port() -> int:
@@ -194,7 +194,7 @@ def test_tags_exist_with_the_profiles_node_ids_and_types(plant):
 
     found, node_class, notifier = run_bounded(go())
     assert found == {nid: (TYPES[kind], nid in writable) for nid, kind in expected.items()}
-    assert len(found) == 17 + 7 + 1 + 5
+    assert len(found) == 17 + 7 + 1 + 6
     assert node_class == ua.NodeClass.Object and ua.EventNotifier.SubscribeToEvents in notifier
 
 
