@@ -15,7 +15,14 @@ What either side accepts, and why asyncua needs telling:
   certificate itself.
 * writer users read, browse, subscribe and write (writable variables only: the server's nodes decide
   which; a writer given a node list in ``write_nodes`` writes only those); reader users read, browse and
-  subscribe; nobody calls methods. asyncua's `SimpleRoleRuleset` lets every `User` write and call.
+  subscribe; operator users (the plant's own people) read, browse, subscribe and call the alarm methods
+  (`CONDITION_METHODS` and the server's ``operator_methods``: acknowledge, shelve) but write nothing. The one
+  method anyone may call is ConditionRefresh (`REFRESH_METHODS`, OPC UA Part 9 5.5.7: it only re-sends the
+  retained alarms to the caller's subscription); any other call is refused whole. asyncua's
+  `SimpleRoleRuleset` lets every `User` write and call.
+* asyncua hands a method callback the object and the arguments, not the session: the ruleset, which sees
+  each request just before asyncua serves it in the same task, notes its user in `caller` (what an alarm's
+  ClientUserId is set from).
 
 Passwords never appear in a log, repr or exception of this module, nor in asyncua's: its client logs every
 request it sends at DEBUG, the ActivateSession request with the password in it too, so that record is
@@ -24,6 +31,7 @@ redacted by a filter on asyncua's logger (installed when this module is imported
 from __future__ import annotations
 
 import asyncio
+import contextvars
 import hmac
 import logging
 import re
@@ -48,7 +56,8 @@ from gt_plant.errors import CertificateError, PlantConnectionError, PlantUsersEr
 from gt_unit.errors import ProfileError
 from gt_unit.opcua import POLICIES, OpcUaSection, OpcUaUser
 
-__all__ = ["PlantUser", "load_users", "secure_server", "connect_client", "password_of"]
+__all__ = ["CONDITION_METHODS", "REFRESH_METHODS", "PlantUser", "caller", "load_users", "secure_server",
+           "connect_client", "password_of"]
 
 _log = logging.getLogger(__name__)
 
@@ -60,6 +69,22 @@ _CALL = ua.NodeId(ua.ObjectIds.CallRequest_Encoding_DefaultBinary)
 READ_SERVICES = frozenset(ua.NodeId(t) for t in USER_TYPES) - {_WRITE, _CALL}
 #: A writer may also write (values of writable variables; asyncua checks each node's access level).
 WRITE_SERVICES = READ_SERVICES | {_WRITE}
+#: Methods anyone may call: ConditionType's ConditionRefresh and ConditionRefresh2.
+REFRESH_METHODS = frozenset(ua.NodeId(i) for i in (ua.ObjectIds.ConditionType_ConditionRefresh,
+                                                   ua.ObjectIds.ConditionType_ConditionRefresh2))
+#: What an operator may call besides: the standard alarm methods (the declarations on the condition types
+#: Part 9 says a client may call with a condition as the object): Acknowledge, Confirm, AddComment, and the
+#: shelving state machine's Unshelve, OneShotShelve, TimedShelve.
+CONDITION_METHODS = frozenset(ua.NodeId(i) for i in (
+    ua.ObjectIds.AcknowledgeableConditionType_Acknowledge, ua.ObjectIds.AcknowledgeableConditionType_Confirm,
+    ua.ObjectIds.ConditionType_AddComment,
+    ua.ObjectIds.ShelvedStateMachineType_Unshelve, ua.ObjectIds.ShelvedStateMachineType_OneShotShelve,
+    ua.ObjectIds.ShelvedStateMachineType_TimedShelve, ua.ObjectIds.AlarmConditionType_ShelvingState_Unshelve,
+    ua.ObjectIds.AlarmConditionType_ShelvingState_OneShotShelve,
+    ua.ObjectIds.AlarmConditionType_ShelvingState_TimedShelve))
+_ROLES = ("write", "read", "operate")
+#: The user name of the request the server is serving (set by `PlantRuleset` as it admits the request).
+caller: contextvars.ContextVar[str | None] = contextvars.ContextVar("gt_plant_caller", default=None)
 
 
 class _RedactUserTokens(logging.Filter):
@@ -92,6 +117,7 @@ class PlantUser:
     password_file: Path | None = None
     password_env: str | None = None
     can_write: bool = False
+    can_operate: bool = False
 
     def password(self, environ: Mapping[str, str] | None = None) -> str:
         """The password (owner-only file or environment variable; `gt_unit.opcua.OpcUaUser.password`)."""
@@ -116,8 +142,8 @@ def _user_entry(entry: Any, i: int, path: Path) -> PlantUser:
     if not isinstance(name, str) or not _NAME.match(name):
         raise _users_fail(path, where, f"name must be 1..64 of A-Z a-z 0-9 _ . @ -, got {name!r}")
     where = f"users[{i}] ({name})"
-    if entry.get("role") not in ("write", "read"):
-        raise _users_fail(path, where, f"role must be write or read, got {entry.get('role')!r}")
+    if entry.get("role") not in _ROLES:
+        raise _users_fail(path, where, f"role must be write, read or operate, got {entry.get('role')!r}")
     if ("password_file" in entry) == ("password_env" in entry):
         raise _users_fail(path, where, "give exactly one of password_file, password_env")
     pw_file, pw_env = entry.get("password_file"), entry.get("password_env")
@@ -128,12 +154,12 @@ def _user_entry(entry: Any, i: int, path: Path) -> PlantUser:
             raise _users_fail(path, where, f"password_file must be a path, got {pw_file!r}")
         p = Path(pw_file.strip()).expanduser()
         pw_file = p if p.is_absolute() else path.parent / p
-    return PlantUser(name, pw_file, pw_env, entry["role"] == "write")
+    return PlantUser(name, pw_file, pw_env, entry["role"] == "write", entry["role"] == "operate")
 
 
 def load_users(path: Path, environ: Mapping[str, str] | None = None) -> tuple[PlantUser, ...]:
-    """The users of a YAML users file (``users: [{name, password_file | password_env, role: write|read}]``,
-    paths relative to the file's folder). Every password is read once here, so a missing one or a password
+    """The users of a YAML users file (``users: [{name, password_file | password_env, role:
+    write|read|operate}]``, paths relative to the file's folder; the roles: the module docstring). Every password is read once here, so a missing one or a password
     file readable by others is refused now, not at the first login. PlantUsersError names the entry."""
     path = Path(path)
     try:
@@ -228,33 +254,60 @@ async def _validator(folder: Path, peer: CertificateValidatorOptions) -> tuple[_
 
 
 class PlantRuleset(PermissionRuleset):
-    """Which services each user may call: readers `READ_SERVICES`, writers `WRITE_SERVICES`, anyone else
-    (a session not activated, an unknown name) nothing. A writer named in ``write_nodes`` writes only the
-    values of those nodes (a request naming any other node is refused whole)."""
+    """Which services each user may call: readers `READ_SERVICES`, writers `WRITE_SERVICES`, operators
+    `READ_SERVICES` and calls of `CONDITION_METHODS` and ``operator_methods``, anyone else (a session not
+    activated, an unknown name) nothing; a call of `REFRESH_METHODS` only is a read. A writer named in
+    ``write_nodes`` writes only the values of those nodes (a request naming any other node is refused whole).
+    Each request admitted sets `caller` to its user."""
 
-    def __init__(self, users: Sequence[PlantUser], write_nodes: Mapping[str, Collection[str]] | None = None) -> None:
+    def __init__(self, users: Sequence[PlantUser], write_nodes: Mapping[str, Collection[str]] | None = None,
+                 operator_methods: Collection[str] = ()) -> None:
         self._writers = frozenset(u.name for u in users if u.can_write)
-        self._readers = frozenset(u.name for u in users if not u.can_write)
+        self._operators = frozenset(u.name for u in users if u.can_operate and not u.can_write)
+        self._readers = frozenset(u.name for u in users if not u.can_write) - self._operators
         self._only: dict[str, frozenset[ua.NodeId]] = {}
         for name, nodes in (write_nodes or {}).items():
             if name not in self._writers:
                 raise PlantUsersError(f"write_nodes: {name!r} is not a user with role write")
             if isinstance(nodes, str):
                 raise PlantUsersError(f"write_nodes[{name!r}] must be a list of node ids, got a string")
-            try:
-                self._only[name] = frozenset(ua.NodeId.from_string(n) for n in nodes)
-            except (ValueError, TypeError, ua.UaError) as exc:
-                raise PlantUsersError(f"write_nodes[{name!r}]: not a node id list ({exc})") from None
+            self._only[name] = _node_ids(nodes, f"write_nodes[{name!r}]")
+        if isinstance(operator_methods, str):
+            raise PlantUsersError("operator_methods must be a list of node ids, got a string")
+        self._methods = CONDITION_METHODS | REFRESH_METHODS | _node_ids(operator_methods, "operator_methods")
 
     def check_validity(self, user: Any, action_type_id: ua.NodeId, body: Any) -> bool:
-        name = getattr(user, "name", None)
+        ok = self._allowed(getattr(user, "name", None), action_type_id, body)
+        if ok:
+            caller.set(getattr(user, "name", None))
+        return ok
+
+    def _allowed(self, name: str | None, action_type_id: ua.NodeId, body: Any) -> bool:
         if name in self._writers:
             if action_type_id == _WRITE and name in self._only:
                 return _writes_only(body, self._only[name])
-            return action_type_id in WRITE_SERVICES
+            return action_type_id in WRITE_SERVICES or (action_type_id == _CALL and _calls_only(body, REFRESH_METHODS))
+        if name in self._operators:
+            return action_type_id in READ_SERVICES or (action_type_id == _CALL and _calls_only(body, self._methods))
         if name in self._readers:
-            return action_type_id in READ_SERVICES
+            return action_type_id in READ_SERVICES or (action_type_id == _CALL and _calls_only(body, REFRESH_METHODS))
         return False
+
+
+def _node_ids(nodes: Collection[str | ua.NodeId], where: str) -> frozenset[ua.NodeId]:
+    try:
+        return frozenset(n if isinstance(n, ua.NodeId) else ua.NodeId.from_string(n) for n in nodes)
+    except (ValueError, TypeError, ua.UaError) as exc:
+        raise PlantUsersError(f"{where}: not a node id list ({exc})") from None
+
+
+def _calls_only(body: Any, allowed: frozenset[ua.NodeId]) -> bool:
+    """True when the CallRequest in ``body`` (read from a copy) calls only ``allowed`` methods."""
+    try:
+        params = struct_from_binary(ua.CallParameters, body.copy())
+    except Exception:                       # a request we cannot decode is not one we allow
+        return False
+    return bool(params.MethodsToCall) and all(m.MethodId in allowed for m in params.MethodsToCall)
 
 
 def _writes_only(body: Any, allowed: frozenset[ua.NodeId]) -> bool:
@@ -301,13 +354,14 @@ class PlantUserManager:
 
 async def secure_server(server: Server, *, policy: str, certificate: Path, private_key: Path, trusted: Path,
                         users: Sequence[PlantUser], write_nodes: Mapping[str, Collection[str]] | None = None,
-                        environ: Mapping[str, str] | None = None) -> None:
+                        operator_methods: Collection[str] = (), environ: Mapping[str, str] | None = None) -> None:
     """Configure ``server`` (before `Server.start`; before or after `Server.init`) to serve one endpoint,
     ``policy`` in SignAndEncrypt, with its application-instance ``certificate`` and ``private_key``
     (the application URI is taken from the certificate), to clients whose certificate is in the folder
     ``trusted`` and who log in as one of ``users`` (see the module docstring). ``write_nodes``: writer name
     -> the node ids (``"ns=2;s=Unit1.Gt.FuelOffset"``) that user may write, when it may not write every
-    writable variable (so gt's writer cannot set the plant's permissive). ``environ``: where password_env
+    writable variable (so gt's writer cannot set the plant's permissive). ``operator_methods``: node ids of
+    the server's own alarm method nodes operators may call too. ``environ``: where password_env
     is looked up (default os.environ). CertificateError or PlantUsersError / ProfileError say what cannot
     be used."""
     policy_cls = _policy_class(policy)
@@ -316,7 +370,7 @@ async def secure_server(server: Server, *, policy: str, certificate: Path, priva
     names = [u.name for u in users]
     if len(set(names)) != len(names):
         raise PlantUsersError(f"user names must be unique, got {names}")
-    ruleset = PlantRuleset(users, write_nodes)
+    ruleset = PlantRuleset(users, write_nodes, operator_methods)
     cert = _check_pair(certificate, private_key)
     uri = application_uri_of(cert)
     store, validator = await _validator(trusted, CertificateValidatorOptions.PEER_CLIENT)

@@ -11,11 +11,14 @@ from pathlib import Path
 
 import pytest
 from asyncua import Client, Server, ua
+from asyncua.common.utils import Buffer
+from asyncua.crypto.permission_rules import User, UserRole
 from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
 from asyncua.ua import uaerrors
+from asyncua.ua.ua_binary import struct_to_binary
 
 from gt_plant.errors import CertificateError, PlantConnectionError, PlantUsersError
-from gt_plant.security import PlantUser, connect_client, load_users, password_of, secure_server
+from gt_plant.security import PlantRuleset, PlantUser, caller, connect_client, load_users, password_of, secure_server
 from gt_unit.errors import GtError
 
 TIMEOUT_S = 10.0
@@ -395,7 +398,7 @@ def test_load_users_reads_roles_and_resolves_password_files_against_the_file(tmp
     ("users:\n  - {name: w, password_env: GT_TEST_NOT_SET_PW, role: read}\n", {},
      "environment variable GT_TEST_NOT_SET_PW is not set"),
     ("users:\n  - {name: w, password: hunter2, role: write}\n", {}, "a password never goes into the users file"),
-    ("users:\n  - {name: w, password_env: X, role: admin}\n", {}, "role must be write or read, got 'admin'"),
+    ("users:\n  - {name: w, password_env: X, role: admin}\n", {}, "role must be write, read or operate, got 'admin'"),
     ("users:\n  - {name: w, password_env: X, password_file: y, role: read}\n", {}, "exactly one of"),
     ("users:\n  - {name: 'a b', password_env: X, role: read}\n", {}, "name must be"),
     ("users:\n  - {name: w, password_env: X, role: read, extra: 1}\n", {}, r"unknown key\(s\) \['extra'\]"),
@@ -446,6 +449,8 @@ def test_secure_server_refuses_bad_user_settings(pki, plant_users, run_bounded):
     cases = [({"write_nodes": {"gt-reader": ["ns=2;s=X"]}}, "'gt-reader' is not a user with role write"),
              ({"write_nodes": {"gt-writer": "ns=2;s=X"}}, "must be a list of node ids"),
              ({"write_nodes": {"gt-writer": ["not a node id"]}}, "not a node id list"),
+             ({"operator_methods": "ns=2;s=X"}, "operator_methods must be a list"),
+             ({"operator_methods": ["not a node id"]}, "operator_methods: not a node id list"),
              ({"users": (*plant_users.users, plant_users.users[0])}, "user names must be unique")]
     for extra, match in cases:
         with pytest.raises(PlantUsersError, match=match):
@@ -456,3 +461,40 @@ def test_a_policy_the_server_does_not_offer_is_a_connection_error(plant_server, 
     section = bridge_section(plant_server.url, policy="Aes256Sha256RsaPss")
     with pytest.raises(PlantConnectionError, match="offers no Aes256Sha256RsaPss SignAndEncrypt endpoint"):
         run_bounded(connect_client(section, password_of(section)), TIMEOUT_S)
+
+
+def test_operators_call_the_alarm_methods_and_everyone_else_only_condition_refresh(tmp_path):
+    """The ruleset on CallRequests: an operator calls the standard alarm methods and the server's own, but
+    writes nothing; readers and writers call ConditionRefresh only; a request mixing methods is refused whole;
+    an admitted request notes its user."""
+    p = _users_file(tmp_path, "users:\n  - {name: gt-writer, password_env: GT_TEST_W_PW, role: write}\n"
+                              "  - {name: gt-reader, password_env: GT_TEST_R_PW, role: read}\n"
+                              "  - {name: op, password_env: GT_TEST_O_PW, role: operate}\n", {})
+    users = load_users(p, environ={"GT_TEST_W_PW": "w", "GT_TEST_R_PW": "r", "GT_TEST_O_PW": "o"})
+    assert users[2] == PlantUser("op", None, "GT_TEST_O_PW", False, True) and not users[1].can_operate
+    own = "ns=2;s=Unit.Alarm.Acknowledge"
+    rules = PlantRuleset(users, operator_methods=[own])
+    ack, refresh = ua.NodeId(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge), \
+        ua.NodeId(ua.ObjectIds.ConditionType_ConditionRefresh)
+    shelve = ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_TimedShelve)
+    other = ua.NodeId(ua.ObjectIds.Server_GetMonitoredItems)
+    call = ua.NodeId(ua.ObjectIds.CallRequest_Encoding_DefaultBinary)
+    write = ua.NodeId(ua.ObjectIds.WriteRequest_Encoding_DefaultBinary)
+    read = ua.NodeId(ua.ObjectIds.ReadRequest_Encoding_DefaultBinary)
+
+    def body(*methods):
+        reqs = [ua.CallMethodRequest(ObjectId=ua.NodeId(2253), MethodId=m) for m in methods]
+        return Buffer(struct_to_binary(ua.CallParameters(MethodsToCall=reqs)))
+
+    def may(name, action, b=None):
+        return rules.check_validity(User(role=UserRole.User, name=name), action, b if b is not None else body())
+
+    assert [may("op", call, body(m)) for m in (ack, shelve, refresh, ua.NodeId.from_string(own), other)] == \
+        [True, True, True, True, False]
+    assert may("op", read) and not may("op", write)
+    for name in ("gt-writer", "gt-reader"):
+        assert may(name, call, body(refresh)) and not may(name, call, body(ack)) and not may(name, call, body(shelve))
+        assert not may(name, call, body(refresh, ack)) and not may(name, call, body())
+    assert not may("nobody", call, body(refresh)) and not may("op", call, Buffer(b"\x01"))
+    caller.set(None)
+    assert may("op", call, body(ack)) and caller.get() == "op"
