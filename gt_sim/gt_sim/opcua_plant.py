@@ -20,7 +20,10 @@ applied to this sample, and last ``SimTime`` = t. A command written after sample
 (the first time ``--lockstep-start-timeout-s``); a partner that misses it lets the plant run on at the
 real-time factor until its next heartbeat. The scenario flags and ``--console`` lines: `gt_sim.plant_tags`.
 ``Gt.Permissive`` is the plant's: read-only over OPC UA, set by ``--permissive`` (default on) or the console.
-A FAULT verdict written to ``Gt.ValveVerdict`` raises an alarm event (severity 800) from the object ``Gt``.
+The verdict written to ``Gt.ValveVerdict`` drives the alarm condition ``Gt.ValveFault`` (OffNormalAlarmType,
+severity 800, its Message the ``Gt.ValveMessage`` text gt wrote with it; `gt_sim.plant_alarm`): a FAULT raises it,
+any other verdict clears it; the plant's operators acknowledge and shelve it (``--console``: ``ack``, ``shelve``,
+``unshelve``; over OPC UA the users of role operate), a timed shelve ends on the simulated clock.
 SIGINT/SIGTERM: exit 0 (the run's figures on stderr); a configuration that cannot be used: exit 2, one line.
 """
 from __future__ import annotations
@@ -48,6 +51,7 @@ from gt_unit.profile import load_profile
 
 from . import plant_tags as tags
 from .dcs import DcsGate
+from .plant_alarm import OPERATOR_METHODS, PlantAlarm
 from .simulator import SimConfig, Simulator
 
 __all__ = ["PlantOptions", "PlantServer", "main", "options_from_args"]
@@ -96,7 +100,7 @@ class PlantServer:
         self._heartbeat_seen = asyncio.Event()
         self._heartbeats = 0
         self._verdict = -1
-        self._events: Any = None
+        self.alarm = PlantAlarm(self.server, lambda: self.sim.t, self.epoch)
         self.samples = 0
         self.lockstep_timeouts = 0
 
@@ -108,7 +112,7 @@ class PlantServer:
         s.set_endpoint(o.endpoint)
         s.set_server_name("gt_sim plant emulator")
         await secure_server(s, policy=o.section.policy, certificate=o.server_cert, private_key=o.server_key,
-                            trusted=o.server_trusted, users=o.users)
+                            trusted=o.server_trusted, users=o.users, operator_methods=OPERATOR_METHODS)
         idx = await s.register_namespace(tags.NAMESPACE_URI)
         if idx != tags.NAMESPACE_INDEX:
             raise PlantError(f"namespace {tags.NAMESPACE_URI} got index {idx}, not {tags.NAMESPACE_INDEX}")
@@ -120,7 +124,8 @@ class PlantServer:
                   o.real_time_factor, ", lockstep" if o.lockstep else "")
 
     async def _build(self) -> None:
-        """The unit's object with the read tags and SimTime; in it ``Gt`` (an event notifier) with the rest."""
+        """The unit's object with the read tags and SimTime; in it ``Gt`` (an event notifier) with the rest and
+        the alarm condition."""
         objects = self.server.nodes.objects
         unit = await objects.add_object(ua.NodeId(tags.PREFIX, tags.NAMESPACE_INDEX), tags.PREFIX)
         gt = await unit.add_object(ua.NodeId.from_string(tags.node_id(tags.ALARM_SOURCE)), tags.ALARM_SOURCE)
@@ -132,7 +137,7 @@ class PlantServer:
                                              _INITIAL[tag.kind], _VARIANT[tag.kind])
             if tag.name in writable:
                 await node.set_writable()
-        self._events = await self.server.get_event_generator(ua.ObjectIds.OffNormalAlarmType, gt)
+        await self.alarm.build(gt)
 
     async def _write(self, tag: tags.Tag, value: Any, source: datetime | None = None) -> None:
         now = datetime.now(timezone.utc)
@@ -145,7 +150,7 @@ class PlantServer:
         return None if dv.Value is None else dv.Value.Value
 
     async def _after_write(self, event: Any, _dispatcher: Any) -> None:
-        """A client's write went through: note a heartbeat (lockstep), raise the alarm of a new FAULT verdict."""
+        """A client's write went through: note a heartbeat (lockstep), hand a new verdict to the alarm."""
         written = {w.NodeId for w in event.request_params.NodesToWrite}
         if self._ids[tags.WRITE["heartbeat"].name] in written:
             self._heartbeats += 1
@@ -153,16 +158,9 @@ class PlantServer:
         verdict = self._read(tags.EXPORT["verdict"])
         if verdict != self._verdict:
             self._verdict = verdict
-            if verdict == _FAULT:
-                await self._alarm()
-
-    async def _alarm(self) -> None:
-        ev = self._events.event
-        dpsi, loc = (_number(self._read(tags.EXPORT[k])) for k in ("max_abs_dpsi", "location_pct"))
-        ev.Severity = 800
-        msg = f"gt: fuel valve FAULT, max |dPsi| {dpsi:.4f} at {loc:.1f} % of the valve span"
-        await self._events.trigger(message=msg)
-        _log.warning("alarm: %s", msg)
+            e = tags.EXPORT
+            await self.alarm.on_verdict(verdict == _FAULT, str(self._read(e["message"]) or ""),
+                                        _number(self._read(e["max_abs_dpsi"])), _number(self._read(e["location_pct"])))
 
     # -- stepping ----------------------------------------------------------------------------------
     async def step(self) -> float:
@@ -181,6 +179,7 @@ class PlantServer:
         await self._write(tags.ECHO["fuel_offset"], out.fuel_offset, ts)
         await self._write(tags.ECHO["vigv_offset"], out.vigv_offset, ts)
         await self._write(tags.SIM_TIME, s.t, ts)
+        await self.alarm.tick()
         self.samples += 1
         return s.t
 
@@ -245,13 +244,21 @@ class PlantServer:
             if not line.strip():
                 continue
             try:
-                msg, permissive = tags.console(self.sim, line)
+                msg = await self.operate(line)
             except ValueError as exc:
                 print(f"refused: {exc}", flush=True)
                 continue
-            if permissive is not None:
-                await self.set_permissive(permissive)
             print(f"ok: {msg}", flush=True)
+
+    async def operate(self, line: str) -> str:
+        """One console line applied (what was done); PlantError (a ValueError) says why it is refused."""
+        alarm = tags.alarm_command(line)
+        if alarm is not None:
+            return await self.alarm.console(alarm.verb, alarm.comment, alarm.seconds)
+        msg, permissive = tags.console(self.sim, line)
+        if permissive is not None:
+            await self.set_permissive(permissive)
+        return msg
 
 
 def _due(pace: tuple[float, float], t: float, rtf: float) -> float:

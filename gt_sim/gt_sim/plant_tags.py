@@ -23,7 +23,9 @@ The simulator is configured as the sim node is: `add_scenario_flags` gives every
 ...), `scenario_config` checks them on top of a scenario file with the profile's sample period.
 `console` applies one line of the operator console: ``load L [RAMP_PER_S]``, ``fault on [SCALE]`` / ``fault
 off``, ``excitation R_E_PCT FUEL VIGV LOAD`` / ``excitation off`` (as the sim node's services) and
-``permissive on|off``.
+``permissive on|off``; `alarm_command` reads the alarm lines ``ack [COMMENT]``, ``shelve [SECONDS]`` (timed, or
+until the alarm clears without SECONDS) and ``unshelve`` (the plant's operator on the valve alarm,
+`gt_sim.plant_alarm`).
 """
 from __future__ import annotations
 
@@ -39,8 +41,8 @@ from .parameters import SIM_PARAMETERS
 from .simulator import Sample, SimConfig, Simulator
 
 __all__ = ["ALARM_SOURCE", "ECHO", "EXPORT", "NAMESPACE_INDEX", "NAMESPACE_URI", "PERMISSIVE", "PREFIX", "READ",
-           "SIM_TIME", "Tag", "WRITE", "add_scenario_flags", "all_tags", "command_line", "console", "node_id", "sample_values",
-           "scenario_config"]
+           "SIM_TIME", "Tag", "WRITE", "AlarmLine", "add_scenario_flags", "alarm_command", "all_tags", "command_line",
+           "console", "node_id", "sample_values", "scenario_config"]
 
 #: The namespace of the emulator's tags, and the index it has (the first namespace a server registers).
 NAMESPACE_URI = "urn:gt:plant:gt_sim"
@@ -214,4 +216,33 @@ def console(sim: Simulator, line: str) -> tuple[str, bool | None]:
     except (TypeError, ValueError) as exc:
         raise PlantError(f"{line.strip()!r}: {exc}") from None
     raise PlantError(f"{line.strip()!r}: commands are permissive on|off, load L [RAMP_PER_S], fault on [SCALE], "
-                     "fault off, excitation R_E_PCT FUEL VIGV LOAD, excitation off")
+                     "fault off, excitation R_E_PCT FUEL VIGV LOAD, excitation off, ack [COMMENT], shelve [SECONDS], "
+                     "unshelve")
+
+
+@dataclass(frozen=True)
+class AlarmLine:
+    """An operator's line about the valve alarm: ``verb`` ack, shelve or unshelve, an acknowledge's comment,
+    a timed shelve's seconds (None: until the alarm clears)."""
+
+    verb: str
+    comment: str = ""
+    seconds: float | None = None
+
+
+def alarm_command(line: str) -> AlarmLine | None:
+    """The alarm line in ``line`` (None when it is not about the alarm); PlantError says why one is refused."""
+    verb, _, rest = line.strip().partition(" ")
+    rest = rest.strip()
+    if verb == "ack":
+        return AlarmLine("ack", rest)
+    if verb == "unshelve" and not rest:
+        return AlarmLine("unshelve")
+    if verb == "shelve":
+        try:
+            return AlarmLine("shelve", seconds=float(rest) if rest else None)
+        except ValueError:
+            raise PlantError(f"{line.strip()!r}: shelve [SECONDS], SECONDS a number") from None
+    if verb == "unshelve":
+        raise PlantError(f"{line.strip()!r}: unshelve takes nothing")
+    return None

@@ -60,15 +60,17 @@ def run_bounded(coro: Awaitable[Any], timeout_s: float = TIMEOUT_S) -> Any:
 
 @pytest.fixture(scope="module")
 def unit(tmp_path_factory):
-    """gt_sim's profile copied next to a PKI in ``opcua/`` (its relative paths), a users file with a writer
-    and a reader (passwords in the environment), the passwords."""
+    """gt_sim's profile copied next to a PKI in ``opcua/`` (its relative paths), a users file with a writer,
+    a reader and the plant's operator (passwords in the environment), the passwords."""
     d = tmp_path_factory.mktemp("unit")
     shutil.copy(SHIPPED, d / "gt_sim.yaml")
     pki = make_pki(d / "opcua")
-    passwords = {"GT_OPCUA_PASSWORD": secrets.token_urlsafe(18), "GT_TEST_READER_PASSWORD": secrets.token_urlsafe(18)}
+    passwords = {k: secrets.token_urlsafe(18) for k in ("GT_OPCUA_PASSWORD", "GT_TEST_READER_PASSWORD",
+                                                         "GT_TEST_OPERATOR_PASSWORD")}
     (d / "users.yaml").write_text("users:\n"
                                   "  - {name: gt-writer, password_env: GT_OPCUA_PASSWORD, role: write}\n"
-                                  "  - {name: gt-reader, password_env: GT_TEST_READER_PASSWORD, role: read}\n")
+                                  "  - {name: gt-reader, password_env: GT_TEST_READER_PASSWORD, role: read}\n"
+                                  "  - {name: plant-operator, password_env: GT_TEST_OPERATOR_PASSWORD, role: operate}\n")
     saved = {k: os.environ.get(k) for k in passwords}
     os.environ.update(passwords)
     try:
@@ -135,7 +137,8 @@ def _section(plant: Plant, user: str = "gt-writer"):
 
 
 async def _session(plant: Plant, user: str = "gt-writer"):
-    env = {"gt-writer": "GT_OPCUA_PASSWORD", "gt-reader": "GT_TEST_READER_PASSWORD"}[user]
+    env = {"gt-writer": "GT_OPCUA_PASSWORD", "gt-reader": "GT_TEST_READER_PASSWORD",
+           "plant-operator": "GT_TEST_OPERATOR_PASSWORD"}[user]
     return await connect_client(_section(plant, user), os.environ[env])
 
 
@@ -416,6 +419,241 @@ def test_a_fault_verdict_raises_an_alarm_from_gt(plant):
     events = run_bounded(go())
     assert len(events) == 1
     assert events[0].Severity == 800 and "FAULT" in events[0].Message.Text and "0.0310" in events[0].Message.Text
+
+
+# -- the valve alarm condition ------------------------------------------------------------------------
+
+CONDITION = ua.NodeId.from_string(tags.node_id("Gt.ValveFault"))
+SHELVING = ua.NodeId.from_string(tags.node_id("Gt.ValveFault.ShelvingState"))
+ACK = ua.NodeId(ua.ObjectIds.AcknowledgeableConditionType_Acknowledge)
+FAULT_TEXT = ("gt valve health FAULT on gt_sim: max |dPsi| 0.031 >= tau 0.02 at 58.0 % valve span, window samples "
+              "8192..16384: deposit")
+HEALTHY_TEXT = "gt valve health HEALTHY on gt_sim: max |dPsi| 0.004 (tau 0.02) at 40.0 % valve span"
+
+
+class Events:
+    """An event handler: `next` waits for the next event, `none_within` checks that none comes."""
+
+    def __init__(self) -> None:
+        self.queue: asyncio.Queue = asyncio.Queue()
+
+    def event_notification(self, event: Any) -> None:
+        self.queue.put_nowait(event)
+
+    async def next(self, timeout_s: float = 5.0) -> Any:
+        return await asyncio.wait_for(self.queue.get(), timeout_s)
+
+    async def none_within(self, seconds: float = 0.6) -> bool:
+        await asyncio.sleep(seconds)
+        return self.queue.empty()
+
+
+async def _alarm_events(client, *extra: int) -> Events:
+    """A subscription to the events of ``Gt`` with every field of OffNormalAlarmType (and of ``extra`` types)."""
+    h = Events()
+    sub = await client.create_subscription(20, h)
+    types = [client.get_node(ua.NodeId(t)) for t in (ua.ObjectIds.OffNormalAlarmType, *extra)]
+    await sub.subscribe_events(client.get_node(tags.node_id(tags.ALARM_SOURCE)), types)
+    h.subscription = sub
+    return h
+
+
+async def _verdict(client, verdict: int, text: str = "") -> None:
+    """gt's export write: message, size, place and verdict in one Write (as the bridge's session does)."""
+    keys = ("message", "max_abs_dpsi", "location_pct", "verdict")
+    values = [ua.DataValue(ua.Variant(text, ua.VariantType.String)), _dv(0.031, "Double"), _dv(58.0, "Double"),
+              ua.DataValue(ua.Variant(verdict, ua.VariantType.Int32))]
+    await client.write_values([client.get_node(tags.EXPORT[k].node_id) for k in keys], values)
+
+
+async def _ack(client, event_id: bytes, comment: str = "") -> None:
+    await client.get_node(CONDITION).call_method(ACK, ua.Variant(event_id, ua.VariantType.ByteString),
+                                                 ua.Variant(ua.LocalizedText(comment), ua.VariantType.LocalizedText))
+
+
+def _console(plant: Plant, line: str) -> Awaitable[str]:
+    return asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.operate(line), plant._loop))
+
+
+def _state(ev: Any) -> tuple:
+    return (getattr(ev, "ActiveState/Id"), getattr(ev, "AckedState/Id"), ev.Retain)
+
+
+def test_the_valve_alarm_is_a_condition_gts_users_cannot_acknowledge(plant):
+    """FAULT with gt's text: an event of the condition (active, unacknowledged, retained, severity 800, gt's
+    text); gt's users may not acknowledge, a wrong EventId is refused; the console's ack and the operator's
+    Acknowledge acknowledge it; HEALTHY clears it and, acknowledged, it is no longer retained; the next FAULT is
+    a new event."""
+
+    async def go():
+        writer, reader, operator = [await _session(plant, u) for u in ("gt-writer", "gt-reader", "plant-operator")]
+        out: dict[str, Any] = {}
+        try:
+            h = await _alarm_events(reader)
+            await _verdict(writer, 0, HEALTHY_TEXT)
+            await _verdict(writer, 1, FAULT_TEXT)
+            out["raised"] = raised = await h.next()
+            out["refusals"] = []
+            for client, eid in ((writer, raised.EventId), (reader, raised.EventId), (operator, b"not-an-event")):
+                with pytest.raises(ua.UaStatusCodeError) as exc:
+                    await _ack(client, eid, "tried")
+                out["refusals"].append(type(exc.value).__name__)
+            out["console"] = await _console(plant, "ack seen on the DCS")
+            out["acked"] = await h.next()
+            await _verdict(writer, 0, HEALTHY_TEXT)
+            out["cleared"] = await h.next()
+            await _verdict(writer, 1, FAULT_TEXT)
+            out["again"] = again = await h.next()
+            await _ack(operator, again.EventId, "valve team called")
+            out["acked_over_ua"] = acked = await h.next()
+            with pytest.raises(ua.UaStatusCodeError) as exc:
+                await _ack(operator, acked.EventId)
+            out["twice"] = type(exc.value).__name__
+            out["quiet"] = await h.none_within(0.3)
+        finally:
+            for c in (writer, reader, operator):
+                await c.disconnect()
+        return out
+
+    out = run_bounded(go(), 40.0)
+    raised = out["raised"]
+    assert _state(raised) == (True, False, True)
+    assert raised.Severity == 800 and raised.Message.Text == FAULT_TEXT and "window samples" in raised.Message.Text
+    assert raised.NodeId == CONDITION and raised.ConditionName == "ValveFault" and raised.SourceName == "Gt"
+    assert raised.SourceNode == ua.NodeId.from_string(tags.node_id(tags.ALARM_SOURCE))
+    assert raised.EventType == ua.NodeId(ua.ObjectIds.OffNormalAlarmType) and raised.BranchId.is_null()
+    assert getattr(raised, "EnabledState/Id") is True and raised.SuppressedOrShelved is False
+    assert raised.Time == plant.plant.epoch and isinstance(raised.EventId, bytes) and raised.EventId
+    assert out["refusals"] == ["BadUserAccessDenied", "BadUserAccessDenied", "BadEventIdUnknown"]
+    assert out["console"] == "alarm acknowledged"
+    acked = out["acked"]
+    assert _state(acked) == (True, True, True) and acked.Comment.Text == "seen on the DCS"
+    assert acked.ClientUserId == "console"
+    cleared = out["cleared"]
+    assert _state(cleared) == (False, True, False) and cleared.Message.Text == HEALTHY_TEXT
+    again = out["again"]
+    assert _state(again) == (True, False, True) and again.Comment.Text == ""
+    ids = [out[k].EventId for k in ("raised", "acked", "cleared", "again", "acked_over_ua")]
+    assert len(set(ids)) == 5
+    assert _state(out["acked_over_ua"]) == (True, True, True)
+    assert out["acked_over_ua"].ClientUserId == "plant-operator"
+    assert out["acked_over_ua"].Comment.Text == "valve team called"
+    assert out["twice"] == "BadConditionBranchAlreadyAcked" and out["quiet"]
+
+
+def test_a_shelved_alarm_raises_no_event_until_unshelved_and_a_timed_shelve_ends_on_the_plants_clock(plant):
+    async def go():
+        writer, operator = await _session(plant), await _session(plant, "plant-operator")
+        cond = writer.get_node(CONDITION)
+        out: dict[str, Any] = {}
+        try:
+            h = await _alarm_events(writer)
+            with pytest.raises(ua.UaStatusCodeError) as exc:
+                await writer.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_OneShotShelve))
+            out["writer"] = type(exc.value).__name__
+            await operator.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_OneShotShelve))
+            out["shelved"] = await h.next()
+            await _verdict(writer, 1, FAULT_TEXT)
+            out["silent"] = await h.none_within()
+            out["vars"] = [await (await cond.get_child(p)).read_value() for p in
+                           ("0:ActiveState/0:Id", "0:SuppressedOrShelved", "0:ShelvingState/0:CurrentState")]
+            await operator.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_Unshelve))
+            out["back"] = await h.next()
+            out["timed"] = await _console(plant, "shelve 1")
+            out["timed_event"] = await h.next()
+            await _verdict(writer, 0, HEALTHY_TEXT)
+            await _verdict(writer, 1, FAULT_TEXT)
+            out["silent_timed"] = await h.none_within()
+            await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+            out["early"] = await h.none_within(0.2)
+            for _ in range(10):                   # 1 s of the plant's clock
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+            out["expired"] = await h.next()
+            with pytest.raises(ua.UaStatusCodeError) as exc:
+                await operator.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_Unshelve))
+            out["not_shelved"] = type(exc.value).__name__
+        finally:
+            await writer.disconnect()
+            await operator.disconnect()
+        return out
+
+    out = run_bounded(go(), 40.0)
+    assert out["writer"] == "BadUserAccessDenied"
+    shelved = out["shelved"]
+    assert shelved.SuppressedOrShelved is True and getattr(shelved, "ShelvingState/CurrentState").Text == "OneShotShelved"
+    assert out["silent"] and out["vars"][:2] == [True, True] and out["vars"][2].Text == "OneShotShelved"
+    back = out["back"]
+    assert _state(back) == (True, False, True) and back.SuppressedOrShelved is False
+    assert out["timed"] == "alarm shelved for 1 s"
+    assert getattr(out["timed_event"], "ShelvingState/CurrentState").Text == "TimedShelved"
+    assert out["silent_timed"] and out["early"]
+    expired = out["expired"]
+    assert expired.SuppressedOrShelved is False and getattr(expired, "ShelvingState/CurrentState").Text == "Unshelved"
+    assert _state(expired) == (True, False, True) and out["not_shelved"] == "BadConditionNotShelved"
+
+
+def test_a_client_connecting_while_the_alarm_is_retained_sees_it(plant):
+    """The state is readable under the condition node, and ConditionRefresh re-sends the retained condition's
+    last event between RefreshStart and RefreshEnd (gt's reader may call it, nothing else)."""
+
+    async def go():
+        writer = await _session(plant)
+        try:
+            first = await _alarm_events(writer)
+            await _verdict(writer, 1, FAULT_TEXT)
+            raised = await first.next()
+        finally:
+            await writer.disconnect()
+        late = await _session(plant, "gt-reader")
+        try:
+            cond = late.get_node(CONDITION)
+            values = [await (await cond.get_child(p)).read_value() for p in
+                      ("0:ActiveState/0:Id", "0:AckedState/0:Id", "0:Retain", "0:Message", "0:Severity", "0:EventId")]
+            h = await _alarm_events(late, ua.ObjectIds.RefreshStartEventType, ua.ObjectIds.RefreshEndEventType)
+            quiet = await h.none_within(0.3)
+            await late.get_node(ua.NodeId(ua.ObjectIds.ConditionType)).call_method(
+                ua.NodeId(ua.ObjectIds.ConditionType_ConditionRefresh),
+                ua.Variant(h.subscription.subscription_id, ua.VariantType.UInt32))
+            refreshed = [await h.next() for _ in range(3)]
+            with pytest.raises(ua.UaStatusCodeError) as exc:
+                await late.get_node(ua.NodeId(ua.ObjectIds.ConditionType)).call_method(
+                    ua.NodeId(ua.ObjectIds.ConditionType_ConditionRefresh), ua.Variant(999999, ua.VariantType.UInt32))
+        finally:
+            await late.disconnect()
+        return raised, values, quiet, refreshed, type(exc.value).__name__
+
+    raised, values, quiet, refreshed, bad_sub = run_bounded(go(), 40.0)
+    assert values[:3] == [True, False, True] and values[3].Text == FAULT_TEXT and values[4] == 800
+    assert values[5] == raised.EventId and quiet
+    assert [e.EventType for e in refreshed] == [ua.NodeId(ua.ObjectIds.RefreshStartEventType),
+                                                ua.NodeId(ua.ObjectIds.OffNormalAlarmType),
+                                                ua.NodeId(ua.ObjectIds.RefreshEndEventType)]
+    assert refreshed[1].EventId == raised.EventId and _state(refreshed[1]) == (True, False, True)
+    assert bad_sub == "BadSubscriptionIdInvalid"
+
+
+def test_console_alarm_lines_are_read_or_refused():
+    assert tags.alarm_command("ack seen it  \n") == tags.AlarmLine("ack", "seen it")
+    assert tags.alarm_command("ack") == tags.AlarmLine("ack")
+    assert tags.alarm_command("shelve") == tags.AlarmLine("shelve")
+    assert tags.alarm_command("shelve 90") == tags.AlarmLine("shelve", seconds=90.0)
+    assert tags.alarm_command("unshelve") == tags.AlarmLine("unshelve")
+    assert tags.alarm_command("load 0.8") is None
+    for bad, why in (("shelve soon", "SECONDS a number"), ("unshelve now", "takes nothing")):
+        with pytest.raises(ValueError, match=why):
+            tags.alarm_command(bad)
+    with pytest.raises(ValueError, match="ack \\[COMMENT\\], shelve \\[SECONDS\\], unshelve"):
+        tags.console(Simulator(_options_config()), "warp 9")
+
+
+def test_console_alarm_lines_refused_by_the_condition_say_why(plant):
+    for line, why in (("ack", "no alarm to acknowledge"), ("unshelve", "not shelved"),
+                      ("shelve 0", "shelving time must be > 0")):
+        with pytest.raises(ValueError, match=why):
+            plant.call(plant.plant.operate(line))
+    assert plant.call(plant.plant.operate("shelve")) == "alarm shelved until it clears"
+    with pytest.raises(ValueError, match="already shelved"):
+        plant.call(plant.plant.operate("shelve"))
 
 
 def test_the_scenario_flags_configure_the_simulator_as_the_sim_node_parameters_do(unit):
