@@ -159,8 +159,9 @@ def _user_entry(entry: Any, i: int, path: Path) -> PlantUser:
 
 def load_users(path: Path, environ: Mapping[str, str] | None = None) -> tuple[PlantUser, ...]:
     """The users of a YAML users file (``users: [{name, password_file | password_env, role:
-    write|read|operate}]``, paths relative to the file's folder; the roles: the module docstring). Every password is read once here, so a missing one or a password
-    file readable by others is refused now, not at the first login. PlantUsersError names the entry."""
+    write|read|operate}]``, paths relative to the file's folder; the roles: the module docstring). Every
+    password is read once here, so a missing one or a password file readable by others is refused now, not at
+    the first login. PlantUsersError names the entry."""
     path = Path(path)
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
