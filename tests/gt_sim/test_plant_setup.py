@@ -24,6 +24,7 @@ def test_the_folder_loads_as_the_emulator_and_the_bridge_read_it(tmp_path):
     mon = load_profile(u.monitor_profile).opcua
     assert not mon.writes and mon.user.name == "gt-reader" and mon.user.password() == u.password(reader=True)
     assert dict(mon.read) == dict(o.read) and not mon.export and o.export
+    assert o.export["message"] == "ns=2;s=gt_sim.Gt.ValveMessage"
     users = {x.name: x for x in load_users(u.users)}
     assert users["gt-writer"].can_write and not users["gt-reader"].can_write
     assert u.password() != u.password(reader=True) and len(u.password()) >= 24
