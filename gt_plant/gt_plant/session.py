@@ -4,13 +4,20 @@ exports, and reconnects with backoff when the plant's server goes away (asyncua;
 `PlantSession.run` connects with `gt_plant.security.connect_client` (the profile's policy in SignAndEncrypt,
 certificates, user) and serves the connection until it is lost or the session is stopped:
 
-- **Sampling** (``opcua.sampling`` and ``opcua.sim_time``): with a sample-time tag, a change of it (a monitored
-  item, or with ``poll`` a read every half period) triggers a read of the whole row -- every ``read`` tag and
-  the command path's echo, permissive and active tags in one Read request, with status codes and source and
-  server timestamps -- into `gt_plant.sampler.Assembler.sample`; the row's time is the sample-time tag's source
-  timestamp. Without it, ``subscription`` monitors every tag (`Assembler.update` per data change, rows when
-  complete or late) and ``poll`` reads the row every sample period (its time: the server timestamp).
-  A row torn by the plant's own update (a tag newer than the sample-time tag) is read again.
+- **Sampling** (``opcua.sampling`` and ``opcua.sim_time``): with a sample-time tag and ``subscription``, every
+  tag of the row -- the ``read`` tags, the command path's echo, permissive and active tags and the sample-time
+  tag -- is a monitored item reporting every write (value, status or timestamp; a queue of `QUEUE_SIZE`), and
+  each change of the sample-time tag (which the plant writes last of its row, as gt_sim's emulator does) is one
+  row into `gt_plant.sampler.Assembler.sample`, its time the tag's source timestamp, each tag the plant stamps
+  with its rows' times at its newest value stamped at most half a period after it (a tag the plant did not
+  write again keeps its value), any other tag at its newest value. Nothing is
+  read on request, so a host that falls behind for a while gets every sample from the queues, in order,
+  instead of the newest one, and a row costs no round trip. With
+  ``poll`` a read of the whole row every half period (one Read request, with status codes and source and
+  server timestamps), kept when the sample-time tag moved; a row torn by the plant's own update (a tag newer
+  than the sample-time tag) is read again. Without a sample-time tag, ``subscription`` monitors every tag
+  (`Assembler.update` per data change, rows when complete or late) and ``poll`` reads the row every sample
+  period (its time: the server timestamp).
   Indices come from the Assembler: a gap (a lost connection, a sample the bridge could not read in time)
   is a jump of ``sample_index``, never filled in. Bad values (and Uncertain ones unless ``uncertain: good``)
   are NaN in the row and named in `SessionStats.last_bad`.
@@ -26,9 +33,12 @@ certificates, user) and serves the connection until it is lost or the session is
 - **Exports** (``export:``): the newest verdict values and controller mode are written when they change and
   again after a reconnect (`PlantSession.offer_export`, `offer_status`). A FAULT written to the verdict tag
   is what raises the plant's alarm: an OPC UA client cannot originate events, so the plant's alarm system
-  raises its Alarms & Conditions event from the tag (gt_sim's emulator does, from ``alarm_source``, severity
-  800). The session counts the FAULTs it exported (``alarms``) and the events of ``alarm_source`` it saw
-  (``plant_alarms``), so /diagnostics shows whether the plant's alarm followed.
+  raises its Alarms & Conditions alarm from the tag (gt_sim's emulator does: an OffNormalAlarmType condition
+  under ``alarm_source``, severity 800, its message the ``message`` export). The session counts the FAULTs it
+  exported (``alarms``) and the plant's alarms it saw raised (``plant_alarms``: a plain event of
+  ``alarm_source``, or a condition becoming active; acknowledge, shelving and clearing are logged), and asks for
+  the retained conditions on connecting (ConditionRefresh, where the plant offers it), so /diagnostics shows
+  whether the plant's alarm followed, also for an alarm raised before the bridge came.
 - **Reconnect**: a lost or refused connection is retried after ``reconnect_initial_s``, doubling up to
   ``reconnect_max_s``; every attempt, loss and reconnect is counted in `SessionStats`.
 
@@ -44,7 +54,7 @@ import math
 import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Awaitable, Callable, Mapping, Sequence
+from typing import Any, Awaitable, Callable, Iterable, Mapping, Sequence
 
 from asyncua import ua
 
@@ -58,7 +68,7 @@ from .security import connect_client
 from .skew import ClockSkew
 
 __all__ = ["Applied", "Request", "PlantSession", "SessionCallbacks", "SessionStats", "SessionThread",
-           "bad_quality_text"]
+           "alarm_filter", "bad_quality_text", "every_write_items"]
 
 #: What a lost connection looks like from asyncua (a refused or timed-out connect is a PlantError).
 LOST = (ConnectionError, OSError, asyncio.TimeoutError, ua.UaError)
@@ -66,6 +76,22 @@ LOST = (ConnectionError, OSError, asyncio.TimeoutError, ua.UaError)
 REFUSED = (ua.uaerrors.BadUserAccessDenied, ua.uaerrors.BadNotWritable, ua.uaerrors.BadWriteNotSupported)
 #: The status of a value that is not a number (the plant served a string where a signal was expected).
 BAD_TYPE = 0x80740000
+#: The fields of the plant's alarm events the session reads: (type, browse path) of plain events (Part 5) and of
+#: alarm conditions (Part 9); ``()`` is the condition's own node id (its ConditionId).
+ALARM_FIELDS = (
+    (ua.ObjectIds.BaseEventType, ("EventId",)), (ua.ObjectIds.BaseEventType, ("EventType",)),
+    (ua.ObjectIds.BaseEventType, ("SourceNode",)), (ua.ObjectIds.BaseEventType, ("Time",)),
+    (ua.ObjectIds.BaseEventType, ("Message",)), (ua.ObjectIds.BaseEventType, ("Severity",)),
+    (ua.ObjectIds.ConditionType, ()), (ua.ObjectIds.ConditionType, ("Retain",)),
+    (ua.ObjectIds.ConditionType, ("ClientUserId",)), (ua.ObjectIds.AcknowledgeableConditionType, ("AckedState", "Id")),
+    (ua.ObjectIds.AlarmConditionType, ("ActiveState", "Id")), (ua.ObjectIds.AlarmConditionType, ("SuppressedOrShelved",)),
+)
+#: ConditionRefresh's RefreshStartEventType and RefreshEndEventType: markers, not alarms.
+_REFRESH_MARKERS = (ua.NodeId(ua.ObjectIds.RefreshStartEventType), ua.NodeId(ua.ObjectIds.RefreshEndEventType))
+#: The queue of each monitored item: samples a host that falls behind still gets, in order (10 s at 10 Hz).
+QUEUE_SIZE = 100
+#: Client handles of the row's monitored items start here (asyncua numbers its own from 201).
+_FIRST_HANDLE = 1
 #: OPC UA built-in type ids (ns=0) of the values gt writes.
 _BUILTIN = {1: ua.VariantType.Boolean, 4: ua.VariantType.Int16, 5: ua.VariantType.UInt16,
             6: ua.VariantType.Int32, 7: ua.VariantType.UInt32, 8: ua.VariantType.Int64,
@@ -213,6 +239,33 @@ def _variant(value: float | int | bool | str, kind: ua.VariantType) -> ua.DataVa
     return ua.DataValue(ua.Variant(v, kind))
 
 
+def alarm_filter() -> ua.EventFilter:
+    """The event filter of `ALARM_FIELDS`, every event of the source (no where clause), made without browsing
+    the plant's type tree (asyncua's own filter reads every field of the types: a hundred requests)."""
+    f = ua.EventFilter()
+    for type_id, path in ALARM_FIELDS:
+        op = ua.SimpleAttributeOperand()
+        op.TypeDefinitionId = ua.NodeId(type_id)
+        op.BrowsePath = [ua.QualifiedName(name, 0) for name in path]
+        op.AttributeId = ua.AttributeIds.Value if path else ua.AttributeIds.NodeId
+        f.SelectClauses.append(op)
+    return f
+
+
+def every_write_items(ids: Iterable[ua.NodeId]) -> list[ua.MonitoredItemCreateRequest]:
+    """Monitored items that report every write of a tag (value, status or source timestamp: a value the plant
+    writes again unchanged is a sample too), each with a queue of `QUEUE_SIZE`."""
+    trigger = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
+    items = []
+    for handle, nid in enumerate(ids, start=_FIRST_HANDLE):
+        p = ua.MonitoringParameters(ClientHandle=handle, SamplingInterval=0.0, Filter=trigger, QueueSize=QUEUE_SIZE,
+                                    DiscardOldest=True)
+        items.append(ua.MonitoredItemCreateRequest(
+            ItemToMonitor=ua.ReadValueId(NodeId=nid, AttributeId=ua.AttributeIds.Value),
+            MonitoringMode=ua.MonitoringMode.Reporting, RequestedParameters=p))
+    return items
+
+
 def _read_params(nodeids: Sequence[ua.NodeId]) -> ua.ReadParameters:
     p = ua.ReadParameters()
     p.TimestampsToReturn = ua.TimestampsToReturn.Both
@@ -250,6 +303,8 @@ class _Conn:
     tasks: set[asyncio.Task] = field(default_factory=set)
     last_sim: float | None = None
     latest: dict[str, ua.DataValue] = field(default_factory=dict)
+    history: dict[str, list[tuple[float, ua.DataValue]]] = field(default_factory=dict)   # stamp, value per tag
+    sample_stamps: list[float] = field(default_factory=list)      # the newest sample times (rounded to 0.1 ms)
     due: asyncio.TimerHandle | None = None
     writing: asyncio.Lock = field(default_factory=asyncio.Lock)
 
@@ -292,6 +347,8 @@ class PlantSession:
         self._gate: CommandGate | None = None
         self._gate_base: dict[str, int] = {}
         self._alarms: list[str] = []
+        self._conditions: dict[str, bool] = {}     # the plant's alarm conditions: active or not
+        self._refresh_noted = False
 
     def _guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
         """``fn`` such that an exception in it is counted, not raised: the node's publishing must never stop
@@ -472,26 +529,31 @@ class PlantSession:
         """Start what puts ticks (or data changes) into the queue, by ``sampling`` and ``sim_time``; watch the
         alarm source's events."""
         subscribe = self._sec.sampling == "subscription"
-        monitored = [] if not subscribe else ["sim_time"] if self._sec.sim_time else [*self._roles, *self._extras]
+        monitored = [*self._roles, *self._extras] if subscribe else []
         ids = {self._ids[k]: k for k in monitored}
         alarms = self._sec.export.get("alarm_source")
         if ids or alarms:
             # a twentieth of the period (5..20 ms): a change reaches the bridge well within the sample
             interval_ms = max(5.0, min(20.0, 50.0 * self._period))
             sub = await self._call(conn.client.create_subscription(interval_ms, _Handler(conn.queue, ids)))
-        if ids:
+        if ids and self._sec.sim_time:
+            res = await self._call(sub.create_monitored_items(every_write_items(ids)))
+        elif ids:
             nodes = [conn.client.get_node(nid) for nid in ids]
-            # the sample-time tag on every change; per-tag items sampled at the sample period
-            sampling = 0.0 if self._sec.sim_time else 1000.0 * self._period
-            res = await self._call(sub.subscribe_data_change(nodes, sampling_interval=sampling, queuesize=100))
+            # per-tag items sampled at the sample period
+            res = await self._call(sub.subscribe_data_change(nodes, sampling_interval=1000.0 * self._period,
+                                                             queuesize=QUEUE_SIZE))
+        if ids:
             bad = [k for k, r in zip(ids.values(), res) if isinstance(r, ua.StatusCode)]
             if bad:
                 raise PlantError(f"the plant refused monitored items for {bad}")
         if alarms:
             try:
-                await self._call(sub.subscribe_events(ua.NodeId.from_string(alarms)))
+                await self._call(sub.subscribe_events(ua.NodeId.from_string(alarms), evfilter=alarm_filter()))
             except ua.UaStatusCodeError as exc:   # the plant's alarms are its own business: note it, go on
                 self._cb.log("warn", f"cannot watch the events of {alarms}: {_why(exc)}")
+            else:
+                conn.tasks.add(asyncio.create_task(self._refresh_conditions(conn, sub)))
         if not subscribe:
             every = self._period / 2.0 if self._sec.sim_time else self._period
             conn.tasks.add(asyncio.create_task(self._ticker(conn.queue, every)))
@@ -528,7 +590,9 @@ class PlantSession:
             if not items:
                 continue
             changes = [(r[0], r[1]) for k, *r in items if k == "change"]
-            if changes and not self._sec.sim_time:
+            if self._sec.sim_time and self._sec.sampling == "subscription":
+                self._take_timed(conn, changes)
+            elif changes and not self._sec.sim_time:
                 self._take_changes(conn, changes)
             else:
                 await self._read_row(conn, params)
@@ -577,8 +641,58 @@ class PlantSession:
                 conn.latest[role] = dv
         self._rows(conn, conn.latest, host)
 
-    def _rows(self, conn: _Conn, extras: Mapping[str, ua.DataValue], host: float) -> None:
-        """Publish the rows the Assembler has ready, then the command step and what the plant applied."""
+    def _take_timed(self, conn: _Conn, changes: Sequence[tuple[str | None, ua.DataValue]]) -> None:
+        """Data changes of every tag of the row with a sample-time tag (a publish groups them by tag, not by
+        time): each tag's values kept with their source stamps, then each change of the sample-time tag one row
+        of the values at its time (`_value_at`), in time order."""
+        host = time.time()
+        times = []
+        for role, dv in changes:
+            if role is None:
+                continue
+            ts = seconds(dv.SourceTimestamp) or seconds(dv.ServerTimestamp) or host
+            if role != "sim_time":
+                conn.history.setdefault(role, []).append((ts, dv))
+            elif math.isfinite(reading(dv)[0]):                  # NaN: the plant has no sample yet
+                times.append(ts)
+        conn.sample_stamps.extend(round(t, 4) for t in times)
+        del conn.sample_stamps[:-QUEUE_SIZE]
+        released: dict[float, dict[str, ua.DataValue]] = {}
+        for t in sorted(times):
+            got = {r: v for r in (*self._roles, *self._extras) if (v := self._value_at(conn, r, t)) is not None}
+            self._assembler.sample(t, {r: reading(got[r]) for r in self._roles if r in got})
+            released[t] = got
+        if released:
+            self._prune(conn, max(released))
+            self._rows(conn, released[max(released)], host, released)
+
+    def _value_at(self, conn: _Conn, role: str, t: float) -> ua.DataValue | None:
+        """A tag's value in the row of sample time ``t``. A tag the plant stamps with its rows' times (its
+        newest stamp is a sample time): the newest value stamped at most half a period after ``t`` (a tag the
+        plant did not write again keeps its value). Any other (stamped on another clock, e.g. gt's own active
+        flag or a permissive the plant stamps when it changes): its newest value."""
+        h = conn.history.get(role)
+        if not h:
+            return None
+        if round(h[-1][0], 4) not in conn.sample_stamps:
+            return h[-1][1]
+        for ts, dv in reversed(h):
+            if ts <= t + 0.5 * self._period:
+                return dv
+        return None
+
+    @staticmethod
+    def _prune(conn: _Conn, last: float) -> None:
+        """Keep each tag's values from the newest one stamped at or before ``last`` (the newest row's time) on,
+        and at most `QUEUE_SIZE` of them."""
+        for h in conn.history.values():
+            keep = max((i for i, (ts, _) in enumerate(h) if ts <= last), default=0)
+            del h[:max(keep, len(h) - QUEUE_SIZE)]
+
+    def _rows(self, conn: _Conn, extras: Mapping[str, ua.DataValue], host: float,
+              by_stamp: Mapping[float, Mapping[str, ua.DataValue]] | None = None) -> None:
+        """Publish the rows the Assembler has ready, then the command step and what the plant applied (for each
+        row whose tags ``by_stamp`` holds, else for the newest row with ``extras``)."""
         rows = [r for r in self._assembler.ready() if self._fresh(r)]
         if not rows:
             return
@@ -589,16 +703,20 @@ class PlantSession:
             conn.due = asyncio.get_running_loop().call_later(0.5 * self._period, self._answer_due, conn,
                                                              newest.sample_index)
         for row in rows:
-            self._emit(row, host)
+            self._emit(row, host, clock=row is newest)
         if conn.gate is None or not extras:
             return
         unc = self._sec.uncertain
         permissive = _flag(extras["permissive"], unc) if "permissive" in extras else False
         self._count(permissive=permissive)
-        self._cb.applied(Applied(newest.sample_index - 1, newest.stamp_s, _number(extras["echo_fuel"], unc)
-                                 if "echo_fuel" in extras else math.nan,
-                                 _number(extras["echo_vigv"], unc) if "echo_vigv" in extras else math.nan,
-                                 _flag(extras["plant_active"], unc) if "plant_active" in extras else False))
+        for row in rows if by_stamp is not None else [newest]:
+            tags = by_stamp.get(row.stamp_s) if by_stamp is not None else extras
+            if tags is None:
+                continue
+            self._cb.applied(Applied(row.sample_index - 1, row.stamp_s, _number(tags["echo_fuel"], unc)
+                                     if "echo_fuel" in tags else math.nan,
+                                     _number(tags["echo_vigv"], unc) if "echo_vigv" in tags else math.nan,
+                                     _flag(tags["plant_active"], unc) if "plant_active" in tags else False))
 
     def _answer_due(self, conn: _Conn, index: int) -> None:
         """Half a period after row ``index`` went out without its command: step with the newest one."""
@@ -621,10 +739,13 @@ class PlantSession:
             return False
         return True
 
-    def _emit(self, row: Row, host: float) -> None:
+    def _emit(self, row: Row, host: float, clock: bool = True) -> None:
+        """Publish one row; ``clock``: its arrival measures the clock skew (the newest row of a batch: the older
+        ones waited in the plant's queue, which is no offset between the clocks)."""
         last = self._stats.last_index
         jump = 0 if last is None else row.sample_index - last - 1
-        self._skew.add(row.stamp_s, host)
+        if clock:
+            self._skew.add(row.stamp_s, host)
         text = bad_quality_text(row.stamp_s, row.bad) if row.bad else self._stats.last_bad
         with self._lock:
             s = self._stats
@@ -754,11 +875,45 @@ class PlantSession:
             self._add(alarms=1)
             self._cb.log("warn", f"valve FAULT exported to the plant: {text}")
 
+    async def _refresh_conditions(self, conn: _Conn, sub: Any) -> None:
+        """Ask the plant to send its retained conditions again (Part 9 ConditionRefresh), beside the rows, so a
+        bridge that (re)connects while the plant's alarm is active learns of it. A plant that refuses it or
+        does not answer within the connect timeout does not offer it: noted once, the connection goes on (a lost
+        one is the row loop's to find)."""
+        try:
+            await self._call(conn.client.get_node(ua.NodeId(ua.ObjectIds.ConditionType)).call_method(
+                ua.NodeId(ua.ObjectIds.ConditionType_ConditionRefresh),
+                ua.Variant(sub.subscription_id, ua.VariantType.UInt32)))
+        except (*LOST, ua.UaStatusCodeError) as exc:
+            if not self._refresh_noted:
+                self._refresh_noted = True
+                self._cb.log("info", f"the plant does not refresh its alarm conditions: {_why(exc)}")
+
     def _plant_alarm(self, event: Any) -> None:
-        """An event of the alarm source: the plant raised (or updated) an alarm."""
+        """An event of the alarm source. A plain event: the plant raised an alarm. An alarm condition's event
+        (Part 9: its ActiveState/Id): counted when the condition becomes active (per condition, across
+        reconnects, so a refresh of an active one is not a new alarm); acknowledge, shelving and clearing are
+        logged only. The refresh markers are not alarms."""
+        if getattr(event, "EventType", None) in _REFRESH_MARKERS:
+            return
         msg = getattr(getattr(event, "Message", None), "Text", None) or "(no message)"
-        self._add(plant_alarms=1)
-        self._cb.log("info", f"the plant raised an alarm (severity {getattr(event, 'Severity', '?')}): {msg}")
+        severity = getattr(event, "Severity", "?")
+        active = getattr(event, "ActiveState/Id", None)
+        if active is None:
+            self._add(plant_alarms=1)
+            self._cb.log("info", f"the plant raised an alarm (severity {severity}): {msg}")
+            return
+        cid = str(getattr(event, "NodeId", None) or getattr(event, "SourceNode", ""))
+        was, self._conditions[cid] = self._conditions.get(cid, False), bool(active)
+        if active and not was:
+            self._add(plant_alarms=1)
+            self._cb.log("info", f"the plant raised an alarm (severity {severity}): {msg}")
+            return
+        acked = getattr(event, "AckedState/Id", None)
+        who = getattr(event, "ClientUserId", None)
+        state = ("active" if active else "cleared") + (", acknowledged" if acked else ", unacknowledged") + (
+            ", shelved" if getattr(event, "SuppressedOrShelved", False) else "")
+        self._cb.log("info", f"the plant's alarm {cid}: {state}" + (f" by {who}" if who else ""))
 
     async def _close(self, conn: _Conn) -> None:
         try:

@@ -28,8 +28,8 @@ plant family tests/gt_control/data/live_family_demo6.json, separate processes on
 - ``lost``: samples the plant wrote in the windows that /gt/signals lacks, beyond the samples the bridge
   reported missing in that time (its /diagnostics ``gap_samples``, given as ``gap_samples``).
 - ``*_peer_*``: a plain asyncua client (the writer's session, the same security) doing the bridge's OPC UA
-  work without ROS, timed the same way: on each SimTime change (a monitored item at the bridge's publishing
-  interval) one Read of the row (signal: SimTime written -> the row in hand), then one Write of an export tag
+  work without ROS, timed the same way: every tag of the row monitored as the bridge does, at its publishing
+  interval (signal: SimTime written -> its change in hand, with the row), then one Write of an export tag
   (command: the wall time before the write call -> the server's time of the write; round trip: SimTime written
   -> that write).
 - ``reconnect_s``: ``K`` server restarts (the next emulator's interpreter started and held until the old one,
@@ -135,9 +135,10 @@ def num(x: float, nd: int = 2) -> float | None:
 # -- a plain asyncua client doing the bridge's OPC UA work ----------------------------------------------
 
 class Peer:
-    """On each SimTime change (monitored item, ``PUBLISH_MS``) one Read of the row, then one Write of the export
-    tag Gt.ValveBand with a value unique to the sample: ``reads`` (SimTime source stamp, wall time the row was
-    in hand), ``writes`` (value, wall time before the write call)."""
+    """The bridge's way of sampling with a sample-time tag: every tag of the row a monitored item reporting every
+    write (`gt_plant.session.every_write_items`, publishing every ``PUBLISH_MS``); on each SimTime change the row
+    is in hand, then one Write of the export tag Gt.ValveBand with a value unique to the sample: ``reads``
+    (SimTime source stamp, wall time the row was in hand), ``writes`` (value, wall time before the write call)."""
 
     def __init__(self, unit: Any) -> None:
         from gt_unit.profile import load_profile
@@ -170,6 +171,7 @@ class Peer:
         from asyncua import ua
 
         from gt_plant.security import connect_client
+        from gt_plant.session import every_write_items
         from gt_sim import plant_tags as tags
         from plant_loop import seconds
 
@@ -177,16 +179,21 @@ class Peer:
         self._stop = asyncio.Event()
         changes: asyncio.Queue = asyncio.Queue()
 
+        sim_id = ua.NodeId.from_string(tags.SIM_TIME.node_id)
+
         class Handler:
             def datachange_notification(self, node: Any, val: Any, data: Any) -> None:  # noqa: ARG002
-                changes.put_nowait(data.monitored_item.Value)
+                if node.nodeid == sim_id:
+                    changes.put_nowait(data.monitored_item.Value)
 
         client = await connect_client(self._section, self._password, timeout_s=10.0)
         try:
-            row = [client.get_node(t.node_id) for t in (*tags.READ.values(), tags.SIM_TIME)]
+            row = [ua.NodeId.from_string(t.node_id)
+                   for t in (*tags.READ.values(), *tags.ECHO.values(), tags.PERMISSIVE, tags.WRITE["active"],
+                             tags.SIM_TIME)]
             band = client.get_node(tags.EXPORT["band"].node_id)
             sub = await client.create_subscription(PUBLISH_MS, Handler())
-            await sub.subscribe_data_change(client.get_node(tags.SIM_TIME.node_id), queuesize=100)
+            await sub.create_monitored_items(every_write_items(row))
             self._ready.set()
             n = 0
             while not self._stop.is_set():
@@ -194,7 +201,6 @@ class Peer:
                     dv = await asyncio.wait_for(changes.get(), 0.5)
                 except asyncio.TimeoutError:
                     continue
-                await client.read_attributes(row)
                 self.reads.append((seconds(dv.SourceTimestamp), time.time()))
                 n += 1
                 value = 1000.0 + n

@@ -301,7 +301,8 @@ def test_rows_carry_source_stamps_values_and_the_indices_of_their_samples(plant,
         assert not r.bad and not r.missing
     st = s.stats()
     assert st.connected and st.connects == 1 and st.reconnects == 0 and st.gaps >= jumps
-    assert st.skew_n >= 20 and st.skew_offset_s == pytest.approx(EPOCH_LAG_S, abs=0.25)
+    # the skew from the newest row of each batch the plant's publish brought (one per row on a quiet host)
+    assert st.skew_n >= 5 and st.skew_offset_s == pytest.approx(EPOCH_LAG_S, abs=0.25)
 
 
 def test_bad_quality_is_nan_named_with_its_time(plant, bridge):
@@ -309,8 +310,9 @@ def test_bad_quality_is_nan_named_with_its_time(plant, bridge):
     assert wait_until(lambda: len(rec.rows) >= 3, 60.0), rec.logs
     k_bad = plant.k + 10
     plant.bad = {k_bad: ("speed", "t5"), k_bad + 1: ("speed",)}
-    assert wait_until(lambda: s.stats().bad_samples >= 2 and plant.k > k_bad + 3, 20.0), s.stats()
     k0 = round((rec.rows[0].stamp_s - plant.epoch) / PERIOD_S)
+    assert wait_until(lambda: s.stats().bad_samples >= 2 and k0 + rec.rows[-1].sample_index >= k_bad + 2, 20.0), \
+        s.stats()
     by_k = {k0 + r.sample_index: r for r in rec.rows}
     assert by_k[k_bad].bad == ("speed", "t5") and math.isnan(by_k[k_bad].values["speed"])
     assert math.isnan(by_k[k_bad].values["t5"]) and by_k[k_bad].values["fuel_command"] == value_of("fuel_command", k_bad)
@@ -335,7 +337,8 @@ def test_heartbeat_every_sample_and_no_write_without_an_active_controller(plant,
     assert all(w["active"] is False and w["fuel_offset"] == 0.0 for _, w in plant.writes)
     st = s.stats()
     assert st.active is False and "controller not active" in st.reason
-    assert st.steps >= 19 and st.heartbeat == plant.heartbeats[-1]
+    # the counter the session shows is one it wrote (the plant may have the next one already)
+    assert st.steps >= 19 and wait_until(lambda: st.heartbeat in plant.heartbeats, 2.0)
 
 
 def answer(s: PlantSession, rec: Recorder, fuel: float, vigv: float, n: int, active: bool = True) -> None:
