@@ -258,6 +258,7 @@ def test_a_wrong_password_is_refused_and_no_password_shows(plant_server, plant_u
     section = bridge_section(plant_server.url, user="gt-writer" if user == "nobody" else user)
     section = type(section)(**{**section.__dict__, "user": type(section.user)(user, section.user.password_file)})
     caplog.set_level(logging.DEBUG)
+    caplog.set_level(logging.DEBUG, logger="asyncua")     # whatever level an earlier test's emulator left it at
     with pytest.raises(PlantConnectionError, match="refused the user name or password") as err:
         run_bounded(connect_client(section, password), TIMEOUT_S)
     assert caplog.records, "nothing was logged at DEBUG: the leak check would prove nothing"
@@ -269,6 +270,7 @@ def test_a_wrong_password_is_refused_and_no_password_shows(plant_server, plant_u
 def test_a_successful_session_logs_no_password(plant_server, plant_users, bridge_section, run_bounded, caplog):
     section = bridge_section(plant_server.url, user="gt-writer")
     caplog.set_level(logging.DEBUG)
+    caplog.set_level(logging.DEBUG, logger="asyncua")     # whatever level an earlier test's emulator left it at
 
     async def go():
         client = await connect_client(section, password_of(section))

@@ -632,6 +632,53 @@ def test_a_client_connecting_while_the_alarm_is_retained_sees_it(plant):
     assert bad_sub == "BadSubscriptionIdInvalid"
 
 
+def test_the_bridge_counts_the_plants_alarm_once_per_activation_and_learns_an_active_one_on_connecting(plant, unit):
+    """The bridge's session: a FAULT it exports raises the condition (one plant alarm); acknowledging and
+    clearing it are logged, not counted; a session connecting while it is active learns of it through
+    ConditionRefresh (one alarm, not one per refresh); a new FAULT after the clear is a second alarm."""
+    from gt_plant.session import PlantSession, SessionCallbacks, SessionThread
+
+    prof = replace(load_profile(unit["profile"]), opcua=_section(plant))
+    started = []
+
+    def session() -> tuple[Any, list]:
+        logs: list = []
+        s = PlantSession(prof, os.environ["GT_OPCUA_PASSWORD"],
+                         SessionCallbacks(lambda row: None, lambda a: None, lambda lv, text: logs.append(text)))
+        th = SessionThread(s)
+        th.start()
+        started.append(th)
+        return s, logs
+
+    def until(pred, timeout_s: float = 10.0) -> bool:
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not pred():
+            time.sleep(0.02)
+        return pred()
+
+    exports = {"max_abs_dpsi": 0.031, "location_pct": 58.0, "message": FAULT_TEXT}
+    try:
+        first, logs = session()
+        assert until(lambda: first.stats().connected), first.stats()
+        first.offer_export({**exports, "verdict": 1}, alarm=FAULT_TEXT)
+        assert until(lambda: first.stats().plant_alarms == 1), (first.stats(), logs)
+        assert plant.call(plant.plant.operate("ack seen by the desk")) and until(
+            lambda: any("acknowledged" in t for t in logs)), logs
+        second, logs2 = session()                          # connects while the alarm is active and retained
+        assert until(lambda: second.stats().plant_alarms == 1), (second.stats(), logs2)
+        first.offer_export({**exports, "verdict": 0, "message": "HEALTHY"})
+        assert until(lambda: any("cleared" in t for t in logs)), logs
+        first.offer_export({**exports, "verdict": 1}, alarm=FAULT_TEXT)
+        assert until(lambda: first.stats().plant_alarms == 2 and second.stats().plant_alarms == 2), (
+            first.stats(), second.stats())
+        time.sleep(0.5)
+        assert first.stats().plant_alarms == 2 and second.stats().plant_alarms == 2
+        assert any(f"the plant raised an alarm (severity 800): {FAULT_TEXT}" in t for t in logs)
+    finally:
+        for th in started:
+            assert th.stop(10.0)
+
+
 def test_console_alarm_lines_are_read_or_refused():
     assert tags.alarm_command("ack seen it  \n") == tags.AlarmLine("ack", "seen it")
     assert tags.alarm_command("ack") == tags.AlarmLine("ack")
