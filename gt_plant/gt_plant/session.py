@@ -644,7 +644,7 @@ class PlantSession:
     def _take_timed(self, conn: _Conn, changes: Sequence[tuple[str | None, ua.DataValue]]) -> None:
         """Data changes of every tag of the row with a sample-time tag (a publish groups them by tag, not by
         time): each tag's values kept with their source stamps, then each change of the sample-time tag one row
-        of the values at its time (`_value_at`), in time order."""
+        of the values at its time (`_value_at`), in the order the plant wrote them."""
         host = time.time()
         times = []
         for role, dv in changes:
@@ -658,7 +658,7 @@ class PlantSession:
         conn.sample_stamps.extend(round(t, 4) for t in times)
         del conn.sample_stamps[:-QUEUE_SIZE]
         released: dict[float, dict[str, ua.DataValue]] = {}
-        for t in sorted(times):
+        for t in times:                    # the plant's order (a restart's step back is the Assembler's to see)
             got = {r: v for r in (*self._roles, *self._extras) if (v := self._value_at(conn, r, t)) is not None}
             self._assembler.sample(t, {r: reading(got[r]) for r in self._roles if r in got})
             released[t] = got
