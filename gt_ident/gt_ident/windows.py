@@ -5,6 +5,12 @@ The identification node receives two streams keyed by ``sample_index`` (signals 
 and hands out full windows of ``length`` rows every ``hop`` rows. A gap in ``sample_index`` (or a
 non-finite row, or a step back in the index, e.g. a simulator restart) ends the segment: a window
 never spans a gap and nothing is interpolated.
+
+What a window would have held but cannot use is an `Interruption`: a gap (indices that never arrived) or a run
+of rows with a non-finite value (a value the source marked bad arrives as NaN). `WindowBuffer.interruptions`
+hands them out, in order, so the caller can publish that window as INVALID with the reason; a run of bad rows
+is one interruption at its first row and one more for every further ``length`` rows it lasts (one per window
+it spoils, never one per row). A step back in the index is a new stream, not an interruption.
 """
 from __future__ import annotations
 
@@ -29,6 +35,24 @@ class Window:
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.data[:, self.columns.index(name)]
+
+
+@dataclass(frozen=True)
+class Interruption:
+    """Rows ``first..last`` the windows cannot use: ``kind`` "gap" (they never arrived) or "nonfinite" (each has a
+    non-finite value; ``columns``: where, in the first of them). ``window_start`` is the first index of the next
+    window the buffer would have handed out, the one that would have held ``first`` (``first`` itself when no
+    segment ran up to it)."""
+
+    kind: str
+    first: int
+    last: int
+    window_start: int
+    columns: tuple[str, ...] = ()
+
+
+#: Interruptions kept until `WindowBuffer.interruptions` takes them (the oldest dropped beyond).
+MAX_INTERRUPTIONS = 64
 
 
 @dataclass(frozen=True)
@@ -64,6 +88,9 @@ class WindowBuffer:
         self._pending_b: OrderedDict[int, np.ndarray] = OrderedDict()
         self._max_pending = int(max_pending)
         self._rows = self._gaps = self._nonfinite = self._restarts = self._dropped = 0
+        self._bad_run = 0          # rows of the current run of non-finite rows
+        self._last: int | None = None   # index of the last row pushed (finite or not)
+        self._held: list[Interruption] = []
 
     # -- input ------------------------------------------------------------------------------
     def add_primary(self, index: int, values: Sequence[float]) -> list[Window]:
@@ -86,10 +113,21 @@ class WindowBuffer:
         return []
 
     def _push(self, index: int, row: np.ndarray) -> list[Window]:
-        if not np.all(np.isfinite(row)):
+        last, self._last = self._last, index
+        if last is not None and index > last + 1:
+            self._note("gap", last + 1, index - 1, ())
+            self._bad_run = 0
+        elif last is not None and index <= last:
+            self._bad_run = 0
+        ok = np.isfinite(row)
+        if not np.all(ok):
             self._nonfinite += 1
+            if self._bad_run % self.length == 0:
+                self._note("nonfinite", index, index, tuple(c for c, g in zip(self.columns, ok) if not g))
+            self._bad_run += 1
             self._break()
             return []
+        self._bad_run = 0
         if self._next is not None and index != self._next:
             if index < self._next:
                 self._restarts += 1
@@ -105,6 +143,19 @@ class WindowBuffer:
             self._since_window = 0
             return [self._window(index)]
         return []
+
+    def _note(self, kind: str, first: int, last: int, columns: tuple[str, ...]) -> None:
+        start = first
+        if self._next == first:       # the segment ran up to it: the next window of its cadence
+            end = first - 1 + max(self.hop - self._since_window, self.length - self._count)
+            start = end - self.length + 1
+        self._held.append(Interruption(kind, first, last, start, columns))
+        del self._held[:-MAX_INTERRUPTIONS]
+
+    def interruptions(self) -> list[Interruption]:
+        """The interruptions since the last call, in order (see the module docstring)."""
+        out, self._held = self._held, []
+        return out
 
     def _break(self) -> None:
         self._count = 0
@@ -124,6 +175,7 @@ class WindowBuffer:
 
     def reset(self) -> None:
         self._break()
+        self._last, self._bad_run, self._held = None, 0, []
         self._pending_a.clear()
         self._pending_b.clear()
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from gt_ident.windows import WindowBuffer
+from gt_ident.windows import Interruption, WindowBuffer
 
 
 def feed(buf, idx, a, b, order="ab"):
@@ -76,3 +76,37 @@ def test_split_starts_a_new_window_without_losing_pending_rows():
     wins += buf.add_secondary(6, [6.0])
     wins += feed(buf, range(7, 10), range(7, 10), range(7, 10))
     assert [w.start for w in wins] == [0, 6]
+
+
+def test_a_gap_is_one_interruption_naming_the_missing_indices_and_the_window_it_spoils():
+    buf = WindowBuffer(["y"], ["r"], length=8, hop=8)
+    idx = list(range(0, 12)) + list(range(15, 20))
+    feed(buf, idx, idx, idx)
+    got = buf.interruptions()
+    # the segment 8..11 (4 rows after the window 0..7) would have gone on into the gap 12..14
+    assert got == [Interruption("gap", 12, 14, 8)]
+    assert buf.interruptions() == []                      # handed out once
+
+
+def test_a_run_of_bad_rows_is_one_interruption_per_window_it_spoils_not_one_per_row():
+    buf = WindowBuffer(["y", "p"], ["r"], length=5, hop=2)
+    n = 30
+    y = [float(i) for i in range(n)]
+    p = [np.nan if 6 <= i < 18 else 1.0 for i in range(n)]      # 12 bad rows
+    for k in range(n):
+        buf.add_primary(k, [y[k], p[k]])
+        buf.add_secondary(k, [0.0])
+    got = buf.interruptions()
+    # at the run's first row, 5 and 10 rows into it; the first window starts after the 4 rows before it
+    assert got == [Interruption("nonfinite", 6, 6, 2, ("p",)), Interruption("nonfinite", 11, 11, 11, ("p",)),
+                   Interruption("nonfinite", 16, 16, 16, ("p",))]
+    assert buf.stats.rejected_nonfinite == 12
+
+
+def test_a_bad_row_then_a_gap_then_a_restart():
+    buf = WindowBuffer(["y"], ["r"], length=4, hop=4)
+    for k, v in [(0, 0.0), (1, 1.0), (2, np.inf), (3, 3.0), (7, 7.0), (2, 2.0), (3, 3.0)]:
+        buf.add_primary(k, [v])
+        buf.add_secondary(k, [0.0])
+    assert buf.interruptions() == [Interruption("nonfinite", 2, 2, 0, ("y",)), Interruption("gap", 4, 6, 3)]
+    assert buf.stats.restarts == 1                        # the step back is a new stream, no interruption

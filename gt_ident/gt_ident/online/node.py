@@ -68,7 +68,8 @@ class IdentNode(Node):
         rd = readers(prof, lambda t: Excitation() if t == EXCITATION_TOPIC else TurbineSignals(),
                      self.resolve_topic_name)
         self._rd, self._chapter3_off = rd, rd.chapter3_off
-        self._stream = ChapterThreeStream(rd, int(self._value("window_length")), int(self._value("window_hop")))
+        self._stream = ChapterThreeStream(rd, int(self._value("window_length")), int(self._value("window_hop")),
+                                          frozenset(prof.opcua.read) if prof.opcua else frozenset())
         self._cobra = CobraStream(rd, int(self._value("cobra_window")),
                                   float(self._value("cobra_sample_period_s")) or prof.cobra_period_s)
         self._cobra_on = bool(self._value("cobra_enabled")) and rd.cobra is not None
@@ -96,9 +97,7 @@ class IdentNode(Node):
                           clock=Clock(clock_type=ClockType.STEADY_TIME))   # wall rate, whatever the sim speed
         self._stop = threading.Event()
         self._worker = threading.Thread(target=self._work, name="gt_ident_refit", daemon=True)
-        # The fits run in a worker *process*: a refit holds the GIL for a second, which would starve this
-        # process's executor and let reliable readers fall behind at accelerated sim rates.
-        self._pool = FitWorker()
+        self._pool = FitWorker()   # a process: a refit holding the GIL would starve this executor
         self.get_logger().info(
             f"gt_ident ready for unit {prof.unit!r} ({prof.source}): window {self._stream.buf.length}, hop "
             f"{self._stream.buf.hop} at {prof.sample_period_s:g} s, K(q) {prof.controller.origin}, f0 "
@@ -140,11 +139,10 @@ class IdentNode(Node):
     def _srv_refit(self, req, res):
         with self._lock:
             win, dt = self._last_window, self._dt
-        if win is None or dt is None:
-            res.success, res.message = False, "no full window yet"
-            return res
-        self._enqueue(self._queue, (win, dt), drop_oldest=True)
-        res.success, res.message = True, f"refit queued for window {win.start}..{win.end}"
+        if win is not None and dt is not None:
+            self._enqueue(self._queue, (win, dt), drop_oldest=True)
+        res.success = win is not None and dt is not None
+        res.message = f"refit queued for window {win.start}..{win.end}" if res.success else "no full window yet"
         return res
 
     # -- streams -----------------------------------------------------------------------------------
@@ -154,8 +152,8 @@ class IdentNode(Node):
             if self._cobra_on:
                 text = self._cobra.setup(self._dt)
                 self._log([Note("info", text) if text else Note("error", self._cobra.note)])
-        k = int(m.sample_index)
-        self._windows(self._stream.signals(k, [r.read(m) for r in self._rd.signals]))
+        k, t = int(m.sample_index), m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        self._windows(self._stream.signals(k, [r.read(m) for r in self._rd.signals], t, float(m.sample_period_s)))
         if self._cobra_on and self._cobra.buf is not None:
             self._cobra_windows(*self._cobra.signals(k, [r.read(m) for r in self._rd.cobra[0]]))
 
@@ -186,6 +184,9 @@ class IdentNode(Node):
             self._enqueue(self._cobra_queue, (w, self._cobra.model_dt))
 
     def _windows(self, wins: list[Window]) -> None:
+        spoilt = self._stream.interruptions()   # a window a gap or a bad value spoils: INVALID, published now
+        for r in spoilt if self._dt is not None and not self._chapter3_off else ():
+            self._publish_result(r, self.monitor.generation)
         for w in wins:
             with self._lock:
                 self._last_window = w

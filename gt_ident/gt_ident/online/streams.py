@@ -8,6 +8,7 @@ whatever is complete comes back as windows (`gt_ident.windows.Window`), in index
 from __future__ import annotations
 
 import collections
+import datetime as dt_
 import math
 import threading
 from dataclasses import dataclass
@@ -18,13 +19,14 @@ import numpy as np
 from gt_ident.hammerstein import IdentificationError, OuterFuelPath
 from gt_ident.online.decimate import DecimationError, RateRatio, rate_ratio, resample_window
 from gt_ident.online.outer import ActiveSpans, OuterJoin
-from gt_ident.online.pipeline import COBRA_SIGNAL_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
-from gt_ident.windows import Window, WindowBuffer
+from gt_ident.online.pipeline import (COBRA_SIGNAL_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS,
+                                      Verdict, WindowVerdict)
+from gt_ident.windows import Interruption, Window, WindowBuffer
 from gt_unit.profile import ProfileError, UnitProfile
 from gt_unit.topics import EXCITATION_TOPIC, LIVE_NAMES, FieldReader, excitation_logged, reader
 
-__all__ = ["ChapterThreeStream", "CobraStream", "Controllers", "Readers", "WindowTimes", "fuel_path_of", "put_newest",
-           "readers", "record_controllers"]
+__all__ = ["ChapterThreeStream", "CobraStream", "Controllers", "Readers", "WindowTimes", "fuel_path_of",
+           "interruption_reason", "put_newest", "readers", "record_controllers"]
 
 #: Roles of the Hammerstein window (TurbineSignals) and of the COBRA window, in column order.
 SIGNAL_ROLES = ("speed", "speed_ref", "fuel_command", "load_fraction")
@@ -32,6 +34,10 @@ COBRA_SIGNAL_ROLES = ("speed", "speed_ref", "t5", "t5_ref", "p2", "fuel_command"
                       "load_fraction")
 COBRA_EXCITATION_ROLES = ("load_disturbance", "fuel_excitation", "vigv_excitation", "excitation_active")
 COBRA_EXCITATION_COLUMNS = ("omega_d", "u_e1", "u_e2", "active")
+#: The role of each chapter-3 column, for the reason of an interruption.
+COLUMN_ROLES = {**dict(zip(SIGNAL_COLUMNS, SIGNAL_ROLES)), "r_e": "speed_excitation", "u_e1": "fuel_excitation",
+                "outer_fuel": "outer-loop fuel", OUTER_MODE_COLUMN: "outer-loop mode",
+                OUTER_VIGV_COLUMN: "outer-loop VIGV"}
 
 
 class _Zero:
@@ -95,19 +101,71 @@ def readers(prof: UnitProfile, message_of: Callable[[str], Any], live: Callable[
                    COBRA_EXCITATION_COLUMNS + (("r_e",) if r_e else ()), cobra_note)
 
 
+def _iso(t: float) -> str:
+    return dt_.datetime.fromtimestamp(t, tz=dt_.timezone.utc).isoformat(timespec="milliseconds")
+
+
+def interruption_reason(i: Interruption, when_s: float, plant_roles: frozenset[str] = frozenset()) -> str:
+    """Why the window holding interruption ``i`` is INVALID: when (``when_s``, the stream's time of its first
+    row [s]; NaN: unknown), what, and which samples. A non-finite value of a role the unit reads from its plant
+    (``plant_roles``: `gt_unit.opcua.OpcUaSection.read`) is a value the plant marked bad (the bridge publishes
+    it as NaN); of any other role, a missing value."""
+    at = f" at {_iso(when_s)}" if math.isfinite(when_s) else ""
+    span = f"sample {i.first}" if i.first == i.last else f"samples {i.first}..{i.last}"
+    if i.kind == "gap":
+        return (f"gap in the signals{at}: {span} never arrived ({i.last - i.first + 1}); a window never spans a "
+                "gap, nothing is interpolated")
+    roles = [COLUMN_ROLES.get(c, c) for c in i.columns]
+    bad = [r for r in roles if r in plant_roles]
+    missing = [r for r in roles if r not in plant_roles]
+    parts = ([f"bad quality from the plant{at}: {', '.join(bad)}"] if bad else []) + (
+        [f"no finite value{at}: {', '.join(missing)}"] if missing else [])
+    return f"{'; '.join(parts)} ({span}); a window holding it is not fitted"
+
+
 class ChapterThreeStream:
     """TurbineSignals rows, Excitation rows and outer-loop commands -> chapter-3 windows. The command
     answering sample k is applied at sample k + 1 (`online.outer.OuterJoin`); a unit that logs the set point
-    without r_e gets r_e added to speed_ref in each window."""
+    without r_e gets r_e added to speed_ref in each window. What a window cannot use (a gap, a bad value:
+    `gt_ident.windows.Interruption`) comes out of `interruptions` with its reason; ``plant_roles`` are the
+    roles the unit reads from its plant over OPC UA (see `interruption_reason`)."""
 
-    def __init__(self, rd: Readers, length: int, hop: int) -> None:
+    #: Signal stamps kept to date an interruption (the newest).
+    STAMPS = 4096
+
+    def __init__(self, rd: Readers, length: int, hop: int, plant_roles: frozenset[str] = frozenset()) -> None:
         self.buf = WindowBuffer(SIGNAL_COLUMNS, rd.excitation_columns, length, hop, max_pending=20000)
         # a command may reach the node well after its sample on a loaded, accelerated graph: wait up to 1000
         # samples before holding the previous one (bounded)
         self.outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0, 0.0))
         self._has_exc, self._ref_has_r_e = bool(rd.excitation), rd.ref_has_r_e
+        self._plant_roles = frozenset(plant_roles)
+        self._stamps: collections.OrderedDict[int, float] = collections.OrderedDict()
+        self._newest: tuple[int, float, float] | None = None    # (index, stamp, period) of the newest signal
 
-    def signals(self, k: int, row: Sequence[float]) -> list[Window]:
+    def interruptions(self) -> list[WindowVerdict]:
+        """The interruptions since the last call, in order, each the INVALID verdict of the window that would
+        have held it (from its ``window_start`` to its last row) with its reason (`interruption_reason`)."""
+        return [WindowVerdict(i.window_start, i.last, Verdict.INVALID,
+                              interruption_reason(i, self._when(i.first), self._plant_roles), None, None, math.nan, 0.0)
+                for i in self.buf.interruptions()]
+
+    def _when(self, k: int) -> float:
+        """The stream's time of sample ``k``: its stamp, or the newest stamp moved by the period."""
+        if k in self._stamps:
+            return self._stamps[k]
+        if self._newest is None:
+            return math.nan
+        j, t, period = self._newest
+        return t + (k - j) * period
+
+    def signals(self, k: int, row: Sequence[float], stamp_s: float = math.nan, period_s: float = math.nan) -> list[Window]:
+        """One TurbineSignals row of sample ``k``, stamped ``stamp_s`` [s] (the header), ``period_s`` apart."""
+        if math.isfinite(stamp_s):
+            self._stamps[k] = stamp_s
+            while len(self._stamps) > self.STAMPS:
+                self._stamps.popitem(last=False)
+            self._newest = (k, stamp_s, period_s if math.isfinite(period_s) else 0.0)
         out = self.buf.add_primary(k, row)
         if not self._has_exc:     # nothing logged on /gt/excitation: the signals carry the whole row
             out += self._secondary(self.outer.sample(k, ()))
