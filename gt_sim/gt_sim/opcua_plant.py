@@ -22,8 +22,9 @@ real-time factor until its next heartbeat. The scenario flags and ``--console`` 
 ``Gt.Permissive`` is the plant's: read-only over OPC UA, set by ``--permissive`` (default on) or the console.
 The verdict written to ``Gt.ValveVerdict`` drives the alarm condition ``Gt.ValveFault`` (OffNormalAlarmType,
 severity 800, its Message the ``Gt.ValveMessage`` text gt wrote with it; `gt_sim.plant_alarm`): a FAULT raises it,
-any other verdict clears it; the plant's operators acknowledge and shelve it (``--console``: ``ack``, ``shelve``,
-``unshelve``; over OPC UA the users of role operate), a timed shelve ends on the simulated clock.
+a HEALTHY verdict clears it, and a window gt could not judge (INVALID, NO_BASELINE) leaves it as it is; the
+plant's operators acknowledge and shelve it (``--console``: ``ack``, ``shelve``, ``unshelve``; over OPC UA the
+users of role operate), a timed shelve ends on the simulated clock.
 SIGINT/SIGTERM: exit 0 (the run's figures on stderr); a configuration that cannot be used: exit 2, one line.
 """
 from __future__ import annotations
@@ -61,7 +62,7 @@ _log = logging.getLogger(PROG)
 _VARIANT = {"Double": ua.VariantType.Double, "Boolean": ua.VariantType.Boolean, "UInt32": ua.VariantType.UInt32,
             "Int32": ua.VariantType.Int32, "String": ua.VariantType.String}
 _INITIAL = {"Double": math.nan, "Boolean": False, "UInt32": 0, "Int32": -1, "String": ""}
-_FAULT = 1    # ValveHealth.VERDICT_FAULT
+_HEALTHY, _FAULT = 0, 1    # ValveHealth.VERDICT_HEALTHY, VERDICT_FAULT
 
 
 @dataclass(frozen=True)
@@ -156,7 +157,7 @@ class PlantServer:
             self._heartbeats += 1
             self._heartbeat_seen.set()
         verdict = self._read(tags.EXPORT["verdict"])
-        if verdict != self._verdict:
+        if verdict != self._verdict and verdict in (_FAULT, _HEALTHY):    # not judged: the alarm stays
             self._verdict = verdict
             e = tags.EXPORT
             await self.alarm.on_verdict(verdict == _FAULT, str(self._read(e["message"]) or ""),

@@ -483,7 +483,7 @@ def test_the_valve_alarm_is_a_condition_gts_users_cannot_acknowledge(plant):
     """FAULT with gt's text: an event of the condition (active, unacknowledged, retained, severity 800, gt's
     text); gt's users may not acknowledge, a wrong EventId is refused; the console's ack and the operator's
     Acknowledge acknowledge it; HEALTHY clears it and, acknowledged, it is no longer retained; the next FAULT is
-    a new event."""
+    a new event; INVALID and NO_BASELINE after it leave it active, with no event."""
 
     async def go():
         writer, reader, operator = [await _session(plant, u) for u in ("gt-writer", "gt-reader", "plant-operator")]
@@ -509,7 +509,10 @@ def test_the_valve_alarm_is_a_condition_gts_users_cannot_acknowledge(plant):
             with pytest.raises(ua.UaStatusCodeError) as exc:
                 await _ack(operator, acked.EventId)
             out["twice"] = type(exc.value).__name__
+            for code in (3, 2):                 # INVALID, NO_BASELINE: not judged, the alarm stays as it is
+                await _verdict(writer, code, "INVALID on gt_sim: gap in the signals")
             out["quiet"] = await h.none_within(0.3)
+            out["still"] = await (await writer.get_node(CONDITION).get_child("0:ActiveState/0:Id")).read_value()
         finally:
             for c in (writer, reader, operator):
                 await c.disconnect()
@@ -538,7 +541,7 @@ def test_the_valve_alarm_is_a_condition_gts_users_cannot_acknowledge(plant):
     assert _state(out["acked_over_ua"]) == (True, True, True)
     assert out["acked_over_ua"].ClientUserId == "plant-operator"
     assert out["acked_over_ua"].Comment.Text == "valve team called"
-    assert out["twice"] == "BadConditionBranchAlreadyAcked" and out["quiet"]
+    assert out["twice"] == "BadConditionBranchAlreadyAcked" and out["quiet"] and out["still"] is True
 
 
 def test_a_shelved_alarm_raises_no_event_until_unshelved_and_a_timed_shelve_ends_on_the_plants_clock(plant):
