@@ -391,7 +391,7 @@ class LoopProbe:
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-        from gt_interfaces.msg import ControllerStatus, Excitation, OuterLoopCommand, TurbineSignals
+        from gt_interfaces.msg import ControllerStatus, Excitation, OuterLoopCommand, TurbineSignals, ValveHealth
         from gt_ros.qos import STATUS_QOS
 
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -410,6 +410,7 @@ class LoopProbe:
         self.outer_loop: list[tuple[float, Any]] = []
         self.status: list[Any] = []
         self.diagnostics: list[Any] = []           # every DiagnosticArray
+        self.health: list[Any] = []                # every ValveHealth of the ident node
         self.published: dict[int, float] = {}      # sample index -> wall time this probe answered it
         self.answer: Callable[[Any], tuple[float, float] | None] | None = None
         n = self.node
@@ -421,6 +422,7 @@ class LoopProbe:
                               reliable)
         n.create_subscription(ControllerStatus, "/gt/control/status", self.status.append, latched)
         n.create_subscription(DiagnosticArray, "/diagnostics", self.diagnostics.append, latched)
+        n.create_subscription(ValveHealth, "/gt/ident/valve_health", self.health.append, latched)
         self.pub_command = n.create_publisher(OuterLoopCommand, "/gt/outer_loop", reliable)
         self.pub_status = n.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
         self._status_timer: Any = None

@@ -104,6 +104,7 @@ class PlantServer:
         self.alarm = PlantAlarm(self.server, lambda: self.sim.t, self.epoch)
         self.samples = 0
         self.lockstep_timeouts = 0
+        self._bad: dict[str, int] = {}     # role -> samples still to serve Bad (console ``bad``)
 
     # -- server ------------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -140,9 +141,10 @@ class PlantServer:
                 await node.set_writable()
         await self.alarm.build(gt)
 
-    async def _write(self, tag: tags.Tag, value: Any, source: datetime | None = None) -> None:
+    async def _write(self, tag: tags.Tag, value: Any, source: datetime | None = None, bad: bool = False) -> None:
         now = datetime.now(timezone.utc)
-        dv = ua.DataValue(ua.Variant(value, _VARIANT[tag.kind]), SourceTimestamp=source or now, ServerTimestamp=now)
+        dv = ua.DataValue(ua.Variant(value, _VARIANT[tag.kind]), SourceTimestamp=source or now, ServerTimestamp=now,
+                          StatusCode=ua.StatusCode(ua.StatusCodes.BadSensorFailure if bad else ua.StatusCodes.Good))
         await self.server.write_attribute_value(self._ids[tag.name], dv)
 
     def _read(self, tag: tags.Tag) -> Any:
@@ -176,13 +178,20 @@ class PlantServer:
         s = self.sim.step(out.fuel_offset, out.vigv_offset)
         ts = self.epoch + timedelta(seconds=s.t)
         for role, value in tags.sample_values(s, self.sim.excitation.active).items():
-            await self._write(tags.READ[role], value, ts)
+            await self._write(tags.READ[role], value, ts, self._spoil(role))
         await self._write(tags.ECHO["fuel_offset"], out.fuel_offset, ts)
         await self._write(tags.ECHO["vigv_offset"], out.vigv_offset, ts)
         await self._write(tags.SIM_TIME, s.t, ts)
         await self.alarm.tick()
         self.samples += 1
         return s.t
+
+    def _spoil(self, role: str) -> bool:
+        """Whether this sample of ``role`` is served Bad (console ``bad``), counting it."""
+        left = self._bad.get(role, 0)
+        if left:
+            self._bad[role] = left - 1
+        return left > 0
 
     async def run(self, stop: asyncio.Event) -> dict:
         """Step until ``stop`` is set or ``duration_s`` of simulated time has passed; the run's figures."""
@@ -253,6 +262,10 @@ class PlantServer:
 
     async def operate(self, line: str) -> str:
         """One console line applied (what was done); PlantError (a ValueError) says why it is refused."""
+        bad = tags.bad_command(line)
+        if bad is not None:
+            self._bad[bad[0]] = bad[1]
+            return f"{bad[0]}: the next {bad[1]} sample(s) served Bad"
         alarm = tags.alarm_command(line)
         if alarm is not None:
             return await self.alarm.console(alarm.verb, alarm.comment, alarm.seconds)

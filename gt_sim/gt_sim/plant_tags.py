@@ -25,7 +25,8 @@ The simulator is configured as the sim node is: `add_scenario_flags` gives every
 off``, ``excitation R_E_PCT FUEL VIGV LOAD`` / ``excitation off`` (as the sim node's services) and
 ``permissive on|off``; `alarm_command` reads the alarm lines ``ack [COMMENT]``, ``shelve [SECONDS]`` (timed, or
 until the alarm clears without SECONDS) and ``unshelve`` (the plant's operator on the valve alarm,
-`gt_sim.plant_alarm`).
+`gt_sim.plant_alarm`); `bad_command` reads ``bad ROLE [N]``: the next N samples (default 1) of a read tag
+are served with status Bad (a failed transmitter as the DCS reports it).
 """
 from __future__ import annotations
 
@@ -217,7 +218,7 @@ def console(sim: Simulator, line: str) -> tuple[str, bool | None]:
         raise PlantError(f"{line.strip()!r}: {exc}") from None
     raise PlantError(f"{line.strip()!r}: commands are permissive on|off, load L [RAMP_PER_S], fault on [SCALE], "
                      "fault off, excitation R_E_PCT FUEL VIGV LOAD, excitation off, ack [COMMENT], shelve [SECONDS], "
-                     "unshelve")
+                     "unshelve, bad ROLE [N]")
 
 
 @dataclass(frozen=True)
@@ -246,3 +247,24 @@ def alarm_command(line: str) -> AlarmLine | None:
     if verb == "unshelve":
         raise PlantError(f"{line.strip()!r}: unshelve takes nothing")
     return None
+
+
+#: Samples one ``bad`` line may spoil at most (an hour at 10 Hz).
+MAX_BAD_SAMPLES = 36000
+
+
+def bad_command(line: str) -> tuple[str, int] | None:
+    """``bad ROLE [N]`` -> (role, N): the next N samples of `READ` tag ROLE served Bad (None when the line is
+    another); PlantError says why one is refused (an unknown role, N not in 1..`MAX_BAD_SAMPLES`)."""
+    verb, *args = line.split()
+    if verb != "bad":
+        return None
+    if len(args) not in (1, 2) or args[0] not in READ:
+        raise PlantError(f"{line.strip()!r}: bad ROLE [N], ROLE one of {', '.join(READ)}")
+    try:
+        n = int(args[1]) if len(args) == 2 else 1
+    except ValueError:
+        n = 0
+    if not 1 <= n <= MAX_BAD_SAMPLES:
+        raise PlantError(f"{line.strip()!r}: N must be a whole number in 1..{MAX_BAD_SAMPLES}")
+    return args[0], n

@@ -260,6 +260,35 @@ def test_every_simtime_is_one_row_one_period_after_the_last(plant):
     assert [(b - a).total_seconds() for a, b in zip(stamps, stamps[1:])] == pytest.approx([DT] * 5, abs=1e-6)
 
 
+def test_the_console_serves_the_next_samples_of_a_tag_bad(plant):
+    """``bad speed 2``: the next two samples of Speed carry BadSensorFailure (stamped as always),
+    the third is Good again, the other tags stay Good; a line that cannot be used is refused with the reason."""
+    section = plant.plant.options.section
+    speed, t5 = section.read["speed"], section.read["t5"]
+
+    async def go():
+        client = await _session(plant, "gt-reader")
+        rows = []
+        try:
+            for _ in range(3):
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                rows.append(await client.read_attributes([client.get_node(speed), client.get_node(t5)]))
+        finally:
+            await client.disconnect()
+        return rows
+
+    assert plant.call(plant.plant.operate("bad speed 2")) == "speed: the next 2 sample(s) served Bad"
+    rows = run_bounded(go())
+    codes = [(sp.StatusCode.value, t.StatusCode.value) for sp, t in rows]
+    assert codes == [(ua.StatusCodes.BadSensorFailure, 0)] * 2 + [(0, 0)]
+    assert all(sp.SourceTimestamp == t.SourceTimestamp for sp, t in rows)      # the sample's time
+    assert math.isfinite(rows[2][0].Value.Value)
+    for line, why in (("bad", "bad ROLE"), ("bad torque", "ROLE one of speed"), ("bad speed 0", "1..36000"),
+                      ("bad speed x", "whole number"), ("bad speed 1 2", "bad ROLE")):
+        with pytest.raises(ValueError, match=why):
+            plant.call(plant.plant.operate(line))
+
+
 # -- the command path ----------------------------------------------------------------------------------
 
 def test_written_offsets_are_applied_in_the_next_sample_clamped_and_rate_limited(plant):

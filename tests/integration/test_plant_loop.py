@@ -15,11 +15,12 @@ plant wrote, so what gt published is checked against what the plant served and a
   command; kill -9 of the bridge: the plant's own watchdog ramps them to zero within the timeout + the ramp,
   never a step beyond the ramp limit;
 - a server restart: the bridge reconnects, the sample index jumps across the gap, no index of the gap is
-  published and no identification window spans it;
+  published, no identification window spans it and the ident node publishes the one that would have as INVALID;
+- bad quality: three samples the plant serves Bad are NaN on /gt/signals, counted by the bridge, and one
+  INVALID identification window saying when and what;
 - security: a monitoring-only bridge (the reader) never writes; no password in any log, bag, /diagnostics
   message or parameter of a run.
 
-(Bad quality from the plant is covered by tests/gt_plant/test_bridge_node.py with a plant that serves one.)
 Every wait is bounded; every process is stopped by its pid.
 """
 from __future__ import annotations
@@ -28,6 +29,7 @@ import math
 import os
 import signal
 import time
+from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable
 
@@ -318,7 +320,7 @@ def test_kill_9_of_control_and_of_the_bridge_drop_gts_offsets_bumpless(plant, un
 # -- 4. a server restart -------------------------------------------------------------------------------
 
 def test_a_server_restart_is_a_gap_never_filled_in(plant, unit, probe):
-    with pl.started(pl.loop_graph(unit, ("bridge",))) as run:
+    with pl.started(pl.loop_graph(unit, ("bridge", "ident"))) as run:
         assert pl.wait_for(lambda: len(probe.signals) >= 30, 60.0), run.log[-3000:]
         assert probe.bridge_values().get("connected") == "True"
         down: list[int] = []
@@ -353,6 +355,41 @@ def test_a_server_restart_is_a_gap_never_filled_in(plant, unit, probe):
     assert any(w.end <= before for w in windows) and any(w.start >= after for w in windows)
     st = buf.stats
     assert st.gaps + st.restarts == 1 and st.rejected_nonfinite == 0
+    # the ident node: the window that would have held the gap is INVALID, saying when and which samples
+    gap = [h for h in probe.health if h.reason.startswith("gap in the signals")]
+    if after > before + 1 and stamps[after] > stamps[before]:
+        assert len(gap) == 1, [h.reason for h in probe.health]
+        h = gap[0]
+        assert h.verdict == h.VERDICT_INVALID and h.window_end == after - 1 and h.window_start <= before + 1
+        assert f"samples {before + 1}..{after - 1} never arrived ({after - before - 1})" in h.reason
+        assert iso(stamps[before] + DT) in h.reason          # the stream's time of the first missing sample
+    else:                                                    # a step back: a new stream, not a gap
+        assert not gap, [h.reason for h in probe.health]
+
+
+def iso(t: float) -> str:
+    return datetime.fromtimestamp(t, tz=timezone.utc).isoformat(timespec="milliseconds")
+
+
+def test_bad_quality_from_the_plant_is_nan_on_signals_and_an_invalid_window_saying_when(plant, unit, probe):
+    """The emulator serves three samples of Speed Bad (its console): /gt/signals has NaN there and only there,
+    the bridge counts them on /diagnostics, and the ident node publishes the window that would have held them
+    as INVALID: "bad quality from the plant at <the first one's source time>: speed"."""
+    with pl.started(pl.loop_graph(unit, ("bridge", "ident"))) as run:
+        assert pl.wait_for(lambda: len(probe.signals) >= 20, 60.0), run.log[-3000:]
+        assert plant.emu.console("bad speed 3").startswith("ok: speed: the next 3 sample(s) served Bad")
+        assert pl.wait_for(lambda: any(h.reason.startswith("bad quality") for h in probe.health), 30.0), \
+            ([h.reason for h in probe.health], run.log[-3000:])
+        assert pl.wait_for(lambda: probe.bridge_values().get("bad_samples") == "3", 10.0), probe.bridge_values()
+        n = len(probe.signals)
+        assert pl.wait_for(lambda: len(probe.signals) >= n + 10, 30.0)
+    nan = [int(m.sample_index) for _, m in probe.signals if math.isnan(m.n_gp_pct)]
+    assert len(nan) == 3 and nan == list(range(nan[0], nan[0] + 3)), nan
+    assert all(math.isfinite(m.fuel_demand_pct) for _, m in probe.signals)
+    (h,) = [h for h in probe.health if h.verdict == h.VERDICT_INVALID]
+    assert h.window_end == nan[0] and h.window_start <= nan[0]
+    t_bad = signal_stamps(probe)[nan[0]]
+    assert h.reason.startswith(f"bad quality from the plant at {iso(t_bad)}: speed (sample {nan[0]})"), h.reason
 
 
 # -- 6. security end to end ----------------------------------------------------------------------------
