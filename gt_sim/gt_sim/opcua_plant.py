@@ -12,7 +12,8 @@ SignAndEncrypt, ``DIR/server_cert.der`` + ``DIR/server_key.pem``, clients truste
 applied (clamped and rate limited to ``opcua.limits``; ramped to zero by the plant when gt is not active, the
 permissive is off or the heartbeat stalled longer than ``opcua.heartbeat_timeout_s`` of simulated time), the
 Simulator steps once with them (with its own speed and T5 controllers), every read tag gets the sample's value
-with SourceTimestamp = epoch + t (epoch: the wall clock at start, whole seconds), the echo tags the offsets
+with SourceTimestamp = epoch + t (epoch: the wall clock at the first sample minus its t, whole milliseconds,
+so at real time a sample is stamped with the wall time it was served), the echo tags the offsets
 applied to this sample, and last ``SimTime`` = t. A command written after sample k is applied to k + 1.
 
 ``--real-time-factor``: simulated per wall second (1: real time at 10 Hz, 0: as fast as possible).
@@ -95,13 +96,13 @@ class PlantServer:
         self.dt = self.sim.dt
         self.gate = DcsGate(options.section.limits, self.dt, options.section.heartbeat_timeout_s)
         self.permissive = options.permissive
-        self.epoch = datetime.now(timezone.utc).replace(microsecond=0)
+        self.epoch = _whole_ms(datetime.now(timezone.utc))   # set again at the first sample (`step`)
         self.server = Server()
         self._ids = {t.name: ua.NodeId.from_string(t.node_id) for t in tags.all_tags()}
         self._heartbeat_seen = asyncio.Event()
         self._heartbeats = 0
         self._verdict = -1
-        self.alarm = PlantAlarm(self.server, lambda: self.sim.t, self.epoch)
+        self.alarm = PlantAlarm(self.server, lambda: self.sim.t, lambda: self.epoch)
         self.samples = 0
         self.lockstep_timeouts = 0
         self._bad: dict[str, int] = {}     # role -> samples still to serve Bad (console ``bad``)
@@ -176,6 +177,8 @@ class PlantServer:
             _log.info("t %.1f s: %s", self.sim.t, "following gt's offsets" if out.following
                       else f"not following gt's offsets ({out.reason}): ramping to zero")
         s = self.sim.step(out.fuel_offset, out.vigv_offset)
+        if self.samples == 0:
+            self.epoch = _whole_ms(datetime.now(timezone.utc)) - timedelta(seconds=s.t)
         ts = self.epoch + timedelta(seconds=s.t)
         for role, value in tags.sample_values(s, self.sim.excitation.active).items():
             await self._write(tags.READ[role], value, ts, self._spoil(role))
@@ -273,6 +276,10 @@ class PlantServer:
         if permissive is not None:
             await self.set_permissive(permissive)
         return msg
+
+
+def _whole_ms(t: datetime) -> datetime:
+    return t.replace(microsecond=t.microsecond // 1000 * 1000)
 
 
 def _due(pace: tuple[float, float], t: float, rtf: float) -> float:

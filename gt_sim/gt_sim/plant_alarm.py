@@ -89,10 +89,11 @@ def _status(name: str) -> ua.StatusCode:
 
 
 class PlantAlarm:
-    """The condition (module docstring). ``clock``: the plant's time [s] since ``epoch`` (the emulator's
-    simulated time); `build` once, then `on_verdict` / `tick` / `console` and the methods over OPC UA."""
+    """The condition (module docstring). ``clock``: the plant's time [s] since ``epoch()`` (the emulator's
+    simulated time and the wall time it started at); `build` once, then `on_verdict` / `tick` / `console` and
+    the methods over OPC UA."""
 
-    def __init__(self, server: Server, clock: Callable[[], float], epoch: datetime) -> None:
+    def __init__(self, server: Server, clock: Callable[[], float], epoch: Callable[[], datetime]) -> None:
         self.server = server
         self._clock = clock
         self._epoch = epoch
@@ -123,7 +124,7 @@ class PlantAlarm:
         await self._write_variables(self._fields())
 
     def _time(self, t: float) -> datetime:
-        return self._epoch + timedelta(seconds=t if math.isfinite(t) else self._clock())
+        return self._epoch() + timedelta(seconds=t if math.isfinite(t) else self._clock())
 
     def _fields(self) -> dict[str, tuple[Any, ua.VariantType]]:
         """The condition's fields now: event field (browse path) -> (value, type)."""

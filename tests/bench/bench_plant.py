@@ -7,10 +7,9 @@ One host, one wall clock. "When the plant had a value" is the ServerTimestamp it
 emulator writes each sample's SimTime last (after every read tag) with ServerTimestamp = the wall time of the
 write, and a client's write gets the wall time the server applied it. A reader's session at the plant
 (`plant_loop.PlantWatch`, the monitoring user, every write of every tag watched) collects those. The
-emulator's SourceTimestamp (epoch + t) is not the wall time of the sample: its epoch is the wall clock when the
-server object was made, cut to the second, and the first sample comes after the server started (and, in
-lockstep, after its partner came), so the source stamps run behind the wall clock by a constant
-(``source_stamp_lag_s``, the median of write time - source stamp); receive time - source stamp is no latency.
+emulator's SourceTimestamp is epoch + t, the epoch the wall clock at its first sample: at real time a sample's
+source stamp is the wall time it was served, and ``source_stamp_lag_s`` (the median of write time - source
+stamp) says how far the two drift apart; latencies are still measured from the ServerTimestamp.
 
 The loop (``gt-opcua-plant`` at real time, not in lockstep; ``opcua_bridge`` and gt_control ACTIVE on the
 plant family tests/gt_control/data/live_family_demo6.json, separate processes on real DDS), after a warm-up,

@@ -20,7 +20,7 @@ import sys
 import threading
 import time
 from dataclasses import replace
-from datetime import timedelta
+from datetime import timedelta, timezone
 from pathlib import Path
 from typing import Any, Awaitable
 
@@ -922,7 +922,7 @@ def test_lockstep_with_a_partner_answering_every_sample(unit):
 @pytest.mark.integration
 def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
     """Real-time factor 1: 2 s of simulated time take 2 s of wall time, and a SimTime subscription (what the
-    bridge follows) sees every sample once, stamped epoch + k * period."""
+    bridge follows) sees every sample once, stamped epoch + k * period, the epoch the wall time of the first."""
     p = Plant(_options(unit, "--real-time-factor", "1", "--duration-s", "2.0"))
     seen: list[tuple[float, Any]] = []
 
@@ -930,7 +930,7 @@ def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
         def datachange_notification(self, node: Any, value: Any, data: Any) -> None:
             dv = data.monitored_item.Value
             if not math.isnan(value):
-                seen.append((value, dv.SourceTimestamp))
+                seen.append((value, dv.SourceTimestamp, time.time()))
 
     async def go():
         client = await _session(p, "gt-reader")
@@ -949,8 +949,11 @@ def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
     finally:
         p.stop()
     assert summary["samples"] == 21 and 1.9 <= summary["wall_s"] <= 2.6, summary
-    assert [t for t, _ in seen] == pytest.approx([k * DT for k in range(21)])
-    assert [ts for _, ts in seen] == [p.plant.epoch + timedelta(seconds=k * DT) for k in range(21)]
+    assert [t for t, _, _ in seen] == pytest.approx([k * DT for k in range(21)])
+    assert [ts for _, ts, _ in seen] == [p.plant.epoch + timedelta(seconds=k * DT) for k in range(21)]
+    # at real time a sample's stamp is the wall time it was served: this client had it a few ms later
+    lags = sorted(rx - ts.replace(tzinfo=timezone.utc).timestamp() for _, ts, rx in seen)
+    assert -0.01 < lags[0] and lags[len(lags) // 2] < 0.1, lags
 
 
 def test_the_help_shows_the_scenario_flags_units(capsys):

@@ -164,7 +164,7 @@ def test_signals_carry_the_plants_source_stamps_and_values(plant, unit, watch, p
     # every sample the plant served in that time went out, once
     assert sum(stamps[0] - 1e-6 <= stamp <= stamps[-1] + 1e-6 for stamp in samples) == 30
     epochs = [s.stamp_s - s.t for s in served]
-    assert max(epochs) - min(epochs) < 1e-6 and abs(epochs[0] - round(epochs[0])) < 1e-6   # epoch + t
+    assert max(epochs) - min(epochs) < 1e-6 and abs(1e3 * epochs[0] - round(1e3 * epochs[0])) < 1e-3  # epoch + t
     fields = {role: spec for role, spec in prof.signals.items() if role in pl.READ_ROLES}
     for m, s in zip(got, served):
         assert m.header.frame_id == prof.unit == "gt_sim" and m.sample_period_s == DT
