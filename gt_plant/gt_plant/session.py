@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import itertools
 import math
 import threading
 import time
@@ -57,6 +58,7 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Awaitable, Callable, Iterable, Mapping, Sequence
 
 from asyncua import ua
+from asyncua.common.subscription import DataChangeEvent, OpcEvent, OverflowPolicy
 
 from gt_unit.profile import UnitProfile
 
@@ -276,20 +278,22 @@ def _read_params(nodeids: Sequence[ua.NodeId]) -> ua.ReadParameters:
     return p
 
 
-class _Handler:
-    """asyncua subscription handler: data changes and status changes go into the session's queue."""
+def _item(ev: Any, roles: Mapping[Any, str]) -> tuple:
+    """A subscription's event as the session's queue takes it: a data change (role, DataValue), a plant event,
+    or a status change (the subscription is gone: the connection is lost)."""
+    if isinstance(ev, DataChangeEvent):
+        return ("change", roles.get(ev.node.nodeid), ev.data.monitored_item.Value)
+    if isinstance(ev, OpcEvent):
+        return ("event", ev.event)
+    return ("lost", ConnectionError(f"subscription status {getattr(ev, 'notification', ev)}"))
 
-    def __init__(self, queue: asyncio.Queue, roles: Mapping[Any, str]):
-        self._queue, self._roles = queue, roles
 
-    def datachange_notification(self, node: Any, val: Any, data: Any) -> None:  # noqa: ARG002
-        self._queue.put_nowait(("change", self._roles.get(node.nodeid), data.monitored_item.Value))
-
-    def status_change_notification(self, status: Any) -> None:
-        self._queue.put_nowait(("lost", ConnectionError(f"subscription status {status}")))
-
-    def event_notification(self, event: Any) -> None:
-        self._queue.put_nowait(("event", event))
+async def _pump(sub: Any, queue: asyncio.Queue, roles: Mapping[Any, str]) -> None:
+    """Move a subscription's events (asyncua's iterator mode: no task per event) into the session's queue, in
+    order; the subscription's end is a loss."""
+    async for ev in sub:
+        queue.put_nowait(_item(ev, roles))
+    queue.put_nowait(("lost", ConnectionError("the subscription ended")))
 
 
 @dataclass
@@ -304,7 +308,7 @@ class _Conn:
     last_sim: float | None = None
     latest: dict[str, ua.DataValue] = field(default_factory=dict)
     history: dict[str, list[tuple[float, ua.DataValue]]] = field(default_factory=dict)   # stamp, value per tag
-    sample_stamps: list[float] = field(default_factory=list)      # the newest sample times (rounded to 0.1 ms)
+    sample_stamps: dict[float, None] = field(default_factory=dict)   # the newest sample times (0.1 ms), in order
     due: asyncio.TimerHandle | None = None
     writing: asyncio.Lock = field(default_factory=asyncio.Lock)
 
@@ -535,7 +539,13 @@ class PlantSession:
         if ids or alarms:
             # a twentieth of the period (5..20 ms): a change reaches the bridge well within the sample
             interval_ms = max(5.0, min(20.0, 50.0 * self._period))
-            sub = await self._call(conn.client.create_subscription(interval_ms, _Handler(conn.queue, ids)))
+            # iterator mode, its queue bounded (every tag's monitored-item queue, and then some); a host so far
+            # behind that it fills is disconnected and reconnects (a reported gap), never silently thinned out
+            sub = await self._call(conn.client.create_subscription(
+                interval_ms, None, queue_maxsize=QUEUE_SIZE * (len(ids) + 2), overflow=OverflowPolicy.DISCONNECT))
+            sub.set_overflow_disconnect_handler(lambda: conn.queue.put_nowait(
+                ("lost", ConnectionError("the host fell too far behind the plant's notifications"))))
+            conn.tasks.add(asyncio.create_task(_pump(sub, conn.queue, ids)))
         if ids and self._sec.sim_time:
             res = await self._call(sub.create_monitored_items(every_write_items(ids)))
         elif ids:
@@ -655,8 +665,10 @@ class PlantSession:
                 conn.history.setdefault(role, []).append((ts, dv))
             elif math.isfinite(reading(dv)[0]):                  # NaN: the plant has no sample yet
                 times.append(ts)
-        conn.sample_stamps.extend(round(t, 4) for t in times)
-        del conn.sample_stamps[:-QUEUE_SIZE]
+        stamps = conn.sample_stamps
+        stamps.update((round(t, 4), None) for t in times)
+        for gone in list(itertools.islice(stamps, max(0, len(stamps) - QUEUE_SIZE))):
+            del stamps[gone]
         released: dict[float, dict[str, ua.DataValue]] = {}
         for t in times:                    # the plant's order (a restart's step back is the Assembler's to see)
             got = {r: v for r in (*self._roles, *self._extras) if (v := self._value_at(conn, r, t)) is not None}
