@@ -285,7 +285,8 @@ def _item(ev: Any, roles: Mapping[Any, str]) -> tuple:
         return ("change", roles.get(ev.node.nodeid), ev.data.monitored_item.Value)
     if isinstance(ev, OpcEvent):
         return ("event", ev.event)
-    return ("lost", ConnectionError(f"subscription status {getattr(ev, 'notification', ev)}"))
+    code = getattr(getattr(ev, "notification", None), "Status", None)
+    return ("lost", ConnectionError(f"subscription status {getattr(code, 'name', None) or ev}"))
 
 
 async def _pump(sub: Any, queue: asyncio.Queue, roles: Mapping[Any, str]) -> None:

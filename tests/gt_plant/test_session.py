@@ -582,3 +582,49 @@ def test_a_monitoring_only_unit_never_writes(plant, pki, plant_users, tmp_path):
         assert th.stop(10.0)
     assert plant.heartbeats == [] and rec.applied == []
     assert s.stats().writes == 0 and s.stats().samples >= 15
+
+
+def test_the_subscription_pump_keeps_the_order_and_its_end_is_a_loss():
+    """The session's subscription in asyncua's iterator mode: data changes (role by node id), events and a
+    status change go into the session's queue in the order the subscription had them; when the subscription's
+    iterator ends (deleted, closed) the queue gets a loss, so the session reconnects."""
+    from types import SimpleNamespace
+
+    from asyncua.common.subscription import DataChangeEvent, DataChangeNotif, OpcEvent, StatusChangeEvent
+    from asyncua import ua
+
+    from gt_plant.session import _pump
+
+    speed, t5 = ua.NodeId("Speed", 2), ua.NodeId("T5", 2)
+    roles = {speed: "speed", t5: "t5"}
+
+    def change(nid: ua.NodeId, v: float) -> DataChangeEvent:
+        item = ua.MonitoredItemNotification(ClientHandle=1, Value=ua.DataValue(ua.Variant(v, ua.VariantType.Double)))
+        return DataChangeEvent(node=SimpleNamespace(nodeid=nid), value=v, data=DataChangeNotif(None, item))
+
+    status = StatusChangeEvent(notification=ua.StatusChangeNotification(Status=ua.StatusCode(ua.StatusCodes.BadTimeout)))
+    events = [change(speed, 1.0), change(t5, 2.0), OpcEvent(event="alarm"), change(ua.NodeId("Other", 2), 3.0),
+              status]
+
+    class Sub:
+        def __aiter__(self):
+            self._it = iter(events)
+            return self
+
+        async def __anext__(self):
+            try:
+                return next(self._it)
+            except StopIteration:
+                raise StopAsyncIteration from None
+
+    async def go() -> list:
+        q: asyncio.Queue = asyncio.Queue()
+        await asyncio.wait_for(_pump(Sub(), q, roles), 5.0)
+        return [q.get_nowait() for _ in range(q.qsize())]
+
+    got = asyncio.run(go())
+    assert [(g[0], g[1]) for g in got[:2]] == [("change", "speed"), ("change", "t5")]
+    assert [g[2].Value.Value for g in got[:2]] == [1.0, 2.0]
+    assert got[2] == ("event", "alarm") and got[3][:2] == ("change", None)      # a tag of no role: ignored later
+    assert got[4][0] == "lost" and "BadTimeout" in str(got[4][1])
+    assert got[5][0] == "lost" and "subscription ended" in str(got[5][1]) and len(got) == 6
