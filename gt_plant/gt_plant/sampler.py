@@ -240,11 +240,11 @@ class Assembler:
 
     def _entry(self, value: Any, status: Any, ts: float) -> _Entry:
         try:
-            q, code = Quality.of(status), describe(status)
+            q = Quality.of(status)
         except PlantError:
             return _Entry(math.nan, f"unreadable status code {status!r}", False, ts)
         if q is Quality.BAD or (q is Quality.UNCERTAIN and self._policy == "bad"):
-            return _Entry(math.nan, code, False, ts)
+            return _Entry(math.nan, describe(status), False, ts)
         if isinstance(value, str) or not isinstance(value, numbers.Real):
             return _Entry(math.nan, f"value of type {type(value).__name__} is not a number", False, ts)
         if not math.isfinite(value):

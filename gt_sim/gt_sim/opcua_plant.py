@@ -31,6 +31,7 @@ SIGINT/SIGTERM: exit 0 (the run's figures on stderr); a configuration that canno
 from __future__ import annotations
 
 import asyncio
+import copy
 import json
 import logging
 import math
@@ -44,6 +45,7 @@ from typing import Any, Sequence
 
 from asyncua import Server, ua
 from asyncua.common.callback import CallbackType
+from asyncua.server.monitored_item_service import MonitoredItemValues
 
 from gt_plant.errors import PlantError
 from gt_plant.security import PlantUser, load_users, secure_server
@@ -111,6 +113,7 @@ class PlantServer:
     async def start(self) -> None:
         """Secure, build the address space and listen (CertificateError / PlantUsersError / OSError)."""
         o, s = self.options, self.server
+        shallow_value_copies()
         await s.init()
         s.set_endpoint(o.endpoint)
         s.set_server_name("gt_sim plant emulator")
@@ -276,6 +279,20 @@ class PlantServer:
         if permissive is not None:
             await self.set_permissive(permissive)
         return msg
+
+
+def _keep_current(self: MonitoredItemValues, cur_val: ua.DataValue) -> None:
+    """`MonitoredItemValues.set_current_datavalue` without its deep copy (see `shallow_value_copies`)."""
+    self.old_dvalue = self.current_dvalue
+    self.current_dvalue = copy.copy(cur_val)
+
+
+def shallow_value_copies() -> None:
+    """asyncua's server deep-copies every value it notifies a monitored item of, to compare the next one with
+    it: a fifth of the emulator's CPU at 10 Hz. Its values are never changed once written (every sample is a
+    new DataValue, every client write a newly decoded one), so a shallow copy compares the same; this sets it
+    for the process's servers."""
+    MonitoredItemValues.set_current_datavalue = _keep_current
 
 
 def _whole_ms(t: datetime) -> datetime:
