@@ -135,9 +135,10 @@ def num(x: float, nd: int = 2) -> float | None:
 
 class Peer:
     """The bridge's way of sampling with a sample-time tag: every tag of the row a monitored item reporting every
-    write (`gt_plant.session.every_write_items`, publishing every ``PUBLISH_MS``); on each SimTime change the row
-    is in hand, then one Write of the export tag Gt.ValveBand with a value unique to the sample: ``reads``
-    (SimTime source stamp, wall time the row was in hand), ``writes`` (value, wall time before the write call)."""
+    write (`gt_plant.session.every_write_items`, publishing every ``PUBLISH_MS``, asyncua's iterator mode as the
+    bridge's session); on each SimTime change the row is in hand, then one Write of the export tag Gt.ValveBand
+    with a value unique to the sample: ``reads`` (SimTime source stamp, wall time the row was in hand),
+    ``writes`` (value, wall time before the write call)."""
 
     def __init__(self, unit: Any) -> None:
         from gt_unit.profile import load_profile
@@ -174,16 +175,20 @@ class Peer:
         from gt_sim import plant_tags as tags
         from plant_loop import seconds
 
+        from asyncua.common.subscription import DataChangeEvent
+
         self._loop = asyncio.get_running_loop()
         self._stop = asyncio.Event()
-        changes: asyncio.Queue = asyncio.Queue()
-
         sim_id = ua.NodeId.from_string(tags.SIM_TIME.node_id)
 
-        class Handler:
-            def datachange_notification(self, node: Any, val: Any, data: Any) -> None:  # noqa: ARG002
-                if node.nodeid == sim_id:
-                    changes.put_nowait(data.monitored_item.Value)
+        async def sim_times(sub: Any):
+            """The SimTime changes of the subscription (asyncua's iterator mode, as the bridge's session)."""
+            while True:
+                ev = await sub.next_event(0.5)
+                if isinstance(ev, DataChangeEvent) and ev.node.nodeid == sim_id:
+                    yield ev.data.monitored_item.Value
+                elif ev is None:
+                    yield None
 
         client = await connect_client(self._section, self._password, timeout_s=10.0)
         try:
@@ -191,14 +196,14 @@ class Peer:
                    for t in (*tags.READ.values(), *tags.ECHO.values(), tags.PERMISSIVE, tags.WRITE["active"],
                              tags.SIM_TIME)]
             band = client.get_node(tags.EXPORT["band"].node_id)
-            sub = await client.create_subscription(PUBLISH_MS, Handler())
+            sub = await client.create_subscription(PUBLISH_MS, None, queue_maxsize=100 * (len(row) + 2))
             await sub.create_monitored_items(every_write_items(row))
             self._ready.set()
             n = 0
-            while not self._stop.is_set():
-                try:
-                    dv = await asyncio.wait_for(changes.get(), 0.5)
-                except asyncio.TimeoutError:
+            async for dv in sim_times(sub):
+                if self._stop.is_set():
+                    break
+                if dv is None:
                     continue
                 self.reads.append((seconds(dv.SourceTimestamp), time.time()))
                 n += 1
