@@ -22,6 +22,7 @@ import ctypes
 import math
 import os
 import queue
+import re
 import signal
 import socket
 import subprocess
@@ -466,6 +467,12 @@ class LoopProbe:
         """The key-values of the bridge's newest /diagnostics status ({} before the first)."""
         st = self.bridge_statuses()
         return {kv.key: kv.value for kv in st[-1].values} if st else {}
+
+    def ident_joining(self) -> bool:
+        """The ident node's newest /diagnostics status says it is joining rows into a window (it has the
+        stream: "collecting: N/L samples" with N > 0)."""
+        st = [s for arr in list(self.diagnostics) for s in arr.status if s.name.endswith(": valve health")]
+        return bool(st) and re.match(r"collecting: [1-9]", st[-1].message) is not None
 
     def control_active(self) -> bool:
         st = list(self.status)

@@ -321,7 +321,7 @@ def test_kill_9_of_control_and_of_the_bridge_drop_gts_offsets_bumpless(plant, un
 
 def test_a_server_restart_is_a_gap_never_filled_in(plant, unit, probe):
     with pl.started(pl.loop_graph(unit, ("bridge", "ident"))) as run:
-        assert pl.wait_for(lambda: len(probe.signals) >= 30, 60.0), run.log[-3000:]
+        assert pl.wait_for(lambda: len(probe.signals) >= 30 and probe.ident_joining(), 90.0), run.log[-3000:]
         assert probe.bridge_values().get("connected") == "True"
         down: list[int] = []
         assert plant.restart(lambda: down.append(int(probe.signals[-1][1].sample_index))) == 0  # SIGTERM: exit 0
@@ -376,7 +376,7 @@ def test_bad_quality_from_the_plant_is_nan_on_signals_and_an_invalid_window_sayi
     the bridge counts them on /diagnostics, and the ident node publishes the window that would have held them
     as INVALID: "bad quality from the plant at <the first one's source time>: speed"."""
     with pl.started(pl.loop_graph(unit, ("bridge", "ident"))) as run:
-        assert pl.wait_for(lambda: len(probe.signals) >= 20, 60.0), run.log[-3000:]
+        assert pl.wait_for(lambda: len(probe.signals) >= 20 and probe.ident_joining(), 90.0), run.log[-3000:]
         assert plant.emu.console("bad speed 3").startswith("ok: speed: the next 3 sample(s) served Bad")
         assert pl.wait_for(lambda: any(h.reason.startswith("bad quality") for h in probe.health), 30.0), \
             ([h.reason for h in probe.health], run.log[-3000:])

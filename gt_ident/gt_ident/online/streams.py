@@ -151,12 +151,16 @@ class ChapterThreeStream:
                 for i in self.buf.interruptions()]
 
     def _when(self, k: int) -> float:
-        """The stream's time of sample ``k``: its stamp, or the newest stamp moved by the period."""
+        """The stream's time of sample ``k``: its stamp; one period after the sample before it (the first
+        missing sample of a gap: the source's clock after a gap may be another, e.g. a restarted plant's); else
+        the newest stamp moved by the period."""
         if k in self._stamps:
             return self._stamps[k]
         if self._newest is None:
             return math.nan
         j, t, period = self._newest
+        if k - 1 in self._stamps:
+            return self._stamps[k - 1] + period
         return t + (k - j) * period
 
     def signals(self, k: int, row: Sequence[float], stamp_s: float = math.nan, period_s: float = math.nan) -> list[Window]:

@@ -63,6 +63,18 @@ def test_a_bad_plant_value_a_missing_one_and_a_gap_each_make_one_invalid_window(
     assert wins and all(w.start >= 63 for w in wins)
 
 
+def test_a_gap_is_dated_one_period_after_the_sample_before_it_whatever_clock_comes_after(prof):
+    """A restarted plant stamps on a new clock: the gap is dated from the stream before it."""
+    stream, n_exc = stream_of(prof)
+    feed(stream, n_exc, range(0, 30))
+    for k in range(40, 45):                     # a new clock, 1000 s on
+        stream.signals(k, [100.0, 100.0, 40.0, 0.8], T0 + 1000.0 + k * DT, DT)
+        stream.excitation(k, [0.0] * n_exc)
+        stream.command(k, 0.0, False, 0.0)
+    (r,) = stream.interruptions()
+    assert r.reason.startswith("gap in the signals at 2027-01-15T08:00:03.000+00:00: samples 30..39 never arrived")
+
+
 def test_without_a_plant_every_bad_value_is_a_missing_one(prof):
     stream, n_exc = stream_of(prof, plant_roles=frozenset())
     feed(stream, n_exc, range(0, 10), bad={5: 2})
