@@ -114,10 +114,9 @@ class WindowBuffer:
 
     def _push(self, index: int, row: np.ndarray) -> list[Window]:
         last, self._last = self._last, index
-        if last is not None and index > last + 1:
-            self._note("gap", last + 1, index - 1, ())
-            self._bad_run = 0
-        elif last is not None and index <= last:
+        if last is not None and index != last + 1:      # a gap or a step back ends a run of bad rows
+            if index > last + 1:
+                self._note("gap", last + 1, index - 1, ())
             self._bad_run = 0
         ok = np.isfinite(row)
         if not np.all(ok):

@@ -22,7 +22,7 @@ import time
 from dataclasses import replace
 from datetime import timedelta, timezone
 from pathlib import Path
-from typing import Any, Awaitable
+from typing import Any, Awaitable, Callable
 
 import pytest
 from asyncua import ua
@@ -224,6 +224,23 @@ def _options_config():
 
 # -- the rows ------------------------------------------------------------------------------------------
 
+def _stepped(plant: Plant, n: int, read: Callable[[Any], Awaitable[Any]]) -> list:
+    """Step the plant ``n`` times; after each step what ``read(client)`` returns, on a reader's session."""
+
+    async def go():
+        client = await _session(plant, "gt-reader")
+        try:
+            out = []
+            for _ in range(n):
+                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                out.append(await read(client))
+            return out
+        finally:
+            await client.disconnect()
+
+    return run_bounded(go())
+
+
 def test_every_simtime_is_one_row_one_period_after_the_last(plant):
     """Each step writes every read tag with SourceTimestamp = epoch + t and SimTime = t; the values are the
     simulator's (the same seed stepped by hand); nothing is written between steps."""
@@ -235,18 +252,10 @@ def test_every_simtime_is_one_row_one_period_after_the_last(plant):
         nodes = [client.get_node(section.read[r]) for r in roles] + [client.get_node(section.sim_time)]
         return await client.read_attributes(nodes)
 
-    async def go():
-        client = await _session(plant, "gt-reader")
-        rows = []
-        try:
-            for _ in range(6):
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-                rows.append((await read_row(client), await read_row(client)))
-        finally:
-            await client.disconnect()
-        return rows
+    async def twice(client):
+        return await read_row(client), await read_row(client)
 
-    rows = run_bounded(go())
+    rows = _stepped(plant, 6, twice)
     epoch = plant.plant.epoch
     for k, (row, again) in enumerate(rows):
         s = ref.step(0.0, 0.0)
@@ -266,19 +275,11 @@ def test_the_console_serves_the_next_samples_of_a_tag_bad(plant):
     section = plant.plant.options.section
     speed, t5 = section.read["speed"], section.read["t5"]
 
-    async def go():
-        client = await _session(plant, "gt-reader")
-        rows = []
-        try:
-            for _ in range(3):
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-                rows.append(await client.read_attributes([client.get_node(speed), client.get_node(t5)]))
-        finally:
-            await client.disconnect()
-        return rows
+    async def read(client):
+        return await client.read_attributes([client.get_node(speed), client.get_node(t5)])
 
     assert plant.call(plant.plant.operate("bad speed 2")) == "speed: the next 2 sample(s) served Bad"
-    rows = run_bounded(go())
+    rows = _stepped(plant, 3, read)
     codes = [(sp.StatusCode.value, t.StatusCode.value) for sp, t in rows]
     assert codes == [(ua.StatusCodes.BadSensorFailure, 0)] * 2 + [(0, 0)]
     assert all(sp.SourceTimestamp == t.SourceTimestamp for sp, t in rows)      # the sample's time

@@ -140,8 +140,8 @@ class ChapterThreeStream:
         self.outer = OuterJoin(max_wait=1000, rest=(0.0, 0.0, 0.0))
         self._has_exc, self._ref_has_r_e = bool(rd.excitation), rd.ref_has_r_e
         self._plant_roles = frozenset(plant_roles)
-        self._stamps: collections.OrderedDict[int, float] = collections.OrderedDict()
-        self._newest: tuple[int, float, float] | None = None    # (index, stamp, period) of the newest signal
+        self._stamps: collections.OrderedDict[int, float] = collections.OrderedDict()   # index -> stamp, newest last
+        self._period = 0.0
 
     def interruptions(self) -> list[WindowVerdict]:
         """The interruptions since the last call, in order, each the INVALID verdict of the window that would
@@ -156,20 +156,21 @@ class ChapterThreeStream:
         the newest stamp moved by the period."""
         if k in self._stamps:
             return self._stamps[k]
-        if self._newest is None:
-            return math.nan
-        j, t, period = self._newest
         if k - 1 in self._stamps:
-            return self._stamps[k - 1] + period
-        return t + (k - j) * period
+            return self._stamps[k - 1] + self._period
+        if not self._stamps:
+            return math.nan
+        j, t = next(reversed(self._stamps.items()))
+        return t + (k - j) * self._period
 
     def signals(self, k: int, row: Sequence[float], stamp_s: float = math.nan, period_s: float = math.nan) -> list[Window]:
         """One TurbineSignals row of sample ``k``, stamped ``stamp_s`` [s] (the header), ``period_s`` apart."""
         if math.isfinite(stamp_s):
             self._stamps[k] = stamp_s
+            self._stamps.move_to_end(k)
             while len(self._stamps) > self.STAMPS:
                 self._stamps.popitem(last=False)
-            self._newest = (k, stamp_s, period_s if math.isfinite(period_s) else 0.0)
+            self._period = period_s if math.isfinite(period_s) else self._period
         out = self.buf.add_primary(k, row)
         if not self._has_exc:     # nothing logged on /gt/excitation: the signals carry the whole row
             out += self._secondary(self.outer.sample(k, ()))
