@@ -6,6 +6,8 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import signal
+import subprocess
 import time
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
@@ -44,6 +46,22 @@ def process_group_alive(pgid: int) -> bool:
     except PermissionError:
         return True
     return True
+
+
+def stop_process_group(proc: subprocess.Popen, grace_s: float = 15.0) -> bool:
+    """SIGINT to a process started with ``start_new_session``, SIGKILL if it has not ended within ``grace_s``,
+    then SIGKILL to its process group (whatever it spawned). True once the group is gone (within 10 s)."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        proc.wait(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    return wait_until(lambda: not process_group_alive(proc.pid), 10.0, 0.1)
 
 
 class GraphRun:

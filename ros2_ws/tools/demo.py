@@ -380,14 +380,7 @@ def stage_family(c: GraphClient, run: Path, res: Results) -> Path:
 
     plants = {}
     for load in LOADS:
-        assert c.set_load(load).success
-        c.wait_samples(600, 120)
-        assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
-        c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 300,
-               f"the plant at load {load}")
-        assert c.set_excitation(False).success
-        p = [p for p in c.rx.plants if abs(p.load_fraction - load) < 0.03][-1]
-        plants[load] = p
+        p = plants[load] = c.identify_plant(load, settle_samples=600, timeout=300)
         say(f"  G at {p.load_fraction:.3f}: n = {p.n_x}, dt {p.dt:g} s, stable {p.stable}, max|eig| "
             f"{p.max_abs_eig:.3f}, fit z = {p.fit_pct[0]:.1f} / {p.fit_pct[1]:.1f} %")
     recs = [PlantRecord(**{k: getattr(p, k) for k in PlantRecord.__dataclass_fields__}) for p in plants.values()]

@@ -149,6 +149,18 @@ class GraphClient:
             raise WaitTimeout(f"step response incomplete: {len(sig)} of {n + 4} samples received")
         return sig
 
+    def first_fault_after(self, onset: int, k_windows: int, timeout: float) -> tuple[list, int]:
+        """The valve-health verdicts of the windows that start at or after sample ``onset``, once one is FAULT,
+        and the index of the first FAULT among them. Waits ``timeout`` s for a FAULT or ``k_windows`` such
+        windows, then up to 60 s more for the FAULT (WaitTimeout without one)."""
+        after = lambda: [h for h in self.rx.health if h.window_start >= onset]  # noqa: E731
+        self.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()) or len(after()) >= k_windows,
+                  timeout, "windows after the onset")
+        self.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 60, "a FAULT verdict")
+        with self.lock:
+            got = after()
+        return got, next(i for i, h in enumerate(got) if h.verdict == ValveHealth.VERDICT_FAULT)
+
     # -- services ---------------------------------------------------------------------------------
     def call(self, srv_type, name: str, timeout: float = 20.0, **fields):
         cli = self.node.create_client(srv_type, name)
@@ -179,6 +191,19 @@ class GraphClient:
         return self.call(SetExcitation, f"{self.ns}/sim/set_excitation", enabled=enabled, r_e_amp_pct=float(r_e),
                          fuel_amp_fraction=float(fuel), vigv_amp_fraction=float(vigv),
                          load_amp_fraction=float(load), seed=int(seed))
+
+    def identify_plant(self, load: float, settle_samples: int, timeout: float, tol: float = 0.03):
+        """One 5.4 experiment: the load set, ``settle_samples`` samples to settle, the fuel/VIGV/load
+        excitation (5 % each) on until ident publishes a GeneralizedPlant within ``tol`` of the load, then
+        off. Returns that plant; WaitTimeout after ``timeout`` s without one."""
+        assert self.set_load(load).success
+        self.wait_samples(settle_samples, 120)
+        assert self.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
+        near = lambda: [p for p in self.rx.plants if abs(p.load_fraction - load) < tol]  # noqa: E731
+        self.wait(lambda: bool(near()), timeout, f"the plant at load {load}")
+        assert self.set_excitation(False).success
+        with self.lock:
+            return near()[-1]
 
     def set_scenario(self, yaml_text: str):
         return self.call(SetScenario, f"{self.ns}/sim/set_scenario", scenario_yaml=yaml_text)

@@ -82,13 +82,9 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         assert rows(page, "src_health") >= 1
         onset = c.sample_index() + 1
         assert c.set_fault(True, 1.0).success
-        after = lambda: [h for h in c.rx.health if h.window_start >= onset]  # noqa: E731
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()) or len(after()) >= K_WINDOWS,
-               180, "windows after the onset")
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 60, "a FAULT verdict")
+        after, first = c.first_fault_after(onset, K_WINDOWS, 180)
         flagged_at = time.monotonic()
-        first = next(i for i, h in enumerate(after()) if h.verdict == ValveHealth.VERDICT_FAULT)
-        assert first < K_WINDOWS
+        assert first < K_WINDOWS, [(h.window_start, h.verdict, h.reason) for h in after]
         # the FAULT window is on the page within 15 s of the ident node's verdict (a refresh is 1 s; the
         # dashboard runs at nice 10, so a loaded machine delays it, never the graph) ...
         while 1 not in page_verdicts(page) and time.monotonic() < flagged_at + 15:

@@ -7,8 +7,6 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-import os
-import signal
 import subprocess
 
 import pytest
@@ -17,7 +15,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 import foreign_unit as fu
 from gt_interfaces.msg import ValveHealth
 from launcher import Graph, NodeSpec, command
-from rosharness import launch_graph, process_group_alive, spin_until, wait_until
+from rosharness import launch_graph, spin_until, stop_process_group
 
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -71,17 +69,8 @@ def test_foreign_unit_replayed_into_the_live_ident_node_gives_the_offline_verdic
         try:
             assert spin_until(ex, lambda: len(health) >= n0 + 2, timeout=180.0), run.log[-3000:]
         finally:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        assert wait_until(lambda: not process_group_alive(proc.pid), 10.0, 0.1)
+            stopped = stop_process_group(proc)
+        assert stopped
         assert "unit 'foreign-1'" in run.log and "COBRA off" in run.log
     live = health[n0:n0 + 2]
     assert [CODES[h.verdict] for h in live] == [r["verdict"] for r in offline], [h.reason for h in live]

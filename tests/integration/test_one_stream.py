@@ -81,12 +81,7 @@ def test_both_loops_on_one_10hz_stream(client):
     c.node.create_subscription(OuterController, "/gt/control/controller", on_ctrl, LATCHED)
     with launch_graph("gt.graph.yaml", ONE_STREAM) as run:
         for load in (0.6, 0.7):                       # two 5.4 experiments -> G_0.6, G_0.7 at 0.2 s
-            assert c.set_load(load).success
-            c.wait_samples(300, 60)
-            assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
-            c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 240,
-                   f"G at {load}")
-            assert c.set_excitation(False).success
+            c.identify_plant(load, settle_samples=300, timeout=240)
         assert all(abs(p.dt - 0.1) < 1e-9 for p in c.rx.plants), [p.dt for p in c.rx.plants]
         # z-fits at 0.1 s are 64-76 % typically, one plant of a CI run gave 49 %: what reaches the controller must
         # pass ident's own gate (stable, every validation fit >= cobra_min_fit_pct); the outer loop's effect on the

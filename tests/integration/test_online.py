@@ -4,8 +4,6 @@ restart with its baseline, and the outer loop lowers the load-step peak of the r
 from __future__ import annotations
 
 import math
-import os
-import signal
 import subprocess
 import time
 
@@ -17,7 +15,7 @@ from rclpy.serialization import serialize_message
 from graph_client import GraphClient
 from gt_interfaces.msg import ControllerStatus, Excitation, TurbineSignals, ValveHealth
 from launcher import command, load_graph
-from rosharness import GRAPHS, launch_graph, process_group_alive, wait_until
+from rosharness import GRAPHS, launch_graph, stop_process_group
 
 FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=0.0", "sim.load_fraction:=0.7",
           "sim.excitation_r_e_amp_pct:=4.0", "sim.seed:=11", "ident.window_length:=4096",
@@ -51,13 +49,9 @@ def test_fault_is_flagged_within_k_windows_and_healthy_stays_ok(client, tmp_path
         # contamination (3.38 defaults) from now on
         onset = c.sample_index() + 1
         assert c.set_fault(True, 1.0).success
-        after = lambda: [h for h in c.rx.health if h.window_start >= onset]  # noqa: E731
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()) or len(after()) >= K_WINDOWS,
-               120, "windows after the onset")
-        c.wait(lambda: any(h.verdict == ValveHealth.VERDICT_FAULT for h in after()), 60, "a FAULT verdict")
-        first = next(i for i, h in enumerate(after()) if h.verdict == ValveHealth.VERDICT_FAULT)
-        assert first < K_WINDOWS, [(h.window_start, h.verdict, h.reason) for h in after()]
-        flagged = [h for h in after() if h.verdict == ValveHealth.VERDICT_FAULT][0]
+        after, first = c.first_fault_after(onset, K_WINDOWS, 120)
+        assert first < K_WINDOWS, [(h.window_start, h.verdict, h.reason) for h in after]
+        flagged = after[first]
         assert flagged.max_abs_delta_psi >= flagged.tau
         # location and band: the deposit of (3.38) sits at 55..60 % of the valve span
         assert len(flagged.band) == len(flagged.delta_psi) == len(flagged.u) > 0 and flagged.significant
@@ -113,17 +107,8 @@ def test_ident_survives_bad_input_gaps_sim_restart_and_its_own_restart(client, t
             c.wait(lambda: len(c.rx.health) > n_health and c.rx.health[-1].verdict == ValveHealth.VERDICT_HEALTHY,
                    120, "a verdict against the kept baseline")
         finally:
-            proc.send_signal(2)
-            try:
-                proc.wait(timeout=15)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)   # and whatever it spawned
-            except ProcessLookupError:
-                pass
-        assert wait_until(lambda: not process_group_alive(proc.pid), 10.0, 0.1)
+            stopped = stop_process_group(proc)
+        assert stopped
 
 
 def _step_peak(c: GraphClient, step: float) -> float:
@@ -140,12 +125,7 @@ def test_outer_loop_lowers_the_load_step_peak(client):
             "ident.cobra_sample_period_s:=0.25", "control.outer_loop_period_s:=0.25"]   # the 4 Hz stream's own rate
     with launch_graph("gt.graph.yaml", over):
         for load in (0.6, 0.7):                      # two 5.4 experiments -> G_0.6, G_0.7
-            assert c.set_load(load).success
-            c.wait_samples(200, 60)
-            assert c.set_excitation(True, fuel=0.05, vigv=0.05, load=0.05).success
-            c.wait(lambda load=load: any(abs(p.load_fraction - load) < 0.03 for p in c.rx.plants), 120,
-                   f"G at {load}")
-            assert c.set_excitation(False).success
+            c.identify_plant(load, settle_samples=200, timeout=120)
         assert c.set_load(0.6).success
         c.wait_samples(400, 60)
         peak_off = _step_peak(c, 0.05)
