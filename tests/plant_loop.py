@@ -41,7 +41,7 @@ from gt_sim import plant_tags as tags
 from gt_sim.plant_setup import EmulatedUnit, make_emulated_unit
 from gt_unit.profile import load_profile
 from launcher import Graph, load_graph
-from rosharness import launch_graph
+from rosharness import ProbeNode, launch_graph, wait_until
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPH = ROOT / "gt_bringup" / "launch" / "gt_opcua.graph.yaml"
@@ -83,14 +83,9 @@ def die_with_parent() -> None:
         pass
 
 
-def wait_for(pred: Callable[[], Any], timeout_s: float, step_s: float = 0.02) -> bool:
-    """Poll ``pred`` until it is true or ``timeout_s`` wall seconds have passed; its last value as a bool."""
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step_s)
-    return bool(pred())
+#: Poll a predicate until it is true or the timeout [s] has passed (rosharness.wait_until, under the name the
+#: plant loop's tests and bench call).
+wait_for = wait_until
 
 
 def seconds(t: Any) -> float:
@@ -379,17 +374,14 @@ def started(graph: Graph, env: Mapping[str, str] | None = None, ready_timeout_s:
     its pid, none may survive)."""
     return launch_graph(graph, ready_timeout=ready_timeout_s, env=env)
 
-class LoopProbe:
+class LoopProbe(ProbeNode):
 
     """What the bridge and the controller publish, each with its arrival (wall) time, from a node in a context
     of its own spun in a thread; ``answer`` (TurbineSignals -> (fuel, vigv) or None) makes it a controller that
     answers every sample on /gt/outer_loop (ACTIVE), noting when it published."""
 
     def __init__(self, name: str = "plant_loop_probe") -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.experimental import EventsExecutor
-        from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from gt_interfaces.msg import ControllerStatus, Excitation, OuterLoopCommand, TurbineSignals, ValveHealth
@@ -398,13 +390,8 @@ class LoopProbe:
         reliable = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._rclpy = rclpy
         self._OuterLoopCommand, self._ControllerStatus = OuterLoopCommand, ControllerStatus
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, args=["--ros-args", "--disable-rosout-logs"])
-        self.node = Node(name, context=self.ctx, enable_rosout=False)
-        self.ex = EventsExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        super().__init__(name, quiet=True)
         self.signals: list[tuple[float, Any]] = []
         self.excitation: list[Any] = []
         self.applied: list[tuple[float, Any]] = []
@@ -427,13 +414,7 @@ class LoopProbe:
         self.pub_command = n.create_publisher(OuterLoopCommand, "/gt/outer_loop", reliable)
         self.pub_status = n.create_publisher(ControllerStatus, "/gt/control/status", STATUS_QOS)
         self._status_timer: Any = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, name="loop-probe", daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.ex.spin_once(timeout_sec=0.05)
+        self.spin_in_thread(0.05, "loop-probe")
 
     def _on_signals(self, m: Any) -> None:
         self.signals.append((time.time(), m))
@@ -499,13 +480,6 @@ class LoopProbe:
         names = list(self.call(ListParameters, f"{node_fqn}/list_parameters").result.names)
         values = self.call(GetParameters, f"{node_fqn}/get_parameters", names=names).values
         return dict(zip(names, values))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5.0)
-        self.ex.shutdown()
-        self.node.destroy_node()
-        self._rclpy.shutdown(context=self.ctx)
 
 
 def enable_control(probe: LoopProbe, timeout_s: float = 60.0) -> None:

@@ -8,6 +8,7 @@ import io
 import os
 import signal
 import subprocess
+import threading
 import time
 from pathlib import Path
 from typing import Callable, Iterator, Mapping, Sequence
@@ -36,6 +37,43 @@ def spin_until(executor, pred: Callable[[], bool], timeout: float) -> bool:
             return True
         executor.spin_once(timeout_sec=0.05)
     return bool(pred())
+
+
+class ProbeNode:
+    """A node ``name`` in an rclpy context of its own with an EventsExecutor (``ctx``, ``node``, ``ex``);
+    ``quiet``: without /rosout. `spin_in_thread` spins it in a daemon thread; `close` stops that thread and
+    shuts executor, node and context down."""
+
+    def __init__(self, name: str, quiet: bool = False) -> None:
+        import rclpy
+        from rclpy.experimental import EventsExecutor
+        from rclpy.node import Node
+
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, args=["--ros-args", "--disable-rosout-logs"] if quiet else None)
+        self.node = Node(name, context=self.ctx, enable_rosout=not quiet)
+        self.ex = EventsExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def spin_in_thread(self, step_s: float, thread_name: str | None = None) -> None:
+        """Spin the executor in slices of ``step_s`` seconds in a daemon thread until `close`."""
+        def spin() -> None:
+            while not self._stop.is_set():
+                self.ex.spin_once(timeout_sec=step_s)
+        self._thread = threading.Thread(target=spin, name=thread_name, daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        import rclpy
+
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+        self.ex.shutdown()
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
 
 
 def process_group_alive(pgid: int) -> bool:

@@ -54,6 +54,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rosharness import ProbeNode, wait_until
+
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = os.sysconf("SC_PAGE_SIZE")
 
@@ -105,25 +107,18 @@ def rss_mb(pid: int) -> float:
     return own + sum(v for v in map(rss_mb, kids) if math.isfinite(v))
 
 
-class Probe:
+class Probe(ProbeNode):
     """What a subscriber receives live (its own rclpy context, spun in a thread): the low-rate topics and
     the outer-loop commands, each transient-local where its publisher offers it, so the probe also gets
     what a restarted node published before the probe matched it (the bags must have that too)."""
 
     def __init__(self) -> None:
-        import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.experimental import EventsExecutor
-        from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, HammersteinModel, OuterLoopCommand, ValveHealth
 
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = Node("soak_probe", context=self.ctx)
-        self.ex = EventsExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        super().__init__("soak_probe")
         self.lock = threading.Lock()
         self.got: dict[str, list] = {k: [] for k in ("health", "model", "plant", "status", "diag", "diag_keys")}
         self.sim_clock: list[tuple[float, float, int]] = []   # (wall, sim s, sample index) from the sim's diagnostics
@@ -137,9 +132,7 @@ class Probe:
         self.node.create_subscription(ControllerStatus, "/gt/control/status", self._cb("status"), latched)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, latched)
         self.node.create_subscription(OuterLoopCommand, "/gt/outer_loop", self._on_command, latched)
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
+        self.spin_in_thread(0.1)
 
     def _cb(self, key: str):
         def cb(msg) -> None:
@@ -164,10 +157,6 @@ class Probe:
                                          if isinstance(st.level, bytes) else int(st.level), st.message, vals))
                 if st.name.startswith("/gt/sim:") and "sim_time_s" in vals:
                     self.sim_clock.append((now, float(vals["sim_time_s"]), int(vals["sample_index"])))
-
-    def _spin(self) -> None:
-        while not self._stop.is_set():
-            self.ex.spin_once(timeout_sec=0.1)
 
     def sim_now(self) -> tuple[float, int]:
         with self.lock:
@@ -197,15 +186,6 @@ class Probe:
         finally:
             self.node.destroy_client(cli)
 
-    def close(self) -> None:
-        import rclpy
-
-        self._stop.set()
-        self._thread.join(timeout=5)
-        self.ex.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
-
 
 def diag_key(arr) -> tuple:
     """What tells one DiagnosticArray from another: its statuses' names and its stamp."""
@@ -234,15 +214,6 @@ class Progress:
         left = (self.t_end - t) / max(probe_rtf(self.probe), 1e-3) / 60.0
         say(f"{t / 3600.0:.2f}/{self.t_end / 3600.0:g} sim h at {probe_rtf(self.probe):.1f}x (~{left:.0f} wall min "
             f"left); restarts {({k: len(g) - 1 for k, g in self.lives.items()})}; RSS MB {rss}{nxt}")
-
-
-def wait(pred, timeout: float, step: float = 0.1) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return bool(pred())
 
 
 # -- the graph ---------------------------------------------------------------------------------------
@@ -311,14 +282,14 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         # (0) the 5.4 experiment: one plant at the nominal load, at the signals' rate
         say(f"graph up; 5.4 experiment at load {cfg.load} (then the chapter-3 baseline), "
             f"{cfg.sim_hours:g} sim h at <= {cfg.real_time_factor:g}x planned")
-        if not wait(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s)):
+        if not wait_until(lambda: probe.got["plant"], timeout=min(900.0, cfg.wall_timeout_s), step=0.1):
             raise RuntimeError("no GeneralizedPlant from the experiment:\n" + log.getvalue()[-3000:])
         family = save_family(probe, work / "family.json")
         # (1) the chapter-3 baseline with the outer loop ACTIVE: its fuel path is inside the known loop of
         # ident's predictor (/gt/control/controller), so the first valid ACTIVE window becomes the baseline
         from graph_client import R_E_ACTIVE_PCT   # the amplitude the ACTIVE outer loop stays linear on
         probe.call(SetExcitation, "/gt/sim/set_excitation", enabled=True, r_e_amp_pct=R_E_ACTIVE_PCT)
-        if not wait(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s)):
+        if not wait_until(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s), step=0.1):
             raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
         sp = specs(cfg, work, family)
@@ -414,10 +385,10 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
         probe.call(SetFault, "/gt/sim/set_fault", enabled=True, scale=1.0)
     elif what == "excursion":
         # from ACTIVE (a FALLBACK episode to judge): a control incarnation restarted just before is let come up
-        wait(lambda: control_active_since(probe, lives["control"][-1].started_wall), timeout=120.0)
+        wait_until(lambda: control_active_since(probe, lives["control"][-1].started_wall), timeout=120.0, step=0.1)
         probe.call(SetLoad, "/gt/sim/set_load", load_fraction=0.8)
         t = probe.sim_now()[0]
-        wait(lambda: probe.sim_now()[0] > t + 300.0, timeout=120.0)
+        wait_until(lambda: probe.sim_now()[0] > t + 300.0, timeout=120.0, step=0.1)
         probe.call(SetLoad, "/gt/sim/set_load", load_fraction=float(dict(sp["control"].parameters)["nominal_load_fraction"]))
     elif what == "kill":
         kill9(lives[arg][-1])

@@ -14,17 +14,14 @@ import signal
 import time
 
 import pytest
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from gt_interfaces.msg import ControllerStatus, OuterLoopCommand, TurbineSignals
 from gt_ros.qos import STATUS_QOS
 from launcher import Graph, Launcher, NodeSpec
-from rosharness import spin_until
+from rosharness import ProbeNode, spin_until
 from test_session import EPOCH_LAG_S, PERIOD_S, SHIPPED, MiniPlant, free_port, profile_for, value_of
 
 pytestmark = pytest.mark.integration
@@ -34,15 +31,11 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=Rel
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-class Probe:
+class Probe(ProbeNode):
     """A probe node in its own context: what the bridge publishes, and a controller answering every sample."""
 
     def __init__(self) -> None:
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx)
-        self.node = Node("bridge_probe", context=self.ctx)
-        self.ex = EventsExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        super().__init__("bridge_probe")
         self.signals: list[tuple[float, TurbineSignals]] = []
         self.applied: list[OuterLoopCommand] = []
         self.diags: list = []
@@ -68,11 +61,6 @@ class Probe:
 
     def until(self, pred, timeout_s: float) -> bool:
         return spin_until(self.ex, pred, timeout_s)
-
-    def close(self) -> None:
-        self.ex.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.ctx)
 
 
 @pytest.fixture

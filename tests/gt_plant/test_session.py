@@ -16,7 +16,7 @@ import socket
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import pytest
 import yaml
@@ -25,6 +25,7 @@ from gt_plant.errors import PlantConnectionError, PlantError
 from gt_plant.security import secure_server
 from gt_plant.session import PlantSession, SessionCallbacks, SessionThread, bad_quality_text
 from gt_unit.profile import parse_profile
+from rosharness import wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
@@ -55,15 +56,6 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return sock.getsockname()[1]
-
-
-def wait_until(pred: Callable[[], bool], timeout_s: float, step_s: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(step_s)
-    return bool(pred())
 
 
 class MiniPlant:
