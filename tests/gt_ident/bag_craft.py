@@ -1,12 +1,16 @@
 """Hand-made MCAP bytes for hostile-bag tests: records built field by field (no library in between), so
-a test can put exactly the damage it wants where it wants it."""
+a test can put exactly the damage it wants where it wants it; and the TurbineSignals samples the bag writer's
+tests write (`signals_typestore`, `counting_sample`)."""
 from __future__ import annotations
 
 import struct
 import zlib
 from pathlib import Path
+from typing import Any
 
 MAGIC = b"\x89MCAP0\r\n"
+ROOT = Path(__file__).resolve().parents[2]
+SIG = "gt_interfaces/msg/TurbineSignals"
 
 
 def s(text: str | bytes) -> bytes:
@@ -66,3 +70,24 @@ def write(path: Path, *parts: bytes, finish: bool = True) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(MAGIC + header() + b"".join(parts) + (footer() if finish else b""))
     return path
+
+
+def signals_typestore() -> Any:
+    """A rosbags typestore (ROS 2 Jazzy) with gt_interfaces' TurbineSignals registered."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    ts.register(get_types_from_msg((ROOT / "gt_interfaces/msg/TurbineSignals.msg").read_text(), SIG))
+    return ts
+
+
+def counting_sample(ts: Any, k: int) -> bytes:
+    """The CDR bytes of sample ``k`` of a 10 Hz stream of unit1: stamped k/10 s, load fraction 0.5,
+    n_gp_pct = k, every other signal 0."""
+    T, H, S = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"], ts.types[SIG]
+    sec, nsec = divmod(k * 100_000_000, 1_000_000_000)
+    m = S(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id="unit1"), sample_index=k, sample_period_s=0.1,
+          load_fraction=0.5, n_gp_pct=float(k), speed_ref_pct=0.0, t5_k=0.0, t5_ref_k=0.0, p2_kpa=0.0,
+          fuel_demand_pct=0.0, vigv_cmd_deg=0.0, load_power_mw=0.0, lube_oil_pressure_kpa=0.0,
+          t_brg23_k=0.0, t_gpthrust_k=0.0)
+    return bytes(ts.serialize_cdr(m, SIG))

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from bag_craft import channel, chunk, f64_message, message, schema, write
+from bag_craft import SIG, channel, chunk, counting_sample, f64_message, message, schema, signals_typestore, write
 
 from gt_ident.bag.errors import BagError
 from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition
@@ -40,22 +40,12 @@ def _audit(event: str, args: tuple) -> None:
 
 
 def _signals_bag(folder: Path, compression: str, n: int = 240) -> Path:
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    sig = "gt_interfaces/msg/TurbineSignals"
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    ts.register(get_types_from_msg((ROOT / "gt_interfaces/msg/TurbineSignals.msg").read_text(), sig))
-    T, H, S = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"], ts.types[sig]
+    ts = signals_typestore()
     with BagWriter(folder, chunk_size=2048, max_bytes=12_000, compression=compression, metadata_period_s=0) as w:
-        w.add_topic(TopicSpec("/gt/signals", sig, (DEFAULT_QOS,), definition=message_definition(sig, PREFIXES)))
+        w.add_topic(TopicSpec("/gt/signals", SIG, (DEFAULT_QOS,), definition=message_definition(SIG, PREFIXES)))
         w.add_topic(TopicSpec("/x", "p/msg/X", (DEFAULT_QOS,), definition="float64 x\nstring s\nint32[] v\n"))
         for k in range(n):
-            sec, nsec = divmod(k * 100_000_000, 1_000_000_000)
-            m = S(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id="unit1"), sample_index=k, sample_period_s=0.1,
-                  load_fraction=0.5, n_gp_pct=float(k), speed_ref_pct=0.0, t5_k=0.0, t5_ref_k=0.0, p2_kpa=0.0,
-                  fuel_demand_pct=0.0, vigv_cmd_deg=0.0, load_power_mw=0.0, lube_oil_pressure_kpa=0.0,
-                  t_brg23_k=0.0, t_gpthrust_k=0.0)
-            w.write("/gt/signals", k * 100_000_000, bytes(ts.serialize_cdr(m, sig)))
+            w.write("/gt/signals", k * 100_000_000, counting_sample(ts, k))
             if k % 3 == 0:
                 w.write("/x", k * 100_000_000 + 1, f64_message(k) + b"\x02\x00\x00\x00a\x00\x00\x00\x01\x00\x00\x00\x07\x00\x00\x00")
     return folder

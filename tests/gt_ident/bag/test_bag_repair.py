@@ -24,24 +24,16 @@ PREFIXES = [ROOT / "ros2_ws" / "install" / "gt_interfaces", ROOT / ".venv"]
 
 WRITER = textwrap.dedent("""
     import sys, time
-    sys.path.insert(0, {src!r})
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    sys.path[:0] = [{src!r}, {helpers!r}]
+    from bag_craft import SIG, counting_sample, signals_typestore
     from gt_ident.bag.format import DEFAULT_QOS, LATCHED, BagWriter, TopicSpec, message_definition
-    SIG = "gt_interfaces/msg/TurbineSignals"
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    ts.register(get_types_from_msg(open({msg!r}).read(), SIG))
-    T, H, S = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"], ts.types[SIG]
+    ts = signals_typestore()
     w = BagWriter({bag!r}, chunk_size=4096, max_bytes=60_000, metadata_period_s=0.05)
     w.add_topic(TopicSpec("/gt/signals", SIG, (DEFAULT_QOS,), definition=message_definition(SIG, {prefixes!r})))
     w.add_topic(TopicSpec("/gt/ident/valve_health", "p/msg/V", (LATCHED,), definition="float64 tau\\n"))
     k = 0
     while k < {n}:
-        sec, nsec = divmod(k * 100_000_000, 1_000_000_000)
-        m = S(header=H(stamp=T(sec=sec, nanosec=nsec), frame_id="unit1"), sample_index=k, sample_period_s=0.1,
-              load_fraction=0.5, n_gp_pct=float(k), speed_ref_pct=0.0, t5_k=0.0, t5_ref_k=0.0, p2_kpa=0.0,
-              fuel_demand_pct=0.0, vigv_cmd_deg=0.0, load_power_mw=0.0, lube_oil_pressure_kpa=0.0,
-              t_brg23_k=0.0, t_gpthrust_k=0.0)
-        w.write("/gt/signals", k * 100_000_000, bytes(ts.serialize_cdr(m, SIG)))
+        w.write("/gt/signals", k * 100_000_000, counting_sample(ts, k))
         if k % 50 == 49:
             w.write("/gt/ident/valve_health", k * 100_000_000 + 1, b"\\x00\\x01\\x00\\x00" + bytes(8))
             w.flush()
@@ -55,7 +47,7 @@ WRITER = textwrap.dedent("""
 
 
 def _write(bag: Path, n: int, announce: int = -1) -> subprocess.Popen:
-    code = WRITER.format(src=str(ROOT / "gt_ident"), msg=str(ROOT / "gt_interfaces/msg/TurbineSignals.msg"),
+    code = WRITER.format(src=str(ROOT / "gt_ident"), helpers=str(ROOT / "tests" / "gt_ident"),
                          bag=str(bag), prefixes=[str(p) for p in PREFIXES], n=n, announce=announce)
     return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
 

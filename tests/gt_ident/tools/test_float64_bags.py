@@ -11,23 +11,15 @@ import pytest
 import yaml
 
 import foreign_unit as fu
+from bag_craft import SIG, signals_typestore
 from ssi_fixtures import noisy_segments, random_mimo
 
 from gt_ident.tools.valve_health import main as valve_main
 from gt_ident.tools.ssi import main as ssi_main
 
 ROOT = Path(__file__).resolve().parents[3]
-SIG = "gt_interfaces/msg/TurbineSignals"
 SIG_FIELDS = ("load_fraction", "n_gp_pct", "speed_ref_pct", "t5_k", "t5_ref_k", "p2_kpa", "fuel_demand_pct",
               "vigv_cmd_deg", "load_power_mw", "lube_oil_pressure_kpa", "t_brg23_k", "t_gpthrust_k")
-
-
-def _typestore():
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    ts.register(get_types_from_msg((ROOT / "gt_interfaces/msg/TurbineSignals.msg").read_text(), SIG))
-    return ts
 
 
 def _writer(path: Path):
@@ -38,7 +30,7 @@ def _writer(path: Path):
 
 def write_float64_bag(path: Path, t: np.ndarray, columns: dict[str, np.ndarray], jitter_s: float, seed: int) -> Path:
     """One Float64 topic per column, log time = t + uniform jitter (no header: log time is the stamp)."""
-    ts = _typestore()
+    ts = signals_typestore()
     F = ts.types["std_msgs/msg/Float64"]
     rng = np.random.default_rng(seed)
     with _writer(path) as w:
@@ -53,7 +45,7 @@ def write_float64_bag(path: Path, t: np.ndarray, columns: dict[str, np.ndarray],
 def write_gt_bag(path: Path, t: np.ndarray, index: np.ndarray, fields: dict[str, np.ndarray], dt: float,
                  unit: str) -> Path:
     """gt's own format: TurbineSignals on /gt/signals with header stamp and sample_index."""
-    ts = _typestore()
+    ts = signals_typestore()
     T, H, S = ts.types["builtin_interfaces/msg/Time"], ts.types["std_msgs/msg/Header"], ts.types[SIG]
     with _writer(path) as w:
         c = w.add_connection("/gt/signals", SIG, typestore=ts)
