@@ -6,6 +6,8 @@ an independent per-sample loop, with white output noise that is fed back through
 """
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 import pytest
 
@@ -60,21 +62,21 @@ def true_model() -> HammersteinModel:
     return HammersteinModel(a=A[1:], b=b, mu=mu, basis=basis, td=1, u_bar=U_BAR, dt=DT, w_excited=(wb - 0.05, wb + 0.05))
 
 
-def generate(model: HammersteinModel, n: int, seed: int, noise: float = NOISE) -> ClosedLoopData:
-    """Independent per-sample closed loop with measurement noise fed back."""
+def pi_loop(model: HammersteinModel, n: int, seed: int, noise: float = NOISE,
+            outer: Callable[[float], float] | None = None) -> tuple[np.ndarray, ...]:
+    """Independent per-sample closed loop y = G delta(f0(u)), u = u_bar + PI(e) + u_o, with measurement noise
+    fed back; ``outer`` maps the measured y(t) to u_o(t + 1) (without it u_o = 0). Returns r, y, the measured
+    y, u and u_o."""
     rng = np.random.default_rng(seed)
     r = rng.uniform(-4.0, 4.0, n)
     e = noise * rng.standard_normal(n)
     A, Bd = model.A, model.Bd
-    xi = 0.0  # PI integrator state
-    ek_prev = 0.0
-    y = np.zeros(n)
-    ym = np.zeros(n)
-    u = np.zeros(n)
-    h = np.zeros(n)
+    xi, ek_prev, uo_next = 0.0, 0.0, 0.0  # PI integrator state, last error, next outer-loop input
+    y, ym, u, h, uo = (np.zeros(n) for _ in range(5))
     for t in range(n):
         # strictly proper PI: u(t) = u_bar + kp e(t-1) + ki dt sum_{s<=t-1} e(s)
-        u[t] = U_BAR + KP * ek_prev + xi
+        uo[t] = uo_next
+        u[t] = U_BAR + KP * ek_prev + xi + uo[t]
         h[t] = model.delta(f0(np.array([u[t]])))[0]
         acc = sum(Bd[j] * h[t - j] for j in range(Bd.size) if t - j >= 0)
         acc -= sum(A[i] * y[t - i] for i in range(1, A.size) if t - i >= 0)
@@ -82,12 +84,15 @@ def generate(model: HammersteinModel, n: int, seed: int, noise: float = NOISE) -
         ym[t] = y[t] + e[t]
         ek_prev = r[t] - ym[t]
         xi += KI * DT * ek_prev
+        if outer is not None:
+            uo_next = outer(ym[t])
+    return r, y, ym, u, uo
+
+
+def generate(model: HammersteinModel, n: int, seed: int, noise: float = NOISE) -> ClosedLoopData:
+    """Independent per-sample closed loop with measurement noise fed back (`pi_loop`, no outer loop)."""
+    r, _, ym, u, _ = pi_loop(model, n, seed, noise)
     return ClosedLoopData(r=r, y=ym, u=u, dt=DT)
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return true_model()
 
 
 @pytest.fixture(scope="module")

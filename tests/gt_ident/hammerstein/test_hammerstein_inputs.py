@@ -7,18 +7,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from test_hammerstein import DT, LOOP, generate, true_model
+from test_hammerstein import DT, LOOP, generate
 
 from gt_ident.hammerstein import (ClosedLoopData, HammersteinConfig, IdentificationError, KnownLoop, compare,
                                   fit_hammerstein, make_baseline, predict)
 from gt_ident.hammerstein import fit as fit_mod
 from gt_ident.online import pipeline
 from gt_ident.windows import Window
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return true_model()
 
 
 @pytest.fixture(scope="module")

@@ -14,7 +14,7 @@ import dataclasses
 import numpy as np
 import outer_sim
 import pytest
-from test_hammerstein import DT, KI, KP, LOOP, U_BAR, f0, true_model
+from test_hammerstein import DT, LOOP, pi_loop
 
 from gt_control.design import design_outer_loop
 from gt_ident.hammerstein import hammerstein_config, known_loop
@@ -36,34 +36,19 @@ COLUMNS = SIGNAL_COLUMNS + EXCITATION_COLUMNS + (OUTER_MODE_COLUMN,)
 def explicit_loop(model, path: OuterFuelPath, n: int, seed: int, noise: float = 0.0, start: int = 500):
     """Independent per-sample closed loop: y = G delta(f0(u)), u = u_bar + PI(e) + u_o, and the outer loop
     x+ = A x + b y_g, u_o(t+1) = g (c x + d y_g(t)) on the *measured* speed; the window starts at ``start``."""
-    rng = np.random.default_rng(seed)
-    r = rng.uniform(-4.0, 4.0, n)
-    e_n = noise * rng.standard_normal(n)
-    A, Bd = model.A, model.Bd
-    xi, ek_prev, uo_next = 0.0, 0.0, 0.0
     x = np.zeros(path.b.size)
-    y, ym, u, h, uo = (np.zeros(n) for _ in range(5))
-    for t in range(n):
-        uo[t] = uo_next
-        u[t] = U_BAR + KP * ek_prev + xi + uo[t]
-        h[t] = model.delta(f0(np.array([u[t]])))[0]
-        acc = sum(Bd[j] * h[t - j] for j in range(Bd.size) if t - j >= 0)
-        acc -= sum(A[i] * y[t - i] for i in range(1, A.size) if t - i >= 0)
-        y[t] = acc
-        ym[t] = y[t] + e_n[t]
-        ek_prev = r[t] - ym[t]
-        xi += KI * DT * ek_prev
-        yg = (S0 + ym[t] - path.y_bar) / path.w_y
+
+    def outer(ym_t: float) -> float:
+        nonlocal x
+        yg = (S0 + ym_t - path.y_bar) / path.w_y
         uo_next = path.gain * (path.c @ x + path.d * yg)
         x = path.a @ x + path.b * yg
+        return uo_next
+
+    r, y, ym, u, uo = pi_loop(model, n, seed, noise, outer)
     s = slice(start, n)
     data = np.column_stack([S0 + ym, S0 + r, u, np.full(n, 0.7), r, np.zeros(n), uo, np.ones(n)])[s]
     return Window(start=start, columns=COLUMNS, data=data), y[s]
-
-
-@pytest.fixture(scope="module")
-def truth():
-    return true_model()
 
 
 @pytest.fixture(scope="module")
