@@ -65,12 +65,8 @@ class Probe(ProbeNode):
 
 @pytest.fixture
 def plant(pki, plant_users):
-    p = MiniPlant(pki, plant_users, free_port())
-    p.start()
-    try:
+    with MiniPlant(pki, plant_users, free_port()) as p:
         yield p
-    finally:
-        p.close()
 
 
 def values_of(status) -> dict[str, str]:

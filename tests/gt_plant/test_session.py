@@ -87,6 +87,13 @@ class MiniPlant:
         self.call(self._start(), 90.0)           # Server.init takes seconds on a loaded machine
         self._stepper = asyncio.run_coroutine_threadsafe(self._step_forever(), self._loop)
 
+    def __enter__(self) -> "MiniPlant":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def start_server(self) -> None:
         self.call(self._start(), 90.0)
 
@@ -201,12 +208,8 @@ class MiniPlant:
 
 @pytest.fixture(scope="module")
 def mini_plant(pki, plant_users):
-    p = MiniPlant(pki, plant_users, free_port())
-    p.start()
-    try:
+    with MiniPlant(pki, plant_users, free_port()) as p:
         yield p
-    finally:
-        p.close()
 
 
 @pytest.fixture
@@ -243,6 +246,16 @@ def profile_for(url: str, pki: Any, users: Any, tmp_path: Path, **opcua: Any):
     return parse_profile(doc, str(path))
 
 
+def started_session(prof: Any, password: str, callbacks: SessionCallbacks,
+                    **kw: Any) -> tuple[PlantSession, SessionThread]:
+    """A PlantSession on ``prof`` (``kw``: its other arguments) running in its SessionThread, which the caller
+    stops."""
+    s = PlantSession(prof, password, callbacks, **kw)
+    th = SessionThread(s)
+    th.start()
+    return s, th
+
+
 class Recorder:
     """The session's callbacks: rows, applied offsets and log lines, kept in order."""
 
@@ -263,10 +276,8 @@ def bridge(plant, pki, plant_users, tmp_path):
     def make(**opcua: Any) -> tuple[PlantSession, Recorder]:
         rec = Recorder()
         prof = profile_for(plant.url, pki, plant_users, tmp_path, **opcua)
-        s = PlantSession(prof, plant_users.passwords["gt-writer"], rec.callbacks(), connect_timeout_s=4.0)
-        th = SessionThread(s)
+        s, th = started_session(prof, plant_users.passwords["gt-writer"], rec.callbacks(), connect_timeout_s=4.0)
         threads.append(th)
-        th.start()
         return s, rec
 
     yield make
@@ -413,9 +424,7 @@ def test_server_restart_reconnects_and_the_gap_is_a_jump(plant, bridge):
 def test_stop_writes_zeros_and_drops_active(plant, bridge, pki, plant_users, tmp_path):
     rec = Recorder()
     prof = profile_for(plant.url, pki, plant_users, tmp_path)
-    s = PlantSession(prof, plant_users.passwords["gt-writer"], rec.callbacks())
-    th = SessionThread(s)
-    th.start()
+    s, th = started_session(prof, plant_users.passwords["gt-writer"], rec.callbacks())
     try:
         assert wait_until(lambda: len(rec.rows) >= 3, 60.0), rec.logs
         s.offer_status(True, 1)
@@ -467,9 +476,7 @@ def test_backoff_doubles_to_its_bound_and_failures_are_counted(pki, plant_users,
     rec = Recorder()
     prof = profile_for("opc.tcp://127.0.0.1:1/none", pki, plant_users, tmp_path,
                        reconnect={"initial_s": 0.05, "max_s": 0.2})
-    s = PlantSession(prof, plant_users.passwords["gt-writer"], rec.callbacks(), connect=refuse)
-    th = SessionThread(s)
-    th.start()
+    s, th = started_session(prof, plant_users.passwords["gt-writer"], rec.callbacks(), connect=refuse)
     try:
         assert wait_until(lambda: len(attempts) >= 6, 10.0)
     finally:
@@ -487,9 +494,7 @@ def test_backoff_doubles_to_its_bound_and_failures_are_counted(pki, plant_users,
 def test_a_wrong_password_is_a_counted_failure_not_a_crash(plant, pki, plant_users, tmp_path):
     rec = Recorder()
     prof = profile_for(plant.url, pki, plant_users, tmp_path)
-    s = PlantSession(prof, "not-the-password", rec.callbacks())
-    th = SessionThread(s)
-    th.start()
+    s, th = started_session(prof, "not-the-password", rec.callbacks())
     try:
         assert wait_until(lambda: s.stats().connect_failures >= 2, 60.0), rec.logs
     finally:
@@ -542,9 +547,7 @@ def test_a_failing_callback_is_counted_and_the_command_path_goes_on(plant, pki, 
         raise RuntimeError("publisher gone")
 
     prof = profile_for(plant.url, pki, plant_users, tmp_path)
-    s = PlantSession(prof, plant_users.passwords["gt-writer"], SessionCallbacks(broken))
-    th = SessionThread(s)
-    th.start()
+    s, th = started_session(prof, plant_users.passwords["gt-writer"], SessionCallbacks(broken))
     try:
         assert wait_until(lambda: len(seen) >= 10 and len(plant.heartbeats) >= 9, 60.0), s.stats()
     finally:
@@ -562,9 +565,7 @@ def test_a_monitoring_only_unit_never_writes(plant, pki, plant_users, tmp_path):
         doc["opcua"].pop(key)
     prof = parse_profile(doc, prof.source)
     rec = Recorder()
-    s = PlantSession(prof, plant_users.passwords["gt-writer"], rec.callbacks())
-    th = SessionThread(s)
-    th.start()
+    s, th = started_session(prof, plant_users.passwords["gt-writer"], rec.callbacks())
     try:
         assert wait_until(lambda: len(rec.rows) >= 10, 60.0), rec.logs
         s.offer_status(True, 1)
