@@ -63,9 +63,19 @@ async def _raw_activate(client: Client, token) -> None:
     await client.uaclient.activate_session(params)
 
 
-async def _raw_activate_with_password(client: Client, user: str, password: str) -> None:
-    await _raw_activate(client, ua.UserNameIdentityToken(PolicyId="username", UserName=user,
-                                                         Password=password.encode()))
+def _password_token(user: str, password: str) -> ua.UserNameIdentityToken:
+    return ua.UserNameIdentityToken(PolicyId="username", UserName=user, Password=password.encode())
+
+
+async def _raw_login(url: str, token, *, cert=None, key=None, with_certificate: bool = True) -> None:
+    """`_raw_client` (secured with ``cert``/``key`` when given), `_raw_session`, then `_raw_activate` with
+    ``token``; the socket is closed at the end."""
+    client = await _raw_client(url, cert=cert, key=key)
+    await _raw_session(client, url, with_certificate=with_certificate)
+    try:
+        await _raw_activate(client, token)
+    finally:
+        client.disconnect_socket()
 
 
 def test_writer_connects_over_sign_and_encrypt_and_writes(plant_server, plant_users, bridge_section, run_bounded):
@@ -98,16 +108,9 @@ def test_server_offers_one_sign_and_encrypt_endpoint_with_username_tokens_only(p
 
 
 def test_anonymous_is_refused_on_a_trusted_secure_channel(plant_server, pki, run_bounded):
-    async def go():
-        client = await _raw_client(plant_server.url, cert=pki.bridge_cert, key=pki.bridge_key)
-        await _raw_session(client, plant_server.url)
-        try:
-            await _raw_activate(client, ua.AnonymousIdentityToken(PolicyId="anonymous"))
-        finally:
-            client.disconnect_socket()
-
+    anonymous = ua.AnonymousIdentityToken(PolicyId="anonymous")
     with pytest.raises(uaerrors.BadIdentityTokenRejected):
-        run_bounded(go(), TIMEOUT_S)
+        run_bounded(_raw_login(plant_server.url, anonymous, cert=pki.bridge_cert, key=pki.bridge_key), TIMEOUT_S)
 
 
 def test_security_mode_none_is_refused_by_client_and_server(plant_server, plant_users, run_bounded):
@@ -120,16 +123,9 @@ def test_security_mode_none_is_refused_by_client_and_server(plant_server, plant_
     with pytest.raises(ua.UaError, match="No matching endpoints"):          # asyncua's client checks
         run_bounded(plain_client(), TIMEOUT_S)
 
-    async def none_channel_with_the_right_password():                     # one that does not
-        client = await _raw_client(plant_server.url)
-        await _raw_session(client, plant_server.url)
-        try:
-            await _raw_activate_with_password(client, "gt-writer", plant_users.passwords["gt-writer"])
-        finally:
-            client.disconnect_socket()
-
-    with pytest.raises(uaerrors.BadUserAccessDenied):
-        run_bounded(none_channel_with_the_right_password(), TIMEOUT_S)
+    right_password = _password_token("gt-writer", plant_users.passwords["gt-writer"])
+    with pytest.raises(uaerrors.BadUserAccessDenied):                    # a None channel: one that does not
+        run_bounded(_raw_login(plant_server.url, right_password), TIMEOUT_S)
 
 
 def test_sign_only_is_refused(plant_server, pki, run_bounded, caplog):
@@ -161,16 +157,11 @@ def test_an_untrusted_channel_certificate_gets_no_session_even_without_a_session
         plant_server, stranger_pki, plant_users, run_bounded):
     """CreateSession without a client certificate skips asyncua's certificate validator; the login still
     needs the channel's certificate to be trusted."""
-    async def go():
-        client = await _raw_client(plant_server.url, cert=stranger_pki.bridge_cert, key=stranger_pki.bridge_key)
-        await _raw_session(client, plant_server.url, with_certificate=False)
-        try:
-            await _raw_activate_with_password(client, "gt-writer", plant_users.passwords["gt-writer"])
-        finally:
-            client.disconnect_socket()
-
+    token = _password_token("gt-writer", plant_users.passwords["gt-writer"])
+    login = _raw_login(plant_server.url, token, cert=stranger_pki.bridge_cert, key=stranger_pki.bridge_key,
+                       with_certificate=False)
     with pytest.raises(uaerrors.BadUserAccessDenied):
-        run_bounded(go(), TIMEOUT_S)
+        run_bounded(login, TIMEOUT_S)
 
 
 def test_an_untrusted_server_certificate_is_refused_before_the_password_is_sent(plant_server, stranger_pki,
