@@ -17,13 +17,18 @@ from gt_ident.subspace.order import choose_order, reflect_unstable, supported_or
 from gt_ident.subspace.ssi import OrderWarning  # noqa: E402
 
 
+def _noisy_order3(n: int, seed: int) -> tuple:
+    """True order 3 (n_u = 3, n_y = 2), white inputs, 10 % output noise, ``n`` samples: (truth, u, y)."""
+    true = random_mimo(1)
+    rng = np.random.default_rng(seed)
+    u = rng.standard_normal((n, 3))
+    return true, u, simulate(true, u) + 0.1 * rng.standard_normal((n, 2))
+
+
 @pytest.fixture(scope="module")
 def noisy3():
-    """True order 3 (n_u = 3, n_y = 2), white inputs, 10 % output noise, N = 20,000."""
-    true = random_mimo(1)
-    rng = np.random.default_rng(0)
-    u = rng.standard_normal((20000, 3))
-    return true, u, simulate(true, u) + 0.1 * rng.standard_normal((20000, 2))
+    """`_noisy_order3` with N = 20,000."""
+    return _noisy_order3(20000, seed=0)
 
 
 def test_supported_order_counts_singular_values_above_noise():
@@ -37,11 +42,8 @@ def test_supported_order_counts_singular_values_above_noise():
 
 @pytest.fixture(scope="module")
 def noisy3_long():
-    """The issue's N = 1e5 case (orders 6, 8, 18 used to fail with "Â is unstable")."""
-    true = random_mimo(1)
-    rng = np.random.default_rng(7)
-    u = rng.standard_normal((100000, 3))
-    return true, u, simulate(true, u) + 0.1 * rng.standard_normal((100000, 2))
+    """`_noisy_order3` with N = 100,000, where orders 6, 8 and 18 must not end in "Â is unstable"."""
+    return _noisy_order3(100000, seed=7)
 
 
 def _check_excess_model(res, true, order, ref_err):
