@@ -106,20 +106,13 @@ def test_fit_percent_definition():
 
 
 # ----------------------------------------------------------------------------- bad data
-def test_nan_is_rejected(clean):
-    eta, nu = clean
-    nu = nu.copy()
-    nu[100, 3] = np.nan
-    with pytest.raises(CobraError, match="NaN"):
-        cobra(eta, nu, 6)
-
-
-def test_inf_in_input_is_rejected(clean):
-    eta, nu = clean
-    eta = eta.copy()
-    eta[7, 0] = np.inf
-    with pytest.raises(CobraError, match="NaN or Inf"):
-        cobra(eta, nu, 6)
+@pytest.mark.parametrize("signal, at, value, match", [("nu", (100, 3), np.nan, "NaN"),
+                                                      ("eta", (7, 0), np.inf, "NaN or Inf")])
+def test_non_finite_data_is_rejected(clean, signal, at, value, match):
+    data = dict(zip(("eta", "nu"), (a.copy() for a in clean)))
+    data[signal][at] = value
+    with pytest.raises(CobraError, match=match):
+        cobra(data["eta"], data["nu"], 6)
 
 
 def test_too_few_samples_for_window(clean):
