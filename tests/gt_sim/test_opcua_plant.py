@@ -22,7 +22,7 @@ import time
 from dataclasses import replace
 from datetime import timedelta, timezone
 from pathlib import Path
-from typing import Any, Awaitable, Callable
+from typing import Any, Awaitable, Callable, Sequence
 
 import pytest
 from asyncua import ua
@@ -101,6 +101,10 @@ class Plant:
 
     def call(self, coro: Awaitable[Any], timeout_s: float = TIMEOUT_S) -> Any:
         return asyncio.run_coroutine_threadsafe(coro, self._loop).result(timeout_s)
+
+    def in_loop(self, coro: Awaitable[Any]) -> Awaitable[Any]:
+        """``coro`` run in the plant's event loop, awaitable from another loop (a test's client)."""
+        return asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, self._loop))
 
     def step(self, n: int = 1) -> float:
         for _ in range(n):
@@ -232,7 +236,7 @@ def _stepped(plant: Plant, n: int, read: Callable[[Any], Awaitable[Any]]) -> lis
         try:
             out = []
             for _ in range(n):
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                await plant.in_loop(plant.plant.step())
                 out.append(await read(client))
             return out
         finally:
@@ -292,12 +296,10 @@ def test_the_console_serves_the_next_samples_of_a_tag_bad(plant):
 
 # -- the command path ----------------------------------------------------------------------------------
 
-def test_written_offsets_are_applied_in_the_next_sample_clamped_and_rate_limited(plant):
-    """Active + permissive + a fresh heartbeat: the request reaches the sample after it, at most
-    rate * period further than the last applied value and at most the limit; the fuel command carries it."""
-    ref = Simulator(plant.plant.options.sim)
-    plant.step()
-    ref.step(0.0, 0.0)
+def _commanded(plant: Plant, requests: Sequence[tuple], before_send: Callable[[Any, int], Awaitable[None]] | None = None
+               ) -> list[tuple[float, float, float]]:
+    """On a writer's session: each request ``Writer.send(*request)``, then a step of the plant; after each step
+    the applied offsets (the echo) and the fuel command. ``before_send(client, i)`` runs before the i-th send."""
     fuel_tag = tags.READ["fuel_command"].node_id
 
     async def go():
@@ -305,15 +307,26 @@ def test_written_offsets_are_applied_in_the_next_sample_clamped_and_rate_limited
         w = Writer(client)
         out = []
         try:
-            for request in ((12.0, -1.5), (12.0, -1.5), (12.0, -1.5), (12.0, -9.0), (12.0, -9.0), (-0.5, 0.0)):
+            for i, request in enumerate(requests):
+                if before_send is not None:
+                    await before_send(client, i)
                 await w.send(*request)
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                await plant.in_loop(plant.plant.step())
                 out.append((*await w.echo(), await client.get_node(fuel_tag).read_value()))
         finally:
             await client.disconnect()
         return out
 
-    out = run_bounded(go())
+    return run_bounded(go())
+
+
+def test_written_offsets_are_applied_in_the_next_sample_clamped_and_rate_limited(plant):
+    """Active + permissive + a fresh heartbeat: the request reaches the sample after it, at most
+    rate * period further than the last applied value and at most the limit; the fuel command carries it."""
+    ref = Simulator(plant.plant.options.sim)
+    plant.step()
+    ref.step(0.0, 0.0)
+    out = _commanded(plant, ((12.0, -1.5), (12.0, -1.5), (12.0, -1.5), (12.0, -9.0), (12.0, -9.0), (-0.5, 0.0)))
     applied = [(f, v) for f, v, _ in out]
     assert flat(applied) == pytest.approx(flat([(2.0, -1.5), (4.0, -1.5), (5.0, -1.5), (5.0, -3.5), (5.0, -5.0),
                                                 (3.0, -3.0)]), abs=1e-9)
@@ -325,28 +338,10 @@ def test_a_stalled_heartbeat_ramps_the_applied_offsets_to_zero(plant):
     """No heartbeat for more than heartbeat_timeout_s: the plant ramps to zero by itself within the timeout
     plus the ramp time, each step at most rate * period; a new heartbeat brings gt back from zero."""
     timeout_s = plant.plant.options.section.heartbeat_timeout_s
-
-    async def go():
-        client = await _session(plant)
-        w = Writer(client)
-        trace = []
-        try:
-            for _ in range(4):                      # up to 5 % fuel, -5 deg VIGV
-                await w.send(5.0, -5.0)
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-            trace.append(await w.echo())
-            for _ in range(25):                     # gt hangs: the same values, no new heartbeat
-                await w.send(5.0, -5.0, beat=False)
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-                trace.append(await w.echo())
-            await w.send(5.0, -5.0)                 # back: from zero at the rate limit
-            await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-            trace.append(await w.echo())
-        finally:
-            await client.disconnect()
-        return trace
-
-    trace = run_bounded(go())
+    beat, hung = (5.0, -5.0), (5.0, -5.0, True, False)    # hung: gt's same values, no new heartbeat
+    # up to 5 % fuel, -5 deg VIGV; gt hangs; back: from zero at the rate limit
+    out = _commanded(plant, [beat] * 4 + [hung] * 25 + [beat])
+    trace = [(f, v) for f, v, _ in out[3:]]
     assert trace[0] == (5.0, -5.0)
     steps = [(abs(b[0] - a[0]), abs(b[1] - a[1])) for a, b in zip(trace, trace[1:-1])]
     assert max(f for f, _ in steps) <= FUEL_STEP + 1e-9 and max(v for _, v in steps) <= VIGV_STEP + 1e-9
@@ -363,27 +358,15 @@ def test_without_the_permissive_no_offset_is_applied(plant):
     """The plant withholds its permissive: gt's requests are not applied (the fuel command is the simulator's
     without them) until the plant gives it, then they come in at the rate limit."""
     ref = Simulator(plant.plant.options.sim)
-    fuel_tag = tags.READ["fuel_command"].node_id
 
-    async def go():
-        client = await _session(plant)
-        w = Writer(client)
-        out = []
-        try:
+    async def permissive_from_the_fifth(client, i: int) -> None:
+        if i == 0:
             assert await client.get_node(tags.PERMISSIVE.node_id).read_value() is False
-            for i in range(8):
-                if i == 4:
-                    await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.set_permissive(True),
-                                                                               plant._loop))
-                    assert await client.get_node(tags.PERMISSIVE.node_id).read_value() is True
-                await w.send(3.0, 1.0)
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
-                out.append((*await w.echo(), await client.get_node(fuel_tag).read_value()))
-        finally:
-            await client.disconnect()
-        return out
+        if i == 4:
+            await plant.in_loop(plant.plant.set_permissive(True))
+            assert await client.get_node(tags.PERMISSIVE.node_id).read_value() is True
 
-    out = run_bounded(go())
+    out = _commanded(plant, [(3.0, 1.0)] * 8, permissive_from_the_fifth)
     assert flat((f, v) for f, v, _ in out) == pytest.approx(flat([(0.0, 0.0)] * 4 + [(2.0, 1.0)] + [(3.0, 1.0)] * 3))
     assert [u for _, _, u in out] == [ref.step(f, v).fuel_demand for f, v, _ in out]
 
@@ -502,7 +485,7 @@ async def _ack(client, event_id: bytes, comment: str = "") -> None:
 
 
 def _console(plant: Plant, line: str) -> Awaitable[str]:
-    return asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.operate(line), plant._loop))
+    return plant.in_loop(plant.plant.operate(line))
 
 
 def _state(ev: Any) -> tuple:
@@ -597,10 +580,10 @@ def test_a_shelved_alarm_raises_no_event_until_unshelved_and_a_timed_shelve_ends
             await _verdict(writer, 0, HEALTHY_TEXT)
             await _verdict(writer, 1, FAULT_TEXT)
             out["silent_timed"] = await h.none_within()
-            await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+            await plant.in_loop(plant.plant.step())
             out["early"] = await h.none_within(0.2)
             for _ in range(10):                   # 1 s of the plant's clock
-                await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(plant.plant.step(), plant._loop))
+                await plant.in_loop(plant.plant.step())
             out["expired"] = await h.next()
             with pytest.raises(ua.UaStatusCodeError) as exc:
                 await operator.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_Unshelve))
@@ -903,7 +886,7 @@ def test_lockstep_with_a_partner_answering_every_sample(unit):
         done = asyncio.Event()
         task = asyncio.ensure_future(partner(done))
         await asyncio.sleep(0.3)
-        summary = await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(p.plant.run(asyncio.Event()), p._loop))
+        summary = await p.in_loop(p.plant.run(asyncio.Event()))
         await asyncio.sleep(0.2)
         done.set()
         await task
@@ -938,8 +921,7 @@ def test_real_time_keeps_pace_at_10_hz_and_a_subscriber_sees_every_sample(unit):
         try:
             sub = await client.create_subscription(0, Handler())
             await sub.subscribe_data_change(client.get_node(tags.SIM_TIME.node_id))
-            summary = await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(p.plant.run(asyncio.Event()),
-                                                                                  p._loop))
+            summary = await p.in_loop(p.plant.run(asyncio.Event()))
             await asyncio.sleep(0.5)
             return summary
         finally:
