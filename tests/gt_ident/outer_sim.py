@@ -86,3 +86,19 @@ def closed_loop_window(design: OuterLoopDesign | None, seed: int, load: float = 
     data = np.array(rows[n_pre:], dtype=float)
     w = Window(start=n_pre, columns=COLUMNS, data=data)
     return w, tuple(p for p in paths if p.sample_index <= w.end), float(np.mean(w[OUTER_MODE_COLUMN]))
+
+
+def redesign_record(offset: int = 20000) -> tuple[list[Window], list[OuterFuelPath]]:
+    """Five windows with the outer loop ACTIVE throughout: 0 and 1 on design A (`design_at_signal_rate`), 2, 3
+    and 4 on design B (designed at load 0.6 on the family of seed 2), the last with a fouled valve (scale
+    1.0); window k and its fuel paths shifted by ``offset`` * k samples. Returns the windows and the paths."""
+    a = design_at_signal_rate()
+    b = design_outer_loop(list(family_points(seed=2)), 0.6)
+    wins, paths = [], []
+    for k, (design, seed, scale) in enumerate(((a, 30, None), (a, 31, None), (b, 41, None), (b, 42, None),
+                                               (b, 53, 1.0))):
+        w, ps, share = closed_loop_window(design, seed=seed, scale=scale)
+        assert share == 1.0
+        wins.append(Window(w.start + offset * k, w.columns, w.data))
+        paths += [replace(p, sample_index=p.sample_index + offset * k) for p in ps]
+    return wins, paths

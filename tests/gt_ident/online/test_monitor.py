@@ -206,33 +206,21 @@ def test_the_node_gt_valve_health_and_gt_fleet_judge_the_same_windows_alike_acro
     between windows, inside bridge_max_gap_s) with the controllers each ran: the monitor as the node uses it
     (`jobs.window_job` + `judge`), ``gt-valve-health``'s `judge_windows` and ``gt-fleet valve-health``'s
     per-unit `window_rows` give the same verdicts window by window, the first window of B carried over."""
-    import dataclasses
     import hashlib
     from pathlib import Path
 
     import outer_sim
-    from gt_control.design import design_outer_loop
     from gt_ident.data import DataWindow
     from gt_ident.fleet.unit import FleetUnit
     from gt_ident.fleet.valve import WindowConfig, window_rows
     from gt_ident.tools.valve_health import judge_windows
     from gt_ident.online.jobs import window_job
-    from gt_ident.windows import Window
     from gt_unit.profile import load_profile, shipped_profile_path
 
     path = Path(shipped_profile_path("gt_sim"))
     prof = load_profile(path)
-    a = outer_sim.design_at_signal_rate()
-    b = design_outer_loop(list(outer_sim.family_points(seed=2)), 0.6)
-    record, paths = [], []
-    for k, (design, seed, scale) in enumerate(((a, 30, None), (a, 31, None), (b, 41, None), (b, 42, None),
-                                               (b, 53, 1.0))):
-        w, ps, share = outer_sim.closed_loop_window(design, seed=seed, scale=scale)
-        assert share == 1.0
-        off = 20000 * k                                # one record: window k and its controllers shifted
-        w = Window(w.start + off, w.columns, w.data)
-        record.append(DataWindow(w, w.start * DT, w.end * DT))
-        paths += [dataclasses.replace(p, sample_index=p.sample_index + off) for p in ps]
+    wins, paths = outer_sim.redesign_record(20000)   # one record: window k and its controllers shifted
+    record = [DataWindow(w, w.start * DT, w.end * DT) for w in wins]
     tau, vf = prof.identification.tau, prof.identification.validate_fraction
     call = lambda fn, *args: fn(*args)  # noqa: E731
 

@@ -8,7 +8,6 @@ reference carried over from A's last window, which is in the other file. A bag w
 decode gives INVALID windows that say why."""
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,6 @@ import pytest
 import yaml
 
 import outer_sim
-from gt_control.design import design_outer_loop
 from gt_ident.bag import DEFAULT_QOS, BagWriter, TopicSpec, iter_messages, message_definition
 from gt_ident.bag.format import LATCHED
 from gt_ident.data import chapter3_roles, hammerstein_windows, load_data
@@ -31,7 +29,6 @@ from gt_ident.online.pipeline import OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, Verdi
 from gt_ident.online.streams import ChapterThreeStream, Controllers, readers
 from gt_ident.online import record_baseline
 from gt_ident.tools.valve_health import judge_windows
-from gt_ident.windows import Window
 from gt_unit.profile import load_profile, shipped_profile_path
 
 DT = 0.1
@@ -113,15 +110,7 @@ def _write(folder: Path, windows, paths, ts, defs, bad_n_x: int | None = None) -
 @pytest.fixture(scope="module")
 def record(tmp_path_factory):
     """Windows 0, 1 (design A) in early/, 2, 3, 4 (design B, the last one fouled) in late/."""
-    a = outer_sim.design_at_signal_rate()
-    b = design_outer_loop(list(outer_sim.family_points(seed=2)), 0.6)
-    wins, paths = [], []
-    for k, (design, seed, scale) in enumerate(((a, 30, None), (a, 31, None), (b, 41, None), (b, 42, None),
-                                               (b, 53, 1.0))):
-        w, ps, share = outer_sim.closed_loop_window(design, seed=seed, scale=scale)
-        assert share == 1.0
-        wins.append(Window(w.start + OFF * k, w.columns, w.data))
-        paths += [dataclasses.replace(p, sample_index=p.sample_index + OFF * k) for p in ps]
+    wins, paths = outer_sim.redesign_record(OFF)
     root = tmp_path_factory.mktemp("outer_bags")
     ts, defs = _typestore()
     early = _write(root / "b_early", wins[:2], [p for p in paths if p.sample_index < wins[2].start - 600], ts, defs)
