@@ -28,6 +28,7 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
 
 import numpy as np  # noqa: E402
 
+from bench_timing import median_time  # noqa: E402
 from gt_ident.cobra import cobra  # noqa: E402
 from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals  # noqa: E402
 from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402
@@ -38,16 +39,6 @@ from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_fam
 from gt_ident.cobra.generalized_plant import ScalingSchedule  # noqa: E402
 
 
-def _median_time(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
-
-
 def main() -> dict:
     out: dict = {"N": 1500, "lag_window": [-100, 100], "order": 6, "block_rows": 10}
     t = time.perf_counter()
@@ -56,11 +47,11 @@ def main() -> dict:
     s06 = sig[0.6]
     sc = make_scaling(s06, 1500, "per_unit")
     eta, nu = sc.scale_eta(s06.eta[:1500]), sc.scale_nu(s06.nu[:1500])
-    out["fit_s_median"] = round(_median_time(lambda: cobra(eta, nu, 6, lag_window=(-100, 100), block_rows=10,
+    out["fit_s_median"] = round(median_time(lambda: cobra(eta, nu, 6, lag_window=(-100, 100), block_rows=10,
                                                            dt=0.25, feedthrough=False), 21), 5)
-    out["fit_s_median_window400"] = round(_median_time(
+    out["fit_s_median_window400"] = round(median_time(
         lambda: cobra(eta, nu, 6, lag_window=(-400, 400), block_rows=10, dt=0.25, feedthrough=False), 5), 5)
-    out["identify_plant_s_median"] = round(_median_time(lambda: identify_generalized_plant(s06), 11), 5)
+    out["identify_plant_s_median"] = round(median_time(lambda: identify_generalized_plant(s06), 11), 5)
     out["fit_goal_s"] = 0.1
     out["fit_goal_met"] = out["fit_s_median"] < 0.1
 

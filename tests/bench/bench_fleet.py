@@ -42,20 +42,13 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
     if str(ROOT / pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / pkg))
 
+from bench_timing import timed  # noqa: E402
+
 YEAR_S = 365.25 * 86400.0
 
 
 def _env_int(name: str, default: int) -> int:
     return int(os.environ.get(name, default))
-
-
-def _timed(job, k: int) -> tuple[list[float], object]:
-    times, res = [], None
-    for _ in range(k):
-        t0 = time.perf_counter()
-        res = job()
-        times.append(time.perf_counter() - t0)
-    return times, res
 
 
 def _keys(table) -> list[tuple]:
@@ -192,7 +185,7 @@ def _bench(base: Path, k: int, units: int, months: int) -> dict:
         for _ in range(k):                            # interleaved: a change of the machine's load hits all alike
             for m, ex in execs.items():
                 c0 = _cpu_seconds(clients[m])
-                t, res = _timed(partial(job, ex), 1)
+                t, res = timed(partial(job, ex), 1)
                 cpu[m].append(_cpu_seconds(clients[m]) - c0)
                 times[m] += t
                 ref = res if m == "serial" else ref

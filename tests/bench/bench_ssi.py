@@ -46,7 +46,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 import tracemalloc
 from functools import partial
 from pathlib import Path
@@ -57,6 +56,8 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[2]
 
 import numpy as np  # noqa: E402
+
+from bench_timing import median_time, timed  # noqa: E402
 
 PINS = {"sippy_unipi": "1.0.1", "nfoursid": "1.0.2"}
 N_STATES, N_U, N_Y, ROWS = 4, 3, 2, 10
@@ -164,13 +165,7 @@ def markov_error(mats: tuple, true) -> float:
 
 # --------------------------------------------------------------------------------------------------- ours
 def time_ours(fn, k: int) -> tuple[list[float], object]:
-    fn()                                             # warm-up, untimed
-    times, res = [], None
-    for _ in range(k):
-        t0 = time.perf_counter()
-        res = fn()
-        times.append(time.perf_counter() - t0)
-    return times, res
+    return timed(fn, k, warm_up=True)
 
 
 # ------------------------------------------------------------------------------------------ peers (children)
@@ -200,12 +195,7 @@ def peer_child(name: str, data: str, out: str, k: int) -> None:
             return ss_.a, ss_.b, ss_.c, ss_.d
     else:
         raise ValueError(name)
-    call()
-    times = []
-    for _ in range(k):
-        t0 = time.perf_counter()
-        mats = call()
-        times.append(time.perf_counter() - t0)
+    times, mats = timed(call, k, warm_up=True)
     np.savez(out, times=np.array(times), a=mats[0], b=mats[1], c=mats[2], d=mats[3])
 
 
@@ -395,13 +385,7 @@ def make_data_segment(sys_, u: np.ndarray, rng: np.random.Generator) -> np.ndarr
 def gemm_rate(n: int = 1500, k: int = 5) -> float:
     """FLOP/s of a warm n x n matrix product (2 n^3 FLOPs), median of k."""
     a = np.random.default_rng(0).standard_normal((n, n))
-    a @ a
-    times = []
-    for _ in range(k):
-        t0 = time.perf_counter()
-        a @ a
-        times.append(time.perf_counter() - t0)
-    return 2.0 * n ** 3 / float(np.median(times))
+    return 2.0 * n ** 3 / median_time(lambda: a @ a, k)
 
 
 def floor_ratios(table: dict, rate: float) -> dict[str, float]:

@@ -30,7 +30,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -41,21 +40,12 @@ for pkg in ("gt_sim", "gt_ident"):
 
 import numpy as np  # noqa: E402
 
+from bench_timing import median_time  # noqa: E402
 from gt_ident.archive_study import PAPER_IMPROVEMENT, run_archive_study  # noqa: E402
 from gt_sim.archive import PAPER_LIKE, JointArchiveConfig, generate_joint_archive  # noqa: E402
 
 SEEDS = 6
 TIMING_RUNS = 5
-
-
-def _median_time(fn, k: int) -> float:
-    fn()
-    ts = []
-    for _ in range(k):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return float(np.median(ts))
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:
@@ -97,7 +87,7 @@ def main(plot_dir: Path | None = None) -> dict:
         "single_segment_inputs": [list(map(list, s.single_inputs)) for s in studies[:1]],
     }
     out["paper_like"] = paper_like()
-    out["study_s_median"] = round(_median_time(lambda: run_archive_study(joints[0]), TIMING_RUNS), 4)
+    out["study_s_median"] = round(median_time(lambda: run_archive_study(joints[0]), TIMING_RUNS), 4)
     out["timing"] = f"warm (one untimed call first), median of k={TIMING_RUNS} runs, perf_counter, seed 0"
     out["goals_met"] = bool(out["gain_rel_err_max"] <= 0.10 and out["rms_improvement_vs_best_single"] >= 0.09
                             and out["rms_improvement_vs_glued"] > 0 and out["single_segments_identifiable"] == 0)
