@@ -19,7 +19,6 @@ import os
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 
@@ -31,6 +30,7 @@ for p in (ROOT / "gt_ident", ROOT / "tests"):
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("GT_TEST_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+from bench_spin import spin_in_thread  # noqa: E402
 from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition  # noqa: E402
 
 N_SHORT = int(os.environ.get("GT_BENCH_PLAYER_N", "30000"))
@@ -97,13 +97,7 @@ def delivered(bag: Path, mode: str) -> tuple[float, float]:
     node.create_subscription(TurbineSignals, "/gt/signals", slow, qos)
     ex = SingleThreadedExecutor()
     ex.add_node(node)
-    stop = threading.Event()
-    def spin() -> None:
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
-    th = threading.Thread(target=spin, daemon=True)
-    th.start()
+    stop_spinning = spin_in_thread(ex, 0.05)
     try:
         _, wall, _ = run_player(bag, rate=0.0, qos_mode=mode, min_subscribers=1, wait_timeout_s=30.0, start_delay_s=1.0,
                                 publish_clock=False)
@@ -114,8 +108,7 @@ def delivered(bag: Path, mode: str) -> tuple[float, float]:
                 break
             last = len(got)
     finally:
-        stop.set()
-        th.join(5.0)
+        stop_spinning()
         ex.shutdown()
         node.destroy_node()
         rclpy.shutdown()

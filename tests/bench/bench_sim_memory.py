@@ -40,6 +40,8 @@ import threading
 import time
 from pathlib import Path
 
+from bench_spin import spin_in_thread
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -123,14 +125,7 @@ def child(variant: str, kills: int, period: float, rtf: float) -> dict:
     node = sim_node.SimNode()
     ex = EventsExecutor()
     ex.add_node(node)
-    stop = threading.Event()
-
-    def spin_loop() -> None:
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.1)
-
-    spin = threading.Thread(target=spin_loop, daemon=True)
-    spin.start()
+    stop_spinning = spin_in_thread(ex, 0.1)
     node.start()
     trace: list[tuple[float, float, float, int]] = []   # (wall, rss MB, traced MB, matched /gt/signals readers)
     sampler_stop = threading.Event()
@@ -174,8 +169,7 @@ def child(variant: str, kills: int, period: float, rtf: float) -> dict:
     finally:
         _kill(keep)
         sampler_stop.set()
-        stop.set()
-        spin.join(timeout=5)
+        stop_spinning()
         node.shutdown()
         ex.shutdown(timeout_sec=1.0)
         node.destroy_node()
