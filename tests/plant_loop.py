@@ -459,20 +459,6 @@ class LoopProbe(ProbeNode):
         st = list(self.status)
         return bool(st) and st[-1].mode == self._ControllerStatus.MODE_ACTIVE
 
-    def call(self, srv_type: Any, name: str, timeout_s: float = 20.0, **fields: Any) -> Any:
-        """A service call from the probe (its response); AssertionError when it is not there or does not answer."""
-        cli = self.node.create_client(srv_type, name)
-        try:
-            assert wait_for(cli.service_is_ready, timeout_s, 0.05), f"{name} not available"
-            req = srv_type.Request()
-            for k, v in fields.items():
-                setattr(req, k, v)
-            fut = cli.call_async(req)
-            assert wait_for(fut.done, timeout_s, 0.02), f"{name} did not answer"
-            return fut.result()
-        finally:
-            self.node.destroy_client(cli)
-
     def parameters(self, node_fqn: str) -> dict[str, Any]:
         """Every parameter of node ``node_fqn`` (list_parameters, then get_parameters): name -> value message."""
         from rcl_interfaces.srv import GetParameters, ListParameters

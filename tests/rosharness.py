@@ -11,7 +11,7 @@ import subprocess
 import threading
 import time
 from pathlib import Path
-from typing import Callable, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 from launcher import Graph, Launcher, load_graph
 
@@ -44,6 +44,9 @@ class ProbeNode:
     ``quiet``: without /rosout. `spin_in_thread` spins it in a daemon thread; `close` stops that thread and
     shuts executor, node and context down."""
 
+    #: How long `call` waits for the service and then for its answer, unless told [s].
+    call_timeout_s = 20.0
+
     def __init__(self, name: str, quiet: bool = False) -> None:
         import rclpy
         from rclpy.experimental import EventsExecutor
@@ -64,6 +67,21 @@ class ProbeNode:
                 self.ex.spin_once(timeout_sec=step_s)
         self._thread = threading.Thread(target=spin, name=thread_name, daemon=True)
         self._thread.start()
+
+    def call(self, srv_type: Any, name: str, timeout_s: float | None = None, **fields: Any) -> Any:
+        """A service call from this node while its thread spins it: the response; AssertionError when the
+        service is not there or does not answer within ``timeout_s`` (default `call_timeout_s`)."""
+        timeout_s = self.call_timeout_s if timeout_s is None else timeout_s
+        cli = self.node.create_client(srv_type, name)
+        try:
+            if not wait_until(cli.service_is_ready, timeout_s, 0.05):
+                raise AssertionError(f"{name} not available")
+            fut = cli.call_async(request(srv_type, **fields))
+            if not wait_until(fut.done, timeout_s):
+                raise AssertionError(f"{name} did not answer")
+            return fut.result()
+        finally:
+            self.node.destroy_client(cli)
 
     def close(self) -> None:
         import rclpy
@@ -173,15 +191,20 @@ def launch_graphs(graphs: Sequence[Graph], ready_timeout: float = 60.0) -> Itera
         assert not stray, f"processes survived teardown: {stray}"
 
 
+def request(srv_type: Any, **fields: Any) -> Any:
+    """A request of service type ``srv_type`` with ``fields`` set."""
+    req = srv_type.Request()
+    for k, v in fields.items():
+        setattr(req, k, v)
+    return req
+
+
 def call(node, ex, srv_type, name: str, timeout: float = 20.0, **fields):
     """Call a service from a probe node, spinning its executor; returns the response."""
     cli = node.create_client(srv_type, name)
     try:
         assert spin_until(ex, cli.service_is_ready, timeout=timeout), f"{name} not available"
-        req = srv_type.Request()
-        for k, v in fields.items():
-            setattr(req, k, v)
-        fut = cli.call_async(req)
+        fut = cli.call_async(request(srv_type, **fields))
         assert spin_until(ex, fut.done, timeout=timeout), f"{name} did not answer"
         return fut.result()
     finally:

@@ -112,6 +112,8 @@ class Probe(ProbeNode):
     the outer-loop commands, each transient-local where its publisher offers it, so the probe also gets
     what a restarted node published before the probe matched it (the bags must have that too)."""
 
+    call_timeout_s = 30.0
+
     def __init__(self) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -167,24 +169,6 @@ class Probe(ProbeNode):
         with self.lock:
             pts = np.array([(w, s) for w, s, _ in self.sim_clock]) if self.sim_clock else np.zeros((1, 2))
         return float(np.interp(wall, pts[:, 0], pts[:, 1]))
-
-    def call(self, srv_type, name: str, timeout: float = 30.0, **fields):
-        cli = self.node.create_client(srv_type, name)
-        try:
-            if not cli.wait_for_service(timeout_sec=timeout):
-                raise RuntimeError(f"{name} not available")
-            req = srv_type.Request()
-            for k, v in fields.items():
-                setattr(req, k, v)
-            fut = cli.call_async(req)
-            end = time.monotonic() + timeout
-            while not fut.done() and time.monotonic() < end:
-                time.sleep(0.02)
-            if not fut.done():
-                raise RuntimeError(f"{name} did not answer")
-            return fut.result()
-        finally:
-            self.node.destroy_client(cli)
 
 
 def diag_key(arr) -> tuple:
