@@ -83,15 +83,22 @@ class Batch:
     messages: list[tuple[int, int, int, bytes, int]]
 
 
+def _sized(buf, pos: int, end: int, prefix: struct.Struct, short: str, beyond: str) -> tuple[int, int]:
+    """The field after the length ``prefix`` (`_U32` / `_U64`) at ``pos``: its (start, stop), both within
+    ``end``; BagError ``short`` when the prefix does not fit, ``beyond`` when the field does not."""
+    if pos + prefix.size > end:
+        raise BagError(short)
+    start = pos + prefix.size
+    stop = start + prefix.unpack_from(buf, pos)[0]
+    if stop > end:
+        raise BagError(beyond)
+    return start, stop
+
+
 def _string(buf, pos: int, end: int) -> tuple[str, int]:
-    if pos + 4 > end:
-        raise BagError("string length beyond record")
-    n = _U32.unpack_from(buf, pos)[0]
-    pos += 4
-    if pos + n > end:
-        raise BagError("string beyond record")
+    start, stop = _sized(buf, pos, end, _U32, "string length beyond record", "string beyond record")
     try:
-        return bytes(buf[pos:pos + n]).decode("utf-8"), pos + n
+        return bytes(buf[start:stop]).decode("utf-8"), stop
     except UnicodeDecodeError as exc:
         raise BagError(f"string is not UTF-8 ({exc.reason})") from None
 
@@ -202,25 +209,16 @@ def _plain_record(buf, op: int, body: int, rec_end: int, scan: FileScan) -> tupl
         sid = struct.unpack_from("<H", buf, body)[0]
         name, p = _string(buf, body + 2, rec_end)
         enc, p = _string(buf, p, rec_end)
-        if p + 4 > rec_end:
-            raise BagError("schema record too short")
-        n = _U32.unpack_from(buf, p)[0]
-        if p + 4 + n > rec_end:
-            raise BagError("schema data beyond record")
-        scan.schemas[sid] = (name, enc, bytes(buf[p + 4:p + 4 + n]))
+        start, stop = _sized(buf, p, rec_end, _U32, "schema record too short", "schema data beyond record")
+        scan.schemas[sid] = (name, enc, bytes(buf[start:stop]))
         return None
     if rec_end - body < 4:
         raise BagError("channel record too short")
     cid, sid = struct.unpack_from("<HH", buf, body)
     topic, p = _string(buf, body + 4, rec_end)
     enc, p = _string(buf, p, rec_end)
-    if p + 4 > rec_end:
-        raise BagError("channel record too short")
-    mlen = _U32.unpack_from(buf, p)[0]
-    p += 4
-    meta, mend = {}, p + mlen
-    if mend > rec_end:
-        raise BagError("channel metadata beyond record")
+    p, mend = _sized(buf, p, rec_end, _U32, "channel record too short", "channel metadata beyond record")
+    meta: dict[str, str] = {}
     while p < mend:
         k, p = _string(buf, p, mend)
         v, p = _string(buf, p, mend)
@@ -276,17 +274,12 @@ def _chunk_data(buf, body: int, rec_end: int, scan: FileScan, limits: Limits) ->
         raise BagError("chunk header beyond record")
     t0, _t1, usize, crc = _CHUNK_HEAD.unpack_from(buf, body)
     comp, p = _string(buf, body + _CHUNK_HEAD.size, rec_end)
-    if p + 8 > rec_end:
-        raise BagError("chunk header beyond record")
-    n = _U64.unpack_from(buf, p)[0]
-    p += 8
-    if p + n > rec_end:
-        raise BagError("chunk records beyond the chunk")
+    p, stop = _sized(buf, p, rec_end, _U64, "chunk header beyond record", "chunk records beyond the chunk")
     budget = max(limits.max_inflation * max(scan.size, 1), limits.max_chunk_bytes) - scan.inflated
     if usize > min(limits.max_chunk_bytes, budget):
         raise BagError(f"chunk claims {usize} decompressed bytes (limit {min(limits.max_chunk_bytes, budget)})")
     with memoryview(buf) as mv:
-        data = _decompress(comp, mv[p:p + n], usize)
+        data = _decompress(comp, mv[p:stop], usize)
     scan.inflated += len(data)
     if len(data) != usize:
         raise BagError(f"chunk decompressed to {'more than ' if len(data) > usize else ''}{len(data)} bytes, "
