@@ -313,15 +313,22 @@ class ValveMonitor:
         own = rejudge(r, base, u.loop, u.cfg)
         if own.health is None:
             return f"; its window is not a reference to carry: {own.reason}"
+        exc = self._keep_judged(own, span)
+        return "" if exc is None else f"; its window not saved as the last judged one: {exc}"
+
+    def _keep_judged(self, r: WindowVerdict, span: tuple[float, float]) -> OSError | None:
+        """Remember ``r`` (over ``span``) as the last judged window and save it into the folder, if there is
+        one; the OSError of that save, None when it is saved or there is no folder."""
         with self._lock:
-            self._last_judged = (own, span)
+            self._last_judged = (r, span)
         folder = self._folder()
-        if folder is not None:
-            try:
-                save_judged(folder, own)
-            except OSError as exc:
-                return f"; its window not saved as the last judged one: {exc}"
-        return ""
+        if folder is None:
+            return None
+        try:
+            save_judged(folder, r)
+        except OSError as exc:
+            return exc
+        return None
 
     # -- a window ------------------------------------------------------------------------------------
     def judge(self, r: WindowVerdict, t: float, generation: int | None = None,
@@ -387,14 +394,9 @@ class ValveMonitor:
         if r.health is None and r.fit is not None and root is not None:
             r, notes = self._bridge_to(r, span, last)
         if r.health is not None:
-            with self._lock:
-                self._last_judged = (r, span)
-            folder = self._folder()
-            if folder is not None:
-                try:
-                    save_judged(folder, r)
-                except OSError as exc:
-                    notes.append(Note("warn", f"last judged window not saved: {exc}", True))
+            exc = self._keep_judged(r, span)
+            if exc is not None:
+                notes.append(Note("warn", f"last judged window not saved: {exc}", True))
         return r, notes
 
     def _bridge_to(self, r: WindowVerdict, span: tuple[float, float],
