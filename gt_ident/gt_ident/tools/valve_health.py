@@ -221,6 +221,21 @@ def print_table(results: Sequence[WindowResult], out) -> None:
             print(f"{'':<28} {'':>6} reason: {r.reason}", file=out)
 
 
+def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, legend_loc: str) -> Path:
+    """Label ``ax`` (legend at ``legend_loc``, a light grid), write ``fig`` to ``path`` and close it."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(loc=legend_loc)
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float, unit: str,
                  trend: ValveTrend | None = None) -> list[Path]:
     """trend.png, dpsi.png, prognosis.png (with ``trend`` and a judged window) and results.json in ``folder``."""
@@ -247,15 +262,8 @@ def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float
             ax.annotate(Path(s).name, (xs[0], max(ys) if ys else 0), fontsize=7, rotation=20)
         x0 += len(rs) + 1
     ax.axhline(tau, color="k", ls="--", lw=1, label=f"tau = {tau:g}")
-    ax.set_xlabel("window (per source, in time order)")
-    ax.set_ylabel("max |dPsi|  [flow area]")
-    ax.set_title(f"{unit}: valve health per window (green healthy, red fault, x invalid)")
-    ax.legend(loc="upper left")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    files.append(folder / "trend.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_finish(fig, ax, folder / "trend.png", "window (per source, in time order)", "max |dPsi|  [flow area]",
+                         f"{unit}: valve health per window (green healthy, red fault, x invalid)", "upper left"))
     fig, ax = plt.subplots(figsize=(9, 4))
     for r in results:
         if r.v is None:
@@ -269,15 +277,9 @@ def write_report(folder: str | Path, results: Sequence[WindowResult], tau: float
     ax.axhline(tau, color="k", ls="--", lw=0.8, label=f"+-tau = {tau:g}")
     ax.axhline(-tau, color="k", ls="--", lw=0.8)
     ax.axhline(0.0, color="0.5", lw=0.5)
-    ax.set_xlabel("valve stroke u = f0^-1(v)  [% span]")
-    ax.set_ylabel("dPsi  [flow area]")
-    ax.set_title("dPsi of every compared window with its band (3.6.4): where on the stroke the valve lost area")
-    ax.legend(loc="lower left")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    files.append(folder / "dpsi.png")
-    fig.savefig(files[-1], dpi=110)
-    plt.close(fig)
+    files.append(_finish(fig, ax, folder / "dpsi.png", "valve stroke u = f0^-1(v)  [% span]", "dPsi  [flow area]",
+                         "dPsi of every compared window with its band (3.6.4): where on the stroke the valve lost area",
+                         "lower left"))
     if trend is not None and plot_trend(trend, folder / "prognosis.png", f"{unit}: valve-health trend and tau crossing"):
         files.append(folder / "prognosis.png")
     files.append(folder / "results.json")
