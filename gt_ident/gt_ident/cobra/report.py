@@ -6,13 +6,14 @@ runs with the Agg backend.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from gt_ident.cobra.estimate import validation_fit  # noqa: E402
 from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals  # noqa: E402
@@ -103,54 +104,54 @@ def plot_fit_summary(families: Mapping[int, Sequence[GeneralizedPlant]],
     return _save(fig, _folder(folder) / "fig5_6_prediction_error.png")
 
 
+def _per_load_panels(plants: Sequence[GeneralizedPlant], curve: Callable[[GeneralizedPlant], tuple[np.ndarray, np.ndarray]],
+                     draw: str, markevery: int, titles: Sequence[str], xlabel: str, **title_kw: float) -> Figure:
+    """Two panels (z1, z2) with a curve per plant: ``curve(g)`` gives x and y (columns z1, z2), drawn by the axes
+    method ``draw`` (``plot``, ``loglog``) with the plant's marker; each panel titled, labelled, with a legend."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+    for k, g in enumerate(plants):
+        x, y = curve(g)
+        for ch in range(2):
+            getattr(axes[ch], draw)(x, y[:, ch], MARKERS[k % 6], ms=3, markevery=markevery,
+                                    label=f"Omega_bar={g.omega_bar:.1f}")
+    for ch in range(2):
+        axes[ch].set_title(titles[ch], **title_kw)
+        axes[ch].set_xlabel(xlabel)
+        axes[ch].legend(fontsize=8)
+    return fig
+
+
 def plot_step_responses(plants: Sequence[GeneralizedPlant], folder: str | Path, n_steps: int = 160,
                         physical: bool = False) -> Path:
     """Fig. 5.7: step from w to z1, z2 for each load (scaled, or physical units if physical=True)."""
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for k, g in enumerate(plants):
-        y = step_w_to_z(g, n_steps, physical)
-        t = np.arange(n_steps) * g.dt
-        for ch in range(2):
-            axes[ch].plot(t, y[:, ch], MARKERS[k % 6], ms=3, markevery=10, label=f"Omega_bar={g.omega_bar:.1f}")
-    for ch in range(2):
-        axes[ch].set_title(f"step w -> {Z_LABELS[ch]}" + (" (physical)" if physical else " (scaled)"))
-        axes[ch].set_xlabel("t [s]")
-        axes[ch].legend(fontsize=8)
+    fig = _per_load_panels(plants, lambda g: (np.arange(n_steps) * g.dt, step_w_to_z(g, n_steps, physical)), "plot",
+                           10, [f"step w -> {z}" + (" (physical)" if physical else " (scaled)") for z in Z_LABELS],
+                           "t [s]")
     return _save(fig, _folder(folder) / f"fig5_7_step_w_to_z{'_physical' if physical else ''}.png")
+
+
+def _own_peak_step(g: GeneralizedPlant, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Time and the physical w -> z1, z2 step, each divided by its own signed peak."""
+    y = step_w_to_z(g, n_steps, physical=True)[:, :2]
+    return np.arange(n_steps) * g.dt, y / y[np.abs(y).argmax(axis=0), [0, 1]]
 
 
 def plot_step_shapes(plants: Sequence[GeneralizedPlant], folder: str | Path, n_steps: int = 160) -> Path:
     """Fig. 5.7 on physical outputs without normalisation: each w -> z step divided by its own signed peak
     (`family_shape`), so only shape and time scale are compared; the spreads are in the titles."""
     fs = family_shape(plants, n_steps)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for k, g in enumerate(plants):
-        y = step_w_to_z(g, n_steps, physical=True)
-        t = np.arange(n_steps) * g.dt
-        for ch in range(2):
-            pk = y[np.abs(y[:, ch]).argmax(), ch]
-            axes[ch].plot(t, y[:, ch] / pk, MARKERS[k % 6], ms=3, markevery=10, label=f"Omega_bar={g.omega_bar:.1f}")
-    for ch in range(2):
-        axes[ch].set_title(f"w -> {Z_LABELS[ch]} / own peak (physical): shape spread {fs.shape_spread[ch]:.2f}, "
-                           f"gain spread {fs.peak_gain_spread[ch]:.2f}x", fontsize=8)
-        axes[ch].set_xlabel("t [s]")
-        axes[ch].legend(fontsize=8)
+    titles = [f"w -> {Z_LABELS[ch]} / own peak (physical): shape spread {fs.shape_spread[ch]:.2f}, "
+              f"gain spread {fs.peak_gain_spread[ch]:.2f}x" for ch in range(2)]
+    fig = _per_load_panels(plants, lambda g: _own_peak_step(g, n_steps), "plot", 10, titles, "t [s]", fontsize=8)
     return _save(fig, _folder(folder) / "fig5_7_step_shape_physical.png")
 
 
 def plot_sensitivity(plants: Sequence[GeneralizedPlant], folder: str | Path, physical: bool = False) -> Path:
     """Fig. 5.8: |G_zw(e^{j omega T_s})| of each load."""
     om = np.logspace(-3, np.log10(np.pi), 300)
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for k, g in enumerate(plants):
-        mag = sensitivity_w_to_z(g, om, physical)
-        f = om / (2 * np.pi * g.dt)
-        for ch in range(2):
-            axes[ch].loglog(f, mag[:, ch], MARKERS[k % 6], ms=3, markevery=25, label=f"Omega_bar={g.omega_bar:.1f}")
-    for ch in range(2):
-        axes[ch].set_title(f"|G w -> {Z_LABELS[ch]}|" + (" (physical)" if physical else " (scaled)"))
-        axes[ch].set_xlabel("frequency [Hz]")
-        axes[ch].legend(fontsize=8)
+    fig = _per_load_panels(plants, lambda g: (om / (2 * np.pi * g.dt), sensitivity_w_to_z(g, om, physical)), "loglog",
+                           25, [f"|G w -> {z}|" + (" (physical)" if physical else " (scaled)") for z in Z_LABELS],
+                           "frequency [Hz]")
     return _save(fig, _folder(folder) / f"fig5_8_sensitivity{'_physical' if physical else ''}.png")
 
 
