@@ -41,6 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gt_ident.subspace.bounds import check_int
 from gt_ident.subspace.errors import IdentifiabilityError
 from gt_ident.subspace.hankel import hankel_r, stacked_order
 from gt_ident.subspace.stacking import stack_segments
@@ -194,14 +195,6 @@ def _scaled_r(z: np.ndarray, starts: np.ndarray, lengths: np.ndarray, n_u: int, 
     return hankel_r(z / scale, rows, starts, lengths, order=stacked_order(rows, [n_u, n_y]))
 
 
-def _check_rows(name: str, value: object, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer, got {value!r}")
-    if value < low:
-        raise ValueError(f"{name} must be >= {low}, got {value}")
-    return int(value)
-
-
 def _noise_vector(noise_std: object, n_y: int) -> np.ndarray | None:
     if noise_std is None:
         return None
@@ -219,8 +212,8 @@ def theorem1_test(segments: Sequence[object], n: int, ell: int | None = None, no
     rows (default n + 1, the smallest the theorem allows; must exceed n); ``noise_std``: output noise
     standard deviation (scalar or per output) if known.  Returns a ``RankTest`` of kind "theorem1".
     """
-    n = _check_rows("n", n, 1)
-    ell = n + 1 if ell is None else _check_rows("ell", ell, 1)
+    n = check_int("n", n, 1)
+    ell = n + 1 if ell is None else check_int("ell", ell, 1)
     if ell <= n:
         raise ValueError(f"Theorem 1 needs l > n block rows; got l = {ell}, n = {n}")
     z, starts, lengths, n_u, _ = stack_segments(segments)

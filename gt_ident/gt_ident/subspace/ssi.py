@@ -51,7 +51,7 @@ from gt_ident.subspace.bounds import DEFAULT_MAX_MEMORY, check_dt, check_int, ch
 
 from gt_ident.subspace.hankel import (as_signal, hankel_gram, hankel_r, merge_r, min_samples, segment_layout,
                              stacked_order)
-from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, _check_rows, rank_test,
+from gt_ident.subspace.identifiability import (DEFAULT_RTOL, IdentifiabilityError, RankTest, rank_test,
                                                singular_values_from_gram, singular_values_from_r, theorem1_test)
 from gt_ident.subspace.order import (OrderWarning, UnstableEstimateWarning, choose_order, order_excess, stabilise,
                                      supported_order)
@@ -209,7 +209,7 @@ def subspace_rank_test(stats: SubspaceStats, n: int | None, rtol: float = DEFAUL
 def window_test(segments: Sequence[object], n: int | None, rows: int, rtol: float = DEFAULT_RTOL) -> RankTest:
     """The algorithm's own window condition: (4.41) and rank(W̄_L) >= n_u L + n on L = 2*rows block rows
     (exactly what ``identify`` checks; ``subspace_rank_test`` on exact R factors)."""
-    rows = _check_rows("rows", rows, 2)
+    rows = check_int("rows", rows, 2)
     z, starts, lengths, n_u, _ = stack_segments(segments)
     short = np.flatnonzero(lengths < 2 * rows)
     if short.size:
