@@ -47,6 +47,7 @@ from gt_ros.params import descriptor
 from gt_ros.spec import ParamSpec
 from gt_ros.qos import COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, STATUS_QOS
 from gt_ros.run import run_node
+from gt_ros.status_msgs import stamped_array
 from gt_interfaces.msg import ControllerStatus, GeneralizedPlant, OuterController, OuterLoopCommand, TurbineSignals
 
 from gt_unit.profile import UnitProfile
@@ -274,10 +275,7 @@ class ControlNode(Node):
                       "refused_plant_msgs": self._bad_msgs}
             st = diagnostic_status(status_name(self.get_fully_qualified_name(), "outer loop"), self._loop,
                                    values, self._last_cmd)
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(stamped_array([st], self.get_clock().now().to_msg()))
 
     def start(self) -> None:
         self._watchdog.start()

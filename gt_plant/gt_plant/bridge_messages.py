@@ -6,8 +6,8 @@ roles, an Excitation on ``excitation``: each role in the field its profile entry
 (``signals.<role>.field``), the value as the plant gave it (the profile's unit: readers convert), NaN for a
 Bad or missing sample and for every float field the plant does not serve, ``header.stamp`` the row's OPC UA
 source timestamp, ``frame_id`` the unit. What the plant applied (its echo tags) goes out as an
-OuterLoopCommand on ``plant/applied``. ``bridge_health``, ``diagnostic_values`` and ``diagnostics_array`` say
-what the session did on /diagnostics.
+OuterLoopCommand on ``plant/applied``. ``bridge_health`` and ``diagnostic_values`` say what the session did on
+/diagnostics (one status, `gt_ros.status_msgs.diagnostics_array`).
 """
 from __future__ import annotations
 
@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Mapping
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gt_interfaces.msg import Excitation, OuterLoopCommand, TurbineSignals, ValveHealth
 from rosgraph_msgs.msg import Clock
 
@@ -29,7 +28,6 @@ if TYPE_CHECKING:
     from .session import SessionStats
 
 __all__ = ["TopicFields", "applied_msg", "alarm_text", "bridge_health", "clock_msg", "diagnostic_values",
-           "diagnostics_array",
            "excitation_msg", "export_values", "set_stamp", "signals_msg", "topic_fields", "unread_roles",
            "verdict_text"]
 
@@ -183,19 +181,6 @@ def verdict_text(msg: ValveHealth, unit: str) -> str:
     return (f"gt valve health {name} on {unit}: max |dPsi| {msg.max_abs_delta_psi:.4g} (tau {msg.tau:.4g}) at "
             f"{msg.argmax_u:.1f} % valve span, window samples {msg.window_start}..{msg.window_end}"
             + (f": {msg.reason}" if msg.reason else ""))
-
-
-def diagnostics_array(name: str, hardware_id: str, level: str, message: str, values: Mapping[str, Any],
-                      now: Any) -> DiagnosticArray:
-    """One /diagnostics status (level OK / WARN / ERROR by name) stamped ``now`` (a builtin_interfaces Time)."""
-    st = DiagnosticStatus()
-    st.name, st.hardware_id = name, hardware_id
-    st.level, st.message = getattr(DiagnosticStatus, level), message
-    st.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
-    arr = DiagnosticArray()
-    arr.header.stamp = now
-    arr.status = [st]
-    return arr
 
 
 def bridge_health(now: SessionStats, before: SessionStats | None) -> tuple[str, str]:

@@ -36,11 +36,11 @@ from gt_ros.params import descriptor
 from gt_ros.qos import CLOCK_QOS, COMMAND_QOS, DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, STATUS_QOS
 from gt_ros.run import run_node
 from gt_ros.spec import ParamSpec
+from gt_ros.status_msgs import diagnostics_array
 from gt_unit.topics import resolve_profile
 
 from .bridge_messages import (alarm_text, applied_msg, bridge_health, clock_msg, diagnostic_values,
-                              diagnostics_array, excitation_msg, export_values, signals_msg, topic_fields,
-                              unread_roles)
+                              excitation_msg, export_values, signals_msg, topic_fields, unread_roles)
 from .bridge_params import BRIDGE_PARAMETERS, UNIT_PROFILE, settings
 from .certs import load_trusted, read_certificate
 from .security import password_of

@@ -8,16 +8,14 @@ the /clock tick of that time.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from gt_interfaces.msg import Excitation, SimTruth, TurbineSignals
 from rosgraph_msgs.msg import Clock
 
 from .simulator import Sample
-from .status import Health
 
-__all__ = ["SampleMessages", "diagnostic_array", "sample_messages", "stamp"]
+__all__ = ["SampleMessages", "sample_messages", "stamp"]
 
 
 @dataclass(frozen=True)
@@ -77,17 +75,3 @@ def sample_messages(s: Sample, k: int, t: float, unit: str, dt: float, excitatio
     clk = Clock()
     clk.clock = m.header.stamp
     return SampleMessages(m, e, tr, clk)
-
-
-def diagnostic_array(name: str, hardware_id: str, status: Health, values: Mapping[str, str],
-                     now: Any) -> DiagnosticArray:
-    """A /diagnostics message of one status stamped ``now`` (a builtin_interfaces Time)."""
-    st = DiagnosticStatus()
-    st.name = name
-    st.hardware_id = hardware_id
-    st.level, st.message = getattr(DiagnosticStatus, status.level), status.message
-    st.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-    arr = DiagnosticArray()
-    arr.header.stamp = now
-    arr.status = [st]
-    return arr

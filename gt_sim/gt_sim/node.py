@@ -43,13 +43,14 @@ from gt_ros.diagnostics import status_name
 from gt_ros.params import descriptor
 from gt_ros.qos import CLOCK_QOS, DIAGNOSTICS_QOS, SIGNAL_QOS
 from gt_ros.run import run_node
+from gt_ros.status_msgs import diagnostics_array
 from gt_interfaces.msg import Excitation, OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetExcitation, SetFault, SetLoad, SetScenario
 
 from . import parameters as pm
 from . import scenario as sc
 from .lockstep import missing_peers, readers_needed
-from .messages import diagnostic_array, sample_messages
+from .messages import sample_messages
 from .simulator import Sample, Simulator
 from .stepping import Hooks, Stepper
 
@@ -184,9 +185,9 @@ class SimNode(Node):
 
     def _publish_diagnostics(self) -> None:
         health, values = self._stepper.diagnostics(self._sim)
-        self.pub_diag.publish(diagnostic_array(status_name(self.get_fully_qualified_name(), "simulator"),
-                                               str(self._value("unit_id")), health, values,
-                                               self.get_clock().now().to_msg()))
+        self.pub_diag.publish(diagnostics_array(status_name(self.get_fully_qualified_name(), "simulator"),
+                                                str(self._value("unit_id")), health.level, health.message, values,
+                                                self.get_clock().now().to_msg()))
 
     # -- services -----------------------------------------------------------------------------
     def _apply(self, what: str, fn: Callable[[], str], response, mirror: Callable[[], dict[str, Any]]):

@@ -7,10 +7,9 @@ from pathlib import Path
 
 import pytest
 import yaml
-from diagnostic_msgs.msg import DiagnosticStatus
 from gt_interfaces.msg import OuterLoopCommand, ValveHealth
 
-from gt_plant.bridge_messages import (alarm_text, applied_msg, clock_msg, diagnostics_array, excitation_msg,
+from gt_plant.bridge_messages import (alarm_text, applied_msg, clock_msg, excitation_msg,
                                       export_values, signals_msg, topic_fields, unread_roles, verdict_text)
 from gt_plant.bridge_params import BRIDGE_PARAMETERS, UNIT_PROFILE, settings
 from gt_plant.errors import PlantError
@@ -120,12 +119,9 @@ def test_the_message_export_says_every_verdict_in_one_line_of_the_alarm_texts_sh
     assert export_values(v, "unit7")["message"] == alarm_text(v, "unit7")
 
 
-def test_clock_and_diagnostics():
+def test_clock_stamps_to_the_nanosecond():
     c = clock_msg(3.000000001)
     assert (c.clock.sec, c.clock.nanosec) == (3, 1)
-    arr = diagnostics_array("/gt/opcua_bridge: plant", "opc.tcp://x", "WARN", "bad quality", {"gaps": 2}, c.clock)
-    (st,) = arr.status
-    assert st.level == DiagnosticStatus.WARN and st.values[0].key == "gaps" and st.values[0].value == "2"
 
 
 def test_a_profile_the_bridge_cannot_serve_is_refused_with_the_reason(profile):

@@ -5,11 +5,10 @@ from __future__ import annotations
 import math
 
 import pytest
-from diagnostic_msgs.msg import DiagnosticStatus
 
 from gt_sim import scenario as sc
 from gt_sim.lockstep import LockstepBook
-from gt_sim.messages import diagnostic_array, sample_messages, stamp
+from gt_sim.messages import sample_messages, stamp
 from gt_sim.simulator import Simulator
 from gt_sim.status import Health, diagnostic_values, growth_values, health, partner_state, run_summary
 
@@ -87,13 +86,3 @@ def test_the_messages_of_a_sample_share_one_header():
     assert tr.fault_active and tr.fault_scale == 2.0
     off = sample_messages(s, 7, 1.25, "unit2", 0.1, False, None)
     assert not off.truth.fault_active and off.truth.fault_scale == 0.0 and not off.excitation.active
-
-
-def test_diagnostic_array_carries_level_message_and_values():
-    arr = diagnostic_array("/gt/sim: simulator", "unit1", Health("WARN", "late"), {"a": "1", "b": "x"},
-                           sample_messages(_sim().step(), 0, 3.5, "u", 0.1, False, None).clock.clock)
-    (st,) = arr.status
-    assert st.level == DiagnosticStatus.WARN and st.message == "late"
-    assert (st.name, st.hardware_id) == ("/gt/sim: simulator", "unit1")
-    assert [(kv.key, kv.value) for kv in st.values] == [("a", "1"), ("b", "x")]
-    assert arr.header.stamp.sec == 3 and arr.header.stamp.nanosec == 500_000_000

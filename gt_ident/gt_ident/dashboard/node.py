@@ -36,6 +36,7 @@ from rclpy.serialization import deserialize_message
 
 from gt_ros.diagnostics import in_namespace, status_name
 from gt_ros.run import run_node
+from gt_ros.status_msgs import stamped_array
 from gt_interfaces.msg import (ControllerStatus, Excitation, GeneralizedPlant, OuterLoopCommand, TurbineSignals,
                                ValveHealth)
 from gt_ident.dashboard.access import NODE, Access
@@ -224,10 +225,7 @@ class DashboardNode(Node):
                      KeyValue(key="thinned", value=str(self.thinned)),
                      KeyValue(key="dropped_malformed", value=str(self.dropped))] + [
             KeyValue(key=f"rows_{k}", value=str(v)) for k, v in sizes.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
-        self._diag_pub.publish(arr)
+        self._diag_pub.publish(stamped_array([st], self.get_clock().now().to_msg()))
 
     def shutdown(self) -> None:
         self.server.stop()

@@ -28,6 +28,7 @@ from gt_ros.diagnostics import status_name
 from gt_ros.params import descriptor
 from gt_ros.qos import DIAGNOSTICS_QOS, LATCHED_QOS, SIGNAL_QOS, latched
 from gt_ros.run import run_node
+from gt_ros.status_msgs import stamped_array
 from gt_interfaces.msg import (Excitation, GeneralizedPlant, HammersteinModel, OuterController, OuterLoopCommand,
                                TurbineSignals, ValveHealth)
 
@@ -277,10 +278,7 @@ class IdentNode(Node):
         st = DiagnosticStatus(level=level, message=message,
                               name=status_name(self.get_fully_qualified_name(), "valve health"))
         st.values = [KeyValue(key=k, value=str(v)) for k, v in vals.items()]
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [st]
-        self.pub_diag.publish(arr)
+        self.pub_diag.publish(stamped_array([st], self.get_clock().now().to_msg()))
 
     def start(self) -> None:
         self._worker.start()
