@@ -33,6 +33,8 @@ from cryptography.hazmat.primitives.asymmetric import rsa
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from gt_plant.errors import CertificateError
+from gt_unit.errors import FileRefused
+from gt_unit.files import read_small_file
 
 __all__ = ["CERT_SUFFIXES", "DEFAULT_HOSTNAMES", "SERVER_URI", "BRIDGE_URI", "Pki", "application_uri_of",
            "load_trusted", "make_certificate", "make_pki", "read_certificate"]
@@ -220,14 +222,9 @@ def read_certificate(path: Path) -> x509.Certificate:
     """The certificate in ``path`` (DER or PEM); CertificateError when missing, unreadable or not one."""
     path = Path(path)
     try:
-        if not path.is_file():
-            raise CertificateError(f"certificate {path} is missing or not a regular file")
-        if path.stat().st_size > _MAX_CERT_BYTES:
-            raise CertificateError(f"{path} is too large to be a certificate")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise CertificateError(f"cannot read certificate {path}: {exc.strerror}") from None
-    return _parse(data, path)
+        return _parse(read_small_file(path, "certificate", _MAX_CERT_BYTES), path)
+    except FileRefused as exc:
+        raise CertificateError(str(exc)) from None
 
 
 def application_uri_of(cert: x509.Certificate | Path) -> str:

@@ -35,7 +35,6 @@ import contextvars
 import hmac
 import logging
 import re
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Collection, Mapping, Sequence
@@ -53,7 +52,8 @@ from cryptography.hazmat.primitives import serialization
 
 from gt_plant.certs import application_uri_of, load_trusted, read_certificate
 from gt_plant.errors import CertificateError, PlantConnectionError, PlantUsersError
-from gt_unit.errors import ProfileError
+from gt_unit.errors import FileRefused, ProfileError
+from gt_unit.files import read_small_file
 from gt_unit.opcua import POLICIES, OpcUaSection, OpcUaUser
 
 __all__ = ["CONDITION_METHODS", "REFRESH_METHODS", "PlantUser", "caller", "load_users", "secure_server",
@@ -201,17 +201,9 @@ def _check_pair(certificate: Path, private_key: Path) -> x509.Certificate:
     cert = read_certificate(certificate)
     key_path = Path(private_key)
     try:
-        st = key_path.stat()
-        if not stat.S_ISREG(st.st_mode):
-            raise CertificateError(f"private key {key_path} is not a regular file")
-        if st.st_mode & 0o077:
-            raise CertificateError(f"private key {key_path} is readable by others "
-                                   f"(mode {stat.S_IMODE(st.st_mode):o}; chmod 600)")
-        if st.st_size > _MAX_KEY_BYTES:
-            raise CertificateError(f"{key_path} is too large to be a private key")
-        data = key_path.read_bytes()
-    except OSError as exc:
-        raise CertificateError(f"cannot read private key {key_path}: {exc.strerror}") from None
+        data = read_small_file(key_path, "private key", _MAX_KEY_BYTES, owner_only=True)
+    except FileRefused as exc:
+        raise CertificateError(str(exc)) from None
     try:
         key = serialization.load_pem_private_key(data, password=None)
     except (ValueError, TypeError):

@@ -7,7 +7,7 @@ start, a worker that died) are also RuntimeErrors.
 """
 from __future__ import annotations
 
-__all__ = ["GtError", "ProfileError", "UnitError"]
+__all__ = ["FileRefused", "GtError", "ProfileError", "UnitError"]
 
 
 class GtError(ValueError):
@@ -20,3 +20,7 @@ class ProfileError(GtError):
 
 class UnitError(GtError):
     """An unknown unit, a unit of the wrong quantity, or a relative unit without its rated value."""
+
+
+class FileRefused(GtError):
+    """A configured file (certificate, key, password file) that cannot be read: the message names it and why."""

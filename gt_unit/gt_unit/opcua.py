@@ -30,14 +30,14 @@ from __future__ import annotations
 import math
 import os
 import re
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Mapping
 from urllib.parse import urlsplit
 
-from gt_unit.errors import ProfileError
+from gt_unit.errors import FileRefused, ProfileError
+from gt_unit.files import read_small_file
 
 __all__ = ["POLICIES", "EXPORT_KEYS", "CommandLimits", "CommandTags", "OpcUaSection", "OpcUaUser", "parse_opcua"]
 
@@ -118,21 +118,13 @@ class OpcUaUser:
         p = self.password_file
         assert p is not None
         try:
-            st = p.stat()
-            if not stat.S_ISREG(st.st_mode):
-                raise ProfileError(f"opcua.user.password_file: {p} is not a regular file")
-            if st.st_mode & 0o077:
-                raise ProfileError(f"opcua.user.password_file: {p} is readable by others "
-                                   f"(mode {stat.S_IMODE(st.st_mode):o}; chmod 600)")
-            if st.st_size > MAX_PASSWORD_BYTES:
-                raise ProfileError(f"opcua.user.password_file: {p} is {st.st_size} bytes, not a password")
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ProfileError(f"opcua.user.password_file: cannot read {p}: {exc.strerror}") from None
+            text = read_small_file(p, "password file", MAX_PASSWORD_BYTES, owner_only=True).decode("utf-8")
+        except FileRefused as exc:
+            raise ProfileError(f"opcua.user.password_file: {exc}") from None
         except UnicodeDecodeError:
             raise ProfileError(f"opcua.user.password_file: {p} is not UTF-8 text") from None
         value = text.rstrip("\r\n")
-        if not value or "\n" in value:
+        if not value or "\n" in value or "\r" in value:
             raise ProfileError(f"opcua.user.password_file: {p} must hold the password on one line")
         return value
 

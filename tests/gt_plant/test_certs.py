@@ -192,8 +192,10 @@ def test_a_trust_folder_with_garbage_or_no_certificate_is_refused(tmp_path, pki)
         load_trusted(d)
     with pytest.raises(CertificateError, match="missing or not a directory"):
         load_trusted(tmp_path / "nowhere")
-    with pytest.raises(CertificateError, match="missing or not a regular file"):
+    with pytest.raises(CertificateError, match=r"cannot read certificate .*nowhere\.der: No such file"):
         read_certificate(tmp_path / "nowhere.der")
+    with pytest.raises(CertificateError, match=r"certificate .* is not a regular file"):
+        read_certificate(tmp_path)
 
 
 def test_a_certificate_without_an_application_uri_is_refused(tmp_path):

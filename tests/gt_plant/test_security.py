@@ -300,7 +300,7 @@ def test_gt_files_are_checked_before_connecting(tmp_path, pki, stranger_pki, bri
     cases = [
         (bridge_section(url, private_key=loose), r"loose_key\.pem is readable by others \(mode 644; chmod 600\)"),
         (bridge_section(url, private_key=stranger_pki.bridge_key), "does not belong to certificate"),
-        (bridge_section(url, certificate=tmp_path / "none.der"), "missing or not a regular file"),
+        (bridge_section(url, certificate=tmp_path / "none.der"), r"cannot read certificate .*none\.der"),
         (bridge_section(url, trusted=empty), "holds no certificate"),
         (bridge_section(url, policy="Basic128Rsa15"), "security policy must be one of"),
     ]

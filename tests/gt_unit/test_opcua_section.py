@@ -148,7 +148,7 @@ def test_the_password_comes_from_an_owner_only_file_or_the_environment(tmp_path)
     big = tmp_path / "big"
     big.write_bytes(b"x" * 5000)
     os.chmod(big, 0o600)
-    with pytest.raises(ProfileError, match="not a password"):
+    with pytest.raises(ProfileError, match=r"5000 bytes, too large for a password file \(at most 4096\)"):
         OpcUaUser("w", password_file=big).password()
     with pytest.raises(ProfileError, match="cannot read"):
         OpcUaUser("w", password_file=tmp_path / "absent").password()
