@@ -15,6 +15,7 @@ import yaml
 from .bearing import UNIT_BEARINGS
 from .excitation import ExcitationConfig
 from .simulator import DAYS_PER_HOUR_MAX, REAL_TIME_DAYS_PER_HOUR, NoiseConfig, SimConfig, Simulator
+from .simulator import _check_finite
 from .valve import Contamination
 
 #: Every scenario key with its default (the types are the ROS parameter types).
@@ -44,16 +45,11 @@ GROWTH_KEYS = ("fault_growth_per_day", "fault_days_per_hour")
 
 
 def _num(params: Mapping[str, Any], key: str) -> float:
+    """``params[key]`` as a finite float (a bool is no number here)."""
     v = params[key]
     if isinstance(v, bool):
         raise ValueError(f"{key} must be a number, got {v!r}")
-    try:
-        f = float(v)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{key} must be a number, got {v!r}") from exc
-    if not math.isfinite(f):
-        raise ValueError(f"{key} must be finite, got {v!r}")
-    return f
+    return _check_finite(key, v)
 
 
 def _int(params: Mapping[str, Any], key: str, lo: int, hi: int) -> int:
