@@ -145,6 +145,11 @@ def test_the_password_comes_from_an_owner_only_file_or_the_environment(tmp_path)
     f.write_text("two\nlines\n")
     with pytest.raises(ProfileError, match="on one line"):
         OpcUaUser("w", password_file=f).password()
+    f.write_bytes(b"two\rlines\r\n")
+    with pytest.raises(ProfileError, match="on one line"):
+        OpcUaUser("w", password_file=f).password()
+    f.write_bytes(b"s3cret-value\r\n")
+    assert OpcUaUser("w", password_file=f).password() == "s3cret-value"
     big = tmp_path / "big"
     big.write_bytes(b"x" * 5000)
     os.chmod(big, 0o600)
