@@ -10,13 +10,17 @@ assume:
 `c11(dt)` / `c22(dt)` return these as `control.TransferFunction` (needed by the
 closed-loop identification, K(q) in (3.4)); `PIStepper` is the float-only stepper the
 simulator runs, with exactly the same difference equations (integrator + filter states).
+python-control is imported by `pi_tf` alone: the simulator node needs only the stepper, and python-control
+(with the matplotlib it loads) would be most of the node's start-up time.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["PIDesign", "C11_DESIGN", "C22_DESIGN", "pi_tf", "c11", "c22", "PIStepper"]
 
@@ -58,6 +62,8 @@ def _coeffs(d: PIDesign, dt: float) -> tuple[float, float, float]:
 
 def pi_tf(d: PIDesign, dt: float) -> control.TransferFunction:
     """Discrete, strictly proper C(z) of a PIDesign (ZOH, see module docstring)."""
+    import control
+
     gi, a, gf = _coeffs(d, dt)
     # Kp [ gi (z - a) + gf (z - 1) ] / ((z - 1)(z - a))
     num = [d.kp * (gi + gf), -d.kp * (gi * a + gf)]
