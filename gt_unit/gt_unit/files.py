@@ -26,6 +26,10 @@ def read_small_file(path: str | Path, what: str, max_bytes: int, *, owner_only: 
             raise FileRefused(f"{what} {p} is readable by others (mode {stat.S_IMODE(st.st_mode):o}; chmod 600)")
         if st.st_size > max_bytes:
             raise FileRefused(f"{what} {p} is {st.st_size} bytes, too large for a {what} (at most {max_bytes})")
-        return p.read_bytes()
+        with p.open("rb") as fh:              # at most max_bytes + 1: a file that grows after stat() stays bounded
+            data = fh.read(max_bytes + 1)
+        if len(data) > max_bytes:
+            raise FileRefused(f"{what} {p} grew past {max_bytes} bytes while it was read")
+        return data
     except OSError as exc:
         raise FileRefused(f"cannot read {what} {p}: {exc.strerror}") from None

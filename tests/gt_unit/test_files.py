@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -36,3 +37,20 @@ def test_what_is_not_a_small_regular_file_is_refused_as_a_gt_error(tmp_path, nam
     with pytest.raises(FileRefused, match=match) as exc:
         read_small_file(tmp_path / name, "password file", 16)
     assert isinstance(exc.value, GtError)
+
+
+def test_a_file_that_grows_after_its_size_was_checked_is_read_no_further(tmp_path, monkeypatch):
+    p = tmp_path / "grows.pem"
+    p.write_bytes(b"x" * 10)
+    real_open = Path.open
+
+    def grown_open(self, *a, **k):          # the file is longer by the time it is opened
+        if self == p:
+            fd = os.open(p, os.O_WRONLY | os.O_APPEND)
+            os.write(fd, b"x" * 5000)
+            os.close(fd)
+        return real_open(self, *a, **k)
+
+    monkeypatch.setattr(Path, "open", grown_open)
+    with pytest.raises(FileRefused, match="grew past 100 bytes"):
+        read_small_file(p, "certificate", 100)
