@@ -28,7 +28,7 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
 
 import numpy as np  # noqa: E402
 
-from bench_timing import median_time  # noqa: E402
+from timing import median_time  # noqa: E402
 from gt_ident.cobra import cobra  # noqa: E402
 from gt_ident.cobra.experiment import FAMILY_LOADS, family_signals  # noqa: E402
 from gt_ident.cobra.family import (IdentSettings, eigenvalue_table, identify_family,  # noqa: E402

@@ -42,7 +42,7 @@ for pkg in ("gt_sim", "gt_ident", "gt_control"):
     if str(ROOT / pkg) not in sys.path:
         sys.path.insert(0, str(ROOT / pkg))
 
-from bench_timing import timed  # noqa: E402
+from timing import timed  # noqa: E402
 
 YEAR_S = 365.25 * 86400.0
 

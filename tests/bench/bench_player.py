@@ -30,7 +30,7 @@ for p in (ROOT / "gt_ident", ROOT / "tests"):
 os.environ["ROS_DOMAIN_ID"] = os.environ.get("GT_TEST_DOMAIN_ID", str(100 + (os.getpid() * 7 + int(time.time() * 1000)) % 100))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
-from bench_spin import spin_in_thread  # noqa: E402
+from spinning import spin_in_thread  # noqa: E402
 from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec, message_definition  # noqa: E402
 
 N_SHORT = int(os.environ.get("GT_BENCH_PLAYER_N", "30000"))

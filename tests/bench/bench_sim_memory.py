@@ -40,7 +40,7 @@ import threading
 import time
 from pathlib import Path
 
-from bench_spin import spin_in_thread
+from spinning import spin_in_thread
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]

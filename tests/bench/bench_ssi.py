@@ -57,7 +57,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 import numpy as np  # noqa: E402
 
-from bench_timing import median_time, timed  # noqa: E402
+from timing import median_time, timed  # noqa: E402
 
 PINS = {"sippy_unipi": "1.0.1", "nfoursid": "1.0.2"}
 N_STATES, N_U, N_Y, ROWS = 4, 3, 2, 10

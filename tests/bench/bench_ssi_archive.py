@@ -40,7 +40,7 @@ for pkg in ("gt_sim", "gt_ident"):
 
 import numpy as np  # noqa: E402
 
-from bench_timing import median_time  # noqa: E402
+from timing import median_time  # noqa: E402
 from gt_ident.archive_study import PAPER_IMPROVEMENT, run_archive_study  # noqa: E402
 from gt_sim.archive import PAPER_LIKE, JointArchiveConfig, generate_joint_archive  # noqa: E402
 
