@@ -25,23 +25,24 @@ def _xdist_worker() -> int | None:
 
 
 def _test_domain_id() -> int:
-    """Every test run gets its own DDS domain (10..99 by pid, or GT_TEST_DOMAIN_ID when given).
+    """Every test run gets its own DDS domain: a serial run 10..54 by pid, or GT_TEST_DOMAIN_ID when given.
 
-    Under pytest-xdist every worker is a run of its own: worker N of one run takes the run's domain
-    plus N (by the run's shared id, so two workers of one run never meet), and a given
-    GT_TEST_DOMAIN_ID d becomes d + 100*N for worker N, which is written back to GT_TEST_DOMAIN_ID so
+    Under pytest-xdist every worker is a run of its own, in 55..99: worker N of one run takes the run's
+    domain plus N (by the run's shared id, so two workers of one run never meet), and a given
+    GT_TEST_DOMAIN_ID d becomes d + 50 + 100*N for worker N, which is written back to GT_TEST_DOMAIN_ID so
     fixtures that prefer it (integration's own_domain, gt_ros' domain) stay on this worker's domain.
+    The two ranges keep `make test`'s tiers apart: its serial integration tier runs beside the xdist unit tier.
     """
     given = os.environ.get("GT_TEST_DOMAIN_ID")
     worker = _xdist_worker()
     if worker is None:
-        return int(given) if given else 10 + os.getpid() % 90
+        return int(given) if given else 10 + os.getpid() % 45
     if given:
-        domain = (int(given) + 100 * worker) % 233          # 0..232: the DDS domain ids ROS 2 accepts
+        domain = (int(given) + 50 + 100 * worker) % 233     # 0..232: the DDS domain ids ROS 2 accepts
         os.environ["GT_TEST_DOMAIN_ID"] = str(domain)
         return domain
     run = zlib.crc32(os.environ.get("PYTEST_XDIST_TESTRUNUID", str(os.getppid())).encode())
-    return 10 + (run + worker) % 90
+    return 55 + (run + worker) % 45
 
 
 # Every test run (every xdist worker) gets its own DDS domain and stays on this host, so concurrent

@@ -17,7 +17,7 @@ def _own_domain_id() -> str:
 
 @pytest.fixture
 def own_domain(monkeypatch):
-    """A DDS domain of this test alone (100..199: outside conftest's per-pid 10..99), so graphs that other
+    """A DDS domain of this test alone (100..199: outside the 10..99 of conftest's per-run domains), so graphs that other
     test runs on this machine start can never feed this test's nodes. Request it before `probe`.
     ``GT_TEST_DOMAIN_ID`` (one per concurrent test run, e.g. per engineer) wins: a random domain of two
     runs may meet, two given ones never do."""
