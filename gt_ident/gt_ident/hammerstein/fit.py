@@ -72,7 +72,7 @@ class HammersteinConfig:
     td: int = 1
     sigma_rel: float = 1.0  # sigma = sigma_rel * grid spacing
     grid_margin: float = 0.02
-    max_iter: int = 25  # reached only on hard data: gt_sim's chapter-3 record converges in ~11-15
+    max_iter: int = 100  # a cap, not a stop rule: gt_sim's healthy records converge in ~11-15, fouled ones up to ~35
     tol: float = 1e-4  # (3.37)
     noise_lags: int = 200  # residual autocovariance lags of the parameter covariance (0: white noise)
     min_explained: float = 0.05  # fraction of var(y) the initial model must explain (else: no response)
