@@ -38,7 +38,7 @@ import scipy.linalg as sla
 import scipy.signal as ssig
 
 from gt_ident.subspace.identifiability import DEFAULT_RTOL, IdentifiabilityError, numerical_rank
-from gt_ident.subspace.regression_modal import ModalBasis, modal_basis, modal_stats, output_stats
+from gt_ident.subspace.regression_modal import ModalBasis, SegmentStats, modal_basis, modal_stats, output_stats
 from gt_ident.subspace.stacking import chunk_cuts
 
 __all__ = ["MODAL_MAX_COND", "ModalBasis", "RegressionBasis", "RegressionRankTest", "RegressionSolution",
@@ -102,22 +102,13 @@ def regression_basis(a: np.ndarray, c: np.ndarray, max_cond: float = MODAL_MAX_C
 
 
 @dataclass(frozen=True)
-class RegressionStats:
-    """Sufficient statistics of the B, D, x_γ least squares for a batch of segments.
+class RegressionStats(SegmentStats):
+    """`SegmentStats` per output, the layout ``solve_regression`` takes.
 
     ``s_aa`` (n_y, q, q): per output o the Gram over all samples of a_o = [W_o (n*n_u, input-major), u (n_u),
-    y_o], q = n n_u + n_u + 1; ``s_ha`` (K, n_y, n, q) and ``s_hh`` (K, n_y, n, n): per segment and output
-    the cross products of the free response h_o = c_o A^τ; ``y_sum`` (K, n_y) and ``lengths`` (K,): per
-    segment output sums and sample counts.
+    y_o], q = n n_u + n_u + 1; ``s_ha`` (K, n_y, n, q) and ``s_hh`` (K, n_y, n, n): per segment the cross
+    products of the free response h_o = c_o A^τ.
     """
-
-    s_aa: np.ndarray
-    s_ha: np.ndarray
-    s_hh: np.ndarray
-    y_sum: np.ndarray
-    lengths: np.ndarray
-    n_u: int
-    n_y: int
 
 
 class _Filters:

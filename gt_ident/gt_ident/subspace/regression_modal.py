@@ -17,7 +17,7 @@ import scipy.signal as ssig
 
 from gt_ident.subspace.stacking import chunk_cuts
 
-__all__ = ["ModalBasis", "ModalStats", "modal_basis", "modal_stats", "output_stats"]
+__all__ = ["ModalBasis", "ModalStats", "SegmentStats", "modal_basis", "modal_stats", "output_stats"]
 
 _CHUNK = 1 << 14
 
@@ -81,13 +81,10 @@ def modal_basis(a: np.ndarray, c: np.ndarray, max_cond: float = 1e3) -> ModalBas
 
 
 @dataclass(frozen=True)
-class ModalStats:
-    """Sufficient statistics of the B, D, x_γ least squares for a batch of segments.
-
-    ``s_aa`` (q, q): Gram over all samples of a = [g (n*n_u, input-major), u (n_u), y (n_y)];
-    ``s_ha`` (K, n, q) and ``s_hh`` (K, n, n): per segment cross products of the free responses h;
-    ``y_sum`` (K, n_y) and ``lengths`` (K,): per segment output sums and sample counts.
-    """
+class SegmentStats:
+    """Sufficient statistics of the B, D, x_γ least squares for a batch of segments: Grams ``s_aa`` over all
+    samples, per segment the cross products ``s_ha``, ``s_hh`` of the free responses, the output sums ``y_sum``
+    (K, n_y) and sample counts ``lengths`` (K,). The layout of the Grams is the subclass's."""
 
     s_aa: np.ndarray
     s_ha: np.ndarray
@@ -96,6 +93,15 @@ class ModalStats:
     lengths: np.ndarray
     n_u: int
     n_y: int
+
+
+@dataclass(frozen=True)
+class ModalStats(SegmentStats):
+    """`SegmentStats` in the eigenbasis of Â, shared by all outputs.
+
+    ``s_aa`` (q, q): Gram over all samples of a = [g (n*n_u, input-major), u (n_u), y (n_y)];
+    ``s_ha`` (K, n, q) and ``s_hh`` (K, n, n): per segment cross products of the free responses h.
+    """
 
 
 def _real_coords(vals: np.ndarray, is_real: np.ndarray) -> np.ndarray:
