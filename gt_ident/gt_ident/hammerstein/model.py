@@ -677,25 +677,17 @@ def predict(
     n_init: int | None = None,
     estimate_init: bool = True,
     grid_tolerance: float = 0.5,
+    outside_fraction: float = 0.01,
 ) -> Trajectory:
     """Closed-loop prediction of a (validation) record, started from its first ``n_init``
     measured samples (default :func:`init_length`; 0 = from rest), with the start values of
     y_hat estimated by least squares (``estimate_init``, see :func:`estimate_start`) or taken as
-    measured. Raises IdentificationError if the measured u maps outside the model's basis grid
-    extended by ``grid_tolerance`` grid spacings on each side (``check_grid``; with sigma = h the
-    Gaussian basis is still well determined half a spacing past its end nodes, so the validation
-    half of an experiment is not refused for a few samples just past the grid) or the loop
-    diverges. Score it with ``cost(data.y, traj.y)``."""
+    measured. Score it with ``cost(data.y, traj.y)``.
+
+    With ``check_grid``, raises IdentificationError if f0 of the measured u leaves the model's basis grid
+    (`grid_reach`), and if the loop diverges."""
     if check_grid:
-        w = loop.f0(data.u)
-        pad = float(grid_tolerance) * model.basis.spacing
-        lo, hi = model.basis.lo - pad, model.basis.hi + pad
-        if not (np.all(np.isfinite(w)) and w.min() >= lo and w.max() <= hi):
-            n_out = int(np.sum(~((w >= lo) & (w <= hi))))
-            raise IdentificationError(
-                f"f0(u) spans [{np.nanmin(w):.4g}, {np.nanmax(w):.4g}] ({n_out} samples outside), outside the model grid "
-                f"[{model.basis.lo:.4g}, {model.basis.hi:.4g}] +- {grid_tolerance:g} spacing"
-            )
+        grid_reach(model.basis, loop.f0(data.u), grid_tolerance, outside_fraction)
     n0 = init_length(loop, model) if n_init is None else int(n_init)
     if n0 > 0 and estimate_init:
         traj = estimate_start(model, loop, data, n0)
@@ -705,6 +697,24 @@ def predict(
     if not traj.ok:
         raise IdentificationError("closed-loop simulation of the model did not converge")
     return traj
+
+
+def grid_reach(basis: RBFBasis, w: np.ndarray, tolerance: float = 0.5, outside_fraction: float = 0.01) -> None:
+    """IdentificationError unless the flow areas ``w`` stay on the basis grid: every one finite and within
+    ``tolerance`` + 1 spacings of the end nodes, and at most ``outside_fraction`` of them past ``tolerance``
+    spacings. With sigma = h the Gaussian basis is still well determined half a spacing past its end nodes;
+    the grid spans the identification data's 1 %..99 % excited quantiles (`HammersteinConfig.excited_quantiles`),
+    so a validation record of the same experiment has about that share of samples near or past its ends, and
+    a window is not refused for a handful of them."""
+    pad, far = float(tolerance) * basis.spacing, (float(tolerance) + 1.0) * basis.spacing
+    lo, hi = basis.lo, basis.hi
+    n_out = int(np.sum(~((w >= lo - pad) & (w <= hi + pad))))
+    n_far = int(np.sum(~((w >= lo - far) & (w <= hi + far))))
+    if n_far or n_out > outside_fraction * w.size:
+        raise IdentificationError(
+            f"f0(u) spans [{np.nanmin(w):.4g}, {np.nanmax(w):.4g}] ({n_out} samples outside), outside the model grid "
+            f"[{lo:.4g}, {hi:.4g}] +- {tolerance:g} spacing (at most {100 * outside_fraction:g} % of the samples "
+            f"there, none past {tolerance + 1.0:g} spacings)")
 
 
 def estimate_start(model: HammersteinModel, loop: KnownLoop, data: ClosedLoopData, n0: int, iters: int = 3) -> Trajectory:

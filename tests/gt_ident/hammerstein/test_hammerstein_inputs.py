@@ -77,7 +77,8 @@ def test_valve_command_as_fraction_is_refused_with_the_hint(rec):
 
 def test_validation_half_of_the_same_experiment_is_predicted(truth, good_fit):
     """predict() accepts samples up to half a grid spacing past the end nodes (the validation half
-    of an experiment has a few there), and refuses beyond that."""
+    of an experiment has a few there), a handful (at most 1 %) up to 1.5 spacings past them, and refuses
+    more of those, or one sample further out."""
     val = generate(truth, 4096, seed=22)
     tr = predict(good_fit.model, LOOP, val)
     assert np.mean((val.y - tr.y) ** 2) < 1.3 * 0.01**2
@@ -92,9 +93,24 @@ def test_validation_half_of_the_same_experiment_is_predicted(truth, good_fit):
     assert float(LOOP.f0(just_past.u).max()) > basis.hi
     predict(good_fit.model, LOOP, just_past)
     with pytest.raises(IdentificationError, match="outside the model grid"):
-        predict(good_fit.model, LOOP, shifted(0.8))
-    with pytest.raises(IdentificationError, match="outside the model grid"):
         predict(good_fit.model, LOOP, dataclasses.replace(val, u=val.u + 40.0, u0=None))
+
+    # f0 inverted by dense tabulation (independent of the check): the command of a flow area
+    u_grid = np.linspace(0.0, 100.0, 200_001)
+    u_of = lambda w: float(np.interp(w, LOOP.f0(u_grid), u_grid))  # noqa: E731
+
+    def with_samples(k: int, past: float) -> ClosedLoopData:   # k samples at hi + past spacings, evenly spread
+        u = val.u.copy()
+        u[np.linspace(200, val.N - 1, k).astype(int)] = u_of(basis.hi + past * basis.spacing)
+        return dataclasses.replace(val, u=u, u0=None)
+
+    few = with_samples(int(0.01 * val.N), 1.2)                       # 40 of 4096 samples, 1.2 spacings past
+    assert np.sum(LOOP.f0(few.u) > basis.hi + 0.5 * basis.spacing) == 40
+    assert predict(good_fit.model, LOOP, few).ok
+    with pytest.raises(IdentificationError, match=r"outside the model grid.*at most 1 %"):
+        predict(good_fit.model, LOOP, with_samples(int(0.02 * val.N), 1.2))   # 81 of them: 2 %
+    with pytest.raises(IdentificationError, match="outside the model grid"):
+        predict(good_fit.model, LOOP, with_samples(1, 1.6))           # one sample past 1.5 spacings
 
 
 # ---------------------------------------------------------------- LM status and the online verdict
