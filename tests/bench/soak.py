@@ -73,6 +73,10 @@ class SoakConfig:
     hammerstein_window: int = 4096
     wall_timeout_s: float = 7200.0
     real_time_factor: float = 20.0  # lockstep, but at most this fast: what the recorder keeps up with
+    #: the pace of the stretches without kills or excursions (the experiment and baseline before the first event,
+    #: and what follows the last one once control is ACTIVE again); None: real_time_factor throughout. The plan
+    #: is the same in simulated time: a node restarted at a higher pace would cost more simulated time
+    quiet_real_time_factor: float | None = None
 
 
 @dataclass
@@ -205,7 +209,7 @@ def specs(cfg: SoakConfig, work: Path, family: Path | None):
     from launcher import NodeSpec
 
     dur = cfg.sim_hours * 3600.0
-    sim = {"lockstep": True, "real_time_factor": cfg.real_time_factor, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
+    sim = {"lockstep": True, "real_time_factor": cfg.quiet_real_time_factor or cfg.real_time_factor, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
            "seed": cfg.seed, "duration_s": dur, "min_subscribers": 2, "min_excitation_subscribers": 1,
            "min_truth_subscribers": 1, "lockstep_timeout_s": 0.5, "lockstep_max_timeouts": 4,
            "excitation_fuel_amp": 0.05, "excitation_vigv_amp": 0.05, "excitation_load_amp": 0.05,
@@ -276,6 +280,9 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         if not wait_until(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s), step=0.1):
             raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
+        quiet = cfg.quiet_real_time_factor is None
+        if not quiet:
+            set_pace(probe, cfg.real_time_factor)
         sp = specs(cfg, work, family)
         plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
         say(f"experiment done at {probe.sim_now()[0] / 3600.0:.2f} sim h; {len(plan)} events planned: "
@@ -294,6 +301,13 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
             events.append((f"{what}:{arg}", time.monotonic(), t_sim))
             say(f"{what} {arg} at {t_sim / 3600.0:.2f} sim h")
             act(what, arg, lives, sp, probe, rng, work, log)
+            if not quiet and all(w == "fault" for _, w, _ in plan):
+                # the last kill or excursion is over: control ACTIVE again, then the quiet pace
+                wait_until(lambda: control_active_since(probe, lives["control"][-1].started_wall), timeout=120.0,
+                           step=0.1)
+                set_pace(probe, cfg.quiet_real_time_factor)
+                events.append(("quiet_pace", time.monotonic(), probe.sim_now()[0]))
+                quiet = True
         # let the sim finish its duration (memory still sampled), then stop everything cleanly
         while (lives["sim"][-1].proc.poll() is None and probe.sim_now()[0] < t_end - 1.0
                and time.monotonic() < wall_end):
@@ -383,6 +397,20 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
             lives["recorder"][-1].bag = out
         else:
             lives[arg].append(start(sp[arg], log))
+
+
+def set_pace(probe: Probe, rtf: float) -> None:
+    """The simulator's real_time_factor, set live (it applies it from its newest sample on)."""
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    value = Parameter("real_time_factor", value=float(rtf)).get_parameter_value()
+    res = probe.call(SetParameters, "/gt/sim/set_parameters",
+                     parameters=[ParameterMsg(name="real_time_factor", value=value)])
+    if not res.results[0].successful:
+        raise RuntimeError(f"the sim refused real_time_factor {rtf}: {res.results[0].reason}")
+    say(f"pace {rtf:g}x from {probe.sim_now()[0] / 3600.0:.2f} sim h")
 
 
 def control_active_since(probe: Probe, wall: float) -> bool:
