@@ -28,7 +28,7 @@ pytestmark = pytest.mark.usefixtures("own_domain")
 
 def _player(bag) -> NodeSpec:
     return NodeSpec("player", "gt_ident", "player", ("player.yaml",),
-                    (("bag", str(bag)), ("rate", 50.0), ("topics", ["/gt/signals"]), ("min_subscribers", 1)),
+                    (("bag", str(bag)), ("rate", 100.0), ("topics", ["/gt/signals"]), ("min_subscribers", 1)),
                     exit_ok=True)
 
 
