@@ -2,7 +2,7 @@
 loop ACTIVE, while ident, control and the recorder are killed (-9) and restarted at random moments and
 the valve fault is switched on (see soak.py for the run and every figure).
 
-    python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10] [--rtf 20]
+    python tests/bench/bench_soak.py [--hours 24] [--kills 12] [--rate 10] [--rtf 20] [--quiet-rtf 40]
 
 24 simulated hours at 20x take 72 wall minutes (plus start-up) on a 2-core machine; ``--rtf 40`` halves
 that where the recorder keeps up (check the losses stay 0 with a short ``--hours 1`` first).  Progress goes
@@ -43,19 +43,23 @@ def main(argv=None) -> dict:
     ap.add_argument("--kills", type=int, default=12)
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--rtf", type=float, default=20.0, help="lockstep, at most this fast (the recorder must keep up)")
+    ap.add_argument("--quiet-rtf", type=float, default=None,
+                    help="the pace before the first and after the last kill or excursion (default: --rtf)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--work", default=None, help="folder for bags and logs (default: a new temp folder)")
     a = ap.parse_args(argv)
     signal.signal(signal.SIGTERM, _interrupt)
     t0 = time.monotonic()
     r = run_soak(SoakConfig(sim_hours=a.hours, kills=a.kills, rate_hz=a.rate, seed=a.seed, excursions=3,
-                            real_time_factor=a.rtf, wall_timeout_s=6 * 3600.0), work=a.work)
+                            real_time_factor=a.rtf, quiet_real_time_factor=a.quiet_rtf, wall_timeout_s=6 * 3600.0),
+                 work=a.work)
     r["wall_s"] = round(time.monotonic() - t0, 1)
     r["rtf"] = round(r["sim_hours"] * 3600.0 / r["wall_s"], 1)
     # a shortened or cut run says so: the hours asked for, and whether the sim got there
     r["hours_requested"] = a.hours
     r["complete"] = bool(r["sim_hours"] >= a.hours - 0.005)   # sim_hours is rounded to 3.6 s
     r["rtf_cap"] = a.rtf
+    r["quiet_rtf_cap"] = a.quiet_rtf
     r["rtf_sim"] = r.get("sim_summary", {}).get("rtf")     # the sim's own pace (rtf above includes start-up)
     return r
 
