@@ -19,13 +19,14 @@ demo: bootstrap
 # unit tests on $(TEST_WORKERS) pytest-xdist workers (each takes whole files, so module fixtures are built once).
 # The graphs spend most of their time waiting for one another (lockstep handshakes, real-time rates, start-ups),
 # which is the CPU the unit tier gets; nice keeps it from slowing them. The unit tier's report follows the
-# integration tier's; stopping make (Ctrl-C, SIGTERM) stops both. Both always run; the target fails if either failed. pytest's exit 5 (no test selected) of
-# one tier is no failure, e.g. PYTEST_ARGS="-k" matching one tier only.
+# integration tier's; stopping make (Ctrl-C, SIGTERM) stops both (the unit tier is a process group of its own,
+# stopped with its xdist workers). Both always run; the target fails if either failed. pytest's exit 5 (no test
+# selected) of one tier is no failure, e.g. PYTEST_ARGS="-k" matching one tier only.
 test: bootstrap
 	@$(ENV) && unit_log=$$(mktemp) && \
-	{ nice -n 15 python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration" tests $(PYTEST_ARGS) \
+	{ setsid nice -n 15 python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration" tests $(PYTEST_ARGS) \
 	  >"$$unit_log" 2>&1 & unit_pid=$$!; } && \
-	trap 'kill -TERM $$unit_pid 2>/dev/null; wait $$unit_pid; rm -f "$$unit_log"; exit 130' INT TERM && \
+	trap 'kill -TERM -- -$$unit_pid 2>/dev/null; wait $$unit_pid; rm -f "$$unit_log"; exit 130' INT TERM && \
 	python -m pytest -m integration tests $(PYTEST_ARGS); integ=$$?; \
 	wait $$unit_pid; unit=$$?; echo "== unit tier"; cat "$$unit_log"; rm -f "$$unit_log"; \
 	if [ $$unit = 5 ] && [ $$integ = 5 ]; then exit 5; fi; \
