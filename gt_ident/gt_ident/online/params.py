@@ -41,7 +41,7 @@ IDENT_PARAMETERS: dict[str, ParamSpec] = by_name((
     ParamSpec("n_e", 5, "noise model order n_e", 0, 50, True, True),
     ParamSpec("n_rbf", 9, "RBF basis functions M", 2, 50, True, True),
     ParamSpec("input_delay", 1, "input delay t_d [samples]", 0, 50, True, True),
-    ParamSpec("max_iter", 10, "max iterations of the fit", 1, 1000, True, True),
+    ParamSpec("max_iter", 100, "max iterations of the fit", 1, 1000, True, True),
     ParamSpec("cobra_enabled", True, "identify GeneralizedPlant models from 5.4 experiments"),
     ParamSpec("cobra_window", 3000, "COBRA window in samples at cobra_sample_period_s (one 5.4 experiment: "
               "1500 ident + 1500 validation)", 200, 1_000_000, True, True),
