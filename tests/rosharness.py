@@ -191,6 +191,14 @@ def launch_graphs(graphs: Sequence[Graph], ready_timeout: float = 60.0) -> Itera
         assert not stray, f"processes survived teardown: {stray}"
 
 
+def parameter_msgs(**values: Any) -> list:
+    """rcl_interfaces Parameter messages of ``values`` (name=value; the type from the Python value, as rclpy
+    declares it), for a SetParameters request."""
+    from rclpy.parameter import Parameter
+
+    return [Parameter(name, value=v).to_parameter_msg() for name, v in values.items()]
+
+
 def request(srv_type: Any, **fields: Any) -> Any:
     """A request of service type ``srv_type`` with ``fields`` set."""
     req = srv_type.Request()

@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rosharness import ProbeNode, wait_until
+from rosharness import ProbeNode, parameter_msgs, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 PAGE = os.sysconf("SC_PAGE_SIZE")
@@ -209,7 +209,8 @@ def specs(cfg: SoakConfig, work: Path, family: Path | None):
     from launcher import NodeSpec
 
     dur = cfg.sim_hours * 3600.0
-    sim = {"lockstep": True, "real_time_factor": cfg.quiet_real_time_factor or cfg.real_time_factor, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
+    pace = cfg.real_time_factor if cfg.quiet_real_time_factor is None else cfg.quiet_real_time_factor
+    sim = {"lockstep": True, "real_time_factor": pace, "rate_hz": cfg.rate_hz, "load_fraction": cfg.load,
            "seed": cfg.seed, "duration_s": dur, "min_subscribers": 2, "min_excitation_subscribers": 1,
            "min_truth_subscribers": 1, "lockstep_timeout_s": 0.5, "lockstep_max_timeouts": 4,
            "excitation_fuel_amp": 0.05, "excitation_vigv_amp": 0.05, "excitation_load_amp": 0.05,
@@ -401,13 +402,9 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
 
 def set_pace(probe: Probe, rtf: float) -> None:
     """The simulator's real_time_factor, set live (it applies it from its newest sample on)."""
-    from rcl_interfaces.msg import Parameter as ParameterMsg
     from rcl_interfaces.srv import SetParameters
-    from rclpy.parameter import Parameter
 
-    value = Parameter("real_time_factor", value=float(rtf)).get_parameter_value()
-    res = probe.call(SetParameters, "/gt/sim/set_parameters",
-                     parameters=[ParameterMsg(name="real_time_factor", value=value)])
+    res = probe.call(SetParameters, "/gt/sim/set_parameters", parameters=parameter_msgs(real_time_factor=float(rtf)))
     if not res.results[0].successful:
         raise RuntimeError(f"the sim refused real_time_factor {rtf}: {res.results[0].reason}")
     say(f"pace {rtf:g}x from {probe.sim_now()[0] / 3600.0:.2f} sim h")

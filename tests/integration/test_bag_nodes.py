@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -21,7 +20,7 @@ from std_srvs.srv import Trigger
 from gt_ident.bag.format import DEFAULT_QOS, BagWriter, TopicSpec
 from gt_ident.bag.reader import index_bag, read_bag
 from gt_interfaces.msg import TurbineSignals
-from rosharness import call, spin_until, wait_until
+from rosharness import call, parameter_msgs, spin_until, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 EXE = ROOT / "ros2_ws" / "install" / "gt_ident" / "lib" / "gt_ident"
@@ -71,16 +70,7 @@ class Proc:
 
 
 def _set(node, ex, name: str, value, target: str = "/gt/player") -> tuple[bool, str]:
-    pv = ParameterValue()
-    if isinstance(value, bool):
-        pv.type, pv.bool_value = ParameterType.PARAMETER_BOOL, value
-    elif isinstance(value, int):
-        pv.type, pv.integer_value = ParameterType.PARAMETER_INTEGER, value
-    elif isinstance(value, float):
-        pv.type, pv.double_value = ParameterType.PARAMETER_DOUBLE, value
-    else:
-        pv.type, pv.string_value = ParameterType.PARAMETER_STRING, value
-    res = call(node, ex, SetParameters, f"{target}/set_parameters", parameters=[Parameter(name=name, value=pv)])
+    res = call(node, ex, SetParameters, f"{target}/set_parameters", parameters=parameter_msgs(**{name: value}))
     return res.results[0].successful, res.results[0].reason
 
 

@@ -22,7 +22,7 @@ from std_srvs.srv import SetBool
 from gt_interfaces.msg import OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetFault, SetLoad
 from launcher import Graph, NodeSpec
-from rosharness import call, launch_graph, launch_graphs, spin_until, wait_until
+from rosharness import call, launch_graph, launch_graphs, parameter_msgs, spin_until, wait_until
 
 # as deep as the sim's writer: at free-run speed on a loaded machine a 1000-deep reader here fell behind
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -33,8 +33,7 @@ IDENT = NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",))
 
 def set_params(node, ex, target: str, **values):
     """SetParameters on `target` (e.g. /gt/sim) -> list of SetParametersResult, one per value."""
-    msgs = [ParameterMsg(name=k, value=Parameter(k, value=v).get_parameter_value()) for k, v in values.items()]
-    return call(node, ex, SetParameters, f"{target}/set_parameters", parameters=msgs).results
+    return call(node, ex, SetParameters, f"{target}/set_parameters", parameters=parameter_msgs(**values)).results
 
 
 def get_param(node, ex, target: str, name: str):
