@@ -390,7 +390,13 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
         wait_until(lambda: probe.sim_now()[0] > t + 300.0, timeout=120.0, step=0.1)
         probe.call(SetLoad, "/gt/sim/set_load", load_fraction=float(dict(sp["control"].parameters)["nominal_load_fraction"]))
     elif what == "kill":
+        lost = partner_lost_total(probe)
         kill9(lives[arg][-1])
+        if arg == "control":
+            # restarted only once the simulator has counted its lockstep partner lost: its free-run and the dead
+            # command's ramp to zero are what the soak checks, and a controller back within the dead-partner time
+            # (lockstep_timeout_s x lockstep_max_timeouts wall seconds) would skip them
+            wait_until(lambda: partner_lost_total(probe) > lost, timeout=30.0, step=0.1)
         time.sleep(rng.uniform(0.5, 3.0))
         if arg == "recorder":
             out = work / "bags" / f"part_{len(lives['recorder']):02d}"
@@ -398,6 +404,13 @@ def act(what: str, arg: str, lives, sp, probe: Probe, rng: random.Random, work: 
             lives["recorder"][-1].bag = out
         else:
             lives[arg].append(start(sp[arg], log))
+
+
+def partner_lost_total(probe: Probe) -> int:
+    """How often the simulator has counted its lockstep partner lost, by its newest /diagnostics (0 before any)."""
+    with probe.lock:
+        newest = next((v for _, name, _, _, v in reversed(probe.got["diag"]) if name.startswith("/gt/sim:")), {})
+    return int(newest.get("partner_lost_total", 0))
 
 
 def set_pace(probe: Probe, rtf: float) -> None:
