@@ -226,24 +226,28 @@ class PlantAlarm:
         return await self._apply(ac.acknowledge(self.state, event_id or b"", text or "", who, self._clock()),
                                  f"acknowledged by {who}")
 
-    async def _one_shot(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list:
+    async def _shelving(self, parent: ua.NodeId, change: Callable[[ac.ConditionState, float], ac.Transition],
+                        what: str) -> ua.StatusCode | list:
+        """A ShelvedStateMachine method: refused off the condition, else ``change(state, now)`` taken and said as
+        ``what`` by the caller."""
         if (bad := self._object(parent, True)) is not None:
             return bad
-        return await self._apply(ac.one_shot_shelve(self.state, self._clock()), f"one-shot shelved by {caller.get()}")
+        return await self._apply(change(self.state, self._clock()), f"{what} by {caller.get()}")
+
+    async def _one_shot(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list:
+        return await self._shelving(parent, ac.one_shot_shelve, "one-shot shelved")
 
     async def _timed(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list:
-        if (bad := self._object(parent, True)) is not None:
+        bad = self._object(parent, True)
+        if bad is None and (len(args) != 1 or not isinstance(args[0].Value, (int, float))):
+            bad = _status("BadArgumentsMissing" if not args else "BadInvalidArgument")
+        if bad is not None:
             return bad
-        if len(args) != 1 or not isinstance(args[0].Value, (int, float)):
-            return _status("BadArgumentsMissing" if not args else "BadInvalidArgument")
-        ms = float(args[0].Value)
-        return await self._apply(ac.timed_shelve(self.state, ms / 1000.0, self._clock()),
-                                 f"shelved for {ms / 1000.0:g} s by {caller.get()}")
+        s = float(args[0].Value) / 1000.0
+        return await self._shelving(parent, lambda state, now: ac.timed_shelve(state, s, now), f"shelved for {s:g} s")
 
     async def _unshelve(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list:
-        if (bad := self._object(parent, True)) is not None:
-            return bad
-        return await self._apply(ac.unshelve(self.state, self._clock()), f"unshelved by {caller.get()}")
+        return await self._shelving(parent, ac.unshelve, "unshelved")
 
     async def _condition_refresh(self, parent: ua.NodeId, *args: ua.Variant) -> ua.StatusCode | list:
         """ConditionRefresh(SubscriptionId) / ConditionRefresh2(SubscriptionId, MonitoredItemId)."""

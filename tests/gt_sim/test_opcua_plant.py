@@ -567,6 +567,12 @@ def test_a_shelved_alarm_raises_no_event_until_unshelved_and_a_timed_shelve_ends
             with pytest.raises(ua.UaStatusCodeError) as exc:
                 await writer.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_OneShotShelve))
             out["writer"] = type(exc.value).__name__
+            timed = ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_TimedShelve)
+            out["timed_refused"] = []
+            for args in ((), (ua.Variant("1000", ua.VariantType.String),)):
+                with pytest.raises(ua.UaStatusCodeError) as exc:
+                    await operator.get_node(SHELVING).call_method(timed, *args)
+                out["timed_refused"].append(type(exc.value).__name__)
             await operator.get_node(SHELVING).call_method(ua.NodeId(ua.ObjectIds.ShelvedStateMachineType_OneShotShelve))
             out["shelved"] = await h.next()
             await _verdict(writer, 1, FAULT_TEXT)
@@ -595,6 +601,7 @@ def test_a_shelved_alarm_raises_no_event_until_unshelved_and_a_timed_shelve_ends
 
     out = run_bounded(go(), 40.0)
     assert out["writer"] == "BadUserAccessDenied"
+    assert out["timed_refused"] == ["BadArgumentsMissing", "BadInvalidArgument"], out["timed_refused"]
     shelved = out["shelved"]
     assert shelved.SuppressedOrShelved is True and getattr(shelved, "ShelvingState/CurrentState").Text == "OneShotShelved"
     assert out["silent"] and out["vars"][:2] == [True, True] and out["vars"][2].Text == "OneShotShelved"
