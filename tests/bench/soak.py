@@ -9,7 +9,8 @@ the signals' rate; it is saved as the family file every later control incarnatio
 loop's fuel path inside the predictor's known loop) becomes ident's healthy baseline (saved to its baseline
 file), and every later window with the loop ACTIVE is judged the same way. (2) at random
 simulated moments a script kills (-9, whole process group) ident, control or the recorder and
-restarts it after a random wall delay (the recorder into a new bag folder); the load leaves the
+restarts it after a random wall delay (the recorder into a new bag folder; control once the simulator has
+counted its lockstep partner lost, so the free-run and the command ramp are exercised); the load leaves the
 identified range now and then (a supervisor FALLBACK, and back); at ``fault_at`` of the run the valve
 fault (3.38) is switched on.
 
