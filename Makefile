@@ -15,19 +15,16 @@ demo: bootstrap
 	@$(ENV) && python ros2_ws/tools/demo.py $(DEMO_ARGS)
 
 # Two tiers at once, $(PYTEST_ARGS) passed to both: the ROS integration tests (tests/integration: graphs,
-# marked `integration` by tests/conftest.py) one at a time, and beside them, on idle CPU only (SCHED_IDLE, `chrt
-# --idle`; nice where chrt is missing), the unit tests on $(TEST_WORKERS) pytest-xdist workers (each takes whole
-# files, so module fixtures are built once). The graphs spend much of their time waiting for one another
-# (lockstep handshakes, real-time rates, start-ups), which is the CPU the unit tier gets. SCHED_IDLE, unlike nice,
-# gives a waking graph process the core at once: a lockstep round trip of a few processes is not delayed behind
-# a unit test's time slice. The unit tier's report follows the
+# marked `integration` by tests/conftest.py) one at a time, and beside them, at a lower CPU priority (nice), the
+# unit tests on $(TEST_WORKERS) pytest-xdist workers (each takes whole files, so module fixtures are built once).
+# The graphs spend most of their time waiting for one another (lockstep handshakes, real-time rates, start-ups),
+# which is the CPU the unit tier gets; nice keeps it from slowing them. The unit tier's report follows the
 # integration tier's; stopping make (Ctrl-C, SIGTERM) stops both (the unit tier is a process group of its own,
 # stopped with its xdist workers). Both always run; the target fails if either failed. pytest's exit 5 (no test
 # selected) of one tier is no failure, e.g. PYTEST_ARGS="-k" matching one tier only.
 test: bootstrap
 	@$(ENV) && unit_log=$$(mktemp) && \
-	idle=$$(command -v chrt >/dev/null && echo "chrt --idle 0" || echo "nice -n 19") && \
-	{ setsid $$idle python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration" tests $(PYTEST_ARGS) \
+	{ setsid nice -n 15 python -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration" tests $(PYTEST_ARGS) \
 	  >"$$unit_log" 2>&1 & unit_pid=$$!; } && \
 	trap 'kill -TERM -- -$$unit_pid 2>/dev/null; wait $$unit_pid; rm -f "$$unit_log"; exit 130' INT TERM && \
 	python -m pytest -m integration tests $(PYTEST_ARGS); integ=$$?; \

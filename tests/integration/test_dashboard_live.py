@@ -15,7 +15,7 @@ from gt_interfaces.msg import ValveHealth
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph
 
-FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=0.0", "sim.load_fraction:=0.7",
+FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=30.0", "sim.load_fraction:=0.7",
           "sim.excitation_r_e_amp_pct:=4.0", "sim.seed:=11", "ident.window_length:=4096",
           "ident.window_hop:=4096", "ident.auto_baseline:=true"]
 K_WINDOWS = 2
@@ -65,9 +65,8 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         c.wait_samples(300, 60)
         # the browser's data move on without a reload (its row count stops growing once the strip charts' window
         # is full: a live page keeps only that window). The server sends an update only once the page has drawn
-        # the previous ones, and a page's first drawing on a busy 2-core machine (the graph as fast as lockstep
-        # goes) can take seconds: no new rows 2 s after the document arrived has been seen. Bounded by two stale
-        # periods.
+        # the previous ones, and a page's first drawing on a busy 2-core machine (the graph at 30x real time) can
+        # take seconds: a CI run once saw no new rows 2 s after the document arrived. Bounded by two stale periods.
         t_wait = time.monotonic()
         deadline = t_wait + 2 * Pacer.stale_s
         while (t1 := newest_t(page, "src_signals")) <= t0 + 10.0 and time.monotonic() < deadline:
