@@ -15,14 +15,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 from soak import SoakConfig, run_soak  # noqa: E402
 
 
-#: 1.4 simulated hours: the experiment and the baseline (~0.35 h), the three kills and the excursion within the
-#: next 30 % (each restart is back within ~400 simulated seconds at 40x, the excursion's FALLBACK lasts ~350 s),
-#: then two whole 4096-sample windows with the outer loop ACTIVE and no fault (a window can be refused, e.g. for
-#: a sample past the model's grid: one of them is to be judged healthy), the fault at 62 % and more than three
-#: windows (two whole ones after the onset, plus a fit) with the fault on. The kills and the excursion run at
-#: 40x, the stretches without them as fast as lockstep goes (the same samples at any pace)
+#: 1.4 simulated hours: the experiment and the baseline (~0.25-0.35 h), the three kills and the excursion within
+#: the next 30 % (each restart is back within ~200 simulated seconds at 20x, the excursion's FALLBACK lasts
+#: ~350 s), then two whole 4096-sample windows with the outer loop ACTIVE and no fault (a window can be refused,
+#: e.g. for a sample past the model's grid: one of them is to be judged healthy), the fault at 62 % and more than
+#: three windows (two whole ones after the onset, plus a fit) with the fault on. The kills and the excursion run
+#: at up to 20x, where the recorder keeps up: a controller killed -9 cannot resend a command a reader that is
+#: behind has not taken yet. The stretches without them run as fast as lockstep goes (the same samples at any
+#: pace).
 SHORT = SoakConfig(sim_hours=1.4, kills=3, excursions=1, seed=3, events_until=0.3, fault_at=0.62,
-                   wall_timeout_s=900.0, real_time_factor=40.0, quiet_real_time_factor=0.0)
+                   wall_timeout_s=900.0, quiet_real_time_factor=0.0)
 
 
 def test_soak_with_kills_and_fault(tmp_path):
