@@ -237,6 +237,9 @@ NODES = {
         NodeSpec("dashboard", "gt_ident", "dashboard", ("dashboard.yaml",), (("port", _free_port()),)),), unit_clock=True),
 }
 SETTLE_S = {"ident_fitting": 8.0}   # the first windows filled and handed to the fit worker
+#: wall seconds from the signal to the exit: 15, and 30 for the dashboard, which runs at nice 10 (cpu_priority
+#: low) and so gets a small share of the two cores while the other graphs of the batch are starting
+EXIT_S = {"dashboard": 30.0}
 SIGNALS = {"SIGINT": signal.SIGINT, "SIGTERM": signal.SIGTERM}
 CASES = [(which, sig) for which in sorted(NODES) for sig in SIGNALS]
 
@@ -247,12 +250,13 @@ def signal_exits(own_module_domain):
     module's domain, all started together; each signalled once it has run its settle time (stepping,
     lockstep round trips, timers, fits), the whole process group as a terminal's Ctrl-C / a supervisor's
     stop, the longer-settling ones only after the others have exited (their shutdowns are not what they
-    share the CPU with); then per case: exited within 15 s, its output pumps done, exit status and its
+    share the CPU with); then per case: exited within 15 s (`EXIT_S`), its output pumps done, exit status and its
     own output lines."""
     out: dict[tuple[str, str], dict] = {}
 
     def collect(case, name, r, run, t_sig) -> None:
-        exited = wait_until(lambda: r.proc.poll() is not None, timeout=max(0.0, t_sig + 15.0 - time.monotonic()))
+        bound = EXIT_S.get(case[0], 15.0)
+        exited = wait_until(lambda: r.proc.poll() is not None, timeout=max(0.0, t_sig + bound - time.monotonic()))
         pumped = exited and wait_until(lambda: all(not t.is_alive() for t in r.threads), 5.0)
         own = "\n".join(ln for ln in run.log.splitlines() if ln.startswith(f"[{name}]"))
         out[case] = {"exited": exited, "pumped": pumped, "returncode": r.proc.returncode, "own": own}
