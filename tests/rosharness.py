@@ -217,3 +217,10 @@ def call(node, ex, srv_type, name: str, timeout: float = 20.0, **fields):
         return fut.result()
     finally:
         node.destroy_client(cli)
+
+
+def set_params(node, ex, target: str, **values: Any) -> list:
+    """SetParameters on node ``target`` (e.g. /gt/sim) from a probe node -> one SetParametersResult per value."""
+    from rcl_interfaces.srv import SetParameters
+
+    return call(node, ex, SetParameters, f"{target}/set_parameters", parameters=parameter_msgs(**values)).results

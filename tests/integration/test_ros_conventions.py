@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
+from rcl_interfaces.srv import DescribeParameters, GetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
@@ -22,18 +22,13 @@ from std_srvs.srv import SetBool
 from gt_interfaces.msg import OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetFault, SetLoad
 from launcher import Graph, NodeSpec
-from rosharness import call, launch_graph, launch_graphs, parameter_msgs, spin_until, wait_until
+from rosharness import call, launch_graph, launch_graphs, set_params, spin_until, wait_until
 
 # as deep as the sim's writer: at free-run speed on a loaded machine a 1000-deep reader here fell behind
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 SIM = NodeSpec("sim", "gt_sim", "sim_node", ("sim.yaml",), (("real_time_factor", 5.0),))
 CONTROL = NodeSpec("control", "gt_control", "control_node", ("control.yaml",))
 IDENT = NodeSpec("ident", "gt_ident", "ident_node", ("ident.yaml",))
-
-
-def set_params(node, ex, target: str, **values):
-    """SetParameters on `target` (e.g. /gt/sim) -> list of SetParametersResult, one per value."""
-    return call(node, ex, SetParameters, f"{target}/set_parameters", parameters=parameter_msgs(**values)).results
 
 
 def get_param(node, ex, target: str, name: str):

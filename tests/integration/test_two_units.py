@@ -12,7 +12,6 @@ import urllib.request
 import numpy as np
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.srv import SetParameters
 from rclpy.serialization import deserialize_message
 
 from graph_client import GraphClient
@@ -21,7 +20,7 @@ from gt_ident.bag.reader import index_bag, stream_messages
 from gt_ident.data import load_data
 from gt_unit.topics import resolve_profile
 from launcher import load_graph
-from rosharness import GRAPHS, call, launch_graph, parameter_msgs, spin_until
+from rosharness import GRAPHS, launch_graph, set_params, spin_until
 
 UNITS = ("/plant1", "/plant2")
 FAULTY = "/plant2"
@@ -94,9 +93,8 @@ def test_two_units_on_one_domain_record_judge_and_show_only_their_own(own_domain
         # each page names its unit: fetched with both simulators slowed to real time, so the dashboards (at low CPU
         # priority) render them on a CPU the graphs no longer fill
         for ns in UNITS:
-            res = call(node, ex, SetParameters, f"{ns}/sim/set_parameters",
-                       parameters=parameter_msgs(real_time_factor=1.0))
-            assert res.results[0].successful, res.results[0].reason
+            res = set_params(node, ex, f"{ns}/sim", real_time_factor=1.0)[0]
+            assert res.successful, res.reason
         titles = {ns: _page_title(run.log) for ns, run in runs.items()}
     for ns in UNITS:
         assert titles[ns] == f"gt dashboard · {ns.strip('/')}", titles
