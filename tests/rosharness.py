@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, Sequence
 
+from gt_ros import service_call
 from launcher import Graph, Launcher, load_graph
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -69,17 +70,18 @@ class ProbeNode:
         self._thread.start()
 
     def call(self, srv_type: Any, name: str, timeout_s: float | None = None, **fields: Any) -> Any:
-        """A service call from this node while its thread spins it: the response; AssertionError when the
-        service is not there or does not answer within ``timeout_s`` (default `call_timeout_s`)."""
+        """A service call from this node while its thread spins it, sent again while unanswered
+        (`gt_ros.service_call`): the response; AssertionError when the service is not there or does not answer
+        within ``timeout_s`` (default `call_timeout_s`)."""
         timeout_s = self.call_timeout_s if timeout_s is None else timeout_s
         cli = self.node.create_client(srv_type, name)
         try:
             if not wait_until(cli.service_is_ready, timeout_s, 0.05):
                 raise AssertionError(f"{name} not available")
-            fut = cli.call_async(request(srv_type, **fields))
-            if not wait_until(fut.done, timeout_s):
+            res = service_call.call(cli, request(srv_type, **fields), wait_until, timeout_s)
+            if res is None:
                 raise AssertionError(f"{name} did not answer")
-            return fut.result()
+            return res
         finally:
             self.node.destroy_client(cli)
 
@@ -207,14 +209,17 @@ def request(srv_type: Any, **fields: Any) -> Any:
     return req
 
 
-def call(node, ex, srv_type, name: str, timeout: float = 20.0, **fields):
-    """Call a service from a probe node, spinning its executor; returns the response."""
+def call(node, ex, srv_type, name: str, timeout: float = 20.0, resend_s: float | None = service_call.RESEND_S,
+         **fields):
+    """Call a service from a probe node, spinning its executor, sent again while unanswered
+    (`gt_ros.service_call`; ``resend_s`` None: once); returns the response."""
     cli = node.create_client(srv_type, name)
     try:
         assert spin_until(ex, cli.service_is_ready, timeout=timeout), f"{name} not available"
-        fut = cli.call_async(request(srv_type, **fields))
-        assert spin_until(ex, fut.done, timeout=timeout), f"{name} did not answer"
-        return fut.result()
+        res = service_call.call(cli, request(srv_type, **fields), lambda done, s: spin_until(ex, done, s), timeout,
+                                resend_s)
+        assert res is not None, f"{name} did not answer"
+        return res
     finally:
         node.destroy_client(cli)
 

@@ -7,5 +7,7 @@
   several units can share /diagnostics and each consumer keeps its own unit's entries.
 - :mod:`gt_ros.status_msgs`: ``diagnostics_array`` / ``stamped_array`` -- the /diagnostics message a node publishes.
 - :mod:`gt_ros.qos`: the QoS of status, commands and /diagnostics (transient-local, deep: restarts lose nothing).
+- :mod:`gt_ros.service_call`: ``call`` -- a request sent again while unanswered (the middleware drops a response
+  to a client it has not matched yet).
 - :mod:`gt_ros.entry`: ``run_quietly`` -- the console entry point that stops quietly during slow imports.
 """

@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool, Trigger
 
+from gt_ros import service_call
 from gt_ros.diagnostics import in_namespace
 from gt_interfaces.msg import (
     ControllerStatus,
@@ -40,6 +41,14 @@ R_E_ACTIVE_PCT = 2.0
 STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _poll(done: Callable[[], bool], seconds: float) -> bool:
+    """Sleep in short steps until ``done()`` or ``seconds`` have passed (the client's thread spins its node)."""
+    end = time.monotonic() + seconds
+    while not done() and time.monotonic() < end:
+        time.sleep(0.01)
+    return done()
 
 
 class WaitTimeout(TimeoutError):
@@ -162,7 +171,10 @@ class GraphClient:
         return got, next(i for i, h in enumerate(got) if h.verdict == ValveHealth.VERDICT_FAULT)
 
     # -- services ---------------------------------------------------------------------------------
-    def call(self, srv_type, name: str, timeout: float = 20.0, **fields):
+    def call(self, srv_type, name: str, timeout: float = 20.0, resend_s: float | None = service_call.RESEND_S,
+             **fields):
+        """The response of service ``name`` to a request with ``fields``, sent again while unanswered
+        (`gt_ros.service_call`; ``resend_s`` None: once); WaitTimeout when there is none within ``timeout``."""
         cli = self.node.create_client(srv_type, name)
         try:
             if not cli.wait_for_service(timeout_sec=timeout):
@@ -170,13 +182,10 @@ class GraphClient:
             req = srv_type.Request()
             for k, v in fields.items():
                 setattr(req, k, v)
-            fut = cli.call_async(req)
-            deadline = time.monotonic() + timeout
-            while not fut.done():
-                if time.monotonic() > deadline:
-                    raise WaitTimeout(f"service {name} did not answer")
-                time.sleep(0.01)
-            return fut.result()
+            res = service_call.call(cli, req, _poll, timeout, resend_s)
+            if res is None:
+                raise WaitTimeout(f"service {name} did not answer")
+            return res
         finally:
             self.node.destroy_client(cli)
 
@@ -206,7 +215,8 @@ class GraphClient:
             return near()[-1]
 
     def set_scenario(self, yaml_text: str):
-        return self.call(SetScenario, f"{self.ns}/sim/set_scenario", scenario_yaml=yaml_text)
+        # a scenario restarts the simulation: sent once, never twice
+        return self.call(SetScenario, f"{self.ns}/sim/set_scenario", resend_s=None, scenario_yaml=yaml_text)
 
     def enable_control(self, flag: bool):
         return self.call(SetBool, f"{self.ns}/control/enable", data=bool(flag))

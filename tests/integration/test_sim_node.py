@@ -103,7 +103,8 @@ def test_services_refuse_bad_requests_and_apply_good_ones(probe):
         assert spin_until(ex, lambda: sig and abs(sig[-1].load_fraction - 0.75) < 0.01, timeout=30.0)
         # a scenario restart is a segment break: the sample index jumps
         before = sig[-1].sample_index
-        assert call(node, ex, SetScenario, "/gt/sim/set_scenario", scenario_yaml="load_fraction: 0.5\nseed: 3").success
+        assert call(node, ex, SetScenario, "/gt/sim/set_scenario", resend_s=None,
+                    scenario_yaml="load_fraction: 0.5\nseed: 3").success
         assert spin_until(ex, lambda: any(s.sample_index > before + 2 and abs(s.load_fraction - 0.5) < 0.02
                                           for s in sig), timeout=20.0)
         idx = [s.sample_index for s in sig]
