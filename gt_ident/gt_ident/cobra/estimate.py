@@ -250,17 +250,21 @@ def checked_inputs(eta: Array, nu: Array, xi: Array | None, lag_window: tuple[in
     return eta, nu, xi, check_window(n_s, lag_window)
 
 
-def realize(
-    eta: Array,
-    nu: Array,
-    order: int,
-    xi: Array | None = None,
-    lag_window: tuple[int, int] = (-100, 100),
-    block_rows: int = 10,
-    dt: float = 1.0,
-    feedthrough: bool = True,
-    bd: str = "auto",
-) -> CobraResult:
+@dataclass(frozen=True)
+class RealizeSettings:
+    """What a realization takes besides the data, the instrument and the order: the lag window [tq, tr] of the
+    covariances (5.11), the block rows i of the Hankels (5.15), the sample time, whether G has a feedthrough D,
+    and how B, D are estimated (``bd``: "auto", "covariance" or "time"; see `realize`)."""
+
+    lag_window: tuple[int, int] = (-100, 100)
+    block_rows: int = 10
+    dt: float = 1.0
+    feedthrough: bool = True
+    bd: str = "auto"
+
+
+def realize(eta: Array, nu: Array, order: int, xi: Array | None = None,
+            settings: RealizeSettings = RealizeSettings()) -> CobraResult:
     """COBRA realization of nu = G eta (5.10) at the given order by (5.11)-(5.24); see the module docstring.
 
     ``feedthrough=False`` fixes D = 0 (strictly proper G: right when y(k) is sampled before u(k), w(k) act); this
@@ -271,7 +275,8 @@ def realize(
     larger than the rank of the projected covariance Hankel, and bd="covariance" on a window where the
     covariance domain cannot determine B (`bd_window_ok`).
     """
-    eta, nu, xi, (tq, tr) = checked_inputs(eta, nu, xi, lag_window, bd, order)
+    block_rows, dt, feedthrough, bd = settings.block_rows, settings.dt, settings.feedthrough, settings.bd
+    eta, nu, xi, (tq, tr) = checked_inputs(eta, nu, xi, settings.lag_window, bd, order)
     if order is None:
         raise CobraError("realize needs an order; gt_ident.cobra.cobra with order=None chooses one")
     n_s = eta.shape[0]

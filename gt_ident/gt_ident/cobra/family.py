@@ -15,7 +15,8 @@ from typing import Mapping, Sequence
 import control
 import numpy as np
 
-from gt_ident.cobra.estimate import CobraError, choose_order, cross_covariance, order_cap, validation_fit
+from gt_ident.cobra.estimate import (CobraError, RealizeSettings, choose_order, cross_covariance, order_cap,
+                                     validation_fit)
 from gt_ident.cobra.lag import AUTO, PROVISIONAL_WINDOW, choose_lag_window
 from gt_ident.cobra.order import OrderChoice, cobra, default_fit, gap_candidates, holdout_fit, pick_order
 from gt_ident.cobra.generalized_plant import (GeneralizedPlant, OperatingPointScaling, Partition, PhysicalSignals,
@@ -105,7 +106,8 @@ def family_order(records: Mapping[float, PhysicalSignals], settings: IdentSettin
         sig = records[key]
         sc = make_scaling(sig, settings.n_ident, settings.scaling, partition)
         eta, nu = sc.scale_eta(sig.eta)[:settings.n_ident], sc.scale_nu(sig.nu)[:settings.n_ident]
-        fit = default_fit(None, _order_window(settings), settings.block_rows, sig.dt, settings.feedthrough, settings.bd)
+        fit = default_fit(None, RealizeSettings(_order_window(settings), settings.block_rows, sig.dt, settings.feedthrough,
+                                                settings.bd))
         sv = fit(eta, nu, 1).singular_values
         cap = order_cap(sv, nu, settings.block_rows)
         cands |= set(gap_candidates(sv, cap))

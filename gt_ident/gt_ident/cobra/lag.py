@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from gt_ident.cobra.estimate import CobraError, check_window
+from gt_ident.cobra.estimate import CobraError, RealizeSettings, check_window
 from gt_ident.cobra.order import HOLDOUT, default_fit, holdout_fit
 
 __all__ = ["AUTO", "LAG_SPANS_S", "LAG_TOLERANCE", "LagChoice", "PAPER_WINDOW", "PROVISIONAL_WINDOW", "choose_lag_window",
@@ -73,8 +73,8 @@ def choose_lag_window(eta: np.ndarray, nu: np.ndarray, order: int, dt: float, bl
     """The window of best held-out fit over ``channels`` at ``order`` (module docstring)."""
     n_fit = eta.shape[0] - int(round(HOLDOUT * eta.shape[0]))
     cands = lag_candidates(dt, n_fit, block_rows)
-    fits = tuple(holdout_fit(default_fit(None, w, block_rows, dt, feedthrough, bd), eta, nu, order, channels)
-                 for w in cands)
+    fit_at = lambda w: default_fit(None, RealizeSettings(w, block_rows, dt, feedthrough, bd))  # noqa: E731
+    fits = tuple(holdout_fit(fit_at(w), eta, nu, order, channels) for w in cands)
     f = np.array([v if np.isfinite(v) else -np.inf for v in fits])
     if not np.isfinite(f.max()):
         raise CobraError(f"no lag window of {cands} could be fitted and scored on the held-out samples")

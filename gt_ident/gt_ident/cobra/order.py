@@ -23,12 +23,12 @@ used for the final validation (the samples after ``n_ident``) are never seen by 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gt_ident.cobra.estimate import (CobraError, CobraResult, checked_inputs, choose_order, order_cap, realize,
-                                     validation_fit)
+from gt_ident.cobra.estimate import (CobraError, CobraResult, RealizeSettings, checked_inputs, choose_order, order_cap,
+                                     realize, validation_fit)
 
 Array = np.ndarray
 
@@ -105,13 +105,10 @@ def select_order(eta: Array, nu: Array, fit: Callable[[Array, Array, int], Cobra
                        result=fit(eta, nu, n))
 
 
-def default_fit(xi: Array | None, lag_window: tuple[int, int], block_rows: int, dt: float, feedthrough: bool,
-                bd: str) -> Callable[[Array, Array, int], CobraResult]:
+def default_fit(xi: Array | None, settings: RealizeSettings) -> Callable[[Array, Array, int], CobraResult]:
     """``fit(eta, nu, order)`` = ``realize`` with these settings (the instrument cut to the same samples)."""
     def fit(eta: Array, nu: Array, order: int) -> CobraResult:
-        x = None if xi is None else xi[: eta.shape[0]]
-        return realize(eta, nu, order, xi=x, lag_window=lag_window, block_rows=block_rows, dt=dt,
-                       feedthrough=feedthrough, bd=bd)
+        return realize(eta, nu, order, None if xi is None else xi[: eta.shape[0]], settings)
     return fit
 
 
@@ -130,11 +127,11 @@ def cobra(
 
     ``order`` None: the automatic order (`select_order`: singular-value-gap candidates chosen by the fit on the
     last third of the data), the model identified on all of it.  The other arguments and the errors are those
-    of `realize` (see there for ``feedthrough`` and ``bd``); the inputs are checked before any order is tried.
+    of `realize` (`RealizeSettings`; see there for ``feedthrough`` and ``bd``); the inputs are checked before any order is tried.
     """
+    settings = RealizeSettings(lag_window, int(block_rows), dt, feedthrough, bd)
     if order is not None:
-        return realize(eta, nu, order, xi=xi, lag_window=lag_window, block_rows=block_rows, dt=dt,
-                       feedthrough=feedthrough, bd=bd)
+        return realize(eta, nu, order, xi, settings)
     eta, nu, xi_2d, window = checked_inputs(eta, nu, xi, lag_window, bd, order)
-    fit = default_fit(None if xi_2d is eta else xi_2d, window, int(block_rows), dt, feedthrough, bd)
+    fit = default_fit(None if xi_2d is eta else xi_2d, replace(settings, lag_window=window))
     return select_order(eta, nu, fit, int(block_rows)).result  # type: ignore[return-value]
