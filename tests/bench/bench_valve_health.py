@@ -205,7 +205,8 @@ def bridge_scale() -> dict:
 
 def bridge_scale_gtsim() -> float:
     import outer_sim
-    from test_outer_known_loop import CFG, _loop
+    from outer_sim import CFG
+    from outer_sim import sim_loop as _loop
 
     from gt_control.design import design_outer_loop
 

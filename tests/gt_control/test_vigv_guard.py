@@ -83,7 +83,8 @@ def test_the_supervisor_applies_the_authority_to_the_vigv_row_only(design):
 
 def test_with_the_guard_the_valve_is_judged_and_the_fault_found_with_the_loop_active(design):
     import outer_sim
-    from test_outer_known_loop import CFG, _loop
+    from outer_sim import CFG
+    from outer_sim import sim_loop as _loop
 
     from gt_ident.hammerstein.outer_loop import vigv_limited_share
     from gt_ident.online.pipeline import Verdict, baseline_from, refit

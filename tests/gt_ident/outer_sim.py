@@ -14,18 +14,35 @@ from gt_control.fuel_path import fuel_path
 from gt_control.supervisor import Measurement, Mode, OuterLoop, SupervisorConfig
 from gt_ident.cobra.experiment import family_signals
 from gt_ident.cobra.family import IdentSettings, identify_family
+from gt_ident.hammerstein import HammersteinConfig, KnownLoop, hammerstein_config, known_loop
 from gt_ident.hammerstein.outer_loop import OuterFuelPath
 from gt_ident.online.pipeline import EXCITATION_COLUMNS, OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN, SIGNAL_COLUMNS
 from gt_ident.windows import Window
 from gt_sim import valve
 from gt_sim.excitation import CHAPTER3
 from gt_sim.simulator import SimConfig, Simulator
+from gt_unit.profile import UnitProfile, load_profile, shipped_profile_path
 
 DT = 0.1
 COLUMNS = SIGNAL_COLUMNS + EXCITATION_COLUMNS + (OUTER_MODE_COLUMN, OUTER_VIGV_COLUMN)
 #: the node's defaults (gt_control/node.py): u_max, rate_max, schedule_step; the load filter of the node
 SUPERVISOR = SupervisorConfig(u_max=(5.0, 5.0), rate_max=(20.0, 20.0), dt=DT, schedule_step=0.02, recover_s=2.0)
 LOAD_FILTER_S = 10.0
+
+
+@lru_cache(maxsize=1)
+def sim_profile() -> UnitProfile:
+    """gt_sim's shipped unit profile: the known loop and the chapter-3 settings of these windows."""
+    return load_profile(shipped_profile_path("gt_sim"))
+
+
+def sim_loop() -> KnownLoop:
+    """The known loop of gt_sim's profile (the ident node's, without the outer fuel path)."""
+    return known_loop(sim_profile())
+
+
+#: the chapter-3 configuration of gt_sim's profile (the ident node's)
+CFG: HammersteinConfig = hammerstein_config(sim_profile())
 
 
 @lru_cache(maxsize=2)

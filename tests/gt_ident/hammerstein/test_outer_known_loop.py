@@ -17,7 +17,6 @@ import pytest
 from test_hammerstein import DT, LOOP, pi_loop
 
 from gt_control.design import design_outer_loop
-from gt_ident.hammerstein import hammerstein_config, known_loop
 from gt_ident.hammerstein.fit import fit_hammerstein
 from gt_ident.hammerstein.model import ClosedLoopData, IdentificationError, init_length, simulate
 from gt_ident.hammerstein.outer_loop import (MAX_VIGV_LIMITED_SHARE, OuterFuelPath, combined_loop, lti_violation,
@@ -199,12 +198,8 @@ def test_vigv_limits_not_published_are_not_checked_and_bad_ones_refused(clean):
 SEEDS = tuple(range(31, 41))
 
 
-def _profile():
-    from gt_unit.profile import load_profile, shipped_profile_path
-    return load_profile(shipped_profile_path("gt_sim"))
-
-
-CFG = hammerstein_config(_profile())
+CFG = outer_sim.CFG
+_loop = outer_sim.sim_loop
 
 
 @pytest.fixture(scope="module")
@@ -219,10 +214,6 @@ def baseline(design):
     res = refit(w, outer_sim.DT, _loop(), CFG, None, outer=paths)
     assert res.verdict is Verdict.NO_BASELINE, res.reason
     return baseline_from(res, 0.02, _loop())
-
-
-def _loop():
-    return known_loop(_profile())
 
 
 @pytest.fixture(scope="module")

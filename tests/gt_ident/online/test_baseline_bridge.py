@@ -11,7 +11,8 @@ from __future__ import annotations
 import outer_sim
 import numpy as np
 import pytest
-from test_outer_known_loop import CFG, _loop
+from outer_sim import CFG
+from outer_sim import sim_loop as _loop
 
 from gt_control.design import design_outer_loop
 from gt_ident.hammerstein.model import IdentificationError
