@@ -31,12 +31,13 @@ def wait_until(pred: Callable[[], bool], timeout: float, step: float = 0.02) -> 
 
 
 def spin_until(executor, pred: Callable[[], bool], timeout: float) -> bool:
-    """Spin an rclpy executor in short slices until pred is true or timeout passes."""
+    """Spin an rclpy executor in slices of at most 50 ms, never past the deadline, until pred is true or timeout
+    passes (a short timeout is a short wait)."""
     deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    while (left := deadline - time.monotonic()) > 0:
         if pred():
             return True
-        executor.spin_once(timeout_sec=0.05)
+        executor.spin_once(timeout_sec=min(0.05, left))
     return bool(pred())
 
 
