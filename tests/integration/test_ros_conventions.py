@@ -92,10 +92,10 @@ def test_sim_parameters_applied_or_refused_with_reason(own_domain, probe):
         assert spin_until(ex, lambda: not truth[-1].fault_active, timeout=10.0)
 
         # real_time_factor is live: 5x -> 20x gives ~4x the sample rate (10 Hz samples)
-        slow = rate(ex, sig, 3.0)
+        slow = rate(ex, sig, 2.0)
         assert set_params(node, ex, "/gt/sim", real_time_factor=20.0)[0].successful
         spin_until(ex, lambda: False, timeout=0.5)
-        fast = rate(ex, sig, 3.0)
+        fast = rate(ex, sig, 2.0)
         assert 35.0 < slow < 65.0 and 2.5 < fast / slow < 5.0, (slow, fast)
         assert run.alive() == {"sim": True}
 
