@@ -1,6 +1,9 @@
 """The reader on hostile bags (each case built byte by byte): paths outside the bag, schema
 bombs, decompression bombs, extreme log times, broken records, hostile metadata.yaml and QoS YAML, an
-unknown CDR encapsulation, and /diagnostics arrays of two nodes with one stamp."""
+unknown CDR encapsulation, and /diagnostics arrays of two nodes with one stamp.
+
+The time bounds are CPU seconds of this process (the reader runs in it): the work a hostile file can cause,
+whatever else the machine is running."""
 from __future__ import annotations
 
 import struct
@@ -57,9 +60,9 @@ def test_nested_fixed_arrays_of_empty_structs_do_not_hang(tmp_path):
     bag = write(tmp_path / "bomb.mcap", schema(1, "p/msg/R", text), channel(1, 1, "/r"),
                 message(1, 1, b"\x00\x01\x00\x00" + bytes(16)), schema(2, "p/msg/X", F64), channel(2, 2, "/x"),
                 message(2, 2, f64_message(3.0)))
-    t0 = time.monotonic()
+    t0 = time.process_time()
     c = read_bag(bag)
-    assert time.monotonic() - t0 < 2.0
+    assert time.process_time() - t0 < 2.0
     assert c.stream("/x").signal("x").tolist() == [3.0]
     assert any("/r: 1 message(s) do not parse" in n for n in c.notes)
     deep = "p/T0 a\n" + "".join(f"{'=' * 80}\nMSG: p/T{i}\np/T{i + 1} a\n" for i in range(60)) + f"{'=' * 80}\nMSG: p/T60\nuint8 x\n"
@@ -79,9 +82,9 @@ def test_decompression_bombs_are_refused_and_reading_goes_on(tmp_path):
     claim = struct.pack("<QQQI", 0, 0, 3 << 30, 0) + struct.pack("<I", 3) + b"lz4" + struct.pack("<Q", len(payload)) + payload
     bag = write(tmp_path / "z.mcap", schema(1, "p/msg/X", F64), channel(1, 1, "/x"), rec(0x06, body),
                 rec(0x06, liar), rec(0x06, claim), message(1, 5, f64_message(1.5)))
-    t0 = time.monotonic()
+    t0 = time.process_time()
     c = read_bag(bag)
-    assert time.monotonic() - t0 < 2.0
+    assert time.process_time() - t0 < 2.0
     assert _values(bag) == [1.5]
     reasons = [x.reason for x in c.losses]
     assert len(reasons) == 3 and all("corrupt chunk" in r for r in reasons)
@@ -119,9 +122,9 @@ def test_hostile_metadata_yaml_is_ignored_with_a_note(tmp_path):
              "binary": b"\xff\xfe\x00rosbag2"}
     for name, text in cases.items():
         (bag / "metadata.yaml").write_bytes(text if isinstance(text, bytes) else text.encode())
-        t0 = time.monotonic()
+        t0 = time.process_time()
         c = read_bag(bag)
-        assert time.monotonic() - t0 < 1.0, name
+        assert time.process_time() - t0 < 1.0, name
         assert c.stream("/x").signal("x").tolist() == [0.0, 1.0, 2.0, 3.0, 4.0], name
         if name != "types":
             assert any("metadata.yaml" in n and "rebuilt" in n for n in c.notes), (name, c.notes)
@@ -188,8 +191,8 @@ def test_many_layouts_of_one_length_decode_in_linear_time(tmp_path):
     text = "float64 x\nint32[] a\nint32[] b\nfloat64 y\n"
     bag = write(tmp_path / "lay.mcap", schema(1, "p/msg/L", text), channel(1, 1, "/l"),
                 chunk(b"".join(message(1, i, msg(i)) for i in range(n)), 0, n - 1, "zstd"))
-    t0 = time.monotonic()
+    t0 = time.process_time()
     s = read_bag(bag).stream("/l")
-    assert time.monotonic() - t0 < 5.0
+    assert time.process_time() - t0 < 5.0
     np.testing.assert_array_equal(s.signal("x"), np.arange(n, dtype=float))
     np.testing.assert_array_equal(s.signal("y"), -np.arange(n, dtype=float))

@@ -122,7 +122,7 @@ def test_rows_and_order_vs_data_refused_up_front():
     rng = np.random.default_rng(2)
     u = rng.standard_normal((2934, 3))
     y = simulate(true, u) + 0.1 * rng.standard_normal((2934, 2))
-    t0 = time.perf_counter()
+    t0 = time.process_time()                       # CPU seconds of this process, whatever the machine's load
     with pytest.raises(ValueError, match=r"rows = 300 is too many .* 3000 rows but only j = 2335 columns"):
         identify(u, y, rows=300)
     # Sontag: j >= (L + n + 1) n_u + L + n with L = 2 rows; at rows = 200, j = 2535 carries n <= 233
@@ -131,7 +131,7 @@ def test_rows_and_order_vs_data_refused_up_front():
         identify(u, y, rows=200, order=300)
     with pytest.raises(ValueError, match="MiB .* more than max_memory"):
         identify(u, y, rows=10, max_memory=1 << 20)
-    assert time.perf_counter() - t0 < 2.0          # refused before any heavy work
+    assert time.process_time() - t0 < 2.0          # refused before any heavy work
     assert memory_estimate(3, 2, 10, 3, 10**6, 1) > 8 * 5 * 10**6
 
 
@@ -162,9 +162,9 @@ def test_denormal_and_huge_data_scaled_exactly():
     u = rng.standard_normal((3000, 3))
     y = simulate(true, u) + 0.01 * rng.standard_normal((3000, 2))
     ref = identify(u, y, order=3, rows=10)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     tiny = identify(u * 1e-310, y * 1e-310, order=3, rows=10)       # denormal values
-    assert time.perf_counter() - t0 < 10.0
+    assert time.process_time() - t0 < 10.0
     assert compare_systems(tiny.sys, ref.sys, n_markov=30).markov_rel < 1e-9
     big = identify(u * 1e150, y * 1e150, order=3, rows=10)
     assert compare_systems(big.sys, ref.sys, n_markov=30).markov_rel < 1e-9
