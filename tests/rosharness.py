@@ -79,7 +79,7 @@ class ProbeNode:
         try:
             if not wait_until(cli.service_is_ready, timeout_s, 0.05):
                 raise AssertionError(f"{name} not available")
-            res = service_call.call(cli, request(srv_type, **fields), wait_until, timeout_s)
+            res = service_call.call(cli, request(srv_type, **fields), timeout_s)   # its thread spins the node
             if res is None:
                 raise AssertionError(f"{name} did not answer")
             return res
@@ -217,8 +217,8 @@ def call(node, ex, srv_type, name: str, timeout: float = 20.0, resend_s: float |
     cli = node.create_client(srv_type, name)
     try:
         assert spin_until(ex, cli.service_is_ready, timeout=timeout), f"{name} not available"
-        res = service_call.call(cli, request(srv_type, **fields), lambda done, s: spin_until(ex, done, s), timeout,
-                                resend_s)
+        res = service_call.call(cli, request(srv_type, **fields), timeout, resend_s,
+                                wait=lambda done, s: spin_until(ex, done, s))
         assert res is not None, f"{name} did not answer"
         return res
     finally:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from typing import Any, Callable, Protocol
 
-__all__ = ["Client", "RESEND_S", "call"]
+__all__ = ["Client", "RESEND_S", "call", "sleep_until"]
 
 #: seconds without an answer after which a request is sent again (discovery under load takes a second or two)
 RESEND_S = 3.0
@@ -31,13 +31,21 @@ class Client(Protocol):
     def remove_pending_request(self, future: Any) -> None: ...
 
 
-def call(client: Client, request: Any, wait: Callable[[Callable[[], bool], float], object], timeout_s: float,
-         resend_s: float | None = RESEND_S) -> Any | None:
+def sleep_until(done: Callable[[], bool], seconds: float) -> bool:
+    """Poll ``done()`` every 10 ms for at most ``seconds`` (for a client whose node another thread spins)."""
+    end = time.monotonic() + seconds
+    while not done() and time.monotonic() < end:
+        time.sleep(0.01)
+    return done()
+
+
+def call(client: Client, request: Any, timeout_s: float, resend_s: float | None = RESEND_S,
+         wait: Callable[[Callable[[], bool], float], object] = sleep_until) -> Any | None:
     """The response to ``request`` on ``client``, or None when none came within ``timeout_s``.
 
-    ``wait(done, seconds)`` returns once ``done()`` is true or ``seconds`` have passed (spinning the client's
-    node if nothing else does). A send unanswered after ``resend_s`` is given up (its pending entry removed)
-    and the request sent again."""
+    ``wait(done, seconds)`` returns once ``done()`` is true or ``seconds`` have passed: `sleep_until` when another
+    thread spins the client's node, a spin of its executor otherwise. A send unanswered after ``resend_s`` is
+    given up (its pending entry removed) and the request sent again."""
     deadline = time.monotonic() + timeout_s
     futures: list[Any] = []
     while True:

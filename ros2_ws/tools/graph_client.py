@@ -43,14 +43,6 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=Reli
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _poll(done: Callable[[], bool], seconds: float) -> bool:
-    """Sleep in short steps until ``done()`` or ``seconds`` have passed (the client's thread spins its node)."""
-    end = time.monotonic() + seconds
-    while not done() and time.monotonic() < end:
-        time.sleep(0.01)
-    return done()
-
-
 class WaitTimeout(TimeoutError):
     """A condition on the graph did not become true in time."""
 
@@ -182,7 +174,7 @@ class GraphClient:
             req = srv_type.Request()
             for k, v in fields.items():
                 setattr(req, k, v)
-            res = service_call.call(cli, req, _poll, timeout, resend_s)
+            res = service_call.call(cli, req, timeout, resend_s)   # this client's thread spins its node
             if res is None:
                 raise WaitTimeout(f"service {name} did not answer")
             return res
