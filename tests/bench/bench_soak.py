@@ -44,8 +44,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--rtf", type=float, default=20.0, help="lockstep, at most this fast (the recorder must keep up)")
     ap.add_argument("--quiet-rtf", type=float, default=None,
-                    help="the pace outside the kills, each of which runs at --rtf from a few seconds before it "
-                         "until the restarted node is back (default: --rtf throughout)")
+                    help="the pace before the first and after the last kill or excursion (default: --rtf)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--work", default=None, help="folder for bags and logs (default: a new temp folder)")
     a = ap.parse_args(argv)

@@ -74,15 +74,10 @@ class SoakConfig:
     hammerstein_window: int = 4096
     wall_timeout_s: float = 7200.0
     real_time_factor: float = 20.0  # lockstep, but at most this fast: what the recorder keeps up with
-    #: the pace outside the kills (the experiment, the baseline, the excursions and the stretches between the
-    #: kills); None: real_time_factor throughout. Each kill runs at real_time_factor: from `CATCH_UP_S` before
-    #: it (the recorder takes what the victim sent, which a writer killed -9 cannot resend) until the restarted
-    #: node is back (a restart at a higher pace would cost more simulated time)
+    #: the pace of the stretches without kills or excursions (the experiment and baseline before the first event,
+    #: and what follows the last one once control is ACTIVE again); None: real_time_factor throughout. The plan
+    #: is the same in simulated time: a node restarted at a higher pace would cost more simulated time
     quiet_real_time_factor: float | None = None
-
-
-#: wall seconds at real_time_factor before a kill, for a recorder behind at the quiet pace to catch up
-CATCH_UP_S = 4.0
 
 
 @dataclass
@@ -287,7 +282,9 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
         if not wait_until(lambda: (work / "baseline.json").exists(), timeout=min(900.0, cfg.wall_timeout_s), step=0.1):
             raise RuntimeError("no healthy baseline from the chapter-3 experiment:\n" + log.getvalue()[-3000:])
         events.append(("experiment_done", time.monotonic(), probe.sim_now()[0]))
-        paced = cfg.quiet_real_time_factor is not None    # the kills at real_time_factor, the rest quiet
+        quiet = cfg.quiet_real_time_factor is None
+        if not quiet:
+            set_pace(probe, cfg.real_time_factor)
         sp = specs(cfg, work, family)
         plan = schedule(cfg, rng, probe.sim_now()[0], t_end)
         say(f"experiment done at {probe.sim_now()[0] / 3600.0:.2f} sim h; {len(plan)} events planned: "
@@ -303,19 +300,16 @@ def run_soak(cfg: SoakConfig, work: Path | None = None) -> dict:
                 time.sleep(0.2)
                 continue
             _, what, arg = plan.pop(0)
-            slow = paced and what == "kill"
-            if slow:
-                set_pace(probe, cfg.real_time_factor)
-                time.sleep(CATCH_UP_S)
-                t_sim = probe.sim_now()[0]
             events.append((f"{what}:{arg}", time.monotonic(), t_sim))
             say(f"{what} {arg} at {t_sim / 3600.0:.2f} sim h")
             act(what, arg, lives, sp, probe, rng, work, log)
-            if slow:
-                since = lives[arg][-1].started_wall
-                wait_until(lambda a=arg, w=since: back(probe, a, w), timeout=120.0, step=0.1)
+            if not quiet and all(w == "fault" for _, w, _ in plan):
+                # the last kill or excursion is over: control ACTIVE again, then the quiet pace
+                wait_until(lambda: control_active_since(probe, lives["control"][-1].started_wall), timeout=120.0,
+                           step=0.1)
                 set_pace(probe, cfg.quiet_real_time_factor)
                 events.append(("quiet_pace", time.monotonic(), probe.sim_now()[0]))
+                quiet = True
         # let the sim finish its duration (memory still sampled), then stop everything cleanly
         while (lives["sim"][-1].proc.poll() is None and probe.sim_now()[0] < t_end - 1.0
                and time.monotonic() < wall_end):
@@ -428,15 +422,6 @@ def set_pace(probe: Probe, rtf: float) -> None:
     if not res.results[0].successful:
         raise RuntimeError(f"the sim refused real_time_factor {rtf}: {res.results[0].reason}")
     say(f"pace {rtf:g}x from {probe.sim_now()[0] / 3600.0:.2f} sim h")
-
-
-def back(probe: Probe, name: str, wall: float) -> bool:
-    """A node restarted at the wall instant ``wall`` is back: control ACTIVE again, ident or the recorder on
-    /diagnostics."""
-    if name == "control":
-        return control_active_since(probe, wall)
-    with probe.lock:
-        return any(w >= wall and n.startswith(f"/gt/{name}:") for w, n, _, _, _ in probe.got["diag"][-50:])
 
 
 def control_active_since(probe: Probe, wall: float) -> bool:

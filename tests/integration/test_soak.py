@@ -19,10 +19,10 @@ from soak import SoakConfig, run_soak  # noqa: E402
 #: the next 30 % (each restart is back within ~200 simulated seconds at 20x, the excursion's FALLBACK lasts
 #: ~350 s), then two whole 4096-sample windows with the outer loop ACTIVE and no fault (a window can be refused,
 #: e.g. for a sample past the model's grid: one of them is to be judged healthy), the fault at 62 % and more than
-#: three windows (two whole ones after the onset, plus a fit) with the fault on. Each kill runs at up to 20x,
-#: where the recorder keeps up, from a few wall seconds before it until the restarted node is back: a node
-#: killed -9 cannot resend what a reader that is behind has not taken yet. The rest, the excursion included,
-#: runs as fast as lockstep goes (the same samples at any pace).
+#: three windows (two whole ones after the onset, plus a fit) with the fault on. The kills and the excursion run
+#: at up to 20x, where the recorder keeps up: a controller killed -9 cannot resend a command a reader that is
+#: behind has not taken yet. The stretches without them run as fast as lockstep goes (the same samples at any
+#: pace).
 SHORT = SoakConfig(sim_hours=1.4, kills=3, excursions=1, seed=3, events_until=0.3, fault_at=0.62,
                    wall_timeout_s=900.0, quiet_real_time_factor=0.0)
 
