@@ -17,7 +17,10 @@ topic is counted.  k goes up until a message of any topic is lost or the publish
 
 Last stdout line, one JSON object: ``max_lossless_rate_x_all_topics`` (largest k with zero loss on
 every topic; goal >= 50), ``max_lossless_rate_x`` (the same over the five per-sample topics only),
-``bytes_per_msg`` (bag bytes / messages at that k, zstd chunks), per-k details.
+``bytes_per_msg`` (bag bytes / messages at that k, zstd chunks), ``recorder_cpu_us_per_msg_at_goal`` (the
+recorder process's CPU per message sent at 50x, from /proc) and the same for the peer,
+``peer_wait_set_executor_at_goal`` (the recorder on rclpy's wait-set executor, ``GT_ROS_EXECUTOR=single``, at
+50x after the others), per-k details.
 
 ``GT_BENCH_DEPTHS=deep`` gives every non-latched publisher a depth of at least 1000 (what the live nodes
 would need so that a recorder stalled for a moment -- a loaded machine -- loses nothing: depth 10 is
@@ -55,6 +58,7 @@ from launcher import Graph, NodeSpec  # noqa: E402
 from rosharness import launch_graph  # noqa: E402
 
 SECONDS = 5.0
+GOAL_X = 50          # the rate the recorder must record without loss (x the /gt load)
 RATES = tuple(int(x) for x in os.environ.get("GT_BENCH_RATES", "10,25,50,100,200,400,800").split(","))
 
 DEPTHS = os.environ.get("GT_BENCH_DEPTHS", "live")
@@ -142,7 +146,7 @@ def _sparse_message(topic: str, cls, i: int, pub: int, t: float):
     if topic == "/clock":
         m.clock.sec, m.clock.nanosec = int(t), int(round((t % 1.0) * 1e9)) % 1_000_000_000
     elif topic == "/diagnostics":
-        m.status = [DiagnosticStatus(name=f"node{pub}", message=f"sample {i}")]
+        m.status = [DiagnosticStatus(name=f"/gt/node{pub}: bench", message=f"sample {i}")]   # in the recorder's unit
     elif hasattr(m, "window_end"):
         m.window_end = i                   # unique per run (see run_rate): a latched one of the last run is not counted
     return m
@@ -167,16 +171,17 @@ def _publishers(node: Node) -> tuple[dict, dict]:
     return pubs, sparse
 
 
-def run_rate(k: int, node: Node, folder: Path) -> dict:
+def run_rate(k: int, node: Node, folder: Path, env: dict[str, str] | None = None) -> dict:
+    """One rate k (``env``: the recorder's environment, default this process's)."""
     pubs, sparse = _publishers(node)
     try:
-        return _run_rate(k, node, pubs, sparse, folder)
+        return _run_rate(k, node, pubs, sparse, folder, env)
     finally:
         for p in list(pubs.values()) + [p for ps in sparse.values() for p in ps]:
             node.destroy_publisher(p)
 
 
-def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
+def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path, env: dict[str, str] | None) -> dict:
     rng = np.random.default_rng(k)
     # a pool of messages with noisy values per topic (filling every field of every message would make
     # this publisher, not the recorder, the bottleneck); each publish sets its stamp and sample index
@@ -184,19 +189,21 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
     for t, ms in pool.items():
         for j, m in enumerate(ms):
             _fill(m, j, 0.0, rng)
-    bag = folder / f"rate_{k}"
+    bag = folder / f"rate_{k}{'_peer' if env else ''}"
     g = Graph(namespace="/gt", use_sim_time=False, nodes=(
         NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(bag)),)),))
     n = int(SECONDS * 10 * k)
     due = _schedule(k, n)
     sent = {t: 0 for t in SPARSE}
-    with launch_graph(g):
+    with launch_graph(g, env=env) as run:
+        pid = run.launcher.running[0].proc.pid
         deadline = time.monotonic() + 20.0
         everyone = list(pubs.values()) + [p for ps in sparse.values() for p in ps]
         while time.monotonic() < deadline and not all(p.get_subscription_count() >= 1 for p in everyone):
             time.sleep(0.05)
         time.sleep(0.5)
         period = 1.0 / (10 * k)
+        cpu0 = _cpu_s(pid)
         t0 = time.monotonic()
         for i in range(n):
             target = t0 + i * period
@@ -212,6 +219,7 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
                 sent[topic] += 1
         wall = time.monotonic() - t0
         drain(node, {**{t: n for t in TOPICS}, **sent})
+        cpu = _cpu_s(pid) - cpu0
     c = read_bag(bag, topics=list(TOPICS))
     counts = {t: i.message_count for t, i in index_bag(bag).topics.items()}
     lost = {}
@@ -236,7 +244,14 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
             "lost_all_topics": sum(lost.values()) + sum(abs(v) for v in lost_sparse.values()),
             "lost_sparse": lost_sparse, "sent_sparse": sent,
             "bag_bytes": size, "messages": total, "bytes_per_msg": size / max(total, 1),
+            "recorder_cpu_us_per_msg": 1e6 * cpu / max(n * len(TOPICS) + sum(sent.values()), 1),
             "bag_losses": [x.describe() for x in c.losses]}
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (/proc/<pid>/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _diag_names(bag: Path) -> list[str]:
@@ -266,6 +281,9 @@ def main() -> int:
             best_all = r if alive_all else best_all
             if not alive and not alive_all:
                 break
+        # the peer, at the goal rate: the recorder on rclpy's wait-set executor instead of the events executor
+        peer = run_rate(GOAL_X, node, Path(tmp), env={**os.environ, "GT_ROS_EXECUTOR": "single"})
+        print(json.dumps(peer), flush=True)
     node.destroy_node()
     rclpy.shutdown()
     fail = next((r for r in results if r["lost_all_topics"] or not r["publisher_kept_rate"]), None)
@@ -275,10 +293,14 @@ def main() -> int:
            "bytes_per_msg": round(best_all["bytes_per_msg"], 2) if best_all else None,
            "first_failing_run": None if fail is None else {
                k: fail[k] for k in ("rate_x", "lost_per_topic", "lost_sparse", "publisher_kept_rate", "achieved_msgs_per_s")},
-           "seconds_per_rate": SECONDS, "topics": list(TOPICS) + list(SPARSE), "goal_rate_x": 50,
+           "seconds_per_rate": SECONDS, "topics": list(TOPICS) + list(SPARSE), "goal_rate_x": GOAL_X,
            "publisher_depths": DEPTHS, "load_average_1min": round(os.getloadavg()[0], 1),
-           "runs": [{k: r[k] for k in ("rate_x", "lost", "lost_all_topics", "achieved_msgs_per_s", "bytes_per_msg")}
-                    for r in results]}
+           "recorder_cpu_us_per_msg_at_goal": next((round(r["recorder_cpu_us_per_msg"], 1) for r in results
+                                                    if r["rate_x"] == GOAL_X), None),
+           "peer_wait_set_executor_at_goal": {"recorder_cpu_us_per_msg": round(peer["recorder_cpu_us_per_msg"], 1),
+                                              "lost_all_topics": peer["lost_all_topics"]},
+           "runs": [{k: r[k] for k in ("rate_x", "lost", "lost_all_topics", "achieved_msgs_per_s", "bytes_per_msg",
+                                       "recorder_cpu_us_per_msg")} for r in results]}
     print(json.dumps(out))
     return 0
 
