@@ -42,6 +42,7 @@ from gt_sim.plant_setup import EmulatedUnit, make_emulated_unit
 from gt_unit.profile import load_profile
 from launcher import Graph, load_graph
 from rosharness import ProbeNode, launch_graph, wait_until
+from ports import free_port
 
 ROOT = Path(__file__).resolve().parents[1]
 GRAPH = ROOT / "gt_bringup" / "launch" / "gt_opcua.graph.yaml"
@@ -61,13 +62,6 @@ TAG_IDS: dict[str, str] = {
     **{f"export_{key}": t.node_id for key, t in tags.EXPORT.items()},
 }
 READ_ROLES: tuple[str, ...] = tuple(tags.READ)
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 now (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def emulated_unit(directory: Path, port: int | None = None) -> EmulatedUnit:

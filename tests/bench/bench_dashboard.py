@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -32,18 +31,13 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 from graph_bench import run_graph  # noqa: E402
+from ports import free_port as _free_port  # noqa: E402
 
 NICE_BROWSER = os.environ.get("GT_BENCH_NICE_BROWSER", "1") != "0"
 PAGE = os.environ.get("GT_BENCH_PAGE", "1") != "0"                    # 0: the dashboard node alone, no browser
 PRIORITY = os.environ.get("GT_BENCH_DASHBOARD_PRIORITY", "")          # the node's cpu_priority ("": its default)
 SIM = {"real_time_factor": 0.0, "lockstep": True, "min_subscribers": 2, "min_excitation_subscribers": 1,
        "excitation_r_e_amp_pct": 4.0}
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def _page(url: str, stop: threading.Event, out: dict) -> None:

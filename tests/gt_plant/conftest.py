@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import asyncio
 import secrets
-import socket
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ import pytest
 from gt_plant.certs import Pki, make_pki
 from gt_plant.security import PlantUser, load_users, secure_server
 from gt_unit.opcua import OpcUaSection, OpcUaUser
+from ports import free_port as free_loopback_port
 
 #: Node ids of `plant_server` (namespace "urn:gt:test:plant" is index 2).
 NAMESPACE = "urn:gt:test:plant"
@@ -29,13 +29,6 @@ COMMAND_NODE = "ns=2;s=Test.Command"     # Double, writable
 SPEED_NODE = "ns=2;s=Test.Speed"         # Double, read-only
 SPEED_VALUE = 3000.0
 PERMISSIVE_NODE = "ns=2;s=Test.Permissive"   # Boolean, writable, but not by gt-writer (write_nodes)
-
-
-def free_loopback_port() -> int:
-    """A TCP port free on 127.0.0.1 now (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def run_bounded(coro: Coroutine[Any, Any, Any], timeout_s: float = 10.0) -> Any:

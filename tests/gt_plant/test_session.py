@@ -12,7 +12,6 @@ import asyncio
 import datetime as dt
 import logging
 import math
-import socket
 import threading
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from gt_plant.security import secure_server
 from gt_plant.session import PlantSession, SessionCallbacks, SessionThread, bad_quality_text
 from gt_unit.profile import parse_profile
 from rosharness import wait_until
+from ports import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
@@ -49,13 +49,6 @@ def value_of(role: str, k: int) -> float:
     if role == "excitation_active":
         return float(k % 2)
     return {"speed": 100.0, "speed_ref": 101.0, "fuel_command": 40.0, "t5": 800.0}[role] + k / 8.0
-
-
-def free_port() -> int:
-    """A TCP port free on 127.0.0.1 now (bound to port 0, then released)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
 
 
 class MiniPlant:

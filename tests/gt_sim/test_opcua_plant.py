@@ -33,6 +33,7 @@ from gt_sim import plant_tags as tags
 from gt_sim.opcua_plant import PlantOptions, PlantServer, main, options_from_args
 from gt_sim.simulator import Simulator
 from gt_unit.profile import load_profile
+from ports import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = ROOT / "gt_sim" / "profiles" / "gt_sim.yaml"
@@ -42,12 +43,6 @@ FUEL_STEP = 20.0 * DT        # the profile's rate limits per sample
 VIGV_STEP = 20.0 * DT
 TYPES = {"Double": ua.ObjectIds.Double, "Boolean": ua.ObjectIds.Boolean, "UInt32": ua.ObjectIds.UInt32,
          "Int32": ua.ObjectIds.Int32, "String": ua.ObjectIds.String}
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def flat(pairs) -> list[float]:

@@ -14,17 +14,12 @@ from gt_ident.dashboard.page import Pacer
 from gt_interfaces.msg import ValveHealth
 from launcher import load_graph
 from rosharness import GRAPHS, launch_graph
+from ports import free_port as _free_port
 
 FAST10 = ["sim.lockstep:=true", "sim.real_time_factor:=30.0", "sim.load_fraction:=0.7",
           "sim.excitation_r_e_amp_pct:=4.0", "sim.seed:=11", "ident.window_length:=4096",
           "ident.window_hop:=4096", "ident.auto_baseline:=true"]
 K_WINDOWS = 2
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def graph_with_dashboard(overrides, port: int):

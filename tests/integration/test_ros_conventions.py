@@ -23,6 +23,7 @@ from gt_interfaces.msg import OuterLoopCommand, SimTruth, TurbineSignals
 from gt_interfaces.srv import SetFault, SetLoad
 from launcher import Graph, NodeSpec
 from rosharness import call, launch_graph, launch_graphs, set_params, spin_until, wait_until
+from ports import free_port as _free_port
 
 # as deep as the sim's writer: at free-run speed on a loaded machine a 1000-deep reader here fell behind
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000, reliability=ReliabilityPolicy.RELIABLE)
@@ -205,14 +206,6 @@ def test_lockstep_dead_partner_free_runs_and_rejoins(own_domain, probe):
         spin_until(ex, lambda: False, timeout=0.5)
         paced = rate(ex, sig, 3.0)
         assert 120.0 < paced < 215.0, f"{paced:.0f} samples/s in lockstep at real_time_factor 20"
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 NODES = {

@@ -9,7 +9,6 @@ import http.client
 import json
 import logging
 import re
-import socket
 import ssl
 import subprocess
 import sys
@@ -25,6 +24,7 @@ from gt_ident.dashboard.access import Access
 from gt_ident.dashboard.errors import DashboardAccessError
 from gt_ident.dashboard.state import DashboardState
 from gt_ident.dashboard.users import MIN_ITERATIONS, set_password
+from ports import free_port as _free_port
 
 pytest.importorskip("bokeh")
 
@@ -264,12 +264,6 @@ def _websocket_first_message(url: str, cafile: Path, token: str, cookies: dict) 
 
 
 # -- the same through gt-dashboard and the node ---------------------------------------------------------------
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _fleet_folder(path: Path) -> Path:
     import datetime as dt
 
