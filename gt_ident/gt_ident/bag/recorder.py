@@ -6,8 +6,9 @@ as the node resolves them) and subscribes to each with a **raw** subscription (t
 as received; nothing is deserialized) whose QoS matches all its publishers (`gt_ident.bag.qos_choice`;
 a publisher that appears later and offers less makes it subscribe again, with a WARN).  The publishers'
 offered QoS profiles go to the bag, so the player re-offers them.  Each callback also takes what else is
-queued on its subscription (up to `DRAIN_MAX` messages) without a round trip through the executor.
-It spins on the events executor: a third of the wait-set executor's CPU per message at 50x (bench_record).
+queued on its subscription (up to `DRAIN_MAX` messages) without a round trip through the executor. It spins
+on the events executor (`gt_ros.run`): a message at a time, as a graph in lockstep sends them, it costs about a
+third of the wait-set executor's CPU per message, which rebuilds its wait set at every wake-up (bench_record).
 
 A message is written with the node's clock time as its log time (simulated time under ``use_sim_time``;
 what is taken before any /clock is held and written with the first simulated time: `gt_ident.bag.tally`).
