@@ -6,9 +6,7 @@ as the node resolves them) and subscribes to each with a **raw** subscription (t
 as received; nothing is deserialized) whose QoS matches all its publishers (`gt_ident.bag.qos_choice`;
 a publisher that appears later and offers less makes it subscribe again, with a WARN).  The publishers'
 offered QoS profiles go to the bag, so the player re-offers them.  Each callback also takes what else is
-queued on its subscription (up to `DRAIN_MAX` messages) without a round trip through the executor. It spins
-on the events executor (`gt_ros.run`): a message at a time, as a graph in lockstep sends them, it costs about a
-third of the wait-set executor's CPU per message, which rebuilds its wait set at every wake-up (bench_record).
+queued on its subscription (up to `DRAIN_MAX` messages) without a round trip through the executor.
 
 A message is written with the node's clock time as its log time (simulated time under ``use_sim_time``;
 what is taken before any /clock is held and written with the first simulated time: `gt_ident.bag.tally`).
@@ -294,7 +292,8 @@ def _drain(node: RecorderNode, executor, stop) -> None:  # noqa: ARG001 - gt_ros
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(RecorderNode, "recorder", args, config_errors=(ValueError, OSError), after=_drain)
+    return run_node(RecorderNode, "recorder", args, config_errors=(ValueError, OSError), after=_drain,
+                    events=False)
 
 
 if __name__ == "__main__":
