@@ -18,9 +18,7 @@ topic is counted.  k goes up until a message of any topic is lost or the publish
 Last stdout line, one JSON object: ``max_lossless_rate_x_all_topics`` (largest k with zero loss on
 every topic; goal >= 50), ``max_lossless_rate_x`` (the same over the five per-sample topics only),
 ``bytes_per_msg`` (bag bytes / messages at that k, zstd chunks), ``recorder_cpu_us_per_msg_at_goal`` (the
-recorder process's CPU per message sent at 50x, from /proc) and the same for the peer,
-``peer_wait_set_executor_at_goal`` (the recorder on rclpy's wait-set executor, ``GT_ROS_EXECUTOR=single``, at
-50x after the others), per-k details.
+recorder process's CPU per message sent at 50x, from /proc), per-k details.
 
 ``GT_BENCH_DEPTHS=deep`` gives every non-latched publisher a depth of at least 1000 (what the live nodes
 would need so that a recorder stalled for a moment -- a loaded machine -- loses nothing: depth 10 is
@@ -281,9 +279,6 @@ def main() -> int:
             best_all = r if alive_all else best_all
             if not alive and not alive_all:
                 break
-        # the peer, at the goal rate: the recorder on rclpy's wait-set executor instead of the events executor
-        peer = run_rate(GOAL_X, node, Path(tmp), env={**os.environ, "GT_ROS_EXECUTOR": "single"})
-        print(json.dumps(peer), flush=True)
     node.destroy_node()
     rclpy.shutdown()
     fail = next((r for r in results if r["lost_all_topics"] or not r["publisher_kept_rate"]), None)
@@ -297,8 +292,6 @@ def main() -> int:
            "publisher_depths": DEPTHS, "load_average_1min": round(os.getloadavg()[0], 1),
            "recorder_cpu_us_per_msg_at_goal": next((round(r["recorder_cpu_us_per_msg"], 1) for r in results
                                                     if r["rate_x"] == GOAL_X), None),
-           "peer_wait_set_executor_at_goal": {"recorder_cpu_us_per_msg": round(peer["recorder_cpu_us_per_msg"], 1),
-                                              "lost_all_topics": peer["lost_all_topics"]},
            "runs": [{k: r[k] for k in ("rate_x", "lost", "lost_all_topics", "achieved_msgs_per_s", "bytes_per_msg",
                                        "recorder_cpu_us_per_msg")} for r in results]}
     print(json.dumps(out))
