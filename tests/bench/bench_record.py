@@ -169,17 +169,16 @@ def _publishers(node: Node) -> tuple[dict, dict]:
     return pubs, sparse
 
 
-def run_rate(k: int, node: Node, folder: Path, env: dict[str, str] | None = None) -> dict:
-    """One rate k (``env``: the recorder's environment, default this process's)."""
+def run_rate(k: int, node: Node, folder: Path) -> dict:
     pubs, sparse = _publishers(node)
     try:
-        return _run_rate(k, node, pubs, sparse, folder, env)
+        return _run_rate(k, node, pubs, sparse, folder)
     finally:
         for p in list(pubs.values()) + [p for ps in sparse.values() for p in ps]:
             node.destroy_publisher(p)
 
 
-def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path, env: dict[str, str] | None) -> dict:
+def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dict:
     rng = np.random.default_rng(k)
     # a pool of messages with noisy values per topic (filling every field of every message would make
     # this publisher, not the recorder, the bottleneck); each publish sets its stamp and sample index
@@ -187,13 +186,13 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path, env: d
     for t, ms in pool.items():
         for j, m in enumerate(ms):
             _fill(m, j, 0.0, rng)
-    bag = folder / f"rate_{k}{'_peer' if env else ''}"
+    bag = folder / f"rate_{k}"
     g = Graph(namespace="/gt", use_sim_time=False, nodes=(
         NodeSpec("recorder", "gt_ident", "recorder", ("recorder.yaml",), (("output", str(bag)),)),))
     n = int(SECONDS * 10 * k)
     due = _schedule(k, n)
     sent = {t: 0 for t in SPARSE}
-    with launch_graph(g, env=env) as run:
+    with launch_graph(g) as run:
         pid = run.launcher.running[0].proc.pid
         deadline = time.monotonic() + 20.0
         everyone = list(pubs.values()) + [p for ps in sparse.values() for p in ps]
