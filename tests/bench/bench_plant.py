@@ -83,6 +83,8 @@ for p in (ROOT / "tests", ROOT / "ros2_ws" / "tools"):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
+from timing import cpu_s  # noqa: E402
+
 PERIOD_S = 0.1
 GOALS = {"signal_latency_goal_ms": 20.0, "command_latency_goal_ms": 20.0, "round_trip_goal_ms": 50.0,
          "lost_goal": 0, "reconnect_goal_s": 5.0, "units_per_process_goal": 20}
@@ -529,15 +531,6 @@ def _bridge_host(cfg: dict, out: Any, stop: Any) -> None:
         out.put(("done", {"recs": recs, "stats": [asdict(s.stats()) for s in sessions]}))
 
     asyncio.run(main())
-
-
-def cpu_s(pid: int) -> float:
-    """CPU seconds (user + system) process ``pid`` used so far (Linux /proc; NaN when it cannot be read)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return math.nan
 
 
 def _expect(q: Any, kind: str, timeout_s: float) -> tuple:

@@ -54,6 +54,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticStatus  # noqa: E402
 from launcher import Graph, NodeSpec  # noqa: E402
 from rosharness import launch_graph  # noqa: E402
+from timing import cpu_s  # noqa: E402
 
 SECONDS = 5.0
 GOAL_X = 50          # the rate the recorder must record without loss (x the /gt load)
@@ -200,7 +201,7 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
             time.sleep(0.05)
         time.sleep(0.5)
         period = 1.0 / (10 * k)
-        cpu0 = _cpu_s(pid)
+        cpu0 = cpu_s(pid)
         t0 = time.monotonic()
         for i in range(n):
             target = t0 + i * period
@@ -216,7 +217,7 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
                 sent[topic] += 1
         wall = time.monotonic() - t0
         drain(node, {**{t: n for t in TOPICS}, **sent})
-        cpu = _cpu_s(pid) - cpu0
+        cpu = cpu_s(pid) - cpu0
     c = read_bag(bag, topics=list(TOPICS))
     counts = {t: i.message_count for t, i in index_bag(bag).topics.items()}
     lost = {}
@@ -243,12 +244,6 @@ def _run_rate(k: int, node: Node, pubs: dict, sparse: dict, folder: Path) -> dic
             "bag_bytes": size, "messages": total, "bytes_per_msg": size / max(total, 1),
             "recorder_cpu_us_per_msg": 1e6 * cpu / max(n * len(TOPICS) + sum(sent.values()), 1),
             "bag_losses": [x.describe() for x in c.losses]}
-
-
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process so far (/proc/<pid>/stat)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _diag_names(bag: Path) -> list[str]:

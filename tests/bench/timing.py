@@ -1,8 +1,11 @@
-"""Wall-clock timing shared by the benchmark scripts (each imports it from its own folder, the first entry of
-sys.path when it runs as a script)."""
+"""Wall-clock timing and process CPU shared by the benchmark scripts (each imports it from its own folder, the
+first entry of sys.path when it runs as a script)."""
 from __future__ import annotations
 
+import math
+import os
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -24,3 +27,12 @@ def timed(fn: Callable[[], Any], k: int, warm_up: bool = False) -> tuple[list[fl
 def median_time(fn: Callable[[], Any], k: int) -> float:
     """The median wall time [s] of ``k`` calls of ``fn`` after one untimed warm-up call."""
     return float(np.median(timed(fn, k, warm_up=True)[0]))
+
+
+def cpu_s(pid: int) -> float:
+    """CPU seconds (user + system) process ``pid`` used so far (Linux /proc; NaN when it cannot be read)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return math.nan
