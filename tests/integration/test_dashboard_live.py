@@ -70,7 +70,8 @@ def test_dashboard_page_follows_the_live_graph_and_shows_the_fault(tmp_path):
         # healthy first: the baseline window, then HEALTHY verdicts, shown on the page
         c.wait(lambda: sum(h.verdict == ValveHealth.VERDICT_HEALTHY for h in c.rx.health) >= 1, 180,
                "a healthy verdict")
-        deadline = time.monotonic() + 10
+        # (as for the rows above: the page may get nothing for a stale period while it draws what it has)
+        deadline = time.monotonic() + 2 * Pacer.stale_s
         while "HEALTHY" not in page_verdict(page) and time.monotonic() < deadline:
             time.sleep(0.2)
         assert "HEALTHY" in page_verdict(page), page_verdict(page)
